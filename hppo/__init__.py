@@ -1,0 +1,3 @@
+"""hppo: hybrid PPO / sliding-mode control of underactuated systems."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,39 @@
+"""Plants: pure, batched physics (numpy only)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hppo.plants.acrobot import PRESETS as ACROBOT_PRESETS
+from hppo.plants.acrobot import Acrobot, AcrobotParams
+from hppo.plants.base import Plant, PlantParams, wrap_angle
+from hppo.plants.cartpole import PRESETS as CARTPOLE_PRESETS
+from hppo.plants.cartpole import CartPole, CartPoleParams
+
+PLANTS: dict[str, type[Plant[Any]]] = {"cartpole": CartPole, "acrobot": Acrobot}
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "cartpole": CARTPOLE_PRESETS,
+    "acrobot": ACROBOT_PRESETS,
+}
+
+
+def make_plant(name: str, preset: str = "paper", **overrides: Any) -> Plant[Any]:
+    """Build a plant by name and preset, e.g. ``make_plant("acrobot", "spong1994")``."""
+    if name not in PLANTS:
+        raise ValueError(f"unknown plant {name!r}; choose one of {sorted(PLANTS)}")
+    cls: Any = PLANTS[name]
+    return cls.from_preset(preset, **overrides)  # type: ignore[no-any-return]
+
+
+__all__ = [
+    "PLANTS",
+    "PRESETS",
+    "Acrobot",
+    "AcrobotParams",
+    "CartPole",
+    "CartPoleParams",
+    "Plant",
+    "PlantParams",
+    "make_plant",
+    "wrap_angle",
+]

@@ -1,0 +1,241 @@
+"""What every plant shares: validated parameters, the integration step, angle wrapping.
+
+A plant is pure physics: parameters in, derivatives out, batched over states
+shaped ``(n, 4)``.  Nothing here knows about RL, Hydra or files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Generic, TypeVar
+
+import numpy as np
+
+from hppo.plants.integrators import INTEGRATORS, integrate
+from hppo.types import FloatArray, FloatLike
+
+
+def wrap_angle(a: FloatLike) -> FloatArray:
+    """Wrap angles to (-pi, pi], vectorised."""
+    a = np.asarray(a, dtype=np.float64)
+    w = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return w  # type: ignore[no-any-return]
+
+
+def positive(unit: str, doc: str = "") -> dict[str, Any]:
+    """Field metadata: the value must be > 0."""
+    return {"unit": unit, "doc": doc, "min": 0.0, "strict": True}
+
+
+def nonnegative(unit: str, doc: str = "") -> dict[str, Any]:
+    """Field metadata: the value must be >= 0."""
+    return {"unit": unit, "doc": doc, "min": 0.0, "strict": False}
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantParams:
+    """Base for physical parameter sets; checks each field's bound on creation.
+
+    A field may hold one value or one value per batch row (an array of shape
+    ``(n,)``), so that each copy of a vector environment can have its own plant.
+    """
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if "min" not in f.metadata:
+                continue
+            v = np.asarray(getattr(self, f.name), dtype=np.float64)
+            lo = f.metadata["min"]
+            bad = ~np.isfinite(v) | ((v <= lo) if f.metadata["strict"] else (v < lo))
+            if np.any(bad):
+                op = ">" if f.metadata["strict"] else ">="
+                raise ValueError(
+                    f"{type(self).__name__}.{f.name} must be finite and {op} {lo:g} "
+                    f"[{f.metadata['unit']}], got {getattr(self, f.name)!r}"
+                )
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def row(self, i: int) -> Any:
+        """The parameters of batch row ``i`` (scalars stay scalars)."""
+        out = {}
+        for k, v in self.as_dict().items():
+            a = np.asarray(v)
+            out[k] = float(a) if a.ndim == 0 else float(a[i])
+        return type(self)(**out)
+
+
+P = TypeVar("P", bound=PlantParams)
+
+
+class Plant(ABC, Generic[P]):
+    """A plant model with its actuator limit and integration settings.
+
+    Parameters
+    ----------
+    params : PlantParams
+        Physical parameters.
+    dt : float
+        Control period [s]; the input is held over it.
+    integrator : {"rk4", "euler"}
+    substeps : int
+        Integration sub-steps per control period.
+    input_limit : float
+        Actuator limit (|u| <= input_limit), > 0.
+    velocity_limit : tuple of float, optional
+        Clip each rate after every step (Gymnasium's Acrobot-v1 does this).
+    """
+
+    name: ClassVar[str]
+    state_names: ClassVar[tuple[str, ...]]
+    #: State indices that are angles (wrapped to (-pi, pi] after each step).
+    angle_index: ClassVar[tuple[int, ...]]
+    #: State indices that are rates, in the order of ``velocity_limit``.
+    rate_index: ClassVar[tuple[int, ...]]
+    input_name: ClassVar[str]
+    input_unit: ClassVar[str]
+    n_state: ClassVar[int] = 4
+
+    def __init__(
+        self,
+        params: P,
+        *,
+        dt: float,
+        integrator: str = "rk4",
+        substeps: int = 1,
+        input_limit: float,
+        velocity_limit: tuple[float, ...] | None = None,
+        preset: str | None = None,
+    ) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"plant dt must be > 0 s, got {dt}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"plant integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"plant substeps must be an integer >= 1, got {substeps}")
+        if not (np.isfinite(input_limit) and input_limit > 0):
+            raise ValueError(
+                f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}"
+            )
+        if velocity_limit is not None:
+            velocity_limit = tuple(float(v) for v in velocity_limit)
+            if len(velocity_limit) != len(self.rate_index) or min(velocity_limit) <= 0:
+                raise ValueError(
+                    f"plant velocity_limit must be {len(self.rate_index)} values > 0, "
+                    f"got {velocity_limit}"
+                )
+        self.params = params
+        self.dt = float(dt)
+        self.integrator = integrator
+        self.substeps = int(substeps)
+        self.input_limit = float(input_limit)
+        self.velocity_limit = velocity_limit
+        self.preset = preset
+
+    # -- physics, implemented per plant -------------------------------------------------
+    @staticmethod
+    @abstractmethod
+    def dynamics(
+        t: float, x: FloatArray, u: FloatArray, p: Any, w: FloatArray | None = None
+    ) -> FloatArray:
+        """Derivatives ``dx/dt`` for states ``x`` (n, 4), inputs ``u`` (n, 1)."""
+
+    @abstractmethod
+    def energy(self, x: FloatArray, params: P | None = None) -> FloatArray:
+        """Total mechanical energy [J] of each state (zero potential at the pivot)."""
+
+    @abstractmethod
+    def equilibria(self) -> dict[str, FloatArray]:
+        """Named equilibrium states with zero input."""
+
+    @abstractmethod
+    def linearize(
+        self, x0: FloatArray | str = "upright", params: P | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Analytic ``A, B`` of ``dx/dt = f(x, u)`` at an equilibrium with ``u = 0``."""
+
+    @abstractmethod
+    def angle_errors(self, x: FloatArray) -> FloatArray:
+        """Wrapped angle errors from upright, shape (n, n_angles) [rad]."""
+
+    @abstractmethod
+    def verticality(self, x: FloatArray) -> FloatArray:
+        """1 at upright, -1 hanging, shape (n,)."""
+
+    @abstractmethod
+    def observe(self, x: FloatArray) -> FloatArray:
+        """Observation vector (angles as cos/sin) for states ``x``."""
+
+    @abstractmethod
+    def state_from_obs(self, obs: FloatArray) -> FloatArray:
+        """Invert :meth:`observe` (angles through ``arctan2``)."""
+
+    # -- shared ---------------------------------------------------------------------------
+    @property
+    def upright(self) -> FloatArray:
+        return self.equilibria()["upright"]
+
+    @property
+    def hanging(self) -> FloatArray:
+        return self.equilibria()["hanging"]
+
+    def derivatives(
+        self, x: FloatArray, u: FloatArray, params: P | None = None, w: FloatArray | None = None
+    ) -> FloatArray:
+        """``dynamics`` with this plant's parameters, for a batch ``x`` (n, 4)."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        u = np.asarray(u, dtype=np.float64).reshape(x.shape[0], 1)
+        return self.dynamics(0.0, x, u, self.params if params is None else params, w)
+
+    def step(
+        self,
+        x: FloatArray,
+        u: FloatArray,
+        *,
+        t: float = 0.0,
+        params: P | None = None,
+        w: FloatArray | None = None,
+    ) -> FloatArray:
+        """Advance states ``x`` (n, 4) by one control period with ``u`` (n, 1) held.
+
+        Angles are wrapped to (-pi, pi] and rates clipped to ``velocity_limit``.
+        The input is *not* clipped here: saturation belongs to the caller.
+        """
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        u = np.asarray(u, dtype=np.float64).reshape(x.shape[0], 1)
+        p = self.params if params is None else params
+        nx = integrate(
+            self.dynamics, t, x, u, p, self.dt, method=self.integrator, substeps=self.substeps, w=w
+        )
+        ai = list(self.angle_index)
+        nx[:, ai] = wrap_angle(nx[:, ai])
+        if self.velocity_limit is not None:
+            ri = list(self.rate_index)
+            lim = np.asarray(self.velocity_limit)
+            nx[:, ri] = np.clip(nx[:, ri], -lim, lim)
+        return nx
+
+    def nlsys_update(self, t: float, x: FloatArray, u: FloatArray, params: Any = None) -> FloatArray:
+        """python-control ``updfcn(t, x, u, params)`` for one state of shape (4,)."""
+        xb = np.asarray(x, dtype=np.float64).reshape(1, -1)
+        ub = np.asarray(u, dtype=np.float64).reshape(1, 1)
+        return self.dynamics(t, xb, ub, self.params)[0]
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters and settings as plain data, for reports and model metadata."""
+        return {
+            "plant": self.name,
+            "preset": self.preset,
+            "params": {k: float(np.asarray(v)) for k, v in self.params.as_dict().items()},
+            "dt": self.dt,
+            "integrator": self.integrator,
+            "substeps": self.substeps,
+            "input_limit": self.input_limit,
+            "velocity_limit": list(self.velocity_limit) if self.velocity_limit else None,
+        }
