@@ -136,7 +136,13 @@ class Acrobot(Plant[AcrobotParams]):
         """Batched derivatives in Spong's "book" form (as Gymnasium's Acrobot-v1)."""
         th1, th2, d1t, d2t = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
         m1, m2, l1 = p.link_mass_1, p.link_mass_2, p.link_length_1
-        lc1, lc2, i1, i2, g = p.link_com_1, p.link_com_2, p.link_inertia_1, p.link_inertia_2, p.gravity
+        lc1, lc2, i1, i2, g = (
+            p.link_com_1,
+            p.link_com_2,
+            p.link_inertia_1,
+            p.link_inertia_2,
+            p.gravity,
+        )
         tau1 = -p.joint_friction_1 * d1t
         tau2 = u[..., 0] - p.joint_friction_2 * d2t
         if w is not None:
@@ -219,7 +225,10 @@ class Acrobot(Plant[AcrobotParams]):
         c1, c12 = np.cos(x0[0]), np.cos(x0[0] + x0[1])
         a = p.link_mass_2 * p.link_com_2 * g * c12
         dG = np.array(
-            [[(p.link_mass_1 * p.link_com_1 + p.link_mass_2 * p.link_length_1) * g * c1 + a, a], [a, a]]
+            [
+                [(p.link_mass_1 * p.link_com_1 + p.link_mass_2 * p.link_length_1) * g * c1 + a, a],
+                [a, a],
+            ]
         )
         D = np.diag([p.joint_friction_1, p.joint_friction_2]).astype(float)
         A = np.zeros((4, 4))

@@ -120,9 +120,7 @@ class Plant(ABC, Generic[P]):
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"plant substeps must be an integer >= 1, got {substeps}")
         if not (np.isfinite(input_limit) and input_limit > 0):
-            raise ValueError(
-                f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}"
-            )
+            raise ValueError(f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}")
         if velocity_limit is not None:
             velocity_limit = tuple(float(v) for v in velocity_limit)
             if len(velocity_limit) != len(self.rate_index) or min(velocity_limit) <= 0:
@@ -221,7 +219,9 @@ class Plant(ABC, Generic[P]):
             nx[:, ri] = np.clip(nx[:, ri], -lim, lim)
         return nx
 
-    def nlsys_update(self, t: float, x: FloatArray, u: FloatArray, params: Any = None) -> FloatArray:
+    def nlsys_update(
+        self, t: float, x: FloatArray, u: FloatArray, params: Any = None
+    ) -> FloatArray:
         """python-control ``updfcn(t, x, u, params)`` for one state of shape (4,)."""
         xb = np.asarray(x, dtype=np.float64).reshape(1, -1)
         ub = np.asarray(u, dtype=np.float64).reshape(1, 1)

@@ -1,0 +1,73 @@
+"""The disturbance contract: hooks a batched simulation calls, each drawing from given generators.
+
+A disturbance acts on the plant (initial state, true parameters, external
+forces, the actuator) or on the measurement, never on controller code.  It
+holds one row of state per batch row (delay buffers, per-episode parameters)
+and draws only from the ``np.random.Generator`` of the row it acts on, so the
+same seed gives the same disturbance and N copies equal N single runs.
+
+Order within one control step of the simulation:
+
+1. ``u = actuate(u_command, rngs)`` — saturation, noise, delay
+2. ``w = force(t)`` — generalised external force on the plant's coordinates
+3. integrate the plant with ``params()`` (the *true* plant)
+4. ``y = measure(x, rngs)`` — what the controller sees; ``x`` is untouched
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hppo.plants.base import Plant, PlantParams
+from hppo.types import FloatArray
+
+Rngs = Sequence[np.random.Generator]
+
+
+class Disturbance:
+    """No disturbance; the base of all others (every hook is the identity)."""
+
+    name: ClassVar[str] = "none"
+
+    def __init__(self) -> None:
+        self.plant: Plant[Any] | None = None
+        self.n = 0
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to the nominal ``plant`` (the controller's model) for ``n`` batch rows."""
+        self.plant = plant
+        self.n = n
+
+    def _nominal(self) -> Plant[Any]:
+        if self.plant is None:
+            raise RuntimeError(f"disturbance {self.name!r} used before bind(plant, n)")
+        return self.plant
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes start in ``rows`` from ``x0`` (len(rows), 4); return the start states.
+
+        ``rngs[k]`` is the generator of row ``rows[k]``.
+        """
+        return x0
+
+    def params(self) -> PlantParams:
+        """The true plant's parameters (scalars, or one value per row)."""
+        return self._nominal().params
+
+    def force(self, t: FloatArray) -> FloatArray | None:
+        """Generalised external force (n, 2) at times ``t`` (n,) [s], or None."""
+        return None
+
+    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+        """The input the plant receives, from the commanded ``u`` (n, 1)."""
+        return u
+
+    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
+        """What the sensors report of the true states ``x`` (n, 4); never modifies ``x``."""
+        return x
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name}

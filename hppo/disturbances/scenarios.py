@@ -1,0 +1,283 @@
+"""The disturbance scenarios of the SPEC: impulse, sensor noise, random start,
+parameter mismatch, actuator imperfections, and their combination."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hppo.disturbances.base import Disturbance, Rngs
+from hppo.plants.base import Plant, PlantParams
+from hppo.types import FloatArray
+
+
+def _require(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ValueError(msg)
+
+
+def _normal_rows(rngs: Rngs, k: int) -> FloatArray:
+    """One standard-normal draw of size ``k`` from each row's generator, shape (n, k)."""
+    return np.stack([r.standard_normal(k) for r in rngs]) if len(rngs) else np.zeros((0, k))
+
+
+def _uniform_rows(rngs: Rngs, k: int) -> FloatArray:
+    """One U(-1, 1) draw of size ``k`` from each row's generator, shape (n, k)."""
+    return np.stack([r.uniform(-1.0, 1.0, k) for r in rngs]) if len(rngs) else np.zeros((0, k))
+
+
+class Impulse(Disturbance):
+    """A push: a constant generalised force on one coordinate over a time window.
+
+    For the cart–pole, coordinate 0 is the cart (a force [N]); for the acrobot
+    it is the unactuated shoulder (a torque [N m]).  The force is sampled at
+    the start of each control period and held over it (like the input), so the
+    momentum it adds is ``magnitude * duration`` when both window ends fall on
+    control instants.
+    """
+
+    name: ClassVar[str] = "impulse"
+
+    def __init__(
+        self, magnitude: float = 5.0, start: float = 5.0, duration: float = 0.1, coordinate: int = 0
+    ) -> None:
+        super().__init__()
+        _require(np.isfinite(magnitude), f"impulse.magnitude must be finite, got {magnitude}")
+        _require(start >= 0, f"impulse.start must be >= 0 s, got {start}")
+        _require(duration > 0, f"impulse.duration must be > 0 s, got {duration}")
+        _require(coordinate in (0, 1), f"impulse.coordinate must be 0 or 1, got {coordinate}")
+        self.magnitude = float(magnitude)
+        self.start = float(start)
+        self.duration = float(duration)
+        self.coordinate = int(coordinate)
+
+    def force(self, t: FloatArray) -> FloatArray | None:
+        t = np.asarray(t, dtype=np.float64)
+        eps = 1e-9  # control instants are sums of dt: compare with a tolerance
+        on = (t >= self.start - eps) & (t < self.start + self.duration - eps)
+        w = np.zeros((t.shape[0], 2))
+        w[:, self.coordinate] = np.where(on, self.magnitude, 0.0)
+        return w
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "disturbance": self.name,
+            "magnitude": self.magnitude,
+            "start": self.start,
+            "duration": self.duration,
+            "coordinate": self.coordinate,
+        }
+
+
+class SensorNoise(Disturbance):
+    """Gaussian noise on each measured channel; the true state is untouched.
+
+    ``std`` holds one standard deviation per state channel, in state units
+    (m, m/s, rad, rad/s), in the plant's state order.
+    """
+
+    name: ClassVar[str] = "sensor_noise"
+
+    def __init__(self, std: tuple[float, float, float, float] = (0.0, 0.0, 0.01, 0.05)) -> None:
+        super().__init__()
+        s = np.asarray(std, dtype=np.float64)
+        _require(s.shape == (4,), f"sensor_noise.std must have 4 values, got {list(std)}")
+        _require(bool(np.all(s >= 0)), f"sensor_noise.std must be >= 0, got {list(std)}")
+        self.std = s
+
+    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
+        if not np.any(self.std):
+            return x
+        return x + _normal_rows(rngs, 4) * self.std  # a new array: x is not modified
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "std": self.std.tolist()}
+
+
+class RandomInit(Disturbance):
+    """Random start: uniform perturbations of every state channel around the task's start.
+
+    ``spread`` holds the half-widths per state channel (state order, SI units).
+    """
+
+    name: ClassVar[str] = "random_init"
+
+    def __init__(self, spread: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 0.5)) -> None:
+        super().__init__()
+        s = np.asarray(spread, dtype=np.float64)
+        _require(s.shape == (4,), f"random_init.spread must have 4 values, got {list(spread)}")
+        _require(bool(np.all(s >= 0)), f"random_init.spread must be >= 0, got {list(spread)}")
+        self.spread = s
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        return x0 + _uniform_rows(rngs, 4) * self.spread
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "spread": self.spread.tolist()}
+
+
+_MASS_FIELDS = ("cart_mass", "pole_mass", "link_mass_1", "link_mass_2")
+_LENGTH_FIELDS = ("pole_length", "link_length_1", "link_length_2", "link_com_1", "link_com_2")
+_INERTIA_FIELDS = ("pole_inertia", "link_inertia_1", "link_inertia_2")
+_FRICTION_FIELDS = ("cart_friction", "pole_friction", "joint_friction_1", "joint_friction_2")
+
+
+class ParamMismatch(Disturbance):
+    """The simulated plant differs from the controller's model.
+
+    Masses are scaled by ``s_m``, lengths by ``s_l`` and inertias by
+    ``s_m s_l^2``; with ``random=True`` each episode draws ``s_m, s_l``
+    uniformly in ``[1 - error, 1 + error]`` from its own generator, otherwise
+    ``s_m = s_l = 1 + error``.  ``friction`` adds viscous friction to every
+    joint (and the cart) of the true plant [N m s/rad or N s/m].
+    """
+
+    name: ClassVar[str] = "param_mismatch"
+
+    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.0) -> None:
+        super().__init__()
+        _require(0 <= error < 1, f"param_mismatch.error must be in [0, 1), got {error}")
+        _require(friction >= 0, f"param_mismatch.friction must be >= 0, got {friction}")
+        self.error = float(error)
+        self.random = bool(random)
+        self.friction = float(friction)
+        self._scales = np.ones((0, 2))
+        self._params: PlantParams | None = None
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self._scales = np.full((n, 2), 1.0 + (0.0 if self.random else self.error))
+        self._params = None
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        if self.random and len(rows):
+            self._scales[rows] = 1.0 + self.error * _uniform_rows(rngs, 2)
+            self._params = None
+        return x0
+
+    def params(self) -> PlantParams:
+        if self._params is None:
+            nominal = self._nominal().params
+            sm, sl = self._scales[:, 0], self._scales[:, 1]
+            changes: dict[str, Any] = {}
+            for f in dataclasses.fields(nominal):
+                v = getattr(nominal, f.name)
+                if f.name in _MASS_FIELDS:
+                    changes[f.name] = v * sm
+                elif f.name in _LENGTH_FIELDS:
+                    changes[f.name] = v * sl
+                elif f.name in _INERTIA_FIELDS:
+                    changes[f.name] = v * sm * sl**2
+                elif f.name in _FRICTION_FIELDS:
+                    changes[f.name] = v + self.friction
+            self._params = nominal.replace(**changes)
+        return self._params
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "disturbance": self.name,
+            "error": self.error,
+            "random": self.random,
+            "friction": self.friction,
+        }
+
+
+class Actuator(Disturbance):
+    """An imperfect actuator: lower saturation, Gaussian noise, a delay of whole steps.
+
+    ``saturation`` is the usable fraction of the plant's input limit (1 = none);
+    ``noise_std`` is in input units (N or N m); ``delay_steps`` holds the
+    command back that many control periods (zeros before the first command).
+    """
+
+    name: ClassVar[str] = "actuator"
+
+    def __init__(
+        self, saturation: float = 1.0, noise_std: float = 0.0, delay_steps: int = 0
+    ) -> None:
+        super().__init__()
+        _require(0 < saturation <= 1, f"actuator.saturation must be in (0, 1], got {saturation}")
+        _require(noise_std >= 0, f"actuator.noise_std must be >= 0, got {noise_std}")
+        _require(
+            int(delay_steps) == delay_steps and delay_steps >= 0,
+            f"actuator.delay_steps must be an integer >= 0, got {delay_steps}",
+        )
+        self.saturation = float(saturation)
+        self.noise_std = float(noise_std)
+        self.delay_steps = int(delay_steps)
+        self._buffer = np.zeros((0, 0))
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self._buffer = np.zeros((n, self.delay_steps))
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        self._buffer[rows] = 0.0
+        return x0
+
+    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
+        if self.delay_steps:
+            out = self._buffer[:, :1].copy()
+            self._buffer = np.concatenate([self._buffer[:, 1:], u], axis=1)
+            u = out
+        if self.noise_std:
+            u = u + self.noise_std * _normal_rows(rngs, 1)
+        lim = self.saturation * self._nominal().input_limit
+        return np.clip(u, -lim, lim)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "disturbance": self.name,
+            "saturation": self.saturation,
+            "noise_std": self.noise_std,
+            "delay_steps": self.delay_steps,
+        }
+
+
+class Combined(Disturbance):
+    """Several disturbances at once, applied in the order given."""
+
+    name: ClassVar[str] = "combined"
+
+    def __init__(self, parts: list[Disturbance]) -> None:
+        super().__init__()
+        _require(len(parts) > 0, "combined needs at least one component")
+        names = [p.name for p in parts]
+        _require(names.count("param_mismatch") <= 1, "combined may hold at most one param_mismatch")
+        self.parts = parts
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        for p in self.parts:
+            p.bind(plant, n)
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        for p in self.parts:
+            x0 = p.reset_rows(rows, x0, rngs)
+        return x0
+
+    def params(self) -> PlantParams:
+        for p in self.parts:
+            if isinstance(p, ParamMismatch):
+                return p.params()
+        return self._nominal().params
+
+    def force(self, t: FloatArray) -> FloatArray | None:
+        ws = [w for w in (p.force(t) for p in self.parts) if w is not None]
+        return sum(ws[1:], ws[0]) if ws else None
+
+    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+        for p in self.parts:
+            u = p.actuate(u, rngs)
+        return u
+
+    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
+        for p in self.parts:
+            x = p.measure(x, rngs)
+        return x
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "parts": [p.describe() for p in self.parts]}

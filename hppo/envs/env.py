@@ -1,0 +1,143 @@
+"""The single Gymnasium environment: :class:`EpisodeBatch` with one copy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hppo.disturbances import Disturbance, make_disturbance
+from hppo.envs.core import EpisodeBatch, make_spaces
+from hppo.envs.tasks import END_REASONS, Task, TaskSpec
+from hppo.plants import Plant, make_plant
+
+
+def build_parts(
+    plant: str | Plant[Any],
+    task: str | TaskSpec,
+    action: str | None,
+    preset: str,
+    plant_overrides: dict[str, Any] | None,
+    task_options: dict[str, Any] | None,
+    disturbance: str | Disturbance,
+    disturbance_options: dict[str, Any] | None,
+) -> tuple[Plant[Any], Task, Disturbance]:
+    """Turn names or ready objects into a plant, a task and a disturbance."""
+    p = plant if isinstance(plant, Plant) else make_plant(plant, preset, **(plant_overrides or {}))
+    if isinstance(task, TaskSpec):
+        spec = task
+    else:
+        opts = dict(task_options or {})
+        if action is not None:
+            opts["action"] = action
+        spec = TaskSpec(name=task, **opts)  # type: ignore[arg-type]
+    d = (
+        disturbance
+        if isinstance(disturbance, Disturbance)
+        else make_disturbance(disturbance, **(disturbance_options or {}))
+    )
+    return p, Task(p, spec), d
+
+
+class HppoEnv(gym.Env[np.ndarray, Any]):
+    """Swing up and/or balance a cart–pole or an acrobot.
+
+    ## Description
+    A cart–pole (a pole on a cart pushed by a horizontal force) or an acrobot
+    (two links, passive shoulder, torque at the elbow), simulated with the
+    plant models of :mod:`hppo.plants`.  Angles are 0 hanging down and
+    counter-clockwise positive; upright is ``pi`` (acrobot: ``(pi, 0)``).
+
+    ## Action Space
+    ``continuous``: ``Box(-1, 1, (1,), float32)``, scaled to the force/torque
+    limit (``plant.input_limit``; paper preset 20 N / 10 N m).
+    ``discrete``: cart–pole ``Discrete(2)`` (push left, push right with the
+    full limit), acrobot ``Discrete(3)`` (-limit, 0, +limit).
+
+    ## Observation Space
+    ``Box(-inf, inf, float32)``: cart–pole ``(x, x_dot, cos th, sin th, th_dot)``;
+    acrobot ``(cos th1, sin th1, cos th2, sin th2, th1_dot, th2_dot)``, of the
+    *measured* state (sensor noise acts here, never on the true state).
+
+    ## Rewards
+    See :mod:`hppo.envs.tasks`: +1 per step for ``balance``; the paper's
+    acrobot reward with its sign fixed, and a documented cart–pole reward, for
+    the swing-up tasks.
+
+    ## Starting State
+    Upright (``balance``) or hanging (swing-up tasks), plus ``U(-0.05, 0.05)``
+    on every channel; ``reset(options={"state": x0})`` starts from ``x0``.
+
+    ## Episode End
+    Terminated: an angle error beyond ``angle_limit`` (balance), the cart off
+    the track (cart–pole), the swing-up reached (swingup), or a non-finite
+    state.  Truncated: the episode's duration elapsed (10 s, or 20 s for
+    ``swingup_balance``).  ``info["end_reason"]`` says which, and
+    ``info["is_success"]`` whether the task's bar was met.
+
+    ## Arguments
+    ``gymnasium.make("hppo/AcrobotSwingUpBalance-v0", preset="paper",
+    plant_overrides={...}, task_options={...}, disturbance="impulse",
+    disturbance_options={...}, render_mode="rgb_array")``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
+
+    def __init__(
+        self,
+        plant: str | Plant[Any] = "cartpole",
+        task: str | TaskSpec = "swingup_balance",
+        action: str | None = None,
+        preset: str = "paper",
+        plant_overrides: dict[str, Any] | None = None,
+        task_options: dict[str, Any] | None = None,
+        disturbance: str | Disturbance = "none",
+        disturbance_options: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        p, t, d = build_parts(
+            plant, task, action, preset, plant_overrides, task_options, disturbance,
+            disturbance_options,
+        )  # fmt: skip
+        self.plant, self.task, self.disturbance = p, t, d
+        self.batch = EpisodeBatch(p, t, d, 1)
+        self.observation_space, self.action_space = make_spaces(p, t.spec.action)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / p.dt)}
+        self._needs_reset = True
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.batch.rngs = [self.np_random]
+        state = None if options is None else options.get("state")
+        self.batch.reset_rows(np.array([0]), None if state is None else np.asarray(state))
+        self._needs_reset = False
+        return self.batch.observe()[0], self.batch.row_info(0)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(), and after an episode has ended")
+        reward, terminated, truncated, reason, success = self.batch.step(np.asarray(action)[None])
+        info = self.batch.row_info(0)
+        done = bool(terminated[0] or truncated[0])
+        if done:
+            info["end_reason"] = END_REASONS[int(reason[0])]
+            info["is_success"] = bool(success[0])
+            self._needs_reset = True
+        obs = self.batch.observe()[0]
+        return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from hppo.envs.rendering import render_frame
+
+        return render_frame(self.plant, self.batch.x[0], self.batch.u[0], self.batch.t[0])

@@ -1,0 +1,176 @@
+"""Tasks over a plant: start states, rewards, termination and success, batched.
+
+Three tasks, each for both plants:
+
+- ``balance``: start near upright (uniform +-0.05 on every state channel, as
+  CartPole-v1); +1 per step; terminates when an angle error exceeds
+  ``angle_limit`` or the cart leaves the track.
+- ``swingup``: start hanging (same spread); terminates with success once the
+  verticality reaches ``swingup_verticality``.
+- ``swingup_balance``: start hanging; swing up and hold upright for the rest of
+  a long episode (20 s).  Success: every angle error below ``success_angle``
+  (and the cart inside the track) over the last ``hold_window`` seconds.
+
+Rewards for ``swingup`` and ``swingup_balance``:
+
+- acrobot (paper eq. 15 with the sign fixed):
+  ``r = -(a1 (1 + cos th1) + a2 wrap(th2)^2 + a3 th1_dot^2 + a4 th2_dot^2)``
+  plus ``upright_bonus`` (0.1) when ``|th1 - pi| < 5 deg``;
+- cart–pole (ours): ``r = (1 + v)/2 - c_x (x / x_max)^2 - c_w th_dot^2 - c_u (u / u_max)^2``
+  plus the same bonus when ``|theta - pi| < 5 deg``; ``v = -cos th`` is the
+  verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
+  the episode) forfeits all later reward.
+
+Every episode also ends (``terminated``, reason ``non_finite``) if the state
+becomes NaN or infinite; that row keeps its last finite state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal
+
+import numpy as np
+
+from hppo.plants.base import Plant
+from hppo.types import FloatArray
+
+TASKS: tuple[str, ...] = ("balance", "swingup", "swingup_balance")
+ACTIONS: tuple[str, ...] = ("continuous", "discrete")
+#: Why an episode ended; index into this tuple is stored per row (0 = still running).
+END_REASONS: tuple[str, ...] = (
+    "running",
+    "time_limit",
+    "angle_limit",
+    "track_limit",
+    "swung_up",
+    "non_finite",
+)
+_DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """Settings of a task (SI units, angles in degrees for readability)."""
+
+    name: Literal["balance", "swingup", "swingup_balance"] = "swingup_balance"
+    action: Literal["continuous", "discrete"] = "continuous"
+    #: episode length [s]; None = 10 s (balance, swingup) or 20 s (swingup_balance)
+    duration: float | None = None
+    #: swingup_balance: success window at the end of the episode [s]
+    hold_window: float = 10.0
+    #: swingup_balance: every angle error must stay below this in the window [deg]
+    success_angle: float = 2.0
+    #: balance: the episode ends when an angle error exceeds this [deg]
+    angle_limit: float = 12.0
+    #: half-width of the uniform spread of the start state around upright/hanging
+    start_spread: float = 0.05
+    #: swingup: success (and end) when the verticality reaches this
+    swingup_verticality: float = 0.95
+    #: acrobot reward weights a1..a4 (paper eq. 15, sign fixed)
+    acrobot_weights: tuple[float, float, float, float] = (1.0, 0.05, 0.001, 0.001)
+    #: cart-pole swing-up reward weights (position, rate, effort)
+    cartpole_weights: tuple[float, float, float] = (0.1, 0.001, 0.001)
+    #: bonus per step when the first link / pole is within 5 deg of upright
+    upright_bonus: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.name not in TASKS:
+            raise ValueError(f"unknown task {self.name!r}; choose one of {list(TASKS)}")
+        if self.action not in ACTIONS:
+            raise ValueError(f"task action must be one of {list(ACTIONS)}, got {self.action!r}")
+        if self.duration is not None and not self.duration > 0:
+            raise ValueError(f"task duration must be > 0 s, got {self.duration}")
+        if not self.hold_window > 0:
+            raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
+        if not 0 < self.angle_limit <= 180:
+            raise ValueError(f"task angle_limit must be in (0, 180] deg, got {self.angle_limit}")
+        if not self.success_angle > 0:
+            raise ValueError(f"task success_angle must be > 0 deg, got {self.success_angle}")
+        if not self.start_spread >= 0:
+            raise ValueError(f"task start_spread must be >= 0, got {self.start_spread}")
+        if not -1 < self.swingup_verticality <= 1:
+            raise ValueError(
+                f"task swingup_verticality must be in (-1, 1], got {self.swingup_verticality}"
+            )
+
+    @property
+    def episode_time(self) -> float:
+        return _DEFAULT_DURATION[self.name] if self.duration is None else float(self.duration)
+
+    def max_steps(self, dt: float) -> int:
+        return max(1, round(self.episode_time / dt))
+
+
+class Task:
+    """A task bound to a plant: the batched functions an episode needs."""
+
+    def __init__(self, plant: Plant[Any], spec: TaskSpec) -> None:
+        self.plant = plant
+        self.spec = spec
+        self.max_steps = spec.max_steps(plant.dt)
+        self.hold_from = self.spec.episode_time - spec.hold_window
+        if spec.name == "swingup_balance" and self.hold_from < 0:
+            raise ValueError(
+                f"task hold_window ({spec.hold_window} s) is longer than the episode "
+                f"({spec.episode_time} s)"
+            )
+        self.track_limit = float(getattr(plant, "track_limit", np.inf))
+
+    @property
+    def start_state(self) -> FloatArray:
+        """The nominal start state (upright for balance, hanging otherwise)."""
+        return self.plant.upright if self.spec.name == "balance" else self.plant.hanging
+
+    def initial_states(self, rngs: Any) -> FloatArray:
+        """One start state per generator, drawn as ``start + U(-spread, spread)``."""
+        s = self.spec.start_spread
+        x0 = np.tile(self.start_state, (len(rngs), 1))
+        if s > 0 and len(rngs):
+            x0 = x0 + np.stack([r.uniform(-s, s, size=4) for r in rngs])
+        return x0  # type: ignore[no-any-return]
+
+    def reward(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Per-step reward for the states reached ``x`` (n, 4) under inputs ``u`` (n,)."""
+        if self.spec.name == "balance":
+            return np.ones(x.shape[0])
+        err = self.plant.angle_errors(x)
+        bonus = self.spec.upright_bonus * (np.abs(err[:, 0]) < np.deg2rad(5.0))
+        if self.plant.name == "acrobot":
+            a1, a2, a3, a4 = self.spec.acrobot_weights
+            cost = (
+                a1 * (1.0 + np.cos(x[:, 0]))
+                + a2 * err[:, 1] ** 2
+                + a3 * x[:, 2] ** 2
+                + a4 * x[:, 3] ** 2
+            )
+            return -cost + bonus  # type: ignore[no-any-return]
+        cx, cw, cu = self.spec.cartpole_weights
+        v = self.plant.verticality(x)
+        r = (
+            0.5 * (1.0 + v)
+            - cx * (x[:, 0] / self.track_limit) ** 2
+            - cw * x[:, 3] ** 2
+            - cu * (u / self.plant.input_limit) ** 2
+        )
+        return r + bonus  # type: ignore[no-any-return]
+
+    def end_reason(self, x: FloatArray) -> np.ndarray:
+        """Index into END_REASONS of terminal conditions met by ``x`` (0 = none)."""
+        reason = np.zeros(x.shape[0], dtype=np.int64)
+        if self.plant.name == "cartpole":
+            reason[np.abs(x[:, 0]) > self.track_limit] = END_REASONS.index("track_limit")
+        if self.spec.name == "balance":
+            out = np.any(np.abs(self.plant.angle_errors(x)) > np.deg2rad(self.spec.angle_limit), 1)
+            reason[out & (reason == 0)] = END_REASONS.index("angle_limit")
+        elif self.spec.name == "swingup":
+            up = self.plant.verticality(x) >= self.spec.swingup_verticality
+            reason[up & (reason == 0)] = END_REASONS.index("swung_up")
+        return reason
+
+    def holding(self, x: FloatArray) -> np.ndarray:
+        """Whether each state meets the success bar of ``swingup_balance``."""
+        ok = np.all(np.abs(self.plant.angle_errors(x)) < np.deg2rad(self.spec.success_angle), 1)
+        if self.plant.name == "cartpole":
+            ok &= np.abs(x[:, 0]) <= self.track_limit
+        return ok  # type: ignore[no-any-return]

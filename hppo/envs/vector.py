@@ -1,0 +1,138 @@
+"""A Stable-Baselines3 ``VecEnv`` that steps all copies in one numpy call."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from hppo.disturbances import Disturbance
+from hppo.envs.core import EpisodeBatch, make_spaces
+from hppo.envs.env import build_parts
+from hppo.envs.tasks import END_REASONS, TaskSpec
+from hppo.plants import Plant
+
+
+class BatchedVecEnv(VecEnv):
+    """``num_envs`` copies of an :class:`~hppo.envs.env.HppoEnv`, batched.
+
+    Takes the same arguments as ``HppoEnv`` plus ``num_envs``.  Follows SB3's
+    VecEnv contract: finished copies reset automatically, their last
+    observation in ``info["terminal_observation"]``; a time-out sets
+    ``info["TimeLimit.truncated"]``.  Copy ``i`` seeded with ``seed + i``
+    (``seed()`` then ``reset()``) produces exactly what a single ``HppoEnv``
+    reset with ``seed=seed + i`` produces.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        plant: str | Plant[Any] = "cartpole",
+        task: str | TaskSpec = "swingup_balance",
+        action: str | None = None,
+        preset: str = "paper",
+        plant_overrides: dict[str, Any] | None = None,
+        task_options: dict[str, Any] | None = None,
+        disturbance: str | Disturbance = "none",
+        disturbance_options: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        p, t, d = build_parts(
+            plant, task, action, preset, plant_overrides, task_options, disturbance,
+            disturbance_options,
+        )  # fmt: skip
+        self.plant, self.task, self.disturbance = p, t, d
+        self.batch = EpisodeBatch(p, t, d, num_envs)
+        self.render_mode = render_mode
+        obs_space, act_space = make_spaces(p, t.spec.action)
+        super().__init__(num_envs, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+        self._rngs_seeded = False
+
+    # -- VecEnv API ----------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        rngs = []
+        for i, s in enumerate(self._seeds):
+            if s is None and self._rngs_seeded:
+                rngs.append(self.batch.rngs[i])
+            else:
+                rngs.append(seeding.np_random(s)[0])
+        self.batch.rngs = rngs
+        self._rngs_seeded = True
+        rows = np.arange(self.num_envs)
+        states = [o.get("state") for o in self._options]
+        if any(s is not None for s in states):
+            for i, s in enumerate(states):
+                self.batch.reset_rows(np.array([i]), None if s is None else np.asarray(s))
+        else:
+            self.batch.reset_rows(rows)
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [self.batch.row_info(i) for i in range(self.num_envs)]
+        return self.batch.observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        reward, terminated, truncated, reason, success = self.batch.step(self._actions)
+        self._actions = None
+        done = terminated | truncated
+        infos: list[dict[str, Any]] = [self.batch.row_info(i) for i in range(self.num_envs)]
+        obs = self.batch.observe()
+        rows = np.flatnonzero(done)
+        if rows.size:
+            for i in rows:
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
+                infos[i]["end_reason"] = END_REASONS[int(reason[i])]
+                infos[i]["is_success"] = bool(success[i])
+            self.batch.reset_rows(rows)
+            obs[rows] = self.batch.observe()[rows]
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:  # type: ignore[override]
+        if seed is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0])
+        self._seeds = [seed + i for i in range(self.num_envs)]
+        return self._seeds
+
+    def _indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kw: Any
+    ) -> list[Any]:
+        out = getattr(self, method_name)(*method_args, **kw)
+        return [out for _ in self._indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        from hppo.envs.rendering import render_frame
+
+        b = self.batch
+        return [render_frame(self.plant, b.x[i], b.u[i], b.t[i]) for i in range(self.num_envs)]

@@ -1,0 +1,27 @@
+"""Shared fixtures: real plants from presets, and composed Hydra configs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hppo.plants import make_plant
+
+PLANT_PRESETS = [
+    ("cartpole", "paper"),
+    ("cartpole", "gymnasium"),
+    ("acrobot", "paper"),
+    ("acrobot", "gymnasium"),
+    ("acrobot", "spong1994"),
+]
+
+
+@pytest.fixture(params=PLANT_PRESETS, ids=[f"{p}-{s}" for p, s in PLANT_PRESETS])
+def plant(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    name, preset = request.param
+    return make_plant(name, preset)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)

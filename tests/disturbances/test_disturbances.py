@@ -1,0 +1,152 @@
+"""Disturbances act where they should, draw only from the given generators, and repeat."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hppo.disturbances import make_disturbance
+from hppo.envs import BatchedVecEnv, HppoEnv
+from hppo.plants import make_plant
+
+
+def _rngs(seed: int, n: int) -> list[np.random.Generator]:
+    return [np.random.default_rng(seed + i) for i in range(n)]
+
+
+def test_sensor_noise_never_changes_true_state() -> None:
+    d = make_disturbance("sensor_noise", std=(0.01, 0.02, 0.03, 0.04))
+    plant = make_plant("cartpole")
+    d.bind(plant, 5)
+    x = np.random.default_rng(0).normal(size=(5, 4))
+    x_copy = x.copy()
+    y = d.measure(x, _rngs(0, 5))
+    np.testing.assert_array_equal(x, x_copy)
+    assert np.all(y != x)
+    # inside an env: the trajectory of the true state equals the noiseless one
+    clean, noisy = HppoEnv("acrobot"), HppoEnv("acrobot", disturbance="sensor_noise")
+    clean.reset(seed=3)
+    noisy.reset(seed=3)
+    for _ in range(50):
+        a = np.array([0.3], dtype=np.float32)
+        oc, *_, ic = clean.step(a)
+        on, *_, inn = noisy.step(a)
+        np.testing.assert_array_equal(ic["state"], inn["state"])
+    assert not np.allclose(oc, on)
+
+
+def test_sensor_noise_has_the_configured_spread() -> None:
+    d = make_disturbance("sensor_noise", std=(0.0, 0.0, 0.01, 0.05))
+    d.bind(make_plant("cartpole"), 4000)
+    x = np.zeros((4000, 4))
+    y = d.measure(x, _rngs(0, 4000))
+    np.testing.assert_allclose(y.std(axis=0), [0, 0, 0.01, 0.05], rtol=0.05, atol=1e-12)
+
+
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
+def test_pulse_changes_momentum_by_magnitude_times_duration(plant_name: str) -> None:
+    # zero gravity and friction, zero input: only the pulse changes the momentum
+    # of the pushed coordinate (cart: total horizontal momentum; acrobot: the
+    # angular momentum about the shoulder)
+    plant = make_plant(plant_name, "paper", gravity=1e-12)
+    magnitude, start, duration = 5.0, 0.05, 0.1
+    env = HppoEnv(plant, "swingup_balance", disturbance="impulse",
+                  disturbance_options={"magnitude": magnitude, "start": start,
+                                       "duration": duration})  # fmt: skip
+    env.reset(seed=0, options={"state": np.array([0.0, 0.0, 0.0, 0.0]) + plant.hanging})
+    p0 = plant.momentum(env.batch.x)[0, 0]
+    for _ in range(30):
+        env.step(np.zeros(1, dtype=np.float32))
+    p1 = plant.momentum(env.batch.x)[0, 0]
+    assert p1 - p0 == pytest.approx(magnitude * duration, rel=1e-6)
+
+
+def test_pulse_is_off_outside_its_window() -> None:
+    d = make_disturbance("impulse", magnitude=5.0, start=5.0, duration=0.1)
+    t = np.array([4.99, 5.0, 5.05, 5.09, 5.1, 6.0])
+    w = d.force(t)
+    assert w is not None
+    assert w[:, 0].tolist() == [0.0, 5.0, 5.0, 5.0, 0.0, 0.0]
+    assert np.all(w[:, 1] == 0)
+
+
+@pytest.mark.parametrize(
+    "name", ["sensor_noise", "random_init", "param_mismatch", "actuator", "combined"]
+)
+def test_same_seed_same_disturbance(name: str) -> None:
+    opts = {"actuator": {"noise_std": 1.0, "delay_steps": 2},
+            "combined": {"parts": {"impulse": {"start": 0.1}, "sensor_noise": {},
+                                   "param_mismatch": {"error": 0.2}}}}.get(name, {})  # fmt: skip
+
+    def run(seed: int) -> np.ndarray:
+        vec = BatchedVecEnv(4, "acrobot", "swingup_balance", disturbance=name,
+                            disturbance_options=opts)  # fmt: skip
+        vec.seed(seed)
+        out = [vec.reset()]
+        for _ in range(40):
+            out.append(vec.step(np.full((4, 1), 0.5, dtype=np.float32))[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(7), run(7))
+    assert not np.array_equal(run(7), run(8))
+
+
+def test_disturbances_draw_only_from_the_given_generators() -> None:
+    np.random.seed(0)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # type: ignore[index]  # noqa: NPY002
+    parts = {"sensor_noise": {}, "random_init": {}, "actuator": {"noise_std": 0.5}}
+    vec = BatchedVecEnv(3, "cartpole", disturbance="combined", disturbance_options={"parts": parts})
+    vec.seed(1)
+    vec.reset()
+    for _ in range(10):
+        vec.step(np.zeros((3, 1), dtype=np.float32))
+    after = np.random.get_state()[1]  # type: ignore[index]  # noqa: NPY002
+    np.testing.assert_array_equal(before, after)  # the global generator was never touched
+
+
+def test_param_mismatch_changes_plant_not_model() -> None:
+    plant = make_plant("cartpole", "paper")
+    d = make_disturbance("param_mismatch", error=0.2, random=False, friction=0.05)
+    d.bind(plant, 2)
+    true = d.params()
+    assert np.allclose(true.pole_mass, 0.5 * 1.2)
+    assert np.allclose(true.pole_length, 0.5 * 1.2)
+    assert np.allclose(true.pole_friction, 0.05)
+    assert plant.params.pole_mass == 0.5  # the controller's model is untouched
+    rd = make_disturbance("param_mismatch", error=0.1)
+    rd.bind(plant, 500)
+    rd.reset_rows(np.arange(500), np.zeros((500, 4)), _rngs(0, 500))
+    m = np.asarray(rd.params().cart_mass)
+    assert m.shape == (500,) and m.min() >= 0.9 and m.max() <= 1.1 and m.std() > 0.03
+
+
+def test_actuator_saturation_and_delay() -> None:
+    plant = make_plant("acrobot", "paper")
+    d = make_disturbance("actuator", saturation=0.5, delay_steps=2)
+    d.bind(plant, 1)
+    d.reset_rows(np.array([0]), np.zeros((1, 4)), _rngs(0, 1))
+    out = [float(d.actuate(np.array([[u]]), _rngs(0, 1))[0, 0]) for u in (8.0, 1.0, -2.0, 3.0)]
+    assert out == [0.0, 0.0, 5.0, 1.0]  # two steps late, clipped to 0.5 * 10 N m
+
+
+def test_random_init_spreads_start() -> None:
+    vec = BatchedVecEnv(200, "acrobot", "swingup_balance", disturbance="random_init",
+                        disturbance_options={"spread": (1.0, 1.0, 0.5, 0.5)})  # fmt: skip
+    vec.seed(0)
+    vec.reset()
+    x = vec.batch.x
+    assert np.abs(x[:, 0]).max() > 0.9 and np.abs(x[:, 2]).max() > 0.45
+    assert np.abs(x[:, 2]).max() <= 0.55
+
+
+@pytest.mark.parametrize(
+    ("name", "opts", "pattern"),
+    [("impulse", {"duration": 0.0}, "impulse.duration"),
+     ("sensor_noise", {"std": (0.1, 0.1)}, "sensor_noise.std"),
+     ("param_mismatch", {"error": 1.5}, "param_mismatch.error"),
+     ("actuator", {"delay_steps": -1}, "actuator.delay_steps"),
+     ("wind", {}, r"unknown disturbance 'wind'.*impulse")],
+)  # fmt: skip
+def test_bad_disturbance_settings_are_named(name: str, opts: dict, pattern: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match=pattern):
+        make_disturbance(name, **opts)

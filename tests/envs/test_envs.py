@@ -1,0 +1,178 @@
+"""Env contract: checkers, truncation, info, vector env == N single envs, NaN handling."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import hppo.envs  # noqa: F401  (registers the ids)
+from hppo.envs import ENV_IDS, BatchedVecEnv, HppoEnv
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_env_passes_checkers(env_id: str) -> None:
+    check_env(gym.make(env_id).unwrapped)
+    sb3_check_env(gym.make(env_id).unwrapped, warn=True)
+
+
+def test_twelve_ids_registered() -> None:
+    assert len(ENV_IDS) == 12
+    assert "hppo/AcrobotSwingUpBalance-v0" in ENV_IDS
+    assert "hppo/CartPoleBalanceDiscrete-v0" in ENV_IDS
+
+
+def test_time_limit_arrives_as_truncated_not_terminated() -> None:
+    env = gym.make("hppo/AcrobotSwingUp-v0", task_options={"duration": 0.5})
+    env.reset(seed=0)
+    for k in range(50):  # noqa: B007
+        _, _, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated
+        if truncated:
+            break
+    assert truncated and k == 49
+    assert info["end_reason"] == "time_limit"
+
+
+def test_info_carries_true_state_verticality_and_input() -> None:
+    env = gym.make("hppo/CartPoleSwingUpBalance-v0")
+    _, info = env.reset(seed=1)
+    assert info["state"].shape == (4,)
+    _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+    assert info["input"] == pytest.approx(10.0)  # 0.5 of the 20 N limit
+    assert info["verticality"] == pytest.approx(-np.cos(info["state"][2]))
+
+
+def test_discrete_actions_map_to_limits() -> None:
+    env = gym.make("hppo/AcrobotSwingUpDiscrete-v0")
+    env.reset(seed=0)
+    inputs = [env.step(a)[4]["input"] for a in (0, 1, 2)]
+    assert inputs == [-10.0, 0.0, 10.0]
+
+
+def test_balance_terminates_on_angle_limit() -> None:
+    env = HppoEnv("cartpole", "balance", preset="gymnasium", action="discrete")
+    env.reset(seed=0)
+    for _ in range(500):
+        _, r, terminated, truncated, info = env.step(1)  # always push right: the pole falls
+        assert r == 1.0
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["end_reason"] in ("angle_limit", "track_limit")
+    assert info["is_success"] is False
+
+
+def test_swingup_terminates_with_success_when_upright() -> None:
+    env = HppoEnv("cartpole", "swingup")
+    env.reset(seed=0, options={"state": np.array([0.0, 0.0, np.pi - 0.01, 0.0])})
+    _, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert terminated and info["is_success"] and info["end_reason"] == "swung_up"
+
+
+def test_reward_prefers_upright_for_both_plants() -> None:
+    for plant in ("cartpole", "acrobot"):
+        env = HppoEnv(plant, "swingup_balance")
+        rewards = {}
+        for name in ("upright", "hanging"):
+            env.reset(seed=0, options={"state": getattr(env.plant, name)})
+            rewards[name] = env.step(np.zeros(1, dtype=np.float32))[1]
+        assert rewards["upright"] > rewards["hanging"], plant
+    env = HppoEnv("acrobot", "swingup_balance")
+    env.reset(options={"state": env.plant.upright})
+    assert env.step(np.zeros(1, dtype=np.float32))[1] == pytest.approx(0.1, abs=1e-3)
+
+
+def test_same_seed_same_rollout() -> None:
+    def run(seed: int) -> np.ndarray:
+        env = gym.make("hppo/AcrobotSwingUpBalance-v0", disturbance="sensor_noise")
+        obs, _ = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        out = [obs]
+        for _ in range(30):
+            out.append(env.step(env.action_space.sample())[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(3), run(3))
+    assert not np.array_equal(run(3), run(4))
+
+
+@pytest.mark.parametrize("disturbance", ["none", "sensor_noise", "random_init", "param_mismatch"])
+def test_vector_env_equals_single_envs(disturbance: str) -> None:
+    n, seed, steps = 6, 100, 300
+    kw = {"plant": "cartpole", "task": "swingup_balance", "disturbance": disturbance,
+          "task_options": {"duration": 1.0, "hold_window": 0.5}}  # fmt: skip
+    vec = BatchedVecEnv(num_envs=n, **kw)  # type: ignore[arg-type]
+    vec.seed(seed)
+    obs_v = vec.reset()
+    singles = [HppoEnv(**kw) for _ in range(n)]  # type: ignore[arg-type]
+    obs_s = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_array_equal(obs_v, obs_s)
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, size=(n, 1)).astype(np.float32)
+        obs_v, rew_v, done_v, infos = vec.step(a)
+        for i, e in enumerate(singles):
+            o, r, te, tr, info = e.step(a[i])
+            np.testing.assert_array_equal(infos[i]["state"], info["state"])
+            assert rew_v[i] == np.float32(r)
+            assert done_v[i] == (te or tr)
+            if te or tr:
+                dones += 1
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                assert infos[i]["TimeLimit.truncated"] == (tr and not te)
+                assert infos[i]["is_success"] == info["is_success"]
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs_v[i], o)
+    assert dones >= n  # auto-reset was exercised
+
+
+def test_vector_env_trains_with_sb3_ppo() -> None:
+    from stable_baselines3 import PPO
+
+    vec = BatchedVecEnv(num_envs=4, plant="acrobot", task="swingup")
+    model = PPO("MlpPolicy", vec, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=256)
+    assert model.num_timesteps == 256
+
+
+def test_non_finite_state_ends_episode_with_reason_not_corrupting_batch() -> None:
+    vec = BatchedVecEnv(num_envs=3, plant="acrobot", task="swingup_balance")
+    vec.seed(0)
+    vec.reset()
+    before = vec.batch.x.copy()
+    vec.batch.x[1] = [np.nan, 0.0, 0.0, 0.0]  # a row that has gone bad
+    obs, rew, done, infos = vec.step(np.zeros((3, 1), dtype=np.float32))
+    assert done.tolist() == [False, True, False]
+    assert infos[1]["end_reason"] == "non_finite"
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+    assert np.all(np.isfinite(vec.batch.x))
+    assert not np.array_equal(vec.batch.x[0], before[0])  # other rows kept moving
+
+
+def test_diverging_dynamics_are_caught() -> None:
+    env = HppoEnv("acrobot", "swingup_balance")
+    env.reset(seed=0, options={"state": np.array([0.0, 0.0, 1e200, 1e200])})
+    _, r, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert terminated and info["end_reason"] == "non_finite" and np.isfinite(r)
+
+
+def test_bad_task_options_are_named() -> None:
+    with pytest.raises(ValueError, match=r"unknown task 'swing'.*balance"):
+        HppoEnv("cartpole", "swing")
+    with pytest.raises(ValueError, match="duration must be > 0"):
+        HppoEnv("cartpole", "balance", task_options={"duration": -1.0})
+    with pytest.raises(ValueError, match="start state must be finite"):
+        HppoEnv("cartpole").reset(options={"state": [np.nan, 0, 0, 0]})
+
+
+def test_render_rgb_array() -> None:
+    for plant in ("cartpole", "acrobot"):
+        env = HppoEnv(plant, render_mode="rgb_array")
+        env.reset(seed=0)
+        frame = env.render()
+        assert frame is not None and frame.shape == (400, 600, 3) and frame.dtype == np.uint8
+        assert frame.min() < 255  # something was drawn
