@@ -71,21 +71,45 @@ class Impulse(Disturbance):
         }
 
 
+def _channel_vector(plant: Plant[Any], angle: float, rate: float, position: float,
+                    velocity: float) -> FloatArray:  # fmt: skip
+    """One value per state channel, by what the channel measures."""
+    v = np.full(plant.n_state, position)
+    v[list(plant.angle_index)] = angle
+    coords = [i for i in range(plant.n_state) if i not in plant.rate_index]
+    for c, r in zip(coords, plant.rate_index):  # the rate of coordinate c is channel r
+        v[r] = rate if c in plant.angle_index else velocity
+    return v
+
+
 class SensorNoise(Disturbance):
     """Gaussian noise on each measured channel; the true state is untouched.
 
-    ``std`` holds one standard deviation per state channel, in state units
-    (m, m/s, rad, rad/s), in the plant's state order.
+    Standard deviations by channel kind: ``angle_std`` [rad], ``rate_std``
+    [rad/s], ``position_std`` [m], ``velocity_std`` [m/s] (the last two only
+    exist on the cart–pole).
     """
 
     name: ClassVar[str] = "sensor_noise"
 
-    def __init__(self, std: tuple[float, float, float, float] = (0.0, 0.0, 0.01, 0.05)) -> None:
+    def __init__(
+        self,
+        angle_std: float = 0.01,
+        rate_std: float = 0.05,
+        position_std: float = 0.0,
+        velocity_std: float = 0.0,
+    ) -> None:
         super().__init__()
-        s = np.asarray(std, dtype=np.float64)
-        _require(s.shape == (4,), f"sensor_noise.std must have 4 values, got {list(std)}")
-        _require(bool(np.all(s >= 0)), f"sensor_noise.std must be >= 0, got {list(std)}")
-        self.std = s
+        stds = {"angle_std": angle_std, "rate_std": rate_std}
+        stds |= {"position_std": position_std, "velocity_std": velocity_std}
+        for k, v in stds.items():
+            _require(np.isfinite(v) and v >= 0, f"sensor_noise.{k} must be >= 0, got {v}")
+        self.stds = (float(angle_std), float(rate_std), float(position_std), float(velocity_std))
+        self.std = np.zeros(4)
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self.std = _channel_vector(plant, *self.stds)
 
     def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
         if not np.any(self.std):
@@ -93,29 +117,40 @@ class SensorNoise(Disturbance):
         return x + _normal_rows(rngs, 4) * self.std  # a new array: x is not modified
 
     def describe(self) -> dict[str, Any]:
-        return {"disturbance": self.name, "std": self.std.tolist()}
+        a, r, p, v = self.stds
+        return {"disturbance": self.name, "angle_std": a, "rate_std": r,
+                "position_std": p, "velocity_std": v}  # fmt: skip
 
 
 class RandomInit(Disturbance):
     """Random start: uniform perturbations of every state channel around the task's start.
 
-    ``spread`` holds the half-widths per state channel (state order, SI units).
+    Half-widths by channel kind: ``angle`` [rad], ``rate`` [rad/s],
+    ``position`` [m], ``velocity`` [m/s].
     """
 
     name: ClassVar[str] = "random_init"
 
-    def __init__(self, spread: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 0.5)) -> None:
+    def __init__(
+        self, angle: float = 0.3, rate: float = 0.5, position: float = 0.5, velocity: float = 0.3
+    ) -> None:
         super().__init__()
-        s = np.asarray(spread, dtype=np.float64)
-        _require(s.shape == (4,), f"random_init.spread must have 4 values, got {list(spread)}")
-        _require(bool(np.all(s >= 0)), f"random_init.spread must be >= 0, got {list(spread)}")
-        self.spread = s
+        for k, v in {"angle": angle, "rate": rate, "position": position,
+                     "velocity": velocity}.items():  # fmt: skip
+            _require(np.isfinite(v) and v >= 0, f"random_init.{k} must be >= 0, got {v}")
+        self.spreads = (float(angle), float(rate), float(position), float(velocity))
+        self.spread = np.zeros(4)
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self.spread = _channel_vector(plant, *self.spreads)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
         return x0 + _uniform_rows(rngs, 4) * self.spread
 
     def describe(self) -> dict[str, Any]:
-        return {"disturbance": self.name, "spread": self.spread.tolist()}
+        a, r, p, v = self.spreads
+        return {"disturbance": self.name, "angle": a, "rate": r, "position": p, "velocity": v}
 
 
 _MASS_FIELDS = ("cart_mass", "pole_mass", "link_mass_1", "link_mass_2")

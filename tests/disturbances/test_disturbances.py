@@ -15,7 +15,9 @@ def _rngs(seed: int, n: int) -> list[np.random.Generator]:
 
 
 def test_sensor_noise_never_changes_true_state() -> None:
-    d = make_disturbance("sensor_noise", std=(0.01, 0.02, 0.03, 0.04))
+    d = make_disturbance(
+        "sensor_noise", angle_std=0.03, rate_std=0.04, position_std=0.01, velocity_std=0.02
+    )
     plant = make_plant("cartpole")
     d.bind(plant, 5)
     x = np.random.default_rng(0).normal(size=(5, 4))
@@ -36,11 +38,13 @@ def test_sensor_noise_never_changes_true_state() -> None:
 
 
 def test_sensor_noise_has_the_configured_spread() -> None:
-    d = make_disturbance("sensor_noise", std=(0.0, 0.0, 0.01, 0.05))
+    d = make_disturbance("sensor_noise", angle_std=0.01, rate_std=0.05, velocity_std=0.2)
     d.bind(make_plant("cartpole"), 4000)
-    x = np.zeros((4000, 4))
-    y = d.measure(x, _rngs(0, 4000))
-    np.testing.assert_allclose(y.std(axis=0), [0, 0, 0.01, 0.05], rtol=0.05, atol=1e-12)
+    y = d.measure(np.zeros((4000, 4)), _rngs(0, 4000))
+    np.testing.assert_allclose(y.std(axis=0), [0, 0.2, 0.01, 0.05], rtol=0.05, atol=1e-12)
+    d.bind(make_plant("acrobot"), 4000)  # (theta1, theta2, rate1, rate2)
+    y = d.measure(np.zeros((4000, 4)), _rngs(0, 4000))
+    np.testing.assert_allclose(y.std(axis=0), [0.01, 0.01, 0.05, 0.05], rtol=0.05)
 
 
 @pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
@@ -131,7 +135,7 @@ def test_actuator_saturation_and_delay() -> None:
 
 def test_random_init_spreads_start() -> None:
     vec = BatchedVecEnv(200, "acrobot", "swingup_balance", disturbance="random_init",
-                        disturbance_options={"spread": (1.0, 1.0, 0.5, 0.5)})  # fmt: skip
+                        disturbance_options={"angle": 1.0, "rate": 0.5})  # fmt: skip
     vec.seed(0)
     vec.reset()
     x = vec.batch.x
@@ -142,7 +146,7 @@ def test_random_init_spreads_start() -> None:
 @pytest.mark.parametrize(
     ("name", "opts", "pattern"),
     [("impulse", {"duration": 0.0}, "impulse.duration"),
-     ("sensor_noise", {"std": (0.1, 0.1)}, "sensor_noise.std"),
+     ("sensor_noise", {"rate_std": -0.1}, "sensor_noise.rate_std"),
      ("param_mismatch", {"error": 1.5}, "param_mismatch.error"),
      ("actuator", {"delay_steps": -1}, "actuator.delay_steps"),
      ("wind", {}, r"unknown disturbance 'wind'.*impulse")],
