@@ -1,0 +1,75 @@
+"""Typed wrappers around python-control's ``*args`` API (one place, as STYLE asks)."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from hppo.types import FloatArray
+
+
+def _check(A: FloatArray, B: FloatArray) -> tuple[FloatArray, FloatArray]:
+    A = np.asarray(A, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ValueError(f"A must be square (n, n), got shape {A.shape}")
+    if B.ndim != 2 or B.shape[0] != A.shape[0]:
+        raise ValueError(f"B must have shape ({A.shape[0]}, m), got {B.shape}")
+    return A, B
+
+
+def lqr_design(
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Continuous-time LQR: gain ``K`` (u = -K x), Riccati solution ``P``, closed-loop poles.
+
+    >>> K, P, poles = lqr_design([[0, 1], [0, 0]], [[0], [1]], np.eye(2), [[1.0]])
+    >>> bool(np.all(poles.real < 0))
+    True
+    """
+    A, B = _check(A, B)
+    Q = np.atleast_2d(np.asarray(Q, dtype=np.float64))
+    R = np.atleast_2d(np.asarray(R, dtype=np.float64))
+    if Q.shape != A.shape:
+        raise ValueError(f"Q must have shape {A.shape}, got {Q.shape}")
+    if R.shape != (B.shape[1], B.shape[1]):
+        raise ValueError(f"R must have shape {(B.shape[1], B.shape[1])}, got {R.shape}")
+    K, P, E = ct.lqr(A, B, Q, R)
+    return np.asarray(K, dtype=np.float64), np.asarray(P, dtype=np.float64), np.asarray(E)
+
+
+def lqr_gain(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray:
+    """Continuous-time LQR gain ``K`` with ``u = -K x``."""
+    return lqr_design(A, B, Q, R)[0]
+
+
+def dlqr_design(
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Discrete-time LQR on the zero-order-hold discretisation at period ``dt``."""
+    A, B = _check(A, B)
+    Ad, Bd = c2d(A, B, dt)
+    K, P, E = ct.dlqr(Ad, Bd, np.atleast_2d(Q), np.atleast_2d(R))
+    return np.asarray(K, dtype=np.float64), np.asarray(P, dtype=np.float64), np.asarray(E)
+
+
+def c2d(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Zero-order-hold discretisation of ``(A, B)`` at period ``dt`` [s]."""
+    A, B = _check(A, B)
+    if dt <= 0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    n, m = B.shape
+    sysd = ct.c2d(ct.ss(A, B, np.eye(n), np.zeros((n, m))), dt, method="zoh")
+    return np.asarray(sysd.A, dtype=np.float64), np.asarray(sysd.B, dtype=np.float64)
+
+
+def place_poles(A: FloatArray, B: FloatArray, poles: FloatArray) -> FloatArray:
+    """State-feedback gain ``K`` placing the eigenvalues of ``A - B K`` at ``poles``."""
+    A, B = _check(A, B)
+    return np.asarray(ct.place(A, B, np.asarray(poles)), dtype=np.float64)
+
+
+def controllability_rank(A: FloatArray, B: FloatArray) -> int:
+    """Rank of the controllability matrix ``[B, AB, A^2 B, ...]``."""
+    A, B = _check(A, B)
+    return int(np.linalg.matrix_rank(ct.ctrb(A, B)))
