@@ -1,0 +1,378 @@
+"""Switching between a swing-up controller and a balancer, shared by the bench and the hybrid.
+
+A *rule* maps the batched states and the current mode to the new mode:
+``rule.update(x, balancing) -> balancing`` with ``x`` of shape (n, 4) and
+``balancing`` a bool array of shape (n,).  Rules are stateless; the mode is
+kept by :class:`SwitchedController`, one entry per batch row.
+
+- :class:`VerticalitySwitch`: the paper's rule (verticality > 0.9, latched),
+  optionally with hysteresis (fall back to swing-up below ``release``).
+- :class:`LevelSetSwitch`: switch inside the LQR Lyapunov level set
+  :math:`e^\\top P e < c`, optionally falling back above ``release_c``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from hppo.controllers.base import Controller
+from hppo.controllers.linear import lqr_design
+from hppo.plants.base import Plant, wrap_angle
+from hppo.types import FloatArray
+
+SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
+
+
+class SwitchRule(Protocol):
+    """What :class:`SwitchedController` needs from a rule."""
+
+    def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray: ...
+
+
+def upright_error(plant: Plant[Any], x: FloatArray) -> FloatArray:
+    """State error from upright with the angles wrapped to (-pi, pi], shape (n, 4).
+
+    Cart–pole: ``(x, x_dot, wrap(theta - pi), theta_dot)``; acrobot:
+    ``(wrap(theta1 - pi), wrap(theta2), theta1_dot, theta2_dot)``.
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+    e = x - plant.upright
+    ai = list(plant.angle_index)
+    e[:, ai] = wrap_angle(e[:, ai])
+    return e
+
+
+def _as_mode(balancing: np.ndarray, n: int) -> np.ndarray:
+    b = np.asarray(balancing, dtype=bool).reshape(-1)
+    if b.shape != (n,):
+        raise ValueError(f"balancing must have shape ({n},) to match x, got {b.shape}")
+    return b
+
+
+class VerticalitySwitch:
+    r"""Switch to the balancer when the verticality exceeds ``threshold``.
+
+    .. math::
+
+        \text{balance}_{k+1} = \begin{cases}
+            v(x) > v_\mathrm{on} & \text{if swinging up}\\
+            \lnot\,\text{latched} \Rightarrow v(x) \ge v_\mathrm{release} & \text{if balancing}
+        \end{cases}
+
+    Parameters
+    ----------
+    plant : Plant
+        Supplies ``verticality`` (1 upright, -1 hanging).
+    threshold : float
+        :math:`v_\mathrm{on}` in (-1, 1]; the paper uses 0.9.
+    release : float, optional
+        Fall back to swing-up when the verticality drops below this, in
+        [-1, threshold]; hysteresis when it is below ``threshold``.
+    latch : bool, optional
+        Never switch back.  Defaults to ``release is None``; ``latch=True``
+        together with ``release`` is contradictory and rejected.
+    """
+
+    def __init__(
+        self,
+        plant: Plant[Any],
+        threshold: float = 0.9,
+        release: float | None = None,
+        latch: bool | None = None,
+    ) -> None:
+        threshold = float(threshold)
+        if not (-1.0 < threshold <= 1.0):
+            raise ValueError(f"threshold must be in (-1, 1] (verticality), got {threshold}")
+        if release is not None:
+            release = float(release)
+            if not (-1.0 <= release <= threshold):
+                raise ValueError(
+                    f"release must be in [-1, threshold={threshold}] (verticality), got {release}"
+                )
+        if latch is None:
+            latch = release is None
+        if latch and release is not None:
+            raise ValueError("latch=True never switches back; give either latch=True or release")
+        if not latch and release is None:
+            release = threshold
+        self.plant = plant
+        self.threshold = threshold
+        self.release = release
+        self.latch = bool(latch)
+
+    def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
+        """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
+        v = self.plant.verticality(x)
+        b = _as_mode(balancing, v.shape[0])
+        on = v > self.threshold
+        if self.latch:
+            return b | on
+        assert self.release is not None
+        return np.where(b, v >= self.release, on)
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": "verticality", "threshold": self.threshold, "release": self.release,
+                "latch": self.latch}  # fmt: skip
+
+
+class LevelSetSwitch:
+    r"""Switch to the balancer inside an LQR Lyapunov level set.
+
+    .. math::
+
+        V(x) = e^\top P e,\quad e = x \ominus x_\mathrm{up}\ \text{(angles wrapped)};\qquad
+        \text{balance} \Leftarrow V < c,\quad \text{swing-up} \Leftarrow V > c_\mathrm{release}
+
+    Parameters
+    ----------
+    plant : Plant
+        Defines the upright state and which coordinates are angles.
+    P : array_like, shape (4, 4)
+        Symmetric positive-definite matrix, e.g. the Riccati solution of the
+        balancer's LQR design.
+    c : float
+        Level (> 0) below which the balancer takes over.
+    release_c : float, optional
+        Level (>= c) above which a balancing row falls back to swing-up;
+        ``None`` latches (never switches back).
+    """
+
+    def __init__(
+        self, plant: Plant[Any], P: FloatArray, c: float, release_c: float | None = None
+    ) -> None:
+        P = np.asarray(P, dtype=np.float64)
+        n = plant.n_state
+        if P.shape != (n, n):
+            raise ValueError(f"P must have shape ({n}, {n}), got {P.shape}")
+        if not np.allclose(P, P.T) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
+            raise ValueError("P must be symmetric positive definite")
+        c = float(c)
+        if not (np.isfinite(c) and c > 0):
+            raise ValueError(f"c must be finite and > 0, got {c}")
+        if release_c is not None:
+            release_c = float(release_c)
+            if not (release_c >= c):
+                raise ValueError(f"release_c must be >= c={c} (or None to latch), got {release_c}")
+        self.plant = plant
+        self.P = 0.5 * (P + P.T)
+        self.c = c
+        self.release_c = release_c
+
+    def value(self, x: FloatArray) -> FloatArray:
+        """:math:`e^\\top P e` for states ``x`` (n, 4), shape (n,)."""
+        e = upright_error(self.plant, x)
+        return np.einsum("ni,ij,nj->n", e, self.P, e)  # type: ignore[no-any-return]
+
+    def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
+        """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
+        V = self.value(x)
+        b = _as_mode(balancing, V.shape[0])
+        on = V < self.c
+        if self.release_c is None:
+            return b | on
+        return np.where(b, V <= self.release_c, on)
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": "levelset", "c": self.c, "release_c": self.release_c}
+
+
+#: Default LQR weights for the level-set switch (and the bench's balancer).
+DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
+    "cartpole": ((10.0, 1.0, 100.0, 1.0), 0.1),
+    "acrobot": ((10.0, 10.0, 1.0, 1.0), 0.1),
+}
+
+
+def default_lqr_weights(plant: Plant[Any]) -> tuple[FloatArray, FloatArray]:
+    """``Q, R`` used when none are given (tuned on the ``paper`` presets)."""
+    q, r = DEFAULT_LQR_WEIGHTS.get(plant.name, ((1.0,) * plant.n_state, 1.0))
+    return np.diag(q), np.array([[r]])
+
+
+def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitch | LevelSetSwitch:
+    """Build a switch rule by name.
+
+    Parameters
+    ----------
+    kind : {"verticality", "hysteresis", "levelset"}
+        ``"verticality"``: :class:`VerticalitySwitch` (threshold 0.9, latched);
+        ``"hysteresis"``: the same with ``threshold=0.95, release=0.8``;
+        ``"levelset"``: :class:`LevelSetSwitch` with ``P`` from the LQR design
+        on the plant's linearisation about upright, with ``Q`` (4, 4) and
+        ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
+        given; ``c`` defaults to 1.0.
+    plant : Plant
+    **params
+        Keyword arguments of the rule.
+
+    Examples
+    --------
+    >>> from hppo.plants import make_plant
+    >>> rule = make_switch("hysteresis", make_plant("cartpole"))
+    >>> rule.threshold, rule.release
+    (0.95, 0.8)
+    """
+    if kind == "verticality":
+        return VerticalitySwitch(plant, **params)
+    if kind == "hysteresis":
+        kw = {"threshold": 0.95, "release": 0.8, **params}
+        return VerticalitySwitch(plant, **kw)
+    if kind == "levelset":
+        params = dict(params)
+        Q = params.pop("Q", None)
+        R = params.pop("R", None)
+        P = params.pop("P", None)
+        if P is not None and (Q is not None or R is not None):
+            raise ValueError("levelset: give either P or (Q, R), not both")
+        if P is None:
+            Qd, Rd = default_lqr_weights(plant)
+            A, B = plant.linearize("upright")
+            _, P, _ = lqr_design(A, B, Qd if Q is None else Q, Rd if R is None else R)
+        params.setdefault("c", 1.0)
+        return LevelSetSwitch(plant, P, **params)
+    raise ValueError(f"kind must be one of {list(SWITCH_KINDS)}, got {kind!r}")
+
+
+def _child_actions(
+    ctrl: Any, obs: FloatArray, episode_start: np.ndarray | None, deterministic: bool, n: int
+) -> np.ndarray:
+    a, _ = ctrl.predict(obs, None, episode_start, deterministic)
+    return np.asarray(a, dtype=np.float32).reshape(n, -1)
+
+
+class SwitchedController(Controller):
+    r"""Swing-up controller until a rule hands over to a balancer (per batch row).
+
+    .. math::
+
+        u_k = \begin{cases} u_\mathrm{swing}(x_k) & m_k = 0\\
+                            u_\mathrm{bal}(x_k) & m_k = 1 \end{cases},\qquad
+        m_k = \mathrm{rule}(x_k, m_{k-1})
+
+    The mode is updated on every :meth:`control` / :meth:`predict` call before
+    the action is computed.  Both children are evaluated on the whole batch
+    (so stateful children keep consistent per-row state) and the rows are
+    selected by mode.  :meth:`predict` calls the children's ``predict`` on the
+    observations, so a child may be any SB3-style policy (e.g. a PPO model)
+    whose actions are normalised to [-1, 1]; :meth:`control` needs children
+    that are :class:`Controller` state-feedback laws.
+
+    Parameters
+    ----------
+    plant : Plant
+        Supplies ``state_from_obs`` for the rule.
+    swingup, balancer : Controller or SB3-style policy
+    rule : VerticalitySwitch or LevelSetSwitch (anything with ``update``)
+
+    Attributes
+    ----------
+    mode : ndarray of int, shape (n,)
+        0 swing-up, 1 balance.
+    n_switches : ndarray of int, shape (n,)
+        Mode changes since the row's episode start.
+    first_switch_step : ndarray of int, shape (n,)
+        Step index (0 = first call of the episode) of the first switch to the
+        balancer, -1 if none yet.
+    """
+
+    name: ClassVar[str] = "switched"
+
+    def __init__(self, plant: Plant[Any], swingup: Any, balancer: Any, rule: SwitchRule) -> None:
+        super().__init__(plant)
+        if not callable(getattr(rule, "update", None)):
+            raise TypeError("rule must have an update(x, balancing) -> balancing method")
+        for nm, c in (("swingup", swingup), ("balancer", balancer)):
+            if not (callable(getattr(c, "predict", None)) or callable(getattr(c, "control", None))):
+                raise TypeError(f"{nm} must offer predict(obs, ...) or control(x)")
+        self.swingup = swingup
+        self.balancer = balancer
+        self.rule = rule
+        self._mode = np.zeros(0, dtype=np.int64)
+        self._n_switches = np.zeros(0, dtype=np.int64)
+        self._first = np.zeros(0, dtype=np.int64)
+        self._step = np.zeros(0, dtype=np.int64)
+
+    # -- per-row state -------------------------------------------------------------------
+    def reset(self, n: int) -> None:
+        self.n = n
+        self._mode = np.zeros(n, dtype=np.int64)
+        self._n_switches = np.zeros(n, dtype=np.int64)
+        self._first = np.full(n, -1, dtype=np.int64)
+        self._step = np.zeros(n, dtype=np.int64)
+        for c in (self.swingup, self.balancer):
+            if isinstance(c, Controller):
+                c.reset(n)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        rows = np.asarray(rows, dtype=np.int64)
+        self._mode[rows] = 0
+        self._n_switches[rows] = 0
+        self._first[rows] = -1
+        self._step[rows] = 0
+        for c in (self.swingup, self.balancer):
+            if isinstance(c, Controller):
+                c.reset_rows(rows)
+
+    @property
+    def mode(self) -> np.ndarray:
+        return self._mode.copy()
+
+    @property
+    def n_switches(self) -> np.ndarray:
+        return self._n_switches.copy()
+
+    @property
+    def first_switch_step(self) -> np.ndarray:
+        return self._first.copy()
+
+    def _update_mode(self, x: FloatArray) -> np.ndarray:
+        bal = np.asarray(self.rule.update(x, self._mode == 1), dtype=bool).reshape(self.n)
+        new = bal.astype(np.int64)
+        changed = new != self._mode
+        self._n_switches += changed
+        self._first = np.where((self._first < 0) & (new == 1) & changed, self._step, self._first)
+        self._mode = new
+        self._step += 1
+        return bal
+
+    # -- the law -------------------------------------------------------------------------
+    def control(self, x: FloatArray) -> FloatArray:
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        n = x.shape[0]
+        if n != self.n:
+            self.reset(n)
+        bal = self._update_mode(x)
+        u_s = np.asarray(self.swingup.control(x), dtype=np.float64).reshape(n)
+        u_b = np.asarray(self.balancer.control(x), dtype=np.float64).reshape(n)
+        return np.where(bal, u_b, u_s)
+
+    def predict(
+        self,
+        observation: FloatArray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3-style call: children's ``predict`` on ``observation``, rows selected by mode."""
+        obs = np.atleast_2d(np.asarray(observation))
+        n = obs.shape[0]
+        if n != self.n:
+            self.reset(n)
+        elif episode_start is not None:
+            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
+            if rows.size:
+                self.reset_rows(rows)
+        x = self.plant.state_from_obs(obs.astype(np.float64))
+        bal = self._update_mode(x)
+        a_s = _child_actions(self.swingup, obs, episode_start, deterministic, n)
+        a_b = _child_actions(self.balancer, obs, episode_start, deterministic, n)
+        return np.where(bal[:, None], a_b, a_s).astype(np.float32), None
+
+    def describe(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"controller": self.name}
+        for nm, c in (("swingup", self.swingup), ("balancer", self.balancer), ("rule", self.rule)):
+            desc = getattr(c, "describe", None)
+            d[nm] = desc() if callable(desc) else type(c).__name__
+        return d

@@ -1,0 +1,174 @@
+"""Switch rules and the SwitchedController."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+
+from hppo.controllers.base import Controller
+from hppo.controllers.linear import lqr_design
+from hppo.controllers.switching import (
+    LevelSetSwitch,
+    SwitchedController,
+    VerticalitySwitch,
+    default_lqr_weights,
+    make_switch,
+    upright_error,
+)
+from hppo.plants import make_plant
+from hppo.types import FloatArray
+
+
+@pytest.fixture(scope="module")
+def cartpole() -> Any:
+    return make_plant("cartpole", "paper")
+
+
+@pytest.fixture(scope="module")
+def acrobot() -> Any:
+    return make_plant("acrobot", "paper")
+
+
+def cp_states(theta: list[float]) -> FloatArray:
+    th = np.asarray(theta)
+    return np.column_stack([np.zeros_like(th), np.zeros_like(th), th, np.zeros_like(th)])
+
+
+def test_verticality_latches(cartpole: Any) -> None:
+    rule = VerticalitySwitch(cartpole, threshold=0.9)
+    x = cp_states([np.pi, 0.0, np.pi - 0.2])  # v = 1, -1, cos(0.2) = 0.98
+    b = rule.update(x, np.zeros(3, bool))
+    assert b.tolist() == [True, False, True]
+    # once balancing, falling to hanging does not switch back
+    assert rule.update(cp_states([0.0, 0.0, 0.0]), b).tolist() == [True, False, True]
+
+
+def test_hysteresis_release(cartpole: Any) -> None:
+    rule = make_switch("hysteresis", cartpole)
+    assert (rule.threshold, rule.release, rule.latch) == (0.95, 0.8, False)
+    v = np.array([0.97, 0.9, 0.9, 0.7])
+    x = cp_states(np.arccos(-v).tolist())
+    b = rule.update(x, np.array([False, False, True, True]))
+    # on above 0.95; between release and threshold keep the mode; below 0.8 fall back
+    assert b.tolist() == [True, False, True, False]
+
+
+def test_levelset_matches_hand_computation(acrobot: Any) -> None:
+    Q, R = default_lqr_weights(acrobot)
+    A, B = acrobot.linearize("upright")
+    _, P, _ = lqr_design(A, B, Q, R)
+    rule = make_switch("levelset", acrobot, c=2.0, release_c=5.0)
+    assert isinstance(rule, LevelSetSwitch)
+    np.testing.assert_allclose(rule.P, P)
+    x = np.array([[np.pi + 0.05, -0.03, 0.1, -0.2], [-np.pi + 0.01, 2 * np.pi - 0.02, 0.0, 0.1]])
+    e = np.array([[0.05, -0.03, 0.1, -0.2], [0.01, -0.02, 0.0, 0.1]])
+    np.testing.assert_allclose(upright_error(acrobot, x), e, atol=1e-12)
+    V = np.array([ei @ P @ ei for ei in e])
+    np.testing.assert_allclose(rule.value(x), V)
+    assert rule.update(x, np.zeros(2, bool)).tolist() == (V < 2.0).tolist()
+
+
+def test_levelset_fallback_and_latch(cartpole: Any) -> None:
+    P = np.eye(4)
+    x = np.array([[0.0, 0.0, np.pi, 0.5], [0.0, 0.0, np.pi, 2.0], [0.0, 0.0, np.pi, 3.0]])
+    latched = LevelSetSwitch(cartpole, P, c=1.0)  # V = 0.25, 4, 9
+    assert latched.update(x, np.array([False, True, True])).tolist() == [True, True, True]
+    fb = LevelSetSwitch(cartpole, P, c=1.0, release_c=5.0)
+    assert fb.update(x, np.array([False, True, True])).tolist() == [True, True, False]
+    assert fb.update(x, np.array([False, False, False])).tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize(
+    ("kind", "params", "match"),
+    [
+        ("bogus", {}, "kind must be one of"),
+        ("verticality", {"threshold": 1.5}, "threshold must be in"),
+        ("hysteresis", {"release": 0.99}, "release must be in"),
+        ("verticality", {"latch": True, "release": 0.5}, "latch"),
+        ("levelset", {"c": -1.0}, "c must be"),
+        ("levelset", {"c": 2.0, "release_c": 1.0}, "release_c must be >="),
+        ("levelset", {"P": np.ones((3, 3))}, "P must have shape"),
+    ],
+)
+def test_bad_switch_arguments(cartpole: Any, kind: str, params: dict[str, Any], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make_switch(kind, cartpole, **params)
+
+
+class Const(Controller):
+    """u = value; counts reset_rows calls per row."""
+
+    name: ClassVar[str] = "const"
+
+    def __init__(self, plant: Any, value: float) -> None:
+        super().__init__(plant)
+        self.value = value
+        self.resets = np.zeros(0, int)
+
+    def reset(self, n: int) -> None:
+        self.resets = np.zeros(n, int)
+        super().reset(n)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        self.resets[rows] += 1
+
+    def control(self, x: FloatArray) -> FloatArray:
+        return np.full(x.shape[0], self.value)
+
+
+def test_switched_controller_bookkeeping(cartpole: Any) -> None:
+    sw, bal = Const(cartpole, -5.0), Const(cartpole, 7.0)
+    rule = VerticalitySwitch(cartpole, threshold=0.9, release=0.5)
+    ctrl = SwitchedController(cartpole, sw, bal, rule)
+    seq = [[0.0, np.pi], [np.pi, np.pi], [0.0, np.pi], [np.pi, 0.0]]
+    us = [ctrl.control(cp_states(th)) for th in seq]
+    np.testing.assert_allclose(us, [[-5, 7], [7, 7], [-5, 7], [7, -5]])
+    assert ctrl.n_switches.tolist() == [3, 2]
+    assert ctrl.first_switch_step.tolist() == [1, 0]
+    assert ctrl.mode.tolist() == [1, 0]
+    ctrl.reset_rows(np.array([1]))
+    assert ctrl.n_switches.tolist() == [3, 0]
+    assert ctrl.first_switch_step.tolist() == [1, -1]
+    assert sw.resets.tolist() == [1, 2] and bal.resets.tolist() == [1, 2]
+
+
+class ObsOnlyPolicy:
+    """An SB3-like policy that only offers predict (as PPO will)."""
+
+    def __init__(self, action: float) -> None:
+        self.action = action
+        self.calls: list[np.ndarray | None] = []
+
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
+        self.calls.append(None if episode_start is None else np.asarray(episode_start))
+        return np.full((len(obs), 1), self.action, dtype=np.float32), None
+
+
+def test_switched_predict_with_policy_child(cartpole: Any) -> None:
+    policy = ObsOnlyPolicy(-0.25)
+    bal = Const(cartpole, 10.0)  # 10 N of 20 N -> action 0.5
+    ctrl = SwitchedController(cartpole, policy, bal, VerticalitySwitch(cartpole, threshold=0.9))
+    obs = cartpole.observe(cp_states([0.0, np.pi - 0.1, np.pi]))
+    a, state = ctrl.predict(obs, None, np.array([True, True, True]))
+    assert state is None and a.dtype == np.float32 and a.shape == (3, 1)
+    np.testing.assert_allclose(a[:, 0], [-0.25, 0.5, 0.5])
+    assert ctrl.first_switch_step.tolist() == [-1, 0, 0]
+    # a new episode in row 1 resets its mode before the action is computed
+    obs2 = cartpole.observe(cp_states([0.0, 0.0, 0.0]))
+    a, _ = ctrl.predict(obs2, None, np.array([False, True, False]))
+    np.testing.assert_allclose(a[:, 0], [-0.25, -0.25, 0.5])
+    assert ctrl.mode.tolist() == [0, 0, 1]
+    assert policy.calls[-1] is not None and policy.calls[-1].tolist() == [False, True, False]
+
+
+def test_switched_rejects_bad_children(cartpole: Any) -> None:
+    with pytest.raises(TypeError, match="swingup"):
+        SwitchedController(
+            cartpole, object(), Const(cartpole, 0.0), make_switch("verticality", cartpole)
+        )
+    with pytest.raises(TypeError, match="rule"):
+        SwitchedController(cartpole, Const(cartpole, 0.0), Const(cartpole, 0.0), object())  # type: ignore[arg-type]
