@@ -1,0 +1,193 @@
+"""The ``hppo`` command: parse, compose the Hydra config, call hppo.experiments.
+
+Subcommands map to primary configs in ``hppo.conf`` (``conf/`` in the
+checkout): ``hppo evaluate plant=acrobot`` composes ``evaluate.yaml`` with the
+override ``plant=acrobot``.  Everything after the subcommand is passed to
+Hydra, so ``-m`` (multirun), ``--cfg job``, ``--help`` and sweeps work as in
+any Hydra app.  Bad input (an unknown plant, a misspelt key, a negative mass)
+ends with one line ``hppo <command>: error: ...`` and exit status 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+USAGE = """\
+usage: hppo <command> [key=value ...] [hydra flags]
+
+commands:
+  train       train PPO alone or inside the hybrid    hppo train plant=acrobot controller=hybrid
+  evaluate    evaluate a controller over N episodes   hppo evaluate disturbance=impulse
+  compare     the paper's Tables 1 and 2, measured    hppo compare seeds=5
+  linearize   python-control checks behind the gains  hppo linearize plant=acrobot
+  report      aggregate a sweep folder                hppo report outputs/multirun/...
+
+Config groups: plant (cartpole, acrobot), task (balance, swingup, swingup_balance),
+controller (lqr, smc, smc_paper, energy, ppo, hybrid), disturbance (none, impulse,
+sensor_noise, random_init, param_mismatch, actuator, combined), experiment.
+`hppo <command> --cfg job` prints the composed config; `-m` runs a Hydra sweep.
+"""
+
+HYDRA_COMMANDS = ("train", "evaluate", "compare", "linearize")
+COMMANDS = (*HYDRA_COMMANDS, "report")
+
+
+def _fail(cmd: str, msg: str) -> int:
+    first = " ".join(str(msg).split())  # one line
+    print(f"{' '.join(['hppo', cmd]).strip()}: error: {first}", file=sys.stderr)
+    return 2
+
+
+def _tasks() -> dict[str, Callable[..., Any]]:
+    from hppo.experiments import linearize
+
+    tasks: dict[str, Callable[..., Any]] = {"linearize": linearize.run_linearize}
+    try:
+        from hppo.experiments import evaluate
+
+        tasks["evaluate"] = evaluate.run_evaluate
+    except ImportError:
+        pass
+    try:
+        from hppo.experiments import train
+
+        tasks["train"] = train.run_train
+    except ImportError:
+        pass
+    try:
+        from hppo.experiments import compare  # type: ignore[attr-defined]
+
+        tasks["compare"] = compare.run_compare
+    except ImportError:
+        pass
+    return tasks
+
+
+def _explain_compose_error(e: BaseException) -> str:
+    """Hydra/OmegaConf composition errors, shortened to one informative line."""
+    from hydra.errors import MissingConfigException
+
+    if isinstance(e, MissingConfigException):
+        opts = [o for o in (e.options or []) if not o.startswith("schema_")]
+        name = str(e.missing_cfg_file or "")
+        group, _, option = name.rpartition("/")
+        if group and opts:
+            return f"unknown {group} {option!r}; choose one of {', '.join(sorted(opts))}"
+    cause = e.__cause__
+    key = getattr(cause, "key", None)
+    otype = getattr(cause, "object_type", None)
+    if key is not None and otype is not None and dataclasses.is_dataclass(otype):
+        import difflib
+
+        fields = [f.name for f in dataclasses.fields(otype)]
+        if key not in fields:
+            full = getattr(cause, "full_key", key)
+            near = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            return f"unknown key {full!r}; {hint}valid keys here: {', '.join(fields)}"
+    text = str(e)
+    if cause is not None and str(cause) not in text:
+        text = f"{text} {cause}"
+    lines = [ln.strip() for ln in text.splitlines()]
+    keep = [
+        ln for ln in lines
+        if ln and not ln.startswith(("full_key", "object_type", "reference_type"))
+        and "To append to your config" not in ln
+    ]  # fmt: skip
+    return " ".join(keep)
+
+
+def _validate(cmd: str, overrides: list[str]) -> str | None:
+    """Compose once before Hydra runs, so bad input gets a one-line message."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            compose(cmd, overrides=overrides)
+    except Exception as e:  # composition errors of every kind
+        return _explain_compose_error(e)
+    finally:
+        GlobalHydra.instance().clear()
+    return None
+
+
+def run_hydra(cmd: str, args: list[str]) -> int:
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import DictConfig
+
+    from hppo.experiments.builders import ConfigError
+    from hppo.experiments.config import register_configs
+    from hppo.experiments.runs import set_command, write_run_info
+
+    register_configs()
+    tasks = _tasks()
+    if cmd not in tasks:
+        return _fail(cmd, f"'{cmd}' is not available in this version of hppo")
+    plain = [a for a in args if not a.startswith("-")]
+    if len(plain) == len(args) and not any("," in a or "(" in a for a in plain):
+        problem = _validate(cmd, plain)
+        if problem:
+            return _fail(cmd, problem)
+    command = set_command(cmd, args)
+    status: dict[str, int] = {"code": 0}
+
+    def task(cfg: DictConfig) -> Any:
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        write_run_info(run_dir, command)
+        try:
+            return tasks[cmd](cfg, run_dir)
+        except (ConfigError, ValueError, FileExistsError) as e:
+            status["code"] = _fail(cmd, str(e))
+            mode = HydraConfig.get().mode
+            if mode is not None and mode.name == "MULTIRUN":
+                raise  # let the launcher record this job as failed; the others go on
+            return None
+
+    main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)
+    old = sys.argv
+    sys.argv = [f"hppo {cmd}", *args]
+    try:
+        main()
+    except KeyboardInterrupt:
+        print(f"hppo {cmd}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        sys.argv = old
+    return status["code"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(USAGE, end="")
+        return 0
+    if args[0] in ("-V", "--version"):
+        import hppo
+
+        print(f"hppo {hppo.__version__}")
+        return 0
+    cmd, rest = args[0], args[1:]
+    if cmd not in COMMANDS:
+        return _fail("", f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
+    if cmd == "report":
+        try:
+            from hppo.reports.sweep import report_main
+        except ImportError:
+            return _fail(cmd, "'report' is not available in this version of hppo")
+        return int(report_main(rest))
+    return run_hydra(cmd, rest)
+
+
+def entry() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

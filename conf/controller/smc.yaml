@@ -1,0 +1,5 @@
+# Sliding-mode control with a surface designed from the linearised plant.
+defaults:
+  - schema_smc
+  - _self_
+variant: designed

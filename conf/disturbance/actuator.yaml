@@ -1,0 +1,3 @@
+defaults:
+  - schema_actuator
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - schema_none
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - schema_param_mismatch
+  - _self_

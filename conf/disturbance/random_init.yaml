@@ -1,0 +1,3 @@
+defaults:
+  - schema_random_init
+  - _self_

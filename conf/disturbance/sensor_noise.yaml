@@ -1,0 +1,3 @@
+defaults:
+  - schema_sensor_noise
+  - _self_

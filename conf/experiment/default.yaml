@@ -1,0 +1,5 @@
+# Quick sizes for a laptop.
+defaults:
+  - schema_experiment
+  - _self_
+name: default

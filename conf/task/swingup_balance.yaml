@@ -1,0 +1,5 @@
+# Task 'swingup_balance' (see hppo/envs/tasks.py for rewards, start states and episode end).
+defaults:
+  - schema_task
+  - _self_
+name: swingup_balance

@@ -1,0 +1,300 @@
+"""Typed config schemas, registered in Hydra's ConfigStore.
+
+Every group (``plant``, ``task``, ``controller``, ``disturbance``,
+``experiment``) and every command's primary config is backed by a dataclass,
+so a misspelt key or a wrong type fails when the config is composed, with
+Hydra's own message.  ``None`` (``null`` in YAML) means "the default for this
+plant", which lives in the code that builds the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+# ---------------------------------------------------------------------------- plant
+
+
+@dataclass
+class PlantConfig:
+    """Plant preset plus optional overrides of its settings and parameters."""
+
+    name: str = MISSING
+    preset: str = "paper"
+    dt: Optional[float] = None  #: control period [s]
+    integrator: Optional[str] = None  #: rk4 | euler
+    substeps: Optional[int] = None
+    input_limit: Optional[float] = None  #: |u| <= input_limit [N or N m]
+
+
+@dataclass
+class CartPoleConfig(PlantConfig):
+    name: str = "cartpole"
+    track_limit: Optional[float] = None  #: [m]
+    cart_mass: Optional[float] = None  #: [kg]
+    pole_mass: Optional[float] = None  #: [kg]
+    pole_length: Optional[float] = None  #: pivot to centre of mass [m]
+    pole_inertia: Optional[float] = None  #: about the centre of mass [kg m^2]
+    gravity: Optional[float] = None  #: [m/s^2]
+    cart_friction: Optional[float] = None  #: [N s/m]
+    pole_friction: Optional[float] = None  #: [N m s/rad]
+
+
+@dataclass
+class AcrobotConfig(PlantConfig):
+    name: str = "acrobot"
+    velocity_limit: Optional[list[float]] = None  #: [rad/s] per joint
+    link_mass_1: Optional[float] = None
+    link_mass_2: Optional[float] = None
+    link_length_1: Optional[float] = None
+    link_length_2: Optional[float] = None
+    link_com_1: Optional[float] = None
+    link_com_2: Optional[float] = None
+    link_inertia_1: Optional[float] = None
+    link_inertia_2: Optional[float] = None
+    gravity: Optional[float] = None
+    joint_friction_1: Optional[float] = None
+    joint_friction_2: Optional[float] = None
+
+
+# ----------------------------------------------------------------------------- task
+
+
+@dataclass
+class TaskConfig:
+    """See :class:`hppo.envs.tasks.TaskSpec` for the meaning of each field."""
+
+    name: str = MISSING  #: balance | swingup | swingup_balance
+    action: str = "continuous"  #: continuous | discrete
+    duration: Optional[float] = None  #: [s]
+    hold_window: float = 10.0  #: [s]
+    success_angle: float = 2.0  #: [deg]
+    angle_limit: float = 12.0  #: [deg]
+    start_spread: float = 0.05
+    swingup_verticality: float = 0.95
+    acrobot_weights: list[float] = field(default_factory=lambda: [1.0, 0.05, 0.001, 0.001])
+    cartpole_weights: list[float] = field(default_factory=lambda: [0.1, 0.001, 0.001])
+    upright_bonus: float = 0.1
+
+
+# ---------------------------------------------------------------------- disturbance
+
+
+@dataclass
+class DisturbanceConfig:
+    name: str = MISSING
+
+
+@dataclass
+class NoDisturbanceConfig(DisturbanceConfig):
+    name: str = "none"
+
+
+@dataclass
+class ImpulseConfig(DisturbanceConfig):
+    name: str = "impulse"
+    magnitude: float = 5.0  #: [N] on the cart / [N m] on the shoulder
+    start: float = 5.0  #: [s]
+    duration: float = 0.1  #: [s]
+    coordinate: int = 0
+
+
+@dataclass
+class SensorNoiseConfig(DisturbanceConfig):
+    name: str = "sensor_noise"
+    angle_std: float = 0.01  #: [rad]
+    rate_std: float = 0.05  #: [rad/s]
+    position_std: float = 0.0  #: [m]
+    velocity_std: float = 0.0  #: [m/s]
+
+
+@dataclass
+class RandomInitConfig(DisturbanceConfig):
+    name: str = "random_init"
+    angle: float = 0.3  #: half-width [rad]
+    rate: float = 0.5  #: [rad/s]
+    position: float = 0.5  #: [m]
+    velocity: float = 0.3  #: [m/s]
+
+
+@dataclass
+class ParamMismatchConfig(DisturbanceConfig):
+    name: str = "param_mismatch"
+    error: float = 0.1  #: relative error of masses and lengths
+    random: bool = True  #: draw per episode in [1 - error, 1 + error]
+    friction: float = 0.02  #: extra viscous friction on every joint and the cart
+
+
+@dataclass
+class ActuatorConfig(DisturbanceConfig):
+    name: str = "actuator"
+    saturation: float = 0.8  #: usable fraction of the input limit
+    noise_std: float = 0.5  #: [N or N m]
+    delay_steps: int = 1
+
+
+@dataclass
+class CombinedConfig(DisturbanceConfig):
+    """Components that are not null act together, in this order."""
+
+    name: str = "combined"
+    random_init: Optional[RandomInitConfig] = None
+    param_mismatch: Optional[ParamMismatchConfig] = None
+    actuator: Optional[ActuatorConfig] = None
+    impulse: Optional[ImpulseConfig] = None
+    sensor_noise: Optional[SensorNoiseConfig] = None
+
+
+# ----------------------------------------------------------------------- controller
+
+
+@dataclass
+class SwitchConfig:
+    """When the balancer takes over (see :mod:`hppo.controllers.switching`)."""
+
+    kind: str = "levelset"  #: verticality | hysteresis | levelset
+    threshold: Optional[float] = None  #: verticality above which to switch
+    release: Optional[float] = None  #: verticality below which to fall back
+    latch: Optional[bool] = None  #: never fall back
+    c: Optional[float] = None  #: level set e'Pe < c
+    release_c: Optional[float] = None  #: fall back when e'Pe > release_c
+
+
+@dataclass
+class BalancerConfig:
+    """The balance controller: ``smc`` (variant designed | paper) or ``lqr``."""
+
+    name: str = "smc"
+    variant: str = "designed"
+    Q: Optional[list[float]] = None
+    R: Optional[float] = None
+    eta: Optional[float] = None
+    phi: Optional[float] = None
+    k: Optional[float] = None
+
+
+@dataclass
+class ControllerConfig:
+    name: str = MISSING
+
+
+@dataclass
+class LQRConfig(ControllerConfig):
+    name: str = "lqr"
+    Q: Optional[list[float]] = None  #: diagonal of Q (per-plant default)
+    R: Optional[float] = None
+
+
+@dataclass
+class SMCConfig(ControllerConfig):
+    name: str = "smc"
+    variant: str = "designed"  #: designed | paper
+    eta: Optional[float] = None  #: switching gain [N or N m]
+    phi: Optional[float] = None  #: boundary layer
+    k: Optional[float] = None  #: designed: proportional reaching gain
+    Q: Optional[list[float]] = None  #: designed: weights of the surface design
+    lambdas: Optional[list[float]] = None  #: paper: surface slopes per angle
+    gains: Optional[list[float]] = None  #: paper: K_i per angle
+    weights: Optional[list[float]] = None  #: paper: surface weights (acrobot 0.7, 0.3)
+
+
+@dataclass
+class EnergyConfig(ControllerConfig):
+    """Energy-shaping swing-up, then a balancer once the switch rule fires."""
+
+    name: str = "energy"
+    #: gains of the swing-up law (see hppo.controllers.energy), per plant
+    gains: dict[str, Any] = field(default_factory=dict)
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+@dataclass
+class PPOControllerConfig(ControllerConfig):
+    name: str = "ppo"
+    model: Optional[str] = None  #: path of a trained model (.zip) or its run folder
+
+
+@dataclass
+class HybridConfig(ControllerConfig):
+    """PPO swings up; the balancer takes over when the switch rule fires."""
+
+    name: str = "hybrid"
+    model: Optional[str] = None
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+# ----------------------------------------------------------------------- experiment
+
+
+@dataclass
+class ExperimentConfig:
+    """Sizes of a run; ``experiment=<name>`` swaps them all at once."""
+
+    name: str = "default"
+    episodes: int = 20  #: evaluation episodes per (controller, scenario, seed)
+    seeds: int = 5  #: seeds for compare
+    trajectories: int = 3  #: episodes whose per-step trajectories are saved
+    n_envs: int = 16  #: vector env copies for training
+
+
+# ------------------------------------------------------------------------- commands
+
+
+@dataclass
+class EvaluateConfig:
+    plant: PlantConfig = MISSING
+    task: TaskConfig = MISSING
+    controller: ControllerConfig = MISSING
+    disturbance: DisturbanceConfig = MISSING
+    experiment: ExperimentConfig = MISSING
+    seed: int = 0
+    episodes: Optional[int] = None  #: default: experiment.episodes
+    model: Optional[str] = None  #: shortcut for controller.model
+    plots: bool = True
+
+
+@dataclass
+class LinearizeConfig:
+    plant: PlantConfig = MISSING
+    lqr: LQRConfig = field(default_factory=LQRConfig)
+    smc: SMCConfig = field(default_factory=SMCConfig)
+    eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
+
+
+GROUP_SCHEMAS: dict[str, dict[str, type]] = {
+    "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
+    "task": {"task": TaskConfig},
+    "disturbance": {
+        "none": NoDisturbanceConfig,
+        "impulse": ImpulseConfig,
+        "sensor_noise": SensorNoiseConfig,
+        "random_init": RandomInitConfig,
+        "param_mismatch": ParamMismatchConfig,
+        "actuator": ActuatorConfig,
+        "combined": CombinedConfig,
+    },
+    "controller": {
+        "lqr": LQRConfig,
+        "smc": SMCConfig,
+        "energy": EnergyConfig,
+        "ppo": PPOControllerConfig,
+        "hybrid": HybridConfig,
+    },
+    "experiment": {"experiment": ExperimentConfig},
+}
+COMMAND_SCHEMAS: dict[str, type] = {"evaluate": EvaluateConfig, "linearize": LinearizeConfig}
+
+
+def register_configs() -> None:
+    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``."""
+    cs = ConfigStore.instance()
+    for group, schemas in GROUP_SCHEMAS.items():
+        for name, node in schemas.items():
+            cs.store(group=group, name=f"schema_{name}", node=node)
+    for name, node in COMMAND_SCHEMAS.items():
+        cs.store(name=f"schema_{name}", node=node)

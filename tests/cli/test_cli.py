@@ -1,0 +1,68 @@
+"""The ``hppo`` command as a user runs it: subprocesses in a scratch folder."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def hppo(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "HYDRA_FULL_ERROR": ""}
+    env.pop("HYDRA_FULL_ERROR")
+    return subprocess.run(
+        [sys.executable, "-m", "hppo.cli.main", *args],
+        cwd=cwd, capture_output=True, text=True, timeout=300, env=env,
+    )  # fmt: skip
+
+
+def test_help_lists_commands(tmp_path: Path) -> None:
+    r = hppo("--help", cwd=tmp_path)
+    assert r.returncode == 0
+    for cmd in ("train", "evaluate", "compare", "linearize", "report"):
+        assert cmd in r.stdout
+
+
+def test_linearize_writes_report_and_command(tmp_path: Path) -> None:
+    r = hppo("linearize", "plant=acrobot", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "controllability rank: 4 of 4" in r.stdout
+    assert "unstable" in r.stdout  # the paper's acrobot law as printed
+    (run,) = (tmp_path / "outputs" / "linearize").iterdir()
+    report = json.loads((run / "linearize.json").read_text())
+    assert report["controllability_rank"] == 4
+    assert report["summary"]["smc_paper_stable"] is False
+    assert report["summary"]["smc_designed_stable"] is True
+    assert (run / "command.txt").read_text().strip() == "hppo linearize plant=acrobot"
+    assert (run / ".hydra" / "config.yaml").exists()
+
+
+def test_runs_never_overwrite(tmp_path: Path) -> None:
+    for _ in range(2):
+        assert hppo("linearize", cwd=tmp_path).returncode == 0
+    assert len(list((tmp_path / "outputs" / "linearize").iterdir())) == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["linearize", "plant=pendulum"], "unknown plant 'pendulum'; choose one of acrobot, cart"),
+        (["linearize", "plant.cart_mas=2"], "unknown key 'plant.cart_mas'; did you mean 'cart_m"),
+        (["linearize", "plant.pole_mass=-1"], "pole_mass must be finite and > 0"),
+        (["linearize", "plant.dt=0"], "dt must be > 0"),
+        (["linearize", "plant.input_limit=0"], "input_limit must be > 0"),
+        (["linearize", "plant.dt=abc"], "could not be converted"),
+        (["frobnicate"], "unknown command 'frobnicate'"),
+    ],
+)  # fmt: skip
+def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:
+    r = hppo(*args, cwd=tmp_path)
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert pattern in lines[0]
+    assert "Traceback" not in r.stderr

@@ -1,0 +1,128 @@
+"""Every option of every config group composes, and bad input fails at compose/build time."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig, OmegaConf
+
+from hppo.experiments import builders
+from hppo.experiments.config import GROUP_SCHEMAS, register_configs
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def _options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _hydra() -> Iterator[None]:
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_module("hppo.conf", version_base="1.3"):
+        yield
+    GlobalHydra.instance().clear()
+
+
+def _compose(name: str, *overrides: str) -> DictConfig:
+    return compose(name, overrides=list(overrides))
+
+
+def test_every_group_has_options_and_a_schema() -> None:
+    for group in ("plant", "task", "controller", "disturbance", "experiment"):
+        assert _options(group), group
+        assert group in GROUP_SCHEMAS
+
+
+@pytest.mark.parametrize("group", ["plant", "task", "controller", "disturbance", "experiment"])
+def test_every_option_composes(group: str) -> None:
+    for option in _options(group):
+        cfg = _compose("evaluate", f"{group}={option}")
+        node = cfg[group]
+        # backed by a dataclass schema: the node is typed, so a misspelt key is caught
+        assert OmegaConf.get_type(node) in GROUP_SCHEMAS[group].values(), (group, option)
+        assert OmegaConf.is_missing(node, "name") is False
+
+
+@pytest.mark.parametrize("plant", _options("plant"))
+@pytest.mark.parametrize("disturbance", _options("disturbance"))
+def test_composed_plants_and_disturbances_build(plant: str, disturbance: str) -> None:
+    cfg = _compose("evaluate", f"plant={plant}", f"disturbance={disturbance}")
+    p = builders.build_plant(cfg.plant)
+    assert p.name == plant
+    d = builders.build_disturbance(cfg.disturbance)
+    assert d.name == disturbance
+    builders.build_task(cfg.task)
+
+
+@pytest.mark.parametrize("plant", _options("plant"))
+@pytest.mark.parametrize("controller", ["lqr", "smc", "smc_paper", "energy"])
+def test_classical_controllers_build(plant: str, controller: str) -> None:
+    cfg = _compose("evaluate", f"plant={plant}", f"controller={controller}")
+    p = builders.build_plant(cfg.plant)
+    c = builders.build_controller(p, cfg.controller)
+    assert c.plant is p
+
+
+@pytest.mark.parametrize("preset", ["paper", "gymnasium", "spong1994"])
+def test_presets_and_overrides(preset: str) -> None:
+    cfg = _compose("linearize", "plant=acrobot", f"plant.preset={preset}", "plant.link_mass_2=1.5")
+    p = builders.build_plant(cfg.plant)
+    assert p.preset == preset and p.params.link_mass_2 == 1.5
+
+
+def test_misspelt_key_fails_at_compose_time() -> None:
+    with pytest.raises(Exception, match="cart_mas"):
+        _compose("evaluate", "plant.cart_mas=2")
+
+
+def test_wrong_type_fails_at_compose_time() -> None:
+    with pytest.raises(Exception, match=r"plant\.dt=fast") as info:
+        _compose("evaluate", "plant.dt=fast")
+    assert "could not be converted to Float" in str(info.value.__cause__)
+
+
+def test_unknown_option_fails_at_compose_time() -> None:
+    with pytest.raises(Exception, match="plant/pendulum"):
+        _compose("evaluate", "plant=pendulum")
+
+
+@pytest.mark.parametrize(
+    ("override", "pattern"),
+    [("plant.pole_mass=-1", "pole_mass must be"), ("plant.pole_length=0", "pole_length"),
+     ("plant.dt=0", "dt must be > 0"), ("plant.input_limit=0", "input_limit must be > 0"),
+     ("plant.track_limit=-1", "track_limit"),
+     ("plant.preset=spong1994", "unknown cartpole preset")],
+)  # fmt: skip
+def test_bad_plant_values_name_the_field(override: str, pattern: str) -> None:
+    cfg = _compose("evaluate", override)
+    with pytest.raises(builders.ConfigError, match=pattern):
+        builders.build_plant(cfg.plant)
+
+
+def test_bad_task_and_disturbance_values_name_the_field() -> None:
+    cfg = _compose("evaluate", "task.duration=-2")
+    with pytest.raises(builders.ConfigError, match="duration must be > 0"):
+        builders.build_task(cfg.task)
+    cfg = _compose("evaluate", "disturbance=impulse", "disturbance.duration=0")
+    with pytest.raises(builders.ConfigError, match=r"impulse\.duration"):
+        builders.build_disturbance(cfg.disturbance)
+
+
+def test_classical_controller_on_discrete_actions_says_what_fits() -> None:
+    cfg = _compose("evaluate", "controller=smc", "task.action=discrete")
+    p = builders.build_plant(cfg.plant)
+    with pytest.raises(builders.ConfigError, match=r"continuous.*task.action=continuous"):
+        builders.build_controller(p, cfg.controller, action=cfg.task.action)
+
+
+def test_unknown_swingup_gain_is_named() -> None:
+    cfg = _compose("evaluate", "controller=energy", "+controller.gains.energy_gian=3")
+    p = builders.build_plant(cfg.plant)
+    with pytest.raises(builders.ConfigError, match="energy_gian"):
+        builders.build_controller(p, cfg.controller)
