@@ -259,6 +259,52 @@ class EvaluateConfig:
 
 
 @dataclass
+class PPOConfig:
+    """Stable-Baselines3 PPO settings; null = the preset's value (hppo.rl.ppo.PPOSettings)."""
+
+    preset: str = "paper"  #: paper | tuned | custom
+    rollout_batch: Optional[int] = None  #: steps per update over all envs (paper 2048)
+    batch_size: Optional[int] = None  #: minibatch
+    n_epochs: Optional[int] = None
+    learning_rate: Optional[float] = None
+    gamma: Optional[float] = None
+    horizon: Optional[float] = None  #: [s], derives gamma from dt when gamma is null
+    gae_lambda: Optional[float] = None
+    clip_range: Optional[float] = None
+    ent_coef: Optional[float] = None
+    vf_coef: Optional[float] = None
+    max_grad_norm: Optional[float] = None
+    target_kl: Optional[float] = None
+    pi_layers: Optional[list[int]] = None  #: actor hidden sizes (paper 64, 64)
+    vf_layers: Optional[list[int]] = None  #: critic hidden sizes
+    activation: Optional[str] = None  #: relu | tanh
+    norm_obs: Optional[bool] = None
+    norm_reward: Optional[bool] = None
+    clip_obs: Optional[float] = None
+    device: Optional[str] = None
+
+
+@dataclass
+class TrainConfig:
+    plant: PlantConfig = MISSING
+    task: TaskConfig = MISSING
+    controller: ControllerConfig = MISSING
+    disturbance: DisturbanceConfig = MISSING
+    experiment: ExperimentConfig = MISSING
+    ppo: PPOConfig = MISSING
+    seed: int = 0
+    total_steps: int = 100_000  #: training budget (resume trains the remainder)
+    checkpoint_every: int = 50_000  #: steps; 0 = off
+    eval_every: int = 25_000  #: steps; 0 = only a final evaluation
+    eval_episodes: int = 8  #: 0 = no evaluation
+    resume: Optional[str] = None  #: an earlier train run folder
+    shaping: bool = True  #: hybrid: reward hand-overs the balancer then holds
+    shaping_bonus: float = 10.0  #: hybrid, reward units
+    shaping_lookahead: float = 2.0  #: hybrid, [s]
+    progress: bool = True  #: tqdm progress bar
+
+
+@dataclass
 class LinearizeConfig:
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
@@ -286,8 +332,13 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
         "hybrid": HybridConfig,
     },
     "experiment": {"experiment": ExperimentConfig},
+    "ppo": {"ppo": PPOConfig},
 }
-COMMAND_SCHEMAS: dict[str, type] = {"evaluate": EvaluateConfig, "linearize": LinearizeConfig}
+COMMAND_SCHEMAS: dict[str, type] = {
+    "evaluate": EvaluateConfig,
+    "linearize": LinearizeConfig,
+    "train": TrainConfig,
+}
 
 
 def register_configs() -> None:

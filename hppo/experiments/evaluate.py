@@ -54,6 +54,7 @@ UNITS: dict[str, str] = {
     "duration_s": "s",
     "swingup_time_s": "s",
     "rms_angle_error_deg": "deg",
+    "late_max_error_deg": "deg",
     "recovery_time_s": "s",
     "recovery_steps": "steps",
     "verticality_score": "1",
@@ -184,7 +185,10 @@ def simulate(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if record < 0:
         raise ValueError(f"record must be >= 0, got {record}")
-    task = Task(plant, task_spec)
+    # Every controller's predict returns the normalised input u / limit (a discrete
+    # policy's push left/right is -1/+1), so the episodes run on the continuous
+    # input: the same physical forces as the discrete action space.
+    task = Task(plant, dataclasses.replace(task_spec, action="continuous"))
     batch = EpisodeBatch(plant, task, disturbance, episodes)
     batch.rngs = [seeding.np_random(seed + i)[0] for i in range(episodes)]
     rows = np.arange(episodes)
@@ -315,6 +319,9 @@ def episode_metrics(
         *balanced part* ``k = b .. L``: ``b`` = the switch sample for switching
         controllers, the swing-up sample otherwise, 0 for the ``balance`` task
         (``balanced_from="start"``); NaN if there is no balanced part.
+    late_max_error_deg
+        Max ``|e_kj|`` over the second half of the episode, ``k >= L / 2``
+        (after 5 s of a 10 s episode): how well it holds once settled.
     verticality_score
         Mean ``v_k`` over the balanced part.
     longest_hold_s
@@ -382,6 +389,9 @@ def episode_metrics(
         rms = np.where(cnt > 0, np.sqrt(sq.sum(axis=(1, 2)) / np.maximum(cnt, 1)), np.nan)
     rms_deg = np.rad2deg(rms)
     v_score = _masked_mean(result.verticality, bal)
+    late = valid & (k_idx >= (steps / 2.0)[:, None])
+    late_max = np.where(late[:, :, None], abs_deg, -np.inf).max(axis=(1, 2))
+    late_max = np.where(np.isfinite(late_max), late_max, np.nan)
 
     with np.errstate(invalid="ignore"):
         hold = (result.verticality > hold_verticality) & np.all(abs_deg < hold_angle, axis=2)
@@ -422,6 +432,7 @@ def episode_metrics(
             "switch_time_s": switch_k * dt,
             "n_switches": n_switches,
             "rms_angle_error_deg": rms_deg,
+            "late_max_error_deg": late_max,
             "verticality_score": v_score,
             "longest_hold_s": longest,
             "recovery_steps": rec_steps,

@@ -78,6 +78,12 @@ def test_rms_angle_error_whole_episode_and_after_swingup() -> None:
     assert np.isnan(m["verticality_score"])
 
 
+def test_late_max_error_is_over_the_second_half() -> None:
+    # L = 6 steps: samples k >= 3 are the second half -> max(|-2|, 1, 0.5, 0.2) = 2
+    m = ev.episode_metrics(record([20.0, 9.0, 5.0, -2.0, 1.0, 0.5, 0.2])).iloc[0]
+    assert m["late_max_error_deg"] == pytest.approx(2.0)
+
+
 def test_switch_time_count_and_balanced_part_after_switch() -> None:
     r = record([50.0, 30.0, 6.0, 3.0, 1.0, 2.0], mode=[0, 0, 1, 0, 1, 1], switched=True)
     m = ev.episode_metrics(r).iloc[0]

@@ -1,0 +1,213 @@
+r"""Training PPO with the balancer in the loop: the hybrid as PPO's environment.
+
+Design
+------
+:class:`HybridVecEnv` is a :class:`~hppo.envs.vector.BatchedVecEnv` in which
+every row carries a *mode*, exactly as
+:class:`~hppo.controllers.switching.SwitchedController` keeps it at
+evaluation time:
+
+1. When an observation :math:`o_k` is produced (reset or step), the switch
+   rule updates the row's mode from the state measured in :math:`o_k`
+   (``rule.update(plant.state_from_obs(o_k), mode)``, rows reset at an
+   episode start).  The balancer's action for :math:`o_k` is computed then
+   (``balancer.predict``, batched over all rows).
+2. On ``step(a)`` the applied input is PPO's action in swing-up rows and the
+   balancer's in balancing rows, ``u = where(mode, a_bal, a_ppo)``.  Discrete
+   PPO actions are mapped to their normalised input (cart–pole: -1, +1;
+   acrobot: -1, 0, +1), so the engine always runs with continuous inputs and
+   the balancer can act with any force.
+3. The episode carries on under the balancer until the task ends it, so the
+   task's own reward, termination and ``is_success`` are those of the hybrid.
+   PPO's action is *ignored* in balancing rows; from PPO's view the MDP has
+   action-independent dynamics there, which leaves the policy gradient
+   unbiased (those advantages average zero) and lets the critic learn the
+   value of handing a state over.  The cost is that samples after the switch
+   teach the actor nothing.
+
+Reward shaping (``shaping=True``)
+--------------------------------
+The discounted return alone cannot tell PPO whether a hand-over was good: at
+``gamma = 0.99`` and ``dt = 0.01 s`` the effective horizon is 1 s, but the
+balancer may lose a poor hand-over 2–5 s later (the paper's acrobot).  So at
+the step whose resulting state fires the switch (0 -> 1, not at an episode
+start), PPO's reward gets
+
+.. math::
+
+    r_k \mathrel{+}= \frac{b}{H/2} \sum_{j=H/2}^{H}
+        \mathbb{1}\big[\text{holding}(\hat x_{k+j})\big]
+
+where :math:`\hat x` is a look-ahead rollout of the *balancer alone* on its
+own nominal plant model from the true state at the switch, for ``lookahead``
+seconds (``H`` steps, input saturated, no disturbance), and ``holding`` is the
+task's success bar (every angle error below ``task.success_angle``, the cart
+on the track).  So the bonus is the fraction of the second half of the
+look-ahead in which the balancer holds the state: ~``b`` for a state inside
+its region of attraction, 0 for one it drops.  A fall-back (1 -> 0, only
+with non-latching rules) costs ``-b``, so chattering hand-overs cannot farm
+bonuses.  The rollout is batched over the rows that switch in that step
+(usually 0–2), at most once per episode per row with a latched rule.
+``shaping=False`` is the paper's plain hand-over: the task's reward only.
+
+Per-episode ``info`` at the end of an episode: ``switched`` (bool),
+``switch_time`` (s of the first switch, NaN if none), ``n_switches``,
+``shaping_bonus`` (total bonus of the episode).  Every step's info has
+``hybrid_mode`` (0 swing-up, 1 balance).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+from hppo.controllers.base import Controller
+from hppo.controllers.switching import SwitchRule
+from hppo.envs.core import DISCRETE_INPUTS
+from hppo.envs.vector import BatchedVecEnv
+from hppo.types import FloatArray
+
+
+class HybridVecEnv(BatchedVecEnv):
+    """PPO swings up, ``balancer`` takes over when ``rule`` fires (see the module docs).
+
+    Parameters
+    ----------
+    num_envs, plant, task, action, preset, plant_overrides, task_options,
+    disturbance, disturbance_options, render_mode
+        As :class:`~hppo.envs.vector.BatchedVecEnv`; the action space (what
+        PPO outputs) follows ``task.action``.
+    balancer : Controller
+        Built for the same plant (its own model; e.g. the designed SMC).
+    rule : SwitchRule
+        ``update(x, balancing) -> balancing``, e.g. from ``make_switch``.
+    shaping : bool
+        Add the look-ahead hand-over bonus to PPO's reward.
+    bonus : float
+        ``b``: reward for a hand-over the balancer holds throughout the
+        second half of the look-ahead (task reward units).
+    lookahead : float
+        Look-ahead horizon [s].
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        balancer: Controller,
+        rule: SwitchRule,
+        shaping: bool = True,
+        bonus: float = 10.0,
+        lookahead: float = 2.0,
+        **env_kw: Any,
+    ) -> None:
+        super().__init__(num_envs, **env_kw)
+        if not callable(getattr(rule, "update", None)):
+            raise TypeError("rule must have an update(x, balancing) -> balancing method")
+        if balancer.plant.name != self.plant.name:
+            raise ValueError(
+                f"balancer is built for {balancer.plant.name!r}, the env simulates "
+                f"{self.plant.name!r}"
+            )
+        if not lookahead > 0:
+            raise ValueError(f"lookahead must be > 0 s, got {lookahead}")
+        self.balancer = balancer
+        self.rule = rule
+        self.shaping = bool(shaping)
+        self.bonus = float(bonus)
+        self.lookahead_steps = max(2, round(lookahead / self.plant.dt))
+        self.ppo_discrete = self.batch.discrete
+        self._fractions = np.asarray(DISCRETE_INPUTS[self.plant.name], dtype=np.float64)
+        # the engine always receives normalised continuous inputs
+        self.batch.discrete = False
+        n = num_envs
+        self.mode = np.zeros(n, dtype=bool)
+        self.switch_time = np.full(n, np.nan)
+        self.n_switches = np.zeros(n, dtype=np.int64)
+        self.episode_bonus = np.zeros(n)
+        self._a_bal = np.zeros(n)
+        self.last_inputs = np.zeros(n)  #: the normalised inputs applied in the last step
+
+    # -- modes ---------------------------------------------------------------------------
+    def _update_modes(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """Apply the rule to fresh observations; returns the change (+1 on, -1 off, 0)."""
+        if start.any():
+            self.mode[start] = False
+            self.switch_time[start] = np.nan
+            self.n_switches[start] = 0
+            self.episode_bonus[start] = 0.0
+        x = self.plant.state_from_obs(np.asarray(obs, dtype=np.float64))
+        new = np.asarray(self.rule.update(x, self.mode), dtype=bool).reshape(self.num_envs)
+        change = new.astype(np.int64) - self.mode.astype(np.int64)
+        first = (change > 0) & np.isnan(self.switch_time)
+        self.switch_time[first] = self.batch.t[first]
+        self.n_switches += change != 0
+        self.mode = new
+        a, _ = self.balancer.predict(obs, None, start, True)
+        self._a_bal = np.asarray(a, dtype=np.float64).reshape(self.num_envs)
+        return change
+
+    def lookahead_hold(self, x0: FloatArray) -> FloatArray:
+        """Fraction of the second half of the look-ahead in which the balancer holds ``x0``.
+
+        Rolls the balancer's control law on its own plant model (saturated,
+        undisturbed) from states ``x0`` (m, 4); returns shape (m,).
+        """
+        bal = self.balancer
+        model = bal.plant
+        x = np.array(x0, dtype=np.float64, copy=True)
+        H = self.lookahead_steps
+        held = np.zeros(x.shape[0])
+        with np.errstate(all="ignore"):
+            for j in range(1, H + 1):
+                u = np.clip(bal.control(x), -model.input_limit, model.input_limit)
+                x = model.step(x, u.reshape(-1, 1))
+                if j > H // 2:
+                    ok = self.task.holding(x) & np.all(np.isfinite(x), axis=1)
+                    held += ok
+        return held / (H - H // 2)  # type: ignore[no-any-return]
+
+    # -- VecEnv API ----------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        obs = super().reset()
+        self._update_modes(obs, np.ones(self.num_envs, dtype=bool))
+        for i, info in enumerate(self.reset_infos):
+            info["hybrid_mode"] = int(self.mode[i])
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if self.ppo_discrete:
+            idx = a.reshape(self.num_envs).astype(np.int64)
+            if np.any((idx < 0) | (idx >= len(self._fractions))):
+                raise ValueError(f"discrete actions must be in 0..{len(self._fractions) - 1}")
+            a_ppo = self._fractions[idx]
+        else:
+            a_ppo = np.clip(a.astype(np.float64).reshape(self.num_envs), -1.0, 1.0)
+        u = np.where(self.mode, self._a_bal, a_ppo)
+        self.last_inputs = u
+        super().step_async(u.reshape(self.num_envs, 1))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = super().step_wait()
+        done = np.asarray(done, dtype=bool)
+        for i in np.flatnonzero(done):  # episode summaries, before the rows' state is reset
+            infos[i]["switched"] = bool(np.isfinite(self.switch_time[i]))
+            infos[i]["switch_time"] = float(self.switch_time[i])
+            infos[i]["n_switches"] = int(self.n_switches[i])
+            infos[i]["shaping_bonus"] = float(self.episode_bonus[i])
+        x_true = self.batch.x.copy()
+        change = self._update_modes(np.asarray(obs), done)
+        if self.shaping:
+            on = np.flatnonzero((change > 0) & ~done)  # not a switch at an episode start
+            bonus = np.zeros(self.num_envs)
+            if on.size:
+                bonus[on] = self.bonus * self.lookahead_hold(x_true[on])
+            bonus[change < 0] = -self.bonus
+            self.episode_bonus += bonus
+            reward = (reward + bonus).astype(np.float32)
+        for info, m in zip(infos, self.mode.tolist()):
+            info["hybrid_mode"] = int(m)
+        return obs, reward, done, infos

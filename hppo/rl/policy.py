@@ -1,0 +1,235 @@
+"""A trained SB3 PPO as a :class:`~hppo.controllers.base.Controller`, and loading it.
+
+A saved model is a folder with
+
+- ``model.zip``: the SB3 PPO (``PPO.save``);
+- ``vecnormalize.pkl``: its VecNormalize observation statistics (if used);
+- ``model_meta.json``: what it was trained on (plant name, preset and
+  ``plant.describe()``, task, action space, observation size, hppo version,
+  controller, PPO settings, the config, steps).
+
+:func:`load_controller` refuses a model that does not fit the plant, the
+action space or the observation size it is asked to drive, with a
+:class:`~hppo.experiments.builders.ConfigError` that says both.  A different
+preset or task is allowed (and is recorded in ``PPOController.meta``): a
+policy trained on one preset, evaluated on another, is a robustness test.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from stable_baselines3 import PPO
+
+from hppo.controllers.base import Controller
+from hppo.controllers.switching import SwitchedController
+from hppo.envs.core import DISCRETE_INPUTS
+from hppo.envs.tasks import TaskSpec
+from hppo.plants.base import Plant
+from hppo.types import FloatArray
+
+MODEL_FILE = "model.zip"
+NORM_FILE = "vecnormalize.pkl"
+META_FILE = "model_meta.json"
+
+
+def model_folder(model_path: str | Path) -> Path:
+    """The folder holding ``model.zip`` for a path to the .zip or to a run folder."""
+    p = Path(model_path).expanduser()
+    if p.is_file() and p.suffix == ".zip":
+        return p.parent
+    if (p / MODEL_FILE).is_file():
+        return p
+    if p.with_suffix(".zip").is_file():
+        return p.parent
+    raise FileNotFoundError(
+        f"no trained model at {str(model_path)!r}: give the model.zip or a run folder containing "
+        f"{MODEL_FILE} (written by `hppo train`)"
+    )
+
+
+def read_meta(folder: str | Path) -> dict[str, Any]:
+    f = Path(folder) / META_FILE
+    if not f.is_file():
+        return {}
+    return json.loads(f.read_text())  # type: ignore[no-any-return]
+
+
+class PPOController(Controller):
+    """A trained PPO policy behind the ``predict`` contract.
+
+    ``predict`` takes *raw* observations (as the env emits them), normalises
+    them with the training statistics, and returns normalised continuous
+    inputs in [-1, 1] of shape (n, 1); a discrete policy's actions are mapped
+    to their inputs (cart–pole -1, +1; acrobot -1, 0, +1), which drive the
+    plant exactly as the discrete env would.  :meth:`predict_native` returns
+    the policy's own actions (indices for a discrete policy), for stepping
+    the env it was trained in.
+
+    Parameters
+    ----------
+    plant : Plant
+    model : PPO
+    obs_norm : VecNormalize-like, optional
+        Anything with ``normalize_obs(obs)``; None = no normalisation.
+    action : {"continuous", "discrete"}
+        The action space the model was trained with.
+    meta : dict, optional
+    """
+
+    action_kinds: ClassVar[tuple[str, ...]] = ("continuous", "discrete")
+    name: ClassVar[str] = "ppo"
+
+    def __init__(
+        self,
+        plant: Plant[Any],
+        model: PPO,
+        obs_norm: Any = None,
+        action: str = "continuous",
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(plant)
+        self.model = model
+        self.obs_norm = obs_norm
+        self.action = action
+        self.meta = dict(meta or {})
+        self._fractions = np.asarray(DISCRETE_INPUTS[plant.name], dtype=np.float64)
+
+    @classmethod
+    def from_folder(cls, plant: Plant[Any], folder: str | Path) -> PPOController:
+        folder = model_folder(folder)
+        meta = read_meta(folder)
+        model = PPO.load(folder / MODEL_FILE, device="cpu")
+        norm = None
+        if (folder / NORM_FILE).is_file():
+            with (folder / NORM_FILE).open("rb") as f:
+                norm = pickle.load(f)  # VecNormalize without its venv
+        action = meta.get("action") or (
+            "discrete" if model.action_space.__class__.__name__ == "Discrete" else "continuous"
+        )
+        return cls(plant, model, norm, action, meta)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        o = np.atleast_2d(np.asarray(obs, dtype=np.float32))
+        if self.obs_norm is None or not getattr(self.obs_norm, "norm_obs", True):
+            return o
+        return np.asarray(self.obs_norm.normalize_obs(o), dtype=np.float32)
+
+    def predict_native(self, observation: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The model's own actions for raw observations (discrete: indices)."""
+        a, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
+        return np.asarray(a)
+
+    def to_inputs(self, actions: np.ndarray, n: int) -> np.ndarray:
+        """Native actions -> normalised continuous inputs (n, 1) float32."""
+        if self.action == "discrete":
+            a = self._fractions[np.asarray(actions).reshape(n).astype(np.int64)]
+        else:
+            a = np.clip(np.asarray(actions, dtype=np.float64).reshape(n), -1.0, 1.0)
+        return np.where(np.isfinite(a), a, 0.0).astype(np.float32).reshape(n, 1)
+
+    def predict(
+        self,
+        observation: FloatArray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation))
+        n = obs.shape[0]
+        if n != self.n:
+            self.reset(n)
+        return self.to_inputs(self.predict_native(obs, deterministic), n), None
+
+    def control(self, x: FloatArray) -> FloatArray:
+        """Physical input for true states ``x`` (observed without noise)."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        a, _ = self.predict(self.plant.observe(x).astype(np.float32))
+        return a.reshape(-1).astype(np.float64) * self.plant.input_limit  # type: ignore[no-any-return]
+
+    def describe(self) -> dict[str, Any]:
+        keys = ("plant", "preset", "task", "action", "controller", "ppo", "num_timesteps")
+        return {"controller": self.name, **{k: self.meta.get(k) for k in keys}}
+
+
+def check_fits(meta: dict[str, Any], plant: Plant[Any], task_spec: TaskSpec, where: str) -> None:
+    """Raise ConfigError if a model trained per ``meta`` cannot drive ``plant`` / ``task_spec``."""
+    from hppo.experiments.builders import ConfigError
+
+    obs_dim = len(plant.observe(plant.hanging)[0])
+    trained = (
+        f"plant={meta.get('plant')} (preset {meta.get('preset')}), task={meta.get('task')}, "
+        f"action={meta.get('action')}, obs_dim={meta.get('obs_dim')}"
+    )
+    asked = (
+        f"plant={plant.name} (preset {plant.preset}), task={task_spec.name}, "
+        f"action={task_spec.action}, obs_dim={obs_dim}"
+    )
+    bad = []
+    if meta.get("plant") not in (None, plant.name):
+        bad.append("plant")
+    if meta.get("action") not in (None, task_spec.action):
+        bad.append("action space")
+    if meta.get("obs_dim") not in (None, obs_dim):
+        bad.append("observation size")
+    if bad:
+        raise ConfigError(
+            f"model {where} does not fit ({', '.join(bad)}): it was trained on {trained}; "
+            f"asked to drive {asked}"
+        )
+
+
+def load_controller(
+    plant: Plant[Any],
+    task_spec: TaskSpec,
+    controller_cfg: dict[str, Any] | DictConfig,
+    model_path: str | Path,
+) -> Controller:
+    """A :class:`PPOController` (``name: ppo``) or the hybrid (``name: hybrid``).
+
+    Parameters
+    ----------
+    plant : Plant
+        The controller's plant model.
+    task_spec : TaskSpec
+        Its ``action`` must be the one the model was trained with.
+    controller_cfg : dict or DictConfig
+        ``{"name": "ppo"}`` or ``{"name": "hybrid", "balancer": {...}, "switch": {...}}``
+        (shapes of ``BalancerConfig`` and ``SwitchConfig``).
+    model_path : path
+        ``model.zip`` or a folder containing it (a train run folder or a checkpoint).
+
+    Returns
+    -------
+    PPOController, or SwitchedController(PPO swing-up, balancer, rule).
+    """
+    from hppo.experiments.builders import ConfigError, build_balancer, build_switch
+
+    cfg: dict[str, Any]
+    if isinstance(controller_cfg, DictConfig):
+        c = OmegaConf.to_container(controller_cfg, resolve=True)
+        assert isinstance(c, dict)
+        cfg = {str(k): v for k, v in c.items()}
+    else:
+        cfg = dict(controller_cfg)
+    name = cfg.get("name")
+    if name not in ("ppo", "hybrid"):
+        raise ConfigError(
+            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
+        )
+    try:
+        folder = model_folder(model_path)
+    except FileNotFoundError as e:
+        raise ConfigError(f"controller {name}: {e}") from None
+    check_fits(read_meta(folder), plant, task_spec, str(folder))
+    ppo = PPOController.from_folder(plant, folder)
+    if name == "ppo":
+        return ppo
+    balancer = build_balancer(plant, cfg.get("balancer") or {"name": "smc", "variant": "designed"})
+    rule = build_switch(plant, cfg.get("switch") or {"kind": "levelset"})
+    return SwitchedController(plant, ppo, balancer, rule)

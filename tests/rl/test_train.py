@@ -1,0 +1,183 @@
+"""hppo train: files, learning curve, resume, Ctrl-C, reload, mismatch, convergence."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from hppo.envs.tasks import TaskSpec
+from hppo.envs.vector import BatchedVecEnv
+from hppo.experiments.builders import ConfigError
+from hppo.experiments.train import episodes_to_converge, run_train
+from hppo.plants import make_plant
+from hppo.rl import callbacks
+from hppo.rl.callbacks import CURVE_COLUMNS, run_episodes
+from hppo.rl.policy import PPOController, load_controller
+
+
+def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:
+    run, result = trained_run
+    for f in ("model.zip", "vecnormalize.pkl", "model_meta.json", "learning_curve.csv",
+              "train_summary.json"):  # fmt: skip
+        assert (run / f).is_file(), f
+    assert any((run / "tensorboard").rglob("events.out.tfevents.*"))
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
+        "step_0000000512",
+        "step_0000001024",
+    ]
+    meta = json.loads((run / "model_meta.json").read_text())
+    assert (meta["plant"], meta["preset"], meta["task"], meta["action"], meta["obs_dim"]) == (
+        "cartpole", "gymnasium", "balance", "discrete", 5,
+    )  # fmt: skip
+    assert meta["num_timesteps"] == 1024 and meta["hppo_version"]
+    assert result["num_timesteps"] == 1024 and not result["interrupted"]
+    assert set(result["last_eval"]) >= {"eval/success_rate", "eval/mean_return"}
+
+
+def test_learning_curve_one_row_per_finished_episode(
+    trained_run: tuple[Path, dict[str, Any]],
+) -> None:
+    run, result = trained_run
+    df = pd.read_csv(run / "learning_curve.csv")
+    assert tuple(df.columns) == CURVE_COLUMNS
+    assert len(df) == result["episodes"] > 0
+    assert df["episode"].tolist() == list(range(1, len(df) + 1))
+    assert df["env_steps"].is_monotonic_increasing
+    # balance: +1 per step, so return == length, and every step belongs to one episode
+    assert np.allclose(df["return"], df["length"])
+    unfinished = 1024 - df["length"].sum()
+    assert 0 <= unfinished <= 4 * 500
+    assert set(df["end_reason"]) <= {"angle_limit", "track_limit", "time_limit"}
+    assert (df["success"] == (df["end_reason"] == "time_limit")).all()
+    assert (df["switched"] == 0).all() and df["switch_time"].isna().all()
+
+
+def test_saved_model_reloads_with_same_deterministic_actions(
+    trained_run: tuple[Path, dict[str, Any]],
+) -> None:
+    run, result = trained_run
+    plant = make_plant("cartpole", "gymnasium")
+    spec = TaskSpec(name="balance", action="discrete")
+    ctrl = load_controller(plant, spec, {"name": "ppo"}, run / "model.zip")
+    assert isinstance(ctrl, PPOController)
+    env = BatchedVecEnv(16, plant=plant, task=spec)
+    env.seed(3)
+    obs = env.reset()
+    model = PPO.load(run / "model.zip", device="cpu")
+    norm = VecNormalize.load(str(run / "vecnormalize.pkl"), env)
+    expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    assert np.array_equal(ctrl.predict_native(obs), expected)
+    a, _ = ctrl.predict(obs)
+    assert a.shape == (16, 1) and a.dtype == np.float32
+    assert np.array_equal(a[:, 0], np.where(expected == 1, 1.0, -1.0))
+    # the final evaluation of the run, repeated with the reloaded controller
+    eval_env = BatchedVecEnv(4, plant=plant, task=spec)
+    r = run_episodes(ctrl.predict_native, eval_env, 500, seed=10_000)
+    assert float(np.mean(r["return"])) == pytest.approx(result["last_eval"]["eval/mean_return"])
+    # a run folder works as well as the .zip
+    again = load_controller(plant, spec, {"name": "ppo"}, run)
+    assert np.array_equal(again.predict(obs)[0], a)  # type: ignore[union-attr]
+
+
+def test_mismatched_model_is_refused(trained_run: tuple[Path, dict[str, Any]]) -> None:
+    run, _ = trained_run
+    with pytest.raises(ConfigError, match=r"trained on plant=cartpole.*asked.*plant=acrobot"):
+        load_controller(make_plant("acrobot"), TaskSpec(name="balance", action="discrete"),
+                        {"name": "ppo"}, run)  # fmt: skip
+    with pytest.raises(ConfigError, match=r"action space.*action=discrete.*action=continuous"):
+        load_controller(make_plant("cartpole", "gymnasium"), TaskSpec(name="balance"),
+                        {"name": "ppo"}, run)  # fmt: skip
+    with pytest.raises(ConfigError, match="no trained model"):
+        load_controller(make_plant("cartpole"), TaskSpec(), {"name": "ppo"}, run / "nothing")
+
+
+def test_resume_continues_the_step_count(
+    trained_run: tuple[Path, dict[str, Any]], make_cfg: Any, tmp_path: Path
+) -> None:
+    run, _ = trained_run
+    new = tmp_path / "resumed"
+    result = run_train(make_cfg(resume=str(run), total_steps=1536, eval_episodes=0), new)
+    assert result["num_timesteps"] == 1536
+    assert json.loads((new / "model_meta.json").read_text())["num_timesteps"] == 1536
+    assert [p.name for p in (new / "checkpoints").iterdir()] == ["step_0000001536"]
+    old = pd.read_csv(run / "learning_curve.csv")
+    df = pd.read_csv(new / "learning_curve.csv")
+    assert len(df) > len(old)
+    pd.testing.assert_frame_equal(df.iloc[: len(old)], old)  # the old rows come first
+    assert df["episode"].tolist() == list(range(1, len(df) + 1))
+    assert (df["env_steps"].iloc[len(old) :] > 1024).all()
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes(
+    make_cfg: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    original = callbacks.EpisodeLogger._on_step
+
+    def interrupt(self: Any) -> bool:
+        if self.num_timesteps >= 600:
+            raise KeyboardInterrupt
+        return original(self)  # type: ignore[no-any-return]
+
+    monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", interrupt)
+    run = tmp_path / "interrupted"
+    result = run_train(make_cfg(checkpoint_every=0, eval_episodes=0), run)
+    assert result["interrupted"] and result["num_timesteps"] == 600
+    assert (Path(result["checkpoint"]) / "model.zip").is_file()
+    monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", original)
+    again = run_train(make_cfg(resume=str(run), eval_episodes=0), tmp_path / "again")
+    # SB3 trains whole rollouts (512 steps here): the first one that reaches the budget
+    assert again["num_timesteps"] == 600 + 512 and not again["interrupted"]
+
+
+def test_continuous_training_and_mismatch(make_cfg: Any, tmp_path: Path) -> None:
+    cfg = make_cfg(plant={"name": "acrobot", "preset": "paper"},
+                   task={"name": "swingup", "action": "continuous", "duration": 1.0},
+                   ppo={"preset": "tuned"}, total_steps=512, checkpoint_every=0,
+                   eval_episodes=2)  # fmt: skip
+    result = run_train(cfg, tmp_path / "acro")
+    meta = json.loads((tmp_path / "acro" / "model_meta.json").read_text())
+    assert meta["action"] == "continuous" and meta["gamma"] == pytest.approx(0.995)
+    assert result["converge_metric"]["column"] == "max_verticality"
+    acrobot = make_plant("acrobot")
+    ctrl = load_controller(acrobot, TaskSpec(name="swingup_balance"), {"name": "ppo"},
+                           tmp_path / "acro")  # fmt: skip
+    a, _ = ctrl.predict(acrobot.observe(np.tile(acrobot.hanging, (3, 1))))
+    assert a.shape == (3, 1) and np.all(np.abs(a) <= 1)
+    with pytest.raises(ConfigError, match="trained on plant=acrobot"):
+        load_controller(make_plant("cartpole"), TaskSpec(), {"name": "ppo"}, tmp_path / "acro")
+    with pytest.raises(ConfigError, match="action=continuous"):
+        load_controller(acrobot, TaskSpec(action="discrete"), {"name": "ppo"}, tmp_path / "acro")
+
+
+# ------------------------------------------------------------------- episodes to converge
+
+
+def test_episodes_to_converge_balance() -> None:
+    ret = [100.0] * 30 + [500.0] * 45
+    df = pd.DataFrame({"return": ret})
+    # window k-19..k (1-based) with j episodes of 500: (100 (20 - j) + 500 j) / 20 >= 475
+    # first for j = 19 (480), i.e. k = 30 + 19 = 49; a 475 needs j = 18.75
+    assert episodes_to_converge(df, "cartpole", "balance", 500) == 49
+    assert episodes_to_converge(df, "cartpole", "balance", 1000) is None  # bar 950
+    dip = pd.DataFrame({"return": [500.0] * 10 + [0.0, 0.0] + [500.0] * 30})
+    assert episodes_to_converge(dip, "acrobot", "balance", 500) == 31  # 12..31: one 0 left, 475
+    assert episodes_to_converge(df.iloc[:10], "cartpole", "balance", 500) is None
+    exact = pd.DataFrame({"return": [475.0] * 20})
+    assert episodes_to_converge(exact, "cartpole", "balance", 500) == 20
+
+
+def test_episodes_to_converge_swingup() -> None:
+    v = np.r_[np.full(40, 0.5), np.full(40, 0.95)]
+    df = pd.DataFrame({"max_verticality": v, "return": np.zeros(80)})
+    # rolling mean (0.5 (20 - j) + 0.95 j) / 20 > 0.9 first when j = 18 -> episode 58
+    assert episodes_to_converge(df, "acrobot", "swingup_balance", 2000) == 58
+    assert episodes_to_converge(df, "cartpole", "swingup", 1000) == 58
+    flat = pd.DataFrame({"max_verticality": np.full(30, 0.9)})  # strictly above 0.9
+    assert episodes_to_converge(flat, "acrobot", "swingup", 1000) is None
