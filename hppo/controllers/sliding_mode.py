@@ -50,7 +50,9 @@ PAPER_PHI = 0.1
 #: With ``c B = 1``, ``eta`` is in input units (N or N m) and ``phi`` in the
 #: units of ``s`` (input units times seconds).
 DESIGNED_DEFAULTS: dict[str, dict[str, Any]] = {
-    "cartpole": {"Q": (1.0, 1.0, 10.0, 1.0), "k": 5.0, "eta": 1.5, "phi": 0.1},
+    # k = 20 (not 5): a 5 N x 0.1 s push is recovered to < 0.5 deg in 0.14 s instead of
+    # 0.96 s, with the same +-20 deg basin (`hppo evaluate task=balance disturbance=impulse`)
+    "cartpole": {"Q": (1.0, 1.0, 10.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
     "acrobot": {"Q": (1.0, 1.0, 1.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
 }
 
@@ -193,8 +195,8 @@ class SlidingModeController(Controller):
         :data:`DESIGNED_DEFAULTS`: cart–pole ``diag(1, 1, 10, 1)``, acrobot
         ``diag(1, 1, 1, 1)``).
     k : float, optional
-        ``designed`` only: linear reaching gain > 0 [1/s]; default 5 (cart–pole) or
-        20 (acrobot, whose basin under the 10 N m limit grows with it).
+        ``designed`` only: linear reaching gain > 0 [1/s]; default 20 (cart–pole:
+        fast push recovery; acrobot: its basin under the 10 N m limit grows with it).
     min_gain_ratio : float
         ``designed`` only: ``rho`` in (0, 1], the floor of ``c g(x)`` relative to ``c B``.
 
