@@ -159,7 +159,7 @@ class CartPoleEnergySwingUp(Controller):
 
 
 class AcrobotEnergySwingUp(Controller):
-    r"""Spong's collocated partial-feedback-linearisation swing-up of the acrobot.
+    r"""Energy swing-up of the acrobot through collocated partial feedback linearisation.
 
     Inner loop: with :math:`M(\theta)\ddot\theta + b(\theta, \dot\theta) = (0, \tau)`
     (``b`` gathers Coriolis, gravity and friction, taken from ``plant.dynamics``
@@ -169,39 +169,93 @@ class AcrobotEnergySwingUp(Controller):
     .. math::
 
         \tau = \Big(M_{22} - \frac{M_{21} M_{12}}{M_{11}}\Big) v_2
-            + b_2 - \frac{M_{21}}{M_{11}} b_1 .
+            + b_2 - \frac{M_{21}}{M_{11}} b_1
+            = \frac{v_2 - f_{0,2}(x)}{g_2(x)},
 
-    Outer loop (``variant="atan"``, Spong 1995, with the pumping scaled by the
-    energy deficit so that it stops at the upright energy :math:`E_\mathrm{top}`
-    instead of overshooting):
+    with :math:`\ddot\theta_2 = f_{0,2}(x) + g_2(x)\tau` the model's elbow
+    acceleration (:math:`g_2 = (M^{-1})_{22} > 0`).  Every outer loop below is
+    written as a desired elbow acceleration :math:`v_2` (:meth:`outer_loop`).
+
+    ``variant="atan"`` (Spong 1995, the pumping scaled by the energy deficit so
+    that it stops at the upright energy :math:`E_\mathrm{top}` instead of
+    overshooting):
 
     .. math::
 
-        \theta_2^d = \alpha \frac{2}{\pi}\arctan(\dot\theta_1)\,
+        \theta_2^d = \alpha \frac{2}{\pi}\arctan(\dot\theta_1 / r)\,
             \operatorname{sat}_1\!\Big(k_e\frac{E_\mathrm{top} - E}{E_s}\Big),\qquad
         v_2 = k_p(\theta_2^d - \theta_2) - k_d\dot\theta_2,
 
-    with :math:`E_s = (E_\mathrm{top} - E_\mathrm{bottom})/2`; ``energy_gain=inf``
-    recovers Spong's plain :math:`\theta_2^d = \alpha\frac{2}{\pi}\arctan\dot\theta_1`.
+    with :math:`E_s = (E_\mathrm{top} - E_\mathrm{bottom})/2` and ``r =
+    rate_scale``; ``energy_gain=inf`` recovers Spong's plain
+    :math:`\theta_2^d = \alpha\frac{2}{\pi}\arctan\dot\theta_1`.  It regulates
+    the energy well once the swing is large, but near the bottom its pumping
+    is weak: on the ``paper`` preset (large link inertias) the elbow motion
+    in phase with :math:`\dot\theta_1` feeds the shoulder only through
+    :math:`M_{12}\omega^2 - m_2 l_{c2} g`, a small difference, and from exact
+    rest at hanging it has not left the bottom after 20 s.
+
+    ``variant="xin_kaneda"`` (Xin & Kaneda 2007): the Lyapunov function
+    :math:`V = \tfrac12 \tilde E^2 + \tfrac12 k_D\dot\theta_2^2 + \tfrac12 k_P\theta_2^2`,
+    :math:`\tilde E = E - E_\mathrm{top}`, with :math:`\dot E = \tau\dot\theta_2`
+    (no friction) has :math:`\dot V = -k_V\dot\theta_2^2` for
+
+    .. math::
+
+        \tau = -\frac{k_V\dot\theta_2 + k_P\theta_2 + k_D f_{0,2}}{\tilde E + k_D g_2},
+        \qquad\text{i.e.}\qquad
+        v_2 = \frac{f_{0,2}\tilde E - g_2 (k_V\dot\theta_2 + k_P\theta_2)}{\tilde E + k_D g_2},
+
+    well defined when :math:`k_D > (E_\mathrm{top} - E_\mathrm{bottom}) / \min_{\theta_2} g_2`
+    (checked).  It makes the hanging equilibrium unstable and pumps fast, but
+    under the torque limit it saturates and overshoots the upright energy.
+
+    ``variant="hybrid"`` (default): Xin–Kaneda while the energy is below
+    :math:`E_\mathrm{bottom} + f_p (E_\mathrm{top} - E_\mathrm{bottom})`
+    (fast pumping out of the bottom) or above
+    :math:`E_\mathrm{top} + f_x (E_\mathrm{top} - E_\mathrm{bottom})` (it also
+    removes energy, where ``atan`` cannot: a spinning shoulder keeps
+    :math:`\arctan\dot\theta_1` of one sign), ``atan`` in between (slow, clean
+    regulation towards :math:`E_\mathrm{top}` with :math:`\theta_2 \to 0`, so
+    the acrobot arrives near upright as one stiff body).  The selection is
+    memoryless state feedback.
+
     ``variant="energy"`` is Spong's energy-based law
     :math:`v_2 = -k_p\theta_2 - k_d\dot\theta_2 + k_e (E - E_\mathrm{top})
     \operatorname{sat}_1(\dot\theta_1)` (``k_e`` then in rad/(s^2 J)); on the
-    ``paper`` preset we measured it to pump far less reliably than ``"atan"``.
-    A start exactly at rest gets a ``kick`` torque (nothing moves otherwise).
+    ``paper`` preset we measured it to pump far less reliably than the others.
+
+    A start exactly at rest below :math:`E_\mathrm{top}` gets a ``kick`` torque
+    (every law above is zero there).  Energies are the controller model's own
+    (friction ignored by the laws, compensated by the inner loop).
 
     Parameters
     ----------
     plant : Acrobot
         The controller's model.
     kp, kd : float
-        Outer-loop PD gains [1/s^2], [1/s], > 0.
+        ``atan``/``energy`` outer-loop PD gains [1/s^2], [1/s], > 0.
     alpha : float
-        Pumping amplitude [rad], > 0.
+        ``atan`` pumping amplitude [rad], > 0.
     energy_gain : float
         :math:`k_e`, > 0 (dimensionless for ``"atan"``; ``inf`` allowed there).
-    variant : {"atan", "energy"}
+    variant : {"hybrid", "xin_kaneda", "atan", "energy"}
     kick : float
         Torque [N m] applied to rows exactly at rest below the upright energy, >= 0.
+    rate_scale : float
+        ``atan``: :math:`r` [rad/s], > 0.
+    xk_kd : float, optional
+        :math:`k_D` [J^2 s^2]; default ``xk_kd_margin`` times the bound above.
+    xk_kp, xk_kv : float
+        :math:`k_P` [J^2], :math:`k_V` [J^2 s], > 0.
+    xk_kd_margin : float
+        Default :math:`k_D` relative to its lower bound, > 1.
+    pump_fraction : float
+        :math:`f_p` in [0, 1]: Xin–Kaneda below this fraction of the way from
+        the bottom to the top energy (``hybrid``).
+    excess_fraction : float
+        :math:`f_x` >= 0: Xin–Kaneda above the top energy plus this fraction of
+        the energy span (``hybrid``).
 
     Examples
     --------
@@ -214,7 +268,7 @@ class AcrobotEnergySwingUp(Controller):
 
     name: ClassVar[str] = "energy"
     plants: ClassVar[tuple[str, ...]] = ("acrobot",)
-    VARIANTS: ClassVar[tuple[str, ...]] = ("atan", "energy")
+    VARIANTS: ClassVar[tuple[str, ...]] = ("hybrid", "xin_kaneda", "atan", "energy")
 
     def __init__(
         self,
@@ -224,9 +278,15 @@ class AcrobotEnergySwingUp(Controller):
         kd: float = 10.0,
         alpha: float = 2.0,
         energy_gain: float = 5.0,
-        variant: str = "atan",
+        variant: str = "hybrid",
         kick: float = 1.0,
         rate_scale: float = 1.0,
+        xk_kd: float | None = None,
+        xk_kp: float = 10.0,
+        xk_kv: float = 0.7,
+        xk_kd_margin: float = 1.12,
+        pump_fraction: float = 0.6,
+        excess_fraction: float = 0.2,
     ) -> None:
         super().__init__(plant)
         if variant not in self.VARIANTS:
@@ -246,21 +306,65 @@ class AcrobotEnergySwingUp(Controller):
         up = plant.upright[None]
         self.top_energy = float(plant.energy(up)[0])
         self.bottom_energy = float(plant.energy(plant.hanging[None])[0])
+        span = self.top_energy - self.bottom_energy
+        # k_D bound: E - E_top >= E_bottom - E_top, and g2 = (M^-1)_22 is smallest over theta2
+        th2 = np.linspace(-np.pi, np.pi, 721)
+        grid = np.column_stack([np.zeros_like(th2), th2, np.zeros_like(th2), np.zeros_like(th2)])
+        self.xk_kd_min = float(span / np.min(self._elbow_split(grid)[1]))
+        margin = float(xk_kd_margin)
+        if not (np.isfinite(margin) and margin > 1):
+            raise ValueError(f"xk_kd_margin must be finite and > 1, got {xk_kd_margin!r}")
+        self.xk_kd = margin * self.xk_kd_min if xk_kd is None else float(xk_kd)
+        if not (np.isfinite(self.xk_kd) and self.xk_kd > self.xk_kd_min):
+            raise ValueError(
+                f"xk_kd must be > {self.xk_kd_min:.4g} J^2 s^2 (E_top - E_bottom over min g2) "
+                f"so the Xin-Kaneda denominator stays positive, got {xk_kd!r}"
+            )
+        self.xk_kp = _positive("xk_kp", xk_kp, "J^2")
+        self.xk_kv = _positive("xk_kv", xk_kv, "J^2 s")
+        pf = float(pump_fraction)
+        if not (0.0 <= pf <= 1.0):
+            raise ValueError(f"pump_fraction must be in [0, 1], got {pump_fraction!r}")
+        self.pump_fraction = pf
+        self.excess_fraction = _positive("excess_fraction", excess_fraction, "1", allow_zero=True)
+        self.pump_energy = self.bottom_energy + pf * span
+        self.excess_energy = self.top_energy + self.excess_fraction * span
+
+    def _elbow_split(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Elbow acceleration at zero torque ``f0_2`` and per unit torque ``g2``, shape (n,)."""
+        _, f0, g = _affine_split(self.plant, x, 3)
+        return f0, g
+
+    def _atan_v2(self, x: FloatArray, e_err: FloatArray) -> FloatArray:
+        th2 = wrap_angle(x[:, 1])
+        es = 0.5 * (self.top_energy - self.bottom_energy)
+        scale = (
+            np.ones_like(e_err)
+            if np.isinf(self.energy_gain)
+            else np.clip(-self.energy_gain * e_err / es, -1.0, 1.0)
+        )
+        th2_d = self.alpha * (2.0 / np.pi) * np.arctan(x[:, 2] / self.rate_scale) * scale
+        return self.kp * (th2_d - th2) - self.kd * x[:, 3]  # type: ignore[no-any-return]
+
+    def _xk_v2(self, x: FloatArray, e_err: FloatArray) -> FloatArray:
+        f02, g2 = self._elbow_split(x)
+        th2 = wrap_angle(x[:, 1])
+        pd = self.xk_kv * x[:, 3] + self.xk_kp * th2
+        return (f02 * e_err - g2 * pd) / (e_err + self.xk_kd * g2)  # type: ignore[no-any-return]
 
     def outer_loop(self, x: FloatArray) -> FloatArray:
         """Desired elbow acceleration :math:`v_2` [rad/s^2], shape (n,)."""
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        th2 = wrap_angle(x[:, 1])
         e_err = self.plant.energy(x) - self.top_energy
         if self.variant == "atan":
-            es = 0.5 * (self.top_energy - self.bottom_energy)
-            scale = (
-                np.ones_like(e_err)
-                if np.all(np.isinf(self.energy_gain))
-                else np.clip(-self.energy_gain * e_err / es, -1.0, 1.0)
-            )
-            th2_d = self.alpha * (2.0 / np.pi) * np.arctan(x[:, 2] / self.rate_scale) * scale
-            return self.kp * (th2_d - th2) - self.kd * x[:, 3]  # type: ignore[no-any-return]
+            return self._atan_v2(x, e_err)
+        if self.variant == "xin_kaneda":
+            return self._xk_v2(x, e_err)
+        if self.variant == "hybrid":
+            e = e_err + self.top_energy
+            use_xk = (e < self.pump_energy) | (e > self.excess_energy)
+            return np.where(use_xk, self._xk_v2(x, e_err), self._atan_v2(x, e_err))  # type: ignore[no-any-return]
+        th2 = wrap_angle(x[:, 1])
         return (  # type: ignore[no-any-return]
             -self.kp * th2 - self.kd * x[:, 3] + self.energy_gain * e_err * np.clip(x[:, 2], -1, 1)
         )
@@ -279,12 +383,18 @@ class AcrobotEnergySwingUp(Controller):
         return np.clip(tau, -self.plant.input_limit, self.plant.input_limit)  # type: ignore[no-any-return]
 
     def describe(self) -> dict[str, Any]:
-        return {
+        d: dict[str, Any] = {
             "controller": self.name,
             "variant": self.variant,
-            "kp": self.kp,
-            "kd": self.kd,
-            "alpha": self.alpha,
-            "energy_gain": self.energy_gain,
             "kick": self.kick,
+            "top_energy": self.top_energy,
         }
+        if self.variant in ("atan", "energy", "hybrid"):
+            d.update(kp=self.kp, kd=self.kd, energy_gain=self.energy_gain)
+        if self.variant in ("atan", "hybrid"):
+            d.update(alpha=self.alpha, rate_scale=self.rate_scale)
+        if self.variant in ("xin_kaneda", "hybrid"):
+            d.update(xk_kd=self.xk_kd, xk_kp=self.xk_kp, xk_kv=self.xk_kv)
+        if self.variant == "hybrid":
+            d.update(pump_fraction=self.pump_fraction, excess_fraction=self.excess_fraction)
+        return d

@@ -185,6 +185,27 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 }
 
 
+#: Default level ``c`` of the level-set switch per (plant, preset), with ``P`` from
+#: :data:`DEFAULT_LQR_WEIGHTS`; measured, not derived: the acrobot ``paper`` value is
+#: the largest round level from which the saturated balancers (designed SMC and
+#: LQR, 10 N m) caught every one of 400 sampled boundary states, and ``spong1994``
+#: (20 N m) the level at which energy swing-up + LQR with ``release_c = 2 c`` swings
+#: up from hanging and holds (smaller levels are rarely entered).  The cart–pole
+#: ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from hanging
+#: and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
+#: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.
+DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
+    ("cartpole", "paper"): 10.0,
+    ("acrobot", "paper"): 8.0,
+    ("acrobot", "spong1994"): 20.0,
+}
+
+
+def default_levelset_c(plant: Plant[Any]) -> float:
+    """Level ``c`` used when none is given (see :data:`DEFAULT_LEVELSET_C`)."""
+    return DEFAULT_LEVELSET_C.get((plant.name, str(plant.preset)), 1.0)
+
+
 def default_lqr_weights(plant: Plant[Any]) -> tuple[FloatArray, FloatArray]:
     """``Q, R`` used when none are given (tuned on the ``paper`` presets)."""
     q, r = DEFAULT_LQR_WEIGHTS.get(plant.name, ((1.0,) * plant.n_state, 1.0))
@@ -202,7 +223,8 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
         ``"levelset"``: :class:`LevelSetSwitch` with ``P`` from the LQR design
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
-        given; ``c`` defaults to 1.0.
+        given; ``c`` defaults to :func:`default_levelset_c` (acrobot ``paper`` 8,
+        ``spong1994`` 20, otherwise 1.0).
     plant : Plant
     **params
         Keyword arguments of the rule.
@@ -230,7 +252,7 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
             Qd, Rd = default_lqr_weights(plant)
             A, B = plant.linearize("upright")
             _, P, _ = lqr_design(A, B, Qd if Q is None else Q, Rd if R is None else R)
-        params.setdefault("c", 1.0)
+        params.setdefault("c", default_levelset_c(plant))
         return LevelSetSwitch(plant, P, **params)
     raise ValueError(f"kind must be one of {list(SWITCH_KINDS)}, got {kind!r}")
 

@@ -201,12 +201,14 @@ def test_acrobot_levelset_vs_paper_switch(acrobot: Any) -> None:
             f"random starts held {out[kind][1:].mean():.2f} of 100, "
             f"switched {np.mean(ctrl.first_switch_step >= 0):.2f}"
         )
-    # measured on the paper preset: level set 0.83, paper switch 0.61 (the brief asked 0.95)
-    assert out["levelset"][1:].mean() >= 0.75
+    # measured on the paper preset with this small latched level (c = 1) and the hybrid
+    # swing-up: level set 0.89, paper switch 0.78 (with the default c = 8, a fall-back and
+    # the designed SMC the bench reaches 0.99: test_acrobot_bench.py)
+    assert out["levelset"][0] and out["paper"][0]
+    assert out["levelset"][1:].mean() >= 0.85
     assert out["paper"][1:].mean() < out["levelset"][1:].mean()
 
 
-@pytest.mark.xfail(reason="known gap: from exact rest at hanging the pumping grows too slowly")
 def test_acrobot_swingup_from_hanging_holds(acrobot: Any) -> None:
     bal = LocalLQR(acrobot)
     ctrl = SwitchedController(
@@ -214,3 +216,50 @@ def test_acrobot_swingup_from_hanging_holds(acrobot: Any) -> None:
     )
     res = simulate(acrobot, ctrl, acrobot.hanging[None], 20.0)
     assert held(res, acrobot, 10.0)[0]
+
+
+def test_acrobot_pumping_out_of_rest_at_hanging(acrobot: Any) -> None:
+    """From rest at hanging (after the kick): hybrid and Xin-Kaneda pump, atan does not."""
+    reached = {}
+    for variant in ("hybrid", "xin_kaneda", "atan"):
+        ctrl = AcrobotEnergySwingUp(acrobot, variant=variant)
+        x = acrobot.hanging[None].copy()
+        e = np.empty(400)
+        for k in range(400):  # 4 s
+            x = acrobot.step(x, ctrl.control(x)[:, None])
+            e[k] = acrobot.energy(x)[0]
+        span = ctrl.top_energy - ctrl.bottom_energy
+        reached[variant] = float((e.max() - ctrl.bottom_energy) / span)
+    print(f"acrobot paper, max energy within 4 s as fraction of bottom-to-top: {reached}")
+    assert reached["hybrid"] > 0.9 and reached["xin_kaneda"] > 0.9
+    assert reached["atan"] < 0.01
+
+
+def test_acrobot_xin_kaneda_gain_bound(acrobot: Any) -> None:
+    ctrl = AcrobotEnergySwingUp(acrobot, variant="xin_kaneda")
+    assert ctrl.xk_kd == pytest.approx(1.12 * ctrl.xk_kd_min)
+    # the bound: E - E_top + k_D g2 > 0 at every state of energy >= E_bottom
+    th2 = np.linspace(-np.pi, np.pi, 73)
+    x = np.column_stack([np.zeros_like(th2), th2, np.zeros_like(th2), np.zeros_like(th2)])
+    g2 = acrobot.derivatives(x, np.ones(73))[:, 3] - acrobot.derivatives(x, np.zeros(73))[:, 3]
+    assert np.all(ctrl.bottom_energy - ctrl.top_energy + ctrl.xk_kd * g2 > 0)
+    with pytest.raises(ValueError, match="xk_kd must be >"):
+        AcrobotEnergySwingUp(acrobot, xk_kd=0.9 * ctrl.xk_kd_min)
+    with pytest.raises(ValueError, match="pump_fraction"):
+        AcrobotEnergySwingUp(acrobot, pump_fraction=1.5)
+    with pytest.raises(ValueError, match="variant"):
+        AcrobotEnergySwingUp(acrobot, variant="bogus")
+
+
+def test_acrobot_hybrid_selects_law_by_energy(acrobot: Any) -> None:
+    ctrl = AcrobotEnergySwingUp(acrobot)
+    xk = AcrobotEnergySwingUp(acrobot, variant="xin_kaneda")
+    at = AcrobotEnergySwingUp(acrobot, variant="atan")
+    # near the bottom, near the top energy, and well above it (spinning)
+    x = np.array([[0.3, 0.1, 0.2, 0.0], [np.pi - 0.3, 0.1, 0.5, 0.0], [0.0, 0.0, 12.0, 0.0]])
+    e = acrobot.energy(x)
+    assert e[0] < ctrl.pump_energy and ctrl.pump_energy < e[1] < ctrl.excess_energy
+    assert e[2] > ctrl.excess_energy
+    v = ctrl.outer_loop(x)
+    np.testing.assert_allclose(v[[0, 2]], xk.outer_loop(x)[[0, 2]])
+    np.testing.assert_allclose(v[1], at.outer_loop(x)[1])

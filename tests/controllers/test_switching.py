@@ -172,3 +172,11 @@ def test_switched_rejects_bad_children(cartpole: Any) -> None:
         )
     with pytest.raises(TypeError, match="rule"):
         SwitchedController(cartpole, Const(cartpole, 0.0), Const(cartpole, 0.0), object())  # type: ignore[arg-type]
+
+
+def test_levelset_default_level_per_preset(acrobot: Any, cartpole: Any) -> None:
+    assert make_switch("levelset", acrobot).c == 8.0
+    assert make_switch("levelset", make_plant("acrobot", "spong1994")).c == 20.0
+    assert make_switch("levelset", cartpole).c == 10.0
+    assert make_switch("levelset", make_plant("cartpole", "gymnasium")).c == 1.0
+    assert make_switch("levelset", acrobot, c=3.0).c == 3.0
