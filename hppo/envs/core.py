@@ -110,12 +110,14 @@ class EpisodeBatch:
         return np.clip(self.plant.observe(y), -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
     def step(
-        self, actions: Any
+        self, actions: Any, active: np.ndarray | None = None
     ) -> tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Advance every row one control period.
+        """Advance every row (or the ``active`` rows) one control period.
 
         Returns rewards (n,), terminated (n,), truncated (n,), end reasons (n,)
         (indices into END_REASONS) and is_success (n,). Rows are not reset here.
+        Rows not ``active`` keep their state and time and report reward 0 and
+        no episode end (for action repeat, where some rows end inside a block).
         """
         u_cmd = self.inputs(actions).reshape(self.n, 1)
         u = self.disturbance.actuate(u_cmd, self.rngs)
@@ -126,9 +128,14 @@ class EpisodeBatch:
         finite = np.all(np.isfinite(nx), axis=1)
         if not np.all(finite):
             nx[~finite] = self.x[~finite]
+        if active is not None:
+            nx[~active] = self.x[~active]
+            u[~active] = self.u[~active, None]
+            self.steps += active
+        else:
+            self.steps += 1
         self.x = nx
         self.u = u[:, 0]
-        self.steps += 1
         self.t = (self.steps * self.plant.dt).astype(np.float64)
         with np.errstate(all="ignore"):
             reward = self.task.reward(self.x, self.u)
@@ -148,6 +155,12 @@ class EpisodeBatch:
             success = truncated
         else:
             success = reason == _SWUNG_UP
+        if active is not None:
+            reward = np.where(active, reward, 0.0)
+            terminated &= active
+            truncated &= active
+            reason[~active] = 0
+            success &= active
         return reward, terminated, truncated, reason, success
 
     def row_info(self, i: int) -> dict[str, Any]:

@@ -26,6 +26,10 @@ class BatchedVecEnv(VecEnv):
     ``info["TimeLimit.truncated"]``.  Copy ``i`` seeded with ``seed + i``
     (``seed()`` then ``reset()``) produces exactly what a single ``HppoEnv``
     reset with ``seed=seed + i`` produces.
+
+    ``action_repeat = k`` holds each action for ``k`` control periods (the
+    agent acts every ``k * dt`` seconds) and returns the summed reward; a copy
+    whose episode ends inside the block stops there.
     """
 
     def __init__(
@@ -40,7 +44,11 @@ class BatchedVecEnv(VecEnv):
         disturbance: str | Disturbance = "none",
         disturbance_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        action_repeat: int = 1,
     ) -> None:
+        if int(action_repeat) != action_repeat or action_repeat < 1:
+            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat}")
+        self.action_repeat = int(action_repeat)
         p, t, d = build_parts(
             plant, task, action, preset, plant_overrides, task_options, disturbance,
             disturbance_options,
@@ -81,8 +89,27 @@ class BatchedVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        reward, terminated, truncated, reason, success = self.batch.step(self._actions)
-        self._actions = None
+        actions, self._actions = self._actions, None
+        if self.action_repeat == 1:
+            reward, terminated, truncated, reason, success = self._inner_step(actions, None, True)
+        else:
+            n = self.num_envs
+            reward = np.zeros(n)
+            terminated, truncated, success = (np.zeros(n, dtype=bool) for _ in range(3))
+            reason = np.zeros(n, dtype=np.int64)
+            active = np.ones(n, dtype=bool)
+            for j in range(self.action_repeat):
+                last = j == self.action_repeat - 1
+                r, te, tr, rs, su = self._inner_step(actions, active, last)
+                reward += r
+                ended = te | tr
+                terminated |= te
+                truncated |= tr
+                reason[ended] = rs[ended]
+                success |= su
+                active &= ~ended
+                if not active.any():
+                    break
         done = terminated | truncated
         infos: list[dict[str, Any]] = [self.batch.row_info(i) for i in range(self.num_envs)]
         obs = self.batch.observe()
@@ -96,6 +123,12 @@ class BatchedVecEnv(VecEnv):
             self.batch.reset_rows(rows)
             obs[rows] = self.batch.observe()[rows]
         return obs, reward.astype(np.float32), done, infos
+
+    def _inner_step(
+        self, actions: np.ndarray, active: np.ndarray | None, last: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One control period of the batch (``last``: the block's final one)."""
+        return self.batch.step(actions, active)
 
     def close(self) -> None:
         pass

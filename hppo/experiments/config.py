@@ -302,6 +302,9 @@ class TrainConfig:
     shaping_bonus: float = 10.0  #: hybrid, reward units
     shaping_lookahead: float = 2.0  #: hybrid, [s]
     progress: bool = True  #: tqdm progress bar
+    #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
+    #: the balancer always acts every period
+    action_repeat: int = 1
 
 
 @dataclass

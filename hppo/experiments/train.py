@@ -159,10 +159,16 @@ class EnvFactory:
         self.shaping = bool(_get(cfg, "shaping", True))
         self.bonus = float(_get(cfg, "shaping_bonus", 10.0))
         self.lookahead = float(_get(cfg, "shaping_lookahead", 2.0))
+        self.action_repeat = int(_get(cfg, "action_repeat", 1))
 
     def __call__(self, n: int, *, shaping: bool | None = None) -> VecEnv:
         dist = build_disturbance(self.cfg.disturbance)
-        kw: dict[str, Any] = {"plant": self.plant, "task": self.spec, "disturbance": dist}
+        kw: dict[str, Any] = {
+            "plant": self.plant,
+            "task": self.spec,
+            "disturbance": dist,
+            "action_repeat": self.action_repeat,
+        }
         if not self.hybrid:
             return BatchedVecEnv(n, **kw)
         bal_cfg = self.ctrl.get("balancer") or {"name": "smc", "variant": "designed"}
@@ -233,7 +239,8 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     eval_episodes = int(_get(cfg, "eval_episodes", 0))
     resume = OmegaConf.select(cfg, "resume", default=None)
     progress = bool(_get(cfg, "progress", True))
-    gamma = settings.gamma_for(plant.dt)
+    agent_dt = plant.dt * factory.action_repeat  # PPO acts every action_repeat periods
+    gamma = settings.gamma_for(agent_dt)
     max_steps = spec.max_steps(plant.dt)
 
     obs_dim = len(plant.observe(plant.hanging)[0])
@@ -250,6 +257,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         "obs_dim": obs_dim,
         "controller": factory.ctrl["name"],
         "shaping": factory.shaping if factory.hybrid else None,
+        "action_repeat": factory.action_repeat,
         "ppo": settings.as_dict(),
         "gamma": gamma,
         "seed": seed,
@@ -280,7 +288,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                                 gamma=gamma)  # fmt: skip
         else:
             venv = monitored
-        model = build_ppo(venv, settings, seed=seed, tensorboard_log=tb, dt=plant.dt)
+        model = build_ppo(venv, settings, seed=seed, tensorboard_log=tb, dt=agent_dt)
     steps0 = model.num_timesteps
     remaining = max(0, total - steps0)
 
@@ -337,4 +345,14 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if interrupted:
         print(f"hppo train: interrupted at {model.num_timesteps} steps; checkpoint saved. "
               f"Continue with resume={run_dir}")  # fmt: skip
+    else:
+        evals = ", ".join(f"{k} {v:.4g}" for k, v in last_eval.items())
+        print(
+            f"trained {steps_done} steps ({model.num_timesteps} in all) in {wall:.1f} s, "
+            f"{n_episodes} episodes; episodes to converge ({column} bar {bar:g}, "
+            f"{CONVERGE_WINDOW}-episode window): {conv}"
+        )
+        if evals:
+            print(f"final evaluation: {evals}")
+        print(f"model: {run_dir / MODEL_FILE}\nwritten to {run_dir}")
     return result

@@ -131,8 +131,13 @@ class HybridVecEnv(BatchedVecEnv):
         self.last_inputs = np.zeros(n)  #: the normalised inputs applied in the last step
 
     # -- modes ---------------------------------------------------------------------------
-    def _update_modes(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """Apply the rule to fresh observations; returns the change (+1 on, -1 off, 0)."""
+    def _update_modes(
+        self, obs: np.ndarray, start: np.ndarray, rows: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Apply the rule to fresh observations; returns the change (+1 on, -1 off, 0).
+
+        ``rows`` (bool, n): only these rows may change mode (default: all).
+        """
         if start.any():
             self.mode[start] = False
             self.switch_time[start] = np.nan
@@ -140,6 +145,8 @@ class HybridVecEnv(BatchedVecEnv):
             self.episode_bonus[start] = 0.0
         x = self.plant.state_from_obs(np.asarray(obs, dtype=np.float64))
         new = np.asarray(self.rule.update(x, self.mode), dtype=bool).reshape(self.num_envs)
+        if rows is not None:
+            new = np.where(rows, new, self.mode)
         change = new.astype(np.int64) - self.mode.astype(np.int64)
         first = (change > 0) & np.isnan(self.switch_time)
         self.switch_time[first] = self.batch.t[first]
@@ -186,9 +193,38 @@ class HybridVecEnv(BatchedVecEnv):
             a_ppo = self._fractions[idx]
         else:
             a_ppo = np.clip(a.astype(np.float64).reshape(self.num_envs), -1.0, 1.0)
-        u = np.where(self.mode, self._a_bal, a_ppo)
+        super().step_async(a_ppo.reshape(self.num_envs, 1))
+
+    def _inner_step(
+        self, actions: np.ndarray, active: np.ndarray | None, last: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One control period: PPO's held action in swing-up rows, the balancer's in the others.
+
+        Inside an action-repeat block (``not last``) the rule and the balancer
+        see a fresh measurement after every period; the block's last
+        measurement is handled by :meth:`step_wait`.
+        """
+        u = np.where(self.mode, self._a_bal, np.asarray(actions, dtype=np.float64).reshape(-1))
         self.last_inputs = u
-        super().step_async(u.reshape(self.num_envs, 1))
+        r, te, tr, reason, success = self.batch.step(u.reshape(self.num_envs, 1), active)
+        if not last:
+            going = ~(te | tr) if active is None else active & ~(te | tr)
+            x_true = self.batch.x.copy()
+            change = self._update_modes(self.batch.observe(), np.zeros_like(going), going)
+            r = r + self._bonus(change, x_true, ~going)
+        return r, te, tr, reason, success
+
+    def _bonus(self, change: np.ndarray, x_true: FloatArray, done: np.ndarray) -> np.ndarray:
+        """The shaping bonus for mode changes (see the module docs); zeros if shaping is off."""
+        bonus = np.zeros(self.num_envs)
+        if not self.shaping:
+            return bonus
+        on = np.flatnonzero((change > 0) & ~done)  # not a switch at an episode start
+        if on.size:
+            bonus[on] = self.bonus * self.lookahead_hold(x_true[on])
+        bonus[change < 0] = -self.bonus
+        self.episode_bonus += bonus
+        return bonus
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, done, infos = super().step_wait()
@@ -200,14 +236,7 @@ class HybridVecEnv(BatchedVecEnv):
             infos[i]["shaping_bonus"] = float(self.episode_bonus[i])
         x_true = self.batch.x.copy()
         change = self._update_modes(np.asarray(obs), done)
-        if self.shaping:
-            on = np.flatnonzero((change > 0) & ~done)  # not a switch at an episode start
-            bonus = np.zeros(self.num_envs)
-            if on.size:
-                bonus[on] = self.bonus * self.lookahead_hold(x_true[on])
-            bonus[change < 0] = -self.bonus
-            self.episode_bonus += bonus
-            reward = (reward + bonus).astype(np.float32)
+        reward = (reward + self._bonus(change, x_true, done)).astype(np.float32)
         for info, m in zip(infos, self.mode.tolist()):
             info["hybrid_mode"] = int(m)
         return obs, reward, done, infos

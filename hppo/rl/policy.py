@@ -99,6 +99,16 @@ class PPOController(Controller):
         self.action = action
         self.meta = dict(meta or {})
         self._fractions = np.asarray(DISCRETE_INPUTS[plant.name], dtype=np.float64)
+        #: the policy acts every ``action_repeat`` control periods, as in training
+        self.action_repeat = int(self.meta.get("action_repeat") or 1)
+        self._held = np.zeros((0, 1), dtype=np.float32)
+        self._count = np.zeros(0, dtype=np.int64)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        if self._count.shape[0] != self.n:
+            self._count = np.zeros(self.n, dtype=np.int64)
+            self._held = np.zeros((self.n, 1), dtype=np.float32)
+        self._count[rows] = 0
 
     @classmethod
     def from_folder(cls, plant: Plant[Any], folder: str | Path) -> PPOController:
@@ -144,7 +154,17 @@ class PPOController(Controller):
         n = obs.shape[0]
         if n != self.n:
             self.reset(n)
-        return self.to_inputs(self.predict_native(obs, deterministic), n), None
+        elif episode_start is not None:
+            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
+            if rows.size:
+                self.reset_rows(rows)
+        a = self.to_inputs(self.predict_native(obs, deterministic), n)
+        if self.action_repeat == 1:
+            return a, None
+        fresh = self._count == 0  # a new block starts: take the policy's new action
+        self._held[fresh] = a[fresh]
+        self._count = (self._count + 1) % self.action_repeat
+        return self._held.copy(), None
 
     def control(self, x: FloatArray) -> FloatArray:
         """Physical input for true states ``x`` (observed without noise)."""

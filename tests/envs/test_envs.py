@@ -176,3 +176,39 @@ def test_render_rgb_array() -> None:
         frame = env.render()
         assert frame is not None and frame.shape == (400, 600, 3) and frame.dtype == np.uint8
         assert frame.min() < 255  # something was drawn
+
+
+def test_action_repeat_equals_repeated_steps_with_summed_reward() -> None:
+    kw = {"plant": "acrobot", "task": "swingup_balance",
+          "task_options": {"duration": 0.53, "hold_window": 0.2}}  # fmt: skip
+    k, n = 5, 3
+    rep = BatchedVecEnv(n, action_repeat=k, **kw)  # type: ignore[arg-type]
+    one = BatchedVecEnv(n, **kw)  # type: ignore[arg-type]
+    rep.seed(4)
+    one.seed(4)
+    np.testing.assert_array_equal(rep.reset(), one.reset())
+    rng = np.random.default_rng(1)
+    for block in range(11):  # 53 periods: 10 full blocks, then the episode ends inside one
+        a = rng.uniform(-1, 1, size=(n, 1)).astype(np.float32)
+        obs_r, rew_r, done_r, info_r = rep.step(a)
+        total = np.zeros(n)
+        for _ in range(k):
+            obs_o, rew_o, done_o, info_o = one.step(a)
+            total += rew_o
+            if done_o.any():
+                break
+        np.testing.assert_allclose(rew_r, total, rtol=1e-6)
+        np.testing.assert_array_equal(done_r, done_o)
+        np.testing.assert_array_equal(obs_r, obs_o)
+        if done_r.any():
+            assert block == 10 and info_r[0]["end_reason"] == "time_limit"
+            np.testing.assert_array_equal(info_r[0]["terminal_observation"],
+                                          info_o[0]["terminal_observation"])  # fmt: skip
+            break
+    else:
+        raise AssertionError("the episode did not end")
+
+
+def test_action_repeat_must_be_a_positive_integer() -> None:
+    with pytest.raises(ValueError, match="action_repeat"):
+        BatchedVecEnv(2, action_repeat=0)

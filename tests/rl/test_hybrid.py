@@ -132,3 +132,47 @@ def test_hybrid_training_run_and_reload(make_cfg: Any, tmp_path: Path) -> None:
     up = np.tile(plant.upright, (2, 1))
     a, _ = ctrl.predict(plant.observe(up).astype(np.float32))
     assert ctrl.mode.tolist() == [1, 1] and np.allclose(a, 0.0, atol=1e-6)
+
+
+def test_action_repeat_balancer_acts_every_period_ppo_holds() -> None:
+    plant = make_plant("cartpole", "paper")
+    kw: dict[str, Any] = {"plant": plant, "task": TaskSpec(name="swingup_balance")}
+    bal = SlidingModeController(plant, variant="designed")
+    env = HybridVecEnv(4, balancer=bal, rule=VerticalitySwitch(plant, threshold=0.9),
+                       shaping=False, action_repeat=5, **kw)  # fmt: skip
+    env.seed(0)
+    env.set_options([{"state": s} for s in STARTS])
+    env.reset()
+    x0 = env.batch.x.copy()
+    env.step(np.full((4, 1), 0.25, np.float32))
+    # replay the 5 periods by hand: rows in balance get the balancer's input of each period
+    x = x0.copy()
+    mode = np.array([False, False, True, False])
+    rule = VerticalitySwitch(plant, threshold=0.9)
+    for _ in range(5):
+        u = np.where(mode, bal.control(x) / plant.input_limit, 0.25)
+        u = np.clip(u, -1, 1) * plant.input_limit
+        x = plant.step(x, u[:, None])
+        mode = rule.update(x, mode)
+    np.testing.assert_allclose(env.batch.x, x, atol=1e-5)  # observations are float32
+    assert env.batch.steps.tolist() == [5, 5, 5, 5]
+
+
+def test_ppo_controller_holds_its_action_for_the_trained_repeat(
+    trained_run: tuple[Path, dict[str, Any]],
+) -> None:
+    run, _ = trained_run
+    plant = make_plant("cartpole", "gymnasium")
+    ctrl = PPOController.from_folder(plant, run)
+    ctrl.action_repeat = 3
+    rng = np.random.default_rng(0)
+    outs = []
+    for k in range(7):
+        obs = rng.normal(size=(5, 5)).astype(np.float32)
+        start = np.full(5, k == 0)
+        outs.append(ctrl.predict(obs, None, start)[0][:, 0])
+    outs_a = np.array(outs)
+    assert np.all(outs_a[1] == outs_a[0]) and np.all(outs_a[2] == outs_a[0])
+    assert np.all(outs_a[4] == outs_a[3]) and np.all(outs_a[5] == outs_a[3])
+    fresh = ctrl.predict(rng.normal(size=(5, 5)).astype(np.float32), None, np.ones(5, bool))[0]
+    assert fresh.shape == (5, 1)
