@@ -104,9 +104,16 @@ class EpisodeBatch:
         self.u[rows] = 0.0
         self.hold_ok[rows] = True
 
-    def observe(self) -> np.ndarray:
-        """Observations (n, obs_dim) float32 of the *measured* states."""
-        y = self.disturbance.measure(self.x, self.rngs)
+    def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Observations float32 of the *measured* states, of all rows or of ``rows``.
+
+        Measuring draws sensor noise from each measured row's generator, so
+        rows are measured exactly once per step (as a single env would).
+        """
+        if rows is None:
+            y = self.disturbance.measure(self.x, self.rngs)
+        else:
+            y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows])
         return np.clip(self.plant.observe(y), -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
     def step(
@@ -165,9 +172,16 @@ class EpisodeBatch:
 
     def row_info(self, i: int) -> dict[str, Any]:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""
-        return {
-            "state": self.x[i].copy(),
-            "verticality": float(self.plant.verticality(self.x[i])[0]),
-            "input": float(self.u[i]),
-            "time": float(self.t[i]),
-        }
+        return self.infos()[i] if self.n == 1 else self.infos(np.array([i]))[0]
+
+    def infos(self, rows: np.ndarray | None = None) -> list[dict[str, Any]]:
+        """``row_info`` of every row (or of ``rows``), computed batched."""
+        x = self.x if rows is None else self.x[rows]
+        u = self.u if rows is None else self.u[rows]
+        t = self.t if rows is None else self.t[rows]
+        xs = x.copy()
+        vert = self.plant.verticality(x).tolist()
+        return [
+            {"state": xs[k], "verticality": v, "input": uk, "time": tk}
+            for k, (v, uk, tk) in enumerate(zip(vert, u.tolist(), t.tolist()))
+        ]

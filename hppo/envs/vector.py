@@ -80,7 +80,7 @@ class BatchedVecEnv(VecEnv):
             self.batch.reset_rows(rows)
         self._reset_seeds()
         self._reset_options()
-        self.reset_infos = [self.batch.row_info(i) for i in range(self.num_envs)]
+        self.reset_infos = self.batch.infos()
         return self.batch.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -111,7 +111,7 @@ class BatchedVecEnv(VecEnv):
                 if not active.any():
                     break
         done = terminated | truncated
-        infos: list[dict[str, Any]] = [self.batch.row_info(i) for i in range(self.num_envs)]
+        infos = self.batch.infos()
         obs = self.batch.observe()
         rows = np.flatnonzero(done)
         if rows.size:
@@ -121,7 +121,7 @@ class BatchedVecEnv(VecEnv):
                 infos[i]["end_reason"] = END_REASONS[int(reason[i])]
                 infos[i]["is_success"] = bool(success[i])
             self.batch.reset_rows(rows)
-            obs[rows] = self.batch.observe()[rows]
+            obs[rows] = self.batch.observe(rows)
         return obs, reward.astype(np.float32), done, infos
 
     def _inner_step(

@@ -99,10 +99,13 @@ def test_same_seed_same_rollout() -> None:
     assert not np.array_equal(run(3), run(4))
 
 
+@pytest.mark.parametrize("task", ["swingup_balance", "balance"])
 @pytest.mark.parametrize("disturbance", ["none", "sensor_noise", "random_init", "param_mismatch"])
-def test_vector_env_equals_single_envs(disturbance: str) -> None:
+def test_vector_env_equals_single_envs(disturbance: str, task: str) -> None:
+    # balance episodes end at different steps per copy: auto-reset of some rows
+    # must not disturb the others (e.g. draw their sensor noise twice)
     n, seed, steps = 6, 100, 300
-    kw = {"plant": "cartpole", "task": "swingup_balance", "disturbance": disturbance,
+    kw = {"plant": "cartpole", "task": task, "disturbance": disturbance,
           "task_options": {"duration": 1.0, "hold_window": 0.5}}  # fmt: skip
     vec = BatchedVecEnv(num_envs=n, **kw)  # type: ignore[arg-type]
     vec.seed(seed)
