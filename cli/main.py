@@ -139,16 +139,36 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     status: dict[str, int] = {"code": 0}
 
     def task(cfg: DictConfig) -> Any:
+        from hppo.reports.sweep import objective_value, write_job_error
+
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         write_run_info(run_dir, command)
+        mode = HydraConfig.get().mode
+        multirun = mode is not None and mode.name == "MULTIRUN"
+        objective = cfg.get("objective")
+        metric = None if objective is None else objective.get("metric")
         try:
-            return tasks[cmd](cfg, run_dir)
+            result = tasks[cmd](cfg, run_dir)
         except (ConfigError, ValueError, FileExistsError) as e:
             status["code"] = _fail(cmd, str(e))
-            mode = HydraConfig.get().mode
-            if mode is not None and mode.name == "MULTIRUN":
-                raise  # let the launcher record this job as failed; the others go on
-            return None
+            if not multirun:
+                return None
+            write_job_error(run_dir, e)  # `hppo report` lists the job with this reason
+            if metric is not None:
+                return float(objective.penalty)  # the sweeper (Optuna) scores it and goes on
+            raise  # let the launcher record this job as failed; the others go on
+        except Exception as e:
+            if multirun:
+                write_job_error(run_dir, e)
+            raise
+        if metric is None:
+            return result
+        try:  # the float an Optuna sweeper optimises
+            return objective_value(result, str(metric), penalty=float(objective.penalty),
+                                   success_weight=float(objective.success_weight))  # fmt: skip
+        except ValueError as e:  # a misspelt metric: stop the sweep
+            status["code"] = _fail(cmd, str(e))
+            raise
 
     main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)
     old = sys.argv

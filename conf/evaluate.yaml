@@ -7,6 +7,7 @@ defaults:
   - controller: energy
   - disturbance: none
   - experiment: default
+  - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:
   job:

@@ -8,6 +8,7 @@ defaults:
   - disturbance: none
   - experiment: default
   - ppo: paper
+  - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:
   job:

@@ -242,6 +242,25 @@ class ExperimentConfig:
     n_envs: int = 16  #: vector env copies for training
 
 
+# ------------------------------------------------------------------------ objective
+
+
+@dataclass
+class ObjectiveConfig:
+    """The number a sweep job returns to its sweeper (``hparams_search=...``, Optuna).
+
+    ``metric`` null: the job returns its result dict, as without a sweeper.
+    Otherwise ``result[metric]`` (dotted for nested keys:
+    ``last_eval.eval/mean_return``) ``+ success_weight * (1 - success_rate)``,
+    or ``penalty`` when the run fails or the value is not finite; see
+    :func:`hppo.reports.sweep.objective_value`.
+    """
+
+    metric: Optional[str] = None
+    penalty: float = 1.0e6
+    success_weight: float = 0.0
+
+
 # ------------------------------------------------------------------------- commands
 
 
@@ -256,6 +275,7 @@ class EvaluateConfig:
     episodes: Optional[int] = None  #: default: experiment.episodes
     model: Optional[str] = None  #: shortcut for controller.model
     plots: bool = True
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
 
 
 @dataclass
@@ -302,9 +322,66 @@ class TrainConfig:
     shaping_bonus: float = 10.0  #: hybrid, reward units
     shaping_lookahead: float = 2.0  #: hybrid, [s]
     progress: bool = True  #: tqdm progress bar
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
     #: the balancer always acts every period
     action_repeat: int = 1
+
+
+@dataclass
+class LearnerProtocol:
+    """How ``hppo compare`` trains PPO and the hybrid for one table."""
+
+    preset: str = "paper"
+    task: str = "swingup_balance"
+    action: str = "continuous"
+    total_steps: int = 50_000  #: agent steps
+    action_repeat: int = 1
+    ppo: str = "tuned"  #: paper | tuned
+    n_envs: int = 16
+
+
+@dataclass
+class PlantProtocol:
+    #: training for the swing-up controllers that are evaluated
+    main: LearnerProtocol = field(default_factory=LearnerProtocol)
+    #: training for the convergence row (None: use main)
+    convergence: Optional[LearnerProtocol] = None
+    #: start spread of the balance task the balance-only controllers are evaluated on
+    balance_spread: float = 0.05
+    #: magnitude of the impulse scenario's push [N or N m]
+    impulse_magnitude: float = 5.0
+
+
+@dataclass
+class CompareProtocols:
+    cartpole: PlantProtocol = field(default_factory=PlantProtocol)
+    acrobot: PlantProtocol = field(default_factory=PlantProtocol)
+
+
+@dataclass
+class HybridSettings:
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+@dataclass
+class CompareConfig:
+    plant: Optional[PlantConfig] = None  #: null = both plants
+    experiment: ExperimentConfig = MISSING
+    seeds: int = 5
+    episodes: int = 20
+    scenarios: list[str] = field(
+        default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
+                                 "param_mismatch"]
+    )  # fmt: skip
+    retrain: bool = False  #: train again even if a model with the same config exists
+    workers: int = 2  #: training processes at once
+    model_cache: str = "outputs/models"
+    gif: bool = True
+    gif_seconds: float = 8.0
+    hybrid: HybridSettings = field(default_factory=HybridSettings)
+    compare: CompareProtocols = field(default_factory=CompareProtocols)
 
 
 @dataclass
@@ -341,6 +418,7 @@ COMMAND_SCHEMAS: dict[str, type] = {
     "evaluate": EvaluateConfig,
     "linearize": LinearizeConfig,
     "train": TrainConfig,
+    "compare": CompareConfig,
 }
 
 

@@ -42,11 +42,29 @@ def test_every_group_has_options_and_a_schema() -> None:
 @pytest.mark.parametrize("group", ["plant", "task", "controller", "disturbance", "experiment"])
 def test_every_option_composes(group: str) -> None:
     for option in _options(group):
-        cfg = _compose("evaluate", f"{group}={option}")
-        node = cfg[group]
-        # backed by a dataclass schema: the node is typed, so a misspelt key is caught
-        assert OmegaConf.get_type(node) in GROUP_SCHEMAS[group].values(), (group, option)
-        assert OmegaConf.is_missing(node, "name") is False
+        # an experiment may be meant for one command only (paper_full: compare)
+        commands = ["evaluate", "train", "compare"] if group == "experiment" else ["evaluate"]
+        composed = []
+        for command in commands:
+            try:
+                composed.append(_compose(command, f"{group}={option}"))
+            except Exception:
+                if group != "experiment":
+                    raise
+        assert composed, f"{group}={option} composes with no command"
+        for cfg in composed:
+            node = cfg[group]
+            # backed by a dataclass schema: the node is typed, so a misspelt key is caught
+            assert OmegaConf.get_type(node) in GROUP_SCHEMAS[group].values(), (group, option)
+            assert OmegaConf.is_missing(node, "name") is False
+
+
+def test_compare_defaults_and_paper_full() -> None:
+    quick = _compose("compare")
+    assert quick.plant is None and quick.seeds == 5
+    full = _compose("compare", "experiment=paper_full", "plant=acrobot", "seeds=3")
+    assert full.plant.name == "acrobot" and full.seeds == 3 and full.episodes == 100
+    assert full.compare.acrobot.main.total_steps > quick.compare.acrobot.main.total_steps
 
 
 @pytest.mark.parametrize("plant", _options("plant"))

@@ -1,0 +1,291 @@
+"""Time to solve cart-pole balance: `hppo train` against SB3 PPO with RL-Zoo hyper-parameters.
+
+Ours: :func:`hppo.experiments.train.run_train` on the composed config
+``hppo train plant=cartpole plant.preset=gymnasium task=balance
+task.action=discrete controller=ppo ppo=<preset> seed=S`` (one run per preset
+in ``--presets``; ``experiment.n_envs`` as composed, 16 by default).
+Theirs: SB3 PPO on Gymnasium's ``CartPole-v1`` with RL-Baselines3-Zoo's tuned
+hyper-parameters (``hyperparams/ppo.yml``, written out in :data:`ZOO_CARTPOLE`).
+
+Both are judged by the SAME deterministic evaluation, every 5000 env steps:
+10 episodes batched in one vector env (``hppo.rl.callbacks.run_episodes``,
+the same evaluation seed each time), mean return >= 475 = solved, and
+training stops there.  Ours is evaluated on our env (``BatchedVecEnv``, the
+model's VecNormalize statistics applied), theirs on ``CartPole-v1`` (no
+normalisation, as in the Zoo).  The hook into ``run_train`` is its own
+``PeriodicEval`` (``eval_every=5000 eval_episodes=10``) with one addition,
+returning False once solved; this script swaps it in at run time
+(``hppo.experiments.train.PeriodicEval = SolveEval``), the library is not
+edited.  Wall time to solve = from the start of ``model.learn`` to the end of
+the solving evaluation (evaluations included, for both); steps to solve =
+``model.num_timesteps`` then.  A run that never solves within ``--budget``
+counts as ``inf``.  Medians over seeds.  Bars: our median wall time <= 0.5x
+theirs, our median env steps <= theirs (ratio <= 1).
+
+Command (from the checkout root)::
+
+    .venv/bin/python benchmarks/time_to_solve.py --seeds 5
+    .venv/bin/python benchmarks/time_to_solve.py --seeds 2 --presets tuned paper
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import Row, machine, median, print_table, write_json
+
+import hppo.experiments.train as hppo_train
+from hppo.rl.callbacks import PeriodicEval
+
+SOLVED_RETURN = 475.0
+EVAL_EVERY = 5000
+EVAL_EPISODES = 10
+EVAL_SEED = 12_345
+MAX_STEPS = 500
+
+
+def linear(initial: float) -> Callable[[float], float]:
+    """RL-Zoo's ``lin_<x>``: ``progress_remaining * x`` (1 at the start, 0 at the end)."""
+    return lambda progress_remaining: progress_remaining * initial
+
+
+#: rl-baselines3-zoo hyperparams/ppo.yml, CartPole-v1
+ZOO_CARTPOLE: dict[str, Any] = {
+    "n_envs": 8,
+    "n_timesteps": int(1e5),
+    "policy": "MlpPolicy",
+    "n_steps": 32,
+    "batch_size": 256,
+    "gae_lambda": 0.8,
+    "gamma": 0.98,
+    "n_epochs": 20,
+    "ent_coef": 0.0,
+    "learning_rate": "lin_0.001",
+    "clip_range": "lin_0.2",
+}
+
+
+class SolveEval(PeriodicEval):
+    """hppo's PeriodicEval that also records time/steps and stops once solved.
+
+    The signature is PeriodicEval's, so ``run_train`` builds it unchanged;
+    the fixed evaluation seed replaces the ``seed + 10_000`` run_train passes,
+    so both sides see the same evaluation seed.
+    """
+
+    def __init__(self, *a: Any, **kw: Any) -> None:
+        super().__init__(*a, **kw)
+        self.seed = EVAL_SEED
+        self.t0 = math.nan
+        self.solved_at: dict[str, float] | None = None
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self.t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.solved_at is not None:
+            return False
+        if self.num_timesteps < self._next:
+            return True
+        self._next += self.eval_every
+        out = self.evaluate()
+        if out["eval/mean_return"] >= SOLVED_RETURN:
+            self.solved_at = {
+                "wall": time.perf_counter() - self.t0,
+                "steps": float(self.num_timesteps),
+                "return": out["eval/mean_return"],
+            }
+            return False
+        return True
+
+
+def compose_train(overrides: list[str]) -> Any:
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    from hppo.experiments.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            return compose("train", overrides=overrides)
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def run_ours(preset: str, seed: int, budget: int, extra: list[str]) -> dict[str, Any]:
+    overrides = [
+        "plant=cartpole",
+        "plant.preset=gymnasium",
+        "task=balance",
+        "task.action=discrete",
+        "controller=ppo",
+        f"ppo={preset}",
+        f"seed={seed}",
+        f"total_steps={budget}",
+        f"eval_every={EVAL_EVERY}",
+        f"eval_episodes={EVAL_EPISODES}",
+        "checkpoint_every=0",
+        "progress=false",
+        *extra,
+    ]
+    cfg = compose_train(overrides)
+    made: list[SolveEval] = []
+
+    class Recording(SolveEval):
+        def __init__(self, *a: Any, **kw: Any) -> None:
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    run_dir = Path(tempfile.mkdtemp(prefix="hppo_tts_"))
+    original = hppo_train.PeriodicEval
+    hppo_train.PeriodicEval = Recording  # type: ignore[misc]
+    try:
+        t0 = time.perf_counter()
+        result = hppo_train.run_train(cfg, run_dir / "run")
+        total = time.perf_counter() - t0
+    finally:
+        hppo_train.PeriodicEval = original  # type: ignore[misc]
+        shutil.rmtree(run_dir, ignore_errors=True)
+    ev = made[0]
+    s = ev.solved_at
+    return {
+        "solved": s is not None,
+        "wall": s["wall"] if s else math.inf,
+        "steps": s["steps"] if s else math.inf,
+        "num_timesteps": result["num_timesteps"],
+        "run_train_wall": total,
+        "evals": len(ev.history),
+        "n_envs": int(cfg.experiment.n_envs),
+        "overrides": overrides,
+    }
+
+
+def run_theirs(seed: int, budget: int) -> dict[str, Any]:
+    torch.set_num_threads(1)  # as run_train does, so both use one torch thread
+    hp = ZOO_CARTPOLE
+    venv = make_vec_env("CartPole-v1", n_envs=hp["n_envs"], seed=seed)
+    model = PPO(
+        hp["policy"],
+        venv,
+        n_steps=hp["n_steps"],
+        batch_size=hp["batch_size"],
+        gae_lambda=hp["gae_lambda"],
+        gamma=hp["gamma"],
+        n_epochs=hp["n_epochs"],
+        ent_coef=hp["ent_coef"],
+        learning_rate=linear(0.001),
+        clip_range=linear(0.2),
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+    def make_eval(n: int) -> VecEnv:
+        return DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(n)])
+
+    ev = SolveEval(make_eval, EVAL_EVERY, EVAL_EPISODES, MAX_STEPS)
+    t0 = time.perf_counter()
+    model.learn(min(budget, hp["n_timesteps"]), callback=ev)
+    total = time.perf_counter() - t0
+    s = ev.solved_at
+    return {
+        "solved": s is not None,
+        "wall": s["wall"] if s else math.inf,
+        "steps": s["steps"] if s else math.inf,
+        "num_timesteps": model.num_timesteps,
+        "learn_wall": total,
+        "evals": len(ev.history),
+        "n_envs": hp["n_envs"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 for each trainer")
+    ap.add_argument("--presets", nargs="+", default=["tuned", "paper"], help="hppo ppo= presets")
+    ap.add_argument("--budget", type=int, default=100_000, help="max env steps per run")
+    ap.add_argument(
+        "--override",
+        action="append",
+        default=[],
+        help="extra hppo train override for ours, e.g. experiment.n_envs=8",
+    )
+    args = ap.parse_args(argv)
+
+    info = machine()
+    runs: dict[str, list[dict[str, Any]]] = {"zoo": [], **{p: [] for p in args.presets}}
+    for seed in range(args.seeds):
+        r = run_theirs(seed, args.budget)
+        runs["zoo"].append({"seed": seed, **r})
+        print(
+            f"seed {seed} zoo   : solved={r['solved']} wall={r['wall']:.1f}s steps={r['steps']}",
+            flush=True,
+        )
+        for p in args.presets:
+            r = run_ours(p, seed, args.budget, args.override)
+            runs[p].append({"seed": seed, **r})
+            print(
+                f"seed {seed} {p:6s}: solved={r['solved']} wall={r['wall']:.1f}s "
+                f"steps={r['steps']} (n_envs={r['n_envs']})",
+                flush=True,
+            )
+
+    def med(k: str, key: str) -> float:
+        return median([r[key] for r in runs[k]])
+
+    rows: list[Row] = []
+    for p in args.presets:
+        solved = sum(r["solved"] for r in runs[p])
+        zs = sum(r["solved"] for r in runs["zoo"])
+        rows.append(
+            Row(
+                f"ppo={p}: median wall time to solve",
+                med(p, "wall"),
+                med("zoo", "wall"),
+                0.5,
+                higher_is_better=False,
+                unit="s",
+                note=f"solved {solved}/{args.seeds} (zoo {zs}/{args.seeds}); "
+                f"ours n_envs={runs[p][0]['n_envs']}",
+            )
+        )
+        rows.append(
+            Row(
+                f"ppo={p}: median env steps to solve",
+                med(p, "steps"),
+                med("zoo", "steps"),
+                1.0,
+                higher_is_better=False,
+                unit="steps",
+            )
+        )
+    print_table(
+        f"time_to_solve: cart-pole balance (eval mean return >= {SOLVED_RETURN:g} over "
+        f"{EVAL_EPISODES} episodes every {EVAL_EVERY} steps), median of {args.seeds} seeds",
+        rows,
+        info,
+    )
+    write_json("time_to_solve", args, rows, info, runs)
+    return 0 if all(r.verdict == "PASS" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+# hppo compare [plant=cartpole|acrobot] [seeds=N] [experiment=paper_full]
+# The quick default (experiment=default) trains small budgets; paper_full is the full run.
+defaults:
+  - base
+  - schema_compare
+  - _self_  # before the experiment, so experiment=paper_full overrides the budgets below
+  - plant: null
+  - experiment: default
+hydra:
+  job:
+    name: compare
+seeds: ${experiment.seeds}
+episodes: ${experiment.episodes}
+compare:
+  cartpole:
+    convergence:  # the paper's Gym setup for the convergence row
+      preset: gymnasium
+      task: balance
+      action: discrete
+      total_steps: 30000
+      ppo: tuned
+      n_envs: 8
+    main:
+      preset: paper
+      task: swingup_balance
+      action: continuous
+      total_steps: 50000
+      action_repeat: 5
+      ppo: tuned
+  acrobot:
+    # the paper preset's acrobot is weakly actuated (10 N m): its balancers catch
+    # about +-2 deg, so the balance-only controllers start within +-0.01 rad and the
+    # shoulder push is 0.2 N m x 0.1 s (0.5 N m already defeats LQR and SMC)
+    balance_spread: 0.01
+    impulse_magnitude: 0.2
+    main:
+      preset: paper
+      task: swingup_balance
+      action: continuous
+      total_steps: 50000
+      action_repeat: 10
+      ppo: tuned

@@ -1,0 +1,173 @@
+"""``hppo report`` on sweep folders built by hand: counting, failures, grouping, curves."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from hppo.reports.sweep import (
+    curve_band,
+    expected_jobs,
+    objective_value,
+    report_main,
+    scan_sweep,
+    write_job_error,
+)
+
+
+def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,
+                  sweeper: str = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper",
+                  **extra: object) -> None:  # fmt: skip
+    doc = {"hydra": {"sweeper": {"_target_": sweeper, "params": params, **extra},
+                     "overrides": {"task": task}}}  # fmt: skip
+    sweep.mkdir(parents=True, exist_ok=True)
+    (sweep / "multirun.yaml").write_text(yaml.safe_dump(doc))
+
+
+def job(sweep: Path, num: int, overrides: list[str]) -> Path:
+    d = sweep / str(num)
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    (d / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump({"hydra": {"job": {"num": num}}}))
+    return d
+
+
+def episodes(d: Path, n: int, error: float, ok: int) -> None:
+    pd.DataFrame({
+        "run": "evaluate-x", "plant": "cartpole", "controller": "smc", "seed": np.arange(n),
+        "episode": np.arange(n), "success": np.arange(n) < ok,
+        "rms_angle_error_deg": error + 0.1 * np.arange(n), "tv_u_per_s": 3.0,
+    }).to_csv(d / "episodes.csv", index=False)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("task", "params", "n"),
+    [
+        (["plant=cartpole,acrobot", "seed=0,1,2"], None, 6),
+        (["controller.phi=range(0.1,0.5,0.1)"], None, 4),
+        (["+x=choice(a,b)", "y=[1,2],[3,4]"], None, 4),
+        (["seed=1"], {"controller.switch.threshold": "0.8,0.9", "seed": "0,1,2"}, 2),
+        (["a=glob(*)"], None, None),
+    ],
+)  # fmt: skip
+def test_expected_jobs_of_the_basic_sweeper(
+    tmp_path: Path, task: list[str], params: dict[str, str] | None, n: int | None
+) -> None:
+    multirun_yaml(tmp_path, task, params)
+    assert expected_jobs(tmp_path) == n
+
+
+def test_expected_jobs_of_optuna_is_n_trials(tmp_path: Path) -> None:
+    multirun_yaml(tmp_path, [], sweeper="hydra_plugins.hydra_optuna_sweeper.optuna_sweeper."
+                  "OptunaSweeper", n_trials=7)  # fmt: skip
+    assert expected_jobs(tmp_path) == 7
+    assert expected_jobs(tmp_path / "nowhere") is None
+
+
+def test_report_lists_failed_and_missing_jobs_and_groups_by_the_swept_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = tmp_path / "sweep"
+    multirun_yaml(sweep, ["controller.phi=0.1,0.3", "seed=0,1"])
+    episodes(job(sweep, 0, ["controller.phi=0.1", "seed=0"]), 3, 1.0, 3)
+    episodes(job(sweep, 1, ["controller.phi=0.1", "seed=1"]), 3, 1.2, 2)
+    # job 2 never started; job 3 failed with a reason
+    bad = job(sweep, 3, ["controller.phi=0.3", "seed=1"])
+    write_job_error(bad, ValueError("controller: phi must be > 0\n  (got 0.3)"))
+    assert report_main([str(sweep)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 2 of 4 jobs failed" in err
+    assert "job 3: failed: controller: phi must be > 0 (got 0.3)" in err
+    assert "job 2: missing: no job folder (multirun.yaml implies 4 jobs)" in err
+
+    out = sweep / "report"
+    table = pd.read_csv(out / "episodes.csv")
+    assert len(table) == 6 and set(table["job"]) == {0, 1}
+    # seed= collides with the per-episode seed column: kept apart
+    assert list(table["override.seed"].unique()) == [0, 1]
+    assert list(table["seed"]) == [0, 1, 2, 0, 1, 2]
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["controller.phi"].unique()) == [0.1]  # grouped by phi, not seed
+    rate = summary[summary["metric"] == "success_rate"].iloc[0]
+    assert rate["mean"] == pytest.approx(5 / 6) and rate["n"] == 6
+    err_row = summary[summary["metric"] == "rms_angle_error_deg"].iloc[0]
+    assert err_row["n"] == 6 and err_row["mean"] == pytest.approx(1.2)
+    jobs = pd.read_csv(out / "jobs.csv").set_index("job")
+    assert list(jobs["status"]) == ["ok", "ok", "missing", "failed"]
+    md = (out / "report.md").read_text()
+    assert "| 3 | failed | controller: phi must be > 0 (got 0.3) |" in md
+    assert "rms_angle_error_deg_vs_controller.phi.png" in md
+    assert (out / "rms_angle_error_deg_vs_controller.phi.png").stat().st_size > 0
+
+
+def test_report_of_nothing_readable_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    multirun_yaml(tmp_path, ["seed=0,1"])
+    job(tmp_path, 0, ["seed=0"])
+    assert report_main([str(tmp_path), "--out", str(tmp_path / "r")]) == 1
+    assert "error: no job results could be read" in capsys.readouterr().err
+    assert report_main([str(tmp_path / "absent")]) == 2
+    assert report_main(["--window", "0", str(tmp_path)]) == 2
+
+
+def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
+    multirun_yaml(tmp_path, ["shaping=true,false", "seed=0,1"])
+    k = 0
+    for shaping in (True, False):
+        for seed in (0, 1):
+            d = job(tmp_path, k, [f"shaping={str(shaping).lower()}", f"seed={seed}"])
+            n = 30 + 10 * seed
+            ret = np.arange(n, dtype=float) + (50.0 if shaping else 0.0) + seed
+            pd.DataFrame({"episode": np.arange(n), "env_steps": 10 * np.arange(n),
+                          "return": ret, "max_verticality": 0.5}).to_csv(
+                d / "learning_curve.csv", index=False)  # fmt: skip
+            summary = {
+                "episodes_to_converge": 25 if shaping else None,
+                "episodes": n,
+                "last_eval": {"eval/mean_return": float(ret[-1])},
+                "run_dir": str(d),
+            }
+            (d / "train_summary.json").write_text(json.dumps(summary))
+            k += 1
+    out = tmp_path / "r"
+    assert report_main([str(tmp_path), "--out", str(out), "--window", "1"]) == 0
+    jobs = pd.read_csv(out / "train_jobs.csv")
+    assert len(jobs) == 4 and "run_dir" not in jobs.columns
+    summary = pd.read_csv(out / "summary.csv")
+    conv = summary[summary["metric"] == "converged"].set_index("shaping")["mean"]
+    assert conv[True] == 1.0 and conv[False] == 0.0
+    curves = pd.read_csv(out / "learning_curves.csv")
+    assert len(curves) == 2 * (30 + 40)
+    assert (out / "learning_curve_return.png").stat().st_size > 0
+
+    band = curve_band(curves[curves["shaping"]], "return", window=1)
+    assert len(band) == 40  # the longer seed's curve
+    first = band.iloc[0]
+    assert first["mean"] == pytest.approx(50.5) and first["n"] == 2  # seeds 0 and 1
+    assert band.iloc[-1]["n"] == 1 and math.isnan(band.iloc[-1]["ci_low"])
+
+
+def test_incomplete_train_job_is_read_and_flagged(tmp_path: Path) -> None:
+    d = job(tmp_path, 0, ["seed=0"])
+    pd.DataFrame({"episode": [0, 1], "return": [1.0, 2.0]}).to_csv(d / "learning_curve.csv")
+    (jobs,) = scan_sweep(tmp_path)
+    assert jobs.status == "incomplete" and jobs.kind == "train"
+    assert report_main([str(tmp_path)]) == 0
+
+
+def test_objective_value() -> None:
+    result = {"success_rate": 1.0, "last_eval": {"eval/mean_return": -3.5}, "x": None}
+    assert objective_value(result, "last_eval.eval/mean_return", penalty=-1e9) == -3.5
+    assert objective_value(None, "x", penalty=7.0) == 7.0
+    assert objective_value(result, "x", penalty=7.0) == 7.0  # None: no value
+    with pytest.raises(ValueError, match=r"no 'mean_return'.*choose one of"):
+        objective_value(result, "mean_return", penalty=0.0)
+    with pytest.raises(ValueError, match="needs a result with success_rate"):
+        objective_value({"a": 1.0}, "a", penalty=0.0, success_weight=1.0)
