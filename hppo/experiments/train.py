@@ -298,7 +298,8 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     evaluator = None
     if eval_episodes > 0:
         evaluator = PeriodicEval(lambda n: factory(n, shaping=False), eval_every, eval_episodes,
-                                 max_steps, seed=seed + 10_000)  # fmt: skip
+                                 max_steps, seed=seed + 10_000, best_folder=run_dir / "best",
+                                 meta=meta)  # fmt: skip
         callbacks.append(evaluator)
     interrupted = False
     t0 = time.perf_counter()

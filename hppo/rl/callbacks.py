@@ -227,6 +227,13 @@ class PeriodicEval(BaseCallback):
         The task's episode length in steps.
     seed : int
         Evaluation seed (fixed, so successive evaluations see the same starts).
+    best_folder : path, optional
+        Keep the model with the best evaluation so far there (success rate,
+        then mean return), as SB3's ``EvalCallback`` keeps ``best_model``: PPO
+        can get worse with more training, and the best evaluated policy is the
+        one to use.
+    meta : dict, optional
+        Metadata saved with the best model.
     """
 
     def __init__(
@@ -236,8 +243,13 @@ class PeriodicEval(BaseCallback):
         episodes: int,
         max_steps: int,
         seed: int = 10_000,
+        best_folder: str | Path | None = None,
+        meta: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        self.best_folder = None if best_folder is None else Path(best_folder)
+        self.meta = dict(meta or {})
+        self.best: tuple[float, float] | None = None
         self.make_env = make_env
         self.eval_every = int(eval_every)
         self.episodes = int(episodes)
@@ -279,6 +291,10 @@ class PeriodicEval(BaseCallback):
             self.logger.record(k, v)
         self.logger.dump(self.num_timesteps)
         self.history.append({"env_steps": float(self.num_timesteps), **out})
+        score = (out["eval/success_rate"], out["eval/mean_return"])
+        if self.best_folder is not None and (self.best is None or score > self.best):
+            self.best = score
+            save_model(self.best_folder, self.model, {**self.meta, "best_eval": out})
         return out
 
 

@@ -181,3 +181,16 @@ def test_episodes_to_converge_swingup() -> None:
     assert episodes_to_converge(df, "cartpole", "swingup", 1000) == 58
     flat = pd.DataFrame({"max_verticality": np.full(30, 0.9)})  # strictly above 0.9
     assert episodes_to_converge(flat, "acrobot", "swingup", 1000) is None
+
+
+def test_best_evaluated_model_is_kept(make_cfg: Any, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    res = run_train(make_cfg(total_steps=1536, eval_every=512, eval_episodes=3), run)
+    best = run / "best"
+    assert (best / "model.zip").is_file() and (best / "vecnormalize.pkl").is_file()
+    meta = json.loads((best / "model_meta.json").read_text())
+    # the kept model is the one with the best (success rate, mean return) seen
+    assert meta["best_eval"]["eval/success_rate"] >= res["last_eval"]["eval/success_rate"]
+    spec = TaskSpec(name="balance", action="discrete")
+    ctrl = load_controller(make_plant("cartpole", "gymnasium"), spec, {"name": "ppo"}, best)
+    assert ctrl.predict(np.zeros((2, 5), np.float32))[0].shape == (2, 1)
