@@ -7,7 +7,7 @@ defaults:
   - controller: hybrid
   - disturbance: none
   - experiment: default
-  - ppo: paper
+  - ppo: tuned  # ppo=paper: the paper's settings
   - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:

@@ -324,8 +324,8 @@ class TrainConfig:
     progress: bool = True  #: tqdm progress bar
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
-    #: the balancer always acts every period
-    action_repeat: int = 1
+    #: the balancer always acts every period. null: 1 for balance, else a 0.1 s period
+    action_repeat: Optional[int] = None
 
 
 @dataclass

@@ -147,6 +147,30 @@ def _controller(cfg: DictConfig) -> dict[str, Any]:
     return d
 
 
+#: PPO's control period for the swing-up tasks when ``action_repeat`` is null [s]
+SWINGUP_AGENT_PERIOD = 0.1
+
+
+def default_action_repeat(plant: Plant[Any], spec: TaskSpec, given: Any) -> int:
+    """``given``, or 1 for balance and a ~0.1 s PPO period for the swing-up tasks.
+
+    At 100 Hz a Gaussian policy's exploration is white noise that pumps no
+    energy into a pendulum, and 2000-step episodes leave gamma = 0.99 a 1 s
+    horizon: on the acrobot (paper preset) PPO settled hanging after 576k
+    steps at ``action_repeat=1`` and reached verticality 0.98 within 100
+    episodes at ``action_repeat=10`` (``hppo train plant=acrobot controller=ppo
+    ppo=tuned action_repeat=1|10``).
+    """
+    if given is not None:
+        k = int(given)
+        if k < 1:
+            raise ConfigError(f"action_repeat must be an integer >= 1, got {given}")
+        return k
+    if spec.name == "balance":
+        return 1
+    return max(1, round(SWINGUP_AGENT_PERIOD / plant.dt))
+
+
 class EnvFactory:
     """Builds the raw (un-normalised) training / evaluation env of a train config."""
 
@@ -159,7 +183,7 @@ class EnvFactory:
         self.shaping = bool(_get(cfg, "shaping", True))
         self.bonus = float(_get(cfg, "shaping_bonus", 10.0))
         self.lookahead = float(_get(cfg, "shaping_lookahead", 2.0))
-        self.action_repeat = int(_get(cfg, "action_repeat", 1))
+        self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat", None))
 
     def __call__(self, n: int, *, shaping: bool | None = None) -> VecEnv:
         dist = build_disturbance(self.cfg.disturbance)

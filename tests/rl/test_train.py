@@ -143,7 +143,9 @@ def test_continuous_training_and_mismatch(make_cfg: Any, tmp_path: Path) -> None
                    eval_episodes=2)  # fmt: skip
     result = run_train(cfg, tmp_path / "acro")
     meta = json.loads((tmp_path / "acro" / "model_meta.json").read_text())
-    assert meta["action"] == "continuous" and meta["gamma"] == pytest.approx(0.995)
+    # tuned: gamma from a 2 s horizon at PPO's period, action_repeat 10 x 0.01 s by default
+    assert meta["action"] == "continuous" and meta["action_repeat"] == 10
+    assert meta["gamma"] == pytest.approx(max(0.99, 1 - 0.1 / 2))
     assert result["converge_metric"]["column"] == "max_verticality"
     acrobot = make_plant("acrobot")
     ctrl = load_controller(acrobot, TaskSpec(name="swingup_balance"), {"name": "ppo"},
