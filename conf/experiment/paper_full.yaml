@@ -10,6 +10,8 @@ compare:
       total_steps: 100000
     main:
       total_steps: 500000
+      eval_every: 25000  # keep the best evaluated model (PPO can get worse)
   acrobot:
     main:
-      total_steps: 1000000
+      total_steps: 1500000
+      eval_every: 50000

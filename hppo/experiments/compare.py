@@ -130,8 +130,8 @@ def _train_cfg(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: int)
         f"action_repeat={proto.action_repeat}",
         f"experiment.n_envs={proto.n_envs}",
         "checkpoint_every=0",
-        "eval_every=0",
-        "eval_episodes=0",
+        f"eval_every={proto.eval_every}",
+        f"eval_episodes={16 if proto.eval_every else 0}",
         "progress=false",
     ]
     if learner == "hybrid":
@@ -270,6 +270,8 @@ def evaluate_all(
             for scenario in cfg.scenarios:
                 for seed in range(seeds):
                     model = models.get((plant, name, "main", seed))
+                    if model is not None and (model / "best" / "model.zip").is_file():
+                        model = model / "best"  # the best evaluated policy of the run
                     ctrl = _controller(p, name, spec, model, cfg)
                     dist = _scenario(str(scenario), pp)
                     res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes),

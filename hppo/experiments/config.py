@@ -339,6 +339,8 @@ class LearnerProtocol:
     action_repeat: int = 1
     ppo: str = "tuned"  #: paper | tuned
     n_envs: int = 16
+    #: evaluate every N agent steps and keep the best model (0: keep the last)
+    eval_every: int = 0
 
 
 @dataclass
