@@ -65,6 +65,16 @@ class Controller(ABC):
     def reset_rows(self, rows: np.ndarray) -> None:  # noqa: B027 - optional hook
         """Forget the state of batch rows ``rows`` (new episodes start there)."""
 
+    def start_episodes(self, n: int, episode_start: np.ndarray | None) -> int:
+        """Reset for a batch of ``n`` (if its size changed) or the rows starting episodes."""
+        if n != self.n:
+            self.reset(n)
+        elif episode_start is not None:
+            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
+            if rows.size:
+                self.reset_rows(rows)
+        return n
+
     @property
     def mode(self) -> np.ndarray:
         """Active sub-controller per row (0 = the only/first one), shape (n,)."""
@@ -80,13 +90,7 @@ class Controller(ABC):
     ) -> tuple[np.ndarray, Any]:
         """SB3-style batched policy call; returns normalised actions in [-1, 1]."""
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
-        n = obs.shape[0]
-        if n != self.n:
-            self.reset(n)
-        elif episode_start is not None:
-            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
-            if rows.size:
-                self.reset_rows(rows)
+        n = self.start_episodes(obs.shape[0], episode_start)
         x = self.plant.state_from_obs(obs)
         u = np.asarray(self.control(x), dtype=np.float64).reshape(n)
         a = np.clip(u / self.plant.input_limit, -1.0, 1.0)

@@ -379,13 +379,7 @@ class SwitchedController(Controller):
     ) -> tuple[np.ndarray, Any]:
         """SB3-style call: children's ``predict`` on ``observation``, rows selected by mode."""
         obs = np.atleast_2d(np.asarray(observation))
-        n = obs.shape[0]
-        if n != self.n:
-            self.reset(n)
-        elif episode_start is not None:
-            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
-            if rows.size:
-                self.reset_rows(rows)
+        n = self.start_episodes(obs.shape[0], episode_start)
         x = self.plant.state_from_obs(obs.astype(np.float64))
         bal = self._update_mode(x)
         a_s = _child_actions(self.swingup, obs, episode_start, deterministic, n)

@@ -151,13 +151,7 @@ class PPOController(Controller):
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation))
-        n = obs.shape[0]
-        if n != self.n:
-            self.reset(n)
-        elif episode_start is not None:
-            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool))
-            if rows.size:
-                self.reset_rows(rows)
+        n = self.start_episodes(obs.shape[0], episode_start)
         a = self.to_inputs(self.predict_native(obs, deterministic), n)
         if self.action_repeat == 1:
             return a, None
