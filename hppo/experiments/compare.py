@@ -303,8 +303,9 @@ def _cell(values: pd.Series, metric: str) -> tuple[str, float, float, float, int
     m, lo, hi, n = mean_ci(values.astype(float))
     if n == 0:
         return "n/a", math.nan, math.nan, math.nan, 0
-    half = (hi - lo) / 2 if np.isfinite(hi) else 0.0
-    return f"{m:.3g} ± {half:.2g}", m, lo, hi, n
+    if n == 1 or not np.isfinite(hi):
+        return f"{m:.3g} (n={n}, no CI)", m, lo, hi, n
+    return f"{m:.3g} ± {(hi - lo) / 2:.2g}", m, lo, hi, n
 
 
 def build_table(plant: str, episodes: pd.DataFrame, convergence: pd.DataFrame) -> pd.DataFrame:
@@ -457,7 +458,8 @@ def _figures(
         ax.axvspan(5.0, 5.1, color="grey", alpha=0.3, label="push (5.0-5.1 s)")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("angle error [deg]")
-        ax.set_title(f"{plant}: response to the push at t = 5 s (first episode)")
+        ax.set_ylim(-15.0, 15.0)  # controllers that have fallen leave the plot
+        ax.set_title(f"{plant}: response to the push at t = 5 s (first episode; axis +-15 deg)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         save(fig, f"{plant}_push_response.png", plant)
