@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import numpy as np
 import pytest
 
 from hppo.plants import make_plant
+
+# SB3 makes a logger folder under /tmp for every model built without TensorBoard;
+# keep those of the test run in one place that is removed afterwards
+_SB3_LOGS = tempfile.TemporaryDirectory(prefix="hppo-tests-sb3-")
+os.environ.setdefault("SB3_LOGDIR", _SB3_LOGS.name)
 
 PLANT_PRESETS = [
     ("cartpole", "paper"),
