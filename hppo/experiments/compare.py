@@ -160,6 +160,9 @@ def _key(tcfg: DictConfig) -> str:
 def _train_job(args: tuple[str, str]) -> str:
     """Worker: train from a YAML config into a folder (runs in a subprocess)."""
     yaml_text, folder = args
+    import contextlib
+    import io
+
     import torch
 
     from hppo.experiments.train import run_train
@@ -173,7 +176,8 @@ def _train_job(args: tuple[str, str]) -> str:
         import shutil
 
         shutil.rmtree(tmp)
-    run_train(cfg, tmp)
+    with contextlib.redirect_stdout(io.StringIO()):  # the compare bar reports progress
+        run_train(cfg, tmp)
     tmp.rename(out)  # only complete models enter the cache
     return str(out)
 
@@ -203,17 +207,22 @@ def train_models(
                         folder.parent.mkdir(parents=True, exist_ok=True)
                         todo.append((OmegaConf.to_yaml(tcfg), str(folder)))
     if todo:
+        from tqdm.auto import tqdm
+
         workers = max(1, min(int(cfg.workers), len(todo), os.cpu_count() or 1))
         print(f"training {len(todo)} models ({workers} at a time) ...", flush=True)
-        if workers == 1:
-            for i, job in enumerate(todo):
-                _train_job(job)
-                print(f"  [{i + 1}/{len(todo)}] {Path(job[1]).name}", flush=True)
-        else:
-            ctx = __import__("multiprocessing").get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-                for i, done in enumerate(pool.map(_train_job, todo)):
-                    print(f"  [{i + 1}/{len(todo)}] {Path(done).name}", flush=True)
+        with tqdm(total=len(todo), desc="train", unit="model") as bar:
+            if workers == 1:
+                for job in todo:
+                    _train_job(job)
+                    bar.set_postfix_str(Path(job[1]).name.split("-")[0], refresh=False)
+                    bar.update()
+            else:
+                ctx = __import__("multiprocessing").get_context("spawn")
+                with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+                    for done in pool.map(_train_job, todo):
+                        bar.set_postfix_str(Path(done).name.split("-")[0], refresh=False)
+                        bar.update()
     else:
         print("all models found in the cache (retrain=true to train again)", flush=True)
     return found
@@ -253,12 +262,16 @@ def evaluate_all(
     cfg: DictConfig, plants: list[str], seeds: int, models: dict[tuple[str, str, str, int], Path]
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Every (plant, controller, scenario, seed): ``episodes`` batched episodes."""
+    from tqdm.auto import tqdm
+
     from hppo.envs.tasks import TaskSpec
     from hppo.experiments.evaluate import episode_metrics, simulate
     from hppo.plants import make_plant
 
     rows = []
     records: dict[str, Any] = {}
+    bar = tqdm(total=len(plants) * len(CONTROLLERS) * len(cfg.scenarios) * seeds,
+               desc="evaluate", unit="cell")  # fmt: skip
     for plant in plants:
         pp = cfg.compare[plant]
         proto = pp.main
@@ -286,7 +299,9 @@ def evaluate_all(
                     rows.append(df)
                     if seed == 0:
                         records[f"{plant}/{name}/{scenario}"] = res
-            print(f"  evaluated {plant} {name}", flush=True)
+                    bar.set_postfix_str(f"{plant} {name} {scenario}", refresh=False)
+                    bar.update()
+    bar.close()
     return pd.concat(rows, ignore_index=True), records
 
 
