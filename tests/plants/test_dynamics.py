@@ -34,7 +34,6 @@ def test_cartpole_matches_gymnasium_cartpole_v1(rng: np.random.Generator) -> Non
 def test_acrobot_matches_gymnasium_acrobot_v1(rng: np.random.Generator) -> None:
     plant = make_plant("acrobot", "gymnasium")
     env = gym.make("Acrobot-v1").unwrapped
-    clipped = 0
     for seed in range(10):
         env.reset(seed=seed)
         x = np.array(env.state, dtype=np.float64)[None]
@@ -45,7 +44,6 @@ def test_acrobot_matches_gymnasium_acrobot_v1(rng: np.random.Generator) -> None:
             ref = env.state
             assert np.all(np.abs(wrap_angle(x[0, :2] - ref[:2])) < 1e-9)
             np.testing.assert_allclose(x[0, 2:], ref[2:], rtol=0, atol=1e-9)
-            clipped += int(np.any(np.abs(ref[2:]) >= [4 * np.pi, 9 * np.pi]))
     assert plant.velocity_limit == (4 * np.pi, 9 * np.pi)
 
 
