@@ -32,8 +32,7 @@ sensor_noise, random_init, param_mismatch, actuator, combined), experiment.
 `hppo <command> --cfg job` prints the composed config; `-m` runs a Hydra sweep.
 """
 
-HYDRA_COMMANDS = ("train", "evaluate", "compare", "linearize")
-COMMANDS = (*HYDRA_COMMANDS, "report")
+COMMANDS = ("train", "evaluate", "compare", "linearize", "report")
 
 
 def _fail(cmd: str, msg: str) -> int:
@@ -42,29 +41,23 @@ def _fail(cmd: str, msg: str) -> int:
     return 2
 
 
-def _tasks() -> dict[str, Callable[..., Any]]:
-    from hppo.experiments import linearize
+#: the Hydra task of each command: (module in hppo.experiments, function)
+TASKS: dict[str, tuple[str, str]] = {
+    "train": ("train", "run_train"),
+    "evaluate": ("evaluate", "run_evaluate"),
+    "compare": ("compare", "run_compare"),
+    "linearize": ("linearize", "run_linearize"),
+}
 
-    tasks: dict[str, Callable[..., Any]] = {"linearize": linearize.run_linearize}
-    try:
-        from hppo.experiments import evaluate
 
-        tasks["evaluate"] = evaluate.run_evaluate
-    except ImportError:
-        pass
-    try:
-        from hppo.experiments import train
+def _task(cmd: str) -> Callable[..., Any]:
+    """Import the module the command needs; an import error surfaces as itself."""
+    import importlib
 
-        tasks["train"] = train.run_train
-    except ImportError:
-        pass
-    try:
-        from hppo.experiments import compare  # type: ignore[attr-defined]
-
-        tasks["compare"] = compare.run_compare
-    except ImportError:
-        pass
-    return tasks
+    module, function = TASKS[cmd]
+    fn: Callable[..., Any] = getattr(importlib.import_module(f"hppo.experiments.{module}"),
+                                     function)  # fmt: skip
+    return fn
 
 
 def _explain_compose_error(e: BaseException) -> str:
@@ -127,9 +120,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     from hppo.experiments.runs import set_command, write_run_info
 
     register_configs()
-    tasks = _tasks()
-    if cmd not in tasks:
-        return _fail(cmd, f"'{cmd}' is not available in this version of hppo")
+    run_task = _task(cmd)
     plain = [a for a in args if not a.startswith("-")]
     if len(plain) == len(args) and not any("," in a or "(" in a for a in plain):
         problem = _validate(cmd, plain)
@@ -148,7 +139,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         objective = cfg.get("objective")
         metric = None if objective is None else objective.get("metric")
         try:
-            result = tasks[cmd](cfg, run_dir)
+            result = run_task(cfg, run_dir)
         except (ConfigError, ValueError, FileExistsError) as e:
             status["code"] = _fail(cmd, str(e))
             if not multirun:
@@ -197,10 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     if cmd not in COMMANDS:
         return _fail("", f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
     if cmd == "report":
-        try:
-            from hppo.reports.sweep import report_main
-        except ImportError:
-            return _fail(cmd, "'report' is not available in this version of hppo")
+        from hppo.reports.sweep import report_main
+
         return int(report_main(rest))
     return run_hydra(cmd, rest)
 

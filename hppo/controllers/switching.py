@@ -18,8 +18,10 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from hppo.controllers.base import Controller
+from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
-from hppo.plants.base import Plant, wrap_angle
+from hppo.controllers.lqr import DEFAULT_WEIGHTS as LQR_WEIGHTS
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
 SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
@@ -29,19 +31,6 @@ class SwitchRule(Protocol):
     """What :class:`SwitchedController` needs from a rule."""
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray: ...
-
-
-def upright_error(plant: Plant[Any], x: FloatArray) -> FloatArray:
-    """State error from upright with the angles wrapped to (-pi, pi], shape (n, 4).
-
-    Cart–pole: ``(x, x_dot, wrap(theta - pi), theta_dot)``; acrobot:
-    ``(wrap(theta1 - pi), wrap(theta2), theta1_dot, theta2_dot)``.
-    """
-    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    e = x - plant.upright
-    ai = list(plant.angle_index)
-    e[:, ai] = wrap_angle(e[:, ai])
-    return e
 
 
 def _as_mode(balancing: np.ndarray, n: int) -> np.ndarray:
@@ -162,7 +151,7 @@ class LevelSetSwitch:
 
     def value(self, x: FloatArray) -> FloatArray:
         """:math:`e^\\top P e` for states ``x`` (n, 4), shape (n,)."""
-        e = upright_error(self.plant, x)
+        e = state_error(self.plant, x)
         return np.einsum("ni,ij,nj->n", e, self.P, e)  # type: ignore[no-any-return]
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
@@ -179,8 +168,10 @@ class LevelSetSwitch:
 
 
 #: Default LQR weights for the level-set switch (and the bench's balancer).
+#: The level set's own weights: the LQR controller's defaults, except the acrobot's,
+#: which weight the angles 10x (the ``c`` levels below were measured with this ``P``).
 DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
-    "cartpole": ((10.0, 1.0, 100.0, 1.0), 0.1),
+    **LQR_WEIGHTS,
     "acrobot": ((10.0, 10.0, 1.0, 1.0), 0.1),
 }
 

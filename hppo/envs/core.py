@@ -145,8 +145,9 @@ class EpisodeBatch:
         self.u = u[:, 0]
         self.t = (self.steps * self.plant.dt).astype(np.float64)
         with np.errstate(all="ignore"):
-            reward = self.task.reward(self.x, self.u)
-            reason = self.task.end_reason(self.x)
+            err = self.plant.angle_errors(self.x)  # shared by reward, end and success
+            reward = self.task.reward(self.x, self.u, err)
+            reason = self.task.end_reason(self.x, err)
         finite &= np.isfinite(reward)
         reason[~finite] = _NON_FINITE
         reward = np.where(finite, reward, 0.0)
@@ -156,7 +157,7 @@ class EpisodeBatch:
         task = self.task.spec.name
         if task == "swingup_balance":
             in_window = self.t >= self.task.hold_from - 1e-9
-            self.hold_ok &= ~in_window | self.task.holding(self.x)
+            self.hold_ok &= ~in_window | self.task.holding(self.x, err)
             success = truncated & self.hold_ok
         elif task == "balance":
             success = truncated

@@ -130,11 +130,11 @@ class Task:
             x0 = x0 + np.stack([r.uniform(-s, s, size=4) for r in rngs])
         return x0  # type: ignore[no-any-return]
 
-    def reward(self, x: FloatArray, u: FloatArray) -> FloatArray:
+    def reward(self, x: FloatArray, u: FloatArray, err: FloatArray | None = None) -> FloatArray:
         """Per-step reward for the states reached ``x`` (n, 4) under inputs ``u`` (n,)."""
         if self.spec.name == "balance":
             return np.ones(x.shape[0])
-        err = self.plant.angle_errors(x)
+        err = self.plant.angle_errors(x) if err is None else err
         bonus = self.spec.upright_bonus * (np.abs(err[:, 0]) < np.deg2rad(5.0))
         if self.plant.name == "acrobot":
             a1, a2, a3, a4 = self.spec.acrobot_weights
@@ -155,22 +155,24 @@ class Task:
         )
         return r + bonus  # type: ignore[no-any-return]
 
-    def end_reason(self, x: FloatArray) -> np.ndarray:
+    def end_reason(self, x: FloatArray, err: FloatArray | None = None) -> np.ndarray:
         """Index into END_REASONS of terminal conditions met by ``x`` (0 = none)."""
         reason = np.zeros(x.shape[0], dtype=np.int64)
         if self.plant.name == "cartpole":
             reason[np.abs(x[:, 0]) > self.track_limit] = END_REASONS.index("track_limit")
         if self.spec.name == "balance":
-            out = np.any(np.abs(self.plant.angle_errors(x)) > np.deg2rad(self.spec.angle_limit), 1)
+            err = self.plant.angle_errors(x) if err is None else err
+            out = np.any(np.abs(err) > np.deg2rad(self.spec.angle_limit), 1)
             reason[out & (reason == 0)] = END_REASONS.index("angle_limit")
         elif self.spec.name == "swingup":
             up = self.plant.verticality(x) >= self.spec.swingup_verticality
             reason[up & (reason == 0)] = END_REASONS.index("swung_up")
         return reason
 
-    def holding(self, x: FloatArray) -> np.ndarray:
+    def holding(self, x: FloatArray, err: FloatArray | None = None) -> np.ndarray:
         """Whether each state meets the success bar of ``swingup_balance``."""
-        ok = np.all(np.abs(self.plant.angle_errors(x)) < np.deg2rad(self.spec.success_angle), 1)
+        err = self.plant.angle_errors(x) if err is None else err
+        ok = np.all(np.abs(err) < np.deg2rad(self.spec.success_angle), 1)
         if self.plant.name == "cartpole":
             ok &= np.abs(x[:, 0]) <= self.track_limit
         return ok  # type: ignore[no-any-return]

@@ -141,15 +141,10 @@ def _train_cfg(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: int)
             for kk, v in section.items():
                 if v is not None:
                     ov.append(f"controller.{k}.{kk!s}={json.dumps(v)}")
-    gh = GlobalHydra.instance()
-    was = gh.is_initialized()
-    if was:
-        from hydra import compose as _compose
-
-        return _compose("train", overrides=ov)
+    if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)
+        return compose("train", overrides=ov)
     with initialize_config_module("hppo.conf", version_base="1.3"):
-        out = compose("train", overrides=ov)
-    return out
+        return compose("train", overrides=ov)
 
 
 def _key(tcfg: DictConfig) -> str:
@@ -398,6 +393,37 @@ def convergence_table(models: dict[tuple[str, str, str, int], Path]) -> pd.DataF
 # ---------------------------------------------------------------------------- figures
 
 
+def _first_episodes(
+    records: dict[str, Any],
+    plant: str,
+    scenario: str,
+    series: str,
+    size: tuple[float, float],
+    t_range: tuple[float, float] = (0.0, math.inf),
+    where: bool = False,
+) -> Any:
+    """A figure with the first episode of every controller under ``scenario`` against time.
+
+    ``series``: ``"angle"`` (first angle's error [deg]) or ``"verticality"``.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    ax = fig.add_subplot()
+    for name in CONTROLLERS:
+        r = records.get(f"{plant}/{name}/{scenario}")
+        if r is None:
+            continue
+        y = np.rad2deg(r.angle_errors[0, :, 0]) if series == "angle" else r.verticality[0]
+        t = np.arange(y.shape[0]) * r.dt
+        w = (t >= t_range[0]) & (t <= t_range[1])
+        start = " (from hanging)" if name in SWINGING else " (from near upright)"
+        ax.plot(t[w], y[w], label=LABELS[name] + (start if where else ""))
+    ax.set_xlabel("time [s]")
+    ax.grid(alpha=0.3)
+    return fig, ax
+
+
 def _figures(
     out: Path, plants: list[str], records: dict[str, Any], models: dict[Any, Path], cfg: DictConfig
 ) -> dict[str, list[str]]:
@@ -443,56 +469,26 @@ def _figures(
             ax.legend(fontsize=8)
         save(fig, f"{plant}_learning_curves.png", plant)
 
-        # trajectories: the first episode of every controller, no disturbance
-        fig = Figure(figsize=(8, 4.2))
-        ax = fig.add_subplot()
-        for name in CONTROLLERS:
-            r = records.get(f"{plant}/{name}/none")
-            if r is None:
-                continue
-            t = np.arange(r.angle_errors.shape[1]) * r.dt
-            where = "from hanging" if name in SWINGING else "from near upright"
-            ax.plot(t, np.rad2deg(r.angle_errors[0, :, 0]), label=f"{LABELS[name]} ({where})")
-        ax.set_xlabel("time [s]")
+        fig, ax = _first_episodes(records, plant, "none", "angle", (8, 4.2), where=True)
         ax.set_ylabel("theta1 - upright [deg]" if plant == "acrobot" else "theta - upright [deg]")
         ax.set_title(f"{plant}: trajectories (first episode, no disturbance)")
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
         save(fig, f"{plant}_trajectories.png", plant)
 
-        # push response around t = 5 s
-        fig = Figure(figsize=(8, 3.8))
-        ax = fig.add_subplot()
-        for name in CONTROLLERS:
-            r = records.get(f"{plant}/{name}/impulse")
-            if r is None:
-                continue
-            t = np.arange(r.angle_errors.shape[1]) * r.dt
-            w = (t >= 4.5) & (t <= 7.0)
-            ax.plot(t[w], np.rad2deg(r.angle_errors[0, w, 0]), label=LABELS[name])
+        fig, ax = _first_episodes(records, plant, "impulse", "angle", (8, 3.8), t_range=(4.5, 7.0))
         ax.axvspan(5.0, 5.1, color="grey", alpha=0.3, label="push (5.0-5.1 s)")
-        ax.set_xlabel("time [s]")
         ax.set_ylabel("angle error [deg]")
         ax.set_ylim(-15.0, 15.0)  # controllers that have fallen leave the plot
         ax.set_title(f"{plant}: response to the push at t = 5 s (first episode; axis +-15 deg)")
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         save(fig, f"{plant}_push_response.png", plant)
 
         if plant == "acrobot":
-            fig = Figure(figsize=(8, 3.6))
-            ax = fig.add_subplot()
-            for name in CONTROLLERS:
-                r = records.get(f"{plant}/{name}/none")
-                if r is not None:
-                    t = np.arange(r.verticality.shape[1]) * r.dt
-                    ax.plot(t, r.verticality[0], label=LABELS[name])
+            fig, ax = _first_episodes(records, plant, "none", "verticality", (8, 3.6))
             ax.axhline(0.9, color="k", ls=":", lw=0.8, label="0.9 (paper's switch)")
-            ax.set_xlabel("time [s]")
             ax.set_ylabel("verticality [1]")
             ax.set_ylim(-1.05, 1.05)
             ax.set_title("acrobot: verticality (first episode, no disturbance)")
-            ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="lower right")
             save(fig, "acrobot_verticality.png", plant)
 

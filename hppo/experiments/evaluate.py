@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -490,10 +489,8 @@ def build_evaluation(cfg: DictConfig) -> tuple[Plant[Any], TaskSpec, Disturbance
     disturbance = builders.build_disturbance(cfg.disturbance)
     name = str(cfg.controller.name)
     if name in ("ppo", "hybrid"):
-        try:
-            from hppo.rl.policy import load_controller  # type: ignore[import-not-found,unused-ignore]
-        except ImportError:
-            raise builders.ConfigError(f"controller {name} needs hppo.rl (not available)") from None
+        from hppo.rl.policy import load_controller
+
         model = cfg.get("model") or cfg.controller.get("model")
         if model is None:
             raise builders.ConfigError(
@@ -525,14 +522,9 @@ def write_csv(df: pd.DataFrame, path: Path) -> None:
 
 
 def _command(command: str | None) -> str:
-    if command is not None:
-        return command
-    try:
-        from hppo.experiments.runs import command_line
+    from hppo.experiments.runs import command_line
 
-        return command_line()
-    except ImportError:  # pragma: no cover - runs.py is the lead's
-        return " ".join(sys.argv)
+    return command if command is not None else command_line()
 
 
 def _describe(obj: Any) -> str:

@@ -9,13 +9,13 @@ import pytest
 
 from hppo.controllers.base import Controller
 from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.switching import (
     LevelSetSwitch,
     SwitchedController,
     VerticalitySwitch,
     default_lqr_weights,
-    upright_error,
 )
 from hppo.plants import make_plant
 from hppo.types import FloatArray
@@ -35,7 +35,7 @@ class LocalLQR(Controller):
         self.K, self.P, _ = lqr_design(A, B, Q, R)
 
     def control(self, x: FloatArray) -> FloatArray:
-        return -(upright_error(self.plant, x) @ self.K.T)[:, 0]
+        return -(state_error(self.plant, x) @ self.K.T)[:, 0]
 
 
 def simulate(plant: Any, ctrl: Controller, x0: FloatArray, T: float) -> dict[str, FloatArray]:

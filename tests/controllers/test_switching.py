@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hppo.controllers.base import Controller
+from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.switching import (
     LevelSetSwitch,
@@ -15,7 +16,6 @@ from hppo.controllers.switching import (
     VerticalitySwitch,
     default_lqr_weights,
     make_switch,
-    upright_error,
 )
 from hppo.plants import make_plant
 from hppo.types import FloatArray
@@ -64,7 +64,7 @@ def test_levelset_matches_hand_computation(acrobot: Any) -> None:
     np.testing.assert_allclose(rule.P, P)
     x = np.array([[np.pi + 0.05, -0.03, 0.1, -0.2], [-np.pi + 0.01, 2 * np.pi - 0.02, 0.0, 0.1]])
     e = np.array([[0.05, -0.03, 0.1, -0.2], [0.01, -0.02, 0.0, 0.1]])
-    np.testing.assert_allclose(upright_error(acrobot, x), e, atol=1e-12)
+    np.testing.assert_allclose(state_error(acrobot, x), e, atol=1e-12)
     V = np.array([ei @ P @ ei for ei in e])
     np.testing.assert_allclose(rule.value(x), V)
     assert rule.update(x, np.zeros(2, bool)).tolist() == (V < 2.0).tolist()
