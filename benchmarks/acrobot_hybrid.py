@@ -3,10 +3,11 @@
 Runs :func:`hppo.experiments.train.run_train` on the composed config
 ``hppo train plant=acrobot task=swingup_balance controller=hybrid seed=S
 eval_every=E eval_episodes=N total_steps=<budget-steps> checkpoint_every=0``
-(plus any ``--override``), i.e. exactly what the CLI runs, with run_train's
-own ``PeriodicEval`` swapped at run time for a subclass that stops training
-once ``eval/success_rate >= --target`` (default 0.95) or the wall-clock
-``--budget-seconds`` is spent.  Success is the task's own bar: every angle
+(plus any ``--override``), i.e. exactly what the CLI runs, with
+``stop_metric=eval/success_rate stop_at=<--target>`` (default 0.95) and
+``max_seconds=<--budget-seconds>``, the train settings that end training at
+the first passing evaluation or when the wall-clock budget is spent.
+Success is the task's own bar: every angle
 error below 2 deg over the last 10 s of a 20 s episode, deterministic
 policy, balancer in the loop, no shaping in evaluation, the model's
 VecNormalize statistics applied.
@@ -31,7 +32,6 @@ import math
 import shutil
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, machine, median, print_table, write_json
 from time_to_solve import compose_train
 
-import hppo.experiments.train as hppo_train
-from hppo.rl.callbacks import PeriodicEval
+from hppo.experiments.train import run_train
 
 
 def run_one(seed: int, args: argparse.Namespace) -> dict[str, Any]:
@@ -52,65 +51,34 @@ def run_one(seed: int, args: argparse.Namespace) -> dict[str, Any]:
         f"total_steps={args.budget_steps}",
         f"eval_every={args.eval_every}",
         f"eval_episodes={args.eval_episodes}",
+        "stop_metric=eval/success_rate",
+        f"stop_at={args.target}",
+        f"max_seconds={args.budget_seconds}",
         "checkpoint_every=0",
         "progress=false",
         *args.override,
     ]
     cfg = compose_train(overrides)
-    made: list[Any] = []
-    target, budget_s = args.target, args.budget_seconds
-
-    class UntilSuccess(PeriodicEval):
-        def __init__(self, *a: Any, **kw: Any) -> None:
-            super().__init__(*a, **kw)
-            self.t0 = math.nan
-            self.reached: dict[str, float] | None = None
-            self.timed_out = False
-            made.append(self)
-
-        def _on_training_start(self) -> None:
-            super()._on_training_start()
-            self.t0 = time.perf_counter()
-
-        def _on_step(self) -> bool:
-            if time.perf_counter() - self.t0 > budget_s:
-                self.timed_out = True
-                return False
-            if self.num_timesteps < self._next:
-                return True
-            self._next += self.eval_every
-            out = self.evaluate()
-            el = time.perf_counter() - self.t0
-            print(
-                f"  seed {seed}: {self.num_timesteps} steps, {el:.0f} s: success "
-                f"{out['eval/success_rate']:.2f}, return {out['eval/mean_return']:.1f}, "
-                f"switch rate {out['eval/switch_rate']:.2f}",
-                flush=True,
-            )
-            if out["eval/success_rate"] >= target:
-                self.reached = {"wall": el, "steps": float(self.num_timesteps)}
-                return False
-            return True
-
     run_dir = Path(tempfile.mkdtemp(prefix="hppo_acro_"))
-    original = hppo_train.PeriodicEval
-    hppo_train.PeriodicEval = UntilSuccess  # type: ignore[misc]
     try:
-        result = hppo_train.run_train(cfg, run_dir / "run")
+        result = run_train(cfg, run_dir / "run")
     finally:
-        hppo_train.PeriodicEval = original  # type: ignore[misc]
         if not args.keep:
             shutil.rmtree(run_dir, ignore_errors=True)
-    ev = made[0]
-    hist = ev.history
+    hist = result["evaluations"]
+    for h in hist:
+        print(f"  seed {seed}: {h['env_steps']:.0f} steps: success "
+              f"{h['eval/success_rate']:.2f}, return {h['eval/mean_return']:.1f}, "
+              f"switch rate {h['eval/switch_rate']:.2f}")  # fmt: skip
+    stop = result["stopped_early"] or {}
     best = max((h["eval/success_rate"] for h in hist), default=math.nan)
-    r = ev.reached
+    r = stop if stop.get("reason") == "stop_when" else None
     return {
         "reached": r is not None,
-        "wall": r["wall"] if r else math.inf,
-        "steps": r["steps"] if r else math.inf,
+        "wall": r["wall_time"] if r else math.inf,
+        "steps": float(r["env_steps"]) if r else math.inf,
         "best_success": best,
-        "timed_out": ev.timed_out,
+        "timed_out": stop.get("reason") == "max_seconds",
         "num_timesteps": result["num_timesteps"],
         "steps_per_second": result["steps_per_second"],
         "history": hist,

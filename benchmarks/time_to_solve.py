@@ -12,11 +12,10 @@ Both are judged by the SAME deterministic evaluation, every 5000 env steps:
 the same evaluation seed each time), mean return >= 475 = solved, and
 training stops there.  Ours is evaluated on our env (``BatchedVecEnv``, the
 model's VecNormalize statistics applied), theirs on ``CartPole-v1`` (no
-normalisation, as in the Zoo).  The hook into ``run_train`` is its own
-``PeriodicEval`` (``eval_every=5000 eval_episodes=10``) with one addition,
-returning False once solved; this script swaps it in at run time
-(``hppo.experiments.train.PeriodicEval = SolveEval``), the library is not
-edited.  Wall time to solve = from the start of ``model.learn`` to the end of
+normalisation, as in the Zoo).  Both use hppo's ``PeriodicEval``
+(``eval_every=5000 eval_episodes=10``) stopping at ``eval/mean_return >= 475``:
+for ours through ``hppo train``'s own settings, for theirs as the callback of
+``model.learn``.  Wall time to solve = from the start of ``model.learn`` to the end of
 the solving evaluation (evaluations included, for both); steps to solve =
 ``model.num_timesteps`` then.  A run that never solves within ``--budget``
 counts as ``inf``.  Medians over seeds.  Bars: our median wall time <= 0.5x
@@ -49,8 +48,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, machine, median, print_table, write_json
 
-import hppo.experiments.train as hppo_train
-from hppo.rl.callbacks import PeriodicEval
+from hppo.experiments.train import run_train
+from hppo.rl.callbacks import PeriodicEval, stop_when_at_least
 
 SOLVED_RETURN = 475.0
 EVAL_EVERY = 5000
@@ -80,39 +79,7 @@ ZOO_CARTPOLE: dict[str, Any] = {
 }
 
 
-class SolveEval(PeriodicEval):
-    """hppo's PeriodicEval that also records time/steps and stops once solved.
-
-    The signature is PeriodicEval's, so ``run_train`` builds it unchanged;
-    the fixed evaluation seed replaces the ``seed + 10_000`` run_train passes,
-    so both sides see the same evaluation seed.
-    """
-
-    def __init__(self, *a: Any, **kw: Any) -> None:
-        super().__init__(*a, **kw)
-        self.seed = EVAL_SEED
-        self.t0 = math.nan
-        self.solved_at: dict[str, float] | None = None
-
-    def _on_training_start(self) -> None:
-        super()._on_training_start()
-        self.t0 = time.perf_counter()
-
-    def _on_step(self) -> bool:
-        if self.solved_at is not None:
-            return False
-        if self.num_timesteps < self._next:
-            return True
-        self._next += self.eval_every
-        out = self.evaluate()
-        if out["eval/mean_return"] >= SOLVED_RETURN:
-            self.solved_at = {
-                "wall": time.perf_counter() - self.t0,
-                "steps": float(self.num_timesteps),
-                "return": out["eval/mean_return"],
-            }
-            return False
-        return True
+SOLVED_METRIC = "eval/mean_return"
 
 
 def compose_train(overrides: list[str]) -> Any:
@@ -142,37 +109,29 @@ def run_ours(preset: str, seed: int, budget: int, extra: list[str]) -> dict[str,
         f"total_steps={budget}",
         f"eval_every={EVAL_EVERY}",
         f"eval_episodes={EVAL_EPISODES}",
+        f"eval_seed={EVAL_SEED}",
+        f"stop_metric={SOLVED_METRIC}",
+        f"stop_at={SOLVED_RETURN}",
         "checkpoint_every=0",
         "progress=false",
         *extra,
     ]
     cfg = compose_train(overrides)
-    made: list[SolveEval] = []
-
-    class Recording(SolveEval):
-        def __init__(self, *a: Any, **kw: Any) -> None:
-            super().__init__(*a, **kw)
-            made.append(self)
-
     run_dir = Path(tempfile.mkdtemp(prefix="hppo_tts_"))
-    original = hppo_train.PeriodicEval
-    hppo_train.PeriodicEval = Recording  # type: ignore[misc]
     try:
         t0 = time.perf_counter()
-        result = hppo_train.run_train(cfg, run_dir / "run")
+        result = run_train(cfg, run_dir / "run")
         total = time.perf_counter() - t0
     finally:
-        hppo_train.PeriodicEval = original  # type: ignore[misc]
         shutil.rmtree(run_dir, ignore_errors=True)
-    ev = made[0]
-    s = ev.solved_at
+    s = result["stopped_early"]
     return {
         "solved": s is not None,
-        "wall": s["wall"] if s else math.inf,
-        "steps": s["steps"] if s else math.inf,
+        "wall": s["wall_time"] if s else math.inf,
+        "steps": float(s["env_steps"]) if s else math.inf,
         "num_timesteps": result["num_timesteps"],
         "run_train_wall": total,
-        "evals": len(ev.history),
+        "evals": len(result["evaluations"]),
         "n_envs": int(cfg.experiment.n_envs),
         "overrides": overrides,
     }
@@ -201,15 +160,16 @@ def run_theirs(seed: int, budget: int) -> dict[str, Any]:
     def make_eval(n: int) -> VecEnv:
         return DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(n)])
 
-    ev = SolveEval(make_eval, EVAL_EVERY, EVAL_EPISODES, MAX_STEPS)
+    ev = PeriodicEval(make_eval, EVAL_EVERY, EVAL_EPISODES, MAX_STEPS, seed=EVAL_SEED,
+                      stop_when=stop_when_at_least(SOLVED_METRIC, SOLVED_RETURN))  # fmt: skip
     t0 = time.perf_counter()
     model.learn(min(budget, hp["n_timesteps"]), callback=ev)
     total = time.perf_counter() - t0
-    s = ev.solved_at
+    s = ev.stopped
     return {
         "solved": s is not None,
-        "wall": s["wall"] if s else math.inf,
-        "steps": s["steps"] if s else math.inf,
+        "wall": s["wall_time"] if s else math.inf,
+        "steps": float(s["env_steps"]) if s else math.inf,
         "num_timesteps": model.num_timesteps,
         "learn_wall": total,
         "evals": len(ev.history),

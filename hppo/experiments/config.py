@@ -322,6 +322,11 @@ class TrainConfig:
     shaping_bonus: float = 10.0  #: hybrid, reward units
     shaping_lookahead: float = 2.0  #: hybrid, [s]
     progress: bool = True  #: tqdm progress bar
+    #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
+    stop_metric: Optional[str] = None
+    stop_at: Optional[float] = None
+    eval_seed: Optional[int] = None  #: evaluation starts; null = seed + 10000
+    max_seconds: Optional[float] = None  #: stop training after this wall time
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
     #: the balancer always acts every period. null: 1 for balance, else a 0.1 s period

@@ -60,6 +60,7 @@ from hppo.rl.callbacks import (
     checkpoint_dir,
     latest_checkpoint,
     save_model,
+    stop_when_at_least,
 )
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
@@ -320,10 +321,21 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     checkpointer = Checkpointer(run_dir / "checkpoints", ck_every, meta)
     callbacks: list[Any] = [ep_logger, checkpointer]
     evaluator = None
-    if eval_episodes > 0:
+    max_seconds = _get(cfg, "max_seconds", None)
+    if eval_episodes > 0 or max_seconds is not None:
+        metric, bar = _get(cfg, "stop_metric", None), _get(cfg, "stop_at", None)
+        if (metric is None) != (bar is None):
+            raise ConfigError("stop_metric and stop_at go together, e.g. "
+                              "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
+        try:
+            stop_when = None if metric is None else stop_when_at_least(str(metric), float(bar))
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        eval_seed = _get(cfg, "eval_seed", None)
         evaluator = PeriodicEval(lambda n: factory(n, shaping=False), eval_every, eval_episodes,
-                                 max_steps, seed=seed + 10_000, best_folder=run_dir / "best",
-                                 meta=meta)  # fmt: skip
+                                 max_steps, seed=seed + 10_000 if eval_seed is None else eval_seed,
+                                 best_folder=run_dir / "best", meta=meta, stop_when=stop_when,
+                                 max_seconds=max_seconds)  # fmt: skip
         callbacks.append(evaluator)
     interrupted = False
     t0 = time.perf_counter()
@@ -341,7 +353,10 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     wall = time.perf_counter() - t0
     save_model(run_dir, model, meta)
     last_eval: dict[str, float] = {}
-    if evaluator is not None and not interrupted and remaining > 0:
+    stopped = None if evaluator is None else evaluator.stopped
+    if stopped is not None and stopped["reason"] == "stop_when":
+        last_eval = {k: v for k, v in stopped.items() if k.startswith("eval/")}
+    elif evaluator is not None and eval_episodes > 0 and not interrupted and remaining > 0:
         last_eval = evaluator.evaluate()
     n_episodes = 0
     conv = None
@@ -361,6 +376,8 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         "wall_time": wall,
         "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
         "last_eval": last_eval,
+        "stopped_early": stopped,
+        "evaluations": [] if evaluator is None else evaluator.history,
         "interrupted": interrupted,
         "checkpoint": str(checkpoint_dir(run_dir / "checkpoints", model.num_timesteps))
         if interrupted

@@ -234,6 +234,12 @@ class PeriodicEval(BaseCallback):
         one to use.
     meta : dict, optional
         Metadata saved with the best model.
+    stop_when : callable, optional
+        ``stop_when(evaluation) -> bool``: stop training once an evaluation
+        passes it (see :func:`stop_when_at_least`); ``stopped`` then holds that
+        evaluation with its step count and the wall time since training began.
+    max_seconds : float, optional
+        Stop training after this much wall time (``stopped`` records it).
     """
 
     def __init__(
@@ -245,8 +251,14 @@ class PeriodicEval(BaseCallback):
         seed: int = 10_000,
         best_folder: str | Path | None = None,
         meta: dict[str, Any] | None = None,
+        stop_when: Callable[[dict[str, float]], bool] | None = None,
+        max_seconds: float | None = None,
     ) -> None:
         super().__init__()
+        self.stop_when = stop_when
+        self.max_seconds = max_seconds
+        self.stopped: dict[str, Any] | None = None
+        self._t0 = math.nan
         self.best_folder = None if best_folder is None else Path(best_folder)
         self.meta = dict(meta or {})
         self.best: tuple[float, float] | None = None
@@ -260,13 +272,23 @@ class PeriodicEval(BaseCallback):
         self.history: list[dict[str, float]] = []
 
     def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
         if self.eval_every > 0:
             self._next = (self.num_timesteps // self.eval_every + 1) * self.eval_every
 
     def _on_step(self) -> bool:
+        wall = time.perf_counter() - self._t0
+        if self.max_seconds is not None and wall > self.max_seconds:
+            self.stopped = {"reason": "max_seconds", "env_steps": self.num_timesteps,
+                            "wall_time": wall}  # fmt: skip
+            return False
         if self.eval_every > 0 and self.episodes > 0 and self.num_timesteps >= self._next:
             self._next += self.eval_every
-            self.evaluate()
+            out = self.evaluate()
+            if self.stop_when is not None and self.stop_when(out):
+                self.stopped = {"reason": "stop_when", "env_steps": self.num_timesteps,
+                                "wall_time": time.perf_counter() - self._t0, **out}  # fmt: skip
+                return False
         return True
 
     def evaluate(self) -> dict[str, float]:
@@ -296,6 +318,28 @@ class PeriodicEval(BaseCallback):
             self.best = score
             save_model(self.best_folder, self.model, {**self.meta, "best_eval": out})
         return out
+
+
+EVAL_METRICS: tuple[str, ...] = (
+    "eval/mean_return",
+    "eval/success_rate",
+    "eval/mean_length",
+    "eval/max_verticality",
+    "eval/switch_rate",
+)
+
+
+def stop_when_at_least(metric: str, bar: float) -> Callable[[dict[str, float]], bool]:
+    """A ``stop_when`` predicate: the evaluation's ``metric`` is ``>= bar``.
+
+    >>> stop_when_at_least("eval/mean_return", 475)({"eval/mean_return": 500.0})
+    True
+    """
+    if metric not in EVAL_METRICS:
+        raise ValueError(
+            f"stop_metric: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
+        )
+    return lambda out: bool(out[metric] >= bar)
 
 
 def save_model(

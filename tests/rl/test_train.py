@@ -196,3 +196,24 @@ def test_best_evaluated_model_is_kept(make_cfg: Any, tmp_path: Path) -> None:
     spec = TaskSpec(name="balance", action="discrete")
     ctrl = load_controller(make_plant("cartpole", "gymnasium"), spec, {"name": "ppo"}, best)
     assert ctrl.predict(np.zeros((2, 5), np.float32))[0].shape == (2, 1)
+
+
+def test_stop_metric_ends_training_at_the_passing_evaluation(make_cfg: Any, tmp_path: Path) -> None:
+    # an always-true bar stops at the first evaluation, long before the budget
+    res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
+                             stop_metric="eval/mean_length", stop_at=0.0, eval_seed=7),
+                    tmp_path / "r")  # fmt: skip
+    stopped = res["stopped_early"]
+    assert stopped["reason"] == "stop_when" and stopped["env_steps"] < 2048
+    assert res["num_timesteps"] < 2048 and len(res["evaluations"]) == 1
+    assert res["last_eval"]["eval/mean_length"] == stopped["eval/mean_length"]
+
+
+def test_max_seconds_and_bad_stop_settings(make_cfg: Any, tmp_path: Path) -> None:
+    res = run_train(make_cfg(total_steps=10**6, eval_episodes=0, max_seconds=0.0), tmp_path / "t")
+    assert res["stopped_early"]["reason"] == "max_seconds" and res["num_timesteps"] < 10**6
+    with pytest.raises(ConfigError, match="stop_metric and stop_at go together"):
+        run_train(make_cfg(stop_at=0.9, eval_every=512), tmp_path / "b")
+    with pytest.raises(ConfigError, match="unknown metric 'eval/sucess_rate'"):
+        run_train(make_cfg(stop_metric="eval/sucess_rate", stop_at=0.9, eval_every=512),
+                  tmp_path / "c")  # fmt: skip
