@@ -17,8 +17,9 @@ Command (from the checkout root)::
 Reference rows (no bar) for cart-pole: Gymnasium's own numpy-vectorised
 ``gym.make_vec("CartPole-v1", vectorization_mode="vector_entry_point")``
 against the same DummyVecEnv baseline, the ceiling of pure-numpy batching.
-``--prototype`` adds rows for the lean ``step_wait`` prototyped in
-``benchmarks/prototypes.py`` (not library code).
+``--full-info`` adds rows for ``BatchedVecEnv(step_info="full")`` (every
+step's info also carries state, input and time, as the single env's does)
+to show what those per-row dicts cost.
 """
 
 from __future__ import annotations
@@ -44,12 +45,10 @@ BAR_COPIES = 64
 BAR = 20.0
 
 
-def make_ours(plant: str, task: str, n: int, preset: str, lean: bool = False) -> VecEnv:
-    if lean:
-        from prototypes import LeanBatchedVecEnv
-
-        return LeanBatchedVecEnv(n, plant=plant, task=task, action="discrete", preset=preset)
-    return BatchedVecEnv(n, plant=plant, task=task, action="discrete", preset=preset)
+def make_ours(plant: str, task: str, n: int, preset: str, step_info: str = "verticality") -> VecEnv:
+    return BatchedVecEnv(
+        n, plant=plant, task=task, action="discrete", preset=preset, step_info=step_info
+    )
 
 
 def make_gym(plant: str, n: int) -> VecEnv:
@@ -100,9 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--min-vec-steps", type=int, default=100)
     ap.add_argument(
-        "--prototype",
+        "--full-info",
         action="store_true",
-        help="also time benchmarks/prototypes.py:LeanBatchedVecEnv",
+        help='also time BatchedVecEnv(step_info="full")',
     )
     ap.add_argument(
         "--no-reference",
@@ -120,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
             vec_steps = max(args.min_vec_steps, -(-args.env_steps // n))
             actions = np.random.default_rng(0).integers(0, N_ACTIONS[plant], size=(vec_steps, n))
             envs = {"ours": make_ours(plant, task, n, args.preset), "gym": make_gym(plant, n)}
-            if args.prototype:
-                envs["lean"] = make_ours(plant, task, n, args.preset, lean=True)
+            if args.full_info:
+                envs["full"] = make_ours(plant, task, n, args.preset, step_info="full")
             samples: dict[str, list[float]] = {k: [] for k in envs}
             for _ in range(args.repeats):
                 for k, e in envs.items():
@@ -146,11 +145,11 @@ def main(argv: list[str] | None = None) -> int:
                     note="" if n != BAR_COPIES else f"vs DummyVecEnv({GYM_IDS[plant]})",
                 )
             )
-            if args.prototype:
+            if args.full_info:
                 rows.append(
                     Row(
-                        f"{plant} {task} n={n} PROTOTYPE lean step_wait",
-                        median(samples["lean"]),
+                        f"{plant} {task} n={n} step_info=full",
+                        median(samples["full"]),
                         base,
                         bar,
                         unit="env-steps/s",

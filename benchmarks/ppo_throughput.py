@@ -5,7 +5,8 @@ VecNormalize, :func:`hppo.rl.ppo.build_ppo` with a preset).  Baseline: the
 *same task* as single Gymnasium envs, ``gymnasium.make("hppo/...")``
 (:class:`hppo.envs.env.HppoEnv` behind Gymnasium's standard wrappers), ``n`` of
 them in SB3's ``DummyVecEnv``, then the same VecMonitor + VecNormalize and the
-same PPO settings and seed.  ``torch.set_num_threads(1)`` for both.
+same PPO settings and seed.  One torch thread for ours (as ``hppo train``) and, by
+default, for the baseline too.
 Figure: ``total_timesteps / wall time of model.learn`` (median over
 ``--repeats``, ours and the baseline alternating).  Also reported, without a
 bar: rollout-collection frames/s (time between SB3's rollout start and end
@@ -18,7 +19,8 @@ Command (from the checkout root)::
 
 Defaults: cart-pole ``balance``, discrete, ``preset=gymnasium``,
 16 envs (``experiment.n_envs``), ``ppo=paper``, 16384 steps (8 updates).
-``--env lean`` swaps ours for ``benchmarks/prototypes.py:LeanBatchedVecEnv``.
+``--baseline-threads 0`` runs the baseline with torch's default thread count
+(what a plain SB3 script gets; ``hppo train`` sets one thread).
 """
 
 from __future__ import annotations
@@ -73,10 +75,6 @@ def make_venv(kind: str, args: argparse.Namespace) -> VecEnv:
     }
     if kind == "ours":
         return BatchedVecEnv(args.n_envs, **kw)
-    if kind == "lean":
-        from prototypes import LeanBatchedVecEnv
-
-        return LeanBatchedVecEnv(args.n_envs, **kw)
     gid = env_id(args.plant, args.task, args.action)
     return DummyVecEnv([lambda: gym.make(gid, preset=args.preset) for _ in range(args.n_envs)])
 
@@ -121,19 +119,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ppo", default="paper", help="PPOSettings preset (paper | tuned)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
-        "--env",
-        default="ours",
-        choices=["ours", "lean"],
-        help="lean = benchmarks/prototypes.py:LeanBatchedVecEnv",
+        "--baseline-threads",
+        type=int,
+        default=1,
+        help="torch threads for the baseline runs (0 = torch's default)",
     )
     args = ap.parse_args(argv)
 
-    torch.set_num_threads(1)
+    default_threads = torch.get_num_threads()
+    threads = {"ours": 1, "dummy": args.baseline_threads or default_threads}
     settings = PPOSettings.from_preset(args.ppo)
-    info = {**machine(), "torch_threads": torch.get_num_threads()}
-    samples: dict[str, list[dict[str, float]]] = {args.env: [], "dummy": []}
+    info = {**machine(), "torch_threads": threads}
+    samples: dict[str, list[dict[str, float]]] = {"ours": [], "dummy": []}
     for rep in range(args.repeats):
         for kind in samples:
+            torch.set_num_threads(threads[kind])
             r = train_once(kind, args, settings)
             samples[kind].append(r)
             print(
@@ -146,17 +146,18 @@ def main(argv: list[str] | None = None) -> int:
     def med(kind: str, key: str) -> float:
         return median([s[key] for s in samples[kind]])
 
-    o, d = args.env, "dummy"
+    o, d = "ours", "dummy"
     gid = env_id(args.plant, args.task, args.action)
     label = f"{args.plant} {args.task} {args.action} n={args.n_envs} ppo={args.ppo}"
     rows = [
         Row(
-            f"PPO frames/s, {label}" + (" PROTOTYPE lean" if o == "lean" else ""),
+            f"PPO frames/s, {label}",
             med(o, "fps"),
             med(d, "fps"),
             BAR,
             unit="frames/s",
-            note=f"baseline DummyVecEnv(gymnasium.make({gid!r}))",
+            note=f"baseline DummyVecEnv(gymnasium.make({gid!r})), "
+            f"torch threads ours {threads['ours']}, baseline {threads['dummy']}",
         ),
         Row(
             "rollout collection frames/s",
@@ -173,12 +174,11 @@ def main(argv: list[str] | None = None) -> int:
         ),
     ]
     print_table(
-        f"ppo_throughput: SB3 PPO on BatchedVecEnv vs DummyVecEnv (median of "
-        f"{args.repeats}, torch threads {info['torch_threads']})",
+        f"ppo_throughput: SB3 PPO on BatchedVecEnv vs DummyVecEnv (median of {args.repeats})",
         rows,
         info,
     )
-    name = f"ppo_throughput_{args.ppo}" + ("_lean" if o == "lean" else "")
+    name = f"ppo_throughput_{args.ppo}" + ("" if args.baseline_threads == 1 else "_threads")
     write_json(name, args, rows, info, samples)
     return 0 if rows[0].verdict == "PASS" else 1
 

@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from hppo.disturbances.base import Disturbance
 from hppo.envs.tasks import END_REASONS, Task
+from hppo.plants import kernels
 from hppo.plants.base import Plant, wrap_angle
 from hppo.types import FloatArray
 
@@ -68,6 +69,7 @@ class EpisodeBatch:
         self.steps = np.zeros(n, dtype=np.int64)
         self.u = np.zeros(n)
         self.hold_ok = np.ones(n, dtype=bool)
+        self.vert = plant.verticality(self.x)
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
 
     # -- inputs ------------------------------------------------------------------------
@@ -103,6 +105,7 @@ class EpisodeBatch:
         self.steps[rows] = 0
         self.u[rows] = 0.0
         self.hold_ok[rows] = True
+        self.vert[rows] = self.plant.verticality(x0)
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Observations float32 of the *measured* states, of all rows or of ``rows``.
@@ -114,7 +117,8 @@ class EpisodeBatch:
             y = self.disturbance.measure(self.x, self.rngs)
         else:
             y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows])
-        return np.clip(self.plant.observe(y), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        return kernels.observe(self.plant.kernel, y, OBS_BOUND).astype(np.float32)  # type: ignore[no-any-return]
 
     def step(
         self, actions: Any, active: np.ndarray | None = None
@@ -128,12 +132,13 @@ class EpisodeBatch:
         """
         u_cmd = self.inputs(actions).reshape(self.n, 1)
         u = self.disturbance.actuate(u_cmd, self.rngs)
-        u = np.clip(u, -self.plant.input_limit, self.plant.input_limit)
+        lim = self.plant.input_limit
+        u = np.clip(u, -lim, lim)
         w = self.disturbance.force(self.t)
-        with np.errstate(all="ignore"):
-            nx = self.plant.step(self.x, u, params=self.disturbance.params(), w=w)
-        finite = np.all(np.isfinite(nx), axis=1)
-        if not np.all(finite):
+        nx = self.plant.step(self.x, u, params=self.disturbance.params(), w=w)
+        finite = np.isfinite(nx).all(axis=1)
+        all_finite = bool(finite.all())
+        if not all_finite:
             nx[~finite] = self.x[~finite]
         if active is not None:
             nx[~active] = self.x[~active]
@@ -143,28 +148,28 @@ class EpisodeBatch:
             self.steps += 1
         self.x = nx
         self.u = u[:, 0]
-        self.t = (self.steps * self.plant.dt).astype(np.float64)
-        with np.errstate(all="ignore"):
-            err = self.plant.angle_errors(self.x)  # shared by reward, end and success
-            reward = self.task.reward(self.x, self.u, err)
-            reason = self.task.end_reason(self.x, err)
-        finite &= np.isfinite(reward)
-        reason[~finite] = _NON_FINITE
-        reward = np.where(finite, reward, 0.0)
+        self.t = self.steps * self.plant.dt  # type: ignore[assignment]
+        reward, reason, holding, self.vert = self.task.evaluate(self.x, self.u)
+        if not all_finite or not np.isfinite(reward).all():
+            finite &= np.isfinite(reward)
+            reason[~finite] = _NON_FINITE
+            reward[~finite] = 0.0
         terminated = reason > 0
-        truncated = (self.steps >= self.task.max_steps) & ~terminated
-        reason[truncated] = _TIME_LIMIT
+        truncated = self.steps >= self.task.max_steps
+        if truncated.any():
+            truncated &= ~terminated
+            reason[truncated] = _TIME_LIMIT
         task = self.task.spec.name
         if task == "swingup_balance":
             in_window = self.t >= self.task.hold_from - 1e-9
-            self.hold_ok &= ~in_window | self.task.holding(self.x, err)
+            self.hold_ok &= ~in_window | holding
             success = truncated & self.hold_ok
         elif task == "balance":
             success = truncated
         else:
             success = reason == _SWUNG_UP
         if active is not None:
-            reward = np.where(active, reward, 0.0)
+            reward[~active] = 0.0
             terminated &= active
             truncated &= active
             reason[~active] = 0
@@ -175,14 +180,20 @@ class EpisodeBatch:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""
         return self.infos()[i] if self.n == 1 else self.infos(np.array([i]))[0]
 
-    def infos(self, rows: np.ndarray | None = None) -> list[dict[str, Any]]:
-        """``row_info`` of every row (or of ``rows``), computed batched."""
+    def infos(self, rows: np.ndarray | None = None, full: bool = True) -> list[dict[str, Any]]:
+        """``row_info`` of every row (or of ``rows``), computed batched.
+
+        ``full=False``: only ``verticality`` (what training callbacks read
+        every step), a fraction of the cost for large batches.
+        """
+        vert = (self.vert if rows is None else self.vert[rows]).tolist()
+        if not full:
+            return [{"verticality": v} for v in vert]
         x = self.x if rows is None else self.x[rows]
         u = self.u if rows is None else self.u[rows]
         t = self.t if rows is None else self.t[rows]
-        xs = x.copy()
-        vert = self.plant.verticality(x).tolist()
+        xs = list(x.copy())
         return [
-            {"state": xs[k], "verticality": v, "input": uk, "time": tk}
-            for k, (v, uk, tk) in enumerate(zip(vert, u.tolist(), t.tolist()))
+            {"state": s, "verticality": v, "input": uk, "time": tk}
+            for s, v, uk, tk in zip(xs, vert, u.tolist(), t.tolist())
         ]

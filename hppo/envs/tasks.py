@@ -21,6 +21,9 @@ Rewards for ``swingup`` and ``swingup_balance``:
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
   the episode) forfeits all later reward.
 
+The per-step functions (reward, end reason, the success check, verticality)
+are one compiled loop over the batch, :func:`evaluate_rows`.
+
 Every episode also ends (``terminated``, reason ``non_finite``) if the state
 becomes NaN or infinite; that row keeps its last finite state.
 """
@@ -31,7 +34,9 @@ import dataclasses
 from typing import Any, Literal
 
 import numpy as np
+from numba import njit
 
+from hppo.plants import kernels
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
@@ -46,6 +51,8 @@ END_REASONS: tuple[str, ...] = (
     "swung_up",
     "non_finite",
 )
+_TASK_ID = {name: i for i, name in enumerate(TASKS)}
+_BONUS_ANGLE = float(np.deg2rad(5.0))
 _DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
 
 
@@ -116,6 +123,14 @@ class Task:
                 f"({spec.episode_time} s)"
             )
         self.track_limit = float(getattr(plant, "track_limit", np.inf))
+        self._task_id = _TASK_ID[spec.name]
+        weights = spec.acrobot_weights if plant.name == "acrobot" else spec.cartpole_weights
+        self._constants = np.array(
+            [self.track_limit, plant.input_limit, np.deg2rad(spec.angle_limit),
+             np.deg2rad(spec.success_angle), spec.swingup_verticality, spec.upright_bonus,
+             _BONUS_ANGLE, *weights],
+            dtype=np.float64,
+        )  # fmt: skip
 
     @property
     def start_state(self) -> FloatArray:
@@ -130,49 +145,91 @@ class Task:
             x0 = x0 + np.stack([r.uniform(-s, s, size=4) for r in rngs])
         return x0  # type: ignore[no-any-return]
 
-    def reward(self, x: FloatArray, u: FloatArray, err: FloatArray | None = None) -> FloatArray:
+    def evaluate(
+        self, x: FloatArray, u: FloatArray
+    ) -> tuple[FloatArray, np.ndarray, np.ndarray, FloatArray]:
+        """Reward, end reason, success check and verticality of every row, in one pass.
+
+        ``x`` (n, 4): the states reached; ``u`` (n,): the inputs applied.
+        Returns ``reward`` (n,), ``reason`` (n,) indices into END_REASONS (0 =
+        none), ``holding`` (n,) whether each state meets the ``swingup_balance``
+        bar, and the verticality (n,).
+        """
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(x.shape[0]))
+        return evaluate_rows(self.plant.kernel, self._task_id, x, u, self._constants)  # type: ignore[no-any-return]
+
+    def reward(self, x: FloatArray, u: FloatArray) -> FloatArray:
         """Per-step reward for the states reached ``x`` (n, 4) under inputs ``u`` (n,)."""
-        if self.spec.name == "balance":
-            return np.ones(x.shape[0])
-        err = self.plant.angle_errors(x) if err is None else err
-        bonus = self.spec.upright_bonus * (np.abs(err[:, 0]) < np.deg2rad(5.0))
-        if self.plant.name == "acrobot":
-            a1, a2, a3, a4 = self.spec.acrobot_weights
-            cost = (
-                a1 * (1.0 + np.cos(x[:, 0]))
-                + a2 * err[:, 1] ** 2
-                + a3 * x[:, 2] ** 2
-                + a4 * x[:, 3] ** 2
-            )
-            return -cost + bonus  # type: ignore[no-any-return]
-        cx, cw, cu = self.spec.cartpole_weights
-        v = self.plant.verticality(x)
-        r = (
-            0.5 * (1.0 + v)
-            - cx * (x[:, 0] / self.track_limit) ** 2
-            - cw * x[:, 3] ** 2
-            - cu * (u / self.plant.input_limit) ** 2
-        )
-        return r + bonus  # type: ignore[no-any-return]
+        return self.evaluate(x, u)[0]
 
-    def end_reason(self, x: FloatArray, err: FloatArray | None = None) -> np.ndarray:
+    def end_reason(self, x: FloatArray) -> np.ndarray:
         """Index into END_REASONS of terminal conditions met by ``x`` (0 = none)."""
-        reason = np.zeros(x.shape[0], dtype=np.int64)
-        if self.plant.name == "cartpole":
-            reason[np.abs(x[:, 0]) > self.track_limit] = END_REASONS.index("track_limit")
-        if self.spec.name == "balance":
-            err = self.plant.angle_errors(x) if err is None else err
-            out = np.any(np.abs(err) > np.deg2rad(self.spec.angle_limit), 1)
-            reason[out & (reason == 0)] = END_REASONS.index("angle_limit")
-        elif self.spec.name == "swingup":
-            up = self.plant.verticality(x) >= self.spec.swingup_verticality
-            reason[up & (reason == 0)] = END_REASONS.index("swung_up")
-        return reason
+        return self.evaluate(x, np.zeros(np.atleast_2d(x).shape[0]))[1]
 
-    def holding(self, x: FloatArray, err: FloatArray | None = None) -> np.ndarray:
+    def holding(self, x: FloatArray) -> np.ndarray:
         """Whether each state meets the success bar of ``swingup_balance``."""
-        err = self.plant.angle_errors(x) if err is None else err
-        ok = np.all(np.abs(err) < np.deg2rad(self.spec.success_angle), 1)
-        if self.plant.name == "cartpole":
-            ok &= np.abs(x[:, 0]) <= self.track_limit
-        return ok  # type: ignore[no-any-return]
+        return self.evaluate(x, np.zeros(np.atleast_2d(x).shape[0]))[2]
+
+
+_ANGLE_LIMIT = END_REASONS.index("angle_limit")
+_TRACK_LIMIT = END_REASONS.index("track_limit")
+_SWUNG_UP = END_REASONS.index("swung_up")
+
+
+@njit(cache=True)
+def evaluate_rows(
+    kind: int, task: int, x: FloatArray, u: FloatArray, c: FloatArray
+) -> tuple[FloatArray, np.ndarray, np.ndarray, FloatArray]:  # pragma: no cover - compiled
+    """The batch loop behind :meth:`Task.evaluate` (see the module docstring for the formulas).
+
+    ``task``: index into TASKS; ``c``: track limit, input limit, angle limit
+    [rad], success angle [rad], swing-up verticality, upright bonus, bonus
+    angle [rad], then the plant's reward weights (acrobot a1..a4, cart-pole
+    c_x, c_w, c_u).
+    """
+    n = x.shape[0]
+    reward = np.empty(n)
+    reason = np.zeros(n, dtype=np.int64)
+    hold = np.empty(n, dtype=np.bool_)
+    vert = np.empty(n)
+    track, ulim, alim, sang, sv, bonus, bang = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    for i in range(n):
+        if kind == kernels.CARTPOLE:
+            e1 = kernels.wrap(x[i, 2] - np.pi)
+            e2 = 0.0
+            v = -np.cos(x[i, 2])
+            if abs(x[i, 0]) > track:
+                reason[i] = _TRACK_LIMIT
+        else:
+            e1 = kernels.wrap(x[i, 0] - np.pi)
+            e2 = kernels.wrap(x[i, 1])
+            v = (-np.cos(x[i, 0]) - np.cos(x[i, 0] + x[i, 1])) / 2.0
+        vert[i] = v
+        worst = max(abs(e1), abs(e2))
+        if task == 0:  # balance
+            if reason[i] == 0 and worst > alim:
+                reason[i] = _ANGLE_LIMIT
+            reward[i] = 1.0
+        else:
+            if task == 1 and reason[i] == 0 and v >= sv:  # swingup
+                reason[i] = _SWUNG_UP
+            b = bonus if abs(e1) < bang else 0.0
+            if kind == kernels.CARTPOLE:
+                reward[i] = (
+                    0.5 * (1.0 + v)
+                    - c[7] * (x[i, 0] / track) ** 2
+                    - c[8] * x[i, 3] ** 2
+                    - c[9] * (u[i] / ulim) ** 2
+                    + b
+                )
+            else:
+                cost = (
+                    c[7] * (1.0 + np.cos(x[i, 0]))
+                    + c[8] * e2**2
+                    + c[9] * x[i, 2] ** 2
+                    + c[10] * x[i, 3] ** 2
+                )
+                reward[i] = b - cost
+        hold[i] = worst < sang and (kind != kernels.CARTPOLE or abs(x[i, 0]) <= track)
+    return reward, reason, hold, vert

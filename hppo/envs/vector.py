@@ -16,6 +16,8 @@ from hppo.envs.env import build_parts
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.plants import Plant
 
+STEP_INFO: tuple[str, ...] = ("verticality", "full")
+
 
 class BatchedVecEnv(VecEnv):
     """``num_envs`` copies of an :class:`~hppo.envs.env.HppoEnv`, batched.
@@ -30,6 +32,12 @@ class BatchedVecEnv(VecEnv):
     ``action_repeat = k`` holds each action for ``k`` control periods (the
     agent acts every ``k * dt`` seconds) and returns the summed reward; a copy
     whose episode ends inside the block stops there.
+
+    ``step_info`` sets what the per-step ``info`` of a running copy holds:
+    ``"verticality"`` (the default; what hppo's training callbacks read) or
+    ``"full"`` (also ``state``, ``input`` and ``time``, as
+    :class:`~hppo.envs.env.HppoEnv` gives).  The info of a copy whose
+    episode just ended is always full, with the keys above.
     """
 
     def __init__(
@@ -45,7 +53,11 @@ class BatchedVecEnv(VecEnv):
         disturbance_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
         action_repeat: int = 1,
+        step_info: str = "verticality",
     ) -> None:
+        if step_info not in STEP_INFO:
+            raise ValueError(f"step_info must be one of {STEP_INFO}, got {step_info!r}")
+        self.full_info = step_info == "full"
         if int(action_repeat) != action_repeat or action_repeat < 1:
             raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat}")
         self.action_repeat = int(action_repeat)
@@ -111,10 +123,13 @@ class BatchedVecEnv(VecEnv):
                 if not active.any():
                     break
         done = terminated | truncated
-        infos = self.batch.infos()
+        infos = self.batch.infos(full=self.full_info)
         obs = self.batch.observe()
         rows = np.flatnonzero(done)
         if rows.size:
+            if not self.full_info:
+                for i, info in zip(rows, self.batch.infos(rows)):
+                    infos[i] = info
             for i in rows:
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i])

@@ -1,4 +1,4 @@
-"""Plants: pure, batched physics (numpy only)."""
+"""Plants: pure, batched physics (numpy, with the integration step compiled by numba)."""
 
 from __future__ import annotations
 

@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.plants import kernels
 from hppo.plants.base import Plant, PlantParams, nonnegative, positive, wrap_angle
 from hppo.types import FloatArray, FloatLike
 
@@ -102,6 +103,7 @@ class Acrobot(Plant[AcrobotParams]):
     1.0
     """
 
+    kernel: ClassVar[int] = kernels.ACROBOT
     name: ClassVar[str] = "acrobot"
     state_names: ClassVar[tuple[str, ...]] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
     angle_index: ClassVar[tuple[int, ...]] = (0, 1)
@@ -128,41 +130,6 @@ class Acrobot(Plant[AcrobotParams]):
         pchanges = {k: v for k, v in overrides.items() if k in fields}
         spec.update({k: v for k, v in overrides.items() if k not in fields})
         return cls(params.replace(**pchanges), preset=preset, **spec)
-
-    @staticmethod
-    def dynamics(
-        t: float, x: FloatArray, u: FloatArray, p: Any, w: FloatArray | None = None
-    ) -> FloatArray:
-        """Batched derivatives in Spong's "book" form (as Gymnasium's Acrobot-v1)."""
-        th1, th2, d1t, d2t = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-        m1, m2, l1 = p.link_mass_1, p.link_mass_2, p.link_length_1
-        lc1, lc2, i1, i2, g = (
-            p.link_com_1,
-            p.link_com_2,
-            p.link_inertia_1,
-            p.link_inertia_2,
-            p.gravity,
-        )
-        tau1 = -p.joint_friction_1 * d1t
-        tau2 = u[..., 0] - p.joint_friction_2 * d2t
-        if w is not None:
-            tau1 = tau1 + w[..., 0]
-            tau2 = tau2 + w[..., 1]
-        c2, s2 = np.cos(th2), np.sin(th2)
-        h = m2 * l1 * lc2
-        d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
-        d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
-        phi2 = m2 * lc2 * g * np.sin(th1 + th2)
-        phi1 = (
-            -h * d2t**2 * s2
-            - 2 * h * d2t * d1t * s2
-            + (m1 * lc1 + m2 * l1) * g * np.sin(th1)
-            + phi2
-            - tau1
-        )
-        dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (m2 * lc2**2 + i2 - d2**2 / d1)
-        dd1 = -(d2 * dd2 + phi1) / d1
-        return np.stack([d1t, d2t, dd1, dd2], axis=-1)
 
     def mass_matrix(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
         """Inertia matrices ``M(theta)``, shape (n, 2, 2)."""
@@ -249,11 +216,8 @@ class Acrobot(Plant[AcrobotParams]):
         return (-np.cos(x[:, 0]) - np.cos(x[:, 0] + x[:, 1])) / 2.0  # type: ignore[no-any-return]
 
     def observe(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(x)
-        return np.stack(
-            [np.cos(x[:, 0]), np.sin(x[:, 0]), np.cos(x[:, 1]), np.sin(x[:, 1]), x[:, 2], x[:, 3]],
-            axis=-1,
-        )
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
         o = np.atleast_2d(np.asarray(obs, dtype=np.float64))

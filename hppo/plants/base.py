@@ -12,7 +12,8 @@ from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
-from hppo.plants.integrators import INTEGRATORS, integrate
+from hppo.plants import kernels
+from hppo.plants.integrators import INTEGRATORS
 from hppo.types import FloatArray, FloatLike
 
 
@@ -21,6 +22,26 @@ def wrap_angle(a: FloatLike) -> FloatArray:
     a = np.asarray(a, dtype=np.float64)
     w = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     return w  # type: ignore[no-any-return]
+
+
+_NO_W = np.zeros((1, 2))
+_NO_VLIM = np.zeros(0)
+
+
+def param_matrix(params: PlantParams, n: int) -> FloatArray:
+    """``params.matrix()``, checked to have one row or ``n`` rows."""
+    P = params.matrix()
+    if P.shape[0] not in (1, n):
+        raise ValueError(
+            f"per-row plant parameters have {P.shape[0]} rows for a batch of {n} states"
+        )
+    return P
+
+
+def external_forces(w: FloatArray, n: int) -> FloatArray:
+    """Generalised forces as a contiguous (n, 2) float array."""
+    W = np.ascontiguousarray(np.broadcast_to(np.asarray(w, dtype=np.float64), (n, 2)))
+    return W
 
 
 def positive(unit: str, doc: str = "") -> dict[str, Any]:
@@ -62,6 +83,21 @@ class PlantParams:
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
+    def matrix(self) -> FloatArray:
+        """The fields as a float matrix for :mod:`hppo.plants.kernels`: (1, k) or (n, k).
+
+        Columns in field order; one row if every field is a scalar, else one
+        row per batch row.  Computed once per (immutable) parameter set.
+        """
+        m = self.__dict__.get("_matrix")
+        if m is None:
+            cols = [np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in self.as_dict().values()]
+            m = np.ascontiguousarray(np.stack(np.broadcast_arrays(*cols), axis=-1))
+            if m.ndim != 2:
+                raise ValueError(f"{type(self).__name__}: per-row values must be 1-d arrays")
+            object.__setattr__(self, "_matrix", m)
+        return m  # type: ignore[no-any-return]
+
     def row(self, i: int) -> Any:
         """The parameters of batch row ``i`` (scalars stay scalars)."""
         out = {}
@@ -93,6 +129,8 @@ class Plant(ABC, Generic[P]):
     """
 
     name: ClassVar[str]
+    #: which equations :mod:`hppo.plants.kernels` integrates
+    kernel: ClassVar[int]
     state_names: ClassVar[tuple[str, ...]]
     #: State indices that are angles (wrapped to (-pi, pi] after each step).
     angle_index: ClassVar[tuple[int, ...]]
@@ -134,15 +172,24 @@ class Plant(ABC, Generic[P]):
         self.substeps = int(substeps)
         self.input_limit = float(input_limit)
         self.velocity_limit = velocity_limit
+        self._vlim = np.asarray(velocity_limit if velocity_limit else (), dtype=np.float64)
         self.preset = preset
 
     # -- physics, implemented per plant -------------------------------------------------
-    @staticmethod
-    @abstractmethod
+    @classmethod
     def dynamics(
-        t: float, x: FloatArray, u: FloatArray, p: Any, w: FloatArray | None = None
+        cls, t: float, x: FloatArray, u: FloatArray, p: Any, w: FloatArray | None = None
     ) -> FloatArray:
-        """Derivatives ``dx/dt`` for states ``x`` (n, 4), inputs ``u`` (n, 1)."""
+        """Derivatives ``dx/dt`` for states ``x`` (n, 4), inputs ``u`` (n, 1), parameters ``p``.
+
+        ``w`` (n, 2): external generalised forces.  The equations are in each
+        plant's module docstring and compiled in :mod:`hppo.plants.kernels`.
+        """
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        n = x.shape[0]
+        u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
+        W = _NO_W if w is None else external_forces(w, n)
+        return kernels.derivatives(cls.kernel, x, u, param_matrix(p, n), W, w is not None)  # type: ignore[no-any-return]
 
     @abstractmethod
     def energy(self, x: FloatArray, params: P | None = None) -> FloatArray:
@@ -205,19 +252,16 @@ class Plant(ABC, Generic[P]):
         Angles are wrapped to (-pi, pi] and rates clipped to ``velocity_limit``.
         The input is *not* clipped here: saturation belongs to the caller.
         """
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        u = np.asarray(u, dtype=np.float64).reshape(x.shape[0], 1)
-        p = self.params if params is None else params
-        nx = integrate(
-            self.dynamics, t, x, u, p, self.dt, method=self.integrator, substeps=self.substeps, w=w
-        )
-        ai = list(self.angle_index)
-        nx[:, ai] = wrap_angle(nx[:, ai])
-        if self.velocity_limit is not None:
-            ri = list(self.rate_index)
-            lim = np.asarray(self.velocity_limit)
-            nx[:, ri] = np.clip(nx[:, ri], -lim, lim)
-        return nx
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        n = x.shape[0]
+        u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
+        P = param_matrix(self.params if params is None else params, n)
+        W = _NO_W if w is None else external_forces(w, n)
+        vlim = _NO_VLIM if self.velocity_limit is None else self._vlim
+        return kernels.step(  # type: ignore[no-any-return]
+            self.kernel, x, u, P, W, w is not None, self.dt, self.substeps,
+            self.integrator == "euler", vlim,
+        )  # fmt: skip
 
     def nlsys_update(
         self, t: float, x: FloatArray, u: FloatArray, params: Any = None

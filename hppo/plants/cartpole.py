@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.plants import kernels
 from hppo.plants.base import Plant, PlantParams, nonnegative, positive, wrap_angle
 from hppo.types import FloatArray, FloatLike
 
@@ -90,6 +91,7 @@ class CartPole(Plant[CartPoleParams]):
     ((4, 4), (4, 1))
     """
 
+    kernel: ClassVar[int] = kernels.CARTPOLE
     name: ClassVar[str] = "cartpole"
     state_names: ClassVar[tuple[str, ...]] = ("x", "x_dot", "theta", "theta_dot")
     angle_index: ClassVar[tuple[int, ...]] = (2,)
@@ -115,29 +117,6 @@ class CartPole(Plant[CartPoleParams]):
         pchanges = {k: v for k, v in overrides.items() if k in fields}
         spec.update({k: v for k, v in overrides.items() if k not in fields})
         return cls(params.replace(**pchanges), preset=preset, **spec)
-
-    @staticmethod
-    def dynamics(
-        t: float, x: FloatArray, u: FloatArray, p: Any, w: FloatArray | None = None
-    ) -> FloatArray:
-        """Batched derivatives: ``x`` (n, 4), ``u`` (n, 1), ``w`` (n, 2) generalised forces."""
-        xd = x[..., 1]
-        th = x[..., 2]
-        thd = x[..., 3]
-        s, c = np.sin(th), np.cos(th)
-        ml = p.pole_mass * p.pole_length
-        m11 = p.cart_mass + p.pole_mass
-        m12 = ml * c
-        m22 = p.pole_inertia + p.pole_mass * p.pole_length**2
-        f1 = u[..., 0] - p.cart_friction * xd + ml * thd**2 * s
-        f2 = -p.pole_friction * thd - ml * p.gravity * s
-        if w is not None:
-            f1 = f1 + w[..., 0]
-            f2 = f2 + w[..., 1]
-        det = m11 * m22 - m12 * m12
-        xdd = (m22 * f1 - m12 * f2) / det
-        thdd = (m11 * f2 - m12 * f1) / det
-        return np.stack([xd, xdd, thd, thdd], axis=-1)
 
     def energy(self, x: FloatArray, params: CartPoleParams | None = None) -> FloatArray:
         p = self.params if params is None else params
@@ -204,8 +183,8 @@ class CartPole(Plant[CartPoleParams]):
         return -np.cos(np.atleast_2d(x)[:, 2])  # type: ignore[no-any-return]
 
     def observe(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(x)
-        return np.stack([x[:, 0], x[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2]), x[:, 3]], axis=-1)
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
         o = np.atleast_2d(np.asarray(obs, dtype=np.float64))

@@ -99,6 +99,35 @@ def test_same_seed_same_rollout() -> None:
     assert not np.array_equal(run(3), run(4))
 
 
+def test_vector_env_step_info_is_lean_unless_asked() -> None:
+    # running copies report only verticality; a copy whose episode ended, everything
+    vec = BatchedVecEnv(num_envs=8, task="balance", action="discrete", preset="gymnasium")
+    vec.seed(0)
+    vec.reset()
+    ended = 0
+    for _ in range(60):
+        _, _, done, infos = vec.step(np.ones(8, dtype=np.int64))
+        for d, info in zip(done, infos):
+            if d:
+                ended += 1
+                assert {
+                    "state",
+                    "input",
+                    "time",
+                    "verticality",
+                    "terminal_observation",
+                    "TimeLimit.truncated",
+                    "end_reason",
+                    "is_success",
+                } <= set(info)
+            else:
+                assert set(info) == {"verticality"}
+    assert ended >= 8  # pushing one way ends every episode within 60 steps
+    assert -1.0 <= info["verticality"] <= 1.0
+    with pytest.raises(ValueError, match="step_info"):
+        BatchedVecEnv(num_envs=2, step_info="all")
+
+
 @pytest.mark.parametrize("task", ["swingup_balance", "balance"])
 @pytest.mark.parametrize("disturbance", ["none", "sensor_noise", "random_init", "param_mismatch"])
 def test_vector_env_equals_single_envs(disturbance: str, task: str) -> None:
@@ -107,7 +136,7 @@ def test_vector_env_equals_single_envs(disturbance: str, task: str) -> None:
     n, seed, steps = 6, 100, 300
     kw = {"plant": "cartpole", "task": task, "disturbance": disturbance,
           "task_options": {"duration": 1.0, "hold_window": 0.5}}  # fmt: skip
-    vec = BatchedVecEnv(num_envs=n, **kw)  # type: ignore[arg-type]
+    vec = BatchedVecEnv(num_envs=n, step_info="full", **kw)  # type: ignore[arg-type]
     vec.seed(seed)
     obs_v = vec.reset()
     singles = [HppoEnv(**kw) for _ in range(n)]  # type: ignore[arg-type]

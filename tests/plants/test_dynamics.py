@@ -179,3 +179,38 @@ def test_wrap_angle_range() -> None:
     w = wrap_angle(a)
     assert np.all(w > -np.pi) and np.all(w <= np.pi)
     np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+
+
+PRESET_PAIRS = [("cartpole", "paper"), ("cartpole", "gymnasium"), ("acrobot", "paper"),
+                ("acrobot", "gymnasium")]  # fmt: skip
+
+
+@pytest.mark.parametrize("name,preset", PRESET_PAIRS)
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_compiled_step_equals_the_numpy_integrator(name: str, preset: str, substeps: int) -> None:
+    """``Plant.step`` (one compiled loop) == the generic numpy integrator on ``dynamics``."""
+    from hppo.plants.integrators import integrate
+
+    plant = make_plant(name, preset, substeps=substeps)
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-3, 3, size=(50, 4))
+    u = rng.uniform(-1, 1, size=(50, 1)) * plant.input_limit
+    w = rng.normal(size=(50, 2))
+    got = plant.step(x, u, w=w)
+    ref = integrate(plant.dynamics, 0.0, x, u, plant.params, plant.dt, method=plant.integrator,
+                    substeps=substeps, w=w)  # fmt: skip
+    ai, ri = list(plant.angle_index), list(plant.rate_index)
+    ref[:, ai] = wrap_angle(ref[:, ai])
+    if plant.velocity_limit is not None:
+        ref[:, ri] = np.clip(ref[:, ri], -np.array(plant.velocity_limit), plant.velocity_limit)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_per_row_parameters_must_match_the_batch() -> None:
+    # the compiled loop does not bounds-check: a short parameter table must be refused
+    plant = make_plant("cartpole", "paper")
+    params = plant.params.replace(pole_mass=np.array([0.5, 0.6, 0.7]))
+    with pytest.raises(ValueError, match="3 rows for a batch of 5"):
+        plant.step(np.zeros((5, 4)), np.zeros((5, 1)), params=params)
+    with pytest.raises(ValueError, match="3 rows for a batch of 2"):
+        plant.dynamics(0.0, np.zeros((2, 4)), np.zeros((2, 1)), params)

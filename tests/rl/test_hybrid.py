@@ -36,6 +36,7 @@ def make_env(shaping: bool, action: str = "continuous") -> HybridVecEnv:
         balancer=SlidingModeController(plant, variant="designed"),
         rule=VerticalitySwitch(plant, threshold=0.9),
         shaping=shaping,
+        step_info="full",  # the tests read the applied input of every row
     )
     env.seed(0)
     env.set_options([{"state": s} for s in STARTS])

@@ -1,0 +1,205 @@
+"""The plants' equations of motion and their integration step, compiled with numba.
+
+One batched step of a vector env used to be some 60 numpy calls on arrays of
+a few dozen rows (four derivative evaluations of RK4, each a dozen ufuncs and
+a ``stack``), which is call overhead, not arithmetic.  Here a whole step —
+every row, every sub-step, angle wrapping and rate clipping — is one call of
+a compiled loop.  :meth:`hppo.plants.base.Plant.step` and each plant's
+``dynamics`` call these kernels; the numpy integrators in
+:mod:`hppo.plants.integrators` remain the generic reference they are tested
+against.
+
+Parameters arrive as a matrix ``P`` of shape ``(1, k)`` (one plant for all
+rows) or ``(n, k)`` (one per row), columns in the order of the plant's
+parameter dataclass fields (:meth:`hppo.plants.base.PlantParams.matrix`).
+External generalised forces ``W`` are ``(n, 2)``; ``has_w=False`` ignores it.
+
+The kernels are compiled on first use and cached on disk (``cache=True``),
+so a new process pays the compile time (about 2 s) only once per machine.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hppo.types import FloatArray
+
+CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`
+ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, inline="always")
+def _cartpole(
+    s0: float, s1: float, s2: float, s3: float, u: float, p: FloatArray, w0: float, w1: float
+) -> tuple[float, float, float, float]:
+    """Cart-pole derivatives (module docstring of :mod:`hppo.plants.cartpole`)."""
+    mc, mp, length, inertia, g, bx, bth = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    s, c = math.sin(s2), math.cos(s2)
+    ml = mp * length
+    m11 = mc + mp
+    m12 = ml * c
+    m22 = inertia + mp * length**2
+    f1 = u - bx * s1 + ml * s3**2 * s + w0
+    f2 = -bth * s3 - ml * g * s + w1
+    det = m11 * m22 - m12 * m12
+    return s1, (m22 * f1 - m12 * f2) / det, s3, (m11 * f2 - m12 * f1) / det
+
+
+@njit(cache=True, inline="always")
+def _acrobot(
+    th1: float, th2: float, d1t: float, d2t: float, u: float, p: FloatArray, w0: float, w1: float
+) -> tuple[float, float, float, float]:
+    """Acrobot derivatives in Spong's "book" form (as Gymnasium's Acrobot-v1)."""
+    m1, m2, l1, lc1, lc2 = p[0], p[1], p[2], p[4], p[5]
+    i1, i2, g, b1, b2 = p[6], p[7], p[8], p[9], p[10]
+    tau1 = -b1 * d1t + w0
+    tau2 = u - b2 * d2t + w1
+    c2, s2 = math.cos(th2), math.sin(th2)
+    h = m2 * l1 * lc2
+    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
+    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
+    phi2 = m2 * lc2 * g * math.sin(th1 + th2)
+    phi1 = (
+        -h * d2t**2 * s2
+        - 2 * h * d2t * d1t * s2
+        + (m1 * lc1 + m2 * l1) * g * math.sin(th1)
+        + phi2
+        - tau1
+    )
+    dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (m2 * lc2**2 + i2 - d2**2 / d1)
+    dd1 = -(d2 * dd2 + phi1) / d1
+    return d1t, d2t, dd1, dd2
+
+
+@njit(cache=True, inline="always")
+def _f(
+    kind: int, s0: float, s1: float, s2: float, s3: float, u: float, p: FloatArray,
+    w0: float, w1: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    if kind == CARTPOLE:
+        return _cartpole(s0, s1, s2, s3, u, p, w0, w1)
+    return _acrobot(s0, s1, s2, s3, u, p, w0, w1)
+
+
+@njit(cache=True, inline="always")
+def wrap(a: float) -> float:
+    """Wrap to (-pi, pi] exactly as :func:`hppo.plants.base.wrap_angle`."""
+    return math.pi - np.mod(math.pi - a, TWO_PI)
+
+
+@njit(cache=True)
+def derivatives(
+    kind: int, x: FloatArray, u: FloatArray, P: FloatArray, W: FloatArray, has_w: bool
+) -> FloatArray:  # pragma: no cover - compiled
+    """``dx/dt`` of every row: ``x`` (n, 4), ``u`` (n,), ``P`` (1 or n, k)."""
+    n = x.shape[0]
+    out = np.empty((n, 4))
+    per_row = P.shape[0] > 1
+    for i in range(n):
+        p = P[i] if per_row else P[0]
+        w0 = W[i, 0] if has_w else 0.0
+        w1 = W[i, 1] if has_w else 0.0
+        a = _f(kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], p, w0, w1)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = a
+    return out
+
+
+@njit(cache=True)
+def step(
+    kind: int,
+    x: FloatArray,
+    u: FloatArray,
+    P: FloatArray,
+    W: FloatArray,
+    has_w: bool,
+    dt: float,
+    substeps: int,
+    euler: bool,
+    vlim: FloatArray,
+) -> FloatArray:  # pragma: no cover - compiled
+    """One control period of every row with ``u`` (n,) and ``W`` held.
+
+    ``substeps`` equal steps of RK4 (or explicit Euler), then the angles
+    wrapped to (-pi, pi] and, if ``vlim`` has two entries, the two rates
+    clipped to +-``vlim``.  Cart-pole state (x, x_dot, theta, theta_dot):
+    angle 2, rates 1 and 3; acrobot (theta1, theta2, rates): angles 0, 1,
+    rates 2, 3.
+    """
+    n = x.shape[0]
+    out = np.empty((n, 4))
+    per_row = P.shape[0] > 1
+    h = dt / substeps
+    h2 = h / 2.0
+    h6 = h / 6.0
+    for i in range(n):
+        p = P[i] if per_row else P[0]
+        w0 = W[i, 0] if has_w else 0.0
+        w1 = W[i, 1] if has_w else 0.0
+        ui = u[i]
+        s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        for _ in range(substeps):
+            a0, a1, a2, a3 = _f(kind, s0, s1, s2, s3, ui, p, w0, w1)
+            if euler:
+                s0, s1, s2, s3 = s0 + h * a0, s1 + h * a1, s2 + h * a2, s3 + h * a3
+                continue
+            b0, b1, b2, b3 = _f(
+                kind, s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, ui, p, w0, w1
+            )
+            c0, c1, c2, c3 = _f(
+                kind, s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, ui, p, w0, w1
+            )
+            d0, d1, d2, d3 = _f(
+                kind, s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, ui, p, w0, w1
+            )
+            s0 = s0 + h6 * (a0 + 2 * b0 + 2 * c0 + d0)
+            s1 = s1 + h6 * (a1 + 2 * b1 + 2 * c1 + d1)
+            s2 = s2 + h6 * (a2 + 2 * b2 + 2 * c2 + d2)
+            s3 = s3 + h6 * (a3 + 2 * b3 + 2 * c3 + d3)
+        if kind == CARTPOLE:
+            s2 = wrap(s2)
+            r0, r1 = s1, s3
+        else:
+            s0 = wrap(s0)
+            s1 = wrap(s1)
+            r0, r1 = s2, s3
+        if vlim.shape[0] == 2:
+            r0 = min(max(r0, -vlim[0]), vlim[0])
+            r1 = min(max(r1, -vlim[1]), vlim[1])
+        if kind == CARTPOLE:
+            s1, s3 = r0, r1
+        else:
+            s2, s3 = r0, r1
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = s0, s1, s2, s3
+    return out
+
+
+@njit(cache=True)
+def observe(kind: int, x: FloatArray, bound: float) -> FloatArray:  # pragma: no cover - compiled
+    """Observations (angles as cos, sin), each entry clipped to +-``bound``.
+
+    Cart-pole: (x, x_dot, cos th, sin th, th_dot); acrobot: (cos th1, sin th1,
+    cos th2, sin th2, th1_dot, th2_dot).
+    """
+    n = x.shape[0]
+    if kind == CARTPOLE:
+        out = np.empty((n, 5))
+        for i in range(n):
+            out[i, 0] = min(max(x[i, 0], -bound), bound)
+            out[i, 1] = min(max(x[i, 1], -bound), bound)
+            out[i, 2] = math.cos(x[i, 2])
+            out[i, 3] = math.sin(x[i, 2])
+            out[i, 4] = min(max(x[i, 3], -bound), bound)
+        return out
+    out = np.empty((n, 6))
+    for i in range(n):
+        out[i, 0] = math.cos(x[i, 0])
+        out[i, 1] = math.sin(x[i, 0])
+        out[i, 2] = math.cos(x[i, 1])
+        out[i, 3] = math.sin(x[i, 1])
+        out[i, 4] = min(max(x[i, 2], -bound), bound)
+        out[i, 5] = min(max(x[i, 3], -bound), bound)
+    return out
