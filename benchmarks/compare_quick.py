@@ -1,15 +1,13 @@
 """End-to-end wall time and peak memory of ``hppo compare`` (quick default) as a subprocess.
 
-Each measured command runs under its own small Python wrapper process, which
-reports ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` (the peak resident
-set of the largest child it waited for, KiB on Linux) and the wall time, so
-repeats and the baseline do not share one maximum.  Baseline, measured in the
+Each measured command runs under its own small Python wrapper process, in a
+session of its own, which reports the wall time, the peak of the *summed*
+resident set of every process in that session (the command and its training
+workers, sampled every 0.5 s from /proc) and, for reference,
+``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` (the largest single
+process), so repeats and the baseline do not share one maximum.  Baseline, measured in the
 same run: ``hppo --version`` (interpreter start-up plus ``import hppo``), so
 the ratio says how much more than a bare start-up ``compare`` costs; no bar.
-
-If ``hppo compare`` is not available yet (the CLI answers "'compare' is not
-available in this version of hppo", or ``hppo.experiments.compare`` cannot be
-imported) the script says so and exits with status 3.
 
 Command (from the checkout root)::
 
@@ -19,7 +17,6 @@ Command (from the checkout root)::
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import subprocess
@@ -32,16 +29,42 @@ from _common import Row, machine, median, print_table, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 HPPO = Path(sys.executable).with_name("hppo")
+WALL_BAR = 15 * 60.0  #: the issue's bars, absolute: 15 minutes, 2 GiB
+MEM_BAR_MIB = 2048.0
 
 WRAPPER = r"""
-import json, resource, subprocess, sys, time
+import json, os, resource, subprocess, sys, time
+
+def tree_rss_kib(sid):
+    # summed resident set of every process in session sid (the command and its workers)
+    total = 0
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            if int(fields[3]) != sid:  # field 6 of stat: session id
+                continue
+            with open(f"/proc/{d}/statm") as f:
+                total += int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
 t0 = time.perf_counter()
-p = subprocess.run(sys.argv[2:], cwd=sys.argv[1], capture_output=True, text=True)
+p = subprocess.Popen(sys.argv[2:], cwd=sys.argv[1], stdout=subprocess.PIPE,
+                     stderr=subprocess.PIPE, text=True, start_new_session=True)
+peak = 0
+while p.poll() is None:
+    peak = max(peak, tree_rss_kib(p.pid))
+    time.sleep(0.5)
+out, err = p.communicate()
 wall = time.perf_counter() - t0
 ru = resource.getrusage(resource.RUSAGE_CHILDREN)
 print(json.dumps({"rc": p.returncode, "wall": wall, "maxrss_kib": ru.ru_maxrss,
-                  "user": ru.ru_utime, "sys": ru.ru_stime,
-                  "stdout": p.stdout[-2000:], "stderr": p.stderr[-2000:]}))
+                  "tree_peak_kib": peak, "user": ru.ru_utime, "sys": ru.ru_stime,
+                  "stdout": out[-2000:], "stderr": err[-2000:]}))
 """
 
 
@@ -60,13 +83,6 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     info = machine()
-    if importlib.util.find_spec("hppo.experiments.compare") is None:
-        print(
-            "hppo compare is NOT AVAILABLE: hppo.experiments.compare does not exist yet "
-            "(someone else is writing it); nothing measured.",
-            file=sys.stderr,
-        )
-        return 3
     work = Path(
         tempfile.mkdtemp(prefix="hppo_compare_")
     )  # outputs/ lands here, not in the checkout
@@ -77,13 +93,16 @@ def main(argv: list[str] | None = None) -> int:
         r = measure([a.hppo, "compare", *a.args], work)
         if r["rc"] != 0:
             msg = (r["stderr"] or r["stdout"]).strip().splitlines()[-1:] or ["(no output)"]
-            if "not available" in msg[0]:
-                print(f"hppo compare is NOT AVAILABLE yet: {msg[0]}", file=sys.stderr)
-                return 3
             print(f"hppo compare FAILED (exit {r['rc']}): {msg[0]}", file=sys.stderr)
             return 4
         comp.append(r)
-        print(f"compare: {r['wall']:.1f} s, peak RSS {r['maxrss_kib'] / 1024:.0f} MiB", flush=True)
+        print(
+            f"compare: {r['wall']:.1f} s, peak RSS of all its processes "
+            f"{r['tree_peak_kib'] / 1024:.0f} MiB (largest one {r['maxrss_kib'] / 1024:.0f} MiB)",
+            flush=True,
+        )
+    wall = median([r["wall"] for r in comp])
+    mem = median([r["tree_peak_kib"] / 1024 for r in comp])
     rows = [
         Row(
             "hppo compare wall time",
@@ -92,10 +111,20 @@ def main(argv: list[str] | None = None) -> int:
             None,
             higher_is_better=False,
             unit="s",
-            note="baseline: hppo --version",
+            note=f"baseline: hppo --version; bar <= {WALL_BAR:.0f} s: "
+            + ("PASS" if wall <= WALL_BAR else "FAIL"),
         ),
         Row(
-            "hppo compare peak RSS (RUSAGE_CHILDREN)",
+            "hppo compare peak RSS, all processes summed",
+            mem,
+            median([r["tree_peak_kib"] / 1024 for r in base]),
+            None,
+            higher_is_better=False,
+            unit="MiB",
+            note=f"bar <= {MEM_BAR_MIB:.0f} MiB: " + ("PASS" if mem <= MEM_BAR_MIB else "FAIL"),
+        ),
+        Row(
+            "hppo compare peak RSS, largest process",
             median([r["maxrss_kib"] / 1024 for r in comp]),
             median([r["maxrss_kib"] / 1024 for r in base]),
             None,
