@@ -414,7 +414,11 @@ def _first_episodes(
         r = records.get(f"{plant}/{name}/{scenario}")
         if r is None:
             continue
-        y = np.rad2deg(r.angle_errors[0, :, 0]) if series == "angle" else r.verticality[0]
+        if series == "angle":
+            y = np.rad2deg(r.angle_errors[0, :, 0])
+            y[1:][np.abs(np.diff(y)) > 180.0] = np.nan  # break the line where the angle wraps
+        else:
+            y = r.verticality[0]
         t = np.arange(y.shape[0]) * r.dt
         w = (t >= t_range[0]) & (t <= t_range[1])
         start = " (from hanging)" if name in SWINGING else " (from near upright)"
@@ -422,6 +426,11 @@ def _first_episodes(
     ax.set_xlabel("time [s]")
     ax.grid(alpha=0.3)
     return fig, ax
+
+
+def _legend_outside(ax: Any, fontsize: float = 7) -> None:
+    """The legend to the right of the axes, where it hides no data."""
+    ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _figures(
@@ -436,13 +445,12 @@ def _figures(
 
     def save(fig: Figure, name: str, plant: str) -> None:
         FigureCanvasAgg(fig)
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
+        fig.savefig(out / name, dpi=110, bbox_inches="tight")  # legends outside are kept
         figs[plant].append(name)
 
     for plant in plants:
         # learning curves: mean with a 95 % CI band over seeds, PPO against the hybrid
-        fig = Figure(figsize=(7, 3.6))
+        fig = Figure(figsize=(8, 3.6))
         ax = fig.add_subplot()
         conv_proto = "convergence" if plant == "cartpole" else "main"
         col = "return" if plant == "cartpole" else "max_verticality"
@@ -460,27 +468,31 @@ def _figures(
             x = np.arange(1, n + 1)
             ax.plot(x, stats[:, 0], color=color, label=f"{LABELS[learner]} (mean of {len(curves)})")
             ax.fill_between(x, stats[:, 1], stats[:, 2], color=color, alpha=0.2, label="95 % CI")
+        bar = 475.0 if col == "return" else 0.9
+        ax.axhline(bar, color="k", ls=":", lw=0.8, label=f"convergence bar {bar:g}")
         ax.set_xlabel("training episode")
         ax.set_ylabel("return (20-episode mean)" if col == "return"
-                      else "max verticality (20-episode mean)")  # fmt: skip
-        ax.set_title(f"{plant}: learning curves")
+                      else "max verticality (20-episode mean) [1]")  # fmt: skip
+        proto = cfg.compare[plant][conv_proto]
+        ax.set_title(f"{plant}: learning curves ({proto.task}, {proto.preset} preset, "
+                     f"{proto.action} actions)")  # fmt: skip
         ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
+        _legend_outside(ax, 8)
         save(fig, f"{plant}_learning_curves.png", plant)
 
+        angle = "theta1" if plant == "acrobot" else "theta"
         fig, ax = _first_episodes(records, plant, "none", "angle", (8, 4.2), where=True)
-        ax.set_ylabel("theta1 - upright [deg]" if plant == "acrobot" else "theta - upright [deg]")
+        ax.set_ylabel(f"{angle} - upright [deg]")
         ax.set_title(f"{plant}: trajectories (first episode, no disturbance)")
-        ax.legend(fontsize=7, loc="upper right")
+        _legend_outside(ax)
         save(fig, f"{plant}_trajectories.png", plant)
 
         fig, ax = _first_episodes(records, plant, "impulse", "angle", (8, 3.8), t_range=(4.5, 7.0))
         ax.axvspan(5.0, 5.1, color="grey", alpha=0.3, label="push (5.0-5.1 s)")
-        ax.set_ylabel("angle error [deg]")
+        ax.set_ylabel(f"{angle} - upright [deg]")
         ax.set_ylim(-15.0, 15.0)  # controllers that have fallen leave the plot
         ax.set_title(f"{plant}: response to the push at t = 5 s (first episode; axis +-15 deg)")
-        ax.legend(fontsize=7)
+        _legend_outside(ax)
         save(fig, f"{plant}_push_response.png", plant)
 
         if plant == "acrobot":
@@ -489,7 +501,7 @@ def _figures(
             ax.set_ylabel("verticality [1]")
             ax.set_ylim(-1.05, 1.05)
             ax.set_title("acrobot: verticality (first episode, no disturbance)")
-            ax.legend(fontsize=7, loc="lower right")
+            _legend_outside(ax)
             save(fig, "acrobot_verticality.png", plant)
 
         r = records.get(f"{plant}/hybrid/none")
