@@ -295,6 +295,7 @@ class PPOConfig:
     vf_coef: Optional[float] = None
     max_grad_norm: Optional[float] = None
     target_kl: Optional[float] = None
+    schedule: Optional[str] = None  #: constant | linear (lr and clip decay to 0 over the budget)
     pi_layers: Optional[list[int]] = None  #: actor hidden sizes (paper 64, 64)
     vf_layers: Optional[list[int]] = None  #: critic hidden sizes
     activation: Optional[str] = None  #: relu | tanh

@@ -39,6 +39,8 @@ Two presets:
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv
 
 PRESETS: tuple[str, ...] = ("paper", "tuned")
+SCHEDULES: tuple[str, ...] = ("constant", "linear")
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}
 
 
@@ -73,6 +76,9 @@ class PPOSettings:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: float | None = None
+    #: constant | linear: learning rate and clip range decay linearly to 0 over the
+    #: budget (RL-Zoo's ``lin_`` values) with ``linear``
+    schedule: str = "constant"
     pi_layers: tuple[int, ...] = (64, 64)
     vf_layers: tuple[int, ...] = (64, 64)
     activation: str = "relu"  #: relu | tanh
@@ -86,6 +92,8 @@ class PPOSettings:
             raise ValueError(
                 f"ppo preset must be one of {[*PRESETS, 'custom']}, got {self.preset!r}"
             )
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"ppo schedule must be one of {SCHEDULES}, got {self.schedule!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(
                 f"ppo activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}"
@@ -146,6 +154,19 @@ class PPOSettings:
         return d
 
 
+def linear_schedule(initial: float) -> Callable[[float], float]:
+    """``progress_remaining * initial``: SB3's schedule for a linear decay to 0.
+
+    >>> linear_schedule(1e-3)(0.25)
+    0.00025
+    """
+    return functools.partial(_scaled, float(initial))
+
+
+def _scaled(initial: float, progress_remaining: float) -> float:
+    return initial * progress_remaining
+
+
 def build_ppo(
     venv: VecEnv,
     settings: PPOSettings,
@@ -174,6 +195,10 @@ def build_ppo(
             f"ppo batch_size ({s.batch_size}) should divide the rollout batch "
             f"({n_steps * venv.num_envs}); SB3 would train on a truncated minibatch"
         )
+    lr: float | Callable[[float], float] = s.learning_rate
+    clip: float | Callable[[float], float] = s.clip_range
+    if s.schedule == "linear":  # SB3 passes progress_remaining: 1 at the start, 0 at the end
+        lr, clip = linear_schedule(s.learning_rate), linear_schedule(s.clip_range)
     policy_kwargs = {
         "net_arch": {"pi": list(s.pi_layers), "vf": list(s.vf_layers)},
         "activation_fn": ACTIVATIONS[s.activation],
@@ -181,13 +206,13 @@ def build_ppo(
     return PPO(
         "MlpPolicy",
         venv,
-        learning_rate=s.learning_rate,
+        learning_rate=lr,
         n_steps=n_steps,
         batch_size=s.batch_size,
         n_epochs=s.n_epochs,
         gamma=s.gamma_for(dt),
         gae_lambda=s.gae_lambda,
-        clip_range=s.clip_range,
+        clip_range=clip,
         ent_coef=s.ent_coef,
         vf_coef=s.vf_coef,
         max_grad_norm=s.max_grad_norm,

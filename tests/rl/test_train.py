@@ -217,3 +217,16 @@ def test_max_seconds_and_bad_stop_settings(make_cfg: Any, tmp_path: Path) -> Non
     with pytest.raises(ConfigError, match="unknown metric 'eval/sucess_rate'"):
         run_train(make_cfg(stop_metric="eval/sucess_rate", stop_at=0.9, eval_every=512),
                   tmp_path / "c")  # fmt: skip
+
+
+def test_linear_schedule_decays_lr_and_clip_over_the_budget(make_cfg: Any, tmp_path: Path) -> None:
+    cfg = make_cfg(ppo={"preset": "paper", "schedule": "linear", "learning_rate": 1e-3,
+                        "clip_range": 0.3}, total_steps=1024, checkpoint_every=0,
+                   eval_episodes=0)  # fmt: skip
+    run_train(cfg, tmp_path / "lin")
+    model = PPO.load(tmp_path / "lin" / "model.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    assert model.clip_range(0.5) == pytest.approx(0.15)
+    with pytest.raises(ConfigError, match="schedule must be one of"):
+        run_train(make_cfg(ppo={"preset": "paper", "schedule": "cosine"}), tmp_path / "bad")
