@@ -158,11 +158,10 @@ def _train_job(args: tuple[str, str]) -> str:
     import contextlib
     import io
 
-    import torch
-
     from hppo.experiments.train import run_train
+    from hppo.rl.ppo import one_torch_thread
 
-    torch.set_num_threads(1)
+    one_torch_thread()
     cfg = OmegaConf.create(yaml_text)
     assert isinstance(cfg, DictConfig)
     out = Path(folder)
@@ -538,6 +537,9 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """The Hydra task of ``hppo compare``."""
     import time
 
+    from hppo.rl.ppo import one_torch_thread
+
+    one_torch_thread()  # the evaluations run PPO policies in this process
     t0 = time.perf_counter()
     plants = [str(cfg.plant.name)] if cfg.get("plant") else ["cartpole", "acrobot"]
     seeds = int(cfg.seeds)

@@ -572,6 +572,9 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     Returns the headline figures: ``success_rate`` with ``success_ci``, and the
     mean of every metric.
     """
+    from hppo.rl.ppo import one_torch_thread
+
+    one_torch_thread()
     run_dir = Path(run_dir)
     files = list(OUTPUT_FILES) + (list(PLOT_FILES) if cfg.get("plots", True) else [])
     existing = [f for f in files if (run_dir / f).exists()]

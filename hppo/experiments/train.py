@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import torch
 from omegaconf import DictConfig, OmegaConf
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CallbackList
@@ -64,7 +63,7 @@ from hppo.rl.callbacks import (
 )
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
-from hppo.rl.ppo import PPOSettings, build_ppo
+from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 
 log = logging.getLogger(__name__)
 
@@ -249,7 +248,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     episodes, ``episodes_to_converge`` (:func:`episodes_to_converge`), wall
     time, steps per second, the last evaluation and ``interrupted``.
     """
-    torch.set_num_threads(1)
+    one_torch_thread()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     plant = build_plant(cfg.plant)

@@ -154,6 +154,18 @@ class PPOSettings:
         return d
 
 
+def one_torch_thread() -> None:
+    """Run torch on one thread, as every hppo command does.
+
+    The networks here are tiny (2 x 64): a second intra-op thread saves
+    nothing and, on a 2-core machine with a sweep or a second job running,
+    spin-waiting threads make each small matmul milliseconds slow (measured:
+    ``hppo evaluate`` of an acrobot policy spent 19 s of 38 s in 6000
+    ``linear`` calls, 3 ms each, with two other jobs on the cores).
+    """
+    torch.set_num_threads(1)
+
+
 def linear_schedule(initial: float) -> Callable[[float], float]:
     """``progress_remaining * initial``: SB3's schedule for a linear decay to 0.
 
