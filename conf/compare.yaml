@@ -17,9 +17,9 @@ compare:
       preset: gymnasium
       task: balance
       action: discrete
-      total_steps: 30000
-      ppo: tuned
-      n_envs: 8
+      total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
+      ppo: balance
+      n_envs: 4  # ppo=balance: rollouts of 4 x 32 steps
     main:
       preset: paper
       task: swingup_balance

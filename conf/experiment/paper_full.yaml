@@ -9,8 +9,6 @@ experiment:
   episodes: 100
 compare:
   cartpole:
-    convergence:
-      total_steps: 100000
     main:
       total_steps: 500000
       eval_every: 25000  # keep the best evaluated model (PPO can get worse)

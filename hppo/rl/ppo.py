@@ -31,6 +31,22 @@ Two presets:
     where paper's fell to 294.  One seed: a starting point for
     ``hparams_search``, not a result.
 
+``balance``
+    For the Gym balance task (cart-pole, ``gymnasium`` preset, discrete
+    actions), chosen to reach a 20-episode rolling mean training return of
+    475 in few *episodes*: small rollouts (128 transitions: 4 envs x 32
+    steps) updated often and hard (20 epochs of minibatch 64, lr 1e-3,
+    ``target_kl`` 0.02 to stop an epoch loop that moves too far), learning
+    rate and clip decaying linearly over the budget, gamma 0.99, GAE 0.95.
+    Found by a hand search, 5 seeds per setting, 50k steps, median
+    episodes to converge ("never" counted as infinite): the ``paper`` preset
+    270, ``tuned`` 327; 4 x 32 with gamma 0.98 and GAE 0.8 161 (constant lr)
+    and 109 (linear, but 2 of 5 seeds never converged); gamma 0.99 with GAE
+    0.8: 169; gamma 0.99 with GAE 0.95 (this preset): 89, 117, 122, 126,
+    137 -> 122, every seed converging.  With 1 env (rollouts 64 or 128) or
+    8 envs x 32 (RL-Zoo's CartPole-v1 values) 3 of 5 seeds did not converge.
+    Budget 50k: the linear schedule ties the decay to ``total_steps``.
+
 >>> s = PPOSettings.from_preset("paper")
 >>> s.n_steps(n_envs=8), s.gamma, s.pi_layers
 (256, 0.99, (64, 64))
@@ -48,7 +64,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv
 
-PRESETS: tuple[str, ...] = ("paper", "tuned")
+PRESETS: tuple[str, ...] = ("paper", "tuned", "balance")
 SCHEDULES: tuple[str, ...] = ("constant", "linear")
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}
 
@@ -118,6 +134,9 @@ class PPOSettings:
         base: dict[str, Any] = {"preset": preset}
         if preset == "tuned":
             base.update(gamma=None, horizon=2.0, batch_size=256, gae_lambda=0.95, norm_reward=True)
+        elif preset == "balance":
+            base.update(rollout_batch=128, batch_size=64, n_epochs=20, learning_rate=1e-3,
+                        gamma=0.99, gae_lambda=0.95, target_kl=0.02, schedule="linear")  # fmt: skip
         elif preset not in PRESETS:
             raise ValueError(f"ppo preset must be one of {list(PRESETS)}, got {preset!r}")
         fields = {f.name for f in dataclasses.fields(cls)}
