@@ -140,10 +140,12 @@ class Task:
     def initial_states(self, rngs: Any) -> FloatArray:
         """One start state per generator, drawn as ``start + U(-spread, spread)``."""
         s = self.spec.start_spread
-        x0 = np.tile(self.start_state, (len(rngs), 1))
-        if s > 0 and len(rngs):
-            x0 = x0 + np.stack([r.uniform(-s, s, size=4) for r in rngs])
-        return x0  # type: ignore[no-any-return]
+        x0 = np.zeros((len(rngs), 4))
+        if s > 0:
+            for k, r in enumerate(rngs):
+                x0[k] = r.uniform(-s, s, size=4)
+        x0 += self.start_state
+        return x0
 
     def evaluate(
         self, x: FloatArray, u: FloatArray

@@ -1,0 +1,22 @@
+"""Learning itself, at real budgets (minutes): ``pytest -m slow``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hppo.experiments.train import run_train
+
+
+@pytest.mark.slow
+def test_ppo_balance_preset_converges_within_the_issue_bar(make_cfg: Any, tmp_path: Path) -> None:
+    # the Gym balance task as in hppo compare's convergence row: ppo=balance, 4 envs, 50k
+    # steps; seed 0 converged at episode 84 when measured (bar: <= 150)
+    cfg = make_cfg(ppo={"preset": "balance", "rollout_batch": None, "batch_size": None,
+                        "n_epochs": None}, total_steps=50_000, checkpoint_every=0,
+                   eval_episodes=0)  # fmt: skip
+    result = run_train(cfg, tmp_path / "run")
+    assert result["episodes_to_converge"] is not None
+    assert result["episodes_to_converge"] <= 150
