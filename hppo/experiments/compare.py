@@ -78,7 +78,8 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "cartpole": [
         ("convergence_episodes", ("-",), "episodes",
          "training episodes until the 20-episode rolling mean return >= 475 of 500 "
-         "(Gym balance task: gymnasium preset, discrete push left/right), per seed"),
+         "(Gym balance task: gymnasium preset, discrete push left/right); median over "
+         "seeds, a seed that never gets there counting as infinite"),
         ("success", ("none", "impulse", "sensor_noise", "random_init", "param_mismatch"), "%",
          "episodes meeting the task's bar (swingup_balance: every angle error < 2 deg over "
          "the last 10 s of 20 s; balance: no fall for 10 s), Wilson 95 % CI"),
@@ -95,7 +96,7 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "acrobot": [
         ("convergence_episodes", ("-",), "episodes",
          "training episodes until the 20-episode rolling mean of each episode's max "
-         "verticality passes 0.9 (the SPEC's swing-up episodes), per seed"),
+         "verticality passes 0.9 (the SPEC's swing-up episodes); median over seeds"),
         ("success", ("none", "impulse", "sensor_noise", "random_init", "param_mismatch"), "%",
          "episodes meeting the task's bar (swingup_balance: |e1|, |e2| < 2 deg over the "
          "last 10 s of 20 s; balance: no fall for 10 s), Wilson 95 % CI"),
@@ -317,6 +318,22 @@ def _cell(values: pd.Series, metric: str) -> tuple[str, float, float, float, int
     return f"{m:.3g} ± {(hi - lo) / 2:.2g}", m, lo, hi, n
 
 
+def _convergence_cell(v: pd.Series) -> str:
+    """Median episodes to converge over seeds (a seed that never converged counts as
+    infinite, as in the issue's bar), then the mean ± 95 % CI of the seeds that did."""
+    if not len(v):
+        return "n/a"
+    never = int(v.isna().sum())
+    med = float(np.median(v.fillna(math.inf)))
+    text = "never" if not np.isfinite(med) else f"{med:.0f}"
+    text += f" (median of {len(v)}"
+    if never:
+        text += f", {never} never"
+    if never < len(v):
+        text += f"; mean {_cell(v.dropna(), 'convergence_episodes')[0]}"
+    return text + ")"
+
+
 def build_table(plant: str, episodes: pd.DataFrame, convergence: pd.DataFrame) -> pd.DataFrame:
     """Rows (metric, scenario); per controller a cell, and the paper's claim beside it."""
     out = []
@@ -326,9 +343,9 @@ def build_table(plant: str, episodes: pd.DataFrame, convergence: pd.DataFrame) -
             for c in CONTROLLERS:
                 if metric == "convergence_episodes":
                     v = convergence.query("plant == @plant and controller == @c")["episodes"]
-                    text = _cell(v, metric)[0] if len(v) else "n/a"
-                    if len(v) and v.isna().any():
-                        text += f" ({int(v.isna().sum())} of {len(v)} seeds never)"
+                    text = _convergence_cell(v)
+                elif metric == "swingup_time_s" and c in BALANCING:
+                    text = "n/a (starts upright)"
                 else:
                     sel = episodes.query(
                         "plant == @plant and controller == @c and scenario == @scenario"
