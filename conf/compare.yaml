@@ -24,7 +24,8 @@ compare:
       preset: paper
       task: swingup_balance
       action: continuous
-      total_steps: 50000
+      total_steps: 100000
+      eval_every: 25000  # keep the best evaluated model (PPO can get worse)
       action_repeat: 5
       ppo: tuned
   acrobot:
@@ -37,6 +38,7 @@ compare:
       preset: paper
       task: swingup_balance
       action: continuous
-      total_steps: 50000
+      total_steps: 200000
+      eval_every: 50000
       action_repeat: 10
       ppo: tuned

@@ -343,7 +343,7 @@ class LearnerProtocol:
     action: str = "continuous"
     total_steps: int = 50_000  #: agent steps
     action_repeat: int = 1
-    ppo: str = "tuned"  #: paper | tuned
+    ppo: str = "tuned"  #: paper | tuned | balance
     n_envs: int = 16
     #: evaluate every N agent steps and keep the best model (0: keep the last)
     eval_every: int = 0
