@@ -25,6 +25,15 @@ Command (from the checkout root)::
 
     .venv/bin/python benchmarks/time_to_solve.py --seeds 5
     .venv/bin/python benchmarks/time_to_solve.py --seeds 2 --presets tuned paper
+
+The setting that meets both bars (measured twice, 5 seeds: 0.15x and 0.18x wall,
+5k vs 20k steps): ``ppo=balance`` with 8 envs x 32 steps, one minibatch of 256,
+6 epochs, lr 2e-3 (linear decay over the 100k budget)::
+
+    .venv/bin/python benchmarks/time_to_solve.py --seeds 5 --presets balance \
+        --override experiment.n_envs=8 --override ppo.rollout_batch=256 \
+        --override ppo.batch_size=256 --override ppo.n_epochs=6 \
+        --override ppo.learning_rate=0.002
 """
 
 from __future__ import annotations
