@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,31 +57,30 @@ def make_gym(plant: str, n: int) -> VecEnv:
     return DummyVecEnv([lambda: gym.make(gid) for _ in range(n)])
 
 
-def steps_per_second(venv: VecEnv, actions: np.ndarray, warmup: int = 5) -> float:
-    """Env-steps/s of ``venv`` stepping through ``actions`` (vec_steps, n)."""
-    venv.seed(0)
-    venv.reset()
+def timed_steps(step: Callable[[np.ndarray], Any], actions: np.ndarray, warmup: int = 5) -> float:
+    """Env-steps/s of ``step`` called on each row of ``actions`` (vec_steps, n), after a warm-up."""
     for a in actions[:warmup]:
-        venv.step(a)
+        step(a)
     t0 = time.perf_counter()
     for a in actions:
-        venv.step(a)
-    dt = time.perf_counter() - t0
-    return actions.size / dt
+        step(a)
+    return actions.size / (time.perf_counter() - t0)
 
 
-def gym_vector_steps_per_second(n: int, actions: np.ndarray, warmup: int = 5) -> float:
+def steps_per_second(venv: VecEnv, actions: np.ndarray) -> float:
+    """Env-steps/s of an SB3 ``venv`` (seeded 0, reset) stepping through ``actions``."""
+    venv.seed(0)
+    venv.reset()
+    return timed_steps(venv.step, actions)
+
+
+def gym_vector_steps_per_second(n: int, actions: np.ndarray) -> float:
     """Reference: Gymnasium's own numpy-vectorised CartPole (``vector_entry_point``)."""
     e = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
     e.reset(seed=0)
-    for a in actions[:warmup]:
-        e.step(a)
-    t0 = time.perf_counter()
-    for a in actions:
-        e.step(a)
-    dt = time.perf_counter() - t0
+    rate = timed_steps(e.step, actions)
     e.close()
-    return actions.size / dt
+    return rate
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -161,14 +161,6 @@ class Task:
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(x.shape[0]))
         return evaluate_rows(self.plant.kernel, self._task_id, x, u, self._constants)  # type: ignore[no-any-return]
 
-    def reward(self, x: FloatArray, u: FloatArray) -> FloatArray:
-        """Per-step reward for the states reached ``x`` (n, 4) under inputs ``u`` (n,)."""
-        return self.evaluate(x, u)[0]
-
-    def end_reason(self, x: FloatArray) -> np.ndarray:
-        """Index into END_REASONS of terminal conditions met by ``x`` (0 = none)."""
-        return self.evaluate(x, np.zeros(np.atleast_2d(x).shape[0]))[1]
-
     def holding(self, x: FloatArray) -> np.ndarray:
         """Whether each state meets the success bar of ``swingup_balance``."""
         return self.evaluate(x, np.zeros(np.atleast_2d(x).shape[0]))[2]
@@ -197,16 +189,9 @@ def evaluate_rows(
     vert = np.empty(n)
     track, ulim, alim, sang, sv, bonus, bang = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
     for i in range(n):
-        if kind == kernels.CARTPOLE:
-            e1 = kernels.wrap(x[i, 2] - np.pi)
-            e2 = 0.0
-            v = -np.cos(x[i, 2])
-            if abs(x[i, 0]) > track:
-                reason[i] = _TRACK_LIMIT
-        else:
-            e1 = kernels.wrap(x[i, 0] - np.pi)
-            e2 = kernels.wrap(x[i, 1])
-            v = (-np.cos(x[i, 0]) - np.cos(x[i, 0] + x[i, 1])) / 2.0
+        e1, e2, v = kernels.errors_and_verticality(kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3])
+        if kind == kernels.CARTPOLE and abs(x[i, 0]) > track:
+            reason[i] = _TRACK_LIMIT
         vert[i] = v
         worst = max(abs(e1), abs(e2))
         if task == 0:  # balance

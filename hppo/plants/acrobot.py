@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hppo.plants import kernels
-from hppo.plants.base import Plant, PlantParams, nonnegative, positive, wrap_angle
+from hppo.plants.base import Plant, PlantParams, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
 
@@ -207,13 +207,11 @@ class Acrobot(Plant[AcrobotParams]):
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(x)
-        return np.stack([wrap_angle(x[:, 0] - np.pi), wrap_angle(x[:, 1])], axis=-1)
+        return self._errors_and_verticality(x)[0][:, :2]
 
     def verticality(self, x: FloatArray) -> FloatArray:
         """Paper eq. 14 with the sign fixed: ``(-cos th1 - cos(th1 + th2)) / 2``."""
-        x = np.atleast_2d(x)
-        return (-np.cos(x[:, 0]) - np.cos(x[:, 0] + x[:, 1])) / 2.0  # type: ignore[no-any-return]
+        return self._errors_and_verticality(x)[1]
 
     def observe(self, x: FloatArray) -> FloatArray:
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))

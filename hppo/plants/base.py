@@ -230,6 +230,11 @@ class Plant(ABC, Generic[P]):
     def hanging(self) -> FloatArray:
         return self.equilibria()["hanging"]
 
+    def _errors_and_verticality(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Angle errors (n, 2) and verticality (n,), from :mod:`hppo.plants.kernels`."""
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        return kernels.errors_rows(self.kernel, x)  # type: ignore[no-any-return]
+
     def derivatives(
         self, x: FloatArray, u: FloatArray, params: P | None = None, w: FloatArray | None = None
     ) -> FloatArray:

@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hppo.plants import kernels
-from hppo.plants.base import Plant, PlantParams, nonnegative, positive, wrap_angle
+from hppo.plants.base import Plant, PlantParams, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
 
@@ -176,11 +176,10 @@ class CartPole(Plant[CartPoleParams]):
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(x)
-        return wrap_angle(x[:, 2:3] - np.pi)
+        return self._errors_and_verticality(x)[0][:, :1]
 
     def verticality(self, x: FloatArray) -> FloatArray:
-        return -np.cos(np.atleast_2d(x)[:, 2])  # type: ignore[no-any-return]
+        return self._errors_and_verticality(x)[1]
 
     def observe(self, x: FloatArray) -> FloatArray:
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))

@@ -92,6 +92,39 @@ def wrap(a: float) -> float:
     return math.pi - np.mod(math.pi - a, TWO_PI)
 
 
+@njit(cache=True, inline="always")
+def clamp(a: float, lim: float) -> float:
+    """``a`` clipped to [-lim, lim]."""
+    return min(max(a, -lim), lim)
+
+
+@njit(cache=True, inline="always")
+def errors_and_verticality(
+    kind: int, s0: float, s1: float, s2: float, s3: float
+) -> tuple[float, float, float]:
+    """Wrapped angle errors from upright (e1, e2; e2 = 0 for the cart-pole) and verticality.
+
+    Verticality: ``-cos th`` (cart-pole); ``(-cos th1 - cos(th1 + th2)) / 2``
+    (acrobot, paper eq. 14 with the sign fixed).
+    """
+    if kind == CARTPOLE:
+        return wrap(s2 - math.pi), 0.0, -math.cos(s2)
+    return wrap(s0 - math.pi), wrap(s1), (-math.cos(s0) - math.cos(s0 + s1)) / 2.0
+
+
+@njit(cache=True)
+def errors_rows(kind: int, x: FloatArray) -> tuple[FloatArray, FloatArray]:  # pragma: no cover
+    """:func:`errors_and_verticality` of every row: errors (n, 2), verticality (n,)."""
+    n = x.shape[0]
+    err = np.empty((n, 2))
+    vert = np.empty(n)
+    for i in range(n):
+        err[i, 0], err[i, 1], vert[i] = errors_and_verticality(
+            kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        )
+    return err, vert
+
+
 @njit(cache=True)
 def derivatives(
     kind: int, x: FloatArray, u: FloatArray, P: FloatArray, W: FloatArray, has_w: bool
@@ -160,20 +193,15 @@ def step(
             s1 = s1 + h6 * (a1 + 2 * b1 + 2 * c1 + d1)
             s2 = s2 + h6 * (a2 + 2 * b2 + 2 * c2 + d2)
             s3 = s3 + h6 * (a3 + 2 * b3 + 2 * c3 + d3)
+        clip = vlim.shape[0] == 2
         if kind == CARTPOLE:
             s2 = wrap(s2)
-            r0, r1 = s1, s3
+            if clip:
+                s1, s3 = clamp(s1, vlim[0]), clamp(s3, vlim[1])
         else:
-            s0 = wrap(s0)
-            s1 = wrap(s1)
-            r0, r1 = s2, s3
-        if vlim.shape[0] == 2:
-            r0 = min(max(r0, -vlim[0]), vlim[0])
-            r1 = min(max(r1, -vlim[1]), vlim[1])
-        if kind == CARTPOLE:
-            s1, s3 = r0, r1
-        else:
-            s2, s3 = r0, r1
+            s0, s1 = wrap(s0), wrap(s1)
+            if clip:
+                s2, s3 = clamp(s2, vlim[0]), clamp(s3, vlim[1])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = s0, s1, s2, s3
     return out
 
@@ -189,11 +217,11 @@ def observe(kind: int, x: FloatArray, bound: float) -> FloatArray:  # pragma: no
     if kind == CARTPOLE:
         out = np.empty((n, 5))
         for i in range(n):
-            out[i, 0] = min(max(x[i, 0], -bound), bound)
-            out[i, 1] = min(max(x[i, 1], -bound), bound)
+            out[i, 0] = clamp(x[i, 0], bound)
+            out[i, 1] = clamp(x[i, 1], bound)
             out[i, 2] = math.cos(x[i, 2])
             out[i, 3] = math.sin(x[i, 2])
-            out[i, 4] = min(max(x[i, 3], -bound), bound)
+            out[i, 4] = clamp(x[i, 3], bound)
         return out
     out = np.empty((n, 6))
     for i in range(n):
@@ -201,6 +229,6 @@ def observe(kind: int, x: FloatArray, bound: float) -> FloatArray:  # pragma: no
         out[i, 1] = math.sin(x[i, 0])
         out[i, 2] = math.cos(x[i, 1])
         out[i, 3] = math.sin(x[i, 1])
-        out[i, 4] = min(max(x[i, 2], -bound), bound)
-        out[i, 5] = min(max(x[i, 3], -bound), bound)
+        out[i, 4] = clamp(x[i, 2], bound)
+        out[i, 5] = clamp(x[i, 3], bound)
     return out
