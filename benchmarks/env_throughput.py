@@ -46,7 +46,7 @@ BAR_COPIES = 64
 BAR = 20.0
 
 
-def make_ours(plant: str, task: str, n: int, preset: str, step_info: str = "verticality") -> VecEnv:
+def make_ours(plant: str, task: str, n: int, preset: str, step_info: str = "none") -> VecEnv:
     return BatchedVecEnv(
         n, plant=plant, task=task, action="discrete", preset=preset, step_info=step_info
     )

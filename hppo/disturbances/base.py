@@ -69,5 +69,16 @@ class Disturbance:
         """What the sensors report of the true states ``x`` (n, 4); never modifies ``x``."""
         return x
 
+    #: the hooks a simulation calls, in the order of the module docstring
+    HOOKS: ClassVar[tuple[str, ...]] = ("reset_rows", "params", "force", "actuate", "measure")
+
+    def overridden_hooks(self) -> frozenset[str]:
+        """The hooks this disturbance changes (the others are the identity of :class:`Disturbance`).
+
+        A batch may skip the identity hooks (a compiled step does).
+        """
+        cls = type(self)
+        return frozenset(h for h in self.HOOKS if getattr(cls, h) is not getattr(Disturbance, h))
+
     def describe(self) -> dict[str, Any]:
         return {"disturbance": self.name}

@@ -6,20 +6,20 @@ single env is this engine with ``n = 1``, so the two cannot drift apart.
 
 from __future__ import annotations
 
+import ctypes
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from hppo.disturbances.base import Disturbance
-from hppo.envs.tasks import END_REASONS, Task
+from hppo.envs import stepping
+from hppo.envs.tasks import Task
 from hppo.plants import kernels
-from hppo.plants.base import Plant, wrap_angle
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
-_NON_FINITE = END_REASONS.index("non_finite")
-_TIME_LIMIT = END_REASONS.index("time_limit")
-_SWUNG_UP = END_REASONS.index("swung_up")
 #: observations are clipped to +-OBS_BOUND (cos/sin never get there; rates only if diverging)
 OBS_BOUND = 1e6
 #: discrete actions as fractions of the input limit
@@ -52,7 +52,13 @@ class EpisodeBatch:
     disturbance : Disturbance
     n : int
         Number of copies.
+
+    Row ``i`` draws everything random (its start states, its disturbance)
+    from ``rngs[i]``; ``rngs`` is replaced as a whole, never item by item.
     """
+
+    #: the disturbance hooks :meth:`step_restart` does without (it needs them to be the identity)
+    RESTART_HOOKS = frozenset({"reset_rows", "actuate", "force", "measure"})
 
     def __init__(self, plant: Plant[Any], task: Task, disturbance: Disturbance, n: int) -> None:
         if n < 1:
@@ -70,17 +76,45 @@ class EpisodeBatch:
         self.u = np.zeros(n)
         self.hold_ok = np.ones(n, dtype=bool)
         self.vert = plant.verticality(self.x)
-        self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self.max_vert = self.vert.copy()
+        hooks = disturbance.overridden_hooks()
+        self._passive = not (self.RESTART_HOOKS & hooks)
+        # the plant's step arguments, if no disturbance changes the parameters
+        self._fixed_args = None if "params" in hooks else plant.step_args(n)
+        self.rngs = [np.random.default_rng() for _ in range(n)]
+
+    @property
+    def rngs(self) -> tuple[np.random.Generator, ...]:
+        """One generator per row."""
+        return self._rngs
+
+    @rngs.setter
+    def rngs(self, rngs: Sequence[np.random.Generator]) -> None:
+        rngs = tuple(rngs)
+        if len(rngs) != self.n:
+            raise ValueError(f"need one generator per row ({self.n}), got {len(rngs)}")
+        self._rngs = rngs
+        # the rows' bit generators for the compiled restart (one kind, so one next_double)
+        iface = [r.bit_generator.ctypes for r in rngs]
+        draws = {ctypes.cast(c.next_double, ctypes.c_void_p).value for c in iface}
+        self._draw = draws.pop() if len(draws) == 1 else None
+        self._states = np.array([c.state_address for c in iface], dtype=np.int64)
+
+    @property
+    def can_restart(self) -> bool:
+        """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use."""
+        return self._passive and self._draw is not None
 
     # -- inputs ------------------------------------------------------------------------
     def inputs(self, actions: Any) -> FloatArray:
         """Physical inputs (n,) for a batch of actions."""
         a = np.asarray(actions)
         if self.discrete:
-            idx = a.reshape(self.n).astype(np.int64)
-            if np.any((idx < 0) | (idx >= len(self._table))):
+            idx = a.reshape(self.n).astype(np.int64, copy=False)
+            u, ok = stepping.discrete_inputs(idx, self._table)
+            if not ok:
                 raise ValueError(f"discrete actions must be in 0..{len(self._table) - 1}, got {a}")
-            return self._table[idx]  # type: ignore[no-any-return]
+            return u  # type: ignore[no-any-return]
         a = a.astype(np.float64).reshape(self.n)
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0) * self.plant.input_limit  # type: ignore[no-any-return]
 
@@ -97,15 +131,9 @@ class EpisodeBatch:
             x0 = np.broadcast_to(np.asarray(states, dtype=np.float64), (rows.size, 4)).copy()
             if not np.all(np.isfinite(x0)):
                 raise ValueError(f"start state must be finite, got {x0}")
-        x0 = self.disturbance.reset_rows(rows, x0, rngs)
-        ai = list(self.plant.angle_index)
-        x0[:, ai] = wrap_angle(x0[:, ai])
-        self.x[rows] = x0
-        self.t[rows] = 0.0
-        self.steps[rows] = 0
-        self.u[rows] = 0.0
-        self.hold_ok[rows] = True
-        self.vert[rows] = self.plant.verticality(x0)
+        x0 = np.ascontiguousarray(self.disturbance.reset_rows(rows, x0, rngs), dtype=np.float64)
+        stepping.start_rows(self.plant.kernel, rows, x0, self.x, self.t, self.steps, self.u,
+                            self.hold_ok, self.vert, self.max_vert)  # fmt: skip
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Observations float32 of the *measured* states, of all rows or of ``rows``.
@@ -118,7 +146,7 @@ class EpisodeBatch:
         else:
             y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows])
         y = np.ascontiguousarray(y, dtype=np.float64)
-        return kernels.observe(self.plant.kernel, y, OBS_BOUND).astype(np.float32)  # type: ignore[no-any-return]
+        return kernels.observe(self.plant.kernel, y, OBS_BOUND)  # type: ignore[no-any-return]
 
     def step(
         self, actions: Any, active: np.ndarray | None = None
@@ -131,50 +159,46 @@ class EpisodeBatch:
         no episode end (for action repeat, where some rows end inside a block).
         """
         u_cmd = self.inputs(actions).reshape(self.n, 1)
-        u = self.disturbance.actuate(u_cmd, self.rngs)
-        lim = self.plant.input_limit
-        u = np.clip(u, -lim, lim)
+        u = self.disturbance.actuate(u_cmd, self.rngs)  # clipped to the input limit below
+        u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
         w = self.disturbance.force(self.t)
-        nx = self.plant.step(self.x, u, params=self.disturbance.params(), w=w)
-        finite = np.isfinite(nx).all(axis=1)
-        all_finite = bool(finite.all())
-        if not all_finite:
-            nx[~finite] = self.x[~finite]
-        if active is not None:
-            nx[~active] = self.x[~active]
-            u[~active] = self.u[~active, None]
-            self.steps += active
-        else:
-            self.steps += 1
-        self.x = nx
-        self.u = u[:, 0]
+        args = self.plant.step_args(self.n, self.disturbance.params(), w)
+        task, rows = self.task, stepping.ALL if active is None else active
+        out = stepping.advance_rows(
+            self.plant.kernel, task.kernel_id, self.x, self.u, u, rows, *args, task.constants,
+            self.steps, self.hold_ok, self.vert, self.max_vert, task.max_steps, task.hold_from,
+        )  # fmt: skip
+        self.x, self.u, self.vert, reward, terminated, truncated, reason, success = out
         self.t = self.steps * self.plant.dt  # type: ignore[assignment]
-        reward, reason, holding, self.vert = self.task.evaluate(self.x, self.u)
-        if not all_finite or not np.isfinite(reward).all():
-            finite &= np.isfinite(reward)
-            reason[~finite] = _NON_FINITE
-            reward[~finite] = 0.0
-        terminated = reason > 0
-        truncated = self.steps >= self.task.max_steps
-        if truncated.any():
-            truncated &= ~terminated
-            reason[truncated] = _TIME_LIMIT
-        task = self.task.spec.name
-        if task == "swingup_balance":
-            in_window = self.t >= self.task.hold_from - 1e-9
-            self.hold_ok &= ~in_window | holding
-            success = truncated & self.hold_ok
-        elif task == "balance":
-            success = truncated
-        else:
-            success = reason == _SWUNG_UP
-        if active is not None:
-            reward[~active] = 0.0
-            terminated &= active
-            truncated &= active
-            reason[~active] = 0
-            success &= active
         return reward, terminated, truncated, reason, success
+
+    def step_restart(
+        self, actions: Any, repeat: int = 1
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, FloatArray]:
+        """A vector-env step in one compiled call: ``repeat`` periods, then auto-reset.
+
+        Requires :attr:`can_restart`.  Rows whose episode ended start a new
+        one (start state drawn from their generator, as :meth:`reset_rows`).
+        Returns the observations after the resets (n, d) float32, rewards
+        (n,) float32, done (n,), the rows that ended (k,), their last
+        observations (k, d) and their episode ends (k, 11), columns
+        :data:`hppo.envs.stepping.ENDED`.
+        """
+        draw = self._draw
+        if not self._passive or draw is None:
+            raise RuntimeError(
+                "step_restart needs a disturbance without reset/input/force/measurement hooks "
+                "and one kind of bit generator; use step()"
+            )
+        u = self.inputs(actions)
+        args = self._fixed_args or self.plant.step_args(self.n, self.disturbance.params())
+        task = self.task
+        return stepping.advance_restart(  # type: ignore[no-any-return]
+            self.plant.kernel, task.kernel_id, self.x, self.u, u, *args, task.constants,
+            self.steps, self.t, self.hold_ok, self.vert, self.max_vert, task.max_steps,
+            task.hold_from, repeat, draw, self._states, task.spec.start_spread,
+            task._start, OBS_BOUND,
+        )  # fmt: skip
 
     def row_info(self, i: int) -> dict[str, Any]:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""
@@ -183,8 +207,9 @@ class EpisodeBatch:
     def infos(self, rows: np.ndarray | None = None, full: bool = True) -> list[dict[str, Any]]:
         """``row_info`` of every row (or of ``rows``), computed batched.
 
-        ``full=False``: only ``verticality`` (what training callbacks read
-        every step), a fraction of the cost for large batches.
+        ``full=False``: only ``verticality``, a fraction of the cost for
+        large batches.  Full: also ``state``, ``input``, ``time`` and
+        ``max_verticality`` (the highest verticality of the episode so far).
         """
         vert = (self.vert if rows is None else self.vert[rows]).tolist()
         if not full:
@@ -192,8 +217,9 @@ class EpisodeBatch:
         x = self.x if rows is None else self.x[rows]
         u = self.u if rows is None else self.u[rows]
         t = self.t if rows is None else self.t[rows]
+        mv = self.max_vert if rows is None else self.max_vert[rows]
         xs = list(x.copy())
         return [
-            {"state": s, "verticality": v, "input": uk, "time": tk}
-            for s, v, uk, tk in zip(xs, vert, u.tolist(), t.tolist())
+            {"state": s, "verticality": v, "input": uk, "time": tk, "max_verticality": m}
+            for s, v, uk, tk, m in zip(xs, vert, u.tolist(), t.tolist(), mv.tolist())
         ]

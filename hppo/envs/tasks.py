@@ -123,9 +123,11 @@ class Task:
                 f"({spec.episode_time} s)"
             )
         self.track_limit = float(getattr(plant, "track_limit", np.inf))
-        self._task_id = _TASK_ID[spec.name]
+        start = plant.upright if spec.name == "balance" else plant.hanging
+        self._start = np.ascontiguousarray(start, dtype=np.float64)
+        self.kernel_id = _TASK_ID[spec.name]
         weights = spec.acrobot_weights if plant.name == "acrobot" else spec.cartpole_weights
-        self._constants = np.array(
+        self.constants = np.array(
             [self.track_limit, plant.input_limit, np.deg2rad(spec.angle_limit),
              np.deg2rad(spec.success_angle), spec.swingup_verticality, spec.upright_bonus,
              _BONUS_ANGLE, *weights],
@@ -135,7 +137,7 @@ class Task:
     @property
     def start_state(self) -> FloatArray:
         """The nominal start state (upright for balance, hanging otherwise)."""
-        return self.plant.upright if self.spec.name == "balance" else self.plant.hanging
+        return self._start.copy()
 
     def initial_states(self, rngs: Any) -> FloatArray:
         """One start state per generator, drawn as ``start + U(-spread, spread)``."""
@@ -144,7 +146,7 @@ class Task:
         if s > 0:
             for k, r in enumerate(rngs):
                 x0[k] = r.uniform(-s, s, size=4)
-        x0 += self.start_state
+        x0 += self._start
         return x0
 
     def evaluate(
@@ -159,7 +161,7 @@ class Task:
         """
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(x.shape[0]))
-        return evaluate_rows(self.plant.kernel, self._task_id, x, u, self._constants)  # type: ignore[no-any-return]
+        return evaluate_rows(self.plant.kernel, self.kernel_id, x, u, self.constants)  # type: ignore[no-any-return]
 
     def holding(self, x: FloatArray) -> np.ndarray:
         """Whether each state meets the success bar of ``swingup_balance``."""
@@ -169,6 +171,35 @@ class Task:
 _ANGLE_LIMIT = END_REASONS.index("angle_limit")
 _TRACK_LIMIT = END_REASONS.index("track_limit")
 _SWUNG_UP = END_REASONS.index("swung_up")
+
+
+@njit(cache=True, inline="always")
+def evaluate_row(
+    kind: int, task: int, s0: float, s1: float, s2: float, s3: float, u: float, c: FloatArray
+) -> tuple[float, int, bool, float]:  # pragma: no cover - compiled
+    """Reward, end reason, success check and verticality of one state (:func:`evaluate_rows`)."""
+    track, ulim, alim, sang, sv, bonus, bang = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    e1, e2, v = kernels.errors_and_verticality(kind, s0, s1, s2, s3)
+    reason = 0
+    if kind == kernels.CARTPOLE and abs(s0) > track:
+        reason = _TRACK_LIMIT
+    worst = max(abs(e1), abs(e2))
+    if task == 0:  # balance
+        if reason == 0 and worst > alim:
+            reason = _ANGLE_LIMIT
+        reward = 1.0
+    else:
+        if task == 1 and reason == 0 and v >= sv:  # swingup
+            reason = _SWUNG_UP
+        b = bonus if abs(e1) < bang else 0.0
+        if kind == kernels.CARTPOLE:
+            reward = 0.5 * (1.0 + v) - c[7] * (s0 / track) ** 2 - c[8] * s3**2
+            reward = reward - c[9] * (u / ulim) ** 2 + b
+        else:
+            cost = c[7] * (1.0 + np.cos(s0)) + c[8] * e2**2 + c[9] * s2**2 + c[10] * s3**2
+            reward = b - cost
+    hold = worst < sang and (kind != kernels.CARTPOLE or abs(s0) <= track)
+    return reward, reason, hold, v
 
 
 @njit(cache=True)
@@ -187,36 +218,8 @@ def evaluate_rows(
     reason = np.zeros(n, dtype=np.int64)
     hold = np.empty(n, dtype=np.bool_)
     vert = np.empty(n)
-    track, ulim, alim, sang, sv, bonus, bang = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
     for i in range(n):
-        e1, e2, v = kernels.errors_and_verticality(kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3])
-        if kind == kernels.CARTPOLE and abs(x[i, 0]) > track:
-            reason[i] = _TRACK_LIMIT
-        vert[i] = v
-        worst = max(abs(e1), abs(e2))
-        if task == 0:  # balance
-            if reason[i] == 0 and worst > alim:
-                reason[i] = _ANGLE_LIMIT
-            reward[i] = 1.0
-        else:
-            if task == 1 and reason[i] == 0 and v >= sv:  # swingup
-                reason[i] = _SWUNG_UP
-            b = bonus if abs(e1) < bang else 0.0
-            if kind == kernels.CARTPOLE:
-                reward[i] = (
-                    0.5 * (1.0 + v)
-                    - c[7] * (x[i, 0] / track) ** 2
-                    - c[8] * x[i, 3] ** 2
-                    - c[9] * (u[i] / ulim) ** 2
-                    + b
-                )
-            else:
-                cost = (
-                    c[7] * (1.0 + np.cos(x[i, 0]))
-                    + c[8] * e2**2
-                    + c[9] * x[i, 2] ** 2
-                    + c[10] * x[i, 3] ** 2
-                )
-                reward[i] = b - cost
-        hold[i] = worst < sang and (kind != kernels.CARTPOLE or abs(x[i, 0]) <= track)
+        reward[i], reason[i], hold[i], vert[i] = evaluate_row(
+            kind, task, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], c
+        )
     return reward, reason, hold, vert

@@ -16,7 +16,7 @@ from hppo.envs.env import build_parts
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.plants import Plant
 
-STEP_INFO: tuple[str, ...] = ("verticality", "full")
+STEP_INFO: tuple[str, ...] = ("none", "verticality", "full")
 
 
 class BatchedVecEnv(VecEnv):
@@ -34,10 +34,18 @@ class BatchedVecEnv(VecEnv):
     whose episode ends inside the block stops there.
 
     ``step_info`` sets what the per-step ``info`` of a running copy holds:
-    ``"verticality"`` (the default; what hppo's training callbacks read) or
-    ``"full"`` (also ``state``, ``input`` and ``time``, as
-    :class:`~hppo.envs.env.HppoEnv` gives).  The info of a copy whose
-    episode just ended is always full, with the keys above.
+    ``"none"`` (the default: an empty dict), ``"verticality"``, or
+    ``"full"`` (``verticality``, ``state``, ``input``, ``time`` and
+    ``max_verticality``, as :class:`~hppo.envs.env.HppoEnv` gives).  The
+    info of a copy whose episode just ended is always full, with the keys
+    above and ``max_verticality``, the episode's highest verticality (what
+    hppo's training curves record).
+
+    Without a disturbance (or one that only changes the plant's
+    parameters) a step is one compiled call,
+    :meth:`~hppo.envs.core.EpisodeBatch.step_restart`; otherwise, and in
+    subclasses that change a control period (``_inner_step``), the periods
+    run one by one with the disturbance's hooks between them.
     """
 
     def __init__(
@@ -53,10 +61,11 @@ class BatchedVecEnv(VecEnv):
         disturbance_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
         action_repeat: int = 1,
-        step_info: str = "verticality",
+        step_info: str = "none",
     ) -> None:
         if step_info not in STEP_INFO:
             raise ValueError(f"step_info must be one of {STEP_INFO}, got {step_info!r}")
+        self.step_info = step_info
         self.full_info = step_info == "full"
         if int(action_repeat) != action_repeat or action_repeat < 1:
             raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat}")
@@ -72,6 +81,8 @@ class BatchedVecEnv(VecEnv):
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
         self._rngs_seeded = False
+        # one compiled call per step, unless a subclass changes what a period does
+        self._compiled_step = type(self)._inner_step is BatchedVecEnv._inner_step
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -102,6 +113,8 @@ class BatchedVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
         actions, self._actions = self._actions, None
+        if self._compiled_step and self.batch.can_restart:
+            return self._step_restart(actions)
         if self.action_repeat == 1:
             reward, terminated, truncated, reason, success = self._inner_step(actions, None, True)
         else:
@@ -123,7 +136,7 @@ class BatchedVecEnv(VecEnv):
                 if not active.any():
                     break
         done = terminated | truncated
-        infos = self.batch.infos(full=self.full_info)
+        infos = self._running_infos()
         obs = self.batch.observe()
         rows = np.flatnonzero(done)
         if rows.size:
@@ -138,6 +151,27 @@ class BatchedVecEnv(VecEnv):
             self.batch.reset_rows(rows)
             obs[rows] = self.batch.observe(rows)
         return obs, reward.astype(np.float32), done, infos
+
+    def _running_infos(self) -> list[dict[str, Any]]:
+        if self.step_info == "none":
+            return [{} for _ in range(self.num_envs)]
+        return self.batch.infos(full=self.full_info)
+
+    def _step_restart(self, actions: np.ndarray) -> VecEnvStepReturn:
+        """``step_wait`` as one compiled call (:meth:`EpisodeBatch.step_restart`)."""
+        obs, reward, done, rows, end_obs, ended = self.batch.step_restart(
+            actions, self.action_repeat
+        )
+        infos = self._running_infos()
+        for k, i in enumerate(rows.tolist()):
+            e = ended[k].tolist()
+            infos[i] = {
+                "state": ended[k, 3:7], "verticality": e[9], "input": e[7], "time": e[8],
+                "max_verticality": e[10], "terminal_observation": end_obs[k],
+                "TimeLimit.truncated": e[0] > 0, "end_reason": END_REASONS[int(e[1])],
+                "is_success": e[2] > 0,
+            }  # fmt: skip
+        return obs, reward, done, infos
 
     def _inner_step(
         self, actions: np.ndarray, active: np.ndarray | None, last: bool

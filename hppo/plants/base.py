@@ -260,13 +260,20 @@ class Plant(ABC, Generic[P]):
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         n = x.shape[0]
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
+        return kernels.step(self.kernel, x, u, *self.step_args(n, params, w))  # type: ignore[no-any-return]
+
+    def step_args(
+        self, n: int, params: P | None = None, w: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray, bool, float, int, bool, FloatArray]:
+        """The arguments of :func:`hppo.plants.kernels.step` after ``kind, x, u``, for ``n`` rows.
+
+        Parameter matrix, external forces, whether there are any, control
+        period, sub-steps, whether the integrator is Euler, rate limits.
+        """
         P = param_matrix(self.params if params is None else params, n)
         W = _NO_W if w is None else external_forces(w, n)
         vlim = _NO_VLIM if self.velocity_limit is None else self._vlim
-        return kernels.step(  # type: ignore[no-any-return]
-            self.kernel, x, u, P, W, w is not None, self.dt, self.substeps,
-            self.integrator == "euler", vlim,
-        )  # fmt: skip
+        return P, W, w is not None, self.dt, self.substeps, self.integrator == "euler", vlim
 
     def nlsys_update(
         self, t: float, x: FloatArray, u: FloatArray, params: Any = None

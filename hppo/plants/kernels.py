@@ -35,10 +35,12 @@ TWO_PI = 2.0 * math.pi
 
 @njit(cache=True, inline="always")
 def _cartpole(
-    s0: float, s1: float, s2: float, s3: float, u: float, p: FloatArray, w0: float, w1: float
-) -> tuple[float, float, float, float]:
-    """Cart-pole derivatives (module docstring of :mod:`hppo.plants.cartpole`)."""
-    mc, mp, length, inertia, g, bx, bth = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    s0: float, s1: float, s2: float, s3: float, u: float, P: FloatArray, r: int, w0: float,
+    w1: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """Cart-pole derivatives (see :mod:`hppo.plants.cartpole`) with parameters ``P[r]``."""
+    mc, mp, length, inertia = P[r, 0], P[r, 1], P[r, 2], P[r, 3]
+    g, bx, bth = P[r, 4], P[r, 5], P[r, 6]
     s, c = math.sin(s2), math.cos(s2)
     ml = mp * length
     m11 = mc + mp
@@ -52,11 +54,12 @@ def _cartpole(
 
 @njit(cache=True, inline="always")
 def _acrobot(
-    th1: float, th2: float, d1t: float, d2t: float, u: float, p: FloatArray, w0: float, w1: float
-) -> tuple[float, float, float, float]:
-    """Acrobot derivatives in Spong's "book" form (as Gymnasium's Acrobot-v1)."""
-    m1, m2, l1, lc1, lc2 = p[0], p[1], p[2], p[4], p[5]
-    i1, i2, g, b1, b2 = p[6], p[7], p[8], p[9], p[10]
+    th1: float, th2: float, d1t: float, d2t: float, u: float, P: FloatArray, r: int, w0: float,
+    w1: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """Acrobot derivatives, Spong's "book" form (as Gymnasium's Acrobot-v1), parameters ``P[r]``."""
+    m1, m2, l1, lc1, lc2 = P[r, 0], P[r, 1], P[r, 2], P[r, 4], P[r, 5]
+    i1, i2, g, b1, b2 = P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10]
     tau1 = -b1 * d1t + w0
     tau2 = u - b2 * d2t + w1
     c2, s2 = math.cos(th2), math.sin(th2)
@@ -78,12 +81,13 @@ def _acrobot(
 
 @njit(cache=True, inline="always")
 def _f(
-    kind: int, s0: float, s1: float, s2: float, s3: float, u: float, p: FloatArray,
+    kind: int, s0: float, s1: float, s2: float, s3: float, u: float, P: FloatArray, r: int,
     w0: float, w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
+    """The plant's derivatives with parameter row ``P[r]``."""
     if kind == CARTPOLE:
-        return _cartpole(s0, s1, s2, s3, u, p, w0, w1)
-    return _acrobot(s0, s1, s2, s3, u, p, w0, w1)
+        return _cartpole(s0, s1, s2, s3, u, P, r, w0, w1)
+    return _acrobot(s0, s1, s2, s3, u, P, r, w0, w1)
 
 
 @njit(cache=True, inline="always")
@@ -134,12 +138,74 @@ def derivatives(
     out = np.empty((n, 4))
     per_row = P.shape[0] > 1
     for i in range(n):
-        p = P[i] if per_row else P[0]
+        r = i if per_row else 0
         w0 = W[i, 0] if has_w else 0.0
         w1 = W[i, 1] if has_w else 0.0
-        a = _f(kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], p, w0, w1)
+        a = _f(kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], P, r, w0, w1)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = a
     return out
+
+
+@njit(cache=True, inline="always")
+def _substep(
+    kind: int, s0: float, s1: float, s2: float, s3: float, ui: float, P: FloatArray, r: int,
+    w0: float, w1: float, h: float, euler: bool,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """One explicit Euler or classical RK4 step of length ``h``."""
+    a0, a1, a2, a3 = _f(kind, s0, s1, s2, s3, ui, P, r, w0, w1)
+    if euler:
+        return s0 + h * a0, s1 + h * a1, s2 + h * a2, s3 + h * a3
+    h2 = h / 2.0
+    h6 = h / 6.0
+    b0, b1, b2, b3 = _f(
+        kind, s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, ui, P, r, w0, w1
+    )
+    c0, c1, c2, c3 = _f(
+        kind, s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, ui, P, r, w0, w1
+    )
+    d0, d1, d2, d3 = _f(kind, s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, ui, P, r, w0, w1)
+    return (
+        s0 + h6 * (a0 + 2 * b0 + 2 * c0 + d0),
+        s1 + h6 * (a1 + 2 * b1 + 2 * c1 + d1),
+        s2 + h6 * (a2 + 2 * b2 + 2 * c2 + d2),
+        s3 + h6 * (a3 + 2 * b3 + 2 * c3 + d3),
+    )
+
+
+@njit(cache=True, inline="always")
+def rate_limits(vlim: FloatArray) -> tuple[bool, float, float]:
+    """``vlim`` (empty, or two rate limits) as (clip?, limit 1, limit 2), read once per batch.
+
+    Reading the array inside the row loop measured twice the time of a
+    cart-pole Euler step.
+    """
+    if vlim.shape[0] == 2:
+        return True, vlim[0], vlim[1]
+    return False, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def advance(
+    kind: int, s0: float, s1: float, s2: float, s3: float, ui: float, P: FloatArray, r: int,
+    w0: float, w1: float, dt: float, substeps: int, euler: bool, clip: bool, v1: float,
+    v2: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """One control period of one state with ``ui``, parameters ``P[r]`` and ``(w0, w1)`` held.
+
+    See :func:`step`; ``clip, v1, v2`` from :func:`rate_limits`.
+    """
+    h = dt / substeps
+    for _ in range(substeps):
+        s0, s1, s2, s3 = _substep(kind, s0, s1, s2, s3, ui, P, r, w0, w1, h, euler)
+    if kind == CARTPOLE:
+        s2 = wrap(s2)
+        if clip:
+            s1, s3 = clamp(s1, v1), clamp(s3, v2)
+    else:
+        s0, s1 = wrap(s0), wrap(s1)
+        if clip:
+            s2, s3 = clamp(s2, v1), clamp(s3, v2)
+    return s0, s1, s2, s3
 
 
 @njit(cache=True)
@@ -166,56 +232,28 @@ def step(
     n = x.shape[0]
     out = np.empty((n, 4))
     per_row = P.shape[0] > 1
-    h = dt / substeps
-    h2 = h / 2.0
-    h6 = h / 6.0
+    clip, v1, v2 = rate_limits(vlim)
     for i in range(n):
-        p = P[i] if per_row else P[0]
+        r = i if per_row else 0
         w0 = W[i, 0] if has_w else 0.0
         w1 = W[i, 1] if has_w else 0.0
-        ui = u[i]
-        s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        for _ in range(substeps):
-            a0, a1, a2, a3 = _f(kind, s0, s1, s2, s3, ui, p, w0, w1)
-            if euler:
-                s0, s1, s2, s3 = s0 + h * a0, s1 + h * a1, s2 + h * a2, s3 + h * a3
-                continue
-            b0, b1, b2, b3 = _f(
-                kind, s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, ui, p, w0, w1
-            )
-            c0, c1, c2, c3 = _f(
-                kind, s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, ui, p, w0, w1
-            )
-            d0, d1, d2, d3 = _f(
-                kind, s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, ui, p, w0, w1
-            )
-            s0 = s0 + h6 * (a0 + 2 * b0 + 2 * c0 + d0)
-            s1 = s1 + h6 * (a1 + 2 * b1 + 2 * c1 + d1)
-            s2 = s2 + h6 * (a2 + 2 * b2 + 2 * c2 + d2)
-            s3 = s3 + h6 * (a3 + 2 * b3 + 2 * c3 + d3)
-        clip = vlim.shape[0] == 2
-        if kind == CARTPOLE:
-            s2 = wrap(s2)
-            if clip:
-                s1, s3 = clamp(s1, vlim[0]), clamp(s3, vlim[1])
-        else:
-            s0, s1 = wrap(s0), wrap(s1)
-            if clip:
-                s2, s3 = clamp(s2, vlim[0]), clamp(s3, vlim[1])
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = s0, s1, s2, s3
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = advance(
+            kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], P, r, w0, w1, dt, substeps, euler,
+            clip, v1, v2,
+        )  # fmt: skip
     return out
 
 
 @njit(cache=True)
-def observe(kind: int, x: FloatArray, bound: float) -> FloatArray:  # pragma: no cover - compiled
-    """Observations (angles as cos, sin), each entry clipped to +-``bound``.
+def observe(kind: int, x: FloatArray, bound: float) -> np.ndarray:  # pragma: no cover - compiled
+    """Observations float32 (angles as cos, sin), each entry clipped to +-``bound``.
 
     Cart-pole: (x, x_dot, cos th, sin th, th_dot); acrobot: (cos th1, sin th1,
     cos th2, sin th2, th1_dot, th2_dot).
     """
     n = x.shape[0]
     if kind == CARTPOLE:
-        out = np.empty((n, 5))
+        out = np.empty((n, 5), dtype=np.float32)
         for i in range(n):
             out[i, 0] = clamp(x[i, 0], bound)
             out[i, 1] = clamp(x[i, 1], bound)
@@ -223,7 +261,7 @@ def observe(kind: int, x: FloatArray, bound: float) -> FloatArray:  # pragma: no
             out[i, 3] = math.sin(x[i, 2])
             out[i, 4] = clamp(x[i, 3], bound)
         return out
-    out = np.empty((n, 6))
+    out = np.empty((n, 6), dtype=np.float32)
     for i in range(n):
         out[i, 0] = math.cos(x[i, 0])
         out[i, 1] = math.sin(x[i, 0])

@@ -115,11 +115,13 @@ class EpisodeLogger(BaseCallback):
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals["infos"]
         dones = np.asarray(self.locals["dones"], dtype=bool)
-        v = np.fromiter((i.get("verticality", np.nan) for i in infos), float, len(infos))
-        self._max_v = np.fmax(self._max_v, v)
+        if "verticality" in infos[0]:  # per-step values (envs without an episode maximum)
+            v = np.fromiter((i.get("verticality", np.nan) for i in infos), float, len(infos))
+            self._max_v = np.fmax(self._max_v, v)
         wall = self._wall0 + time.perf_counter() - self._t0
         for i in np.flatnonzero(dones):
             info = infos[i]
+            max_v = float(info.get("max_verticality", self._max_v[i]))
             ep = info.get("episode", {})
             # the task's return: VecMonitor's sum minus any hybrid shaping bonus
             ret = float(ep.get("r", np.nan)) - float(info.get("shaping_bonus", 0.0))
@@ -131,7 +133,7 @@ class EpisodeLogger(BaseCallback):
             st = info.get("switch_time", math.nan)
             self._writer.writerow([
                 self.episodes, self.num_timesteps, f"{wall:.3f}", f"{ret:.6g}", length,
-                int(success), f"{self._max_v[i]:.6g}", int(bool(info.get("switched", False))),
+                int(success), f"{max_v:.6g}", int(bool(info.get("switched", False))),
                 "" if st is None or not math.isfinite(st) else f"{st:.6g}",
                 info.get("end_reason", ""),
             ])  # fmt: skip
@@ -199,13 +201,15 @@ def run_episodes(
     for _ in range(max_steps):
         step = venv.step(predict(np.asarray(obs)))
         obs, reward, dones, infos = step
-        v = np.fromiter((i.get("verticality", np.nan) for i in infos), float, n)
+        if "verticality" in infos[0]:
+            v = np.fromiter((i.get("verticality", np.nan) for i in infos), float, n)
+            max_v = np.where(running, np.fmax(max_v, v), max_v)
         ret += np.where(running, reward, 0.0)
         length += running
-        max_v = np.where(running, np.fmax(max_v, v), max_v)
         for i in np.flatnonzero(np.asarray(dones) & running):
             success[i] = bool(infos[i].get("is_success", False))
             switched[i] = bool(infos[i].get("switched", False))
+            max_v[i] = infos[i].get("max_verticality", max_v[i])
         running &= ~np.asarray(dones, dtype=bool)
         if not running.any():
             break

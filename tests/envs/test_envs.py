@@ -99,9 +99,11 @@ def test_same_seed_same_rollout() -> None:
     assert not np.array_equal(run(3), run(4))
 
 
-def test_vector_env_step_info_is_lean_unless_asked() -> None:
-    # running copies report only verticality; a copy whose episode ended, everything
-    vec = BatchedVecEnv(num_envs=8, task="balance", action="discrete", preset="gymnasium")
+@pytest.mark.parametrize("step_info", ["none", "verticality"])
+def test_vector_env_step_info_is_lean_unless_asked(step_info: str) -> None:
+    # running copies report nothing (or only verticality); a copy whose episode ended, everything
+    vec = BatchedVecEnv(8, task="balance", action="discrete", preset="gymnasium",
+                        step_info=step_info)  # fmt: skip
     vec.seed(0)
     vec.reset()
     ended = 0
@@ -115,17 +117,68 @@ def test_vector_env_step_info_is_lean_unless_asked() -> None:
                     "input",
                     "time",
                     "verticality",
+                    "max_verticality",
                     "terminal_observation",
                     "TimeLimit.truncated",
                     "end_reason",
                     "is_success",
                 } <= set(info)
+                assert -1.0 <= info["verticality"] <= info["max_verticality"] <= 1.0
             else:
-                assert set(info) == {"verticality"}
+                assert set(info) == ({"verticality"} if step_info == "verticality" else set())
     assert ended >= 8  # pushing one way ends every episode within 60 steps
-    assert -1.0 <= info["verticality"] <= 1.0
     with pytest.raises(ValueError, match="step_info"):
         BatchedVecEnv(num_envs=2, step_info="all")
+
+
+class _PeriodByPeriod(BatchedVecEnv):
+    """The vector env with its one-period hook overridden: steps period by period."""
+
+    def _inner_step(self, actions, active, last):  # type: ignore[no-untyped-def]
+        return super()._inner_step(actions, active, last)
+
+
+@pytest.mark.parametrize("repeat", [1, 3])
+@pytest.mark.parametrize(
+    ("plant", "task", "action"),
+    [("cartpole", "balance", "discrete"), ("cartpole", "swingup_balance", "continuous"),
+     ("acrobot", "swingup", "discrete"), ("acrobot", "swingup_balance", "continuous")],
+)  # fmt: skip
+def test_compiled_step_equals_period_by_period(
+    plant: str, task: str, action: str, repeat: int
+) -> None:
+    # the one-call step (with auto-reset and start states drawn in compiled code)
+    # against the same env stepped period by period with numpy resets
+    n = 7
+    kw = {"plant": plant, "task": task, "action": action, "step_info": "full",
+          "action_repeat": repeat,
+          "task_options": {"duration": 0.6, "hold_window": 0.3, "start_spread": 0.3}}  # fmt: skip
+    fast, slow = BatchedVecEnv(n, **kw), _PeriodByPeriod(n, **kw)  # type: ignore[arg-type]
+    assert fast._compiled_step and fast.batch.can_restart and not slow._compiled_step
+    for e in (fast, slow):
+        e.seed(11)
+    np.testing.assert_array_equal(fast.reset(), slow.reset())
+    rng = np.random.default_rng(5)
+    ends = 0
+    for _ in range(80):
+        if action == "discrete":
+            a = rng.integers(0, fast.action_space.n, size=n)  # type: ignore[attr-defined]
+        else:
+            a = rng.uniform(-1.5, 1.5, size=(n, 1)).astype(np.float32)  # beyond the limits too
+        of, rf, df, inf_f = fast.step(a)
+        os_, rs, ds, inf_s = slow.step(a)
+        np.testing.assert_array_equal(of, os_)
+        np.testing.assert_array_equal(rf, rs)
+        np.testing.assert_array_equal(df, ds)
+        for i in range(n):
+            assert inf_f[i].keys() == inf_s[i].keys()
+            for key, value in inf_s[i].items():
+                np.testing.assert_array_equal(inf_f[i][key], value, err_msg=key)
+        ends += int(df.sum())
+    assert ends >= n  # every copy was reset at least once on average
+    # the generators were advanced identically (same draws, same count)
+    for gf, gs in zip(fast.batch.rngs, slow.batch.rngs):
+        assert gf.random() == gs.random()
 
 
 @pytest.mark.parametrize("task", ["swingup_balance", "balance"])
