@@ -1,12 +1,13 @@
 """SB3 PPO training frames/s: hppo's BatchedVecEnv against the same task in DummyVecEnv.
 
 Ours: ``BatchedVecEnv(n)`` as ``hppo train`` builds it (VecMonitor +
-VecNormalize, :func:`hppo.rl.ppo.build_ppo` with a preset).  Baseline: the
-*same task* as single Gymnasium envs, ``gymnasium.make("hppo/...")``
+VecNormalize, :func:`hppo.rl.ppo.build_ppo` with a preset: :class:`hppo.rl.ppo.HppoPPO`).
+Baseline: the *same task* as single Gymnasium envs, ``gymnasium.make("hppo/...")``
 (:class:`hppo.envs.env.HppoEnv` behind Gymnasium's standard wrappers), ``n`` of
 them in SB3's ``DummyVecEnv``, then the same VecMonitor + VecNormalize and the
-same PPO settings and seed.  One torch thread for ours (as ``hppo train``) and, by
-default, for the baseline too.
+same PPO settings and seed, trained by SB3's own ``PPO`` (``--baseline-trainer
+hppo``: by ``HppoPPO`` too, so that only the env differs).  One torch thread
+for ours (as ``hppo train``) and, by default, for the baseline too.
 Figure: ``total_timesteps / wall time of model.learn`` (median over
 ``--repeats``, ours and the baseline alternating).  Also reported, without a
 bar: rollout-collection frames/s (time between SB3's rollout start and end
@@ -91,7 +92,8 @@ def train_once(kind: str, args: argparse.Namespace, settings: PPOSettings) -> di
             clip_obs=settings.clip_obs,
             gamma=settings.gamma_for(dt),
         )
-    model = build_ppo(venv, settings, seed=args.seed, dt=dt)
+    plain = kind == "dummy" and args.baseline_trainer == "sb3"
+    model = build_ppo(venv, settings, seed=args.seed, dt=dt, plain=plain)
     timer = PhaseTimer()
     t0 = time.perf_counter()
     model.learn(args.steps, callback=timer)
@@ -123,6 +125,12 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=1,
         help="torch threads for the baseline runs (0 = torch's default)",
+    )
+    ap.add_argument(
+        "--baseline-trainer",
+        default="sb3",
+        choices=["sb3", "hppo"],
+        help="the baseline's PPO: SB3's own class (default) or hppo's HppoPPO (env-only ratio)",
     )
     args = ap.parse_args(argv)
 
@@ -156,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             med(d, "fps"),
             BAR,
             unit="frames/s",
-            note=f"baseline DummyVecEnv(gymnasium.make({gid!r})), "
+            note=f"baseline DummyVecEnv(gymnasium.make({gid!r})) with "
+            f"{'SB3 PPO' if args.baseline_trainer == 'sb3' else 'HppoPPO'}, "
             f"torch threads ours {threads['ours']}, baseline {threads['dummy']}",
         ),
         Row(
@@ -179,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         info,
     )
     name = f"ppo_throughput_{args.ppo}" + ("" if args.baseline_threads == 1 else "_threads")
+    name += "" if args.baseline_trainer == "sb3" else "_hppo_baseline"
     write_json(name, args, rows, info, samples)
     return 0 if rows[0].verdict == "PASS" else 1
 

@@ -63,7 +63,7 @@ from hppo.rl.callbacks import (
 )
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
-from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
+from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo, one_torch_thread
 
 log = logging.getLogger(__name__)
 
@@ -298,7 +298,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             venv: VecEnv = VecNormalize.load(str(src / NORM_FILE), monitored)
         else:
             venv = monitored
-        model = PPO.load(
+        model: PPO = HppoPPO.load(
             src / MODEL_FILE, env=venv, device=settings.device, tensorboard_log=str(tb)
         )
         run_src = src.parent.parent if src.parent.name == "checkpoints" else src

@@ -1,0 +1,50 @@
+"""hppo's PPO against Stable-Baselines3's: the same numbers, computed faster."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from hppo.envs.vector import BatchedVecEnv
+from hppo.rl.ppo import ACTIVATIONS, HppoPPO, PPOSettings, build_ppo
+
+
+def _params(model: PPO) -> np.ndarray:
+    return torch.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy()
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_hppo_ppo_trains_bit_identically_to_sb3(action: str) -> None:
+    # build_ppo's model (foreach Adam, no per-minibatch distribution validation)
+    # against SB3's PPO with SB3's own defaults, same settings and seed
+    settings = PPOSettings.from_preset("paper", rollout_batch=256, n_epochs=3, target_kl=0.05)
+
+    def venv() -> VecNormalize:
+        env = BatchedVecEnv(4, plant="cartpole", task="balance", action=action)
+        return VecNormalize(env, gamma=settings.gamma_for(0.02))
+
+    # each model right before its training: building one seeds torch's global generator
+    ours = build_ppo(venv(), settings, seed=3)
+    assert isinstance(ours, HppoPPO)
+    assert ours.policy.optimizer.defaults["foreach"] is True
+    start = _params(ours)
+    ours.learn(1024)
+    theirs = PPO(
+        "MlpPolicy", venv(), learning_rate=settings.learning_rate, n_steps=64,
+        batch_size=settings.batch_size, n_epochs=3, gamma=settings.gamma_for(0.02),
+        gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
+        ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
+        max_grad_norm=settings.max_grad_norm, target_kl=0.05,
+        policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]},
+                       "activation_fn": ACTIVATIONS[settings.activation]},
+        seed=3, device="cpu",
+    )  # fmt: skip
+    np.testing.assert_array_equal(start, _params(theirs))
+    theirs.learn(1024)
+    assert ours._n_updates == theirs._n_updates > 0
+    np.testing.assert_array_equal(_params(ours), _params(theirs))
+    # validation is back on after the update (rollouts still catch a NaN policy)
+    assert torch.distributions.Distribution._validate_args
