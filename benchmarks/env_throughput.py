@@ -16,7 +16,7 @@ Command (from the checkout root)::
 
 Reference rows (no bar) for cart-pole: Gymnasium's own numpy-vectorised
 ``gym.make_vec("CartPole-v1", vectorization_mode="vector_entry_point")``
-against the same DummyVecEnv baseline, the ceiling of pure-numpy batching.
+against the same DummyVecEnv baseline: what pure-numpy batching reaches.
 ``--full-info`` adds rows for ``BatchedVecEnv(step_info="full")`` (every
 step's info also carries state, input and time, as the single env's does)
 to show what those per-row dicts cost.
@@ -165,8 +165,8 @@ def main(argv: list[str] | None = None) -> int:
                         unit="env-steps/s",
                         note=""
                         if n != BAR_COPIES
-                        else "Gymnasium's own numpy-vectorised cart-pole: a ceiling for "
-                        "pure-numpy batching",
+                        else "Gymnasium's own numpy-vectorised cart-pole: what pure-numpy "
+                        "batching reaches",
                     )
                 )
             r = next(x for x in rows if x.figure == f"{plant} {task} n={n}")

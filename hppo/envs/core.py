@@ -1,7 +1,8 @@
 """The batched episode engine behind both the single Gymnasium env and the vector env.
 
-One copy of the task logic, stepping ``n`` copies in one numpy call: the
-single env is this engine with ``n = 1``, so the two cannot drift apart.
+One copy of the task logic, stepping ``n`` copies in one compiled call
+(:mod:`hppo.envs.stepping`): the single env is this engine with ``n = 1``,
+so the two cannot drift apart.
 """
 
 from __future__ import annotations
@@ -99,6 +100,11 @@ class EpisodeBatch:
         draws = {ctypes.cast(c.next_double, ctypes.c_void_p).value for c in iface}
         self._draw = draws.pop() if len(draws) == 1 else None
         self._states = np.array([c.state_address for c in iface], dtype=np.int64)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # copies and unpickled batches have new generators: point the compiled draws at those
+        self.__dict__.update(state)
+        self.rngs = self._rngs
 
     @property
     def can_restart(self) -> bool:

@@ -14,9 +14,9 @@ rows) or ``(n, k)`` (one per row), columns in the order of the plant's
 parameter dataclass fields (:meth:`hppo.plants.base.PlantParams.matrix`).
 External generalised forces ``W`` are ``(n, 2)``; ``has_w=False`` ignores it.
 
-The kernels are compiled on first use and cached on disk (``cache=True``):
-the compile (9 s measured on 2 busy cores) happens once per machine, later
-processes load the cache in about 1 s.
+The kernels (and the episode loops of :mod:`hppo.envs.stepping` built on
+them) are compiled on first use and cached on disk (``cache=True``): the
+compile happens once per machine, later processes load the cache.
 """
 
 from __future__ import annotations

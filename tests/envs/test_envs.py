@@ -131,6 +131,26 @@ def test_vector_env_step_info_is_lean_unless_asked(step_info: str) -> None:
         BatchedVecEnv(num_envs=2, step_info="all")
 
 
+def test_copied_vector_env_draws_from_its_own_generators() -> None:
+    # the compiled restart draws through the generators' addresses: a deep copy
+    # (or an unpickled env) must use its own generators, not the original's
+    import copy
+    import pickle
+
+    env = BatchedVecEnv(4, task="balance", action="discrete", preset="gymnasium")
+    env.seed(1)
+    env.reset()
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    a = np.ones(4, dtype=np.int64)  # pushing one way: every copy resets within 60 steps
+    for _ in range(60):
+        ref = env.step(a)[0]
+        for t in twins:
+            np.testing.assert_array_equal(t.step(a)[0], ref)
+    for t in twins:
+        for g, h in zip(t.batch.rngs, env.batch.rngs):
+            assert g is not h and g.bit_generator.state == h.bit_generator.state
+
+
 class _PeriodByPeriod(BatchedVecEnv):
     """The vector env with its one-period hook overridden: steps period by period."""
 
