@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
                         f"{plant} {task} n={n} step_info=full",
                         median(samples["full"]),
                         base,
-                        bar,
+                        None,  # a reference: what per-step dicts cost, not the env's default
                         unit="env-steps/s",
                     )
                 )
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         info,
     )
     write_json("env_throughput", args, rows, info, raw)
-    bar_rows = [r for r in rows if r.bar is not None and "PROTOTYPE" not in r.figure]
+    bar_rows = [r for r in rows if r.bar is not None]
     return 0 if all(r.verdict == "PASS" for r in bar_rows) else 1
 
 
