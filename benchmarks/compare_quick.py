@@ -8,6 +8,8 @@ workers, sampled every 0.5 s from /proc) and, for reference,
 process), so repeats and the baseline do not share one maximum.  Baseline, measured in the
 same run: ``hppo --version`` (interpreter start-up plus ``import hppo``), so
 the ratio says how much more than a bare start-up ``compare`` costs; no bar.
+Every repeat runs in a fresh temporary folder (nothing cached: compare keeps
+its trained models in ``outputs/models`` and would reuse them).
 
 Command (from the checkout root)::
 
@@ -83,12 +85,13 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     info = machine()
-    work = Path(
-        tempfile.mkdtemp(prefix="hppo_compare_")
-    )  # outputs/ lands here, not in the checkout
     os.environ.setdefault("MPLBACKEND", "Agg")
-    comp, base = [], []
+    comp, base, works = [], [], []
     for _ in range(a.repeats):
+        # a fresh folder per repeat: outputs/ (and compare's model cache in
+        # outputs/models) land there, not in the checkout, and nothing is reused
+        work = Path(tempfile.mkdtemp(prefix="hppo_compare_"))
+        works.append(str(work))
         base.append(measure([a.hppo, "--version"], work))
         r = measure([a.hppo, "compare", *a.args], work)
         if r["rc"] != 0:
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         f"compare_quick: hppo compare {' '.join(a.args)} (median of {a.repeats})", rows, info
     )
     write_json(
-        "compare_quick", a, rows, info, {"compare": comp, "baseline": base, "workdir": str(work)}
+        "compare_quick", a, rows, info, {"compare": comp, "baseline": base, "workdirs": works}
     )
     return 0
 
