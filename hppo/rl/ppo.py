@@ -199,7 +199,7 @@ def _scaled(initial: float, progress_remaining: float) -> float:
 
 
 class HppoPPO(PPO):
-    """Stable-Baselines3's PPO, its update 16 % faster with the same arithmetic.
+    """Stable-Baselines3's PPO, its training a little faster with the same arithmetic.
 
     Two changes that leave every number as SB3 computes it (the parameters
     after training are bit-identical, checked in the tests):
@@ -210,10 +210,9 @@ class HppoPPO(PPO):
       built for every minibatch (``Distribution.set_default_validate_args``);
       the rollouts, where a NaN policy would first show, keep validation.
 
-    Measured with ``ppo=paper`` on 16 cart-poles, 8192 steps, one thread:
-    2.48 s with SB3's defaults, 2.32 s with foreach, 2.23 s without the
-    validation (each alone).  Saved models are ordinary PPO zips
-    (``PPO.load`` reads them).
+    Measured with ``ppo=paper`` on 16 cart-poles, 8192 steps, one thread,
+    median of 3 alternating runs: 2.44 s with SB3's PPO, 2.28 s with this
+    one (7 %).  Saved models are ordinary PPO zips (``PPO.load`` reads them).
     """
 
     def train(self) -> None:
