@@ -9,7 +9,8 @@ whose episode ended start a new one, drawing their start state from their own
 generator, and every copy is observed — so that a step of a vector env
 without a disturbance is one compiled call instead of some forty numpy calls
 (profiled: 78 us per step of 64 cart-poles, of which 5 us were physics;
-now 19 us, most of it the SB3 VecEnv contract's per-copy info dicts).
+now 19 us, about half of it this loop and half the per-copy info dicts and
+call glue the SB3 VecEnv contract needs).
 
 Start states are drawn as :meth:`hppo.envs.tasks.Task.initial_states` draws
 them, ``rng.uniform(-spread, spread, size=4)``, through the generators' own
