@@ -6,7 +6,9 @@ Baseline: the *same task* as single Gymnasium envs, ``gymnasium.make("hppo/...")
 (:class:`hppo.envs.env.HppoEnv` behind Gymnasium's standard wrappers), ``n`` of
 them in SB3's ``DummyVecEnv``, then the same VecMonitor + VecNormalize and the
 same PPO settings and seed, trained by SB3's own ``PPO`` (``--baseline-trainer
-hppo``: by ``HppoPPO`` too, so that only the env differs).  One torch thread
+hppo``: by ``HppoPPO`` too, so that only the env differs).  ``--update
+compiled`` trains ours with ``ppo.update=compiled`` (:mod:`hppo.rl.compiled_update`,
+the same update as one numba loop).  One torch thread
 for ours (as ``hppo train``) and, by default, for the baseline too.
 Figure: ``total_timesteps / wall time of model.learn`` (median over
 ``--repeats``, ours and the baseline alternating).  Also reported, without a
@@ -127,6 +129,12 @@ def main(argv: list[str] | None = None) -> int:
         help="torch threads for the baseline runs (0 = torch's default)",
     )
     ap.add_argument(
+        "--update",
+        default="torch",
+        choices=["torch", "compiled"],
+        help="ours: ppo.update (torch = SB3's update; compiled = hppo.rl.compiled_update)",
+    )
+    ap.add_argument(
         "--baseline-trainer",
         default="sb3",
         choices=["sb3", "hppo"],
@@ -136,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
 
     default_threads = torch.get_num_threads()
     threads = {"ours": 1, "dummy": args.baseline_threads or default_threads}
-    settings = PPOSettings.from_preset(args.ppo)
+    settings = PPOSettings.from_preset(args.ppo, update=args.update)
     info = {**machine(), "torch_threads": threads}
     samples: dict[str, list[dict[str, float]]] = {"ours": [], "dummy": []}
     for rep in range(args.repeats):
@@ -157,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     o, d = "ours", "dummy"
     gid = env_id(args.plant, args.task, args.action)
     label = f"{args.plant} {args.task} {args.action} n={args.n_envs} ppo={args.ppo}"
+    label += f" update={args.update}"
     rows = [
         Row(
             f"PPO frames/s, {label}",
@@ -189,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     name = f"ppo_throughput_{args.ppo}" + ("" if args.baseline_threads == 1 else "_threads")
     name += "" if args.baseline_trainer == "sb3" else "_hppo_baseline"
+    name += "" if args.update == "torch" else "_compiled"
     write_json(name, args, rows, info, samples)
     return 0 if rows[0].verdict == "PASS" else 1
 

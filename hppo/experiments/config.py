@@ -303,6 +303,8 @@ class PPOConfig:
     norm_reward: Optional[bool] = None
     clip_obs: Optional[float] = None
     device: Optional[str] = None
+    #: torch (SB3's own update) | compiled (the same update in one numba loop, ~10x faster)
+    update: Optional[str] = None
 
 
 @dataclass

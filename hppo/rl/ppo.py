@@ -66,6 +66,8 @@ from stable_baselines3.common.vec_env import VecEnv
 
 PRESETS: tuple[str, ...] = ("paper", "tuned", "balance")
 SCHEDULES: tuple[str, ...] = ("constant", "linear")
+#: how PPO's update runs: SB3's torch code, or the same update compiled (hppo.rl.compiled_update)
+UPDATES: tuple[str, ...] = ("torch", "compiled")
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}
 
 
@@ -102,8 +104,12 @@ class PPOSettings:
     norm_reward: bool = False
     clip_obs: float = 10.0
     device: str = "cpu"
+    #: torch: SB3's update (bit-identical to SB3); compiled: :mod:`hppo.rl.compiled_update`
+    update: str = "torch"
 
     def __post_init__(self) -> None:
+        if self.update not in UPDATES:
+            raise ValueError(f"ppo update must be one of {UPDATES}, got {self.update!r}")
         if self.preset not in PRESETS and self.preset != "custom":
             raise ValueError(
                 f"ppo preset must be one of {[*PRESETS, 'custom']}, got {self.preset!r}"
@@ -215,7 +221,21 @@ class HppoPPO(PPO):
     one (7 %).  Saved models are ordinary PPO zips (``PPO.load`` reads them).
     """
 
+    def __init__(self, *args: Any, update: str = "torch", **kwargs: Any) -> None:
+        if update not in UPDATES:
+            raise ValueError(f"ppo update must be one of {UPDATES}, got {update!r}")
+        self.update = update
+        super().__init__(*args, **kwargs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_flat_policy"]
+
     def train(self) -> None:
+        if getattr(self, "update", "torch") == "compiled":
+            from hppo.rl.compiled_update import train_compiled
+
+            train_compiled(self)
+            return
         validate = torch.distributions.Distribution._validate_args
         torch.distributions.Distribution.set_default_validate_args(False)
         try:
@@ -266,7 +286,8 @@ def build_ppo(
     }
     if not plain:  # SB3's Adam eps (its default), in the foreach implementation
         policy_kwargs["optimizer_kwargs"] = {"eps": 1e-5, "foreach": True}
-    return (PPO if plain else HppoPPO)(
+    kw: dict[str, Any] = {} if plain else {"update": s.update}
+    return (PPO if plain else HppoPPO)(  # type: ignore[call-arg]
         "MlpPolicy",
         venv,
         learning_rate=lr,
@@ -285,4 +306,5 @@ def build_ppo(
         seed=seed,
         device=s.device,
         verbose=verbose,
+        **kw,
     )

@@ -11,12 +11,16 @@ from hppo.experiments.train import run_train
 
 
 @pytest.mark.slow
-def test_ppo_balance_preset_converges_within_the_issue_bar(make_cfg: Any, tmp_path: Path) -> None:
+@pytest.mark.parametrize("update", ["torch", "compiled"])
+def test_ppo_balance_preset_converges_within_the_issue_bar(
+    make_cfg: Any, tmp_path: Path, update: str
+) -> None:
     # the Gym balance task as in hppo compare's convergence row: ppo=balance, 4 envs, 50k
-    # steps; seed 0 converged at episode 84 when measured (bar: <= 150)
+    # steps; seed 0 converged at episode 84 (SB3's update) and 114 (compiled) when
+    # measured (bar: <= 150)
     cfg = make_cfg(ppo={"preset": "balance", "rollout_batch": None, "batch_size": None,
-                        "n_epochs": None}, total_steps=50_000, checkpoint_every=0,
-                   eval_episodes=0)  # fmt: skip
+                        "n_epochs": None, "update": update}, total_steps=50_000,
+                   checkpoint_every=0, eval_episodes=0)  # fmt: skip
     result = run_train(cfg, tmp_path / "run")
     assert result["episodes_to_converge"] is not None
     assert result["episodes_to_converge"] <= 150

@@ -1,0 +1,405 @@
+"""PPO's update for SB3's ``MlpPolicy`` as one compiled loop (``ppo.update=compiled``).
+
+Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` spends ~1.6 ms per
+minibatch of 64 on a 2 x 64 MLP, almost all of it torch's per-operation
+overhead (profiled: autograd's backward, the forward's small ``linear``
+calls, Adam), which made PPO's update 82-89 % of a training run's wall time
+on either env.  Here the same update — forward pass, PPO's clipped loss with
+the value and entropy terms, the backward pass written out by hand, gradient
+norm clipping and Adam — is a numba loop over the epoch's minibatches, on the
+policy's own parameters and Adam's own state (float32 numpy views of the
+torch tensors, so saving, loading, resuming and prediction are SB3's).
+
+Same algorithm and hyper-parameters as SB3's ``train()``: minibatches from
+the same permutation of the rollout (``np.random.permutation``, as SB3's
+buffer draws it), advantages normalised per minibatch, approximate-KL early
+stopping checked before each step, ``clip_grad_norm_`` and torch's Adam
+(betas 0.9 / 0.999, SB3's eps 1e-5).  Not bit-identical: float32 sums run in
+another order, so trajectories drift apart after some updates; the tests
+check the gradient against torch's autograd and one whole update against
+SB3's.
+
+Supported: two hidden layers each for the policy and the value net (as all
+hppo presets), ReLU or tanh, separate networks, ``Discrete`` actions or a
+``Box`` with a state-independent log std; no value clipping.  Anything else
+is refused with a message naming what to change.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from numba import njit
+from stable_baselines3.common.utils import explained_variance
+
+from hppo.types import FloatArray
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+#: names of the policy's parameters, in the order of the flat buffer (log_std first if any)
+LAYERS = (
+    "mlp_extractor.policy_net.0", "mlp_extractor.policy_net.2",
+    "mlp_extractor.value_net.0", "mlp_extractor.value_net.2", "action_net", "value_net",
+)  # fmt: skip
+
+
+def unsupported(model: Any) -> str | None:
+    """Why ``model``'s policy cannot use the compiled update, or None if it can."""
+    p = model.policy
+    names = [n for n, _ in p.named_parameters()]
+    want = [f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")]
+    if isinstance(model.action_space, spaces.Box):
+        want = ["log_std", *want]
+        if getattr(p, "use_sde", False) or len(model.action_space.shape) != 1:
+            return "state-dependent exploration or multi-dimensional Box actions"
+    elif not isinstance(model.action_space, spaces.Discrete):
+        return f"action space {type(model.action_space).__name__}"
+    if sorted(names) != sorted(want):
+        return "a policy other than 2 hidden layers each for the policy and value nets"
+    acts = {type(m).__name__ for m in p.mlp_extractor.modules()} & {"ReLU", "Tanh", "ELU", "GELU"}
+    if acts not in ({"ReLU"}, {"Tanh"}):
+        return f"activation {sorted(acts)} (ReLU or Tanh only)"
+    if model.clip_range_vf is not None:
+        return "clip_range_vf (value clipping)"
+    if not isinstance(p.optimizer, torch.optim.Adam) or p.optimizer.defaults["weight_decay"]:
+        return "an optimizer other than Adam without weight decay"
+    if getattr(p, "share_features_extractor", True) is False:
+        return "separate feature extractors"
+    return None
+
+
+class FlatPolicy:
+    """The policy's parameters, gradients and Adam state as flat float32 buffers.
+
+    The torch parameters become views into one flat tensor (so the compiled
+    update writes them in place), and so do Adam's ``exp_avg`` /
+    ``exp_avg_sq``; Adam's ``step`` counters stay torch tensors, kept in step.
+    """
+
+    def __init__(self, model: Any) -> None:
+        policy = model.policy
+        self.discrete = isinstance(model.action_space, spaces.Discrete)
+        named = dict(policy.named_parameters())
+        order = (["log_std"] if not self.discrete else []) + [
+            f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")
+        ]
+        self.params = [named[n] for n in order]
+        total = sum(p.numel() for p in self.params)
+        self.theta = torch.zeros(total)
+        opt = policy.optimizer
+        self.m, self.v = torch.zeros(total), torch.zeros(total)
+        self.step = 0.0
+        off = 0
+        for p in self.params:
+            n = p.numel()
+            self.theta[off : off + n] = p.detach().reshape(-1)
+            p.data = self.theta[off : off + n].view_as(p)
+            st = opt.state.get(p)
+            if st:  # a resumed model: carry Adam's moments over
+                self.m[off : off + n] = st["exp_avg"].reshape(-1)
+                self.v[off : off + n] = st["exp_avg_sq"].reshape(-1)
+                self.step = float(st["step"])
+            opt.state[p] = {
+                "step": torch.tensor(self.step),
+                "exp_avg": self.m[off : off + n].view_as(p),
+                "exp_avg_sq": self.v[off : off + n].view_as(p),
+            }
+            off += n
+        self.opt = opt
+        self.grad = np.zeros(total, dtype=np.float32)
+        w1 = named["mlp_extractor.policy_net.0.weight"]
+        self.shape = np.array([
+            w1.shape[1], w1.shape[0], named["mlp_extractor.policy_net.2.weight"].shape[0],
+            named["mlp_extractor.value_net.0.weight"].shape[0],
+            named["mlp_extractor.value_net.2.weight"].shape[0],
+            named["action_net.weight"].shape[0],
+        ], dtype=np.int64)  # fmt: skip
+        self.tanh = any(isinstance(m, torch.nn.Tanh) for m in policy.mlp_extractor.modules())
+
+    def is_current(self) -> bool:
+        """Whether the torch parameters still live in the flat buffer (no load replaced them)."""
+        return all(
+            p.data.untyped_storage().data_ptr() == self.theta.untyped_storage().data_ptr()
+            for p in self.params
+        )
+
+    def sync_step(self) -> None:
+        for p in self.params:
+            self.opt.state[p]["step"].fill_(self.step)
+
+
+def train_compiled(model: Any) -> None:
+    """SB3 ``PPO.train()`` for the current rollout, through :func:`ppo_epoch` (module docs)."""
+    flat = getattr(model, "_flat_policy", None)
+    if flat is None or not flat.is_current():
+        why = unsupported(model)
+        if why is not None:
+            raise ValueError(
+                f"ppo.update=compiled does not support {why}; use ppo.update=torch "
+                "(SB3's own update) for this policy"
+            )
+        flat = model._flat_policy = FlatPolicy(model)
+    policy = model.policy
+    policy.set_training_mode(True)
+    model._update_learning_rate(policy.optimizer)
+    lr = float(policy.optimizer.param_groups[0]["lr"])
+    beta1, beta2 = policy.optimizer.defaults["betas"]
+    eps = float(policy.optimizer.defaults["eps"])
+    clip_range = float(model.clip_range(model._current_progress_remaining))
+    buf = model.rollout_buffer
+    n = buf.buffer_size * buf.n_envs
+
+    def flat_of(a: np.ndarray) -> np.ndarray:
+        a = a.swapaxes(0, 1) if not buf.generator_ready else a
+        return np.ascontiguousarray(a.reshape(n, -1), dtype=np.float32)
+
+    obs, act = flat_of(buf.observations), flat_of(buf.actions)
+    old_logp, adv = flat_of(buf.log_probs)[:, 0], flat_of(buf.advantages)[:, 0]
+    ret = flat_of(buf.returns)[:, 0]
+    target_kl = -1.0 if model.target_kl is None else float(model.target_kl)
+    theta, m, v = flat.theta.numpy(), flat.m.numpy(), flat.v.numpy()
+    total = np.zeros(5)
+    batches = 0
+    for _ in range(model.n_epochs):
+        perm = np.random.permutation(n)  # noqa: NPY002 - the global generator, as SB3's buffer
+        stats = np.zeros(5)
+        done, stop, flat.step = ppo_epoch(
+            obs, act, old_logp, adv, ret, perm, int(model.batch_size), flat.discrete,
+            flat.tanh, flat.shape, theta, flat.grad, m, v, flat.step, lr, beta1, beta2, eps,
+            clip_range, float(model.ent_coef), float(model.vf_coef),
+            float(model.max_grad_norm), target_kl, bool(model.normalize_advantage), stats,
+        )  # fmt: skip
+        total += stats
+        batches += done
+        model._n_updates += 1
+        if stop:
+            break
+    flat.sync_step()
+    k = max(batches, 1)
+    # as SB3 logs them: losses over every minibatch, approx KL over the last epoch's
+    model.logger.record("train/policy_gradient_loss", total[0] / k)
+    model.logger.record("train/clip_fraction", total[1] / k)
+    model.logger.record("train/value_loss", total[2] / k)
+    model.logger.record("train/entropy_loss", total[3] / k)
+    model.logger.record("train/approx_kl", stats[4] / max(done, 1))
+    model.logger.record(
+        "train/explained_variance",
+        explained_variance(buf.values.flatten(), buf.returns.flatten()),
+    )
+    if not flat.discrete:
+        model.logger.record("train/std", float(np.exp(theta[0])))
+    model.logger.record("train/n_updates", model._n_updates, exclude="tensorboard")
+    model.logger.record("train/clip_range", clip_range)
+
+
+@njit(cache=True, inline="always")
+def _act(z: np.ndarray, tanh: bool) -> np.ndarray:  # pragma: no cover - compiled
+    return np.tanh(z) if tanh else np.maximum(z, np.float32(0.0))
+
+
+@njit(cache=True, inline="always")
+def _dact(h: np.ndarray, tanh: bool) -> np.ndarray:  # pragma: no cover - compiled
+    """The activation's derivative, from its output ``h``."""
+    if tanh:
+        return np.float32(1.0) - h * h
+    return (h > 0).astype(np.float32)
+
+
+@njit(cache=True)
+def _views(theta: np.ndarray, shape: np.ndarray, discrete: bool) -> tuple:  # pragma: no cover
+    """The flat buffer as (log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv)."""
+    d, h1, h2, g1, g2, k = shape[0], shape[1], shape[2], shape[3], shape[4], shape[5]
+    o = 0
+    if discrete:
+        log_std = theta[0:0]
+    else:
+        log_std = theta[0:k]
+        o = k
+    W1p = theta[o : o + h1 * d].reshape(h1, d)
+    o += h1 * d
+    b1p = theta[o : o + h1]
+    o += h1
+    W2p = theta[o : o + h2 * h1].reshape(h2, h1)
+    o += h2 * h1
+    b2p = theta[o : o + h2]
+    o += h2
+    W1v = theta[o : o + g1 * d].reshape(g1, d)
+    o += g1 * d
+    b1v = theta[o : o + g1]
+    o += g1
+    W2v = theta[o : o + g2 * g1].reshape(g2, g1)
+    o += g2 * g1
+    b2v = theta[o : o + g2]
+    o += g2
+    Wa = theta[o : o + k * h2].reshape(k, h2)
+    o += k * h2
+    ba = theta[o : o + k]
+    o += k
+    Wv = theta[o : o + g2].reshape(1, g2)
+    o += g2
+    bv = theta[o : o + 1]
+    return log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv
+
+
+@njit(cache=True)
+def minibatch_gradient(
+    X: np.ndarray, A: np.ndarray, old_logp: np.ndarray, adv: np.ndarray, ret: np.ndarray,
+    discrete: bool, tanh: bool, shape: np.ndarray, theta: np.ndarray, grad: np.ndarray,
+    clip_range: float, ent_coef: float, vf_coef: float, normalize: bool,
+) -> tuple[float, float, float, float, float]:  # fmt: skip  # pragma: no cover - compiled
+    """PPO's loss gradient for one minibatch into ``grad`` (flat, as ``theta``).
+
+    Returns policy-gradient loss, clip fraction, value loss, entropy loss and
+    approximate KL (SB3's ``mean((ratio - 1) - log ratio)``).
+    """
+    f32 = np.float32
+    B = X.shape[0]
+    log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv = _views(theta, shape, discrete)
+    G = _views(grad, shape, discrete)
+    gls, gW1p, gb1p, gW2p, gb2p, gW1v, gb1v, gW2v, gb2v, gWa, gba, gWv, gbv = G
+    # forward
+    H1 = _act(np.dot(X, W1p.T) + b1p, tanh)
+    H2 = _act(np.dot(H1, W2p.T) + b2p, tanh)
+    Z = np.dot(H2, Wa.T) + ba
+    K1 = _act(np.dot(X, W1v.T) + b1v, tanh)
+    K2 = _act(np.dot(K1, W2v.T) + b2v, tanh)
+    V = (np.dot(K2, Wv.T) + bv)[:, 0]
+    k = Z.shape[1]
+    logp = np.empty(B, dtype=f32)
+    ent = np.empty(B, dtype=f32)
+    if discrete:
+        P = np.empty_like(Z)
+        LP = np.empty_like(Z)
+        for i in range(B):
+            zmax = Z[i].max()
+            s = f32(0.0)
+            for j in range(k):
+                s += np.exp(Z[i, j] - zmax)
+            lse = zmax + np.log(s)
+            h = f32(0.0)
+            for j in range(k):
+                LP[i, j] = Z[i, j] - lse
+                P[i, j] = np.exp(LP[i, j])
+                h -= P[i, j] * LP[i, j]
+            ent[i] = h
+            logp[i] = LP[i, int(A[i, 0])]
+    else:
+        sig = np.exp(log_std)
+        for i in range(B):
+            lp = f32(0.0)
+            for j in range(k):
+                dz = A[i, j] - Z[i, j]
+                lp += -(dz * dz) / (f32(2.0) * sig[j] * sig[j]) - log_std[j] - f32(_LOG_SQRT_2PI)
+            logp[i] = lp
+            ent[i] = (f32(0.5) + f32(_LOG_SQRT_2PI) + log_std).sum()
+    a = adv.copy()
+    if normalize and B > 1:
+        mu = f32(a.mean())
+        sd = f32(np.sqrt(((a - mu) ** 2).sum() / (B - 1)))
+        a = (a - mu) / (sd + f32(1e-8))
+    log_ratio = logp - old_logp
+    ratio = np.exp(log_ratio)
+    lo, hi = f32(1.0 - clip_range), f32(1.0 + clip_range)
+    pg = 0.0
+    clipped = 0.0
+    # d loss / d logp_i
+    dlp = np.empty(B, dtype=f32)
+    for i in range(B):
+        r = ratio[i]
+        rc = min(max(r, lo), hi)
+        u1, u2 = a[i] * r, a[i] * rc
+        pg += min(u1, u2)
+        clipped += abs(r - 1.0) > clip_range
+        dlp[i] = -(a[i] / B) * r if u1 <= u2 else f32(0.0)
+    kl = float(((ratio - f32(1.0)) - log_ratio).mean())
+    vloss = float(((ret - V) ** 2).mean())
+    eloss = -float(ent.mean())
+    # output layer gradients
+    dZ = np.empty_like(Z)
+    if discrete:
+        for i in range(B):
+            ai = int(A[i, 0])
+            for j in range(k):
+                g = dlp[i] * ((j == ai) - P[i, j])
+                dZ[i, j] = g + f32(ent_coef / B) * P[i, j] * (LP[i, j] + ent[i])
+    else:
+        sig2 = np.exp(log_std) ** 2
+        for j in range(k):
+            gls[j] = f32(-ent_coef)
+        for i in range(B):
+            for j in range(k):
+                dz = A[i, j] - Z[i, j]
+                dZ[i, j] = dlp[i] * dz / sig2[j]
+                gls[j] += dlp[i] * (dz * dz / sig2[j] - f32(1.0))
+    dV = (f32(2.0 * vf_coef / B) * (V - ret)).reshape(B, 1)
+    # backward, policy net
+    gWa[:, :] = np.dot(dZ.T, H2)
+    gba[:] = dZ.sum(axis=0)
+    d2 = np.dot(dZ, Wa) * _dact(H2, tanh)
+    gW2p[:, :] = np.dot(d2.T, H1)
+    gb2p[:] = d2.sum(axis=0)
+    d1 = np.dot(d2, W2p) * _dact(H1, tanh)
+    gW1p[:, :] = np.dot(d1.T, X)
+    gb1p[:] = d1.sum(axis=0)
+    # backward, value net
+    gWv[:, :] = np.dot(dV.T, K2)
+    gbv[:] = dV.sum(axis=0)
+    e2 = np.dot(dV, Wv) * _dact(K2, tanh)
+    gW2v[:, :] = np.dot(e2.T, K1)
+    gb2v[:] = e2.sum(axis=0)
+    e1 = np.dot(e2, W2v) * _dact(K1, tanh)
+    gW1v[:, :] = np.dot(e1.T, X)
+    gb1v[:] = e1.sum(axis=0)
+    return -pg / B, clipped / B, vloss, eloss, kl
+
+
+@njit(cache=True)
+def ppo_epoch(
+    obs: np.ndarray, act: np.ndarray, old_logp: np.ndarray, adv: np.ndarray, ret: np.ndarray,
+    perm: np.ndarray, batch: int, discrete: bool, tanh: bool, shape: np.ndarray,
+    theta: np.ndarray, grad: np.ndarray, m: np.ndarray, v: np.ndarray, step: float, lr: float,
+    beta1: float, beta2: float, eps: float, clip_range: float, ent_coef: float, vf_coef: float,
+    max_grad_norm: float, target_kl: float, normalize: bool, stats: FloatArray,
+) -> tuple[int, bool, float]:  # fmt: skip  # pragma: no cover - compiled
+    """One epoch of PPO minibatch updates in place; returns (minibatches, stopped, Adam step).
+
+    ``stats`` accumulates the minibatches' (pg loss, clip fraction, value
+    loss, entropy loss, approx KL).  ``target_kl < 0``: no early stop.
+    """
+    n = perm.shape[0]
+    done = 0
+    for start in range(0, n, batch):
+        idx = perm[start : start + batch]
+        pg, cf, vl, el, kl = minibatch_gradient(
+            obs[idx], act[idx], old_logp[idx], adv[idx], ret[idx], discrete, tanh, shape,
+            theta, grad, clip_range, ent_coef, vf_coef, normalize,
+        )  # fmt: skip
+        stats[0] += pg
+        stats[1] += cf
+        stats[2] += vl
+        stats[3] += el
+        stats[4] += kl
+        done += 1
+        if target_kl >= 0 and kl > 1.5 * target_kl:
+            return done, True, step
+        # clip_grad_norm_: total 2-norm over all gradients
+        total = np.sqrt((grad.astype(np.float64) ** 2).sum())
+        coef = max_grad_norm / (total + 1e-6)
+        if coef < 1.0:
+            grad *= np.float32(coef)
+        # torch's Adam
+        step += 1.0
+        bc1 = 1.0 - beta1**step
+        bc2_sqrt = math.sqrt(1.0 - beta2**step)
+        step_size = lr / bc1
+        b1, b2 = np.float32(beta1), np.float32(beta2)
+        for j in range(theta.shape[0]):
+            g = grad[j]
+            m[j] = m[j] + (np.float32(1.0) - b1) * (g - m[j])
+            v[j] = b2 * v[j] + (np.float32(1.0) - b2) * g * g
+            denom = np.sqrt(v[j]) / np.float32(bc2_sqrt) + np.float32(eps)
+            theta[j] -= np.float32(step_size) * m[j] / denom
+    return done, False, step

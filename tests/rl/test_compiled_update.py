@@ -1,0 +1,133 @@
+"""``ppo.update=compiled``: PPO's update as one numba loop, checked against torch and SB3."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+from torch.nn import functional as F
+
+from hppo.envs.vector import BatchedVecEnv
+from hppo.rl import compiled_update as cu
+from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo
+
+
+@pytest.mark.parametrize("activation", [torch.nn.ReLU, torch.nn.Tanh])
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_minibatch_gradient_equals_torch_autograd(action: str, activation: type) -> None:
+    # SB3's loss for one minibatch (clipped surrogate + value + entropy), backward by
+    # torch, against the hand-written backward pass
+    env = BatchedVecEnv(4, task="balance", action=action)
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, seed=1,
+                policy_kwargs={"activation_fn": activation})  # fmt: skip
+    if action == "continuous":
+        with torch.no_grad():
+            model.policy.log_std.fill_(-0.3)
+    flat = cu.FlatPolicy(model)
+    rng = np.random.default_rng(0)
+    B = 64
+    X = rng.normal(size=(B, 5)).astype(np.float32)
+    if action == "discrete":
+        A = rng.integers(0, 2, size=(B, 1)).astype(np.float32)
+        acts = torch.as_tensor(A).long().flatten()
+    else:
+        A = rng.normal(size=(B, 1)).astype(np.float32)
+        acts = torch.as_tensor(A)
+    with torch.no_grad():
+        logp0 = model.policy.evaluate_actions(torch.as_tensor(X), acts)[1].numpy()
+    old = (logp0 + rng.normal(scale=0.3, size=B)).astype(
+        np.float32
+    )  # ratios on both sides of the clip
+    adv = rng.normal(size=B).astype(np.float32)
+    ret = rng.normal(size=B).astype(np.float32)
+    values, logp, entropy = model.policy.evaluate_actions(torch.as_tensor(X), acts)
+    a = torch.as_tensor(adv)
+    a = (a - a.mean()) / (a.std() + 1e-8)
+    ratio = torch.exp(logp - torch.as_tensor(old))
+    pg = -torch.min(a * ratio, a * torch.clamp(ratio, 0.8, 1.2)).mean()
+    vl = F.mse_loss(torch.as_tensor(ret), values.flatten())
+    loss = pg + 0.01 * -entropy.mean() + 0.5 * vl
+    model.policy.optimizer.zero_grad()
+    loss.backward()
+    want = torch.cat([p.grad.reshape(-1) for p in flat.params]).numpy()
+    got = np.zeros_like(flat.grad)
+    stats = cu.minibatch_gradient(X, A, old, adv, ret, flat.discrete, flat.tanh, flat.shape,
+                                  flat.theta.numpy(), got, 0.2, 0.01, 0.5, True)  # fmt: skip
+    clipped = float(((ratio.detach() - 1).abs() > 0.2).float().mean())
+    assert 0.05 < clipped < 0.95  # both sides of the clip exercised
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(stats[0], pg.item(), rtol=1e-5)
+    np.testing.assert_allclose(stats[1], clipped, rtol=1e-6)
+    np.testing.assert_allclose(stats[2], vl.item(), rtol=1e-5)
+    np.testing.assert_allclose(stats[3], -entropy.mean().item(), rtol=1e-5)
+
+
+def _params(model: PPO) -> np.ndarray:
+    return torch.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy().copy()
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_one_update_matches_sb3(action: str) -> None:
+    # one rollout, 4 epochs x 16 minibatches with Adam and KL early stopping armed:
+    # the compiled update lands where SB3's does, to float32 rounding
+    out = {}
+    for update in ("torch", "compiled"):
+        settings = PPOSettings.from_preset("paper", rollout_batch=1024, n_epochs=4,
+                                           target_kl=0.03, update=update)  # fmt: skip
+        env = VecNormalize(BatchedVecEnv(16, task="balance", action=action), gamma=0.99)
+        model = build_ppo(env, settings, seed=0)
+        model.learn(1024)
+        out[update] = _params(model)
+        assert model._n_updates >= 1
+    np.testing.assert_allclose(out["compiled"], out["torch"], atol=1e-4)
+    assert not np.array_equal(
+        out["compiled"],
+        _params(
+            build_ppo(
+                VecNormalize(BatchedVecEnv(16, task="balance", action=action)),
+                PPOSettings(),
+                seed=0,
+            )
+        ),
+    )
+
+
+def test_compiled_training_saves_loads_and_resumes(tmp_path: Path) -> None:
+    settings = PPOSettings.from_preset("paper", rollout_batch=256, n_epochs=2, update="compiled")
+    model = build_ppo(BatchedVecEnv(4, task="balance", action="discrete"), settings, seed=0)
+    model.learn(512)
+    adam = model.policy.optimizer.state[next(iter(model.policy.parameters()))]
+    assert float(adam["step"]) == 2 * 2 * (256 // 64)  # rollouts x epochs x minibatches
+    model.save(tmp_path / "m.zip")
+    again = HppoPPO.load(
+        tmp_path / "m.zip", env=BatchedVecEnv(4, task="balance", action="discrete")
+    )
+    assert again.update == "compiled"
+    np.testing.assert_array_equal(_params(again), _params(model))
+    obs = np.zeros((1, 5), dtype=np.float32)
+    assert again.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
+    again.learn(256, reset_num_timesteps=False)  # Adam's moments carried over, training goes on
+    assert (
+        float(again.policy.optimizer.state[next(iter(again.policy.parameters()))]["step"])
+        == 2 * 2 * 4 + 2 * 4
+    )
+    assert not np.array_equal(_params(again), _params(model))
+    assert PPO.load(tmp_path / "m.zip").predict(obs, deterministic=True)[0] is not None
+
+
+def test_unsupported_policy_is_refused_by_name(make_cfg: Any, tmp_path: Path) -> None:
+    from hppo.experiments.train import run_train
+
+    cfg = make_cfg(ppo={"preset": "paper", "rollout_batch": 256, "batch_size": 64,
+                        "n_epochs": 1, "pi_layers": [32], "update": "compiled"})  # fmt: skip
+    with pytest.raises(
+        ValueError, match=r"ppo.update=compiled does not support .*ppo.update=torch"
+    ):
+        run_train(cfg, tmp_path / "run")
+    with pytest.raises(ValueError, match="ppo update must be one of"):
+        PPOSettings(update="jit")
