@@ -219,6 +219,11 @@ class HppoPPO(PPO):
     Measured with ``ppo=paper`` on 16 cart-poles, 8192 steps, one thread,
     median of 3 alternating runs: 2.44 s with SB3's PPO, 2.28 s with this
     one (7 %).  Saved models are ordinary PPO zips (``PPO.load`` reads them).
+
+    ``update="compiled"`` (``ppo.update=compiled``) replaces SB3's update
+    by :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in
+    one numba loop, several times faster, equal to float32 rounding rather
+    than bit for bit.
     """
 
     def __init__(self, *args: Any, update: str = "torch", **kwargs: Any) -> None:
