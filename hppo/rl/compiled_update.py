@@ -4,12 +4,13 @@ Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` spends 1.5 ms per
 minibatch of 64 on a 2 x 64 MLP, almost all of it torch's per-operation
 overhead (profiled: autograd's backward, the forward's small ``linear``
 calls, Adam), which made PPO's update 82-89 % of a training run's wall time
-on either env.  This loop: 0.13 ms (``benchmarks/ppo_throughput.py
---update compiled``: 20,177 against 3,721 frames/s with SB3's update).  Here the same update — forward pass, PPO's clipped loss with
-the value and entropy terms, the backward pass written out by hand, gradient
-norm clipping and Adam — is a numba loop over the epoch's minibatches, on the
-policy's own parameters and Adam's own state (float32 numpy views of the
-torch tensors, so saving, loading, resuming and prediction are SB3's).
+on either env.  Here the same update — forward pass, PPO's clipped loss
+with the value and entropy terms, the backward pass written out by hand,
+gradient norm clipping and Adam — is a numba loop over the epoch's
+minibatches, on the policy's own parameters and Adam's own state (float32
+numpy views of the torch tensors, so saving, loading, resuming and
+prediction are SB3's): 0.13 ms per minibatch (``benchmarks/ppo_throughput.py
+--update compiled``: 20,177 against 3,721 frames/s with SB3's update).
 
 Same algorithm and hyper-parameters as SB3's ``train()``: minibatches from
 the same permutation of the rollout (``np.random.permutation``, as SB3's
