@@ -210,6 +210,44 @@ def _dact(h: np.ndarray, tanh: bool) -> np.ndarray:  # pragma: no cover - compil
     return (h > 0).astype(np.float32)
 
 
+@njit(cache=True, inline="always")
+def _forward(
+    X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2: np.ndarray,
+    Wo: np.ndarray, bo: np.ndarray, tanh: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip  # pragma: no cover - compiled
+    """Both hidden layers' outputs and the output layer of a 2-hidden-layer MLP."""
+    H1 = _act(np.dot(X, W1.T) + b1, tanh)
+    H2 = _act(np.dot(H1, W2.T) + b2, tanh)
+    return H1, H2, np.dot(H2, Wo.T) + bo
+
+
+@njit(cache=True, inline="always")
+def _backward(
+    d_out: np.ndarray, X: np.ndarray, H1: np.ndarray, H2: np.ndarray, W2: np.ndarray,
+    Wo: np.ndarray, gW1: np.ndarray, gb1: np.ndarray, gW2: np.ndarray, gb2: np.ndarray,
+    gWo: np.ndarray, gbo: np.ndarray, tanh: bool,
+) -> None:  # fmt: skip  # pragma: no cover - compiled
+    """Gradients of :func:`_forward`'s weights from the output gradient ``d_out``, in place."""
+    gWo[:, :] = np.dot(d_out.T, H2)
+    gbo[:] = d_out.sum(axis=0)
+    d2 = np.dot(d_out, Wo) * _dact(H2, tanh)
+    gW2[:, :] = np.dot(d2.T, H1)
+    gb2[:] = d2.sum(axis=0)
+    d1 = np.dot(d2, W2) * _dact(H1, tanh)
+    gW1[:, :] = np.dot(d1.T, X)
+    gb1[:] = d1.sum(axis=0)
+
+
+@njit(cache=True, inline="always")
+def _layer(
+    theta: np.ndarray, o: int, n_out: int, n_in: int
+) -> tuple[np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    """A linear layer's weight (n_out, n_in) and bias at offset ``o``, and the next offset."""
+    W = theta[o : o + n_out * n_in].reshape(n_out, n_in)
+    o += n_out * n_in
+    return W, theta[o : o + n_out], o + n_out
+
+
 @njit(cache=True)
 def _views(theta: np.ndarray, shape: np.ndarray, discrete: bool) -> tuple:  # pragma: no cover
     """The flat buffer as (log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv)."""
@@ -220,29 +258,12 @@ def _views(theta: np.ndarray, shape: np.ndarray, discrete: bool) -> tuple:  # pr
     else:
         log_std = theta[0:k]
         o = k
-    W1p = theta[o : o + h1 * d].reshape(h1, d)
-    o += h1 * d
-    b1p = theta[o : o + h1]
-    o += h1
-    W2p = theta[o : o + h2 * h1].reshape(h2, h1)
-    o += h2 * h1
-    b2p = theta[o : o + h2]
-    o += h2
-    W1v = theta[o : o + g1 * d].reshape(g1, d)
-    o += g1 * d
-    b1v = theta[o : o + g1]
-    o += g1
-    W2v = theta[o : o + g2 * g1].reshape(g2, g1)
-    o += g2 * g1
-    b2v = theta[o : o + g2]
-    o += g2
-    Wa = theta[o : o + k * h2].reshape(k, h2)
-    o += k * h2
-    ba = theta[o : o + k]
-    o += k
-    Wv = theta[o : o + g2].reshape(1, g2)
-    o += g2
-    bv = theta[o : o + 1]
+    W1p, b1p, o = _layer(theta, o, h1, d)
+    W2p, b2p, o = _layer(theta, o, h2, h1)
+    W1v, b1v, o = _layer(theta, o, g1, d)
+    W2v, b2v, o = _layer(theta, o, g2, g1)
+    Wa, ba, o = _layer(theta, o, k, h2)
+    Wv, bv, o = _layer(theta, o, 1, g2)
     return log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv
 
 
@@ -263,12 +284,9 @@ def minibatch_gradient(
     G = _views(grad, shape, discrete)
     gls, gW1p, gb1p, gW2p, gb2p, gW1v, gb1v, gW2v, gb2v, gWa, gba, gWv, gbv = G
     # forward
-    H1 = _act(np.dot(X, W1p.T) + b1p, tanh)
-    H2 = _act(np.dot(H1, W2p.T) + b2p, tanh)
-    Z = np.dot(H2, Wa.T) + ba
-    K1 = _act(np.dot(X, W1v.T) + b1v, tanh)
-    K2 = _act(np.dot(K1, W2v.T) + b2v, tanh)
-    V = (np.dot(K2, Wv.T) + bv)[:, 0]
+    H1, H2, Z = _forward(X, W1p, b1p, W2p, b2p, Wa, ba, tanh)
+    K1, K2, V2 = _forward(X, W1v, b1v, W2v, b2v, Wv, bv, tanh)
+    V = V2[:, 0]
     k = Z.shape[1]
     logp = np.empty(B, dtype=f32)
     ent = np.empty(B, dtype=f32)
@@ -337,24 +355,8 @@ def minibatch_gradient(
                 dZ[i, j] = dlp[i] * dz / sig2[j]
                 gls[j] += dlp[i] * (dz * dz / sig2[j] - f32(1.0))
     dV = (f32(2.0 * vf_coef / B) * (V - ret)).reshape(B, 1)
-    # backward, policy net
-    gWa[:, :] = np.dot(dZ.T, H2)
-    gba[:] = dZ.sum(axis=0)
-    d2 = np.dot(dZ, Wa) * _dact(H2, tanh)
-    gW2p[:, :] = np.dot(d2.T, H1)
-    gb2p[:] = d2.sum(axis=0)
-    d1 = np.dot(d2, W2p) * _dact(H1, tanh)
-    gW1p[:, :] = np.dot(d1.T, X)
-    gb1p[:] = d1.sum(axis=0)
-    # backward, value net
-    gWv[:, :] = np.dot(dV.T, K2)
-    gbv[:] = dV.sum(axis=0)
-    e2 = np.dot(dV, Wv) * _dact(K2, tanh)
-    gW2v[:, :] = np.dot(e2.T, K1)
-    gb2v[:] = e2.sum(axis=0)
-    e1 = np.dot(e2, W2v) * _dact(K1, tanh)
-    gW1v[:, :] = np.dot(e1.T, X)
-    gb1v[:] = e1.sum(axis=0)
+    _backward(dZ, X, H1, H2, W2p, Wa, gW1p, gb1p, gW2p, gb2p, gWa, gba, tanh)  # policy net
+    _backward(dV, X, K1, K2, W2v, Wv, gW1v, gb1v, gW2v, gb2v, gWv, gbv, tanh)  # value net
     return -pg / B, clipped / B, vloss, eloss, kl
 
 
