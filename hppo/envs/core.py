@@ -18,7 +18,7 @@ from hppo.disturbances.base import Disturbance
 from hppo.envs import stepping
 from hppo.envs.tasks import Task
 from hppo.plants import kernels
-from hppo.plants.base import Plant
+from hppo.plants.base import Plant, StepArgs
 from hppo.types import FloatArray
 
 #: observations are clipped to +-OBS_BOUND (cos/sin never get there; rates only if diverging)
@@ -167,8 +167,7 @@ class EpisodeBatch:
         u_cmd = self.inputs(actions).reshape(self.n, 1)
         u = self.disturbance.actuate(u_cmd, self.rngs)  # clipped to the input limit below
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
-        w = self.disturbance.force(self.t)
-        args = self.plant.step_args(self.n, self.disturbance.params(), w)
+        args = self._step_args(self.disturbance.force(self.t))
         task, rows = self.task, stepping.ALL if active is None else active
         out = stepping.advance_rows(
             self.plant.kernel, task.kernel_id, self.x, self.u, u, rows, *args, task.constants,
@@ -190,21 +189,27 @@ class EpisodeBatch:
         observations (k, d) and their episode ends (k, 11), columns
         :data:`hppo.envs.stepping.ENDED`.
         """
-        draw = self._draw
-        if not self._passive or draw is None:
+        if not self.can_restart:
             raise RuntimeError(
                 "step_restart needs a disturbance without reset/input/force/measurement hooks "
                 "and one kind of bit generator; use step()"
             )
+        draw = self._draw
+        assert draw is not None  # can_restart checked it
         u = self.inputs(actions)
-        args = self._fixed_args or self.plant.step_args(self.n, self.disturbance.params())
         task = self.task
         return stepping.advance_restart(  # type: ignore[no-any-return]
-            self.plant.kernel, task.kernel_id, self.x, self.u, u, *args, task.constants,
-            self.steps, self.t, self.hold_ok, self.vert, self.max_vert, task.max_steps,
-            task.hold_from, repeat, draw, self._states, task.spec.start_spread,
-            task._start, OBS_BOUND,
+            self.plant.kernel, task.kernel_id, self.x, self.u, u, *self._step_args(None),
+            task.constants, self.steps, self.t, self.hold_ok, self.vert, self.max_vert,
+            task.max_steps, task.hold_from, repeat, draw, self._states,
+            task.spec.start_spread, task.start_state, OBS_BOUND,
         )  # fmt: skip
+
+    def _step_args(self, w: FloatArray | None) -> StepArgs:
+        """The plant's step arguments under the disturbance (cached when nothing varies)."""
+        if w is None and self._fixed_args is not None:
+            return self._fixed_args
+        return self.plant.step_args(self.n, self.disturbance.params(), w)
 
     def row_info(self, i: int) -> dict[str, Any]:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""

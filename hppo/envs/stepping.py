@@ -7,7 +7,7 @@ time limit and the bookkeeping of each episode.  :func:`advance_restart` does
 the same for a whole vector-env step — ``repeat`` periods, then the copies
 whose episode ended start a new one, drawing their start state from their own
 generator, and every copy is observed — so that a step of a vector env
-without a disturbance is one compiled call instead of some forty numpy calls
+without a disturbance is one compiled call instead of a chain of numpy calls
 (profiled: 78 us per step of 64 cart-poles, of which 5 us were physics;
 now 19 us, about half of it this loop and half the per-copy info dicts and
 call glue the SB3 VecEnv contract needs).
@@ -202,10 +202,8 @@ def advance_restart(
                 s1 += _uniform(draw, states[i], spread)
                 s2 += _uniform(draw, states[i], spread)
                 s3 += _uniform(draw, states[i], spread)
-            s0, s1, s2, s3 = _wrapped(kind, s0, s1, s2, s3)
-            step, ok_so_far, ui = 0, True, 0.0
-            v = kernels.errors_and_verticality(kind, s0, s1, s2, s3)[2]
-            mv = v
+            s0, s1, s2, s3, v = _started(kind, s0, s1, s2, s3)
+            step, ok_so_far, ui, mv = 0, True, 0.0, v
         x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
         u_now[i], steps[i], t[i], hold_ok[i] = ui, step, step * dt, ok_so_far
         vert[i], max_vert[i] = v, mv
@@ -224,13 +222,15 @@ def _uniform(draw: int, state: int, spread: float) -> float:  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
-def _wrapped(
+def _started(
     kind: int, s0: float, s1: float, s2: float, s3: float
-) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
-    """The state with its angles wrapped to (-pi, pi]."""
+) -> tuple[float, float, float, float, float]:  # pragma: no cover - compiled
+    """An episode's start state with its angles wrapped to (-pi, pi], and its verticality."""
     if kind == kernels.CARTPOLE:
-        return s0, s1, kernels.wrap(s2), s3
-    return kernels.wrap(s0), kernels.wrap(s1), s2, s3
+        s2 = kernels.wrap(s2)
+    else:
+        s0, s1 = kernels.wrap(s0), kernels.wrap(s1)
+    return s0, s1, s2, s3, kernels.errors_and_verticality(kind, s0, s1, s2, s3)[2]
 
 
 @njit(cache=True)
@@ -241,11 +241,10 @@ def start_rows(
     """Rows ``rows`` start new episodes at ``x0`` (angles wrapped), in place."""
     for k in range(rows.shape[0]):
         i = rows[k]
-        s0, s1, s2, s3 = _wrapped(kind, x0[k, 0], x0[k, 1], x0[k, 2], x0[k, 3])
-        x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
-        t[i], steps[i], u[i], hold_ok[i] = 0.0, 0, 0.0, True
-        vert[i] = kernels.errors_and_verticality(kind, s0, s1, s2, s3)[2]
-        max_vert[i] = vert[i]
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3], vert[i] = _started(
+            kind, x0[k, 0], x0[k, 1], x0[k, 2], x0[k, 3]
+        )
+        t[i], steps[i], u[i], hold_ok[i], max_vert[i] = 0.0, 0, 0.0, True, vert[i]
 
 
 @njit(cache=True)

@@ -124,7 +124,8 @@ class Task:
             )
         self.track_limit = float(getattr(plant, "track_limit", np.inf))
         start = plant.upright if spec.name == "balance" else plant.hanging
-        self._start = np.ascontiguousarray(start, dtype=np.float64)
+        self._start = np.array(start, dtype=np.float64)
+        self._start.flags.writeable = False
         self.kernel_id = _TASK_ID[spec.name]
         weights = spec.acrobot_weights if plant.name == "acrobot" else spec.cartpole_weights
         self.constants = np.array(
@@ -136,8 +137,8 @@ class Task:
 
     @property
     def start_state(self) -> FloatArray:
-        """The nominal start state (upright for balance, hanging otherwise)."""
-        return self._start.copy()
+        """The nominal start state (upright for balance, hanging otherwise), read-only."""
+        return self._start
 
     def initial_states(self, rngs: Any) -> FloatArray:
         """One start state per generator, drawn as ``start + U(-spread, spread)``."""

@@ -303,7 +303,7 @@ class PPOConfig:
     norm_reward: Optional[bool] = None
     clip_obs: Optional[float] = None
     device: Optional[str] = None
-    #: torch (SB3's own update) | compiled (the same update in one numba loop, ~10x faster)
+    #: torch (SB3's own update) | compiled (the same update as one numba loop)
     update: Optional[str] = None
 
 

@@ -25,6 +25,8 @@ def wrap_angle(a: FloatLike) -> FloatArray:
 
 
 _NO_W = np.zeros((1, 2))
+#: :meth:`Plant.step_args`: parameters, forces, has forces, dt, sub-steps, Euler?, rate limits
+StepArgs = tuple[FloatArray, FloatArray, bool, float, int, bool, FloatArray]
 _NO_VLIM = np.zeros(0)
 
 
@@ -262,9 +264,7 @@ class Plant(ABC, Generic[P]):
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
         return kernels.step(self.kernel, x, u, *self.step_args(n, params, w))  # type: ignore[no-any-return]
 
-    def step_args(
-        self, n: int, params: P | None = None, w: FloatArray | None = None
-    ) -> tuple[FloatArray, FloatArray, bool, float, int, bool, FloatArray]:
+    def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:
         """The arguments of :func:`hppo.plants.kernels.step` after ``kind, x, u``, for ``n`` rows.
 
         Parameter matrix, external forces, whether there are any, control

@@ -9,8 +9,10 @@ with the value and entropy terms, the backward pass written out by hand,
 gradient norm clipping and Adam — is a numba loop over the epoch's
 minibatches, on the policy's own parameters and Adam's own state (float32
 numpy views of the torch tensors, so saving, loading, resuming and
-prediction are SB3's): 0.13 ms per minibatch (``benchmarks/ppo_throughput.py
---update compiled``: 20,177 against 3,721 frames/s with SB3's update).
+prediction are SB3's).  ``benchmarks/ppo_throughput.py --update compiled``
+measured 20,177 frames/s against SB3's 3,214 on DummyVecEnv, with the update
+40 % of our wall time (0.13 ms per minibatch; the same benchmark with SB3's
+update: 3,721 frames/s, update 89 %, 1.5 ms).
 
 Same algorithm and hyper-parameters as SB3's ``train()``: minibatches from
 the same permutation of the rollout (``np.random.permutation``, as SB3's
@@ -48,13 +50,18 @@ LAYERS = (
 )  # fmt: skip
 
 
+def param_names(discrete: bool) -> list[str]:
+    """The policy's parameter names in the order of the flat buffer."""
+    names = [f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")]
+    return names if discrete else ["log_std", *names]
+
+
 def unsupported(model: Any) -> str | None:
     """Why ``model``'s policy cannot use the compiled update, or None if it can."""
     p = model.policy
     names = [n for n, _ in p.named_parameters()]
-    want = [f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")]
+    want = param_names(isinstance(model.action_space, spaces.Discrete))
     if isinstance(model.action_space, spaces.Box):
-        want = ["log_std", *want]
         if getattr(p, "use_sde", False) or len(model.action_space.shape) != 1:
             return "state-dependent exploration or multi-dimensional Box actions"
     elif not isinstance(model.action_space, spaces.Discrete):
@@ -85,10 +92,7 @@ class FlatPolicy:
         policy = model.policy
         self.discrete = isinstance(model.action_space, spaces.Discrete)
         named = dict(policy.named_parameters())
-        order = (["log_std"] if not self.discrete else []) + [
-            f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")
-        ]
-        self.params = [named[n] for n in order]
+        self.params = [named[n] for n in param_names(self.discrete)]
         total = sum(p.numel() for p in self.params)
         self.theta = torch.zeros(total)
         opt = policy.optimizer

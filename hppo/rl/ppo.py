@@ -71,6 +71,12 @@ UPDATES: tuple[str, ...] = ("torch", "compiled")
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}
 
 
+def _check_update(update: str) -> str:
+    if update not in UPDATES:
+        raise ValueError(f"ppo update must be one of {UPDATES}, got {update!r}")
+    return update
+
+
 @dataclasses.dataclass(frozen=True)
 class PPOSettings:
     """PPO hyper-parameters (SB3 names where they exist).
@@ -108,8 +114,7 @@ class PPOSettings:
     update: str = "torch"
 
     def __post_init__(self) -> None:
-        if self.update not in UPDATES:
-            raise ValueError(f"ppo update must be one of {UPDATES}, got {self.update!r}")
+        _check_update(self.update)
         if self.preset not in PRESETS and self.preset != "custom":
             raise ValueError(
                 f"ppo preset must be one of {[*PRESETS, 'custom']}, got {self.preset!r}"
@@ -227,16 +232,14 @@ class HppoPPO(PPO):
     """
 
     def __init__(self, *args: Any, update: str = "torch", **kwargs: Any) -> None:
-        if update not in UPDATES:
-            raise ValueError(f"ppo update must be one of {UPDATES}, got {update!r}")
-        self.update = update
+        self.update = _check_update(update)
         super().__init__(*args, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_flat_policy"]
 
     def train(self) -> None:
-        if getattr(self, "update", "torch") == "compiled":
+        if self.update == "compiled":
             from hppo.rl.compiled_update import train_compiled
 
             train_compiled(self)
@@ -272,7 +275,7 @@ def build_ppo(
         The plant's control period, for ``gamma=None`` (see :meth:`PPOSettings.gamma_for`).
     plain : bool
         SB3's own ``PPO`` class and Adam settings instead of :class:`HppoPPO`
-        (the same numbers, slower): the baseline of the benchmarks.
+        (``settings.update`` is then SB3's): the baseline of the benchmarks.
     """
     s = settings
     n_steps = s.n_steps(venv.num_envs)
@@ -289,10 +292,12 @@ def build_ppo(
         "net_arch": {"pi": list(s.pi_layers), "vf": list(s.vf_layers)},
         "activation_fn": ACTIVATIONS[s.activation],
     }
+    cls: type[PPO] = PPO
+    kw: dict[str, Any] = {}
     if not plain:  # SB3's Adam eps (its default), in the foreach implementation
         policy_kwargs["optimizer_kwargs"] = {"eps": 1e-5, "foreach": True}
-    kw: dict[str, Any] = {} if plain else {"update": s.update}
-    return (PPO if plain else HppoPPO)(  # type: ignore[call-arg]
+        cls, kw = HppoPPO, {"update": s.update}
+    return cls(
         "MlpPolicy",
         venv,
         learning_rate=lr,

@@ -81,20 +81,12 @@ def test_one_update_matches_sb3(action: str) -> None:
                                            target_kl=0.03, update=update)  # fmt: skip
         env = VecNormalize(BatchedVecEnv(16, task="balance", action=action), gamma=0.99)
         model = build_ppo(env, settings, seed=0)
+        start = _params(model)
         model.learn(1024)
         out[update] = _params(model)
         assert model._n_updates >= 1
     np.testing.assert_allclose(out["compiled"], out["torch"], atol=1e-4)
-    assert not np.array_equal(
-        out["compiled"],
-        _params(
-            build_ppo(
-                VecNormalize(BatchedVecEnv(16, task="balance", action=action)),
-                PPOSettings(),
-                seed=0,
-            )
-        ),
-    )
+    assert np.abs(out["compiled"] - start).max() > 1e-3  # the update moved the parameters
 
 
 def test_compiled_training_saves_loads_and_resumes(tmp_path: Path) -> None:
@@ -111,13 +103,14 @@ def test_compiled_training_saves_loads_and_resumes(tmp_path: Path) -> None:
     np.testing.assert_array_equal(_params(again), _params(model))
     obs = np.zeros((1, 5), dtype=np.float32)
     assert again.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
-    again.learn(256, reset_num_timesteps=False)  # Adam's moments carried over, training goes on
+    again.learn(256, reset_num_timesteps=False)  # Adam's step count carries on from the file
     assert (
         float(again.policy.optimizer.state[next(iter(again.policy.parameters()))]["step"])
         == 2 * 2 * 4 + 2 * 4
     )
     assert not np.array_equal(_params(again), _params(model))
-    assert PPO.load(tmp_path / "m.zip").predict(obs, deterministic=True)[0] is not None
+    plain = PPO.load(tmp_path / "m.zip")  # an ordinary SB3 zip
+    assert plain.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
 
 
 def test_unsupported_policy_is_refused_by_name(make_cfg: Any, tmp_path: Path) -> None:
