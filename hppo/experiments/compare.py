@@ -38,7 +38,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.experiments import builders
 from hppo.experiments.runs import command_line
-from hppo.reports.tables import mean_ci, wilson
+from hppo.reports.stats import mean_ci, wilson
 
 SWINGING = ("ppo", "hybrid", "energy")  #: evaluated on swingup_balance from hanging
 BALANCING = ("smc_paper", "smc", "lqr")  #: evaluated on balance from near upright
@@ -455,7 +455,7 @@ def _figures(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from hppo.reports.tables import mean_ci as _mci
+    from hppo.reports.stats import mean_ci as _mci
 
     figs: dict[str, list[str]] = {p: [] for p in plants}
 

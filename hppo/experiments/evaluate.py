@@ -35,7 +35,9 @@ from hppo.envs.core import EpisodeBatch
 from hppo.envs.tasks import END_REASONS, Task, TaskSpec
 from hppo.experiments import builders
 from hppo.plants.base import Plant
-from hppo.reports.tables import mean_ci, summarize, to_markdown, wilson
+from hppo.reports.stats import mean_ci, wilson
+from hppo.reports.tables import summarize
+from hppo.reports.tables import summary_markdown as to_markdown
 from hppo.types import FloatArray
 
 #: all |angle errors| below this count as swung up [deg]

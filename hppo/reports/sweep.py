@@ -43,7 +43,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from hppo.reports.tables import format_ci, mean_ci, summarize, to_markdown
+from hppo.reports.stats import format_ci, mean_ci
+from hppo.reports.tables import summarize
+from hppo.reports.tables import summary_markdown as to_markdown
 
 #: written by the CLI into a job folder whose task raised (first line: the message)
 JOB_ERROR_FILE = "error.txt"

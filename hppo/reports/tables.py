@@ -1,23 +1,28 @@
-"""Summary tables from saved per-episode results: means with confidence intervals.
+"""Tables from per-episode results, and every way the toolkit writes one.
 
-Every number the toolkit reports is a mean with a 95 % confidence interval
-over episodes (and seeds), never a single run:
+The one home of the tidy-table renderings every command uses:
 
-- numeric metrics: Student-t interval ``mean +- t_{1-a/2, n-1} s / sqrt(n)``
-  over the finite values (NaN = "did not happen", e.g. no swing-up, is left
-  out and the count ``n`` says how many values there were);
-- success rates: the Wilson score interval, which stays inside [0, 1] and
-  is not degenerate at 0/N or N/N.
+- :func:`summarize`: mean and 95 % CI of every metric of a per-episode table
+  (intervals from :mod:`hppo.reports.stats`: Wilson for rates, bootstrap
+  percentile for continuous metrics; the ``interval`` column names it);
+- :func:`write_csv`, :func:`write_text`: deterministic files (``%.6g``
+  floats, ``\\n`` line ends) that never overwrite an earlier result unless
+  asked to;
+- :func:`markdown_table`, :func:`latex_table`: a DataFrame as Markdown or
+  LaTeX; :func:`summary_markdown` a :func:`summarize` result;
+- :data:`UNITS` / :func:`unit_of`: the unit of each metric.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+
+from hppo.reports.stats import METHOD_NAMES, Method, format_ci, mean_ci, wilson
 
 #: columns that identify a row rather than measure something
 ID_COLUMNS: tuple[str, ...] = (
@@ -30,87 +35,71 @@ ID_COLUMNS: tuple[str, ...] = (
     "seed",
     "episode",
 )
+FLOAT_FORMAT = "%.6g"
+#: the unit of each metric the toolkit reports ("1": dimensionless)
+UNITS: dict[str, str] = {
+    "duration_s": "s",
+    "swingup_time_s": "s",
+    "switch_time_s": "s",
+    "rms_angle_error_deg": "deg",
+    "late_max_error_deg": "deg",
+    "recovery_time_s": "s",
+    "recovery_steps": "steps",
+    "verticality_score": "1",
+    "longest_hold_s": "s",
+    "mean_abs_u": "N or N m",
+    "rms_u": "N or N m",
+    "tv_u_per_s": "(N or N m)/s",
+    "max_abs_x": "m",
+    "n_switches": "1",
+    "steps": "steps",
+    "success_rate": "1",
+    "episodes_to_converge": "episodes",
+}
 
 
-def mean_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, float, float, int]:
-    """Mean and Student-t confidence interval of the finite ``values``.
+def unit_of(metric: str) -> str:
+    """The unit of ``metric``: :data:`UNITS`, else from its suffix (``_deg``, ``_s``), else ''.
 
-    Returns ``(mean, low, high, n)``; with ``n < 2`` finite values the
-    interval is ``(nan, nan)`` (and the mean is nan for ``n = 0``).  All
-    values equal gives a zero-width interval.
-
-    Examples
-    --------
-    >>> m, lo, hi, n = mean_ci([1.0, 2.0, 3.0, float("nan")])
-    >>> round(m, 6), round(hi - m, 4), n
-    (2.0, 2.4841, 3)
+    >>> unit_of("rms_angle_error_deg"), unit_of("eval/mean_length_s"), unit_of("return")
+    ('deg', 's', '')
     """
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    a = np.asarray(list(values), dtype=np.float64)
-    a = a[np.isfinite(a)]
-    n = int(a.size)
-    if n == 0:
-        return math.nan, math.nan, math.nan, 0
-    m = float(a.mean())
-    if n < 2:
-        return m, math.nan, math.nan, n
-    sem = float(a.std(ddof=1)) / math.sqrt(n)
-    h = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * sem
-    return m, m - h, m + h, n
+    if metric in UNITS:
+        return UNITS[metric]
+    name = metric.rsplit("/", 1)[-1]
+    for suffix, unit in (("_per_s", ""), ("_deg", "deg"), ("_steps", "steps"), ("_s", "s"),
+                         ("_rate", "1")):  # fmt: skip
+        if name.endswith(suffix):
+            return unit
+    return ""
 
 
-def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    r"""Wilson score interval of a proportion ``successes / n``.
-
-    .. math::
-
-        \frac{\hat p + z^2/2n \pm z\sqrt{\hat p(1-\hat p)/n + z^2/4n^2}}{1 + z^2/n}
-
-    Returns ``(nan, nan)`` for ``n = 0``.
-
-    Examples
-    --------
-    >>> lo, hi = wilson(0, 10)
-    >>> lo, round(hi, 4)
-    (0.0, 0.2775)
-    """
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    if n < 0 or not 0 <= successes <= max(n, 0):
-        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
-    if n == 0:
-        return math.nan, math.nan
-    z = float(stats.norm.ppf(0.5 + confidence / 2.0))
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
-
-
-def _summary_rows(df: pd.DataFrame, confidence: float) -> list[dict[str, object]]:
+# ------------------------------------------------------------------------- summaries
+def _summary_rows(df: pd.DataFrame, confidence: float, method: Method) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
     if "success" in df.columns:
         s = df["success"].astype(bool)
         k, n = int(s.sum()), int(s.size)
         lo, hi = wilson(k, n, confidence)
-        rows.append({"metric": "success_rate", "n": n, "mean": k / n if n else math.nan,
+        rows.append({"metric": "success_rate", "n": n, "mean": k / n if n else np.nan,
                      "ci_low": lo, "ci_high": hi, "interval": "wilson"})  # fmt: skip
     for col in df.columns:
         if col in ID_COLUMNS or col == "success":
             continue
         if not pd.api.types.is_numeric_dtype(df[col]) or pd.api.types.is_bool_dtype(df[col]):
             continue
-        m, lo, hi, n = mean_ci(df[col].to_numpy(dtype=np.float64), confidence)
+        m, lo, hi, n = mean_ci(df[col].to_numpy(dtype=np.float64), confidence, method)
         rows.append({"metric": col, "n": n, "mean": m, "ci_low": lo, "ci_high": hi,
-                     "interval": "t"})  # fmt: skip
+                     "interval": method})  # fmt: skip
     return rows
 
 
-def summarize(df: pd.DataFrame, by: Sequence[str] = (), confidence: float = 0.95) -> pd.DataFrame:
+def summarize(
+    df: pd.DataFrame,
+    by: Sequence[str] = (),
+    confidence: float = 0.95,
+    method: Method = "bootstrap",
+) -> pd.DataFrame:
     """Mean and confidence interval of every numeric metric of a per-episode table.
 
     Parameters
@@ -123,6 +112,8 @@ def summarize(df: pd.DataFrame, by: Sequence[str] = (), confidence: float = 0.95
         Columns to group by (e.g. ``["controller", "scenario"]``); one block
         of rows per group.
     confidence : float
+    method : {"bootstrap", "t"}
+        Interval of the continuous metrics (see :mod:`hppo.reports.stats`).
 
     Returns
     -------
@@ -135,37 +126,82 @@ def summarize(df: pd.DataFrame, by: Sequence[str] = (), confidence: float = 0.95
     groups = df.groupby(by, sort=True, dropna=False) if by else [((), df)]
     for key, g in groups:
         key_t = key if isinstance(key, tuple) else (key,)
-        for r in _summary_rows(g, confidence):
+        for r in _summary_rows(g, confidence, method):
             out.append({**dict(zip(by, key_t)), **r})
     res = pd.DataFrame(out, columns=[*by, "metric", "n", "mean", "ci_low", "ci_high", "interval"])
     res.insert(len(by) + 5, "half_width", (res["ci_high"] - res["ci_low"]) / 2.0)
     return res
 
 
-def format_ci(mean: float, low: float, high: float, digits: int = 3) -> str:
-    """``"1.23 ± 0.04"`` (t interval) or ``"0.80 [0.49, 0.94]"`` style text."""
-    if not np.isfinite(mean):
-        return "n/a"
-    if not (np.isfinite(low) and np.isfinite(high)):
-        return f"{mean:.{digits}g}"
-    return f"{mean:.{digits}g} ± {(high - low) / 2:.2g}"
+def interval_note(summary: pd.DataFrame) -> str:
+    """The sentence naming the intervals a :func:`summarize` table holds."""
+    kinds = [k for k in ("bootstrap", "t", "wilson") if k in set(summary["interval"])]
+    parts = [("success rate: " if k == "wilson" else "") + METHOD_NAMES[k] for k in kinds]
+    return "Mean and 95 % CI (" + "; ".join(parts) + ")." if parts else ""
 
 
-def to_markdown(summary: pd.DataFrame, units: dict[str, str] | None = None) -> str:
-    """A Markdown table of a :func:`summarize` result (no extra dependency)."""
-    units = units or {}
+def summary_markdown(summary: pd.DataFrame, units: Mapping[str, str] | None = None) -> str:
+    """A Markdown table of a :func:`summarize` result: one row per (group, metric)."""
     by = [c for c in summary.columns if c not in ("metric", "n", "mean", "ci_low", "ci_high",
                                                   "half_width", "interval")]  # fmt: skip
-    head = [*by, "metric", "unit", "n", "mean ± 95 % CI", "95 % CI"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for _, r in summary.iterrows():
         m, lo, hi = float(r["mean"]), float(r["ci_low"]), float(r["ci_high"])
-        if r["interval"] == "wilson":
-            cell = "n/a" if not np.isfinite(m) else f"{m:.3g}"
-        else:
-            cell = format_ci(m, lo, hi)
-        ci = f"[{lo:.3g}, {hi:.3g}]" if np.isfinite(lo) and np.isfinite(hi) else "n/a"
-        vals = [*(str(r[c]) for c in by), str(r["metric"]), units.get(str(r["metric"]), ""),
-                str(int(r["n"])), cell, ci]  # fmt: skip
-        lines.append("| " + " | ".join(vals) + " |")
+        metric = str(r["metric"])
+        unit = (units or {}).get(metric, unit_of(metric))
+        cell = format_ci(m, lo, hi)
+        rows.append({**{c: r[c] for c in by}, "metric": metric, "unit": unit, "n": int(r["n"]),
+                     "mean [95 % CI]": cell, "interval": str(r["interval"])})  # fmt: skip
+    cols = [*by, "metric", "unit", "n", "mean [95 % CI]", "interval"]
+    return markdown_table(pd.DataFrame(rows, columns=cols))
+
+
+# -------------------------------------------------------------------------- writing
+def write_text(path: Path, text: str, *, overwrite: bool = False) -> Path:
+    """Write ``text`` with ``\\n`` line ends; refuses an existing file unless ``overwrite``."""
+    path = Path(path)
+    with path.open("w" if overwrite else "x", newline="\n") as f:
+        f.write(text)
+    return path
+
+
+def write_csv(df: pd.DataFrame, path: Path, *, overwrite: bool = False) -> Path:
+    """Deterministic CSV: no index, ``%.6g`` floats, ``\\n`` line ends; never overwrites
+    unless ``overwrite`` (a report refreshed on every call)."""
+    text = df.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    return write_text(path, text, overwrite=overwrite)
+
+
+def markdown_table(df: pd.DataFrame) -> str:
+    """A DataFrame as a Markdown table (cells as ``str``; no extra dependency).
+
+    >>> print(markdown_table(pd.DataFrame({"a": [1], "b": ["x"]})), end="")
+    | a | b |
+    |---|---|
+    | 1 | x |
+    """
+    cols = [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(str(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+_TEX = {"±": r"$\pm$", "%": r"\%", "_": r"\_", "&": r"\&", "<": r"$<$", ">": r"$>$"}
+
+
+def _tex(s: Any) -> str:
+    t = str(s)
+    for a, b in _TEX.items():
+        t = t.replace(a, b)
+    return t
+
+
+def latex_table(df: pd.DataFrame, caption: str) -> str:
+    """A DataFrame as a LaTeX ``table`` (``tabular``, one ``l`` column each, caption below)."""
+    cols = list(df.columns)
+    lines = [r"\begin{table}[ht]", r"\centering", r"\small",
+             r"\begin{tabular}{" + "l" * len(cols) + "}", r"\hline",
+             " & ".join(_tex(c) for c in cols) + r" \\", r"\hline"]  # fmt: skip
+    lines += [" & ".join(_tex(v) for v in r) + r" \\" for r in df.itertuples(index=False)]
+    lines += [r"\hline", r"\end{tabular}", rf"\caption{{{_tex(caption)}}}", r"\end{table}"]
     return "\n".join(lines) + "\n"

@@ -11,13 +11,11 @@ import pandas as pd
 import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import DictConfig
-from scipy import stats
 
 from hppo.envs.env import HppoEnv
 from hppo.experiments import evaluate as ev
 from hppo.experiments.builders import ConfigError
 from hppo.experiments.config import register_configs
-from hppo.reports.tables import mean_ci, summarize, wilson
 
 register_configs()
 
@@ -138,45 +136,6 @@ def test_samples_after_the_end_are_ignored() -> None:
     assert m["rms_angle_error_deg"] == pytest.approx(1.0)
     assert m["mean_abs_u"] == pytest.approx(1.0) and m["tv_u_per_s"] == 0.0
     assert m["duration_s"] == pytest.approx(0.2)
-
-
-# -- confidence intervals --------------------------------------------------------------------
-
-
-def test_mean_ci_matches_scipy() -> None:
-    data = np.array([2.3, 1.9, 3.1, 2.8, 2.2, 2.6, 1.7])
-    m, lo, hi, n = mean_ci([*data, np.nan])
-    slo, shi = stats.t.interval(0.95, len(data) - 1, loc=data.mean(), scale=stats.sem(data))
-    assert n == 7 and m == pytest.approx(data.mean())
-    assert (lo, hi) == pytest.approx((slo, shi), rel=1e-12)
-    assert np.isnan(mean_ci([1.0])[1]) and np.isnan(mean_ci([])[0])
-    assert mean_ci([2.0, 2.0, 2.0])[1:3] == (2.0, 2.0)
-
-
-def test_wilson_interval_edges_and_value() -> None:
-    z2 = stats.norm.ppf(0.975) ** 2
-    assert wilson(0, 10) == pytest.approx((0.0, z2 / (10 + z2)))
-    assert wilson(10, 10) == pytest.approx((10 / (10 + z2), 1.0))
-    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
-    lo, hi = wilson(3, 10)
-    assert (lo, hi) == pytest.approx((0.1078, 0.6032), abs=1e-4)
-    assert all(np.isnan(wilson(0, 0)))
-    with pytest.raises(ValueError, match="successes"):
-        wilson(11, 10)
-
-
-def test_summarize_rows() -> None:
-    df = pd.DataFrame(
-        {"seed": [0, 1, 2, 3], "episode": [0, 1, 2, 3], "success": [True, False, True, True],
-         "x": [1.0, 2.0, np.nan, 3.0], "end_reason": ["a", "b", "a", "a"]}
-    )  # fmt: skip
-    s = summarize(df).set_index("metric")
-    assert list(s.index) == ["success_rate", "x"]
-    assert s.loc["success_rate", "mean"] == 0.75
-    assert (s.loc["success_rate", "ci_low"], s.loc["success_rate", "ci_high"]) == wilson(3, 4)
-    assert s.loc["x", "n"] == 3 and s.loc["x", "mean"] == pytest.approx(2.0)
-    g = summarize(df.assign(controller=["a", "a", "b", "b"]), by=["controller"])
-    assert len(g) == 4 and set(g["controller"]) == {"a", "b"}
 
 
 # -- batched simulation ----------------------------------------------------------------------
