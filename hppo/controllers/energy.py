@@ -18,18 +18,10 @@ import numpy as np
 from hppo.controllers.base import Controller
 from hppo.plants.base import Plant, wrap_angle
 from hppo.types import FloatArray
+from hppo.validation import positive
 
 #: Rates below this [rad/s] count as "at rest" for the kick out of hanging.
 _REST_TOL = 1e-9
-
-
-def _positive(name: str, value: float, unit: str, *, allow_zero: bool = False) -> float:
-    v = float(value)
-    ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
-    if not ok:
-        op = ">=" if allow_zero else ">"
-        raise ValueError(f"{name} must be finite and {op} 0 [{unit}], got {value!r}")
-    return v
 
 
 def _affine_split(
@@ -105,11 +97,11 @@ class CartPoleEnergySwingUp(Controller):
         smoothing: float = 0.0,
     ) -> None:
         super().__init__(plant)
-        self.energy_gain = _positive("energy_gain", energy_gain, "m/s^2")
-        self.position_gain = _positive("position_gain", position_gain, "1/s^2", allow_zero=True)
-        self.velocity_gain = _positive("velocity_gain", velocity_gain, "1/s", allow_zero=True)
-        self.accel_limit = _positive("accel_limit", accel_limit, "m/s^2")
-        self.smoothing = _positive("smoothing", smoothing, "rad/s", allow_zero=True)
+        self.energy_gain = positive("energy_gain", energy_gain, "m/s^2")
+        self.position_gain = positive("position_gain", position_gain, "1/s^2", allow_zero=True)
+        self.velocity_gain = positive("velocity_gain", velocity_gain, "1/s", allow_zero=True)
+        self.accel_limit = positive("accel_limit", accel_limit, "m/s^2")
+        self.smoothing = positive("smoothing", smoothing, "rad/s", allow_zero=True)
 
     def pendulum_energy(self, x: FloatArray) -> FloatArray:
         """Pole energy about the pivot [J] (the cart's motion left out), shape (n,)."""
@@ -292,17 +284,17 @@ class AcrobotEnergySwingUp(Controller):
         if variant not in self.VARIANTS:
             raise ValueError(f"variant must be one of {self.VARIANTS}, got {variant!r}")
         self.variant = variant
-        self.kp = _positive("kp", kp, "1/s^2")
-        self.kd = _positive("kd", kd, "1/s")
-        self.alpha = _positive("alpha", alpha, "rad")
+        self.kp = positive("kp", kp, "1/s^2")
+        self.kd = positive("kd", kd, "1/s")
+        self.alpha = positive("alpha", alpha, "rad")
         ke = float(energy_gain)
         if not (ke > 0) or (variant == "energy" and not np.isfinite(ke)):
             raise ValueError(
                 f"energy_gain must be > 0 (and finite for variant 'energy'), got {energy_gain!r}"
             )
         self.energy_gain = ke
-        self.kick = _positive("kick", kick, "N m", allow_zero=True)
-        self.rate_scale = _positive("rate_scale", rate_scale, "rad/s")
+        self.kick = positive("kick", kick, "N m", allow_zero=True)
+        self.rate_scale = positive("rate_scale", rate_scale, "rad/s")
         up = plant.upright[None]
         self.top_energy = float(plant.energy(up)[0])
         self.bottom_energy = float(plant.energy(plant.hanging[None])[0])
@@ -320,13 +312,13 @@ class AcrobotEnergySwingUp(Controller):
                 f"xk_kd must be > {self.xk_kd_min:.4g} J^2 s^2 (E_top - E_bottom over min g2) "
                 f"so the Xin-Kaneda denominator stays positive, got {xk_kd!r}"
             )
-        self.xk_kp = _positive("xk_kp", xk_kp, "J^2")
-        self.xk_kv = _positive("xk_kv", xk_kv, "J^2 s")
+        self.xk_kp = positive("xk_kp", xk_kp, "J^2")
+        self.xk_kv = positive("xk_kv", xk_kv, "J^2 s")
         pf = float(pump_fraction)
         if not (0.0 <= pf <= 1.0):
             raise ValueError(f"pump_fraction must be in [0, 1], got {pump_fraction!r}")
         self.pump_fraction = pf
-        self.excess_fraction = _positive("excess_fraction", excess_fraction, "1", allow_zero=True)
+        self.excess_fraction = positive("excess_fraction", excess_fraction, "1", allow_zero=True)
         self.pump_energy = self.bottom_energy + pf * span
         self.excess_energy = self.top_energy + self.excess_fraction * span
 

@@ -26,6 +26,7 @@ from hppo.controllers.linear import lqr_design
 from hppo.controllers.lqr import complex_pairs, weight_matrix
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
+from hppo.validation import positive
 
 VARIANTS = ("paper", "designed")
 
@@ -123,13 +124,6 @@ def design_surface(
     return c / cB, K1, poles, T
 
 
-def _positive(value: float, name: str, strict: bool = True) -> float:
-    v = float(value)
-    if not np.isfinite(v) or (v <= 0 if strict else v < 0):
-        raise ValueError(f"{name} must be {'>' if strict else '>='} 0, got {value!r}")
-    return v
-
-
 def _per_angle(value: Any, n: int, name: str) -> tuple[float, ...]:
     a = np.atleast_1d(np.asarray(value, dtype=np.float64))
     if a.shape != (n,) or not np.all(np.isfinite(a)):
@@ -182,7 +176,9 @@ class SlidingModeController(Controller):
     ----------
     plant : Plant
         The controller's model (``cartpole`` or ``acrobot``).
-    variant : {"paper", "designed"}
+    variant : {"designed", "paper"}
+        ``designed`` (default): the surface of :func:`design_surface` on the linearisation;
+        ``paper``: the law as the paper prints it.
     eta : float, optional
         Switching gain >= 0; default 1.5.
     phi : float, optional
@@ -217,7 +213,7 @@ class SlidingModeController(Controller):
         self,
         plant: Plant[Any],
         *,
-        variant: str = "paper",
+        variant: str = "designed",
         eta: float | None = None,
         phi: float | None = None,
         lambdas: Sequence[float] | None = None,
@@ -236,8 +232,8 @@ class SlidingModeController(Controller):
         d = DESIGNED_DEFAULTS[plant.name]
         if variant == "paper":
             d = {**d, "eta": PAPER_ETA, "phi": PAPER_PHI}
-        self.eta = _positive(d["eta"] if eta is None else eta, "eta", strict=False)
-        self.phi = _positive(d["phi"] if phi is None else phi, "phi")
+        self.eta = positive("eta", d["eta"] if eta is None else eta, allow_zero=True)
+        self.phi = positive("phi", d["phi"] if phi is None else phi)
         if variant == "paper":
             extra = {"Q": Q, "k": k}
             given = [name for name, v in extra.items() if v is not None]
@@ -258,7 +254,7 @@ class SlidingModeController(Controller):
             if given:
                 raise ValueError(f"{given} apply to variant='paper' only, not 'designed'")
             self.Q = weight_matrix(d["Q"] if Q is None else Q, plant.n_state, "Q")
-            self.k = _positive(d["k"] if k is None else k, "k")
+            self.k = positive("k", d["k"] if k is None else k)
             rho = float(min_gain_ratio)
             if not (0 < rho <= 1):
                 raise ValueError(f"min_gain_ratio must be in (0, 1], got {min_gain_ratio!r}")

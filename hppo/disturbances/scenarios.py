@@ -11,11 +11,7 @@ import numpy as np
 from hppo.disturbances.base import Disturbance, Rngs
 from hppo.plants.base import Plant, PlantParams
 from hppo.types import FloatArray
-
-
-def _require(cond: bool, msg: str) -> None:
-    if not cond:
-        raise ValueError(msg)
+from hppo.validation import require
 
 
 def _normal_rows(rngs: Rngs, k: int) -> FloatArray:
@@ -44,10 +40,10 @@ class Impulse(Disturbance):
         self, magnitude: float = 5.0, start: float = 5.0, duration: float = 0.1, coordinate: int = 0
     ) -> None:
         super().__init__()
-        _require(np.isfinite(magnitude), f"impulse.magnitude must be finite, got {magnitude}")
-        _require(start >= 0, f"impulse.start must be >= 0 s, got {start}")
-        _require(duration > 0, f"impulse.duration must be > 0 s, got {duration}")
-        _require(coordinate in (0, 1), f"impulse.coordinate must be 0 or 1, got {coordinate}")
+        require(np.isfinite(magnitude), f"impulse.magnitude must be finite, got {magnitude}")
+        require(start >= 0, f"impulse.start must be >= 0 s, got {start}")
+        require(duration > 0, f"impulse.duration must be > 0 s, got {duration}")
+        require(coordinate in (0, 1), f"impulse.coordinate must be 0 or 1, got {coordinate}")
         self.magnitude = float(magnitude)
         self.start = float(start)
         self.duration = float(duration)
@@ -69,6 +65,16 @@ class Impulse(Disturbance):
             "duration": self.duration,
             "coordinate": self.coordinate,
         }
+
+
+def _per_kind(plant: Plant[Any] | None, names: tuple[str, ...],
+              values: tuple[float, ...]) -> dict[str, float]:  # fmt: skip
+    """Values by channel kind (angle, rate, position, velocity), without the position and
+    velocity kinds once bound to a plant that has no such channel (the acrobot)."""
+    out = dict(zip(names, values))
+    if plant is not None and 2 * len(plant.angle_index) == plant.n_state:
+        out = {k: v for k, v in out.items() if not k.startswith(("position", "velocity"))}
+    return out
 
 
 def _channel_vector(plant: Plant[Any], angle: float, rate: float, position: float,
@@ -103,7 +109,7 @@ class SensorNoise(Disturbance):
         stds = {"angle_std": angle_std, "rate_std": rate_std}
         stds |= {"position_std": position_std, "velocity_std": velocity_std}
         for k, v in stds.items():
-            _require(np.isfinite(v) and v >= 0, f"sensor_noise.{k} must be >= 0, got {v}")
+            require(np.isfinite(v) and v >= 0, f"sensor_noise.{k} must be >= 0, got {v}")
         self.stds = (float(angle_std), float(rate_std), float(position_std), float(velocity_std))
         self.std = np.zeros(4)
 
@@ -117,9 +123,8 @@ class SensorNoise(Disturbance):
         return x + _normal_rows(rngs, 4) * self.std  # a new array: x is not modified
 
     def describe(self) -> dict[str, Any]:
-        a, r, p, v = self.stds
-        return {"disturbance": self.name, "angle_std": a, "rate_std": r,
-                "position_std": p, "velocity_std": v}  # fmt: skip
+        names = ("angle_std", "rate_std", "position_std", "velocity_std")
+        return {"disturbance": self.name, **_per_kind(self.plant, names, self.stds)}
 
 
 class RandomInit(Disturbance):
@@ -137,7 +142,7 @@ class RandomInit(Disturbance):
         super().__init__()
         for k, v in {"angle": angle, "rate": rate, "position": position,
                      "velocity": velocity}.items():  # fmt: skip
-            _require(np.isfinite(v) and v >= 0, f"random_init.{k} must be >= 0, got {v}")
+            require(np.isfinite(v) and v >= 0, f"random_init.{k} must be >= 0, got {v}")
         self.spreads = (float(angle), float(rate), float(position), float(velocity))
         self.spread = np.zeros(4)
 
@@ -149,8 +154,8 @@ class RandomInit(Disturbance):
         return x0 + _uniform_rows(rngs, 4) * self.spread
 
     def describe(self) -> dict[str, Any]:
-        a, r, p, v = self.spreads
-        return {"disturbance": self.name, "angle": a, "rate": r, "position": p, "velocity": v}
+        names = ("angle", "rate", "position", "velocity")
+        return {"disturbance": self.name, **_per_kind(self.plant, names, self.spreads)}
 
 
 _MASS_FIELDS = ("cart_mass", "pole_mass", "link_mass_1", "link_mass_2")
@@ -171,10 +176,10 @@ class ParamMismatch(Disturbance):
 
     name: ClassVar[str] = "param_mismatch"
 
-    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.0) -> None:
+    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.02) -> None:
         super().__init__()
-        _require(0 <= error < 1, f"param_mismatch.error must be in [0, 1), got {error}")
-        _require(friction >= 0, f"param_mismatch.friction must be >= 0, got {friction}")
+        require(0 <= error < 1, f"param_mismatch.error must be in [0, 1), got {error}")
+        require(friction >= 0, f"param_mismatch.friction must be >= 0, got {friction}")
         self.error = float(error)
         self.random = bool(random)
         self.friction = float(friction)
@@ -230,12 +235,12 @@ class Actuator(Disturbance):
     name: ClassVar[str] = "actuator"
 
     def __init__(
-        self, saturation: float = 1.0, noise_std: float = 0.0, delay_steps: int = 0
+        self, saturation: float = 0.8, noise_std: float = 0.5, delay_steps: int = 1
     ) -> None:
         super().__init__()
-        _require(0 < saturation <= 1, f"actuator.saturation must be in (0, 1], got {saturation}")
-        _require(noise_std >= 0, f"actuator.noise_std must be >= 0, got {noise_std}")
-        _require(
+        require(0 < saturation <= 1, f"actuator.saturation must be in (0, 1], got {saturation}")
+        require(noise_std >= 0, f"actuator.noise_std must be >= 0, got {noise_std}")
+        require(
             int(delay_steps) == delay_steps and delay_steps >= 0,
             f"actuator.delay_steps must be an integer >= 0, got {delay_steps}",
         )
@@ -279,9 +284,9 @@ class Combined(Disturbance):
 
     def __init__(self, parts: list[Disturbance]) -> None:
         super().__init__()
-        _require(len(parts) > 0, "combined needs at least one component")
+        require(len(parts) > 0, "combined needs at least one component")
         names = [p.name for p in parts]
-        _require(names.count("param_mismatch") <= 1, "combined may hold at most one param_mismatch")
+        require(names.count("param_mismatch") <= 1, "combined may hold at most one param_mismatch")
         self.parts = parts
 
     def bind(self, plant: Plant[Any], n: int) -> None:

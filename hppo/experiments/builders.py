@@ -1,9 +1,15 @@
 """Config -> objects: the only place that turns a composed config into plants,
-tasks, disturbances and controllers (library code takes typed objects)."""
+tasks, disturbances and controllers (library code takes typed objects).
+
+``evaluate``, ``compare``, ``train`` and ``linearize`` all build their objects
+here, so a default lives in one place: a config field that is ``None`` means
+"the constructor's default" and is not passed on.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -49,7 +55,7 @@ def build_plant(cfg: Any) -> Plant[Any]:
 
 
 def build_task(cfg: Any) -> TaskSpec:
-    d = _plain(cfg)
+    d = _given(_plain(cfg), drop=())
     for k in ("acrobot_weights", "cartpole_weights"):
         if k in d:
             d[k] = tuple(d[k])
@@ -105,8 +111,7 @@ def build_switch(plant: Plant[Any], cfg: dict[str, Any]) -> Any:
 def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous") -> Controller:
     """A classical controller (lqr, smc, energy) from its config section.
 
-    PPO and the hybrid need a trained model and are built in
-    :mod:`hppo.experiments.evaluate` from ``model=``.
+    PPO and the hybrid need a trained model: :func:`load_controller`.
     """
     from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
     from hppo.controllers.switching import SwitchedController
@@ -131,3 +136,89 @@ def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous")
         f"controller {name!r} cannot be built here; classical controllers are "
         "['energy', 'lqr', 'smc'] (ppo and hybrid need model=<trained run>)"
     )
+
+
+def load_controller(
+    plant: Plant[Any], task_spec: TaskSpec, controller_cfg: Any, model_path: str | Path
+) -> Controller:
+    """A trained PPO (``name: ppo``) or the hybrid (``name: hybrid``) from a model folder.
+
+    Parameters
+    ----------
+    plant : Plant
+        The controller's plant model.
+    task_spec : TaskSpec
+        Its ``action`` must be the one the model was trained with.
+    controller_cfg : dict or DictConfig
+        ``{"name": "ppo"}`` or ``{"name": "hybrid", "balancer": {...}, "switch": {...}}``
+        (shapes of ``BalancerConfig`` and ``SwitchConfig``).
+    model_path : path
+        ``model.zip`` or a folder containing it (a train run folder or a checkpoint).
+
+    Returns
+    -------
+    PPOController, or SwitchedController(PPO swing-up, balancer, rule).
+
+    Raises
+    ------
+    ConfigError
+        No model there, or one that does not fit the plant / action space.
+    """
+    from hppo.controllers.switching import SwitchedController
+    from hppo.rl.policy import ModelMismatch, PPOController, check_fits, model_folder, read_meta
+
+    cfg = _plain(controller_cfg)
+    name = cfg.get("name")
+    if name not in ("ppo", "hybrid"):
+        raise ConfigError(
+            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
+        )
+    try:
+        folder = model_folder(model_path)
+        check_fits(read_meta(folder), plant, task_spec, str(folder))
+    except (FileNotFoundError, ModelMismatch) as e:
+        raise ConfigError(f"controller {name}: {e}") from None
+    ppo = PPOController.from_folder(plant, folder)
+    if name == "ppo":
+        return ppo
+    from hppo.experiments.config import BalancerConfig, SwitchConfig
+
+    balancer = build_balancer(plant, cfg.get("balancer") or dataclasses.asdict(BalancerConfig()))
+    rule = build_switch(plant, cfg.get("switch") or dataclasses.asdict(SwitchConfig()))
+    return SwitchedController(plant, ppo, balancer, rule)
+
+
+def controller_label(cfg: Any) -> str:
+    """``smc_paper`` for the paper's SMC variant, else the controller's name."""
+    name = str(cfg.name)
+    variant = cfg.get("variant") if hasattr(cfg, "get") else None
+    return f"{name}_{variant}" if variant not in (None, "designed") else name
+
+
+def build_evaluation(cfg: DictConfig) -> tuple[Plant[Any], TaskSpec, Disturbance, Any]:
+    """Plant, task, disturbance and controller of an ``evaluate`` config, checked.
+
+    Raises :class:`ConfigError` when the controller cannot drive the task
+    (e.g. a classical controller on discrete actions) or PPO / the hybrid
+    lack a model.
+    """
+    plant = build_plant(cfg.plant)
+    spec = build_task(cfg.task)
+    disturbance = build_disturbance(cfg.disturbance)
+    name = str(cfg.controller.name)
+    if name in ("ppo", "hybrid"):
+        model = cfg.get("model") or cfg.controller.get("model")
+        if model is None:
+            raise ConfigError(
+                f"controller {name} needs a trained model: model=<path to .zip or run folder>"
+            )
+        controller = load_controller(plant, spec, cfg.controller, Path(str(model)))
+    else:
+        controller = build_controller(plant, cfg.controller, action=spec.action)
+    kinds = getattr(controller, "action_kinds", None)
+    if kinds is not None and spec.action not in kinds:
+        raise ConfigError(
+            f"controller {name!r} drives {list(kinds)} action spaces, not task.action="
+            f"{spec.action!r}"
+        )
+    return plant, spec, disturbance, controller

@@ -3,8 +3,10 @@
 Every group (``plant``, ``task``, ``controller``, ``disturbance``,
 ``experiment``) and every command's primary config is backed by a dataclass,
 so a misspelt key or a wrong type fails when the config is composed, with
-Hydra's own message.  ``None`` (``null`` in YAML) means "the default for this
-plant", which lives in the code that builds the object.
+Hydra's own message.  A field that mirrors a constructor's argument is
+``None`` (``null`` in YAML) = "the constructor's default" (for the plant's
+parameters: the preset's value): every default lives once, in the library,
+and ``tests/experiments/test_defaults.py`` checks that none is restated here.
 """
 
 from __future__ import annotations
@@ -65,19 +67,19 @@ class AcrobotConfig(PlantConfig):
 
 @dataclass
 class TaskConfig:
-    """See :class:`hppo.envs.tasks.TaskSpec` for the meaning of each field."""
+    """See :class:`hppo.envs.tasks.TaskSpec` for the meaning and the default of each field."""
 
     name: str = MISSING  #: balance | swingup | swingup_balance
-    action: str = "continuous"  #: continuous | discrete
+    action: Optional[str] = None  #: continuous | discrete
     duration: Optional[float] = None  #: [s]
-    hold_window: float = 10.0  #: [s]
-    success_angle: float = 2.0  #: [deg]
-    angle_limit: float = 12.0  #: [deg]
-    start_spread: float = 0.05
-    swingup_verticality: float = 0.95
-    acrobot_weights: list[float] = field(default_factory=lambda: [1.0, 0.05, 0.001, 0.001])
-    cartpole_weights: list[float] = field(default_factory=lambda: [0.1, 0.001, 0.001])
-    upright_bonus: float = 0.1
+    hold_window: Optional[float] = None  #: [s]
+    success_angle: Optional[float] = None  #: [deg]
+    angle_limit: Optional[float] = None  #: [deg]
+    start_spread: Optional[float] = None
+    swingup_verticality: Optional[float] = None
+    acrobot_weights: Optional[list[float]] = None
+    cartpole_weights: Optional[list[float]] = None
+    upright_bonus: Optional[float] = None
 
 
 # ---------------------------------------------------------------------- disturbance
@@ -96,44 +98,44 @@ class NoDisturbanceConfig(DisturbanceConfig):
 @dataclass
 class ImpulseConfig(DisturbanceConfig):
     name: str = "impulse"
-    magnitude: float = 5.0  #: [N] on the cart / [N m] on the shoulder
-    start: float = 5.0  #: [s]
-    duration: float = 0.1  #: [s]
-    coordinate: int = 0
+    magnitude: Optional[float] = None  #: [N] on the cart / [N m] on the shoulder
+    start: Optional[float] = None  #: [s]
+    duration: Optional[float] = None  #: [s]
+    coordinate: Optional[int] = None
 
 
 @dataclass
 class SensorNoiseConfig(DisturbanceConfig):
     name: str = "sensor_noise"
-    angle_std: float = 0.01  #: [rad]
-    rate_std: float = 0.05  #: [rad/s]
-    position_std: float = 0.0  #: [m]
-    velocity_std: float = 0.0  #: [m/s]
+    angle_std: Optional[float] = None  #: [rad]
+    rate_std: Optional[float] = None  #: [rad/s]
+    position_std: Optional[float] = None  #: [m]
+    velocity_std: Optional[float] = None  #: [m/s]
 
 
 @dataclass
 class RandomInitConfig(DisturbanceConfig):
     name: str = "random_init"
-    angle: float = 0.3  #: half-width [rad]
-    rate: float = 0.5  #: [rad/s]
-    position: float = 0.5  #: [m]
-    velocity: float = 0.3  #: [m/s]
+    angle: Optional[float] = None  #: half-width [rad]
+    rate: Optional[float] = None  #: [rad/s]
+    position: Optional[float] = None  #: [m]
+    velocity: Optional[float] = None  #: [m/s]
 
 
 @dataclass
 class ParamMismatchConfig(DisturbanceConfig):
     name: str = "param_mismatch"
-    error: float = 0.1  #: relative error of masses and lengths
-    random: bool = True  #: draw per episode in [1 - error, 1 + error]
-    friction: float = 0.02  #: extra viscous friction on every joint and the cart
+    error: Optional[float] = None  #: relative error of masses and lengths
+    random: Optional[bool] = None  #: draw per episode in [1 - error, 1 + error]
+    friction: Optional[float] = None  #: extra viscous friction on every joint and the cart
 
 
 @dataclass
 class ActuatorConfig(DisturbanceConfig):
     name: str = "actuator"
-    saturation: float = 0.8  #: usable fraction of the input limit
-    noise_std: float = 0.5  #: [N or N m]
-    delay_steps: int = 1
+    saturation: Optional[float] = None  #: usable fraction of the input limit
+    noise_std: Optional[float] = None  #: [N or N m]
+    delay_steps: Optional[int] = None
 
 
 @dataclass

@@ -156,6 +156,33 @@ def summary_markdown(summary: pd.DataFrame, units: Mapping[str, str] | None = No
     return markdown_table(pd.DataFrame(rows, columns=cols))
 
 
+def describe_text(d: Mapping[str, Any]) -> str:
+    """An object's ``describe()`` as one line: ``"impulse: magnitude 0.2, start 5, ..."``.
+
+    The first entry (``disturbance``, ``controller``, ``kind``, ``plant``) names it;
+    nested descriptions go in parentheses.
+
+    >>> describe_text({"disturbance": "impulse", "magnitude": 0.2, "start": 5.0})
+    'impulse: magnitude 0.2, start 5'
+    """
+    items = list(d.items())
+    if not items:
+        return ""
+    (_, name), rest = items[0], items[1:]
+
+    def value(v: Any) -> str:
+        if isinstance(v, Mapping):
+            return f"({describe_text(v)})"
+        if isinstance(v, float):
+            return f"{v:g}"
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return str(v)
+
+    body = ", ".join(f"{k} {value(v)}" for k, v in rest)
+    return f"{name}: {body}" if body else str(name)
+
+
 # -------------------------------------------------------------------------- writing
 def write_text(path: Path, text: str, *, overwrite: bool = False) -> Path:
     """Write ``text`` with ``\\n`` line ends; refuses an existing file unless ``overwrite``."""

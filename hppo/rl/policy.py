@@ -8,11 +8,13 @@ A saved model is a folder with
   ``plant.describe()``, task, action space, observation size, hppo version,
   controller, PPO settings, the config, steps).
 
-:func:`load_controller` refuses a model that does not fit the plant, the
-action space or the observation size it is asked to drive, with a
-:class:`~hppo.experiments.builders.ConfigError` that says both.  A different
-preset or task is allowed (and is recorded in ``PPOController.meta``): a
-policy trained on one preset, evaluated on another, is a robustness test.
+:func:`check_fits` refuses a model that does not fit the plant, the action
+space or the observation size it is asked to drive, with a
+:class:`ModelMismatch` that says both (``hppo.experiments.builders.load_controller``
+builds the PPO or the hybrid from a folder and turns it into a config error).
+A different preset or task is allowed (and is recorded in
+``PPOController.meta``): a policy trained on one preset, evaluated on
+another, is a robustness test.
 """
 
 from __future__ import annotations
@@ -23,11 +25,9 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
 from stable_baselines3 import PPO
 
 from hppo.controllers.base import Controller
-from hppo.controllers.switching import SwitchedController
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.tasks import TaskSpec
 from hppo.plants.base import Plant
@@ -36,6 +36,10 @@ from hppo.types import FloatArray
 MODEL_FILE = "model.zip"
 NORM_FILE = "vecnormalize.pkl"
 META_FILE = "model_meta.json"
+
+
+class ModelMismatch(ValueError):
+    """A trained model cannot drive the plant or action space it is asked to."""
 
 
 def model_folder(model_path: str | Path) -> Path:
@@ -172,9 +176,7 @@ class PPOController(Controller):
 
 
 def check_fits(meta: dict[str, Any], plant: Plant[Any], task_spec: TaskSpec, where: str) -> None:
-    """Raise ConfigError if a model trained per ``meta`` cannot drive ``plant`` / ``task_spec``."""
-    from hppo.experiments.builders import ConfigError
-
+    """Raise ModelMismatch if a model trained per ``meta`` cannot drive ``plant``, ``task_spec``."""
     obs_dim = len(plant.observe(plant.hanging)[0])
     trained = (
         f"plant={meta.get('plant')} (preset {meta.get('preset')}), task={meta.get('task')}, "
@@ -192,58 +194,7 @@ def check_fits(meta: dict[str, Any], plant: Plant[Any], task_spec: TaskSpec, whe
     if meta.get("obs_dim") not in (None, obs_dim):
         bad.append("observation size")
     if bad:
-        raise ConfigError(
+        raise ModelMismatch(
             f"model {where} does not fit ({', '.join(bad)}): it was trained on {trained}; "
             f"asked to drive {asked}"
         )
-
-
-def load_controller(
-    plant: Plant[Any],
-    task_spec: TaskSpec,
-    controller_cfg: dict[str, Any] | DictConfig,
-    model_path: str | Path,
-) -> Controller:
-    """A :class:`PPOController` (``name: ppo``) or the hybrid (``name: hybrid``).
-
-    Parameters
-    ----------
-    plant : Plant
-        The controller's plant model.
-    task_spec : TaskSpec
-        Its ``action`` must be the one the model was trained with.
-    controller_cfg : dict or DictConfig
-        ``{"name": "ppo"}`` or ``{"name": "hybrid", "balancer": {...}, "switch": {...}}``
-        (shapes of ``BalancerConfig`` and ``SwitchConfig``).
-    model_path : path
-        ``model.zip`` or a folder containing it (a train run folder or a checkpoint).
-
-    Returns
-    -------
-    PPOController, or SwitchedController(PPO swing-up, balancer, rule).
-    """
-    from hppo.experiments.builders import ConfigError, build_balancer, build_switch
-
-    cfg: dict[str, Any]
-    if isinstance(controller_cfg, DictConfig):
-        c = OmegaConf.to_container(controller_cfg, resolve=True)
-        assert isinstance(c, dict)
-        cfg = {str(k): v for k, v in c.items()}
-    else:
-        cfg = dict(controller_cfg)
-    name = cfg.get("name")
-    if name not in ("ppo", "hybrid"):
-        raise ConfigError(
-            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
-        )
-    try:
-        folder = model_folder(model_path)
-    except FileNotFoundError as e:
-        raise ConfigError(f"controller {name}: {e}") from None
-    check_fits(read_meta(folder), plant, task_spec, str(folder))
-    ppo = PPOController.from_folder(plant, folder)
-    if name == "ppo":
-        return ppo
-    balancer = build_balancer(plant, cfg.get("balancer") or {"name": "smc", "variant": "designed"})
-    rule = build_switch(plant, cfg.get("switch") or {"kind": "levelset"})
-    return SwitchedController(plant, ppo, balancer, rule)

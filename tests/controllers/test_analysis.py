@@ -96,7 +96,7 @@ def test_report_takes_controllers_or_settings() -> None:
         plant,
         lqr=LQRController(plant, R=1.0),
         smc=SlidingModeController(plant, variant="designed", k=2.0),
-        paper_smc=SlidingModeController(plant),
+        paper_smc=SlidingModeController(plant, variant="paper"),
         eta_over_phi=[0.0, 15.0],
     )
     assert a == b
@@ -105,7 +105,7 @@ def test_report_takes_controllers_or_settings() -> None:
     with pytest.raises(ValueError, match="eta_over_phi must be"):
         linearize_report(plant, eta_over_phi=[-1.0])
     with pytest.raises(ValueError, match="smc must be variant='designed'"):
-        linearize_report(plant, smc=SlidingModeController(plant))
+        linearize_report(plant, smc=SlidingModeController(plant, variant="paper"))
     with pytest.raises(TypeError, match="expected a LQRController"):
         linearize_report(plant, lqr=3)  # type: ignore[arg-type]
 

@@ -90,7 +90,7 @@ def test_designed_guard_keeps_input_finite() -> None:
 # -- the paper's law as printed -------------------------------------------------------------
 def test_paper_law_as_printed_acrobot() -> None:
     plant = make_plant("acrobot")
-    smc = SlidingModeController(plant)  # variant="paper"
+    smc = SlidingModeController(plant, variant="paper")
     x = np.array([[np.pi + 0.05, -0.03, 0.2, -0.4], [np.pi - 0.5, 0.4, -1.0, 2.0]])
     e1, e2 = x[:, 0] - np.pi, x[:, 1]
     s1, s2 = x[:, 2] + 1.2 * e1, x[:, 3] + 1.0 * e2
@@ -102,7 +102,7 @@ def test_paper_law_as_printed_acrobot() -> None:
 
 def test_paper_law_cartpole_pushes_in_catching_direction() -> None:
     plant = make_plant("cartpole")
-    smc = SlidingModeController(plant)
+    smc = SlidingModeController(plant, variant="paper")
     A, B = plant.linearize("upright")
     assert B[3, 0] > 0 and smc.error_sign == 1.0
     for tilt in (0.05, -0.05):
@@ -176,16 +176,16 @@ def test_acrobot_designed_balances_and_paper_falls() -> None:
 # -- settings -------------------------------------------------------------------------------
 def test_bad_settings_name_the_argument() -> None:
     plant = make_plant("acrobot")
-    with pytest.raises(ValueError, match="phi must be > 0"):
-        SlidingModeController(plant, phi=0.0)
-    with pytest.raises(ValueError, match="eta must be >= 0"):
-        SlidingModeController(plant, eta=-1.0)
+    with pytest.raises(ValueError, match="phi must be finite and > 0"):
+        SlidingModeController(plant, variant="paper", phi=0.0)
+    with pytest.raises(ValueError, match="eta must be finite and >= 0"):
+        SlidingModeController(plant, variant="paper", eta=-1.0)
     with pytest.raises(ValueError, match="variant must be one of"):
         SlidingModeController(plant, variant="fancy")
     with pytest.raises(ValueError, match=r"lambdas must be 2 finite value\(s\)"):
-        SlidingModeController(plant, lambdas=[1.0])
+        SlidingModeController(plant, variant="paper", lambdas=[1.0])
     with pytest.raises(ValueError, match="apply to variant='designed' only"):
-        SlidingModeController(plant, k=3.0)
+        SlidingModeController(plant, variant="paper", k=3.0)
     with pytest.raises(ValueError, match="apply to variant='paper' only"):
         SlidingModeController(plant, variant="designed", gains=[1.0, 2.0])
     with pytest.raises(ValueError, match="min_gain_ratio must be in"):
@@ -194,7 +194,7 @@ def test_bad_settings_name_the_argument() -> None:
 
 def test_settings_are_used_and_described() -> None:
     plant = make_plant("cartpole")
-    smc = SlidingModeController(plant, lambdas=[3.0], gains=[10.0], eta=0.0)
+    smc = SlidingModeController(plant, variant="paper", lambdas=[3.0], gains=[10.0], eta=0.0)
     x = np.array([[0.0, 0.0, np.pi + 0.1, 0.2]])
     assert smc.control(x)[0] == pytest.approx(-10.0 * (0.2 + 3.0 * 0.1))
     for variant in ("paper", "designed"):

@@ -126,7 +126,7 @@ def test_param_mismatch_changes_plant_not_model() -> None:
 
 def test_actuator_saturation_and_delay() -> None:
     plant = make_plant("acrobot", "paper")
-    d = make_disturbance("actuator", saturation=0.5, delay_steps=2)
+    d = make_disturbance("actuator", saturation=0.5, noise_std=0.0, delay_steps=2)
     d.bind(plant, 1)
     d.reset_rows(np.array([0]), np.zeros((1, 4)), _rngs(0, 1))
     out = [float(d.actuate(np.array([[u]]), _rngs(0, 1))[0, 0]) for u in (8.0, 1.0, -2.0, 3.0)]

@@ -37,7 +37,7 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     table = pd.read_csv(run / "table1.csv", dtype=str)
     assert {"PPO", "PPO: paper", "SMC (as printed)", "Hybrid PPO-SMC", "LQR"} <= set(table)
     row = table[(table.metric == "rms_angle_error_deg") & (table.scenario == "none")].iloc[0]
-    assert row["PPO: paper"] == "0.8" and "±" in row["LQR"]
+    assert row["PPO: paper"] == "0.8" and "[" in row["LQR"]  # mean [95 % CI]
     episodes = pd.read_csv(run / "episodes.csv")
     # 6 controllers x 2 scenarios x 1 seed x 2 episodes
     assert len(episodes) == 24

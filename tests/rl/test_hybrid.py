@@ -12,10 +12,11 @@ import pytest
 from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import SwitchedController, VerticalitySwitch
 from hppo.envs.tasks import TaskSpec
+from hppo.experiments.builders import load_controller
 from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl.hybrid_env import HybridVecEnv
-from hppo.rl.policy import PPOController, load_controller
+from hppo.rl.policy import PPOController
 
 #: rows 0, 1 start hanging; row 2 inside the rule (v = cos 0.3 = 0.955);
 #: row 3 just outside it (v = cos 0.47 = 0.892) and moving up (1 rad/s)

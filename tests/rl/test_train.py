@@ -14,12 +14,12 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
-from hppo.experiments.builders import ConfigError
+from hppo.experiments.builders import ConfigError, load_controller
 from hppo.experiments.train import episodes_to_converge, run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
 from hppo.rl.callbacks import CURVE_COLUMNS, run_episodes
-from hppo.rl.policy import PPOController, load_controller
+from hppo.rl.policy import PPOController
 
 
 def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:

@@ -1,0 +1,197 @@
+"""The files of ``hppo compare``: tables, figures, GIFs and ``report.md``.
+
+Every rendering is :mod:`hppo.reports`'; this module says what goes where
+and writes the report's text about what ran from the objects' own
+``describe()`` (never typed by hand).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hppo.experiments import paper
+from hppo.experiments.metrics import (
+    HOLD_ANGLE,
+    HOLD_VERTICALITY,
+    RECOVERY_TOLERANCE,
+    SWINGUP_ANGLE,
+)
+from hppo.experiments.model_cache import Models
+from hppo.experiments.simulate import EvalResult
+from hppo.reports import compare_figures as figs
+from hppo.reports.animation import write_gif
+from hppo.reports.paper_tables import build_table
+from hppo.reports.stats import METHOD_NAMES
+from hppo.reports.tables import describe_text, latex_table, markdown_table, write_csv, write_text
+
+
+def _success_bar(tasks: dict[str, Any]) -> str:
+    parts = []
+    for name, spec in sorted(tasks.items(), reverse=True):
+        if name == "swingup_balance":
+            parts.append(f"swingup_balance: every angle error < {spec.success_angle:g} deg over "
+                         f"the last {spec.hold_window:g} s of {spec.episode_time:g} s")  # fmt: skip
+        elif name == "balance":
+            parts.append(f"balance: no fall for {spec.episode_time:g} s")
+    return f"episodes meeting the task's bar ({'; '.join(parts)}), {METHOD_NAMES['wilson']} CI"
+
+
+def _facts(ran: dict[str, Any]) -> dict[str, Any]:
+    """What the row definitions quote, from the objects that ran."""
+    imp = ran["scenarios"].get("impulse")
+    return {
+        "success": _success_bar(ran["tasks"]),
+        "impulse": describe_text(imp) if imp else "no push",
+        "dt": f"{ran['plant'].dt:g}",
+        "recovery_tolerance": f"{RECOVERY_TOLERANCE:g}",
+        "swingup_angle": f"{SWINGUP_ANGLE:g}",
+        "hold_verticality": f"{HOLD_VERTICALITY:g}",
+        "hold_angle": f"{HOLD_ANGLE:g}",
+    }
+
+
+def _curves(plant: str, models: Models) -> pd.DataFrame:
+    """Learning curves of the convergence protocol, one row per (learner, seed, episode)."""
+    proto = "convergence" if plant == "cartpole" else "main"
+    frames = []
+    for (pl, learner, pr, seed), folder in sorted(models.items(), key=str):
+        if (pl, pr) == (plant, proto):
+            c = pd.read_csv(folder / "learning_curve.csv")
+            frames.append(c.assign(job=f"{learner}-{seed}", learner=learner))
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _first(records: dict[str, EvalResult], plant: str, scenario: str) -> pd.DataFrame:
+    """The first episode of every controller under ``scenario``: t, first angle, verticality."""
+    frames = []
+    for name in paper.CONTROLLERS:
+        r = records.get(f"{plant}/{name}/{scenario}")
+        if r is not None:
+            frames.append(pd.DataFrame({"controller": name, "t": r.t,
+                                        "angle_error_deg": np.rad2deg(r.angle_errors[0, :, 0]),
+                                        "verticality": r.verticality[0]}))  # fmt: skip
+    return pd.concat(frames, ignore_index=True)
+
+
+def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
+             ran: dict[str, Any], protocol: dict[str, Any],
+             gif_seconds: float) -> list[str]:  # fmt: skip
+    conv = protocol["convergence" if plant == "cartpole" else "main"]
+    col = "return" if plant == "cartpole" else "max_verticality"
+    bar = 475.0 if col == "return" else 0.9
+    written = []
+    curves = _curves(plant, models)
+    if not curves.empty:
+        written.append(figs.learning_curves(
+            curves, col, bar, paper.LABELS, out / f"{plant}_learning_curves.png",
+            title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
+                  f"{conv['action']} actions)",
+            ylabel="return (20-episode mean)" if col == "return"
+            else "max verticality (20-episode mean) [1]"))  # fmt: skip
+    angle = "theta1" if plant == "acrobot" else "theta"
+    starts = {c: " (from hanging)" if c in paper.SWINGING else " (from near upright)"
+              for c in paper.CONTROLLERS}  # fmt: skip
+    written.append(figs.first_episodes(
+        _first(records, plant, "none"), "angle_error_deg", out / f"{plant}_trajectories.png",
+        labels=paper.LABELS, starts=starts, ylabel=f"{angle} - upright [deg]",
+        title=f"{plant}: trajectories (first episode, no disturbance)"))  # fmt: skip
+    imp = ran["scenarios"].get("impulse")
+    if imp is not None:
+        t0, t1 = imp["start"], imp["start"] + imp["duration"]
+        written.append(figs.first_episodes(
+            _first(records, plant, "impulse"), "angle_error_deg",
+            out / f"{plant}_push_response.png", labels=paper.LABELS, size=(8, 3.8),
+            t_range=(t0 - 0.5, t1 + 1.9), ylim=(-15.0, 15.0),
+            span=(t0, t1, f"push ({t0:g}-{t1:g} s)"), ylabel=f"{angle} - upright [deg]",
+            title=f"{plant}: response to the push at t = {t0:g} s (first episode; axis +-15 deg)",
+        ))  # fmt: skip
+    if plant == "acrobot":
+        written.append(figs.first_episodes(
+            _first(records, plant, "none"), "verticality", out / "acrobot_verticality.png",
+            labels=paper.LABELS, size=(8, 3.6), ylim=(-1.05, 1.05), ylabel="verticality [1]",
+            hline=(HOLD_VERTICALITY, f"{HOLD_VERTICALITY:g} (paper's switch)"),
+            title="acrobot: verticality (first episode, no disturbance)"))  # fmt: skip
+    r = records.get(f"{plant}/hybrid/none")
+    if r is not None and r.states.shape[0] and gif_seconds > 0:
+        gif = write_gif(_frames(ran["plant"], r, gif_seconds), out / f"{plant}_hybrid_swingup.gif")
+        if gif is not None:
+            written.append(gif)
+    return [Path(p).name for p in written]
+
+
+def _frames(plant: Any, r: EvalResult, seconds: float, fps: float = 25.0) -> list[np.ndarray]:
+    """Rendered frames of the first recorded episode, ``fps`` per second, ``seconds`` long."""
+    from hppo.envs.rendering import render_frame
+
+    every = max(1, round(1.0 / fps / r.dt))
+    frames = []
+    for k in range(0, min(r.states.shape[1], round(seconds / r.dt)), every):
+        x = r.states[0, k]
+        if not np.all(np.isfinite(x)):
+            break
+        frames.append(render_frame(plant, x, float(np.nan_to_num(r.u[0, k])), k * r.dt))
+    return frames
+
+
+def _what_ran(plant: str, ran: dict[str, Any], protocol: dict[str, Any]) -> str:
+    train = ", ".join(f"{k}: {protocol[k]}" for k in ("convergence", "main") if protocol.get(k))
+    lines = [f"\nTraining protocol: {train}.", "", "What ran (each object's `describe()`):", ""]
+    for name, spec in sorted(ran["tasks"].items()):
+        who = ", ".join(paper.LABELS[c] for c in paper.CONTROLLERS
+                        if (c in paper.SWINGING) == (name != "balance"))  # fmt: skip
+        lines.append(f"- task {name} ({who}): start spread ±{spec.start_spread:g} on every "
+                     f"state channel around the task's start, {spec.episode_time:g} s")  # fmt: skip
+    lines += [f"- scenario {describe_text(d)}" for d in ran["scenarios"].values()]
+    lines += [f"- controller {paper.LABELS[c]}: {describe_text(d)}"
+              for c, d in ran["controllers"].items()]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_compare_outputs(
+    run_dir: Path, plants: list[str], episodes: pd.DataFrame, conv: pd.DataFrame,
+    records: dict[str, EvalResult], models: Models, ran: dict[str, dict[str, Any]], *,
+    command: str, seeds: int, episodes_per_cell: int, experiment: str,
+    protocols: dict[str, Any], gif_seconds: float, t0: float,
+) -> dict[str, pd.DataFrame]:  # fmt: skip
+    """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
+    write_csv(episodes, run_dir / "episodes.csv")
+    write_csv(conv, run_dir / "convergence.csv")
+    report = ["# hppo compare: the paper's Tables, measured\n", f"Command: `{command}`\n",
+              f"Seeds: {seeds} (training and evaluation); {episodes_per_cell} evaluation "
+              "episodes per (controller, scenario, seed); "
+              f"experiment `{experiment}`.\n"]  # fmt: skip
+    tables = {}
+    for plant in plants:
+        n = paper.TABLE_NUMBER[plant]
+        na = {("swingup_time_s", c): "n/a (starts upright)" for c in paper.BALANCING}
+        table = build_table(plant, paper.ROWS[plant], episodes, conv,
+                            controllers=paper.CONTROLLERS, labels=paper.LABELS,
+                            claims=paper.PAPER, claimed=paper.CLAIMED,
+                            not_applicable=na)  # fmt: skip
+        tables[plant] = table
+        caption = (f"Table {n} ({plant}, {protocols[plant]['main']['preset']} preset): "
+                   f"{seeds} seeds x {episodes_per_cell} episodes; success rates with the "
+                   f"{METHOD_NAMES['wilson']} 95 % CI, other metrics mean [95 % CI, "
+                   f"{METHOD_NAMES['bootstrap']}]; the paper's claim beside.")  # fmt: skip
+        write_csv(table, run_dir / f"table{n}.csv")
+        write_text(run_dir / f"table{n}.md", f"{caption}\n\n" + markdown_table(table))
+        write_text(run_dir / f"table{n}.tex", latex_table(table, caption))
+        defs = "\n".join(f"- **{m}** [{u}]: {d}"
+                         for m, u, d in paper.definitions(plant, _facts(ran[plant])))  # fmt: skip
+        report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
+                   "\nMetrics:\n\n" + defs + "\n",
+                   _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
+    for plant in plants:
+        names = _figures(run_dir, plant, records, models, ran[plant], protocols[plant],
+                         gif_seconds)  # fmt: skip
+        report.append(f"\n## Figures: {plant}\n")
+        report += [f"![{f}]({f})\n" for f in names]
+    report.append(f"\nWall time: {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores.\n")
+    write_text(run_dir / "report.md", "\n".join(report))
+    return tables

@@ -1,0 +1,196 @@
+"""Batched evaluation episodes with the record the metrics need.
+
+:func:`simulate` runs ``N`` episodes as one
+:class:`~hppo.envs.core.EpisodeBatch` (row ``i`` seeded with ``seed + i``,
+exactly like the vector env) through the toolkit's one episode loop,
+:func:`hppo.envs.rollout.run_episodes`, and keeps per sample what
+:func:`hppo.experiments.metrics.episode_metrics` needs (sampling convention:
+see :mod:`hppo.envs.rollout`; samples after an episode's end are NaN).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from hppo.disturbances import Combined, Disturbance, Impulse
+from hppo.envs.core import EpisodeBatch
+from hppo.envs.rollout import run_episodes
+from hppo.envs.tasks import Task, TaskSpec
+from hppo.plants.base import Plant
+from hppo.types import FloatArray
+
+
+@dataclasses.dataclass
+class EvalResult:
+    """What :func:`simulate` recorded; ``n`` episodes, ``K = max_steps + 1`` samples.
+
+    Attributes
+    ----------
+    dt : float
+        Control period [s]; ``t = arange(K) * dt``.
+    angle_errors : ndarray (n, K, n_angles)
+        Wrapped angle errors from upright of the *true* state [rad].
+    verticality : ndarray (n, K)
+    u : ndarray (n, K)
+        Applied input (after the actuator disturbance and saturation) over
+        ``[t_k, t_k + dt)``; NaN from sample ``L`` on.
+    cart_x : ndarray (n, K) or None
+        Cart position [m] (cart–pole only).
+    mode : ndarray (n, K)
+        Controller mode used for ``u_k`` (NaN where unknown or after the end).
+    steps : ndarray (n,) of int
+        Episode lengths ``L`` in control steps.
+    end_reason : ndarray (n,) of str
+    success : ndarray (n,) of bool
+    switched : bool
+        The controller switches between sub-controllers (has ``n_switches``).
+    impulse : (start, end) in s, or None
+        The push window, if the disturbance has one.
+    states : ndarray (record, K, 4)
+        Full true states of the first ``record`` episodes (NaN after the end).
+    seeds : ndarray (n,) of int
+        Seed of each row (``seed + i``).
+    state_names, angle_names : tuple of str
+    """
+
+    dt: float
+    angle_errors: FloatArray
+    verticality: FloatArray
+    u: FloatArray
+    cart_x: FloatArray | None
+    mode: FloatArray
+    steps: np.ndarray
+    end_reason: np.ndarray
+    success: np.ndarray
+    switched: bool = False
+    impulse: tuple[float, float] | None = None
+    states: FloatArray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 4)))
+    seeds: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    state_names: tuple[str, ...] = ()
+    angle_names: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        return int(self.verticality.shape[0])
+
+    @property
+    def t(self) -> FloatArray:
+        return np.arange(self.verticality.shape[1], dtype=np.float64) * self.dt
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(n, K) True for the samples ``0 .. L`` of each episode."""
+        k = np.arange(self.verticality.shape[1])
+        return k[None, :] <= np.asarray(self.steps)[:, None]  # type: ignore[no-any-return]
+
+
+def find_impulse(disturbance: Disturbance) -> tuple[float, float] | None:
+    """The push window ``(start, end)`` [s] of an impulse (also inside ``combined``)."""
+    parts = disturbance.parts if isinstance(disturbance, Combined) else [disturbance]
+    for p in parts:
+        if isinstance(p, Impulse):
+            return p.start, p.start + p.duration
+    return None
+
+
+class _Record:
+    """A :class:`~hppo.envs.rollout.Recorder` keeping errors, verticality, inputs and modes."""
+
+    def __init__(self, plant: Plant[Any], n: int, K: int, record: int) -> None:
+        self.plant = plant
+        self.rec = min(record, n)
+        self.err = np.full((n, K, len(plant.angle_index)), np.nan)
+        self.vert = np.full((n, K), np.nan)
+        self.u = np.full((n, K), np.nan)
+        self.mode = np.full((n, K), np.nan)
+        self.states = np.full((self.rec, K, plant.n_state), np.nan)
+        self.cart_x = np.full((n, K), np.nan) if plant.name == "cartpole" else None
+
+    def state(self, k: int, batch: EpisodeBatch, live: np.ndarray) -> None:
+        x = batch.x
+        self.err[live, k] = self.plant.angle_errors(x[live])
+        self.vert[live, k] = self.plant.verticality(x[live])
+        if self.cart_x is not None:
+            self.cart_x[live, k] = x[live, 0]
+        r = live[: self.rec]
+        self.states[: self.rec][r, k] = x[: self.rec][r]
+
+    def action(self, k: int, batch: EpisodeBatch, mode: np.ndarray | None,
+               live: np.ndarray) -> None:  # fmt: skip
+        if mode is not None:
+            self.mode[live, k] = mode[live]
+        self.u[live, k] = batch.u[live]
+
+
+def simulate(
+    plant: Plant[Any],
+    task_spec: TaskSpec,
+    disturbance: Disturbance,
+    controller: Any,
+    *,
+    episodes: int,
+    seed: int,
+    record: int = 3,
+    start_states: FloatArray | None = None,
+) -> EvalResult:
+    """Run ``episodes`` episodes batched and record what the metrics need.
+
+    Row ``i`` draws from ``gymnasium.utils.seeding.np_random(seed + i)``, so
+    it reproduces a single :class:`~hppo.envs.env.HppoEnv` reset with
+    ``seed=seed + i`` and stepped with the same controller.  The controller
+    sees the *measured* observations (sensor noise); the record holds the
+    *true* states.
+
+    Parameters
+    ----------
+    plant : Plant
+        The nominal plant (the controller's model).
+    task_spec : TaskSpec
+    disturbance : Disturbance
+    controller : SB3-style policy
+        Anything with ``predict(obs, state, episode_start, deterministic)``;
+        a ``mode`` attribute (per row) is recorded when present.
+    episodes : int
+        Number of episodes ``N >= 1`` (one batch row each).
+    seed : int
+    record : int
+        Full states are kept for the first ``record`` episodes.
+    start_states : array_like (4,) or (N, 4), optional
+        Start states instead of the task's draw (the disturbance's
+        ``reset_rows`` still applies, e.g. ``random_init``).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if record < 0:
+        raise ValueError(f"record must be >= 0, got {record}")
+    # Every controller's predict returns the normalised input u / limit (a discrete
+    # policy's push left/right is -1/+1), so the episodes run on the continuous
+    # input: the same physical forces as the discrete action space.
+    task = Task(plant, dataclasses.replace(task_spec, action="continuous"))
+    batch = EpisodeBatch(plant, task, disturbance, episodes)
+    batch.rngs = [seeding.np_random(seed + i)[0] for i in range(episodes)]
+    start = None if start_states is None else np.asarray(start_states, float)
+    batch.reset_rows(np.arange(episodes), start)
+    rec = _Record(plant, episodes, task.max_steps + 1, record)
+    ends = run_episodes(batch, controller, task.max_steps, recorder=rec)
+    return EvalResult(
+        dt=plant.dt,
+        angle_errors=rec.err,
+        verticality=rec.vert,
+        u=rec.u,
+        cart_x=rec.cart_x,
+        mode=rec.mode,
+        steps=ends.steps,
+        end_reason=ends.end_reasons,
+        success=ends.success,
+        switched=hasattr(controller, "n_switches"),
+        impulse=find_impulse(disturbance),
+        states=rec.states,
+        seeds=seed + np.arange(episodes, dtype=np.int64),
+        state_names=tuple(plant.state_names),
+        angle_names=tuple(plant.state_names[i] for i in plant.angle_index),
+    )

@@ -1,0 +1,84 @@
+"""Paper-style tables: rows (metric, scenario), one cell per controller, the claim beside it.
+
+Cells: success rates in percent with their Wilson interval, continuous
+metrics as mean [bootstrap 95 % CI] (:mod:`hppo.reports.stats`), the
+episodes to converge as the median over seeds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hppo.reports.stats import rate_cell, value_cell
+
+#: one row: (metric, scenarios it is reported for, unit, definition)
+Row = tuple[str, tuple[str, ...], str, str]
+
+
+def convergence_cell(v: pd.Series) -> str:
+    """Median episodes to converge over seeds (a seed that never converged counts as
+    infinite), then the mean [95 % CI] of the seeds that did."""
+    if not len(v):
+        return "n/a"
+    never = int(v.isna().sum())
+    med = float(np.median(v.fillna(math.inf)))
+    text = "never" if not np.isfinite(med) else f"{med:.0f}"
+    text += f" (median of {len(v)}"
+    if never:
+        text += f", {never} never"
+    if never < len(v):
+        text += f"; mean {value_cell(v.dropna().astype(float))}"
+    return text + ")"
+
+
+def metric_cell(values: pd.Series, metric: str) -> str:
+    """``success``: percent [Wilson CI]; any other metric: mean [bootstrap CI]."""
+    if metric == "success":
+        return rate_cell(int(values.sum()), int(values.count()))
+    return value_cell(values.astype(float))
+
+
+def build_table(
+    plant: str,
+    rows: Sequence[Row],
+    episodes: pd.DataFrame,
+    convergence: pd.DataFrame,
+    *,
+    controllers: Sequence[str],
+    labels: Mapping[str, str],
+    claims: Mapping[tuple[str, str, str], str],
+    claimed: Sequence[str],
+    not_applicable: Mapping[tuple[str, str], str] | None = None,
+) -> pd.DataFrame:
+    """Rows (metric, scenario); per controller a cell, and the paper's claim beside it.
+
+    ``episodes``: one row per episode with ``plant, controller, scenario`` and
+    the metrics; ``convergence``: ``plant, controller, episodes`` per seed.
+    ``not_applicable[(metric, controller)]`` replaces a cell by its text.
+    """
+    na = not_applicable or {}
+    out = []
+    ep = episodes[episodes["plant"] == plant]
+    conv = convergence[convergence["plant"] == plant] if len(convergence) else convergence
+    for metric, scenarios, unit, _ in rows:
+        for scenario in scenarios:
+            row: dict[str, Any] = {"metric": metric, "unit": unit, "scenario": scenario}
+            for c in controllers:
+                if metric == "convergence_episodes":
+                    text = convergence_cell(conv.loc[conv["controller"] == c, "episodes"]
+                                            if len(conv) else pd.Series(dtype=float))  # fmt: skip
+                elif (metric, c) in na:
+                    text = na[(metric, c)]
+                else:
+                    sel = ep.loc[(ep["controller"] == c) & (ep["scenario"] == scenario), metric]
+                    text = metric_cell(sel, metric)
+                row[labels[c]] = text
+                if c in claimed:
+                    row[f"{labels[c]}: paper"] = claims.get((plant, metric, c), "")
+            out.append(row)
+    return pd.DataFrame(out)
