@@ -44,9 +44,12 @@ def _check_confidence(confidence: float) -> None:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
 
 
-def _finite(values: Iterable[float]) -> np.ndarray:
+def _finite(values: Iterable[float], confidence: float) -> tuple[np.ndarray, float]:
+    """The finite values and their mean (NaN if none); checks ``confidence``."""
+    _check_confidence(confidence)
     a = np.asarray(list(values) if not isinstance(values, np.ndarray) else values, dtype=float)
-    return a[np.isfinite(a)]  # type: ignore[no-any-return]
+    a = a[np.isfinite(a)]
+    return a, float(a.mean()) if a.size else math.nan
 
 
 def bootstrap_ci(
@@ -69,14 +72,10 @@ def bootstrap_ci(
     >>> m, lo >= 0.0, hi <= 12.0, n
     (3.0, True, True, 4)
     """
-    _check_confidence(confidence)
     if resamples < 1:
         raise ValueError(f"resamples must be >= 1, got {resamples}")
-    a = _finite(values)
+    a, m = _finite(values, confidence)
     n = int(a.size)
-    if n == 0:
-        return math.nan, math.nan, math.nan, 0
-    m = float(a.mean())
     if n < 2:
         return m, math.nan, math.nan, n
     if np.all(a == a[0]):
@@ -98,12 +97,8 @@ def t_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, floa
     >>> round(m, 6), round(hi - m, 4), n
     (2.0, 2.4841, 3)
     """
-    _check_confidence(confidence)
-    a = _finite(values)
+    a, m = _finite(values, confidence)
     n = int(a.size)
-    if n == 0:
-        return math.nan, math.nan, math.nan, 0
-    m = float(a.mean())
     if n < 2:
         return m, math.nan, math.nan, n
     sem = float(a.std(ddof=1)) / math.sqrt(n)

@@ -154,3 +154,15 @@ def test_random_init_spreads_start() -> None:
 def test_bad_disturbance_settings_are_named(name: str, opts: dict, pattern: str) -> None:  # type: ignore[type-arg]
     with pytest.raises(ValueError, match=pattern):
         make_disturbance(name, **opts)
+
+
+def test_descriptions_name_only_the_channels_the_plant_has() -> None:
+    # the report's scenario text comes from describe(): no cart channels on an acrobot
+    for name, keys in (("random_init", {"position", "velocity"}),
+                       ("sensor_noise", {"position_std", "velocity_std"})):  # fmt: skip
+        d = make_disturbance(name)
+        assert keys <= set(d.describe())  # unbound: every kind it was given
+        d.bind(make_plant("acrobot"), 1)
+        assert not keys & set(d.describe()) and len(d.describe()) == 3
+        d.bind(make_plant("cartpole"), 1)
+        assert keys <= set(d.describe())
