@@ -27,7 +27,7 @@ from hppo.reports.evaluation import (
     summary_lines,
 )
 from hppo.reports.stats import mean_ci, wilson
-from hppo.reports.tables import summarize, write_csv, write_text
+from hppo.reports.tables import describe_text, summarize, write_csv, write_text
 
 OUTPUT_FILES: tuple[str, ...] = ("episodes.csv", "trajectories.csv", "summary.csv", "summary.md")
 
@@ -41,7 +41,7 @@ def _run_id(cfg: DictConfig) -> str:
 
 def _describe(obj: Any) -> str:
     d = getattr(obj, "describe", None)
-    return str(d()) if callable(d) else type(obj).__name__
+    return describe_text(d()) if callable(d) else type(obj).__name__
 
 
 def _settings(plant: Any, spec: Any, controller: Any, disturbance: Any, ctrl: str,
@@ -62,7 +62,7 @@ def _settings(plant: Any, spec: Any, controller: Any, disturbance: Any, ctrl: st
         f"{plant.integrator} × {plant.substeps}, limits: {limits}",
         f"plant parameters: {plant.describe()['params']}",
         f"task: {spec.name}, {spec.action} actions, {spec.episode_time:g} s{bar}",
-        f"controller: {ctrl} — {_describe(controller)}",
+        f"controller: {_describe(controller)}",
         f"disturbance: {_describe(disturbance)}",
         f"episodes: {episodes}, seeds {seed} … {seed + episodes - 1}",
     ]
