@@ -181,7 +181,7 @@ def load_controller(
     ppo = PPOController.from_folder(plant, folder)
     if name == "ppo":
         return ppo
-    from hppo.experiments.config import BalancerConfig, SwitchConfig
+    from hppo.experiments.schemas import BalancerConfig, SwitchConfig
 
     balancer = build_balancer(plant, cfg.get("balancer") or dataclasses.asdict(BalancerConfig()))
     rule = build_switch(plant, cfg.get("switch") or dataclasses.asdict(SwitchConfig()))

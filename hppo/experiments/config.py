@@ -1,7 +1,8 @@
 """Typed config schemas, registered in Hydra's ConfigStore.
 
 Every group (``plant``, ``task``, ``controller``, ``disturbance``,
-``experiment``) and every command's primary config is backed by a dataclass,
+``experiment``; their schemas are in :mod:`hppo.experiments.schemas`) and
+every command's primary config (here) is backed by a dataclass,
 so a misspelt key or a wrong type fails when the config is composed, with
 Hydra's own message.  A field that mirrors a constructor's argument is
 ``None`` (``null`` in YAML) = "the constructor's default" (for the plant's
@@ -12,256 +13,36 @@ and ``tests/experiments/test_defaults.py`` checks that none is restated here.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-# ---------------------------------------------------------------------------- plant
-
-
-@dataclass
-class PlantConfig:
-    """Plant preset plus optional overrides of its settings and parameters."""
-
-    name: str = MISSING
-    preset: str = "paper"
-    dt: Optional[float] = None  #: control period [s]
-    integrator: Optional[str] = None  #: rk4 | euler
-    substeps: Optional[int] = None
-    input_limit: Optional[float] = None  #: |u| <= input_limit [N or N m]
-
-
-@dataclass
-class CartPoleConfig(PlantConfig):
-    name: str = "cartpole"
-    track_limit: Optional[float] = None  #: [m]
-    cart_mass: Optional[float] = None  #: [kg]
-    pole_mass: Optional[float] = None  #: [kg]
-    pole_length: Optional[float] = None  #: pivot to centre of mass [m]
-    pole_inertia: Optional[float] = None  #: about the centre of mass [kg m^2]
-    gravity: Optional[float] = None  #: [m/s^2]
-    cart_friction: Optional[float] = None  #: [N s/m]
-    pole_friction: Optional[float] = None  #: [N m s/rad]
-
-
-@dataclass
-class AcrobotConfig(PlantConfig):
-    name: str = "acrobot"
-    velocity_limit: Optional[list[float]] = None  #: [rad/s] per joint
-    link_mass_1: Optional[float] = None
-    link_mass_2: Optional[float] = None
-    link_length_1: Optional[float] = None
-    link_length_2: Optional[float] = None
-    link_com_1: Optional[float] = None
-    link_com_2: Optional[float] = None
-    link_inertia_1: Optional[float] = None
-    link_inertia_2: Optional[float] = None
-    gravity: Optional[float] = None
-    joint_friction_1: Optional[float] = None
-    joint_friction_2: Optional[float] = None
-
-
-# ----------------------------------------------------------------------------- task
-
-
-@dataclass
-class TaskConfig:
-    """See :class:`hppo.envs.tasks.TaskSpec` for the meaning and the default of each field."""
-
-    name: str = MISSING  #: balance | swingup | swingup_balance
-    action: Optional[str] = None  #: continuous | discrete
-    duration: Optional[float] = None  #: [s]
-    hold_window: Optional[float] = None  #: [s]
-    success_angle: Optional[float] = None  #: [deg]
-    angle_limit: Optional[float] = None  #: [deg]
-    start_spread: Optional[float] = None
-    swingup_verticality: Optional[float] = None
-    acrobot_weights: Optional[list[float]] = None
-    cartpole_weights: Optional[list[float]] = None
-    upright_bonus: Optional[float] = None
-
-
-# ---------------------------------------------------------------------- disturbance
-
-
-@dataclass
-class DisturbanceConfig:
-    name: str = MISSING
-
-
-@dataclass
-class NoDisturbanceConfig(DisturbanceConfig):
-    name: str = "none"
-
-
-@dataclass
-class ImpulseConfig(DisturbanceConfig):
-    name: str = "impulse"
-    magnitude: Optional[float] = None  #: [N] on the cart / [N m] on the shoulder
-    start: Optional[float] = None  #: [s]
-    duration: Optional[float] = None  #: [s]
-    coordinate: Optional[int] = None
-
-
-@dataclass
-class SensorNoiseConfig(DisturbanceConfig):
-    name: str = "sensor_noise"
-    angle_std: Optional[float] = None  #: [rad]
-    rate_std: Optional[float] = None  #: [rad/s]
-    position_std: Optional[float] = None  #: [m]
-    velocity_std: Optional[float] = None  #: [m/s]
-
-
-@dataclass
-class RandomInitConfig(DisturbanceConfig):
-    name: str = "random_init"
-    angle: Optional[float] = None  #: half-width [rad]
-    rate: Optional[float] = None  #: [rad/s]
-    position: Optional[float] = None  #: [m]
-    velocity: Optional[float] = None  #: [m/s]
-
-
-@dataclass
-class ParamMismatchConfig(DisturbanceConfig):
-    name: str = "param_mismatch"
-    error: Optional[float] = None  #: relative error of masses and lengths
-    random: Optional[bool] = None  #: draw per episode in [1 - error, 1 + error]
-    friction: Optional[float] = None  #: extra viscous friction on every joint and the cart
-
-
-@dataclass
-class ActuatorConfig(DisturbanceConfig):
-    name: str = "actuator"
-    saturation: Optional[float] = None  #: usable fraction of the input limit
-    noise_std: Optional[float] = None  #: [N or N m]
-    delay_steps: Optional[int] = None
-
-
-@dataclass
-class CombinedConfig(DisturbanceConfig):
-    """Components that are not null act together, in this order."""
-
-    name: str = "combined"
-    random_init: Optional[RandomInitConfig] = None
-    param_mismatch: Optional[ParamMismatchConfig] = None
-    actuator: Optional[ActuatorConfig] = None
-    impulse: Optional[ImpulseConfig] = None
-    sensor_noise: Optional[SensorNoiseConfig] = None
-
-
-# ----------------------------------------------------------------------- controller
-
-
-@dataclass
-class SwitchConfig:
-    """When the balancer takes over (see :mod:`hppo.controllers.switching`)."""
-
-    kind: str = "levelset"  #: verticality | hysteresis | levelset
-    threshold: Optional[float] = None  #: verticality above which to switch
-    release: Optional[float] = None  #: verticality below which to fall back
-    latch: Optional[bool] = None  #: never fall back
-    c: Optional[float] = None  #: level set e'Pe < c
-    release_c: Optional[float] = None  #: fall back when e'Pe > release_c
-
-
-@dataclass
-class BalancerConfig:
-    """The balance controller: ``smc`` (variant designed | paper) or ``lqr``."""
-
-    name: str = "smc"
-    variant: str = "designed"
-    Q: Optional[list[float]] = None
-    R: Optional[float] = None
-    eta: Optional[float] = None
-    phi: Optional[float] = None
-    k: Optional[float] = None
-
-
-@dataclass
-class ControllerConfig:
-    name: str = MISSING
-
-
-@dataclass
-class LQRConfig(ControllerConfig):
-    name: str = "lqr"
-    Q: Optional[list[float]] = None  #: diagonal of Q (per-plant default)
-    R: Optional[float] = None
-
-
-@dataclass
-class SMCConfig(ControllerConfig):
-    name: str = "smc"
-    variant: str = "designed"  #: designed | paper
-    eta: Optional[float] = None  #: switching gain [N or N m]
-    phi: Optional[float] = None  #: boundary layer
-    k: Optional[float] = None  #: designed: proportional reaching gain
-    Q: Optional[list[float]] = None  #: designed: weights of the surface design
-    lambdas: Optional[list[float]] = None  #: paper: surface slopes per angle
-    gains: Optional[list[float]] = None  #: paper: K_i per angle
-    weights: Optional[list[float]] = None  #: paper: surface weights (acrobot 0.7, 0.3)
-
-
-@dataclass
-class EnergyConfig(ControllerConfig):
-    """Energy-shaping swing-up, then a balancer once the switch rule fires."""
-
-    name: str = "energy"
-    #: gains of the swing-up law (see hppo.controllers.energy), per plant
-    gains: dict[str, Any] = field(default_factory=dict)
-    balancer: BalancerConfig = field(default_factory=BalancerConfig)
-    switch: SwitchConfig = field(default_factory=SwitchConfig)
-
-
-@dataclass
-class PPOControllerConfig(ControllerConfig):
-    name: str = "ppo"
-    model: Optional[str] = None  #: path of a trained model (.zip) or its run folder
-
-
-@dataclass
-class HybridConfig(ControllerConfig):
-    """PPO swings up; the balancer takes over when the switch rule fires."""
-
-    name: str = "hybrid"
-    model: Optional[str] = None
-    balancer: BalancerConfig = field(default_factory=BalancerConfig)
-    switch: SwitchConfig = field(default_factory=SwitchConfig)
-
-
-# ----------------------------------------------------------------------- experiment
-
-
-@dataclass
-class ExperimentConfig:
-    """Sizes of a run; ``experiment=<name>`` swaps them all at once."""
-
-    name: str = "default"
-    episodes: int = 20  #: evaluation episodes per (controller, scenario, seed)
-    seeds: int = 5  #: seeds for compare
-    trajectories: int = 3  #: episodes whose per-step trajectories are saved
-    n_envs: int = 16  #: vector env copies for training
-
-
-# ------------------------------------------------------------------------ objective
-
-
-@dataclass
-class ObjectiveConfig:
-    """The number a sweep job returns to its sweeper (``hparams_search=...``, Optuna).
-
-    ``metric`` null: the job returns its result dict, as without a sweeper.
-    Otherwise ``result[metric]`` (dotted for nested keys:
-    ``last_eval.eval/mean_return``) ``+ success_weight * (1 - success_rate)``,
-    or ``penalty`` when the run fails or the value is not finite; see
-    :func:`hppo.reports.sweep.objective_value`.
-    """
-
-    metric: Optional[str] = None
-    penalty: float = 1.0e6
-    success_weight: float = 0.0
-
+from hppo.experiments.schemas import (
+    AcrobotConfig,
+    ActuatorConfig,
+    BalancerConfig,
+    CartPoleConfig,
+    CombinedConfig,
+    ControllerConfig,
+    DisturbanceConfig,
+    EnergyConfig,
+    ExperimentConfig,
+    HybridConfig,
+    ImpulseConfig,
+    LQRConfig,
+    NoDisturbanceConfig,
+    ObjectiveConfig,
+    ParamMismatchConfig,
+    PlantConfig,
+    PPOConfig,
+    PPOControllerConfig,
+    RandomInitConfig,
+    SensorNoiseConfig,
+    SMCConfig,
+    SwitchConfig,
+    TaskConfig,
+)
 
 # ------------------------------------------------------------------------- commands
 
@@ -278,35 +59,6 @@ class EvaluateConfig:
     model: Optional[str] = None  #: shortcut for controller.model
     plots: bool = True
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
-
-
-@dataclass
-class PPOConfig:
-    """Stable-Baselines3 PPO settings; null = the preset's value (hppo.rl.ppo.PPOSettings)."""
-
-    preset: str = "paper"  #: paper | tuned | custom
-    rollout_batch: Optional[int] = None  #: steps per update over all envs (paper 2048)
-    batch_size: Optional[int] = None  #: minibatch
-    n_epochs: Optional[int] = None
-    learning_rate: Optional[float] = None
-    gamma: Optional[float] = None
-    horizon: Optional[float] = None  #: [s], derives gamma from dt when gamma is null
-    gae_lambda: Optional[float] = None
-    clip_range: Optional[float] = None
-    ent_coef: Optional[float] = None
-    vf_coef: Optional[float] = None
-    max_grad_norm: Optional[float] = None
-    target_kl: Optional[float] = None
-    schedule: Optional[str] = None  #: constant | linear (lr and clip decay to 0 over the budget)
-    pi_layers: Optional[list[int]] = None  #: actor hidden sizes (paper 64, 64)
-    vf_layers: Optional[list[int]] = None  #: critic hidden sizes
-    activation: Optional[str] = None  #: relu | tanh
-    norm_obs: Optional[bool] = None
-    norm_reward: Optional[bool] = None
-    clip_obs: Optional[float] = None
-    device: Optional[str] = None
-    #: torch (SB3's own update) | compiled (the same update as one numba loop)
-    update: Optional[str] = None
 
 
 @dataclass

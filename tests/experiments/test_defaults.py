@@ -16,7 +16,7 @@ from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
 from hppo.disturbances import DISTURBANCES
 from hppo.envs.tasks import TaskSpec
-from hppo.experiments import config as schemas
+from hppo.experiments import schemas
 from hppo.rl.ppo import PPOSettings
 
 #: schema -> the constructors whose arguments its fields mirror
