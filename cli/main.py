@@ -130,7 +130,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     status: dict[str, int] = {"code": 0}
 
     def task(cfg: DictConfig) -> Any:
-        from hppo.reports.sweep import objective_value, write_job_error
+        from hppo.experiments.objective import objective_value, write_job_error
 
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         write_run_info(run_dir, command)
@@ -188,9 +188,9 @@ def main(argv: list[str] | None = None) -> int:
     if cmd not in COMMANDS:
         return _fail("", f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
     if cmd == "report":
-        from hppo.reports.sweep import report_main
+        from hppo.cli.report import report_main
 
-        return int(report_main(rest))
+        return report_main(rest)
     return run_hydra(cmd, rest)
 
 

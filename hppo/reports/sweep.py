@@ -1,11 +1,12 @@
-"""``hppo report <sweep folder>``: aggregate a Hydra multirun into tables and plots.
+"""A Hydra multirun read back: its jobs, their overrides, and the report on them.
 
 A sweep (``hppo evaluate -m ...`` or ``hppo train -m ...``, any launcher or
 sweeper) writes one folder per job, ``<sweep>/<job number>/``, each with
 ``.hydra/overrides.yaml`` and the job's own results; ``<sweep>/multirun.yaml``
-holds the sweep's overrides.  The report reads those files only (no Hydra,
-no torch) and writes into ``--out`` (default ``<sweep>/report``, refreshed on
-every call, so a report on a sweep still running can be redone)::
+holds the sweep's overrides.  The report reads those files only (with
+Hydra's override parser; no config composition, no torch) and writes into
+``out_dir`` (``hppo report``: ``<sweep>/report``), refreshed on every call, so
+a report on a sweep still running can be redone::
 
     jobs.csv              one row per job: number, status, reason, overrides
     episodes.csv          evaluate: one row per job x episode (episodes.csv + overrides)
@@ -18,23 +19,17 @@ every call, so a report on a sweep still running can be redone)::
 
 Failed or missing jobs are listed, not fatal: a job folder without results
 (with ``error.txt`` the CLI wrote when it failed, when there is one) and job
-numbers absent although ``multirun.yaml`` implies them.  The exit status is 0
-when at least one job could be read (with a warning line on stderr if any job
-failed or is missing), 1 when none could, 2 for a bad argument.
-
-The module also holds what a sweep job hands its sweeper:
-:func:`objective_value` (the float Optuna minimises or maximises) and
-:func:`write_job_error` (the ``error.txt`` read here).
+numbers absent although ``multirun.yaml`` implies them.  The command line
+``hppo report`` is :mod:`hppo.cli.report`; what a job hands its sweeper (the
+objective, ``error.txt``) is :mod:`hppo.experiments.objective`.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
 import re
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -68,65 +63,6 @@ CURVE_METRICS: tuple[str, ...] = ("return", "max_verticality")
 CURVE_WINDOW = 20
 #: ``<sweep>`` entries that are not jobs
 NOT_JOBS = ("report", ".submitit")
-
-
-# ----------------------------------------------------------------- sweep protocol
-def objective_value(
-    result: Mapping[str, Any] | None,
-    metric: str,
-    *,
-    penalty: float,
-    success_weight: float = 0.0,
-) -> float:
-    """The number a sweep job returns to its sweeper (Optuna needs one float).
-
-    ``result[metric]`` (a dotted ``metric`` looks into nested dicts:
-    ``last_eval.eval/mean_return``) plus ``success_weight * (1 - success_rate)``
-    when ``success_weight`` is not 0; ``penalty`` when the run gave no result
-    or the value is not finite (e.g. no balanced part, so no angle error).
-    Pick signs to suit the direction: when maximising, a negative penalty and
-    a negative ``success_weight``.
-
-    Raises ValueError naming the available keys when ``metric`` is not in
-    ``result`` (a misspelt metric should stop the sweep, not be penalised).
-
-    >>> objective_value({"rms_angle_error_deg": 0.4, "success_rate": 0.5},
-    ...                 "rms_angle_error_deg", penalty=1e6, success_weight=10.0)
-    5.4
-    >>> objective_value({"rms_angle_error_deg": float("nan")}, "rms_angle_error_deg", penalty=1e6)
-    1000000.0
-    """
-    if result is None:
-        return float(penalty)
-    node: Any = result
-    for part in metric.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            keys = sorted(str(k) for k in node) if isinstance(node, Mapping) else []
-            raise ValueError(
-                f"objective.metric={metric!r}: no {part!r} in the run's result; "
-                f"choose one of {', '.join(keys)}"
-            )
-        node = node[part]
-    try:
-        value = float(node) if node is not None else math.nan
-    except (TypeError, ValueError):
-        raise ValueError(f"objective.metric={metric!r} is not a number: {node!r}") from None
-    if success_weight:
-        rate = result.get("success_rate")
-        if rate is None:
-            raise ValueError("objective.success_weight needs a result with success_rate")
-        value += float(success_weight) * (1.0 - float(rate))
-    return value if math.isfinite(value) else float(penalty)
-
-
-def write_job_error(run_dir: Path, error: BaseException) -> Path:
-    """Record why a sweep job failed (``error.txt``), for :func:`report_main` to list."""
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    path = run_dir / JOB_ERROR_FILE
-    msg = " ".join(str(error).split()) or type(error).__name__
-    path.write_text(f"{msg}\n{type(error).__module__}.{type(error).__qualname__}\n")
-    return path
 
 
 # --------------------------------------------------------------------- reading jobs
@@ -715,59 +651,3 @@ def _markdown(sweep_dir: Path, jobs: Sequence[Job], problems: Sequence[Job], by:
     for j in jobs:
         lines.append(f"| {j.num} | {j.status} | {j.path.name if j.path else ''} |")
     return "\n".join(lines) + "\n"
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="hppo report",
-        description="Aggregate a Hydra sweep folder (hppo evaluate -m / hppo train -m) into "
-        "tidy CSV files, a summary with 95 % confidence intervals, plots and report.md.",
-    )
-    p.add_argument("sweep", type=Path, help="the sweep folder (outputs/multirun/<command>/<time>)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default <sweep>/report)")
-    p.add_argument("--by", action="append", default=None, metavar="KEY",
-                   help="override key to group by (repeatable; default: every swept key "
-                        "except seed)")  # fmt: skip
-    p.add_argument("--metric", action="append", default=None, metavar="NAME",
-                   help="metric to plot (repeatable; default: the headline metrics, or the "
-                        "return and max_verticality learning curves)")  # fmt: skip
-    p.add_argument(
-        "--window",
-        type=int,
-        default=CURVE_WINDOW,
-        help=f"episodes of the learning curves' rolling mean (default {CURVE_WINDOW})",
-    )
-    return p
-
-
-def report_main(args: Sequence[str]) -> int:
-    """``hppo report <sweep> [--out DIR] [--by KEY] [--metric NAME] [--window N]``."""
-    parser = _parser()
-    try:
-        ns = parser.parse_args(list(args))
-    except SystemExit as e:  # argparse: --help (0) or a usage error (2)
-        return int(e.code or 0)
-    sweep: Path = ns.sweep
-    if not sweep.is_dir():
-        print(f"hppo report: error: {sweep} is not a folder", file=sys.stderr)
-        return 2
-    if ns.window < 1:
-        print(f"hppo report: error: --window must be >= 1, got {ns.window}", file=sys.stderr)
-        return 2
-    out = ns.out if ns.out is not None else sweep / "report"
-    res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
-    jobs, problems = res["jobs"], res["problems"]
-    for j in problems:
-        print(f"  job {j.num}: {j.status}: {j.reason}", file=sys.stderr)
-    if res["read"] == 0:
-        print(f"hppo report: error: no job results could be read in {sweep} "
-              f"({len(jobs)} job folder(s) or numbers found)", file=sys.stderr)  # fmt: skip
-        return 1
-    if problems:
-        print(f"hppo report: warning: {len(problems)} of {len(jobs)} jobs failed, are "
-              f"incomplete or missing (listed in {out / 'report.md'})",
-              file=sys.stderr)  # fmt: skip
-    print(f"{res['read']} of {len(jobs)} jobs read; grouped by "
-          f"{', '.join(res['by']) or '(nothing swept)'}")  # fmt: skip
-    print(f"written to {out}")
-    return 0

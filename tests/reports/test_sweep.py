@@ -10,15 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from hppo.cli.report import report_main
 
-from hppo.reports.sweep import (
-    curve_band,
-    expected_jobs,
-    objective_value,
-    report_main,
-    scan_sweep,
-    write_job_error,
-)
+from hppo.experiments.objective import write_job_error
+from hppo.reports.sweep import curve_band, expected_jobs, scan_sweep
 
 
 def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,
@@ -160,14 +155,3 @@ def test_incomplete_train_job_is_read_and_flagged(tmp_path: Path) -> None:
     (jobs,) = scan_sweep(tmp_path)
     assert jobs.status == "incomplete" and jobs.kind == "train"
     assert report_main([str(tmp_path)]) == 0
-
-
-def test_objective_value() -> None:
-    result = {"success_rate": 1.0, "last_eval": {"eval/mean_return": -3.5}, "x": None}
-    assert objective_value(result, "last_eval.eval/mean_return", penalty=-1e9) == -3.5
-    assert objective_value(None, "x", penalty=7.0) == 7.0
-    assert objective_value(result, "x", penalty=7.0) == 7.0  # None: no value
-    with pytest.raises(ValueError, match=r"no 'mean_return'.*choose one of"):
-        objective_value(result, "mean_return", penalty=0.0)
-    with pytest.raises(ValueError, match="needs a result with success_rate"):
-        objective_value({"a": 1.0}, "a", penalty=0.0, success_weight=1.0)

@@ -1,0 +1,27 @@
+"""The float a sweep job returns to its sweeper, and the reason a failed job leaves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hppo.experiments.objective import objective_value, write_job_error
+from hppo.reports.sweep import JOB_ERROR_FILE
+
+
+def test_objective_value() -> None:
+    result = {"success_rate": 1.0, "last_eval": {"eval/mean_return": -3.5}, "x": None}
+    assert objective_value(result, "last_eval.eval/mean_return", penalty=-1e9) == -3.5
+    assert objective_value(None, "x", penalty=7.0) == 7.0
+    assert objective_value(result, "x", penalty=7.0) == 7.0  # None: no value
+    with pytest.raises(ValueError, match=r"no 'mean_return'.*choose one of"):
+        objective_value(result, "mean_return", penalty=0.0)
+    with pytest.raises(ValueError, match="needs a result with success_rate"):
+        objective_value({"a": 1.0}, "a", penalty=0.0, success_weight=1.0)
+
+
+def test_job_error_is_one_line_then_the_exception_type(tmp_path: Path) -> None:
+    path = write_job_error(tmp_path / "3", RuntimeError("no\n  such   key"))
+    assert path == tmp_path / "3" / JOB_ERROR_FILE
+    assert path.read_text().splitlines() == ["no such key", "builtins.RuntimeError"]
