@@ -12,7 +12,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hppo.reports.sweep import CURVE_WINDOW, build_report
+from hppo.reports.figures import CURVE_WINDOW
+from hppo.reports.sweep import build_report
 
 
 def _parser() -> argparse.ArgumentParser:

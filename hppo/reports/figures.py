@@ -1,23 +1,48 @@
-"""Figures from saved results (tidy per-step trajectory tables); matplotlib, Agg canvas.
+"""Figures from saved results (tidy tables); matplotlib, Agg canvas.
 
-Reports read data only: every function takes a DataFrame as written to
-``trajectories.csv`` and writes a PNG.  Figures are built with
+Reports read data only: every function takes a tidy DataFrame as written to
+disk (``trajectories.csv``, a :func:`hppo.reports.tables.summarize` table,
+learning curves) and writes a PNG.  Figures are built with
 :class:`matplotlib.figure.Figure` on an Agg canvas, never through pyplot, so
 they change no global backend or state (a notebook's backend is untouched)
 and nothing is left open after saving.
+
+:func:`curve_band` is the toolkit's one learning-curve band: each run's curve
+smoothed over a rolling window, then the mean and confidence interval over
+runs at every episode.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import cast
+from typing import Any, Literal, cast
 
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from hppo.reports.stats import Method, mean_ci
+from hppo.reports.tables import unit_of
+
+#: episodes of the rolling mean applied to each run's learning curve
+CURVE_WINDOW = 20
+
+
+def _new_figure(
+    width: float = 6.4, height: float = 4.0, layout: Literal["constrained"] | None = "constrained"
+) -> Figure:
+    fig = Figure(figsize=(width, height), layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _label(names: Sequence[str], key: Any) -> str:
+    """``a=1, b=x`` for one group of a ``groupby(names)``."""
+    key_t = key if isinstance(key, tuple) else (key,)
+    return ", ".join(f"{k}={v}" for k, v in zip(names, key_t))
 
 
 def plot_time_series(
@@ -51,8 +76,7 @@ def plot_time_series(
     missing = [c for c in ("episode", "t", *columns) if c not in traj.columns]
     if missing:
         raise ValueError(f"trajectory table lacks column(s) {missing}")
-    fig = Figure(figsize=(7.0, 2.4 * len(columns) + 0.6))
-    FigureCanvasAgg(fig)
+    fig = _new_figure(7.0, 2.4 * len(columns) + 0.6, layout=None)
     axes = fig.subplots(len(columns), 1, sharex=True, squeeze=False)
     colours = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     switch_times = switch_times or {}
@@ -79,4 +103,160 @@ def plot_time_series(
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     fig.clear()
+    return path
+
+
+def plot_metric_vs(
+    summary: pd.DataFrame,
+    metric: str,
+    x: str,
+    others: Sequence[str],
+    path: Path,
+    title: str = "",
+) -> Path | None:
+    """``metric`` (mean with CI error bars) against the swept key ``x``.
+
+    Parameters
+    ----------
+    summary : DataFrame
+        A :func:`hppo.reports.tables.summarize` table grouped by ``x`` and ``others``.
+    metric : str
+        The ``metric`` rows to draw.
+    x : str
+        The swept key on the x axis: a numeric ``x`` is drawn to scale, any
+        other on evenly spaced, labelled positions.
+    others : sequence of str
+        The other grouping keys: one line per combination.
+    path : Path
+        Where the PNG goes.
+    title : str
+        Default ``"<metric> vs <x> (mean, 95 % CI)"``.
+
+    Returns
+    -------
+    Path or None
+        ``path``, or None when ``metric`` has no finite mean (nothing drawn).
+    """
+    s = summary[summary["metric"] == metric]
+    if s.empty or not np.isfinite(s["mean"].to_numpy(dtype=float)).any():
+        return None
+    numeric = pd.api.types.is_numeric_dtype(s[x]) and not pd.api.types.is_bool_dtype(s[x])
+    labels = list(dict.fromkeys(str(v) for v in s[x]))
+    fig = _new_figure()
+    ax = fig.add_subplot(1, 1, 1)
+    groups = s.groupby(list(others), sort=True, dropna=False) if others else [((), s)]
+    for key, g in groups:
+        g = g.sort_values(x) if numeric else g
+        xs = g[x].to_numpy(dtype=float) if numeric else [labels.index(str(v)) for v in g[x]]
+        m = g["mean"].to_numpy(dtype=float)
+        lo = np.nan_to_num(m - g["ci_low"].to_numpy(dtype=float), nan=0.0)
+        hi = np.nan_to_num(g["ci_high"].to_numpy(dtype=float) - m, nan=0.0)
+        ax.errorbar(xs, m, yerr=np.vstack([lo, hi]), marker="o", capsize=4,
+                    label=_label(others, key) or None)  # fmt: skip
+    if not numeric:
+        ax.set_xticks(range(len(labels)), labels)
+    unit = unit_of(metric)
+    ax.set_xlabel(x)
+    ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
+    ax.set_title(title or f"{metric} vs {x} (mean, 95 % CI)")
+    ax.grid(True, alpha=0.3)
+    if others:
+        ax.legend(fontsize="small")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def curve_band(
+    curves: pd.DataFrame,
+    column: str,
+    window: int = CURVE_WINDOW,
+    *,
+    confidence: float = 0.95,
+    method: Method = "bootstrap",
+) -> pd.DataFrame:
+    """Mean and confidence interval over runs of one learning-curve column, per episode.
+
+    Each run's curve is first smoothed by a trailing rolling mean over
+    ``window`` episodes (``min_periods=1``, so the first episodes average
+    what there is); at each episode the statistic is over the runs that
+    reached it (``n`` says how many; below 2 there is no interval).
+
+    Parameters
+    ----------
+    curves : DataFrame
+        Tidy learning curves: columns ``job`` (one value per run, e.g. per
+        seed), ``episode`` and ``column``, one row per run x episode.
+    column : str
+        The curve to summarise (``return``, ``max_verticality``).
+    window : int
+        Episodes of the rolling mean, >= 1 (1: no smoothing).
+    confidence : float
+    method : {"bootstrap", "t"}
+        Interval of the mean over runs (:func:`hppo.reports.stats.mean_ci`).
+
+    Returns
+    -------
+    DataFrame
+        Columns ``episode, mean, ci_low, ci_high, n``, one row per episode
+        value in ``curves``, sorted.
+    """
+    missing = [c for c in ("job", "episode", column) if c not in curves.columns]
+    if missing:
+        raise ValueError(f"learning curves lack column(s) {missing}")
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    tidy = curves[["job", "episode", column]].sort_values(["job", "episode"], kind="stable")
+    smooth = tidy.groupby("job", sort=False)[column].transform(
+        lambda y: y.astype(float).rolling(window, min_periods=1).mean()
+    )
+    rows = []
+    for episode, y in smooth.groupby(tidy["episode"], sort=True):
+        m, lo, hi, n = mean_ci(y.to_numpy(dtype=float), confidence, method)
+        rows.append({"episode": episode, "mean": m, "ci_low": lo, "ci_high": hi, "n": n})
+    return pd.DataFrame(rows, columns=["episode", "mean", "ci_low", "ci_high", "n"])
+
+
+def plot_learning_curves(
+    curves: pd.DataFrame,
+    column: str,
+    by: Sequence[str],
+    path: Path,
+    window: int = CURVE_WINDOW,
+) -> Path | None:
+    """Learning curves: per group of ``by``, the :func:`curve_band` mean and CI band.
+
+    Parameters
+    ----------
+    curves : DataFrame
+        Tidy learning curves (``job``, ``episode``, ``column`` and the ``by`` columns).
+    column : str
+    by : sequence of str
+        One line and band per combination of these columns.
+    path : Path
+        Where the PNG goes.
+    window : int
+        Episodes of each run's rolling mean.
+
+    Returns
+    -------
+    Path or None
+        ``path``, or None when there is no ``column`` to draw.
+    """
+    if column not in curves.columns or curves.empty:
+        return None
+    fig = _new_figure(7.0, 4.2)
+    ax = fig.add_subplot(1, 1, 1)
+    groups = curves.groupby(list(by), sort=True, dropna=False) if by else [((), curves)]
+    for key, g in groups:
+        band = curve_band(g, column, window)
+        lab = f"{_label(by, key) or 'all jobs'} ({g['job'].nunique()} runs)"
+        (line,) = ax.plot(band["episode"], band["mean"], label=lab)
+        ax.fill_between(band["episode"], band["ci_low"], band["ci_high"], alpha=0.25,
+                        color=line.get_color(), linewidth=0)  # fmt: skip
+    ax.set_xlabel("training episode")
+    ax.set_ylabel(f"{column} (rolling mean over {window} episodes)")
+    ax.set_title(f"learning curves: {column}, mean and 95 % CI over seeds")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.savefig(path, dpi=110)
     return path

@@ -37,8 +37,12 @@ from typing import Any, cast
 import numpy as np
 import pandas as pd
 import yaml
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override, ValueType
+from hydra.errors import HydraException
 
-from hppo.reports.stats import format_ci, mean_ci
+from hppo.reports.figures import CURVE_WINDOW, plot_learning_curves, plot_metric_vs
+from hppo.reports.stats import format_ci
 from hppo.reports.tables import summarize
 from hppo.reports.tables import summary_markdown as to_markdown
 
@@ -59,8 +63,6 @@ HEADLINE_METRICS: tuple[str, ...] = (
 )
 #: learning-curve columns drawn for train sweeps
 CURVE_METRICS: tuple[str, ...] = ("return", "max_verticality")
-#: episodes of the rolling mean applied to each seed's learning curve
-CURVE_WINDOW = 20
 #: ``<sweep>`` entries that are not jobs
 NOT_JOBS = ("report", ".submitit")
 
@@ -85,29 +87,56 @@ def _load_yaml(path: Path) -> Any:
         return None
 
 
-def _override_key(text: str) -> tuple[str, str]:
-    key, _, value = text.partition("=")
-    return key.lstrip("+~"), value
+#: what a deleted key (``~key``) holds in the tables
+DELETED = "(deleted)"
+_PARSER = OverridesParser.create()
 
 
-def _parse_value(value: str) -> Any:
-    """An override value as YAML would type it (``0.8`` float, ``true`` bool)."""
+def _parse(text: str) -> Override | None:
+    """One override as Hydra parses it; None if Hydra's grammar refuses it."""
     try:
-        v = yaml.safe_load(value) if value != "" else ""
-    except yaml.YAMLError:
-        return value
-    if isinstance(v, bool | int | float | str) or v is None:
-        return v
-    return value  # lists and dicts stay as the text the user typed
+        return _PARSER.parse_override(text)
+    except (HydraException, ValueError):  # OverrideParseException is a HydraException
+        return None
+
+
+def _column_key(o: Override) -> str:
+    """The table column of an override: its key without ``+``/``~``, with ``@package``."""
+    return o.key_or_group if o.package is None else f"{o.key_or_group}@{o.package}"
+
+
+def _typed(o: Override) -> Any:
+    """An override's value as Hydra types it (``1e-3`` float, ``yes`` text, ``'a,b'`` text).
+
+    Lists and dicts are kept as Hydra writes them back (``[32,32]``), so a
+    table cell stays one hashable value to group by.
+    """
+    if o.is_delete():
+        return DELETED
+    if o.is_sweep_override():  # not in a job's own overrides; kept as the text
+        return o.get_value_string()
+    value = o.value()
+    if isinstance(value, list | dict):
+        return o.get_value_element_as_str()
+    return value
 
 
 def read_overrides(job_dir: Path) -> dict[str, Any]:
-    """``key -> value`` of ``<job>/.hydra/overrides.yaml`` (values typed as YAML)."""
+    """``key -> value`` of ``<job>/.hydra/overrides.yaml``, values typed as Hydra types them.
+
+    ``+key`` and ``~key`` give the column ``key`` (a deleted key holds
+    :data:`DELETED`); an entry Hydra's grammar refuses keeps the text after
+    its first ``=``.
+    """
     raw = _load_yaml(job_dir / ".hydra" / "overrides.yaml") or []
     out: dict[str, Any] = {}
     for item in raw if isinstance(raw, list) else []:
-        key, value = _override_key(str(item))
-        out[key] = "(deleted)" if str(item).startswith("~") else _parse_value(value)
+        o = _parse(str(item))
+        if o is None:
+            key, _, value = str(item).partition("=")
+            out[key.lstrip("+~")] = value
+        else:
+            out[_column_key(o)] = _typed(o)
     return out
 
 
@@ -120,74 +149,50 @@ def _job_number(job_dir: Path) -> int | None:
     return int(job_dir.name) if job_dir.name.isdigit() else None
 
 
-def _split_top(text: str) -> list[str]:
-    """Split at commas outside brackets and quotes (Hydra's sweep syntax)."""
-    parts: list[str] = []
-    cur: list[str] = []
-    depth, quote = 0, ""
-    for ch in text:
-        if quote:
-            quote = "" if ch == quote else quote
-        elif ch in "'\"":
-            quote = ch
-        elif ch in "([{":
-            depth += 1
-        elif ch in ")]}":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append("".join(cur))
-            cur = []
-            continue
-        cur.append(ch)
-    parts.append("".join(cur))
-    return parts
+def _job_count(o: Override) -> int | None:
+    """How many jobs one override expands to in the basic sweeper (None: not countable).
 
-
-def _count_values(value: str) -> int | None:
-    """How many jobs one override of the basic sweeper expands to (None: unknown)."""
-    v = value.strip()
-    m = re.fullmatch(r"(shuffle|sort)\((.*)\)", v)
-    if m:
-        return _count_values(m.group(2))
-    m = re.fullmatch(r"range\(([^)]*)\)", v)
-    if m:
-        try:
-            nums = [float(x.split("=")[-1]) for x in _split_top(m.group(1))]
-        except ValueError:
-            return None
-        start, stop, step = (0.0, nums[0], 1.0) if len(nums) == 1 else (*nums[:2], 1.0)
-        if len(nums) == 3:
-            step = nums[2]
-        return max(0, math.ceil((stop - start) / step)) if step else None
-    m = re.fullmatch(r"choice\((.*)\)", v)
-    if m:
-        return len(_split_top(m.group(1)))
-    if re.match(r"(glob|interval|tag)\(", v):
+    A glob needs Hydra's config repository to list the group's options, and
+    an interval is a search space, not a list; neither is countable here.
+    """
+    if not o.is_sweep_override():
+        return 1
+    if not o.is_discrete_sweep() or o.value_type == ValueType.GLOB_CHOICE_SWEEP:
         return None
-    return len(_split_top(v))
+    try:
+        return sum(1 for _ in o.sweep_iterator())
+    except (HydraException, ValueError):  # range with step 0
+        return None
 
 
 def expected_jobs(sweep_dir: Path) -> int | None:
-    """Number of jobs ``multirun.yaml`` implies (basic sweeper product, Optuna n_trials)."""
+    """Number of jobs ``multirun.yaml`` implies (basic sweeper product, Optuna ``n_trials``).
+
+    The basic sweeper's expansion, as Hydra does it: ``hydra.sweeper.params``
+    then the command line's task overrides, the later of the same key (with
+    its ``+``/``~`` prefix) winning; the product of the number of values of
+    each.  None when it cannot be known (another sweeper without
+    ``n_trials``, a glob or interval, an override Hydra's grammar refuses).
+    """
     doc = _load_yaml(sweep_dir / "multirun.yaml")
     try:
         hydra = doc["hydra"]
     except (TypeError, KeyError):
         return None
     sweeper = hydra.get("sweeper") or {}
-    target = str(sweeper.get("_target_", ""))
-    if "basic_sweeper" not in target:
+    if "basic_sweeper" not in str(sweeper.get("_target_", "")):
         n = sweeper.get("n_trials")
         return int(n) if isinstance(n, int) else None
-    values: dict[str, str] = {}
-    for k, v in (sweeper.get("params") or {}).items():
-        values[str(k)] = str(v)
-    for item in (hydra.get("overrides") or {}).get("task") or []:
-        key, value = _override_key(str(item))
-        values[key] = value  # the command line wins over hydra.sweeper.params
+    texts = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
+    texts += [str(t) for t in (hydra.get("overrides") or {}).get("task") or []]
+    counts: dict[str, int | None] = {}
+    for text in texts:
+        o = _parse(text)
+        if o is None:
+            return None
+        counts[o.get_key_element()] = _job_count(o)
     total = 1
-    for value in values.values():
-        n = _count_values(value)
+    for n in counts.values():
         if n is None:
             return None
         total *= n
@@ -367,104 +372,11 @@ def _write_csv(df: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-# -------------------------------------------------------------------------- plots
-def _new_figure(width: float = 6.4, height: float = 4.0) -> Any:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
+# ------------------------------------------------------------------------- report
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "x"
 
 
-def plot_metric_vs(summary: pd.DataFrame, metric: str, x: str, others: Sequence[str],
-                   path: Path, title: str = "") -> Path | None:  # fmt: skip
-    """``metric`` (mean with 95 % CI error bars) against the swept key ``x``.
-
-    One line per combination of the ``others`` swept keys.  A numeric ``x``
-    is drawn to scale; any other on evenly spaced, labelled positions.
-    """
-    s = summary[summary["metric"] == metric]
-    if s.empty or not np.isfinite(s["mean"].to_numpy(dtype=float)).any():
-        return None
-    numeric = pd.api.types.is_numeric_dtype(s[x]) and not pd.api.types.is_bool_dtype(s[x])
-    labels = list(dict.fromkeys(str(v) for v in s[x]))
-    fig = _new_figure()
-    ax = fig.add_subplot(1, 1, 1)
-    groups = s.groupby(list(others), sort=True, dropna=False) if others else [((), s)]
-    for key, g in groups:
-        key_t = key if isinstance(key, tuple) else (key,)
-        g = g.sort_values(x) if numeric else g
-        xs = g[x].to_numpy(dtype=float) if numeric else [labels.index(str(v)) for v in g[x]]
-        m = g["mean"].to_numpy(dtype=float)
-        lo = np.nan_to_num(m - g["ci_low"].to_numpy(dtype=float), nan=0.0)
-        hi = np.nan_to_num(g["ci_high"].to_numpy(dtype=float) - m, nan=0.0)
-        lab = ", ".join(f"{k}={v}" for k, v in zip(others, key_t)) or None
-        ax.errorbar(xs, m, yerr=np.vstack([lo, hi]), marker="o", capsize=4, label=lab)
-    if not numeric:
-        ax.set_xticks(range(len(labels)), labels)
-    unit = _unit(metric)
-    ax.set_xlabel(x)
-    ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
-    ax.set_title(title or f"{metric} vs {x} (mean, 95 % CI)")
-    ax.grid(True, alpha=0.3)
-    if others:
-        ax.legend(fontsize="small")
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def curve_band(curves: pd.DataFrame, column: str, window: int = CURVE_WINDOW,
-               confidence: float = 0.95) -> pd.DataFrame:  # fmt: skip
-    """Mean and CI over jobs (seeds) of ``column`` per training episode.
-
-    Each job's curve is first smoothed by a trailing rolling mean over
-    ``window`` episodes (``min_periods=1``); at episode ``k`` the statistic is
-    over the jobs that reached ``k`` episodes (``n`` says how many).
-    """
-    rows = []
-    smoothed = {}
-    for job, g in curves.groupby("job", sort=True):
-        y = g.sort_values("episode")[column].astype(float)
-        smoothed[job] = y.rolling(max(1, window), min_periods=1).mean().to_numpy()
-    length = max((len(v) for v in smoothed.values()), default=0)
-    for k in range(length):
-        vals = [v[k] for v in smoothed.values() if k < len(v)]
-        m, lo, hi, n = mean_ci(vals, confidence)
-        rows.append({"episode": k + 1, "mean": m, "ci_low": lo, "ci_high": hi, "n": n})
-    return pd.DataFrame(rows, columns=["episode", "mean", "ci_low", "ci_high", "n"])
-
-
-def plot_learning_curves(curves: pd.DataFrame, column: str, by: Sequence[str], path: Path,
-                         window: int = CURVE_WINDOW) -> Path | None:  # fmt: skip
-    """Learning curves: per group of ``by``, mean over seeds with a 95 % CI band."""
-    if column not in curves.columns or curves.empty:
-        return None
-    fig = _new_figure(7.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    groups = curves.groupby(list(by), sort=True, dropna=False) if by else [((), curves)]
-    for key, g in groups:
-        key_t = key if isinstance(key, tuple) else (key,)
-        band = curve_band(g, column, window)
-        n_jobs = g["job"].nunique()
-        lab = ", ".join(f"{k}={v}" for k, v in zip(by, key_t)) or "all jobs"
-        (line,) = ax.plot(band["episode"], band["mean"], label=f"{lab} ({n_jobs} runs)")
-        ax.fill_between(band["episode"], band["ci_low"], band["ci_high"], alpha=0.25,
-                        color=line.get_color(), linewidth=0)  # fmt: skip
-    ax.set_xlabel("training episode")
-    ax.set_ylabel(f"{column} (rolling mean over {window} episodes)")
-    ax.set_title(f"learning curves: {column}, mean and 95 % CI over seeds")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.savefig(path, dpi=110)
-    return path
-
-
-# ------------------------------------------------------------------------- report
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():

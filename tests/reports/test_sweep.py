@@ -13,7 +13,8 @@ import yaml
 from hppo.cli.report import report_main
 
 from hppo.experiments.objective import write_job_error
-from hppo.reports.sweep import curve_band, expected_jobs, scan_sweep
+from hppo.reports.figures import curve_band
+from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
 
 
 def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,
@@ -49,6 +50,19 @@ def episodes(d: Path, n: int, error: float, ok: int) -> None:
         (["+x=choice(a,b)", "y=[1,2],[3,4]"], None, 4),
         (["seed=1"], {"controller.switch.threshold": "0.8,0.9", "seed": "0,1,2"}, 2),
         (["a=glob(*)"], None, None),
+        # what Hydra's grammar decides and a comma count gets wrong
+        (["x='a,b',c"], None, 2),  # a quoted comma is text
+        (["x=a\\,b"], None, 1),  # so is an escaped one
+        (["y=[1,[2,3]],[4]", "z={a:1,b:2}"], None, 2),  # nested lists, a dict: one value each
+        (["e=range(0,10,2)"], None, 5),
+        (["e=range(0.2,0.8,0.2)"], None, 3),  # Hydra's decimal steps: 0.2, 0.4, 0.6
+        (["e=range(start=1,stop=4)", "f=choice(a, b, c)"], None, 9),
+        (["s=sort(3,1,2)", "t=shuffle(a,b)"], None, 6),
+        (["+h=1,2", "~i"], None, 2),
+        (["g=interval(0,1)"], None, None),  # a search space, not a list
+        (["g=tag(log, interval(0.1, 1))"], None, None),
+        (["e=range(0,1,0)"], None, None),
+        (["bad=[1,2"], None, None),  # Hydra would refuse it too
     ],
 )  # fmt: skip
 def test_expected_jobs_of_the_basic_sweeper(
@@ -56,6 +70,28 @@ def test_expected_jobs_of_the_basic_sweeper(
 ) -> None:
     multirun_yaml(tmp_path, task, params)
     assert expected_jobs(tmp_path) == n
+
+
+def test_command_line_replaces_the_same_key_of_the_sweeper_params(tmp_path: Path) -> None:
+    multirun_yaml(tmp_path, ["seed=0,1"], {"seed": "0,1,2,3", "lr": "1e-3,1e-4"})
+    assert expected_jobs(tmp_path) == 2 * 2
+
+
+def test_overrides_are_typed_as_hydra_types_them(tmp_path: Path) -> None:
+    d = job(tmp_path, 0, ["lr=1e-3", "flag=yes", "on=true", "name='a,b'", "+ppo.pi_layers=[32, 32]",
+                          "~gone", "x=null", "n=3", "t=a\\,b", "p=${oc.env:HOME}"])  # fmt: skip
+    assert read_overrides(d) == {
+        "lr": 0.001,  # YAML 1.1 would read the text '1e-3'
+        "flag": "yes",  # and True here
+        "on": True,
+        "name": "a,b",
+        "ppo.pi_layers": "[32,32]",  # one hashable cell, written as Hydra writes it
+        "gone": DELETED,
+        "x": None,
+        "n": 3,
+        "t": "a,b",
+        "p": "${oc.env:HOME}",
+    }
 
 
 def test_expected_jobs_of_optuna_is_n_trials(tmp_path: Path) -> None:

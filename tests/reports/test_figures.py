@@ -1,0 +1,71 @@
+"""The learning-curve band (smoothing, alignment by episode, the interval) and the sweep plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hppo.reports.figures import curve_band, plot_learning_curves, plot_metric_vs
+from hppo.reports.stats import t_ci
+from hppo.reports.tables import summarize
+
+
+def curves(runs: dict[int, list[float]], first: dict[int, int] | None = None) -> pd.DataFrame:
+    rows = []
+    for job, ys in runs.items():
+        start = (first or {}).get(job, 0)
+        rows += [{"job": job, "episode": start + k, "return": y} for k, y in enumerate(ys)]
+    return pd.DataFrame(rows)
+
+
+def test_band_smooths_each_run_before_averaging_over_runs() -> None:
+    band = curve_band(curves({0: [0.0, 3.0, 6.0, 9.0]}), "return", window=3)
+    # trailing mean over up to 3 episodes of the one run; a single run has no interval
+    assert list(band["mean"]) == [0.0, 1.5, 3.0, 6.0]
+    assert list(band["n"]) == [1, 1, 1, 1] and band["ci_low"].isna().all()
+
+
+def test_band_aligns_runs_by_episode_not_by_row() -> None:
+    # run 1 logged from episode 2 on, its rows shuffled
+    data = curves({0: [1.0, 1.0, 1.0, 1.0], 1: [5.0, 7.0]}, first={1: 2}).sample(
+        frac=1, random_state=0
+    )
+    band = curve_band(data, "return", window=1, method="t").set_index("episode")
+    assert list(band.index) == [0, 1, 2, 3]
+    assert list(band["n"]) == [1, 1, 2, 2]
+    assert band.loc[3, "mean"] == pytest.approx(4.0)
+    _, lo, hi, _ = t_ci([1.0, 7.0])
+    assert (band.loc[3, "ci_low"], band.loc[3, "ci_high"]) == pytest.approx((lo, hi))
+
+
+def test_band_default_interval_stays_within_the_runs() -> None:
+    rng = np.random.default_rng(1)
+    data = curves({j: list(rng.normal(j, 1.0, 30)) for j in range(5)})
+    band = curve_band(data, "return", window=5)
+    smooth = data.groupby("job")["return"].transform(lambda y: y.rolling(5, min_periods=1).mean())
+    lo, hi = smooth.groupby(data["episode"]).min(), smooth.groupby(data["episode"]).max()
+    assert (band["ci_low"].to_numpy() >= lo.to_numpy() - 1e-12).all()
+    assert (band["ci_high"].to_numpy() <= hi.to_numpy() + 1e-12).all()
+    assert (band["ci_low"] <= band["mean"]).all() and (band["mean"] <= band["ci_high"]).all()
+
+
+def test_band_refuses_what_it_cannot_read() -> None:
+    with pytest.raises(ValueError, match=r"lack column\(s\) \['episode'\]"):
+        curve_band(pd.DataFrame({"job": [0], "return": [1.0]}), "return")
+    with pytest.raises(ValueError, match="window must be >= 1"):
+        curve_band(curves({0: [1.0]}), "return", window=0)
+
+
+def test_plots_write_a_png_or_say_there_is_nothing(tmp_path: Path) -> None:
+    data = curves({0: [1.0, 2.0, 3.0], 1: [2.0, 2.0, 2.0]}).assign(lr=[1, 1, 1, 2, 2, 2])
+    path = plot_learning_curves(data, "return", ["lr"], tmp_path / "c.png", window=2)
+    assert path is not None and path.stat().st_size > 0
+    assert plot_learning_curves(data, "max_verticality", [], tmp_path / "v.png") is None
+    summary = summarize(data.drop(columns="job"), by=["lr"])
+    assert plot_metric_vs(summary, "return", "lr", [], tmp_path / "m.png") == tmp_path / "m.png"
+    nan = summary.assign(mean=np.nan)
+    assert plot_metric_vs(nan, "return", "lr", [], tmp_path / "n.png") is None
+    assert not (tmp_path / "n.png").exists()
