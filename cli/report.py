@@ -1,4 +1,4 @@
-"""``hppo report <sweep>``: the argparse front end of :func:`hppo.reports.sweep.build_report`.
+"""``hppo report <sweep>``: the command line of :func:`hppo.reports.sweep_report.build_report`.
 
 Exit status 0 when at least one job could be read (with a warning line on
 stderr if any job failed or is missing), 1 when none could, 2 for a bad
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hppo.reports.figures import CURVE_WINDOW
-from hppo.reports.sweep import build_report
+from hppo.reports.sweep_report import build_report
 
 
 def _parser() -> argparse.ArgumentParser:

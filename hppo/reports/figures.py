@@ -29,6 +29,8 @@ from hppo.reports.tables import unit_of
 
 #: episodes of the rolling mean applied to each run's learning curve
 CURVE_WINDOW = 20
+#: interval of the learning-curve band's mean over runs
+CURVE_METHOD: Method = "bootstrap"
 
 
 def _new_figure(
@@ -172,7 +174,7 @@ def curve_band(
     window: int = CURVE_WINDOW,
     *,
     confidence: float = 0.95,
-    method: Method = "bootstrap",
+    method: Method = CURVE_METHOD,
 ) -> pd.DataFrame:
     """Mean and confidence interval over runs of one learning-curve column, per episode.
 

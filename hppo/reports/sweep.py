@@ -1,27 +1,19 @@
-"""A Hydra multirun read back: its jobs, their overrides, and the report on them.
+"""A Hydra multirun read back: its jobs, their status, overrides and results.
 
 A sweep (``hppo evaluate -m ...`` or ``hppo train -m ...``, any launcher or
 sweeper) writes one folder per job, ``<sweep>/<job number>/``, each with
 ``.hydra/overrides.yaml`` and the job's own results; ``<sweep>/multirun.yaml``
-holds the sweep's overrides.  The report reads those files only (with
-Hydra's override parser; no config composition, no torch) and writes into
-``out_dir`` (``hppo report``: ``<sweep>/report``), refreshed on every call, so
-a report on a sweep still running can be redone::
-
-    jobs.csv              one row per job: number, status, reason, overrides
-    episodes.csv          evaluate: one row per job x episode (episodes.csv + overrides)
-    learning_curves.csv   train: one row per job x training episode (+ overrides)
-    train_jobs.csv        train: one row per job (train_summary.json + final returns)
-    summary.csv           mean, 95 % CI per metric, grouped by the swept overrides
-    <metric>_vs_<key>.png evaluate: the metric against a swept parameter, CI error bars
-    learning_curve_<column>.png  train: mean over seeds with a 95 % CI band
-    report.md             all of it in Markdown
+holds the sweep's overrides.  This module reads those files only (overrides
+with Hydra's own override parser; no config composition, no torch):
+:func:`scan_sweep` lists the jobs with their status, :func:`read_overrides`
+and :func:`expected_jobs` read the overrides, :func:`read_evaluate_jobs` and
+:func:`read_train_jobs` the results with the overrides as columns.
 
 Failed or missing jobs are listed, not fatal: a job folder without results
-(with ``error.txt`` the CLI wrote when it failed, when there is one) and job
-numbers absent although ``multirun.yaml`` implies them.  The command line
-``hppo report`` is :mod:`hppo.cli.report`; what a job hands its sweeper (the
-objective, ``error.txt``) is :mod:`hppo.experiments.objective`.
+(with :data:`JOB_ERROR_FILE` the CLI wrote when it failed, when there is one)
+and job numbers absent although ``multirun.yaml`` implies them.  The report
+is :mod:`hppo.reports.sweep_report`, the command line :mod:`hppo.cli.report`,
+what a job hands its sweeper :mod:`hppo.experiments.objective`.
 """
 
 from __future__ import annotations
@@ -29,38 +21,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
-import numpy as np
 import pandas as pd
 import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override, ValueType
 from hydra.errors import HydraException
 
-from hppo.reports.figures import CURVE_WINDOW, plot_learning_curves, plot_metric_vs
-from hppo.reports.stats import format_ci
-from hppo.reports.tables import summarize
-from hppo.reports.tables import summary_markdown as to_markdown
-
 #: written by the CLI into a job folder whose task raised (first line: the message)
 JOB_ERROR_FILE = "error.txt"
 #: overrides that replicate a run rather than change it: never a grouping key by default
 REPLICATE_KEYS: tuple[str, ...] = ("seed",)
-#: the metrics plotted against swept parameters when present (evaluate sweeps)
-HEADLINE_METRICS: tuple[str, ...] = (
-    "success_rate",
-    "rms_angle_error_deg",
-    "verticality_score",
-    "longest_hold_s",
-    "swingup_time_s",
-    "recovery_time_s",
-    "mean_abs_u",
-    "tv_u_per_s",
-)
 #: learning-curve columns drawn for train sweeps
 CURVE_METRICS: tuple[str, ...] = ("return", "max_verticality")
 #: ``<sweep>`` entries that are not jobs
@@ -297,86 +271,7 @@ def swept_keys(jobs: Sequence[Job], replicate: Sequence[str] = REPLICATE_KEYS) -
     return out
 
 
-# ------------------------------------------------------------------------- tables
-def _grouped_summary(df: pd.DataFrame, by: Sequence[str], metrics: Sequence[str]) -> pd.DataFrame:
-    """tables.summarize over ``metrics`` per group of ``by`` (numeric keys sort numerically)."""
-    by = list(by)
-    cols = [c for c in metrics if c in df.columns]
-    frames = []
-    groups = df.groupby(by, sort=False, dropna=False) if by else [((), df)]
-    for key, g in sorted(groups, key=lambda kg: _natural(kg[0])):
-        key_t = key if isinstance(key, tuple) else (key,)
-        s = summarize(g[cols])
-        for j, (b, v) in enumerate(zip(by, key_t)):
-            s.insert(j, str(b), cast(Any, v))
-        frames.append(s)
-    if not frames:
-        return summarize(df[cols])
-    return pd.concat(frames, ignore_index=True)
-
-
-def _natural(key: Any) -> tuple[Any, ...]:
-    """Sort key: numbers by value, texts with numbers naturally (``[32,32]`` < ``[128,128]``)."""
-    key_t = key if isinstance(key, tuple) else (key,)
-    out: list[Any] = []
-    for v in key_t:
-        if isinstance(v, bool | int | float | np.number) and not pd.isna(v):
-            out.append((0, float(v), ""))
-        else:
-            parts = re.split(r"(\d+(?:\.\d+)?)", str(v))
-            out.append((1, 0.0, tuple((0, float(p), "") if i % 2 else (1, 0.0, p)
-                                      for i, p in enumerate(parts))))  # fmt: skip
-    return tuple(out)
-
-
-def _unit(metric: str) -> str:
-    if metric.endswith("_per_s"):
-        return ""
-    for suffix, unit in (("_deg", "deg"), ("_steps", "steps"), ("_s", "s"), ("_rate", "1")):
-        if metric.endswith(suffix):
-            return unit
-    return ""
-
-
-def _compact(summary: pd.DataFrame, by: Sequence[str], metrics: Sequence[str]) -> str:
-    """Markdown: one row per group, one column per metric (mean ± CI half-width)."""
-    metrics = [m for m in metrics if m in set(summary["metric"])]
-    if not metrics:
-        return ""
-    head = [*by, *(f"{m} [{_unit(m)}]" if _unit(m) else m for m in metrics), "n"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    keyed = summary.groupby(list(by), sort=False, dropna=False) if by else [((), summary)]
-    for key, g in keyed:
-        key_t = key if isinstance(key, tuple) else (key,)
-        cells = [str(v) for v in key_t]
-        n = 0
-        for m in metrics:
-            r = g[g["metric"] == m]
-            if r.empty:
-                cells.append("n/a")
-                continue
-            r0 = r.iloc[0]
-            mean, lo, hi = float(r0["mean"]), float(r0["ci_low"]), float(r0["ci_high"])
-            if r0["interval"] == "wilson":
-                ci = f"[{lo:.2g}, {hi:.2g}]" if np.isfinite(lo) else ""
-                cells.append(f"{mean:.3g} {ci}".strip() if np.isfinite(mean) else "n/a")
-            else:
-                cells.append(format_ci(mean, lo, hi))
-            n = max(n, int(r0["n"]))
-        lines.append("| " + " | ".join([*cells, str(n)]) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _write_csv(df: pd.DataFrame, path: Path) -> Path:
-    df.to_csv(path, index=False, float_format="%.6g", lineterminator="\n")
-    return path
-
-
-# ------------------------------------------------------------------------- report
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "x"
-
-
+# ------------------------------------------------------------------ reading results
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
@@ -421,145 +316,63 @@ def _train_row(job: Job, window: int) -> tuple[dict[str, Any], pd.DataFrame | No
     return row, curve
 
 
-def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = None,
-                 metrics: Sequence[str] | None = None,
-                 window: int = CURVE_WINDOW) -> dict[str, Any]:  # fmt: skip
-    """Read every job of ``sweep_dir`` and write the report files into ``out_dir``.
+def read_evaluate_jobs(jobs: Sequence[Job]) -> tuple[list[pd.DataFrame], dict[str, str]]:
+    """Each evaluate job's ``episodes.csv`` with its overrides as columns.
 
-    Returns ``{"jobs": [...Job], "read": n, "problems": [...Job], "files": [...Path]}``.
+    Returns
+    -------
+    frames : list of DataFrame
+        One per readable job: ``job``, the override columns, the episodes.
+    columns : dict
+        Override key -> column name (``override.<key>`` where a result
+        column has the key's name but other values).  A job whose table
+        cannot be read is marked failed, with the reason.
     """
-    jobs = scan_sweep(sweep_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files: list[Path] = []
-    by = list(by) if by is not None else swept_keys(jobs)
-    ev_frames, tr_rows, curves = [], [], []
-    ev_jobs = [j for j in jobs if j.kind == "evaluate"]
-    tr_jobs = [j for j in jobs if j.kind == "train"]
-    ev_cols: dict[str, str] = {}
-    tr_cols: dict[str, str] = {}
-    if ev_jobs:
-        tables: dict[Any, pd.DataFrame] = {}
-        for j in ev_jobs:
-            assert j.path is not None
-            try:
-                tables[j.num] = pd.read_csv(j.path / "episodes.csv")
-            except (OSError, ValueError, pd.errors.EmptyDataError) as e:
-                j.kind, j.status, j.reason = None, "failed", f"unreadable episodes.csv: {e}"
-        ev_jobs = [j for j in ev_jobs if j.kind == "evaluate"]
-        ev_cols = _override_columns(ev_jobs, tables)
-        ev_frames = [_attach(tables[j.num], j, ev_cols) for j in ev_jobs]
-    if tr_jobs:
-        for j in tr_jobs:
-            row, curve = _train_row(j, window)
-            tr_rows.append((j, row))
-            if curve is not None:
-                curves.append((j, curve))
-        frames = {j.num: pd.DataFrame([r]) for j, r in tr_rows}
-        for j, c in curves:
+    tables: dict[Any, pd.DataFrame] = {}
+    for j in jobs:
+        assert j.path is not None
+        try:
+            tables[j.num] = pd.read_csv(j.path / "episodes.csv")
+        except (OSError, ValueError, pd.errors.EmptyDataError) as e:
+            j.kind, j.status, j.reason = None, "failed", f"unreadable episodes.csv: {e}"
+    ok = [j for j in jobs if j.kind == "evaluate"]
+    columns = _override_columns(ok, tables)
+    return [_attach(tables[j.num], j, columns) for j in ok], columns
+
+
+def read_train_jobs(
+    jobs: Sequence[Job], window: int
+) -> tuple[pd.DataFrame, pd.DataFrame | None, dict[str, str]]:
+    """Train jobs: ``train_summary.json`` and ``learning_curve.csv`` with the overrides.
+
+    Returns
+    -------
+    table : DataFrame
+        One row per job: ``job``, overrides, the flattened summary, and
+        ``final_<column>`` (the curve's mean over its last ``window`` episodes).
+    curves : DataFrame or None
+        One row per job x training episode (+ ``job`` and overrides); None
+        when no job has a curve.
+    columns : dict
+        Override key -> column name, as :func:`read_evaluate_jobs`.
+    """
+    rows = [(j, *_train_row(j, window)) for j in jobs]
+    frames = {j.num: pd.DataFrame([r]) for j, r, _ in rows}
+    for j, _, c in rows:
+        if c is not None:
             frames[j.num] = pd.concat([frames[j.num], c], axis=1)
-        tr_cols = _override_columns(tr_jobs, frames)
-    columns = {**tr_cols, **ev_cols}
-    by_cols = [columns.get(k, k) for k in by]
-    problems = [j for j in jobs if j.status != "ok"]
-
-    jobs_df = pd.DataFrame(
-        [{"job": j.num, "status": j.status, "kind": j.kind or "", "reason": j.reason,
-          "folder": str(j.path) if j.path else "",
-          **{columns.get(k, k): v for k, v in j.overrides.items()}} for j in jobs]
+    cols = _override_columns(jobs, frames)
+    table = pd.DataFrame(
+        [{"job": j.num, **{c: j.overrides.get(k) for k, c in cols.items() if c not in r}, **r}
+         for j, r, _ in rows]
     )  # fmt: skip
-    files.append(_write_csv(jobs_df, out_dir / "jobs.csv"))
-    summaries: list[tuple[str, pd.DataFrame, list[str]]] = []
-    plots: list[Path] = []
-
-    if ev_frames:
-        episodes = pd.concat(ev_frames, ignore_index=True)
-        files.append(_write_csv(episodes, out_dir / "episodes.csv"))
-        skip = {"job", *columns.values()}
-        mcols = [c for c in episodes.columns if c not in skip or c in ("success",)]
-        summary = _grouped_summary(episodes, by_cols, mcols)
-        summaries.append(("evaluate", summary, list(HEADLINE_METRICS)))
-        wanted = list(metrics) if metrics else list(HEADLINE_METRICS)
-        for x in by_cols:
-            others = [b for b in by_cols if b != x]
-            for m in wanted:
-                p = plot_metric_vs(summary, m, x, others, out_dir / f"{_safe(m)}_vs_{_safe(x)}.png")
-                if p is not None:
-                    plots.append(p)
-    if tr_rows:
-        train_df = pd.DataFrame(
-            [{"job": j.num, **{c: j.overrides.get(k) for k, c in tr_cols.items() if c not in r},
-              **r} for j, r in tr_rows]
-        )  # fmt: skip
-        files.append(_write_csv(train_df, out_dir / "train_jobs.csv"))
-        skip = {"job", *columns.values()}
-        mcols = [c for c in train_df.columns if c not in skip]
-        summary = _grouped_summary(train_df, by_cols, mcols)
-        summaries.append(("train", summary, ["episodes_to_converge", "converged",
-                                             "final_return", "final_max_verticality",
-                                             "last_eval.eval/mean_return",
-                                             "last_eval.eval/success_rate"]))  # fmt: skip
-        if curves:
-            curve_df = pd.concat([_attach(c, j, tr_cols) for j, c in curves], ignore_index=True)
-            files.append(_write_csv(curve_df, out_dir / "learning_curves.csv"))
-            for col in metrics or CURVE_METRICS:
-                p = plot_learning_curves(
-                    curve_df, col, by_cols, out_dir / f"learning_curve_{_safe(col)}.png", window
-                )
-                if p is not None:
-                    plots.append(p)
-    if summaries:
-        summary_all = pd.concat([s.assign(kind=k) for k, s, _ in summaries], ignore_index=True)
-        files.append(_write_csv(summary_all, out_dir / "summary.csv"))
-    files += plots
-    md = _markdown(sweep_dir, jobs, problems, by_cols, summaries, plots, window)
-    (out_dir / "report.md").write_text(md)
-    files.append(out_dir / "report.md")
-    n_read = sum(1 for j in jobs if j.kind is not None)
-    return {"jobs": jobs, "read": n_read, "problems": problems, "files": files, "by": by_cols}
+    curves = [_attach(c, j, cols) for j, _, c in rows if c is not None]
+    return table, (pd.concat(curves, ignore_index=True) if curves else None), cols
 
 
-def _command(jobs: Sequence[Job]) -> str:
+def sweep_command(jobs: Sequence[Job]) -> str:
+    """The command that ran the sweep (a job's ``command.txt``), or ``""``."""
     for j in jobs:
         if j.path is not None and (j.path / "command.txt").is_file():
             return _first_line(j.path / "command.txt")
     return ""
-
-
-def _markdown(sweep_dir: Path, jobs: Sequence[Job], problems: Sequence[Job], by: Sequence[str],
-              summaries: Sequence[tuple[str, pd.DataFrame, list[str]]], plots: Sequence[Path],
-              window: int) -> str:  # fmt: skip
-    n_ok = sum(1 for j in jobs if j.status == "ok")
-    lines = [f"# Sweep report: {sweep_dir}", ""]
-    cmd = _command(jobs)
-    if cmd:
-        lines += [f"Command: `{cmd}`", ""]
-    lines += [
-        f"- jobs: {len(jobs)} ({n_ok} ok, {len(problems)} failed, incomplete or missing)",
-        f"- grouped by: {', '.join(f'`{b}`' for b in by) or '(nothing swept)'}",
-        "- every number: mean ± half-width of the 95 % CI (Student t over episodes and "
-        "seeds; success rate: Wilson)",
-        "",
-    ]
-    if problems:
-        lines += ["## Failed or missing jobs", "", "| job | status | reason | overrides |",
-                  "|---|---|---|---|"]  # fmt: skip
-        for j in problems:
-            ov = " ".join(f"{k}={v}" for k, v in j.overrides.items())
-            lines.append(f"| {j.num} | {j.status} | {j.reason} | `{ov}` |")
-        lines.append("")
-    for kind, summary, headline in summaries:
-        what = "evaluation episodes" if kind == "evaluate" else "training runs (one per job)"
-        lines += [f"## Summary over {what}", "", _compact(summary, by, headline)]
-        units = {m: _unit(m) for m in summary["metric"].unique()}
-        lines += ["<details><summary>every metric</summary>", "", to_markdown(summary, units),
-                  "</details>", ""]  # fmt: skip
-    if plots:
-        lines += ["## Figures", ""]
-        if any(p.name.startswith("learning_curve") for p in plots):
-            lines += [f"Learning curves: each seed's curve smoothed over {window} episodes, "
-                      "then mean and 95 % CI over seeds.", ""]  # fmt: skip
-        lines += [f"![{p.stem}]({p.name})" for p in plots] + [""]
-    lines += ["## Jobs", "", "| job | status | folder |", "|---|---|---|"]
-    for j in jobs:
-        lines.append(f"| {j.num} | {j.status} | {j.path.name if j.path else ''} |")
-    return "\n".join(lines) + "\n"

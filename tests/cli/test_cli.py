@@ -57,6 +57,8 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["linearize", "plant.input_limit=0"], "input_limit must be > 0"),
         (["linearize", "plant.dt=abc"], "could not be converted"),
         (["frobnicate"], "unknown command 'frobnicate'"),
+        (["report", "nowhere"], "hppo report: error: nowhere is not a folder"),
+        (["report", ".", "--window", "0"], "hppo report: error: --window must be >= 1, got 0"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:

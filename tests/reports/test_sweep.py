@@ -13,8 +13,11 @@ import yaml
 from hppo.cli.report import report_main
 
 from hppo.experiments.objective import write_job_error
-from hppo.reports.figures import curve_band
+from hppo.reports.figures import CURVE_METHOD, curve_band
+from hppo.reports.stats import METHOD_NAMES, format_ci
 from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
+from hppo.reports.sweep_markdown import compact_table
+from hppo.reports.tables import interval_note, summarize
 
 
 def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,
@@ -133,6 +136,10 @@ def test_report_lists_failed_and_missing_jobs_and_groups_by_the_swept_key(
     assert list(jobs["status"]) == ["ok", "ok", "missing", "failed"]
     md = (out / "report.md").read_text()
     assert "| 3 | failed | controller: phi must be > 0 (got 0.3) |" in md
+    # the note names the intervals summary.csv holds; the compact row shows those intervals
+    assert f"- {interval_note(summary)}" in md and "Student t" not in md
+    cells = [format_ci(r["mean"], r["ci_low"], r["ci_high"]) for r in (rate, err_row)]
+    assert f"| 0.1 | {cells[0]} | {cells[1]} |" in md
     assert "rms_angle_error_deg_vs_controller.phi.png" in md
     assert (out / "rms_angle_error_deg_vs_controller.phi.png").stat().st_size > 0
 
@@ -177,6 +184,7 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
     curves = pd.read_csv(out / "learning_curves.csv")
     assert len(curves) == 2 * (30 + 40)
     assert (out / "learning_curve_return.png").stat().st_size > 0
+    assert METHOD_NAMES[CURVE_METHOD] in (out / "report.md").read_text()
 
     band = curve_band(curves[curves["shaping"]], "return", window=1)
     assert len(band) == 40  # the longer seed's curve
@@ -191,3 +199,13 @@ def test_incomplete_train_job_is_read_and_flagged(tmp_path: Path) -> None:
     (jobs,) = scan_sweep(tmp_path)
     assert jobs.status == "incomplete" and jobs.kind == "train"
     assert report_main([str(tmp_path)]) == 0
+
+
+def test_compact_table_marks_a_metric_a_group_lacks() -> None:
+    df = pd.DataFrame({"k": [1, 1, 2, 2], "success": [True, False, True, True],
+                       "swingup_time_s": [1.0, 2.0, np.nan, np.nan]})  # fmt: skip
+    table = compact_table(summarize(df, by=["k"]), ["k"], ["success_rate", "swingup_time_s", "x"])
+    head, _, one, two = table.splitlines()
+    assert head == "| k | success_rate [1] | swingup_time_s [s] | n |"
+    assert one.startswith("| 1 | 0.5 [") and one.endswith(" | 2 |")
+    assert two.startswith("| 2 | 1 [") and " | n/a | 2 |" in two  # no swing-up: no mean

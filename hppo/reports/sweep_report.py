@@ -1,0 +1,193 @@
+"""``report.md``, tables and plots of a sweep: what ``hppo report`` writes.
+
+:func:`build_report` reads a sweep with :mod:`hppo.reports.sweep` and writes
+into ``out_dir``, refreshed on every call (a report on a sweep still running
+can be redone)::
+
+    jobs.csv              one row per job: number, status, reason, overrides
+    episodes.csv          evaluate: one row per job x episode (episodes.csv + overrides)
+    learning_curves.csv   train: one row per job x training episode (+ overrides)
+    train_jobs.csv        train: one row per job (train_summary.json + final returns)
+    summary.csv           mean, 95 % CI per metric, grouped by the swept overrides
+    <metric>_vs_<key>.png evaluate: the metric against a swept parameter, CI error bars
+    learning_curve_<column>.png  train: mean over seeds with a 95 % CI band
+    report.md             all of it in Markdown (:mod:`hppo.reports.sweep_markdown`)
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import pandas as pd
+
+from hppo.reports.figures import CURVE_WINDOW, plot_learning_curves, plot_metric_vs
+from hppo.reports.sweep import (
+    CURVE_METRICS,
+    Job,
+    read_evaluate_jobs,
+    read_train_jobs,
+    scan_sweep,
+    sweep_command,
+    swept_keys,
+)
+from hppo.reports.sweep_markdown import Section, sweep_markdown
+from hppo.reports.tables import summarize, write_csv, write_text
+
+#: the metrics plotted against swept parameters when present (evaluate sweeps)
+HEADLINE_METRICS: tuple[str, ...] = (
+    "success_rate",
+    "rms_angle_error_deg",
+    "verticality_score",
+    "longest_hold_s",
+    "swingup_time_s",
+    "recovery_time_s",
+    "mean_abs_u",
+    "tv_u_per_s",
+)
+#: the metrics of a train sweep's compact summary when present
+TRAIN_HEADLINE: tuple[str, ...] = (
+    "episodes_to_converge",
+    "converged",
+    "final_return",
+    "final_max_verticality",
+    "last_eval.eval/mean_return",
+    "last_eval.eval/success_rate",
+)
+
+
+def _grouped_summary(df: pd.DataFrame, by: Sequence[str], metrics: Sequence[str]) -> pd.DataFrame:
+    """tables.summarize over ``metrics`` per group of ``by`` (numeric keys sort numerically)."""
+    by = list(by)
+    cols = [c for c in metrics if c in df.columns]
+    frames = []
+    groups = df.groupby(by, sort=False, dropna=False) if by else [((), df)]
+    for key, g in sorted(groups, key=lambda kg: _natural(kg[0])):
+        key_t = key if isinstance(key, tuple) else (key,)
+        s = summarize(g[cols])
+        for j, (b, v) in enumerate(zip(by, key_t)):
+            s.insert(j, str(b), cast(Any, v))
+        frames.append(s)
+    if not frames:
+        return summarize(df[cols])
+    return pd.concat(frames, ignore_index=True)
+
+
+def _natural(key: Any) -> tuple[Any, ...]:
+    """Sort key: numbers by value, texts with numbers naturally (``[32,32]`` < ``[128,128]``)."""
+    key_t = key if isinstance(key, tuple) else (key,)
+    out: list[Any] = []
+    for v in key_t:
+        if isinstance(v, bool | int | float | np.number) and not pd.isna(v):
+            out.append((0, float(v), ""))
+        else:
+            parts = re.split(r"(\d+(?:\.\d+)?)", str(v))
+            out.append((1, 0.0, tuple((0, float(p), "") if i % 2 else (1, 0.0, p)
+                                      for i, p in enumerate(parts))))  # fmt: skip
+    return tuple(out)
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "x"
+
+
+def _metric_columns(df: pd.DataFrame, columns: Mapping[str, str]) -> list[str]:
+    skip = {"job", *columns.values()}
+    return [c for c in df.columns if c not in skip or c == "success"]
+
+
+def _evaluate_plots(summary: pd.DataFrame, by: Sequence[str], metrics: Sequence[str],
+                    out_dir: Path) -> list[Path]:  # fmt: skip
+    plots = []
+    for x in by:
+        others = [b for b in by if b != x]
+        for m in metrics:
+            p = plot_metric_vs(summary, m, x, others, out_dir / f"{_safe(m)}_vs_{_safe(x)}.png")
+            if p is not None:
+                plots.append(p)
+    return plots
+
+
+def _curve_plots(curves: pd.DataFrame, by: Sequence[str], metrics: Sequence[str],
+                 out_dir: Path, window: int) -> list[Path]:  # fmt: skip
+    plots = []
+    for col in metrics:
+        path = out_dir / f"learning_curve_{_safe(col)}.png"
+        p = plot_learning_curves(curves, col, by, path, window)
+        if p is not None:
+            plots.append(p)
+    return plots
+
+
+def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = None,
+                 metrics: Sequence[str] | None = None,
+                 window: int = CURVE_WINDOW) -> dict[str, Any]:  # fmt: skip
+    """Read every job of ``sweep_dir`` and write the report files into ``out_dir``.
+
+    Parameters
+    ----------
+    sweep_dir, out_dir : Path
+        The sweep folder and where the report goes (refreshed on every call).
+    by : sequence of str, optional
+        Override keys to group by; default :func:`swept_keys`.
+    metrics : sequence of str, optional
+        What to plot; default :data:`HEADLINE_METRICS` / :data:`CURVE_METRICS`.
+    window : int
+        Episodes of the learning curves' rolling mean.
+
+    Returns
+    -------
+    dict
+        ``jobs`` (every :class:`Job`), ``read`` (how many could be read),
+        ``problems`` (the jobs not ``ok``), ``files`` (written) and ``by``
+        (the grouping columns).
+    """
+    jobs = scan_sweep(sweep_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    by = list(by) if by is not None else swept_keys(jobs)
+    ev_frames, ev_cols = read_evaluate_jobs([j for j in jobs if j.kind == "evaluate"])
+    tr_jobs = [j for j in jobs if j.kind == "train"]
+    train, curves, tr_cols = read_train_jobs(tr_jobs, window) if tr_jobs else (None, None, {})
+    columns = {**tr_cols, **ev_cols}
+    by_cols = [columns.get(k, k) for k in by]
+    tables: dict[str, pd.DataFrame] = {"jobs.csv": _jobs_table(jobs, columns)}
+    sections: list[Section] = []
+    plots: list[Path] = []
+    if ev_frames:
+        episodes = tables["episodes.csv"] = pd.concat(ev_frames, ignore_index=True)
+        summary = _grouped_summary(episodes, by_cols, _metric_columns(episodes, columns))
+        sections.append(Section("evaluate", summary, HEADLINE_METRICS))
+        plots += _evaluate_plots(summary, by_cols, metrics or HEADLINE_METRICS, out_dir)
+    if train is not None:
+        tables["train_jobs.csv"] = train
+        summary = _grouped_summary(train, by_cols, _metric_columns(train, columns))
+        sections.append(Section("train", summary, TRAIN_HEADLINE))
+    if curves is not None:
+        tables["learning_curves.csv"] = curves
+        plots += _curve_plots(curves, by_cols, metrics or CURVE_METRICS, out_dir, window)
+    if sections:
+        tables["summary.csv"] = pd.concat([s.summary.assign(kind=s.kind) for s in sections],
+                                          ignore_index=True)  # fmt: skip
+    files = [write_csv(t, out_dir / name, overwrite=True) for name, t in tables.items()]
+    md = sweep_markdown(sweep_dir, jobs, by_cols, sections, plots, window=window,
+                        command=sweep_command(jobs))  # fmt: skip
+    files += [*plots, write_text(out_dir / "report.md", md, overwrite=True)]
+    return {
+        "jobs": jobs,
+        "read": sum(1 for j in jobs if j.kind is not None),
+        "problems": [j for j in jobs if j.status != "ok"],
+        "files": files,
+        "by": by_cols,
+    }
+
+
+def _jobs_table(jobs: Sequence[Job], columns: Mapping[str, str]) -> pd.DataFrame:
+    """``jobs.csv``: number, status, kind, reason, folder and overrides of every job."""
+    return pd.DataFrame(
+        [{"job": j.num, "status": j.status, "kind": j.kind or "", "reason": j.reason,
+          "folder": str(j.path) if j.path else "",
+          **{columns.get(k, k): v for k, v in j.overrides.items()}} for j in jobs]
+    )  # fmt: skip
