@@ -10,15 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from hppo.cli.report import report_main
 
-from hppo.reports.sweep import (
-    curve_band,
-    expected_jobs,
-    objective_value,
-    report_main,
-    scan_sweep,
-    write_job_error,
-)
+from hppo.experiments.objective import write_job_error
+from hppo.reports.figures import CURVE_METHOD, curve_band
+from hppo.reports.stats import METHOD_NAMES, format_ci
+from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
+from hppo.reports.sweep_markdown import compact_table
+from hppo.reports.tables import interval_note, summarize
 
 
 def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,
@@ -54,6 +53,19 @@ def episodes(d: Path, n: int, error: float, ok: int) -> None:
         (["+x=choice(a,b)", "y=[1,2],[3,4]"], None, 4),
         (["seed=1"], {"controller.switch.threshold": "0.8,0.9", "seed": "0,1,2"}, 2),
         (["a=glob(*)"], None, None),
+        # what Hydra's grammar decides and a comma count gets wrong
+        (["x='a,b',c"], None, 2),  # a quoted comma is text
+        (["x=a\\,b"], None, 1),  # so is an escaped one
+        (["y=[1,[2,3]],[4]", "z={a:1,b:2}"], None, 2),  # nested lists, a dict: one value each
+        (["e=range(0,10,2)"], None, 5),
+        (["e=range(0.2,0.8,0.2)"], None, 3),  # Hydra's decimal steps: 0.2, 0.4, 0.6
+        (["e=range(start=1,stop=4)", "f=choice(a, b, c)"], None, 9),
+        (["s=sort(3,1,2)", "t=shuffle(a,b)"], None, 6),
+        (["+h=1,2", "~i"], None, 2),
+        (["g=interval(0,1)"], None, None),  # a search space, not a list
+        (["g=tag(log, interval(0.1, 1))"], None, None),
+        (["e=range(0,1,0)"], None, None),
+        (["bad=[1,2"], None, None),  # Hydra would refuse it too
     ],
 )  # fmt: skip
 def test_expected_jobs_of_the_basic_sweeper(
@@ -61,6 +73,28 @@ def test_expected_jobs_of_the_basic_sweeper(
 ) -> None:
     multirun_yaml(tmp_path, task, params)
     assert expected_jobs(tmp_path) == n
+
+
+def test_command_line_replaces_the_same_key_of_the_sweeper_params(tmp_path: Path) -> None:
+    multirun_yaml(tmp_path, ["seed=0,1"], {"seed": "0,1,2,3", "lr": "1e-3,1e-4"})
+    assert expected_jobs(tmp_path) == 2 * 2
+
+
+def test_overrides_are_typed_as_hydra_types_them(tmp_path: Path) -> None:
+    d = job(tmp_path, 0, ["lr=1e-3", "flag=yes", "on=true", "name='a,b'", "+ppo.pi_layers=[32, 32]",
+                          "~gone", "x=null", "n=3", "t=a\\,b", "p=${oc.env:HOME}"])  # fmt: skip
+    assert read_overrides(d) == {
+        "lr": 0.001,  # YAML 1.1 would read the text '1e-3'
+        "flag": "yes",  # and True here
+        "on": True,
+        "name": "a,b",
+        "ppo.pi_layers": "[32,32]",  # one hashable cell, written as Hydra writes it
+        "gone": DELETED,
+        "x": None,
+        "n": 3,
+        "t": "a,b",
+        "p": "${oc.env:HOME}",
+    }
 
 
 def test_expected_jobs_of_optuna_is_n_trials(tmp_path: Path) -> None:
@@ -102,6 +136,10 @@ def test_report_lists_failed_and_missing_jobs_and_groups_by_the_swept_key(
     assert list(jobs["status"]) == ["ok", "ok", "missing", "failed"]
     md = (out / "report.md").read_text()
     assert "| 3 | failed | controller: phi must be > 0 (got 0.3) |" in md
+    # the note names the intervals summary.csv holds; the compact row shows those intervals
+    assert f"- {interval_note(summary)}" in md and "Student t" not in md
+    cells = [format_ci(r["mean"], r["ci_low"], r["ci_high"]) for r in (rate, err_row)]
+    assert f"| 0.1 | {cells[0]} | {cells[1]} |" in md
     assert "rms_angle_error_deg_vs_controller.phi.png" in md
     assert (out / "rms_angle_error_deg_vs_controller.phi.png").stat().st_size > 0
 
@@ -146,6 +184,7 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
     curves = pd.read_csv(out / "learning_curves.csv")
     assert len(curves) == 2 * (30 + 40)
     assert (out / "learning_curve_return.png").stat().st_size > 0
+    assert METHOD_NAMES[CURVE_METHOD] in (out / "report.md").read_text()
 
     band = curve_band(curves[curves["shaping"]], "return", window=1)
     assert len(band) == 40  # the longer seed's curve
@@ -162,12 +201,11 @@ def test_incomplete_train_job_is_read_and_flagged(tmp_path: Path) -> None:
     assert report_main([str(tmp_path)]) == 0
 
 
-def test_objective_value() -> None:
-    result = {"success_rate": 1.0, "last_eval": {"eval/mean_return": -3.5}, "x": None}
-    assert objective_value(result, "last_eval.eval/mean_return", penalty=-1e9) == -3.5
-    assert objective_value(None, "x", penalty=7.0) == 7.0
-    assert objective_value(result, "x", penalty=7.0) == 7.0  # None: no value
-    with pytest.raises(ValueError, match=r"no 'mean_return'.*choose one of"):
-        objective_value(result, "mean_return", penalty=0.0)
-    with pytest.raises(ValueError, match="needs a result with success_rate"):
-        objective_value({"a": 1.0}, "a", penalty=0.0, success_weight=1.0)
+def test_compact_table_marks_a_metric_a_group_lacks() -> None:
+    df = pd.DataFrame({"k": [1, 1, 2, 2], "success": [True, False, True, True],
+                       "swingup_time_s": [1.0, 2.0, np.nan, np.nan]})  # fmt: skip
+    table = compact_table(summarize(df, by=["k"]), ["k"], ["success_rate", "swingup_time_s", "x"])
+    head, _, one, two = table.splitlines()
+    assert head == "| k | success_rate [1] | swingup_time_s [s] | n |"
+    assert one.startswith("| 1 | 0.5 [") and one.endswith(" | 2 |")
+    assert two.startswith("| 2 | 1 [") and " | n/a | 2 |" in two  # no swing-up: no mean
