@@ -253,7 +253,7 @@ class ObjectiveConfig:
     Otherwise ``result[metric]`` (dotted for nested keys:
     ``last_eval.eval/mean_return``) ``+ success_weight * (1 - success_rate)``,
     or ``penalty`` when the run fails or the value is not finite; see
-    :func:`hppo.reports.sweep.objective_value`.
+    :func:`hppo.experiments.objective.objective_value`.
     """
 
     metric: Optional[str] = None

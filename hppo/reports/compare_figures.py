@@ -17,7 +17,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from hppo.reports.sweep import curve_band
+from hppo.reports.figures import curve_band
 
 LEARNER_COLOURS = {"ppo": "tab:blue", "hybrid": "tab:red"}
 
