@@ -3,7 +3,9 @@
 A *rule* maps the batched states and the current mode to the new mode:
 ``rule.update(x, balancing) -> balancing`` with ``x`` of shape (n, 4) and
 ``balancing`` a bool array of shape (n,).  Rules are stateless; the mode is
-kept by :class:`SwitchedController`, one entry per batch row.
+kept by :class:`ModeTracker`, one entry per batch row, for both the
+evaluation-time :class:`SwitchedController` and the training env
+:class:`hppo.rl.hybrid_env.HybridVecEnv`.
 
 - :class:`VerticalitySwitch`: the paper's rule (verticality > 0.9, latched),
   optionally with hysteresis (fall back to swing-up below ``release``).
@@ -248,6 +250,67 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
     raise ValueError(f"kind must be one of {list(SWITCH_KINDS)}, got {kind!r}")
 
 
+class ModeTracker:
+    """Per-row mode bookkeeping of a switch rule: the mode, its changes, the first switch.
+
+    One :meth:`update` is one step of every row: the rule decides each row's
+    new mode from its state and current mode.
+
+    Parameters
+    ----------
+    rule : VerticalitySwitch or LevelSetSwitch (anything with ``update``)
+    n : int
+        Number of rows.
+
+    Attributes
+    ----------
+    mode : ndarray of bool, shape (n,)
+        True = balance.
+    n_switches : ndarray of int, shape (n,)
+        Mode changes since the row's episode start.
+    first_switch_step : ndarray of int, shape (n,)
+        Step index (0 = the first update of the episode) of the first switch
+        to the balancer, -1 if none yet.
+    """
+
+    def __init__(self, rule: SwitchRule, n: int = 0) -> None:
+        if not callable(getattr(rule, "update", None)):
+            raise TypeError("rule must have an update(x, balancing) -> balancing method")
+        self.rule = rule
+        self.reset(n)
+
+    def reset(self, n: int) -> None:
+        """``n`` rows, all at an episode start."""
+        self.n = n
+        self.mode = np.zeros(n, dtype=bool)
+        self.n_switches = np.zeros(n, dtype=np.int64)
+        self.first_switch_step = np.full(n, -1, dtype=np.int64)
+        self.step = np.zeros(n, dtype=np.int64)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        """New episodes start in ``rows`` (indices or a bool mask): swing-up, no switches."""
+        self.mode[rows] = False
+        self.n_switches[rows] = 0
+        self.first_switch_step[rows] = -1
+        self.step[rows] = 0
+
+    def update(self, x: FloatArray, allowed: np.ndarray | None = None) -> np.ndarray:
+        """Apply the rule to states ``x`` (n, 4); returns the change (+1 on, -1 off, 0).
+
+        ``allowed`` (bool, n): only these rows may change mode (default: all).
+        """
+        new = np.asarray(self.rule.update(x, self.mode), dtype=bool).reshape(self.n)
+        if allowed is not None:
+            new = np.where(allowed, new, self.mode)
+        change = new.astype(np.int64) - self.mode.astype(np.int64)
+        first = (change > 0) & (self.first_switch_step < 0)
+        self.first_switch_step[first] = self.step[first]
+        self.n_switches += change != 0
+        self.mode = new
+        self.step += 1
+        return change
+
+
 def _child_actions(
     ctrl: Any, obs: FloatArray, episode_start: np.ndarray | None, deterministic: bool, n: int
 ) -> np.ndarray:
@@ -294,61 +357,44 @@ class SwitchedController(Controller):
 
     def __init__(self, plant: Plant[Any], swingup: Any, balancer: Any, rule: SwitchRule) -> None:
         super().__init__(plant)
-        if not callable(getattr(rule, "update", None)):
-            raise TypeError("rule must have an update(x, balancing) -> balancing method")
+        self.modes = ModeTracker(rule)
         for nm, c in (("swingup", swingup), ("balancer", balancer)):
             if not (callable(getattr(c, "predict", None)) or callable(getattr(c, "control", None))):
                 raise TypeError(f"{nm} must offer predict(obs, ...) or control(x)")
         self.swingup = swingup
         self.balancer = balancer
         self.rule = rule
-        self._mode = np.zeros(0, dtype=np.int64)
-        self._n_switches = np.zeros(0, dtype=np.int64)
-        self._first = np.zeros(0, dtype=np.int64)
-        self._step = np.zeros(0, dtype=np.int64)
 
     # -- per-row state -------------------------------------------------------------------
     def reset(self, n: int) -> None:
         self.n = n
-        self._mode = np.zeros(n, dtype=np.int64)
-        self._n_switches = np.zeros(n, dtype=np.int64)
-        self._first = np.full(n, -1, dtype=np.int64)
-        self._step = np.zeros(n, dtype=np.int64)
+        self.modes.reset(n)
         for c in (self.swingup, self.balancer):
             if isinstance(c, Controller):
                 c.reset(n)
 
     def reset_rows(self, rows: np.ndarray) -> None:
         rows = np.asarray(rows, dtype=np.int64)
-        self._mode[rows] = 0
-        self._n_switches[rows] = 0
-        self._first[rows] = -1
-        self._step[rows] = 0
+        self.modes.reset_rows(rows)
         for c in (self.swingup, self.balancer):
             if isinstance(c, Controller):
                 c.reset_rows(rows)
 
     @property
     def mode(self) -> np.ndarray:
-        return self._mode.copy()
+        return self.modes.mode.astype(np.int64)
 
     @property
     def n_switches(self) -> np.ndarray:
-        return self._n_switches.copy()
+        return self.modes.n_switches.copy()
 
     @property
     def first_switch_step(self) -> np.ndarray:
-        return self._first.copy()
+        return self.modes.first_switch_step.copy()
 
     def _update_mode(self, x: FloatArray) -> np.ndarray:
-        bal = np.asarray(self.rule.update(x, self._mode == 1), dtype=bool).reshape(self.n)
-        new = bal.astype(np.int64)
-        changed = new != self._mode
-        self._n_switches += changed
-        self._first = np.where((self._first < 0) & (new == 1) & changed, self._step, self._first)
-        self._mode = new
-        self._step += 1
-        return bal
+        self.modes.update(x)
+        return self.modes.mode
 
     # -- the law -------------------------------------------------------------------------
     def control(self, x: FloatArray) -> FloatArray:

@@ -3,13 +3,14 @@ r"""Training PPO with the balancer in the loop: the hybrid as PPO's environment.
 Design
 ------
 :class:`HybridVecEnv` is a :class:`~hppo.envs.vector.BatchedVecEnv` in which
-every row carries a *mode*, exactly as
+every row carries a *mode*, kept by the same
+:class:`~hppo.controllers.switching.ModeTracker` as
 :class:`~hppo.controllers.switching.SwitchedController` keeps it at
 evaluation time:
 
 1. When an observation :math:`o_k` is produced (reset or step), the switch
    rule updates the row's mode from the state measured in :math:`o_k`
-   (``rule.update(plant.state_from_obs(o_k), mode)``, rows reset at an
+   (``ModeTracker.update(plant.state_from_obs(o_k))``, rows reset at an
    episode start).  The balancer's action for :math:`o_k` is computed then
    (``balancer.predict``, batched over all rows).
 2. On ``step(a)`` the applied input is PPO's action in swing-up rows and the
@@ -64,7 +65,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from hppo.controllers.base import Controller
-from hppo.controllers.switching import SwitchRule
+from hppo.controllers.switching import ModeTracker, SwitchRule
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.vector import BatchedVecEnv
 from hppo.types import FloatArray
@@ -104,8 +105,7 @@ class HybridVecEnv(BatchedVecEnv):
         **env_kw: Any,
     ) -> None:
         super().__init__(num_envs, **env_kw)
-        if not callable(getattr(rule, "update", None)):
-            raise TypeError("rule must have an update(x, balancing) -> balancing method")
+        self.modes = ModeTracker(rule, num_envs)
         if balancer.plant.name != self.plant.name:
             raise ValueError(
                 f"balancer is built for {balancer.plant.name!r}, the env simulates "
@@ -123,35 +123,44 @@ class HybridVecEnv(BatchedVecEnv):
         # the engine always receives normalised continuous inputs
         self.batch.discrete = False
         n = num_envs
-        self.mode = np.zeros(n, dtype=bool)
-        self.switch_time = np.full(n, np.nan)
-        self.n_switches = np.zeros(n, dtype=np.int64)
         self.episode_bonus = np.zeros(n)
         self._a_bal = np.zeros(n)
         self.last_inputs = np.zeros(n)  #: the normalised inputs applied in the last step
 
     # -- modes ---------------------------------------------------------------------------
+    @property
+    def mode(self) -> np.ndarray:
+        """Per row: True = the balancer acts."""
+        return self.modes.mode.copy()
+
+    @property
+    def n_switches(self) -> np.ndarray:
+        """Mode changes since each row's episode start."""
+        return self.modes.n_switches.copy()
+
+    @property
+    def switch_time(self) -> np.ndarray:
+        """Time [s] of each row's first switch to the balancer in its episode, NaN if none.
+
+        The mode is updated once per control period from the episode start, so
+        the tracker's step index of the switch is the batch's step count then.
+        """
+        first = self.modes.first_switch_step
+        return np.where(first >= 0, first * self.plant.dt, np.nan)
+
     def _update_modes(
         self, obs: np.ndarray, start: np.ndarray, rows: np.ndarray | None = None
     ) -> np.ndarray:
         """Apply the rule to fresh observations; returns the change (+1 on, -1 off, 0).
 
-        ``rows`` (bool, n): only these rows may change mode (default: all).
+        ``start`` (bool, n): rows at an episode start (reset first); ``rows``
+        (bool, n): only these rows may change mode (default: all).
         """
         if start.any():
-            self.mode[start] = False
-            self.switch_time[start] = np.nan
-            self.n_switches[start] = 0
+            self.modes.reset_rows(start)
             self.episode_bonus[start] = 0.0
         x = self.plant.state_from_obs(np.asarray(obs, dtype=np.float64))
-        new = np.asarray(self.rule.update(x, self.mode), dtype=bool).reshape(self.num_envs)
-        if rows is not None:
-            new = np.where(rows, new, self.mode)
-        change = new.astype(np.int64) - self.mode.astype(np.int64)
-        first = (change > 0) & np.isnan(self.switch_time)
-        self.switch_time[first] = self.batch.t[first]
-        self.n_switches += change != 0
-        self.mode = new
+        change = self.modes.update(x, rows)
         a, _ = self.balancer.predict(obs, None, start, True)
         self._a_bal = np.asarray(a, dtype=np.float64).reshape(self.num_envs)
         return change
@@ -181,7 +190,7 @@ class HybridVecEnv(BatchedVecEnv):
         obs = super().reset()
         self._update_modes(obs, np.ones(self.num_envs, dtype=bool))
         for i, info in enumerate(self.reset_infos):
-            info["hybrid_mode"] = int(self.mode[i])
+            info["hybrid_mode"] = int(self.modes.mode[i])
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -204,7 +213,8 @@ class HybridVecEnv(BatchedVecEnv):
         see a fresh measurement after every period; the block's last
         measurement is handled by :meth:`step_wait`.
         """
-        u = np.where(self.mode, self._a_bal, np.asarray(actions, dtype=np.float64).reshape(-1))
+        a_ppo = np.asarray(actions, dtype=np.float64).reshape(-1)
+        u = np.where(self.modes.mode, self._a_bal, a_ppo)
         self.last_inputs = u
         r, te, tr, reason, success = self.batch.step(u.reshape(self.num_envs, 1), active)
         if not last:
@@ -229,14 +239,15 @@ class HybridVecEnv(BatchedVecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, done, infos = super().step_wait()
         done = np.asarray(done, dtype=bool)
+        switch_time, n_switches = self.switch_time, self.modes.n_switches
         for i in np.flatnonzero(done):  # episode summaries, before the rows' state is reset
-            infos[i]["switched"] = bool(np.isfinite(self.switch_time[i]))
-            infos[i]["switch_time"] = float(self.switch_time[i])
-            infos[i]["n_switches"] = int(self.n_switches[i])
+            infos[i]["switched"] = bool(np.isfinite(switch_time[i]))
+            infos[i]["switch_time"] = float(switch_time[i])
+            infos[i]["n_switches"] = int(n_switches[i])
             infos[i]["shaping_bonus"] = float(self.episode_bonus[i])
         x_true = self.batch.x.copy()
         change = self._update_modes(np.asarray(obs), done)
         reward = (reward + self._bonus(change, x_true, done)).astype(np.float32)
-        for info, m in zip(infos, self.mode.tolist()):
+        for info, m in zip(infos, self.modes.mode.tolist()):
             info["hybrid_mode"] = int(m)
         return obs, reward, done, infos

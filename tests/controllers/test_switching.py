@@ -12,6 +12,7 @@ from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.switching import (
     LevelSetSwitch,
+    ModeTracker,
     SwitchedController,
     VerticalitySwitch,
     default_lqr_weights,
@@ -132,6 +133,22 @@ def test_switched_controller_bookkeeping(cartpole: Any) -> None:
     assert ctrl.n_switches.tolist() == [3, 0]
     assert ctrl.first_switch_step.tolist() == [1, -1]
     assert sw.resets.tolist() == [1, 2] and bal.resets.tolist() == [1, 2]
+
+
+def test_mode_tracker_changes_only_allowed_rows_and_resets_by_mask(cartpole: Any) -> None:
+    modes = ModeTracker(VerticalitySwitch(cartpole, threshold=0.9, release=0.5), 3)
+    up, down = np.pi, 0.0
+    change = modes.update(cp_states([up, up, down]), allowed=np.array([True, False, True]))
+    assert change.tolist() == [1, 0, 0] and modes.mode.tolist() == [True, False, False]
+    change = modes.update(cp_states([down, up, up]))
+    assert change.tolist() == [-1, 1, 1]
+    assert modes.n_switches.tolist() == [2, 1, 1]
+    assert modes.first_switch_step.tolist() == [0, 1, 1]  # the first switch is kept
+    modes.reset_rows(np.array([False, True, False]))
+    assert modes.mode.tolist() == [False, False, True]
+    assert modes.n_switches.tolist() == [2, 0, 1] and modes.first_switch_step.tolist() == [0, -1, 1]
+    modes.update(cp_states([down, up, up]))
+    assert modes.first_switch_step.tolist() == [0, 0, 1]  # row 1 counts from its new start
 
 
 class ObsOnlyPolicy:

@@ -52,7 +52,7 @@ def test_switches_when_the_rule_says_and_the_balancer_acts(action: str) -> None:
     mode = rule.update(plant.state_from_obs(obs.astype(float)), np.zeros(4, bool))
     assert mode.tolist() == [False, False, True, False] == env.mode.tolist()
     ppo_action = np.ones((4, 1), np.float32) if action == "continuous" else np.ones(4, np.int64)
-    switched_at = None
+    switched_at, t_switch = None, np.nan
     for k in range(60):
         a_bal = bal.predict(obs)[0][:, 0]
         obs, _, done, infos = env.step(ppo_action)
@@ -63,9 +63,10 @@ def test_switches_when_the_rule_says_and_the_balancer_acts(action: str) -> None:
         mode = rule.update(plant.state_from_obs(obs.astype(float)), mode)
         assert env.mode.tolist() == mode.tolist()
         if switched_at is None and mode[3]:
-            switched_at = k
+            switched_at, t_switch = k, env.batch.t[3]
     assert switched_at is not None and 0 < switched_at < 20
     assert env.switch_time[3] == pytest.approx((switched_at + 1) * plant.dt)
+    assert env.switch_time[3] == t_switch  # the batch's clock at the switching observation
     assert env.switch_time[2] == 0.0 and np.isnan(env.switch_time[0])
     # the designed SMC holds both handed-over rows
     assert np.all(np.abs(plant.angle_errors(env.batch.x[2:])) < np.deg2rad(10))  # caught, 0.6 s in
