@@ -23,7 +23,6 @@ or past the budget.  Ctrl-C saves a checkpoint in
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import logging
@@ -40,6 +39,8 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import hppo
+from hppo.controllers.base import Controller
+from hppo.controllers.switching import SwitchRule
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import (
@@ -50,16 +51,21 @@ from hppo.experiments.builders import (
     build_switch,
     build_task,
 )
+from hppo.experiments.config import ExperimentConfig, TrainConfig
 from hppo.plants.base import Plant
 from hppo.rl.callbacks import (
-    CURVE_COLUMNS,
     Checkpointer,
     EpisodeLogger,
-    PeriodicEval,
+    EvalCallback,
+    PolicyEvaluation,
+    SaveBestModel,
+    StopAfterSeconds,
+    StopOnEvalMetric,
+    TrainCallbacks,
     checkpoint_dir,
+    copy_curve,
     latest_checkpoint,
     save_model,
-    stop_when_at_least,
 )
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
@@ -117,9 +123,16 @@ def episodes_to_converge(
 # ------------------------------------------------------------------------------ config
 
 
-def _get(cfg: DictConfig, key: str, default: Any) -> Any:
-    v = OmegaConf.select(cfg, key, default=default)
-    return default if v is None else v
+#: the train schema's defaults (its ``experiment`` group's too), for keys a config lacks
+_SCHEMA = OmegaConf.merge(
+    OmegaConf.structured(TrainConfig), {"experiment": OmegaConf.structured(ExperimentConfig)}
+)
+
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    """``key`` of ``cfg``, or its default in the train schema if ``cfg`` lacks it or has null."""
+    v = OmegaConf.select(cfg, key, default=None)
+    return OmegaConf.select(_SCHEMA, key, default=None) if v is None else v
 
 
 def ppo_settings(cfg: DictConfig) -> PPOSettings:
@@ -154,12 +167,9 @@ SWINGUP_AGENT_PERIOD = 0.1
 def default_action_repeat(plant: Plant[Any], spec: TaskSpec, given: Any) -> int:
     """``given``, or 1 for balance and a ~0.1 s PPO period for the swing-up tasks.
 
-    At 100 Hz a Gaussian policy's exploration is white noise that pumps no
-    energy into a pendulum, and 2000-step episodes leave gamma = 0.99 a 1 s
-    horizon: on the acrobot (paper preset) PPO settled hanging after 576k
-    steps at ``action_repeat=1`` and reached verticality 0.98 within 100
-    episodes at ``action_repeat=10`` (``hppo train plant=acrobot controller=ppo
-    ppo=tuned action_repeat=1|10``).
+    At the plants' 100 Hz a Gaussian policy's exploration is white noise that
+    pumps little energy into a pendulum, and gamma = 0.99 sees 1 s ahead; a
+    longer PPO period gives both a swing-up's time scale.
     """
     if given is not None:
         k = int(given)
@@ -172,7 +182,7 @@ def default_action_repeat(plant: Plant[Any], spec: TaskSpec, given: Any) -> int:
 
 
 class EnvFactory:
-    """Builds the raw (un-normalised) training / evaluation env of a train config."""
+    """Builds the raw (un-normalised) training env of a train config and its evaluation."""
 
     def __init__(self, cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> None:
         self.cfg = cfg
@@ -180,32 +190,37 @@ class EnvFactory:
         self.spec = spec
         self.ctrl = _controller(cfg)
         self.hybrid = self.ctrl["name"] == "hybrid"
-        self.shaping = bool(_get(cfg, "shaping", True))
-        self.bonus = float(_get(cfg, "shaping_bonus", 10.0))
-        self.lookahead = float(_get(cfg, "shaping_lookahead", 2.0))
-        self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat", None))
+        self.shaping = bool(_get(cfg, "shaping"))
+        self.bonus = float(_get(cfg, "shaping_bonus"))
+        self.lookahead = float(_get(cfg, "shaping_lookahead"))
+        self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat"))
 
-    def __call__(self, n: int, *, shaping: bool | None = None) -> VecEnv:
-        dist = build_disturbance(self.cfg.disturbance)
-        kw: dict[str, Any] = {
-            "plant": self.plant,
-            "task": self.spec,
-            "disturbance": dist,
-            "action_repeat": self.action_repeat,
-        }
+    def balancer(self) -> Controller:
+        """The hybrid's balancer (a new one each call)."""
+        cfg = self.ctrl.get("balancer") or {"name": "smc", "variant": "designed"}
+        return build_balancer(self.plant, cfg)
+
+    def rule(self) -> SwitchRule:
+        """The hybrid's switch rule."""
+        return build_switch(self.plant, self.ctrl.get("switch") or {"kind": "levelset"})
+
+    def __call__(self, n: int) -> VecEnv:
+        """The training env with ``n`` rows."""
+        kw: dict[str, Any] = {"plant": self.plant, "task": self.spec,
+                              "disturbance": build_disturbance(self.cfg.disturbance),
+                              "action_repeat": self.action_repeat}  # fmt: skip
         if not self.hybrid:
             return BatchedVecEnv(n, **kw)
-        bal_cfg = self.ctrl.get("balancer") or {"name": "smc", "variant": "designed"}
-        sw_cfg = self.ctrl.get("switch") or {"kind": "levelset"}
-        return HybridVecEnv(
-            n,
-            balancer=build_balancer(self.plant, bal_cfg),
-            rule=build_switch(self.plant, sw_cfg),
-            shaping=self.shaping if shaping is None else shaping,
-            bonus=self.bonus,
-            lookahead=self.lookahead,
-            **kw,
-        )
+        return HybridVecEnv(n, balancer=self.balancer(), rule=self.rule(), shaping=self.shaping,
+                            bonus=self.bonus, lookahead=self.lookahead, **kw)  # fmt: skip
+
+    def evaluation(self, episodes: int, seed: int) -> PolicyEvaluation:
+        """Deterministic episodes of the policy as trained: the same task, disturbance,
+        action repeat and (hybrid) balancer and rule, without the shaping bonus."""
+        return PolicyEvaluation(self.plant, self.spec, build_disturbance(self.cfg.disturbance),
+                                episodes, seed, action_repeat=self.action_repeat,
+                                balancer=self.balancer() if self.hybrid else None,
+                                rule=self.rule() if self.hybrid else None)  # fmt: skip
 
 
 def _resume_source(resume: str | Path) -> Path:
@@ -222,20 +237,152 @@ def _resume_source(resume: str | Path) -> Path:
     return max(cands, key=lambda p: int(read_meta(p).get("num_timesteps", -1)))
 
 
-def _copy_curve(src: Path, dst: Path, max_steps: int) -> int:
-    """Copy rows with env_steps <= ``max_steps`` of a learning curve; returns their count."""
-    if not src.is_file():
-        return 0
-    with src.open() as f:
-        rows = [r for r in csv.DictReader(f) if int(r["env_steps"]) <= max_steps]
-    with dst.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(CURVE_COLUMNS))
-        w.writeheader()
-        w.writerows(rows)
-    return len(rows)
-
-
 # ------------------------------------------------------------------------------- train
+
+
+def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
+                raw: VecEnv) -> dict[str, Any]:  # fmt: skip
+    """What a saved model records about its training (``model_meta.json``)."""
+    plant, spec = factory.plant, factory.spec
+    agent_dt = plant.dt * factory.action_repeat
+    return {
+        "hppo_version": hppo.__version__, "plant": plant.name, "preset": plant.preset,
+        "plant_describe": plant.describe(), "task": spec.name,
+        "task_spec": dataclasses.asdict(spec), "action": spec.action,
+        "action_space": repr(raw.action_space), "obs_dim": len(plant.observe(plant.hanging)[0]),
+        "controller": factory.ctrl["name"],
+        "shaping": factory.shaping if factory.hybrid else None,
+        "action_repeat": factory.action_repeat, "ppo": settings.as_dict(),
+        "gamma": settings.gamma_for(agent_dt), "seed": int(_get(cfg, "seed")),
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }  # fmt: skip
+
+
+def _build_model(
+    cfg: DictConfig, run_dir: Path, factory: EnvFactory, settings: PPOSettings,
+    raw: VecEnv, meta: dict[str, Any],
+) -> tuple[PPO, int]:  # fmt: skip
+    """A new PPO on ``raw`` (VecMonitor, VecNormalize), or the one ``resume=`` names.
+
+    Resuming copies the old learning curve's rows up to the model's steps into
+    this run and records ``resumed_from`` in ``meta``; returns the model and
+    the number of episodes already in the curve.
+    """
+    tb = str(run_dir / "tensorboard")
+    monitored = VecMonitor(raw)
+    resume = _get(cfg, "resume")
+    if not resume:
+        venv: VecEnv = monitored
+        if settings.norm_obs or settings.norm_reward:
+            venv = VecNormalize(monitored, norm_obs=settings.norm_obs,
+                                norm_reward=settings.norm_reward, clip_obs=settings.clip_obs,
+                                gamma=meta["gamma"])  # fmt: skip
+        agent_dt = factory.plant.dt * factory.action_repeat
+        return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
+    src = _resume_source(str(resume))
+    check_fits(read_meta(src), factory.plant, factory.spec, str(src))
+    norm = src / NORM_FILE
+    venv = VecNormalize.load(str(norm), monitored) if norm.is_file() else monitored
+    model: PPO = HppoPPO.load(src / MODEL_FILE, env=venv, device=settings.device,
+                              tensorboard_log=tb)  # fmt: skip
+    run_src = src.parent.parent if src.parent.name == "checkpoints" else src
+    curve = "learning_curve.csv"
+    start_episode = copy_curve(run_src / curve, run_dir / curve, model.num_timesteps)
+    meta["resumed_from"] = str(src)
+    log.info("resuming from %s at %d steps", src, model.num_timesteps)
+    return model, start_episode
+
+
+def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[str, Any],
+               start_episode: int) -> TrainCallbacks:  # fmt: skip
+    """Learning curve, checkpoints, the time limit and evaluation (best model, stop rule)."""
+    metric, bar = _get(cfg, "stop_metric"), _get(cfg, "stop_at")
+    if (metric is None) != (bar is None):
+        raise ConfigError("stop_metric and stop_at go together, e.g. "
+                          "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
+    try:
+        stop_rule = None if metric is None else StopOnEvalMetric(str(metric), float(bar))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    cbs = TrainCallbacks(
+        EpisodeLogger(run_dir / "learning_curve.csv", int(_get(cfg, "total_steps")),
+                      progress=bool(_get(cfg, "progress")), start_episode=start_episode),
+        Checkpointer(run_dir / "checkpoints", int(_get(cfg, "checkpoint_every")), meta),
+    )  # fmt: skip
+    if _get(cfg, "max_seconds") is not None:
+        cbs.time_limit = StopAfterSeconds(float(_get(cfg, "max_seconds")))
+    episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
+    if episodes > 0:
+        seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
+        cbs.evaluation = EvalCallback(factory.evaluation(episodes, seed),
+                                      int(_get(cfg, "eval_every")),
+                                      callback_on_new_best=SaveBestModel(run_dir / "best", meta),
+                                      callback_after_eval=stop_rule)  # fmt: skip
+    return cbs
+
+
+def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path) -> tuple[float, bool]:
+    """Train ``steps`` more steps; Ctrl-C saves a checkpoint.  Returns (wall time, interrupted)."""
+    interrupted = False
+    t0 = time.perf_counter()
+    try:
+        if steps > 0:
+            model.learn(steps, callback=CallbackList(cbs.all()), tb_log_name="ppo",
+                        reset_num_timesteps=False)  # fmt: skip
+    except KeyboardInterrupt:
+        interrupted = True
+        ck = cbs.checkpoints.save()
+        log.warning("interrupted at %d steps; checkpoint %s; resume=%s to continue",
+                    model.num_timesteps, ck, run_dir)  # fmt: skip
+    finally:
+        cbs.episodes._on_training_end()  # closes the CSV and the bar, also after Ctrl-C
+    return time.perf_counter() - t0, interrupted
+
+
+def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wall: float,
+             cbs: TrainCallbacks, last_eval: dict[str, float],
+             interrupted: bool) -> dict[str, Any]:  # fmt: skip
+    """What ``train_summary.json`` holds (see :func:`run_train`)."""
+    plant, spec = factory.plant, factory.spec
+    max_steps = spec.max_steps(plant.dt)
+    curve = run_dir / "learning_curve.csv"
+    n_episodes, conv = 0, None
+    if curve.is_file():
+        df = pd.read_csv(curve)
+        n_episodes = len(df)
+        conv = episodes_to_converge(df, plant.name, spec.name, max_steps)
+    column, bar = convergence_bar(plant.name, spec.name, max_steps)
+    ck = checkpoint_dir(run_dir / "checkpoints", model.num_timesteps)
+    return {
+        "run_dir": str(run_dir), "model": str(run_dir / MODEL_FILE),
+        "num_timesteps": int(model.num_timesteps), "episodes": n_episodes,
+        "episodes_to_converge": conv,
+        "converge_metric": {"column": column, "bar": bar, "window": CONVERGE_WINDOW},
+        "wall_time": wall,
+        "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
+        "last_eval": last_eval, "stopped_early": cbs.stopped,
+        "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
+        "interrupted": interrupted, "checkpoint": str(ck) if interrupted else None,
+    }  # fmt: skip
+
+
+def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
+    """What ``hppo train`` prints at its end."""
+    run_dir, steps, wall = result["run_dir"], result["num_timesteps"], result["wall_time"]
+    if result["interrupted"]:
+        print(f"hppo train: interrupted at {steps} steps; checkpoint saved. "
+              f"Continue with resume={run_dir}")  # fmt: skip
+        return
+    cm = result["converge_metric"]
+    print(
+        f"trained {steps_done} steps ({steps} in all) in {wall:.1f} s, "
+        f"{result['episodes']} episodes; episodes to converge ({cm['column']} bar "
+        f"{cm['bar']:g}, {CONVERGE_WINDOW}-episode window): {result['episodes_to_converge']}"
+    )
+    evals = ", ".join(f"{k} {v:.4g}" for k, v in result["last_eval"].items())
+    if evals:
+        print(f"final evaluation: {evals}")
+    print(f"model: {Path(run_dir) / MODEL_FILE}\nwritten to {run_dir}")
 
 
 def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
@@ -243,157 +390,30 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
     Reads ``plant, task, controller, disturbance, experiment.n_envs, seed,
     ppo, total_steps, checkpoint_every, eval_every, eval_episodes, resume,
-    shaping`` (+ optional ``shaping_bonus, shaping_lookahead, progress``).
+    shaping, shaping_bonus, shaping_lookahead, progress, stop_metric, stop_at,
+    eval_seed, max_seconds, action_repeat`` (a key the config lacks takes the
+    schema's default, :class:`~hppo.experiments.config.TrainConfig`).
     Returns (and writes to ``train_summary.json``) the model path, steps,
     episodes, ``episodes_to_converge`` (:func:`episodes_to_converge`), wall
-    time, steps per second, the last evaluation and ``interrupted``.
+    time, steps per second, the last evaluation, the evaluations, why training
+    stopped early (``stopped_early``) and ``interrupted``.
     """
     one_torch_thread()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    plant = build_plant(cfg.plant)
-    spec = build_task(cfg.task)
-    factory = EnvFactory(cfg, plant, spec)
+    factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = ppo_settings(cfg)
-    seed = int(_get(cfg, "seed", 0))
-    n_envs = int(_get(cfg, "experiment.n_envs", 8))
-    total = int(_get(cfg, "total_steps", 100_000))
-    ck_every = int(_get(cfg, "checkpoint_every", 0))
-    eval_every = int(_get(cfg, "eval_every", 0))
-    eval_episodes = int(_get(cfg, "eval_episodes", 0))
-    resume = OmegaConf.select(cfg, "resume", default=None)
-    progress = bool(_get(cfg, "progress", True))
-    agent_dt = plant.dt * factory.action_repeat  # PPO acts every action_repeat periods
-    gamma = settings.gamma_for(agent_dt)
-    max_steps = spec.max_steps(plant.dt)
-
-    obs_dim = len(plant.observe(plant.hanging)[0])
-    raw = factory(n_envs)
-    meta = {
-        "hppo_version": hppo.__version__,
-        "plant": plant.name,
-        "preset": plant.preset,
-        "plant_describe": plant.describe(),
-        "task": spec.name,
-        "task_spec": dataclasses.asdict(spec),
-        "action": spec.action,
-        "action_space": repr(raw.action_space),
-        "obs_dim": obs_dim,
-        "controller": factory.ctrl["name"],
-        "shaping": factory.shaping if factory.hybrid else None,
-        "action_repeat": factory.action_repeat,
-        "ppo": settings.as_dict(),
-        "gamma": gamma,
-        "seed": seed,
-        "config": OmegaConf.to_container(cfg, resolve=True),
-    }
-    curve = run_dir / "learning_curve.csv"
-    tb = run_dir / "tensorboard"
-    start_episode = 0
-    monitored = VecMonitor(raw)
-    if resume:
-        src = _resume_source(str(resume))
-        check_fits(read_meta(src), plant, spec, str(src))
-        if (src / NORM_FILE).is_file():
-            venv: VecEnv = VecNormalize.load(str(src / NORM_FILE), monitored)
-        else:
-            venv = monitored
-        model: PPO = HppoPPO.load(
-            src / MODEL_FILE, env=venv, device=settings.device, tensorboard_log=str(tb)
-        )
-        run_src = src.parent.parent if src.parent.name == "checkpoints" else src
-        start_episode = _copy_curve(run_src / "learning_curve.csv", curve, model.num_timesteps)
-        meta["resumed_from"] = str(src)
-        log.info("resuming from %s at %d steps", src, model.num_timesteps)
-    else:
-        if settings.norm_obs or settings.norm_reward:
-            venv = VecNormalize(monitored, norm_obs=settings.norm_obs,
-                                norm_reward=settings.norm_reward, clip_obs=settings.clip_obs,
-                                gamma=gamma)  # fmt: skip
-        else:
-            venv = monitored
-        model = build_ppo(venv, settings, seed=seed, tensorboard_log=tb, dt=agent_dt)
+    raw = factory(int(_get(cfg, "experiment.n_envs")))
+    meta = _train_meta(cfg, factory, settings, raw)
+    model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)
     steps0 = model.num_timesteps
-    remaining = max(0, total - steps0)
-
-    ep_logger = EpisodeLogger(curve, total, progress=progress, start_episode=start_episode)
-    checkpointer = Checkpointer(run_dir / "checkpoints", ck_every, meta)
-    callbacks: list[Any] = [ep_logger, checkpointer]
-    evaluator = None
-    max_seconds = _get(cfg, "max_seconds", None)
-    if eval_episodes > 0 or max_seconds is not None:
-        metric, bar = _get(cfg, "stop_metric", None), _get(cfg, "stop_at", None)
-        if (metric is None) != (bar is None):
-            raise ConfigError("stop_metric and stop_at go together, e.g. "
-                              "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
-        try:
-            stop_when = None if metric is None else stop_when_at_least(str(metric), float(bar))
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-        eval_seed = _get(cfg, "eval_seed", None)
-        evaluator = PeriodicEval(lambda n: factory(n, shaping=False), eval_every, eval_episodes,
-                                 max_steps, seed=seed + 10_000 if eval_seed is None else eval_seed,
-                                 best_folder=run_dir / "best", meta=meta, stop_when=stop_when,
-                                 max_seconds=max_seconds)  # fmt: skip
-        callbacks.append(evaluator)
-    interrupted = False
-    t0 = time.perf_counter()
-    try:
-        if remaining > 0:
-            model.learn(remaining, callback=CallbackList(callbacks), tb_log_name="ppo",
-                        reset_num_timesteps=False)  # fmt: skip
-    except KeyboardInterrupt:
-        interrupted = True
-        ck = checkpointer.save()
-        log.warning("interrupted at %d steps; checkpoint %s; resume=%s to continue",
-                    model.num_timesteps, ck, run_dir)  # fmt: skip
-    finally:
-        ep_logger._on_training_end()  # closes the CSV and the bar, also after Ctrl-C
-    wall = time.perf_counter() - t0
+    remaining = max(0, int(_get(cfg, "total_steps")) - steps0)
+    cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
+    wall, interrupted = _learn(model, cbs, remaining, run_dir)
     save_model(run_dir, model, meta)
-    last_eval: dict[str, float] = {}
-    stopped = None if evaluator is None else evaluator.stopped
-    if stopped is not None and stopped["reason"] == "stop_when":
-        last_eval = {k: v for k, v in stopped.items() if k.startswith("eval/")}
-    elif evaluator is not None and eval_episodes > 0 and not interrupted and remaining > 0:
-        last_eval = evaluator.evaluate()
-    n_episodes = 0
-    conv = None
-    if curve.is_file():
-        df = pd.read_csv(curve)
-        n_episodes = len(df)
-        conv = episodes_to_converge(df, plant.name, spec.name, max_steps)
-    column, bar = convergence_bar(plant.name, spec.name, max_steps)
+    last_eval = cbs.final_evaluation(trained=not interrupted and remaining > 0)
     steps_done = model.num_timesteps - steps0
-    result: dict[str, Any] = {
-        "run_dir": str(run_dir),
-        "model": str(run_dir / MODEL_FILE),
-        "num_timesteps": int(model.num_timesteps),
-        "episodes": n_episodes,
-        "episodes_to_converge": conv,
-        "converge_metric": {"column": column, "bar": bar, "window": CONVERGE_WINDOW},
-        "wall_time": wall,
-        "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
-        "last_eval": last_eval,
-        "stopped_early": stopped,
-        "evaluations": [] if evaluator is None else evaluator.history,
-        "interrupted": interrupted,
-        "checkpoint": str(checkpoint_dir(run_dir / "checkpoints", model.num_timesteps))
-        if interrupted
-        else None,
-    }
+    result = _summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, interrupted)
     (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
-    if interrupted:
-        print(f"hppo train: interrupted at {model.num_timesteps} steps; checkpoint saved. "
-              f"Continue with resume={run_dir}")  # fmt: skip
-    else:
-        evals = ", ".join(f"{k} {v:.4g}" for k, v in last_eval.items())
-        print(
-            f"trained {steps_done} steps ({model.num_timesteps} in all) in {wall:.1f} s, "
-            f"{n_episodes} episodes; episodes to converge ({column} bar {bar:g}, "
-            f"{CONVERGE_WINDOW}-episode window): {conv}"
-        )
-        if evals:
-            print(f"final evaluation: {evals}")
-        print(f"model: {run_dir / MODEL_FILE}\nwritten to {run_dir}")
+    _print_outcome(result, steps_done)
     return result

@@ -4,22 +4,28 @@
   learning curve (``env_steps, wall_time, return, length, success,
   max_verticality, switched, switch_time``), a tqdm progress bar with the
   recent mean return and success rate, and ``train/...`` metrics.
-- :class:`PeriodicEval`: every ``eval_every`` steps, deterministic episodes on
-  a separate env with the current policy and observation statistics,
-  logged as ``eval/...``.
+- :class:`EvalCallback`: every ``eval_every`` steps an evaluation (e.g.
+  :class:`PolicyEvaluation`: deterministic episodes of the current policy
+  with its observation statistics, through the toolkit's episode loop),
+  logged as ``eval/...``; its children :class:`SaveBestModel` (on a new
+  best) and :class:`StopOnEvalMetric` (after each evaluation), as SB3's
+  ``EvalCallback(callback_on_new_best=..., callback_after_eval=...)``.
+- :class:`StopAfterSeconds`: stop training after a wall time.
 - :class:`Checkpointer`: every ``every`` steps, ``checkpoints/step_<N>/``
   with ``model.zip``, ``vecnormalize.pkl`` and ``model_meta.json`` (a
   loadable model folder, and what ``resume=`` reads).
 
 Returns are the raw task returns from :class:`~stable_baselines3.common.vec_env.VecMonitor`
 (``info["episode"]``), never the normalised rewards PPO trains on.
-Every callback returns True from ``_on_step``; :class:`EpisodeLogger` returns
-False (stop) once ``max_episodes`` episodes have finished, if given.
+A callback's ``_on_step`` returns False to stop training: :class:`EpisodeLogger`
+once ``max_episodes`` episodes have finished (if given), :class:`StopOnEvalMetric`
+and :class:`StopAfterSeconds` when their rule fires.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import time
@@ -29,8 +35,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from gymnasium.utils import seeding
+from stable_baselines3.common.callbacks import BaseCallback, EventCallback
+
+from hppo.controllers.base import Controller
+from hppo.controllers.switching import SwitchedController, SwitchRule
+from hppo.disturbances.base import Disturbance
+from hppo.envs.core import EpisodeBatch
+from hppo.envs.rollout import run_episodes
+from hppo.envs.tasks import Task, TaskSpec
+from hppo.plants.base import Plant
+from hppo.rl.policy import PPOController
 
 CURVE_COLUMNS: tuple[str, ...] = (
     "episode",
@@ -177,153 +192,101 @@ class EpisodeLogger(BaseCallback):
         return (self.num_timesteps - self._steps0) / dt if dt > 0 else math.nan
 
 
-def run_episodes(
-    predict: Callable[[np.ndarray], np.ndarray],
-    venv: VecEnv,
-    max_steps: int,
-    seed: int | None = None,
-) -> dict[str, np.ndarray]:
-    """One episode per row of ``venv`` with ``predict(obs) -> actions``.
+class PolicyEvaluation:
+    """Deterministic episodes of a policy under training, through the toolkit's episode loop.
 
-    Returns per-episode arrays ``return, length, success, max_verticality,
-    switched`` (one entry per row; rows that finish early are then ignored).
-    """
-    n = venv.num_envs
-    if seed is not None:
-        venv.seed(seed)
-    obs = venv.reset()
-    ret = np.zeros(n)
-    length = np.zeros(n, dtype=np.int64)
-    success = np.zeros(n, dtype=bool)
-    switched = np.zeros(n, dtype=bool)
-    max_v = np.full(n, -np.inf)
-    running = np.ones(n, dtype=bool)
-    for _ in range(max_steps):
-        step = venv.step(predict(np.asarray(obs)))
-        obs, reward, dones, infos = step
-        if "verticality" in infos[0]:
-            v = np.fromiter((i.get("verticality", np.nan) for i in infos), float, n)
-            max_v = np.where(running, np.fmax(max_v, v), max_v)
-        ret += np.where(running, reward, 0.0)
-        length += running
-        for i in np.flatnonzero(np.asarray(dones) & running):
-            success[i] = bool(infos[i].get("is_success", False))
-            switched[i] = bool(infos[i].get("switched", False))
-            max_v[i] = infos[i].get("max_verticality", max_v[i])
-        running &= ~np.asarray(dones, dtype=bool)
-        if not running.any():
-            break
-    return {"return": ret, "length": length, "success": success, "max_verticality": max_v,
-            "switched": switched}  # fmt: skip
+    Each call runs ``episodes`` episodes batched with
+    :func:`hppo.envs.rollout.run_episodes`, row ``i`` drawing from
+    ``gymnasium.utils.seeding.np_random(seed + i)`` (so every evaluation sees
+    the same starts, and a row reproduces a single env reset with
+    ``seed=seed + i``).  The policy is the model as a
+    :class:`~hppo.rl.policy.PPOController` (the model's current VecNormalize
+    observation statistics, its action held for ``action_repeat`` control
+    periods), inside :class:`~hppo.controllers.switching.SwitchedController`
+    when a balancer and rule are given (the hybrid).
 
-
-class PeriodicEval(BaseCallback):
-    """Deterministic evaluation every ``eval_every`` steps, logged as ``eval/...``.
+    The loop measures the state every control period, as ``hppo evaluate``
+    does; :class:`~hppo.envs.vector.BatchedVecEnv` with ``action_repeat > 1``
+    measures once per agent step, so under sensor noise the two draw
+    different noise for PPO alone (the hybrid env measures every period).
 
     Parameters
     ----------
-    make_env : callable
-        ``make_env(n) -> VecEnv`` builds the raw (un-normalised) evaluation env
-        with ``n`` rows; observations are normalised with the training
-        VecNormalize statistics at the time of each evaluation.
-    eval_every, episodes : int
-    max_steps : int
-        The task's episode length in steps.
+    plant : Plant
+    spec : TaskSpec
+        ``spec.action`` is the model's action space; the episodes run on the
+        continuous input the policy's actions map to.
+    disturbance : Disturbance
+    episodes : int
+        Number of episodes (>= 1), one batch row each.
     seed : int
-        Evaluation seed (fixed, so successive evaluations see the same starts).
-    best_folder : path, optional
-        Keep the model with the best evaluation so far there (success rate,
-        then mean return), as SB3's ``EvalCallback`` keeps ``best_model``: PPO
-        can get worse with more training, and the best evaluated policy is the
-        one to use.
-    meta : dict, optional
-        Metadata saved with the best model.
-    stop_when : callable, optional
-        ``stop_when(evaluation) -> bool``: stop training once an evaluation
-        passes it (see :func:`stop_when_at_least`); ``stopped`` then holds that
-        evaluation with its step count and the wall time since training began.
-    max_seconds : float, optional
-        Stop training after this much wall time (``stopped`` records it).
+    action_repeat : int
+        Control periods per PPO action, as in training.
+    balancer, rule : optional
+        The hybrid's balancer and switch rule (both or neither).
     """
 
     def __init__(
         self,
-        make_env: Callable[[int], VecEnv],
-        eval_every: int,
+        plant: Plant[Any],
+        spec: TaskSpec,
+        disturbance: Disturbance,
         episodes: int,
-        max_steps: int,
-        seed: int = 10_000,
-        best_folder: str | Path | None = None,
-        meta: dict[str, Any] | None = None,
-        stop_when: Callable[[dict[str, float]], bool] | None = None,
-        max_seconds: float | None = None,
+        seed: int,
+        *,
+        action_repeat: int = 1,
+        balancer: Controller | None = None,
+        rule: SwitchRule | None = None,
     ) -> None:
-        super().__init__()
-        self.stop_when = stop_when
-        self.max_seconds = max_seconds
-        self.stopped: dict[str, Any] | None = None
-        self._t0 = math.nan
-        self.best_folder = None if best_folder is None else Path(best_folder)
-        self.meta = dict(meta or {})
-        self.best: tuple[float, float] | None = None
-        self.make_env = make_env
-        self.eval_every = int(eval_every)
-        self.episodes = int(episodes)
-        self.max_steps = int(max_steps)
-        self.seed = seed
-        self._next = 0
-        self._env: VecEnv | None = None
-        self.history: list[dict[str, float]] = []
+        if (balancer is None) != (rule is None):
+            raise ValueError("give both balancer and rule (the hybrid) or neither")
+        self.plant = plant
+        self.spec = spec
+        self.seed = int(seed)
+        self.action_repeat = int(action_repeat)
+        self.balancer = balancer
+        self.rule = rule
+        task = Task(plant, dataclasses.replace(spec, action="continuous"))
+        self.batch = EpisodeBatch(plant, task, disturbance, int(episodes))
 
-    def _on_training_start(self) -> None:
-        self._t0 = time.perf_counter()
-        if self.eval_every > 0:
-            self._next = (self.num_timesteps // self.eval_every + 1) * self.eval_every
+    def controller(self, model: Any) -> Controller:
+        """The policy of ``model`` (with its VecNormalize, if any) as the evaluated controller."""
+        ppo = PPOController(self.plant, model, obs_norm=model.get_vec_normalize_env(),
+                            action=self.spec.action,
+                            meta={"action_repeat": self.action_repeat})  # fmt: skip
+        if self.balancer is None or self.rule is None:
+            return ppo
+        return SwitchedController(self.plant, ppo, self.balancer, self.rule)
 
-    def _on_step(self) -> bool:
-        wall = time.perf_counter() - self._t0
-        if self.max_seconds is not None and wall > self.max_seconds:
-            self.stopped = {"reason": "max_seconds", "env_steps": self.num_timesteps,
-                            "wall_time": wall}  # fmt: skip
-            return False
-        if self.eval_every > 0 and self.episodes > 0 and self.num_timesteps >= self._next:
-            self._next += self.eval_every
-            out = self.evaluate()
-            if self.stop_when is not None and self.stop_when(out):
-                self.stopped = {"reason": "stop_when", "env_steps": self.num_timesteps,
-                                "wall_time": time.perf_counter() - self._t0, **out}  # fmt: skip
-                return False
-        return True
+    def run(self, controller: Any) -> dict[str, float]:
+        """The ``eval/...`` metrics of ``controller`` over the seeded episodes.
 
-    def evaluate(self) -> dict[str, float]:
-        if self._env is None:
-            self._env = self.make_env(self.episodes)
-        norm = self.model.get_vec_normalize_env()
-
-        def predict(obs: np.ndarray) -> np.ndarray:
-            o = norm.normalize_obs(obs) if isinstance(norm, VecNormalize) else obs
-            a, _ = self.model.predict(o, deterministic=True)
-            return a  # type: ignore[no-any-return]
-
-        r = run_episodes(predict, self._env, self.max_steps, self.seed)
-        out = {
-            "eval/mean_return": float(np.mean(r["return"])),
-            "eval/success_rate": float(np.mean(r["success"])),
-            "eval/mean_length": float(np.mean(r["length"])),
-            "eval/max_verticality": float(np.mean(r["max_verticality"])),
-            "eval/switch_rate": float(np.mean(r["switched"])),
+        ``eval/mean_length`` is in agent steps (``action_repeat`` control
+        periods each, the last one possibly cut short by the episode's end);
+        a switch counts if the controller's first switch to the balancer
+        (``first_switch_step``) came before the episode ended.
+        """
+        batch, n = self.batch, self.batch.n
+        batch.rngs = [seeding.np_random(self.seed + i)[0] for i in range(n)]
+        batch.reset_rows(np.arange(n))
+        ends = run_episodes(batch, controller, batch.task.max_steps)
+        first = getattr(controller, "first_switch_step", None)
+        switched = np.zeros(n, bool) if first is None else (first >= 0) & (first < ends.steps)
+        agent_steps = -(-ends.steps // self.action_repeat)
+        return {
+            "eval/mean_return": float(np.mean(ends.returns)),
+            "eval/success_rate": float(np.mean(ends.success)),
+            "eval/mean_length": float(np.mean(agent_steps)),
+            "eval/max_verticality": float(np.mean(ends.max_verticality)),
+            "eval/switch_rate": float(np.mean(switched)),
         }
-        for k, v in out.items():
-            self.logger.record(k, v)
-        self.logger.dump(self.num_timesteps)
-        self.history.append({"env_steps": float(self.num_timesteps), **out})
-        score = (out["eval/success_rate"], out["eval/mean_return"])
-        if self.best_folder is not None and (self.best is None or score > self.best):
-            self.best = score
-            save_model(self.best_folder, self.model, {**self.meta, "best_eval": out})
-        return out
+
+    def __call__(self, model: Any) -> dict[str, float]:
+        """Evaluate ``model``'s current deterministic policy."""
+        return self.run(self.controller(model))
 
 
+#: What an evaluation reports (see :meth:`PolicyEvaluation.run`).
 EVAL_METRICS: tuple[str, ...] = (
     "eval/mean_return",
     "eval/success_rate",
@@ -333,17 +296,186 @@ EVAL_METRICS: tuple[str, ...] = (
 )
 
 
-def stop_when_at_least(metric: str, bar: float) -> Callable[[dict[str, float]], bool]:
-    """A ``stop_when`` predicate: the evaluation's ``metric`` is ``>= bar``.
+class EvalCallback(EventCallback):
+    """Evaluate every ``eval_every`` steps and log ``eval/...``, as SB3's ``EvalCallback``.
 
-    >>> stop_when_at_least("eval/mean_return", 475)({"eval/mean_return": 500.0})
-    True
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(model) -> {metric: value}`` with the :data:`EVAL_METRICS`
+        (e.g. a :class:`PolicyEvaluation`).
+    eval_every : int
+        Steps between evaluations; 0 = none during training (:meth:`evaluate`
+        can still be called, e.g. after it).
+    callback_on_new_best : BaseCallback, optional
+        Called (``on_step``) when an evaluation beats the best so far, by
+        success rate, then mean return (e.g. :class:`SaveBestModel`).
+    callback_after_eval : BaseCallback, optional
+        Called after every evaluation during training (e.g.
+        :class:`StopOnEvalMetric`); returning False stops training.
+
+    Attributes
+    ----------
+    last_eval : dict
+        The latest evaluation.
+    history : list of dict
+        Every evaluation with its ``env_steps``.
     """
-    if metric not in EVAL_METRICS:
-        raise ValueError(
-            f"stop_metric: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
-        )
-    return lambda out: bool(out[metric] >= bar)
+
+    def __init__(
+        self,
+        evaluate: Callable[[Any], dict[str, float]],
+        eval_every: int,
+        callback_on_new_best: BaseCallback | None = None,
+        callback_after_eval: BaseCallback | None = None,
+    ) -> None:
+        super().__init__(callback_after_eval)
+        self.evaluation = evaluate
+        self.eval_every = int(eval_every)
+        self.callback_on_new_best = callback_on_new_best
+        if callback_on_new_best is not None:
+            callback_on_new_best.parent = self
+        self.best: tuple[float, float] | None = None
+        self.last_eval: dict[str, float] = {}
+        self.history: list[dict[str, float]] = []
+        self._next = 0
+
+    def _init_callback(self) -> None:
+        if self.callback_on_new_best is not None:
+            self.callback_on_new_best.init_callback(self.model)
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        if self.eval_every > 0:
+            self._next = (self.num_timesteps // self.eval_every + 1) * self.eval_every
+
+    def _on_step(self) -> bool:
+        if self.eval_every <= 0 or self.num_timesteps < self._next:
+            return True
+        self._next += self.eval_every
+        return self.evaluate() and self._on_event()
+
+    def evaluate(self) -> bool:
+        """Evaluate now, log and record it; False if the new-best callback says stop."""
+        out = self.evaluation(self.model)
+        for k, v in out.items():
+            self.logger.record(k, v)
+        self.logger.dump(self.num_timesteps)
+        self.last_eval = out
+        self.history.append({"env_steps": float(self.num_timesteps), **out})
+        score = (out["eval/success_rate"], out["eval/mean_return"])
+        if self.best is not None and score <= self.best:
+            return True
+        self.best = score
+        return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
+
+
+class SaveBestModel(BaseCallback):
+    """On a new best evaluation, keep that model in ``folder`` (with ``best_eval`` in its meta).
+
+    PPO can get worse with more training, and the best evaluated policy is
+    the one to use (SB3's ``EvalCallback`` keeps ``best_model`` for this).
+    Child of an :class:`EvalCallback` (``callback_on_new_best``).
+    """
+
+    def __init__(self, folder: str | Path, meta: dict[str, Any]) -> None:
+        super().__init__()
+        self.folder = Path(folder)
+        self.meta = dict(meta)
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "SaveBestModel is an EvalCallback's child"
+        save_model(self.folder, self.model, {**self.meta, "best_eval": self.parent.last_eval})
+        return True
+
+
+class StopOnEvalMetric(BaseCallback):
+    """Stop training once an evaluation's ``metric`` is ``>= bar``.
+
+    Child of an :class:`EvalCallback` (``callback_after_eval``), as SB3's
+    ``StopTrainingOnRewardThreshold``.  ``stopped`` then holds ``reason:
+    "stop_when"``, the step count, the wall time since training began and
+    that evaluation.
+    """
+
+    def __init__(self, metric: str, bar: float) -> None:
+        super().__init__()
+        if metric not in EVAL_METRICS:
+            raise ValueError(
+                f"stop_metric: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
+            )
+        self.metric = metric
+        self.bar = float(bar)
+        self.stopped: dict[str, Any] | None = None
+        self._t0 = math.nan
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
+        out = self.parent.last_eval
+        if not out[self.metric] >= self.bar:
+            return True
+        self.stopped = {"reason": "stop_when", "env_steps": self.num_timesteps,
+                        "wall_time": time.perf_counter() - self._t0, **out}  # fmt: skip
+        return False
+
+
+class StopAfterSeconds(BaseCallback):
+    """Stop training after ``max_seconds`` of wall time; ``stopped`` then records it."""
+
+    def __init__(self, max_seconds: float) -> None:
+        super().__init__()
+        self.max_seconds = float(max_seconds)
+        self.stopped: dict[str, Any] | None = None
+        self._t0 = math.nan
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        wall = time.perf_counter() - self._t0
+        if wall <= self.max_seconds:
+            return True
+        self.stopped = {"reason": "max_seconds", "env_steps": self.num_timesteps,
+                        "wall_time": wall}  # fmt: skip
+        return False
+
+
+@dataclasses.dataclass
+class TrainCallbacks:
+    """The callbacks of one training run (those not in use are None)."""
+
+    episodes: EpisodeLogger
+    checkpoints: Checkpointer
+    time_limit: StopAfterSeconds | None = None
+    evaluation: EvalCallback | None = None
+
+    def all(self) -> list[BaseCallback]:
+        """In the order SB3 is to call them."""
+        cbs = [self.episodes, self.checkpoints, self.time_limit, self.evaluation]
+        return [c for c in cbs if c is not None]
+
+    @property
+    def stopped(self) -> dict[str, Any] | None:
+        """Why training stopped early (the time limit first), or None."""
+        rule = None if self.evaluation is None else self.evaluation.callback
+        for c in (self.time_limit, rule):
+            stopped = getattr(c, "stopped", None)
+            if stopped is not None:
+                return stopped  # type: ignore[no-any-return]
+        return None
+
+    def final_evaluation(self, trained: bool) -> dict[str, float]:
+        """The evaluation that stopped training, else (if ``trained``) one of the final model."""
+        stopped = self.stopped
+        if stopped is not None and stopped["reason"] == "stop_when":
+            return {k: v for k, v in stopped.items() if k.startswith("eval/")}
+        if self.evaluation is None or not trained:
+            return {}
+        self.evaluation.evaluate()
+        return self.evaluation.last_eval
 
 
 def save_model(
@@ -388,6 +520,19 @@ class Checkpointer(BaseCallback):
 
 def checkpoint_dir(folder: str | Path, steps: int) -> Path:
     return Path(folder) / f"step_{int(steps):010d}"
+
+
+def copy_curve(src: Path, dst: Path, max_steps: int) -> int:
+    """Copy the learning-curve rows with env_steps <= ``max_steps``; returns their count."""
+    if not src.is_file():
+        return 0
+    with src.open() as f:
+        rows = [r for r in csv.DictReader(f) if int(r["env_steps"]) <= max_steps]
+    with dst.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(CURVE_COLUMNS))
+        w.writeheader()
+        w.writerows(rows)
+    return len(rows)
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:

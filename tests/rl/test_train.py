@@ -12,13 +12,14 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
+from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError
 from hppo.experiments.train import episodes_to_converge, run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
-from hppo.rl.callbacks import CURVE_COLUMNS, run_episodes
+from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation
 from hppo.rl.policy import PPOController, load_controller
 
 
@@ -77,10 +78,10 @@ def test_saved_model_reloads_with_same_deterministic_actions(
     a, _ = ctrl.predict(obs)
     assert a.shape == (16, 1) and a.dtype == np.float32
     assert np.array_equal(a[:, 0], np.where(expected == 1, 1.0, -1.0))
-    # the final evaluation of the run, repeated with the reloaded controller
-    eval_env = BatchedVecEnv(4, plant=plant, task=spec)
-    r = run_episodes(ctrl.predict_native, eval_env, 500, seed=10_000)
-    assert float(np.mean(r["return"])) == pytest.approx(result["last_eval"]["eval/mean_return"])
+    # the final evaluation of the run (4 episodes, seed 0 + 10000), repeated with the reloaded
+    # controller: the same numbers
+    evaluation = PolicyEvaluation(plant, spec, make_disturbance("none"), 4, seed=10_000)
+    assert evaluation.run(ctrl) == result["last_eval"]
     # a run folder works as well as the .zip
     again = load_controller(plant, spec, {"name": "ppo"}, run)
     assert np.array_equal(again.predict(obs)[0], a)  # type: ignore[union-attr]
