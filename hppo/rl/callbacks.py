@@ -389,7 +389,28 @@ class SaveBestModel(BaseCallback):
         return True
 
 
-class StopOnEvalMetric(BaseCallback):
+class _Stopper(BaseCallback):
+    """A callback that stops training and records why in ``stopped`` (None until then)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stopped: dict[str, Any] | None = None
+        self._t0 = math.nan
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _wall(self) -> float:
+        """Wall time since training began [s]."""
+        return time.perf_counter() - self._t0
+
+    def _stop(self, reason: str, wall: float, **extra: Any) -> bool:
+        self.stopped = {"reason": reason, "env_steps": self.num_timesteps, "wall_time": wall,
+                        **extra}  # fmt: skip
+        return False
+
+
+class StopOnEvalMetric(_Stopper):
     """Stop training once an evaluation's ``metric`` is ``>= bar``.
 
     Child of an :class:`EvalCallback` (``callback_after_eval``), as SB3's
@@ -406,41 +427,25 @@ class StopOnEvalMetric(BaseCallback):
             )
         self.metric = metric
         self.bar = float(bar)
-        self.stopped: dict[str, Any] | None = None
-        self._t0 = math.nan
-
-    def _on_training_start(self) -> None:
-        self._t0 = time.perf_counter()
 
     def _on_step(self) -> bool:
         assert isinstance(self.parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
         out = self.parent.last_eval
         if not out[self.metric] >= self.bar:
             return True
-        self.stopped = {"reason": "stop_when", "env_steps": self.num_timesteps,
-                        "wall_time": time.perf_counter() - self._t0, **out}  # fmt: skip
-        return False
+        return self._stop("stop_when", self._wall(), **out)
 
 
-class StopAfterSeconds(BaseCallback):
+class StopAfterSeconds(_Stopper):
     """Stop training after ``max_seconds`` of wall time; ``stopped`` then records it."""
 
     def __init__(self, max_seconds: float) -> None:
         super().__init__()
         self.max_seconds = float(max_seconds)
-        self.stopped: dict[str, Any] | None = None
-        self._t0 = math.nan
-
-    def _on_training_start(self) -> None:
-        self._t0 = time.perf_counter()
 
     def _on_step(self) -> bool:
-        wall = time.perf_counter() - self._t0
-        if wall <= self.max_seconds:
-            return True
-        self.stopped = {"reason": "max_seconds", "env_steps": self.num_timesteps,
-                        "wall_time": wall}  # fmt: skip
-        return False
+        wall = self._wall()
+        return wall <= self.max_seconds or self._stop("max_seconds", wall)
 
 
 @dataclasses.dataclass

@@ -16,6 +16,7 @@ from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError
+from hppo.experiments.config import ExperimentConfig
 from hppo.experiments.train import episodes_to_converge, run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
@@ -231,3 +232,10 @@ def test_linear_schedule_decays_lr_and_clip_over_the_budget(make_cfg: Any, tmp_p
     assert model.clip_range(0.5) == pytest.approx(0.15)
     with pytest.raises(ConfigError, match="schedule must be one of"):
         run_train(make_cfg(ppo={"preset": "paper", "schedule": "cosine"}), tmp_path / "bad")
+
+
+def test_a_missing_key_takes_the_schema_default(make_cfg: Any, tmp_path: Path) -> None:
+    cfg = make_cfg(total_steps=512, checkpoint_every=0, eval_episodes=0)
+    del cfg.experiment["n_envs"]
+    run_train(cfg, tmp_path / "d")
+    assert PPO.load(tmp_path / "d" / "model.zip").n_envs == ExperimentConfig.n_envs
