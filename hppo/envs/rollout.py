@@ -21,10 +21,40 @@ import dataclasses
 from typing import Any, Protocol
 
 import numpy as np
+from gymnasium.utils import seeding
 
+from hppo.disturbances.base import Disturbance
 from hppo.envs.core import EpisodeBatch
-from hppo.envs.tasks import END_REASONS
+from hppo.envs.tasks import END_REASONS, Task, TaskSpec
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
+
+
+def evaluation_batch(
+    plant: Plant[Any], spec: TaskSpec, disturbance: Disturbance, episodes: int
+) -> EpisodeBatch:
+    """``episodes`` rows of the task for controllers' ``predict``, on continuous inputs.
+
+    Every controller's ``predict`` returns the normalised input ``u / limit``
+    (a discrete policy's push left/right is -1/+1), so the episodes run on
+    the continuous input: the same physical forces as the discrete action space.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    task = Task(plant, dataclasses.replace(spec, action="continuous"))
+    return EpisodeBatch(plant, task, disturbance, int(episodes))
+
+
+def seed_rows(batch: EpisodeBatch, seed: int, start_states: FloatArray | None = None) -> None:
+    """New episodes in every row, row ``i`` drawing from ``seeding.np_random(seed + i)``.
+
+    So row ``i`` reproduces a single :class:`~hppo.envs.env.HppoEnv` reset with
+    ``seed=seed + i``.  ``start_states`` (4,) or (n, 4) replace the task's draw
+    (the disturbance's ``reset_rows`` still applies, e.g. ``random_init``).
+    """
+    batch.rngs = [seeding.np_random(seed + i)[0] for i in range(batch.n)]
+    start = None if start_states is None else np.asarray(start_states, dtype=np.float64)
+    batch.reset_rows(np.arange(batch.n), start)
 
 
 class Recorder(Protocol):
@@ -81,7 +111,8 @@ def run_episodes(
     Parameters
     ----------
     batch : EpisodeBatch
-        Reset by the caller (its rows' generators and start states set).
+        Reset by the caller (its rows' generators and start states set, e.g.
+        by :func:`seed_rows`).
     controller : SB3-style policy
         ``predict(obs, state, episode_start, deterministic)`` on the
         *measured* observations; its ``mode`` attribute (per row), when it

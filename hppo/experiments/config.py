@@ -76,8 +76,8 @@ class TrainConfig:
     eval_episodes: int = 8  #: 0 = no evaluation
     resume: Optional[str] = None  #: an earlier train run folder
     shaping: bool = True  #: hybrid: reward hand-overs the balancer then holds
-    shaping_bonus: float = 10.0  #: hybrid, reward units
-    shaping_lookahead: float = 2.0  #: hybrid, [s]
+    shaping_bonus: Optional[float] = None  #: hybrid, reward units (HybridVecEnv's default)
+    shaping_lookahead: Optional[float] = None  #: hybrid, [s] (HybridVecEnv's default)
     progress: bool = True  #: tqdm progress bar
     #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
     stop_metric: Optional[str] = None

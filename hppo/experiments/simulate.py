@@ -14,12 +14,11 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from hppo.disturbances import Combined, Disturbance, Impulse
 from hppo.envs.core import EpisodeBatch
-from hppo.envs.rollout import run_episodes
-from hppo.envs.tasks import Task, TaskSpec
+from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
+from hppo.envs.tasks import TaskSpec
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
@@ -163,18 +162,11 @@ def simulate(
         Start states instead of the task's draw (the disturbance's
         ``reset_rows`` still applies, e.g. ``random_init``).
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
     if record < 0:
         raise ValueError(f"record must be >= 0, got {record}")
-    # Every controller's predict returns the normalised input u / limit (a discrete
-    # policy's push left/right is -1/+1), so the episodes run on the continuous
-    # input: the same physical forces as the discrete action space.
-    task = Task(plant, dataclasses.replace(task_spec, action="continuous"))
-    batch = EpisodeBatch(plant, task, disturbance, episodes)
-    batch.rngs = [seeding.np_random(seed + i)[0] for i in range(episodes)]
-    start = None if start_states is None else np.asarray(start_states, float)
-    batch.reset_rows(np.arange(episodes), start)
+    batch = evaluation_batch(plant, task_spec, disturbance, episodes)
+    seed_rows(batch, seed, start_states)
+    task = batch.task
     rec = _Record(plant, episodes, task.max_steps + 1, record)
     ends = run_episodes(batch, controller, task.max_steps, recorder=rec)
     return EvalResult(

@@ -12,13 +12,15 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
+from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError, load_controller
+from hppo.experiments.config import ExperimentConfig
 from hppo.experiments.train import episodes_to_converge, run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
-from hppo.rl.callbacks import CURVE_COLUMNS, run_episodes
+from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation
 from hppo.rl.policy import PPOController
 
 
@@ -77,10 +79,10 @@ def test_saved_model_reloads_with_same_deterministic_actions(
     a, _ = ctrl.predict(obs)
     assert a.shape == (16, 1) and a.dtype == np.float32
     assert np.array_equal(a[:, 0], np.where(expected == 1, 1.0, -1.0))
-    # the final evaluation of the run, repeated with the reloaded controller
-    eval_env = BatchedVecEnv(4, plant=plant, task=spec)
-    r = run_episodes(ctrl.predict_native, eval_env, 500, seed=10_000)
-    assert float(np.mean(r["return"])) == pytest.approx(result["last_eval"]["eval/mean_return"])
+    # the final evaluation of the run (4 episodes, seed 0 + 10000), repeated with the reloaded
+    # controller: the same numbers
+    evaluation = PolicyEvaluation(plant, spec, make_disturbance("none"), 4, seed=10_000)
+    assert evaluation.run(ctrl) == result["last_eval"]
     # a run folder works as well as the .zip
     again = load_controller(plant, spec, {"name": "ppo"}, run)
     assert np.array_equal(again.predict(obs)[0], a)  # type: ignore[union-attr]
@@ -230,3 +232,10 @@ def test_linear_schedule_decays_lr_and_clip_over_the_budget(make_cfg: Any, tmp_p
     assert model.clip_range(0.5) == pytest.approx(0.15)
     with pytest.raises(ConfigError, match="schedule must be one of"):
         run_train(make_cfg(ppo={"preset": "paper", "schedule": "cosine"}), tmp_path / "bad")
+
+
+def test_a_missing_key_takes_the_schema_default(make_cfg: Any, tmp_path: Path) -> None:
+    cfg = make_cfg(total_steps=512, checkpoint_every=0, eval_episodes=0)
+    del cfg.experiment["n_envs"]
+    run_train(cfg, tmp_path / "d")
+    assert PPO.load(tmp_path / "d" / "model.zip").n_envs == ExperimentConfig.n_envs
