@@ -194,8 +194,8 @@ class EnvFactory:
         self.hybrid = self.ctrl["name"] == "hybrid"
         self.shaping = bool(_get(cfg, "shaping"))
         #: HybridVecEnv's bonus / lookahead, when the config sets them (else its defaults)
-        self.shaping_kw = {k: float(v) for k, v in (("bonus", _get(cfg, "shaping_bonus")),
-                           ("lookahead", _get(cfg, "shaping_lookahead"))) if v is not None}  # fmt: skip
+        given = {"bonus": _get(cfg, "shaping_bonus"), "lookahead": _get(cfg, "shaping_lookahead")}
+        self.shaping_kw = {k: float(v) for k, v in given.items() if v is not None}
         self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat"))
 
     def balancer(self) -> Controller:
