@@ -7,6 +7,7 @@ and writes the report's text about what ran from the objects' own
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from pathlib import Path
@@ -42,10 +43,31 @@ def _success_bar(tasks: dict[str, Any]) -> str:
     return f"episodes meeting the task's bar ({'; '.join(parts)}), {METHOD_NAMES['wilson']} CI"
 
 
-def _facts(ran: dict[str, Any]) -> dict[str, Any]:
+def convergence_rule(plant: str, models: Models, protocol: dict[str, Any]) -> dict[str, Any]:
+    """The convergence bar the training runs applied (``converge_metric`` of a summary)."""
+    name = "convergence" if plant == "cartpole" else "main"
+    for (pl, _, pr, _), folder in sorted(models.items(), key=str):
+        if (pl, pr) == (plant, name):
+            rule = json.loads((folder / "train_summary.json").read_text())["converge_metric"]
+            return {**rule, "protocol": protocol[name]}
+    return {"column": "return", "bar": np.nan, "window": 0, "protocol": protocol[name]}
+
+
+def _convergence_text(rule: dict[str, Any]) -> str:
+    what = "return" if rule["column"] == "return" else f"episode's {rule['column']}"
+    p = rule["protocol"]
+    op = ">=" if rule["column"] == "return" else ">"
+    return (f"training episodes until the {rule['window']}-episode rolling mean {what} is "
+            f"{op} {rule['bar']:g} ({p['task']} task, {p['preset']} preset, "
+            f"{p['action']} actions); "
+            "median over seeds, a seed that never gets there counting as infinite")  # fmt: skip
+
+
+def _facts(ran: dict[str, Any], rule: dict[str, Any]) -> dict[str, Any]:
     """What the row definitions quote, from the objects that ran."""
     imp = ran["scenarios"].get("impulse")
     return {
+        "convergence": _convergence_text(rule),
         "success": _success_bar(ran["tasks"]),
         "impulse": describe_text(imp) if imp else "no push",
         "dt": f"{ran['plant'].dt:g}",
@@ -80,11 +102,9 @@ def _first(records: dict[str, EvalResult], plant: str, scenario: str) -> pd.Data
 
 
 def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
-             ran: dict[str, Any], protocol: dict[str, Any],
+             ran: dict[str, Any], rule: dict[str, Any],
              gif_seconds: float) -> list[str]:  # fmt: skip
-    conv = protocol["convergence" if plant == "cartpole" else "main"]
-    col = "return" if plant == "cartpole" else "max_verticality"
-    bar = 475.0 if col == "return" else 0.9
+    conv, col, bar = rule["protocol"], str(rule["column"]), float(rule["bar"])
     written = []
     curves = _curves(plant, models)
     if not curves.empty:
@@ -92,8 +112,8 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
             curves, col, bar, paper.LABELS, out / f"{plant}_learning_curves.png",
             title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
                   f"{conv['action']} actions)",
-            ylabel="return (20-episode mean)" if col == "return"
-            else "max verticality (20-episode mean) [1]"))  # fmt: skip
+            window=max(1, int(rule["window"])),
+            ylabel=f"{col.replace('_', ' ')} ({rule['window']}-episode mean)"))  # fmt: skip
     angle = "theta1" if plant == "acrobot" else "theta"
     starts = {c: " (from hanging)" if c in paper.SWINGING else " (from near upright)"
               for c in paper.CONTROLLERS}  # fmt: skip
@@ -176,20 +196,21 @@ def write_compare_outputs(
                             not_applicable=na)  # fmt: skip
         tables[plant] = table
         caption = (f"Table {n} ({plant}, {protocols[plant]['main']['preset']} preset): "
-                   f"{seeds} seeds x {episodes_per_cell} episodes; success rates with the "
+                   f"{seeds} seed(s) x {episodes_per_cell} episodes; success rates with the "
                    f"{METHOD_NAMES['wilson']} 95 % CI, other metrics mean [95 % CI, "
                    f"{METHOD_NAMES['bootstrap']}]; the paper's claim beside.")  # fmt: skip
         write_csv(table, run_dir / f"table{n}.csv")
         write_text(run_dir / f"table{n}.md", f"{caption}\n\n" + markdown_table(table))
         write_text(run_dir / f"table{n}.tex", latex_table(table, caption))
-        defs = "\n".join(f"- **{m}** [{u}]: {d}"
-                         for m, u, d in paper.definitions(plant, _facts(ran[plant])))  # fmt: skip
+        rule = convergence_rule(plant, models, protocols[plant])
+        facts = _facts(ran[plant], rule)
+        defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
                    _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
     for plant in plants:
-        names = _figures(run_dir, plant, records, models, ran[plant], protocols[plant],
-                         gif_seconds)  # fmt: skip
+        rule = convergence_rule(plant, models, protocols[plant])
+        names = _figures(run_dir, plant, records, models, ran[plant], rule, gif_seconds)
         report.append(f"\n## Figures: {plant}\n")
         report += [f"![{f}]({f})\n" for f in names]
     report.append(f"\nWall time: {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores.\n")

@@ -51,10 +51,7 @@ PAPER: dict[tuple[str, str, str], str] = {
 #: rows of each table: (metric, scenarios it is reported for, unit, definition template)
 ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "cartpole": [
-        ("convergence_episodes", ("-",), "episodes",
-         "training episodes until the 20-episode rolling mean return >= 475 of 500 "
-         "(Gym balance task: gymnasium preset, discrete push left/right); median over "
-         "seeds, a seed that never gets there counting as infinite"),
+        ("convergence_episodes", ("-",), "episodes", "{convergence}"),
         ("success", SCENARIOS, "%", "{success}"),
         ("rms_angle_error_deg", SCENARIOS, "deg",
          "RMS wrapped angle error over the balanced part (after the switch for switching "
@@ -67,9 +64,7 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
         ("mean_abs_u", ("none",), "N", "mean |F| over the episode"),
     ],
     "acrobot": [
-        ("convergence_episodes", ("-",), "episodes",
-         "training episodes until the 20-episode rolling mean of each episode's max "
-         "verticality passes 0.9 (the SPEC's swing-up episodes); median over seeds"),
+        ("convergence_episodes", ("-",), "episodes", "{convergence}"),
         ("success", SCENARIOS, "%", "{success}"),
         ("verticality_score", SCENARIOS, "1",
          "mean verticality (-cos th1 - cos(th1 + th2))/2 over the balanced part"),
