@@ -18,7 +18,7 @@ from hppo.disturbances.base import Disturbance
 from hppo.envs import stepping
 from hppo.envs.tasks import Task
 from hppo.plants import kernels
-from hppo.plants.base import Plant, StepArgs
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
 #: observations are clipped to +-OBS_BOUND (cos/sin never get there; rates only if diverging)
@@ -71,18 +71,27 @@ class EpisodeBatch:
         disturbance.bind(plant, n)
         self.discrete = task.spec.action == "discrete"
         self._table = np.asarray(DISCRETE_INPUTS[plant.name]) * plant.input_limit
-        self.x = np.tile(task.start_state, (n, 1))
-        self.t = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.u = np.zeros(n)
-        self.hold_ok = np.ones(n, dtype=bool)
-        self.vert = plant.verticality(self.x)
-        self.max_vert = self.vert.copy()
+        x = np.tile(task.start_state, (n, 1))
+        vert = plant.verticality(x)
+        #: every row's episode so far; the compiled loops update these arrays in place
+        self.state = stepping.EpisodeState(
+            x=x, t=np.zeros(n), steps=np.zeros(n, dtype=np.int64), u=np.zeros(n),
+            hold_ok=np.ones(n, dtype=bool), verticality=vert, max_verticality=vert.copy(),
+        )  # fmt: skip
         hooks = disturbance.overridden_hooks()
         self._passive = not (self.RESTART_HOOKS & hooks)
         # the plant's step arguments, if no disturbance changes the parameters
-        self._fixed_args = None if "params" in hooks else plant.step_args(n)
+        self._fixed_args = None if "params" in hooks else tuple(plant.step_args(n))
         self.rngs = [np.random.default_rng() for _ in range(n)]
+
+    # the episode state by name (the arrays of :attr:`state`, changed in place, never rebound)
+    x = property(lambda self: self.state.x, doc="true states (n, 4)")
+    t = property(lambda self: self.state.t, doc="time since each episode's start (n,) [s]")
+    steps = property(lambda self: self.state.steps, doc="control periods since the start (n,)")
+    u = property(lambda self: self.state.u, doc="the input applied last (n,)")
+    hold_ok = property(lambda self: self.state.hold_ok, doc="success window met so far (n,)")
+    vert = property(lambda self: self.state.verticality, doc="verticality (n,)")
+    max_vert = property(lambda self: self.state.max_verticality, doc="episode's highest (n,)")
 
     @property
     def rngs(self) -> tuple[np.random.Generator, ...]:
@@ -138,8 +147,7 @@ class EpisodeBatch:
             if not np.all(np.isfinite(x0)):
                 raise ValueError(f"start state must be finite, got {x0}")
         x0 = np.ascontiguousarray(self.disturbance.reset_rows(rows, x0, rngs), dtype=np.float64)
-        stepping.start_rows(self.plant.kernel, rows, x0, self.x, self.t, self.steps, self.u,
-                            self.hold_ok, self.vert, self.max_vert)  # fmt: skip
+        stepping.start_rows(self.plant.kernel, rows, x0, tuple(self.state))
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Observations float32 of the *measured* states, of all rows or of ``rows``.
@@ -168,14 +176,10 @@ class EpisodeBatch:
         u = self.disturbance.actuate(u_cmd, self.rngs)  # clipped to the input limit below
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
         args = self._step_args(self.disturbance.force(self.t))
-        task, rows = self.task, stepping.ALL if active is None else active
-        out = stepping.advance_rows(
-            self.plant.kernel, task.kernel_id, self.x, self.u, u, rows, *args, task.constants,
-            self.steps, self.hold_ok, self.vert, self.max_vert, task.max_steps, task.hold_from,
-        )  # fmt: skip
-        self.x, self.u, self.vert, reward, terminated, truncated, reason, success = out
-        self.t = self.steps * self.plant.dt  # type: ignore[assignment]
-        return reward, terminated, truncated, reason, success
+        rows = stepping.ALL if active is None else active
+        return stepping.advance_rows(  # type: ignore[no-any-return]
+            args, tuple(self.task.constants), tuple(self.state), u, rows
+        )
 
     def step_restart(
         self, actions: Any, repeat: int = 1
@@ -186,7 +190,7 @@ class EpisodeBatch:
         one (start state drawn from their generator, as :meth:`reset_rows`).
         Returns the observations after the resets (n, d) float32, rewards
         (n,) float32, done (n,), the rows that ended (k,), their last
-        observations (k, d) and their episode ends (k, 11), columns
+        observations (k, d) and their episode ends (k, len(ENDED)), columns
         :data:`hppo.envs.stepping.ENDED`.
         """
         if not self.can_restart:
@@ -197,19 +201,19 @@ class EpisodeBatch:
         draw = self._draw
         assert draw is not None  # can_restart checked it
         u = self.inputs(actions)
-        task = self.task
         return stepping.advance_restart(  # type: ignore[no-any-return]
-            self.plant.kernel, task.kernel_id, self.x, self.u, u, *self._step_args(None),
-            task.constants, self.steps, self.t, self.hold_ok, self.vert, self.max_vert,
-            task.max_steps, task.hold_from, repeat, draw, self._states,
-            task.spec.start_spread, task.start_state, OBS_BOUND,
+            self._step_args(None), tuple(self.task.constants), tuple(self.state), u, repeat,
+            draw, self._states, OBS_BOUND,
         )  # fmt: skip
 
-    def _step_args(self, w: FloatArray | None) -> StepArgs:
-        """The plant's step arguments under the disturbance (cached when nothing varies)."""
+    def _step_args(self, w: FloatArray | None) -> tuple[Any, ...]:
+        """The plant's step arguments under the disturbance, as a plain tuple for compiled code.
+
+        Cached when nothing varies.
+        """
         if w is None and self._fixed_args is not None:
             return self._fixed_args
-        return self.plant.step_args(self.n, self.disturbance.params(), w)
+        return tuple(self.plant.step_args(self.n, self.disturbance.params(), w))
 
     def row_info(self, i: int) -> dict[str, Any]:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""

@@ -7,10 +7,14 @@ time limit and the bookkeeping of each episode.  :func:`advance_restart` does
 the same for a whole vector-env step — ``repeat`` periods, then the copies
 whose episode ended start a new one, drawing their start state from their own
 generator, and every copy is observed — so that a step of a vector env
-without a disturbance is one compiled call instead of a chain of numpy calls
-(profiled: 78 us per step of 64 cart-poles, of which 5 us were physics;
-now 19 us, about half of it this loop and half the per-copy info dicts and
-call glue the SB3 VecEnv contract needs).
+without a disturbance is one compiled call.
+
+Each takes three records, as plain tuples (see :mod:`hppo.plants.kernels`):
+the plant's :class:`~hppo.plants.kernels.StepArgs`, the task's
+:class:`~hppo.envs.tasks.TaskConstants` and the batch's
+:class:`EpisodeState`, whose arrays are updated in place.  The episodes that
+end in a vector-env step come back as rows of a matrix whose columns are the
+fields of :class:`EpisodeEnd` (:data:`ENDED`).
 
 Start states are drawn as :meth:`hppo.envs.tasks.Task.initial_states` draws
 them, ``rng.uniform(-spread, spread, size=4)``, through the generators' own
@@ -21,26 +25,91 @@ states after, are exactly those of the numpy call.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from hppo.envs.tasks import END_REASONS, TASKS, evaluate_row
+from hppo.envs.tasks import (
+    BALANCE,
+    NON_FINITE,
+    RUNNING,
+    SWINGUP_BALANCE,
+    SWUNG_UP,
+    TIME_LIMIT,
+    TaskConstants,
+    evaluate_row,
+)
 from hppo.plants import kernels
+from hppo.plants.kernels import StepArgs
 from hppo.types import FloatArray
 
-_NON_FINITE = END_REASONS.index("non_finite")
-_TIME_LIMIT = END_REASONS.index("time_limit")
-_SWUNG_UP = END_REASONS.index("swung_up")
-_BALANCE, _SWINGUP_BALANCE = TASKS.index("balance"), TASKS.index("swingup_balance")
-#: columns of the episode ends :func:`advance_restart` returns (truncated: by the time limit)
-ENDED = ("truncated", "reason", "success", "x0", "x1", "x2", "x3", "input", "time",
-         "verticality", "max_verticality")  # fmt: skip
+
+class EpisodeState(NamedTuple):
+    """Every row's episode so far: (n, ...) arrays, updated in place by the compiled loops."""
+
+    #: true states (n, 4)
+    x: FloatArray
+    #: time since the episode's start [s]
+    t: FloatArray
+    #: control periods since the episode's start
+    steps: np.ndarray
+    #: the input applied in the last period (clipped to the limit)
+    u: FloatArray
+    #: swingup_balance: every state of the success window so far met the bar
+    hold_ok: np.ndarray
+    verticality: FloatArray
+    #: the episode's highest verticality so far
+    max_verticality: FloatArray
+
+
+class EpisodeEnd(NamedTuple):
+    """One episode's end, as a row of the matrix :func:`advance_restart` returns (floats)."""
+
+    #: 1 if ended by the time limit, else 0
+    truncated: float
+    #: index into END_REASONS
+    reason: float
+    #: 1 if the task's bar was met, else 0
+    success: float
+    #: the last true state
+    x0: float
+    x1: float
+    x2: float
+    x3: float
+    input: float
+    time: float
+    verticality: float
+    max_verticality: float
+
+
+#: columns of the episode ends :func:`advance_restart` returns
+ENDED: tuple[str, ...] = EpisodeEnd._fields
+#: the columns of the last true state
+END_STATE = slice(ENDED.index("x0"), ENDED.index("x3") + 1)
 ALL = np.zeros(0, dtype=np.bool_)  #: ``active`` meaning "every row"
+#: rewards, terminated, truncated, end reasons, is_success (n,) each
+_Rows = tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 _Restart = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, FloatArray]
+
+
+class _Period(NamedTuple):
+    """One control period of one row: new state, step count, hold flag, the task's verdict."""
+
+    s0: float
+    s1: float
+    s2: float
+    s3: float
+    step: int
+    hold_ok: bool
+    reward: float
+    terminated: bool
+    truncated: bool
+    reason: int
+    success: bool
+    verticality: float
 
 
 @intrinsic
@@ -48,9 +117,8 @@ def next_double(typingctx: Any, fn: Any, state: Any) -> Any:  # pragma: no cover
     """``fn(state)`` for a C ``double (*fn)(void *)`` at address ``fn`` (int64 addresses).
 
     NumPy's ``BitGenerator.ctypes.next_double`` on ``state_address``: the
-    generator's next double in [0, 1), advancing its state.  A raw call (a
-    ctypes function argument would cost some 3 us of pointer unboxing per
-    call).
+    generator's next double in [0, 1), advancing its state.  A raw call on
+    integer addresses, so numba unboxes no ctypes function pointer.
     """
     sig = types.float64(types.int64, types.int64)
 
@@ -65,154 +133,143 @@ def next_double(typingctx: Any, fn: Any, state: Any) -> Any:  # pragma: no cover
 
 @njit(cache=True, inline="always")
 def _period(
-    kind: int, task: int, s0: float, s1: float, s2: float, s3: float, ui: float, P: FloatArray,
-    row: int, w0: float, w1: float, dt: float, substeps: int, euler: bool,
-    lim: tuple[bool, float, float], c: FloatArray, step: int, hold_ok: bool, max_steps: int,
-    hold_from: float,
-) -> tuple[float, float, float, float, int, bool, float, bool, bool, int, bool, float]:  # fmt: skip
-    """One control period of one row: new state, step count, hold flag, and the task's verdict.
+    a: StepArgs, c: TaskConstants, i: int, s0: float, s1: float, s2: float, s3: float, ui: float,
+    step: int, hold_ok: bool,
+) -> _Period:  # fmt: skip
+    """One control period of row ``i`` from state ``s0..s3`` with input ``ui``.
 
-    Returns ``s0..s3, step, hold_ok, reward, terminated, truncated, reason,
-    success, verticality``.  A step that is not finite keeps the state and
-    ends the episode ``non_finite`` with reward 0.
+    A step that is not finite keeps the state and ends the episode
+    ``non_finite`` with reward 0.
     """
-    a0, a1, a2, a3 = kernels.advance(
-        kind, s0, s1, s2, s3, ui, P, row, w0, w1, dt, substeps, euler, lim[0], lim[1], lim[2]
-    )
-    finite = np.isfinite(a0) and np.isfinite(a1) and np.isfinite(a2) and np.isfinite(a3)
+    n0, n1, n2, n3 = kernels.advance(a, i, s0, s1, s2, s3, ui)
+    finite = np.isfinite(n0) and np.isfinite(n1) and np.isfinite(n2) and np.isfinite(n3)
     if finite:
-        s0, s1, s2, s3 = a0, a1, a2, a3
+        s0, s1, s2, s3 = n0, n1, n2, n3
     step += 1
-    r, why, holding, v = evaluate_row(kind, task, s0, s1, s2, s3, ui, c)
+    ev = evaluate_row(a.kind, c, s0, s1, s2, s3, ui)
+    r, why = ev.reward, ev.reason
     if not finite or not np.isfinite(r):
-        why, r = _NON_FINITE, 0.0
-    te = why > 0
-    tr = step >= max_steps and not te
+        why, r = NON_FINITE, 0.0
+    te = why != RUNNING
+    tr = step >= c.max_steps and not te
     if tr:
-        why = _TIME_LIMIT
-    if task == _SWINGUP_BALANCE:
-        hold_ok = hold_ok and (step * dt < hold_from - 1e-9 or holding)
+        why = TIME_LIMIT
+    if c.task == SWINGUP_BALANCE:
+        hold_ok = hold_ok and (step * a.dt < c.hold_from - 1e-9 or ev.holding)
         ok = tr and hold_ok
-    elif task == _BALANCE:
+    elif c.task == BALANCE:
         ok = tr
     else:
-        ok = why == _SWUNG_UP
-    return s0, s1, s2, s3, step, hold_ok, r, te, tr, why, ok, v
+        ok = why == SWUNG_UP
+    return _Period(
+        s0=s0, s1=s1, s2=s2, s3=s3, step=step, hold_ok=hold_ok, reward=r, terminated=te,
+        truncated=tr, reason=why, success=ok, verticality=ev.verticality,
+    )  # fmt: skip
 
 
 @njit(cache=True)
 def advance_rows(
-    kind: int, task: int, x: FloatArray, u_prev: FloatArray, u: FloatArray, active: np.ndarray,
-    P: FloatArray, W: FloatArray, has_w: bool, dt: float, substeps: int, euler: bool,
-    vlim: FloatArray, c: FloatArray, steps: np.ndarray, hold_ok: np.ndarray,
-    vert_prev: FloatArray, max_vert: FloatArray, max_steps: int, hold_from: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray, np.ndarray, np.ndarray,
-           np.ndarray]:  # fmt: skip  # pragma: no cover - compiled
+    step_args: tuple[Any, ...], task: tuple[Any, ...], state: tuple[Any, ...], u: FloatArray,
+    active: np.ndarray,
+) -> _Rows:  # fmt: skip  # pragma: no cover - compiled
     """One control period of every row (or, if ``active`` is not empty, of the active ones).
 
-    Input ``u`` (n,) is clipped to the input limit ``c[1]`` (the task's
-    constants, :attr:`hppo.envs.tasks.Task.constants`); ``P``, ``W``,
-    ``has_w``, ``dt``, ``substeps``, ``euler``, ``vlim`` as
-    :func:`hppo.plants.kernels.step`.  ``steps``, ``hold_ok`` and
-    ``max_vert`` are updated in place.  Returns the new states, inputs and
-    verticality (inactive rows keep theirs: ``x``, ``u_prev``,
-    ``vert_prev``), then rewards, terminated, truncated, end reasons and
-    is_success; inactive rows report reward 0 and no episode end.
+    ``step_args``, ``task``, ``state``: a :class:`~hppo.plants.kernels.StepArgs`,
+    :class:`~hppo.envs.tasks.TaskConstants` and :class:`EpisodeState`.  Input
+    ``u`` (n,) is clipped to the task's input limit.  The state is updated in
+    place (inactive rows keep theirs).  Returns rewards, terminated,
+    truncated, end reasons and is_success; inactive rows report reward 0 and
+    no episode end.
     """
-    n = x.shape[0]
-    nx = x.copy()
-    un = u_prev.copy()
-    vert = vert_prev.copy()
+    a, c, s = StepArgs(*step_args), TaskConstants(*task), EpisodeState(*state)
+    n = s.x.shape[0]
     reward = np.zeros(n)
     terminated = np.zeros(n, dtype=np.bool_)
     truncated = np.zeros(n, dtype=np.bool_)
     reason = np.zeros(n, dtype=np.int64)
     success = np.zeros(n, dtype=np.bool_)
-    per_row = P.shape[0] > 1
-    lim = kernels.rate_limits(vlim)
     everyone = active.shape[0] == 0
+    x = s.x
     for i in range(n):
         if not (everyone or active[i]):
             continue
-        ui = kernels.clamp(u[i], c[1])
-        row = i if per_row else 0
-        w0, w1 = (W[i, 0], W[i, 1]) if has_w else (0.0, 0.0)
-        (nx[i, 0], nx[i, 1], nx[i, 2], nx[i, 3], steps[i], hold_ok[i], reward[i], terminated[i],
-         truncated[i], reason[i], success[i], vert[i]) = _period(
-            kind, task, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, P, row, w0, w1, dt, substeps, euler,
-            lim, c, steps[i], hold_ok[i], max_steps, hold_from,
-        )  # fmt: skip
-        un[i] = ui
-        max_vert[i] = max(max_vert[i], vert[i])
-    return nx, un, vert, reward, terminated, truncated, reason, success
+        ui = kernels.clamp(u[i], c.input_limit)
+        p = _period(a, c, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, s.steps[i], s.hold_ok[i])
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3] = p.s0, p.s1, p.s2, p.s3
+        s.steps[i], s.t[i], s.u[i], s.hold_ok[i] = p.step, p.step * a.dt, ui, p.hold_ok
+        s.verticality[i] = p.verticality
+        s.max_verticality[i] = max(s.max_verticality[i], p.verticality)
+        reward[i], terminated[i], truncated[i] = p.reward, p.terminated, p.truncated
+        reason[i], success[i] = p.reason, p.success
+    return reward, terminated, truncated, reason, success
 
 
 @njit(cache=True)
 def advance_restart(
-    kind: int, task: int, x: FloatArray, u_now: FloatArray, u: FloatArray, P: FloatArray,
-    W: FloatArray, has_w: bool, dt: float, substeps: int, euler: bool, vlim: FloatArray,
-    c: FloatArray, steps: np.ndarray, t: FloatArray, hold_ok: np.ndarray, vert: FloatArray,
-    max_vert: FloatArray, max_steps: int, hold_from: float, repeat: int, draw: int,
-    states: np.ndarray, spread: float, start: FloatArray, bound: float,
+    step_args: tuple[Any, ...], task: tuple[Any, ...], state: tuple[Any, ...], u: FloatArray,
+    repeat: int, draw: int, rng_states: np.ndarray, bound: float,
 ) -> _Restart:  # fmt: skip  # pragma: no cover - compiled
     """A vector-env step of every row: ``repeat`` periods with ``u`` held, then auto-reset.
 
-    A row whose episode ends inside the block stops there; its reward is the
-    block's sum.  Every row's state arrays (``x, u_now, steps, t, hold_ok,
-    vert, max_vert``) are updated in place; a row that ended records its
-    last values, then starts again at ``start + U(-spread, spread)`` drawn
-    by the C function at address ``draw`` on ``states[i]``, row ``i``'s bit
-    generator (:func:`next_double`).
+    Records as :func:`advance_rows`.  A row whose episode ends inside the
+    block stops there; its reward is the block's sum.  A row that ended
+    records its last values, then starts again at ``start + U(-spread,
+    spread)`` drawn by the C function at address ``draw`` on
+    ``rng_states[i]``, row ``i``'s bit generator (:func:`next_double`).
+    Observations are clipped to +-``bound``.
 
     Returns the observations after the resets (n, d) float32, rewards (n,)
     float32, done (n,), the rows that ended (k,), their last observations
-    (k, d) float32, and their episode ends (k, 11), columns :data:`ENDED`.
+    (k, d) float32, and their episode ends (k, len(ENDED)), columns
+    :data:`ENDED`.
     """
+    a, c, s = StepArgs(*step_args), TaskConstants(*task), EpisodeState(*state)
+    x = s.x
     n = x.shape[0]
-    last = np.empty((n, 11))
+    last = np.empty((n, len(ENDED)))
     reward = np.empty(n, dtype=np.float32)
     done = np.zeros(n, dtype=np.bool_)
-    per_row = P.shape[0] > 1
-    lim = kernels.rate_limits(vlim)
     for i in range(n):
-        ui = kernels.clamp(u[i], c[1])
-        row = i if per_row else 0
-        w0, w1 = (W[i, 0], W[i, 1]) if has_w else (0.0, 0.0)
+        ui = kernels.clamp(u[i], c.input_limit)
         s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        step, ok_so_far, mv = steps[i], hold_ok[i], max_vert[i]
-        total, te, tr, why, ok, v = 0.0, False, False, 0, False, vert[i]
+        step, ok_so_far, mv = s.steps[i], s.hold_ok[i], s.max_verticality[i]
+        total, te, tr, why, ok, v = 0.0, False, False, RUNNING, False, s.verticality[i]
         for _ in range(repeat):
-            s0, s1, s2, s3, step, ok_so_far, r, te, tr, why, ok, v = _period(
-                kind, task, s0, s1, s2, s3, ui, P, row, w0, w1, dt, substeps, euler, lim, c,
-                step, ok_so_far, max_steps, hold_from,
-            )  # fmt: skip
-            total += r
+            p = _period(a, c, i, s0, s1, s2, s3, ui, step, ok_so_far)
+            s0, s1, s2, s3, step, ok_so_far = p.s0, p.s1, p.s2, p.s3, p.step, p.hold_ok
+            te, tr, why, ok, v = p.terminated, p.truncated, p.reason, p.success, p.verticality
+            total += p.reward
             mv = max(mv, v)
             if te or tr:
                 break
         reward[i] = total
         if te or tr:
             done[i] = True
-            e = last[i]
-            e[0], e[1], e[2], e[3], e[4], e[5], e[6] = tr, why, ok, s0, s1, s2, s3
-            e[7], e[8], e[9], e[10] = ui, step * dt, v, mv
-            s0, s1, s2, s3 = start[0], start[1], start[2], start[3]
-            if spread > 0:  # start + rng.uniform(-spread, spread, size=4)
-                s0 += _uniform(draw, states[i], spread)
-                s1 += _uniform(draw, states[i], spread)
-                s2 += _uniform(draw, states[i], spread)
-                s3 += _uniform(draw, states[i], spread)
-            s0, s1, s2, s3, v = _started(kind, s0, s1, s2, s3)
+            end = EpisodeEnd(
+                truncated=1.0 if tr else 0.0, reason=float(why), success=1.0 if ok else 0.0,
+                x0=s0, x1=s1, x2=s2, x3=s3, input=ui, time=step * a.dt, verticality=v,
+                max_verticality=mv,
+            )  # fmt: skip
+            for j in range(len(end)):
+                last[i, j] = end[j]
+            s0, s1, s2, s3 = c.start
+            if c.start_spread > 0:  # start + rng.uniform(-spread, spread, size=4)
+                s0 += _uniform(draw, rng_states[i], c.start_spread)
+                s1 += _uniform(draw, rng_states[i], c.start_spread)
+                s2 += _uniform(draw, rng_states[i], c.start_spread)
+                s3 += _uniform(draw, rng_states[i], c.start_spread)
+            s0, s1, s2, s3, v = _started(a.kind, s0, s1, s2, s3)
             step, ok_so_far, ui, mv = 0, True, 0.0, v
         x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
-        u_now[i], steps[i], t[i], hold_ok[i] = ui, step, step * dt, ok_so_far
-        vert[i], max_vert[i] = v, mv
-    obs = kernels.observe(kind, x, bound)
+        s.u[i], s.steps[i], s.t[i], s.hold_ok[i] = ui, step, step * a.dt, ok_so_far
+        s.verticality[i], s.max_verticality[i] = v, mv
+    obs = kernels.observe(a.kind, x, bound)
     rows = np.flatnonzero(done)
-    ended = np.empty((rows.size, 11))
+    ended = np.empty((rows.size, len(ENDED)))
     for k in range(rows.size):
         ended[k, :] = last[rows[k], :]
-    return obs, reward, done, rows, kernels.observe(kind, ended[:, 3:7].copy(), bound), ended
+    end_obs = kernels.observe(a.kind, ended[:, END_STATE].copy(), bound)
+    return obs, reward, done, rows, end_obs, ended
 
 
 @njit(cache=True, inline="always")
@@ -235,16 +292,17 @@ def _started(
 
 @njit(cache=True)
 def start_rows(
-    kind: int, rows: np.ndarray, x0: FloatArray, x: FloatArray, t: FloatArray, steps: np.ndarray,
-    u: FloatArray, hold_ok: np.ndarray, vert: FloatArray, max_vert: FloatArray,
-) -> None:  # fmt: skip  # pragma: no cover - compiled
-    """Rows ``rows`` start new episodes at ``x0`` (angles wrapped), in place."""
+    kind: int, rows: np.ndarray, x0: FloatArray, state: tuple[Any, ...]
+) -> None:  # pragma: no cover - compiled
+    """Rows ``rows`` start new episodes at ``x0`` (angles wrapped), in ``state`` (an
+    :class:`EpisodeState`) in place."""
+    s = EpisodeState(*state)
     for k in range(rows.shape[0]):
         i = rows[k]
-        x[i, 0], x[i, 1], x[i, 2], x[i, 3], vert[i] = _started(
-            kind, x0[k, 0], x0[k, 1], x0[k, 2], x0[k, 3]
-        )
-        t[i], steps[i], u[i], hold_ok[i], max_vert[i] = 0.0, 0, 0.0, True, vert[i]
+        s0, s1, s2, s3, v = _started(kind, x0[k, 0], x0[k, 1], x0[k, 2], x0[k, 3])
+        s.x[i, 0], s.x[i, 1], s.x[i, 2], s.x[i, 3] = s0, s1, s2, s3
+        s.t[i], s.steps[i], s.u[i], s.hold_ok[i] = 0.0, 0, 0.0, True
+        s.verticality[i], s.max_verticality[i] = v, v
 
 
 @njit(cache=True)

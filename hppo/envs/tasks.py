@@ -22,7 +22,8 @@ Rewards for ``swingup`` and ``swingup_balance``:
   the episode) forfeits all later reward.
 
 The per-step functions (reward, end reason, the success check, verticality)
-are one compiled loop over the batch, :func:`evaluate_rows`.
+are one compiled loop over the batch, :func:`evaluate_rows`, reading the
+task's settings by name from its :class:`TaskConstants`.
 
 Every episode also ends (``terminated``, reason ``non_finite``) if the state
 becomes NaN or infinite; that row keeps its last finite state.
@@ -31,7 +32,7 @@ becomes NaN or infinite; that row keeps its last finite state.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -51,7 +52,16 @@ END_REASONS: tuple[str, ...] = (
     "swung_up",
     "non_finite",
 )
-_TASK_ID = {name: i for i, name in enumerate(TASKS)}
+#: task kinds and end reasons by name, for the compiled code
+BALANCE = TASKS.index("balance")
+SWINGUP = TASKS.index("swingup")
+SWINGUP_BALANCE = TASKS.index("swingup_balance")
+RUNNING = END_REASONS.index("running")
+TIME_LIMIT = END_REASONS.index("time_limit")
+ANGLE_LIMIT = END_REASONS.index("angle_limit")
+TRACK_LIMIT = END_REASONS.index("track_limit")
+SWUNG_UP = END_REASONS.index("swung_up")
+NON_FINITE = END_REASONS.index("non_finite")
 _BONUS_ANGLE = float(np.deg2rad(5.0))
 _DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
 
@@ -109,6 +119,46 @@ class TaskSpec:
         return max(1, round(self.episode_time / dt))
 
 
+class TaskConstants(NamedTuple):
+    """A task on a plant as the compiled episode code reads it (SI units, angles in rad).
+
+    :attr:`Task.constants`; passed to compiled code as ``tuple(constants)``
+    (see :mod:`hppo.plants.kernels`).
+    """
+
+    #: :data:`BALANCE`, :data:`SWINGUP` or :data:`SWINGUP_BALANCE`
+    task: int
+    #: control periods per episode (then truncated)
+    max_steps: int
+    #: swingup_balance: the success window starts here [s]
+    hold_from: float
+    #: cart-pole: |x| beyond this ends the episode (inf for the acrobot) [m]
+    track_limit: float
+    #: the plant's input limit (inputs are clipped to it)
+    input_limit: float
+    #: balance: an angle error beyond this ends the episode
+    angle_limit: float
+    #: swingup_balance: every angle error below this counts as holding
+    success_angle: float
+    #: swingup: success (and end) at this verticality
+    swingup_verticality: float
+    #: reward bonus per step with the first angle error below ``bonus_angle``
+    upright_bonus: float
+    bonus_angle: float
+    #: cart-pole swing-up reward weights c_x, c_w, c_u (position, rate, effort)
+    cart_position_weight: float
+    cart_rate_weight: float
+    cart_effort_weight: float
+    #: acrobot swing-up reward weights a1..a4 (height, elbow angle, rate 1, rate 2)
+    acrobot_height_weight: float
+    acrobot_elbow_weight: float
+    acrobot_rate1_weight: float
+    acrobot_rate2_weight: float
+    #: start states: ``start + U(-start_spread, start_spread)`` on every channel
+    start_spread: float
+    start: tuple[float, float, float, float]
+
+
 class Task:
     """A task bound to a plant: the batched functions an episode needs."""
 
@@ -126,14 +176,28 @@ class Task:
         start = plant.upright if spec.name == "balance" else plant.hanging
         self._start = np.array(start, dtype=np.float64)
         self._start.flags.writeable = False
-        self.kernel_id = _TASK_ID[spec.name]
-        weights = spec.acrobot_weights if plant.name == "acrobot" else spec.cartpole_weights
-        self.constants = np.array(
-            [self.track_limit, plant.input_limit, np.deg2rad(spec.angle_limit),
-             np.deg2rad(spec.success_angle), spec.swingup_verticality, spec.upright_bonus,
-             _BONUS_ANGLE, *weights],
-            dtype=np.float64,
-        )  # fmt: skip
+        cw, aw = spec.cartpole_weights, spec.acrobot_weights
+        self.constants = TaskConstants(
+            task=TASKS.index(spec.name),
+            max_steps=self.max_steps,
+            hold_from=self.hold_from,
+            track_limit=self.track_limit,
+            input_limit=plant.input_limit,
+            angle_limit=float(np.deg2rad(spec.angle_limit)),
+            success_angle=float(np.deg2rad(spec.success_angle)),
+            swingup_verticality=float(spec.swingup_verticality),
+            upright_bonus=float(spec.upright_bonus),
+            bonus_angle=_BONUS_ANGLE,
+            cart_position_weight=float(cw[0]),
+            cart_rate_weight=float(cw[1]),
+            cart_effort_weight=float(cw[2]),
+            acrobot_height_weight=float(aw[0]),
+            acrobot_elbow_weight=float(aw[1]),
+            acrobot_rate1_weight=float(aw[2]),
+            acrobot_rate2_weight=float(aw[3]),
+            start_spread=float(spec.start_spread),
+            start=(float(start[0]), float(start[1]), float(start[2]), float(start[3])),
+        )
 
     @property
     def start_state(self) -> FloatArray:
@@ -162,65 +226,77 @@ class Task:
         """
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(x.shape[0]))
-        return evaluate_rows(self.plant.kernel, self.kernel_id, x, u, self.constants)  # type: ignore[no-any-return]
+        return evaluate_rows(self.plant.kernel, tuple(self.constants), x, u)  # type: ignore[no-any-return]
 
     def holding(self, x: FloatArray) -> np.ndarray:
         """Whether each state meets the success bar of ``swingup_balance``."""
         return self.evaluate(x, np.zeros(np.atleast_2d(x).shape[0]))[2]
 
 
-_ANGLE_LIMIT = END_REASONS.index("angle_limit")
-_TRACK_LIMIT = END_REASONS.index("track_limit")
-_SWUNG_UP = END_REASONS.index("swung_up")
+class Evaluation(NamedTuple):
+    """The task's verdict on one state (:func:`evaluate_row`)."""
+
+    reward: float
+    #: index into END_REASONS (:data:`RUNNING`: the episode goes on)
+    reason: int
+    #: whether the state meets the ``swingup_balance`` bar
+    holding: bool
+    verticality: float
 
 
 @njit(cache=True, inline="always")
 def evaluate_row(
-    kind: int, task: int, s0: float, s1: float, s2: float, s3: float, u: float, c: FloatArray
-) -> tuple[float, int, bool, float]:  # pragma: no cover - compiled
+    kind: int, c: TaskConstants, s0: float, s1: float, s2: float, s3: float, u: float
+) -> Evaluation:  # pragma: no cover - compiled
     """Reward, end reason, success check and verticality of one state (:func:`evaluate_rows`)."""
-    track, ulim, alim, sang, sv, bonus, bang = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    track = c.track_limit
     e1, e2, v = kernels.errors_and_verticality(kind, s0, s1, s2, s3)
-    reason = 0
+    reason = RUNNING
     if kind == kernels.CARTPOLE and abs(s0) > track:
-        reason = _TRACK_LIMIT
+        reason = TRACK_LIMIT
     worst = max(abs(e1), abs(e2))
-    if task == 0:  # balance
-        if reason == 0 and worst > alim:
-            reason = _ANGLE_LIMIT
+    if c.task == BALANCE:
+        if reason == RUNNING and worst > c.angle_limit:
+            reason = ANGLE_LIMIT
         reward = 1.0
     else:
-        if task == 1 and reason == 0 and v >= sv:  # swingup
-            reason = _SWUNG_UP
-        b = bonus if abs(e1) < bang else 0.0
+        if c.task == SWINGUP and reason == RUNNING and v >= c.swingup_verticality:
+            reason = SWUNG_UP
+        b = c.upright_bonus if abs(e1) < c.bonus_angle else 0.0
         if kind == kernels.CARTPOLE:
-            reward = 0.5 * (1.0 + v) - c[7] * (s0 / track) ** 2 - c[8] * s3**2
-            reward = reward - c[9] * (u / ulim) ** 2 + b
+            reward = (
+                0.5 * (1.0 + v)
+                - c.cart_position_weight * (s0 / track) ** 2
+                - c.cart_rate_weight * s3**2
+            )
+            reward = reward - c.cart_effort_weight * (u / c.input_limit) ** 2 + b
         else:
-            cost = c[7] * (1.0 + np.cos(s0)) + c[8] * e2**2 + c[9] * s2**2 + c[10] * s3**2
+            cost = (
+                c.acrobot_height_weight * (1.0 + np.cos(s0))
+                + c.acrobot_elbow_weight * e2**2
+                + c.acrobot_rate1_weight * s2**2
+                + c.acrobot_rate2_weight * s3**2
+            )
             reward = b - cost
-    hold = worst < sang and (kind != kernels.CARTPOLE or abs(s0) <= track)
-    return reward, reason, hold, v
+    hold = worst < c.success_angle and (kind != kernels.CARTPOLE or abs(s0) <= track)
+    return Evaluation(reward=reward, reason=reason, holding=hold, verticality=v)
 
 
 @njit(cache=True)
 def evaluate_rows(
-    kind: int, task: int, x: FloatArray, u: FloatArray, c: FloatArray
+    kind: int, constants: tuple[Any, ...], x: FloatArray, u: FloatArray
 ) -> tuple[FloatArray, np.ndarray, np.ndarray, FloatArray]:  # pragma: no cover - compiled
     """The batch loop behind :meth:`Task.evaluate` (see the module docstring for the formulas).
 
-    ``task``: index into TASKS; ``c``: track limit, input limit, angle limit
-    [rad], success angle [rad], swing-up verticality, upright bonus, bonus
-    angle [rad], then the plant's reward weights (acrobot a1..a4, cart-pole
-    c_x, c_w, c_u).
+    ``kind``: the plant's kernel id; ``constants``: a :class:`TaskConstants`.
     """
+    c = TaskConstants(*constants)
     n = x.shape[0]
     reward = np.empty(n)
     reason = np.zeros(n, dtype=np.int64)
     hold = np.empty(n, dtype=np.bool_)
     vert = np.empty(n)
     for i in range(n):
-        reward[i], reason[i], hold[i], vert[i] = evaluate_row(
-            kind, task, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], c
-        )
+        ev = evaluate_row(kind, c, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i])
+        reward[i], reason[i], hold[i], vert[i] = ev.reward, ev.reason, ev.holding, ev.verticality
     return reward, reason, hold, vert

@@ -1,4 +1,4 @@
-"""A Stable-Baselines3 ``VecEnv`` that steps all copies in one numpy call."""
+"""A Stable-Baselines3 ``VecEnv`` that steps all copies in one compiled call."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from hppo.disturbances import Disturbance
 from hppo.envs.core import EpisodeBatch, make_spaces
 from hppo.envs.env import build_parts
+from hppo.envs.stepping import END_STATE, EpisodeEnd
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.plants import Plant
 
@@ -164,12 +165,12 @@ class BatchedVecEnv(VecEnv):
         )
         infos = self._running_infos()
         for k, i in enumerate(rows.tolist()):
-            e = ended[k].tolist()
+            e = EpisodeEnd._make(ended[k].tolist())
             infos[i] = {
-                "state": ended[k, 3:7], "verticality": e[9], "input": e[7], "time": e[8],
-                "max_verticality": e[10], "terminal_observation": end_obs[k],
-                "TimeLimit.truncated": e[0] > 0, "end_reason": END_REASONS[int(e[1])],
-                "is_success": e[2] > 0,
+                "state": ended[k, END_STATE], "verticality": e.verticality, "input": e.input,
+                "time": e.time, "max_verticality": e.max_verticality,
+                "terminal_observation": end_obs[k], "TimeLimit.truncated": e.truncated > 0,
+                "end_reason": END_REASONS[int(e.reason)], "is_success": e.success > 0,
             }  # fmt: skip
         return obs, reward, done, infos
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from hppo.plants import kernels
 from hppo.plants.integrators import INTEGRATORS
+from hppo.plants.kernels import StepArgs
 from hppo.types import FloatArray, FloatLike
 
 
@@ -25,9 +26,6 @@ def wrap_angle(a: FloatLike) -> FloatArray:
 
 
 _NO_W = np.zeros((1, 2))
-#: :meth:`Plant.step_args`: parameters, forces, has forces, dt, sub-steps, Euler?, rate limits
-StepArgs = tuple[FloatArray, FloatArray, bool, float, int, bool, FloatArray]
-_NO_VLIM = np.zeros(0)
 
 
 def param_matrix(params: PlantParams, n: int) -> FloatArray:
@@ -174,7 +172,6 @@ class Plant(ABC, Generic[P]):
         self.substeps = int(substeps)
         self.input_limit = float(input_limit)
         self.velocity_limit = velocity_limit
-        self._vlim = np.asarray(velocity_limit if velocity_limit else (), dtype=np.float64)
         self.preset = preset
 
     # -- physics, implemented per plant -------------------------------------------------
@@ -262,18 +259,27 @@ class Plant(ABC, Generic[P]):
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         n = x.shape[0]
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
-        return kernels.step(self.kernel, x, u, *self.step_args(n, params, w))  # type: ignore[no-any-return]
+        return kernels.step(x, u, tuple(self.step_args(n, params, w)))  # type: ignore[no-any-return]
 
     def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:
-        """The arguments of :func:`hppo.plants.kernels.step` after ``kind, x, u``, for ``n`` rows.
+        """This plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
 
-        Parameter matrix, external forces, whether there are any, control
-        period, sub-steps, whether the integrator is Euler, rate limits.
+        ``params``: parameters other than the plant's own (one set, or one per
+        row); ``w`` (n, 2): external generalised forces.
         """
-        P = param_matrix(self.params if params is None else params, n)
-        W = _NO_W if w is None else external_forces(w, n)
-        vlim = _NO_VLIM if self.velocity_limit is None else self._vlim
-        return P, W, w is not None, self.dt, self.substeps, self.integrator == "euler", vlim
+        vlim = self.velocity_limit
+        return StepArgs(
+            kind=self.kernel,
+            params=param_matrix(self.params if params is None else params, n),
+            forces=_NO_W if w is None else external_forces(w, n),
+            has_forces=w is not None,
+            dt=self.dt,
+            substeps=self.substeps,
+            euler=self.integrator == "euler",
+            clip_rates=vlim is not None,
+            rate_limit_1=0.0 if vlim is None else vlim[0],
+            rate_limit_2=0.0 if vlim is None else vlim[1],
+        )
 
     def nlsys_update(
         self, t: float, x: FloatArray, u: FloatArray, params: Any = None

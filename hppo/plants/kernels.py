@@ -1,18 +1,23 @@
 """The plants' equations of motion and their integration step, compiled with numba.
 
-One batched step of a vector env used to be some 60 numpy calls on arrays of
-a few dozen rows (four derivative evaluations of RK4, each a dozen ufuncs and
-a ``stack``), which is call overhead, not arithmetic.  Here a whole step —
-every row, every sub-step, angle wrapping and rate clipping — is one call of
-a compiled loop.  :meth:`hppo.plants.base.Plant.step` and each plant's
-``dynamics`` call these kernels; the numpy integrators in
+A whole batched step — every row, every sub-step, angle wrapping and rate
+clipping — is one call of a compiled loop.  :meth:`hppo.plants.base.Plant.step`
+and each plant's ``dynamics`` call these kernels; the numpy integrators in
 :mod:`hppo.plants.integrators` remain the generic reference they are tested
 against.
 
-Parameters arrive as a matrix ``P`` of shape ``(1, k)`` (one plant for all
-rows) or ``(n, k)`` (one per row), columns in the order of the plant's
-parameter dataclass fields (:meth:`hppo.plants.base.PlantParams.matrix`).
-External generalised forces ``W`` are ``(n, 2)``; ``has_w=False`` ignores it.
+What a step needs besides the states and inputs is one :class:`StepArgs`
+record (:meth:`hppo.plants.base.Plant.step_args`).  Parameters are a matrix
+of shape ``(1, k)`` (one plant for all rows) or ``(n, k)`` (one per row),
+columns in the order of the plant's parameter dataclass fields
+(:meth:`hppo.plants.base.PlantParams.matrix`).  External generalised forces
+are ``(n, 2)``; ``has_forces=False`` ignores them.
+
+Records cross into compiled code as plain tuples (``tuple(record)``) and are
+rebuilt by name at the top of each compiled entry point (``StepArgs(*args)``):
+numba types a NamedTuple argument on every call through a slower path than a
+plain tuple (see ``benchmarks/README.md``, "Measurement history").  Inside
+compiled code every field is read by name.
 
 The kernels (and the episode loops of :mod:`hppo.envs.stepping` built on
 them) are compiled on first use and cached on disk (``cache=True``): the
@@ -22,6 +27,7 @@ compile happens once per machine, later processes load the cache.
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -31,6 +37,31 @@ from hppo.types import FloatArray
 CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`
 ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
 TWO_PI = 2.0 * math.pi
+
+
+class StepArgs(NamedTuple):
+    """One plant's integration step for a batch: what :func:`step` needs besides ``x`` and ``u``.
+
+    Built by :meth:`hppo.plants.base.Plant.step_args`; passed to compiled code
+    as ``tuple(args)`` (module docstring).
+    """
+
+    #: which equations: :data:`CARTPOLE` or :data:`ACROBOT`
+    kind: int
+    #: parameter matrix, (1, k) for every row or (n, k) one row each
+    params: FloatArray
+    #: external generalised forces (n, 2), read only if ``has_forces``
+    forces: FloatArray
+    has_forces: bool
+    #: control period [s]; the input is held over it
+    dt: float
+    substeps: int
+    #: explicit Euler sub-steps, else classical RK4
+    euler: bool
+    #: clip the two rates to +-``rate_limit_1``, +-``rate_limit_2`` after each period
+    clip_rates: bool
+    rate_limit_1: float
+    rate_limit_2: float
 
 
 @njit(cache=True, inline="always")
@@ -148,22 +179,19 @@ def derivatives(
 
 @njit(cache=True, inline="always")
 def _substep(
-    kind: int, s0: float, s1: float, s2: float, s3: float, ui: float, P: FloatArray, r: int,
-    w0: float, w1: float, h: float, euler: bool,
+    a: StepArgs, r: int, s0: float, s1: float, s2: float, s3: float, ui: float, w0: float,
+    w1: float, h: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """One explicit Euler or classical RK4 step of length ``h``."""
-    a0, a1, a2, a3 = _f(kind, s0, s1, s2, s3, ui, P, r, w0, w1)
-    if euler:
+    """One explicit Euler or classical RK4 step of length ``h`` with parameter row ``r``."""
+    k, P = a.kind, a.params
+    a0, a1, a2, a3 = _f(k, s0, s1, s2, s3, ui, P, r, w0, w1)
+    if a.euler:
         return s0 + h * a0, s1 + h * a1, s2 + h * a2, s3 + h * a3
     h2 = h / 2.0
     h6 = h / 6.0
-    b0, b1, b2, b3 = _f(
-        kind, s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, ui, P, r, w0, w1
-    )
-    c0, c1, c2, c3 = _f(
-        kind, s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, ui, P, r, w0, w1
-    )
-    d0, d1, d2, d3 = _f(kind, s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, ui, P, r, w0, w1)
+    b0, b1, b2, b3 = _f(k, s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, ui, P, r, w0, w1)
+    c0, c1, c2, c3 = _f(k, s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, ui, P, r, w0, w1)
+    d0, d1, d2, d3 = _f(k, s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, ui, P, r, w0, w1)
     return (
         s0 + h6 * (a0 + 2 * b0 + 2 * c0 + d0),
         s1 + h6 * (a1 + 2 * b1 + 2 * c1 + d1),
@@ -173,74 +201,47 @@ def _substep(
 
 
 @njit(cache=True, inline="always")
-def rate_limits(vlim: FloatArray) -> tuple[bool, float, float]:
-    """``vlim`` (empty, or two rate limits) as (clip?, limit 1, limit 2), read once per batch.
-
-    Reading the array inside the row loop measured twice the time of a
-    cart-pole Euler step.
-    """
-    if vlim.shape[0] == 2:
-        return True, vlim[0], vlim[1]
-    return False, 0.0, 0.0
-
-
-@njit(cache=True, inline="always")
 def advance(
-    kind: int, s0: float, s1: float, s2: float, s3: float, ui: float, P: FloatArray, r: int,
-    w0: float, w1: float, dt: float, substeps: int, euler: bool, clip: bool, v1: float,
-    v2: float,
-) -> tuple[float, float, float, float]:  # fmt: skip
-    """One control period of one state with ``ui``, parameters ``P[r]`` and ``(w0, w1)`` held.
+    a: StepArgs, i: int, s0: float, s1: float, s2: float, s3: float, ui: float
+) -> tuple[float, float, float, float]:
+    """One control period of row ``i``'s state ``(s0, s1, s2, s3)`` with input ``ui`` held.
 
-    See :func:`step`; ``clip, v1, v2`` from :func:`rate_limits`.
+    Row ``i``'s parameters (or the only row) and forces (if any) from ``a``;
+    see :func:`step`.
     """
-    h = dt / substeps
-    for _ in range(substeps):
-        s0, s1, s2, s3 = _substep(kind, s0, s1, s2, s3, ui, P, r, w0, w1, h, euler)
-    if kind == CARTPOLE:
+    r = i if a.params.shape[0] > 1 else 0
+    w0 = a.forces[i, 0] if a.has_forces else 0.0
+    w1 = a.forces[i, 1] if a.has_forces else 0.0
+    h = a.dt / a.substeps
+    for _ in range(a.substeps):
+        s0, s1, s2, s3 = _substep(a, r, s0, s1, s2, s3, ui, w0, w1, h)
+    if a.kind == CARTPOLE:
         s2 = wrap(s2)
-        if clip:
-            s1, s3 = clamp(s1, v1), clamp(s3, v2)
+        if a.clip_rates:
+            s1, s3 = clamp(s1, a.rate_limit_1), clamp(s3, a.rate_limit_2)
     else:
         s0, s1 = wrap(s0), wrap(s1)
-        if clip:
-            s2, s3 = clamp(s2, v1), clamp(s3, v2)
+        if a.clip_rates:
+            s2, s3 = clamp(s2, a.rate_limit_1), clamp(s3, a.rate_limit_2)
     return s0, s1, s2, s3
 
 
 @njit(cache=True)
-def step(
-    kind: int,
-    x: FloatArray,
-    u: FloatArray,
-    P: FloatArray,
-    W: FloatArray,
-    has_w: bool,
-    dt: float,
-    substeps: int,
-    euler: bool,
-    vlim: FloatArray,
-) -> FloatArray:  # pragma: no cover - compiled
-    """One control period of every row with ``u`` (n,) and ``W`` held.
+def step(x: FloatArray, u: FloatArray, args: tuple[Any, ...]) -> FloatArray:  # pragma: no cover
+    """One control period of every row with ``u`` (n,) held; ``args``: a :class:`StepArgs`.
 
     ``substeps`` equal steps of RK4 (or explicit Euler), then the angles
-    wrapped to (-pi, pi] and, if ``vlim`` has two entries, the two rates
-    clipped to +-``vlim``.  Cart-pole state (x, x_dot, theta, theta_dot):
-    angle 2, rates 1 and 3; acrobot (theta1, theta2, rates): angles 0, 1,
-    rates 2, 3.
+    wrapped to (-pi, pi] and, if ``clip_rates``, the two rates clipped.
+    Cart-pole state (x, x_dot, theta, theta_dot): angle 2, rates 1 and 3;
+    acrobot (theta1, theta2, rates): angles 0, 1, rates 2, 3.
     """
+    a = StepArgs(*args)
     n = x.shape[0]
     out = np.empty((n, 4))
-    per_row = P.shape[0] > 1
-    clip, v1, v2 = rate_limits(vlim)
     for i in range(n):
-        r = i if per_row else 0
-        w0 = W[i, 0] if has_w else 0.0
-        w1 = W[i, 1] if has_w else 0.0
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = advance(
-            kind, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], P, r, w0, w1, dt, substeps, euler,
-            clip, v1, v2,
-        )  # fmt: skip
+            a, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i]
+        )
     return out
 
 
