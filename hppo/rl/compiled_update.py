@@ -1,18 +1,21 @@
 """PPO's update for SB3's ``MlpPolicy`` as one compiled loop (``ppo.update=compiled``).
 
-Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` spends 1.5 ms per
-minibatch of 64 on a 2 x 64 MLP, almost all of it torch's per-operation
-overhead (profiled: autograd's backward, the forward's small ``linear``
-calls, Adam), which made PPO's update 82-89 % of a training run's wall time
-on either env.  Here the same update — forward pass, PPO's clipped loss
-with the value and entropy terms, the backward pass written out by hand,
-gradient norm clipping and Adam — is a numba loop over the epoch's
-minibatches, on the policy's own parameters and Adam's own state (float32
-numpy views of the torch tensors, so saving, loading, resuming and
-prediction are SB3's).  ``benchmarks/ppo_throughput.py --update compiled``
-measured 20,177 frames/s against SB3's 3,214 on DummyVecEnv, with the update
-40 % of our wall time (0.13 ms per minibatch; the same benchmark with SB3's
-update: 3,721 frames/s, update 89 %, 1.5 ms).
+Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` runs each
+minibatch as a chain of small torch operations (forward, autograd's backward,
+Adam), whose per-operation overhead dominates on hppo's 2 x 64 MLPs.  Here
+the same update — forward pass, PPO's clipped loss with the value and
+entropy terms, the backward pass written out by hand, gradient norm clipping
+and Adam — is a numba loop over the epoch's minibatches, on the policy's own
+parameters and Adam's own state (float32 numpy views of the torch tensors, so
+saving, loading, resuming and prediction are SB3's).  Its speed against SB3's
+update: ``benchmarks/ppo_throughput.py --update compiled`` (figures in
+``benchmarks/README.md``).
+
+The compiled code takes named records (:class:`Net`, :class:`Rollout`,
+:class:`Buffers`, :class:`Loss`, :class:`Optimizer`) and reads the parameter
+buffer through :class:`Layers`.  It is called once per epoch, so the records
+are passed as they are (the plain-tuple form of :mod:`hppo.plants.kernels`
+saves microseconds per call, nothing here).
 
 Same algorithm and hyper-parameters as SB3's ``train()``: minibatches from
 the same permutation of the rollout (``np.random.permutation``, as SB3's
@@ -32,7 +35,7 @@ is refused with a message naming what to change.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -48,6 +51,92 @@ LAYERS = (
     "mlp_extractor.policy_net.0", "mlp_extractor.policy_net.2",
     "mlp_extractor.value_net.0", "mlp_extractor.value_net.2", "action_net", "value_net",
 )  # fmt: skip
+
+
+class Net(NamedTuple):
+    """The policy's layout: action kind, activation and every layer's width."""
+
+    #: ``Discrete`` actions (softmax), else a ``Box`` (Gaussian, state-independent log std)
+    discrete: bool
+    #: tanh activations, else ReLU
+    tanh: bool
+    n_obs: int
+    pi_hidden_1: int
+    pi_hidden_2: int
+    vf_hidden_1: int
+    vf_hidden_2: int
+    #: number of actions (Discrete) or action dimensions (Box)
+    n_act: int
+
+
+class Layers(NamedTuple):
+    """Views of one flat buffer (parameters or gradients) as the policy's layers."""
+
+    #: the Gaussian's log std (k,); empty for Discrete actions
+    log_std: np.ndarray
+    pi_w1: np.ndarray
+    pi_b1: np.ndarray
+    pi_w2: np.ndarray
+    pi_b2: np.ndarray
+    vf_w1: np.ndarray
+    vf_b1: np.ndarray
+    vf_w2: np.ndarray
+    vf_b2: np.ndarray
+    action_w: np.ndarray
+    action_b: np.ndarray
+    value_w: np.ndarray
+    value_b: np.ndarray
+
+
+class Rollout(NamedTuple):
+    """The rollout buffer, flat (n, ...) float32: what PPO's loss reads."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    old_log_prob: np.ndarray
+    advantages: np.ndarray
+    returns: np.ndarray
+
+
+class Buffers(NamedTuple):
+    """Flat float32 buffers, all in the order of :func:`param_names`; updated in place."""
+
+    theta: np.ndarray
+    grad: np.ndarray
+    #: Adam's first and second moments
+    exp_avg: np.ndarray
+    exp_avg_sq: np.ndarray
+
+
+class Loss(NamedTuple):
+    """PPO's loss settings (SB3's names)."""
+
+    clip_range: float
+    ent_coef: float
+    vf_coef: float
+    normalize_advantage: bool
+
+
+class Optimizer(NamedTuple):
+    """Adam, gradient clipping and KL early stopping (``target_kl < 0``: none)."""
+
+    lr: float
+    beta1: float
+    beta2: float
+    eps: float
+    max_grad_norm: float
+    target_kl: float
+
+
+class Losses(NamedTuple):
+    """One minibatch's (or their sum's) statistics, as SB3 logs them."""
+
+    policy_gradient_loss: float
+    clip_fraction: float
+    value_loss: float
+    entropy_loss: float
+    #: SB3's ``mean((ratio - 1) - log ratio)``
+    approx_kl: float
 
 
 def param_names(discrete: bool) -> list[str]:
@@ -117,13 +206,20 @@ class FlatPolicy:
         self.opt = opt
         self.grad = np.zeros(total, dtype=np.float32)
         w1 = named["mlp_extractor.policy_net.0.weight"]
-        self.shape = np.array([
-            w1.shape[1], w1.shape[0], named["mlp_extractor.policy_net.2.weight"].shape[0],
-            named["mlp_extractor.value_net.0.weight"].shape[0],
-            named["mlp_extractor.value_net.2.weight"].shape[0],
-            named["action_net.weight"].shape[0],
-        ], dtype=np.int64)  # fmt: skip
-        self.tanh = any(isinstance(m, torch.nn.Tanh) for m in policy.mlp_extractor.modules())
+        self.net = Net(
+            discrete=self.discrete,
+            tanh=any(isinstance(m, torch.nn.Tanh) for m in policy.mlp_extractor.modules()),
+            n_obs=w1.shape[1],
+            pi_hidden_1=w1.shape[0],
+            pi_hidden_2=named["mlp_extractor.policy_net.2.weight"].shape[0],
+            vf_hidden_1=named["mlp_extractor.value_net.0.weight"].shape[0],
+            vf_hidden_2=named["mlp_extractor.value_net.2.weight"].shape[0],
+            n_act=named["action_net.weight"].shape[0],
+        )
+
+    def buffers(self) -> Buffers:
+        """The flat parameters, gradient and Adam moments as numpy views."""
+        return Buffers(self.theta.numpy(), self.grad, self.m.numpy(), self.v.numpy())
 
     def is_current(self) -> bool:
         """Whether the torch parameters still live in the flat buffer (no load replaced them)."""
@@ -162,41 +258,64 @@ def train_compiled(model: Any) -> None:
         a = a.swapaxes(0, 1) if not buf.generator_ready else a
         return np.ascontiguousarray(a.reshape(n, -1), dtype=np.float32)
 
-    obs, act = flat_of(buf.observations), flat_of(buf.actions)
-    old_logp, adv = flat_of(buf.log_probs)[:, 0], flat_of(buf.advantages)[:, 0]
-    ret = flat_of(buf.returns)[:, 0]
-    target_kl = -1.0 if model.target_kl is None else float(model.target_kl)
-    theta, m, v = flat.theta.numpy(), flat.m.numpy(), flat.v.numpy()
-    total = np.zeros(5)
+    rollout = Rollout(
+        obs=flat_of(buf.observations),
+        actions=flat_of(buf.actions),
+        old_log_prob=flat_of(buf.log_probs)[:, 0],
+        advantages=flat_of(buf.advantages)[:, 0],
+        returns=flat_of(buf.returns)[:, 0],
+    )
+    loss = Loss(
+        clip_range=clip_range,
+        ent_coef=float(model.ent_coef),
+        vf_coef=float(model.vf_coef),
+        normalize_advantage=bool(model.normalize_advantage),
+    )
+    optimizer = Optimizer(
+        lr=lr,
+        beta1=float(beta1),
+        beta2=float(beta2),
+        eps=eps,
+        max_grad_norm=float(model.max_grad_norm),
+        target_kl=-1.0 if model.target_kl is None else float(model.target_kl),
+    )
+    buffers = flat.buffers()
+    total = np.zeros(len(Losses._fields))
     batches = 0
     for _ in range(model.n_epochs):
         perm = np.random.permutation(n)  # noqa: NPY002 - the global generator, as SB3's buffer
-        stats = np.zeros(5)
+        stats = np.zeros(len(Losses._fields))
         done, stop, flat.step = ppo_epoch(
-            obs, act, old_logp, adv, ret, perm, int(model.batch_size), flat.discrete,
-            flat.tanh, flat.shape, theta, flat.grad, m, v, flat.step, lr, beta1, beta2, eps,
-            clip_range, float(model.ent_coef), float(model.vf_coef),
-            float(model.max_grad_norm), target_kl, bool(model.normalize_advantage), stats,
-        )  # fmt: skip
+            rollout,
+            perm,
+            int(model.batch_size),
+            flat.net,
+            buffers,
+            flat.step,
+            loss,
+            optimizer,
+            stats,
+        )
         total += stats
         batches += done
         model._n_updates += 1
         if stop:
             break
     flat.sync_step()
-    k = max(batches, 1)
+    mean = Losses._make(total / max(batches, 1))
+    last = Losses._make(stats / max(done, 1))
     # as SB3 logs them: losses over every minibatch, approx KL over the last epoch's
-    model.logger.record("train/policy_gradient_loss", total[0] / k)
-    model.logger.record("train/clip_fraction", total[1] / k)
-    model.logger.record("train/value_loss", total[2] / k)
-    model.logger.record("train/entropy_loss", total[3] / k)
-    model.logger.record("train/approx_kl", stats[4] / max(done, 1))
+    model.logger.record("train/policy_gradient_loss", mean.policy_gradient_loss)
+    model.logger.record("train/clip_fraction", mean.clip_fraction)
+    model.logger.record("train/value_loss", mean.value_loss)
+    model.logger.record("train/entropy_loss", mean.entropy_loss)
+    model.logger.record("train/approx_kl", last.approx_kl)
     model.logger.record(
         "train/explained_variance",
         explained_variance(buf.values.flatten(), buf.returns.flatten()),
     )
     if not flat.discrete:
-        model.logger.record("train/std", float(np.exp(theta[0])))
+        model.logger.record("train/std", float(np.exp(model.policy.log_std.detach().numpy()[0])))
     model.logger.record("train/n_updates", model._n_updates, exclude="tensorboard")
     model.logger.record("train/clip_range", clip_range)
 
@@ -253,43 +372,53 @@ def _layer(
 
 
 @njit(cache=True)
-def _views(theta: np.ndarray, shape: np.ndarray, discrete: bool) -> tuple:  # pragma: no cover
-    """The flat buffer as (log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv)."""
-    d, h1, h2, g1, g2, k = shape[0], shape[1], shape[2], shape[3], shape[4], shape[5]
+def _views(flat: np.ndarray, net: Net) -> Layers:  # pragma: no cover - compiled
+    """The flat buffer ``flat`` (parameters or gradients) as the policy's layers."""
+    k = net.n_act
     o = 0
-    if discrete:
-        log_std = theta[0:0]
+    if net.discrete:
+        log_std = flat[0:0]
     else:
-        log_std = theta[0:k]
+        log_std = flat[0:k]
         o = k
-    W1p, b1p, o = _layer(theta, o, h1, d)
-    W2p, b2p, o = _layer(theta, o, h2, h1)
-    W1v, b1v, o = _layer(theta, o, g1, d)
-    W2v, b2v, o = _layer(theta, o, g2, g1)
-    Wa, ba, o = _layer(theta, o, k, h2)
-    Wv, bv, o = _layer(theta, o, 1, g2)
-    return log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv
+    pi_w1, pi_b1, o = _layer(flat, o, net.pi_hidden_1, net.n_obs)
+    pi_w2, pi_b2, o = _layer(flat, o, net.pi_hidden_2, net.pi_hidden_1)
+    vf_w1, vf_b1, o = _layer(flat, o, net.vf_hidden_1, net.n_obs)
+    vf_w2, vf_b2, o = _layer(flat, o, net.vf_hidden_2, net.vf_hidden_1)
+    action_w, action_b, o = _layer(flat, o, k, net.pi_hidden_2)
+    value_w, value_b, o = _layer(flat, o, 1, net.vf_hidden_2)
+    return Layers(
+        log_std=log_std, pi_w1=pi_w1, pi_b1=pi_b1, pi_w2=pi_w2, pi_b2=pi_b2, vf_w1=vf_w1,
+        vf_b1=vf_b1, vf_w2=vf_w2, vf_b2=vf_b2, action_w=action_w, action_b=action_b,
+        value_w=value_w, value_b=value_b,
+    )  # fmt: skip
 
 
 @njit(cache=True)
 def minibatch_gradient(
-    X: np.ndarray, A: np.ndarray, old_logp: np.ndarray, adv: np.ndarray, ret: np.ndarray,
-    discrete: bool, tanh: bool, shape: np.ndarray, theta: np.ndarray, grad: np.ndarray,
-    clip_range: float, ent_coef: float, vf_coef: float, normalize: bool,
-) -> tuple[float, float, float, float, float]:  # fmt: skip  # pragma: no cover - compiled
-    """PPO's loss gradient for one minibatch into ``grad`` (flat, as ``theta``).
+    batch: Rollout, net: Net, theta: np.ndarray, grad: np.ndarray, loss: Loss
+) -> Losses:  # pragma: no cover - compiled
+    """PPO's loss gradient for one minibatch ``batch`` into ``grad`` (flat, as ``theta``).
 
-    Returns policy-gradient loss, clip fraction, value loss, entropy loss and
-    approximate KL (SB3's ``mean((ratio - 1) - log ratio)``).
+    Returns the minibatch's :class:`Losses`.
     """
     f32 = np.float32
+    X, A, old_logp, adv, ret = (
+        batch.obs, batch.actions, batch.old_log_prob, batch.advantages, batch.returns
+    )  # fmt: skip
+    discrete, tanh = net.discrete, net.tanh
+    clip_range, ent_coef, vf_coef = loss.clip_range, loss.ent_coef, loss.vf_coef
     B = X.shape[0]
-    log_std, W1p, b1p, W2p, b2p, W1v, b1v, W2v, b2v, Wa, ba, Wv, bv = _views(theta, shape, discrete)
-    G = _views(grad, shape, discrete)
-    gls, gW1p, gb1p, gW2p, gb2p, gW1v, gb1v, gW2v, gb2v, gWa, gba, gWv, gbv = G
+    wts = _views(theta, net)
+    gr = _views(grad, net)  # the gradient buffer, layer by layer
+    log_std = wts.log_std
     # forward
-    H1, H2, Z = _forward(X, W1p, b1p, W2p, b2p, Wa, ba, tanh)
-    K1, K2, V2 = _forward(X, W1v, b1v, W2v, b2v, Wv, bv, tanh)
+    H1, H2, Z = _forward(
+        X, wts.pi_w1, wts.pi_b1, wts.pi_w2, wts.pi_b2, wts.action_w, wts.action_b, tanh
+    )
+    K1, K2, V2 = _forward(
+        X, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w, wts.value_b, tanh
+    )
     V = V2[:, 0]
     k = Z.shape[1]
     logp = np.empty(B, dtype=f32)
@@ -320,7 +449,7 @@ def minibatch_gradient(
             logp[i] = lp
             ent[i] = (f32(0.5) + f32(_LOG_SQRT_2PI) + log_std).sum()
     a = adv.copy()
-    if normalize and B > 1:
+    if loss.normalize_advantage and B > 1:
         mu = f32(a.mean())
         sd = f32(np.sqrt(((a - mu) ** 2).sum() / (B - 1)))
         a = (a - mu) / (sd + f32(1e-8))
@@ -351,6 +480,7 @@ def minibatch_gradient(
                 dZ[i, j] = g + f32(ent_coef / B) * P[i, j] * (LP[i, j] + ent[i])
     else:
         sig2 = np.exp(log_std) ** 2
+        gls = gr.log_std
         for j in range(k):
             gls[j] = f32(-ent_coef)
         for i in range(B):
@@ -359,55 +489,59 @@ def minibatch_gradient(
                 dZ[i, j] = dlp[i] * dz / sig2[j]
                 gls[j] += dlp[i] * (dz * dz / sig2[j] - f32(1.0))
     dV = (f32(2.0 * vf_coef / B) * (V - ret)).reshape(B, 1)
-    _backward(dZ, X, H1, H2, W2p, Wa, gW1p, gb1p, gW2p, gb2p, gWa, gba, tanh)  # policy net
-    _backward(dV, X, K1, K2, W2v, Wv, gW1v, gb1v, gW2v, gb2v, gWv, gbv, tanh)  # value net
-    return -pg / B, clipped / B, vloss, eloss, kl
+    _backward(dZ, X, H1, H2, wts.pi_w2, wts.action_w, gr.pi_w1, gr.pi_b1, gr.pi_w2, gr.pi_b2,
+              gr.action_w, gr.action_b, tanh)  # fmt: skip  # policy net
+    _backward(dV, X, K1, K2, wts.vf_w2, wts.value_w, gr.vf_w1, gr.vf_b1, gr.vf_w2, gr.vf_b2,
+              gr.value_w, gr.value_b, tanh)  # fmt: skip  # value net
+    f64 = np.float64  # one type for every field, so that ppo_epoch can sum them by index
+    return Losses(
+        policy_gradient_loss=f64(-pg / B), clip_fraction=f64(clipped / B), value_loss=f64(vloss),
+        entropy_loss=f64(eloss), approx_kl=f64(kl),
+    )  # fmt: skip
 
 
 @njit(cache=True)
 def ppo_epoch(
-    obs: np.ndarray, act: np.ndarray, old_logp: np.ndarray, adv: np.ndarray, ret: np.ndarray,
-    perm: np.ndarray, batch: int, discrete: bool, tanh: bool, shape: np.ndarray,
-    theta: np.ndarray, grad: np.ndarray, m: np.ndarray, v: np.ndarray, step: float, lr: float,
-    beta1: float, beta2: float, eps: float, clip_range: float, ent_coef: float, vf_coef: float,
-    max_grad_norm: float, target_kl: float, normalize: bool, stats: FloatArray,
+    rollout: Rollout, perm: np.ndarray, batch_size: int, net: Net, buffers: Buffers, step: float,
+    loss: Loss, opt: Optimizer, stats: FloatArray,
 ) -> tuple[int, bool, float]:  # fmt: skip  # pragma: no cover - compiled
     """One epoch of PPO minibatch updates in place; returns (minibatches, stopped, Adam step).
 
-    ``stats`` accumulates the minibatches' (pg loss, clip fraction, value
-    loss, entropy loss, approx KL).  ``target_kl < 0``: no early stop.
+    Minibatches of ``batch_size`` rows of ``rollout`` in the order ``perm``;
+    ``step``: Adam's step count so far.  ``stats`` accumulates the
+    minibatches' :class:`Losses`, one entry per field.
     """
+    theta, grad, m, v = buffers.theta, buffers.grad, buffers.exp_avg, buffers.exp_avg_sq
     n = perm.shape[0]
     done = 0
-    for start in range(0, n, batch):
-        idx = perm[start : start + batch]
-        pg, cf, vl, el, kl = minibatch_gradient(
-            obs[idx], act[idx], old_logp[idx], adv[idx], ret[idx], discrete, tanh, shape,
-            theta, grad, clip_range, ent_coef, vf_coef, normalize,
+    for start in range(0, n, batch_size):
+        idx = perm[start : start + batch_size]
+        mb = Rollout(
+            obs=rollout.obs[idx], actions=rollout.actions[idx],
+            old_log_prob=rollout.old_log_prob[idx], advantages=rollout.advantages[idx],
+            returns=rollout.returns[idx],
         )  # fmt: skip
-        stats[0] += pg
-        stats[1] += cf
-        stats[2] += vl
-        stats[3] += el
-        stats[4] += kl
+        losses = minibatch_gradient(mb, net, theta, grad, loss)
+        for j in range(len(losses)):
+            stats[j] += losses[j]
         done += 1
-        if target_kl >= 0 and kl > 1.5 * target_kl:
+        if opt.target_kl >= 0 and losses.approx_kl > 1.5 * opt.target_kl:
             return done, True, step
         # clip_grad_norm_: total 2-norm over all gradients
         total = np.sqrt((grad.astype(np.float64) ** 2).sum())
-        coef = max_grad_norm / (total + 1e-6)
+        coef = opt.max_grad_norm / (total + 1e-6)
         if coef < 1.0:
             grad *= np.float32(coef)
         # torch's Adam
         step += 1.0
-        bc1 = 1.0 - beta1**step
-        bc2_sqrt = math.sqrt(1.0 - beta2**step)
-        step_size = lr / bc1
-        b1, b2 = np.float32(beta1), np.float32(beta2)
+        bc1 = 1.0 - opt.beta1**step
+        bc2_sqrt = math.sqrt(1.0 - opt.beta2**step)
+        step_size = opt.lr / bc1
+        b1, b2 = np.float32(opt.beta1), np.float32(opt.beta2)
         for j in range(theta.shape[0]):
             g = grad[j]
             m[j] = m[j] + (np.float32(1.0) - b1) * (g - m[j])
             v[j] = b2 * v[j] + (np.float32(1.0) - b2) * g * g
-            denom = np.sqrt(v[j]) / np.float32(bc2_sqrt) + np.float32(eps)
+            denom = np.sqrt(v[j]) / np.float32(bc2_sqrt) + np.float32(opt.eps)
             theta[j] -= np.float32(step_size) * m[j] / denom
     return done, False, step

@@ -56,15 +56,18 @@ def test_minibatch_gradient_equals_torch_autograd(action: str, activation: type)
     loss.backward()
     want = torch.cat([p.grad.reshape(-1) for p in flat.params]).numpy()
     got = np.zeros_like(flat.grad)
-    stats = cu.minibatch_gradient(X, A, old, adv, ret, flat.discrete, flat.tanh, flat.shape,
-                                  flat.theta.numpy(), got, 0.2, 0.01, 0.5, True)  # fmt: skip
+    stats = cu.minibatch_gradient(
+        cu.Rollout(obs=X, actions=A, old_log_prob=old, advantages=adv, returns=ret), flat.net,
+        flat.theta.numpy(), got, cu.Loss(clip_range=0.2, ent_coef=0.01, vf_coef=0.5,
+                                         normalize_advantage=True),
+    )  # fmt: skip
     clipped = float(((ratio.detach() - 1).abs() > 0.2).float().mean())
     assert 0.05 < clipped < 0.95  # both sides of the clip exercised
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(stats[0], pg.item(), rtol=1e-5)
-    np.testing.assert_allclose(stats[1], clipped, rtol=1e-6)
-    np.testing.assert_allclose(stats[2], vl.item(), rtol=1e-5)
-    np.testing.assert_allclose(stats[3], -entropy.mean().item(), rtol=1e-5)
+    np.testing.assert_allclose(stats.policy_gradient_loss, pg.item(), rtol=1e-5)
+    np.testing.assert_allclose(stats.clip_fraction, clipped, rtol=1e-6)
+    np.testing.assert_allclose(stats.value_loss, vl.item(), rtol=1e-5)
+    np.testing.assert_allclose(stats.entropy_loss, -entropy.mean().item(), rtol=1e-5)
 
 
 def _params(model: PPO) -> np.ndarray:
