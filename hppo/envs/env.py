@@ -48,38 +48,88 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
     (two links, passive shoulder, torque at the elbow), simulated with the
     plant models of :mod:`hppo.plants`.  Angles are 0 hanging down and
     counter-clockwise positive; upright is ``pi`` (acrobot: ``(pi, 0)``).
+    One of three tasks (:mod:`hppo.envs.tasks`): ``balance`` (keep it
+    upright), ``swingup`` (reach upright once) and ``swingup_balance``
+    (swing up, then hold upright to the end of the episode).
 
     ## Action Space
     ``continuous``: ``Box(-1, 1, (1,), float32)``, scaled to the force/torque
-    limit (``plant.input_limit``; paper preset 20 N / 10 N m).
-    ``discrete``: cart–pole ``Discrete(2)`` (push left, push right with the
-    full limit), acrobot ``Discrete(3)`` (-limit, 0, +limit).
+    limit ``plant.input_limit`` (paper preset: 20 N for the cart–pole, 10 N m
+    for the acrobot); non-finite actions count as 0, others are clipped to
+    [-1, 1].  ``discrete``: cart–pole ``Discrete(2)`` (push left, push right
+    with the full limit), acrobot ``Discrete(3)`` (-limit, 0, +limit).
 
     ## Observation Space
-    ``Box(-inf, inf, float32)``: cart–pole ``(x, x_dot, cos th, sin th, th_dot)``;
-    acrobot ``(cos th1, sin th1, cos th2, sin th2, th1_dot, th2_dot)``, of the
-    *measured* state (sensor noise acts here, never on the true state).
+    ``Box(low, high, float32)`` of the *measured* state (sensor noise acts
+    here, never on the true state), angles as their cosine and sine.  Min
+    and Max are the space's bounds: every entry is clipped to
+    +-``OBS_BOUND`` (:mod:`hppo.envs.core`), which cosines and sines (always
+    in [-1, 1]) never reach, and rates only if the simulation diverges.
+
+    Cart–pole, shape (5,):
+
+    | Num | Observation | Min | Max |
+    |-----|-------------|-----|-----|
+    | 0 | x (cart position [m]) | -1e6 | 1e6 |
+    | 1 | x_dot (cart velocity [m/s]) | -1e6 | 1e6 |
+    | 2 | cos_theta (cosine of the pole angle) | -1e6 | 1e6 |
+    | 3 | sin_theta (sine of the pole angle) | -1e6 | 1e6 |
+    | 4 | theta_dot (pole angular velocity [rad/s]) | -1e6 | 1e6 |
+
+    Acrobot, shape (6,):
+
+    | Num | Observation | Min | Max |
+    |-----|-------------|-----|-----|
+    | 0 | cos_theta1 (cosine of the shoulder angle) | -1e6 | 1e6 |
+    | 1 | sin_theta1 (sine of the shoulder angle) | -1e6 | 1e6 |
+    | 2 | cos_theta2 (cosine of the elbow angle, relative to link 1) | -1e6 | 1e6 |
+    | 3 | sin_theta2 (sine of the elbow angle) | -1e6 | 1e6 |
+    | 4 | theta1_dot (shoulder angular velocity [rad/s]) | -1e6 | 1e6 |
+    | 5 | theta2_dot (elbow angular velocity [rad/s]) | -1e6 | 1e6 |
 
     ## Rewards
-    See :mod:`hppo.envs.tasks`: +1 per step for ``balance``; the paper's
-    acrobot reward with its sign fixed, and a documented cart–pole reward, for
-    the swing-up tasks.
+    ``balance``: +1 per step.  ``swingup`` and ``swingup_balance``: the
+    paper's acrobot reward (eq. 15) with its sign fixed, and a documented
+    cart–pole reward near [0, 1.1] per step, both with a bonus near upright;
+    the formulas are in :mod:`hppo.envs.tasks`.  A non-finite step earns 0.
 
     ## Starting State
-    Upright (``balance``) or hanging (swing-up tasks), plus ``U(-0.05, 0.05)``
-    on every channel; ``reset(options={"state": x0})`` starts from ``x0``.
+    Upright (``balance``) or hanging (swing-up tasks), plus
+    ``U(-start_spread, start_spread)`` on every state channel (``task_options``,
+    default 0.05); ``reset(options={"state": x0})`` starts from ``x0``.
 
     ## Episode End
-    Terminated: an angle error beyond ``angle_limit`` (balance), the cart off
-    the track (cart–pole), the swing-up reached (swingup), or a non-finite
-    state.  Truncated: the episode's duration elapsed (10 s, or 20 s for
-    ``swingup_balance``).  ``info["end_reason"]`` says which, and
-    ``info["is_success"]`` whether the task's bar was met.
+    Terminated: an angle error beyond ``angle_limit`` (balance, default
+    12 deg), the cart beyond ``track_limit`` (cart–pole, any task), the
+    verticality reaching ``swingup_verticality`` (swingup), or a non-finite
+    state (the row keeps its last finite state).  Truncated: the episode's
+    ``duration`` elapsed (default 10 s, 20 s for ``swingup_balance``).
+    ``info["end_reason"]`` says which (:data:`hppo.envs.tasks.END_REASONS`),
+    and ``info["is_success"]`` whether the task's bar was met.
 
     ## Arguments
     ``gymnasium.make("hppo/AcrobotSwingUpBalance-v0", preset="paper",
     plant_overrides={...}, task_options={...}, disturbance="impulse",
     disturbance_options={...}, render_mode="rgb_array")``.
+
+    Parameters
+    ----------
+    plant : {"cartpole", "acrobot"} or Plant
+        The plant by name (built from ``preset`` and ``plant_overrides``) or
+        a ready one.
+    task : {"balance", "swingup", "swingup_balance"} or TaskSpec
+    action : {"continuous", "discrete"}, optional
+        Overrides the task's action space.
+    preset : str
+        The plant's preset (``paper``, ``gymnasium``; acrobot also ``spong1994``).
+    plant_overrides : dict, optional
+        Plant settings or parameter fields, e.g. ``{"dt": 0.02, "pole_mass": 0.2}``.
+    task_options : dict, optional
+        :class:`~hppo.envs.tasks.TaskSpec` fields, e.g. ``{"duration": 5.0}``.
+    disturbance : str or Disturbance
+        ``none``, ``impulse``, ``sensor_noise``, ... (:mod:`hppo.disturbances`).
+    disturbance_options : dict, optional
+    render_mode : {"rgb_array"}, optional
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012

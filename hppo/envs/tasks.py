@@ -1,17 +1,21 @@
 """Tasks over a plant: start states, rewards, termination and success, batched.
 
-Three tasks, each for both plants:
+Three tasks, each for both plants; the observation and action spaces are
+the env's (:class:`hppo.envs.env.HppoEnv`).
 
-- ``balance``: start near upright (uniform +-0.05 on every state channel, as
-  CartPole-v1); +1 per step; terminates when an angle error exceeds
-  ``angle_limit`` or the cart leaves the track.
-- ``swingup``: start hanging (same spread); terminates with success once the
-  verticality reaches ``swingup_verticality``.
-- ``swingup_balance``: start hanging; swing up and hold upright for the rest of
-  a long episode (20 s).  Success: every angle error below ``success_angle``
-  (and the cart inside the track) over the last ``hold_window`` seconds.
+## Description
+- ``balance``: keep the pole (acrobot: both links) upright.
+- ``swingup``: bring it from hanging to upright once.
+- ``swingup_balance``: swing up, then hold upright for the rest of a long
+  episode.
 
-Rewards for ``swingup`` and ``swingup_balance``:
+## Starting State
+Upright (``balance``) or hanging (``swingup``, ``swingup_balance``), plus
+``U(-start_spread, start_spread)`` on every state channel (default 0.05, as
+CartPole-v1).
+
+## Rewards
+``balance``: +1 per step.  ``swingup`` and ``swingup_balance``:
 
 - acrobot (paper eq. 15 with the sign fixed):
   ``r = -(a1 (1 + cos th1) + a2 wrap(th2)^2 + a3 th1_dot^2 + a4 th2_dot^2)``
@@ -21,12 +25,26 @@ Rewards for ``swingup`` and ``swingup_balance``:
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
   the episode) forfeits all later reward.
 
+A step whose state or reward is not finite earns 0.
+
+## Episode End
+Terminated: ``balance`` when an angle error exceeds ``angle_limit``;
+``swingup`` (with success) once the verticality reaches
+``swingup_verticality``; the cart–pole in any task when the cart leaves the
+track (``|x| > track_limit``); every task (reason ``non_finite``) if the
+state becomes NaN or infinite, the row keeping its last finite state.
+Truncated: after ``duration`` (default 10 s; 20 s for ``swingup_balance``).
+Success: ``balance`` truncated, not terminated; ``swingup`` swung up;
+``swingup_balance`` truncated with every angle error below
+``success_angle`` (and the cart inside the track) over the last
+``hold_window`` seconds.
+
+## Arguments
+:class:`TaskSpec` (``task_options`` of the env).
+
 The per-step functions (reward, end reason, the success check, verticality)
 are one compiled loop over the batch, :func:`evaluate_rows`, reading the
 task's settings by name from its :class:`TaskConstants`.
-
-Every episode also ends (``terminated``, reason ``non_finite``) if the state
-becomes NaN or infinite; that row keeps its last finite state.
 """
 
 from __future__ import annotations

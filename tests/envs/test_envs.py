@@ -317,3 +317,43 @@ def test_action_repeat_equals_repeated_steps_with_summed_reward() -> None:
 def test_action_repeat_must_be_a_positive_integer() -> None:
     with pytest.raises(ValueError, match="action_repeat"):
         BatchedVecEnv(2, action_repeat=0)
+
+
+def _observation_tables(doc: str) -> list[list[tuple[int, str, float, float]]]:
+    """The ``| Num | Observation | Min | Max |`` tables of a docstring, in order."""
+    tables: list[list[tuple[int, str, float, float]]] = []
+    rows: list[tuple[int, str, float, float]] | None = None
+    for line in doc.splitlines():
+        if not line.strip().startswith("|"):
+            if rows:
+                tables.append(rows)
+            rows = None
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells[0] == "Num":
+            rows = []
+        elif rows is not None and cells[0].isdigit():
+            rows.append((int(cells[0]), cells[1].split()[0], float(cells[2]), float(cells[3])))
+    if rows:
+        tables.append(rows)
+    return tables
+
+
+@pytest.mark.parametrize(("table", "plant"), [(0, "cartpole"), (1, "acrobot")])
+def test_documented_observation_table_matches_the_env(table: int, plant: str) -> None:
+    # HppoEnv's docstring table against what the env observes and its space's bounds
+    rows = _observation_tables(HppoEnv.__doc__ or "")[table]
+    env = HppoEnv(plant)
+    obs, _ = env.reset(seed=0)
+    assert [r[0] for r in rows] == list(range(obs.shape[0]))
+    np.testing.assert_array_equal(env.observation_space.low, [r[2] for r in rows])
+    np.testing.assert_array_equal(env.observation_space.high, [r[3] for r in rows])
+    # each documented name is what observe() returns: a state channel, or its cos / sin
+    x = np.random.default_rng(0).uniform(-3, 3, size=4)
+    names = env.plant.state_names
+    want = []
+    for _, name, _, _ in rows:
+        fn, _, channel = name.partition("_") if name[:4] in ("cos_", "sin_") else ("", "", name)
+        v = x[names.index(channel)]
+        want.append({"cos": np.cos, "sin": np.sin}.get(fn, float)(v))
+    np.testing.assert_allclose(env.plant.observe(x)[0], want, rtol=1e-6)
