@@ -81,7 +81,7 @@ class EpisodeBatch:
         hooks = disturbance.overridden_hooks()
         self._passive = not (self.RESTART_HOOKS & hooks)
         # the plant's step arguments, if no disturbance changes the parameters
-        self._fixed_args = None if "params" in hooks else tuple(plant.step_args(n))
+        self._fixed_args = None if "params" in hooks else plant.step_args(n).plain()
         self.rngs = [np.random.default_rng() for _ in range(n)]
 
     # the episode state by name (the arrays of :attr:`state`, changed in place, never rebound)
@@ -213,7 +213,7 @@ class EpisodeBatch:
         """
         if w is None and self._fixed_args is not None:
             return self._fixed_args
-        return tuple(self.plant.step_args(self.n, self.disturbance.params(), w))
+        return self.plant.step_args(self.n, self.disturbance.params(), w).plain()
 
     def row_info(self, i: int) -> dict[str, Any]:
         """The per-step ``info`` of row ``i``: true state, verticality, applied input, time."""

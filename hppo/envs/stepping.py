@@ -9,7 +9,7 @@ whose episode ended start a new one, drawing their start state from their own
 generator, and every copy is observed — so that a step of a vector env
 without a disturbance is one compiled call.
 
-Each takes three records, as plain tuples (see :mod:`hppo.plants.kernels`):
+Each takes three records as plain tuples (see :mod:`hppo.plants.kernels`):
 the plant's :class:`~hppo.plants.kernels.StepArgs`, the task's
 :class:`~hppo.envs.tasks.TaskConstants` and the batch's
 :class:`EpisodeState`, whose arrays are updated in place.  The episodes that
@@ -43,7 +43,7 @@ from hppo.envs.tasks import (
     evaluate_row,
 )
 from hppo.plants import kernels
-from hppo.plants.kernels import StepArgs
+from hppo.plants.kernels import Integration
 from hppo.types import FloatArray
 
 
@@ -132,21 +132,33 @@ def next_double(typingctx: Any, fn: Any, state: Any) -> Any:  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
+def _arrays(
+    s: EpisodeState,
+) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray, np.ndarray, FloatArray, FloatArray]:
+    """The state's arrays (x, t, steps, u, hold_ok, verticality, max_verticality), taken once.
+
+    Reading a NamedTuple's array field is a new reference to it: inside the row
+    loop every read would cost a reference count increment and decrement.
+    """
+    return s.x, s.t, s.steps, s.u, s.hold_ok, s.verticality, s.max_verticality
+
+
+@njit(cache=True, inline="always")
 def _period(
-    a: StepArgs, c: TaskConstants, i: int, s0: float, s1: float, s2: float, s3: float, ui: float,
-    step: int, hold_ok: bool,
+    m: Integration, P: FloatArray, W: FloatArray, c: TaskConstants, i: int, s0: float,
+    s1: float, s2: float, s3: float, ui: float, step: int, hold_ok: bool,
 ) -> _Period:  # fmt: skip
     """One control period of row ``i`` from state ``s0..s3`` with input ``ui``.
 
     A step that is not finite keeps the state and ends the episode
     ``non_finite`` with reward 0.
     """
-    n0, n1, n2, n3 = kernels.advance(a, i, s0, s1, s2, s3, ui)
+    n0, n1, n2, n3 = kernels.advance(m, P, W, i, s0, s1, s2, s3, ui)
     finite = np.isfinite(n0) and np.isfinite(n1) and np.isfinite(n2) and np.isfinite(n3)
     if finite:
         s0, s1, s2, s3 = n0, n1, n2, n3
     step += 1
-    ev = evaluate_row(a.kind, c, s0, s1, s2, s3, ui)
+    ev = evaluate_row(m.kind, c, s0, s1, s2, s3, ui)
     r, why = ev.reward, ev.reason
     if not finite or not np.isfinite(r):
         why, r = NON_FINITE, 0.0
@@ -155,7 +167,7 @@ def _period(
     if tr:
         why = TIME_LIMIT
     if c.task == SWINGUP_BALANCE:
-        hold_ok = hold_ok and (step * a.dt < c.hold_from - 1e-9 or ev.holding)
+        hold_ok = hold_ok and (step * m.dt < c.hold_from - 1e-9 or ev.holding)
         ok = tr and hold_ok
     elif c.task == BALANCE:
         ok = tr
@@ -174,14 +186,15 @@ def advance_rows(
 ) -> _Rows:  # fmt: skip  # pragma: no cover - compiled
     """One control period of every row (or, if ``active`` is not empty, of the active ones).
 
-    ``step_args``, ``task``, ``state``: a :class:`~hppo.plants.kernels.StepArgs`,
-    :class:`~hppo.envs.tasks.TaskConstants` and :class:`EpisodeState`.  Input
+    ``step_args``, ``task``, ``state``: :meth:`~hppo.plants.kernels.StepArgs.plain`,
+    a :class:`~hppo.envs.tasks.TaskConstants` and an :class:`EpisodeState`, as
+    plain tuples.  Input
     ``u`` (n,) is clipped to the task's input limit.  The state is updated in
     place (inactive rows keep theirs).  Returns rewards, terminated,
     truncated, end reasons and is_success; inactive rows report reward 0 and
     no episode end.
     """
-    a, c, s = StepArgs(*step_args), TaskConstants(*task), EpisodeState(*state)
+    (P, W, m), c, s = kernels.parts(step_args), TaskConstants(*task), EpisodeState(*state)
     n = s.x.shape[0]
     reward = np.zeros(n)
     terminated = np.zeros(n, dtype=np.bool_)
@@ -189,16 +202,16 @@ def advance_rows(
     reason = np.zeros(n, dtype=np.int64)
     success = np.zeros(n, dtype=np.bool_)
     everyone = active.shape[0] == 0
-    x = s.x
+    x, t, steps, u_now, hold_ok, vert, max_vert = _arrays(s)
     for i in range(n):
         if not (everyone or active[i]):
             continue
         ui = kernels.clamp(u[i], c.input_limit)
-        p = _period(a, c, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, s.steps[i], s.hold_ok[i])
+        p = _period(m, P, W, c, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, steps[i], hold_ok[i])
         x[i, 0], x[i, 1], x[i, 2], x[i, 3] = p.s0, p.s1, p.s2, p.s3
-        s.steps[i], s.t[i], s.u[i], s.hold_ok[i] = p.step, p.step * a.dt, ui, p.hold_ok
-        s.verticality[i] = p.verticality
-        s.max_verticality[i] = max(s.max_verticality[i], p.verticality)
+        steps[i], t[i], u_now[i], hold_ok[i] = p.step, p.step * m.dt, ui, p.hold_ok
+        vert[i] = p.verticality
+        max_vert[i] = max(max_vert[i], p.verticality)
         reward[i], terminated[i], truncated[i] = p.reward, p.terminated, p.truncated
         reason[i], success[i] = p.reason, p.success
     return reward, terminated, truncated, reason, success
@@ -223,8 +236,8 @@ def advance_restart(
     (k, d) float32, and their episode ends (k, len(ENDED)), columns
     :data:`ENDED`.
     """
-    a, c, s = StepArgs(*step_args), TaskConstants(*task), EpisodeState(*state)
-    x = s.x
+    (P, W, m), c, s = kernels.parts(step_args), TaskConstants(*task), EpisodeState(*state)
+    x, t, steps, u_now, hold_ok, vert, max_vert = _arrays(s)
     n = x.shape[0]
     last = np.empty((n, len(ENDED)))
     reward = np.empty(n, dtype=np.float32)
@@ -232,10 +245,10 @@ def advance_restart(
     for i in range(n):
         ui = kernels.clamp(u[i], c.input_limit)
         s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        step, ok_so_far, mv = s.steps[i], s.hold_ok[i], s.max_verticality[i]
-        total, te, tr, why, ok, v = 0.0, False, False, RUNNING, False, s.verticality[i]
+        step, ok_so_far, mv = steps[i], hold_ok[i], max_vert[i]
+        total, te, tr, why, ok, v = 0.0, False, False, RUNNING, False, vert[i]
         for _ in range(repeat):
-            p = _period(a, c, i, s0, s1, s2, s3, ui, step, ok_so_far)
+            p = _period(m, P, W, c, i, s0, s1, s2, s3, ui, step, ok_so_far)
             s0, s1, s2, s3, step, ok_so_far = p.s0, p.s1, p.s2, p.s3, p.step, p.hold_ok
             te, tr, why, ok, v = p.terminated, p.truncated, p.reason, p.success, p.verticality
             total += p.reward
@@ -247,7 +260,7 @@ def advance_restart(
             done[i] = True
             end = EpisodeEnd(
                 truncated=1.0 if tr else 0.0, reason=float(why), success=1.0 if ok else 0.0,
-                x0=s0, x1=s1, x2=s2, x3=s3, input=ui, time=step * a.dt, verticality=v,
+                x0=s0, x1=s1, x2=s2, x3=s3, input=ui, time=step * m.dt, verticality=v,
                 max_verticality=mv,
             )  # fmt: skip
             for j in range(len(end)):
@@ -258,17 +271,17 @@ def advance_restart(
                 s1 += _uniform(draw, rng_states[i], c.start_spread)
                 s2 += _uniform(draw, rng_states[i], c.start_spread)
                 s3 += _uniform(draw, rng_states[i], c.start_spread)
-            s0, s1, s2, s3, v = _started(a.kind, s0, s1, s2, s3)
+            s0, s1, s2, s3, v = _started(m.kind, s0, s1, s2, s3)
             step, ok_so_far, ui, mv = 0, True, 0.0, v
         x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
-        s.u[i], s.steps[i], s.t[i], s.hold_ok[i] = ui, step, step * a.dt, ok_so_far
-        s.verticality[i], s.max_verticality[i] = v, mv
-    obs = kernels.observe(a.kind, x, bound)
+        u_now[i], steps[i], t[i], hold_ok[i] = ui, step, step * m.dt, ok_so_far
+        vert[i], max_vert[i] = v, mv
+    obs = kernels.observe(m.kind, x, bound)
     rows = np.flatnonzero(done)
     ended = np.empty((rows.size, len(ENDED)))
     for k in range(rows.size):
         ended[k, :] = last[rows[k], :]
-    end_obs = kernels.observe(a.kind, ended[:, END_STATE].copy(), bound)
+    end_obs = kernels.observe(m.kind, ended[:, END_STATE].copy(), bound)
     return obs, reward, done, rows, end_obs, ended
 
 

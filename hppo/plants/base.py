@@ -14,7 +14,7 @@ import numpy as np
 
 from hppo.plants import kernels
 from hppo.plants.integrators import INTEGRATORS
-from hppo.plants.kernels import StepArgs
+from hppo.plants.kernels import Integration, StepArgs
 from hppo.types import FloatArray, FloatLike
 
 
@@ -259,7 +259,7 @@ class Plant(ABC, Generic[P]):
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         n = x.shape[0]
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
-        return kernels.step(x, u, tuple(self.step_args(n, params, w)))  # type: ignore[no-any-return]
+        return kernels.step(x, u, self.step_args(n, params, w).plain())  # type: ignore[no-any-return]
 
     def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:
         """This plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
@@ -269,16 +269,18 @@ class Plant(ABC, Generic[P]):
         """
         vlim = self.velocity_limit
         return StepArgs(
-            kind=self.kernel,
             params=param_matrix(self.params if params is None else params, n),
             forces=_NO_W if w is None else external_forces(w, n),
-            has_forces=w is not None,
-            dt=self.dt,
-            substeps=self.substeps,
-            euler=self.integrator == "euler",
-            clip_rates=vlim is not None,
-            rate_limit_1=0.0 if vlim is None else vlim[0],
-            rate_limit_2=0.0 if vlim is None else vlim[1],
+            integration=Integration(
+                kind=self.kernel,
+                has_forces=w is not None,
+                dt=self.dt,
+                substeps=self.substeps,
+                euler=self.integrator == "euler",
+                clip_rates=vlim is not None,
+                rate_limit_1=0.0 if vlim is None else vlim[0],
+                rate_limit_2=0.0 if vlim is None else vlim[1],
+            ),
         )
 
     def nlsys_update(

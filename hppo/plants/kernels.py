@@ -11,13 +11,15 @@ record (:meth:`hppo.plants.base.Plant.step_args`).  Parameters are a matrix
 of shape ``(1, k)`` (one plant for all rows) or ``(n, k)`` (one per row),
 columns in the order of the plant's parameter dataclass fields
 (:meth:`hppo.plants.base.PlantParams.matrix`).  External generalised forces
-are ``(n, 2)``; ``has_forces=False`` ignores them.
+are ``(n, 2)``, ignored unless ``Integration.has_forces``.
 
-Records cross into compiled code as plain tuples (``tuple(record)``) and are
-rebuilt by name at the top of each compiled entry point (``StepArgs(*args)``):
-numba types a NamedTuple argument on every call through a slower path than a
-plain tuple (see ``benchmarks/README.md``, "Measurement history").  Inside
-compiled code every field is read by name.
+Records cross into compiled code as plain tuples (``tuple(record)``,
+:meth:`StepArgs.plain`) and are rebuilt by name at the top of each compiled
+entry point (``TaskConstants(*task)``, :func:`parts`): numba types a
+NamedTuple argument on every call through a slower path than a plain tuple
+(see ``benchmarks/README.md``, "Measurement history").  Inside compiled code
+every field is read by name; records holding arrays are taken apart once
+per call, outside the row loop.
 
 The kernels (and the episode loops of :mod:`hppo.envs.stepping` built on
 them) are compiled on first use and cached on disk (``cache=True``): the
@@ -39,19 +41,17 @@ ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
 TWO_PI = 2.0 * math.pi
 
 
-class StepArgs(NamedTuple):
-    """One plant's integration step for a batch: what :func:`step` needs besides ``x`` and ``u``.
+class Integration(NamedTuple):
+    """How a plant's step integrates: the scalars of :class:`StepArgs`.
 
-    Built by :meth:`hppo.plants.base.Plant.step_args`; passed to compiled code
-    as ``tuple(args)`` (module docstring).
+    The per-row helpers take this record and the arrays separately: a record
+    holding arrays, passed into a helper inside the row loop, costs a
+    reference count increment and decrement of each array per row.
     """
 
     #: which equations: :data:`CARTPOLE` or :data:`ACROBOT`
     kind: int
-    #: parameter matrix, (1, k) for every row or (n, k) one row each
-    params: FloatArray
-    #: external generalised forces (n, 2), read only if ``has_forces``
-    forces: FloatArray
+    #: whether the external forces of :attr:`StepArgs.forces` act
     has_forces: bool
     #: control period [s]; the input is held over it
     dt: float
@@ -62,6 +62,31 @@ class StepArgs(NamedTuple):
     clip_rates: bool
     rate_limit_1: float
     rate_limit_2: float
+
+
+class StepArgs(NamedTuple):
+    """One plant's integration step for a batch: what :func:`step` needs besides ``x`` and ``u``.
+
+    Built by :meth:`hppo.plants.base.Plant.step_args`; compiled code takes
+    :meth:`plain` (module docstring) and splits it with :func:`parts`.
+    """
+
+    #: parameter matrix, (1, k) for every row or (n, k) one row each
+    params: FloatArray
+    #: external generalised forces (n, 2), read only if ``integration.has_forces``
+    forces: FloatArray
+    integration: Integration
+
+    def plain(self) -> tuple[Any, ...]:
+        """This record as plain tuples, the form compiled entry points take."""
+        return self.params, self.forces, tuple(self.integration)
+
+
+@njit(cache=True, inline="always")
+def parts(args: tuple[Any, ...]) -> tuple[FloatArray, FloatArray, Integration]:
+    """A :meth:`StepArgs.plain` as (params, forces, :class:`Integration`), once per call."""
+    a = StepArgs(*args)
+    return a.params, a.forces, Integration(*a.integration)
 
 
 @njit(cache=True, inline="always")
@@ -179,13 +204,13 @@ def derivatives(
 
 @njit(cache=True, inline="always")
 def _substep(
-    a: StepArgs, r: int, s0: float, s1: float, s2: float, s3: float, ui: float, w0: float,
-    w1: float, h: float,
+    m: Integration, P: FloatArray, r: int, s0: float, s1: float, s2: float, s3: float, ui: float,
+    w0: float, w1: float, h: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """One explicit Euler or classical RK4 step of length ``h`` with parameter row ``r``."""
-    k, P = a.kind, a.params
+    """One explicit Euler or classical RK4 step of length ``h`` with parameters ``P[r]``."""
+    k = m.kind
     a0, a1, a2, a3 = _f(k, s0, s1, s2, s3, ui, P, r, w0, w1)
-    if a.euler:
+    if m.euler:
         return s0 + h * a0, s1 + h * a1, s2 + h * a2, s3 + h * a3
     h2 = h / 2.0
     h6 = h / 6.0
@@ -202,45 +227,46 @@ def _substep(
 
 @njit(cache=True, inline="always")
 def advance(
-    a: StepArgs, i: int, s0: float, s1: float, s2: float, s3: float, ui: float
-) -> tuple[float, float, float, float]:
+    m: Integration, P: FloatArray, W: FloatArray, i: int, s0: float, s1: float, s2: float,
+    s3: float, ui: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
     """One control period of row ``i``'s state ``(s0, s1, s2, s3)`` with input ``ui`` held.
 
-    Row ``i``'s parameters (or the only row) and forces (if any) from ``a``;
-    see :func:`step`.
+    Row ``i``'s parameters ``P`` (or the only row) and forces ``W`` (if
+    ``m.has_forces``), as :func:`parts` gives them; see :func:`step`.
     """
-    r = i if a.params.shape[0] > 1 else 0
-    w0 = a.forces[i, 0] if a.has_forces else 0.0
-    w1 = a.forces[i, 1] if a.has_forces else 0.0
-    h = a.dt / a.substeps
-    for _ in range(a.substeps):
-        s0, s1, s2, s3 = _substep(a, r, s0, s1, s2, s3, ui, w0, w1, h)
-    if a.kind == CARTPOLE:
+    r = i if P.shape[0] > 1 else 0
+    w0 = W[i, 0] if m.has_forces else 0.0
+    w1 = W[i, 1] if m.has_forces else 0.0
+    h = m.dt / m.substeps
+    for _ in range(m.substeps):
+        s0, s1, s2, s3 = _substep(m, P, r, s0, s1, s2, s3, ui, w0, w1, h)
+    if m.kind == CARTPOLE:
         s2 = wrap(s2)
-        if a.clip_rates:
-            s1, s3 = clamp(s1, a.rate_limit_1), clamp(s3, a.rate_limit_2)
+        if m.clip_rates:
+            s1, s3 = clamp(s1, m.rate_limit_1), clamp(s3, m.rate_limit_2)
     else:
         s0, s1 = wrap(s0), wrap(s1)
-        if a.clip_rates:
-            s2, s3 = clamp(s2, a.rate_limit_1), clamp(s3, a.rate_limit_2)
+        if m.clip_rates:
+            s2, s3 = clamp(s2, m.rate_limit_1), clamp(s3, m.rate_limit_2)
     return s0, s1, s2, s3
 
 
 @njit(cache=True)
 def step(x: FloatArray, u: FloatArray, args: tuple[Any, ...]) -> FloatArray:  # pragma: no cover
-    """One control period of every row with ``u`` (n,) held; ``args``: a :class:`StepArgs`.
+    """One control period of every row with ``u`` (n,) held; ``args``: :meth:`StepArgs.plain`.
 
     ``substeps`` equal steps of RK4 (or explicit Euler), then the angles
     wrapped to (-pi, pi] and, if ``clip_rates``, the two rates clipped.
     Cart-pole state (x, x_dot, theta, theta_dot): angle 2, rates 1 and 3;
     acrobot (theta1, theta2, rates): angles 0, 1, rates 2, 3.
     """
-    a = StepArgs(*args)
+    P, W, m = parts(args)
     n = x.shape[0]
     out = np.empty((n, 4))
     for i in range(n):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = advance(
-            a, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i]
+            m, P, W, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i]
         )
     return out
 
