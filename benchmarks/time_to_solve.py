@@ -26,9 +26,10 @@ Command (from the checkout root)::
     .venv/bin/python benchmarks/time_to_solve.py --seeds 5
     .venv/bin/python benchmarks/time_to_solve.py --seeds 2 --presets tuned paper
 
-The setting that meets both bars (measured twice, 5 seeds: 0.15x and 0.18x wall,
-5k vs 20k steps): ``ppo=balance`` with 8 envs x 32 steps, one minibatch of 256,
-6 epochs, lr 2e-3 (linear decay over the 100k budget)::
+A setting that met both bars in an earlier session (figures in
+``benchmarks/README.md``, "Measurement history"): ``ppo=balance`` with 8 envs
+x 32 steps, one minibatch of 256, 6 epochs, lr 2e-3 (linear decay over the
+100k budget)::
 
     .venv/bin/python benchmarks/time_to_solve.py --seeds 5 --presets balance \
         --override experiment.n_envs=8 --override ppo.rollout_batch=256 \

@@ -24,12 +24,12 @@ Two presets:
        step for balance, about -2..0 for the acrobot swing-up).
 
     Checked once against ``paper`` (cart-pole balance, Gymnasium preset,
-    discrete, 8 envs, seed 0, 51k steps, 2 CPU cores shared by both runs):
-    both reach the 20-episode rolling mean return >= 475 at episode ~295
-    (paper 295, tuned 298); tuned trains 1.5x faster in wall time (26 s vs
-    41 s) and its final deterministic evaluation held all 8 episodes (500)
-    where paper's fell to 294.  One seed: a starting point for
-    ``hparams_search``, not a result.
+    discrete, 8 envs, seed 0, 51k steps): both reach the 20-episode rolling
+    mean return >= 475 at episode ~295 (paper 295, tuned 298), and tuned's
+    final deterministic evaluation held all 8 episodes (500) where paper's
+    fell to 294.  One seed: a starting point for ``hparams_search``, not a
+    result.  (Wall times of that run: ``benchmarks/README.md``, "Measurement
+    history".)
 
 ``balance``
     For the Gym balance task (cart-pole, ``gymnasium`` preset, discrete
@@ -188,10 +188,9 @@ def one_torch_thread() -> None:
     """Run torch on one thread, as every hppo command does.
 
     The networks here are tiny (2 x 64): a second intra-op thread saves
-    nothing and, on a 2-core machine with a sweep or a second job running,
-    spin-waiting threads make each small matmul milliseconds slow (measured:
-    ``hppo evaluate`` of an acrobot policy spent 19 s of 38 s in 6000
-    ``linear`` calls, 3 ms each, with two other jobs on the cores).
+    nothing and, on a machine whose cores are busy with a sweep or a second
+    job, spin-waiting threads make each small matmul slow (an earlier
+    session's profile: ``benchmarks/README.md``, "Measurement history").
     """
     torch.set_num_threads(1)
 
@@ -210,7 +209,7 @@ def _scaled(initial: float, progress_remaining: float) -> float:
 
 
 class HppoPPO(PPO):
-    """Stable-Baselines3's PPO, its training a little faster with the same arithmetic.
+    """Stable-Baselines3's PPO with the same arithmetic and less per-minibatch overhead.
 
     Two changes that leave every number as SB3 computes it (the parameters
     after training are bit-identical, checked in the tests):
@@ -221,14 +220,14 @@ class HppoPPO(PPO):
       built for every minibatch (``Distribution.set_default_validate_args``);
       the rollouts, where a NaN policy would first show, keep validation.
 
-    Measured with ``ppo=paper`` on 16 cart-poles, 8192 steps, one thread,
-    median of 3 alternating runs: 2.44 s with SB3's PPO, 2.28 s with this
-    one (7 %).  Saved models are ordinary PPO zips (``PPO.load`` reads them).
+    Saved models are ordinary PPO zips (``PPO.load`` reads them).  (Its
+    speed against SB3's PPO, from an earlier session: ``benchmarks/README.md``,
+    "Measurement history".)
 
     ``update="compiled"`` (``ppo.update=compiled``) replaces SB3's update
     by :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in
-    one numba loop, several times faster, equal to float32 rounding rather
-    than bit for bit.
+    one numba loop, equal to float32 rounding rather than bit for bit
+    (``benchmarks/ppo_throughput.py --update compiled`` measures its speed).
     """
 
     def __init__(self, *args: Any, update: str = "torch", **kwargs: Any) -> None:
