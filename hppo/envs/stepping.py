@@ -300,7 +300,8 @@ def _started(
         s2 = kernels.wrap(s2)
     else:
         s0, s1 = kernels.wrap(s0), kernels.wrap(s1)
-    return s0, s1, s2, s3, kernels.errors_and_verticality(kind, s0, s1, s2, s3)[2]
+    _, _, verticality = kernels.errors_and_verticality(kind, s0, s1, s2, s3)
+    return s0, s1, s2, s3, verticality
 
 
 @njit(cache=True)
