@@ -7,16 +7,17 @@ in ``--presets``; ``experiment.n_envs`` as composed, 16 by default).
 Theirs: SB3 PPO on Gymnasium's ``CartPole-v1`` with RL-Baselines3-Zoo's tuned
 hyper-parameters (``hyperparams/ppo.yml``, written out in :data:`ZOO_CARTPOLE`).
 
-Both are judged by the SAME deterministic evaluation, every 5000 env steps:
-10 episodes batched in one vector env (``hppo.rl.callbacks.run_episodes``,
-the same evaluation seed each time), mean return >= 475 = solved, and
-training stops there.  Ours is evaluated on our env (``BatchedVecEnv``, the
-model's VecNormalize statistics applied), theirs on ``CartPole-v1`` (no
-normalisation, as in the Zoo).  Both use hppo's ``PeriodicEval``
-(``eval_every=5000 eval_episodes=10``) stopping at ``eval/mean_return >= 475``:
-for ours through ``hppo train``'s own settings, for theirs as the callback of
-``model.learn``.  Wall time to solve = from the start of ``model.learn`` to the end of
-the solving evaluation (evaluations included, for both); steps to solve =
+Both are judged by the same rule, every 5000 env steps: 10 deterministic
+episodes (the same evaluation seed each time), mean return >= 475 = solved,
+and training stops there, through hppo's ``EvalCallback`` with
+``StopOnEvalMetric("eval/mean_return", 475)``.  Ours is evaluated as
+``hppo train`` evaluates (``eval_every=5000 eval_episodes=10``: the toolkit's
+episode loop on our task, the model's VecNormalize statistics applied);
+theirs on Gymnasium's ``CartPole-v1`` (no normalisation, as in the Zoo),
+which is not an :class:`~hppo.envs.core.EpisodeBatch`, so it is stepped by
+:func:`evaluate_gym`, a plain loop over 10 copies in a ``DummyVecEnv``.
+Wall time to solve = from the start of ``model.learn`` to the end of the
+solving evaluation (evaluations included, for both); steps to solve =
 ``model.num_timesteps`` then.  A run that never solves within ``--budget``
 counts as ``inf``.  Medians over seeds.  Bars: our median wall time <= 0.5x
 theirs, our median env steps <= theirs (ratio <= 1).
@@ -59,7 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, machine, median, print_table, write_json
 
 from hppo.experiments.train import run_train
-from hppo.rl.callbacks import PeriodicEval, stop_when_at_least
+from hppo.rl.callbacks import EvalCallback, StopOnEvalMetric
 
 SOLVED_RETURN = 475.0
 EVAL_EVERY = 5000
@@ -147,6 +148,27 @@ def run_ours(preset: str, seed: int, budget: int, extra: list[str]) -> dict[str,
     }
 
 
+def evaluate_gym(model: Any, venv: VecEnv) -> dict[str, float]:
+    """One deterministic episode per copy of ``venv`` (seeded ``EVAL_SEED + i``)."""
+    import numpy as np
+
+    n = venv.num_envs
+    venv.seed(EVAL_SEED)
+    obs = venv.reset()
+    ret, length = np.zeros(n), np.zeros(n, dtype=np.int64)
+    running = np.ones(n, dtype=bool)
+    for _ in range(MAX_STEPS):
+        obs, reward, dones, _ = venv.step(model.predict(obs, deterministic=True)[0])
+        ret += np.where(running, reward, 0.0)
+        length += running
+        running &= ~np.asarray(dones, dtype=bool)
+        if not running.any():
+            break
+    return {"eval/mean_return": float(ret.mean()), "eval/success_rate": 0.0,
+            "eval/mean_length": float(length.mean()), "eval/max_verticality": float("nan"),
+            "eval/switch_rate": 0.0}  # fmt: skip
+
+
 def run_theirs(seed: int, budget: int) -> dict[str, Any]:
     torch.set_num_threads(1)  # as run_train does, so both use one torch thread
     hp = ZOO_CARTPOLE
@@ -167,15 +189,13 @@ def run_theirs(seed: int, budget: int) -> dict[str, Any]:
         verbose=0,
     )
 
-    def make_eval(n: int) -> VecEnv:
-        return DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(n)])
-
-    ev = PeriodicEval(make_eval, EVAL_EVERY, EVAL_EPISODES, MAX_STEPS, seed=EVAL_SEED,
-                      stop_when=stop_when_at_least(SOLVED_METRIC, SOLVED_RETURN))  # fmt: skip
+    venv_eval = DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(EVAL_EPISODES)])
+    stop = StopOnEvalMetric(SOLVED_METRIC, SOLVED_RETURN)
+    ev = EvalCallback(lambda m: evaluate_gym(m, venv_eval), EVAL_EVERY, callback_after_eval=stop)
     t0 = time.perf_counter()
     model.learn(min(budget, hp["n_timesteps"]), callback=ev)
     total = time.perf_counter() - t0
-    s = ev.stopped
+    s = stop.stopped
     return {
         "solved": s is not None,
         "wall": s["wall_time"] if s else math.inf,
