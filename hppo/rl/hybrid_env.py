@@ -169,7 +169,10 @@ class HybridVecEnv(BatchedVecEnv):
         """Fraction of the second half of the look-ahead in which the balancer holds ``x0``.
 
         Rolls the balancer's control law on its own plant model (saturated,
-        undisturbed) from states ``x0`` (m, 4); returns shape (m,).
+        undisturbed) from states ``x0`` (m, 4); returns shape (m,).  This is a
+        prediction inside the reward, not an evaluation, so it does not run
+        through :func:`hppo.envs.rollout.run_episodes`: it steps true float64
+        states with no sensor, no estimator and no task end.
         """
         bal = self.balancer
         model = bal.plant

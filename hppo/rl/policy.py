@@ -156,11 +156,15 @@ class PPOController(Controller):
     ) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation))
         n = self.start_episodes(obs.shape[0], episode_start)
-        a = self.to_inputs(self.predict_native(obs, deterministic), n)
         if self.action_repeat == 1:
-            return a, None
+            return self.to_inputs(self.predict_native(obs, deterministic), n), None
         fresh = self._count == 0  # a new block starts: take the policy's new action
-        self._held[fresh] = a[fresh]
+        # inside every row's block a deterministic policy's output is not used: skip it
+        # (the whole batch is evaluated when any row starts one, so the numbers do not
+        # depend on which rows do)
+        if fresh.any() or not deterministic:
+            a = self.to_inputs(self.predict_native(obs, deterministic), n)
+            self._held[fresh] = a[fresh]
         self._count = (self._count + 1) % self.action_repeat
         return self._held.copy(), None
 

@@ -17,7 +17,8 @@ from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError, load_controller
 from hppo.experiments.config import ExperimentConfig
-from hppo.experiments.train import episodes_to_converge, run_train
+from hppo.experiments.convergence import episodes_to_converge
+from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
 from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation
