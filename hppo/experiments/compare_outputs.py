@@ -25,8 +25,8 @@ from hppo.experiments.metrics import (
 )
 from hppo.experiments.model_cache import Models
 from hppo.experiments.simulate import EvalResult
-from hppo.reports import compare_figures as figs
 from hppo.reports.animation import write_gif
+from hppo.reports.figures import plot_first_episodes, plot_learning_curves
 from hppo.reports.paper_tables import build_table
 from hppo.reports.stats import METHOD_NAMES
 from hppo.reports.tables import describe_text, latex_table, markdown_table, write_csv, write_text
@@ -78,6 +78,9 @@ def _facts(ran: dict[str, Any], rule: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+LEARNER_COLOURS = {"ppo": "tab:blue", "hybrid": "tab:red"}
+
+
 def _curves(plant: str, models: Models) -> pd.DataFrame:
     """Learning curves of the convergence protocol, one row per (learner, seed, episode)."""
     proto = "convergence" if plant == "cartpole" else "main"
@@ -107,24 +110,25 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
     conv, col, bar = rule["protocol"], str(rule["column"]), float(rule["bar"])
     written = []
     curves = _curves(plant, models)
-    if not curves.empty:
-        written.append(figs.learning_curves(
-            curves, col, bar, paper.LABELS, out / f"{plant}_learning_curves.png",
-            title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
-                  f"{conv['action']} actions)",
-            window=max(1, int(rule["window"])),
-            ylabel=f"{col.replace('_', ' ')} ({rule['window']}-episode mean)"))  # fmt: skip
+    path = plot_learning_curves(
+        curves, col, ["learner"], out / f"{plant}_learning_curves.png", max(1, int(rule["window"])),
+        labels=paper.LABELS, colours=LEARNER_COLOURS, bar=(bar, f"convergence bar {bar:g}"),
+        title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
+              f"{conv['action']} actions)",
+        ylabel=f"{col.replace('_', ' ')} ({rule['window']}-episode mean)")  # fmt: skip
+    if path is not None:
+        written.append(path)
     angle = "theta1" if plant == "acrobot" else "theta"
     starts = {c: " (from hanging)" if c in paper.SWINGING else " (from near upright)"
               for c in paper.CONTROLLERS}  # fmt: skip
-    written.append(figs.first_episodes(
+    written.append(plot_first_episodes(
         _first(records, plant, "none"), "angle_error_deg", out / f"{plant}_trajectories.png",
         labels=paper.LABELS, starts=starts, ylabel=f"{angle} - upright [deg]",
         title=f"{plant}: trajectories (first episode, no disturbance)"))  # fmt: skip
     imp = ran["scenarios"].get("impulse")
     if imp is not None:
         t0, t1 = imp["start"], imp["start"] + imp["duration"]
-        written.append(figs.first_episodes(
+        written.append(plot_first_episodes(
             _first(records, plant, "impulse"), "angle_error_deg",
             out / f"{plant}_push_response.png", labels=paper.LABELS, size=(8, 3.8),
             t_range=(t0 - 0.5, t1 + 1.9), ylim=(-15.0, 15.0),
@@ -132,7 +136,7 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
             title=f"{plant}: response to the push at t = {t0:g} s (first episode; axis +-15 deg)",
         ))  # fmt: skip
     if plant == "acrobot":
-        written.append(figs.first_episodes(
+        written.append(plot_first_episodes(
             _first(records, plant, "none"), "verticality", out / "acrobot_verticality.png",
             labels=paper.LABELS, size=(8, 3.6), ylim=(-1.05, 1.05), ylabel="verticality [1]",
             hline=(HOLD_VERTICALITY, f"{HOLD_VERTICALITY:g} (paper's switch)"),
@@ -187,6 +191,7 @@ def write_compare_outputs(
               "episodes per (controller, scenario, seed); "
               f"experiment `{experiment}`.\n"]  # fmt: skip
     tables = {}
+    rules = {p: convergence_rule(p, models, protocols[p]) for p in plants}
     for plant in plants:
         n = paper.TABLE_NUMBER[plant]
         na = {("swingup_time_s", c): "n/a (starts upright)" for c in paper.BALANCING}
@@ -202,15 +207,13 @@ def write_compare_outputs(
         write_csv(table, run_dir / f"table{n}.csv")
         write_text(run_dir / f"table{n}.md", f"{caption}\n\n" + markdown_table(table))
         write_text(run_dir / f"table{n}.tex", latex_table(table, caption))
-        rule = convergence_rule(plant, models, protocols[plant])
-        facts = _facts(ran[plant], rule)
+        facts = _facts(ran[plant], rules[plant])
         defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
                    _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
     for plant in plants:
-        rule = convergence_rule(plant, models, protocols[plant])
-        names = _figures(run_dir, plant, records, models, ran[plant], rule, gif_seconds)
+        names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds)
         report.append(f"\n## Figures: {plant}\n")
         report += [f"![{f}]({f})\n" for f in names]
     report.append(f"\nWall time: {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores.\n")

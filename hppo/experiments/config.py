@@ -19,26 +19,15 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from hppo.experiments.schemas import (
-    AcrobotConfig,
-    ActuatorConfig,
+    GROUP_SCHEMAS,
     BalancerConfig,
-    CartPoleConfig,
-    CombinedConfig,
     ControllerConfig,
     DisturbanceConfig,
-    EnergyConfig,
     ExperimentConfig,
-    HybridConfig,
-    ImpulseConfig,
     LQRConfig,
-    NoDisturbanceConfig,
     ObjectiveConfig,
-    ParamMismatchConfig,
     PlantConfig,
     PPOConfig,
-    PPOControllerConfig,
-    RandomInitConfig,
-    SensorNoiseConfig,
     SMCConfig,
     SwitchConfig,
     TaskConfig,
@@ -156,28 +145,6 @@ class LinearizeConfig:
     eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
 
 
-GROUP_SCHEMAS: dict[str, dict[str, type]] = {
-    "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
-    "task": {"task": TaskConfig},
-    "disturbance": {
-        "none": NoDisturbanceConfig,
-        "impulse": ImpulseConfig,
-        "sensor_noise": SensorNoiseConfig,
-        "random_init": RandomInitConfig,
-        "param_mismatch": ParamMismatchConfig,
-        "actuator": ActuatorConfig,
-        "combined": CombinedConfig,
-    },
-    "controller": {
-        "lqr": LQRConfig,
-        "smc": SMCConfig,
-        "energy": EnergyConfig,
-        "ppo": PPOControllerConfig,
-        "hybrid": HybridConfig,
-    },
-    "experiment": {"experiment": ExperimentConfig},
-    "ppo": {"ppo": PPOConfig},
-}
 COMMAND_SCHEMAS: dict[str, type] = {
     "evaluate": EvaluateConfig,
     "linearize": LinearizeConfig,

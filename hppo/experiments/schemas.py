@@ -291,3 +291,28 @@ class PPOConfig:
     device: Optional[str] = None
     #: torch (SB3's own update) | compiled (the same update as one numba loop)
     update: Optional[str] = None
+
+
+#: the schema of each option of each group (``<group>/schema_<option>`` in the ConfigStore)
+GROUP_SCHEMAS: dict[str, dict[str, type]] = {
+    "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
+    "task": {"task": TaskConfig},
+    "disturbance": {
+        "none": NoDisturbanceConfig,
+        "impulse": ImpulseConfig,
+        "sensor_noise": SensorNoiseConfig,
+        "random_init": RandomInitConfig,
+        "param_mismatch": ParamMismatchConfig,
+        "actuator": ActuatorConfig,
+        "combined": CombinedConfig,
+    },
+    "controller": {
+        "lqr": LQRConfig,
+        "smc": SMCConfig,
+        "energy": EnergyConfig,
+        "ppo": PPOControllerConfig,
+        "hybrid": HybridConfig,
+    },
+    "experiment": {"experiment": ExperimentConfig},
+    "ppo": {"ppo": PPOConfig},
+}

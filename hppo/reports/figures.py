@@ -218,12 +218,23 @@ def curve_band(
     return pd.DataFrame(rows, columns=["episode", "mean", "ci_low", "ci_high", "n"])
 
 
+def _legend_outside(ax: Any, fontsize: float = 7) -> None:
+    """The legend to the right of the axes, where it hides no data."""
+    ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
 def plot_learning_curves(
     curves: pd.DataFrame,
     column: str,
     by: Sequence[str],
     path: Path,
     window: int = CURVE_WINDOW,
+    *,
+    labels: Mapping[str, str] | None = None,
+    colours: Mapping[str, str] | None = None,
+    bar: tuple[float, str] | None = None,
+    title: str | None = None,
+    ylabel: str | None = None,
 ) -> Path | None:
     """Learning curves: per group of ``by``, the :func:`curve_band` mean and CI band.
 
@@ -238,6 +249,13 @@ def plot_learning_curves(
         Where the PNG goes.
     window : int
         Episodes of each run's rolling mean.
+    labels, colours : mapping, optional
+        For one ``by`` column: the legend text and colour of each of its values
+        (default ``key=value`` and matplotlib's cycle); the legend then goes
+        beside the axes.
+    bar : (value, text), optional
+        A horizontal reference line (e.g. the convergence bar).
+    title, ylabel : str, optional
 
     Returns
     -------
@@ -246,19 +264,71 @@ def plot_learning_curves(
     """
     if column not in curves.columns or curves.empty:
         return None
-    fig = _new_figure(7.0, 4.2)
+    fig = _new_figure(7.0, 4.2) if labels is None else _new_figure(8.0, 3.6, layout=None)
     ax = fig.add_subplot(1, 1, 1)
-    groups = curves.groupby(list(by), sort=True, dropna=False) if by else [((), curves)]
+    groups = curves.groupby(list(by), sort=labels is None, dropna=False) if by else [((), curves)]
     for key, g in groups:
         band = curve_band(g, column, window)
-        lab = f"{_label(by, key) or 'all jobs'} ({g['job'].nunique()} runs)"
-        (line,) = ax.plot(band["episode"], band["mean"], label=lab)
+        name = str(key[0] if isinstance(key, tuple) and len(key) == 1 else key)
+        lab = (labels or {}).get(name) or _label(by, key) or "all jobs"
+        (line,) = ax.plot(band["episode"], band["mean"], color=(colours or {}).get(name),
+                          label=f"{lab} ({g['job'].nunique()} runs)")  # fmt: skip
         ax.fill_between(band["episode"], band["ci_low"], band["ci_high"], alpha=0.25,
                         color=line.get_color(), linewidth=0)  # fmt: skip
+    if bar is not None:
+        ax.axhline(bar[0], color="k", ls=":", lw=0.8, label=bar[1])
     ax.set_xlabel("training episode")
-    ax.set_ylabel(f"{column} (rolling mean over {window} episodes)")
-    ax.set_title(f"learning curves: {column}, mean and 95 % CI over seeds")
+    ax.set_ylabel(ylabel or f"{column} (rolling mean over {window} episodes)")
+    ax.set_title(title or f"learning curves: {column}, mean and 95 % CI over seeds")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.savefig(path, dpi=110)
+    if labels is None:
+        ax.legend(fontsize="small")
+        fig.savefig(path, dpi=110)
+    else:
+        _legend_outside(ax, 8)
+        fig.savefig(path, dpi=110, bbox_inches="tight")  # the legend outside is kept
+    return path
+
+
+def plot_first_episodes(
+    first: pd.DataFrame,
+    column: str,
+    path: Path,
+    *,
+    labels: Mapping[str, str],
+    title: str,
+    ylabel: str,
+    size: tuple[float, float] = (8, 4.2),
+    t_range: tuple[float, float] = (0.0, np.inf),
+    starts: Mapping[str, str] | None = None,
+    ylim: tuple[float, float] | None = None,
+    hline: tuple[float, str] | None = None,
+    span: tuple[float, float, str] | None = None,
+) -> Path:
+    """``column`` against time ``t`` for one episode per ``controller`` (one scenario).
+
+    Angle columns (``*_deg``) break their line where the angle wraps;
+    ``span`` shades a time window (e.g. a push), ``hline`` draws a reference.
+    """
+    fig = _new_figure(*size, layout=None)
+    ax = fig.add_subplot()
+    for name, g in first.groupby("controller", sort=False):
+        t = g["t"].to_numpy(dtype=float)
+        y = g[column].to_numpy(dtype=float).copy()
+        if column.endswith("_deg"):
+            y[1:][np.abs(np.diff(y)) > 180.0] = np.nan
+        w = (t >= t_range[0]) & (t <= t_range[1])
+        ax.plot(t[w], y[w], label=labels[str(name)] + (starts or {}).get(str(name), ""))
+    if span is not None:
+        ax.axvspan(span[0], span[1], color="grey", alpha=0.3, label=span[2])
+    if hline is not None:
+        ax.axhline(hline[0], color="k", ls=":", lw=0.8, label=hline[1])
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    _legend_outside(ax)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the legend outside is kept
     return path
