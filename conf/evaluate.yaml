@@ -6,6 +6,7 @@ defaults:
   - task: swingup_balance
   - controller: energy
   - disturbance: none
+  - estimator: kalman  # estimator=none: controllers see raw measurements
   - experiment: default
   - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_

@@ -73,3 +73,46 @@ def controllability_rank(A: FloatArray, B: FloatArray) -> int:
     """Rank of the controllability matrix ``[B, AB, A^2 B, ...]``."""
     A, B = _check(A, B)
     return int(np.linalg.matrix_rank(ct.ctrb(A, B)))
+
+
+def kalman_design(
+    A: FloatArray, G: FloatArray, C: FloatArray, QN: FloatArray, RN: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Stationary discrete Kalman filter of ``x+ = A x + B u + G w``, ``y = C x + v``.
+
+    ``QN = E[w w']``, ``RN = E[v v']``.  python-control's ``dlqe`` solves the
+    filter Riccati equation for ``P``, the covariance of the *predicted* state;
+    this returns the gain ``M`` of the *current* estimate (predict, then correct
+    with the measurement of the same instant), its ``P`` and the estimator's
+    poles, the eigenvalues of :math:`(I - M C) A`:
+
+    .. math::
+
+        \hat x_k = \hat x_k^- + M (y_k - C \hat x_k^-),\qquad M = P C^\top (C P C^\top + R)^{-1}
+
+    >>> M, P, poles = kalman_design([[1, 0.01], [0, 1]], [[0], [0.01]], [[1, 0]], [[1.0]], [[1e-6]])
+    >>> bool(np.all(np.abs(poles) < 1))
+    True
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=np.float64))
+    G = np.atleast_2d(np.asarray(G, dtype=np.float64))
+    C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+    QN = np.atleast_2d(np.asarray(QN, dtype=np.float64))
+    RN = np.atleast_2d(np.asarray(RN, dtype=np.float64))
+    n = A.shape[0]
+    if A.shape != (n, n) or G.shape[0] != n or C.shape[1] != n:
+        raise ValueError(f"A (n, n), G (n, q), C (p, n) with n = {n}; got {A.shape}, "
+                         f"{G.shape}, {C.shape}")  # fmt: skip
+    if QN.shape != (G.shape[1],) * 2 or RN.shape != (C.shape[0],) * 2:
+        raise ValueError(f"QN must be {(G.shape[1],) * 2} and RN {(C.shape[0],) * 2}, "
+                         f"got {QN.shape}, {RN.shape}")  # fmt: skip
+    _, P, _ = ct.dlqe(A, G, C, QN, RN)
+    P = np.asarray(P, dtype=np.float64)
+    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
+    poles = np.asarray(np.linalg.eigvals((np.eye(n) - M @ C) @ A), dtype=np.complex128)
+    return M, P, poles  # type: ignore[return-value]
+
+
+def c2d_noise(A: FloatArray, G: FloatArray, dt: float) -> FloatArray:
+    """``G`` of a disturbance ``w`` held over each period (zero-order hold), like an input."""
+    return c2d(A, G, dt)[1]

@@ -69,6 +69,13 @@ class Disturbance:
         """What the sensors report of the true states ``x`` (n, 4); never modifies ``x``."""
         return x
 
+    def measurement_std(self) -> FloatArray | None:
+        """Standard deviation (4,) of the noise :meth:`measure` adds per channel, if it adds any.
+
+        An estimator is designed with it (:class:`hppo.estimation.KalmanFilter`).
+        """
+        return None
+
     #: the hooks a simulation calls, in the order of the module docstring
     HOOKS: ClassVar[tuple[str, ...]] = ("reset_rows", "params", "force", "actuate", "measure")
 

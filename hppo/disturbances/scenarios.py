@@ -88,34 +88,101 @@ def _channel_vector(plant: Plant[Any], angle: float, rate: float, position: floa
     return v
 
 
+#: counts per revolution of the encoder behind the ``encoder`` sensor level (12 bit)
+ENCODER_COUNTS = 4096
+#: resolution of the cart's position encoder behind the ``encoder`` level [m]
+POSITION_RESOLUTION = 1.0e-4
+#: the named harsher level: the stds of earlier releases (angle, rate, position, velocity)
+HARSH_STDS = (0.01, 0.05, 0.0, 0.0)
+SENSOR_LEVELS: tuple[str, ...] = ("encoder", "harsh")
+
+
+def sensor_stds(level: str, dt: float) -> tuple[float, float, float, float]:
+    r"""Standard deviations (angle, rate, position, velocity) of a named sensor level.
+
+    ``encoder`` is what real sensors give: angles from a 12-bit encoder
+    (:data:`ENCODER_COUNTS` counts per revolution, resolution
+    :math:`q = 2\pi / 4096` rad), the cart's position from a linear encoder of
+    :data:`POSITION_RESOLUTION`; the quantisation error is uniform over one
+    count, so :math:`\sigma = q / \sqrt{12}`.  Rates and velocities are what a
+    drive computes from those counts, a finite difference over one control
+    period ``dt``: the difference of two independent quantisation errors,
+    :math:`\sigma_{\dot q} = \sqrt 2\, \sigma_q / dt`.  (Real finite-difference
+    noise is correlated from one period to the next; the model draws it white.)
+    ``harsh`` is :data:`HARSH_STDS` (0.01 rad and 0.05 rad/s, no noise on the
+    cart), the level of earlier releases, 20x the encoder's angle noise.
+
+    >>> [round(v, 5) for v in sensor_stds("encoder", 0.01)]
+    [0.00044, 0.06262, 3e-05, 0.00408]
+    """
+    if level == "harsh":
+        return HARSH_STDS
+    if level == "encoder":
+        angle = 2.0 * np.pi / ENCODER_COUNTS / np.sqrt(12.0)
+        position = POSITION_RESOLUTION / np.sqrt(12.0)
+        fd = np.sqrt(2.0) / dt
+        return (float(angle), float(angle * fd), float(position), float(position * fd))
+    raise ValueError(f"sensor_noise.level must be one of {list(SENSOR_LEVELS)}, got {level!r}")
+
+
+def default_sensor_std(plant: Plant[Any]) -> FloatArray:
+    """Per-channel standard deviation (4,) of the ``encoder`` level on ``plant``.
+
+    What an estimator is designed for when the scenario adds no sensor noise:
+    the sensor a real rig has.
+    """
+    return _channel_vector(plant, *sensor_stds("encoder", plant.dt))
+
+
 class SensorNoise(Disturbance):
     """Gaussian noise on each measured channel; the true state is untouched.
 
-    Standard deviations by channel kind: ``angle_std`` [rad], ``rate_std``
-    [rad/s], ``position_std`` [m], ``velocity_std`` [m/s] (the last two only
-    exist on the cart–pole).
+    ``level`` names a sensor (:func:`sensor_stds`: ``encoder``, the default,
+    or ``harsh``), ``scale`` multiplies its standard deviations, and any of
+    ``angle_std`` [rad], ``rate_std`` [rad/s], ``position_std`` [m] and
+    ``velocity_std`` [m/s] given replaces the level's value for that channel
+    kind (the last two only exist on the cart–pole).  The ``encoder`` rates
+    depend on the plant's control period, so the values are known once the
+    disturbance is bound to a plant (:attr:`stds`).
     """
 
     name: ClassVar[str] = "sensor_noise"
+    _KINDS = ("angle_std", "rate_std", "position_std", "velocity_std")
 
     def __init__(
         self,
-        angle_std: float = 0.01,
-        rate_std: float = 0.05,
-        position_std: float = 0.0,
-        velocity_std: float = 0.0,
+        level: str = "encoder",
+        scale: float = 1.0,
+        angle_std: float | None = None,
+        rate_std: float | None = None,
+        position_std: float | None = None,
+        velocity_std: float | None = None,
     ) -> None:
         super().__init__()
-        stds = {"angle_std": angle_std, "rate_std": rate_std}
-        stds |= {"position_std": position_std, "velocity_std": velocity_std}
-        for k, v in stds.items():
-            require(np.isfinite(v) and v >= 0, f"sensor_noise.{k} must be >= 0, got {v}")
-        self.stds = (float(angle_std), float(rate_std), float(position_std), float(velocity_std))
+        sensor_stds(level, 1.0)  # a known level
+        require(np.isfinite(scale) and scale >= 0, f"sensor_noise.scale must be >= 0, got {scale}")
+        given = dict(zip(self._KINDS, (angle_std, rate_std, position_std, velocity_std)))
+        for k, v in given.items():
+            require(v is None or (np.isfinite(v) and v >= 0),
+                    f"sensor_noise.{k} must be >= 0, got {v}")  # fmt: skip
+        self.level = str(level)
+        self.scale = float(scale)
+        self._given = {k: float(v) for k, v in given.items() if v is not None}
         self.std = np.zeros(4)
+
+    @property
+    def stds(self) -> tuple[float, float, float, float]:
+        """(angle, rate, position, velocity) standard deviations, once bound to a plant."""
+        level = sensor_stds(self.level, self._nominal().dt)
+        out = [self._given.get(k, self.scale * v) for k, v in zip(self._KINDS, level)]
+        return (out[0], out[1], out[2], out[3])
 
     def bind(self, plant: Plant[Any], n: int) -> None:
         super().bind(plant, n)
         self.std = _channel_vector(plant, *self.stds)
+
+    def measurement_std(self) -> FloatArray | None:
+        return self.std.copy()
 
     def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
         if not np.any(self.std):
@@ -123,8 +190,10 @@ class SensorNoise(Disturbance):
         return x + _normal_rows(rngs, 4) * self.std  # a new array: x is not modified
 
     def describe(self) -> dict[str, Any]:
-        names = ("angle_std", "rate_std", "position_std", "velocity_std")
-        return {"disturbance": self.name, **_per_kind(self.plant, names, self.stds)}
+        d: dict[str, Any] = {"disturbance": self.name, "level": self.level, "scale": self.scale}
+        if self.plant is None:
+            return d | self._given
+        return d | _per_kind(self.plant, self._KINDS, self.stds)
 
 
 class RandomInit(Disturbance):
@@ -318,6 +387,10 @@ class Combined(Disturbance):
         for p in self.parts:
             x = p.measure(x, rngs)
         return x
+
+    def measurement_std(self) -> FloatArray | None:
+        stds = [s for s in (p.measurement_std() for p in self.parts) if s is not None]
+        return np.sqrt(sum(s**2 for s in stds)) if stds else None  # independent noises add
 
     def describe(self) -> dict[str, Any]:
         return {"disturbance": self.name, "parts": [p.describe() for p in self.parts]}

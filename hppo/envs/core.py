@@ -15,8 +15,10 @@ import numpy as np
 from gymnasium import spaces
 
 from hppo.disturbances.base import Disturbance
+from hppo.disturbances.scenarios import default_sensor_std
 from hppo.envs import stepping
 from hppo.envs.tasks import Task
+from hppo.estimation import Estimator
 from hppo.plants import kernels
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
@@ -53,6 +55,16 @@ class EpisodeBatch:
     disturbance : Disturbance
     n : int
         Number of copies.
+    estimator : Estimator, optional
+        Between the sensor and the controller: observations are then of its
+        estimates (designed with the disturbance's sensor noise, or the
+        ``encoder`` level's when the scenario adds none).  None, or the ``none``
+        estimator: observations are of the measurements.
+
+    The chain is plant -> sensor (``disturbance.measure``) -> estimator ->
+    observation.  With an estimator every row is measured once per control
+    period, in :meth:`step` (and at its episode start); without, once per
+    :meth:`observe`.
 
     Row ``i`` draws everything random (its start states, its disturbance)
     from ``rngs[i]``; ``rngs`` is replaced as a whole, never item by item.
@@ -61,7 +73,8 @@ class EpisodeBatch:
     #: the disturbance hooks :meth:`step_restart` does without (it needs them to be the identity)
     RESTART_HOOKS = frozenset({"reset_rows", "actuate", "force", "measure"})
 
-    def __init__(self, plant: Plant[Any], task: Task, disturbance: Disturbance, n: int) -> None:
+    def __init__(self, plant: Plant[Any], task: Task, disturbance: Disturbance, n: int,
+                 estimator: Estimator | None = None) -> None:  # fmt: skip
         if n < 1:
             raise ValueError(f"number of environments must be >= 1, got {n}")
         self.plant = plant
@@ -69,6 +82,10 @@ class EpisodeBatch:
         self.disturbance = disturbance
         self.n = n
         disturbance.bind(plant, n)
+        self.estimator = None if estimator is None or estimator.passthrough else estimator
+        if self.estimator is not None:
+            std = disturbance.measurement_std()
+            self.estimator.bind(plant, n, default_sensor_std(plant) if std is None else std)
         self.discrete = task.spec.action == "discrete"
         self._table = np.asarray(DISCRETE_INPUTS[plant.name]) * plant.input_limit
         x = np.tile(task.start_state, (n, 1))
@@ -79,7 +96,7 @@ class EpisodeBatch:
             hold_ok=np.ones(n, dtype=bool), verticality=vert, max_verticality=vert.copy(),
         )  # fmt: skip
         hooks = disturbance.overridden_hooks()
-        self._passive = not (self.RESTART_HOOKS & hooks)
+        self._passive = not (self.RESTART_HOOKS & hooks) and self.estimator is None
         # the plant's step arguments, if no disturbance changes the parameters
         self._fixed_args = None if "params" in hooks else plant.step_args(n).plain()
         self.rngs = [np.random.default_rng() for _ in range(n)]
@@ -117,7 +134,8 @@ class EpisodeBatch:
 
     @property
     def can_restart(self) -> bool:
-        """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use."""
+        """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use
+        and no estimator."""
         return self._passive and self._draw is not None
 
     # -- inputs ------------------------------------------------------------------------
@@ -148,14 +166,19 @@ class EpisodeBatch:
                 raise ValueError(f"start state must be finite, got {x0}")
         x0 = np.ascontiguousarray(self.disturbance.reset_rows(rows, x0, rngs), dtype=np.float64)
         stepping.start_rows(self.plant.kernel, rows, x0, tuple(self.state))
+        if self.estimator is not None:
+            self.estimator.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs))
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """Observations float32 of the *measured* states, of all rows or of ``rows``.
+        """Observations float32 of the *measured* (or estimated) states, of all rows or ``rows``.
 
         Measuring draws sensor noise from each measured row's generator, so
         rows are measured exactly once per step (as a single env would).
+        With an estimator, the observations are of its estimates.
         """
-        if rows is None:
+        if self.estimator is not None:
+            y = self.estimator.estimate(rows)
+        elif rows is None:
             y = self.disturbance.measure(self.x, self.rngs)
         else:
             y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows])
@@ -177,9 +200,12 @@ class EpisodeBatch:
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
         args = self._step_args(self.disturbance.force(self.t))
         rows = stepping.ALL if active is None else active
-        return stepping.advance_rows(  # type: ignore[no-any-return]
-            args, tuple(self.task.constants), tuple(self.state), u, rows
-        )
+        out = stepping.advance_rows(args, tuple(self.task.constants), tuple(self.state), u, rows)
+        if self.estimator is not None:
+            idx = np.arange(self.n) if active is None else np.flatnonzero(active)
+            y = self.disturbance.measure(self.x[idx], [self.rngs[i] for i in idx])
+            self.estimator.update(idx, y, u_cmd.reshape(self.n)[idx])
+        return out  # type: ignore[no-any-return]
 
     def step_restart(
         self, actions: Any, repeat: int = 1

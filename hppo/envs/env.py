@@ -10,6 +10,7 @@ import numpy as np
 from hppo.disturbances import Disturbance, make_disturbance
 from hppo.envs.core import EpisodeBatch, make_spaces
 from hppo.envs.tasks import END_REASONS, Task, TaskSpec
+from hppo.estimation import Estimator
 from hppo.plants import Plant, make_plant
 
 
@@ -130,6 +131,9 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
         ``none``, ``impulse``, ``sensor_noise``, ... (:mod:`hppo.disturbances`).
     disturbance_options : dict, optional
     render_mode : {"rgb_array"}, optional
+    estimator : Estimator, optional
+        Observations of its estimates instead of the measurements
+        (:mod:`hppo.estimation`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
@@ -145,6 +149,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
         disturbance: str | Disturbance = "none",
         disturbance_options: dict[str, Any] | None = None,
         render_mode: str | None = None,
+        estimator: Estimator | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -155,7 +160,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
             disturbance_options,
         )  # fmt: skip
         self.plant, self.task, self.disturbance = p, t, d
-        self.batch = EpisodeBatch(p, t, d, 1)
+        self.batch = EpisodeBatch(p, t, d, 1, estimator)
         self.observation_space, self.action_space = make_spaces(p, t.spec.action)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / p.dt)}

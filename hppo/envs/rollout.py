@@ -26,14 +26,18 @@ from gymnasium.utils import seeding
 from hppo.disturbances.base import Disturbance
 from hppo.envs.core import EpisodeBatch
 from hppo.envs.tasks import END_REASONS, Task, TaskSpec
+from hppo.estimation import Estimator
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
 
 def evaluation_batch(
-    plant: Plant[Any], spec: TaskSpec, disturbance: Disturbance, episodes: int
-) -> EpisodeBatch:
+    plant: Plant[Any], spec: TaskSpec, disturbance: Disturbance, episodes: int,
+    estimator: Estimator | None = None,
+) -> EpisodeBatch:  # fmt: skip
     """``episodes`` rows of the task for controllers' ``predict``, on continuous inputs.
+
+    ``estimator``: between the sensor and the controller (see :class:`EpisodeBatch`).
 
     Every controller's ``predict`` returns the normalised input ``u / limit``
     (a discrete policy's push left/right is -1/+1), so the episodes run on
@@ -42,7 +46,7 @@ def evaluation_batch(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     task = Task(plant, dataclasses.replace(spec, action="continuous"))
-    return EpisodeBatch(plant, task, disturbance, int(episodes))
+    return EpisodeBatch(plant, task, disturbance, int(episodes), estimator)
 
 
 def seed_rows(batch: EpisodeBatch, seed: int, start_states: FloatArray | None = None) -> None:

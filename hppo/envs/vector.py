@@ -15,6 +15,7 @@ from hppo.envs.core import EpisodeBatch, make_spaces
 from hppo.envs.env import build_parts
 from hppo.envs.stepping import END_STATE, EpisodeEnd
 from hppo.envs.tasks import END_REASONS, TaskSpec
+from hppo.estimation import Estimator
 from hppo.plants import Plant
 
 STEP_INFO: tuple[str, ...] = ("none", "verticality", "full")
@@ -42,8 +43,11 @@ class BatchedVecEnv(VecEnv):
     above and ``max_verticality``, the episode's highest verticality (what
     hppo's training curves record).
 
+    ``estimator``: observations are of its estimates (plant -> sensor ->
+    estimator -> PPO; :class:`~hppo.envs.core.EpisodeBatch`).
+
     Without a disturbance (or one that only changes the plant's
-    parameters) a step is one compiled call,
+    parameters) and without an estimator, a step is one compiled call,
     :meth:`~hppo.envs.core.EpisodeBatch.step_restart`; otherwise, and in
     subclasses that change a control period (``_inner_step``), the periods
     run one by one with the disturbance's hooks between them.
@@ -63,6 +67,7 @@ class BatchedVecEnv(VecEnv):
         render_mode: str | None = None,
         action_repeat: int = 1,
         step_info: str = "none",
+        estimator: Estimator | None = None,
     ) -> None:
         if step_info not in STEP_INFO:
             raise ValueError(f"step_info must be one of {STEP_INFO}, got {step_info!r}")
@@ -76,7 +81,7 @@ class BatchedVecEnv(VecEnv):
             disturbance_options,
         )  # fmt: skip
         self.plant, self.task, self.disturbance = p, t, d
-        self.batch = EpisodeBatch(p, t, d, num_envs)
+        self.batch = EpisodeBatch(p, t, d, num_envs, estimator)
         self.render_mode = render_mode
         obs_space, act_space = make_spaces(p, t.spec.action)
         super().__init__(num_envs, obs_space, act_space)

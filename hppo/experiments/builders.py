@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from hppo.controllers.base import Controller
 from hppo.disturbances import Disturbance, make_disturbance
 from hppo.envs.tasks import TaskSpec
+from hppo.estimation import Estimator, make_estimator
 from hppo.plants import Plant, make_plant
 
 
@@ -78,6 +79,15 @@ def build_disturbance(cfg: Any) -> Disturbance:
             )
         return _wrap("disturbance", make_disturbance, "combined", parts=parts)  # type: ignore[no-any-return]
     return _wrap(f"disturbance {name}", make_disturbance, name, **_given(d))  # type: ignore[no-any-return]
+
+
+def build_estimator(cfg: Any) -> Estimator:
+    """The estimator of an ``estimator`` section; a config without one gets ``none``."""
+    if cfg is None:
+        return make_estimator("none")
+    d = _plain(cfg)
+    name = d.get("name", "none")
+    return _wrap(f"estimator {name}", make_estimator, name, **_given(d))  # type: ignore[no-any-return]
 
 
 def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
@@ -195,8 +205,10 @@ def controller_label(cfg: Any) -> str:
     return f"{name}_{variant}" if variant not in (None, "designed") else name
 
 
-def build_evaluation(cfg: DictConfig) -> tuple[Plant[Any], TaskSpec, Disturbance, Any]:
-    """Plant, task, disturbance and controller of an ``evaluate`` config, checked.
+def build_evaluation(
+    cfg: DictConfig,
+) -> tuple[Plant[Any], TaskSpec, Disturbance, Any, Estimator]:
+    """Plant, task, disturbance, controller and estimator of an ``evaluate`` config, checked.
 
     Raises :class:`ConfigError` when the controller cannot drive the task
     (e.g. a classical controller on discrete actions) or PPO / the hybrid
@@ -221,4 +233,4 @@ def build_evaluation(cfg: DictConfig) -> tuple[Plant[Any], TaskSpec, Disturbance
             f"controller {name!r} drives {list(kinds)} action spaces, not task.action="
             f"{spec.action!r}"
         )
-    return plant, spec, disturbance, controller
+    return plant, spec, disturbance, controller, build_estimator(cfg.get("estimator"))

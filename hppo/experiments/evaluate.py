@@ -44,8 +44,9 @@ def _describe(obj: Any) -> str:
     return describe_text(d()) if callable(d) else type(obj).__name__
 
 
-def _settings(plant: Any, spec: Any, controller: Any, disturbance: Any, ctrl: str,
-              run: str, run_dir: Path, episodes: int, seed: int) -> list[str]:  # fmt: skip
+def _settings(plant: Any, spec: Any, controller: Any, disturbance: Any, estimator: Any,
+              ctrl: str, run: str, run_dir: Path, episodes: int,
+              seed: int) -> list[str]:  # fmt: skip
     """The bullets of ``summary.md``, from the objects that ran."""
     limits = f"|u| ≤ {plant.input_limit:g} {plant.input_unit}"
     if plant.name == "cartpole":
@@ -64,6 +65,7 @@ def _settings(plant: Any, spec: Any, controller: Any, disturbance: Any, ctrl: st
         f"task: {spec.name}, {spec.action} actions, {spec.episode_time:g} s{bar}",
         f"controller: {_describe(controller)}",
         f"disturbance: {_describe(disturbance)}",
+        f"estimator: {_describe(estimator)}",
         f"episodes: {episodes}, seeds {seed} … {seed + episodes - 1}",
     ]
 
@@ -124,10 +126,10 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     episodes = int(cfg.experiment.episodes if episodes is None else episodes)
     if episodes < 1:
         raise builders.ConfigError(f"episodes must be >= 1, got {episodes}")
-    plant, spec, disturbance, controller = builders.build_evaluation(cfg)
+    plant, spec, disturbance, controller, estimator = builders.build_evaluation(cfg)
     seed = int(cfg.seed)
     result = simulate(plant, spec, disturbance, controller, episodes=episodes, seed=seed,
-                      record=int(cfg.experiment.trajectories))  # fmt: skip
+                      record=int(cfg.experiment.trajectories), estimator=estimator)  # fmt: skip
     metrics = episode_metrics(result, balanced_from="start" if spec.name == "balance" else "auto")
     run, ctrl = _run_id(cfg), builders.controller_label(cfg.controller)
     ids: dict[str, Any] = {"run": run, "plant": plant.name, "preset": str(plant.preset),
@@ -139,8 +141,10 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     for name, table in (("episodes", df), ("trajectories", traj), ("summary", summary)):
         write_csv(table, run_dir / f"{name}.csv")
     cmd = command if command is not None else command_line()
-    title = f"{plant.name} ({plant.preset}) · {spec.name} · {ctrl} · {disturbance.name}"
-    settings = _settings(plant, spec, controller, disturbance, ctrl, run, run_dir, episodes, seed)
+    title = (f"{plant.name} ({plant.preset}) · {spec.name} · {ctrl} · {disturbance.name}"
+             f" · estimator {estimator.name}")  # fmt: skip
+    settings = _settings(plant, spec, controller, disturbance, estimator, ctrl, run, run_dir,
+                         episodes, seed)  # fmt: skip
     write_text(run_dir / "summary.md", evaluation_markdown(
         title, cmd, settings, summary, "hppo.experiments.metrics.episode_metrics"))  # fmt: skip
     if plots:

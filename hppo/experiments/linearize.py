@@ -9,7 +9,10 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.experiments.builders import ConfigError, build_plant
+from hppo.disturbances.scenarios import default_sensor_std
+from hppo.estimation import KalmanFilter
+from hppo.estimation.analysis import estimator_report
+from hppo.experiments.builders import ConfigError, build_estimator, build_plant
 from hppo.experiments.runs import command_line
 from hppo.reports.linearize import render_text
 
@@ -35,6 +38,13 @@ def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         )
     except (TypeError, ValueError) as e:
         raise ConfigError(f"linearize: {e}") from None
+    kf = build_estimator(cfg.estimator)
+    if not isinstance(kf, KalmanFilter):
+        raise ConfigError("linearize: estimator must be a kalman filter")
+    kf.design(plant, default_sensor_std(plant))
+    laws = {"lqr": [report["lqr"]["K"]],
+            "smc_designed": report["smc_designed"]["boundary_layer_gain"]}  # fmt: skip
+    report["estimator"] = estimator_report(plant, kf, laws)
     report = {"command": command, **report}
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "linearize.yaml").write_text(yaml.safe_dump(report, sort_keys=False))

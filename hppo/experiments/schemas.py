@@ -1,5 +1,5 @@
 """Typed schemas of the config groups (``plant``, ``task``, ``controller``,
-``disturbance``, ``experiment``, ``ppo``, ``objective``), registered in Hydra's
+``disturbance``, ``estimator``, ``experiment``, ``ppo``, ``objective``), registered in Hydra's
 ConfigStore by :func:`hppo.experiments.config.register_configs`.
 
 A field that mirrors a constructor's argument is ``None`` (``null`` in YAML)
@@ -105,7 +105,9 @@ class ImpulseConfig(DisturbanceConfig):
 @dataclass
 class SensorNoiseConfig(DisturbanceConfig):
     name: str = "sensor_noise"
-    angle_std: Optional[float] = None  #: [rad]
+    level: Optional[str] = None  #: encoder (real sensors) | harsh (0.01 rad, 0.05 rad/s)
+    scale: Optional[float] = None  #: multiplies the level's standard deviations
+    angle_std: Optional[float] = None  #: [rad]; replaces the level's value
     rate_std: Optional[float] = None  #: [rad/s]
     position_std: Optional[float] = None  #: [m]
     velocity_std: Optional[float] = None  #: [m/s]
@@ -146,6 +148,28 @@ class CombinedConfig(DisturbanceConfig):
     actuator: Optional[ActuatorConfig] = None
     impulse: Optional[ImpulseConfig] = None
     sensor_noise: Optional[SensorNoiseConfig] = None
+
+
+# ------------------------------------------------------------------------ estimator
+
+
+@dataclass
+class EstimatorConfig:
+    """Between the sensor and every controller (:mod:`hppo.estimation`)."""
+
+    name: str = MISSING
+
+
+@dataclass
+class NoEstimatorConfig(EstimatorConfig):
+    name: str = "none"
+
+
+@dataclass
+class KalmanConfig(EstimatorConfig):
+    name: str = "kalman"
+    measured: Optional[str] = None  #: sensor model: positions (angles, cart) | all
+    process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
 
 
 # ----------------------------------------------------------------------- controller
@@ -306,6 +330,7 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
         "actuator": ActuatorConfig,
         "combined": CombinedConfig,
     },
+    "estimator": {"none": NoEstimatorConfig, "kalman": KalmanConfig},
     "controller": {
         "lqr": LQRConfig,
         "smc": SMCConfig,

@@ -19,6 +19,7 @@ from hppo.disturbances import Combined, Disturbance, Impulse
 from hppo.envs.core import EpisodeBatch
 from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
+from hppo.estimation import Estimator
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
@@ -135,14 +136,15 @@ def simulate(
     seed: int,
     record: int = 3,
     start_states: FloatArray | None = None,
+    estimator: Estimator | None = None,
 ) -> EvalResult:
     """Run ``episodes`` episodes batched and record what the metrics need.
 
     Row ``i`` draws from ``gymnasium.utils.seeding.np_random(seed + i)``, so
     it reproduces a single :class:`~hppo.envs.env.HppoEnv` reset with
     ``seed=seed + i`` and stepped with the same controller.  The controller
-    sees the *measured* observations (sensor noise); the record holds the
-    *true* states.
+    sees the *measured* observations (sensor noise), or the ``estimator``'s
+    estimates from them; the record holds the *true* states.
 
     Parameters
     ----------
@@ -161,10 +163,12 @@ def simulate(
     start_states : array_like (4,) or (N, 4), optional
         Start states instead of the task's draw (the disturbance's
         ``reset_rows`` still applies, e.g. ``random_init``).
+    estimator : Estimator, optional
+        Between the sensor and the controller (None: the measurements).
     """
     if record < 0:
         raise ValueError(f"record must be >= 0, got {record}")
-    batch = evaluation_batch(plant, task_spec, disturbance, episodes)
+    batch = evaluation_batch(plant, task_spec, disturbance, episodes, estimator)
     seed_rows(batch, seed, start_states)
     task = batch.task
     rec = _Record(plant, episodes, task.max_steps + 1, record)

@@ -48,6 +48,20 @@ def render_text(r: dict[str, Any]) -> str:
             )
         )  # fmt: skip
     lines.append(f"verdict: {r['summary'].get('smc_paper_verdict', '')}")
+    est = r.get("estimator")
+    if est:
+        lines += [
+            f"Kalman filter ({est['measured']} measured: {', '.join(est['measured_channels'])}; "
+            f"sensor std {_fmt(est['design_sensor_std'])}, process std {est['process_std']:g}):",
+            f"  gain M =\n{_fmt(est['M'])}",
+            f"  estimator pole magnitudes: {_fmt(est['estimator_pole_magnitudes'])}",
+        ]
+        for name, q in est["lqg"].items():
+            lines.append(
+                f"  LQG with {name}: pole magnitudes {_fmt(q['pole_magnitudes'])}, "
+                f"{'stable' if q['stable'] else 'UNSTABLE'}"
+                f"{'' if q['separation_holds'] else ' (separation check FAILED)'}"
+            )
     return "\n".join(lines)
 
 

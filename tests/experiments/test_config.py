@@ -74,7 +74,7 @@ def test_composed_plants_and_disturbances_build(plant: str, disturbance: str) ->
     p = builders.build_plant(cfg.plant)
     assert p.name == plant
     d = builders.build_disturbance(cfg.disturbance)
-    assert d.name == disturbance
+    assert d.name == cfg.disturbance.name  # the option's file name, or combined (robust)
     builders.build_task(cfg.task)
 
 

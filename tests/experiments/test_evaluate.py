@@ -34,11 +34,14 @@ def compose_eval(*overrides: str) -> DictConfig:
 def test_batch_rows_equal_single_env_runs() -> None:
     cfg = compose_eval("plant=cartpole", "task=balance", "task.duration=0.5",
                        "controller=lqr", "disturbance=sensor_noise")  # fmt: skip
-    plant, spec, dist, ctrl = builders.build_evaluation(cfg)
-    res = simulation.simulate(plant, spec, dist, ctrl, episodes=3, seed=7, record=3)
+    plant, spec, dist, ctrl, est = builders.build_evaluation(cfg)
+    assert est.name == "kalman"  # the default chain: sensor -> Kalman filter -> controller
+    res = simulation.simulate(plant, spec, dist, ctrl, episodes=3, seed=7, record=3,
+                              estimator=est)  # fmt: skip
     for i in range(3):
-        _, _, _, single = builders.build_evaluation(cfg)
-        env = HppoEnv(plant, spec, disturbance=builders.build_disturbance(cfg.disturbance))
+        _, _, _, single, _ = builders.build_evaluation(cfg)
+        env = HppoEnv(plant, spec, disturbance=builders.build_disturbance(cfg.disturbance),
+                      estimator=builders.build_estimator(cfg.estimator))  # fmt: skip
         obs, info = env.reset(seed=7 + i)
         xs = [info["state"]]
         done, start = False, True
@@ -55,8 +58,8 @@ def test_batch_rows_equal_single_env_runs() -> None:
 def test_switch_record_matches_controller() -> None:
     cfg = compose_eval("plant=cartpole", "task.duration=3.0", "task.hold_window=1.0",
                        "controller=energy", "controller.switch.kind=verticality")  # fmt: skip
-    plant, spec, dist, ctrl = builders.build_evaluation(cfg)
-    res = simulation.simulate(plant, spec, dist, ctrl, episodes=3, seed=0)
+    plant, spec, dist, ctrl, est = builders.build_evaluation(cfg)
+    res = simulation.simulate(plant, spec, dist, ctrl, episodes=3, seed=0, estimator=est)
     m = episode_metrics(res)
     assert res.switched and np.all(res.steps == 300)
     np.testing.assert_allclose(m["switch_time_s"], ctrl.first_switch_step * plant.dt)
@@ -80,8 +83,9 @@ def test_every_scenario_runs(plant: str, controller: str) -> None:
         cfg = compose_eval(f"plant={plant}", f"controller={controller}",
                            f"disturbance={scenario}", "task.duration=0.5",
                            "task.hold_window=0.25", *extra)  # fmt: skip
-        p, spec, dist, ctrl = builders.build_evaluation(cfg)
-        res = simulation.simulate(p, spec, dist, ctrl, episodes=2, seed=1, record=1)
+        p, spec, dist, ctrl, est = builders.build_evaluation(cfg)
+        res = simulation.simulate(p, spec, dist, ctrl, episodes=2, seed=1, record=1,
+                                  estimator=est)  # fmt: skip
         m = episode_metrics(res)
         assert len(m) == 2 and m["mean_abs_u"].notna().all(), (plant, controller, scenario)
         assert (res.impulse is not None) == (scenario in ("impulse", "combined"))

@@ -1,0 +1,179 @@
+r"""Estimators: what a controller is told about the state, from what the sensors measured.
+
+An estimator keeps one estimate per batch row.  Once per control period the
+batch tells it the input commanded over the period that just ended and the
+measurement at its end (:meth:`Estimator.update`); at an episode start, the
+first measurement (:meth:`Estimator.reset_rows`).  Controllers then see
+:meth:`Estimator.estimate` instead of the measurement.
+
+- :class:`Estimator` (``none``): the controller sees the measurement itself,
+  every channel, noise included.
+- :class:`KalmanFilter` (``kalman``): a stationary Kalman filter whose gain is
+  designed with python-control on the plant's linearisation about upright,
+  discretised at the control period, with the sensor's noise covariance; the
+  *nonlinear* plant model predicts.  The sensor model (``measured``) says which
+  channels it uses: ``positions`` (the angles and the cart's position, as
+  encoders give them; the rates are estimated) or ``all``.
+
+The filter, per row and period (:math:`\ominus`: angles wrapped to (-pi, pi]):
+
+.. math::
+
+    \hat x_k^- = f_d(\hat x_{k-1}, u_{k-1}),\qquad
+    \hat x_k = \hat x_k^- + M\,(y_k \ominus C \hat x_k^-)
+
+with :math:`f_d` one control period of the controller's plant model (RK4, input
+held) and :math:`M` from :func:`hppo.controllers.linear.kalman_design`.
+Process noise: a random generalised acceleration held over each period on every
+coordinate, standard deviation ``process_std`` — what the model does not know
+(parameter errors, friction, pushes).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hppo.controllers.linear import c2d, c2d_noise, kalman_design
+from hppo.plants.base import Plant, wrap_angle
+from hppo.types import FloatArray
+from hppo.validation import require
+
+#: sensor models: which channels the filter reads
+MEASURED: tuple[str, ...] = ("positions", "all")
+#: the smallest measurement standard deviation a filter is designed with (keeps R > 0)
+STD_FLOOR = 1e-6
+
+
+class Estimator:
+    """No estimator: controllers see the measurement (every channel, with its noise).
+
+    The batch skips this one entirely (it measures lazily when observing);
+    :meth:`update` and :meth:`estimate` still make it a working estimator
+    for code that drives one directly.
+    """
+
+    name: ClassVar[str] = "none"
+    #: the batch may skip it: the estimate is the measurement
+    passthrough: ClassVar[bool] = True
+
+    def __init__(self) -> None:
+        self.plant: Plant[Any] | None = None
+        self.n = 0
+        self.x_hat = np.zeros((0, 4))
+
+    def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
+        """Design for the controller's ``plant`` model and a sensor of ``sensor_std`` (4,)."""
+        self.plant = plant
+        self.n = n
+        self.x_hat = np.tile(plant.hanging, (n, 1))
+
+    def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
+        """New episodes in ``rows``; ``y`` (len(rows), 4) is their first measurement."""
+        self.x_hat[rows] = y
+
+    def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
+        """A period ended in ``rows``: ``u`` (k,) was commanded over it, ``y`` measured after."""
+        self.x_hat[rows] = y
+
+    def estimate(self, rows: np.ndarray | None = None) -> FloatArray:
+        """The estimates (n, 4), or those of ``rows``."""
+        return self.x_hat.copy() if rows is None else self.x_hat[rows]
+
+    def describe(self) -> dict[str, Any]:
+        return {"estimator": self.name}
+
+
+class KalmanFilter(Estimator):
+    """Stationary Kalman filter, nonlinear predictor (see the module docstring).
+
+    Parameters
+    ----------
+    measured : {"positions", "all"}
+        The sensor model: the channels the filter reads.  ``positions``: angles
+        (and the cart's position); rates come from the filter.
+    process_std : float
+        Standard deviation of the process noise, a generalised acceleration
+        held over each period on every coordinate [rad/s^2 or m/s^2].
+
+    Attributes (after :meth:`bind`)
+    -------------------------------
+    M : ndarray (4, p)
+        Gain on the innovation of the ``p`` measured channels.
+    P : ndarray (4, 4)
+        Stationary covariance of the predicted state.
+    poles : ndarray (4,)
+        Estimator poles, eigenvalues of ``(I - M C) A_d``.
+    """
+
+    name: ClassVar[str] = "kalman"
+    passthrough: ClassVar[bool] = False
+
+    def __init__(self, measured: str = "positions", process_std: float = 1.0) -> None:
+        super().__init__()
+        require(measured in MEASURED, f"estimator.measured must be one of {list(MEASURED)}, "
+                f"got {measured!r}")  # fmt: skip
+        require(np.isfinite(process_std) and process_std > 0,
+                f"estimator.process_std must be > 0, got {process_std}")  # fmt: skip
+        self.measured = measured
+        self.process_std = float(process_std)
+        self.channels = np.zeros(0, dtype=np.int64)
+        self.sensor_std = np.zeros(4)
+        self.M = np.zeros((4, 0))
+        self.P = np.zeros((4, 4))
+        self.poles = np.zeros(4, dtype=complex)
+        self._angles = np.zeros(0, dtype=bool)
+
+    def design(self, plant: Plant[Any], sensor_std: FloatArray) -> None:
+        """The gain for ``plant``'s linearisation at upright and the sensor's noise."""
+        n = plant.n_state
+        rates = list(plant.rate_index)
+        if self.measured == "all":
+            self.channels = np.arange(n)
+        else:
+            self.channels = np.array([i for i in range(n) if i not in rates])
+        A, B = plant.linearize("upright")
+        Ad, _ = c2d(A, B, plant.dt)
+        G = np.zeros((n, len(rates)))
+        G[rates, np.arange(len(rates))] = 1.0
+        Gd = c2d_noise(A, G, plant.dt)
+        C = np.eye(n)[self.channels]
+        std = np.maximum(np.asarray(sensor_std, dtype=np.float64)[self.channels], STD_FLOOR)
+        self.sensor_std = np.asarray(sensor_std, dtype=np.float64).copy()
+        QN = np.eye(len(rates)) * self.process_std**2
+        self.M, self.P, self.poles = kalman_design(Ad, Gd, C, QN, np.diag(std**2))
+        self._angles = np.isin(self.channels, plant.angle_index)
+
+    def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
+        super().bind(plant, n, sensor_std)
+        self.design(plant, sensor_std)
+
+    def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
+        x = np.zeros((len(np.atleast_1d(rows)), 4))
+        x[:, self.channels] = np.asarray(y)[:, self.channels]
+        self.x_hat[rows] = x
+
+    def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
+        plant = self.plant
+        assert plant is not None, "bind() first"
+        with np.errstate(all="ignore"):
+            prior = plant.step(self.x_hat[rows], np.asarray(u, dtype=np.float64).reshape(-1, 1))
+            nu = np.asarray(y)[:, self.channels] - prior[:, self.channels]
+            nu[:, self._angles] = wrap_angle(nu[:, self._angles])
+            post = prior + nu @ self.M.T
+        post[:, list(plant.angle_index)] = wrap_angle(post[:, list(plant.angle_index)])
+        # a diverged row restarts from its measurement rather than poisoning the controller
+        bad = ~np.all(np.isfinite(post), axis=1)
+        if bad.any():
+            post[bad] = 0.0
+            post[np.ix_(bad, self.channels)] = np.asarray(y)[np.ix_(bad, self.channels)]
+        self.x_hat[rows] = post
+
+    def describe(self) -> dict[str, Any]:
+        return {"estimator": self.name, "measured": self.measured,
+                "process_std": self.process_std,
+                "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip
+
+
+ESTIMATORS: dict[str, type[Estimator]] = {"none": Estimator, "kalman": KalmanFilter}

@@ -1,0 +1,174 @@
+"""The Kalman filter: design, estimation quality, wrapped angles, batching, and the chain."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+
+from hppo.controllers.linear import c2d, c2d_noise, kalman_design
+from hppo.disturbances import make_disturbance
+from hppo.disturbances.scenarios import default_sensor_std, sensor_stds
+from hppo.envs.tasks import TaskSpec
+from hppo.estimation import KalmanFilter, make_estimator
+from hppo.estimation.analysis import estimator_report
+from hppo.experiments.builders import build_balancer
+from hppo.experiments.simulate import simulate
+from hppo.plants import make_plant
+from hppo.plants.base import wrap_angle
+
+
+def _run(plant_name: str, x0: np.ndarray, steps: int, std: np.ndarray, seed: int = 0,
+         measured: str = "positions") -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """True states, noisy measurements and estimates of an unforced run of the nominal plant."""
+    plant = make_plant(plant_name)
+    kf = KalmanFilter(measured=measured)
+    n = x0.shape[0]
+    kf.bind(plant, n, std)
+    rng = np.random.default_rng(seed)
+    x = x0.copy()
+    u = np.zeros(n)
+    xs, ys, es = [], [], []
+    angles = list(plant.angle_index)
+
+    def measure(x: np.ndarray) -> np.ndarray:  # an encoder reads angles modulo 2 pi
+        y = x + rng.standard_normal(x.shape) * std
+        y[:, angles] = wrap_angle(y[:, angles])
+        return y
+
+    y = measure(x)
+    kf.reset_rows(np.arange(n), y)
+    for _ in range(steps):
+        x = plant.step(x, u.reshape(-1, 1))
+        y = measure(x)
+        kf.update(np.arange(n), y, u)
+        xs.append(x)
+        ys.append(y)
+        es.append(kf.estimate())
+    return np.array(xs), np.array(ys), np.array(es)
+
+
+def test_current_gain_is_python_controls_predictor_gain_mapped_back() -> None:
+    # dlqe returns the predictor gain L = A P C'(C P C' + R)^-1; ours is M = P C'(...)^-1
+    plant = make_plant("acrobot")
+    A, B = plant.linearize("upright")
+    Ad, _ = c2d(A, B, plant.dt)
+    G = c2d_noise(A, np.eye(4)[:, [2, 3]], plant.dt)
+    C = np.eye(4)[[0, 1]]
+    Q, R = np.eye(2), np.diag([1e-6, 1e-6])
+    M, _, poles = kalman_design(Ad, G, C, Q, R)
+    L, _, _ = ct.dlqe(Ad, G, C, Q, R)
+    np.testing.assert_allclose(Ad @ M, L, rtol=1e-9, atol=1e-12)
+    est = np.linalg.eigvals((np.eye(4) - M @ C) @ Ad)
+    np.testing.assert_allclose(np.sort(np.abs(poles)), np.sort(np.abs(est)))
+    assert np.all(np.abs(poles) < 1)
+
+
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
+def test_rates_are_estimated_from_positions_better_than_finite_differences(
+    plant_name: str,
+) -> None:
+    plant = make_plant(plant_name)
+    std = default_sensor_std(plant)
+    rng = np.random.default_rng(3)
+    x0 = plant.upright + rng.uniform(-0.02, 0.02, (64, 4))
+    xs, ys, es = _run(plant_name, x0, 60, std)
+    rates = list(plant.rate_index)
+    err = es[20:, :, rates] - xs[20:, :, rates]  # after the filter's transient
+    raw = ys[20:, :, rates] - xs[20:, :, rates]  # a rate sensor at the encoder level
+    assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(raw**2))
+
+
+def test_noise_free_angles_give_the_true_rates_after_a_transient() -> None:
+    plant = make_plant("acrobot")
+    x0 = np.array([[np.pi - 0.05, 0.03, 0.4, -0.3]])
+    xs, _, es = _run("acrobot", x0, 80, np.zeros(4))
+    np.testing.assert_allclose(es[-1], xs[-1], atol=1e-3)
+    assert np.abs(es[0, 0, 2:] - xs[0, 0, 2:]).max() > 0.01  # it did start wrong (rates = 0)
+    assert plant.n_state == 4
+
+
+def test_an_angle_crossing_pi_does_not_jump_the_estimate() -> None:
+    # upright acrobot link 1 at pi: measurements wrap between -pi and +pi
+    x0 = np.array([[np.pi - 1e-4, 0.0, 0.005, 0.0]])
+    xs, ys, es = _run("acrobot", x0, 30, np.array([1e-3, 1e-3, 0.0, 0.0]))
+    assert np.ptp(np.sign(ys[:, 0, 0])) == 2  # the measurement did wrap
+    d = np.angle(np.exp(1j * (es[:, 0, 0] - xs[:, 0, 0])))
+    assert np.abs(d).max() < 0.01
+    assert np.abs(es[5:, 0, 2] - xs[5:, 0, 2]).max() < 0.2  # the rate is not thrown by 2 pi
+
+
+def test_rows_equal_single_row_runs() -> None:
+    plant = make_plant("cartpole")
+    x0 = plant.upright + np.random.default_rng(1).uniform(-0.05, 0.05, (3, 4))
+    std = default_sensor_std(plant)
+    kf = KalmanFilter()
+    kf.bind(plant, 3, std)
+    singles = [KalmanFilter() for _ in range(3)]
+    for i, s in enumerate(singles):
+        s.bind(plant, 1, std)
+        s.reset_rows(np.array([0]), x0[i : i + 1])
+    kf.reset_rows(np.arange(3), x0)
+    y = x0.copy()
+    for k in range(10):
+        y = plant.step(y, np.zeros((3, 1))) + 1e-3 * k
+        u = np.array([0.5, -1.0, 2.0])
+        kf.update(np.arange(3), y, u)
+        for i, s in enumerate(singles):
+            s.update(np.array([0]), y[i : i + 1], u[i : i + 1])
+    np.testing.assert_allclose(kf.estimate(), np.vstack([s.estimate() for s in singles]),
+                               rtol=0, atol=1e-13)  # fmt: skip
+
+
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match=r"estimator\.measured"):
+        make_estimator("kalman", measured="rates")
+    with pytest.raises(ValueError, match="process_std"):
+        make_estimator("kalman", process_std=0.0)
+    with pytest.raises(ValueError, match="unknown estimator"):
+        make_estimator("particle")
+
+
+def test_sensor_levels_and_the_scenarios_noise() -> None:
+    a1, r1, p1, v1 = sensor_stds("encoder", 0.01)
+    a2, r2, _, _ = sensor_stds("encoder", 0.02)
+    assert a1 == a2 and r1 == pytest.approx(2 * r2)  # finite differences over dt
+    assert r1 == pytest.approx(np.sqrt(2) * a1 / 0.01) and v1 == pytest.approx(
+        np.sqrt(2) * p1 / 0.01
+    )
+    assert sensor_stds("harsh", 0.01) == (0.01, 0.05, 0.0, 0.0)
+    plant = make_plant("acrobot")
+    d = make_disturbance("sensor_noise", scale=3.0)
+    d.bind(plant, 1)
+    np.testing.assert_allclose(d.measurement_std(), 3 * default_sensor_std(plant))
+    both = make_disturbance("combined", parts={"sensor_noise": {}, "impulse": {}})
+    both.bind(plant, 1)
+    np.testing.assert_allclose(both.measurement_std(), default_sensor_std(plant))
+    assert make_disturbance("none").measurement_std() is None
+
+
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
+def test_lqg_closed_loop_is_the_union_of_controller_and_estimator_poles(plant_name: str) -> None:
+    plant = make_plant(plant_name)
+    kf = KalmanFilter()
+    kf.design(plant, default_sensor_std(plant))
+    lqr = build_balancer(plant, {"name": "lqr"})
+    rep = estimator_report(plant, kf, {"lqr": lqr.K})  # type: ignore[attr-defined]
+    assert rep["estimator_stable"] and rep["lqg"]["lqr"]["stable"]
+    assert rep["lqg"]["lqr"]["separation_holds"]
+    assert len(rep["lqg"]["lqr"]["pole_magnitudes"]) == 8
+
+
+@pytest.mark.parametrize("controller", ["lqr", "smc"])
+def test_acrobot_balancers_hold_encoder_noise_only_through_the_filter(controller: str) -> None:
+    # raw encoder-level measurements (rates by finite differences) defeat the acrobot's
+    # balancers; the filter's estimate lets them hold
+    plant = make_plant("acrobot")
+    spec = TaskSpec(name="balance", start_spread=0.01, duration=5.0)
+    rates = {}
+    for est in ("none", "kalman"):
+        ctrl = build_balancer(plant, {"name": controller, "variant": "designed"})
+        r = simulate(plant, spec, make_disturbance("sensor_noise"), ctrl, episodes=40, seed=5,
+                     record=0, estimator=make_estimator(est))  # fmt: skip
+        rates[est] = float(np.mean(r.success))
+    assert rates["kalman"] >= 0.95 and rates["none"] < 0.6, rates
