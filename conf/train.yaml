@@ -5,7 +5,8 @@ defaults:
   - plant: acrobot
   - task: swingup_balance
   - controller: hybrid
-  - disturbance: none
+  - disturbance: robust  # train over random starts, parameter errors and sensor noise
+  - estimator: kalman  # estimator=none: controllers see raw measurements
   - experiment: default
   - ppo: tuned  # ppo=paper: the paper's settings
   - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
@@ -14,3 +15,8 @@ hydra:
   job:
     name: train
 seed: 0
+# keep the best model on a mixed evaluation and stop once it holds
+eval_scenarios: [none, random_init, param_mismatch, sensor_noise]
+eval_episodes: 25  # per scenario
+stop_metric: eval/success_rate
+stop_at: 0.95

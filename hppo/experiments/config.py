@@ -23,7 +23,9 @@ from hppo.experiments.schemas import (
     BalancerConfig,
     ControllerConfig,
     DisturbanceConfig,
+    EstimatorConfig,
     ExperimentConfig,
+    KalmanConfig,
     LQRConfig,
     ObjectiveConfig,
     PlantConfig,
@@ -42,6 +44,7 @@ class EvaluateConfig:
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
     disturbance: DisturbanceConfig = MISSING
+    estimator: EstimatorConfig = MISSING
     experiment: ExperimentConfig = MISSING
     seed: int = 0
     episodes: Optional[int] = None  #: default: experiment.episodes
@@ -56,13 +59,17 @@ class TrainConfig:
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
     disturbance: DisturbanceConfig = MISSING
+    estimator: EstimatorConfig = MISSING
     experiment: ExperimentConfig = MISSING
     ppo: PPOConfig = MISSING
     seed: int = 0
     total_steps: int = 100_000  #: training budget (resume trains the remainder)
     checkpoint_every: int = 50_000  #: steps; 0 = off
     eval_every: int = 25_000  #: steps; 0 = only a final evaluation
-    eval_episodes: int = 8  #: 0 = no evaluation
+    eval_episodes: int = 8  #: per scenario; 0 = no evaluation
+    #: evaluate under each of these scenarios (their defaults), metrics averaged; the best
+    #: model is kept on that mix.  Empty: under the training disturbance.
+    eval_scenarios: list[str] = field(default_factory=list)
     resume: Optional[str] = None  #: an earlier train run folder
     shaping: bool = True  #: hybrid: reward hand-overs the balancer then holds
     shaping_bonus: Optional[float] = None  #: hybrid, reward units (HybridVecEnv's default)
@@ -92,6 +99,8 @@ class LearnerProtocol:
     n_envs: int = 16
     #: evaluate every N agent steps and keep the best model (0: keep the last)
     eval_every: int = 0
+    #: estimator in the training loop (none | kalman); null = compare's ``estimator``
+    estimator: Optional[str] = None
 
 
 @dataclass
@@ -128,9 +137,15 @@ class CompareConfig:
         default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
                                  "param_mismatch"]
     )  # fmt: skip
+    #: between the sensor and every controller, in every cell: none | kalman
+    estimator: str = "kalman"
     retrain: bool = False  #: train again even if a model with the same config exists
     workers: int = 2  #: training processes at once
     model_cache: str = "outputs/models"
+    #: episodes per point of the noise figure (success vs sensor noise, raw and estimated); 0 = off
+    noise_episodes: int = 20
+    #: its levels: multiples of the encoder sensor's standard deviations
+    noise_scales: list[float] = field(default_factory=lambda: [1.0, 3.0, 10.0, 30.0])
     gif: bool = True
     gif_seconds: float = 8.0
     hybrid: HybridSettings = field(default_factory=HybridSettings)
@@ -142,6 +157,8 @@ class LinearizeConfig:
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
     smc: SMCConfig = field(default_factory=SMCConfig)
+    #: the estimator reported with its LQG closed loops, designed for the encoder sensor level
+    estimator: KalmanConfig = field(default_factory=KalmanConfig)
     eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
 
 

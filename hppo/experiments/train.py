@@ -41,12 +41,15 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 import hppo
 from hppo.controllers.base import Controller
 from hppo.controllers.switching import SwitchRule
+from hppo.disturbances import Disturbance, make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
+from hppo.estimation import Estimator
 from hppo.experiments.builders import (
     ConfigError,
     build_balancer,
     build_disturbance,
+    build_estimator,
     build_plant,
     build_switch,
     build_task,
@@ -59,6 +62,7 @@ from hppo.rl.callbacks import (
     Checkpointer,
     EpisodeLogger,
     EvalCallback,
+    MixedEvaluation,
     PolicyEvaluation,
     SaveBestModel,
     StopAfterSeconds,
@@ -159,23 +163,48 @@ class EnvFactory:
         """The hybrid's switch rule."""
         return build_switch(self.plant, self.ctrl.get("switch") or asdict(SwitchConfig()))
 
+    def estimator(self) -> Estimator:
+        """The estimator between the sensor and the policy (a new one each call)."""
+        return build_estimator(self.cfg.get("estimator"))
+
     def __call__(self, n: int) -> VecEnv:
         """The training env with ``n`` rows."""
         kw: dict[str, Any] = {"plant": self.plant, "task": self.spec,
                               "disturbance": build_disturbance(self.cfg.disturbance),
-                              "action_repeat": self.action_repeat}  # fmt: skip
+                              "action_repeat": self.action_repeat,
+                              "estimator": self.estimator()}  # fmt: skip
         if not self.hybrid:
             return BatchedVecEnv(n, **kw)
         return HybridVecEnv(n, balancer=self.balancer(), rule=self.rule(), shaping=self.shaping,
                             **self.shaping_kw, **kw)  # fmt: skip
 
-    def evaluation(self, episodes: int, seed: int) -> PolicyEvaluation:
-        """Deterministic episodes of the policy as trained: the same task, disturbance,
-        action repeat and (hybrid) balancer and rule, without the shaping bonus."""
-        return PolicyEvaluation(self.plant, self.spec, build_disturbance(self.cfg.disturbance),
-                                episodes, seed, action_repeat=self.action_repeat,
-                                balancer=self.balancer() if self.hybrid else None,
-                                rule=self.rule() if self.hybrid else None)  # fmt: skip
+    def evaluation(self, episodes: int, seed: int) -> PolicyEvaluation | MixedEvaluation:
+        """Deterministic episodes of the policy as trained: the same task, estimator, action
+        repeat and (hybrid) balancer and rule, without the shaping bonus.
+
+        Under the training disturbance, or (``eval_scenarios``) under each of those
+        scenarios with ``episodes`` episodes each, their metrics averaged.
+        """
+
+        def one(disturbance: Disturbance) -> PolicyEvaluation:
+            return PolicyEvaluation(self.plant, self.spec, disturbance, episodes, seed,
+                                    action_repeat=self.action_repeat,
+                                    balancer=self.balancer() if self.hybrid else None,
+                                    rule=self.rule() if self.hybrid else None,
+                                    estimator=self.estimator())  # fmt: skip
+
+        names = _get(self.cfg, "eval_scenarios")
+        if not names:
+            return one(build_disturbance(self.cfg.disturbance))
+        return MixedEvaluation({str(n): one(_scenario(str(n))) for n in names})
+
+
+def _scenario(name: str) -> Disturbance:
+    """An evaluation scenario by name, with its defaults (as ``disturbance=<name>``)."""
+    try:
+        return make_disturbance(name)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"eval_scenarios: {e}") from None
 
 
 def _resume_source(resume: str | Path) -> Path:
@@ -318,7 +347,20 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
         "last_eval": last_eval, "stopped_early": cbs.stopped,
         "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
         "interrupted": interrupted, "checkpoint": str(ck) if interrupted else None,
+        "stop_rule": _stop_rule(factory.cfg),
+        "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
+        "best": str(run_dir / "best"),
     }  # fmt: skip
+
+
+def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
+    metric, bar = _get(cfg, "stop_metric"), _get(cfg, "stop_at")
+    return None if metric is None else {"metric": str(metric), "bar": float(bar)}
+
+
+def _eval_episodes(cb: EvalCallback) -> int | None:
+    n = getattr(cb.evaluation, "episodes", None)
+    return None if n is None else int(n)
 
 
 def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
@@ -337,7 +379,34 @@ def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
     evals = ", ".join(f"{k} {v:.4g}" for k, v in result["last_eval"].items())
     if evals:
         print(f"final evaluation: {evals}")
+    verdict = _verdict(result)
+    if verdict:
+        print(verdict)
     print(f"model: {Path(run_dir) / MODEL_FILE}\nwritten to {run_dir}")
+
+
+def _verdict(result: dict[str, Any]) -> str:
+    """One line: did the best evaluated model meet the stop bar, with the rates measured."""
+    evals, stop = result["evaluations"], result.get("stop_rule")
+    if not evals:
+        return ""
+    key = "eval/success_rate"
+    best = max(evals, key=lambda e: (e[key], e["eval/mean_return"]))
+    parts = [f"{k.split('/')[1]} {v:.2f}" for k, v in best.items()
+             if k.startswith("eval/") and k.endswith("/success_rate") and k != key]  # fmt: skip
+    rates = f"success {best[key]:.2f}" + (f" ({', '.join(parts)})" if parts else "")
+    n = result.get("eval_episodes")
+    where = f"at {int(best['env_steps'])} steps, {n} evaluation episodes; kept in {result['best']}"
+    if stop is None:
+        return f"verdict: best evaluation {rates} {where}"
+    metric, bar = stop["metric"], float(stop["bar"])
+    value = float(best.get(metric, float("nan")))
+    if value >= bar:
+        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}"
+    return (
+        f"verdict: did not reach {metric} >= {bar:g} within {result['num_timesteps']} steps: "
+        f"best {rates} {where}; train longer (total_steps=...)"
+    )
 
 
 def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:

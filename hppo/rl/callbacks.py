@@ -42,6 +42,7 @@ from hppo.controllers.switching import SwitchedController, SwitchRule
 from hppo.disturbances.base import Disturbance
 from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
+from hppo.estimation import Estimator
 from hppo.plants.base import Plant
 from hppo.rl.policy import PPOController
 
@@ -222,6 +223,8 @@ class PolicyEvaluation:
         Control periods per PPO action, as in training.
     balancer, rule : optional
         The hybrid's balancer and switch rule (both or neither).
+    estimator : Estimator, optional
+        Between the sensor and the policy, as in training.
     """
 
     def __init__(
@@ -235,6 +238,7 @@ class PolicyEvaluation:
         action_repeat: int = 1,
         balancer: Controller | None = None,
         rule: SwitchRule | None = None,
+        estimator: Estimator | None = None,
     ) -> None:
         if (balancer is None) != (rule is None):
             raise ValueError("give both balancer and rule (the hybrid) or neither")
@@ -244,7 +248,12 @@ class PolicyEvaluation:
         self.action_repeat = int(action_repeat)
         self.balancer = balancer
         self.rule = rule
-        self.batch = evaluation_batch(plant, spec, disturbance, int(episodes))
+        self.batch = evaluation_batch(plant, spec, disturbance, int(episodes), estimator)
+
+    @property
+    def episodes(self) -> int:
+        """Episodes per evaluation."""
+        return int(self.batch.n)
 
     def controller(self, model: Any) -> Controller:
         """The policy of ``model`` (with its VecNormalize, if any) as the evaluated controller."""
@@ -280,6 +289,34 @@ class PolicyEvaluation:
     def __call__(self, model: Any) -> dict[str, float]:
         """Evaluate ``model``'s current deterministic policy."""
         return self.run(self.controller(model))
+
+
+class MixedEvaluation:
+    """Several :class:`PolicyEvaluation` at once, one per scenario; their metrics averaged.
+
+    Returns every :data:`EVAL_METRICS` key as the mean over the scenarios
+    (each scenario weighing the same: equal episode counts), and
+    ``eval/<scenario>/success_rate`` per scenario.  So the best model and a
+    stop rule judge the policy on all of them at once, not on one lucky set
+    of starts.
+    """
+
+    def __init__(self, evaluations: dict[str, PolicyEvaluation]) -> None:
+        if not evaluations:
+            raise ValueError("MixedEvaluation needs at least one scenario")
+        self.evaluations = dict(evaluations)
+
+    @property
+    def episodes(self) -> int:
+        """Episodes per evaluation, over all scenarios."""
+        return sum(e.batch.n for e in self.evaluations.values())
+
+    def __call__(self, model: Any) -> dict[str, float]:
+        per = {name: ev(model) for name, ev in self.evaluations.items()}
+        out = {k: float(np.mean([m[k] for m in per.values()])) for k in EVAL_METRICS}
+        for name, m in per.items():
+            out[f"eval/{name}/success_rate"] = m["eval/success_rate"]
+        return out
 
 
 #: What an evaluation reports (see :meth:`PolicyEvaluation.run`).
