@@ -20,6 +20,7 @@ compare:
       total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
       ppo: balance
       n_envs: 4  # ppo=balance: rollouts of 4 x 32 steps
+      estimator: none  # the Gym task: the controller sees the state
     main:
       preset: paper
       task: swingup_balance

@@ -40,17 +40,23 @@ from hppo.experiments import builders, paper
 from hppo.experiments.compare_outputs import write_compare_outputs
 from hppo.experiments.metrics import episode_metrics
 from hppo.experiments.model_cache import Models, compose, hybrid_overrides, train_models
+from hppo.experiments.noise_sweep import noise_sweep
 from hppo.experiments.runs import command_line
 from hppo.experiments.simulate import EvalResult, simulate
 
 
-def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str) -> DictConfig:
-    """The ``hppo evaluate`` config of one (plant, controller, scenario) of the tables."""
+def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
+                extra: list[str] | None = None) -> DictConfig:  # fmt: skip
+    """The ``hppo evaluate`` config of one (plant, controller, scenario) of the tables.
+
+    ``extra``: further overrides, applied last (e.g. ``disturbance.scale=3``).
+    """
     pp = cfg.compare[plant]
     proto = pp.main
     task = "swingup_balance" if name in paper.SWINGING else "balance"
     ov = [f"plant={plant}", f"plant.preset={proto.preset}", f"task={task}",
-          f"task.action={proto.action}", f"disturbance={scenario}"]  # fmt: skip
+          f"task.action={proto.action}", f"disturbance={scenario}",
+          f"estimator={cfg.estimator}"]  # fmt: skip
     ov.append("controller=smc_paper" if name == "smc_paper" else f"controller={name}")
     if task == "balance":
         ov.append(f"task.start_spread={pp.balance_spread}")
@@ -58,7 +64,7 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str) -> DictCo
         ov.append(f"disturbance.magnitude={pp.impulse_magnitude}")
     if name == "hybrid":
         ov += hybrid_overrides(cfg)
-    return compose("evaluate", ov)
+    return compose("evaluate", ov + list(extra or []))
 
 
 def _model(models: Models, plant: str, name: str, seed: int) -> Path | None:
@@ -91,9 +97,9 @@ def evaluate_all(
                 for seed in range(seeds):
                     model = _model(models, plant, name, seed)
                     ecfg.model = None if model is None else str(model)
-                    p, spec, dist, ctrl = builders.build_evaluation(ecfg)
+                    p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
                     res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes),
-                                   seed=1000 * seed, record=1)  # fmt: skip
+                                   seed=1000 * seed, record=1, estimator=est)  # fmt: skip
                     df = episode_metrics(res, balanced_from="start" if spec.name == "balance"
                                          else "auto")  # fmt: skip
                     df.insert(0, "episode", np.arange(len(df)))
@@ -105,6 +111,7 @@ def evaluate_all(
                         records[f"{plant}/{name}/{scenario}"] = res
                         ran[plant]["scenarios"][str(scenario)] = dist.describe()
                         ran[plant]["controllers"][name] = ctrl.describe()
+                        ran[plant]["estimator"] = est.describe()
                         ran[plant].setdefault("tasks", {})[spec.name] = spec
                         ran[plant]["plant"] = p
                     bar.set_postfix_str(f"{plant} {name} {scenario}", refresh=False)
@@ -152,12 +159,17 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     models = train_models(cfg, plants, seeds)
     print("evaluating ...", flush=True)
     episodes, records, ran = evaluate_all(cfg, plants, seeds, models)
+    noise = {}
+    if int(cfg.noise_episodes) > 0:
+        print("sensor-noise sweep ...", flush=True)
+        noise = {p: noise_sweep(cfg, p, models, int(cfg.noise_episodes), _model) for p in plants}
     protocols = {p: OmegaConf.to_container(cfg.compare[p]) for p in plants}
     tables = write_compare_outputs(
         run_dir, plants, episodes, convergence_table(models), records, models, ran,
         command=command, seeds=seeds, episodes_per_cell=int(cfg.episodes),
         experiment=str(cfg.experiment.name), protocols=protocols,
-        gif_seconds=float(cfg.gif_seconds) if cfg.gif else 0.0, t0=t0,
+        gif_seconds=float(cfg.gif_seconds) if cfg.gif else 0.0, t0=t0, noise=noise,
+        estimator=str(cfg.estimator),
     )  # fmt: skip
     wall = time.perf_counter() - t0
     for plant in plants:

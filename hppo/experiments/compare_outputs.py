@@ -24,6 +24,7 @@ from hppo.experiments.metrics import (
     SWINGUP_ANGLE,
 )
 from hppo.experiments.model_cache import Models
+from hppo.experiments.noise_sweep import noise_figure
 from hppo.experiments.simulate import EvalResult
 from hppo.reports.animation import write_gif
 from hppo.reports.figures import plot_first_episodes, plot_learning_curves
@@ -182,6 +183,7 @@ def write_compare_outputs(
     records: dict[str, EvalResult], models: Models, ran: dict[str, dict[str, Any]], *,
     command: str, seeds: int, episodes_per_cell: int, experiment: str,
     protocols: dict[str, Any], gif_seconds: float, t0: float,
+    noise: dict[str, pd.DataFrame] | None = None, estimator: str = "kalman",
 ) -> dict[str, pd.DataFrame]:  # fmt: skip
     """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
     write_csv(episodes, run_dir / "episodes.csv")
@@ -214,8 +216,12 @@ def write_compare_outputs(
                    _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
     for plant in plants:
         names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds)
+        if noise and plant in noise:
+            names.append(noise_figure(noise[plant], run_dir / f"{plant}_noise.png", estimator).name)
         report.append(f"\n## Figures: {plant}\n")
         report += [f"![{f}]({f})\n" for f in names]
+    if noise:
+        write_csv(pd.concat(noise.values(), ignore_index=True), run_dir / "noise.csv")
     report.append(f"\nWall time: {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores.\n")
     write_text(run_dir / "report.md", "\n".join(report))
     return tables

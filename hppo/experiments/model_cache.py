@@ -64,6 +64,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
         f"total_steps={proto.total_steps}",
         f"action_repeat={proto.action_repeat}",
         f"experiment.n_envs={proto.n_envs}",
+        f"estimator={proto.estimator or cfg.estimator}",
         "checkpoint_every=0",
         f"eval_every={proto.eval_every}",
         f"eval_episodes={16 if proto.eval_every else 0}",
