@@ -1,27 +1,106 @@
-"""When a training run has converged: the learning curve's column, bar and window.
+"""When a training run has converged: two rules over the learning curve.
 
-``hppo train`` writes ``episodes_to_converge`` (and the rule it applied,
-``converge_metric``) into ``train_summary.json``; ``hppo compare`` reports it.
+Both read ``learning_curve.csv`` (one row per training episode, written by
+:class:`hppo.rl.callbacks.EpisodeLogger`) and answer with the 1-based
+episode ``k`` of the first full ``window``-episode rolling window (episodes
+``k - window + 1 .. k``, in the order they finished) that meets the bar, or
+None if none does.
+
+- :func:`episodes_to_converge`, the toolkit's rule (:func:`converge_rule`):
+
+  - ``swingup`` / ``swingup_balance`` (acrobot and cart–pole): the rolling
+    *rate of the task's own success* (the ``success`` column, the env's
+    ``is_success``: for ``swingup_balance`` every angle error below the
+    task's ``success_angle`` over its last ``hold_window`` seconds, i.e. the
+    hold bar; for ``swingup`` the verticality reaching
+    ``swingup_verticality`` once) ``>= 0.9``;
+  - ``balance`` (either plant): the rolling mean *return* (+1 per step)
+    ``>= 0.95 * max_steps``: 475 of 500 for Gymnasium's cart–pole (dt
+    0.02 s, 10 s), 950 of 1000 at the paper's dt 0.01 s.
+
+- :func:`paper_episodes_to_converge`, **the paper's rule**
+  (:func:`paper_converge_rule`), for the swing-up tasks only (None for
+  ``balance``): the rolling mean of the episode's *maximum verticality*
+  ``> 0.9`` (the paper's switch bar).  It measures nothing: an episode's
+  maximum verticality passes 0.9 as soon as the pendulum swings near upright
+  once, which untrained exploration already does with PPO acting every
+  0.1 s (the acrobot most readily), so the bar can be met from the first
+  window on with nothing learnt.  It is kept so that the paper's numbers
+  have their own definition beside them.
+
+``hppo train`` writes both into ``train_summary.json``
+(:func:`convergence_summary`: ``episodes_to_converge`` with the rule it
+applied, ``converge_metric``, and ``paper_episodes_to_converge`` with
+``paper_converge_metric``); ``hppo compare`` reports both
+(:func:`run_convergence`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
-#: Convergence bars (see :func:`episodes_to_converge`).
+from hppo.envs.tasks import TaskSpec
+
+#: episodes of the rolling window of both rules
 CONVERGE_WINDOW = 20
+#: balance: the rolling mean return must reach this fraction of the episode's steps
 BALANCE_RETURN_FRACTION = 0.95  # 475 of 500 for CartPole-v1's 500 steps
-SWINGUP_VERTICALITY = 0.9
+#: swing-up tasks: the rolling rate of the task's success must reach this
+SWINGUP_SUCCESS_RATE = 0.9
+#: the paper's rule: the rolling mean maximum verticality must exceed this
+PAPER_VERTICALITY = 0.9
+
+SWINGUP_TASKS = ("swingup", "swingup_balance")
 
 
-def convergence_bar(plant_name: str, task: str, max_steps: int) -> tuple[str, float]:
-    """The learning-curve column and bar that define convergence for a plant and task."""
+@dataclasses.dataclass(frozen=True)
+class ConvergeRule:
+    """A learning-curve column, the bar its rolling mean must meet (``op``) and the window."""
+
+    column: str
+    bar: float
+    op: Literal[">=", ">"]
+    window: int = CONVERGE_WINDOW
+
+    def as_dict(self) -> dict[str, Any]:
+        """What ``train_summary.json`` records (``converge_metric``)."""
+        return {"column": self.column, "bar": self.bar, "window": self.window, "op": self.op}
+
+    def first_episode(self, curve: pd.DataFrame) -> int | None:
+        """The 1-based episode closing the first full window that meets the bar, or None."""
+        if len(curve) < self.window:
+            return None
+        roll = curve[self.column].astype(float).rolling(self.window).mean().to_numpy()
+        ok = roll >= self.bar if self.op == ">=" else roll > self.bar
+        hits = np.flatnonzero(ok)
+        return int(hits[0]) + 1 if hits.size else None
+
+
+def converge_rule(
+    plant_name: str, task: str, max_steps: int, window: int = CONVERGE_WINDOW
+) -> ConvergeRule:
+    """The toolkit's rule for a plant and task (the same for both plants)."""
     if task == "balance":
-        return "return", BALANCE_RETURN_FRACTION * max_steps
-    return "max_verticality", SWINGUP_VERTICALITY
+        return ConvergeRule("return", BALANCE_RETURN_FRACTION * max_steps, ">=", window)
+    return ConvergeRule("success", SWINGUP_SUCCESS_RATE, ">=", window)
+
+
+def paper_converge_rule(task: str, window: int = CONVERGE_WINDOW) -> ConvergeRule | None:
+    """The paper's rule (rolling mean max verticality > 0.9); None for ``balance``."""
+    if task not in SWINGUP_TASKS:
+        return None
+    return ConvergeRule("max_verticality", PAPER_VERTICALITY, ">", window)
+
+
+def _read(curve: pd.DataFrame | str | Path) -> pd.DataFrame:
+    return pd.read_csv(curve) if isinstance(curve, (str, Path)) else curve
 
 
 def episodes_to_converge(
@@ -31,28 +110,99 @@ def episodes_to_converge(
     max_steps: int,
     window: int = CONVERGE_WINDOW,
 ) -> int | None:
-    """Training episodes until the ``window``-episode rolling mean passes the task's bar.
+    """Training episodes until the rolling success rate (balance: mean return) meets its bar.
 
-    The rolling mean is taken over full windows only (episodes ``k - window +
-    1 .. k``), in the order episodes finished; the answer is the 1-based
-    episode number ``k`` of the first window that passes, or None if none does.
-
-    - ``balance`` (either plant): rolling mean of the episode *return* (+1
-      per step) ``>= 0.95 * max_steps``: 475 of 500 for Gymnasium's
-      cart–pole (dt 0.02 s, 10 s), 950 of 1000 at the paper's dt 0.01 s.
-    - ``swingup`` / ``swingup_balance`` (acrobot and cart–pole): rolling mean
-      of the episode's *maximum verticality* ``> 0.9`` (the paper's switch
-      bar: on average the last 20 episodes got above it).
+    See the module docstring: the swing-up tasks need a ``window``-episode
+    rate of the task's success ``>= 0.9``, ``balance`` a mean return ``>=
+    0.95 * max_steps``.
 
     >>> df = pd.DataFrame({"return": [10.0] * 5 + [500.0] * 30})
     >>> episodes_to_converge(df, "cartpole", "balance", 500)
     24
+    >>> df = pd.DataFrame({"success": [0] * 10 + [1] * 30})
+    >>> episodes_to_converge(df, "acrobot", "swingup_balance", 2000)  # 18 of 20 at episode 28
+    28
     """
-    df = pd.read_csv(curve) if isinstance(curve, (str, Path)) else curve
-    column, bar = convergence_bar(plant_name, task, max_steps)
-    if len(df) < window:
-        return None
-    roll = df[column].astype(float).rolling(window).mean().to_numpy()
-    ok = roll >= bar if column == "return" else roll > bar
-    hits = np.flatnonzero(ok)
-    return int(hits[0]) + 1 if hits.size else None
+    return converge_rule(plant_name, task, max_steps, window).first_episode(_read(curve))
+
+
+def paper_episodes_to_converge(
+    curve: pd.DataFrame | str | Path, task: str, window: int = CONVERGE_WINDOW
+) -> int | None:
+    """The paper's rule: episodes until the rolling mean max verticality is ``> 0.9``.
+
+    None for ``balance`` (the rule is the paper's for swing-up) and when no
+    window passes; as the module docstring says, it need not measure learning.
+
+    >>> df = pd.DataFrame({"max_verticality": [0.99] * 25, "success": [0] * 25})
+    >>> paper_episodes_to_converge(df, "swingup_balance")  # the first window
+    20
+    """
+    rule = paper_converge_rule(task, window)
+    return None if rule is None else rule.first_episode(_read(curve))
+
+
+def convergence_summary(
+    curve: pd.DataFrame | None, plant_name: str, task: str, max_steps: int
+) -> dict[str, Any]:
+    """The convergence keys of ``train_summary.json`` for a learning curve (None: no curve).
+
+    ``episodes_to_converge`` and ``converge_metric`` (the toolkit's rule,
+    :meth:`ConvergeRule.as_dict`), ``paper_episodes_to_converge`` and
+    ``paper_converge_metric`` (the paper's rule; both None for ``balance``).
+    """
+    rule, paper = converge_rule(plant_name, task, max_steps), paper_converge_rule(task)
+    return {
+        "episodes_to_converge": None if curve is None else rule.first_episode(curve),
+        "converge_metric": rule.as_dict(),
+        "paper_episodes_to_converge": (
+            None if curve is None or paper is None else paper.first_episode(curve)
+        ),
+        "paper_converge_metric": None if paper is None else paper.as_dict(),
+    }
+
+
+def run_convergence(run_dir: str | Path) -> dict[str, Any]:
+    """The :func:`convergence_summary` keys of a finished ``hppo train`` run folder.
+
+    Read from its ``train_summary.json``; a summary written before the
+    paper's rule was recorded beside the toolkit's (no
+    ``paper_converge_metric``, e.g. a model in ``hppo compare``'s cache) is
+    recomputed from the run's ``learning_curve.csv`` and ``model_meta.json``,
+    so that an old verticality count is never reported as the new rule's.
+    """
+    run = Path(run_dir)
+    summary = json.loads((run / "train_summary.json").read_text())
+    keys = ("episodes_to_converge", "converge_metric", "paper_episodes_to_converge",
+            "paper_converge_metric")  # fmt: skip
+    if "paper_converge_metric" in summary:
+        return {k: summary.get(k) for k in keys}
+    meta = json.loads((run / "model_meta.json").read_text())
+    spec = TaskSpec(name=meta["task"], duration=meta["task_spec"].get("duration"))
+    curve_path = run / "learning_curve.csv"
+    curve = pd.read_csv(curve_path) if curve_path.is_file() else None
+    max_steps = spec.max_steps(float(meta["plant_describe"]["dt"]))
+    return convergence_summary(curve, str(meta["plant"]), spec.name, max_steps)
+
+
+def describe_rule(rule: Mapping[str, Any]) -> str:
+    """A rule (a ``converge_metric``) in words: ``20-episode rolling success rate >= 0.9``."""
+    what = {"return": "mean return", "success": "rate of the task's success"}.get(
+        str(rule["column"]), f"mean of the episode's {rule['column']}"
+    )
+    op = rule.get("op") or (">=" if rule["column"] == "return" else ">")
+    return f"{rule['window']}-episode rolling {what} {op} {float(rule['bar']):g}"
+
+
+def convergence_line(summary: Mapping[str, Any]) -> str:
+    """Both rules' answers of a ``train_summary.json``, for ``hppo train``'s last lines."""
+    paper = summary.get("paper_converge_metric")
+    paper_text = (
+        "n/a for this task"
+        if paper is None
+        else f"{summary.get('paper_episodes_to_converge')} ({describe_rule(paper)})"
+    )
+    return (
+        f"episodes to converge ({describe_rule(summary['converge_metric'])}): "
+        f"{summary['episodes_to_converge']}; the paper's definition: {paper_text}"
+    )

@@ -52,7 +52,7 @@ from hppo.experiments.builders import (
     build_task,
 )
 from hppo.experiments.config import ExperimentConfig, TrainConfig
-from hppo.experiments.convergence import CONVERGE_WINDOW, convergence_bar, episodes_to_converge
+from hppo.experiments.convergence import convergence_line, convergence_summary
 from hppo.experiments.schemas import BalancerConfig, SwitchConfig
 from hppo.plants.base import Plant
 from hppo.rl.callbacks import (
@@ -301,18 +301,13 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
     plant, spec = factory.plant, factory.spec
     max_steps = spec.max_steps(plant.dt)
     curve = run_dir / "learning_curve.csv"
-    n_episodes, conv = 0, None
-    if curve.is_file():
-        df = pd.read_csv(curve)
-        n_episodes = len(df)
-        conv = episodes_to_converge(df, plant.name, spec.name, max_steps)
-    column, bar = convergence_bar(plant.name, spec.name, max_steps)
+    df = pd.read_csv(curve) if curve.is_file() else None
+    n_episodes = 0 if df is None else len(df)
     ck = checkpoint_dir(run_dir / "checkpoints", model.num_timesteps)
     return {
         "run_dir": str(run_dir), "model": str(run_dir / MODEL_FILE),
         "num_timesteps": int(model.num_timesteps), "episodes": n_episodes,
-        "episodes_to_converge": conv,
-        "converge_metric": {"column": column, "bar": bar, "window": CONVERGE_WINDOW},
+        **convergence_summary(df, plant.name, spec.name, max_steps),
         "wall_time": wall,
         "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
         "last_eval": last_eval, "stopped_early": cbs.stopped,
@@ -328,11 +323,9 @@ def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
         print(f"hppo train: interrupted at {steps} steps; checkpoint saved. "
               f"Continue with resume={run_dir}")  # fmt: skip
         return
-    cm = result["converge_metric"]
     print(
         f"trained {steps_done} steps ({steps} in all) in {wall:.1f} s, "
-        f"{result['episodes']} episodes; episodes to converge ({cm['column']} bar "
-        f"{cm['bar']:g}, {CONVERGE_WINDOW}-episode window): {result['episodes_to_converge']}"
+        f"{result['episodes']} episodes; {convergence_line(result)}"
     )
     evals = ", ".join(f"{k} {v:.4g}" for k, v in result["last_eval"].items())
     if evals:

@@ -17,7 +17,12 @@ from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError, load_controller
 from hppo.experiments.config import ExperimentConfig
-from hppo.experiments.convergence import episodes_to_converge
+from hppo.experiments.convergence import (
+    convergence_summary,
+    episodes_to_converge,
+    paper_episodes_to_converge,
+    run_convergence,
+)
 from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
@@ -139,7 +144,9 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(
     assert again["num_timesteps"] == 600 + 512 and not again["interrupted"]
 
 
-def test_continuous_training_and_mismatch(make_cfg: Any, tmp_path: Path) -> None:
+def test_continuous_training_and_mismatch(
+    make_cfg: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     cfg = make_cfg(plant={"name": "acrobot", "preset": "paper"},
                    task={"name": "swingup", "action": "continuous", "duration": 1.0},
                    ppo={"preset": "tuned"}, total_steps=512, checkpoint_every=0,
@@ -149,7 +156,12 @@ def test_continuous_training_and_mismatch(make_cfg: Any, tmp_path: Path) -> None
     # tuned: gamma from a 2 s horizon at PPO's period, action_repeat 10 x 0.01 s by default
     assert meta["action"] == "continuous" and meta["action_repeat"] == 10
     assert meta["gamma"] == pytest.approx(max(0.99, 1 - 0.1 / 2))
-    assert result["converge_metric"]["column"] == "max_verticality"
+    assert result["converge_metric"] == {"column": "success", "bar": 0.9, "window": 20, "op": ">="}
+    assert result["paper_converge_metric"]["column"] == "max_verticality"
+    assert "the paper's definition" in capsys.readouterr().out
+    # the curve's success is the task's is_success: swingup succeeds by swinging up
+    curve = pd.read_csv(tmp_path / "acro" / "learning_curve.csv")
+    assert (curve["success"] == (curve["end_reason"] == "swung_up")).all()
     acrobot = make_plant("acrobot")
     ctrl = load_controller(acrobot, TaskSpec(name="swingup_balance"), {"name": "ppo"},
                            tmp_path / "acro")  # fmt: skip
@@ -178,14 +190,75 @@ def test_episodes_to_converge_balance() -> None:
     assert episodes_to_converge(exact, "cartpole", "balance", 500) == 20
 
 
-def test_episodes_to_converge_swingup() -> None:
-    v = np.r_[np.full(40, 0.5), np.full(40, 0.95)]
-    df = pd.DataFrame({"max_verticality": v, "return": np.zeros(80)})
+def test_episodes_to_converge_swingup_is_the_success_rate() -> None:
+    # successes from episode 31 on: the window k-19..k holds k - 30 of them, 18 (0.9) at k = 48
+    df = pd.DataFrame({"success": [0] * 30 + [1] * 40, "max_verticality": 0.5})
+    for plant in ("acrobot", "cartpole"):
+        for task in ("swingup", "swingup_balance"):
+            assert episodes_to_converge(df, plant, task, 2000) == 48
+    # without the dip at 26..28 it would be 28 (window 9..28: two failures); with it the
+    # window must first drop episode 26 (27..46 holds the failures 27 and 28 only): 46
+    dip = pd.DataFrame({"success": [0] * 10 + [1] * 15 + [0] * 3 + [1] * 30})
+    assert episodes_to_converge(dip, "acrobot", "swingup_balance", 2000) == 46
+    no_dip = pd.DataFrame({"success": [0] * 10 + [1] * 48})
+    assert episodes_to_converge(no_dip, "acrobot", "swingup_balance", 2000) == 28
+    exact = pd.DataFrame({"success": [0, 0] + [1] * 18})  # 18 of 20 = 0.9 meets >= 0.9
+    assert episodes_to_converge(exact, "cartpole", "swingup_balance", 2000) == 20
+    short = pd.DataFrame({"success": [0, 0, 0] + [1] * 17})  # 0.85
+    assert episodes_to_converge(short, "cartpole", "swingup_balance", 2000) is None
+    assert episodes_to_converge(df.iloc[:19], "cartpole", "swingup", 1000) is None
+
+
+def test_paper_rule_is_met_by_verticality_alone() -> None:
+    # every episode gets near upright and none succeeds: the paper's rule is met from the
+    # first full window, ours never
+    v = np.linspace(0.97, 1.0, 60)
+    df = pd.DataFrame({"max_verticality": v, "success": np.zeros(60, int), "return": 0.0})
+    for plant in ("acrobot", "cartpole"):
+        for task in ("swingup", "swingup_balance"):
+            assert paper_episodes_to_converge(df, task) == 20
+            assert episodes_to_converge(df, plant, task, 2000) is None
+    assert paper_episodes_to_converge(df, "balance") is None  # the paper's rule is swing-up's
     # rolling mean (0.5 (20 - j) + 0.95 j) / 20 > 0.9 first when j = 18 -> episode 58
-    assert episodes_to_converge(df, "acrobot", "swingup_balance", 2000) == 58
-    assert episodes_to_converge(df, "cartpole", "swingup", 1000) == 58
+    ramp = pd.DataFrame({"max_verticality": np.r_[np.full(40, 0.5), np.full(40, 0.95)]})
+    assert paper_episodes_to_converge(ramp, "swingup_balance") == 58
     flat = pd.DataFrame({"max_verticality": np.full(30, 0.9)})  # strictly above 0.9
-    assert episodes_to_converge(flat, "acrobot", "swingup", 1000) is None
+    assert paper_episodes_to_converge(flat, "swingup") is None
+
+
+def test_convergence_summary_records_both_rules() -> None:
+    df = pd.DataFrame({"success": [1] * 20, "max_verticality": 1.0, "return": 500.0})
+    swing = convergence_summary(df, "acrobot", "swingup_balance", 2000)
+    assert swing["episodes_to_converge"] == swing["paper_episodes_to_converge"] == 20
+    assert swing["converge_metric"]["column"] == "success"
+    assert swing["paper_converge_metric"] == {"column": "max_verticality", "bar": 0.9,
+                                              "window": 20, "op": ">"}  # fmt: skip
+    bal = convergence_summary(df, "cartpole", "balance", 500)
+    assert bal["episodes_to_converge"] == 20 and bal["converge_metric"]["bar"] == 475
+    assert bal["paper_episodes_to_converge"] is None and bal["paper_converge_metric"] is None
+    none = convergence_summary(None, "cartpole", "swingup", 1000)
+    assert none["episodes_to_converge"] is None and none["paper_episodes_to_converge"] is None
+
+
+def test_run_convergence_recomputes_a_summary_without_the_papers_rule(tmp_path: Path) -> None:
+    # a summary written before both rules were recorded: its count is the verticality's
+    pd.DataFrame({"success": [0] * 5 + [1] * 30, "max_verticality": 0.99}).to_csv(
+        tmp_path / "learning_curve.csv", index=False)  # fmt: skip
+    old = {
+        "episodes_to_converge": 20,
+        "converge_metric": {"column": "max_verticality", "bar": 0.9, "window": 20},
+    }
+    (tmp_path / "train_summary.json").write_text(json.dumps(old))
+    meta = {"plant": "acrobot", "task": "swingup_balance", "task_spec": {"duration": None},
+            "plant_describe": {"dt": 0.01}}  # fmt: skip
+    (tmp_path / "model_meta.json").write_text(json.dumps(meta))
+    conv = run_convergence(tmp_path)
+    # 18 successes in the window k-19..k from k = 5 + 18 = 23
+    assert conv["episodes_to_converge"] == 23 and conv["converge_metric"]["column"] == "success"
+    assert conv["paper_episodes_to_converge"] == 20
+    new = {**conv, "episodes_to_converge": 7}  # a current summary is read as written
+    (tmp_path / "train_summary.json").write_text(json.dumps(new))
+    assert run_convergence(tmp_path)["episodes_to_converge"] == 7
 
 
 def test_best_evaluated_model_is_kept(make_cfg: Any, tmp_path: Path) -> None:
