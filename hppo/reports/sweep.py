@@ -36,7 +36,7 @@ JOB_ERROR_FILE = "error.txt"
 #: overrides that replicate a run rather than change it: never a grouping key by default
 REPLICATE_KEYS: tuple[str, ...] = ("seed",)
 #: learning-curve columns drawn for train sweeps
-CURVE_METRICS: tuple[str, ...] = ("return", "max_verticality")
+CURVE_METRICS: tuple[str, ...] = ("return", "success", "max_verticality")
 #: ``<sweep>`` entries that are not jobs
 NOT_JOBS = ("report", ".submitit")
 
@@ -284,24 +284,32 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 #: train_summary.json keys that are not metrics
-_TRAIN_IDS = ("run_dir", "model", "checkpoint", "converge_metric.column", "interrupted",
-              "converge_metric.bar", "converge_metric.window")  # fmt: skip
+_TRAIN_IDS = ("run_dir", "model", "checkpoint", "interrupted",
+              *(f"{r}.{k}" for r in ("converge_metric", "paper_converge_metric")
+                for k in ("column", "bar", "window", "op")),
+              "paper_converge_metric")  # fmt: skip
+#: (episodes to converge, its flag) of the toolkit's rule and of the paper's
+_CONVERGENCE = (("episodes_to_converge", "converged"),
+                ("paper_episodes_to_converge", "paper_converged"))  # fmt: skip
 
 
 def _train_row(job: Job, window: int) -> tuple[dict[str, Any], pd.DataFrame | None]:
     assert job.path is not None
-    row: dict[str, Any] = {}
+    flat: dict[str, Any] = {}
     summ = job.path / "train_summary.json"
     if summ.is_file():
         try:
-            row = _flatten(json.loads(summ.read_text()))
+            flat = _flatten(json.loads(summ.read_text()))
         except (OSError, ValueError) as e:
             job.reason = f"unreadable train_summary.json: {e}"
-    row = {k: v for k, v in row.items() if k not in _TRAIN_IDS}
-    if "episodes_to_converge" in row:
-        etc = row["episodes_to_converge"]
-        row["episodes_to_converge"] = math.nan if etc is None else etc
-        row["converged"] = float(etc is not None)
+    row = {k: v for k, v in flat.items() if k not in _TRAIN_IDS}
+    for key, flag in _CONVERGENCE:
+        if key in row:
+            etc = row[key]
+            row[key] = math.nan if etc is None else etc
+            row[flag] = float(etc is not None)
+    if flat.get("paper_converge_metric", "") is None:  # the paper's rule: swing-up tasks only
+        row["paper_converged"] = math.nan
     curve = None
     path = job.path / "learning_curve.csv"
     if path.is_file():

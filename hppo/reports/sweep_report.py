@@ -52,7 +52,10 @@ HEADLINE_METRICS: tuple[str, ...] = (
 TRAIN_HEADLINE: tuple[str, ...] = (
     "episodes_to_converge",
     "converged",
+    "paper_episodes_to_converge",
+    "paper_converged",
     "final_return",
+    "final_success",
     "final_max_verticality",
     "last_eval.eval/mean_return",
     "last_eval.eval/success_rate",

@@ -55,6 +55,7 @@ UNITS: dict[str, str] = {
     "steps": "steps",
     "success_rate": "1",
     "episodes_to_converge": "episodes",
+    "paper_episodes_to_converge": "episodes",
 }
 
 

@@ -164,10 +164,19 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
             n = 30 + 10 * seed
             ret = np.arange(n, dtype=float) + (50.0 if shaping else 0.0) + seed
             pd.DataFrame({"episode": np.arange(n), "env_steps": 10 * np.arange(n),
-                          "return": ret, "max_verticality": 0.5}).to_csv(
+                          "return": ret, "success": np.arange(n) % 2,
+                          "max_verticality": 0.5}).to_csv(
                 d / "learning_curve.csv", index=False)  # fmt: skip
             summary = {
                 "episodes_to_converge": 25 if shaping else None,
+                "converge_metric": {"column": "success", "bar": 0.9, "window": 20, "op": ">="},
+                # the paper's rule: met from the first window (seed 0), or not applicable
+                "paper_episodes_to_converge": 20 if seed == 0 else None,
+                "paper_converge_metric": (
+                    {"column": "max_verticality", "bar": 0.9, "window": 20, "op": ">"}
+                    if seed == 0
+                    else None
+                ),
                 "episodes": n,
                 "last_eval": {"eval/mean_return": float(ret[-1])},
                 "run_dir": str(d),
@@ -178,12 +187,24 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
     assert report_main([str(tmp_path), "--out", str(out), "--window", "1"]) == 0
     jobs = pd.read_csv(out / "train_jobs.csv")
     assert len(jobs) == 4 and "run_dir" not in jobs.columns
+    assert not any(c.startswith(("converge_metric", "paper_converge_metric")) for c in jobs)
+    seed0 = jobs[jobs["seed"] == 0]
+    assert (seed0["paper_episodes_to_converge"] == 20).all()
+    assert (seed0["paper_converged"] == 1).all()
+    seed1 = jobs[jobs["seed"] == 1]  # not applicable: neither a count nor "never"
+    assert seed1["paper_episodes_to_converge"].isna().all()
+    assert seed1["paper_converged"].isna().all()
+    # the last window (1) of 0, 1, 0, 1, ...: seed 0 ends on episode 29 (1), seed 1 on 39 (1)
+    assert (jobs["final_success"] == 1.0).all()
     summary = pd.read_csv(out / "summary.csv")
     conv = summary[summary["metric"] == "converged"].set_index("shaping")["mean"]
     assert conv[True] == 1.0 and conv[False] == 0.0
+    paper = summary[summary["metric"] == "paper_converged"].set_index("shaping")
+    assert (paper["mean"] == 1.0).all() and (paper["n"] == 1).all()  # seed 0 only
     curves = pd.read_csv(out / "learning_curves.csv")
     assert len(curves) == 2 * (30 + 40)
-    assert (out / "learning_curve_return.png").stat().st_size > 0
+    for col in ("return", "success", "max_verticality"):
+        assert (out / f"learning_curve_{col}.png").stat().st_size > 0
     assert METHOD_NAMES[CURVE_METHOD] in (out / "report.md").read_text()
 
     band = curve_band(curves[curves["shaping"]], "return", window=1)
