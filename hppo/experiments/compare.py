@@ -8,7 +8,8 @@ same :func:`~hppo.experiments.simulate.simulate` as ``hppo evaluate`` — and
 writes:
 
 - ``episodes.csv``: one row per (plant, controller, scenario, seed, episode);
-- ``convergence.csv``: episodes to converge per (plant, learner, seed);
+- ``convergence.csv``: episodes to converge per (plant, learner, seed), by
+  the toolkit's rule and by the paper's (:mod:`hppo.experiments.convergence`);
 - ``table1.*`` (cart–pole) and ``table2.*`` (acrobot) as CSV, Markdown and
   LaTeX, each cell with its 95 % CI and the paper's claim beside it;
 - figures (learning curves, trajectories from hanging, the push response,
@@ -38,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.experiments import builders, paper
 from hppo.experiments.compare_outputs import write_compare_outputs
+from hppo.experiments.convergence import run_convergence
 from hppo.experiments.metrics import episode_metrics
 from hppo.experiments.model_cache import Models, compose, hybrid_overrides, train_models
 from hppo.experiments.runs import command_line
@@ -114,17 +116,27 @@ def evaluate_all(
 
 
 def convergence_table(models: Models) -> pd.DataFrame:
-    """Episodes to converge per (plant, learner, seed), from each training summary."""
+    """Episodes to converge per (plant, learner, seed), from each training summary.
+
+    ``episodes``: the toolkit's rule (:func:`~hppo.experiments.convergence.episodes_to_converge`),
+    ``paper_episodes``: the paper's
+    (:func:`~hppo.experiments.convergence.paper_episodes_to_converge`); NaN
+    when a seed never got there or (the paper's) the rule does not apply.
+    """
     rows = []
     for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
         if proto != ("convergence" if plant == "cartpole" else "main"):
             continue
-        summ = json.loads((folder / "train_summary.json").read_text())
-        e = summ.get("episodes_to_converge")
+        conv = run_convergence(folder)
+        steps = json.loads((folder / "train_summary.json").read_text()).get("num_timesteps")
+        e, pe = conv["episodes_to_converge"], conv["paper_episodes_to_converge"]
         rows.append({"plant": plant, "controller": learner, "seed": seed,
                      "episodes": np.nan if e is None else float(e),
-                     "steps": summ.get("num_timesteps")})  # fmt: skip
-    return pd.DataFrame(rows, columns=["plant", "controller", "seed", "episodes", "steps"])
+                     "paper_episodes": np.nan if pe is None else float(pe),
+                     "steps": steps})  # fmt: skip
+    return pd.DataFrame(
+        rows, columns=["plant", "controller", "seed", "episodes", "paper_episodes", "steps"]
+    )
 
 
 def _check(cfg: DictConfig) -> None:

@@ -7,7 +7,6 @@ and writes the report's text about what ran from the objects' own
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from hppo.experiments import paper
+from hppo.experiments.convergence import describe_rule, paper_converge_rule, run_convergence
 from hppo.experiments.metrics import (
     HOLD_ANGLE,
     HOLD_VERTICALITY,
@@ -26,7 +26,7 @@ from hppo.experiments.metrics import (
 from hppo.experiments.model_cache import Models
 from hppo.experiments.simulate import EvalResult
 from hppo.reports.animation import write_gif
-from hppo.reports.figures import plot_first_episodes, plot_learning_curves
+from hppo.reports.figures import CurvePanel, plot_first_episodes, plot_learning_curves
 from hppo.reports.paper_tables import build_table
 from hppo.reports.stats import METHOD_NAMES
 from hppo.reports.tables import describe_text, latex_table, markdown_table, write_csv, write_text
@@ -43,31 +43,53 @@ def _success_bar(tasks: dict[str, Any]) -> str:
     return f"episodes meeting the task's bar ({'; '.join(parts)}), {METHOD_NAMES['wilson']} CI"
 
 
-def convergence_rule(plant: str, models: Models, protocol: dict[str, Any]) -> dict[str, Any]:
-    """The convergence bar the training runs applied (``converge_metric`` of a summary)."""
+def convergence_rules(plant: str, models: Models, protocol: dict[str, Any]) -> dict[str, Any]:
+    """The convergence rules the training runs applied, from a run's summary.
+
+    ``rule``: the toolkit's (``converge_metric``), ``paper``: the paper's
+    (``paper_converge_metric``, None where it does not apply), ``protocol``:
+    the training protocol of the convergence row.
+    """
     name = "convergence" if plant == "cartpole" else "main"
     for (pl, _, pr, _), folder in sorted(models.items(), key=str):
         if (pl, pr) == (plant, name):
-            rule = json.loads((folder / "train_summary.json").read_text())["converge_metric"]
-            return {**rule, "protocol": protocol[name]}
-    return {"column": "return", "bar": np.nan, "window": 0, "protocol": protocol[name]}
+            conv = run_convergence(folder)
+            return {"rule": conv["converge_metric"], "paper": conv["paper_converge_metric"],
+                    "protocol": protocol[name]}  # fmt: skip
+    return {"rule": {"column": "return", "bar": np.nan, "window": 0, "op": ">="}, "paper": None,
+            "protocol": protocol[name]}  # fmt: skip
 
 
-def _convergence_text(rule: dict[str, Any]) -> str:
-    what = "return" if rule["column"] == "return" else f"episode's {rule['column']}"
-    p = rule["protocol"]
-    op = ">=" if rule["column"] == "return" else ">"
-    return (f"training episodes until the {rule['window']}-episode rolling mean {what} is "
-            f"{op} {rule['bar']:g} ({p['task']} task, {p['preset']} preset, "
-            f"{p['action']} actions); "
-            "median over seeds, a seed that never gets there counting as infinite")  # fmt: skip
+_MEDIAN = "median over seeds, a seed that never gets there counting as infinite"
 
 
-def _facts(ran: dict[str, Any], rule: dict[str, Any]) -> dict[str, Any]:
+def _convergence_text(rules: dict[str, Any]) -> str:
+    rule, p = rules["rule"], rules["protocol"]
+    what = (" (each training episode's is_success: the training task's own bar)"
+            if rule["column"] == "success" else "")  # fmt: skip
+    return (f"training episodes until the {describe_rule(rule)}{what} ({p['task']} task, "
+            f"{p['preset']} preset, {p['action']} actions); {_MEDIAN}")  # fmt: skip
+
+
+def _paper_convergence_text(rules: dict[str, Any]) -> str:
+    paper, p = rules["paper"], rules["protocol"]
+    if paper is None:
+        swingup = paper_converge_rule("swingup")
+        assert swingup is not None
+        return (f"the paper's definition ({describe_rule(swingup.as_dict())}) is for the "
+                f"swing-up tasks: n/a for the {p['task']} task this row trained on")  # fmt: skip
+    return (f"the paper's definition: training episodes until the {describe_rule(paper)} "
+            f"({p['task']} task, {p['preset']} preset, {p['action']} actions); an episode's "
+            "maximum verticality passes the bar once the pendulum swings near upright, which "
+            f"exploration alone can do, so it need not measure learning; {_MEDIAN}")  # fmt: skip
+
+
+def _facts(ran: dict[str, Any], rules: dict[str, Any]) -> dict[str, Any]:
     """What the row definitions quote, from the objects that ran."""
     imp = ran["scenarios"].get("impulse")
     return {
-        "convergence": _convergence_text(rule),
+        "convergence": _convergence_text(rules),
+        "paper_convergence": _paper_convergence_text(rules),
         "success": _success_bar(ran["tasks"]),
         "impulse": describe_text(imp) if imp else "no push",
         "dt": f"{ran['plant'].dt:g}",
@@ -104,18 +126,31 @@ def _first(records: dict[str, EvalResult], plant: str, scenario: str) -> pd.Data
     return pd.concat(frames, ignore_index=True)
 
 
+_CURVE_NAMES = {"success": "task success rate", "max_verticality": "max verticality"}
+
+
+def _panel(rule: dict[str, Any], bar_name: str) -> CurvePanel:
+    """The learning-curve panel of a convergence rule: its column and its bar."""
+    col, bar = str(rule["column"]), float(rule["bar"])
+    kind = "rate" if col == "success" else "mean"
+    return CurvePanel(col, f"{_CURVE_NAMES.get(col, col)}\n({rule['window']}-episode {kind})",
+                      (bar, f"{bar_name} ({rule.get('op', '>=')} {bar:g})"))  # fmt: skip
+
+
 def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
-             ran: dict[str, Any], rule: dict[str, Any],
+             ran: dict[str, Any], rules: dict[str, Any],
              gif_seconds: float) -> list[str]:  # fmt: skip
-    conv, col, bar = rule["protocol"], str(rule["column"]), float(rule["bar"])
+    conv, rule = rules["protocol"], rules["rule"]
+    panels = [_panel(rule, "convergence bar")]
+    if rules["paper"] is not None:
+        panels.append(_panel(rules["paper"], "the paper's convergence bar"))
     written = []
     curves = _curves(plant, models)
     path = plot_learning_curves(
-        curves, col, ["learner"], out / f"{plant}_learning_curves.png", max(1, int(rule["window"])),
-        labels=paper.LABELS, colours=LEARNER_COLOURS, bar=(bar, f"convergence bar {bar:g}"),
+        curves, panels, ["learner"], out / f"{plant}_learning_curves.png",
+        max(1, int(rule["window"])), labels=paper.LABELS, colours=LEARNER_COLOURS,
         title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
-              f"{conv['action']} actions)",
-        ylabel=f"{col.replace('_', ' ')} ({rule['window']}-episode mean)")  # fmt: skip
+              f"{conv['action']} actions)")  # fmt: skip
     if path is not None:
         written.append(path)
     angle = "theta1" if plant == "acrobot" else "theta"
@@ -191,10 +226,14 @@ def write_compare_outputs(
               "episodes per (controller, scenario, seed); "
               f"experiment `{experiment}`.\n"]  # fmt: skip
     tables = {}
-    rules = {p: convergence_rule(p, models, protocols[p]) for p in plants}
+    rules = {p: convergence_rules(p, models, protocols[p]) for p in plants}
     for plant in plants:
         n = paper.TABLE_NUMBER[plant]
         na = {("swingup_time_s", c): "n/a (starts upright)" for c in paper.BALANCING}
+        if rules[plant]["paper"] is None:  # the paper's rule is for the swing-up tasks
+            task = rules[plant]["protocol"]["task"]
+            na |= {("paper_convergence_episodes", c): f"n/a ({task} task)"
+                   for c in paper.CONTROLLERS}  # fmt: skip
         table = build_table(plant, paper.ROWS[plant], episodes, conv,
                             controllers=paper.CONTROLLERS, labels=paper.LABELS,
                             claims=paper.PAPER, claimed=paper.CLAIMED,

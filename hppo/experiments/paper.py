@@ -38,9 +38,10 @@ PAPER: dict[tuple[str, str, str], str] = {
     ("cartpole", "recovery_steps", "smc_paper"): "30 (limited)",
     ("cartpole", "recovery_steps", "hybrid"): "20 (full)",
     ("cartpole", "swingup_time_s", "hybrid"): "1.8",
-    ("acrobot", "convergence_episodes", "ppo"): "1200",
-    ("acrobot", "convergence_episodes", "smc_paper"): "n/a (no swing-up)",
-    ("acrobot", "convergence_episodes", "hybrid"): "800",
+    # by the paper's definition (max verticality), so beside that row
+    ("acrobot", "paper_convergence_episodes", "ppo"): "1200",
+    ("acrobot", "paper_convergence_episodes", "smc_paper"): "n/a (no swing-up)",
+    ("acrobot", "paper_convergence_episodes", "hybrid"): "800",
     ("acrobot", "verticality_score", "ppo"): "0.90",
     ("acrobot", "verticality_score", "smc_paper"): "0.95 (manual init.)",
     ("acrobot", "verticality_score", "hybrid"): "0.98",
@@ -52,6 +53,7 @@ PAPER: dict[tuple[str, str, str], str] = {
 ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "cartpole": [
         ("convergence_episodes", ("-",), "episodes", "{convergence}"),
+        ("paper_convergence_episodes", ("-",), "episodes", "{paper_convergence}"),
         ("success", SCENARIOS, "%", "{success}"),
         ("rms_angle_error_deg", SCENARIOS, "deg",
          "RMS wrapped angle error over the balanced part (after the switch for switching "
@@ -65,6 +67,7 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     ],
     "acrobot": [
         ("convergence_episodes", ("-",), "episodes", "{convergence}"),
+        ("paper_convergence_episodes", ("-",), "episodes", "{paper_convergence}"),
         ("success", SCENARIOS, "%", "{success}"),
         ("verticality_score", SCENARIOS, "1",
          "mean verticality (-cos th1 - cos(th1 + th2))/2 over the balanced part"),

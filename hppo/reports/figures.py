@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal, cast
+from typing import Any, Literal, NamedTuple, cast
 
 import matplotlib as mpl
 import numpy as np
@@ -223,70 +223,97 @@ def _legend_outside(ax: Any, fontsize: float = 7) -> None:
     ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
+class CurvePanel(NamedTuple):
+    """One panel of :func:`plot_learning_curves`."""
+
+    #: the learning-curve column drawn (``return``, ``success``, ``max_verticality``)
+    column: str
+    #: the y-axis label (default: the column and the window)
+    ylabel: str | None = None
+    #: a horizontal reference line and its legend text (e.g. a convergence bar)
+    bar: tuple[float, str] | None = None
+
+
 def plot_learning_curves(
     curves: pd.DataFrame,
-    column: str,
+    panels: str | Sequence[str | CurvePanel],
     by: Sequence[str],
     path: Path,
     window: int = CURVE_WINDOW,
     *,
     labels: Mapping[str, str] | None = None,
     colours: Mapping[str, str] | None = None,
-    bar: tuple[float, str] | None = None,
     title: str | None = None,
-    ylabel: str | None = None,
 ) -> Path | None:
     """Learning curves: per group of ``by``, the :func:`curve_band` mean and CI band.
 
     Parameters
     ----------
     curves : DataFrame
-        Tidy learning curves (``job``, ``episode``, ``column`` and the ``by`` columns).
-    column : str
+        Tidy learning curves (``job``, ``episode``, the panels' columns and
+        the ``by`` columns).
+    panels : str or sequence of str or CurvePanel
+        One column, or one panel per entry, stacked top to bottom on a shared
+        episode axis (a str is ``CurvePanel(column)``); a panel whose column
+        the curves lack is left out.
     by : sequence of str
-        One line and band per combination of these columns.
+        One line and band per combination of these columns, the same colour
+        in every panel.
     path : Path
         Where the PNG goes.
     window : int
-        Episodes of each run's rolling mean.
+        Episodes of each run's rolling mean (of a 0/1 column such as
+        ``success``: the rolling rate).
     labels, colours : mapping, optional
         For one ``by`` column: the legend text and colour of each of its values
-        (default ``key=value`` and matplotlib's cycle); the legend then goes
+        (default ``key=value`` and matplotlib's cycle); the legends then go
         beside the axes.
-    bar : (value, text), optional
-        A horizontal reference line (e.g. the convergence bar).
-    title, ylabel : str, optional
+    title : str, optional
 
     Returns
     -------
     Path or None
-        ``path``, or None when there is no ``column`` to draw.
+        ``path``, or None when there is no panel's column to draw.
     """
-    if column not in curves.columns or curves.empty:
+    entries = [panels] if isinstance(panels, str) else list(panels)
+    todo = [CurvePanel(p) if isinstance(p, str) else p for p in entries]
+    todo = [p for p in todo if p.column in curves.columns]
+    if not todo or curves.empty:
         return None
-    fig = _new_figure(7.0, 4.2) if labels is None else _new_figure(8.0, 3.6, layout=None)
-    ax = fig.add_subplot(1, 1, 1)
-    groups = curves.groupby(list(by), sort=labels is None, dropna=False) if by else [((), curves)]
-    for key, g in groups:
-        band = curve_band(g, column, window)
-        name = str(key[0] if isinstance(key, tuple) and len(key) == 1 else key)
-        lab = (labels or {}).get(name) or _label(by, key) or "all jobs"
-        (line,) = ax.plot(band["episode"], band["mean"], color=(colours or {}).get(name),
-                          label=f"{lab} ({g['job'].nunique()} runs)")  # fmt: skip
-        ax.fill_between(band["episode"], band["ci_low"], band["ci_high"], alpha=0.25,
-                        color=line.get_color(), linewidth=0)  # fmt: skip
-    if bar is not None:
-        ax.axhline(bar[0], color="k", ls=":", lw=0.8, label=bar[1])
-    ax.set_xlabel("training episode")
-    ax.set_ylabel(ylabel or f"{column} (rolling mean over {window} episodes)")
-    ax.set_title(title or f"learning curves: {column}, mean and 95 % CI over seeds")
-    ax.grid(True, alpha=0.3)
-    if labels is None:
-        ax.legend(fontsize="small")
-        fig.savefig(path, dpi=110)
+    outside = labels is not None
+    width, height = (8.0, 3.6) if outside else (7.0, 4.2)
+    height += 2.6 * (len(todo) - 1)
+    fig = _new_figure(width, height, layout=None if outside else "constrained")
+    axes = fig.subplots(len(todo), 1, sharex=True, squeeze=False)[:, 0]
+    groups = list(curves.groupby(list(by), sort=not outside, dropna=False) if by
+                  else [((), curves)])  # fmt: skip
+    colour_of: dict[str, Any] = dict(colours or {})
+    for j, (ax, panel) in enumerate(zip(axes, todo)):
+        for key, g in groups:
+            band = curve_band(g, panel.column, window)
+            name = str(key[0] if isinstance(key, tuple) and len(key) == 1 else key)
+            lab = (labels or {}).get(name) or _label(by, key) or "all jobs"
+            legend = f"{lab} ({g['job'].nunique()} runs)" if j == 0 else None  # once
+            (line,) = ax.plot(band["episode"], band["mean"], color=colour_of.get(name),
+                              label=legend)  # fmt: skip
+            colour_of.setdefault(name, line.get_color())
+            ax.fill_between(band["episode"], band["ci_low"], band["ci_high"], alpha=0.25,
+                            color=line.get_color(), linewidth=0)  # fmt: skip
+        if panel.bar is not None:
+            ax.axhline(panel.bar[0], color="k", ls=":", lw=0.8, label=panel.bar[1])
+        ax.set_ylabel(panel.ylabel or f"{panel.column}\n(rolling mean over {window} episodes)")
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0] and outside:
+            _legend_outside(ax, 8)
+        elif ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="small")
+    axes[-1].set_xlabel("training episode")
+    what = f": {todo[0].column}" if len(todo) == 1 else ""
+    axes[0].set_title(title or f"learning curves{what}, mean and 95 % CI over seeds")
+    if outside:
+        fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside are kept
     else:
-        _legend_outside(ax, 8)
-        fig.savefig(path, dpi=110, bbox_inches="tight")  # the legend outside is kept
+        fig.savefig(path, dpi=110)
     return path
 
 

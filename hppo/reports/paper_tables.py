@@ -2,7 +2,7 @@
 
 Cells: success rates in percent with their Wilson interval, continuous
 metrics as mean [bootstrap 95 % CI] (:mod:`hppo.reports.stats`), the
-episodes to converge as the median over seeds.
+episodes to converge (either rule) as the median over seeds.
 """
 
 from __future__ import annotations
@@ -18,6 +18,11 @@ from hppo.reports.stats import rate_cell, value_cell
 
 #: one row: (metric, scenarios it is reported for, unit, definition)
 Row = tuple[str, tuple[str, ...], str, str]
+#: the convergence rows and their column of the convergence table: the toolkit's rule, the paper's
+CONVERGENCE_ROWS = {
+    "convergence_episodes": "episodes",
+    "paper_convergence_episodes": "paper_episodes",
+}
 
 
 def convergence_cell(v: pd.Series) -> str:
@@ -58,7 +63,8 @@ def build_table(
     """Rows (metric, scenario); per controller a cell, and the paper's claim beside it.
 
     ``episodes``: one row per episode with ``plant, controller, scenario`` and
-    the metrics; ``convergence``: ``plant, controller, episodes`` per seed.
+    the metrics; ``convergence``: ``plant, controller, episodes,
+    paper_episodes`` per seed (the :data:`CONVERGENCE_ROWS`).
     ``not_applicable[(metric, controller)]`` replaces a cell by its text.
     """
     na = not_applicable or {}
@@ -69,11 +75,12 @@ def build_table(
         for scenario in scenarios:
             row: dict[str, Any] = {"metric": metric, "unit": unit, "scenario": scenario}
             for c in controllers:
-                if metric == "convergence_episodes":
-                    text = convergence_cell(conv.loc[conv["controller"] == c, "episodes"]
-                                            if len(conv) else pd.Series(dtype=float))  # fmt: skip
-                elif (metric, c) in na:
+                if (metric, c) in na:
                     text = na[(metric, c)]
+                elif metric in CONVERGENCE_ROWS:
+                    col = CONVERGENCE_ROWS[metric]
+                    text = convergence_cell(conv.loc[conv["controller"] == c, col]
+                                            if len(conv) else pd.Series(dtype=float))  # fmt: skip
                 else:
                     sel = ep.loc[(ep["controller"] == c) & (ep["scenario"] == scenario), metric]
                     text = metric_cell(sel, metric)

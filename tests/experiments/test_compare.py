@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+
+from hppo.experiments import paper
+from hppo.experiments.compare import convergence_table
+from hppo.experiments.compare_outputs import _curves, _facts, _panel, convergence_rules
+from hppo.experiments.convergence import convergence_summary
+from hppo.reports.figures import plot_learning_curves
+from hppo.reports.paper_tables import build_table
 
 TINY = [
     "plant=cartpole", "seeds=1", "episodes=2", "workers=1", "scenarios=[none,impulse]",
@@ -44,6 +53,12 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     assert set(episodes.controller) == {"ppo", "smc_paper", "smc", "hybrid", "lqr", "energy"}
     report = (run / "report.md").read_text()
     assert "Table 1" in report and "![cartpole_trajectories.png]" in report
+    # the Gym balance protocol: the mean return bar; the paper's (swing-up) rule is n/a
+    conv = pd.read_csv(run / "convergence.csv")
+    assert {"episodes", "paper_episodes"} <= set(conv) and conv["paper_episodes"].isna().all()
+    paper_row = table[table.metric == "paper_convergence_episodes"].iloc[0]
+    assert paper_row["PPO"] == "n/a (balance task)"
+    assert "rolling mean return >= 475" in report and "the paper's definition" in report
 
     second = _compare(tmp_path)  # same config: models come from the cache
     assert second.returncode == 0, second.stderr[-3000:]
@@ -57,3 +72,51 @@ def test_compare_rejects_bad_scenarios(tmp_path: Path) -> None:
     r = _compare(tmp_path, "scenarios=[none,wind]")
     assert r.returncode == 2
     assert "compare.scenarios" in r.stderr and "Traceback" not in r.stderr
+
+
+def _run(folder: Path, task: str, success: list[int], verticality: float) -> Path:
+    """A hand-made training run folder: its learning curve and summary."""
+    folder.mkdir(parents=True)
+    curve = pd.DataFrame({"episode": np.arange(1, len(success) + 1), "success": success,
+                          "max_verticality": verticality, "return": 0.0})  # fmt: skip
+    curve.to_csv(folder / "learning_curve.csv", index=False)
+    summary = {**convergence_summary(curve, "acrobot", task, 2000), "num_timesteps": 1000}
+    (folder / "train_summary.json").write_text(json.dumps(summary))
+    return folder
+
+
+def test_convergence_rows_text_and_figure_from_the_summaries(tmp_path: Path) -> None:
+    # PPO: successes from episode 31 (converges at 48), the hybrid never succeeds; both
+    # get near upright every episode, so the paper's rule is met at the first window (20)
+    models = {
+        ("acrobot", "ppo", "main", 0): _run(tmp_path / "p", "swingup_balance",
+                                             [0] * 30 + [1] * 30, 0.99),
+        ("acrobot", "hybrid", "main", 0): _run(tmp_path / "h", "swingup_balance", [0] * 60, 0.99),
+    }  # fmt: skip
+    conv = convergence_table(models)
+    ppo, hybrid = (conv[conv.controller == c].iloc[0] for c in ("ppo", "hybrid"))
+    assert (ppo["episodes"], ppo["paper_episodes"]) == (48.0, 20.0)
+    assert np.isnan(hybrid["episodes"]) and hybrid["paper_episodes"] == 20.0
+    protocol = {"main": {"task": "swingup_balance", "preset": "paper", "action": "continuous"}}
+    rules = convergence_rules("acrobot", models, protocol)
+    assert rules["rule"]["column"] == "success" and rules["paper"]["column"] == "max_verticality"
+    episodes = pd.DataFrame(columns=["plant", "controller", "scenario"])
+    table = build_table("acrobot", paper.ROWS["acrobot"][:2], episodes, conv,
+                        controllers=paper.CONTROLLERS, labels=paper.LABELS, claims=paper.PAPER,
+                        claimed=paper.CLAIMED).set_index("metric")  # fmt: skip
+    assert table.loc["convergence_episodes", "PPO"].startswith("48 (median of 1")
+    assert table.loc["convergence_episodes", "Hybrid PPO-SMC"] == "never (median of 1, 1 never)"
+    assert table.loc["paper_convergence_episodes", "Hybrid PPO-SMC"].startswith("20 (")
+    # the paper's claims sit beside the paper's definition
+    assert table.loc["paper_convergence_episodes", "PPO: paper"] == "1200"
+    ran = {"scenarios": {}, "tasks": {}, "plant": type("P", (), {"dt": 0.01})()}
+    facts = _facts(ran, rules)
+    assert "20-episode rolling rate of the task's success >= 0.9" in facts["convergence"]
+    assert facts["paper_convergence"].startswith("the paper's definition: ")
+    assert "max_verticality > 0.9" in facts["paper_convergence"]
+    panels = [_panel(rules["rule"], "convergence bar"),
+              _panel(rules["paper"], "the paper's convergence bar")]  # fmt: skip
+    assert panels[1].bar == (0.9, "the paper's convergence bar (> 0.9)")
+    png = plot_learning_curves(_curves("acrobot", models), panels, ["learner"],
+                               tmp_path / "curves.png", 20, labels=paper.LABELS)  # fmt: skip
+    assert png is not None and png.stat().st_size > 0

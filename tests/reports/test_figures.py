@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hppo.reports.figures import curve_band, plot_learning_curves, plot_metric_vs
+from hppo.reports.figures import CurvePanel, curve_band, plot_learning_curves, plot_metric_vs
 from hppo.reports.stats import t_ci
 from hppo.reports.tables import summarize
 
@@ -69,3 +69,23 @@ def test_plots_write_a_png_or_say_there_is_nothing(tmp_path: Path) -> None:
     nan = summary.assign(mean=np.nan)
     assert plot_metric_vs(nan, "return", "lr", [], tmp_path / "n.png") is None
     assert not (tmp_path / "n.png").exists()
+
+
+def test_learning_curve_panels_stack_on_one_episode_axis(tmp_path: Path) -> None:
+    from matplotlib.image import imread
+
+    data = curves({0: [1.0, 2.0, 3.0], 1: [2.0, 2.0, 2.0]}).assign(
+        success=[0, 1, 1, 0, 0, 1], max_verticality=0.95, learner=["ppo"] * 3 + ["hybrid"] * 3
+    )
+    labels = {"ppo": "PPO", "hybrid": "H"}
+    success = CurvePanel("success", "rate", (0.9, "bar"))
+    one = plot_learning_curves(data, [success], ["learner"], tmp_path / "one.png", 2,
+                               labels=labels)  # fmt: skip
+    panels = [success, CurvePanel("max_verticality", "v", (0.9, "the paper's bar")),
+              CurvePanel("absent")]  # fmt: skip
+    two = plot_learning_curves(data, panels, ["learner"], tmp_path / "two.png", 2,
+                               labels=labels)  # fmt: skip
+    assert one is not None and two is not None
+    h1, h2 = imread(one).shape[0], imread(two).shape[0]
+    assert h2 > 1.5 * h1  # a second panel below (the absent column's left out)
+    assert plot_learning_curves(data, [CurvePanel("absent")], [], tmp_path / "none.png") is None
