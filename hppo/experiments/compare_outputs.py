@@ -132,9 +132,11 @@ _CURVE_NAMES = {"success": "task success rate", "max_verticality": "max vertical
 def _panel(rule: dict[str, Any], bar_name: str) -> CurvePanel:
     """The learning-curve panel of a convergence rule: its column and its bar."""
     col, bar = str(rule["column"]), float(rule["bar"])
-    kind = "rate" if col == "success" else "mean"
-    return CurvePanel(col, f"{_CURVE_NAMES.get(col, col)}\n({rule['window']}-episode {kind})",
-                      (bar, f"{bar_name} ({rule.get('op', '>=')} {bar:g})"))  # fmt: skip
+    rate = col == "success"
+    return CurvePanel(col, f"{_CURVE_NAMES.get(col, col)}\n({rule['window']}-episode "
+                      f"{'rate' if rate else 'mean'})",
+                      (bar, f"{bar_name} ({rule.get('op', '>=')} {bar:g})"),
+                      (-0.03, 1.03) if rate else None)  # fmt: skip
 
 
 def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,

@@ -232,6 +232,8 @@ class CurvePanel(NamedTuple):
     ylabel: str | None = None
     #: a horizontal reference line and its legend text (e.g. a convergence bar)
     bar: tuple[float, str] | None = None
+    #: the y-axis range (default: the data's)
+    ylim: tuple[float, float] | None = None
 
 
 def plot_learning_curves(
@@ -302,6 +304,8 @@ def plot_learning_curves(
         if panel.bar is not None:
             ax.axhline(panel.bar[0], color="k", ls=":", lw=0.8, label=panel.bar[1])
         ax.set_ylabel(panel.ylabel or f"{panel.column}\n(rolling mean over {window} episodes)")
+        if panel.ylim is not None:
+            ax.set_ylim(*panel.ylim)
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0] and outside:
             _legend_outside(ax, 8)
