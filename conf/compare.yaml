@@ -20,12 +20,13 @@ compare:
       total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
       ppo: balance
       n_envs: 4  # ppo=balance: rollouts of 4 x 32 steps
-      estimator: none  # the Gym task: the controller sees the state
+      estimator: none  # the Gym task as the paper ran it: the state, undisturbed
+      disturbance: none
     main:
       preset: paper
       task: swingup_balance
       action: continuous
-      total_steps: 100000
+      total_steps: 300000  # an upper bound: training stops at mixed success >= 0.95
       eval_every: 25000  # keep the best evaluated model (PPO can get worse)
       action_repeat: 5
       ppo: tuned
@@ -39,7 +40,8 @@ compare:
       preset: paper
       task: swingup_balance
       action: continuous
-      total_steps: 200000
+      total_steps: 800000  # an upper bound: training stops at mixed success >= 0.95
+      ppo_total_steps: 200000  # standalone PPO does not hold the acrobot at any budget here
       eval_every: 50000
       action_repeat: 10
       ppo: tuned

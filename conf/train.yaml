@@ -15,7 +15,10 @@ hydra:
   job:
     name: train
 seed: 0
-# keep the best model on a mixed evaluation and stop once it holds
+# train until the policy holds, within a budget: keep the best model on a mixed
+# evaluation every eval_every steps and stop once its success rate reaches stop_at
+total_steps: 700000
+eval_every: 50000
 eval_scenarios: [none, random_init, param_mismatch, sensor_noise]
 eval_episodes: 25  # per scenario
 stop_metric: eval/success_rate

@@ -77,48 +77,105 @@ def _model(models: Models, plant: str, name: str, seed: int) -> Path | None:
     return model
 
 
+#: one evaluation job: a plant and a controller, every scenario and seed
+Cell = tuple[str, str]
+#: what a job returns: per-episode rows, seed 0's records, and what ran (describe())
+CellResult = tuple[list[pd.DataFrame], dict[str, EvalResult], dict[str, Any]]
+
+
+def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
+                    models: Models) -> CellResult:  # fmt: skip
+    """Every (scenario, seed) of one (plant, controller): ``episodes`` batched episodes."""
+    rows: list[pd.DataFrame] = []
+    records: dict[str, EvalResult] = {}
+    ran: dict[str, Any] = {"scenarios": {}, "controllers": {}, "tasks": {}}
+    for scenario in cfg.scenarios:
+        ecfg = cell_config(cfg, plant, name, str(scenario))
+        for seed in range(seeds):
+            model = _model(models, plant, name, seed)
+            ecfg.model = None if model is None else str(model)
+            p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
+            # seed 0's record feeds the figures: every episode's states, to pick a
+            # typical one for the GIF
+            res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes), seed=1000 * seed,
+                           record=int(cfg.episodes) if seed == 0 else 0,
+                           estimator=est)  # fmt: skip
+            df = episode_metrics(res, balanced_from="start" if spec.name == "balance"
+                                 else "auto")  # fmt: skip
+            df.insert(0, "episode", np.arange(len(df)))
+            for k, v in (("seed", seed), ("scenario", scenario), ("task", spec.name),
+                         ("controller", name), ("plant", plant)):  # fmt: skip
+                df.insert(0, k, v)
+            rows.append(df)
+            if seed == 0:
+                records[f"{plant}/{name}/{scenario}"] = res
+                ran["scenarios"][str(scenario)] = dist.describe()
+                ran["controllers"][name] = ctrl.describe()
+                ran["estimator"] = est.describe()
+                ran["tasks"][spec.name] = spec
+                ran["plant"] = p
+    return rows, records, ran
+
+
+def _cells_job(args: tuple[str, str, str, int, Models]) -> CellResult:
+    """Worker: :func:`_evaluate_cells` from a YAML config (runs in a subprocess)."""
+    from hppo.experiments.config import register_configs
+    from hppo.rl.ppo import one_torch_thread
+
+    one_torch_thread()
+    register_configs()
+    yaml_text, plant, name, seeds, models = args
+    cfg = OmegaConf.create(yaml_text)
+    assert isinstance(cfg, DictConfig)
+    return _evaluate_cells(cfg, plant, name, seeds, models)
+
+
 def evaluate_all(
     cfg: DictConfig, plants: list[str], seeds: int, models: Models
 ) -> tuple[pd.DataFrame, dict[str, EvalResult], dict[str, dict[str, Any]]]:
     """Every (plant, controller, scenario, seed): ``episodes`` batched episodes.
 
-    Returns the per-episode table, the record of seed 0 of every cell (by
+    One job per (plant, controller), ``workers`` at a time (in subprocesses
+    when more than one); the results are merged in the order of the loops, so
+    the table does not depend on the number of workers.  Returns the
+    per-episode table, the record of seed 0 of every cell (by
     ``plant/controller/scenario``) and, per plant, the objects' descriptions
     (``describe()`` of what ran) the report states.
     """
+    import concurrent.futures as cf
+    import multiprocessing
+
     from tqdm.auto import tqdm
 
-    rows, records = [], {}
-    ran: dict[str, dict[str, Any]] = {p: {"scenarios": {}, "controllers": {}} for p in plants}
-    bar = tqdm(total=len(plants) * len(paper.CONTROLLERS) * len(cfg.scenarios) * seeds,
-               desc="evaluate", unit="cell")  # fmt: skip
-    for plant in plants:
-        for name in paper.CONTROLLERS:
-            for scenario in cfg.scenarios:
-                ecfg = cell_config(cfg, plant, name, str(scenario))
-                for seed in range(seeds):
-                    model = _model(models, plant, name, seed)
-                    ecfg.model = None if model is None else str(model)
-                    p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
-                    res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes),
-                                   seed=1000 * seed, record=1, estimator=est)  # fmt: skip
-                    df = episode_metrics(res, balanced_from="start" if spec.name == "balance"
-                                         else "auto")  # fmt: skip
-                    df.insert(0, "episode", np.arange(len(df)))
-                    for k, v in (("seed", seed), ("scenario", scenario), ("task", spec.name),
-                                 ("controller", name), ("plant", plant)):  # fmt: skip
-                        df.insert(0, k, v)
-                    rows.append(df)
-                    if seed == 0:
-                        records[f"{plant}/{name}/{scenario}"] = res
-                        ran[plant]["scenarios"][str(scenario)] = dist.describe()
-                        ran[plant]["controllers"][name] = ctrl.describe()
-                        ran[plant]["estimator"] = est.describe()
-                        ran[plant].setdefault("tasks", {})[spec.name] = spec
-                        ran[plant]["plant"] = p
-                    bar.set_postfix_str(f"{plant} {name} {scenario}", refresh=False)
+    cells: list[Cell] = [(p, n) for p in plants for n in paper.CONTROLLERS]
+    workers = max(1, min(int(cfg.workers), len(cells), os.cpu_count() or 1))
+    done: dict[Cell, CellResult] = {}
+    with tqdm(total=len(cells), desc="evaluate", unit="controller") as bar:
+        if workers == 1:
+            for cell in cells:
+                done[cell] = _evaluate_cells(cfg, *cell, seeds, models)
+                bar.update()
+        else:
+            text = OmegaConf.to_yaml(cfg, resolve=True)
+            ctx = multiprocessing.get_context("spawn")
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+                futures = {pool.submit(_cells_job, (text, *cell, seeds, models)): cell
+                           for cell in cells}  # fmt: skip
+                for fut in cf.as_completed(futures):
+                    done[futures[fut]] = fut.result()
+                    bar.set_postfix_str(" ".join(futures[fut]), refresh=False)
                     bar.update()
-    bar.close()
+    rows: list[pd.DataFrame] = []
+    records: dict[str, EvalResult] = {}
+    ran: dict[str, dict[str, Any]] = {p: {"scenarios": {}, "controllers": {}, "tasks": {}}
+                                      for p in plants}  # fmt: skip
+    for plant, name in cells:
+        r, rec, what = done[(plant, name)]
+        rows += r
+        records.update(rec)
+        for k in ("scenarios", "controllers", "tasks"):
+            ran[plant][k].update(what[k])
+        ran[plant].update({k: what[k] for k in ("estimator", "plant") if k in what})
     return pd.concat(rows, ignore_index=True), records, ran
 
 

@@ -115,16 +115,35 @@ def _curves(plant: str, models: Models) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
-def _first(records: dict[str, EvalResult], plant: str, scenario: str) -> pd.DataFrame:
-    """The first episode of every controller under ``scenario``: t, first angle, verticality."""
-    frames = []
+def representative(r: EvalResult) -> tuple[int, str]:
+    """The episode that shows a cell as it is, and a label saying which and why.
+
+    The cell's majority outcome (held if at least half the episodes succeeded),
+    and among the episodes with that outcome the one whose mean absolute first
+    angle error is the median: a typical episode, not the luckiest.
+    """
+    ok = np.asarray(r.success, dtype=bool)
+    held = ok.mean() >= 0.5
+    pool = np.flatnonzero(ok == held)
+    err = np.nanmean(np.abs(np.where(r.valid, r.angle_errors[:, :, 0], np.nan)), axis=1)
+    k = int(pool[np.argsort(err[pool], kind="stable")[(len(pool) - 1) // 2]])
+    outcome = "held" if held else "failed"
+    return k, f"episode {k} (seed {int(r.seeds[k])}), {outcome} like {len(pool)} of {r.n}"
+
+
+def _typical(records: dict[str, EvalResult], plant: str,
+             scenario: str) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
+    """Each controller's :func:`representative` episode under ``scenario``: the
+    frame (t, first angle, verticality) and the label of each."""
+    frames, which = [], {}
     for name in paper.CONTROLLERS:
         r = records.get(f"{plant}/{name}/{scenario}")
         if r is not None:
+            k, which[name] = representative(r)
             frames.append(pd.DataFrame({"controller": name, "t": r.t,
-                                        "angle_error_deg": np.rad2deg(r.angle_errors[0, :, 0]),
-                                        "verticality": r.verticality[0]}))  # fmt: skip
-    return pd.concat(frames, ignore_index=True)
+                                        "angle_error_deg": np.rad2deg(r.angle_errors[k, :, 0]),
+                                        "verticality": r.verticality[k]}))  # fmt: skip
+    return pd.concat(frames, ignore_index=True), which
 
 
 _CURVE_NAMES = {"success": "task success rate", "max_verticality": "max verticality"}
@@ -157,47 +176,56 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
     if path is not None:
         written.append(path)
     angle = "theta1" if plant == "acrobot" else "theta"
-    starts = {c: " (from hanging)" if c in paper.SWINGING else " (from near upright)"
-              for c in paper.CONTROLLERS}  # fmt: skip
+    start = {c: "from hanging" if c in paper.SWINGING else "from near upright"
+             for c in paper.CONTROLLERS}  # fmt: skip
+    none, which = _typical(records, plant, "none")
     written.append(plot_first_episodes(
-        _first(records, plant, "none"), "angle_error_deg", out / f"{plant}_trajectories.png",
-        labels=paper.LABELS, starts=starts, ylabel=f"{angle} - upright [deg]",
-        title=f"{plant}: trajectories (first episode, no disturbance)"))  # fmt: skip
+        none, "angle_error_deg", out / f"{plant}_trajectories.png", labels=paper.LABELS,
+        starts={c: f" ({start[c]}; {w})" for c, w in which.items()}, size=(9, 4.0),
+        ylabel=f"{angle} - upright [deg]",
+        title=f"{plant}: a typical episode of each controller, no disturbance"))  # fmt: skip
     imp = ran["scenarios"].get("impulse")
     if imp is not None:
         t0, t1 = imp["start"], imp["start"] + imp["duration"]
+        pushed, which_p = _typical(records, plant, "impulse")
         written.append(plot_first_episodes(
-            _first(records, plant, "impulse"), "angle_error_deg",
-            out / f"{plant}_push_response.png", labels=paper.LABELS, size=(8, 3.8),
+            pushed, "angle_error_deg", out / f"{plant}_push_response.png", labels=paper.LABELS,
+            starts={c: f" ({w})" for c, w in which_p.items()}, size=(9, 3.8),
             t_range=(t0 - 0.5, t1 + 1.9), ylim=(-15.0, 15.0),
             span=(t0, t1, f"push ({t0:g}-{t1:g} s)"), ylabel=f"{angle} - upright [deg]",
-            title=f"{plant}: response to the push at t = {t0:g} s (first episode; axis +-15 deg)",
+            title=f"{plant}: response to the push at t = {t0:g} s (typical episode; axis +-15 deg)",
         ))  # fmt: skip
     if plant == "acrobot":
         written.append(plot_first_episodes(
-            _first(records, plant, "none"), "verticality", out / "acrobot_verticality.png",
-            labels=paper.LABELS, size=(8, 3.6), ylim=(-1.05, 1.05), ylabel="verticality [1]",
+            none, "verticality", out / "acrobot_verticality.png", labels=paper.LABELS,
+            starts={c: f" ({w})" for c, w in which.items()}, size=(9, 3.6),
+            ylim=(-1.05, 1.05), ylabel="verticality [1]",
             hline=(HOLD_VERTICALITY, f"{HOLD_VERTICALITY:g} (paper's switch)"),
-            title="acrobot: verticality (first episode, no disturbance)"))  # fmt: skip
+            title="acrobot: verticality (typical episode, no disturbance)"))  # fmt: skip
     r = records.get(f"{plant}/hybrid/none")
     if r is not None and r.states.shape[0] and gif_seconds > 0:
-        gif = write_gif(_frames(ran["plant"], r, gif_seconds), out / f"{plant}_hybrid_swingup.gif")
-        if gif is not None:
-            written.append(gif)
+        k, label = representative(r)
+        if k < r.states.shape[0]:
+            frames = _frames(ran["plant"], r, gif_seconds, episode=k)
+            gif = write_gif(frames, out / f"{plant}_hybrid_swingup.gif")
+            if gif is not None:
+                written.append(gif)
+                ran["gif"] = f"{plant}_hybrid_swingup.gif: the hybrid's {label}"
     return [Path(p).name for p in written]
 
 
-def _frames(plant: Any, r: EvalResult, seconds: float, fps: float = 25.0) -> list[np.ndarray]:
-    """Rendered frames of the first recorded episode, ``fps`` per second, ``seconds`` long."""
+def _frames(plant: Any, r: EvalResult, seconds: float, fps: float = 25.0,
+            episode: int = 0) -> list[np.ndarray]:  # fmt: skip
+    """Rendered frames of recorded ``episode``, ``fps`` per second, ``seconds`` long."""
     from hppo.envs.rendering import render_frame
 
     every = max(1, round(1.0 / fps / r.dt))
     frames = []
     for k in range(0, min(r.states.shape[1], round(seconds / r.dt)), every):
-        x = r.states[0, k]
+        x = r.states[episode, k]
         if not np.all(np.isfinite(x)):
             break
-        frames.append(render_frame(plant, x, float(np.nan_to_num(r.u[0, k])), k * r.dt))
+        frames.append(render_frame(plant, x, float(np.nan_to_num(r.u[episode, k])), k * r.dt))
     return frames
 
 
@@ -260,6 +288,8 @@ def write_compare_outputs(
         if noise and plant in noise:
             names.append(noise_figure(noise[plant], run_dir / f"{plant}_noise.png", estimator).name)
         report.append(f"\n## Figures: {plant}\n")
+        if "gif" in ran[plant]:
+            report.append(f"The GIF shows {ran[plant]['gif'].split(': ', 1)[1]}.\n")
         report += [f"![{f}]({f})\n" for f in names]
     if noise:
         write_csv(pd.concat(noise.values(), ignore_index=True), run_dir / "noise.csv")

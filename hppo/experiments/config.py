@@ -101,6 +101,17 @@ class LearnerProtocol:
     eval_every: int = 0
     #: estimator in the training loop (none | kalman); null = compare's ``estimator``
     estimator: Optional[str] = None
+    #: the training disturbance (a ``disturbance`` option: robust, none, ...)
+    disturbance: str = "robust"
+    #: best/ is chosen on these scenarios (eval_episodes each), as ``hppo train``'s
+    eval_scenarios: list[str] = field(
+        default_factory=lambda: ["none", "random_init", "param_mismatch", "sensor_noise"]
+    )
+    eval_episodes: int = 25
+    #: stop once the mixed evaluation's success rate reaches this (null: train the budget)
+    stop_at: Optional[float] = 0.95
+    #: standalone PPO's budget (null: total_steps)
+    ppo_total_steps: Optional[int] = None
 
 
 @dataclass
@@ -159,6 +170,9 @@ class LinearizeConfig:
     smc: SMCConfig = field(default_factory=SMCConfig)
     #: the estimator reported with its LQG closed loops, designed for the encoder sensor level
     estimator: KalmanConfig = field(default_factory=KalmanConfig)
+    #: the hand-over region checked by sampling its boundary (a levelset switch)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+    region_samples: int = 200  #: boundary states sampled; 0 = skip the check
     eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
 
 

@@ -12,7 +12,13 @@ from omegaconf import DictConfig, OmegaConf
 from hppo.disturbances.scenarios import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
-from hppo.experiments.builders import ConfigError, build_estimator, build_plant
+from hppo.experiments.builders import (
+    ConfigError,
+    build_balancer,
+    build_estimator,
+    build_plant,
+    build_switch,
+)
 from hppo.experiments.runs import command_line
 from hppo.reports.linearize import render_text
 
@@ -21,6 +27,19 @@ def _set_fields(node: Any) -> dict[str, Any]:
     d = OmegaConf.to_container(node, resolve=True)
     assert isinstance(d, dict)
     return {str(k): v for k, v in d.items() if k != "name" and v is not None}
+
+
+def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[str, Any]:
+    """The sampled hand-over check (:mod:`hppo.experiments.handover`), or why it is skipped."""
+    from hppo.controllers.switching import LevelSetSwitch
+    from hppo.experiments.handover import boundary_hold_rates
+
+    n = int(cfg.region_samples)
+    rule = build_switch(plant, _set_fields(cfg.switch))
+    if n <= 0 or not isinstance(rule, LevelSetSwitch):
+        return {"skipped": "region_samples=0" if n <= 0 else "the switch is not a level set"}
+    balancer = build_balancer(plant, {"name": "smc", "variant": "designed", **smc})
+    return {"balancer": "smc (designed)", **boundary_hold_rates(plant, balancer, rule, kf, n=n)}
 
 
 def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
@@ -45,6 +64,7 @@ def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     laws = {"lqr": [report["lqr"]["K"]],
             "smc_designed": report["smc_designed"]["boundary_layer_gain"]}  # fmt: skip
     report["estimator"] = estimator_report(plant, kf, laws)
+    report["switch_region"] = _region(cfg, plant, smc, kf)
     report = {"command": command, **report}
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "linearize.yaml").write_text(yaml.safe_dump(report, sort_keys=False))

@@ -53,6 +53,9 @@ def hybrid_overrides(cfg: DictConfig) -> list[str]:
 
 def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: int) -> DictConfig:
     """The ``hppo train`` config of one (plant, learner, protocol, seed)."""
+    budget = proto.total_steps if proto.ppo_total_steps is None else proto.ppo_total_steps
+    stop = [] if proto.stop_at is None or not proto.eval_every else [
+        "stop_metric=eval/success_rate", f"stop_at={proto.stop_at}"]  # fmt: skip
     ov = [
         f"plant={plant}",
         f"plant.preset={proto.preset}",
@@ -61,14 +64,17 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
         f"controller={learner}",
         f"ppo={proto.ppo}",
         f"seed={seed}",
-        f"total_steps={proto.total_steps}",
+        f"total_steps={proto.total_steps if learner == 'hybrid' else budget}",
         f"action_repeat={proto.action_repeat}",
         f"experiment.n_envs={proto.n_envs}",
         f"estimator={proto.estimator or cfg.estimator}",
         "checkpoint_every=0",
         f"eval_every={proto.eval_every}",
-        f"eval_episodes={16 if proto.eval_every else 0}",
+        f"eval_episodes={proto.eval_episodes if proto.eval_every else 0}",
+        f"eval_scenarios={json.dumps(list(proto.eval_scenarios))}",
+        f"disturbance={proto.disturbance}",
         "progress=false",
+        *(stop or ["stop_metric=null", "stop_at=null"]),
     ]
     if learner == "hybrid":
         ov += hybrid_overrides(cfg)
@@ -100,8 +106,20 @@ def _train_job(args: tuple[str, str]) -> str:
     return str(out)
 
 
+def _cost(yaml_text: str) -> int:
+    """A job's budget in control periods (its steps times its action repeat): the longest first."""
+    cfg = OmegaConf.create(yaml_text)
+    assert isinstance(cfg, DictConfig)
+    return int(cfg.total_steps) * int(cfg.get("action_repeat") or 1)
+
+
 def _run_jobs(todo: list[tuple[str, str]], workers: int) -> None:
-    """Train ``todo`` (YAML config, folder) with a progress bar, ``workers`` at a time."""
+    """Train ``todo`` (YAML config, folder) with a progress bar, ``workers`` at a time.
+
+    The largest budgets start first, so the short jobs fill the other workers
+    instead of one long job running alone at the end.
+    """
+    todo = sorted(todo, key=lambda job: -_cost(job[0]))
     from tqdm.auto import tqdm
 
     print(f"training {len(todo)} models ({workers} at a time) ...", flush=True)

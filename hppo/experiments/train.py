@@ -41,7 +41,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 import hppo
 from hppo.controllers.base import Controller
 from hppo.controllers.switching import SwitchRule
-from hppo.disturbances import Disturbance, make_disturbance
+from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.estimation import Estimator
@@ -154,6 +154,7 @@ class EnvFactory:
         given = {"bonus": _get(cfg, "shaping_bonus"), "lookahead": _get(cfg, "shaping_lookahead")}
         self.shaping_kw = {k: float(v) for k, v in given.items() if v is not None}
         self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat"))
+        _check_balance_starts(spec, build_disturbance(cfg.disturbance))
 
     def balancer(self) -> Controller:
         """The hybrid's balancer (a new one each call)."""
@@ -197,6 +198,19 @@ class EnvFactory:
         if not names:
             return one(build_disturbance(self.cfg.disturbance))
         return MixedEvaluation({str(n): one(_scenario(str(n))) for n in names})
+
+
+def _check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
+    """Refuse a random start that would put most balance episodes past their angle limit."""
+    parts = getattr(disturbance, "parts", [disturbance])
+    spread = max((p.spreads[0] for p in parts if isinstance(p, RandomInit)), default=0.0)
+    if spec.name == "balance" and math.degrees(spread) >= spec.angle_limit:
+        raise ConfigError(
+            f"disturbance {disturbance.name!r} starts balance episodes up to "
+            f"{math.degrees(spread):.0f} deg off upright, past task.angle_limit="
+            f"{spec.angle_limit:g} deg (the default disturbance=robust is for the swing-up "
+            "tasks); use disturbance=none, or a smaller random_init.angle"
+        )
 
 
 def _scenario(name: str) -> Disturbance:

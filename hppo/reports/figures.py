@@ -376,33 +376,36 @@ def plot_noise(
     """Success rate (Wilson 95 % CI) against the angle-noise level, per controller.
 
     ``table``: one row per episode with ``controller``, ``estimator``,
-    ``angle_std_rad`` and ``success``.  Solid lines: ``estimator ==
-    estimated``; dashed: the raw measurements (``none``).  Log x axis.
+    ``angle_std_rad`` and ``success``.  Left panel: through the estimator
+    ``estimated``; right: the raw measurements (every other estimator value).
+    One colour per controller in both; log x axis.
     """
     from hppo.reports.stats import wilson
 
-    fig = _new_figure(8.0, 4.0, layout=None)
-    ax = fig.add_subplot(1, 1, 1)
-    colours: dict[str, Any] = {}
+    fig = _new_figure(10.0, 4.0, layout=None)
+    axes = [fig.add_subplot(1, 2, 1)]
+    axes.append(fig.add_subplot(1, 2, 2, sharey=axes[0], sharex=axes[0]))
     cycle = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
+    names = list(dict.fromkeys(str(c) for c in table["controller"]))
     for (name, est), g in table.groupby(["controller", "estimator"], sort=False):
-        colour = colours.setdefault(str(name), cycle[len(colours) % len(cycle)])
         s = g.groupby("angle_std_rad")["success"].agg(["sum", "count"]).sort_index()
         ci = np.array([wilson(int(k), int(n)) for k, n in zip(s["sum"], s["count"])])
         rate = (s["sum"] / s["count"]).to_numpy(dtype=float)
-        lab = (labels or {}).get(str(name), str(name))
-        raw = est != estimated
+        ax = axes[0 if est == estimated else 1]
         ax.errorbar(s.index.to_numpy(dtype=float), rate,
-                    yerr=np.vstack([rate - ci[:, 0], ci[:, 1] - rate]), color=colour,
-                    ls="--" if raw else "-", marker="o", ms=4, capsize=3,
-                    label=f"{lab}, {'raw' if raw else est}")  # fmt: skip
-    ax.set_xscale("log")
-    ax.set_xlabel("angle noise std [rad] (rates and positions scaled alike)")
-    ax.set_ylabel("success rate [1]")
-    ax.set_ylim(-0.03, 1.03)
-    ax.set_title(title or "success against sensor noise")
-    ax.grid(True, alpha=0.3, which="both")
-    ax.legend(fontsize="x-small", loc="center left", bbox_to_anchor=(1.01, 0.5))
-    fig.subplots_adjust(left=0.09, right=0.7, bottom=0.13, top=0.9)
+                    yerr=np.vstack([rate - ci[:, 0], ci[:, 1] - rate]),
+                    color=cycle[names.index(str(name)) % len(cycle)], marker="o", ms=4,
+                    capsize=3, label=(labels or {}).get(str(name), str(name)))  # fmt: skip
+    for ax, what in zip(axes, (f"through the estimator ({estimated})", "raw measurements")):
+        ax.set_xscale("log")
+        ax.set_xlabel("angle noise std [rad]")
+        ax.set_title(what, fontsize="medium")
+        ax.grid(True, alpha=0.3, which="both")
+    axes[0].set_ylabel("success rate [1]")
+    axes[0].set_ylim(-0.03, 1.03)
+    handles, labs = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labs, fontsize="small", loc="center right")
+    fig.suptitle(title or "success against sensor noise")
+    fig.subplots_adjust(left=0.07, right=0.8, bottom=0.13, top=0.8, wspace=0.12)
     fig.savefig(path, dpi=110)
     return path

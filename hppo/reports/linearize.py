@@ -62,6 +62,16 @@ def render_text(r: dict[str, Any]) -> str:
                 f"{'stable' if q['stable'] else 'UNSTABLE'}"
                 f"{'' if q['separation_holds'] else ' (separation check FAILED)'}"
             )
+    reg = r.get("switch_region")
+    if reg and "held" in reg:
+        lines.append(
+            f"hand-over region e'Pe < {reg['c']:g}: {reg['samples']} boundary states "
+            f"(angle errors up to {reg['largest_angle_error_deg']:.0f} deg), held by "
+            f"{reg['balancer']} over the last {reg['hold_s']:g} s of {reg['duration_s']:g} s:"
+        )
+        lines += [f"  {k}: {v:.0%}" for k, v in reg["held"].items()]
+    elif reg:
+        lines.append(f"hand-over region check skipped: {reg['skipped']}")
     return "\n".join(lines)
 
 

@@ -37,6 +37,11 @@ def test_linearize_writes_report_and_command(tmp_path: Path) -> None:
     assert report["controllability_rank"] == 4
     assert report["summary"]["smc_paper_stable"] is False
     assert report["summary"]["smc_designed_stable"] is True
+    est = report["estimator"]
+    assert est["measured_channels"] == ["theta1", "theta2"] and est["estimator_stable"]
+    assert all(q["stable"] and q["separation_holds"] for q in est["lqg"].values())
+    assert "LQG with lqr" in r.stdout and "hand-over region e'Pe < " in r.stdout
+    assert report["switch_region"]["samples"] == 200
     assert (run / "command.txt").read_text().strip() == "hppo linearize plant=acrobot"
     assert (run / ".hydra" / "config.yaml").exists()
 

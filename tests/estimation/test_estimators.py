@@ -172,3 +172,19 @@ def test_acrobot_balancers_hold_encoder_noise_only_through_the_filter(controller
                      record=0, estimator=make_estimator(est))  # fmt: skip
         rates[est] = float(np.mean(r.success))
     assert rates["kalman"] >= 0.95 and rates["none"] < 0.6, rates
+
+
+def test_handover_boundary_states_lie_on_the_level_and_are_checked() -> None:
+    from hppo.controllers.switching import make_switch
+    from hppo.experiments.handover import boundary_hold_rates, boundary_states
+
+    plant = make_plant("cartpole")
+    rule = make_switch("levelset", plant)
+    x = boundary_states(plant, rule, 50, seed=2)
+    np.testing.assert_allclose(rule.value(x), rule.c, rtol=1e-9)
+    lqr = build_balancer(plant, {"name": "lqr"})
+    rep = boundary_hold_rates(plant, lqr, rule, make_estimator("kalman"), n=8, duration=4.0,
+                              hold=2.0)  # fmt: skip
+    assert rep["samples"] == 8 and len(rep["held"]) == 3
+    assert all(0.0 <= v <= 1.0 for v in rep["held"].values())
+    assert rep["held"]["nominal, exact states"] == 1.0  # inside the LQR's region

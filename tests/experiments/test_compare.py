@@ -13,7 +13,14 @@ import pandas as pd
 
 from hppo.experiments import paper
 from hppo.experiments.compare import convergence_table
-from hppo.experiments.compare_outputs import _curves, _facts, _panel, convergence_rules
+from hppo.experiments.compare_outputs import (
+    _curves,
+    _facts,
+    _panel,
+    convergence_rules,
+    representative,
+)
+from hppo.experiments.simulate import EvalResult
 from hppo.experiments.convergence import convergence_summary
 from hppo.reports.figures import plot_learning_curves
 from hppo.reports.paper_tables import build_table
@@ -22,7 +29,7 @@ TINY = [
     "plant=cartpole", "seeds=1", "episodes=2", "workers=1", "scenarios=[none,impulse]",
     "compare.cartpole.convergence.total_steps=512", "compare.cartpole.convergence.n_envs=4",
     "compare.cartpole.main.total_steps=512", "compare.cartpole.main.n_envs=4",
-    "gif_seconds=0.5",
+    "gif_seconds=0.5", "noise_episodes=2", "noise_scales=[1,30]",
 ]  # fmt: skip
 
 
@@ -41,7 +48,8 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     run = runs[0]
     for name in ("table1.csv", "table1.md", "table1.tex", "episodes.csv", "report.md",
                  "cartpole_learning_curves.png", "cartpole_trajectories.png",
-                 "cartpole_push_response.png", "cartpole_hybrid_swingup.gif"):  # fmt: skip
+                 "cartpole_push_response.png", "cartpole_hybrid_swingup.gif",
+                 "cartpole_noise.png", "noise.csv"):  # fmt: skip
         assert (run / name).is_file(), name
     table = pd.read_csv(run / "table1.csv", dtype=str)
     assert {"PPO", "PPO: paper", "SMC (as printed)", "Hybrid PPO-SMC", "LQR"} <= set(table)
@@ -53,6 +61,12 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     assert set(episodes.controller) == {"ppo", "smc_paper", "smc", "hybrid", "lqr", "energy"}
     report = (run / "report.md").read_text()
     assert "Table 1" in report and "![cartpole_trajectories.png]" in report
+    assert "The GIF shows the hybrid's episode " in report
+    noise = pd.read_csv(run / "noise.csv")
+    # 6 controllers x (kalman, raw) x 2 levels x 2 episodes, the levels 30x apart
+    assert len(noise) == 48 and set(noise.estimator) == {"kalman", "none"}
+    stds = sorted(set(noise.angle_std_rad))
+    assert np.isclose(stds[1], 30 * stds[0])
     # the Gym balance protocol: the mean return bar; the paper's (swing-up) rule is n/a
     conv = pd.read_csv(run / "convergence.csv")
     assert {"episodes", "paper_episodes"} <= set(conv) and conv["paper_episodes"].isna().all()
@@ -120,3 +134,21 @@ def test_convergence_rows_text_and_figure_from_the_summaries(tmp_path: Path) -> 
     png = plot_learning_curves(_curves("acrobot", models), panels, ["learner"],
                                tmp_path / "curves.png", 20, labels=paper.LABELS)  # fmt: skip
     assert png is not None and png.stat().st_size > 0
+
+
+def test_representative_episode_is_a_typical_one_of_the_majority_outcome() -> None:
+    n, K = 5, 4
+    err = np.zeros((n, K, 1))
+    err[:, :, 0] = np.array([0.1, 0.5, 0.3, 9.0, 0.2])[:, None]  # mean |error| per episode
+    r = EvalResult(dt=0.1, angle_errors=err, verticality=np.ones((n, K)), u=np.zeros((n, K)),
+                   cart_x=None, mode=np.zeros((n, K)), steps=np.full(n, K - 1),
+                   end_reason=np.array(["time_limit"] * n),
+                   success=np.array([True, True, True, False, True]),
+                   seeds=np.arange(100, 105))  # fmt: skip
+    k, label = representative(r)
+    # held like 4 of 5; their errors 0.1, 0.5, 0.3, 0.2: the median-ranked is 0.2 (episode 4)
+    assert k == 4 and label == "episode 4 (seed 104), held like 4 of 5"
+    r.success[:] = [True, False, False, False, True]
+    k, label = representative(r)
+    # failed like 3 of 5; errors 0.5, 0.3, 9.0: the median is 0.5 (episode 1)
+    assert k == 1 and label.endswith("failed like 3 of 5")

@@ -16,6 +16,7 @@ from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
 from hppo.disturbances import DISTURBANCES
 from hppo.envs.tasks import TaskSpec
+from hppo.estimation import ESTIMATORS
 from hppo.experiments import schemas
 from hppo.rl.ppo import PPOSettings
 
@@ -27,6 +28,7 @@ MIRRORS: list[tuple[type, tuple[Callable[..., Any], ...]]] = [
     (schemas.RandomInitConfig, (DISTURBANCES["random_init"],)),
     (schemas.ParamMismatchConfig, (DISTURBANCES["param_mismatch"],)),
     (schemas.ActuatorConfig, (DISTURBANCES["actuator"],)),
+    (schemas.KalmanConfig, (ESTIMATORS["kalman"],)),
     (schemas.LQRConfig, (LQRController,)),
     (schemas.SMCConfig, (SlidingModeController,)),
     (schemas.BalancerConfig, (SlidingModeController, LQRController)),

@@ -313,3 +313,38 @@ def test_a_missing_key_takes_the_schema_default(make_cfg: Any, tmp_path: Path) -
     del cfg.experiment["n_envs"]
     run_train(cfg, tmp_path / "d")
     assert PPO.load(tmp_path / "d" / "model.zip").n_envs == ExperimentConfig.n_envs
+
+
+def test_mixed_evaluation_keeps_best_on_every_scenario_and_says_a_verdict(
+    make_cfg: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = make_cfg(total_steps=1024, eval_every=512, eval_episodes=3, checkpoint_every=0,
+                   eval_scenarios=["none", "sensor_noise"], estimator={"name": "kalman"},
+                   stop_metric="eval/success_rate", stop_at=1.0)  # fmt: skip
+    res = run_train(cfg, tmp_path / "m")
+    for ev in res["evaluations"]:
+        per = [ev["eval/none/success_rate"], ev["eval/sensor_noise/success_rate"]]
+        assert ev["eval/success_rate"] == pytest.approx(np.mean(per))
+    assert res["eval_episodes"] == 6 and res["stop_rule"] == {"metric": "eval/success_rate",
+                                                               "bar": 1.0}  # fmt: skip
+    best = max(ev["eval/success_rate"] for ev in res["evaluations"])
+    out = capsys.readouterr().out
+    (line,) = [ln for ln in out.splitlines() if ln.startswith("verdict:")]
+    assert f"success {best:.2f} (none " in line and "sensor_noise" in line
+    assert ("holds" in line) == (best >= 1.0) and str(tmp_path / "m" / "best") in line
+
+
+def test_mixed_evaluation_averages_its_scenarios() -> None:
+    class Fixed:
+        def __init__(self, rate: float) -> None:
+            self.rate = rate
+
+        def __call__(self, model: Any) -> dict[str, float]:
+            return {k: self.rate for k in callbacks.EVAL_METRICS}
+
+    mixed = callbacks.MixedEvaluation({"a": Fixed(0.2), "b": Fixed(1.0)})  # type: ignore[dict-item]
+    out = mixed(None)
+    assert out["eval/success_rate"] == pytest.approx(0.6)
+    assert out["eval/a/success_rate"] == 0.2 and out["eval/b/success_rate"] == 1.0
+    with pytest.raises(ValueError, match="at least one scenario"):
+        callbacks.MixedEvaluation({})
