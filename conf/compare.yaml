@@ -17,7 +17,8 @@ compare:
       preset: gymnasium
       task: balance
       action: discrete
-      total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
+      total_steps: 15000  # the hybrid: its balancer holds from the first episode
+      ppo_total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
       ppo: balance
       n_envs: 4  # ppo=balance: rollouts of 4 x 32 steps
       estimator: none  # the Gym task as the paper ran it: the state, undisturbed
@@ -27,21 +28,21 @@ compare:
       task: swingup_balance
       action: continuous
       total_steps: 300000  # an upper bound: training stops at mixed success >= 0.95
+      ppo_total_steps: 200000
       eval_every: 25000  # keep the best evaluated model (PPO can get worse)
       action_repeat: 5
       ppo: tuned
   acrobot:
     # the paper preset's acrobot is weakly actuated (10 N m): its balancers catch
-    # about +-2 deg, so the balance-only controllers start within +-0.01 rad and the
-    # shoulder push is 0.2 N m x 0.1 s (0.5 N m already defeats LQR and SMC)
+    # about +-2 deg, so the balance-only controllers start within +-0.01 rad (its push,
+    # the acrobot's default impulse, is 0.2 N m x 0.1 s: 0.5 N m already defeats LQR and SMC)
     balance_spread: 0.01
-    impulse_magnitude: 0.2
     main:
       preset: paper
       task: swingup_balance
       action: continuous
       total_steps: 800000  # an upper bound: training stops at mixed success >= 0.95
-      ppo_total_steps: 200000  # standalone PPO does not hold the acrobot at any budget here
+      ppo_total_steps: 100000  # standalone PPO does not hold the acrobot at any budget here
       eval_every: 50000
       action_repeat: 10
       ppo: tuned

@@ -24,11 +24,17 @@ def _uniform_rows(rngs: Rngs, k: int) -> FloatArray:
     return np.stack([r.uniform(-1.0, 1.0, k) for r in rngs]) if len(rngs) else np.zeros((0, k))
 
 
+#: the push's default size per plant [N on the cart / N m on the acrobot's shoulder]: the
+#: paper's 5 N; for the acrobot (10 N m at the elbow) a push its balancers can absorb
+IMPULSE_MAGNITUDE: dict[str, float] = {"cartpole": 5.0, "acrobot": 0.2}
+
+
 class Impulse(Disturbance):
     """A push: a constant generalised force on one coordinate over a time window.
 
     For the cart–pole, coordinate 0 is the cart (a force [N]); for the acrobot
-    it is the unactuated shoulder (a torque [N m]).  The force is sampled at
+    it is the unactuated shoulder (a torque [N m]).  ``magnitude`` None: the
+    plant's :data:`IMPULSE_MAGNITUDE` (known once bound).  The force is sampled at
     the start of each control period and held over it (like the input), so the
     momentum it adds is ``magnitude * duration`` when both window ends fall on
     control instants.
@@ -37,17 +43,29 @@ class Impulse(Disturbance):
     name: ClassVar[str] = "impulse"
 
     def __init__(
-        self, magnitude: float = 5.0, start: float = 5.0, duration: float = 0.1, coordinate: int = 0
+        self,
+        magnitude: float | None = None,
+        start: float = 5.0,
+        duration: float = 0.1,
+        coordinate: int = 0,
     ) -> None:
         super().__init__()
-        require(np.isfinite(magnitude), f"impulse.magnitude must be finite, got {magnitude}")
+        require(magnitude is None or np.isfinite(magnitude),
+                f"impulse.magnitude must be finite, got {magnitude}")  # fmt: skip
         require(start >= 0, f"impulse.start must be >= 0 s, got {start}")
         require(duration > 0, f"impulse.duration must be > 0 s, got {duration}")
         require(coordinate in (0, 1), f"impulse.coordinate must be 0 or 1, got {coordinate}")
-        self.magnitude = float(magnitude)
+        self._magnitude = None if magnitude is None else float(magnitude)
         self.start = float(start)
         self.duration = float(duration)
         self.coordinate = int(coordinate)
+
+    @property
+    def magnitude(self) -> float:
+        """The push [N or N m]: as given, else the bound plant's default."""
+        if self._magnitude is not None:
+            return self._magnitude
+        return IMPULSE_MAGNITUDE.get(self._nominal().name, 5.0)
 
     def force(self, t: FloatArray) -> FloatArray | None:
         t = np.asarray(t, dtype=np.float64)
@@ -58,9 +76,10 @@ class Impulse(Disturbance):
         return w
 
     def describe(self) -> dict[str, Any]:
+        bound = self.plant is not None or self._magnitude is not None
         return {
             "disturbance": self.name,
-            "magnitude": self.magnitude,
+            "magnitude": self.magnitude if bound else None,
             "start": self.start,
             "duration": self.duration,
             "coordinate": self.coordinate,

@@ -12,12 +12,18 @@ writes:
   the toolkit's rule and by the paper's (:mod:`hppo.experiments.convergence`);
 - ``table1.*`` (cart–pole) and ``table2.*`` (acrobot) as CSV, Markdown and
   LaTeX, each cell with its 95 % CI and the paper's claim beside it;
-- figures (learning curves, trajectories from hanging, the push response,
-  the acrobot's verticality) and a GIF of the hybrid's swing-up per plant;
+- figures (learning curves, a typical episode of each controller from
+  hanging and under the push, the acrobot's verticality, success against the
+  sensor-noise level with and without the estimator: ``noise.csv``) and a GIF
+  of a typical episode of the hybrid per plant;
 - ``report.md`` with the tables, the metric definitions, what ran and the figures.
 
 Protocol (every choice is a config value under ``compare.<plant>``):
-PPO and the hybrid are trained on ``swingup_balance`` (``main``); on the
+every cell runs plant -> sensor -> estimator (``estimator``, default kalman)
+-> controller.  PPO and the hybrid are trained on ``swingup_balance``
+(``main``) over the ``robust`` disturbance with the estimator in the loop,
+their best model kept on a mixed evaluation and training stopped once it
+holds (``hppo train``'s protocol); on the
 cart–pole also on the Gym balance task (``convergence``: gymnasium preset,
 discrete actions, the paper's Table 1 setup) for the convergence row.
 Controllers that can swing up (PPO, hybrid, energy) are evaluated on
@@ -62,7 +68,7 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
     ov.append("controller=smc_paper" if name == "smc_paper" else f"controller={name}")
     if task == "balance":
         ov.append(f"task.start_spread={pp.balance_spread}")
-    if scenario == "impulse":
+    if scenario == "impulse" and pp.impulse_magnitude is not None:
         ov.append(f"disturbance.magnitude={pp.impulse_magnitude}")
     if name == "hybrid":
         ov += hybrid_overrides(cfg)

@@ -123,7 +123,7 @@ class PlantProtocol:
     #: start spread of the balance task the balance-only controllers are evaluated on
     balance_spread: float = 0.05
     #: magnitude of the impulse scenario's push [N or N m]
-    impulse_magnitude: float = 5.0
+    impulse_magnitude: Optional[float] = None  #: null: the plant's default push
 
 
 @dataclass

@@ -56,7 +56,9 @@ def noise_figure(table: pd.DataFrame, path: Path, estimator: str) -> Path:
     from hppo.reports.figures import plot_noise
 
     plant = str(table["plant"].iloc[0])
-    title = (f"{plant}: success against sensor noise\n(encoder level x "
-             f"{', '.join(f'{v:g}' for v in sorted(set(table['scale'])))}; rates and "
-             f"positions scaled alike; {table['episode'].nunique()} episodes per point)")
+    title = (
+        f"{plant}: success against sensor noise\n(encoder level x "
+        f"{', '.join(f'{v:g}' for v in sorted(set(table['scale'])))}; rates and "
+        f"positions scaled alike; {table['episode'].nunique()} episodes per point)"
+    )
     return plot_noise(table, path, labels=paper.LABELS, estimated=estimator, title=title)

@@ -389,7 +389,12 @@ def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
     verdict = _verdict(result)
     if verdict:
         print(verdict)
-    print(f"model: {Path(run_dir) / MODEL_FILE}\nwritten to {run_dir}")
+    best = Path(result["best"])
+    if (best / MODEL_FILE).is_file():
+        print(f"model: {best} (the best evaluation; the last one: {Path(run_dir) / MODEL_FILE})")
+    else:
+        print(f"model: {Path(run_dir) / MODEL_FILE}")
+    print(f"written to {run_dir}")
 
 
 def _verdict(result: dict[str, Any]) -> str:

@@ -103,8 +103,8 @@ def test_policy_width_ablation_keeps_the_critic_in_step(tmp_path: Path) -> None:
     # the command line replaces the preset's values of the same keys (smaller, one seed)
     r = hppo("train", "-m", "experiment=ablate_policy_width", "seed=0",
              "ppo.pi_layers=[8],[16,16]", "controller=ppo",
-             "plant=cartpole", "task=balance", "total_steps=64", "ppo.rollout_batch=64",
-             "ppo.batch_size=32", "experiment.n_envs=2", "eval_episodes=0",
+             "plant=cartpole", "task=balance", "disturbance=none", "total_steps=64",
+             "ppo.rollout_batch=64", "ppo.batch_size=32", "experiment.n_envs=2", "eval_episodes=0",
              "checkpoint_every=0", "eval_every=0", "progress=false", cwd=tmp_path)  # fmt: skip
     assert r.returncode == 0, r.stderr
     sweep = the_sweep(tmp_path, "train")

@@ -169,3 +169,17 @@ def test_descriptions_name_only_the_channels_the_plant_has() -> None:
         assert len([k for k in d.describe() if k.startswith(("angle", "rate"))]) == 2
         d.bind(make_plant("cartpole"), 1)
         assert keys <= set(d.describe())
+
+
+def test_the_push_has_one_default_per_plant() -> None:
+    from hppo.disturbances.scenarios import IMPULSE_MAGNITUDE
+
+    d = make_disturbance("impulse")
+    assert d.describe()["magnitude"] is None  # unbound: not known yet
+    for name in ("cartpole", "acrobot"):
+        d.bind(make_plant(name), 1)
+        w = d.force(np.array([5.05]))
+        assert w is not None and w[0, 0] == IMPULSE_MAGNITUDE[name] == d.describe()["magnitude"]
+    given = make_disturbance("impulse", magnitude=1.5)
+    given.bind(make_plant("acrobot"), 1)
+    assert given.describe()["magnitude"] == 1.5

@@ -20,8 +20,8 @@ from hppo.experiments.compare_outputs import (
     convergence_rules,
     representative,
 )
-from hppo.experiments.simulate import EvalResult
 from hppo.experiments.convergence import convergence_summary
+from hppo.experiments.simulate import EvalResult
 from hppo.reports.figures import plot_learning_curves
 from hppo.reports.paper_tables import build_table
 
