@@ -186,7 +186,10 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: up from hanging and holds (smaller levels are rarely entered).  The cart–pole
 #: ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from hanging
 #: and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
-#: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.
+#: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
+#: also holds the level's boundary under parameter mismatch and sensor noise (with
+#: and without the estimator) is what ``hppo linearize`` samples and reports
+#: (:mod:`hppo.experiments.handover`).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 8.0,
