@@ -378,7 +378,8 @@ def plot_noise(
     ``table``: one row per episode with ``controller``, ``estimator``,
     ``angle_std_rad`` and ``success``.  Left panel: through the estimator
     ``estimated``; right: the raw measurements (every other estimator value).
-    One colour per controller in both; log x axis.
+    One colour and marker per controller in both; log x axis, each controller's
+    points shifted by a few percent so equal rates stay visible.
     """
     from hppo.reports.stats import wilson
 
@@ -387,15 +388,19 @@ def plot_noise(
     axes.append(fig.add_subplot(1, 2, 2, sharey=axes[0], sharex=axes[0]))
     cycle = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     names = list(dict.fromkeys(str(c) for c in table["controller"]))
+    markers = "osD^vP*X"
     for (name, est), g in table.groupby(["controller", "estimator"], sort=False):
+        i = names.index(str(name))
+        shift = 10 ** (0.025 * (i - (len(names) - 1) / 2))
         s = g.groupby("angle_std_rad")["success"].agg(["sum", "count"]).sort_index()
         ci = np.array([wilson(int(k), int(n)) for k, n in zip(s["sum"], s["count"])])
         rate = (s["sum"] / s["count"]).to_numpy(dtype=float)
         ax = axes[0 if est == estimated else 1]
-        ax.errorbar(s.index.to_numpy(dtype=float), rate,
+        ax.errorbar(s.index.to_numpy(dtype=float) * shift, rate,
                     yerr=np.vstack([rate - ci[:, 0], ci[:, 1] - rate]),
-                    color=cycle[names.index(str(name)) % len(cycle)], marker="o", ms=4,
-                    capsize=3, label=(labels or {}).get(str(name), str(name)))  # fmt: skip
+                    color=cycle[i % len(cycle)], marker=markers[i % len(markers)], ms=5,
+                    capsize=2, alpha=0.85,
+                    label=(labels or {}).get(str(name), str(name)))  # fmt: skip
     for ax, what in zip(axes, (f"through the estimator ({estimated})", "raw measurements")):
         ax.set_xscale("log")
         ax.set_xlabel("angle noise std [rad]")
