@@ -11,6 +11,7 @@ ends with one line ``hppo <command>: error: ...`` and exit status 2.
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -152,6 +153,9 @@ def run_hydra(cmd: str, args: list[str]) -> int:
             if multirun:
                 write_job_error(run_dir, e)
             raise
+        by = result.get("interrupted_by") if isinstance(result, dict) else None
+        if by is not None:  # the shell's convention: 128 + the signal's number
+            status["code"] = 128 + int(getattr(signal, str(by), signal.SIGINT))
         if metric is None:
             return result
         try:  # the float an Optuna sweeper optimises

@@ -16,8 +16,10 @@ the run folder::
 ``total_steps`` is the *total* step budget: a resumed run trains
 ``total_steps - steps already done`` more.  SB3 collects whole rollouts
 (``ppo.rollout_batch`` steps), so a run ends at the first rollout boundary at
-or past the budget.  Ctrl-C saves a checkpoint in
-``checkpoints/`` (and the model files) and returns with ``interrupted: true``;
+or past the budget.  Ctrl-C or SIGTERM (what SLURM, submitit and ``timeout``
+send) saves a checkpoint in ``checkpoints/`` (and the model files) and returns
+with ``interrupted: true`` and ``interrupted_by`` (``SIGINT`` / ``SIGTERM``);
+``hppo train`` then exits with 128 + the signal's number (130, 143), and
 ``resume=<this run folder>`` carries on.
 """
 
@@ -27,6 +29,8 @@ import dataclasses
 import json
 import logging
 import math
+import signal
+import threading
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -319,27 +323,42 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
     return cbs
 
 
-def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path) -> tuple[float, bool]:
-    """Train ``steps`` more steps; Ctrl-C saves a checkpoint.  Returns (wall time, interrupted)."""
-    interrupted = False
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during training (what SLURM, submitit and ``timeout`` send): handled as Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path) -> tuple[float, str | None]:
+    """Train ``steps`` more steps; Ctrl-C or SIGTERM saves a checkpoint.
+
+    Returns the wall time and what interrupted training (``"SIGINT"``, ``"SIGTERM"``) or None.
+    """
+    interrupted = None
     t0 = time.perf_counter()
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         if steps > 0:
             model.learn(steps, callback=CallbackList(cbs.all()), tb_log_name="ppo",
                         reset_num_timesteps=False)  # fmt: skip
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as e:
+        interrupted = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
         ck = cbs.checkpoints.save()
-        log.warning("interrupted at %d steps; checkpoint %s; resume=%s to continue",
-                    model.num_timesteps, ck, run_dir)  # fmt: skip
+        log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
+                    interrupted, model.num_timesteps, ck, run_dir)  # fmt: skip
     finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
         cbs.episodes._on_training_end()  # closes the CSV and the bar, also after Ctrl-C
     return time.perf_counter() - t0, interrupted
 
 
 def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wall: float,
              cbs: TrainCallbacks, last_eval: dict[str, float],
-             interrupted: bool) -> dict[str, Any]:  # fmt: skip
+             interrupted: str | None) -> dict[str, Any]:  # fmt: skip
     """What ``train_summary.json`` holds (see :func:`run_train`)."""
     plant, spec = factory.plant, factory.spec
     max_steps = spec.max_steps(plant.dt)
@@ -355,7 +374,8 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
         "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
         "last_eval": last_eval, "stopped_early": cbs.stopped,
         "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
-        "interrupted": interrupted, "checkpoint": str(ck) if interrupted else None,
+        "interrupted": interrupted is not None, "interrupted_by": interrupted,
+        "checkpoint": str(ck) if interrupted else None,
         "stop_rule": _stop_rule(factory.cfg),
         "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
         "best": str(run_dir / "best"),
@@ -376,8 +396,8 @@ def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
     """What ``hppo train`` prints at its end."""
     run_dir, steps, wall = result["run_dir"], result["num_timesteps"], result["wall_time"]
     if result["interrupted"]:
-        print(f"hppo train: interrupted at {steps} steps; checkpoint saved. "
-              f"Continue with resume={run_dir}")  # fmt: skip
+        print(f"hppo train: interrupted ({result['interrupted_by']}) at {steps} steps; "
+              f"checkpoint saved. Continue with resume={run_dir}")  # fmt: skip
         return
     print(
         f"trained {steps_done} steps ({steps} in all) in {wall:.1f} s, "
@@ -447,7 +467,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
     wall, interrupted = _learn(model, cbs, remaining, run_dir)
     save_model(run_dir, model, meta)
-    last_eval = cbs.final_evaluation(trained=not interrupted and remaining > 0)
+    last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0
     result = _summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, interrupted)
     (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))

@@ -73,3 +73,31 @@ def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: s
     assert len(lines) == 1, r.stderr
     assert pattern in lines[0]
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(("sig", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
+def test_a_signal_during_training_checkpoints_and_says_so(
+    tmp_path: Path, sig: str, code: int
+) -> None:
+    """SIGTERM (SLURM, submitit, `timeout`) is handled like Ctrl-C: checkpoint, summary, exit."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "hppo.cli.main", "train", "plant=cartpole", "task=balance",
+           "disturbance=none", "estimator=none", "controller=ppo", "total_steps=10000000",
+           "eval_every=0", "eval_episodes=0", "checkpoint_every=0", "progress=false",
+           f"hydra.run.dir={run}"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    curve = run / "learning_curve.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not curve.is_file() or curve.stat().st_size < 200):
+        time.sleep(0.2)  # wait until training runs (episodes in the curve)
+    proc.send_signal(getattr(signal, sig))
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err[-2000:]
+    summary = json.loads((run / "train_summary.json").read_text())
+    assert summary["interrupted"] and summary["interrupted_by"] == sig
+    assert (Path(summary["checkpoint"]) / "model.zip").is_file() and (run / "model.zip").is_file()
+    assert f"interrupted ({sig})" in out and f"resume={run}" in out
