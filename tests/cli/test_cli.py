@@ -88,14 +88,25 @@ def test_a_signal_during_training_checkpoints_and_says_so(
            "disturbance=none", "estimator=none", "controller=ppo", "total_steps=10000000",
            "eval_every=0", "eval_episodes=0", "checkpoint_every=0", "progress=false",
            f"hydra.run.dir={run}"]  # fmt: skip
+
+    # a background job's children start with SIGINT ignored (then Python installs no
+    # KeyboardInterrupt handler); give the child the default, as a terminal's Ctrl-C finds it
+    def default_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
-    curve = run / "learning_curve.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not curve.is_file() or curve.stat().st_size < 200):
-        time.sleep(0.2)  # wait until training runs (episodes in the curve)
-    proc.send_signal(getattr(signal, sig))
-    out, err = proc.communicate(timeout=120)
+                            text=True, preexec_fn=default_sigint)  # fmt: skip
+    try:
+        curve = run / "learning_curve.csv"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not curve.is_file() or curve.stat().st_size < 200):
+            time.sleep(0.2)  # wait until training runs (episodes in the curve)
+        proc.send_signal(getattr(signal, sig))
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == code, err[-2000:]
     summary = json.loads((run / "train_summary.json").read_text())
     assert summary["interrupted"] and summary["interrupted_by"] == sig
