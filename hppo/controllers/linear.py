@@ -111,8 +111,3 @@ def kalman_design(
     M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
     poles = np.asarray(np.linalg.eigvals((np.eye(n) - M @ C) @ A), dtype=np.complex128)
     return M, P, poles  # type: ignore[return-value]
-
-
-def c2d_noise(A: FloatArray, G: FloatArray, dt: float) -> FloatArray:
-    """``G`` of a disturbance ``w`` held over each period (zero-order hold), like an input."""
-    return c2d(A, G, dt)[1]

@@ -178,7 +178,8 @@ class SensorNoise(Disturbance):
         velocity_std: float | None = None,
     ) -> None:
         super().__init__()
-        sensor_stds(level, 1.0)  # a known level
+        levels = list(SENSOR_LEVELS)
+        require(level in levels, f"sensor_noise.level must be one of {levels}, got {level!r}")
         require(np.isfinite(scale) and scale >= 0, f"sensor_noise.scale must be >= 0, got {scale}")
         given = dict(zip(self._KINDS, (angle_std, rate_std, position_std, velocity_std)))
         for k, v in given.items():

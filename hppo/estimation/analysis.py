@@ -44,7 +44,7 @@ def estimator_report(plant: Plant[Any], kf: KalmanFilter,
     A, B = plant.linearize("upright")
     Ad, Bd = c2d(A, B, plant.dt)
     C = np.eye(plant.n_state)[kf.channels]
-    est = np.linalg.eigvals((np.eye(plant.n_state) - kf.M @ C) @ Ad)
+    est = kf.poles
     out: dict[str, Any] = {
         **kf.describe(),
         "measured_channels": [plant.state_names[i] for i in kf.channels],

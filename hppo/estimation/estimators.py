@@ -35,7 +35,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from hppo.controllers.linear import c2d, c2d_noise, kalman_design
+from hppo.controllers.linear import c2d, kalman_design
+from hppo.plants import kernels
 from hppo.plants.base import Plant, wrap_angle
 from hppo.types import FloatArray
 from hppo.validation import require
@@ -124,6 +125,7 @@ class KalmanFilter(Estimator):
         self.P = np.zeros((4, 4))
         self.poles = np.zeros(4, dtype=complex)
         self._angles = np.zeros(0, dtype=bool)
+        self._args: tuple[Any, ...] = ()
 
     def design(self, plant: Plant[Any], sensor_std: FloatArray) -> None:
         """The gain for ``plant``'s linearisation at upright and the sensor's noise."""
@@ -137,7 +139,7 @@ class KalmanFilter(Estimator):
         Ad, _ = c2d(A, B, plant.dt)
         G = np.zeros((n, len(rates)))
         G[rates, np.arange(len(rates))] = 1.0
-        Gd = c2d_noise(A, G, plant.dt)
+        Gd = c2d(A, G, plant.dt)[1]  # the noise held over each period, like the input
         C = np.eye(n)[self.channels]
         std = np.maximum(np.asarray(sensor_std, dtype=np.float64)[self.channels], STD_FLOOR)
         self.sensor_std = np.asarray(sensor_std, dtype=np.float64).copy()
@@ -148,6 +150,7 @@ class KalmanFilter(Estimator):
     def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
         super().bind(plant, n, sensor_std)
         self.design(plant, sensor_std)
+        self._args = plant.step_args(n).plain()  # the predictor's step over every row, kept
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
         x = np.zeros((len(np.atleast_1d(rows)), 4))
@@ -158,7 +161,10 @@ class KalmanFilter(Estimator):
         plant = self.plant
         assert plant is not None, "bind() first"
         with np.errstate(all="ignore"):
-            prior = plant.step(self.x_hat[rows], np.asarray(u, dtype=np.float64).reshape(-1, 1))
+            x = np.ascontiguousarray(self.x_hat[rows])
+            u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(len(x)))
+            prior = kernels.step(x, u, self._args if len(x) == self.n else
+                                 plant.step_args(len(x)).plain())  # fmt: skip
             nu = np.asarray(y)[:, self.channels] - prior[:, self.channels]
             nu[:, self._angles] = wrap_angle(nu[:, self._angles])
             post = prior + nu @ self.M.T

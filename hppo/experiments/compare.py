@@ -47,7 +47,13 @@ from hppo.experiments import builders, paper
 from hppo.experiments.compare_outputs import write_compare_outputs
 from hppo.experiments.convergence import run_convergence
 from hppo.experiments.metrics import episode_metrics
-from hppo.experiments.model_cache import Models, compose, hybrid_overrides, train_models
+from hppo.experiments.model_cache import (
+    Models,
+    compose,
+    evaluated_model,
+    hybrid_overrides,
+    train_models,
+)
 from hppo.experiments.noise_sweep import noise_sweep
 from hppo.experiments.runs import command_line
 from hppo.experiments.simulate import EvalResult, simulate
@@ -75,14 +81,6 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
     return compose("evaluate", ov + list(extra or []))
 
 
-def _model(models: Models, plant: str, name: str, seed: int) -> Path | None:
-    """The model a learner is evaluated with: its run's best evaluated policy if kept."""
-    model = models.get((plant, name, "main", seed))
-    if model is not None and (model / "best" / "model.zip").is_file():
-        return model / "best"
-    return model
-
-
 #: one evaluation job: a plant and a controller, every scenario and seed
 Cell = tuple[str, str]
 #: what a job returns: per-episode rows, seed 0's records, and what ran (describe())
@@ -98,7 +96,7 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
     for scenario in cfg.scenarios:
         ecfg = cell_config(cfg, plant, name, str(scenario))
         for seed in range(seeds):
-            model = _model(models, plant, name, seed)
+            model = evaluated_model(models, plant, name, seed)
             ecfg.model = None if model is None else str(model)
             p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
             # seed 0's record feeds the figures: every episode's states, to pick a
@@ -237,7 +235,7 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     noise = {}
     if int(cfg.noise_episodes) > 0:
         print("sensor-noise sweep ...", flush=True)
-        noise = {p: noise_sweep(cfg, p, models, int(cfg.noise_episodes), _model) for p in plants}
+        noise = {p: noise_sweep(cfg, p, models, int(cfg.noise_episodes)) for p in plants}
     protocols = {p: OmegaConf.to_container(cfg.compare[p]) for p in plants}
     tables = write_compare_outputs(
         run_dir, plants, episodes, convergence_table(models), records, models, ran,

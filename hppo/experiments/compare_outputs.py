@@ -210,7 +210,7 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
             gif = write_gif(frames, out / f"{plant}_hybrid_swingup.gif")
             if gif is not None:
                 written.append(gif)
-                ran["gif"] = f"{plant}_hybrid_swingup.gif: the hybrid's {label}"
+                ran["gif"] = f"the hybrid's {label}"  # what the report says the GIF shows
     return [Path(p).name for p in written]
 
 
@@ -289,7 +289,7 @@ def write_compare_outputs(
             names.append(noise_figure(noise[plant], run_dir / f"{plant}_noise.png", estimator).name)
         report.append(f"\n## Figures: {plant}\n")
         if "gif" in ran[plant]:
-            report.append(f"The GIF shows {ran[plant]['gif'].split(': ', 1)[1]}.\n")
+            report.append(f"The GIF shows {ran[plant]['gif']}.\n")
         report += [f"![{f}]({f})\n" for f in names]
     if noise:
         write_csv(pd.concat(noise.values(), ignore_index=True), run_dir / "noise.csv")

@@ -53,9 +53,11 @@ def hybrid_overrides(cfg: DictConfig) -> list[str]:
 
 def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: int) -> DictConfig:
     """The ``hppo train`` config of one (plant, learner, protocol, seed)."""
-    budget = proto.total_steps if proto.ppo_total_steps is None else proto.ppo_total_steps
-    stop = [] if proto.stop_at is None or not proto.eval_every else [
-        "stop_metric=eval/success_rate", f"stop_at={proto.stop_at}"]  # fmt: skip
+    ppo_budget = learner == "ppo" and proto.ppo_total_steps is not None
+    steps = proto.ppo_total_steps if ppo_budget else proto.total_steps
+    stops = proto.stop_at is not None and bool(proto.eval_every)
+    stop = ["stop_metric=eval/success_rate", f"stop_at={proto.stop_at}"] if stops else [
+        "stop_metric=null", "stop_at=null"]  # fmt: skip
     ov = [
         f"plant={plant}",
         f"plant.preset={proto.preset}",
@@ -64,7 +66,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
         f"controller={learner}",
         f"ppo={proto.ppo}",
         f"seed={seed}",
-        f"total_steps={proto.total_steps if learner == 'hybrid' else budget}",
+        f"total_steps={steps}",
         f"action_repeat={proto.action_repeat}",
         f"experiment.n_envs={proto.n_envs}",
         f"estimator={proto.estimator or cfg.estimator}",
@@ -74,7 +76,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
         f"eval_scenarios={json.dumps(list(proto.eval_scenarios))}",
         f"disturbance={proto.disturbance}",
         "progress=false",
-        *(stop or ["stop_metric=null", "stop_at=null"]),
+        *stop,
     ]
     if learner == "hybrid":
         ov += hybrid_overrides(cfg)
@@ -161,3 +163,11 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
     else:
         print("all models found in the cache (retrain=true to train again)", flush=True)
     return found
+
+
+def evaluated_model(models: Models, plant: str, name: str, seed: int) -> Path | None:
+    """The model a learner is evaluated with: its run's best evaluated policy if kept."""
+    model = models.get((plant, name, "main", seed))
+    if model is not None and (model / "best" / "model.zip").is_file():
+        return model / "best"
+    return model

@@ -11,33 +11,27 @@ sees the raw measurements).  Each point is ``episodes`` batched episodes.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 from omegaconf import DictConfig
 
 from hppo.experiments import builders, paper
-from hppo.experiments.model_cache import Models
+from hppo.experiments.model_cache import Models, evaluated_model
 from hppo.experiments.simulate import simulate
 
 
-def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
-                model_of: Any) -> pd.DataFrame:  # fmt: skip
-    """One row per (controller, estimator, scale, episode): the angle noise and success.
-
-    ``model_of(models, plant, name, seed)`` gives a learner's model folder
-    (compare's choice of the best model).
-    """
+def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int) -> pd.DataFrame:
+    """One row per (controller, estimator, scale, episode): the angle noise and success."""
     from hppo.experiments.compare import cell_config
 
     rows = []
     for name in paper.CONTROLLERS:
+        model = evaluated_model(models, plant, name, 0)
         for estimator in dict.fromkeys((str(cfg.estimator), "none")):
             for scale in cfg.noise_scales:
                 ecfg = cell_config(cfg, plant, name, "sensor_noise",
                                    [f"disturbance.scale={float(scale)}",
                                     f"estimator={estimator}"])  # fmt: skip
-                model = model_of(models, plant, name, 0)
                 ecfg.model = None if model is None else str(model)
                 p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
                 res = simulate(p, spec, dist, ctrl, episodes=episodes, seed=0, record=0,

@@ -376,6 +376,7 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
         "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
         "interrupted": interrupted is not None, "interrupted_by": interrupted,
         "checkpoint": str(ck) if interrupted else None,
+        "best_eval": {} if cbs.evaluation is None else cbs.evaluation.best_eval,
         "stop_rule": _stop_rule(factory.cfg),
         "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
         "best": str(run_dir / "best"),
@@ -419,11 +420,10 @@ def _print_outcome(result: dict[str, Any], steps_done: int) -> None:
 
 def _verdict(result: dict[str, Any]) -> str:
     """One line: did the best evaluated model meet the stop bar, with the rates measured."""
-    evals, stop = result["evaluations"], result.get("stop_rule")
-    if not evals:
+    best, stop = result["best_eval"], result.get("stop_rule")
+    if not best:
         return ""
     key = "eval/success_rate"
-    best = max(evals, key=lambda e: (e[key], e["eval/mean_return"]))
     parts = [f"{k.split('/')[1]} {v:.2f}" for k, v in best.items()
              if k.startswith("eval/") and k.endswith("/success_rate") and k != key]  # fmt: skip
     rates = f"success {best[key]:.2f}" + (f" ({', '.join(parts)})" if parts else "")

@@ -353,6 +353,8 @@ class EvalCallback(EventCallback):
         The latest evaluation.
     history : list of dict
         Every evaluation with its ``env_steps``.
+    best_eval : dict
+        The best of them (by success rate, then mean return), with its ``env_steps``.
     """
 
     def __init__(
@@ -369,6 +371,7 @@ class EvalCallback(EventCallback):
         if callback_on_new_best is not None:
             callback_on_new_best.parent = self
         self.best: tuple[float, float] | None = None
+        self.best_eval: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.history: list[dict[str, float]] = []
         self._next = 0
@@ -400,6 +403,7 @@ class EvalCallback(EventCallback):
         if self.best is not None and score <= self.best:
             return True
         self.best = score
+        self.best_eval = self.history[-1]
         return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
 
 

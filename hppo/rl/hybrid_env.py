@@ -9,7 +9,7 @@ every row carries a *mode*, kept by the same
 evaluation time:
 
 1. When an observation :math:`o_k` is produced (reset or step), the switch
-   rule updates the row's mode from the state measured in :math:`o_k`
+   rule updates the row's mode from the state in :math:`o_k` (measured, or the estimator's)
    (``ModeTracker.update(plant.state_from_obs(o_k))``, rows reset at an
    episode start).  The balancer's action for :math:`o_k` is computed then
    (``balancer.predict``, batched over all rows).

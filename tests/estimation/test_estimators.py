@@ -6,7 +6,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from hppo.controllers.linear import c2d, c2d_noise, kalman_design
+from hppo.controllers.linear import c2d, kalman_design
 from hppo.disturbances import make_disturbance
 from hppo.disturbances.scenarios import default_sensor_std, sensor_stds
 from hppo.envs.tasks import TaskSpec
@@ -53,7 +53,7 @@ def test_current_gain_is_python_controls_predictor_gain_mapped_back() -> None:
     plant = make_plant("acrobot")
     A, B = plant.linearize("upright")
     Ad, _ = c2d(A, B, plant.dt)
-    G = c2d_noise(A, np.eye(4)[:, [2, 3]], plant.dt)
+    G = c2d(A, np.eye(4)[:, [2, 3]], plant.dt)[1]
     C = np.eye(4)[[0, 1]]
     Q, R = np.eye(2), np.diag([1e-6, 1e-6])
     M, _, poles = kalman_design(Ad, G, C, Q, R)
