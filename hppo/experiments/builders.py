@@ -149,7 +149,12 @@ def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous")
 
 
 def load_controller(
-    plant: Plant[Any], task_spec: TaskSpec, controller_cfg: Any, model_path: str | Path
+    plant: Plant[Any],
+    task_spec: TaskSpec,
+    controller_cfg: Any,
+    model_path: str | Path,
+    *,
+    trust_model: bool = False,
 ) -> Controller:
     """A trained PPO (``name: ppo``) or the hybrid (``name: hybrid``) from a model folder.
 
@@ -163,7 +168,10 @@ def load_controller(
         ``{"name": "ppo"}`` or ``{"name": "hybrid", "balancer": {...}, "switch": {...}}``
         (shapes of ``BalancerConfig`` and ``SwitchConfig``).
     model_path : path
-        ``model.zip`` or a folder containing it (a train run folder or a checkpoint).
+        A model folder (a train run folder, its ``best/``, a checkpoint) or a file in it.
+    trust_model : bool
+        Also load a legacy folder (SB3 ``model.zip`` / ``vecnormalize.pkl``), which
+        runs code stored in its pickles: only for files you trust.
 
     Returns
     -------
@@ -172,10 +180,12 @@ def load_controller(
     Raises
     ------
     ConfigError
-        No model there, or one that does not fit the plant / action space.
+        No model there, one that cannot be loaded safely (damaged, inconsistent, or
+        legacy without ``trust_model``), or one that does not fit the plant / action space.
     """
     from hppo.controllers.switching import SwitchedController
-    from hppo.rl.policy import ModelMismatch, PPOController, check_fits, model_folder, read_meta
+    from hppo.rl.model_io import ModelFileError, model_folder, read_meta
+    from hppo.rl.policy import ModelMismatch, PPOController, check_fits
 
     cfg = _plain(controller_cfg)
     name = cfg.get("name")
@@ -186,9 +196,9 @@ def load_controller(
     try:
         folder = model_folder(model_path)
         check_fits(read_meta(folder), plant, task_spec, str(folder))
-    except (FileNotFoundError, ModelMismatch) as e:
+        ppo = PPOController.from_folder(plant, folder, trust_model=trust_model)
+    except (ModelFileError, ModelMismatch) as e:
         raise ConfigError(f"controller {name}: {e}") from None
-    ppo = PPOController.from_folder(plant, folder)
     if name == "ppo":
         return ppo
     from hppo.experiments.schemas import BalancerConfig, SwitchConfig
@@ -222,9 +232,11 @@ def build_evaluation(
         model = cfg.get("model") or cfg.controller.get("model")
         if model is None:
             raise ConfigError(
-                f"controller {name} needs a trained model: model=<path to .zip or run folder>"
+                f"controller {name} needs a trained model: model=<run folder, its best/ or a "
+                "checkpoint>"
             )
-        controller = load_controller(plant, spec, cfg.controller, Path(str(model)))
+        controller = load_controller(plant, spec, cfg.controller, Path(str(model)),
+                                     trust_model=bool(cfg.get("trust_model")))  # fmt: skip
     else:
         controller = build_controller(plant, cfg.controller, action=spec.action)
     kinds = getattr(controller, "action_kinds", None)

@@ -49,6 +49,9 @@ class EvaluateConfig:
     seed: int = 0
     episodes: Optional[int] = None  #: default: experiment.episodes
     model: Optional[str] = None  #: shortcut for controller.model
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl, written before hppo's
+    #: own format): runs code stored in the model's pickles; only for files you trust
+    trust_model: bool = False
     plots: bool = True
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
 
@@ -71,6 +74,9 @@ class TrainConfig:
     #: model is kept on that mix.  Empty: under the training disturbance.
     eval_scenarios: list[str] = field(default_factory=list)
     resume: Optional[str] = None  #: an earlier train run folder
+    #: resume from a pickled model (SB3 model.zip / vecnormalize.pkl, written before hppo's
+    #: own format): runs code stored in the model's pickles; only for files you trust
+    trust_model: bool = False
     shaping: bool = True  #: hybrid: reward hand-overs the balancer then holds
     shaping_bonus: Optional[float] = None  #: hybrid, reward units (HybridVecEnv's default)
     shaping_lookahead: Optional[float] = None  #: hybrid, [s] (HybridVecEnv's default)

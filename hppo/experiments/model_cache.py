@@ -3,7 +3,10 @@
 :func:`train_config` composes the ``hppo train`` config of one (plant,
 learner, protocol, seed) from the compare config; :func:`train_models`
 trains what the cache lacks (in worker processes) and returns every model
-folder.  A folder enters the cache only once training completed.
+folder.  A folder enters the cache only once training completed.  A cached
+folder without hppo's own model format (``policy.pt``; one written by an
+earlier hppo holds a pickled ``model.zip``, which ``hppo compare`` does not
+load) is trained again.
 """
 
 from __future__ import annotations
@@ -140,6 +143,8 @@ def _run_jobs(todo: list[tuple[str, str]], workers: int) -> None:
 
 def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
     """Train (or reuse) every model; returns {(plant, learner, protocol, seed): folder}."""
+    from hppo.rl.model_io import MODEL_FILE
+
     cache = Path(str(cfg.model_cache))
     todo: list[tuple[str, str]] = []
     found: Models = {}
@@ -153,7 +158,7 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
                     tcfg = train_config(cfg, plant, learner, proto, seed)
                     folder = cache / plant / f"{learner}-{proto_name}-s{seed}-{cache_key(tcfg)}"
                     found[(plant, learner, proto_name, seed)] = folder
-                    if cfg.retrain or not (folder / "model.zip").is_file():
+                    if cfg.retrain or not (folder / MODEL_FILE).is_file():
                         if folder.exists():
                             shutil.rmtree(folder)
                         folder.parent.mkdir(parents=True, exist_ok=True)
@@ -167,7 +172,9 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
 
 def evaluated_model(models: Models, plant: str, name: str, seed: int) -> Path | None:
     """The model a learner is evaluated with: its run's best evaluated policy if kept."""
+    from hppo.rl.model_io import MODEL_FILE
+
     model = models.get((plant, name, "main", seed))
-    if model is not None and (model / "best" / "model.zip").is_file():
+    if model is not None and (model / "best" / MODEL_FILE).is_file():
         return model / "best"
     return model

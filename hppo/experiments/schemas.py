@@ -239,7 +239,7 @@ class EnergyConfig(ControllerConfig):
 @dataclass
 class PPOControllerConfig(ControllerConfig):
     name: str = "ppo"
-    model: Optional[str] = None  #: path of a trained model (.zip) or its run folder
+    model: Optional[str] = None  #: a model folder (run, best/, checkpoint) or a file in it
 
 
 @dataclass

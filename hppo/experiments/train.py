@@ -7,7 +7,7 @@
 in VecMonitor (raw returns) and VecNormalize, trains SB3 PPO and writes into
 the run folder::
 
-    model.zip  vecnormalize.pkl  model_meta.json     the trained model (load_controller)
+    policy.pt  normalization.npz  model_meta.json    the trained model (hppo.rl.model_io)
     learning_curve.csv                               one row per finished training episode
     tensorboard/                                     train/..., eval/..., SB3's rollout/...
     checkpoints/step_<N>/                            loadable model folders; resume= reads them
@@ -75,11 +75,18 @@ from hppo.rl.callbacks import (
     checkpoint_dir,
     copy_curve,
     latest_checkpoint,
-    save_model,
 )
 from hppo.rl.hybrid_env import HybridVecEnv
-from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
-from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo, one_torch_thread
+from hppo.rl.model_io import (
+    MODEL_FILE,
+    ModelFileError,
+    is_model_folder,
+    load_for_training,
+    read_meta,
+    save_model,
+)
+from hppo.rl.policy import check_fits
+from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 
 log = logging.getLogger(__name__)
 
@@ -228,15 +235,16 @@ def _scenario(name: str) -> Disturbance:
 def _resume_source(resume: str | Path) -> Path:
     """The model folder to resume from: the run's latest checkpoint or final model."""
     run = Path(resume).expanduser()
-    cands = [
-        p for p in (latest_checkpoint(run), run) if p is not None and (p / MODEL_FILE).is_file()
-    ]
+    cands = [p for p in (latest_checkpoint(run), run) if p is not None and is_model_folder(p)]
     if not cands:
         raise ConfigError(
-            f"resume={str(resume)!r}: no checkpoints/step_*/model.zip nor model.zip there; "
-            "give the run folder of an earlier `hppo train`"
+            f"resume={str(resume)!r}: no model there nor in checkpoints/step_*/ "
+            f"({MODEL_FILE}); give the run folder of an earlier `hppo train`"
         )
-    return max(cands, key=lambda p: int(read_meta(p).get("num_timesteps", -1)))
+    try:
+        return max(cands, key=lambda p: int(read_meta(p).get("num_timesteps", -1)))
+    except ModelFileError as e:
+        raise ConfigError(f"resume={str(resume)!r}: {e}") from None
 
 
 # ------------------------------------------------------------------------------- train
@@ -283,10 +291,11 @@ def _build_model(
         return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
     src = _resume_source(str(resume))
     check_fits(read_meta(src), factory.plant, factory.spec, str(src))
-    norm = src / NORM_FILE
-    venv = VecNormalize.load(str(norm), monitored) if norm.is_file() else monitored
-    model: PPO = HppoPPO.load(src / MODEL_FILE, env=venv, device=settings.device,
-                              tensorboard_log=tb)  # fmt: skip
+    try:
+        model = load_for_training(src, monitored, device=settings.device, tensorboard_log=tb,
+                                  trust_model=bool(_get(cfg, "trust_model")))  # fmt: skip
+    except ModelFileError as e:
+        raise ConfigError(f"resume={str(resume)!r}: {e}") from None
     run_src = src.parent.parent if src.parent.name == "checkpoints" else src
     curve = "learning_curve.csv"
     start_episode = copy_curve(run_src / curve, run_dir / curve, model.num_timesteps)

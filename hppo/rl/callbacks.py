@@ -11,9 +11,9 @@
   best) and :class:`StopOnEvalMetric` (after each evaluation), as SB3's
   ``EvalCallback(callback_on_new_best=..., callback_after_eval=...)``.
 - :class:`StopAfterSeconds`: stop training after a wall time.
-- :class:`Checkpointer`: every ``every`` steps, ``checkpoints/step_<N>/``
-  with ``model.zip``, ``vecnormalize.pkl`` and ``model_meta.json`` (a
-  loadable model folder, and what ``resume=`` reads).
+- :class:`Checkpointer`: every ``every`` steps, ``checkpoints/step_<N>/``,
+  a model folder (:func:`hppo.rl.model_io.save_model`: ``policy.pt``,
+  ``normalization.npz``, ``model_meta.json``) and what ``resume=`` reads.
 
 Returns are the raw task returns from :class:`~stable_baselines3.common.vec_env.VecMonitor`
 (``info["episode"]``), never the normalised rewards PPO trains on.
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import math
 import time
 from collections import deque
@@ -44,6 +43,7 @@ from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants.base import Plant
+from hppo.rl.model_io import is_model_folder, save_model
 from hppo.rl.policy import PPOController
 
 CURVE_COLUMNS: tuple[str, ...] = (
@@ -520,22 +520,6 @@ class TrainCallbacks:
         return self.evaluation.last_eval
 
 
-def save_model(
-    folder: str | Path, model: Any, meta: dict[str, Any], num_timesteps: int | None = None
-) -> Path:
-    """Write ``model.zip``, ``vecnormalize.pkl`` (if any), ``model_meta.json`` into ``folder``."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    model.save(folder / "model.zip")
-    norm = model.get_vec_normalize_env()
-    if norm is not None:
-        norm.save(str(folder / "vecnormalize.pkl"))
-    meta = {**meta, "num_timesteps": int(model.num_timesteps if num_timesteps is None
-                                          else num_timesteps)}  # fmt: skip
-    (folder / "model_meta.json").write_text(json.dumps(meta, indent=2, default=str))
-    return folder
-
-
 class Checkpointer(BaseCallback):
     """Save a loadable model folder every ``every`` steps under ``folder/step_<N>``."""
 
@@ -579,5 +563,5 @@ def copy_curve(src: Path, dst: Path, max_steps: int) -> int:
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
     """The ``checkpoints/step_<N>`` folder with the most steps in a run folder, if any."""
-    ck = sorted((Path(run_dir) / "checkpoints").glob("step_*/model.zip"))
-    return ck[-1].parent if ck else None
+    ck = sorted(p for p in (Path(run_dir) / "checkpoints").glob("step_*") if is_model_folder(p))
+    return ck[-1] if ck else None

@@ -1,12 +1,9 @@
-"""A trained SB3 PPO as a :class:`~hppo.controllers.base.Controller`, and loading it.
+"""A trained PPO policy as a :class:`~hppo.controllers.base.Controller`.
 
-A saved model is a folder with
-
-- ``model.zip``: the SB3 PPO (``PPO.save``);
-- ``vecnormalize.pkl``: its VecNormalize observation statistics (if used);
-- ``model_meta.json``: what it was trained on (plant name, preset and
-  ``plant.describe()``, task, action space, observation size, hppo version,
-  controller, PPO settings, the config, steps).
+:meth:`PPOController.from_folder` loads a saved model folder through
+:func:`hppo.rl.model_io.load_policy` (``policy.pt``, ``normalization.npz``,
+``model_meta.json``, read without unpickling anything; a legacy SB3
+``model.zip`` only with ``trust_model=True``).
 
 :func:`check_fits` refuses a model that does not fit the plant, the action
 space or the observation size it is asked to drive, with a
@@ -19,49 +16,22 @@ another, is a robustness test.
 
 from __future__ import annotations
 
-import json
-import pickle
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from stable_baselines3 import PPO
+from gymnasium import spaces
 
 from hppo.controllers.base import Controller
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.tasks import TaskSpec
 from hppo.plants.base import Plant
+from hppo.rl.model_io import load_policy
 from hppo.types import FloatArray
-
-MODEL_FILE = "model.zip"
-NORM_FILE = "vecnormalize.pkl"
-META_FILE = "model_meta.json"
 
 
 class ModelMismatch(ValueError):
     """A trained model cannot drive the plant or action space it is asked to."""
-
-
-def model_folder(model_path: str | Path) -> Path:
-    """The folder holding ``model.zip`` for a path to the .zip or to a run folder."""
-    p = Path(model_path).expanduser()
-    if p.is_file() and p.suffix == ".zip":
-        return p.parent
-    if (p / MODEL_FILE).is_file():
-        return p
-    if p.with_suffix(".zip").is_file():
-        return p.parent
-    raise FileNotFoundError(
-        f"no trained model at {str(model_path)!r}: give the model.zip or a run folder containing "
-        f"{MODEL_FILE} (written by `hppo train`)"
-    )
-
-
-def read_meta(folder: str | Path) -> dict[str, Any]:
-    f = Path(folder) / META_FILE
-    if not f.is_file():
-        return {}
-    return json.loads(f.read_text())  # type: ignore[no-any-return]
 
 
 class PPOController(Controller):
@@ -78,9 +48,11 @@ class PPOController(Controller):
     Parameters
     ----------
     plant : Plant
-    model : PPO
+    model : SB3 policy or PPO
+        Anything with SB3's ``predict(obs, deterministic=...)``.
     obs_norm : VecNormalize-like, optional
-        Anything with ``normalize_obs(obs)``; None = no normalisation.
+        Anything with ``normalize_obs(obs)`` (a VecNormalize, a
+        :class:`~hppo.rl.model_io.Normalization`); None = no normalisation.
     action : {"continuous", "discrete"}
         The action space the model was trained with.
     meta : dict, optional
@@ -92,7 +64,7 @@ class PPOController(Controller):
     def __init__(
         self,
         plant: Plant[Any],
-        model: PPO,
+        model: Any,
         obs_norm: Any = None,
         action: str = "continuous",
         meta: dict[str, Any] | None = None,
@@ -115,18 +87,18 @@ class PPOController(Controller):
         self._count[rows] = 0
 
     @classmethod
-    def from_folder(cls, plant: Plant[Any], folder: str | Path) -> PPOController:
-        folder = model_folder(folder)
-        meta = read_meta(folder)
-        model = PPO.load(folder / MODEL_FILE, device="cpu")
-        norm = None
-        if (folder / NORM_FILE).is_file():
-            with (folder / NORM_FILE).open("rb") as f:
-                norm = pickle.load(f)  # VecNormalize without its venv
-        action = meta.get("action") or (
-            "discrete" if model.action_space.__class__.__name__ == "Discrete" else "continuous"
-        )
-        return cls(plant, model, norm, action, meta)
+    def from_folder(
+        cls, plant: Plant[Any], folder: str | Path, *, trust_model: bool = False
+    ) -> PPOController:
+        """The model saved in ``folder`` or a file in it (:func:`~hppo.rl.model_io.load_policy`).
+
+        Raises :class:`~hppo.rl.model_io.ModelFileError` for a folder that cannot be
+        loaded safely (a legacy one without ``trust_model``).
+        """
+        policy, norm, meta = load_policy(folder, trust_model=trust_model)
+        discrete = isinstance(policy.action_space, spaces.Discrete)
+        action = meta.get("action") or ("discrete" if discrete else "continuous")
+        return cls(plant, policy, norm, action, meta)
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         o = np.atleast_2d(np.asarray(obs, dtype=np.float32))

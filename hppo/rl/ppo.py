@@ -220,9 +220,10 @@ class HppoPPO(PPO):
       built for every minibatch (``Distribution.set_default_validate_args``);
       the rollouts, where a NaN policy would first show, keep validation.
 
-    Saved models are ordinary PPO zips (``PPO.load`` reads them).  (Its
-    speed against SB3's PPO, from an earlier session: ``benchmarks/README.md``,
-    "Measurement history".)
+    Its ``save`` still writes an ordinary PPO zip (``PPO.load`` reads it), but
+    hppo stores models with :func:`hppo.rl.model_io.save_model`, which pickles
+    nothing.  (Its speed against SB3's PPO, from an earlier session:
+    ``benchmarks/README.md``, "Measurement history".)
 
     ``update="compiled"`` (``ppo.update=compiled``) replaces SB3's update
     by :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in

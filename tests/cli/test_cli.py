@@ -110,5 +110,5 @@ def test_a_signal_during_training_checkpoints_and_says_so(
     assert proc.returncode == code, err[-2000:]
     summary = json.loads((run / "train_summary.json").read_text())
     assert summary["interrupted"] and summary["interrupted_by"] == sig
-    assert (Path(summary["checkpoint"]) / "model.zip").is_file() and (run / "model.zip").is_file()
+    assert (Path(summary["checkpoint"]) / "policy.pt").is_file() and (run / "policy.pt").is_file()
     assert f"interrupted ({sig})" in out and f"resume={run}" in out

@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from hppo.experiments.builders import build_plant, build_task
 from hppo.experiments.train import EnvFactory, run_train
+from hppo.rl.model_io import load_for_training
 
 
 def vecenv_episodes(venv: VecEnv, norm: VecNormalize, model: PPO, max_steps: int,
@@ -78,10 +79,12 @@ def test_evaluation_matches_the_vecenv_loop(case: str, make_cfg: Any, tmp_path: 
     run_train(cfg, tmp_path / "run")
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     factory.shaping = False  # the old evaluation env had no shaping bonus
-    episodes, seed = 12, 10_000
+    # one row per episode; the saved model is rebuilt on this env, so 16 divides its rollout (512)
+    episodes, seed = 16, 10_000
     venv = factory(episodes)
-    norm = VecNormalize.load(str(tmp_path / "run" / "vecnormalize.pkl"), VecMonitor(venv))
-    model = PPO.load(tmp_path / "run" / "model.zip", env=norm, device="cpu")
+    model = load_for_training(tmp_path / "run", VecMonitor(venv))
+    norm = model.get_vec_normalize_env()
+    assert norm is not None
     old = vecenv_episodes(venv, norm, model, factory.spec.max_steps(factory.plant.dt), seed)
     new = factory.evaluation(episodes, seed)(model)
     for k in ("eval/success_rate", "eval/mean_length", "eval/switch_rate"):

@@ -9,8 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
-from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecMonitor
 
 from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec
@@ -27,14 +26,16 @@ from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
 from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation
+from hppo.rl.model_io import load_for_training
 from hppo.rl.policy import PPOController
 
 
 def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:
     run, result = trained_run
-    for f in ("model.zip", "vecnormalize.pkl", "model_meta.json", "learning_curve.csv",
+    for f in ("policy.pt", "normalization.npz", "model_meta.json", "learning_curve.csv",
               "train_summary.json"):  # fmt: skip
         assert (run / f).is_file(), f
+    assert not (run / "model.zip").exists() and not (run / "vecnormalize.pkl").exists()
     assert any((run / "tensorboard").rglob("events.out.tfevents.*"))
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
         "step_0000000512",
@@ -45,6 +46,10 @@ def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> Non
         "cartpole", "gymnasium", "balance", "discrete", 5,
     )  # fmt: skip
     assert meta["num_timesteps"] == 1024 and meta["hppo_version"]
+    assert (meta["format"], meta["format_version"]) == ("hppo-model", 1)
+    assert meta["n_updates"] == 2 * 2 and meta["n_envs"] == 4  # rollouts x epochs
+    assert meta["policy"]["action_space"] == {"type": "Discrete", "n": 2, "start": 0}
+    assert meta["policy"]["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
     assert result["num_timesteps"] == 1024 and not result["interrupted"]
     assert set(result["last_eval"]) >= {"eval/success_rate", "eval/mean_return"}
 
@@ -73,23 +78,21 @@ def test_saved_model_reloads_with_same_deterministic_actions(
     run, result = trained_run
     plant = make_plant("cartpole", "gymnasium")
     spec = TaskSpec(name="balance", action="discrete")
-    ctrl = load_controller(plant, spec, {"name": "ppo"}, run / "model.zip")
+    ctrl = load_controller(plant, spec, {"name": "ppo"}, run / "policy.pt")
     assert isinstance(ctrl, PPOController)
     env = BatchedVecEnv(16, plant=plant, task=spec)
     env.seed(3)
     obs = env.reset()
-    model = PPO.load(run / "model.zip", device="cpu")
-    norm = VecNormalize.load(str(run / "vecnormalize.pkl"), env)
-    expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
-    assert np.array_equal(ctrl.predict_native(obs), expected)
+    native = ctrl.predict_native(obs)
     a, _ = ctrl.predict(obs)
     assert a.shape == (16, 1) and a.dtype == np.float32
-    assert np.array_equal(a[:, 0], np.where(expected == 1, 1.0, -1.0))
-    # the final evaluation of the run (4 episodes, seed 0 + 10000), repeated with the reloaded
-    # controller: the same numbers
+    assert np.array_equal(a[:, 0], np.where(native == 1, 1.0, -1.0))
+    # the final evaluation of the run (4 episodes, seed 0 + 10000) by the trained SB3 PPO,
+    # repeated with the reloaded controller: the same numbers (tests/rl/test_model_io.py
+    # compares the actions with the PPO's directly)
     evaluation = PolicyEvaluation(plant, spec, make_disturbance("none"), 4, seed=10_000)
     assert evaluation.run(ctrl) == result["last_eval"]
-    # a run folder works as well as the .zip
+    # a run folder works as well as a file in it
     again = load_controller(plant, spec, {"name": "ppo"}, run)
     assert np.array_equal(again.predict(obs)[0], a)  # type: ignore[union-attr]
 
@@ -137,7 +140,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(
     run = tmp_path / "interrupted"
     result = run_train(make_cfg(checkpoint_every=0, eval_episodes=0), run)
     assert result["interrupted"] and result["num_timesteps"] == 600
-    assert (Path(result["checkpoint"]) / "model.zip").is_file()
+    assert (Path(result["checkpoint"]) / "policy.pt").is_file()
     monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", original)
     again = run_train(make_cfg(resume=str(run), eval_episodes=0), tmp_path / "again")
     # SB3 trains whole rollouts (512 steps here): the first one that reaches the budget
@@ -265,7 +268,7 @@ def test_best_evaluated_model_is_kept(make_cfg: Any, tmp_path: Path) -> None:
     run = tmp_path / "run"
     res = run_train(make_cfg(total_steps=1536, eval_every=512, eval_episodes=3), run)
     best = run / "best"
-    assert (best / "model.zip").is_file() and (best / "vecnormalize.pkl").is_file()
+    assert (best / "policy.pt").is_file() and (best / "normalization.npz").is_file()
     meta = json.loads((best / "model_meta.json").read_text())
     # the kept model is the one with the best (success rate, mean return) seen
     assert meta["best_eval"]["eval/success_rate"] >= res["last_eval"]["eval/success_rate"]
@@ -300,7 +303,9 @@ def test_linear_schedule_decays_lr_and_clip_over_the_budget(make_cfg: Any, tmp_p
                         "clip_range": 0.3}, total_steps=1024, checkpoint_every=0,
                    eval_episodes=0)  # fmt: skip
     run_train(cfg, tmp_path / "lin")
-    model = PPO.load(tmp_path / "lin" / "model.zip")
+    spec = TaskSpec(name="balance", action="discrete")
+    env = VecMonitor(BatchedVecEnv(4, plant=make_plant("cartpole", "gymnasium"), task=spec))
+    model = load_for_training(tmp_path / "lin", env)  # rebuilt from the saved settings
     assert model.lr_schedule(1.0) == pytest.approx(1e-3)
     assert model.lr_schedule(0.25) == pytest.approx(2.5e-4)
     assert model.clip_range(0.5) == pytest.approx(0.15)
@@ -312,7 +317,8 @@ def test_a_missing_key_takes_the_schema_default(make_cfg: Any, tmp_path: Path) -
     cfg = make_cfg(total_steps=512, checkpoint_every=0, eval_episodes=0)
     del cfg.experiment["n_envs"]
     run_train(cfg, tmp_path / "d")
-    assert PPO.load(tmp_path / "d" / "model.zip").n_envs == ExperimentConfig.n_envs
+    meta = json.loads((tmp_path / "d" / "model_meta.json").read_text())
+    assert meta["n_envs"] == ExperimentConfig.n_envs
 
 
 def test_mixed_evaluation_keeps_best_on_every_scenario_and_says_a_verdict(
