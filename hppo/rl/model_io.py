@@ -211,7 +211,11 @@ def _lookup(table: dict[str, Any], name: Any, what: str) -> Any:
 
 
 def build_policy(desc: dict[str, Any]) -> ActorCriticPolicy:
-    """A fresh policy as :func:`describe_policy` described it (untrained weights)."""
+    """A policy as :func:`describe_policy` described it, to load saved weights into.
+
+    Its initial weights are torch's defaults, not SB3's orthogonal ones (half
+    the time of a load goes into those QR decompositions otherwise).
+    """
     cls = _lookup(POLICY_CLASSES, desc["class"], "policy class")
     return cls(  # type: ignore[no-any-return]
         space_from_json(desc["observation_space"]),
@@ -221,6 +225,7 @@ def build_policy(desc: dict[str, Any]) -> ActorCriticPolicy:
         activation_fn=_lookup(ACTIVATIONS, desc["activation"], "activation"),
         optimizer_class=_lookup(OPTIMIZERS, desc["optimizer"], "optimizer"),
         optimizer_kwargs=_scalars(desc["optimizer_kwargs"]),
+        ortho_init=False,
     )
 
 
