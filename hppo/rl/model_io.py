@@ -37,6 +37,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import pickle
+import re
+import struct
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -126,6 +128,7 @@ def _reason(e: BaseException) -> str:
     if lines[:1] and lines[0].startswith("Error(s) in loading state_dict"):
         lines = lines[1:2]  # torch's first mismatch names the tensor and both shapes
     text = " ".join(lines) or type(e).__name__
+    text = re.sub(r"^\[enforce fail at [^\]]*\]\s*\.?\s*", "", text)  # torch's C++ prefix
     text = text.split(". ")[0].rstrip(".")
     return text if len(text) <= 200 else text[:197] + "..."
 
@@ -407,16 +410,24 @@ def _checked_meta(folder: Path) -> dict[str, Any]:
     return meta
 
 
+#: what torch's weights-only unpickler raises for bytes that are no pickle it accepts
+_UNPICKLER_ERRORS = (AttributeError, EOFError, IndexError, KeyError, TypeError, ValueError,
+                     struct.error)  # fmt: skip
+
+
 def _state_dicts(f: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """``policy.pt``'s two state dicts, through ``torch.load(weights_only=True)``."""
+    if not zipfile.is_zipfile(f):  # torch.save writes a zip archive (torch >= 1.6)
+        raise ModelFileError(f"{f} is not a torch.save archive; {_DAMAGED}")
     try:
-        payload = torch.load(f, weights_only=True, map_location="cpu")
+        with f.open("rb") as fh:  # ours to close, also when torch.load fails
+            payload = torch.load(fh, weights_only=True, map_location="cpu")
     except pickle.UnpicklingError as e:
         raise ModelFileError(
             f"{f} holds more than tensors and numbers ({_reason(e)}), which hppo never "
             "unpickles: it was not written by hppo or is damaged; do not load it, train again"
         ) from None
-    except (RuntimeError, EOFError, OSError) as e:
+    except (RuntimeError, OSError, *_UNPICKLER_ERRORS) as e:
         raise ModelFileError(f"{f} cannot be read ({_reason(e)}); {_DAMAGED}") from None
     if not (isinstance(payload, dict) and isinstance(payload.get("policy"), dict)
             and isinstance(payload.get("optimizer"), dict)):  # fmt: skip

@@ -288,6 +288,11 @@ def _objects(marker: Path) -> np.ndarray:
     return a
 
 
+def _zip_of_junk(f: Path) -> None:
+    with zipfile.ZipFile(f, "w") as z:
+        z.writestr("junk.txt", "not a torch archive")
+
+
 def _truncate(f: Path) -> None:
     f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
 
@@ -295,9 +300,12 @@ def _truncate(f: Path) -> None:
 #: (name, how to damage a good folder, what the one line says)
 DAMAGE: list[tuple[str, Any, tuple[str, ...]]] = [
     ("truncated policy.pt", lambda d: _truncate(d / "policy.pt"),
-     ("policy.pt cannot be read (", "copy it again")),
+     ("policy.pt is not a torch.save archive", "copy it again")),
+    ("a zip but not torch's", lambda d: _zip_of_junk(d / "policy.pt"),
+     ("policy.pt cannot be read (file in archive is not in a subdirectory: junk.txt)",
+      "copy it again")),
     ("random policy.pt", lambda d: (d / "policy.pt").write_bytes(os.urandom(2000)),
-     ("policy.pt holds more than tensors and numbers", "do not load it")),
+     ("policy.pt is not a torch.save archive", "copy it again")),
     ("object array in the npz",  # a pickled object array, whose unpickling would run code
      lambda d: np.savez(d / "normalization.npz", obs_mean=_objects(d.parent / "ran"), obs_var=1,
                         obs_count=1, ret_mean=0, ret_var=1, ret_count=1),
