@@ -95,26 +95,68 @@ def _explain_compose_error(e: BaseException) -> str:
     return " ".join(keep)
 
 
-def _validate(cmd: str, overrides: list[str]) -> str | None:
-    """Compose once before Hydra runs, so bad input gets a one-line message."""
+#: Hydra flags that print something and run nothing
+_NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
+                 "--shell-completion", "-sc")  # fmt: skip
+
+
+def _preflight(cmd: str, args: list[str]) -> str | None:
+    """Check the command line before Hydra runs (and writes anything): one line if it is bad.
+
+    Composes the config once (bad groups, keys, values), then checks the
+    folder the run (or the sweep) will write: never one that holds a run,
+    never one that cannot be written.  ``hppo train resume=<run>``: overrides
+    that would change the run are refused (:mod:`hppo.experiments.resume`).
+    """
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    flags = [a.split("=")[0] for a in args if a.startswith("-")]
+    if any(f in _NO_RUN_FLAGS for f in flags):
+        return None
+    plain = [a for a in args if not a.startswith("-")]
+    try:
+        parsed = OverridesParser.create().parse_overrides(plain)
+    except Exception as e:  # hydra's OverrideParseException
+        return f"cannot read the command line: {_explain_compose_error(e)}"
+    multirun = "-m" in flags or "--multirun" in flags
+    sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
+    if sweeps and not multirun:
+        return (f"{sweeps[0]!r} sweeps over values: add -m to run one job per value, or "
+                "write a list as key=[a,b]")  # fmt: skip
+    fixed = [str(o.input_line) for o in parsed if not o.is_sweep_override()]
     GlobalHydra.instance().clear()
     try:
         with initialize_config_module("hppo.conf", version_base="1.3"):
-            compose(cmd, overrides=overrides)
+            cfg = compose(cmd, overrides=fixed, return_hydra_config=True)
     except Exception as e:  # composition errors of every kind
-        return _explain_compose_error(e)
+        # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
+        return None if multirun else _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
-    return None
+    from hppo.experiments.runs import check_output_dir
+
+    mode = cfg.hydra.get("mode")
+    multirun = multirun or getattr(mode, "name", mode) == "MULTIRUN"
+    where = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    problem = check_output_dir(str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir),
+                               where)  # fmt: skip
+    if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
+        from hppo.experiments.builders import ConfigError
+        from hppo.experiments.resume import check_resume_overrides
+
+        try:
+            check_resume_overrides(plain, cfg)
+        except (ConfigError, ValueError) as e:
+            problem = str(e)
+    return problem
 
 
 def run_hydra(cmd: str, args: list[str]) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig
-    from omegaconf import DictConfig
+    from omegaconf import DictConfig, open_dict
 
     from hppo.experiments.builders import ConfigError
     from hppo.experiments.config import register_configs
@@ -122,19 +164,22 @@ def run_hydra(cmd: str, args: list[str]) -> int:
 
     register_configs()
     run_task = _task(cmd)
-    plain = [a for a in args if not a.startswith("-")]
-    if len(plain) == len(args) and not any("," in a or "(" in a for a in plain):
-        problem = _validate(cmd, plain)
-        if problem:
-            return _fail(cmd, problem)
+    problem = _preflight(cmd, args)
+    if problem:
+        return _fail(cmd, problem)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
 
     def task(cfg: DictConfig) -> Any:
         from hppo.experiments.objective import objective_value, write_job_error
+        from hppo.experiments.runs import requeued, scheduler_job
 
         run_dir = Path(HydraConfig.get().runtime.output_dir)
-        write_run_info(run_dir, command)
+        if cmd == "train" and requeued(run_dir) and (run_dir / "checkpoints").is_dir():
+            # a preempted job run again (submitit requeues it with the same arguments)
+            with open_dict(cfg):
+                cfg.resume = str(run_dir)
+        write_run_info(run_dir, command, {"scheduler_job": scheduler_job()})
         mode = HydraConfig.get().mode
         multirun = mode is not None and mode.name == "MULTIRUN"
         objective = cfg.get("objective")
@@ -170,9 +215,10 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     sys.argv = [f"hppo {cmd}", *args]
     try:
         main()
-    except KeyboardInterrupt:
-        print(f"hppo {cmd}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:  # before or after training (train handles its own)
+        signum = int(getattr(e, "signum", signal.SIGINT))
+        print(f"hppo {cmd}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
     finally:
         sys.argv = old
     return status["code"]

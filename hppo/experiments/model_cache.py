@@ -16,6 +16,9 @@ import json
 import multiprocessing
 import os
 import shutil
+import signal
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -89,23 +92,55 @@ def cache_key(tcfg: DictConfig) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _train_job(args: tuple[str, str]) -> str:
-    """Worker: train from a YAML config into a folder (runs in a subprocess)."""
+#: set in a training worker once compare is interrupted: the jobs not yet started are skipped
+_STOP: Any = None
+
+
+def _init_worker(stop: Any) -> None:
+    """A training worker: Ctrl-C and SIGTERM reach it from the main process, as SIGTERM.
+
+    Its own SIGINT is ignored (a terminal's Ctrl-C reaches the whole process
+    group; the main process decides), and SIGTERM between jobs only stops it
+    taking the next one; inside a job ``run_train`` handles it (checkpoint).
+    """
+    global _STOP
+    _STOP = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+
+
+def _train_job(args: tuple[str, str]) -> tuple[str, str]:
+    """Worker: train from a YAML config into a folder; returns (outcome, folder).
+
+    Outcomes: ``done`` (the folder enters the cache), ``interrupted`` (a
+    checkpoint in ``<folder>.partial``, which the next compare resumes) or
+    ``skipped`` (compare was interrupted before the job started).
+    """
     yaml_text, folder = args
+    out = Path(folder)
+    if _STOP is not None and _STOP.is_set():
+        return "skipped", str(out)
     from hppo.experiments.train import run_train
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()
     cfg = OmegaConf.create(yaml_text)
     assert isinstance(cfg, DictConfig)
-    out = Path(folder)
     tmp = out.with_name(out.name + ".partial")
-    if tmp.exists():
+    if (tmp / "checkpoints").is_dir():  # an interrupted compare: continue it
+        cfg.resume = str(tmp)
+    elif tmp.exists():
         shutil.rmtree(tmp)
-    with contextlib.redirect_stdout(io.StringIO()):  # the compare bar reports progress
-        run_train(cfg, tmp)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # the compare bar reports progress
+            result = run_train(cfg, tmp)
+    except KeyboardInterrupt:  # before training started: nothing worth keeping
+        shutil.rmtree(tmp, ignore_errors=True)
+        return "interrupted", str(out)
+    if result.get("interrupted"):
+        return "interrupted", str(out)
     tmp.rename(out)  # only complete models enter the cache
-    return str(out)
+    return "done", str(out)
 
 
 def _cost(yaml_text: str) -> int:
@@ -115,27 +150,64 @@ def _cost(yaml_text: str) -> int:
     return int(cfg.total_steps) * int(cfg.get("action_repeat") or 1)
 
 
-def _run_jobs(todo: list[tuple[str, str]], workers: int) -> None:
+@contextlib.contextmanager
+def _forwarding(pool: cf.ProcessPoolExecutor, stop: Any) -> Iterator[dict[str, str]]:
+    """While the pool trains: Ctrl-C or SIGTERM to compare reaches the workers as SIGTERM.
+
+    Yields a dict that gets ``signal`` (its name) once one arrived.
+    """
+    got: dict[str, str] = {}
+
+    def forward(signum: int, frame: Any) -> None:
+        got.setdefault("signal", signal.Signals(signum).name)
+        stop.set()
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            with contextlib.suppress(OSError):
+                os.kill(proc.pid, signal.SIGTERM)
+
+    main = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    try:
+        yield got
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def _run_jobs(todo: list[tuple[str, str]], workers: int) -> str | None:
     """Train ``todo`` (YAML config, folder) with a progress bar, ``workers`` at a time.
 
     The largest budgets start first, so the short jobs fill the other workers
-    instead of one long job running alone at the end.
+    instead of one long job running alone at the end.  Returns the signal that
+    interrupted training (``SIGINT`` / ``SIGTERM``), or None: then each running
+    job has saved a checkpoint in its ``.partial`` folder, which the next
+    ``hppo compare`` with the same config resumes.
     """
     todo = sorted(todo, key=lambda job: -_cost(job[0]))
     from tqdm.auto import tqdm
 
     print(f"training {len(todo)} models ({workers} at a time) ...", flush=True)
+    interrupted: str | None = None
     with tqdm(total=len(todo), desc="train", unit="model") as bar, contextlib.ExitStack() as st:
-        if workers == 1:
-            results: Any = map(_train_job, todo)
+        if workers == 1:  # in this process: run_train handles the signals itself
+            results: Any = (_train_job(job) for job in todo)
+            got: dict[str, str] = {}
         else:
             ctx = multiprocessing.get_context("spawn")
-            results = st.enter_context(cf.ProcessPoolExecutor(workers, mp_context=ctx)).map(
-                _train_job, todo
-            )
-        for done in results:
+            stop = ctx.Event()
+            pool = st.enter_context(cf.ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=_init_worker, initargs=(stop,)))  # fmt: skip
+            results = pool.map(_train_job, todo)
+            got = st.enter_context(_forwarding(pool, stop))
+        for outcome, done in results:
+            if outcome != "done":
+                interrupted = interrupted or got.get("signal") or "SIGINT"
+                if workers == 1:
+                    break
+                continue
             bar.set_postfix_str(Path(done).name.split("-")[0], refresh=False)
             bar.update()
+    return got.get("signal") or interrupted
 
 
 def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
@@ -154,12 +226,21 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
                     folder = cache / plant / f"{learner}-{proto_name}-s{seed}-{cache_key(tcfg)}"
                     found[(plant, learner, proto_name, seed)] = folder
                     if cfg.retrain or not (folder / "model.zip").is_file():
-                        if folder.exists():
-                            shutil.rmtree(folder)
+                        for old in (folder, folder.with_name(folder.name + ".partial")):
+                            if old.exists() and (cfg.retrain or old == folder):
+                                shutil.rmtree(old)
                         folder.parent.mkdir(parents=True, exist_ok=True)
                         todo.append((OmegaConf.to_yaml(tcfg), str(folder)))
     if todo:
-        _run_jobs(todo, max(1, min(int(cfg.workers), len(todo), os.cpu_count() or 1)))
+        by = _run_jobs(todo, max(1, min(int(cfg.workers), len(todo), os.cpu_count() or 1)))
+        if by is not None:
+            from hppo.experiments.train import Terminated
+
+            partial = sorted(cache.glob("*/*.partial/checkpoints"))
+            print(f"hppo compare: interrupted ({by}) while training; {len(partial)} models keep "
+                  f"a checkpoint in {cache}/<plant>/*.partial: the same command continues "
+                  "them", flush=True)  # fmt: skip
+            raise Terminated(int(signal.Signals[by]))
     else:
         print("all models found in the cache (retrain=true to train again)", flush=True)
     return found

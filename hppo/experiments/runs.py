@@ -48,3 +48,83 @@ def write_run_info(run_dir: Path, command: str, extra: dict[str, Any] | None = N
         **(extra or {}),
     }
     (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
+
+
+#: what every command writes first into its run folder (Hydra's ``.hydra/`` and
+#: ``multirun.yaml``, :func:`write_run_info`'s files), and a saved model's metadata
+RUN_MARKERS: tuple[str, ...] = (
+    ".hydra", "multirun.yaml", "command.txt", "run_info.json", "model_meta.json",
+)  # fmt: skip
+
+
+def holds_run(folder: str | Path) -> list[str]:
+    """The run markers (:data:`RUN_MARKERS`) in ``folder``: non-empty if it holds a run."""
+    p = Path(folder)
+    return [m for m in RUN_MARKERS if (p / m).exists()] if p.is_dir() else []
+
+
+def check_output_dir(folder: str | Path, what: str = "hydra.run.dir") -> str | None:
+    """Why ``folder`` cannot take a new run (holds one, or cannot be written), else None.
+
+    Checks before anything is written: an existing run is never written into,
+    and the nearest existing parent must accept a new folder (a probe folder is
+    made there and removed at once, so a read-only disk or a file in the way is
+    found, also when running as root).
+    """
+    import tempfile
+
+    p = Path(folder).expanduser()
+    found = holds_run(p)
+    if found:
+        return (
+            f"{what}={str(folder)!r} already holds a run ({', '.join(found)}); hppo never "
+            f"writes into an earlier run: choose a new folder (or leave {what} to its "
+            "timestamped default)"
+        )
+    if p.exists() and not p.is_dir():
+        return f"{what}={str(folder)!r} is a file, not a folder: choose a folder for the run"
+    parent = p
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{what}={str(folder)!r} cannot be made: {str(parent)!r} is a file"
+    try:
+        tempfile.TemporaryDirectory(dir=parent, prefix=".hppo-probe-").cleanup()
+    except OSError as e:
+        return (
+            f"{what}={str(folder)!r} cannot be written ({e.strerror or e} in {str(parent)!r}): "
+            f"choose a folder you can write, e.g. {what}=outputs/<name>"
+        )
+    return None
+
+
+def scheduler_job() -> str | None:
+    """The scheduler's id of the job this process runs in (submitit, SLURM), else None."""
+    import os
+
+    try:
+        import submitit
+
+        env = submitit.JobEnvironment()
+        if env.activated():
+            return f"{env.cluster}:{env.job_id}"
+    except Exception:  # submitit not installed, or not one of its jobs
+        pass
+    slurm = os.environ.get("SLURM_JOB_ID")
+    return None if slurm is None else f"slurm:{slurm}"
+
+
+def requeued(run_dir: str | Path) -> bool:
+    """True if ``run_dir`` holds an earlier attempt of this very scheduler job.
+
+    A preempted job that submitit (or SLURM) requeues runs again with the same
+    arguments, so in the same folder; its ``run_info.json`` names the job.
+    """
+    job = scheduler_job()
+    info = Path(run_dir) / "run_info.json"
+    if job is None or not info.is_file():
+        return False
+    try:
+        return json.loads(info.read_text()).get("scheduler_job") == job  # type: ignore[no-any-return]
+    except (OSError, ValueError):
+        return False

@@ -26,6 +26,7 @@ with ``interrupted: true`` and ``interrupted_by`` (``SIGINT`` / ``SIGTERM``);
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import math
@@ -39,7 +40,7 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import hppo
@@ -256,8 +257,23 @@ def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
         "shaping": factory.shaping if factory.hybrid else None,
         "action_repeat": factory.action_repeat, "ppo": settings.as_dict(),
         "gamma": settings.gamma_for(agent_dt), "seed": int(_get(cfg, "seed")),
-        "config": OmegaConf.to_container(cfg, resolve=True),
+        "config": OmegaConf.to_container(cfg, resolve=True), "choices": _choices(cfg),
     }  # fmt: skip
+
+
+def _choices(cfg: DictConfig) -> dict[str, str]:
+    """The run's config-group choices (plant=..., ppo=...); a resumed run's are its source's."""
+    if _get(cfg, "resume"):
+        from hppo.experiments.resume import saved_run
+
+        return saved_run(str(_get(cfg, "resume")))[1]
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return {}
+    choices = OmegaConf.to_container(HydraConfig.get().runtime.choices)
+    assert isinstance(choices, dict)
+    return {str(k): str(v) for k, v in choices.items() if not str(k).startswith("hydra/")}
 
 
 def _build_model(
@@ -324,36 +340,112 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM during training (what SLURM, submitit and ``timeout`` send): handled as Ctrl-C."""
+    """A signal during training (SIGTERM from SLURM or ``timeout``; submitit's preemption
+    signal): handled as Ctrl-C.  ``chain`` is the handler to call once the run is saved."""
+
+    def __init__(self, signum: int, chain: Any = None) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum, self.chain = signum, chain
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated()
+def _submitit_signal() -> int | None:
+    """Inside a submitit job, its preemption / time-out signal (USR2 unless configured)."""
+    try:
+        import submitit
+
+        if not submitit.JobEnvironment().activated():
+            return None
+        return int(submitit.JobEnvironment._usr_sig())
+    except Exception:  # not installed, or not a submitit job
+        return None
 
 
-def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path) -> tuple[float, str | None]:
+class _Signals:
+    """Ctrl-C, SIGTERM and (in a submitit job) its preemption signal during a training run.
+
+    The handler only records the signal (``pending``); while PPO learns a
+    callback (:meth:`callback`) then ends ``learn`` at the next step, which
+    :func:`_learn` turns into a checkpoint.  Nothing is raised inside the
+    compiled env or torch (an exception raised from a signal handler there
+    surfaces as a ``SystemError``).  A second Ctrl-C raises KeyboardInterrupt
+    at once.  Before learning (set-up) a signal means training does not start;
+    after it (the final evaluation and summary) the complete run finishes.
+    submitit ignores SIGTERM in its jobs (on SLURM a preemption's SIGTERM is
+    followed by its signal) and requeues on its signal: that handler is kept
+    and called after the checkpoint (:func:`run_train`), so the job is
+    requeued and continues from it.  Off the main thread (Hydra's joblib
+    workers) nothing is installed.
+    """
+
+    def __init__(self) -> None:
+        self.installed: dict[int, Any] = {}
+        self.pending: Terminated | None = None
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        preempt = _submitit_signal()
+        for signum in [signal.SIGINT, signal.SIGTERM if preempt is None else preempt]:
+            chain = signal.getsignal(signum)
+            if signum == signal.SIGINT and chain is not signal.default_int_handler:
+                continue  # Ctrl-C ignored (a background job) or someone else's: leave it
+            self.installed[signum] = signal.signal(
+                signum, functools.partial(self._handle, chain=chain if callable(chain) else None)
+            )
+        return self
+
+    def _handle(self, signum: int, frame: Any, chain: Any = None) -> None:
+        if signum == signal.SIGINT and self.pending is not None:
+            raise KeyboardInterrupt  # the second Ctrl-C: stop now
+        self.pending = self.pending or Terminated(
+            signum, None if signum == signal.SIGINT else chain
+        )
+
+    def callback(self) -> BaseCallback:
+        """Ends ``learn`` at the first step after a signal."""
+        signals = self
+
+        class StopOnSignal(BaseCallback):
+            def _on_step(self) -> bool:
+                return signals.pending is None
+
+        return StopOnSignal()
+
+    def __exit__(self, *exc: Any) -> None:
+        for signum, previous in self.installed.items():
+            signal.signal(signum, previous)
+
+
+def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path,
+           signals: _Signals) -> tuple[float, KeyboardInterrupt | None]:  # fmt: skip
     """Train ``steps`` more steps; Ctrl-C or SIGTERM saves a checkpoint.
 
-    Returns the wall time and what interrupted training (``"SIGINT"``, ``"SIGTERM"``) or None.
+    Returns the wall time and the interruption (KeyboardInterrupt / Terminated), or None.
     """
-    interrupted = None
+    interrupted: KeyboardInterrupt | None = None
     t0 = time.perf_counter()
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
-        if steps > 0:
-            model.learn(steps, callback=CallbackList(cbs.all()), tb_log_name="ppo",
-                        reset_num_timesteps=False)  # fmt: skip
+        if steps > 0 and signals.pending is None:
+            model.learn(steps, callback=CallbackList([*cbs.all(), signals.callback()]),
+                        tb_log_name="ppo", reset_num_timesteps=False)  # fmt: skip
     except KeyboardInterrupt as e:
-        interrupted = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
-        ck = cbs.checkpoints.save()
-        log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
-                    interrupted, model.num_timesteps, ck, run_dir)  # fmt: skip
+        interrupted = e
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
         cbs.episodes._on_training_end()  # closes the CSV and the bar, also after Ctrl-C
+    interrupted = signals.pending or interrupted
+    if interrupted is not None:
+        if not hasattr(cbs.checkpoints, "model"):  # before learning started
+            cbs.checkpoints.init_callback(model)
+        ck = cbs.checkpoints.save_interrupted()
+        log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
+                    _signal_name(interrupted), model.num_timesteps, ck, run_dir)  # fmt: skip
     return time.perf_counter() - t0, interrupted
+
+
+def _signal_name(e: BaseException | None) -> str | None:
+    if e is None:
+        return None
+    return signal.Signals(e.signum).name if isinstance(e, Terminated) else "SIGINT"
 
 
 def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wall: float,
@@ -456,7 +548,48 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """
     one_torch_thread()
     run_dir = Path(run_dir)
+    if _get(cfg, "resume"):
+        cfg = _resumed(cfg, run_dir)
+    elif _trained_here(run_dir):
+        raise FileExistsError(
+            f"{run_dir} already holds a training run ({', '.join(_trained_here(run_dir))}); "
+            f"train never writes into one: continue it with resume={run_dir}, or use a new folder"
+        )
     run_dir.mkdir(parents=True, exist_ok=True)
+    with _Signals() as signals:
+        result = _run_train(cfg, run_dir, signals)
+    chain = result.pop("_chain", None)
+    if chain is not None:  # submitit's preemption handler: requeue (it exits the job)
+        chain(signal.Signals[result["interrupted_by"]].value, None)
+    return result
+
+
+#: what a training run writes into its folder (any of them: the folder holds one)
+TRAIN_OUTPUTS = ("train_summary.json", "learning_curve.csv", "checkpoints", "model_meta.json")
+
+
+def _trained_here(run_dir: Path) -> list[str]:
+    return [f for f in TRAIN_OUTPUTS if (run_dir / f).exists()]
+
+
+def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
+    """The run's own config with the safe settings typed (:mod:`hppo.experiments.resume`)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from hppo.experiments.resume import ResumeConflict, resumed_config
+
+    typed = list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else None
+    try:
+        out = resumed_config(cfg, typed)
+    except ResumeConflict as e:
+        raise ConfigError(str(e)) from None
+    saved = run_dir / ".hydra" / "config.yaml"
+    if saved.is_file():  # Hydra wrote train's defaults there: record what trains
+        saved.write_text(OmegaConf.to_yaml(out))
+    return out
+
+
+def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals) -> dict[str, Any]:
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = ppo_settings(cfg)
     raw = factory(int(_get(cfg, "experiment.n_envs")))
@@ -465,11 +598,14 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     steps0 = model.num_timesteps
     remaining = max(0, int(_get(cfg, "total_steps")) - steps0)
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
-    wall, interrupted = _learn(model, cbs, remaining, run_dir)
+    wall, interrupted = _learn(model, cbs, remaining, run_dir, signals)
     save_model(run_dir, model, meta)
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0
-    result = _summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, interrupted)
+    by = _signal_name(interrupted)
+    result = _summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
     (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
     _print_outcome(result, steps_done)
+    if isinstance(interrupted, Terminated) and interrupted.chain is not None:
+        result["_chain"] = interrupted.chain
     return result

@@ -555,9 +555,26 @@ class Checkpointer(BaseCallback):
             self.save()
         return True
 
+    def _on_rollout_start(self) -> None:
+        self._rollout_start, self._collecting = self.model.num_timesteps, True
+
+    def _on_rollout_end(self) -> None:
+        self._collecting = False  # the rollout is complete: PPO's update follows
+
     def save(self) -> Path:
         steps = self.model.num_timesteps  # also right when called outside on_step (Ctrl-C)
         return save_model(checkpoint_dir(self.folder, steps), self.model, self.meta)
+
+    def save_interrupted(self) -> Path:
+        """A checkpoint after an interruption, counted at the last whole rollout.
+
+        Steps of a rollout still being collected never reached the weights, so
+        the model's step count goes back to that rollout's start: a resumed run
+        then ends on the same rollout boundary as an uninterrupted one.
+        """
+        if getattr(self, "_collecting", False):
+            self.model.num_timesteps = self._rollout_start
+        return self.save()
 
 
 def checkpoint_dir(folder: str | Path, steps: int) -> Path:

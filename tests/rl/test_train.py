@@ -136,12 +136,13 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(
     monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", interrupt)
     run = tmp_path / "interrupted"
     result = run_train(make_cfg(checkpoint_every=0, eval_episodes=0), run)
-    assert result["interrupted"] and result["num_timesteps"] == 600
+    # the 88 steps of the rollout being collected never reached the weights: not counted
+    assert result["interrupted"] and result["num_timesteps"] == 512
     assert (Path(result["checkpoint"]) / "model.zip").is_file()
     monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", original)
     again = run_train(make_cfg(resume=str(run), eval_episodes=0), tmp_path / "again")
-    # SB3 trains whole rollouts (512 steps here): the first one that reaches the budget
-    assert again["num_timesteps"] == 600 + 512 and not again["interrupted"]
+    # SB3 trains whole rollouts (512 steps here): it ends where an uninterrupted run does
+    assert again["num_timesteps"] == 1024 and not again["interrupted"]
 
 
 def test_continuous_training_and_mismatch(
