@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import torch
 from hppo.cli.main import main
+from omegaconf import OmegaConf
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -380,9 +381,10 @@ def test_what_is_not_a_model_is_one_line(
 def test_resume_of_a_legacy_run_only_on_trust(
     models: dict[str, PPO], make_cfg: Any, tmp_path: Path
 ) -> None:
-    old = save_legacy(tmp_path / "old", models["discrete"], _meta("discrete"))
-    kw = {"ppo": SETTINGS.as_dict(), "total_steps": 768, "eval_episodes": 0,
-          "checkpoint_every": 0, "resume": str(old)}  # fmt: skip
+    trained = make_cfg(ppo=SETTINGS.as_dict(), total_steps=512)  # what the model trained with
+    meta = {**_meta("discrete"), "config": OmegaConf.to_container(trained)}  # resume reads it
+    old = save_legacy(tmp_path / "old", models["discrete"], meta)
+    kw = {"total_steps": 768, "eval_episodes": 0, "checkpoint_every": 0, "resume": str(old)}
     with pytest.raises(ConfigError, match=r"resume=.*holds a pickled model.*trust_model=true"):
         run_train(make_cfg(**kw), tmp_path / "r1")
     res = run_train(make_cfg(**kw, trust_model=True), tmp_path / "r2")
