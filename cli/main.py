@@ -11,6 +11,7 @@ ends with one line ``hppo <command>: error: ...`` and exit status 2.
 from __future__ import annotations
 
 import dataclasses
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -135,6 +136,20 @@ def _preflight(cmd: str, args: list[str]) -> str | None:
         return None if multirun else _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
+    from omegaconf import OmegaConf
+
+    try:
+        ours = OmegaConf.masked_copy(cfg, [str(k) for k in cfg if k != "hydra"])
+        missing = sorted(OmegaConf.missing_keys(ours))
+    except Exception as e:  # an interpolation that does not resolve
+        return _explain_compose_error(e)
+    if missing:
+        return (f"{', '.join(missing)} must be given (it has no value), e.g. "
+                f"{missing[0]}=<choice>")  # fmt: skip
+    for key in ("seed", "eval_seed"):
+        seed = ours.get(key)
+        if isinstance(seed, int) and not 0 <= seed < 2**32:
+            return f"{key} must be in [0, 2**32), got {seed}"
     from hppo.experiments.runs import check_output_dir
 
     mode = cfg.hydra.get("mode")
@@ -157,16 +172,17 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig, open_dict
+    from omegaconf.errors import OmegaConfBaseException
 
     from hppo.experiments.builders import ConfigError
     from hppo.experiments.config import register_configs
     from hppo.experiments.runs import set_command, write_run_info
 
     register_configs()
-    run_task = _task(cmd)
     problem = _preflight(cmd, args)
     if problem:
         return _fail(cmd, problem)
+    run_task = _task(cmd)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
 
@@ -186,7 +202,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         metric = None if objective is None else objective.get("metric")
         try:
             result = run_task(cfg, run_dir)
-        except (ConfigError, ValueError, FileExistsError) as e:
+        except (ConfigError, ValueError, FileExistsError, OmegaConfBaseException) as e:
             status["code"] = _fail(cmd, str(e))
             if not multirun:
                 return None
@@ -197,7 +213,16 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         except Exception as e:
             if multirun:
                 write_job_error(run_dir, e)
-            raise
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            # a bug, not bad input: one line that says so, the traceback on request
+            status["code"] = 1
+            print(f"hppo {cmd}: internal error: {type(e).__name__}: "
+                  f"{' '.join(str(e).split())[:500]} (a bug in hppo: please report it; "
+                  "HYDRA_FULL_ERROR=1 shows the traceback)", file=sys.stderr)  # fmt: skip
+            if multirun:
+                raise
+            return None
         by = result.get("interrupted_by") if isinstance(result, dict) else None
         if by is not None:  # the shell's convention: 128 + the signal's number
             status["code"] = 128 + int(getattr(signal, str(by), signal.SIGINT))
@@ -208,6 +233,8 @@ def run_hydra(cmd: str, args: list[str]) -> int:
                                    success_weight=float(objective.success_weight))  # fmt: skip
         except ValueError as e:  # a misspelt metric: stop the sweep
             status["code"] = _fail(cmd, str(e))
+            if not multirun:
+                return None
             raise
 
     main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)

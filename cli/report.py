@@ -64,7 +64,11 @@ def report_main(args: Sequence[str]) -> int:
         print(f"hppo report: error: --window must be >= 1, got {ns.window}", file=sys.stderr)
         return 2
     out = ns.out if ns.out is not None else sweep / "report"
-    res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
+    try:
+        res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
+    except (ValueError, OSError) as e:
+        print(f"hppo report: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
     jobs, problems = res["jobs"], res["problems"]
     for j in problems:
         print(f"  job {j.num}: {j.status}: {j.reason}", file=sys.stderr)

@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import control as ct
 import numpy as np
 
 from hppo.types import FloatArray
+
+
+@contextlib.contextmanager
+def _solving(what: str) -> Iterator[None]:
+    """python-control's failures (a Riccati equation without a solution) as one ValueError."""
+    try:
+        yield
+    except (ct.ControlArgument, ct.ControlDimension, np.linalg.LinAlgError,
+            ArithmeticError) as e:  # fmt: skip
+        raise ValueError(
+            f"{what} has no solution for this linearisation ({' '.join(str(e).split())}): "
+            "check the plant's parameters and the weights"
+        ) from None
 
 
 def _check(A: FloatArray, B: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -34,7 +50,8 @@ def lqr_design(
         raise ValueError(f"Q must have shape {A.shape}, got {Q.shape}")
     if R.shape != (B.shape[1], B.shape[1]):
         raise ValueError(f"R must have shape {(B.shape[1], B.shape[1])}, got {R.shape}")
-    K, P, E = ct.lqr(A, B, Q, R)
+    with _solving("the LQR design"):
+        K, P, E = ct.lqr(A, B, Q, R)
     return np.asarray(K, dtype=np.float64), np.asarray(P, dtype=np.float64), np.asarray(E)
 
 
@@ -49,7 +66,8 @@ def dlqr_design(
     """Discrete-time LQR on the zero-order-hold discretisation at period ``dt``."""
     A, B = _check(A, B)
     Ad, Bd = c2d(A, B, dt)
-    K, P, E = ct.dlqr(Ad, Bd, np.atleast_2d(Q), np.atleast_2d(R))
+    with _solving("the discrete LQR design"):
+        K, P, E = ct.dlqr(Ad, Bd, np.atleast_2d(Q), np.atleast_2d(R))
     return np.asarray(K, dtype=np.float64), np.asarray(P, dtype=np.float64), np.asarray(E)
 
 
@@ -106,8 +124,9 @@ def kalman_design(
     if QN.shape != (G.shape[1],) * 2 or RN.shape != (C.shape[0],) * 2:
         raise ValueError(f"QN must be {(G.shape[1],) * 2} and RN {(C.shape[0],) * 2}, "
                          f"got {QN.shape}, {RN.shape}")  # fmt: skip
-    _, P, _ = ct.dlqe(A, G, C, QN, RN)
-    P = np.asarray(P, dtype=np.float64)
-    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
+    with _solving("the Kalman filter design"):
+        _, P, _ = ct.dlqe(A, G, C, QN, RN)
+        P = np.asarray(P, dtype=np.float64)
+        M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
     poles = np.asarray(np.linalg.eigvals((np.eye(n) - M @ C) @ A), dtype=np.complex128)
     return M, P, poles  # type: ignore[return-value]

@@ -35,11 +35,19 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
-    if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)
-        return hydra_compose(config_name, overrides=overrides)
-    with initialize_config_module("hppo.conf", version_base="1.3"):
-        return hydra_compose(config_name, overrides=overrides)
+    from hppo.experiments.builders import ConfigError
+
+    try:
+        if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)
+            return hydra_compose(config_name, overrides=overrides)
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            return hydra_compose(config_name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as e:
+        why = " ".join(str(e).split()).split(" Config search path")[0]
+        raise ConfigError(f"the {config_name} config compare composes: {why}") from None
 
 
 def hybrid_overrides(cfg: DictConfig) -> list[str]:

@@ -81,6 +81,7 @@ from hppo.rl.callbacks import (
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import MODEL_FILE, NORM_FILE, check_fits, read_meta
 from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo, one_torch_thread
+from hppo.validation import positive
 
 log = logging.getLogger(__name__)
 
@@ -328,7 +329,11 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         Checkpointer(run_dir / "checkpoints", int(_get(cfg, "checkpoint_every")), meta),
     )  # fmt: skip
     if _get(cfg, "max_seconds") is not None:
-        cbs.time_limit = StopAfterSeconds(float(_get(cfg, "max_seconds")))
+        try:
+            seconds = positive("max_seconds", _get(cfg, "max_seconds"), "s")
+        except ValueError as e:
+            raise ConfigError(f"{e} (or null: no time limit)") from None
+        cbs.time_limit = StopAfterSeconds(seconds)
     episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
     if episodes > 0:
         seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)

@@ -49,6 +49,7 @@ def compact_table(summary: pd.DataFrame, by: Sequence[str], metrics: Sequence[st
     if not metrics:
         return ""
     heads = {m: f"{m} [{unit_of(m)}]" if unit_of(m) else m for m in metrics}
+    by = [b for b in by if b in summary.columns]  # a key only the other kind of job records
     rows = []
     keyed = summary.groupby(list(by), sort=False, dropna=False) if by else [((), summary)]
     for key, g in keyed:

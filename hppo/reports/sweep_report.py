@@ -150,27 +150,37 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
     """
     jobs = scan_sweep(sweep_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    given = by is not None
     by = list(by) if by is not None else swept_keys(jobs)
     ev_frames, ev_cols = read_evaluate_jobs([j for j in jobs if j.kind == "evaluate"])
     tr_jobs = [j for j in jobs if j.kind == "train"]
     train, curves, tr_cols = read_train_jobs(tr_jobs, window) if tr_jobs else (None, None, {})
     columns = {**tr_cols, **ev_cols}
     by_cols = [columns.get(k, k) for k in by]
+    frames = [f for f in (*ev_frames, train) if f is not None]
+    absent = [c for c in by_cols if frames and not any(c in f.columns for f in frames)]
+    if absent and given:
+        raise ValueError(f"--by {', '.join(absent)}: no such column in the jobs' results; "
+                         "use an override key of the sweep (see jobs.csv)")  # fmt: skip
     tables: dict[str, pd.DataFrame] = {"jobs.csv": _jobs_table(jobs, columns)}
     sections: list[Section] = []
     plots: list[Path] = []
     if ev_frames:
         episodes = tables["episodes.csv"] = pd.concat(ev_frames, ignore_index=True)
-        summary = _grouped_summary(episodes, by_cols, _metric_columns(episodes, columns))
+        summary = _grouped_summary(episodes, _present(by_cols, episodes),
+                                   _metric_columns(episodes, columns))  # fmt: skip
         sections.append(Section("evaluate", summary, HEADLINE_METRICS))
-        plots += _evaluate_plots(summary, by_cols, metrics or HEADLINE_METRICS, out_dir)
+        plots += _evaluate_plots(summary, _present(by_cols, episodes),
+                                 metrics or HEADLINE_METRICS, out_dir)  # fmt: skip
     if train is not None:
         tables["train_jobs.csv"] = train
-        summary = _grouped_summary(train, by_cols, _metric_columns(train, columns))
+        summary = _grouped_summary(train, _present(by_cols, train),
+                                   _metric_columns(train, columns))  # fmt: skip
         sections.append(Section("train", summary, TRAIN_HEADLINE))
     if curves is not None:
         tables["learning_curves.csv"] = curves
-        plots += _curve_plots(curves, by_cols, metrics or CURVE_METRICS, out_dir, window)
+        plots += _curve_plots(curves, _present(by_cols, curves), metrics or CURVE_METRICS,
+                              out_dir, window)  # fmt: skip
     if sections:
         tables["summary.csv"] = pd.concat([s.summary.assign(kind=s.kind) for s in sections],
                                           ignore_index=True)  # fmt: skip
@@ -185,6 +195,11 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         "files": files,
         "by": by_cols,
     }
+
+
+def _present(by: Sequence[str], df: pd.DataFrame) -> list[str]:
+    """The grouping columns ``df`` has (a key one kind of job records and the other not)."""
+    return [c for c in by if c in df.columns]
 
 
 def _jobs_table(jobs: Sequence[Job], columns: Mapping[str, str]) -> pd.DataFrame:

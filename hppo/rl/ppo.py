@@ -64,6 +64,8 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv
 
+from hppo.validation import positive
+
 PRESETS: tuple[str, ...] = ("paper", "tuned", "balance")
 SCHEDULES: tuple[str, ...] = ("constant", "linear")
 #: how PPO's update runs: SB3's torch code, or the same update compiled (hppo.rl.compiled_update)
@@ -136,8 +138,28 @@ class PPOSettings:
             raise ValueError(f"ppo gamma must be in (0, 1], got {self.gamma}")
         if not self.horizon > 0:
             raise ValueError(f"ppo horizon must be > 0 s, got {self.horizon}")
-        if not self.learning_rate > 0:
-            raise ValueError(f"ppo learning_rate must be > 0, got {self.learning_rate}")
+        positive("ppo learning_rate", self.learning_rate)
+        positive("ppo clip_range", self.clip_range)
+        positive("ppo max_grad_norm", self.max_grad_norm)
+        positive("ppo clip_obs", self.clip_obs)
+        positive("ppo ent_coef", self.ent_coef, allow_zero=True)
+        positive("ppo vf_coef", self.vf_coef, allow_zero=True)
+        if self.target_kl is not None:
+            positive("ppo target_kl", self.target_kl)
+        if not 0 <= self.gae_lambda <= 1:
+            raise ValueError(f"ppo gae_lambda must be in [0, 1], got {self.gae_lambda}")
+        if self.n_epochs < 1:
+            raise ValueError(f"ppo n_epochs must be >= 1, got {self.n_epochs}")
+        for name in ("pi_layers", "vf_layers"):
+            layers = getattr(self, name)
+            if not all(1 <= n <= 100_000 for n in layers):
+                raise ValueError(f"ppo {name} must be layer widths in [1, 100000], got "
+                                 f"{list(layers)}")  # fmt: skip
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise ValueError(f"ppo device must be a torch device such as cpu or cuda, got "
+                             f"{self.device!r}") from None  # fmt: skip
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **overrides: Any) -> PPOSettings:
