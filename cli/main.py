@@ -101,12 +101,13 @@ _NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
                  "--shell-completion", "-sc")  # fmt: skip
 
 
-def _preflight(cmd: str, args: list[str]) -> str | None:
+def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
     Composes the config once (bad groups, keys, values), then checks the
     folder the run (or the sweep) will write: never one that holds a run,
-    never one that cannot be written.  ``hppo train resume=<run>``: overrides
+    never one that cannot be written (a sweep's folder, resolved, goes into
+    ``found["sweep"]``).  ``hppo train resume=<run>``: overrides
     that would change the run are refused (:mod:`hppo.experiments.resume`).
     """
     from hydra import compose, initialize_config_module
@@ -155,8 +156,10 @@ def _preflight(cmd: str, args: list[str]) -> str | None:
     mode = cfg.hydra.get("mode")
     multirun = multirun or getattr(mode, "name", mode) == "MULTIRUN"
     where = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    problem = check_output_dir(str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir),
-                               where)  # fmt: skip
+    folder = str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir)
+    problem = check_output_dir(folder, where)
+    if multirun:
+        found["sweep"] = Path(folder)
     if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
         from hppo.experiments.builders import ConfigError
         from hppo.experiments.resume import check_resume_overrides
@@ -179,9 +182,11 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     from hppo.experiments.runs import set_command, write_run_info
 
     register_configs()
-    problem = _preflight(cmd, args)
+    found: dict[str, Path] = {}
+    problem = _preflight(cmd, args, found)
     if problem:
         return _fail(cmd, problem)
+    sweep = found.get("sweep")
     run_task = _task(cmd)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
@@ -206,10 +211,10 @@ def run_hydra(cmd: str, args: list[str]) -> int:
             status["code"] = _fail(cmd, str(e))
             if not multirun:
                 return None
-            write_job_error(run_dir, e)  # `hppo report` lists the job with this reason
-            if metric is not None:
-                return float(objective.penalty)  # the sweeper (Optuna) scores it and goes on
-            raise  # let the launcher record this job as failed; the others go on
+            # `hppo report` lists the job with this reason; the others go on, and the
+            # sweep ends by counting the failed jobs (_failed_jobs, any launcher)
+            write_job_error(run_dir, e)
+            return None if metric is None else float(objective.penalty)  # Optuna goes on
         except Exception as e:
             if multirun:
                 write_job_error(run_dir, e)
@@ -220,9 +225,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
             print(f"hppo {cmd}: internal error: {type(e).__name__}: "
                   f"{' '.join(str(e).split())[:500]} (a bug in hppo: please report it; "
                   "HYDRA_FULL_ERROR=1 shows the traceback)", file=sys.stderr)  # fmt: skip
-            if multirun:
-                raise
-            return None
+            return None if metric is None or not multirun else float(objective.penalty)
         by = result.get("interrupted_by") if isinstance(result, dict) else None
         if by is not None:  # the shell's convention: 128 + the signal's number
             status["code"] = 128 + int(getattr(signal, str(by), signal.SIGINT))
@@ -239,7 +242,8 @@ def run_hydra(cmd: str, args: list[str]) -> int:
 
     main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)
     old = sys.argv
-    sys.argv = [f"hppo {cmd}", *args]
+    # the sweep folder as resolved here (its default has a timestamp): known after the sweep
+    sys.argv = [f"hppo {cmd}", *args, *([f"hydra.sweep.dir={sweep}"] if sweep else [])]
     try:
         main()
     except KeyboardInterrupt as e:  # before or after training (train handles its own)
@@ -248,7 +252,25 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         return 128 + signum
     finally:
         sys.argv = old
-    return status["code"]
+    return _failed_jobs(cmd, sweep) or status["code"]
+
+
+def _failed_jobs(cmd: str, sweep: Path | None) -> int:
+    """After a sweep: one line counting its failed jobs, and status 2 (else 0).
+
+    Jobs of the joblib and submitit launchers run in other processes, so the
+    count comes from the file every failed job writes (``write_job_error``).
+    """
+    from hppo.experiments.objective import JOB_ERROR_FILE
+
+    if sweep is None or not sweep.is_dir():
+        return 0
+    jobs = [p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()]
+    failed = sum(1 for p in jobs if (p / JOB_ERROR_FILE).is_file())
+    if not failed:
+        return 0
+    return _fail(cmd, f"{failed} of {len(jobs)} sweep jobs failed (the reasons are in their "
+                      f"{JOB_ERROR_FILE}; `hppo report {sweep}` lists them)")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
