@@ -16,11 +16,15 @@ the run folder::
 ``total_steps`` is the *total* step budget: a resumed run trains
 ``total_steps - steps already done`` more.  SB3 collects whole rollouts
 (``ppo.rollout_batch`` steps), so a run ends at the first rollout boundary at
-or past the budget.  Ctrl-C or SIGTERM (what SLURM, submitit and ``timeout``
-send) saves a checkpoint in ``checkpoints/`` (and the model files) and returns
-with ``interrupted: true`` and ``interrupted_by`` (``SIGINT`` / ``SIGTERM``);
-``hppo train`` then exits with 128 + the signal's number (130, 143), and
-``resume=<this run folder>`` carries on.
+or past the budget.  Ctrl-C, SIGTERM (what SLURM and ``timeout`` send) or a
+submitit job's preemption signal stops PPO at the next step (:class:`_Signals`)
+and saves a checkpoint in ``checkpoints/``, counted at the last whole rollout
+(and the model files), and returns with ``interrupted: true`` and
+``interrupted_by`` (``SIGINT`` / ``SIGTERM`` / ``SIGUSR2``); ``hppo train``
+then exits with 128 + the signal's number (130, 143), and
+``resume=<this run folder>`` carries on with the run's own config
+(:mod:`hppo.experiments.resume`) to the same total as an uninterrupted run.
+A folder that already holds a training run is refused (resume it instead).
 """
 
 from __future__ import annotations
