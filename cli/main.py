@@ -11,6 +11,7 @@ ends with one line ``hppo <command>: error: ...`` and exit status 2.
 from __future__ import annotations
 
 import dataclasses
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -100,12 +101,13 @@ _NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
                  "--shell-completion", "-sc")  # fmt: skip
 
 
-def _preflight(cmd: str, args: list[str]) -> str | None:
+def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
     Composes the config once (bad groups, keys, values), then checks the
     folder the run (or the sweep) will write: never one that holds a run,
-    never one that cannot be written.  ``hppo train resume=<run>``: overrides
+    never one that cannot be written (a sweep's folder, resolved, goes into
+    ``found["sweep"]``).  ``hppo train resume=<run>``: overrides
     that would change the run are refused (:mod:`hppo.experiments.resume`).
     """
     from hydra import compose, initialize_config_module
@@ -135,13 +137,29 @@ def _preflight(cmd: str, args: list[str]) -> str | None:
         return None if multirun else _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
+    from omegaconf import OmegaConf
+
+    try:
+        ours = OmegaConf.masked_copy(cfg, [str(k) for k in cfg if k != "hydra"])
+        missing = sorted(OmegaConf.missing_keys(ours))
+    except Exception as e:  # an interpolation that does not resolve
+        return _explain_compose_error(e)
+    if missing:
+        return (f"{', '.join(missing)} must be given (it has no value), e.g. "
+                f"{missing[0]}=<choice>")  # fmt: skip
+    for key in ("seed", "eval_seed"):
+        seed = ours.get(key)
+        if isinstance(seed, int) and not 0 <= seed < 2**32:
+            return f"{key} must be in [0, 2**32), got {seed}"
     from hppo.experiments.runs import check_output_dir
 
     mode = cfg.hydra.get("mode")
     multirun = multirun or getattr(mode, "name", mode) == "MULTIRUN"
     where = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    problem = check_output_dir(str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir),
-                               where)  # fmt: skip
+    folder = str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir)
+    problem = check_output_dir(folder, where)
+    if multirun:
+        found["sweep"] = Path(folder)
     if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
         from hppo.experiments.builders import ConfigError
         from hppo.experiments.resume import check_resume_overrides
@@ -157,16 +175,19 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig, open_dict
+    from omegaconf.errors import OmegaConfBaseException
 
     from hppo.experiments.builders import ConfigError
     from hppo.experiments.config import register_configs
     from hppo.experiments.runs import set_command, write_run_info
 
     register_configs()
-    run_task = _task(cmd)
-    problem = _preflight(cmd, args)
+    found: dict[str, Path] = {}
+    problem = _preflight(cmd, args, found)
     if problem:
         return _fail(cmd, problem)
+    sweep = found.get("sweep")
+    run_task = _task(cmd)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
 
@@ -186,18 +207,25 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         metric = None if objective is None else objective.get("metric")
         try:
             result = run_task(cfg, run_dir)
-        except (ConfigError, ValueError, FileExistsError) as e:
+        except (ConfigError, ValueError, FileExistsError, OmegaConfBaseException) as e:
             status["code"] = _fail(cmd, str(e))
             if not multirun:
                 return None
-            write_job_error(run_dir, e)  # `hppo report` lists the job with this reason
-            if metric is not None:
-                return float(objective.penalty)  # the sweeper (Optuna) scores it and goes on
-            raise  # let the launcher record this job as failed; the others go on
+            # `hppo report` lists the job with this reason; the others go on, and the
+            # sweep ends by counting the failed jobs (_failed_jobs, any launcher)
+            write_job_error(run_dir, e)
+            return None if metric is None else float(objective.penalty)  # Optuna goes on
         except Exception as e:
             if multirun:
                 write_job_error(run_dir, e)
-            raise
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            # a bug, not bad input: one line that says so, the traceback on request
+            status["code"] = 1
+            print(f"hppo {cmd}: internal error: {type(e).__name__}: "
+                  f"{' '.join(str(e).split())[:500]} (a bug in hppo: please report it; "
+                  "HYDRA_FULL_ERROR=1 shows the traceback)", file=sys.stderr)  # fmt: skip
+            return None if metric is None or not multirun else float(objective.penalty)
         by = result.get("interrupted_by") if isinstance(result, dict) else None
         if by is not None:  # the shell's convention: 128 + the signal's number
             status["code"] = 128 + int(getattr(signal, str(by), signal.SIGINT))
@@ -208,11 +236,14 @@ def run_hydra(cmd: str, args: list[str]) -> int:
                                    success_weight=float(objective.success_weight))  # fmt: skip
         except ValueError as e:  # a misspelt metric: stop the sweep
             status["code"] = _fail(cmd, str(e))
+            if not multirun:
+                return None
             raise
 
     main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)
     old = sys.argv
-    sys.argv = [f"hppo {cmd}", *args]
+    # the sweep folder as resolved here (its default has a timestamp): known after the sweep
+    sys.argv = [f"hppo {cmd}", *args, *([f"hydra.sweep.dir={sweep}"] if sweep else [])]
     try:
         main()
     except KeyboardInterrupt as e:  # before or after training (train handles its own)
@@ -221,7 +252,25 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         return 128 + signum
     finally:
         sys.argv = old
-    return status["code"]
+    return _failed_jobs(cmd, sweep) or status["code"]
+
+
+def _failed_jobs(cmd: str, sweep: Path | None) -> int:
+    """After a sweep: one line counting its failed jobs, and status 2 (else 0).
+
+    Jobs of the joblib and submitit launchers run in other processes, so the
+    count comes from the file every failed job writes (``write_job_error``).
+    """
+    from hppo.experiments.objective import JOB_ERROR_FILE
+
+    if sweep is None or not sweep.is_dir():
+        return 0
+    jobs = [p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()]
+    failed = sum(1 for p in jobs if (p / JOB_ERROR_FILE).is_file())
+    if not failed:
+        return 0
+    return _fail(cmd, f"{failed} of {len(jobs)} sweep jobs failed (the reasons are in their "
+                      f"{JOB_ERROR_FILE}; `hppo report {sweep}` lists them)")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

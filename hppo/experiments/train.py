@@ -16,11 +16,15 @@ the run folder::
 ``total_steps`` is the *total* step budget: a resumed run trains
 ``total_steps - steps already done`` more.  SB3 collects whole rollouts
 (``ppo.rollout_batch`` steps), so a run ends at the first rollout boundary at
-or past the budget.  Ctrl-C or SIGTERM (what SLURM, submitit and ``timeout``
-send) saves a checkpoint in ``checkpoints/`` (and the model files) and returns
-with ``interrupted: true`` and ``interrupted_by`` (``SIGINT`` / ``SIGTERM``);
-``hppo train`` then exits with 128 + the signal's number (130, 143), and
-``resume=<this run folder>`` carries on.
+or past the budget.  Ctrl-C, SIGTERM (what SLURM and ``timeout`` send) or a
+submitit job's preemption signal stops PPO at the next step (:class:`_Signals`)
+and saves a checkpoint in ``checkpoints/``, counted at the last whole rollout
+(and the model files), and returns with ``interrupted: true`` and
+``interrupted_by`` (``SIGINT`` / ``SIGTERM`` / ``SIGUSR2``); ``hppo train``
+then exits with 128 + the signal's number (130, 143), and
+``resume=<this run folder>`` carries on with the run's own config
+(:mod:`hppo.experiments.resume`) to the same total as an uninterrupted run.
+A folder that already holds a training run is refused (resume it instead).
 """
 
 from __future__ import annotations
@@ -88,6 +92,7 @@ from hppo.rl.model_io import (
 )
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
+from hppo.validation import positive
 
 log = logging.getLogger(__name__)
 
@@ -337,7 +342,11 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         Checkpointer(run_dir / "checkpoints", int(_get(cfg, "checkpoint_every")), meta),
     )  # fmt: skip
     if _get(cfg, "max_seconds") is not None:
-        cbs.time_limit = StopAfterSeconds(float(_get(cfg, "max_seconds")))
+        try:
+            seconds = positive("max_seconds", _get(cfg, "max_seconds"), "s")
+        except ValueError as e:
+            raise ConfigError(f"{e} (or null: no time limit)") from None
+        cbs.time_limit = StopAfterSeconds(seconds)
     episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
     if episodes > 0:
         seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
