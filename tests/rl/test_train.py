@@ -290,8 +290,11 @@ def test_stop_metric_ends_training_at_the_passing_evaluation(make_cfg: Any, tmp_
 
 
 def test_max_seconds_and_bad_stop_settings(make_cfg: Any, tmp_path: Path) -> None:
-    res = run_train(make_cfg(total_steps=10**6, eval_episodes=0, max_seconds=0.0), tmp_path / "t")
+    res = run_train(make_cfg(total_steps=10**6, eval_episodes=0, max_seconds=1e-6),
+                    tmp_path / "t")  # fmt: skip
     assert res["stopped_early"]["reason"] == "max_seconds" and res["num_timesteps"] < 10**6
+    with pytest.raises(ConfigError, match="max_seconds must be finite and > 0"):
+        run_train(make_cfg(max_seconds=0.0), tmp_path / "z")
     with pytest.raises(ConfigError, match="stop_metric and stop_at go together"):
         run_train(make_cfg(stop_at=0.9, eval_every=512), tmp_path / "b")
     with pytest.raises(ConfigError, match="unknown metric 'eval/sucess_rate'"):
