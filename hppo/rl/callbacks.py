@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import shutil
 import time
 from collections import deque
 from collections.abc import Callable
@@ -546,8 +547,17 @@ class Checkpointer(BaseCallback):
         self._collecting = False  # the rollout is complete: PPO's update follows
 
     def save(self) -> Path:
+        """A checkpoint folder, whole or not at all: written aside, then renamed into place."""
         steps = self.model.num_timesteps  # also right when called outside on_step (Ctrl-C)
-        return save_model(checkpoint_dir(self.folder, steps), self.model, self.meta)
+        final = checkpoint_dir(self.folder, steps)
+        tmp = final.with_name(f".{final.name}.tmp")  # not step_*: never taken for a checkpoint
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        save_model(tmp, self.model, self.meta)
+        if final.exists():  # the same step count saved again (a periodic save, then Ctrl-C)
+            shutil.rmtree(final)
+        tmp.rename(final)
+        return final
 
     def save_interrupted(self) -> Path:
         """A checkpoint after an interruption, counted at the last whole rollout.

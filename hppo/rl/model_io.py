@@ -34,12 +34,15 @@ pickled ``vecnormalize.pkl`` (:data:`LEGACY_FILES`).  Loading those (``PPO.load`
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
 import pickle
 import re
 import struct
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -344,12 +347,14 @@ def save_model(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     policy = model.policy
-    torch.save({"policy": policy.state_dict(), "optimizer": policy.optimizer.state_dict()},
-               folder / MODEL_FILE)  # fmt: skip
+    with _replacing(folder / MODEL_FILE) as tmp:
+        torch.save({"policy": policy.state_dict(), "optimizer": policy.optimizer.state_dict()},
+                   tmp)  # fmt: skip
     vn = model.get_vec_normalize_env()
     norm = None if vn is None else Normalization.of(vn)
     if norm is not None:
-        norm.save(folder / NORM_FILE)
+        with _replacing(folder / NORM_FILE) as tmp:
+            norm.save(tmp)
     steps = int(model.num_timesteps if num_timesteps is None else num_timesteps)
     meta = {
         **meta, "format": FORMAT, "format_version": FORMAT_VERSION,
@@ -357,8 +362,20 @@ def save_model(
         "normalization": None if norm is None else norm.settings,
         "num_timesteps": steps, "n_updates": int(model._n_updates), "n_envs": int(model.n_envs),
     }  # fmt: skip
-    (folder / META_FILE).write_text(json.dumps(meta, indent=2, default=str))
+    with _replacing(folder / META_FILE) as tmp:  # last: a folder with it is complete
+        tmp.write_text(json.dumps(meta, indent=2, default=str))
     return folder
+
+
+@contextlib.contextmanager
+def _replacing(path: Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` that replaces it once written (never half a file)."""
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------------- reading
