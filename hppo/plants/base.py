@@ -7,6 +7,7 @@ shaped ``(n, 4)``.  Nothing here knows about RL, Hydra or files.
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Generic, TypeVar
 
@@ -26,6 +27,18 @@ def wrap_angle(a: FloatLike) -> FloatArray:
 
 
 _NO_W = np.zeros((1, 2))
+#: the longest integration step ``dt / substeps``, in time constants of the plant's fastest
+#: linear mode (:meth:`Plant.fastest_mode`): one, ``h |lambda| <= 1``.  Classical RK4 is
+#: stable up to ``h |lambda|`` = 2.785 on the real axis (2.83 on the imaginary one) and
+#: explicit Euler up to 2 on the negative real axis, so this keeps a margin of 2 to 2.8 below
+#: the step where the simulation explodes (the presets use 0.04 to 0.56)
+STEP_BOUND = 1.0
+
+
+def _round_down(x: float, digits: int = 3) -> float:
+    """``x`` > 0 rounded down to ``digits`` significant digits (a bound that still holds)."""
+    q = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return math.floor(x / q * (1 + 1e-12)) * q
 
 
 def param_matrix(params: PlantParams, n: int) -> FloatArray:
@@ -173,6 +186,7 @@ class Plant(ABC, Generic[P]):
         self.input_limit = float(input_limit)
         self.velocity_limit = velocity_limit
         self.preset = preset
+        self._check_step()
 
     # -- physics, implemented per plant -------------------------------------------------
     @classmethod
@@ -221,6 +235,39 @@ class Plant(ABC, Generic[P]):
         """Invert :meth:`observe` (angles through ``arctan2``)."""
 
     # -- shared ---------------------------------------------------------------------------
+    def fastest_mode(self) -> tuple[float, str]:
+        """The fastest mode of the plant's linearisations and the equilibrium it is at.
+
+        ``max |eig(A)|`` [rad/s] of the continuous-time ``A`` of :meth:`linearize`
+        (friction included) over every equilibrium of :meth:`equilibria`, and over
+        every row of per-row parameters.
+        """
+        rows = self.params.matrix().shape[0]
+        sets = [self.params] if rows == 1 else [self.params.row(i) for i in range(rows)]
+        fastest, where = 0.0, ""
+        for p in sets:
+            for name, x0 in self.equilibria().items():
+                lam = float(np.abs(np.linalg.eigvals(self.linearize(x0, p)[0])).max())
+                if lam > fastest:
+                    fastest, where = lam, name
+        return fastest, where
+
+    def _check_step(self) -> None:
+        """Refuse an integration step longer than :data:`STEP_BOUND` time constants of the
+        fastest mode: the simulation would explode or be meaningless."""
+        lam, where = self.fastest_mode()
+        h = self.dt / self.substeps
+        if h * lam <= STEP_BOUND:
+            return
+        tau = 1.0 / lam
+        largest = _round_down(self.substeps * STEP_BOUND * tau)
+        raise ValueError(
+            f"plant dt={self.dt:g} s is too long for the {self.name} ({self.preset}): its "
+            f"fastest mode is {lam:.3g} rad/s (time constant {tau:.3g} s, linearised at {where}) "
+            f"and each {self.integrator} step (dt / substeps = {h:.3g} s) must not exceed that "
+            f"time constant; use plant.dt <= {largest:.3g} s, or more plant.substeps"
+        )
+
     @property
     def upright(self) -> FloatArray:
         return self.equilibria()["upright"]

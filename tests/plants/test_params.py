@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 import pytest
 
-from hppo.plants import make_plant
+from hppo.plants import Plant, make_plant
+from hppo.plants.base import STEP_BOUND
 
 
 @pytest.mark.parametrize(
@@ -52,3 +56,41 @@ def test_derived_parameters_are_properties() -> None:
     p = make_plant("cartpole", "paper", pole_mass=0.2)
     assert p.params.total_mass == pytest.approx(1.2)
     assert p.params.polemass_length == pytest.approx(0.2 * 0.5)
+
+
+def test_presets_resolve_their_fastest_mode_with_room_to_spare(plant: Plant[Any]) -> None:
+    lam, where = plant.fastest_mode()
+    assert where in plant.equilibria()
+    assert plant.dt / plant.substeps * lam <= 0.6 * STEP_BOUND  # gymnasium's acrobot, 0.2 s: 0.56
+
+
+def test_fastest_mode_is_the_linearisation_with_friction() -> None:
+    # cart-pole upright, no friction: +-sqrt(g (M + m) / (M l)) = +-sqrt(9.8 * 1.5 / 0.5)
+    assert make_plant("cartpole").fastest_mode() == (pytest.approx(np.sqrt(29.4)), "hanging")
+    # a stiff shoulder joint: the friction mode -b / I dominates gravity's
+    lam, _ = make_plant("acrobot", joint_friction_1=100.0, dt=1e-3).fastest_mode()
+    assert lam > 100.0
+
+
+def test_dt_beyond_the_fastest_time_constant_is_refused(plant: Plant[Any]) -> None:
+    name, preset = plant.name, str(plant.preset)
+    lam, where = plant.fastest_mode()
+    largest = STEP_BOUND / lam
+    make_plant(name, preset, dt=0.999 * largest)  # just inside
+    with pytest.raises(ValueError) as e:
+        make_plant(name, preset, dt=1.001 * largest)
+    msg = str(e.value)
+    assert "\n" not in msg and f"dt={1.001 * largest:g} s" in msg and f"{lam:.3g} rad/s" in msg
+    assert where in msg and f"time constant {1 / lam:.3g} s" in msg
+    allowed = float(msg.split("plant.dt <= ")[1].split(" s")[0])
+    assert 0.99 * largest <= allowed <= largest  # rounded down: the value it names passes
+    make_plant(name, preset, dt=allowed)
+    make_plant(name, preset, dt=1.001 * largest, substeps=2)  # or more substeps
+
+
+def test_absurd_dt_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"plant dt=1e\+09 s is too long for the cartpole"):
+        make_plant("cartpole", dt=1e9)
+    for dt in (float("nan"), float("inf"), -1.0):
+        with pytest.raises(ValueError, match="dt must be > 0"):
+            make_plant("cartpole", dt=dt)
