@@ -92,7 +92,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
     ``balance``: +1 per step.  ``swingup`` and ``swingup_balance``: the
     paper's acrobot reward (eq. 15) with its sign fixed, and a documented
     cart–pole reward near [0, 1.1] per step, both with a bonus near upright;
-    the formulas are in :mod:`hppo.envs.tasks`.  A non-finite step earns 0.
+    the formulas are in :mod:`hppo.envs.tasks`.  A step that diverges earns 0.
 
     ## Starting State
     Upright (``balance``) or hanging (swing-up tasks), plus
@@ -102,8 +102,9 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
     ## Episode End
     Terminated: an angle error beyond ``angle_limit`` (balance, default
     12 deg), the cart beyond ``track_limit`` (cart–pole, any task), the
-    verticality reaching ``swingup_verticality`` (swingup), or a non-finite
-    state (the row keeps its last finite state).  Truncated: the episode's
+    verticality reaching ``swingup_verticality`` (swingup), or a state that
+    diverged, not finite or beyond ``DIVERGENCE_BOUND`` (1e6, end reason
+    ``diverged``; the row keeps its last state within the bound).  Truncated: the episode's
     ``duration`` elapsed (default 10 s, 20 s for ``swingup_balance``).
     ``info["end_reason"]`` says which (:data:`hppo.envs.tasks.END_REASONS`),
     and ``info["is_success"]`` whether the task's bar was met.

@@ -34,7 +34,8 @@ from numba.extending import intrinsic
 
 from hppo.envs.tasks import (
     BALANCE,
-    NON_FINITE,
+    DIVERGED,
+    DIVERGENCE_BOUND,
     RUNNING,
     SWINGUP_BALANCE,
     SWUNG_UP,
@@ -150,18 +151,20 @@ def _period(
 ) -> _Period:  # fmt: skip
     """One control period of row ``i`` from state ``s0..s3`` with input ``ui``.
 
-    A step that is not finite keeps the state and ends the episode
-    ``non_finite`` with reward 0.
+    A step to a state with a channel not within +-``DIVERGENCE_BOUND`` (NaN
+    fails the comparison too) keeps the state and ends the episode
+    ``diverged`` with reward 0.
     """
     n0, n1, n2, n3 = kernels.advance(m, P, W, i, s0, s1, s2, s3, ui)
-    finite = np.isfinite(n0) and np.isfinite(n1) and np.isfinite(n2) and np.isfinite(n3)
-    if finite:
+    b = DIVERGENCE_BOUND
+    bounded = abs(n0) <= b and abs(n1) <= b and abs(n2) <= b and abs(n3) <= b
+    if bounded:
         s0, s1, s2, s3 = n0, n1, n2, n3
     step += 1
     ev = evaluate_row(m.kind, c, s0, s1, s2, s3, ui)
     r, why = ev.reward, ev.reason
-    if not finite or not np.isfinite(r):
-        why, r = NON_FINITE, 0.0
+    if not bounded or not np.isfinite(r):
+        why, r = DIVERGED, 0.0
     te = why != RUNNING
     tr = step >= c.max_steps and not te
     if tr:

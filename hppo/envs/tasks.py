@@ -25,14 +25,16 @@ CartPole-v1).
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
   the episode) forfeits all later reward.
 
-A step whose state or reward is not finite earns 0.
+A step whose state diverges (see Episode End) or whose reward is not finite earns 0.
 
 ## Episode End
 Terminated: ``balance`` when an angle error exceeds ``angle_limit``;
 ``swingup`` (with success) once the verticality reaches
 ``swingup_verticality``; the cart–pole in any task when the cart leaves the
-track (``|x| > track_limit``); every task (reason ``non_finite``) if the
-state becomes NaN or infinite, the row keeping its last finite state.
+track (``|x| > track_limit``); every task (reason ``diverged``) if a state
+channel becomes NaN, infinite or larger than :data:`DIVERGENCE_BOUND` in
+magnitude (1e6: a rate of 1e6 rad/s, a cart 1000 km away), the row keeping
+the last state within it, so nothing after the divergence enters a metric.
 Truncated: after ``duration`` (default 10 s; 20 s for ``swingup_balance``).
 Success: ``balance`` truncated, not terminated; ``swingup`` swung up;
 ``swingup_balance`` truncated with every angle error below
@@ -58,6 +60,7 @@ from numba import njit
 from hppo.plants import kernels
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
+from hppo.validation import INT64_MAX
 
 TASKS: tuple[str, ...] = ("balance", "swingup", "swingup_balance")
 ACTIONS: tuple[str, ...] = ("continuous", "discrete")
@@ -68,7 +71,7 @@ END_REASONS: tuple[str, ...] = (
     "angle_limit",
     "track_limit",
     "swung_up",
-    "non_finite",
+    "diverged",
 )
 #: task kinds and end reasons by name, for the compiled code
 BALANCE = TASKS.index("balance")
@@ -79,7 +82,9 @@ TIME_LIMIT = END_REASONS.index("time_limit")
 ANGLE_LIMIT = END_REASONS.index("angle_limit")
 TRACK_LIMIT = END_REASONS.index("track_limit")
 SWUNG_UP = END_REASONS.index("swung_up")
-NON_FINITE = END_REASONS.index("non_finite")
+DIVERGED = END_REASONS.index("diverged")
+#: a state channel beyond this in magnitude (or not finite) ends the episode ``diverged``
+DIVERGENCE_BOUND = 1e6
 _BONUS_ANGLE = float(np.deg2rad(5.0))
 _DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
 
@@ -114,8 +119,8 @@ class TaskSpec:
             raise ValueError(f"unknown task {self.name!r}; choose one of {list(TASKS)}")
         if self.action not in ACTIONS:
             raise ValueError(f"task action must be one of {list(ACTIONS)}, got {self.action!r}")
-        if self.duration is not None and not self.duration > 0:
-            raise ValueError(f"task duration must be > 0 s, got {self.duration}")
+        if self.duration is not None and not 0 < self.duration < np.inf:
+            raise ValueError(f"task duration must be > 0 s and finite, got {self.duration}")
         if not self.hold_window > 0:
             raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
         if not 0 < self.angle_limit <= 180:
@@ -184,6 +189,12 @@ class Task:
         self.plant = plant
         self.spec = spec
         self.max_steps = spec.max_steps(plant.dt)
+        if self.max_steps > INT64_MAX:
+            raise ValueError(
+                f"task duration {spec.episode_time:g} s is {self.max_steps:.3g} control periods "
+                f"of {plant.dt:g} s, more than an episode can count ({INT64_MAX}); use a "
+                "shorter task.duration or a longer plant.dt"
+            )
         self.hold_from = self.spec.episode_time - spec.hold_window
         if spec.name == "swingup_balance" and self.hold_from < 0:
             raise ValueError(

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -43,10 +44,10 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.experiments import builders, paper
+from hppo.experiments import builders, paper, resources
 from hppo.experiments.compare_outputs import write_compare_outputs
 from hppo.experiments.convergence import run_convergence
-from hppo.experiments.metrics import episode_metrics
+from hppo.experiments.metrics import divergence_warning, episode_metrics
 from hppo.experiments.model_cache import (
     Models,
     compose,
@@ -56,7 +57,8 @@ from hppo.experiments.model_cache import (
 )
 from hppo.experiments.noise_sweep import noise_sweep
 from hppo.experiments.runs import command_line
-from hppo.experiments.simulate import EvalResult, simulate
+from hppo.experiments.simulate import EvalResult, recorded_values, simulate
+from hppo.validation import count
 
 
 def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
@@ -208,14 +210,74 @@ def convergence_table(models: Models) -> pd.DataFrame:
 
 
 def _check(cfg: DictConfig) -> None:
-    if int(cfg.seeds) < 1 or int(cfg.episodes) < 1:
-        raise builders.ConfigError("compare: seeds and episodes must be >= 1")
+    for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
+        count(key, cfg[key], least)
     bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
     if bad or "none" not in cfg.scenarios:
         raise builders.ConfigError(
             f"compare.scenarios must include none and be among {', '.join(paper.SCENARIOS)}; "
             f"got {list(cfg.scenarios)}"
         )
+
+
+def _warn_diverged(episodes: pd.DataFrame) -> None:
+    """One line on stderr if any episode of the tables diverged, naming the cells."""
+    warning = divergence_warning(episodes["end_reason"])
+    if warning:
+        bad = episodes[episodes["end_reason"] == "diverged"]
+        cells = sorted({"/".join(map(str, k)) for k in
+                        zip(bad["plant"], bad["controller"], bad["scenario"])})  # fmt: skip
+        print(f"hppo compare: warning: {warning} (in {', '.join(cells)})", file=sys.stderr)
+
+
+def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
+    """Refuse sizes this machine cannot hold, before anything is trained
+    (:mod:`hppo.experiments.resources`).
+
+    Held at once: seed 0's records of every cell (every episode with its states, for the
+    figures), one cell's episodes with their metrics per worker, the per-episode table of
+    every seed, the noise figure's episodes one point at a time; and, in each training
+    process, one training run.
+    """
+    from hppo.experiments.model_cache import LEARNERS, PROTOCOLS, train_config
+    from hppo.experiments.train import ppo_settings
+
+    seeds, episodes, noise = int(cfg.seeds), int(cfg.episodes), int(cfg.noise_episodes)
+    workers = max(1, min(int(cfg.workers), os.cpu_count() or 1))
+    scenarios = len(cfg.scenarios)
+    kept = cell = noise_cell = 0.0
+    cells = jobs = 0
+    for plant in plants:
+        for name in paper.CONTROLLERS:
+            ecfg = cell_config(cfg, plant, name, "none")
+            p, spec = builders.build_plant(ecfg.plant), builders.build_task(ecfg.task)
+            kept += scenarios * resources.samples(p, spec) * 8.0 * sum(recorded_values(p))
+            cell = max(cell, resources.episode_bytes(p, spec))
+            noise_cell = max(noise_cell, resources.episode_bytes(p, spec, metrics=False))
+            cells += 1
+        for proto_name in PROTOCOLS:
+            proto = cfg.compare[plant].get(proto_name)
+            if proto is None:
+                continue
+            where = f"compare.{plant}.{proto_name}"
+            for learner in LEARNERS:
+                tcfg = train_config(cfg, plant, learner, proto, 0)
+                resources.require_memory(resources.training_needs(
+                    builders.build_plant(tcfg.plant), ppo_settings(tcfg),
+                    n_envs=count(f"{where}.n_envs", proto.n_envs),
+                    eval_episodes=count(f"{where}.eval_episodes", proto.eval_episodes, 0),
+                    scenarios=max(1, len(proto.eval_scenarios)), envs_key=f"{where}.n_envs",
+                    eval_key=f"{where}.eval_episodes"))  # fmt: skip
+                jobs += 1
+    per_seed = cells * scenarios * episodes * resources.TABLE_ROW_BYTES
+    resources.require_memory([
+        resources.Need(f"episodes={episodes}", episodes, kept + workers * cell,
+                       f"episode of the {cells * scenarios} cells", "use fewer episodes"),
+        resources.Need(f"seeds={seeds}", seeds, per_seed + jobs * resources.CONFIG_BYTES,
+                       "seed", "use fewer seeds"),
+        resources.Need(f"noise_episodes={noise}", noise, noise_cell, "episode",
+                       "use fewer noise_episodes (0: no noise figure)"),
+    ])  # fmt: skip
 
 
 def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
@@ -226,12 +288,14 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     plants = [str(cfg.plant.name)] if cfg.get("plant") else ["cartpole", "acrobot"]
     _check(cfg)
+    _check_memory(cfg, plants)
     seeds = int(cfg.seeds)
     command = command_line()
     run_dir.mkdir(parents=True, exist_ok=True)
     models = train_models(cfg, plants, seeds)
     print("evaluating ...", flush=True)
     episodes, records, ran = evaluate_all(cfg, plants, seeds, models)
+    _warn_diverged(episodes)
     noise = {}
     if int(cfg.noise_episodes) > 0:
         print("sensor-noise sweep ...", flush=True)

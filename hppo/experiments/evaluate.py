@@ -9,6 +9,7 @@ episode (:func:`hppo.experiments.metrics.episode_metrics`) -> files
 from __future__ import annotations
 
 import hashlib
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +17,13 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.experiments import builders
-from hppo.experiments.metrics import HOLD_VERTICALITY, episode_metrics, trajectory_table
+from hppo.experiments import builders, resources
+from hppo.experiments.metrics import (
+    HOLD_VERTICALITY,
+    divergence_warning,
+    episode_metrics,
+    trajectory_table,
+)
 from hppo.experiments.runs import command_line
 from hppo.experiments.simulate import EvalResult, simulate
 from hppo.reports.evaluation import (
@@ -28,6 +34,7 @@ from hppo.reports.evaluation import (
 )
 from hppo.reports.stats import mean_ci, wilson
 from hppo.reports.tables import describe_text, summarize, write_csv, write_text
+from hppo.validation import count
 
 OUTPUT_FILES: tuple[str, ...] = ("episodes.csv", "trajectories.csv", "summary.csv", "summary.md")
 
@@ -93,6 +100,7 @@ def _headline(df: pd.DataFrame, metrics: pd.DataFrame, run_dir: Path, run: str) 
         if c not in ("success", "end_reason"):
             out[c] = mean_ci(metrics[c].to_numpy(dtype=np.float64))[0]
     out["end_reasons"] = {str(a): int(b) for a, b in df["end_reason"].value_counts().items()}
+    out["diverged"] = out["end_reasons"].get("diverged", 0)
     return out
 
 
@@ -122,14 +130,14 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
         raise FileExistsError(
             f"{run_dir} already holds {existing}; evaluate never overwrites, use a new folder"
         )
-    episodes = cfg.get("episodes")
-    episodes = int(cfg.experiment.episodes if episodes is None else episodes)
-    if episodes < 1:
-        raise builders.ConfigError(f"episodes must be >= 1, got {episodes}")
+    given = cfg.get("episodes")
+    episodes = count("episodes", cfg.experiment.episodes if given is None else given)
+    trajectories = count("experiment.trajectories", cfg.experiment.trajectories, 0)
     plant, spec, disturbance, controller, estimator = builders.build_evaluation(cfg)
+    resources.require_memory(resources.evaluation_needs(plant, spec, episodes, trajectories))
     seed = int(cfg.seed)
     result = simulate(plant, spec, disturbance, controller, episodes=episodes, seed=seed,
-                      record=int(cfg.experiment.trajectories), estimator=estimator)  # fmt: skip
+                      record=trajectories, estimator=estimator)  # fmt: skip
     metrics = episode_metrics(result, balanced_from="start" if spec.name == "balance" else "auto")
     run, ctrl = _run_id(cfg), builders.controller_label(cfg.controller)
     ids: dict[str, Any] = {"run": run, "plant": plant.name, "preset": str(plant.preset),
@@ -145,6 +153,9 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
              f" · estimator {estimator.name}")  # fmt: skip
     settings = _settings(plant, spec, controller, disturbance, estimator, ctrl, run, run_dir,
                          episodes, seed)  # fmt: skip
+    diverged = divergence_warning(df["end_reason"])
+    if diverged:
+        settings.append(f"**warning**: {diverged}")
     write_text(run_dir / "summary.md", evaluation_markdown(
         title, cmd, settings, summary, "hppo.experiments.metrics.episode_metrics"))  # fmt: skip
     if plots:
@@ -157,4 +168,6 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     print(f"{episodes} episodes, seed {seed}; command: {cmd}")
     print("\n".join(summary_lines(summary)))
     print(f"written to {run_dir}")
+    if diverged:
+        print(f"hppo evaluate: warning: {diverged}", file=sys.stderr)
     return _headline(df, metrics, run_dir, run)

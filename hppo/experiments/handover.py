@@ -41,13 +41,22 @@ def boundary_states(plant: Plant[Any], rule: LevelSetSwitch, n: int, seed: int) 
     return plant.upright + d * scale[:, None]  # type: ignore[no-any-return]
 
 
+#: how long each boundary sample runs, and the window at its end it must be held over [s]
+DURATION, HOLD = 10.0, 4.0
+
+
+def hold_task(duration: float = DURATION, hold: float = HOLD) -> TaskSpec:
+    """The task every boundary sample runs: ``duration`` s, held over the last ``hold`` s."""
+    return TaskSpec(name="swingup_balance", duration=duration, hold_window=hold)
+
+
 def boundary_hold_rates(
     plant: Plant[Any], balancer: Controller, rule: LevelSetSwitch, estimator: Estimator,
-    *, n: int = 200, seed: int = 0, duration: float = 10.0, hold: float = 4.0,
+    *, n: int = 200, seed: int = 0, duration: float = DURATION, hold: float = HOLD,
 ) -> dict[str, Any]:  # fmt: skip
     """Fraction of ``n`` boundary states held under each of :data:`CONDITIONS`."""
     x0 = boundary_states(plant, rule, n, seed)
-    spec = TaskSpec(name="swingup_balance", duration=duration, hold_window=hold)
+    spec = hold_task(duration, hold)
     held = {}
     for label, parts, est in CONDITIONS:
         dist = make_disturbance("combined", parts=parts) if parts else make_disturbance("none")

@@ -19,8 +19,10 @@ from hppo.experiments.builders import (
     build_plant,
     build_switch,
 )
+from hppo.experiments.resources import evaluation_needs, require_memory
 from hppo.experiments.runs import command_line
 from hppo.reports.linearize import render_text
+from hppo.validation import count
 
 
 def _set_fields(node: Any) -> dict[str, Any]:
@@ -42,12 +44,23 @@ def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[s
     return {"balancer": "smc (designed)", **boundary_hold_rates(plant, balancer, rule, kf, n=n)}
 
 
+def _check_samples(cfg: DictConfig, plant: Any) -> None:
+    """``region_samples``: a whole number >= 0 whose episodes fit in memory."""
+    from hppo.experiments.handover import hold_task
+
+    n = count("region_samples", cfg.region_samples, 0)
+    needs = evaluation_needs(plant, hold_task(), n, 0, size="region_samples", metrics=False,
+                             fix="or region_samples=0 to skip the check")  # fmt: skip
+    require_memory(needs)
+
+
 def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """Print and save (``linearize.yaml``, ``linearize.json``) the linear analysis."""
     command = command_line()
     from hppo.controllers.analysis import linearize_report
 
     plant = build_plant(cfg.plant)
+    _check_samples(cfg, plant)
     lqr = _set_fields(cfg.lqr)
     smc = _set_fields(cfg.smc)
     smc.pop("variant", None)  # the report designs the surface; the paper law is analysed too

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from hppo.envs.tasks import DIVERGENCE_BOUND
 from hppo.experiments.simulate import EvalResult
 from hppo.types import FloatArray
 
@@ -127,7 +128,9 @@ def episode_metrics(
     success : bool
         The task's ``is_success`` at the episode's end.
     end_reason : str
-        ``time_limit``, ``angle_limit``, ``track_limit``, ``swung_up``, ``non_finite``.
+        ``time_limit``, ``angle_limit``, ``track_limit``, ``swung_up``, ``diverged``
+        (:mod:`hppo.envs.tasks`; the metrics of a diverged episode are over its
+        samples before the divergence).
     steps, duration_s
         ``L`` and ``L dt`` [s].
     swingup_time_s
@@ -219,6 +222,23 @@ def episode_metrics(
             "max_abs_x": max_x,
         }
     )
+
+
+def divergence_warning(end_reason: Any) -> str | None:
+    """One line on the episodes whose state diverged (end reason ``diverged``), or None.
+
+    >>> divergence_warning(["time_limit", "diverged", "angle_limit"]).split(";")[0]
+    '1 of 3 episodes diverged (state not finite or beyond 1e+06)'
+    >>> divergence_warning(["time_limit"]) is None
+    True
+    """
+    reasons = np.asarray(end_reason, dtype=str)
+    k = int(np.sum(reasons == "diverged"))
+    if k == 0:
+        return None
+    return (f"{k} of {reasons.size} episodes diverged (state not finite or beyond "
+            f"{DIVERGENCE_BOUND:g}); their metrics stop there: check the plant model, plant.dt "
+            "and the disturbance")  # fmt: skip
 
 
 def trajectory_table(result: EvalResult) -> pd.DataFrame:

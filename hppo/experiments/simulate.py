@@ -97,8 +97,17 @@ def find_impulse(disturbance: Disturbance) -> tuple[float, float] | None:
     return None
 
 
+def recorded_values(plant: Plant[Any]) -> tuple[int, int]:
+    """float64 values :func:`simulate` keeps per sample: of every episode (its angle errors,
+    verticality, input, mode and, for a cart-pole, the cart's position) and of each of the
+    first ``record`` episodes (its full state).  What :mod:`hppo.experiments.resources`
+    counts before a run."""
+    return len(plant.angle_index) + 3 + (plant.name == "cartpole"), plant.n_state
+
+
 class _Record:
-    """A :class:`~hppo.envs.rollout.Recorder` keeping errors, verticality, inputs and modes."""
+    """A :class:`~hppo.envs.rollout.Recorder` keeping errors, verticality, inputs and modes
+    (:func:`recorded_values` per sample)."""
 
     def __init__(self, plant: Plant[Any], n: int, K: int, record: int) -> None:
         self.plant = plant

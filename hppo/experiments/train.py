@@ -60,6 +60,7 @@ from hppo.experiments.builders import (
 )
 from hppo.experiments.config import ExperimentConfig, TrainConfig
 from hppo.experiments.convergence import convergence_line, convergence_summary
+from hppo.experiments.resources import check_training
 from hppo.experiments.schemas import BalancerConfig, SwitchConfig
 from hppo.plants.base import Plant
 from hppo.rl.callbacks import (
@@ -459,6 +460,8 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = ppo_settings(cfg)
+    check_training(factory.plant, settings, _get(cfg, "experiment.n_envs"),
+                   _get(cfg, "eval_episodes"), len(_get(cfg, "eval_scenarios") or ()))  # fmt: skip
     raw = factory(int(_get(cfg, "experiment.n_envs")))
     meta = _train_meta(cfg, factory, settings, raw)
     model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)

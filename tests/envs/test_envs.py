@@ -10,6 +10,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import hppo.envs  # noqa: F401  (registers the ids)
 from hppo.envs import ENV_IDS, BatchedVecEnv, HppoEnv
+from hppo.envs.core import OBS_BOUND
+from hppo.envs.tasks import DIVERGENCE_BOUND, TaskSpec
+from hppo.estimation import make_estimator
+from hppo.plants import make_plant
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -252,7 +256,7 @@ def test_non_finite_state_ends_episode_with_reason_not_corrupting_batch() -> Non
     vec.batch.x[1] = [np.nan, 0.0, 0.0, 0.0]  # a row that has gone bad
     obs, rew, done, infos = vec.step(np.zeros((3, 1), dtype=np.float32))
     assert done.tolist() == [False, True, False]
-    assert infos[1]["end_reason"] == "non_finite"
+    assert infos[1]["end_reason"] == "diverged"
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
     assert np.all(np.isfinite(vec.batch.x))
     assert not np.array_equal(vec.batch.x[0], before[0])  # other rows kept moving
@@ -262,7 +266,49 @@ def test_diverging_dynamics_are_caught() -> None:
     env = HppoEnv("acrobot", "swingup_balance")
     env.reset(seed=0, options={"state": np.array([0.0, 0.0, 1e200, 1e200])})
     _, r, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
-    assert terminated and info["end_reason"] == "non_finite" and np.isfinite(r)
+    assert terminated and info["end_reason"] == "diverged" and np.isfinite(r)
+
+
+CHAINS = [("none", "none"), ("sensor_noise", "none"), ("none", "kalman")]
+
+
+@pytest.mark.parametrize(("disturbance", "estimator"), CHAINS)
+def test_a_state_beyond_the_bound_ends_diverged(disturbance: str, estimator: str) -> None:
+    """One compiled call (no hooks), period by period (a sensor), with an estimator: the
+    row ends ``diverged`` keeping its last state within the bound; PPO sees finite values."""
+    vec = BatchedVecEnv(num_envs=3, plant="cartpole", task="swingup_balance",
+                        disturbance=disturbance, estimator=make_estimator(estimator))  # fmt: skip
+    assert vec.batch.can_restart == (disturbance == estimator == "none")
+    vec.seed(0)
+    vec.reset()
+    vec.batch.x[1, 3] = 0.9 * DIVERGENCE_BOUND  # spinning: the next period leaves the bound
+    last = vec.batch.x[1].copy()
+    before = vec.batch.x[[0, 2]].copy()
+    obs, rew, done, infos = vec.step(np.zeros((3, 1), dtype=np.float32))
+    assert done.tolist() == [False, True, False]
+    assert infos[1]["end_reason"] == "diverged" and not infos[1]["TimeLimit.truncated"]
+    assert rew[1] == 0.0 and np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+    np.testing.assert_array_equal(infos[1]["state"], last)  # nothing after the divergence
+    assert np.all(np.abs(infos[1]["terminal_observation"]) <= OBS_BOUND)
+    assert np.all(np.abs(vec.batch.x) < 1.0)  # row 1 started again, the others moved on
+    assert not np.array_equal(vec.batch.x[[0, 2]], before)
+
+
+def test_the_hybrid_training_env_ends_a_diverged_row() -> None:
+    from hppo.controllers.sliding_mode import SlidingModeController
+    from hppo.controllers.switching import VerticalitySwitch
+    from hppo.rl.hybrid_env import HybridVecEnv
+
+    plant = make_plant("acrobot")
+    vec = HybridVecEnv(2, plant=plant, task=TaskSpec(name="swingup_balance"),
+                       balancer=SlidingModeController(plant, variant="designed"),
+                       rule=VerticalitySwitch(plant, threshold=0.9), action_repeat=3)  # fmt: skip
+    vec.seed(0)
+    vec.reset()
+    vec.batch.x[0, 2:] = [np.nan, 0.0]
+    obs, rew, done, infos = vec.step(np.zeros((2, 1), dtype=np.float32))
+    assert done.tolist() == [True, False] and infos[0]["end_reason"] == "diverged"
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
 
 
 def test_bad_task_options_are_named() -> None:
@@ -270,6 +316,10 @@ def test_bad_task_options_are_named() -> None:
         HppoEnv("cartpole", "swing")
     with pytest.raises(ValueError, match="duration must be > 0"):
         HppoEnv("cartpole", "balance", task_options={"duration": -1.0})
+    with pytest.raises(ValueError, match="duration must be > 0 s and finite, got inf"):
+        HppoEnv("cartpole", "balance", task_options={"duration": np.inf})
+    with pytest.raises(ValueError, match=r"1e\+22 control periods of 0.01 s, more than an ep"):
+        HppoEnv("cartpole", "balance", task_options={"duration": 1e20})
     with pytest.raises(ValueError, match="start state must be finite"):
         HppoEnv("cartpole").reset(options={"state": [np.nan, 0, 0, 0]})
 
