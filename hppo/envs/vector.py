@@ -17,6 +17,7 @@ from hppo.envs.stepping import END_STATE, EpisodeEnd
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants import Plant
+from hppo.validation import count
 
 STEP_INFO: tuple[str, ...] = ("none", "verticality", "full")
 
@@ -73,9 +74,7 @@ class BatchedVecEnv(VecEnv):
             raise ValueError(f"step_info must be one of {STEP_INFO}, got {step_info!r}")
         self.step_info = step_info
         self.full_info = step_info == "full"
-        if int(action_repeat) != action_repeat or action_repeat < 1:
-            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat}")
-        self.action_repeat = int(action_repeat)
+        self.action_repeat = count("action_repeat", action_repeat)
         p, t, d = build_parts(
             plant, task, action, preset, plant_overrides, task_options, disturbance,
             disturbance_options,

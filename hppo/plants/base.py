@@ -17,6 +17,7 @@ from hppo.plants import kernels
 from hppo.plants.integrators import INTEGRATORS
 from hppo.plants.kernels import Integration, StepArgs
 from hppo.types import FloatArray, FloatLike
+from hppo.validation import count
 
 
 def wrap_angle(a: FloatLike) -> FloatArray:
@@ -168,8 +169,7 @@ class Plant(ABC, Generic[P]):
             raise ValueError(f"plant dt must be > 0 s, got {dt}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"plant integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"plant substeps must be an integer >= 1, got {substeps}")
+        substeps = count("plant substeps", substeps)
         if not (np.isfinite(input_limit) and input_limit > 0):
             raise ValueError(f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}")
         if velocity_limit is not None:

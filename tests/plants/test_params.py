@@ -29,7 +29,8 @@ def test_bad_parameter_names_field(plant: str, field: str, value: float) -> None
 @pytest.mark.parametrize(
     ("setting", "value", "pattern"),
     [("dt", 0.0, "dt must be > 0"), ("dt", -0.01, "dt"), ("input_limit", 0.0, "input_limit"),
-     ("integrator", "rk45", "integrator must be one of"), ("substeps", 0, "substeps")],
+     ("integrator", "rk45", "integrator must be one of"), ("substeps", 0, "substeps"),
+     ("substeps", 2**70, "plant substeps must be a whole number from 1 to")],
 )  # fmt: skip
 def test_bad_settings(setting: str, value: object, pattern: str) -> None:
     with pytest.raises(ValueError, match=pattern):
