@@ -158,3 +158,23 @@ def test_held_episodes_warn_of_nothing(tmp_path: Path, capsys: pytest.CaptureFix
                                              "episodes=3", "plots=false"])  # fmt: skip
     out = ev.run_evaluate(cfg, tmp_path / "run", command="x")
     assert out["diverged"] == 0 and "warning" not in capsys.readouterr().err
+
+
+def test_compare_names_the_cells_whose_episodes_diverged(
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    from hppo.experiments.compare import _warn_diverged
+
+    table = pd.DataFrame({
+        "plant": ["cartpole"] * 3 + ["acrobot"], "controller": ["lqr", "lqr", "smc", "hybrid"],
+        "scenario": ["none", "impulse", "impulse", "impulse"],
+        "end_reason": ["time_limit", "diverged", "diverged", "angle_limit"],
+    })  # fmt: skip
+    _warn_diverged(table)
+    assert capsys.readouterr().err == (
+        "hppo compare: warning: 2 of 4 episodes diverged (state not finite or beyond 1e+06); "
+        "their metrics stop there: check the plant model, plant.dt and the disturbance "
+        "(in cartpole/lqr/impulse, cartpole/smc/impulse)\n"
+    )
+    _warn_diverged(table[table["end_reason"] != "diverged"])
+    assert capsys.readouterr().err == ""
