@@ -135,8 +135,7 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     trajectories = count("experiment.trajectories", cfg.experiment.trajectories, 0)
     plant, spec, disturbance, controller, estimator = builders.build_evaluation(cfg)
     resources.require_memory(resources.evaluation_needs(plant, spec, episodes, trajectories))
-    seed = count("seed", cfg.seed, 0)
-    count("seed + episodes", seed + episodes, 0)  # the last row's seed
+    seed = int(cfg.seed)
     result = simulate(plant, spec, disturbance, controller, episodes=episodes, seed=seed,
                       record=trajectories, estimator=estimator)  # fmt: skip
     metrics = episode_metrics(result, balanced_from="start" if spec.name == "balance" else "auto")
