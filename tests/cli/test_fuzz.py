@@ -12,7 +12,7 @@ valid case cheap (small budgets, a time limit for training); keys that only
 set how long a valid run takes are fuzzed with wrong values only.
 
 ``pytest -m slow tests/cli/test_fuzz.py`` runs the full fuzz (400 cases);
-the default suite runs the first 120.
+the default suite runs the first 100.
 """
 
 from __future__ import annotations
@@ -218,7 +218,7 @@ def _fuzz(n: int, tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
                                      for i, bad, a, tail in failures[:10])  # fmt: skip
 
 
-N_DEFAULT, N_FULL = 120, 400
+N_DEFAULT, N_FULL = 100, 400
 
 
 def test_fuzz_of_the_command_line(tmp_path: Path, capfd: pytest.CaptureFixture[str],

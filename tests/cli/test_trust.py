@@ -65,6 +65,15 @@ def _one_line_error(res: subprocess.CompletedProcess[str], *words: str) -> None:
         assert w in res.stderr, res.stderr
 
 
+def _in_process(capsys: pytest.CaptureFixture[str], *args: str) -> subprocess.CompletedProcess[str]:
+    """``hppo <args>`` in this process (the refusals come before any work: no subprocess)."""
+    from hppo.cli.main import main
+
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(list(args), code, out, err)
+
+
 def _snapshot(folder: Path) -> dict[str, tuple[int, bytes]]:
     return {str(p.relative_to(folder)): (p.stat().st_mtime_ns, p.read_bytes())
             for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip
@@ -100,32 +109,39 @@ def test_sigterm_at_a_random_moment_then_resume_alone_reaches_the_same_total(
     assert meta["resumed_from"] == cut["checkpoint"]
 
 
-def test_resume_refuses_overrides_that_change_the_run(trained_cli_run: Path,
-                                                      tmp_path: Path) -> None:  # fmt: skip
-    res = _hppo(tmp_path, "train", f"resume={trained_cli_run}", "plant=acrobot", "seed=3",
-                "ppo.n_epochs=3", "total_steps=9000", "hydra.run.dir=new")  # fmt: skip
+def test_resume_refuses_overrides_that_change_the_run(
+    trained_cli_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    res = _in_process(capsys, "train", f"resume={trained_cli_run}", "plant=acrobot", "seed=3",
+                      "ppo.n_epochs=3", "total_steps=9000",
+                      f"hydra.run.dir={tmp_path / 'new'}")  # fmt: skip
     _one_line_error(res, "plant=acrobot (the run: cartpole)", "seed=3 (the run: 0)",
                     "ppo.n_epochs=3")  # fmt: skip
     assert "total_steps" not in res.stderr.split("but")[1].split(":")[0]  # a safe one
     assert not (tmp_path / "new").exists()
 
 
-def test_nothing_is_written_into_a_folder_that_holds_a_run(trained_cli_run: Path,
-                                                           tmp_path: Path) -> None:  # fmt: skip
+def test_nothing_is_written_into_a_folder_that_holds_a_run(
+    trained_cli_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     before = _snapshot(trained_cli_run)
     for cmd in (["evaluate", "episodes=2", f"hydra.run.dir={trained_cli_run}"],
                 ["train", *TRAIN, f"hydra.run.dir={trained_cli_run}"],
                 ["evaluate", "-m", "episodes=2,3", f"hydra.sweep.dir={trained_cli_run}"],
                 ["linearize", f"hydra.run.dir={trained_cli_run}"]):  # fmt: skip
-        _one_line_error(_hppo(tmp_path, *cmd), "already holds a run")
+        _one_line_error(_in_process(capsys, *cmd), "already holds a run")
     assert _snapshot(trained_cli_run) == before  # not a byte, not a timestamp
 
 
-def test_an_output_folder_that_cannot_be_written_is_named(tmp_path: Path) -> None:
+def test_an_output_folder_that_cannot_be_written_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     (tmp_path / "a_file").write_text("x")
-    _one_line_error(_hppo(tmp_path, "evaluate", "hydra.run.dir=a_file/run"), "a_file", "is a file")
-    _one_line_error(_hppo(tmp_path, "evaluate", "hydra.run.dir=/proc/hppo_run"),
+    _one_line_error(_in_process(capsys, "evaluate", f"hydra.run.dir={tmp_path}/a_file/run"),
+                    "a_file", "is a file")  # fmt: skip
+    _one_line_error(_in_process(capsys, "evaluate", "hydra.run.dir=/proc/hppo_run"),
                     "cannot be written")  # fmt: skip
+    assert not Path("/proc/hppo_run").exists()
 
 
 @pytest.fixture(scope="module")
