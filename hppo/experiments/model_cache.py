@@ -48,7 +48,7 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
             return hydra_compose(config_name, overrides=overrides)
         with initialize_config_module("hppo.conf", version_base="1.3"):
             return hydra_compose(config_name, overrides=overrides)
-    except (HydraException, OmegaConfBaseException) as e:
+    except (HydraException, OmegaConfBaseException, OSError) as e:  # OSError: a name too long
         why = " ".join(str(e).split()).split(" Config search path")[0]
         raise ConfigError(f"the {config_name} config compare composes: {why}") from None
 
