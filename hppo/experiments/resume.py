@@ -87,7 +87,7 @@ def conflicts(typed: list[str], composed: DictConfig, run_cfg: DictConfig,
     out = []
     for o in OverridesParser.create().parse_overrides(typed):
         key = _key(o)
-        if o.is_hydra_override() or key.split(".")[0] in SAFE_ON_RESUME or key == "hydra":
+        if o.is_hydra_override() or key.split(".")[0] in SAFE_ON_RESUME:
             continue
         group = key.split("@")[0]
         ran_node = OmegaConf.select(run_cfg, group, default=None)

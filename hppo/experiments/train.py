@@ -577,9 +577,9 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     with _Signals() as signals:
         result = _run_train(cfg, run_dir, signals)
-    chain = result.pop("_chain", None)
-    if chain is not None:  # submitit's preemption handler: requeue (it exits the job)
-        chain(signal.Signals[result["interrupted_by"]].value, None)
+    stop = signals.pending
+    if result["interrupted"] and stop is not None and stop.chain is not None:
+        stop.chain(stop.signum, None)  # submitit's preemption handler: requeue (it exits the job)
     return result
 
 
@@ -627,6 +627,4 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals) -> dict[str, A
     result = _summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
     (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
     _print_outcome(result, steps_done)
-    if isinstance(interrupted, Terminated) and interrupted.chain is not None:
-        result["_chain"] = interrupted.chain
     return result
