@@ -123,7 +123,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
     action : {"continuous", "discrete"}, optional
         Overrides the task's action space.
     preset : str
-        The plant's preset (``paper``, ``gymnasium``; acrobot also ``spong1994``).
+        The plant's preset (``paper``, ``gymnasium``; acrobot also ``spong1994``, ``realaigym``).
     plant_overrides : dict, optional
         Plant settings or parameter fields, e.g. ``{"dt": 0.02, "pole_mass": 0.2}``.
     task_options : dict, optional

@@ -58,6 +58,10 @@ class AcrobotConfig(PlantConfig):
     gravity: Optional[float] = None
     joint_friction_1: Optional[float] = None
     joint_friction_2: Optional[float] = None
+    coulomb_friction_1: Optional[float] = None  #: cf atan(100 qdot) [N m]
+    coulomb_friction_2: Optional[float] = None
+    motor_inertia: Optional[float] = None  #: rotor, before the gear [kg m^2]
+    gear_ratio: Optional[float] = None
 
 
 # ----------------------------------------------------------------------------- task

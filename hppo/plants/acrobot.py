@@ -8,16 +8,27 @@ centre of mass,
 .. math::
 
     M(\\theta)\\ddot\\theta + C(\\theta, \\dot\\theta)\\dot\\theta + G(\\theta)
-        = (w_1 - b_1\\dot\\theta_1,\\; \\tau + w_2 - b_2\\dot\\theta_2)
+        = (w_1 - F_1(\\dot\\theta_1),\\; \\tau + w_2 - F_2(\\dot\\theta_2))
 
     M_{11} = I_1 + I_2 + m_1 l_{c1}^2 + m_2 (l_1^2 + l_{c2}^2 + 2 l_1 l_{c2}\\cos\\theta_2)
+        + (1 + g_r^2) I_r
 
-    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\\cos\\theta_2),\\quad
-    M_{22} = I_2 + m_2 l_{c2}^2
+    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\\cos\\theta_2) - g_r I_r,\\quad
+    M_{22} = I_2 + m_2 l_{c2}^2 + g_r^2 I_r
+
+    F_i(\\dot\\theta_i) = b_i \\dot\\theta_i + c_{f,i} \\arctan(100\\,\\dot\\theta_i)
 
 The paper prints ``M22 = I2`` (and ``M12`` without ``m2 lc2^2``), which holds
 only if ``I2`` were taken about the elbow; we take ``I`` about the centre of
 mass as Spong and Gymnasium do (tested against Acrobot-v1).
+
+The rotor inertia ``I_r`` (both motors, gear ratio ``g_r``) and the smooth
+Coulomb friction ``c_f atan(100 qdot)`` are those of the RealAIGym
+``double_pendulum`` package (``src/python/double_pendulum/model/plant.py``,
+"UnderactuatedLecture" formulas); its inertias are about the joints, ours
+about the centres of mass: :func:`inertia_about_com` converts, and
+:attr:`AcrobotParams.link_inertia_pivot_1` / ``_2`` convert back.  With
+``I_r = c_f = 0`` (the default) the equations are Spong's, bit for bit.
 """
 
 from __future__ import annotations
@@ -51,6 +62,47 @@ class AcrobotParams(PlantParams):
     #: viscous friction of the shoulder and elbow joints [N m s/rad]
     joint_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m s/rad"))
     joint_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m s/rad"))
+    #: Coulomb friction of the shoulder and elbow, ``cf atan(100 qdot)`` (-> ``cf pi/2``) [N m]
+    coulomb_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m"))
+    coulomb_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m"))
+    #: rotor inertia of each motor, before the gear [kg m^2]
+    motor_inertia: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("kg m^2"))
+    #: gear ratio of the motors (acts only with ``motor_inertia`` > 0)
+    gear_ratio: FloatLike = dataclasses.field(default=6.0, metadata=positive("1"))
+
+    @property
+    def link_inertia_pivot_1(self) -> FloatLike:
+        """Moment of inertia of link 1 about the shoulder [kg m^2]."""
+        return self.link_inertia_1 + self.link_mass_1 * self.link_com_1**2
+
+    @property
+    def link_inertia_pivot_2(self) -> FloatLike:
+        """Moment of inertia of link 2 about the elbow [kg m^2]."""
+        return self.link_inertia_2 + self.link_mass_2 * self.link_com_2**2
+
+
+def inertia_about_com(pivot_inertia: FloatLike, mass: FloatLike, com: FloatLike) -> FloatLike:
+    """A link's moment of inertia about its centre of mass from the one about its joint.
+
+    ``I_com = I_joint - m r^2`` (parallel axes), ``r`` the joint-to-centre-of-mass
+    distance; the inverse of :attr:`AcrobotParams.link_inertia_pivot_1`.
+    """
+    return pivot_inertia - mass * com**2
+
+
+#: RealAIGym's acrobot, "design C.1 / model 1.0" (``data/system_identification/identified_
+#: parameters/design_C.1/model_1.0/model_parameters.yml`` of the ``double_pendulum`` package),
+#: with damping, Coulomb friction and motor inertia set to 0 as their robustness leaderboard
+#: does (``leaderboard/acrobot/robustness_v2/sim_parameters.py``); their inertias are about
+#: the joints
+_REALAIGYM = {
+    "m1": 0.5234602302310271,
+    "m2": 0.6255677234174437,
+    "r1": 0.2,
+    "r2": 0.25569305436052964,
+    "I1": 0.031887199591513114,
+    "I2": 0.05086984812807257,
+}
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -89,6 +141,24 @@ PRESETS: dict[str, dict[str, Any]] = {
         "dt": 0.01,
         "integrator": "rk4",
         "input_limit": 20.0,
+    },
+    "realaigym": {
+        "params": AcrobotParams(
+            link_mass_1=_REALAIGYM["m1"],
+            link_mass_2=_REALAIGYM["m2"],
+            link_length_1=0.2,
+            link_length_2=0.3,
+            link_com_1=_REALAIGYM["r1"],
+            link_com_2=_REALAIGYM["r2"],
+            link_inertia_1=inertia_about_com(_REALAIGYM["I1"], _REALAIGYM["m1"], _REALAIGYM["r1"]),
+            link_inertia_2=inertia_about_com(_REALAIGYM["I2"], _REALAIGYM["m2"], _REALAIGYM["r2"]),
+            gravity=9.81,
+            motor_inertia=0.0,
+            gear_ratio=6.0,
+        ),
+        "dt": 0.002,
+        "integrator": "rk4",
+        "input_limit": 6.0,
     },
 }
 
@@ -142,8 +212,10 @@ class Acrobot(Plant[AcrobotParams]):
             + p.link_mass_1 * p.link_com_1**2
             + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2)
         )
-        m12 = p.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c2)
-        m22 = np.broadcast_to(p.link_inertia_2 + m2 * lc2**2, m11.shape)
+        ir, gr = p.motor_inertia, p.gear_ratio
+        m11 = m11 + (1.0 + gr * gr) * ir
+        m12 = p.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c2) - gr * ir
+        m22 = np.broadcast_to(p.link_inertia_2 + m2 * lc2**2 + gr * gr * ir, m11.shape)
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
     def potential(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
@@ -197,7 +269,11 @@ class Acrobot(Plant[AcrobotParams]):
                 [a, a],
             ]
         )
-        D = np.diag([p.joint_friction_1, p.joint_friction_2]).astype(float)
+        # viscous friction, and Coulomb friction's slope at rest: d/dv cf atan(k v) = k cf
+        k = kernels.COULOMB_SLOPE
+        b1 = p.joint_friction_1 + k * p.coulomb_friction_1
+        b2 = p.joint_friction_2 + k * p.coulomb_friction_2
+        D = np.diag([b1, b2]).astype(float)
         A = np.zeros((4, 4))
         A[0:2, 2:4] = np.eye(2)
         A[2:4, 0:2] = -Minv @ dG

@@ -39,6 +39,10 @@ from hppo.types import FloatArray
 CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`
 ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
 TWO_PI = 2.0 * math.pi
+#: slope of the smooth Coulomb friction ``cf atan(COULOMB_SLOPE qdot)`` at rest [s/rad],
+#: as the RealAIGym ``double_pendulum`` package models it (its torque tends to
+#: ``cf pi / 2``, not ``cf``, at speed)
+COULOMB_SLOPE = 100.0
 
 
 class Integration(NamedTuple):
@@ -113,15 +117,27 @@ def _acrobot(
     th1: float, th2: float, d1t: float, d2t: float, u: float, P: FloatArray, r: int, w0: float,
     w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """Acrobot derivatives, Spong's "book" form (as Gymnasium's Acrobot-v1), parameters ``P[r]``."""
+    """Acrobot derivatives (see :mod:`hppo.plants.acrobot`) with parameters ``P[r]``.
+
+    Spong's "book" form (as Gymnasium's Acrobot-v1): the first row of
+    ``M qdd = f`` solved for ``qdd1`` and substituted into the second.  The
+    rotor inertia ``Ir`` adds constants to ``M`` and Coulomb friction
+    ``cf atan(COULOMB_SLOPE qdot)`` to the joint torques; at their default 0
+    both add exact zeros, so the presets without them are unchanged bit for bit.
+    """
     m1, m2, l1, lc1, lc2 = P[r, 0], P[r, 1], P[r, 2], P[r, 4], P[r, 5]
     i1, i2, g, b1, b2 = P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10]
-    tau1 = -b1 * d1t + w0
-    tau2 = u - b2 * d2t + w1
+    cf1, cf2, ir, gr = P[r, 11], P[r, 12], P[r, 13], P[r, 14]
+    # atan only where there is Coulomb friction: it is a third of the cost of a derivative
+    fc1 = cf1 * math.atan(COULOMB_SLOPE * d1t) if cf1 != 0.0 else 0.0
+    fc2 = cf2 * math.atan(COULOMB_SLOPE * d2t) if cf2 != 0.0 else 0.0
+    tau1 = -b1 * d1t - fc1 + w0
+    tau2 = u - b2 * d2t - fc2 + w1
     c2, s2 = math.cos(th2), math.sin(th2)
     h = m2 * l1 * lc2
-    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
-    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
+    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2 + (1.0 + gr * gr) * ir
+    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2 - gr * ir
+    d22 = m2 * lc2**2 + i2 + gr * gr * ir
     phi2 = m2 * lc2 * g * math.sin(th1 + th2)
     phi1 = (
         -h * d2t**2 * s2
@@ -130,7 +146,7 @@ def _acrobot(
         + phi2
         - tau1
     )
-    dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (m2 * lc2**2 + i2 - d2**2 / d1)
+    dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (d22 - d2**2 / d1)
     dd1 = -(d2 * dd2 + phi1) / d1
     return d1t, d2t, dd1, dd2
 

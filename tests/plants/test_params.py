@@ -19,6 +19,9 @@ from hppo.plants.base import STEP_BOUND
         ("cartpole", "cart_friction", -1.0),
         ("acrobot", "link_length_2", -1.0),
         ("acrobot", "link_mass_1", float("nan")),
+        ("acrobot", "coulomb_friction_2", -0.1),
+        ("acrobot", "motor_inertia", -1e-5),
+        ("acrobot", "gear_ratio", 0.0),
     ],
 )
 def test_bad_parameter_names_field(plant: str, field: str, value: float) -> None:
