@@ -87,11 +87,19 @@ def test_classical_controllers_build(plant: str, controller: str) -> None:
     assert c.plant is p
 
 
-@pytest.mark.parametrize("preset", ["paper", "gymnasium", "spong1994"])
+@pytest.mark.parametrize("preset", ["paper", "gymnasium", "spong1994", "realaigym"])
 def test_presets_and_overrides(preset: str) -> None:
     cfg = _compose("linearize", "plant=acrobot", f"plant.preset={preset}", "plant.link_mass_2=1.5")
     p = builders.build_plant(cfg.plant)
     assert p.preset == preset and p.params.link_mass_2 == 1.5
+
+
+def test_friction_and_rotor_inertia_from_the_command_line() -> None:
+    cfg = _compose("linearize", "plant=acrobot", "plant.preset=realaigym",
+                   "plant.coulomb_friction_2=0.05", "plant.motor_inertia=6e-5",
+                   "plant.gear_ratio=5")  # fmt: skip
+    p = builders.build_plant(cfg.plant).params
+    assert (p.coulomb_friction_2, p.motor_inertia, p.gear_ratio) == (0.05, 6e-5, 5.0)
 
 
 def test_misspelt_key_fails_at_compose_time() -> None:
