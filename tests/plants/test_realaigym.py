@@ -154,6 +154,22 @@ def test_friction_and_rotor_inertia_act() -> None:
     assert f.derivatives(x, np.array([1.0]))[0, 3] > base[0, 3]  # theta2_dot < 0
 
 
+def test_energy_counts_the_rotor_and_coulomb_friction_dissipates() -> None:
+    """``energy`` uses the same ``M`` as the kernel: conserved with a rotor, lost to friction."""
+    x0 = np.array([[0.8, -0.5, 0.0, 0.0]])
+    rotor = make_plant("acrobot", "realaigym", motor_inertia=1e-4)
+    x, e0 = x0, rotor.energy(x0)[0]
+    for _ in range(5000):  # 10 s
+        x = rotor.step(x, np.zeros((1, 1)))
+    assert abs(rotor.energy(x)[0] - e0) < 1e-8 * abs(e0)
+    fric = make_plant("acrobot", "realaigym", coulomb_friction_1=0.01, coulomb_friction_2=0.01)
+    x, energies = x0, [fric.energy(x0)[0]]
+    for _ in range(1000):
+        x = fric.step(x, np.zeros((1, 1)))
+        energies.append(fric.energy(x)[0])
+    assert np.all(np.diff(energies) < 0)
+
+
 def test_compiled_step_equals_the_numpy_integrator_with_friction_and_rotor() -> None:
     plant = make_plant("acrobot", "realaigym", coulomb_friction_1=0.02, coulomb_friction_2=0.03,
                        joint_friction_1=0.01, motor_inertia=6.3e-5, substeps=2)  # fmt: skip
