@@ -39,7 +39,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hppo.plants import kernels
-from hppo.plants.base import Plant, PlantParams, nonnegative, positive
+from hppo.plants.base import Plant, PlantParams, finite, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
 
@@ -55,20 +55,45 @@ class AcrobotParams(PlantParams):
     link_com_1: FloatLike = dataclasses.field(default=0.25, metadata=positive("m"))
     #: distance from the elbow to link 2's centre of mass [m]
     link_com_2: FloatLike = dataclasses.field(default=0.25, metadata=positive("m"))
-    #: moments of inertia about each link's centre of mass [kg m^2]
-    link_inertia_1: FloatLike = dataclasses.field(default=0.1667, metadata=nonnegative("kg m^2"))
-    link_inertia_2: FloatLike = dataclasses.field(default=0.1667, metadata=nonnegative("kg m^2"))
+    #: moments of inertia about each link's centre of mass [kg m^2]; may be negative (a
+    #: link's mass moved away from its centre of mass, as RealAIGym's robustness protocol
+    #: does), as long as the mass matrix stays positive definite
+    link_inertia_1: FloatLike = dataclasses.field(default=0.1667, metadata=finite("kg m^2"))
+    link_inertia_2: FloatLike = dataclasses.field(default=0.1667, metadata=finite("kg m^2"))
     gravity: FloatLike = dataclasses.field(default=9.8, metadata=positive("m/s^2"))
-    #: viscous friction of the shoulder and elbow joints [N m s/rad]
-    joint_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m s/rad"))
-    joint_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m s/rad"))
-    #: Coulomb friction of the shoulder and elbow, ``cf atan(100 qdot)`` (-> ``cf pi/2``) [N m]
-    coulomb_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m"))
-    coulomb_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("N m"))
+    #: viscous friction of the shoulder and elbow joints [N m s/rad]; negative feeds energy in
+    #: (RealAIGym's robustness protocol varies it from -0.1 to 0.1)
+    joint_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=finite("N m s/rad"))
+    joint_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=finite("N m s/rad"))
+    #: Coulomb friction of the shoulder and elbow, ``cf atan(100 qdot)`` (-> ``cf pi/2``) [N m];
+    #: negative as the viscous friction
+    coulomb_friction_1: FloatLike = dataclasses.field(default=0.0, metadata=finite("N m"))
+    coulomb_friction_2: FloatLike = dataclasses.field(default=0.0, metadata=finite("N m"))
     #: rotor inertia of each motor, before the gear [kg m^2]
     motor_inertia: FloatLike = dataclasses.field(default=0.0, metadata=nonnegative("kg m^2"))
     #: gear ratio of the motors (acts only with ``motor_inertia`` > 0)
     gear_ratio: FloatLike = dataclasses.field(default=6.0, metadata=positive("1"))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        # M(theta2) must be positive definite for every elbow angle.  M22 does not depend on
+        # theta2 and det M = -b^2 c^2 + ... is concave in c = cos(theta2): both ends suffice
+        m2, l1, lc2 = self.link_mass_2, self.link_length_1, self.link_com_2
+        ir, gr = self.motor_inertia, self.gear_ratio
+        m22 = np.asarray(self.link_inertia_2 + m2 * lc2**2 + gr * gr * ir, dtype=np.float64)
+        dets = []
+        for c in (-1.0, 1.0):
+            m11 = (self.link_inertia_1 + self.link_inertia_2 + self.link_mass_1 * self.link_com_1**2
+                   + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c) + (1.0 + gr * gr) * ir)  # fmt: skip
+            m12 = self.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c) - gr * ir
+            dets.append(np.asarray(m11 * m22 - m12 * m12, dtype=np.float64))
+        if np.any(m22 <= 0) or np.any(dets[0] <= 0) or np.any(dets[1] <= 0):
+            raise ValueError(
+                "AcrobotParams: the link inertias "
+                f"(link_inertia_1={self.link_inertia_1!r}, link_inertia_2={self.link_inertia_2!r}"
+                ", about the centres of mass) leave the mass matrix not positive definite; "
+                "use larger inertias"
+            )
 
     @property
     def link_inertia_pivot_1(self) -> FloatLike:
@@ -178,6 +203,7 @@ class Acrobot(Plant[AcrobotParams]):
     state_names: ClassVar[tuple[str, ...]] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
     angle_index: ClassVar[tuple[int, ...]] = (0, 1)
     rate_index: ClassVar[tuple[int, ...]] = (2, 3)
+    BOUNDED_TERMS: ClassVar[tuple[str, ...]] = ("coulomb_friction_1", "coulomb_friction_2")
     input_name: ClassVar[str] = "torque"
     input_unit: ClassVar[str] = "N m"
     obs_names: ClassVar[tuple[str, ...]] = (

@@ -68,6 +68,12 @@ def nonnegative(unit: str, doc: str = "") -> dict[str, Any]:
     return {"unit": unit, "doc": doc, "min": 0.0, "strict": False}
 
 
+def finite(unit: str, doc: str = "") -> dict[str, Any]:
+    """Field metadata: any finite value (a sign the physics allows, e.g. friction that feeds
+    energy in, as a robustness test varies it)."""
+    return {"unit": unit, "doc": doc, "min": -np.inf, "strict": False}
+
+
 @dataclasses.dataclass(frozen=True)
 class PlantParams:
     """Base for physical parameter sets; checks each field's bound on creation.
@@ -85,8 +91,9 @@ class PlantParams:
             bad = ~np.isfinite(v) | ((v <= lo) if f.metadata["strict"] else (v < lo))
             if np.any(bad):
                 op = ">" if f.metadata["strict"] else ">="
+                bound = "" if lo == -np.inf else f" and {op} {lo:g}"
                 raise ValueError(
-                    f"{type(self).__name__}.{f.name} must be finite and {op} {lo:g} "
+                    f"{type(self).__name__}.{f.name} must be finite{bound} "
                     f"[{f.metadata['unit']}], got {getattr(self, f.name)!r}"
                 )
 
@@ -153,6 +160,8 @@ class Plant(ABC, Generic[P]):
     input_name: ClassVar[str]
     input_unit: ClassVar[str]
     n_state: ClassVar[int] = 4
+    #: parameter fields of bounded forces, left out of the step check (:meth:`fastest_mode`)
+    BOUNDED_TERMS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -239,11 +248,16 @@ class Plant(ABC, Generic[P]):
         """The fastest mode of the plant's linearisations and the equilibrium it is at.
 
         ``max |eig(A)|`` [rad/s] of the continuous-time ``A`` of :meth:`linearize`
-        (friction included) over every equilibrium of :meth:`equilibria`, and over
-        every row of per-row parameters.
+        (viscous friction included) over every equilibrium of :meth:`equilibria`, and
+        over every row of per-row parameters.  The fields of :attr:`BOUNDED_TERMS` are
+        left out: a bounded force (smooth Coulomb friction, ``|cf atan(k v)| < cf pi/2``)
+        is stiff only in a band ``|v| < 1/k`` where a long step makes it chatter, not
+        explode (RealAIGym simulates ``cf`` = 0.2 N m at dt = 0.002 s, ten times its
+        linearised time constant).
         """
         rows = self.params.matrix().shape[0]
         sets = [self.params] if rows == 1 else [self.params.row(i) for i in range(rows)]
+        sets = [p.replace(**dict.fromkeys(self.BOUNDED_TERMS, 0.0)) for p in sets]
         fastest, where = 0.0, ""
         for p in sets:
             for name, x0 in self.equilibria().items():

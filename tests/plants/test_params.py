@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hppo.plants import Plant, make_plant
+from hppo.plants.acrobot import inertia_about_com
 from hppo.plants.base import STEP_BOUND
 
 
@@ -19,7 +20,8 @@ from hppo.plants.base import STEP_BOUND
         ("cartpole", "cart_friction", -1.0),
         ("acrobot", "link_length_2", -1.0),
         ("acrobot", "link_mass_1", float("nan")),
-        ("acrobot", "coulomb_friction_2", -0.1),
+        ("acrobot", "coulomb_friction_2", float("inf")),
+        ("acrobot", "joint_friction_1", float("nan")),
         ("acrobot", "motor_inertia", -1e-5),
         ("acrobot", "gear_ratio", 0.0),
     ],
@@ -27,6 +29,24 @@ from hppo.plants.base import STEP_BOUND
 def test_bad_parameter_names_field(plant: str, field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         make_plant(plant, "paper", **{field: value})
+
+
+def test_negative_friction_and_com_inertia_allowed_while_the_mass_matrix_is_definite() -> None:
+    """RealAIGym's robustness protocol runs plants with friction that feeds energy in and with
+    m1 r1 raised at a fixed pivot inertia (the inertia about the centre of mass below 0)."""
+    nominal = make_plant("acrobot", "realaigym").params
+    m1r1 = 1.25 * nominal.link_mass_1 * nominal.link_com_1  # their largest level, I1 kept
+    r1 = m1r1 / nominal.link_mass_1
+    i1 = inertia_about_com(nominal.link_inertia_pivot_1, nominal.link_mass_1, r1)
+    p = make_plant("acrobot", "realaigym", joint_friction_1=-0.1, coulomb_friction_2=-0.2,
+                   link_com_1=r1, link_inertia_1=i1)  # fmt: skip
+    assert p.params.link_inertia_1 < 0 < p.params.link_inertia_pivot_1
+    M = p.mass_matrix(np.array([[0.0, a, 0.0, 0.0] for a in np.linspace(-np.pi, np.pi, 73)]))
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+    with pytest.raises(ValueError, match="mass matrix not positive definite"):
+        make_plant("acrobot", "realaigym", link_inertia_2=-0.05)
+    with pytest.raises(ValueError, match="mass matrix not positive definite"):
+        make_plant("acrobot", "realaigym", link_inertia_1=-0.03)
 
 
 @pytest.mark.parametrize(

@@ -202,11 +202,22 @@ def test_preset_dt_resolves_the_fastest_mode() -> None:
     assert plant.dt * lam <= 0.05 * STEP_BOUND, (lam, where)  # 9.35 rad/s at hanging: 0.019
 
 
-def test_stiff_coulomb_friction_is_refused_at_their_dt() -> None:
-    """Their protocol's cf = 0.2 linearises to 20 N m s/rad: too stiff for RK4 at 2 ms."""
-    with pytest.raises(ValueError, match=r"plant dt=0.002 s is too long.*realaigym"):
-        make_plant("acrobot", "realaigym", coulomb_friction_2=0.2)
-    make_plant("acrobot", "realaigym", coulomb_friction_2=0.2, substeps=4)
+@pytest.mark.parametrize("cf", [0.2, -0.2])
+def test_their_coulomb_friction_runs_at_their_dt(cf: float) -> None:
+    """Their protocol's cf = +-0.2 N m linearises to 20 N m s/rad at rest, stiffer than RK4 at
+    2 ms can follow, but the force is bounded: accepted (the step check leaves it out), and
+    3 s from rest at 45 deg stay within 0.03 of the same plant at a ten times shorter step."""
+    kw = {"coulomb_friction_1": cf, "coulomb_friction_2": cf}
+    coarse = make_plant("acrobot", "realaigym", **kw)
+    fine = make_plant("acrobot", "realaigym", dt=0.0002, **kw)
+    x = y = np.array([[0.5, -0.3, 0.0, 0.0]])
+    u = np.zeros((1, 1))
+    for _ in range(1500):
+        x = coarse.step(x, u)
+        for _ in range(10):
+            y = fine.step(y, u)
+    assert np.abs(x - y).max() < 0.03, (x, y)
+    assert coarse.fastest_mode()[0] == make_plant("acrobot", "realaigym").fastest_mode()[0]
 
 
 def test_lqr_balances_the_preset_from_near_upright() -> None:
