@@ -26,15 +26,17 @@ commands:
   evaluate    evaluate a controller over N episodes   hppo evaluate disturbance=impulse
   compare     the paper's Tables 1 and 2, measured    hppo compare seeds=5
   linearize   python-control checks behind the gains  hppo linearize plant=acrobot
+  robustness  RealAIGym's robustness score            hppo robustness controller=lqr
   report      aggregate a sweep folder                hppo report outputs/multirun/...
 
 Config groups: plant (cartpole, acrobot), task (balance, swingup, swingup_balance),
 controller (lqr, smc, smc_paper, energy, ppo, hybrid), disturbance (none, impulse,
-sensor_noise, random_init, param_mismatch, actuator, combined), experiment.
+sensor_noise, random_init, param_mismatch, actuator, torque_noise, torque_response,
+measurement_delay, pulses, true_params, combined), experiment.
 `hppo <command> --cfg job` prints the composed config; `-m` runs a Hydra sweep.
 """
 
-COMMANDS = ("train", "evaluate", "compare", "linearize", "report")
+COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "report")
 
 
 def _fail(cmd: str, msg: str) -> int:
@@ -49,6 +51,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "evaluate": ("evaluate", "run_evaluate"),
     "compare": ("compare", "run_compare"),
     "linearize": ("linearize", "run_linearize"),
+    "robustness": ("robustness", "run_robustness"),
 }
 
 

@@ -9,9 +9,14 @@ from hppo.disturbances.scenarios import (
     Actuator,
     Combined,
     Impulse,
+    MeasurementDelay,
     ParamMismatch,
+    Pulses,
     RandomInit,
     SensorNoise,
+    TorqueNoise,
+    TorqueResponse,
+    TrueParams,
 )
 
 DISTURBANCES: dict[str, type[Disturbance]] = {
@@ -21,6 +26,11 @@ DISTURBANCES: dict[str, type[Disturbance]] = {
     "random_init": RandomInit,
     "param_mismatch": ParamMismatch,
     "actuator": Actuator,
+    "torque_noise": TorqueNoise,
+    "torque_response": TorqueResponse,
+    "measurement_delay": MeasurementDelay,
+    "pulses": Pulses,
+    "true_params": TrueParams,
 }
 
 
@@ -44,9 +54,14 @@ __all__ = [
     "Combined",
     "Disturbance",
     "Impulse",
+    "MeasurementDelay",
     "ParamMismatch",
+    "Pulses",
     "RandomInit",
     "Rngs",
     "SensorNoise",
+    "TorqueNoise",
+    "TorqueResponse",
+    "TrueParams",
     "make_disturbance",
 ]

@@ -8,10 +8,15 @@ same seed gives the same disturbance and N copies equal N single runs.
 
 Order within one control step of the simulation:
 
-1. ``u = actuate(u_command, rngs)`` — saturation, noise, delay
+1. ``u = actuate(u_command, rngs)`` — saturation, noise, delay, response
 2. ``w = force(t)`` — generalised external force on the plant's coordinates
 3. integrate the plant with ``params()`` (the *true* plant)
-4. ``y = measure(x, rngs)`` — what the controller sees; ``x`` is untouched
+4. ``advanced(x, rows)`` — the true states the period ended in (a delay keeps them)
+5. ``y = measure(x, rngs, rows)`` — what the controller sees; ``x`` is untouched
+
+A scenario's size (a noise's standard deviation, a delay, a parameter's value)
+may be one value for every row or one per row, so that one batch runs every
+level of a robustness test (:mod:`hppo.experiments.robustness`).
 """
 
 from __future__ import annotations
@@ -65,8 +70,12 @@ class Disturbance:
         """The input the plant receives, from the commanded ``u`` (n, 1)."""
         return u
 
-    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
-        """What the sensors report of the true states ``x`` (n, 4); never modifies ``x``."""
+    def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
+        """A control period ended with true states ``x`` in ``rows`` (None: every row)."""
+
+    def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """What the sensors report of the true states ``x`` of ``rows`` (None: every row);
+        never modifies ``x``."""
         return x
 
     def measurement_std(self) -> FloatArray | None:
@@ -77,7 +86,9 @@ class Disturbance:
         return None
 
     #: the hooks a simulation calls, in the order of the module docstring
-    HOOKS: ClassVar[tuple[str, ...]] = ("reset_rows", "params", "force", "actuate", "measure")
+    HOOKS: ClassVar[tuple[str, ...]] = (
+        "reset_rows", "params", "force", "actuate", "advanced", "measure",
+    )  # fmt: skip
 
     def overridden_hooks(self) -> frozenset[str]:
         """The hooks this disturbance changes (the others are the identity of :class:`Disturbance`).

@@ -1,5 +1,10 @@
 """The disturbance scenarios of the SPEC: impulse, sensor noise, random start,
-parameter mismatch, actuator imperfections, and their combination."""
+parameter mismatch, actuator imperfections, and their combination; and those of
+RealAIGym's robustness protocol: torque noise, torque response, measurement
+delay, Gaussian torque pulses and a true plant with other parameters.
+
+Sizes given as arrays (one value per batch row) let one batch run every level
+of a test; the sizes a user types are single values."""
 
 from __future__ import annotations
 
@@ -22,6 +27,31 @@ def _normal_rows(rngs: Rngs, k: int) -> FloatArray:
 def _uniform_rows(rngs: Rngs, k: int) -> FloatArray:
     """One U(-1, 1) draw of size ``k`` from each row's generator, shape (n, k)."""
     return np.stack([r.uniform(-1.0, 1.0, k) for r in rngs]) if len(rngs) else np.zeros((0, k))
+
+
+def _levels(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
+            low_open: bool = False) -> FloatArray:  # fmt: skip
+    """``value`` as a float array (0-d, or 1-d: one per row), every element checked in range."""
+    v = np.asarray(value, dtype=np.float64)
+    lo_ok = (v > low) if low_open else (v >= low)
+    op = ">" if low_open else ">="
+    rng = f"{op} {low:g}" + ("" if high == np.inf else f" and <= {high:g}")
+    require(v.ndim <= 1 and bool(np.all(np.isfinite(v) & lo_ok & (v <= high))),
+            f"{name} must be finite and {rng} (one value, or one per row), "
+            f"got {value!r}")  # fmt: skip
+    return v  # type: ignore[no-any-return]
+
+
+def _per_row(v: FloatArray, n: int, name: str) -> FloatArray:
+    """A 0-d or (n,) level as an (n,) array for a batch of ``n`` rows."""
+    require(v.ndim == 0 or v.shape[0] == n,
+            f"{name} has {v.size} values for a batch of {n} rows")  # fmt: skip
+    return np.broadcast_to(v, (n,)).copy()
+
+
+def _plain(v: FloatArray) -> Any:
+    """A level for ``describe``: a float, or a list when it varies by row."""
+    return float(v) if v.ndim == 0 else [float(a) for a in v]
 
 
 #: the push's default size per plant [N on the cart / N m on the acrobot's shoulder]: the
@@ -87,7 +117,7 @@ class Impulse(Disturbance):
 
 
 def _per_kind(plant: Plant[Any] | None, names: tuple[str, ...],
-              values: tuple[float, ...]) -> dict[str, float]:  # fmt: skip
+              values: tuple[Any, ...]) -> dict[str, Any]:  # fmt: skip
     """Values by channel kind (angle, rate, position, velocity), without the position and
     velocity kinds once bound to a plant that has no such channel (the acrobot)."""
     out = dict(zip(names, values))
@@ -160,9 +190,14 @@ class SensorNoise(Disturbance):
     or ``harsh``), ``scale`` multiplies its standard deviations, and any of
     ``angle_std`` [rad], ``rate_std`` [rad/s], ``position_std`` [m] and
     ``velocity_std`` [m/s] given replaces the level's value for that channel
-    kind (the last two only exist on the cart–pole).  The ``encoder`` rates
-    depend on the plant's control period, so the values are known once the
-    disturbance is bound to a plant (:attr:`stds`).
+    kind (the last two only exist on the cart–pole); ``angle_std=0`` with a
+    ``rate_std`` is noise on the rates only, RealAIGym's velocity-noise test.
+    The ``encoder`` rates depend on the plant's control period, so the values
+    are known once the disturbance is bound to a plant (:attr:`stds`).
+
+    A given value may be an array, one per batch row; the estimator is then
+    designed for the ``encoder`` sensor, as it is not told a test's noise level
+    (:meth:`measurement_std` is None).
     """
 
     name: ClassVar[str] = "sensor_noise"
@@ -172,48 +207,55 @@ class SensorNoise(Disturbance):
         self,
         level: str = "encoder",
         scale: float = 1.0,
-        angle_std: float | None = None,
-        rate_std: float | None = None,
-        position_std: float | None = None,
-        velocity_std: float | None = None,
+        angle_std: Any = None,
+        rate_std: Any = None,
+        position_std: Any = None,
+        velocity_std: Any = None,
     ) -> None:
         super().__init__()
         levels = list(SENSOR_LEVELS)
         require(level in levels, f"sensor_noise.level must be one of {levels}, got {level!r}")
         require(np.isfinite(scale) and scale >= 0, f"sensor_noise.scale must be >= 0, got {scale}")
         given = dict(zip(self._KINDS, (angle_std, rate_std, position_std, velocity_std)))
-        for k, v in given.items():
-            require(v is None or (np.isfinite(v) and v >= 0),
-                    f"sensor_noise.{k} must be >= 0, got {v}")  # fmt: skip
         self.level = str(level)
         self.scale = float(scale)
-        self._given = {k: float(v) for k, v in given.items() if v is not None}
+        self._given = {k: _levels(f"sensor_noise.{k}", v) for k, v in given.items()
+                       if v is not None}  # fmt: skip
+        self.per_row = any(v.ndim for v in self._given.values())
         self.std = np.zeros(4)
 
     @property
-    def stds(self) -> tuple[float, float, float, float]:
-        """(angle, rate, position, velocity) standard deviations, once bound to a plant."""
+    def stds(self) -> tuple[Any, Any, Any, Any]:
+        """(angle, rate, position, velocity) standard deviations, once bound to a plant
+        (floats, or (n,) arrays for the values given per row)."""
         level = sensor_stds(self.level, self._nominal().dt)
         out = [self._given.get(k, self.scale * v) for k, v in zip(self._KINDS, level)]
-        return (out[0], out[1], out[2], out[3])
+        return tuple(float(v) if np.ndim(v) == 0 else v for v in out)  # type: ignore[return-value]
 
     def bind(self, plant: Plant[Any], n: int) -> None:
         super().bind(plant, n)
-        self.std = _channel_vector(plant, *self.stds)
+        if not self.per_row:
+            self.std = _channel_vector(plant, *self.stds)
+            return
+        cols = [_per_row(np.asarray(v, dtype=np.float64), n, f"sensor_noise.{k}")
+                for k, v in zip(self._KINDS, self.stds)]  # fmt: skip
+        self.std = np.stack([_channel_vector(plant, *row) for row in zip(*cols)])
 
     def measurement_std(self) -> FloatArray | None:
-        return self.std.copy()
+        return None if self.per_row else self.std.copy()
 
-    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
+    def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         if not np.any(self.std):
             return x
-        return x + _normal_rows(rngs, 4) * self.std  # a new array: x is not modified
+        std = self.std if not self.per_row or rows is None else self.std[rows]
+        return x + _normal_rows(rngs, 4) * std  # a new array: x is not modified
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"disturbance": self.name, "level": self.level, "scale": self.scale}
         if self.plant is None:
-            return d | self._given
-        return d | _per_kind(self.plant, self._KINDS, self.stds)
+            return d | {k: _plain(v) for k, v in self._given.items()}
+        stds = [v if np.ndim(v) == 0 else _plain(np.asarray(v)) for v in self.stds]
+        return d | _per_kind(self.plant, self._KINDS, tuple(stds))
 
 
 class RandomInit(Disturbance):
@@ -366,6 +408,242 @@ class Actuator(Disturbance):
         }
 
 
+class TorqueNoise(Disturbance):
+    """Gaussian noise on the commanded input, before the actuator's limit clips it.
+
+    ``std`` [N or N m]: one value, or one per row.  RealAIGym's torque-noise test.
+    """
+
+    name: ClassVar[str] = "torque_noise"
+
+    def __init__(self, std: Any = 0.5) -> None:
+        super().__init__()
+        self.std = _levels("torque_noise.std", std)
+        self._std = np.zeros(0)
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self._std = _per_row(self.std, n, "torque_noise.std")
+
+    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
+        return u + self._std[:, None] * _normal_rows(rngs, 1)
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "std": _plain(self.std)}
+
+
+class TorqueResponse(Disturbance):
+    """A motor that follows its command at a rate: ``u = u_prev + k (u_cmd - u_prev)``.
+
+    ``u_prev`` is the input applied over the previous control period (0 at an
+    episode's start), within the actuator's limit.  ``k`` < 1 lags, ``k`` > 1
+    overshoots; one value, or one per row.  RealAIGym's torque-responsiveness test.
+    """
+
+    name: ClassVar[str] = "torque_response"
+
+    def __init__(self, k: Any = 0.5) -> None:
+        super().__init__()
+        self.k = _levels("torque_response.k", k, high=2.0, low_open=True)
+        self._k = np.zeros(0)
+        self._last = np.zeros((0, 1))
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self._k = _per_row(self.k, n, "torque_response.k")[:, None]
+        self._last = np.zeros((n, 1))
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        self._last[rows] = 0.0
+        return x0
+
+    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
+        lim = self._nominal().input_limit
+        self._last = np.clip(self._last + self._k * (u - self._last), -lim, lim)
+        return self._last.copy()
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "k": _plain(self.k)}
+
+
+#: which channels a measurement delay holds back
+DELAYED: tuple[str, ...] = ("all", "rates")
+
+
+class MeasurementDelay(Disturbance):
+    """The sensors report the state of ``delay`` seconds ago.
+
+    ``delay`` [s], one value or one per row, is held back in whole control
+    periods, ``int(delay / dt)`` as RealAIGym counts them; before that much
+    history exists the start state is reported.  ``channels``: ``all`` (angles
+    and rates, their ``posvel``) or ``rates``.
+    """
+
+    name: ClassVar[str] = "measurement_delay"
+
+    def __init__(self, delay: Any = 0.01, channels: str = "all") -> None:
+        super().__init__()
+        self.delay = _levels("measurement_delay.delay", delay, high=60.0)
+        require(channels in DELAYED,
+                f"measurement_delay.channels must be one of {list(DELAYED)}, "
+                f"got {channels!r}")  # fmt: skip
+        self.channels = channels
+        self.steps = np.zeros(0, dtype=np.int64)
+        self._buf = np.zeros((0, 1, 4))
+        self._at = np.zeros(0, dtype=np.int64)
+        self._fresh = np.zeros(0, dtype=bool)
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self.steps = (_per_row(self.delay, n, "measurement_delay.delay") / plant.dt).astype(
+            np.int64
+        )
+        self._buf = np.zeros((n, int(self.steps.max(initial=0)) + 1, plant.n_state))
+        self._at = np.zeros(n, dtype=np.int64)
+        self._fresh = np.ones(n, dtype=bool)
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        self._fresh[rows] = True  # filled with the start state when first measured
+        return x0
+
+    def _fill(self, x: FloatArray, rows: np.ndarray) -> None:
+        new = self._fresh[rows]
+        if new.any():
+            self._buf[rows[new]] = np.asarray(x)[new][:, None, :]
+            self._at[rows[new]] = 0
+            self._fresh[rows[new]] = False
+
+    def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
+        rows = np.arange(self.n) if rows is None else np.asarray(rows)
+        self._fill(x, rows)  # (a row stepped before it was ever measured)
+        self._at[rows] = (self._at[rows] + 1) % self._buf.shape[1]
+        self._buf[rows, self._at[rows]] = x
+
+    def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        rows = np.arange(self.n) if rows is None else np.asarray(rows)
+        self._fill(x, rows)
+        then = self._buf[rows, (self._at[rows] - self.steps[rows]) % self._buf.shape[1]]
+        if self.channels == "all":
+            return then
+        y = np.array(x, dtype=np.float64, copy=True)
+        rates = list(self._nominal().rate_index)
+        y[:, rates] = then[:, rates]
+        return y
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "delay": _plain(self.delay), "channels": self.channels}
+
+
+class Pulses(Disturbance):
+    """Random Gaussian torque pulses on every coordinate (RealAIGym's perturbation test).
+
+    Each episode draws its own profile from its row's generator:
+    ``per_coordinate`` pulses on each of the plant's two coordinates, their
+    centres in ``(0, horizon)`` at least ``min_gap`` s apart from each other
+    (all pulses, both coordinates) and from the start, widths ``sigma``
+    uniform in ``width`` [s], sizes uniform in ``amplitude`` [N m or N] with a
+    random sign.  Pulse ``j`` acts as ``a_j exp(-(t - mu_j)^2 / (2 sigma_j^2))``,
+    sampled at each control period's start and held over it.
+    """
+
+    name: ClassVar[str] = "pulses"
+
+    def __init__(self, per_coordinate: int = 3, min_gap: float = 1.0,
+                 width: tuple[float, float] = (0.05, 0.1),
+                 amplitude: tuple[float, float] = (0.5, 5.0),
+                 horizon: float = 10.0) -> None:  # fmt: skip
+        super().__init__()
+        require(int(per_coordinate) == per_coordinate and per_coordinate >= 1,
+                f"pulses.per_coordinate must be an integer >= 1, got {per_coordinate}")  # fmt: skip
+        for key, pair in (("width", width), ("amplitude", amplitude)):
+            ok = len(pair) == 2 and all(np.isfinite(v) and v > 0 for v in pair)
+            require(ok and pair[0] <= pair[1],
+                    f"pulses.{key} must be [low, high] with 0 < low <= high, "
+                    f"got {list(pair)}")  # fmt: skip
+        k = 2 * int(per_coordinate)
+        require(np.isfinite(horizon) and horizon > (k + 1) * min_gap and min_gap >= 0,
+                f"pulses: {k} pulses {min_gap:g} s apart need pulses.horizon > "
+                f"{(k + 1) * min_gap:g} s, got {horizon}")  # fmt: skip
+        self.per_coordinate = int(per_coordinate)
+        self.min_gap = float(min_gap)
+        self.width = (float(width[0]), float(width[1]))
+        self.amplitude = (float(amplitude[0]), float(amplitude[1]))
+        self.horizon = float(horizon)
+        self.mu = self.sigma = self.amp = np.zeros((0, 2, self.per_coordinate))
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self.mu = np.full((n, 2, self.per_coordinate), np.inf)
+        self.sigma = np.ones((n, 2, self.per_coordinate))
+        self.amp = np.zeros((n, 2, self.per_coordinate))
+
+    def profile(self, rng: np.random.Generator) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """One episode's pulses: centres, widths and signed sizes, each (2, per_coordinate)."""
+        k, p = 2 * self.per_coordinate, self.per_coordinate
+        room = (self.horizon - (k + 1) * self.min_gap) / k
+        mu = np.cumsum(self.min_gap + rng.random(k) * room)
+        rng.shuffle(mu)
+        lo, hi = self.width
+        sigma = lo + rng.random((2, p)) * (hi - lo)
+        a_lo, a_hi = self.amplitude
+        a = rng.uniform(-(a_hi - a_lo), a_hi - a_lo, size=(2, p))
+        a += a_lo * np.where(a < 0, -1.0, 1.0)
+        return mu.reshape(2, p), sigma, a
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        for i, r in zip(rows, rngs):
+            self.mu[i], self.sigma[i], self.amp[i] = self.profile(r)
+        return x0
+
+    def force(self, t: FloatArray) -> FloatArray | None:
+        t = np.asarray(t, dtype=np.float64)[:, None, None]
+        with np.errstate(under="ignore"):
+            g = self.amp * np.exp(-((t - self.mu) ** 2) / (2.0 * self.sigma**2))
+        return g.sum(axis=2)  # type: ignore[no-any-return]
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "per_coordinate": self.per_coordinate,
+                "min_gap": self.min_gap, "width": list(self.width),
+                "amplitude": list(self.amplitude), "horizon": self.horizon}  # fmt: skip
+
+
+class TrueParams(Disturbance):
+    """The simulated plant has other parameters; the controller keeps the nominal model.
+
+    ``values``: parameter fields and the true plant's values (one value, or one
+    per row), e.g. ``{"joint_friction_1": -0.05}``.  RealAIGym's model test
+    varies one parameter at a time this way.
+    """
+
+    name: ClassVar[str] = "true_params"
+
+    def __init__(self, values: dict[str, Any] | None = None) -> None:
+        super().__init__()
+        self.values = {str(k): _levels(f"true_params.values.{k}", v, low=-np.inf)
+                       for k, v in dict(values or {}).items()}  # fmt: skip
+        self._params: PlantParams | None = None
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        fields = {f.name for f in dataclasses.fields(plant.params)}
+        unknown = sorted(set(self.values) - fields)
+        require(not unknown, f"true_params.values: {unknown} are not {plant.name} parameters; "
+                f"choose from {sorted(fields)}")  # fmt: skip
+        changes = {k: _per_row(v, n, f"true_params.values.{k}") if v.ndim else float(v)
+                   for k, v in self.values.items()}  # fmt: skip
+        self._params = plant.params.replace(**changes)
+
+    def params(self) -> PlantParams:
+        if self._params is None:
+            raise RuntimeError("true_params used before bind(plant, n)")
+        return self._params
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "values": {k: _plain(v) for k, v in self.values.items()}}
+
+
 class Combined(Disturbance):
     """Several disturbances at once, applied in the order given."""
 
@@ -374,8 +652,10 @@ class Combined(Disturbance):
     def __init__(self, parts: list[Disturbance]) -> None:
         super().__init__()
         require(len(parts) > 0, "combined needs at least one component")
-        names = [p.name for p in parts]
-        require(names.count("param_mismatch") <= 1, "combined may hold at most one param_mismatch")
+        changing = [p.name for p in parts if "params" in p.overridden_hooks()]
+        require(len(changing) <= 1,
+                "combined may hold at most one scenario that changes the plant, "
+                f"got {changing}")  # fmt: skip
         self.parts = parts
 
     def bind(self, plant: Plant[Any], n: int) -> None:
@@ -390,7 +670,7 @@ class Combined(Disturbance):
 
     def params(self) -> PlantParams:
         for p in self.parts:
-            if isinstance(p, ParamMismatch):
+            if "params" in p.overridden_hooks():
                 return p.params()
         return self._nominal().params
 
@@ -403,9 +683,13 @@ class Combined(Disturbance):
             u = p.actuate(u, rngs)
         return u
 
-    def measure(self, x: FloatArray, rngs: Rngs) -> FloatArray:
+    def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
         for p in self.parts:
-            x = p.measure(x, rngs)
+            p.advanced(x, rows)
+
+    def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        for p in self.parts:
+            x = p.measure(x, rngs, rows)
         return x
 
     def measurement_std(self) -> FloatArray | None:

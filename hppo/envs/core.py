@@ -71,7 +71,7 @@ class EpisodeBatch:
     """
 
     #: the disturbance hooks :meth:`step_restart` does without (it needs them to be the identity)
-    RESTART_HOOKS = frozenset({"reset_rows", "actuate", "force", "measure"})
+    RESTART_HOOKS = frozenset({"reset_rows", "actuate", "force", "advanced", "measure"})
 
     def __init__(self, plant: Plant[Any], task: Task, disturbance: Disturbance, n: int,
                  estimator: Estimator | None = None) -> None:  # fmt: skip
@@ -97,6 +97,7 @@ class EpisodeBatch:
         )  # fmt: skip
         hooks = disturbance.overridden_hooks()
         self._passive = not (self.RESTART_HOOKS & hooks) and self.estimator is None
+        self._advanced = "advanced" in hooks
         # the plant's step arguments, if no disturbance changes the parameters
         self._fixed_args = None if "params" in hooks else plant.step_args(n).plain()
         self.rngs = [np.random.default_rng() for _ in range(n)]
@@ -167,7 +168,7 @@ class EpisodeBatch:
         x0 = np.ascontiguousarray(self.disturbance.reset_rows(rows, x0, rngs), dtype=np.float64)
         stepping.start_rows(self.plant.kernel, rows, x0, tuple(self.state))
         if self.estimator is not None:
-            self.estimator.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs))
+            self.estimator.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs, rows))
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Observations float32 of the *measured* (or estimated) states, of all rows or ``rows``.
@@ -181,7 +182,7 @@ class EpisodeBatch:
         elif rows is None:
             y = self.disturbance.measure(self.x, self.rngs)
         else:
-            y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows])
+            y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows], rows)
         y = np.ascontiguousarray(y, dtype=np.float64)
         return kernels.observe(self.plant.kernel, y, OBS_BOUND)  # type: ignore[no-any-return]
 
@@ -201,9 +202,11 @@ class EpisodeBatch:
         args = self._step_args(self.disturbance.force(self.t))
         rows = stepping.ALL if active is None else active
         out = stepping.advance_rows(args, tuple(self.task.constants), tuple(self.state), u, rows)
+        idx = np.arange(self.n) if active is None else np.flatnonzero(active)
+        if self._advanced:
+            self.disturbance.advanced(self.x[idx], idx)
         if self.estimator is not None:
-            idx = np.arange(self.n) if active is None else np.flatnonzero(active)
-            y = self.disturbance.measure(self.x[idx], [self.rngs[i] for i in idx])
+            y = self.disturbance.measure(self.x[idx], [self.rngs[i] for i in idx], idx)
             self.estimator.update(idx, y, u_cmd.reshape(self.n)[idx])
         return out  # type: ignore[no-any-return]
 

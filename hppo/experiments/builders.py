@@ -74,8 +74,7 @@ def build_disturbance(cfg: Any) -> Disturbance:
         parts = {k: _given(v) for k, v in d.items() if v is not None}
         if not parts:
             raise ConfigError(
-                "disturbance combined: set at least one component "
-                "(random_init, param_mismatch, actuator, impulse, sensor_noise)"
+                f"disturbance combined: set at least one component ({', '.join(f for f in d)})"
             )
         return _wrap("disturbance", make_disturbance, "combined", parts=parts)  # type: ignore[no-any-return]
     return _wrap(f"disturbance {name}", make_disturbance, name, **_given(d))  # type: ignore[no-any-return]
@@ -227,6 +226,13 @@ def build_evaluation(
     plant = build_plant(cfg.plant)
     spec = build_task(cfg.task)
     disturbance = build_disturbance(cfg.disturbance)
+    controller = config_controller(cfg, plant, spec)
+    return plant, spec, disturbance, controller, build_estimator(cfg.get("estimator"))
+
+
+def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
+    """The controller of a command's config (``controller``, ``model``, ``trust_model``) for
+    ``plant`` and the task ``spec``: classical, or loaded from the trained model."""
     name = str(cfg.controller.name)
     if name in ("ppo", "hybrid"):
         model = cfg.get("model") or cfg.controller.get("model")
@@ -245,4 +251,4 @@ def build_evaluation(
             f"controller {name!r} drives {list(kinds)} action spaces, not task.action="
             f"{spec.action!r}"
         )
-    return plant, spec, disturbance, controller, build_estimator(cfg.get("estimator"))
+    return controller

@@ -170,6 +170,46 @@ class CompareConfig:
 
 
 @dataclass
+class ProtocolConfig:
+    """:class:`hppo.experiments.robustness.Protocol`; null = the published protocol's value."""
+
+    name: str = "realaigym"
+    levels: Optional[int] = None  #: per category
+    repeats: Optional[int] = None  #: runs per level of the noise categories
+    perturbation_runs: Optional[int] = None
+    duration: Optional[float] = None  #: [s]
+    start: Optional[list[float]] = None  #: (theta1, theta2, rates)
+    tolerance: Optional[list[float]] = None  #: of the final state from upright
+    categories: Optional[list[str]] = None
+    model_scale: Optional[list[float]] = None
+    motor_inertia: Optional[list[float]] = None
+    viscous_friction: Optional[list[float]] = None
+    coulomb_friction: Optional[list[float]] = None
+    velocity_noise: Optional[list[float]] = None
+    torque_noise: Optional[list[float]] = None
+    torque_response: Optional[list[float]] = None
+    delay: Optional[list[float]] = None
+    pulses_per_joint: Optional[int] = None
+    pulse_gap: Optional[float] = None
+    pulse_width: Optional[list[float]] = None
+    pulse_amplitude: Optional[list[float]] = None
+
+
+@dataclass
+class RobustnessConfig:
+    plant: PlantConfig = MISSING
+    controller: ControllerConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    seed: int = 0
+    model: Optional[str] = None  #: a trained run (controller=ppo | hybrid)
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl): runs code stored in it
+    trust_model: bool = False
+    plots: bool = True
+    progress: bool = True  #: tqdm progress bar
+
+
+@dataclass
 class LinearizeConfig:
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
@@ -187,6 +227,7 @@ COMMAND_SCHEMAS: dict[str, type] = {
     "linearize": LinearizeConfig,
     "train": TrainConfig,
     "compare": CompareConfig,
+    "robustness": RobustnessConfig,
 }
 
 

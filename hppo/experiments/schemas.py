@@ -143,14 +143,55 @@ class ActuatorConfig(DisturbanceConfig):
 
 
 @dataclass
+class TorqueNoiseConfig(DisturbanceConfig):
+    name: str = "torque_noise"
+    std: Optional[float] = None  #: [N or N m] on the commanded input
+
+
+@dataclass
+class TorqueResponseConfig(DisturbanceConfig):
+    name: str = "torque_response"
+    k: Optional[float] = None  #: u = u_prev + k (u_cmd - u_prev), 0 < k <= 2
+
+
+@dataclass
+class MeasurementDelayConfig(DisturbanceConfig):
+    name: str = "measurement_delay"
+    delay: Optional[float] = None  #: [s], in whole control periods
+    channels: Optional[str] = None  #: all | rates
+
+
+@dataclass
+class PulsesConfig(DisturbanceConfig):
+    name: str = "pulses"
+    per_coordinate: Optional[int] = None  #: pulses on each coordinate
+    min_gap: Optional[float] = None  #: [s] between pulse centres
+    width: Optional[list[float]] = None  #: [low, high] of the Gaussian's sigma [s]
+    amplitude: Optional[list[float]] = None  #: [low, high] of the size [N m or N]
+    horizon: Optional[float] = None  #: [s] the pulses fall in (0, horizon)
+
+
+@dataclass
+class TrueParamsConfig(DisturbanceConfig):
+    name: str = "true_params"
+    #: the simulated plant's parameters, e.g. {joint_friction_1: -0.05}
+    values: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
 class CombinedConfig(DisturbanceConfig):
     """Components that are not null act together, in this order."""
 
     name: str = "combined"
     random_init: Optional[RandomInitConfig] = None
     param_mismatch: Optional[ParamMismatchConfig] = None
+    true_params: Optional[TrueParamsConfig] = None
     actuator: Optional[ActuatorConfig] = None
+    torque_response: Optional[TorqueResponseConfig] = None
+    torque_noise: Optional[TorqueNoiseConfig] = None
     impulse: Optional[ImpulseConfig] = None
+    pulses: Optional[PulsesConfig] = None
+    measurement_delay: Optional[MeasurementDelayConfig] = None
     sensor_noise: Optional[SensorNoiseConfig] = None
 
 
@@ -332,6 +373,11 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
         "random_init": RandomInitConfig,
         "param_mismatch": ParamMismatchConfig,
         "actuator": ActuatorConfig,
+        "torque_noise": TorqueNoiseConfig,
+        "torque_response": TorqueResponseConfig,
+        "measurement_delay": MeasurementDelayConfig,
+        "pulses": PulsesConfig,
+        "true_params": TrueParamsConfig,
         "combined": CombinedConfig,
     },
     "estimator": {"none": NoEstimatorConfig, "kalman": KalmanConfig},

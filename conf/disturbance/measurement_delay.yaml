@@ -1,0 +1,3 @@
+defaults:
+  - schema_measurement_delay
+  - _self_

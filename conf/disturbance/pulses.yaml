@@ -1,0 +1,3 @@
+defaults:
+  - schema_pulses
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - schema_torque_response
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - schema_true_params
+  - _self_

@@ -1,0 +1,141 @@
+"""What ``hppo robustness`` writes from its runs table: scores, Markdown, bar plot, curves.
+
+Reads tidy tables only (``runs.csv`` / ``scores.csv`` as written), so a sweep
+over controllers is reported from its jobs' files the same way
+(:func:`robustness_comparison`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hppo.reports.figures import _new_figure
+from hppo.reports.stats import wilson
+from hppo.reports.tables import markdown_table
+
+#: what the leaderboard calls each category
+CATEGORY_TITLES: dict[str, str] = {
+    "model": "model parameters",
+    "velocity_noise": "velocity noise",
+    "torque_noise": "torque noise",
+    "torque_response": "torque response",
+    "delay": "time delay",
+    "perturbation": "perturbations",
+    "overall": "overall",
+}
+
+
+def score_table(scores: pd.DataFrame) -> pd.DataFrame:
+    """Scores with their Wilson 95 % interval (the overall row: the mean of the categories,
+    no interval)."""
+    out = scores.copy()
+    lows, highs = [], []
+    for r in out.to_dict("records"):
+        if r["category"] == "overall":
+            lows.append(np.nan)
+            highs.append(np.nan)
+        else:
+            lo, hi = wilson(int(r["successes"]), int(r["runs"]))
+            lows.append(lo)
+            highs.append(hi)
+    out["ci_low"], out["ci_high"] = lows, highs
+    return out
+
+
+def scores_markdown(title: str, command: str, settings: Sequence[str],
+                    table: pd.DataFrame) -> str:  # fmt: skip
+    """``scores.md``: the command, what ran, the score table (percent, 95 % CI)."""
+    rows = []
+    for r in table.to_dict("records"):
+        lo, hi = float(r["ci_low"]), float(r["ci_high"])
+        ci = "" if not np.isfinite(lo) else f"[{100 * lo:.1f}, {100 * hi:.1f}]"
+        cat = str(r["category"])
+        rows.append({"category": CATEGORY_TITLES.get(cat, cat),
+                     "runs": int(r["runs"]), "successes": int(r["successes"]),
+                     "score": f"{float(r['score']):.3f}", "95 % CI (%)": ci})  # fmt: skip
+    lines = [f"# {title}", "", "```", command, "```", ""]
+    lines += [f"- {s}" for s in settings]
+    lines += ["", markdown_table(pd.DataFrame(rows)),
+              "Score of a category: its fraction of successful runs; overall: the mean of the "
+              "category scores (RealAIGym's leaderboard score).  Intervals: Wilson, per "
+              "category.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
+    """Bar plot of the category scores and the overall score (one group per controller when
+    ``table`` has a ``controller`` column)."""
+    t = table if "controller" in table else table.assign(controller="")
+    cats = list(dict.fromkeys(t["category"]))
+    ctrls = list(dict.fromkeys(t["controller"]))
+    fig = _new_figure(7.5, 4.0)
+    ax = fig.add_subplot(1, 1, 1)
+    width = 0.8 / len(ctrls)
+    for j, c in enumerate(ctrls):
+        g = t[t["controller"] == c].set_index("category").reindex(cats)
+        xs = np.arange(len(cats)) + (j - (len(ctrls) - 1) / 2) * width
+        bars = ax.bar(xs, g["score"], width, label=c or None)
+        for b, v in zip(bars, g["score"]):
+            ax.annotate(f"{v:.2f}", (b.get_x() + b.get_width() / 2, v), ha="center",
+                        va="bottom", fontsize=7)  # fmt: skip
+    ax.set_xticks(range(len(cats)), [CATEGORY_TITLES.get(c, c) for c in cats], rotation=20)
+    ax.set_ylim(0, 1.08)
+    ax.set_ylabel("score (fraction of runs that succeed)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, axis="y", alpha=0.3)
+    if len(ctrls) > 1:
+        ax.legend(fontsize="small")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
+    """Success rate against the level of each category (model: one line per parameter;
+    perturbation: the runs in order of their profiles' largest pulse)."""
+    cats = list(dict.fromkeys(runs["category"]))
+    cols = 3
+    rows = int(np.ceil(len(cats) / cols))
+    fig = _new_figure(11.0, 3.2 * rows)
+    fig.suptitle(title, fontsize=9)
+    for i, cat in enumerate(cats):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        g = runs[runs["category"] == cat]
+        for name, h in g.groupby("parameter", sort=False):
+            curve = h.groupby("level_index").agg(level=("level", "first"),
+                                                 rate=("success", "mean"))  # fmt: skip
+            if cat == "model":
+                x = curve.index.to_numpy(dtype=float) / max(1, len(curve) - 1)
+                ax.plot(x, curve["rate"], marker=".", label=str(name))
+            elif cat == "perturbation":
+                ax.plot(curve.index, curve["rate"], "o", ms=3)
+            else:
+                ax.plot(curve["level"], curve["rate"], marker="o", ms=3)
+        unit = {"velocity_noise": "sigma [rad/s]", "torque_noise": "sigma [N m]",
+                "torque_response": "k", "delay": "delay [s]",
+                "model": "level (low to high end of each range)",
+                "perturbation": "profile"}.get(cat, "level")  # fmt: skip
+        ax.set_xlabel(unit, fontsize=8)
+        ax.set_ylabel("success", fontsize=8)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(CATEGORY_TITLES.get(cat, cat), fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if cat == "model":
+            ax.legend(fontsize=6, ncol=2)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def robustness_comparison(jobs: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
+    """One wide table from several runs' ``scores.csv``: a row per controller (label), a
+    column per category and ``overall``."""
+    rows = []
+    for label, s in jobs:
+        row: dict[str, Any] = {"controller": label}
+        row.update({str(c): float(v) for c, v in zip(s["category"], s["score"])})
+        rows.append(row)
+    return pd.DataFrame(rows)
