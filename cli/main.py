@@ -255,7 +255,20 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         return 128 + signum
     finally:
         sys.argv = old
+    if cmd == "robustness" and sweep is not None and sweep.is_dir():
+        _compare_controllers(sweep)
     return _failed_jobs(cmd, sweep) or status["code"]
+
+
+def _compare_controllers(sweep: Path) -> None:
+    """After a robustness sweep: its report (``hppo report``), the scores side by side."""
+    from hppo.reports.sweep_report import build_report
+
+    res = build_report(sweep, sweep / "report")
+    table = sweep / "report" / "robustness_scores.csv"
+    if table.is_file():
+        print(f"robustness scores of {res['read']} jobs compared in {sweep / 'report'} "
+              "(report.md, robustness_scores.csv / .png)")  # fmt: skip
 
 
 def _failed_jobs(cmd: str, sweep: Path | None) -> int:

@@ -300,13 +300,20 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if int(cfg.noise_episodes) > 0:
         print("sensor-noise sweep ...", flush=True)
         noise = {p: noise_sweep(cfg, p, models, int(cfg.noise_episodes)) for p in plants}
+    robust = {}
+    if cfg.get("robustness") is not None:
+        from hppo.experiments.robustness import PROTOCOL_PLANTS, compare_robustness
+
+        for p in (p for p in plants if p in PROTOCOL_PLANTS):
+            print(f"robustness protocol ({p}) ...", flush=True)
+            robust[p] = compare_robustness(cfg, p, models, seeds)
     protocols = {p: OmegaConf.to_container(cfg.compare[p]) for p in plants}
     tables = write_compare_outputs(
         run_dir, plants, episodes, convergence_table(models), records, models, ran,
         command=command, seeds=seeds, episodes_per_cell=int(cfg.episodes),
         experiment=str(cfg.experiment.name), protocols=protocols,
         gif_seconds=float(cfg.gif_seconds) if cfg.gif else 0.0, t0=t0, noise=noise,
-        estimator=str(cfg.estimator),
+        estimator=str(cfg.estimator), robustness=robust,
     )  # fmt: skip
     wall = time.perf_counter() - t0
     for plant in plants:

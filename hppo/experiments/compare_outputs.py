@@ -249,6 +249,7 @@ def write_compare_outputs(
     command: str, seeds: int, episodes_per_cell: int, experiment: str,
     protocols: dict[str, Any], gif_seconds: float, t0: float,
     noise: dict[str, pd.DataFrame] | None = None, estimator: str = "kalman",
+    robustness: dict[str, pd.DataFrame] | None = None,
 ) -> dict[str, pd.DataFrame]:  # fmt: skip
     """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
     write_csv(episodes, run_dir / "episodes.csv")
@@ -283,6 +284,11 @@ def write_compare_outputs(
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
                    _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
+    if robustness:
+        from hppo.experiments.robustness import robustness_markdown
+
+        write_csv(pd.concat(robustness.values(), ignore_index=True), run_dir / "robustness.csv")
+        report += [robustness_markdown(t, paper.LABELS) for t in robustness.values()]
     for plant in plants:
         names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds)
         if noise and plant in noise:

@@ -145,31 +145,6 @@ class HybridSettings:
 
 
 @dataclass
-class CompareConfig:
-    plant: Optional[PlantConfig] = None  #: null = both plants
-    experiment: ExperimentConfig = MISSING
-    seeds: int = 5
-    episodes: int = 20
-    scenarios: list[str] = field(
-        default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
-                                 "param_mismatch"]
-    )  # fmt: skip
-    #: between the sensor and every controller, in every cell: none | kalman
-    estimator: str = "kalman"
-    retrain: bool = False  #: train again even if a model with the same config exists
-    workers: int = 2  #: training processes at once
-    model_cache: str = "outputs/models"
-    #: episodes per point of the noise figure (success vs sensor noise, raw and estimated); 0 = off
-    noise_episodes: int = 20
-    #: its levels: multiples of the encoder sensor's standard deviations
-    noise_scales: list[float] = field(default_factory=lambda: [1.0, 3.0, 10.0, 30.0])
-    gif: bool = True
-    gif_seconds: float = 8.0
-    hybrid: HybridSettings = field(default_factory=HybridSettings)
-    compare: CompareProtocols = field(default_factory=CompareProtocols)
-
-
-@dataclass
 class ProtocolConfig:
     """:class:`hppo.experiments.robustness.Protocol`; null = the published protocol's value."""
 
@@ -193,6 +168,34 @@ class ProtocolConfig:
     pulse_gap: Optional[float] = None
     pulse_width: Optional[list[float]] = None
     pulse_amplitude: Optional[list[float]] = None
+
+
+@dataclass
+class CompareConfig:
+    plant: Optional[PlantConfig] = None  #: null = both plants
+    experiment: ExperimentConfig = MISSING
+    seeds: int = 5
+    episodes: int = 20
+    scenarios: list[str] = field(
+        default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
+                                 "param_mismatch"]
+    )  # fmt: skip
+    #: between the sensor and every controller, in every cell: none | kalman
+    estimator: str = "kalman"
+    retrain: bool = False  #: train again even if a model with the same config exists
+    workers: int = 2  #: training processes at once
+    model_cache: str = "outputs/models"
+    #: episodes per point of the noise figure (success vs sensor noise, raw and estimated); 0 = off
+    noise_episodes: int = 20
+    #: its levels: multiples of the encoder sensor's standard deviations
+    noise_scales: list[float] = field(default_factory=lambda: [1.0, 3.0, 10.0, 30.0])
+    gif: bool = True
+    gif_seconds: float = 8.0
+    #: score every controller on RealAIGym's robustness protocol (robustness.csv and a
+    #: table in report.md) for the plants it is defined for (the acrobot); null: off
+    robustness: Optional[ProtocolConfig] = field(default_factory=lambda: ProtocolConfig())
+    hybrid: HybridSettings = field(default_factory=HybridSettings)
+    compare: CompareProtocols = field(default_factory=CompareProtocols)
 
 
 @dataclass

@@ -30,6 +30,7 @@ command's task.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -290,7 +291,8 @@ def run_protocol(
     ``progress(k)``: called after every ``k`` control periods of a batch.
 
     Columns: ``category, parameter, level_index, level, repeat, seed, success,
-    end_reason`` and the final ``|error|`` of each state channel.
+    end_reason``, the final ``|error|`` of each state channel and, for the
+    perturbation runs, ``largest_pulse`` (the largest |amplitude| of the profile).
     """
     protocol = protocol or Protocol()
     spec = protocol_task(protocol)
@@ -308,6 +310,8 @@ def run_protocol(
         runs["seed"] = seed + np.arange(len(runs))
         runs["success"] = ok
         runs["end_reason"] = ends.end_reasons
+        if isinstance(disturbance, Pulses):  # the largest pulse of each run's profile
+            runs["largest_pulse"] = np.abs(disturbance.amp).max(axis=(1, 2))
         for j, name in enumerate(plant.state_names):
             runs[f"final_abs_error_{name}"] = err[:, j]
         frames.append(runs)
@@ -324,6 +328,84 @@ def scores(runs: pd.DataFrame) -> pd.DataFrame:
                "successes": int(out["successes"].sum()),
                "score": float(out["score"].mean())}  # fmt: skip
     return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)
+
+
+# ------------------------------------------------------------------------- in compare
+
+#: the plants the protocol is defined for (``hppo compare`` adds its table for these)
+PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot",)
+
+
+def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.DataFrame:
+    """``hppo compare``'s robustness table: every controller of its tables scored on the
+    protocol (``cfg.robustness``) on compare's plant (its preset), PPO and the hybrid once
+    per training seed.
+
+    Each controller runs as its ``swingup_balance`` cell would (same builders, estimator
+    and model, :func:`hppo.experiments.compare.cell_config`); the protocol starts every
+    run hanging, so the balance-only controllers (LQR, SMC) are expected near 0.  One row
+    per (controller, seed, category).
+    """
+    from hppo.experiments import builders, paper
+    from hppo.experiments.compare import cell_config
+    from hppo.experiments.model_cache import evaluated_model
+
+    protocol = build_protocol(cfg.robustness)
+    frames = []
+    for name in paper.CONTROLLERS:
+        learned = name in ("ppo", "hybrid")
+        for seed in range(seeds if learned else 1):
+            ecfg = cell_config(cfg, plant, name, "none")
+            model = evaluated_model(models, plant, name, seed)
+            ecfg.model = None if model is None else str(model)
+            p = builders.build_plant(ecfg.plant)
+            ctrl = builders.config_controller(ecfg, p, protocol_task(protocol))
+            t0 = time.perf_counter()
+            factory = functools.partial(builders.build_estimator, ecfg.get("estimator"))
+            runs = run_protocol(p, ctrl, protocol, estimator_factory=factory)
+            s = scores(runs)
+            s["seconds"] = time.perf_counter() - t0
+            s.insert(0, "seed", seed)
+            s.insert(0, "controller", name)
+            s.insert(0, "preset", str(p.preset))
+            s.insert(0, "plant", plant)
+            frames.append(s)
+    return pd.concat(frames, ignore_index=True)
+
+
+def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
+    """The compare report's section: a row per controller, a column per category; learned
+    controllers as the mean over seeds [95 % bootstrap CI]."""
+    from hppo.reports.robustness import CATEGORY_TITLES
+    from hppo.reports.stats import format_ci, mean_ci
+    from hppo.reports.tables import markdown_table
+
+    plant, preset = str(table["plant"].iloc[0]), str(table["preset"].iloc[0])
+    cats = list(dict.fromkeys(table["category"]))
+    rows = []
+    for name, g in table.groupby("controller", sort=False):
+        row = {"controller": labels.get(str(name), str(name))}
+        for c in cats:
+            v = g.loc[g["category"] == c, "score"].to_numpy(dtype=float)
+            m, lo, hi, n = mean_ci(v)
+            row[CATEGORY_TITLES.get(c, c)] = format_ci(m, lo, hi) if n > 1 else f"{m:.3g}"
+        row["seeds"] = str(g["seed"].nunique())
+        rows.append(row)
+    runs = int(table.loc[table["category"] == "overall", "runs"].iloc[0])
+    seconds = float(table.loc[table["category"] == "overall", "seconds"].sum())
+    return "\n".join(
+        [
+            f"## Robustness: {plant} ({preset} preset), RealAIGym's protocol\n",
+            f"Each controller scored on hppo's re-implementation of RealAIGym's acrobot "
+            f"robustness protocol (v2; {runs} runs of 10 s from hanging, success = the final "
+            "state near upright; `hppo robustness` for one controller) on this plant and "
+            "preset, not on their acrobot; fraction of successful runs per category, overall = "
+            "their mean; learned controllers: mean over training seeds [95 % CI, bootstrap]. "
+            "LQR and SMC are balancers alone: from hanging they are not expected to succeed "
+            f"({seconds:.0f} s for every controller's protocol).\n",
+            markdown_table(pd.DataFrame(rows)),
+        ]
+    )
 
 
 # ------------------------------------------------------------------------------ command
@@ -412,9 +494,9 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     t0 = time.perf_counter()
     with tqdm(total=total, desc=f"robustness {label}", unit="period", mininterval=0.5,
               disable=not bool(cfg.get("progress", True))) as bar:  # fmt: skip
+        factory = functools.partial(builders.build_estimator, cfg.get("estimator"))
         runs = run_protocol(plant, controller, protocol, seed=seed, progress=bar.update,
-                            estimator_factory=lambda: builders.build_estimator(
-                                cfg.get("estimator")))  # fmt: skip
+                            estimator_factory=factory)  # fmt: skip
     seconds = time.perf_counter() - t0
     ids = {"controller": label, "plant": plant.name, "preset": str(plant.preset),
            "estimator": estimator.name}  # fmt: skip

@@ -95,8 +95,9 @@ def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
 
 
 def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
-    """Success rate against the level of each category (model: one line per parameter;
-    perturbation: the runs in order of their profiles' largest pulse)."""
+    """Success against the level of each category: the model category as a map (parameter x
+    level, the fraction of runs that succeed), the noise, response and delay categories as
+    curves, the perturbation runs against the largest pulse of their profile."""
     cats = list(dict.fromkeys(runs["category"]))
     cols = 3
     rows = int(np.ceil(len(cats) / cols))
@@ -105,27 +106,29 @@ def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
     for i, cat in enumerate(cats):
         ax = fig.add_subplot(rows, cols, i + 1)
         g = runs[runs["category"] == cat]
-        for name, h in g.groupby("parameter", sort=False):
-            curve = h.groupby("level_index").agg(level=("level", "first"),
-                                                 rate=("success", "mean"))  # fmt: skip
-            if cat == "model":
-                x = curve.index.to_numpy(dtype=float) / max(1, len(curve) - 1)
-                ax.plot(x, curve["rate"], marker=".", label=str(name))
-            elif cat == "perturbation":
-                ax.plot(curve.index, curve["rate"], "o", ms=3)
-            else:
-                ax.plot(curve["level"], curve["rate"], marker="o", ms=3)
-        unit = {"velocity_noise": "sigma [rad/s]", "torque_noise": "sigma [N m]",
-                "torque_response": "k", "delay": "delay [s]",
-                "model": "level (low to high end of each range)",
-                "perturbation": "profile"}.get(cat, "level")  # fmt: skip
-        ax.set_xlabel(unit, fontsize=8)
-        ax.set_ylabel("success", fontsize=8)
-        ax.set_ylim(-0.05, 1.05)
-        ax.set_title(CATEGORY_TITLES.get(cat, cat), fontsize=9)
-        ax.grid(True, alpha=0.3)
         if cat == "model":
-            ax.legend(fontsize=6, ncol=2)
+            grid = g.pivot_table(index="parameter", columns="level_index", values="success",
+                                 aggfunc="mean", sort=False)  # fmt: skip
+            ax.imshow(grid.to_numpy(dtype=float), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
+                      interpolation="nearest")  # fmt: skip
+            ax.set_yticks(range(len(grid.index)), [str(v) for v in grid.index], fontsize=7)
+            ax.set_xlabel("level (low to high end of each range; green = success)", fontsize=8)
+        elif cat == "perturbation":
+            x = g["largest_pulse"] if "largest_pulse" in g else g["level"]
+            ax.plot(x, g["success"].astype(float), "o", ms=4, alpha=0.6)
+            ax.set_xlabel("largest pulse of the profile [N m]", fontsize=8)
+        else:
+            curve = g.groupby("level_index").agg(level=("level", "first"),
+                                                 rate=("success", "mean"))  # fmt: skip
+            ax.plot(curve["level"], curve["rate"], marker="o", ms=3)
+            unit = {"velocity_noise": "sigma [rad/s]", "torque_noise": "sigma [N m]",
+                    "torque_response": "k", "delay": "delay [s]"}.get(cat, "level")  # fmt: skip
+            ax.set_xlabel(unit, fontsize=8)
+        if cat != "model":
+            ax.set_ylabel("success (fraction of runs)", fontsize=8)
+            ax.set_ylim(-0.05, 1.05)
+            ax.grid(True, alpha=0.3)
+        ax.set_title(CATEGORY_TITLES.get(cat, cat), fontsize=9)
     fig.savefig(path, dpi=110)
     return path
 

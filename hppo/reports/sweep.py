@@ -49,7 +49,7 @@ class Job:
     num: int | None
     path: Path | None
     overrides: dict[str, Any]
-    kind: str | None = None  #: evaluate | train | None (no results)
+    kind: str | None = None  #: evaluate | train | robustness | None (no results)
     status: str = "ok"  #: ok | failed | incomplete | missing
     reason: str = ""
 
@@ -189,6 +189,8 @@ def scan_sweep(sweep_dir: Path) -> list[Job]:
         job = Job(num=_job_number(d), path=d, overrides=read_overrides(d))
         if (d / "episodes.csv").is_file():
             job.kind = "evaluate"
+        elif (d / "scores.csv").is_file() and (d / "runs.csv").is_file():
+            job.kind = "robustness"
         elif (d / "train_summary.json").is_file():
             job.kind = "train"
         elif (d / "learning_curve.csv").is_file():
@@ -324,8 +326,11 @@ def _train_row(job: Job, window: int) -> tuple[dict[str, Any], pd.DataFrame | No
     return row, curve
 
 
-def read_evaluate_jobs(jobs: Sequence[Job]) -> tuple[list[pd.DataFrame], dict[str, str]]:
-    """Each evaluate job's ``episodes.csv`` with its overrides as columns.
+def read_evaluate_jobs(
+    jobs: Sequence[Job], table: str = "episodes.csv", kind: str = "evaluate"
+) -> tuple[list[pd.DataFrame], dict[str, str]]:
+    """Each evaluate job's ``episodes.csv`` (or ``table`` of the jobs of ``kind``: a
+    robustness job's ``scores.csv``) with its overrides as columns.
 
     Returns
     -------
@@ -340,10 +345,10 @@ def read_evaluate_jobs(jobs: Sequence[Job]) -> tuple[list[pd.DataFrame], dict[st
     for j in jobs:
         assert j.path is not None
         try:
-            tables[j.num] = pd.read_csv(j.path / "episodes.csv")
+            tables[j.num] = pd.read_csv(j.path / table)
         except (OSError, ValueError, pd.errors.EmptyDataError) as e:
-            j.kind, j.status, j.reason = None, "failed", f"unreadable episodes.csv: {e}"
-    ok = [j for j in jobs if j.kind == "evaluate"]
+            j.kind, j.status, j.reason = None, "failed", f"unreadable {table}: {e}"
+    ok = [j for j in jobs if j.kind == kind]
     columns = _override_columns(ok, tables)
     return [_attach(tables[j.num], j, columns) for j in ok], columns
 

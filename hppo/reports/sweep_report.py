@@ -6,6 +6,8 @@ can be redone)::
 
     jobs.csv              one row per job: number, status, reason, overrides
     episodes.csv          evaluate: one row per job x episode (episodes.csv + overrides)
+    robustness_scores.csv robustness: one row per job x category (scores.csv + overrides);
+                          robustness_scores.png their bars, one group per job
     learning_curves.csv   train: one row per job x training episode (+ overrides)
     train_jobs.csv        train: one row per job (train_summary.json + final returns)
     summary.csv           mean, 95 % CI per metric, grouped by the swept overrides
@@ -35,7 +37,7 @@ from hppo.reports.sweep import (
     swept_keys,
 )
 from hppo.reports.sweep_markdown import Section, sweep_markdown
-from hppo.reports.tables import summarize, write_csv, write_text
+from hppo.reports.tables import markdown_table, summarize, write_csv, write_text
 
 #: the metrics plotted against swept parameters when present (evaluate sweeps)
 HEADLINE_METRICS: tuple[str, ...] = (
@@ -153,11 +155,13 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
     given = by is not None
     by = list(by) if by is not None else swept_keys(jobs)
     ev_frames, ev_cols = read_evaluate_jobs([j for j in jobs if j.kind == "evaluate"])
+    rb_frames, rb_cols = read_evaluate_jobs([j for j in jobs if j.kind == "robustness"],
+                                            "scores.csv", "robustness")  # fmt: skip
     tr_jobs = [j for j in jobs if j.kind == "train"]
     train, curves, tr_cols = read_train_jobs(tr_jobs, window) if tr_jobs else (None, None, {})
-    columns = {**tr_cols, **ev_cols}
+    columns = {**rb_cols, **tr_cols, **ev_cols}
     by_cols = [columns.get(k, k) for k in by]
-    frames = [f for f in (*ev_frames, train) if f is not None]
+    frames = [f for f in (*ev_frames, *rb_frames, train) if f is not None]
     absent = [c for c in by_cols if frames and not any(c in f.columns for f in frames)]
     if absent and given:
         raise ValueError(f"--by {', '.join(absent)}: no such column in the jobs' results; "
@@ -181,13 +185,18 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         tables["learning_curves.csv"] = curves
         plots += _curve_plots(curves, _present(by_cols, curves), metrics or CURVE_METRICS,
                               out_dir, window)  # fmt: skip
+    extra = ""
+    if rb_frames:
+        scores = tables["robustness_scores.csv"] = pd.concat(rb_frames, ignore_index=True)
+        extra, png = _robustness_section(scores, _present(by_cols, scores), out_dir)
+        plots.append(png)
     if sections:
         tables["summary.csv"] = pd.concat([s.summary.assign(kind=s.kind) for s in sections],
                                           ignore_index=True)  # fmt: skip
     files = [write_csv(t, out_dir / name, overwrite=True) for name, t in tables.items()]
     md = sweep_markdown(sweep_dir, jobs, by_cols, sections, plots, window=window,
                         command=sweep_command(jobs))  # fmt: skip
-    files += [*plots, write_text(out_dir / "report.md", md, overwrite=True)]
+    files += [*plots, write_text(out_dir / "report.md", md + extra, overwrite=True)]
     return {
         "jobs": jobs,
         "read": sum(1 for j in jobs if j.kind is not None),
@@ -195,6 +204,29 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         "files": files,
         "by": by_cols,
     }
+
+
+def _robustness_section(scores: pd.DataFrame, by: Sequence[str],
+                        out_dir: Path) -> tuple[str, Path]:  # fmt: skip
+    """Markdown of the robustness jobs (a row per job, a column per category) and their bars."""
+    from hppo.reports.robustness import CATEGORY_TITLES, plot_scores
+
+    keys = [k for k in by if k != "controller"]
+    label = scores["controller"].astype(str)
+    for k in keys:
+        label = label + f", {k}=" + scores[k].astype(str)
+    scores = scores.assign(controller=label)
+    wide = scores.pivot_table(index="controller", columns="category", values="score",
+                              sort=False).reset_index()  # fmt: skip
+    cats = [c for c in dict.fromkeys(scores["category"]) if c in wide.columns]
+    wide = wide[["controller", *cats]].rename(columns=CATEGORY_TITLES)
+    png = plot_scores(scores, out_dir / "robustness_scores.png",
+                      "Robustness (RealAIGym protocol, hppo's re-implementation)")  # fmt: skip
+    text = ["", "## Robustness scores", "",
+            markdown_table(wide.round(3)),
+            "Fraction of successful runs per category; overall: their mean.", "",
+            f"![{png.stem}]({png.name})", ""]  # fmt: skip
+    return "\n".join(text), png
 
 
 def _present(by: Sequence[str], df: pd.DataFrame) -> list[str]:

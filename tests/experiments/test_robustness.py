@@ -117,3 +117,60 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
                  f"hydra.run.dir={tmp_path / 'cp'}"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and "defined for the acrobot" in err[-1], err
+
+
+def test_compare_scores_every_controller_of_its_tables_on_the_protocol(tmp_path: Path) -> None:
+    """compare's table: its own cells' controllers (tiny trained PPO and hybrid models), the
+    learned ones per seed, on compare's acrobot preset."""
+    from hppo.experiments.compare import run_compare  # noqa: F401  (compare's module loads)
+    from hppo.experiments.config import register_configs
+    from hppo.experiments.model_cache import compose, train_config
+    from hppo.experiments.robustness import compare_robustness, robustness_markdown
+    from hppo.experiments.train import run_train
+
+    register_configs()
+    cfg = compose("compare", ["plant=acrobot", "seeds=1", "compare.acrobot.main.total_steps=256",
+                              "compare.acrobot.main.n_envs=2", "compare.acrobot.main.eval_every=0",
+                              "compare.acrobot.main.ppo_total_steps=256",
+                              "robustness.levels=2", "robustness.repeats=1",
+                              "robustness.categories=[delay,perturbation]",
+                              "robustness.perturbation_runs=2"])  # fmt: skip
+    models = {}
+    for learner in ("ppo", "hybrid"):
+        tcfg = train_config(cfg, "acrobot", learner, cfg.compare.acrobot.main, 0)
+        run_train(tcfg, tmp_path / learner)
+        models[("acrobot", learner, "main", 0)] = tmp_path / learner
+    table = compare_robustness(cfg, "acrobot", models, 1)
+    assert list(dict.fromkeys(table["controller"])) == list(paper_controllers())
+    assert set(table["preset"]) == {"paper"}
+    for _, g in table.groupby("controller"):
+        cats = g[g["category"] != "overall"]
+        assert list(cats["category"]) == ["delay", "perturbation"]
+        assert g[g["category"] == "overall"]["score"].iloc[0] == pytest.approx(cats["score"].mean())
+        assert g[g["category"] == "overall"]["runs"].iloc[0] == 2 + 2
+    md = robustness_markdown(table, {"hybrid": "Hybrid PPO-SMC"})
+    assert "## Robustness: acrobot (paper preset)" in md and "| Hybrid PPO-SMC |" in md
+
+
+def paper_controllers() -> tuple[str, ...]:
+    from hppo.experiments import paper
+
+    return paper.CONTROLLERS
+
+
+def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    small = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
+             "protocol.categories=[torque_noise,delay]", "progress=false"]  # fmt: skip
+    assert main(["robustness", "-m", "controller=lqr,smc", *small,
+                 f"hydra.sweep.dir={sweep}"]) == 0  # fmt: skip
+    report = sweep / "report"
+    wide = pd.read_csv(report / "robustness_scores.csv")
+    assert sorted(set(wide["controller"])) == ["lqr", "smc"]
+    for job, label in ((0, "lqr"), (1, "smc")):
+        own = pd.read_csv(sweep / str(job) / "scores.csv")
+        got = wide[wide["controller"] == label].set_index("category")["score"]
+        np.testing.assert_allclose(got.loc[own["category"]].to_numpy(), own["score"].to_numpy())
+    md = (report / "report.md").read_text()
+    assert "## Robustness scores" in md and "| lqr |" in md and "| smc |" in md
+    assert (report / "robustness_scores.png").is_file()
