@@ -47,10 +47,18 @@ BASE: dict[str, tuple[list[str], tuple[str, ...]]] = {
                  "compare.cartpole.main.ppo_total_steps=256", "compare.cartpole.main.n_envs=4",
                  "compare.cartpole.main.eval_every=0", "compare.acrobot.main.total_steps=256",
                  "compare.acrobot.main.ppo_total_steps=256", "compare.acrobot.main.n_envs=4",
-                 "compare.acrobot.main.eval_every=0", "gif=false", "noise_episodes=0"],
+                 "compare.acrobot.main.eval_every=0", "gif=false", "noise_episodes=0",
+                 "robustness.levels=2", "robustness.repeats=1", "robustness.perturbation_runs=2",
+                 "robustness.categories=[delay]"],
                 ("seeds", "episodes", "noise_episodes", "total_steps", "ppo_total_steps",
                  "n_envs", "eval_every", "eval_episodes", "gif_seconds", "experiment.seeds",
-                 "experiment.episodes", "duration", "noise_scales", "workers")),
+                 "experiment.episodes", "duration", "noise_scales", "workers", "levels",
+                 "repeats", "perturbation_runs")),
+    "robustness": (["controller=lqr", "protocol.levels=2", "protocol.repeats=1",
+                    "protocol.perturbation_runs=2", "protocol.categories=[delay,perturbation]",
+                    "progress=false", "plots=false"],
+                   ("protocol.levels", "protocol.repeats", "protocol.perturbation_runs",
+                    "protocol.duration", "protocol.categories")),
 }  # fmt: skip
 
 #: values that are wrong for most keys (type, sign, size, syntax)
@@ -111,10 +119,12 @@ def cases(n: int, seed: int = 2026) -> list[tuple[str, list[str]]]:
         "plant": ["cartpole", "acrobot"], "task": ["balance", "swingup", "swingup_balance"],
         "controller": ["lqr", "smc", "energy", "hybrid", "ppo"],
         "disturbance": ["none", "impulse", "sensor_noise", "random_init", "param_mismatch",
-                        "robust"], "estimator": ["none", "kalman"],
+                        "robust", "torque_noise", "torque_response", "measurement_delay",
+                        "pulses", "true_params"], "estimator": ["none", "kalman"],
         "experiment": ["default"], "ppo": ["paper", "tuned", "balance"],
     }  # fmt: skip
-    weights = {"train": 0.3, "evaluate": 0.35, "linearize": 0.15, "compare": 0.1, "report": 0.1}
+    weights = {"train": 0.3, "evaluate": 0.3, "linearize": 0.1, "compare": 0.1,
+               "robustness": 0.1, "report": 0.1}  # fmt: skip
     names = list(weights)
     out = []
     for _ in range(n):
@@ -133,6 +143,7 @@ def cases(n: int, seed: int = 2026) -> list[tuple[str, list[str]]]:
                 ov.append(str(rng.choice(SHAPES)))
             elif r < 0.25:
                 g = str(rng.choice([g for g in GROUPS if cmd in ("train", "evaluate")
+                                    or (cmd == "robustness" and g in ("controller", "estimator"))
                                     or g == "plant"]))  # fmt: skip
                 ov.append(f"{g}={rng.choice(groups[g])}")
             else:

@@ -1,0 +1,109 @@
+"""Wall time of the whole robustness protocol of one controller, batched vs one run at a time.
+
+Ours: :func:`hppo.experiments.robustness.run_protocol` (every level and repeat of a
+category in one batch; the published protocol, 722 runs of 10 s at dt 0.002 s on
+``plant.preset=realaigym``), for each controller asked for (``--controllers``,
+default the classical ``energy``; ``--model <run>`` adds the hybrid).  Baseline:
+the same protocol's runs one at a time (a batch of one row, as a loop over runs
+would do), measured on ``--sample`` runs of every category and extrapolated to the
+category's count.  Rows per controller: the batched wall time against the
+one-at-a-time estimate (the speed-up; no bar), and against the issue's budget of
+180 s (bar: ratio <= 1).  Median over ``--repeats``.
+
+Command (from the checkout root)::
+
+    .venv/bin/python benchmarks/robustness_speed.py --model <train run>/best
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import Row, machine, median, print_table, write_json
+
+#: the issue's budget for the whole protocol of one controller on 2 cores [s]
+BUDGET_S = 180.0
+
+
+def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
+    from hydra import compose, initialize_config_module
+
+    from hppo.experiments import builders
+    from hppo.experiments.config import register_configs
+    from hppo.experiments.robustness import Protocol, protocol_task
+
+    register_configs()
+    ov = [f"controller={name}"] + ([f"model={model}"] if model else [])
+    with initialize_config_module("hppo.conf", version_base="1.3"):
+        cfg = compose("robustness", overrides=ov)
+    plant = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    return plant, ctrl, cfg.estimator
+
+
+def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int) -> float:
+    """Seconds the whole protocol would take one run per batch, from ``sample`` runs of
+    every category (each a protocol of one run: the category's first levels)."""
+    from hppo.experiments import builders
+    from hppo.experiments.robustness import CATEGORIES, Protocol, run_protocol
+
+    full = Protocol()
+    total = 0.0
+    for cat in CATEGORIES:
+        one = dataclasses.replace(full, categories=(cat,), levels=1, repeats=1,
+                                  perturbation_runs=1)  # fmt: skip
+        t0 = time.perf_counter()
+        for _ in range(sample):
+            run_protocol(plant, ctrl, one,
+                         estimator_factory=lambda: builders.build_estimator(estimator))  # fmt: skip
+        total += (time.perf_counter() - t0) / sample * full.runs(cat)
+    return total
+
+
+def batched(plant: Any, ctrl: Any, estimator: Any) -> float:
+    from hppo.experiments import builders
+    from hppo.experiments.robustness import Protocol, run_protocol
+
+    t0 = time.perf_counter()
+    run_protocol(plant, ctrl, Protocol(),
+                 estimator_factory=lambda: builders.build_estimator(estimator))  # fmt: skip
+    return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--controllers", nargs="+", default=["energy"])
+    ap.add_argument("--model", default=None, help="a trained hybrid run: adds controller=hybrid")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--sample", type=int, default=3, help="one-at-a-time runs per category")
+    args = ap.parse_args(argv)
+    from hppo.rl.ppo import one_torch_thread
+
+    one_torch_thread()
+    info = machine()
+    names = list(args.controllers) + (["hybrid"] if args.model else [])
+    rows, raw = [], {}
+    for name in names:
+        plant, ctrl, est = _controller(name, args.model if name in ("ppo", "hybrid") else None)
+        ours = [batched(plant, ctrl, est) for _ in range(args.repeats)]
+        base = [one_at_a_time(plant, ctrl, est, args.sample) for _ in range(args.repeats)]
+        raw[name] = {"batched_s": ours, "one_at_a_time_s": base}
+        t = median(ours)
+        rows.append(Row(f"{name}: protocol, batched vs one run at a time", t, median(base),
+                        higher_is_better=False, unit="s",
+                        note="baseline extrapolated from --sample runs per category"))  # fmt: skip
+        rows.append(Row(f"{name}: protocol vs the 180 s budget", t, BUDGET_S, bar=1.0,
+                        higher_is_better=False, unit="s"))  # fmt: skip
+    print_table("robustness protocol wall time (722 runs of 10 s, dt 0.002 s)", rows, info)
+    write_json("robustness_speed", args, rows, info, raw)
+    return 0 if all(r.verdict != "FAIL" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
