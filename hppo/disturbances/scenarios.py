@@ -9,6 +9,8 @@ of a test; the sizes a user types are single values."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
@@ -619,10 +621,10 @@ class TrueParams(Disturbance):
 
     name: ClassVar[str] = "true_params"
 
-    def __init__(self, values: dict[str, Any] | None = None) -> None:
+    def __init__(self, values: Mapping[str, Any] = MappingProxyType({})) -> None:
         super().__init__()
         self.values = {str(k): _levels(f"true_params.values.{k}", v, low=-np.inf)
-                       for k, v in dict(values or {}).items()}  # fmt: skip
+                       for k, v in dict(values).items()}  # fmt: skip
         self._params: PlantParams | None = None
 
     def bind(self, plant: Plant[Any], n: int) -> None:

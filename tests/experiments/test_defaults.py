@@ -18,6 +18,8 @@ from hppo.disturbances import DISTURBANCES
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import ESTIMATORS
 from hppo.experiments import schemas
+from hppo.experiments.config import ProtocolConfig
+from hppo.experiments.robustness import Protocol
 from hppo.rl.ppo import PPOSettings
 
 #: schema -> the constructors whose arguments its fields mirror
@@ -28,6 +30,12 @@ MIRRORS: list[tuple[type, tuple[Callable[..., Any], ...]]] = [
     (schemas.RandomInitConfig, (DISTURBANCES["random_init"],)),
     (schemas.ParamMismatchConfig, (DISTURBANCES["param_mismatch"],)),
     (schemas.ActuatorConfig, (DISTURBANCES["actuator"],)),
+    (schemas.TorqueNoiseConfig, (DISTURBANCES["torque_noise"],)),
+    (schemas.TorqueResponseConfig, (DISTURBANCES["torque_response"],)),
+    (schemas.MeasurementDelayConfig, (DISTURBANCES["measurement_delay"],)),
+    (schemas.PulsesConfig, (DISTURBANCES["pulses"],)),
+    (schemas.TrueParamsConfig, (DISTURBANCES["true_params"],)),
+    (ProtocolConfig, (Protocol,)),
     (schemas.KalmanConfig, (ESTIMATORS["kalman"],)),
     (schemas.LQRConfig, (LQRController,)),
     (schemas.SMCConfig, (SlidingModeController,)),
