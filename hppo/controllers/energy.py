@@ -23,6 +23,38 @@ from hppo.validation import positive
 #: Rates below this [rad/s] count as "at rest" for the kick out of hanging.
 _REST_TOL = 1e-9
 
+#: :class:`AcrobotEnergySwingUp`'s defaults (tuned on the ``paper`` preset); a preset listed
+#: in :data:`ACROBOT_PRESET_DEFAULTS` replaces some of them.
+ACROBOT_DEFAULTS: dict[str, Any] = {
+    "kp": 50.0,
+    "kd": 10.0,
+    "alpha": 2.0,
+    "energy_gain": 5.0,
+    "variant": "hybrid",
+    "kick": 1.0,
+    "rate_scale": 1.0,
+    "xk_kp": 10.0,
+    "xk_kv": 0.7,
+    "xk_kd_margin": 1.12,
+    "pump_fraction": 0.6,
+    "excess_fraction": 0.2,
+}
+
+#: Per-(plant, preset) replacements of :data:`ACROBOT_DEFAULTS`, used for every gain the
+#: caller leaves ``None``; presets not listed get the generic defaults unchanged.
+ACROBOT_PRESET_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
+    ("acrobot", "realaigym"): {
+        "kp": 190.0,
+        "kd": 22.0,
+        "alpha": 0.9,
+        "energy_gain": 15.0,
+        "xk_kp": 2.0,
+        "xk_kv": 0.2,
+        "xk_kd_margin": 1.95,
+        "pump_fraction": 0.6,
+    },
+}
+
 
 def _affine_split(
     plant: Plant[Any], x: FloatArray, index: int
@@ -221,10 +253,32 @@ class AcrobotEnergySwingUp(Controller):
     (every law above is zero there).  Energies are the controller model's own
     (friction ignored by the laws, compensated by the inner loop).
 
+    **Defaults per preset.**  Every argument left ``None`` takes its value from
+    :data:`ACROBOT_PRESET_DEFAULTS` for the model's ``(plant, preset)`` if that
+    preset is listed there, else from :data:`ACROBOT_DEFAULTS` (tuned on
+    ``paper``; ``gymnasium`` and ``spong1994`` use them too, unchanged);
+    :meth:`describe` names the source as ``defaults``.  Listed today:
+    ``realaigym`` (RealAIGym design C.1, 6 N m, light links: its span
+    :math:`E_\mathrm{top} - E_\mathrm{bottom}` is 7.6 J against 19.6 J on
+    ``paper``), with the same ``hybrid`` law and different gains: a gentler
+    Xin–Kaneda pump (:math:`k_P = 2`, :math:`k_V = 0.2`, :math:`k_D` at 1.95
+    times its bound: the closed loop linearised at hanging then has a real
+    unstable mode of 2.9 1/s, where the generic :math:`k_P = 10, k_V = 0.7`
+    leave an oscillation growing at only 0.05 1/s and the acrobot does not
+    leave the bottom in 10 s after the kick) and a stiff, small ``atan`` regulation
+    (:math:`k_p = 190`, :math:`k_d = 22`, :math:`\alpha = 0.9`, :math:`k_e = 15`),
+    handing over at 60 % of the span.  They came from a random search (then a
+    local one) over the hybrid's gains and the level-set switch level on a
+    small batch (from hanging, and 12 single-parameter model changes of
+    about 10 %), scored by the RealAIGym bar after 10 s; with the level-set
+    level 3 of :data:`hppo.controllers.switching.DEFAULT_LEVELSET_C` and the
+    designed SMC, energy swings up from exact rest at hanging in about 4 s.
+
     Parameters
     ----------
     plant : Acrobot
-        The controller's model.
+        The controller's model; its preset selects the defaults (above).  Every
+        other argument is optional: ``None`` takes that default.
     kp, kd : float
         ``atan``/``energy`` outer-loop PD gains [1/s^2], [1/s], > 0.
     alpha : float
@@ -266,35 +320,47 @@ class AcrobotEnergySwingUp(Controller):
         self,
         plant: Plant[Any],
         *,
-        kp: float = 50.0,
-        kd: float = 10.0,
-        alpha: float = 2.0,
-        energy_gain: float = 5.0,
-        variant: str = "hybrid",
-        kick: float = 1.0,
-        rate_scale: float = 1.0,
+        kp: float | None = None,
+        kd: float | None = None,
+        alpha: float | None = None,
+        energy_gain: float | None = None,
+        variant: str | None = None,
+        kick: float | None = None,
+        rate_scale: float | None = None,
         xk_kd: float | None = None,
-        xk_kp: float = 10.0,
-        xk_kv: float = 0.7,
-        xk_kd_margin: float = 1.12,
-        pump_fraction: float = 0.6,
-        excess_fraction: float = 0.2,
+        xk_kp: float | None = None,
+        xk_kv: float | None = None,
+        xk_kd_margin: float | None = None,
+        pump_fraction: float | None = None,
+        excess_fraction: float | None = None,
     ) -> None:
         super().__init__(plant)
+        given = {"kp": kp, "kd": kd, "alpha": alpha, "energy_gain": energy_gain,
+                 "variant": variant, "kick": kick, "rate_scale": rate_scale, "xk_kp": xk_kp,
+                 "xk_kv": xk_kv, "xk_kd_margin": xk_kd_margin, "pump_fraction": pump_fraction,
+                 "excess_fraction": excess_fraction}  # fmt: skip
+        self.defaults_key = (str(plant.name), str(plant.preset))
+        preset = ACROBOT_PRESET_DEFAULTS.get(self.defaults_key, {})
+        #: where the defaults came from: ``"acrobot/<preset>"`` or ``"generic"``
+        self.defaults_from = "/".join(self.defaults_key) if preset else "generic"
+        cfg: dict[str, Any] = {**ACROBOT_DEFAULTS, **preset}
+        cfg.update({k: v for k, v in given.items() if v is not None})
+        variant = str(cfg["variant"])
         if variant not in self.VARIANTS:
             raise ValueError(f"variant must be one of {self.VARIANTS}, got {variant!r}")
         self.variant = variant
-        self.kp = positive("kp", kp, "1/s^2")
-        self.kd = positive("kd", kd, "1/s")
-        self.alpha = positive("alpha", alpha, "rad")
-        ke = float(energy_gain)
+        self.kp = positive("kp", cfg["kp"], "1/s^2")
+        self.kd = positive("kd", cfg["kd"], "1/s")
+        self.alpha = positive("alpha", cfg["alpha"], "rad")
+        ke = float(cfg["energy_gain"])
         if not (ke > 0) or (variant == "energy" and not np.isfinite(ke)):
             raise ValueError(
-                f"energy_gain must be > 0 (and finite for variant 'energy'), got {energy_gain!r}"
+                f"energy_gain must be > 0 (and finite for variant 'energy'), "
+                f"got {cfg['energy_gain']!r}"
             )
         self.energy_gain = ke
-        self.kick = positive("kick", kick, "N m", allow_zero=True)
-        self.rate_scale = positive("rate_scale", rate_scale, "rad/s")
+        self.kick = positive("kick", cfg["kick"], "N m", allow_zero=True)
+        self.rate_scale = positive("rate_scale", cfg["rate_scale"], "rad/s")
         up = plant.upright[None]
         self.top_energy = float(plant.energy(up)[0])
         self.bottom_energy = float(plant.energy(plant.hanging[None])[0])
@@ -303,22 +369,23 @@ class AcrobotEnergySwingUp(Controller):
         th2 = np.linspace(-np.pi, np.pi, 721)
         grid = np.column_stack([np.zeros_like(th2), th2, np.zeros_like(th2), np.zeros_like(th2)])
         self.xk_kd_min = float(span / np.min(self._elbow_split(grid)[1]))
-        margin = float(xk_kd_margin)
+        margin = float(cfg["xk_kd_margin"])
         if not (np.isfinite(margin) and margin > 1):
-            raise ValueError(f"xk_kd_margin must be finite and > 1, got {xk_kd_margin!r}")
+            raise ValueError(f"xk_kd_margin must be finite and > 1, got {cfg['xk_kd_margin']!r}")
         self.xk_kd = margin * self.xk_kd_min if xk_kd is None else float(xk_kd)
         if not (np.isfinite(self.xk_kd) and self.xk_kd > self.xk_kd_min):
             raise ValueError(
                 f"xk_kd must be > {self.xk_kd_min:.4g} J^2 s^2 (E_top - E_bottom over min g2) "
                 f"so the Xin-Kaneda denominator stays positive, got {xk_kd!r}"
             )
-        self.xk_kp = positive("xk_kp", xk_kp, "J^2")
-        self.xk_kv = positive("xk_kv", xk_kv, "J^2 s")
-        pf = float(pump_fraction)
+        self.xk_kp = positive("xk_kp", cfg["xk_kp"], "J^2")
+        self.xk_kv = positive("xk_kv", cfg["xk_kv"], "J^2 s")
+        pf = float(cfg["pump_fraction"])
         if not (0.0 <= pf <= 1.0):
-            raise ValueError(f"pump_fraction must be in [0, 1], got {pump_fraction!r}")
+            raise ValueError(f"pump_fraction must be in [0, 1], got {cfg['pump_fraction']!r}")
         self.pump_fraction = pf
-        self.excess_fraction = positive("excess_fraction", excess_fraction, "1", allow_zero=True)
+        self.excess_fraction = positive("excess_fraction", cfg["excess_fraction"], "1",
+                                        allow_zero=True)  # fmt: skip
         self.pump_energy = self.bottom_energy + pf * span
         self.excess_energy = self.top_energy + self.excess_fraction * span
 
@@ -378,6 +445,7 @@ class AcrobotEnergySwingUp(Controller):
         d: dict[str, Any] = {
             "controller": self.name,
             "variant": self.variant,
+            "defaults": self.defaults_from,
             "kick": self.kick,
             "top_energy": self.top_energy,
         }

@@ -189,11 +189,16 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
 #: also holds the level's boundary under parameter mismatch and sensor noise (with
 #: and without the estimator) is what ``hppo linearize`` samples and reports
-#: (:mod:`hppo.experiments.handover`).
+#: (:mod:`hppo.experiments.handover`).  The acrobot ``realaigym`` value (6 N m) was
+#: chosen with that preset's energy swing-up gains and the designed SMC: on ``hppo
+#: robustness controller=energy`` (latched) c = 3 scored 0.66 to 0.68 overall against
+#: 0.56 with c = 1, mainly by catching more runs under model changes, torque noise and
+#: delay.
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 8.0,
     ("acrobot", "spong1994"): 20.0,
+    ("acrobot", "realaigym"): 3.0,
 }
 
 
@@ -220,7 +225,7 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` defaults to :func:`default_levelset_c` (acrobot ``paper`` 8,
-        ``spong1994`` 20, otherwise 1.0).
+        ``spong1994`` 20, ``realaigym`` 3, otherwise 1.0).
     plant : Plant
     **params
         Keyword arguments of the rule.

@@ -275,7 +275,8 @@ class EnergyConfig(ControllerConfig):
     """Energy-shaping swing-up, then a balancer once the switch rule fires."""
 
     name: str = "energy"
-    #: gains of the swing-up law (see hppo.controllers.energy), per plant
+    #: gains of the swing-up law (see hppo.controllers.energy); unset ones take the
+    #: constructor's per-preset defaults (energy.ACROBOT_PRESET_DEFAULTS, e.g. realaigym)
     gains: dict[str, Any] = field(default_factory=dict)
     balancer: BalancerConfig = field(default_factory=BalancerConfig)
     switch: SwitchConfig = field(default_factory=SwitchConfig)

@@ -16,6 +16,7 @@ from hppo.controllers.switching import (
     SwitchedController,
     VerticalitySwitch,
     default_lqr_weights,
+    make_switch,
 )
 from hppo.plants import make_plant
 from hppo.types import FloatArray
@@ -263,3 +264,83 @@ def test_acrobot_hybrid_selects_law_by_energy(acrobot: Any) -> None:
     v = ctrl.outer_loop(x)
     np.testing.assert_allclose(v[[0, 2]], xk.outer_loop(x)[[0, 2]])
     np.testing.assert_allclose(v[1], at.outer_loop(x)[1])
+
+
+# -- acrobot, per-preset defaults --------------------------------------------------------------
+
+#: the generic defaults, as they were before presets could replace them (tuned on ``paper``)
+GENERIC = {"variant": "hybrid", "kick": 1.0, "kp": 50.0, "kd": 10.0, "energy_gain": 5.0,
+           "alpha": 2.0, "rate_scale": 1.0, "xk_kp": 10.0, "xk_kv": 0.7, "pump_fraction": 0.6,
+           "excess_fraction": 0.2}  # fmt: skip
+#: the RealAIGym robustness protocol's bar on the final state (rad, rad, rad/s, rad/s)
+REALAIGYM_BAR = np.array([0.35, 0.35, 1.0, 1.0])
+
+
+@pytest.mark.parametrize("preset", ["paper", "gymnasium", "spong1994"])
+def test_acrobot_other_presets_keep_the_generic_defaults(preset: str) -> None:
+    plant = make_plant("acrobot", preset)
+    d = AcrobotEnergySwingUp(plant).describe()
+    assert d["defaults"] == "generic"
+    assert {k: d[k] for k in GENERIC} == GENERIC
+    ctrl = AcrobotEnergySwingUp(plant)
+    assert ctrl.xk_kd == pytest.approx(1.12 * ctrl.xk_kd_min)
+    assert make_switch("levelset", plant).c == {"paper": 8.0, "spong1994": 20.0}.get(preset, 1.0)
+
+
+def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:
+    from hppo.controllers.energy import ACROBOT_DEFAULTS, ACROBOT_PRESET_DEFAULTS
+
+    plant = make_plant("acrobot", "realaigym")
+    table = ACROBOT_PRESET_DEFAULTS[("acrobot", "realaigym")]
+    ctrl = AcrobotEnergySwingUp(plant)
+    d = ctrl.describe()
+    assert d["defaults"] == "acrobot/realaigym"
+    for k, v in table.items():
+        if k == "xk_kd_margin":
+            assert ctrl.xk_kd == pytest.approx(v * ctrl.xk_kd_min)
+        else:
+            assert d[k] == v, k
+    # what the table leaves out stays generic; a given gain wins over both
+    assert d["kick"] == ACROBOT_DEFAULTS["kick"] and d["variant"] == "hybrid"
+    assert AcrobotEnergySwingUp(plant, kp=50.0).kp == 50.0
+    assert AcrobotEnergySwingUp(plant, variant="atan").describe()["alpha"] == table["alpha"]
+    assert make_switch("levelset", plant).c == 3.0
+
+
+def realaigym_run(ctrl: Any, plant: Any, T: float) -> tuple[FloatArray, FloatArray]:
+    """From exactly hanging at rest: final state and the per-step energies."""
+    x = np.zeros((1, 4))
+    ctrl.reset(1)
+    e = np.empty(round(T / plant.dt))
+    for k in range(e.size):
+        x = plant.step(x, np.clip(ctrl.control(x), -plant.input_limit, plant.input_limit)[:, None])
+        e[k] = plant.energy(x)[0]
+    return x[0], e
+
+
+def test_acrobot_realaigym_generic_gains_stay_at_the_bottom() -> None:
+    """Why realaigym has its own defaults: with the generic ones it never leaves hanging."""
+    from hppo.controllers.energy import ACROBOT_DEFAULTS
+
+    plant = make_plant("acrobot", "realaigym")
+    ctrl = AcrobotEnergySwingUp(plant, **ACROBOT_DEFAULTS)
+    _, e = realaigym_run(ctrl, plant, 10.0)
+    span = ctrl.top_energy - ctrl.bottom_energy
+    assert (e.max() - ctrl.bottom_energy) / span < 0.05
+
+
+def test_acrobot_realaigym_swings_up_from_exact_hanging_within_10_s() -> None:
+    """Energy + designed SMC + level set (the ``controller=energy`` defaults) on realaigym:
+    the final state after 10 s meets RealAIGym's bar, after one switch, and it then holds."""
+    from hppo.controllers.sliding_mode import SlidingModeController
+
+    plant = make_plant("acrobot", "realaigym")
+    ctrl = SwitchedController(plant, AcrobotEnergySwingUp(plant), SlidingModeController(plant),
+                              make_switch("levelset", plant))  # fmt: skip
+    x, _ = realaigym_run(ctrl, plant, 10.0)
+    err = np.abs(state_error(plant, x[None])[0])
+    t_switch = ctrl.first_switch_step[0] * plant.dt
+    print(f"acrobot realaigym: switch at {t_switch:.2f} s, final |error| {np.round(err, 4)}")
+    assert np.all(err < REALAIGYM_BAR)
+    assert 0 < t_switch < 6.0 and ctrl.n_switches[0] == 1  # measured 4.0 s
+    assert np.all(err < [2 * DEG, 2 * DEG, 0.05, 0.05])  # settled, not just passing by
