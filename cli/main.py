@@ -154,6 +154,11 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         seed = ours.get(key)
         if isinstance(seed, int) and not 0 <= seed < 2**32:
             return f"{key} must be in [0, 2**32), got {seed}"
+    from hppo.experiments.tracking import check_logger
+
+    problem = check_logger(ours)  # logger=mlflow without MLflow installed: before any work
+    if problem:
+        return problem
     from hppo.experiments.runs import check_output_dir
 
     mode = cfg.hydra.get("mode")

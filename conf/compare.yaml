@@ -6,6 +6,7 @@ defaults:
   - _self_  # before the experiment, so experiment=paper_full overrides the budgets below
   - plant: null
   - experiment: default
+  - logger: tensorboard  # logger=mlflow: also track the run in MLflow
 hydra:
   job:
     name: compare

@@ -9,6 +9,7 @@ defaults:
   - estimator: kalman  # estimator=none: controllers see raw measurements
   - experiment: default
   - ppo: tuned  # ppo=paper: the paper's settings
+  - logger: tensorboard  # logger=mlflow: also track the run in MLflow
   - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:

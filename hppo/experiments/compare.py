@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.experiments import builders, paper, resources
+from hppo.experiments import builders, paper, resources, tracking
 from hppo.experiments.compare_outputs import write_compare_outputs
 from hppo.experiments.convergence import run_convergence
 from hppo.experiments.metrics import divergence_warning, episode_metrics
@@ -281,7 +281,21 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
 
 
 def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """The Hydra task of ``hppo compare``."""
+    """The Hydra task of ``hppo compare``, tracked as ``logger`` says
+    (:mod:`hppo.experiments.tracking`; the models it used are artifacts there too).
+
+    Returns the run folder, the wall time and the success rate of every
+    (plant, controller, scenario) cell over its seeds (``success_rate``).
+    """
+    with tracking.tracked("compare", cfg, Path(run_dir)) as tracker:
+        result, models = _compare(cfg, Path(run_dir))
+        used = {f"models/{plant}/{folder.name}": folder
+                for (plant, *_), folder in sorted(models.items(), key=str)}  # fmt: skip
+        return tracker.finish(result, Path(run_dir), used)
+
+
+def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
+    """Train, evaluate and write everything; returns the result and the models used."""
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()  # the evaluations run PPO policies in this process
@@ -320,7 +334,10 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         print(f"\nTable {paper.TABLE_NUMBER[plant]} ({plant}):")
         print(tables[plant].to_string(index=False))
     print(f"\nwritten to {run_dir} ({wall:.0f} s on {os.cpu_count()} cores)")
-    return {"run_dir": str(run_dir), "wall_time": wall}
+    rates = episodes.groupby(["plant", "controller", "scenario"], sort=True)["success"].mean()
+    cells = {f"{p}/{c}/{s}": float(v) for (p, c, s), v in
+             zip(rates.index.tolist(), rates.to_numpy(dtype=float))}  # fmt: skip
+    return {"run_dir": str(run_dir), "wall_time": wall, "success_rate": cells}, models
 
 
 __all__ = ["cell_config", "convergence_table", "evaluate_all", "run_compare"]

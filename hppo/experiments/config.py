@@ -26,6 +26,7 @@ from hppo.experiments.schemas import (
     EstimatorConfig,
     ExperimentConfig,
     KalmanConfig,
+    LoggerConfig,
     LQRConfig,
     ObjectiveConfig,
     PlantConfig,
@@ -54,6 +55,7 @@ class EvaluateConfig:
     trust_model: bool = False
     plots: bool = True
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    logger: LoggerConfig = MISSING  #: tensorboard (the run folder) | mlflow
 
 
 @dataclass
@@ -90,6 +92,7 @@ class TrainConfig:
     #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
     #: the balancer always acts every period. null: 1 for balance, else a 0.1 s period
     action_repeat: Optional[int] = None
+    logger: LoggerConfig = MISSING  #: tensorboard (the default) | mlflow
 
 
 @dataclass
@@ -196,6 +199,7 @@ class CompareConfig:
     robustness: Optional[ProtocolConfig] = field(default_factory=lambda: ProtocolConfig())
     hybrid: HybridSettings = field(default_factory=HybridSettings)
     compare: CompareProtocols = field(default_factory=CompareProtocols)
+    logger: LoggerConfig = MISSING  #: tensorboard (the run folder) | mlflow
 
 
 @dataclass

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.experiments import builders, resources
+from hppo.experiments import builders, resources, tracking
 from hppo.experiments.metrics import (
     HOLD_VERTICALITY,
     divergence_warning,
@@ -41,7 +41,7 @@ OUTPUT_FILES: tuple[str, ...] = ("episodes.csv", "trajectories.csv", "summary.cs
 
 def _run_id(cfg: DictConfig) -> str:
     """A deterministic id of the resolved config (no timestamp): ``evaluate-<8 hex>``."""
-    d = {k: cfg[k] for k in cfg if k != "hydra"}
+    d = {k: cfg[k] for k in cfg if k not in ("hydra", "logger")}  # logger: not what ran
     text = OmegaConf.to_yaml(OmegaConf.create(d), resolve=True, sort_keys=True)
     return "evaluate-" + hashlib.sha1(text.encode()).hexdigest()[:8]
 
@@ -105,7 +105,14 @@ def _headline(df: pd.DataFrame, metrics: pd.DataFrame, run_dir: Path, run: str) 
 
 
 def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
-    """The ``hppo evaluate`` task: simulate, write CSVs, summary and plots into ``run_dir``.
+    """The ``hppo evaluate`` task (:func:`evaluate_run`), tracked as ``logger`` says
+    (:mod:`hppo.experiments.tracking`)."""
+    with tracking.tracked("evaluate", cfg, run_dir) as tracker:
+        return tracker.finish(evaluate_run(cfg, run_dir, command), run_dir)
+
+
+def evaluate_run(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
+    """Evaluate: simulate, write CSVs, summary and plots into ``run_dir``.
 
     Files (never overwritten: fails before simulating if any exists):
     ``episodes.csv`` (one row per episode: ``run, plant, preset, task,

@@ -98,8 +98,10 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
 
 
 def cache_key(tcfg: DictConfig) -> str:
-    """16 hex digits of the SHA-256 of the resolved training config."""
-    blob = json.dumps(OmegaConf.to_container(tcfg, resolve=True), sort_keys=True)
+    """16 hex digits of the SHA-256 of the resolved training config (its ``logger`` aside)."""
+    plain = OmegaConf.to_container(tcfg, resolve=True)
+    assert isinstance(plain, dict)
+    blob = json.dumps({k: v for k, v in plain.items() if k != "logger"}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -31,6 +31,7 @@ SAFE_ON_RESUME: dict[str, str] = {
     "stop_metric": "the early-stop rule",
     "stop_at": "the early-stop bar",
     "trust_model": "whether a pickled (old-format) checkpoint may be loaded",
+    "logger": "where the run is tracked besides its folder (logger=mlflow)",
     "resume": "the run to continue",
 }
 

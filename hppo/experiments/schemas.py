@@ -1,6 +1,6 @@
 """Typed schemas of the config groups (``plant``, ``task``, ``controller``,
-``disturbance``, ``estimator``, ``experiment``, ``ppo``, ``objective``), registered in Hydra's
-ConfigStore by :func:`hppo.experiments.config.register_configs`.
+``disturbance``, ``estimator``, ``experiment``, ``ppo``, ``objective``, ``logger``),
+registered in Hydra's ConfigStore by :func:`hppo.experiments.config.register_configs`.
 
 A field that mirrors a constructor's argument is ``None`` (``null`` in YAML)
 = "the constructor's default" (for the plant's parameters: the preset's
@@ -362,6 +362,33 @@ class PPOConfig:
     update: Optional[str] = None
 
 
+# --------------------------------------------------------------------------- logger
+
+
+@dataclass
+class LoggerConfig:
+    """Where a run is tracked besides its own folder (:mod:`hppo.experiments.tracking`)."""
+
+    name: str = MISSING  #: tensorboard | mlflow
+
+
+@dataclass
+class TensorBoardLoggerConfig(LoggerConfig):
+    """The default: the run folder is the record (``hppo train`` writes ``tensorboard/``)."""
+
+    name: str = "tensorboard"
+
+
+@dataclass
+class MLflowLoggerConfig(LoggerConfig):
+    """MLflow (``pip install 'hppo[mlflow]'``): :class:`hppo.experiments.tracking.MLflowTracker`."""
+
+    name: str = "mlflow"
+    tracking_uri: Optional[str] = None  #: null: the local file store outputs/mlruns
+    experiment_name: Optional[str] = None  #: null: hppo-<command>
+    run_name: Optional[str] = None  #: null: the run folder's name
+
+
 #: the schema of each option of each group (``<group>/schema_<option>`` in the ConfigStore)
 GROUP_SCHEMAS: dict[str, dict[str, type]] = {
     "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
@@ -390,4 +417,5 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
     },
     "experiment": {"experiment": ExperimentConfig},
     "ppo": {"ppo": PPOConfig},
+    "logger": {"tensorboard": TensorBoardLoggerConfig, "mlflow": MLflowLoggerConfig},
 }

@@ -54,6 +54,7 @@ from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.estimation import Estimator
+from hppo.experiments import tracking
 from hppo.experiments.builders import (
     ConfigError,
     build_balancer,
@@ -445,8 +446,9 @@ def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path,
     t0 = time.perf_counter()
     try:
         if steps > 0 and signals.pending is None:
-            model.learn(steps, callback=CallbackList([*cbs.all(), signals.callback()]),
-                        tb_log_name="ppo", reset_num_timesteps=False)  # fmt: skip
+            hooks = [*cbs.all(), signals.callback(), *tracking.callbacks(run_dir)]
+            model.learn(steps, callback=CallbackList(hooks), tb_log_name="ppo",
+                        reset_num_timesteps=False)  # fmt: skip
     except KeyboardInterrupt as e:
         interrupted = e
     finally:
@@ -575,8 +577,8 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             f"train never writes into one: continue it with resume={run_dir}, or use a new folder"
         )
     run_dir.mkdir(parents=True, exist_ok=True)
-    with _Signals() as signals:
-        result = _run_train(cfg, run_dir, signals)
+    with _Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
+        result = tracker.finish(_run_train(cfg, run_dir, signals), run_dir)
     stop = signals.pending
     if result["interrupted"] and stop is not None and stop.chain is not None:
         stop.chain(stop.signum, None)  # submitit's preemption handler: requeue (it exits the job)
