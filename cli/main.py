@@ -27,6 +27,7 @@ commands:
   compare     the paper's Tables 1 and 2, measured    hppo compare seeds=5
   linearize   python-control checks behind the gains  hppo linearize plant=acrobot
   robustness  RealAIGym's robustness score            hppo robustness controller=lqr
+  export      a controller for a robot (ONNX + JSON)  hppo export model=outputs/train/<run>/best
   report      aggregate a sweep folder                hppo report outputs/multirun/...
 
 Config groups: plant (cartpole, acrobot), task (balance, swingup, swingup_balance),
@@ -36,7 +37,7 @@ measurement_delay, pulses, true_params, combined), experiment.
 `hppo <command> --cfg job` prints the composed config; `-m` runs a Hydra sweep.
 """
 
-COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "report")
+COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "export", "report")
 
 
 def _fail(cmd: str, msg: str) -> int:
@@ -52,6 +53,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "compare": ("compare", "run_compare"),
     "linearize": ("linearize", "run_linearize"),
     "robustness": ("robustness", "run_robustness"),
+    "export": ("export", "run_export"),
 }
 
 

@@ -213,6 +213,19 @@ class RobustnessConfig:
 
 
 @dataclass
+class ExportConfig:
+    plant: PlantConfig = MISSING
+    controller: ControllerConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    #: a trained run (its run folder, best/ or a checkpoint): its plant, controller and
+    #: estimator are exported as it trained them; null: the classical controller given
+    model: Optional[str] = None
+    format: str = "onnx"
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl): runs code stored in it
+    trust_model: bool = False
+
+
+@dataclass
 class LinearizeConfig:
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
@@ -231,6 +244,7 @@ COMMAND_SCHEMAS: dict[str, type] = {
     "train": TrainConfig,
     "compare": CompareConfig,
     "robustness": RobustnessConfig,
+    "export": ExportConfig,
 }
 
 

@@ -1,0 +1,267 @@
+"""The exported controller at run time: numpy and onnxruntime, nothing else of hppo's stack.
+
+:func:`load` reads a folder written by ``hppo export`` (``controller.json``, and
+``policy.onnx`` for PPO and the hybrid) and returns a :class:`DeployedController`:
+call :meth:`~DeployedController.step` once per control period with the
+measurement and apply the input it returns over the next period.  It keeps its
+own estimator state, the policy's held action (the policy acts every
+``action_repeat`` periods) and the switch's mode, exactly as the in-process
+chain sensor -> estimator -> controller does (``hppo evaluate``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hppo.deploy.plants import Model
+
+#: the format of controller.json this runtime reads
+FORMAT = "hppo-controller"
+FORMAT_VERSION = 1
+#: observations are clipped to this (as hppo's env does)
+OBS_BOUND = 1e6
+
+
+class Kalman:
+    """The stationary Kalman filter with the nonlinear model as predictor
+    (:class:`hppo.estimation.KalmanFilter`): ``x = f_d(x, u) + M (y - C f_d(x, u))``."""
+
+    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
+        self.model = model
+        self.channels = [int(c) for c in spec["channels"]]
+        self.M = np.asarray(spec["M"], dtype=np.float64)
+        self.angles = [i for i, c in enumerate(self.channels) if c in model.angle_index]
+        self.x = np.zeros(4)
+
+    def reset(self, y: np.ndarray) -> None:
+        self.x = np.zeros(4)
+        self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
+
+    def update(self, y: np.ndarray, u: float) -> None:
+        prior = self.model.step(self.x, u)
+        nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
+        for i in self.angles:
+            nu[i] = math.pi - float(np.mod(math.pi - nu[i], 2.0 * math.pi))
+        post = prior + nu @ self.M.T
+        for i in self.model.angle_index:
+            post[i] = math.pi - float(np.mod(math.pi - post[i], 2.0 * math.pi))
+        if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
+            post = np.zeros(4)
+            post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
+        self.x = post
+
+
+class Passthrough:
+    """No estimator: the controller sees the measurement."""
+
+    def __init__(self) -> None:
+        self.x = np.zeros(4)
+
+    def reset(self, y: np.ndarray) -> None:
+        self.x = np.asarray(y, dtype=np.float64).copy()
+
+    def update(self, y: np.ndarray, u: float) -> None:
+        self.x = np.asarray(y, dtype=np.float64).copy()
+
+
+class Policy:
+    """The ONNX policy: raw observation in, applied input out (normalisation and the
+    action's scaling are in the graph); acts every ``action_repeat`` periods and holds."""
+
+    def __init__(self, path: Path, action_repeat: int, input_limit: float) -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise ImportError("hppo.deploy runs the policy with onnxruntime: "
+                              "pip install 'hppo[deploy]'") from None  # fmt: skip
+
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.input = self.session.get_inputs()[0].name
+        self.repeat = int(action_repeat)
+        self.input_limit = float(input_limit)
+        self.count = 0
+        self.held = 0.0
+
+    def reset(self) -> None:
+        self.count = 0
+
+    def act(self, obs: np.ndarray) -> float:
+        """The policy's action as a fraction of the input limit (float32, in [-1, 1])."""
+        if self.count == 0:
+            u = self.session.run(None, {self.input: obs.reshape(1, -1)})[0]
+            self.held = float(
+                np.float32(np.float32(u.reshape(-1)[0]) / np.float32(self.input_limit))
+            )
+        self.count = (self.count + 1) % self.repeat
+        return self.held
+
+
+class Balancer:
+    """The designed sliding mode, the paper's, or LQR, from ``controller.json``."""
+
+    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
+        self.kind = str(spec["kind"])
+        self.model = model
+        self.spec = dict(spec)
+        if self.kind == "lqr":
+            self.K = np.asarray(spec["K"], dtype=np.float64)
+        elif self.kind == "smc_designed":
+            self.c = np.asarray(spec["c"], dtype=np.float64)
+            self.k, self.eta, self.phi = float(spec["k"]), float(spec["eta"]), float(spec["phi"])
+            self.rho = float(spec["min_gain_ratio"])
+        elif self.kind == "smc_paper":
+            self.pairs = [tuple(p) for p in spec["pairs"]]
+            self.lambdas = [float(v) for v in spec["lambdas"]]
+            self.gains = [float(v) for v in spec["gains"]]
+            self.weights = [float(v) for v in spec["weights"]]
+            self.error_sign = float(spec["error_sign"])
+            self.eta, self.phi = float(spec["eta"]), float(spec["phi"])
+        else:
+            raise ValueError(f"unknown balancer {self.kind!r} in controller.json")
+
+    def control(self, x: np.ndarray) -> float:
+        """The input [N or N m] for the state ``x`` (unclipped)."""
+        e = self.model.error(x)
+        if self.kind == "lqr":
+            return float(-(e @ self.K))
+        if self.kind == "smc_designed":
+            s = float(e @ self.c)
+            reach = self.eta * min(max(s / self.phi, -1.0), 1.0)
+            f0 = self.model.derivatives(x, 0.0)
+            g = self.model.derivatives(x, 1.0) - f0
+            cf0, cg = float(f0 @ self.c), float(g @ self.c)
+            cg = cg if cg >= self.rho else self.rho
+            return -(cf0 + self.k * s + reach) / cg
+        si = [
+            self.error_sign * (e[r] + lam * e[a]) for (a, r), lam in zip(self.pairs, self.lambdas)
+        ]
+        s = sum(w * v for w, v in zip(self.weights, si))
+        reach = self.eta * min(max(s / self.phi, -1.0), 1.0)
+        return -sum(k * v for k, v in zip(self.gains, si)) - reach
+
+    def act(self, x: np.ndarray) -> float:
+        """As a controller's ``predict``: ``u / limit`` clipped to [-1, 1], as float32."""
+        a = self.control(x) / self.model.input_limit
+        a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
+        return float(np.float32(a))
+
+
+class Switch:
+    """The hand-over rule: verticality (with a latch or a release level) or an LQR level set."""
+
+    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
+        self.kind = str(spec["kind"])
+        self.model = model
+        if self.kind == "verticality":
+            self.threshold = float(spec["threshold"])
+            self.release = None if spec["release"] is None else float(spec["release"])
+            self.latch = bool(spec["latch"])
+        elif self.kind == "levelset":
+            self.P = np.asarray(spec["P"], dtype=np.float64)
+            self.c = float(spec["c"])
+            self.release_c = None if spec["release_c"] is None else float(spec["release_c"])
+        else:
+            raise ValueError(f"unknown switch {self.kind!r} in controller.json")
+
+    def update(self, x: np.ndarray, balancing: bool) -> bool:
+        if self.kind == "verticality":
+            v = self.model.verticality(x)
+            on = v > self.threshold
+            if self.latch:
+                return balancing or on
+            assert self.release is not None
+            return v >= self.release if balancing else on
+        e = self.model.error(x)
+        V = float(e @ self.P @ e)
+        on = V < self.c
+        if self.release_c is None:
+            return balancing or on
+        return V <= self.release_c if balancing else on
+
+
+class DeployedController:
+    """One exported controller, one plant: :meth:`step` per control period.
+
+    Attributes
+    ----------
+    dt : float
+        The control period [s]: call :meth:`step` every ``dt``.
+    input_limit : float
+        |u| never exceeds it.
+    mode : int
+        0 swing-up (the policy), 1 balancing (hybrid); 0 for a single controller.
+    estimate : ndarray (4,)
+        The estimator's state estimate after the last measurement.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        folder = Path(folder)
+        spec = json.loads((folder / "controller.json").read_text())
+        if spec.get("format") != FORMAT or int(spec.get("format_version", 0)) > FORMAT_VERSION:
+            raise ValueError(f"{folder}/controller.json is not an {FORMAT} v{FORMAT_VERSION} file")
+        self.spec = spec
+        self.model = Model(spec["plant"])
+        self.dt = self.model.dt
+        self.input_limit = self.model.input_limit
+        est = spec.get("estimator") or {"kind": "none"}
+        self.estimator: Kalman | Passthrough = (
+            Kalman(est, self.model) if est["kind"] == "kalman" else Passthrough()
+        )
+        self.kind = str(spec["controller"])
+        self.policy = None
+        if spec.get("policy"):
+            self.policy = Policy(folder / spec["policy"]["file"], int(spec["action_repeat"]),
+                                 self.input_limit)  # fmt: skip
+        self.balancer = Balancer(spec["balancer"], self.model) if spec.get("balancer") else None
+        self.switch = Switch(spec["switch"], self.model) if spec.get("switch") else None
+        self.mode = 0
+        self._started = False
+        self._u = 0.0
+
+    def reset(self) -> None:
+        """A new episode: the next :meth:`step` starts the estimator from its measurement."""
+        self._started = False
+        self.mode = 0
+        self._u = 0.0
+        if self.policy is not None:
+            self.policy.reset()
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return self.estimator.x.copy()
+
+    def step(self, y: Any) -> float:
+        """The input [N or N m] to apply over the next period, from the measurement ``y``
+        (the state's four channels, as the sensor reports them, at the period's start)."""
+        y = np.asarray(y, dtype=np.float64).reshape(4)
+        if not self._started:
+            self.estimator.reset(y)
+            self._started = True
+        else:
+            self.estimator.update(y, self._u)
+        obs = self.model.observe(self.estimator.x, OBS_BOUND)
+        x = self.model.state_from_obs(obs)
+        if self.switch is not None:
+            self.mode = int(self.switch.update(x, bool(self.mode)))
+        a_s = self.policy.act(obs) if self.policy is not None else 0.0
+        if self.balancer is not None and (self.policy is None or self.mode == 1):
+            a = self.balancer.act(x)
+        else:
+            a = a_s
+        a = min(max(a, -1.0), 1.0)
+        self._u = a * self.input_limit
+        return self._u
+
+
+def load(folder: str | Path) -> DeployedController:
+    """The controller exported into ``folder`` by ``hppo export``."""
+    return DeployedController(folder)

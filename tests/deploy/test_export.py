@@ -1,0 +1,125 @@
+"""``hppo export`` + :mod:`hppo.deploy`: the exported controller gives the in-process inputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hppo.cli.main import main
+from omegaconf import OmegaConf
+
+import hppo.deploy
+from hppo.disturbances.scenarios import default_sensor_std
+from hppo.envs.core import OBS_BOUND
+from hppo.envs.tasks import TaskSpec
+from hppo.experiments import builders
+from hppo.experiments.config import register_configs
+from hppo.experiments.export import _model_config
+from hppo.experiments.model_cache import compose
+from hppo.experiments.train import run_train
+from hppo.plants import kernels
+
+register_configs()
+
+
+@pytest.fixture(scope="module")
+def hybrids(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A briefly trained hybrid per plant (the inputs must agree, not the policy be good)."""
+    out = {}
+    for plant, preset in (("cartpole", "paper"), ("acrobot", "realaigym")):
+        run = tmp_path_factory.mktemp(plant)
+        ov = [f"plant={plant}", f"plant.preset={preset}", "controller=hybrid",
+              "total_steps=1024", "experiment.n_envs=4", "eval_every=0", "eval_episodes=0",
+              "checkpoint_every=0", "progress=false"]  # fmt: skip
+        run_train(compose("train", ov), run)
+        out[plant] = run
+    return out
+
+
+def _in_process(model: Path):  # type: ignore[no-untyped-def]
+    src, action = _model_config(model)
+    ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
+                             "estimator": src.estimator, "model": str(model)})  # fmt: skip
+    plant = builders.build_plant(ecfg.plant)
+    ctrl = builders.config_controller(ecfg, plant, TaskSpec(action=action))  # type: ignore[arg-type]
+    est = builders.build_estimator(ecfg.estimator)
+    est.bind(plant, 1, default_sensor_std(plant))
+    return plant, ctrl, est
+
+
+def _lockstep(model: Path, folder: Path, x0: np.ndarray, seconds: float) -> tuple[float, list[int]]:
+    """The exported controller drives our plant in closed loop under encoder noise; the
+    in-process chain (Kalman filter -> observation -> controller.predict) is fed the same
+    measurements.  Returns the largest input difference and the modes seen."""
+    plant, ctrl, est = _in_process(model)
+    dep = hppo.deploy.load(folder)
+    rng = np.random.default_rng(1)
+    std = default_sensor_std(plant)
+    x, u_prev, worst, modes = x0[None, :].copy(), 0.0, 0.0, []
+    for k in range(round(seconds / plant.dt)):
+        y = x[0] + rng.standard_normal(4) * std
+        if k == 0:
+            est.reset_rows(np.array([0]), y[None])
+        else:
+            est.update(np.array([0]), y[None], np.array([u_prev]))
+        obs = kernels.observe(plant.kernel, np.ascontiguousarray(est.estimate()), OBS_BOUND)
+        a, _ = ctrl.predict(obs, None, np.array([k == 0]), True)
+        expected = float(np.clip(a[0, 0], -1, 1)) * plant.input_limit
+        u_prev = dep.step(y)
+        worst = max(worst, abs(expected - u_prev))
+        modes.append(dep.mode)
+        assert dep.mode == int(ctrl.mode[0])
+        x = plant.step(x, np.array([[u_prev]]))
+    return worst, sorted(set(modes))
+
+
+@pytest.mark.parametrize("plant", ["cartpole", "acrobot"])
+def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: dict[str, Path],
+                                                         tmp_path: Path) -> None:  # fmt: skip
+    out = tmp_path / "export"
+    assert main(["export", f"model={hybrids[plant]}", f"hydra.run.dir={out}"]) == 0
+    spec = json.loads((out / "controller.json").read_text())
+    assert spec["controller"] == "hybrid" and spec["estimator"]["kind"] == "kalman"
+    assert {"policy", "balancer", "switch"} <= set(spec) and (out / "policy.onnx").is_file()
+    assert "hppo.deploy.load" in (out / "README.md").read_text()
+    model = hybrids[plant]
+    p = builders.build_plant(_model_config(model)[0].plant)
+    # from hanging (the policy drives) and from near upright (the balancer takes over)
+    worst, _ = _lockstep(model, out, p.hanging + 0.02, 5.0 if plant == "cartpole" else 2.0)
+    assert worst < 1e-5
+    near = p.upright + np.array([0.0, 0.0, 0.03, 0.0] if plant == "cartpole" else [0.004, 0, 0, 0])
+    worst, modes = _lockstep(model, out, near, 3.0)
+    assert worst < 1e-5 and 1 in modes
+
+
+def test_classical_controllers_export_and_energy_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "lqr"
+    assert main(["export", "controller=lqr", "plant=cartpole", f"hydra.run.dir={out}"]) == 0
+    dep = hppo.deploy.load(out)
+    plant = builders.build_plant(OmegaConf.create({"name": "cartpole", "preset": "paper"}))
+    from hppo.controllers.lqr import LQRController
+
+    lqr = LQRController(plant)
+    x = plant.upright + np.array([0.1, 0.0, 0.05, 0.0])
+    dep.reset()
+    u = dep.step(x)  # the first measurement starts the filter at the measured channels
+    # (observations are float32, as the env emits them: ~1e-7 from the float64 law)
+    assert abs(u - float(np.clip(lqr.control(np.r_[x[0], 0, x[2], 0])[0], -20, 20))) < 1e-5
+    capsys.readouterr()
+    assert main(["export", "controller=energy", f"hydra.run.dir={tmp_path / 'e'}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not exportable" in err[0]
+
+
+def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
+    code = ("import sys, hppo.deploy; "
+            "print(sorted(m for m in ('torch', 'stable_baselines3', 'numba', 'gymnasium', "
+            "'hppo.plants', 'hppo.experiments') if m in sys.modules))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
