@@ -223,6 +223,16 @@ def _readme(spec: dict[str, Any], command: str) -> str:
         f"{p['observation']} to the applied input.", ""])  # fmt: skip
 
 
+def _task_overrides() -> list[str]:
+    """The command line's overrides, inside a Hydra run (else none)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        return [str(o) for o in HydraConfig.get().overrides.task]
+    except ValueError:  # not inside a Hydra app
+        return []
+
+
 def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
     """The ``hppo export`` task: the controller of ``model=<run>`` (or a classical
     ``controller=``) exported into ``run_dir``."""
@@ -244,6 +254,11 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
                               "use a new folder")  # fmt: skip
     model = cfg.get("model")
     action = "continuous"
+    given = [o for o in _task_overrides() if o.split("=")[0].lstrip("+~").split(".")[0]
+             in ("plant", "controller", "estimator")]  # fmt: skip
+    if model is not None and given:
+        raise ConfigError(f"model={model} is exported as it trained (its plant, controller and "
+                          f"estimator); drop {', '.join(given)}")  # fmt: skip
     if model is not None:
         src, action = _model_config(Path(str(model)))
         ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,

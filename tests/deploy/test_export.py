@@ -115,6 +115,10 @@ def test_classical_controllers_export_and_energy_is_refused(
     assert main(["export", "controller=energy", f"hydra.run.dir={tmp_path / 'e'}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not exportable" in err[0]
+    assert main(["export", f"model={tmp_path}", "plant=cartpole",
+                 f"hydra.run.dir={tmp_path / 'm'}"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "exported as it trained" in err[0] and "plant=cartpole" in err[0]
 
 
 def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
