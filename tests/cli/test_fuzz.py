@@ -59,6 +59,7 @@ BASE: dict[str, tuple[list[str], tuple[str, ...]]] = {
                     "progress=false", "plots=false"],
                    ("protocol.levels", "protocol.repeats", "protocol.perturbation_runs",
                     "protocol.duration", "protocol.categories")),
+    "export": (["controller=lqr"], ()),
 }  # fmt: skip
 
 #: values that are wrong for most keys (type, sign, size, syntax)
@@ -123,8 +124,8 @@ def cases(n: int, seed: int = 2026) -> list[tuple[str, list[str]]]:
                         "pulses", "true_params"], "estimator": ["none", "kalman"],
         "experiment": ["default"], "ppo": ["paper", "tuned", "balance"],
     }  # fmt: skip
-    weights = {"train": 0.3, "evaluate": 0.3, "linearize": 0.1, "compare": 0.1,
-               "robustness": 0.1, "report": 0.1}  # fmt: skip
+    weights = {"train": 0.25, "evaluate": 0.3, "linearize": 0.1, "compare": 0.1,
+               "robustness": 0.1, "export": 0.05, "report": 0.1}  # fmt: skip
     names = list(weights)
     out = []
     for _ in range(n):
@@ -143,7 +144,8 @@ def cases(n: int, seed: int = 2026) -> list[tuple[str, list[str]]]:
                 ov.append(str(rng.choice(SHAPES)))
             elif r < 0.25:
                 g = str(rng.choice([g for g in GROUPS if cmd in ("train", "evaluate")
-                                    or (cmd == "robustness" and g in ("controller", "estimator"))
+                                    or (cmd in ("robustness", "export")
+                                        and g in ("controller", "estimator"))
                                     or g == "plant"]))  # fmt: skip
                 ov.append(f"{g}={rng.choice(groups[g])}")
             else:
