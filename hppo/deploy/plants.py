@@ -124,6 +124,31 @@ class Model:
     def derivatives(self, x: np.ndarray, u: float) -> np.ndarray:
         return np.asarray(self.f(tuple(float(v) for v in x), u), dtype=np.float64)  # type: ignore[arg-type]
 
+    # -- energies (the swing-up's) ---------------------------------------------------------
+    def mass_matrix(self, x: np.ndarray) -> np.ndarray:
+        """The acrobot's ``M(theta)`` (:meth:`hppo.plants.acrobot.Acrobot.mass_matrix`)."""
+        p = self.p
+        c2 = math.cos(float(x[1]))
+        m2, l1, lc2 = p["link_mass_2"], p["link_length_1"], p["link_com_2"]
+        ir, gr = p["motor_inertia"], p["gear_ratio"]
+        m11 = (p["link_inertia_1"] + p["link_inertia_2"] + p["link_mass_1"] * p["link_com_1"] ** 2
+               + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2))  # fmt: skip
+        m11 = m11 + (1.0 + gr * gr) * ir
+        m12 = p["link_inertia_2"] + m2 * (lc2**2 + l1 * lc2 * c2) - gr * ir
+        m22 = p["link_inertia_2"] + m2 * lc2**2 + gr * gr * ir
+        return np.array([[m11, m12], [m12, m22]])
+
+    def energy(self, x: np.ndarray) -> float:
+        """The acrobot's total energy [J] (:meth:`hppo.plants.acrobot.Acrobot.energy`)."""
+        p = self.p
+        qd = np.asarray(x[2:4], dtype=np.float64)
+        kin = 0.5 * float(qd @ self.mass_matrix(x) @ qd)
+        pot = -p["gravity"] * ((p["link_mass_1"] * p["link_com_1"] + p["link_mass_2"]
+                                * p["link_length_1"]) * math.cos(float(x[0]))
+                               + p["link_mass_2"] * p["link_com_2"]
+                               * math.cos(float(x[0]) + float(x[1])))  # fmt: skip
+        return kin + pot
+
     # -- what the controller sees -----------------------------------------------------------
     def observe(self, x: np.ndarray, bound: float = 1e6) -> np.ndarray:
         """Observation float32 (angles as cos, sin), as :func:`hppo.plants.kernels.observe`."""

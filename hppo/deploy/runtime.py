@@ -155,6 +155,84 @@ class Balancer:
         return float(np.float32(a))
 
 
+#: a state this close to rest gets the acrobot swing-up's kick (hppo's ``_REST_TOL``)
+REST_TOL = 1e-9
+
+
+class SwingUp:
+    """The energy swing-up (:mod:`hppo.controllers.energy`): the acrobot's through collocated
+    partial feedback linearisation (variants hybrid, xin_kaneda, atan, energy), the
+    cart-pole's Åström–Furuta law."""
+
+    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
+        self.kind = str(spec["kind"])
+        if self.kind not in ("energy_acrobot", "energy_cartpole"):
+            raise ValueError(f"unknown swing-up {self.kind!r} in controller.json")
+        self.variant = str(spec.get("variant", ""))
+        self.s: dict[str, float] = {k: float(v) for k, v in spec.items()
+                                    if k not in ("kind", "variant")}  # fmt: skip
+        self.model = model
+
+    def _split(self, x: np.ndarray, index: int) -> tuple[np.ndarray, float, float]:
+        f0 = self.model.derivatives(x, 0.0)
+        f1 = self.model.derivatives(x, 1.0)
+        return f0, float(f0[index]), float(f1[index] - f0[index])
+
+    def control(self, x: np.ndarray) -> float:
+        s, lim = self.s, self.model.input_limit
+        if self.kind == "energy_cartpole":
+            z = float(x[3]) * math.cos(float(x[2]))
+            sg = math.tanh(z / s["smoothing"]) if s["smoothing"] > 0 else float(np.sign(z))
+            sg = 1.0 if abs(z) <= REST_TOL else sg
+            e = 0.5 * s["pole_inertia_pivot"] * float(x[3]) ** 2 - s["upright_energy"] * math.cos(
+                float(x[2]))  # fmt: skip
+            a = (s["energy_gain"] * (e - s["upright_energy"]) / s["upright_energy"] * sg
+                 - s["position_gain"] * float(x[0]) - s["velocity_gain"] * float(x[1]))  # fmt: skip
+            a = min(max(a, -s["accel_limit"]), s["accel_limit"])
+            _, f0, g = self._split(x, 1)
+            return min(max((a - f0) / g, -lim), lim)
+        f0v, f02, g2 = self._split(x, 3)
+        M = self.model.mass_matrix(x)
+        b = -(M @ f0v[2:4])
+        m11, m12, m21, m22 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
+        energy = self.model.energy(x)
+        e_err = energy - s["top_energy"]
+        th2 = math.pi - float(np.mod(math.pi - float(x[1]), 2.0 * math.pi))
+
+        def atan_v2() -> float:
+            es = 0.5 * (s["top_energy"] - s["bottom_energy"])
+            scale = 1.0 if math.isinf(s["energy_gain"]) else min(max(
+                -s["energy_gain"] * e_err / es, -1.0), 1.0)  # fmt: skip
+            th2_d = s["alpha"] * (2.0 / math.pi) * math.atan(float(x[2]) / s["rate_scale"]) * scale
+            return s["kp"] * (th2_d - th2) - s["kd"] * float(x[3])
+
+        def xk_v2() -> float:
+            pd = s["xk_kv"] * float(x[3]) + s["xk_kp"] * th2
+            return (f02 * e_err - g2 * pd) / (e_err + s["xk_kd"] * g2)
+
+        variant = self.variant
+        if variant == "atan":
+            v2 = atan_v2()
+        elif variant == "xin_kaneda":
+            v2 = xk_v2()
+        elif variant == "hybrid":
+            use_xk = energy < s["pump_energy"] or energy > s["excess_energy"]
+            v2 = xk_v2() if use_xk else atan_v2()
+        else:
+            v2 = (-s["kp"] * th2 - s["kd"] * float(x[3])
+                  + s["energy_gain"] * e_err * min(max(float(x[2]), -1.0), 1.0))  # fmt: skip
+        tau = (m22 - m21 * m12 / m11) * v2 + b[1] - m21 / m11 * b[0]
+        rest = abs(float(x[2])) <= REST_TOL and abs(float(x[3])) <= REST_TOL
+        if rest and energy < s["top_energy"] - 1e-9:
+            tau = s["kick"]
+        return float(min(max(tau, -lim), lim))
+
+    def act(self, x: np.ndarray) -> float:
+        a = self.control(x) / self.model.input_limit
+        a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
+        return float(np.float32(a))
+
+
 class Switch:
     """The hand-over rule: verticality (with a latch or a release level) or an LQR level set."""
 
@@ -222,6 +300,7 @@ class DeployedController:
             self.policy = Policy(folder / spec["policy"]["file"], int(spec["action_repeat"]),
                                  self.input_limit)  # fmt: skip
         self.balancer = Balancer(spec["balancer"], self.model) if spec.get("balancer") else None
+        self.swingup = SwingUp(spec["swingup"], self.model) if spec.get("swingup") else None
         self.switch = Switch(spec["switch"], self.model) if spec.get("switch") else None
         self.mode = 0
         self._started = False
@@ -252,8 +331,12 @@ class DeployedController:
         x = self.model.state_from_obs(obs)
         if self.switch is not None:
             self.mode = int(self.switch.update(x, bool(self.mode)))
-        a_s = self.policy.act(obs) if self.policy is not None else 0.0
-        if self.balancer is not None and (self.policy is None or self.mode == 1):
+        if self.policy is not None:
+            a_s = self.policy.act(obs)  # every period: the held action counts periods
+        elif self.swingup is not None:
+            a_s = self.swingup.act(x)
+        swinging = self.policy is not None or self.swingup is not None
+        if self.balancer is not None and (not swinging or self.mode == 1):
             a = self.balancer.act(x)
         else:
             a = a_s

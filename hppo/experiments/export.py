@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import ANGLE_RATE, SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, SwitchedController, VerticalitySwitch
@@ -77,6 +78,25 @@ def balancer_spec(b: Any) -> dict[str, Any]:
                 "lambdas": list(b.lambdas), "gains": list(b.gains), "weights": list(b.weights),
                 "error_sign": b.error_sign, "eta": b.eta, "phi": b.phi}  # fmt: skip
     raise ConfigError(f"the {type(b).__name__} balancer is not exportable (lqr and smc are)")
+
+
+def swingup_spec(c: Any) -> dict[str, Any]:
+    """The energy swing-up's law and every constant it computed."""
+    if isinstance(c, AcrobotEnergySwingUp):
+        return {"kind": "energy_acrobot", "variant": c.variant, "kp": c.kp, "kd": c.kd,
+                "alpha": c.alpha, "energy_gain": c.energy_gain, "kick": c.kick,
+                "rate_scale": c.rate_scale, "xk_kd": c.xk_kd, "xk_kp": c.xk_kp,
+                "xk_kv": c.xk_kv, "top_energy": c.top_energy, "bottom_energy": c.bottom_energy,
+                "pump_energy": c.pump_energy, "excess_energy": c.excess_energy}  # fmt: skip
+    if isinstance(c, CartPoleEnergySwingUp):
+        p = c.plant.params
+        return {"kind": "energy_cartpole", "energy_gain": c.energy_gain,
+                "position_gain": c.position_gain, "velocity_gain": c.velocity_gain,
+                "accel_limit": c.accel_limit, "smoothing": c.smoothing,
+                "upright_energy": c.upright_energy,
+                "pole_inertia_pivot": float(p.pole_inertia_pivot)}  # fmt: skip
+    raise ConfigError(f"the swing-up {type(c).__name__} is not exportable (PPO and the energy "
+                      "swing-up are)")  # fmt: skip
 
 
 def switch_spec(rule: Any) -> dict[str, Any]:
@@ -169,18 +189,19 @@ def export_folder(controller: Any, plant: Plant[Any], estimator: Estimator, out:
                             "estimator": estimator_spec(estimator)}  # fmt: skip
     ppo = balancer = rule = None
     if isinstance(controller, SwitchedController):
-        ppo, balancer, rule = controller.swingup, controller.balancer, controller.rule
-        if not isinstance(ppo, PPOController):
-            raise ConfigError("the energy swing-up is not exportable yet (ppo, hybrid, lqr "
-                              "and smc are)")  # fmt: skip
-        spec["controller"] = "hybrid"
+        balancer, rule = controller.balancer, controller.rule
+        if isinstance(controller.swingup, PPOController):
+            ppo, spec["controller"] = controller.swingup, "hybrid"
+        else:
+            spec["swingup"] = swingup_spec(controller.swingup)
+            spec["controller"] = "energy"
     elif isinstance(controller, PPOController):
         ppo, spec["controller"] = controller, "ppo"
     elif isinstance(controller, LQRController | SlidingModeController):
         balancer, spec["controller"] = controller, controller.name
     else:
         raise ConfigError(f"controller {getattr(controller, 'name', controller)!r} is not "
-                          "exportable (ppo, hybrid, lqr and smc are)")  # fmt: skip
+                          "exportable (ppo, hybrid, energy, lqr and smc are)")  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     if ppo is not None:
         spec["policy"] = export_onnx(ppo, plant, out / "policy.onnx")
@@ -199,6 +220,7 @@ def _readme(spec: dict[str, Any], command: str) -> str:
     p = spec["plant"]
     parts = [f"the policy `policy.onnx` acting every {spec['action_repeat']} periods"
              if "policy" in spec else "",
+             f"the {spec['swingup']['kind']} swing-up" if "swingup" in spec else "",
              f"the {spec['balancer']['kind']} balancer" if "balancer" in spec else "",
              f"a {spec['switch']['kind']} switch" if "switch" in spec else ""]  # fmt: skip
     what = ", ".join(x for x in parts if x)

@@ -51,11 +51,14 @@ def _in_process(model: Path):  # type: ignore[no-untyped-def]
     return plant, ctrl, est
 
 
-def _lockstep(model: Path, folder: Path, x0: np.ndarray, seconds: float) -> tuple[float, list[int]]:
+def _lockstep(
+    chain: tuple, folder: Path, x0: np.ndarray, seconds: float
+) -> tuple[float, list[int]]:  # type: ignore[type-arg]
     """The exported controller drives our plant in closed loop under encoder noise; the
-    in-process chain (Kalman filter -> observation -> controller.predict) is fed the same
-    measurements.  Returns the largest input difference and the modes seen."""
-    plant, ctrl, est = _in_process(model)
+    in-process ``chain`` (plant, controller, bound estimator: Kalman filter -> observation ->
+    controller.predict) is fed the same measurements.  Returns the largest input difference
+    and the modes seen."""
+    plant, ctrl, est = chain
     dep = hppo.deploy.load(folder)
     rng = np.random.default_rng(1)
     std = default_sensor_std(plant)
@@ -89,14 +92,34 @@ def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: di
     model = hybrids[plant]
     p = builders.build_plant(_model_config(model)[0].plant)
     # from hanging (the policy drives) and from near upright (the balancer takes over)
-    worst, _ = _lockstep(model, out, p.hanging + 0.02, 5.0 if plant == "cartpole" else 2.0)
+    worst, _ = _lockstep(_in_process(model), out, p.hanging + 0.02,
+                         5.0 if plant == "cartpole" else 2.0)  # fmt: skip
     assert worst < 1e-5
     near = p.upright + np.array([0.0, 0.0, 0.03, 0.0] if plant == "cartpole" else [0.004, 0, 0, 0])
-    worst, modes = _lockstep(model, out, near, 3.0)
+    worst, modes = _lockstep(_in_process(model), out, near, 3.0)
     assert worst < 1e-5 and 1 in modes
 
 
-def test_classical_controllers_export_and_energy_is_refused(
+@pytest.mark.parametrize(("plant", "preset"), [("cartpole", "paper"), ("acrobot", "realaigym")])
+def test_the_exported_energy_swingup_gives_the_in_process_inputs(
+    plant: str, preset: str, tmp_path: Path
+) -> None:
+    """The classical bench: energy swing-up, designed SMC, level-set switch, Kalman filter;
+    from hanging through the swing-up and the hand-over."""
+    out = tmp_path / "energy"
+    ov = ["controller=energy", f"plant={plant}", f"plant.preset={preset}"]
+    assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
+    assert json.loads((out / "controller.json").read_text())["controller"] == "energy"
+    cfg = compose("evaluate", ov)
+    p = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, p, TaskSpec())
+    est = builders.build_estimator(cfg.estimator)
+    est.bind(p, 1, default_sensor_std(p))
+    worst, modes = _lockstep((p, ctrl, est), out, p.hanging.copy(), 8.0)
+    assert worst < 1e-5 and modes == [0, 1]
+
+
+def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "lqr"
@@ -112,9 +135,6 @@ def test_classical_controllers_export_and_energy_is_refused(
     # (observations are float32, as the env emits them: ~1e-7 from the float64 law)
     assert abs(u - float(np.clip(lqr.control(np.r_[x[0], 0, x[2], 0])[0], -20, 20))) < 1e-5
     capsys.readouterr()
-    assert main(["export", "controller=energy", f"hydra.run.dir={tmp_path / 'e'}"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not exportable" in err[0]
     assert main(["export", f"model={tmp_path}", "plant=cartpole",
                  f"hydra.run.dir={tmp_path / 'm'}"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
