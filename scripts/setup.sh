@@ -9,7 +9,7 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 # the optional extras the tests cover, installed with the development tools
-EXTRAS=dev,mlflow
+EXTRAS=dev,mlflow,deploy
 stamp=.venv/.hppo-installed
 want=$( (echo "$EXTRAS"; cat pyproject.toml) | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
