@@ -127,7 +127,7 @@ class LevelSetSwitch:
         Level (> 0) below which the balancer takes over.
     release_c : float, optional
         Level (>= c) above which a balancing row falls back to swing-up;
-        ``None`` latches (never switches back).
+        ``None`` (or ``inf``) latches (never switches back).
     """
 
     def __init__(
@@ -144,6 +144,9 @@ class LevelSetSwitch:
             raise ValueError(f"c must be finite and > 0, got {c}")
         if release_c is not None:
             release_c = float(release_c)
+            if release_c == np.inf:  # never above it: latched
+                release_c = None
+        if release_c is not None:
             if not (release_c >= c):
                 raise ValueError(f"release_c must be >= c={c} (or None to latch), got {release_c}")
         self.plant = plant
@@ -194,12 +197,30 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 8.0,
     ("acrobot", "spong1994"): 20.0,
+    ("acrobot", "realaigym"): 16.0,
+}
+
+#: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
+#: none is given; absent: latched (never switch back), as before.  The acrobot
+#: ``realaigym`` value lets PPO swing up again after the balancer has lost the acrobot (a
+#: torque pulse of RealAIGym's robustness protocol knocks it over): with ``c`` = 16 the
+#: hybrid trained with c = 1 and latched scored 0.51 on that protocol, latched 0.62
+#: (c = 3), with release_c = 100 0.75 (``hppo robustness controller=hybrid``).
+#: ``release_c=.inf`` latches on any preset.
+DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
+    ("acrobot", "realaigym"): 100.0,
 }
 
 
 def default_levelset_c(plant: Plant[Any]) -> float:
     """Level ``c`` used when none is given (see :data:`DEFAULT_LEVELSET_C`)."""
     return DEFAULT_LEVELSET_C.get((plant.name, str(plant.preset)), 1.0)
+
+
+def default_levelset_release_c(plant: Plant[Any]) -> float | None:
+    """Level ``release_c`` used when none is given (see :data:`DEFAULT_LEVELSET_RELEASE_C`;
+    None: latched)."""
+    return DEFAULT_LEVELSET_RELEASE_C.get((plant.name, str(plant.preset)))
 
 
 def default_lqr_weights(plant: Plant[Any]) -> tuple[FloatArray, FloatArray]:
@@ -220,7 +241,9 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` defaults to :func:`default_levelset_c` (acrobot ``paper`` 8,
-        ``spong1994`` 20, otherwise 1.0).
+        ``spong1994`` 20, ``realaigym`` 16, otherwise 1.0) and ``release_c`` to
+        :func:`default_levelset_release_c` (acrobot ``realaigym`` 100, otherwise
+        latched).
     plant : Plant
     **params
         Keyword arguments of the rule.
@@ -249,6 +272,7 @@ def make_switch(kind: str, plant: Plant[Any], **params: Any) -> VerticalitySwitc
             A, B = plant.linearize("upright")
             _, P, _ = lqr_design(A, B, Qd if Q is None else Q, Rd if R is None else R)
         params.setdefault("c", default_levelset_c(plant))
+        params.setdefault("release_c", default_levelset_release_c(plant))
         return LevelSetSwitch(plant, P, **params)
     raise ValueError(f"kind must be one of {list(SWITCH_KINDS)}, got {kind!r}")
 

@@ -49,6 +49,25 @@ def _per_row(v: FloatArray, n: int, name: str) -> FloatArray:
     return np.broadcast_to(v, (n,)).copy()
 
 
+def _level_range(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
+                 low_open: bool = False) -> tuple[float, float] | None:  # fmt: skip
+    """A ``[low, high]`` range of per-episode levels (None: not given), both ends checked as a
+    level and ``low <= high``."""
+    if value is None:
+        return None
+    pair = np.asarray(value, dtype=np.float64)
+    require(pair.shape == (2,) and bool(pair[0] <= pair[1]),
+            f"{name} must be [low, high] with low <= high, got {value!r}")  # fmt: skip
+    _levels(name, pair, low=low, high=high, low_open=low_open)
+    return float(pair[0]), float(pair[1])
+
+
+def _draw_levels(span: tuple[float, float], rngs: Rngs) -> FloatArray:
+    """One level per row, uniform in ``span``, from each row's generator."""
+    lo, hi = span
+    return np.array([lo + (hi - lo) * r.random() for r in rngs])
+
+
 def _plain(v: FloatArray) -> Any:
     """A level for ``describe``: a float, or a list when it varies by row."""
     return float(v) if v.ndim == 0 else [float(a) for a in v]
@@ -57,6 +76,35 @@ def _plain(v: FloatArray) -> Any:
 #: the push's default size per plant [N on the cart / N m on the acrobot's shoulder]: the
 #: paper's 5 N; for the acrobot (10 N m at the elbow) a push its balancers can absorb
 IMPULSE_MAGNITUDE: dict[str, float] = {"cartpole": 5.0, "acrobot": 0.2}
+
+
+#: what ``disturbance=robust`` (a ``combined`` with ``preset_parts: true``) adds per (plant,
+#: preset) to its random start, parameter mismatch and sensor noise: components it lacks are
+#: added, and fields a component leaves null take these values (:func:`preset_parts`).
+#: ``realaigym``: the kinds of disturbance of RealAIGym's robustness protocol
+#: (:mod:`hppo.experiments.robustness`), each episode drawing its own level, so the policy
+#: is trained on what it is scored on; the other presets add nothing.
+ROBUST_PRESET_PARTS: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
+    ("acrobot", "realaigym"): {
+        "torque_response": {"k_range": [0.3, 2.0]},
+        "torque_noise": {"std_range": [0.0, 0.8]},
+        "pulses": {"horizon": 20.0},
+        "measurement_delay": {"delay_range": [0.0, 0.03]},
+    },
+}
+
+
+def preset_parts(plant: Plant[Any], parts: dict[str, dict[str, Any]],
+                 order: list[str]) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """``parts`` of a combined disturbance with the plant's :data:`ROBUST_PRESET_PARTS` merged
+    in: a component given keeps every field it sets; in the order ``order`` (the components'
+    order of application)."""
+    extra = ROBUST_PRESET_PARTS.get((plant.name, str(plant.preset)), {})
+    unknown = sorted(set(parts) - set(order))
+    require(not unknown, f"combined: unknown component(s) {unknown}")
+    merged = {k: {**extra.get(k, {}), **parts[k]} if k in parts else dict(extra[k])
+              for k in order if k in parts or k in extra}  # fmt: skip
+    return merged
 
 
 class Impulse(Disturbance):
@@ -412,24 +460,35 @@ class TorqueNoise(Disturbance):
     """Gaussian noise on the commanded input, before the actuator's limit clips it.
 
     ``std`` [N or N m]: one value, or one per row.  RealAIGym's torque-noise test.
+    ``std_range`` ``[low, high]``: instead, every episode draws its own ``std``
+    uniformly in it (from its row's generator, at its start): domain
+    randomisation for training.
     """
 
     name: ClassVar[str] = "torque_noise"
 
-    def __init__(self, std: Any = 0.5) -> None:
+    def __init__(self, std: Any = 0.5, std_range: Any = None) -> None:
         super().__init__()
         self.std = _levels("torque_noise.std", std)
+        self.std_range = _level_range("torque_noise.std_range", std_range)
         self._std = np.zeros(0)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
         super().bind(plant, n)
         self._std = _per_row(self.std, n, "torque_noise.std")
 
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        if self.std_range is not None and len(rows):
+            self._std[rows] = _draw_levels(self.std_range, rngs)
+        return x0
+
     def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
         return u + self._std[:, None] * _normal_rows(rngs, 1)
 
     def describe(self) -> dict[str, Any]:
+        if self.std_range is not None:
+            return {"disturbance": self.name, "std_range": list(self.std_range)}
         return {"disturbance": self.name, "std": _plain(self.std)}
 
 
@@ -439,13 +498,17 @@ class TorqueResponse(Disturbance):
     ``u_prev`` is the input applied over the previous control period (0 at an
     episode's start), within the actuator's limit.  ``k`` < 1 lags, ``k`` > 1
     overshoots; one value, or one per row.  RealAIGym's torque-responsiveness test.
+    ``k_range`` ``[low, high]``: instead, every episode draws its own ``k``
+    uniformly in it (domain randomisation for training).
     """
 
     name: ClassVar[str] = "torque_response"
 
-    def __init__(self, k: Any = 0.5) -> None:
+    def __init__(self, k: Any = 0.5, k_range: Any = None) -> None:
         super().__init__()
         self.k = _levels("torque_response.k", k, high=2.0, low_open=True)
+        self.k_range = _level_range("torque_response.k_range", k_range, high=2.0,
+                                    low_open=True)  # fmt: skip
         self._k = np.zeros(0)
         self._last = np.zeros((0, 1))
 
@@ -456,6 +519,8 @@ class TorqueResponse(Disturbance):
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
         self._last[rows] = 0.0
+        if self.k_range is not None and len(rows):
+            self._k[rows, 0] = _draw_levels(self.k_range, rngs)
         return x0
 
     def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
@@ -465,6 +530,8 @@ class TorqueResponse(Disturbance):
         return self._last.copy()
 
     def describe(self) -> dict[str, Any]:
+        if self.k_range is not None:
+            return {"disturbance": self.name, "k_range": list(self.k_range)}
         return {"disturbance": self.name, "k": _plain(self.k)}
 
 
@@ -478,14 +545,17 @@ class MeasurementDelay(Disturbance):
     ``delay`` [s], one value or one per row, is held back in whole control
     periods, ``int(delay / dt)`` as RealAIGym counts them; before that much
     history exists the start state is reported.  ``channels``: ``all`` (angles
-    and rates, their ``posvel``) or ``rates``.
+    and rates, their ``posvel``) or ``rates``.  ``delay_range`` ``[low, high]``:
+    instead, every episode draws its own delay uniformly in it (domain
+    randomisation for training).
     """
 
     name: ClassVar[str] = "measurement_delay"
 
-    def __init__(self, delay: Any = 0.01, channels: str = "all") -> None:
+    def __init__(self, delay: Any = 0.01, channels: str = "all", delay_range: Any = None) -> None:
         super().__init__()
         self.delay = _levels("measurement_delay.delay", delay, high=60.0)
+        self.delay_range = _level_range("measurement_delay.delay_range", delay_range, high=60.0)
         require(channels in DELAYED,
                 f"measurement_delay.channels must be one of {list(DELAYED)}, "
                 f"got {channels!r}")  # fmt: skip
@@ -500,12 +570,18 @@ class MeasurementDelay(Disturbance):
         self.steps = (_per_row(self.delay, n, "measurement_delay.delay") / plant.dt).astype(
             np.int64
         )
-        self._buf = np.zeros((n, int(self.steps.max(initial=0)) + 1, plant.n_state))
+        longest = int(self.steps.max(initial=0))
+        if self.delay_range is not None:
+            longest = int(self.delay_range[1] / plant.dt)
+        self._buf = np.zeros((n, longest + 1, plant.n_state))
         self._at = np.zeros(n, dtype=np.int64)
         self._fresh = np.ones(n, dtype=bool)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
         self._fresh[rows] = True  # filled with the start state when first measured
+        if self.delay_range is not None and len(rows):
+            dt = self._nominal().dt
+            self.steps[rows] = (_draw_levels(self.delay_range, rngs) / dt).astype(np.int64)
         return x0
 
     def _fill(self, x: FloatArray, rows: np.ndarray) -> None:
@@ -533,6 +609,9 @@ class MeasurementDelay(Disturbance):
         return y
 
     def describe(self) -> dict[str, Any]:
+        if self.delay_range is not None:
+            return {"disturbance": self.name, "delay_range": list(self.delay_range),
+                    "channels": self.channels}  # fmt: skip
         return {"disturbance": self.name, "delay": _plain(self.delay), "channels": self.channels}
 
 

@@ -67,11 +67,25 @@ def build_task(cfg: Any) -> TaskSpec:
     return _wrap("task", TaskSpec, **d)  # type: ignore[no-any-return]
 
 
-def build_disturbance(cfg: Any) -> Disturbance:
+def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
+    """The disturbance of a ``disturbance`` section; a ``combined`` one with
+    ``preset_parts: true`` (``robust``) also gets ``plant``'s preset components
+    (:func:`hppo.disturbances.scenarios.preset_parts`), so it needs the plant."""
+    from hppo.disturbances.scenarios import preset_parts
+
     d = _plain(cfg)
     name = d.pop("name")
     if name == "combined":
+        with_preset = bool(d.pop("preset_parts", False))
         parts = {k: _given(v) for k, v in d.items() if v is not None}
+        if with_preset:
+            if plant is None:
+                raise ConfigError("disturbance combined with preset_parts needs the plant")
+            from hppo.experiments.schemas import CombinedConfig
+
+            order = [f.name for f in dataclasses.fields(CombinedConfig)
+                     if f.name not in ("name", "preset_parts")]  # fmt: skip
+            parts = _wrap("disturbance", preset_parts, plant, parts, order)
         if not parts:
             raise ConfigError(
                 f"disturbance combined: set at least one component ({', '.join(f for f in d)})"
@@ -225,7 +239,7 @@ def build_evaluation(
     """
     plant = build_plant(cfg.plant)
     spec = build_task(cfg.task)
-    disturbance = build_disturbance(cfg.disturbance)
+    disturbance = build_disturbance(cfg.disturbance, plant)
     controller = config_controller(cfg, plant, spec)
     return plant, spec, disturbance, controller, build_estimator(cfg.get("estimator"))
 

@@ -146,12 +146,14 @@ class ActuatorConfig(DisturbanceConfig):
 class TorqueNoiseConfig(DisturbanceConfig):
     name: str = "torque_noise"
     std: Optional[float] = None  #: [N or N m] on the commanded input
+    std_range: Optional[list[float]] = None  #: [low, high]: each episode draws its std
 
 
 @dataclass
 class TorqueResponseConfig(DisturbanceConfig):
     name: str = "torque_response"
     k: Optional[float] = None  #: u = u_prev + k (u_cmd - u_prev), 0 < k <= 2
+    k_range: Optional[list[float]] = None  #: [low, high]: each episode draws its k
 
 
 @dataclass
@@ -159,6 +161,7 @@ class MeasurementDelayConfig(DisturbanceConfig):
     name: str = "measurement_delay"
     delay: Optional[float] = None  #: [s], in whole control periods
     channels: Optional[str] = None  #: all | rates
+    delay_range: Optional[list[float]] = None  #: [low, high] [s]: each episode draws its delay
 
 
 @dataclass
@@ -183,6 +186,8 @@ class CombinedConfig(DisturbanceConfig):
     """Components that are not null act together, in this order."""
 
     name: str = "combined"
+    #: also the plant preset's components (hppo.disturbances.scenarios.ROBUST_PRESET_PARTS)
+    preset_parts: bool = False
     random_init: Optional[RandomInitConfig] = None
     param_mismatch: Optional[ParamMismatchConfig] = None
     true_params: Optional[TrueParamsConfig] = None
@@ -229,7 +234,9 @@ class SwitchConfig:
     release: Optional[float] = None  #: verticality below which to fall back
     latch: Optional[bool] = None  #: never fall back
     c: Optional[float] = None  #: level set e'Pe < c
-    release_c: Optional[float] = None  #: fall back when e'Pe > release_c
+    #: fall back when e'Pe > release_c (null: the preset's default, latched but for acrobot
+    #: realaigym; .inf latches)
+    release_c: Optional[float] = None
 
 
 @dataclass

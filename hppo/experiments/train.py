@@ -172,7 +172,7 @@ class EnvFactory:
         given = {"bonus": _get(cfg, "shaping_bonus"), "lookahead": _get(cfg, "shaping_lookahead")}
         self.shaping_kw = {k: float(v) for k, v in given.items() if v is not None}
         self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat"))
-        _check_balance_starts(spec, build_disturbance(cfg.disturbance))
+        _check_balance_starts(spec, build_disturbance(cfg.disturbance, plant))
 
     def balancer(self) -> Controller:
         """The hybrid's balancer (a new one each call)."""
@@ -189,13 +189,25 @@ class EnvFactory:
     def __call__(self, n: int) -> VecEnv:
         """The training env with ``n`` rows."""
         kw: dict[str, Any] = {"plant": self.plant, "task": self.spec,
-                              "disturbance": build_disturbance(self.cfg.disturbance),
+                              "disturbance": build_disturbance(self.cfg.disturbance, self.plant),
                               "action_repeat": self.action_repeat,
                               "estimator": self.estimator()}  # fmt: skip
         if not self.hybrid:
             return BatchedVecEnv(n, **kw)
         return HybridVecEnv(n, balancer=self.balancer(), rule=self.rule(), shaping=self.shaping,
                             **self.shaping_kw, **kw)  # fmt: skip
+
+    def describe(self) -> dict[str, Any]:
+        """What the training env is built of, as the objects report themselves (their
+        defaults resolved for the plant and preset): ``disturbance``, and for the hybrid
+        ``balancer`` and ``switch``."""
+        disturbance = build_disturbance(self.cfg.disturbance, self.plant)
+        disturbance.bind(self.plant, 1)
+        d: dict[str, Any] = {"disturbance": disturbance.describe()}
+        if self.hybrid:
+            d["balancer"] = self.balancer().describe()
+            d["switch"] = self.rule().describe()  # type: ignore[attr-defined]
+        return d
 
     def evaluation(self, episodes: int, seed: int) -> PolicyEvaluation | MixedEvaluation:
         """Deterministic episodes of the policy as trained: the same task, estimator, action
@@ -214,7 +226,7 @@ class EnvFactory:
 
         names = _get(self.cfg, "eval_scenarios")
         if not names:
-            return one(build_disturbance(self.cfg.disturbance))
+            return one(build_disturbance(self.cfg.disturbance, self.plant))
         return MixedEvaluation({str(n): one(_scenario(str(n))) for n in names})
 
 
@@ -272,6 +284,7 @@ def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
         "action_repeat": factory.action_repeat, "ppo": settings.as_dict(),
         "gamma": settings.gamma_for(agent_dt), "seed": int(_get(cfg, "seed")),
         "config": OmegaConf.to_container(cfg, resolve=True), "choices": _choices(cfg),
+        **factory.describe(),
     }  # fmt: skip
 
 

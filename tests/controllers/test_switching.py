@@ -197,3 +197,23 @@ def test_levelset_default_level_per_preset(acrobot: Any, cartpole: Any) -> None:
     assert make_switch("levelset", cartpole).c == 10.0
     assert make_switch("levelset", make_plant("cartpole", "gymnasium")).c == 1.0
     assert make_switch("levelset", acrobot, c=3.0).c == 3.0
+
+
+def test_levelset_release_per_preset_falls_back_on_realaigym_only(acrobot: Any) -> None:
+    real = make_plant("acrobot", "realaigym")
+    rule = make_switch("levelset", real)
+    assert (rule.c, rule.release_c) == (16.0, 100.0)
+    # a row handed over at V < c falls back to swing-up once V exceeds release_c, not before
+    up = real.upright
+    e = np.array([1.0, 0.0, 0.0, 0.0])
+    scale = np.sqrt(np.array([10.0, 50.0, 150.0]) / (e @ rule.P @ e))
+    x = up + scale[:, None] * e
+    np.testing.assert_allclose(rule.value(x), [10.0, 50.0, 150.0])
+    np.testing.assert_array_equal(rule.update(x, np.zeros(3, dtype=bool)), [True, False, False])
+    np.testing.assert_array_equal(rule.update(x, np.ones(3, dtype=bool)), [True, True, False])
+    # the other presets stay latched; .inf latches on realaigym too
+    for plant in (acrobot, make_plant("acrobot", "spong1994"), make_plant("cartpole", "paper")):
+        assert make_switch("levelset", plant).release_c is None
+    latched = make_switch("levelset", real, release_c=float("inf"))
+    assert latched.release_c is None and latched.describe()["release_c"] is None
+    assert latched.update(x[2:], np.ones(1, dtype=bool))[0]

@@ -143,3 +143,46 @@ def test_new_scenarios_compose_from_the_command_line_names() -> None:
     assert [p.name for p in both.parts] == ["measurement_delay", "sensor_noise"]
     with pytest.raises(ValueError, match="at most one scenario that changes the plant"):
         make_disturbance("combined", parts={"param_mismatch": {}, "true_params": {}})
+
+
+def test_level_ranges_draw_each_episodes_level_from_its_own_generator() -> None:
+    plant = make_plant("acrobot", "realaigym")  # dt 0.002 s
+    n = 2000
+    noise = TorqueNoise(std_range=[0.2, 1.1])
+    response = TorqueResponse(k_range=[0.1, 2.0])
+    delay = MeasurementDelay(delay_range=[0.0, 0.04])
+    for d in (noise, response, delay):
+        d.bind(plant, n)
+        d.reset_rows(np.arange(n), np.zeros((n, 4)), _rngs(3, n))
+    levels = (noise._std, response._k[:, 0], delay.steps * plant.dt)
+    for got, (lo, hi) in zip(levels, [(0.2, 1.1), (0.1, 2.0), (0.0, 0.04)]):
+        assert got.min() >= lo - 1e-12 and got.max() <= hi + 1e-12
+        assert got.max() - got.min() > 0.9 * (hi - lo)  # spread over the range, per row
+    assert delay.steps.max() == 19 and delay._buf.shape[1] == 21  # room for the longest, 20
+    # a level is one uniform draw of the row's generator at its episode start
+    np.testing.assert_allclose(noise._std[7], 0.2 + 0.9 * np.random.default_rng(10).random())
+    # a new episode in one row draws again there and leaves the other rows' levels alone
+    before = noise._std.copy()
+    noise.reset_rows(np.array([5]), np.zeros((1, 4)), _rngs(99, 1))
+    assert noise._std[5] != before[5]
+    np.testing.assert_array_equal(np.delete(noise._std, 5), np.delete(before, 5))
+    # the delayed measurement follows each row's own drawn delay
+    spec = TaskSpec(name="swingup_balance", duration=0.2, hold_window=0.2, start_spread=0.0)
+    d = MeasurementDelay(delay_range=[0.0, 0.04])
+    batch = evaluation_batch(plant, spec, d, 8)
+    seed_rows(batch, 0, np.array([0.3, -0.2, 0.0, 0.0]))
+    history = [batch.x.copy()]
+    for k in range(30):
+        y = d.measure(batch.x, batch.rngs)
+        for row, lag in enumerate(d.steps):
+            np.testing.assert_array_equal(y[row], history[max(k - lag, 0)][row])
+        batch.step(np.full((8, 1), 0.5))
+        history.append(batch.x.copy())
+    assert len(set(d.steps.tolist())) > 1
+    assert d.describe()["delay_range"] == [0.0, 0.04]
+    with pytest.raises(ValueError, match=r"low <= high"):
+        TorqueNoise(std_range=[0.5, 0.1])
+    with pytest.raises(ValueError, match=r"k_range must be finite"):
+        TorqueResponse(k_range=[0.0, 1.0])
+    with pytest.raises(ValueError, match=r"\[low, high\]"):
+        MeasurementDelay(delay_range=[0.01])

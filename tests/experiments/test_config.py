@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.disturbances.scenarios import preset_parts
 from hppo.experiments import builders
 from hppo.experiments.config import GROUP_SCHEMAS, register_configs
+from hppo.experiments.schemas import CombinedConfig
+from hppo.plants import make_plant
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -73,9 +78,38 @@ def test_composed_plants_and_disturbances_build(plant: str, disturbance: str) ->
     cfg = _compose("evaluate", f"plant={plant}", f"disturbance={disturbance}")
     p = builders.build_plant(cfg.plant)
     assert p.name == plant
-    d = builders.build_disturbance(cfg.disturbance)
+    d = builders.build_disturbance(cfg.disturbance, p)
     assert d.name == cfg.disturbance.name  # the option's file name, or combined (robust)
     builders.build_task(cfg.task)
+
+
+def test_robust_adds_the_presets_parts_and_leaves_the_other_presets_as_they_were() -> None:
+    def parts(*overrides: str) -> list[dict[str, Any]]:
+        cfg = _compose("train", "plant=acrobot", *overrides)
+        d = builders.build_disturbance(cfg.disturbance, builders.build_plant(cfg.plant))
+        return [p.describe() for p in d.parts]  # type: ignore[attr-defined]
+
+    base = ["random_init", "param_mismatch", "sensor_noise"]
+    for preset in ("paper", "spong1994", "gymnasium"):
+        assert [p["disturbance"] for p in parts(f"plant.preset={preset}")] == base
+    real = parts("plant.preset=realaigym")
+    # the protocol's kinds, in the order they act (input, force, measurement), levels drawn
+    assert [p["disturbance"] for p in real] == [
+        "random_init", "param_mismatch", "torque_response", "torque_noise", "pulses",
+        "measurement_delay", "sensor_noise"]  # fmt: skip
+    assert real[3]["std_range"] == [0.0, 0.8] and real[4]["horizon"] == 20.0
+    # a field the config sets wins over the preset's value, the others keep it
+    plant = make_plant("acrobot", "realaigym")
+    order = [f.name for f in dataclasses.fields(CombinedConfig)][2:]
+    mine = preset_parts(plant, {"pulses": {"amplitude": [0.5, 2.0]}, "random_init": {}}, order)
+    assert mine["pulses"] == {"horizon": 20.0, "amplitude": [0.5, 2.0]}
+    assert list(mine)[:2] == ["random_init", "torque_response"]
+    cfg = _compose("train", "plant=acrobot", "plant.preset=realaigym",
+                   "disturbance.preset_parts=false")  # fmt: skip
+    d = builders.build_disturbance(cfg.disturbance, builders.build_plant(cfg.plant))
+    assert [p.name for p in d.parts] == base  # type: ignore[attr-defined]
+    with pytest.raises(builders.ConfigError, match="preset_parts needs the plant"):
+        builders.build_disturbance(OmegaConf.merge(cfg.disturbance, {"preset_parts": True}))
 
 
 @pytest.mark.parametrize("plant", _options("plant"))

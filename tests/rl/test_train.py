@@ -177,6 +177,25 @@ def test_continuous_training_and_mismatch(
         load_controller(acrobot, TaskSpec(action="discrete"), {"name": "ppo"}, tmp_path / "acro")
 
 
+def test_hybrid_meta_records_the_disturbance_balancer_and_switch_that_trained(
+    make_cfg: Any, tmp_path: Path
+) -> None:
+    robust = {"name": "combined", "preset_parts": True, "random_init": {}, "param_mismatch": {},
+              "sensor_noise": {}}  # fmt: skip
+    cfg = make_cfg(plant={"name": "acrobot", "preset": "realaigym"},
+                   task={"name": "swingup_balance", "action": "continuous", "duration": 0.4,
+                         "hold_window": 0.2},
+                   controller={"name": "hybrid"}, disturbance=robust, ppo={"preset": "tuned"},
+                   total_steps=256, checkpoint_every=0, eval_episodes=0)  # fmt: skip
+    cfg.ppo.rollout_batch, cfg.ppo.batch_size = 128, 64
+    run_train(cfg, tmp_path / "rg")
+    meta = json.loads((tmp_path / "rg" / "model_meta.json").read_text())
+    parts = [p["disturbance"] for p in meta["disturbance"]["parts"]]
+    assert "measurement_delay" in parts and "pulses" in parts  # the preset's, resolved
+    assert meta["switch"] == {"kind": "levelset", "c": 16.0, "release_c": 100.0}
+    assert meta["balancer"]["controller"] == "smc" and meta["balancer"]["variant"] == "designed"
+
+
 # ------------------------------------------------------------------- episodes to converge
 
 
