@@ -304,7 +304,9 @@ def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:
     assert d["kick"] == ACROBOT_DEFAULTS["kick"] and d["variant"] == "hybrid"
     assert AcrobotEnergySwingUp(plant, kp=50.0).kp == 50.0
     assert AcrobotEnergySwingUp(plant, variant="atan").describe()["alpha"] == table["alpha"]
-    assert make_switch("levelset", plant).c == 3.0
+    assert make_switch("levelset", plant, swingup="energy").c == 3.0
+    assert make_switch("levelset", plant, swingup="energy").release_c is None  # latched
+    assert make_switch("levelset", plant).c == 16.0  # the hybrid's (PPO) levels
 
 
 def realaigym_run(ctrl: Any, plant: Any, T: float) -> tuple[FloatArray, FloatArray]:
@@ -336,7 +338,7 @@ def test_acrobot_realaigym_swings_up_from_exact_hanging_within_10_s() -> None:
 
     plant = make_plant("acrobot", "realaigym")
     ctrl = SwitchedController(plant, AcrobotEnergySwingUp(plant), SlidingModeController(plant),
-                              make_switch("levelset", plant))  # fmt: skip
+                              make_switch("levelset", plant, swingup="energy"))  # fmt: skip
     x, _ = realaigym_run(ctrl, plant, 10.0)
     err = np.abs(state_error(plant, x[None])[0])
     t_switch = ctrl.first_switch_step[0] * plant.dt
