@@ -32,6 +32,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.envs.tasks import (
     BALANCE,
     DIVERGED,

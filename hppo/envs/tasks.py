@@ -57,6 +57,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numba import njit
 
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.plants import kernels
 from hppo.plants.base import Plant
 from hppo.types import FloatArray

@@ -34,6 +34,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.types import FloatArray
 
 CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`

@@ -43,6 +43,7 @@ from gymnasium import spaces
 from numba import njit
 from stable_baselines3.common.utils import explained_variance
 
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.types import FloatArray
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)

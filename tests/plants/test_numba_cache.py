@@ -1,0 +1,36 @@
+"""The compiled loops' disk cache follows the content of every compiled module."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numba
+import pytest
+
+from hppo import _numba_cache
+from hppo.envs import stepping
+
+
+def test_the_cache_folder_is_keyed_by_every_compiled_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Numba checks a cached loop against its own file only, so a stepping.py loop inlining
+    an older kernels.py would keep the old physics: a change to any compiled source must
+    give a new folder (it did not: the robustness protocol's rotor and Coulomb rows ran
+    without those terms from a cache compiled before the kernel gained them)."""
+    assert Path(numba.config.CACHE_DIR) == _numba_cache.cache_dir()
+    assert stepping.advance_rows._cache._cache_path.startswith(numba.config.CACHE_DIR)
+    copy = tmp_path / "hppo"
+    for s in _numba_cache.SOURCES:
+        (copy / s).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(_numba_cache.ROOT / s, copy / s)
+    before = _numba_cache.source_hash(copy)
+    assert before == _numba_cache.source_hash()
+    for s in _numba_cache.SOURCES:
+        (copy / s).write_text((copy / s).read_text() + "\n# changed\n")
+        after = _numba_cache.source_hash(copy)
+        assert after != before, s
+        before = after
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
+    assert _numba_cache.cache_dir(copy) == tmp_path / "nb" / f"hppo-{after}"
