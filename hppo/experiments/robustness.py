@@ -293,13 +293,18 @@ def run_protocol(
     Columns: ``category, parameter, level_index, level, repeat, seed, success,
     end_reason``, the final ``|error|`` of each state channel and, for the
     perturbation runs, ``largest_pulse`` (the largest |amplitude| of the profile).
+    ``attrs["estimators"]``: per category, the estimator as bound and designed for it
+    (its ``describe()``; absent when measurements reach the controller).
     """
     protocol = protocol or Protocol()
     spec = protocol_task(protocol)
     frames = []
+    designed: dict[str, dict[str, Any]] = {}
     for category in protocol.categories:
         runs, disturbance = category_batch(protocol, plant, category)
         batch = evaluation_batch(plant, spec, disturbance, len(runs), estimator_factory())
+        if batch.estimator is not None:
+            designed[category] = batch.estimator.describe()
         seed_rows(batch, seed, np.asarray(protocol.start, dtype=np.float64))
         final = _Final(len(runs), None if progress is None else lambda: progress(1))
         ends = run_episodes(batch, controller, batch.task.max_steps, recorder=final)
@@ -315,7 +320,9 @@ def run_protocol(
         for j, name in enumerate(plant.state_names):
             runs[f"final_abs_error_{name}"] = err[:, j]
         frames.append(runs)
-    return pd.concat(frames, ignore_index=True)
+    out = pd.concat(frames, ignore_index=True)
+    out.attrs["estimators"] = designed
+    return out
 
 
 def scores(runs: pd.DataFrame) -> pd.DataFrame:
@@ -434,8 +441,24 @@ def build_protocol(cfg: Any) -> Protocol:
         raise ConfigError(str(e)) from None
 
 
+def _estimator_line(estimator: Any, designed: dict[str, dict[str, Any]]) -> str:
+    """What reached the controller: the measurements, or the estimator as each category
+    bound and designed it (categories with the same design share one entry)."""
+    from hppo.experiments.evaluate import _describe
+    from hppo.reports.tables import describe_text
+
+    if not designed:
+        return f"estimator: {_describe(estimator)} (the controller gets the measurements)"
+    groups: dict[str, list[str]] = {}
+    for category, d in designed.items():
+        groups.setdefault(describe_text(d), []).append(category)
+    parts = [f"{', '.join(cats)}: {desc}" for desc, cats in groups.items()]
+    return "estimator, as designed for each category: " + "; ".join(parts)
+
+
 def _settings(plant: Plant[Any], controller: Any, estimator: Any, protocol: Protocol,
-              seed: int, runs: int, seconds: float) -> list[str]:  # fmt: skip
+              seed: int, runs: int, seconds: float,
+              designed: dict[str, dict[str, Any]] | None = None) -> list[str]:  # fmt: skip
     """The bullets of ``scores.md``, from the objects that ran."""
     from hppo.experiments.evaluate import _describe
 
@@ -446,7 +469,7 @@ def _settings(plant: Plant[Any], controller: Any, estimator: Any, protocol: Prot
         f"{plant.integrator} x {plant.substeps}, |u| <= {plant.input_limit:g} {plant.input_unit}",
         f"plant parameters: {plant.describe()['params']}",
         f"controller: {_describe(controller)}",
-        f"estimator: {_describe(estimator)}",
+        _estimator_line(estimator, designed or {}),
         f"runs: {runs} of {protocol.duration:g} s from {list(protocol.start)}; success: the "
         f"final true state within ({tol}) of upright (angles wrapped); seeds {seed} + row",
         f"categories (runs): {cats}; {protocol.levels} levels each",
@@ -510,7 +533,8 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     cmd = command if command is not None else command_line()
     title = (f"Robustness (RealAIGym protocol): {label} · {plant.name} ({plant.preset}) · "
              f"estimator {estimator.name}")  # fmt: skip
-    settings = _settings(plant, controller, estimator, protocol, seed, len(runs), seconds)
+    settings = _settings(plant, controller, estimator, protocol, seed, len(runs), seconds,
+                         runs.attrs.get("estimators"))  # fmt: skip
     write_text(run_dir / "scores.md", scores_markdown(title, cmd, settings, table))
     if plots:
         plot_scores(table, run_dir / "scores.png", title)

@@ -11,6 +11,7 @@ import pytest
 from hppo.cli.main import main
 
 from hppo.controllers.lqr import LQRController
+from hppo.disturbances.scenarios import default_sensor_std
 from hppo.experiments.robustness import (
     CATEGORIES,
     MODEL_PARAMETERS,
@@ -108,6 +109,11 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     assert list(table["category"]) == [*CATEGORIES, "overall"]
     md = (out / "scores.md").read_text()
     assert "hppo robustness controller=lqr" in md and "not their code" in md
+    # the Kalman filter is described as each category bound it, not as built (no sensor yet)
+    est = next(line for line in md.splitlines() if "estimator" in line and "designed" in line)
+    std = default_sensor_std(make_plant("acrobot", "realaigym"))
+    assert std[0] > 0 and f"{std[0]:g}" in est and "design_sensor_std [0, 0, 0, 0]" not in est
+    assert all(c in est for c in CATEGORIES), est
     capsys.readouterr()
     code = main(["robustness", "controller=lqr", "protocol.categories=[model,wind]",
                  f"hydra.run.dir={tmp_path / 'bad'}"])  # fmt: skip
