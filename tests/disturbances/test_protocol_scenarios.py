@@ -57,21 +57,26 @@ def test_torque_response_lags_overshoots_and_stays_within_the_limit() -> None:
         TorqueResponse(0.0)
 
 
+def _assert_whole_periods_late(plant, spec, d, n, periods):  # type: ignore[no-untyped-def]
+    """Every row's measurement is the true state of its own ``d.steps`` periods ago."""
+    batch = evaluation_batch(plant, spec, d, n)
+    seed_rows(batch, 0, np.array([0.3, -0.2, 0.0, 0.0]))
+    history = [batch.x.copy()]
+    for k in range(periods):
+        y = d.measure(batch.x, batch.rngs)
+        for row, lag in enumerate(d.steps):
+            np.testing.assert_array_equal(y[row], history[max(k - lag, 0)][row])
+        batch.step(np.full((n, 1), 0.5))
+        history.append(batch.x.copy())
+
+
 def test_measurement_delay_reports_the_state_of_whole_periods_ago() -> None:
     plant = make_plant("acrobot", "realaigym")
     spec = TaskSpec(name="swingup_balance", duration=0.2, hold_window=0.2, start_spread=0.0)
     delays = np.array([0.0, 0.002, 0.01, 0.04])
     d = MeasurementDelay(delays)
-    batch = evaluation_batch(plant, spec, d, 4)
-    seed_rows(batch, 0, np.array([0.3, -0.2, 0.0, 0.0]))
+    _assert_whole_periods_late(plant, spec, d, 4, 40)
     np.testing.assert_array_equal(d.steps, [0, 1, 5, 20])  # int(delay / dt), as RealAIGym
-    history = [batch.x.copy()]
-    for k in range(40):
-        y = d.measure(batch.x, batch.rngs)
-        for row, lag in enumerate(d.steps):
-            np.testing.assert_array_equal(y[row], history[max(k - lag, 0)][row])
-        batch.step(np.full((4, 1), 0.5))
-        history.append(batch.x.copy())
     rates_only = MeasurementDelay(0.01, channels="rates")
     batch = evaluation_batch(plant, spec, rates_only, 1)
     seed_rows(batch, 0, np.array([0.3, -0.2, 0.0, 0.0]))
@@ -169,15 +174,7 @@ def test_level_ranges_draw_each_episodes_level_from_its_own_generator() -> None:
     # the delayed measurement follows each row's own drawn delay
     spec = TaskSpec(name="swingup_balance", duration=0.2, hold_window=0.2, start_spread=0.0)
     d = MeasurementDelay(delay_range=[0.0, 0.04])
-    batch = evaluation_batch(plant, spec, d, 8)
-    seed_rows(batch, 0, np.array([0.3, -0.2, 0.0, 0.0]))
-    history = [batch.x.copy()]
-    for k in range(30):
-        y = d.measure(batch.x, batch.rngs)
-        for row, lag in enumerate(d.steps):
-            np.testing.assert_array_equal(y[row], history[max(k - lag, 0)][row])
-        batch.step(np.full((8, 1), 0.5))
-        history.append(batch.x.copy())
+    _assert_whole_periods_late(plant, spec, d, 8, 30)
     assert len(set(d.steps.tolist())) > 1
     assert d.describe()["delay_range"] == [0.0, 0.04]
     with pytest.raises(ValueError, match=r"low <= high"):
