@@ -80,11 +80,13 @@ def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
         g = t[t["controller"] == c].set_index("category").reindex(cats)
         xs = np.arange(len(cats)) + (j - (len(ctrls) - 1) / 2) * width
         bars = ax.bar(xs, g["score"], width, label=c or None)
+        many = len(ctrls) > 2  # side-by-side labels would overlap: stand them upright
         for b, v in zip(bars, g["score"]):
             ax.annotate(f"{v:.2f}", (b.get_x() + b.get_width() / 2, v), ha="center",
-                        va="bottom", fontsize=7)  # fmt: skip
+                        va="bottom", fontsize=6 if many else 7,
+                        rotation=90 if many else 0)  # fmt: skip
     ax.set_xticks(range(len(cats)), [CATEGORY_TITLES.get(c, c) for c in cats], rotation=20)
-    ax.set_ylim(0, 1.08)
+    ax.set_ylim(0, 1.15 if len(ctrls) > 2 else 1.08)
     ax.set_ylabel("score (fraction of runs that succeed)")
     ax.set_title(title, fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)

@@ -185,18 +185,18 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         tables["learning_curves.csv"] = curves
         plots += _curve_plots(curves, _present(by_cols, curves), metrics or CURVE_METRICS,
                               out_dir, window)  # fmt: skip
-    extra = ""
+    extra, figures = "", []
     if rb_frames:
         scores = tables["robustness_scores.csv"] = pd.concat(rb_frames, ignore_index=True)
         extra, png = _robustness_section(scores, _present(by_cols, scores), out_dir)
-        plots.append(png)
+        figures.append(png)  # linked from its own section, not again under Figures
     if sections:
         tables["summary.csv"] = pd.concat([s.summary.assign(kind=s.kind) for s in sections],
                                           ignore_index=True)  # fmt: skip
     files = [write_csv(t, out_dir / name, overwrite=True) for name, t in tables.items()]
     md = sweep_markdown(sweep_dir, jobs, by_cols, sections, plots, window=window,
                         command=sweep_command(jobs))  # fmt: skip
-    files += [*plots, write_text(out_dir / "report.md", md + extra, overwrite=True)]
+    files += [*plots, *figures, write_text(out_dir / "report.md", md + extra, overwrite=True)]
     return {
         "jobs": jobs,
         "read": sum(1 for j in jobs if j.kind is not None),

@@ -180,3 +180,4 @@ def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: 
     md = (report / "report.md").read_text()
     assert "## Robustness scores" in md and "| lqr |" in md and "| smc |" in md
     assert (report / "robustness_scores.png").is_file()
+    assert md.count("](robustness_scores.png)") == 1  # linked once, beside its table
