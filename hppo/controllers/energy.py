@@ -271,7 +271,7 @@ class AcrobotEnergySwingUp(Controller):
     local one) over the hybrid's gains and the level-set switch level on a
     small batch (from hanging, and 12 single-parameter model changes of
     about 10 %), scored by the RealAIGym bar after 10 s; with the level-set
-    level 3 of :data:`hppo.controllers.switching.DEFAULT_LEVELSET_C` and the
+    level 3 of :data:`hppo.controllers.switching.SWINGUP_LEVELSET` and the
     designed SMC, energy swings up from exact rest at hanging in about 4 s.
 
     Parameters

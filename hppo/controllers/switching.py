@@ -192,11 +192,9 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
 #: also holds the level's boundary under parameter mismatch and sensor noise (with
 #: and without the estimator) is what ``hppo linearize`` samples and reports
-#: (:mod:`hppo.experiments.handover`).  The acrobot ``realaigym`` value (6 N m) was
-#: chosen with that preset's energy swing-up gains and the designed SMC: on ``hppo
-#: robustness controller=energy`` (latched) c = 3 scored 0.66 to 0.68 overall against
-#: 0.56 with c = 1, mainly by catching more runs under model changes, torque noise and
-#: delay.
+#: (:mod:`hppo.experiments.handover`).  The acrobot ``realaigym`` value (6 N m) is the
+#: hybrid's, with its fall-back (:data:`DEFAULT_LEVELSET_RELEASE_C`); that preset's
+#: energy swing-up has its own (:data:`SWINGUP_LEVELSET`).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 8.0,
@@ -227,20 +225,15 @@ SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
 }
 
 
-def default_levelset_c(plant: Plant[Any], swingup: str | None = None) -> float:
-    """Level ``c`` used when none is given (see :data:`DEFAULT_LEVELSET_C`, and
-    :data:`SWINGUP_LEVELSET` for ``swingup``)."""
-    own = SWINGUP_LEVELSET.get((plant.name, str(plant.preset), str(swingup)))
-    return own[0] if own else DEFAULT_LEVELSET_C.get((plant.name, str(plant.preset)), 1.0)
-
-
-def default_levelset_release_c(plant: Plant[Any], swingup: str | None = None) -> float | None:
-    """Level ``release_c`` used when none is given (see :data:`DEFAULT_LEVELSET_RELEASE_C`
-    and :data:`SWINGUP_LEVELSET`; None: latched)."""
-    own = SWINGUP_LEVELSET.get((plant.name, str(plant.preset), str(swingup)))
+def default_levels(plant: Plant[Any], swingup: str | None = None) -> tuple[float, float]:
+    """Levels ``(c, release_c)`` used when none are given: :data:`SWINGUP_LEVELSET` for
+    ``swingup`` on the plant and preset, else :data:`DEFAULT_LEVELSET_C` (1.0 when absent)
+    and :data:`DEFAULT_LEVELSET_RELEASE_C` (inf when absent: latched)."""
+    key = (plant.name, str(plant.preset))
+    own = SWINGUP_LEVELSET.get((*key, str(swingup)))
     if own:
-        return None if own[1] == np.inf else own[1]
-    return DEFAULT_LEVELSET_RELEASE_C.get((plant.name, str(plant.preset)))
+        return own
+    return DEFAULT_LEVELSET_C.get(key, 1.0), DEFAULT_LEVELSET_RELEASE_C.get(key, np.inf)
 
 
 def default_lqr_weights(plant: Plant[Any]) -> tuple[FloatArray, FloatArray]:
@@ -261,11 +254,12 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
         ``"levelset"``: :class:`LevelSetSwitch` with ``P`` from the LQR design
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
-        given; ``c`` defaults to :func:`default_levelset_c` (acrobot ``paper`` 8,
-        ``spong1994`` 20, ``realaigym`` 16, otherwise 1.0) and ``release_c`` to
-        :func:`default_levelset_release_c` (acrobot ``realaigym`` 100, otherwise
-        latched); a ``swingup`` listed in :data:`SWINGUP_LEVELSET` for the plant and
-        preset has its own (the realaigym energy swing-up: 3, latched).
+        given; ``c`` and ``release_c`` default to :func:`default_levels` (``c``:
+        acrobot ``paper`` 8, ``spong1994`` 20, ``realaigym`` 16, otherwise 1.0;
+        ``release_c``: acrobot ``realaigym`` 100, otherwise latched, and latched when
+        a ``c`` given exceeds it); a ``swingup`` listed in :data:`SWINGUP_LEVELSET`
+        for the plant and preset has its own (the realaigym energy swing-up: 3,
+        latched).
     plant : Plant
     swingup : str, optional
         The swing-up controller's name (``energy``; None: PPO's, the hybrid), for
@@ -296,8 +290,10 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
             Qd, Rd = default_lqr_weights(plant)
             A, B = plant.linearize("upright")
             _, P, _ = lqr_design(A, B, Qd if Q is None else Q, Rd if R is None else R)
-        params.setdefault("c", default_levelset_c(plant, swingup))
-        params.setdefault("release_c", default_levelset_release_c(plant, swingup))
+        c, release_c = default_levels(plant, swingup)
+        params.setdefault("c", c)
+        # the default fall-back belongs to the default level: above a larger c given, latch
+        params.setdefault("release_c", release_c if release_c >= params["c"] else np.inf)
         return LevelSetSwitch(plant, P, **params)
     raise ValueError(f"kind must be one of {list(SWITCH_KINDS)}, got {kind!r}")
 

@@ -155,7 +155,7 @@ def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous")
         swing_cls: Any = CartPoleEnergySwingUp if plant.name == "cartpole" else AcrobotEnergySwingUp
         swingup = _wrap("controller.gains", swing_cls, plant, **d.get("gains", {}))
         balancer = build_balancer(plant, d["balancer"])
-        rule = build_switch(plant, d["switch"], swingup="energy")
+        rule = build_switch(plant, d["switch"], swingup=name)
         return SwitchedController(plant, swingup, balancer, rule)
     raise ConfigError(
         f"controller {name!r} cannot be built here; classical controllers are "

@@ -217,3 +217,7 @@ def test_levelset_release_per_preset_falls_back_on_realaigym_only(acrobot: Any) 
     latched = make_switch("levelset", real, release_c=float("inf"))
     assert latched.release_c is None and latched.describe()["release_c"] is None
     assert latched.update(x[2:], np.ones(1, dtype=bool))[0]
+    # a level given above the default fall-back latches rather than refusing the default
+    # (it raised "release_c must be >= c"); one given below keeps the fall-back
+    assert make_switch("levelset", real, c=150.0).release_c is None
+    assert make_switch("levelset", real, c=10.0).release_c == 100.0
