@@ -82,13 +82,11 @@ class Model:
         tau2 = u - b2 * d2t - fc2
         c2, s2 = math.cos(th2), math.sin(th2)
         h = m2 * l1 * lc2
-        d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
-        d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
-        d22 = m2 * lc2**2 + i2
-        if ir != 0.0:
-            d1 += (1.0 + gr * gr) * ir
-            d2 -= gr * ir
-            d22 += gr * gr * ir
+        d1 = (
+            m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2 + (1.0 + gr * gr) * ir
+        )
+        d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2 - gr * ir
+        d22 = m2 * lc2**2 + i2 + gr * gr * ir
         phi2 = m2 * lc2 * g * math.sin(th1 + th2)
         phi1 = (-h * d2t**2 * s2 - 2 * h * d2t * d1t * s2
                 + (m1 * lc1 + m2 * l1) * g * math.sin(th1) + phi2 - tau1)  # fmt: skip
@@ -174,7 +172,7 @@ class Model:
         """``x - upright`` with the angles wrapped (:func:`hppo.controllers.errors.state_error`)."""
         e = np.asarray(x, dtype=np.float64) - self.upright
         for i in self.angle_index:
-            e[i] = math.pi - float(np.mod(math.pi - e[i], TWO_PI))
+            e[i] = wrap(e[i])
         return e
 
     def verticality(self, x: np.ndarray) -> float:

@@ -19,13 +19,21 @@ from typing import Any
 
 import numpy as np
 
-from hppo.deploy.plants import Model
+from hppo.deploy.plants import Model, wrap
 
 #: the format of controller.json this runtime reads
 FORMAT = "hppo-controller"
 FORMAT_VERSION = 1
 #: observations are clipped to this (as hppo's env does)
 OBS_BOUND = 1e6
+
+
+def as_action(u: float, limit: float) -> float:
+    """An input as a controller's ``predict`` returns it: ``u / limit`` clipped to [-1, 1]
+    (0 if not finite), as float32."""
+    a = u / limit
+    a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
+    return float(np.float32(a))
 
 
 class Kalman:
@@ -47,10 +55,10 @@ class Kalman:
         prior = self.model.step(self.x, u)
         nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
         for i in self.angles:
-            nu[i] = math.pi - float(np.mod(math.pi - nu[i], 2.0 * math.pi))
+            nu[i] = wrap(nu[i])
         post = prior + nu @ self.M.T
         for i in self.model.angle_index:
-            post[i] = math.pi - float(np.mod(math.pi - post[i], 2.0 * math.pi))
+            post[i] = wrap(post[i])
         if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
             post = np.zeros(4)
             post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
@@ -149,10 +157,7 @@ class Balancer:
         return -sum(k * v for k, v in zip(self.gains, si)) - reach
 
     def act(self, x: np.ndarray) -> float:
-        """As a controller's ``predict``: ``u / limit`` clipped to [-1, 1], as float32."""
-        a = self.control(x) / self.model.input_limit
-        a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
-        return float(np.float32(a))
+        return as_action(self.control(x), self.model.input_limit)
 
 
 #: a state this close to rest gets the acrobot swing-up's kick (hppo's ``_REST_TOL``)
@@ -197,7 +202,7 @@ class SwingUp:
         m11, m12, m21, m22 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
         energy = self.model.energy(x)
         e_err = energy - s["top_energy"]
-        th2 = math.pi - float(np.mod(math.pi - float(x[1]), 2.0 * math.pi))
+        th2 = wrap(float(x[1]))
 
         def atan_v2() -> float:
             es = 0.5 * (s["top_energy"] - s["bottom_energy"])
@@ -228,9 +233,7 @@ class SwingUp:
         return float(min(max(tau, -lim), lim))
 
     def act(self, x: np.ndarray) -> float:
-        a = self.control(x) / self.model.input_limit
-        a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
-        return float(np.float32(a))
+        return as_action(self.control(x), self.model.input_limit)
 
 
 class Switch:

@@ -51,17 +51,21 @@ def _per_row(v: FloatArray, n: int, name: str) -> FloatArray:
     return np.broadcast_to(v, (n,)).copy()
 
 
-def _level_range(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
-                 low_open: bool = False) -> tuple[float, float] | None:  # fmt: skip
-    """A ``[low, high]`` range of per-episode levels (None: not given), both ends checked as a
-    level and ``low <= high``."""
-    if value is None:
-        return None
+def _span(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
+          low_open: bool = False) -> tuple[float, float]:  # fmt: skip
+    """A ``[low, high]`` pair, both ends checked as a level (:func:`_levels`) and
+    ``low <= high``."""
     pair = np.asarray(value, dtype=np.float64)
     require(pair.shape == (2,) and bool(pair[0] <= pair[1]),
             f"{name} must be [low, high] with low <= high, got {value!r}")  # fmt: skip
-    _levels(name, pair, low=low, high=high, low_open=low_open)
+    _levels(name, pair.tolist(), low=low, high=high, low_open=low_open)
     return float(pair[0]), float(pair[1])
+
+
+def _level_range(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
+                 low_open: bool = False) -> tuple[float, float] | None:  # fmt: skip
+    """A range of per-episode levels (:func:`_span`; None: not given)."""
+    return None if value is None else _span(name, value, low=low, high=high, low_open=low_open)
 
 
 def _draw_levels(span: tuple[float, float], rngs: Rngs) -> FloatArray:
@@ -638,19 +642,14 @@ class Pulses(Disturbance):
         super().__init__()
         require(int(per_coordinate) == per_coordinate and per_coordinate >= 1,
                 f"pulses.per_coordinate must be an integer >= 1, got {per_coordinate}")  # fmt: skip
-        for key, pair in (("width", width), ("amplitude", amplitude)):
-            ok = len(pair) == 2 and all(np.isfinite(v) and v > 0 for v in pair)
-            require(ok and pair[0] <= pair[1],
-                    f"pulses.{key} must be [low, high] with 0 < low <= high, "
-                    f"got {list(pair)}")  # fmt: skip
+        self.width = _span("pulses.width", width, low_open=True)
+        self.amplitude = _span("pulses.amplitude", amplitude, low_open=True)
         k = 2 * int(per_coordinate)
         require(np.isfinite(horizon) and horizon > (k + 1) * min_gap and min_gap >= 0,
                 f"pulses: {k} pulses {min_gap:g} s apart need pulses.horizon > "
                 f"{(k + 1) * min_gap:g} s, got {horizon}")  # fmt: skip
         self.per_coordinate = int(per_coordinate)
         self.min_gap = float(min_gap)
-        self.width = (float(width[0]), float(width[1]))
-        self.amplitude = (float(amplitude[0]), float(amplitude[1]))
         self.horizon = float(horizon)
         self.mu = self.sigma = self.amp = np.zeros((0, 2, self.per_coordinate))
 

@@ -202,9 +202,12 @@ class EpisodeBatch:
         args = self._step_args(self.disturbance.force(self.t))
         rows = stepping.ALL if active is None else active
         out = stepping.advance_rows(args, tuple(self.task.constants), tuple(self.state), u, rows)
+        if not (self._advanced or self.estimator is not None):
+            return out  # type: ignore[no-any-return]
         idx = np.arange(self.n) if active is None else np.flatnonzero(active)
-        if self._advanced:
-            self.disturbance.advanced(self.x[idx], idx)
+        if self._advanced:  # every row: the whole state, no copy
+            self.disturbance.advanced(self.x if active is None else self.x[idx],
+                                      None if active is None else idx)  # fmt: skip
         if self.estimator is not None:
             y = self.disturbance.measure(self.x[idx], [self.rngs[i] for i in idx], idx)
             self.estimator.update(idx, y, u_cmd.reshape(self.n)[idx])

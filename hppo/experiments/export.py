@@ -34,23 +34,21 @@ from hppo.estimation import Estimator, KalmanFilter
 from hppo.experiments import builders
 from hppo.experiments.builders import ConfigError
 from hppo.plants.base import Plant
+from hppo.reports.tables import write_text
 
 OUTPUT_FILES = ("controller.json", "policy.onnx", "README.md")
 FORMATS = ("onnx",)
 
 
 def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
-    """The plant section: the model the estimator's predictor and the balancer use."""
+    """The plant section: the model the estimator's predictor and the balancer use
+    (:meth:`~hppo.plants.base.Plant.describe`, and what the runtime needs besides)."""
+    d = plant.describe()
     return {
-        "name": plant.name,
+        "name": d.pop("plant"),
+        **d,
         "preset": str(plant.preset),
-        "params": {k: float(v) for k, v in plant.params.as_dict().items()},
-        "dt": float(plant.dt),
-        "substeps": int(plant.substeps),
-        "integrator": plant.integrator,
-        "input_limit": float(plant.input_limit),
         "input": f"{plant.input_name} [{plant.input_unit}]",
-        "velocity_limit": None if plant.velocity_limit is None else list(plant.velocity_limit),
         "upright": [float(v) for v in plant.upright],
         "angle_index": list(plant.angle_index),
         "state": list(plant.state_names),
@@ -212,7 +210,7 @@ def export_folder(controller: Any, plant: Plant[Any], estimator: Estimator, out:
         spec["balancer"] = balancer_spec(balancer)
     if rule is not None:
         spec["switch"] = switch_spec(rule)
-    (out / "controller.json").write_text(json.dumps(spec, indent=2) + "\n")
+    write_text(out / "controller.json", json.dumps(spec, indent=2) + "\n")
     return spec
 
 
@@ -297,6 +295,6 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
               "controller": str(ecfg.controller.name)}  # fmt: skip
     spec = export_folder(controller, plant, estimator, run_dir, source)
     cmd = command if command is not None else command_line()
-    (run_dir / "README.md").write_text(_readme(spec, cmd))
+    write_text(run_dir / "README.md", _readme(spec, cmd))
     print(f"exported {spec['controller']} ({plant.name}, {plant.preset}) to {run_dir}")
     return {"run_dir": str(run_dir), "controller": spec["controller"]}

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from hppo.controllers.errors import state_error
 from hppo.disturbances import (
     Disturbance,
     MeasurementDelay,
@@ -53,7 +54,7 @@ from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants.acrobot import AcrobotParams
-from hppo.plants.base import Plant, wrap_angle
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import count, require
 
@@ -261,11 +262,8 @@ class _Final:
 
 
 def final_errors(plant: Plant[Any], x: FloatArray) -> FloatArray:
-    """``|x - upright|`` per channel, angles wrapped to (-pi, pi], shape (n, 4)."""
-    d = np.asarray(x, dtype=np.float64) - plant.upright
-    angles = list(plant.angle_index)
-    d[:, angles] = wrap_angle(d[:, angles])
-    return np.abs(d)  # type: ignore[no-any-return]
+    """``|x - upright|`` per channel, angles wrapped (:func:`state_error`), shape (n, 4)."""
+    return np.abs(state_error(plant, x))  # type: ignore[no-any-return]
 
 
 def protocol_task(protocol: Protocol) -> TaskSpec:
@@ -372,6 +370,8 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.Data
             runs = run_protocol(p, ctrl, protocol, estimator_factory=factory)
             s = scores(runs)
             s["seconds"] = time.perf_counter() - t0
+            s["duration_s"] = protocol.duration
+            s["start"] = str([float(v) for v in protocol.start])
             s.insert(0, "seed", seed)
             s.insert(0, "controller", name)
             s.insert(0, "preset", str(p.preset))
@@ -398,18 +398,22 @@ def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
             row[CATEGORY_TITLES.get(c, c)] = format_ci(m, lo, hi) if n > 1 else f"{m:.3g}"
         row["seeds"] = str(g["seed"].nunique())
         rows.append(row)
-    runs = int(table.loc[table["category"] == "overall", "runs"].iloc[0])
-    seconds = float(table.loc[table["category"] == "overall", "seconds"].sum())
+    overall = table[table["category"] == "overall"]
+    runs, seconds = int(overall["runs"].iloc[0]), float(overall["seconds"].sum())
+    duration, start = float(overall["duration_s"].iloc[0]), str(overall["start"].iloc[0])
+    hanging = start == str([0.0] * 4)
+    balancers = ("LQR and SMC are balancers alone: from hanging they are not expected to "
+                 "succeed " if hanging else "")  # fmt: skip
     return "\n".join(
         [
             f"## Robustness: {plant} ({preset} preset), RealAIGym's protocol\n",
             f"Each controller scored on hppo's re-implementation of RealAIGym's acrobot "
-            f"robustness protocol (v2; {runs} runs of 10 s from hanging, success = the final "
+            f"robustness protocol (v2; {runs} runs of {duration:g} s from "
+            f"{'hanging' if hanging else start}, success = the final "
             "state near upright; `hppo robustness` for one controller) on this plant and "
             "preset, not on their acrobot; fraction of successful runs per category, overall = "
             "their mean; learned controllers: mean over training seeds [95 % CI, bootstrap]. "
-            "LQR and SMC are balancers alone: from hanging they are not expected to succeed "
-            f"({seconds:.0f} s for every controller's protocol).\n",
+            f"{balancers}({seconds:.0f} s for every controller's protocol).\n",
             markdown_table(pd.DataFrame(rows)),
         ]
     )
@@ -500,7 +504,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
             f"{run_dir} already holds {existing}; robustness never overwrites, use a new folder"
         )
     protocol = build_protocol(cfg.protocol)
-    if str(cfg.plant.name) != "acrobot":
+    if str(cfg.plant.name) not in PROTOCOL_PLANTS:
         raise builders.ConfigError(
             f"the robustness protocol (RealAIGym's) is defined for the acrobot, not the "
             f"{cfg.plant.name}: use plant=acrobot (its preset realaigym by default, or "

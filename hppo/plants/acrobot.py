@@ -78,16 +78,11 @@ class AcrobotParams(PlantParams):
         super().__post_init__()
         # M(theta2) must be positive definite for every elbow angle.  M22 does not depend on
         # theta2 and det M = -b^2 c^2 + ... is concave in c = cos(theta2): both ends suffice
-        m2, l1, lc2 = self.link_mass_2, self.link_length_1, self.link_com_2
-        ir, gr = self.motor_inertia, self.gear_ratio
-        m22 = np.asarray(self.link_inertia_2 + m2 * lc2**2 + gr * gr * ir, dtype=np.float64)
         dets = []
         for c in (-1.0, 1.0):
-            m11 = (self.link_inertia_1 + self.link_inertia_2 + self.link_mass_1 * self.link_com_1**2
-                   + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c) + (1.0 + gr * gr) * ir)  # fmt: skip
-            m12 = self.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c) - gr * ir
+            m11, m12, m22 = mass_entries(self, c)
             dets.append(np.asarray(m11 * m22 - m12 * m12, dtype=np.float64))
-        if np.any(m22 <= 0) or np.any(dets[0] <= 0) or np.any(dets[1] <= 0):
+        if np.any(np.asarray(m22) <= 0) or np.any(dets[0] <= 0) or np.any(dets[1] <= 0):
             raise ValueError(
                 "AcrobotParams: the link inertias "
                 f"(link_inertia_1={self.link_inertia_1!r}, link_inertia_2={self.link_inertia_2!r}"
@@ -104,6 +99,18 @@ class AcrobotParams(PlantParams):
     def link_inertia_pivot_2(self) -> FloatLike:
         """Moment of inertia of link 2 about the elbow [kg m^2]."""
         return self.link_inertia_2 + self.link_mass_2 * self.link_com_2**2
+
+
+def mass_entries(p: AcrobotParams, c2: Any) -> tuple[Any, Any, Any]:
+    """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2`` (rotor inertia
+    included); ``c2`` and the parameters may be arrays."""
+    m2, l1, lc2 = p.link_mass_2, p.link_length_1, p.link_com_2
+    ir, gr = p.motor_inertia, p.gear_ratio
+    m11 = (p.link_inertia_1 + p.link_inertia_2 + p.link_mass_1 * p.link_com_1**2
+           + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + (1.0 + gr * gr) * ir)  # fmt: skip
+    m12 = p.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c2) - gr * ir
+    m22 = p.link_inertia_2 + m2 * lc2**2 + gr * gr * ir
+    return m11, m12, m22
 
 
 def inertia_about_com(pivot_inertia: FloatLike, mass: FloatLike, com: FloatLike) -> FloatLike:
@@ -230,18 +237,8 @@ class Acrobot(Plant[AcrobotParams]):
     def mass_matrix(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
         """Inertia matrices ``M(theta)``, shape (n, 2, 2)."""
         p = self.params if params is None else params
-        c2 = np.cos(np.atleast_2d(x)[:, 1])
-        m2, l1, lc2 = p.link_mass_2, p.link_length_1, p.link_com_2
-        m11 = (
-            p.link_inertia_1
-            + p.link_inertia_2
-            + p.link_mass_1 * p.link_com_1**2
-            + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2)
-        )
-        ir, gr = p.motor_inertia, p.gear_ratio
-        m11 = m11 + (1.0 + gr * gr) * ir
-        m12 = p.link_inertia_2 + m2 * (lc2**2 + l1 * lc2 * c2) - gr * ir
-        m22 = np.broadcast_to(p.link_inertia_2 + m2 * lc2**2 + gr * gr * ir, m11.shape)
+        m11, m12, m22 = mass_entries(p, np.cos(np.atleast_2d(x)[:, 1]))
+        m22 = np.broadcast_to(m22, m11.shape)
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
     def potential(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:

@@ -124,8 +124,8 @@ def _acrobot(
     ``M qdd = f`` solved for ``qdd1`` and substituted into the second.  The
     rotor inertia ``Ir`` adds constants to ``M`` and Coulomb friction
     ``cf atan(COULOMB_SLOPE qdot)`` to the joint torques; at their default 0
-    both are skipped, so the presets without them are unchanged bit for bit
-    (and pay about 10 % per step for the branches, not the ``atan``).
+    the rotor terms add exact zeros and the friction's ``atan`` is skipped, so the
+    presets without them are unchanged bit for bit.
     """
     m1, m2, l1, lc1, lc2 = P[r, 0], P[r, 1], P[r, 2], P[r, 4], P[r, 5]
     i1, i2, g, b1, b2 = P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10]
@@ -137,13 +137,9 @@ def _acrobot(
     tau2 = u - b2 * d2t - fc2 + w1
     c2, s2 = math.cos(th2), math.sin(th2)
     h = m2 * l1 * lc2
-    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
-    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
-    d22 = m2 * lc2**2 + i2
-    if ir != 0.0:
-        d1 += (1.0 + gr * gr) * ir
-        d2 -= gr * ir
-        d22 += gr * gr * ir
+    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2 + (1.0 + gr * gr) * ir
+    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2 - gr * ir
+    d22 = m2 * lc2**2 + i2 + gr * gr * ir
     phi2 = m2 * lc2 * g * math.sin(th1 + th2)
     phi1 = (
         -h * d2t**2 * s2

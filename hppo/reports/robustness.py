@@ -2,14 +2,13 @@
 
 Reads tidy tables only (``runs.csv`` / ``scores.csv`` as written), so a sweep
 over controllers is reported from its jobs' files the same way
-(:func:`robustness_comparison`).
+(:mod:`hppo.reports.sweep_report`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -133,14 +132,3 @@ def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
         ax.set_title(CATEGORY_TITLES.get(cat, cat), fontsize=9)
     fig.savefig(path, dpi=110)
     return path
-
-
-def robustness_comparison(jobs: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
-    """One wide table from several runs' ``scores.csv``: a row per controller (label), a
-    column per category and ``overall``."""
-    rows = []
-    for label, s in jobs:
-        row: dict[str, Any] = {"controller": label}
-        row.update({str(c): float(v) for c, v in zip(s["category"], s["score"])})
-        rows.append(row)
-    return pd.DataFrame(rows)

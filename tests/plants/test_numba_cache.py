@@ -20,6 +20,12 @@ def test_the_cache_folder_is_keyed_by_every_compiled_source(
     give a new folder (it did not: the robustness protocol's rotor and Coulomb rows ran
     without those terms from a cache compiled before the kernel gained them)."""
     assert Path(numba.config.CACHE_DIR) == _numba_cache.cache_dir()
+    # every module with a cached compiled function is in the hash (a new one left out would
+    # bring the stale-kernel bug back)
+    root = _numba_cache.ROOT
+    cached = {p.relative_to(root).as_posix() for p in root.rglob("*.py")
+              if p.name != "_numba_cache.py" and "cache=True" in p.read_text()}  # fmt: skip
+    assert cached == set(_numba_cache.SOURCES)
     assert stepping.advance_rows._cache._cache_path.startswith(numba.config.CACHE_DIR)
     copy = tmp_path / "hppo"
     for s in _numba_cache.SOURCES:
