@@ -205,9 +205,8 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
 #: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
 #: none is given; absent: latched (never switch back), as before.  The acrobot
 #: ``realaigym`` value lets PPO swing up again after the balancer has lost the acrobot (a
-#: torque pulse of RealAIGym's robustness protocol knocks it over): with ``c`` = 16 the
-#: hybrid trained with c = 1 and latched scored 0.51 on that protocol, latched 0.62
-#: (c = 3), with release_c = 100 0.75 (``hppo robustness controller=hybrid``).
+#: torque pulse of RealAIGym's robustness protocol knocks it over; chosen against latched
+#: switches on ``hppo robustness controller=hybrid``, each with its own training run).
 #: ``release_c=.inf`` latches on any preset.
 DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
     ("acrobot", "realaigym"): 100.0,
@@ -216,9 +215,9 @@ DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
 #: Levels of one swing-up controller that replace the two tables above on a (plant,
 #: preset): ``(c, release_c)``, ``release_c`` inf = latched.  The acrobot ``realaigym``
 #: energy swing-up (its own gains, :data:`hppo.controllers.energy.ACROBOT_PRESET_DEFAULTS`)
-#: hands over at c = 3, latched: on ``hppo robustness controller=energy`` c = 3 scored
-#: 0.66 to 0.68 overall against 0.56 with c = 1, mainly by catching more runs under model
-#: changes, torque noise and delay (a fall-back at release_c = 6: 0.67).  The hybrid's
+#: hands over at c = 3, latched: ``hppo robustness controller=energy`` scores 0.676
+#: overall, 0.589 with ``controller.switch.c=1`` and 0.670 with a fall-back at
+#: ``controller.switch.release_c=6`` (measured 2026-12-15).  The hybrid's
 #: levels (16, 100) arrive faster and from further off: its PPO passes near upright.
 SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
     ("acrobot", "realaigym", "energy"): (3.0, np.inf),
