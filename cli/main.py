@@ -268,10 +268,21 @@ def run_hydra(cmd: str, args: list[str]) -> int:
 
 
 def _compare_controllers(sweep: Path) -> None:
-    """After a robustness sweep: its report (``hppo report``), the scores side by side."""
+    """After a robustness sweep: its report (``hppo report``), the scores side by side.
+
+    A report that cannot be written costs one warning line (the sweep's jobs are done;
+    failed jobs are counted by :func:`_failed_jobs`).
+    """
+    from hppo.cli.report import REPORT_ERRORS, one_line
+
     from hppo.reports.sweep_report import build_report
 
-    res = build_report(sweep, sweep / "report")
+    try:
+        res = build_report(sweep, sweep / "report")
+    except REPORT_ERRORS as e:
+        print(f"hppo robustness: warning: the sweep's report was not written ({one_line(e)}); "
+              f"`hppo report {sweep}` tries again", file=sys.stderr)  # fmt: skip
+        return
     table = sweep / "report" / "robustness_scores.csv"
     if table.is_file():
         print(f"robustness scores of {res['read']} jobs compared in {sweep / 'report'} "

@@ -15,6 +15,15 @@ from pathlib import Path
 from hppo.reports.figures import CURVE_WINDOW
 from hppo.reports.sweep_report import build_report
 
+#: what :func:`build_report` raises for a sweep it cannot report on (a ``--by`` key the jobs
+#: lack, a folder it cannot write)
+REPORT_ERRORS = (ValueError, OSError)
+
+
+def one_line(e: BaseException) -> str:
+    """An error's message on one line."""
+    return " ".join(str(e).split())
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -66,8 +75,8 @@ def report_main(args: Sequence[str]) -> int:
     out = ns.out if ns.out is not None else sweep / "report"
     try:
         res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
-    except (ValueError, OSError) as e:
-        print(f"hppo report: error: {' '.join(str(e).split())}", file=sys.stderr)
+    except REPORT_ERRORS as e:
+        print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
         return 2
     jobs, problems = res["jobs"], res["problems"]
     for j in problems:

@@ -38,7 +38,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -291,7 +291,7 @@ def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         result, models = _compare(cfg, Path(run_dir))
         used = {f"models/{plant}/{folder.name}": folder
                 for (plant, *_), folder in sorted(models.items(), key=str)}  # fmt: skip
-        return tracker.finish(result, Path(run_dir), used)
+        return tracker.finish(result, used)
 
 
 def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
@@ -335,8 +335,8 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
         print(tables[plant].to_string(index=False))
     print(f"\nwritten to {run_dir} ({wall:.0f} s on {os.cpu_count()} cores)")
     rates = episodes.groupby(["plant", "controller", "scenario"], sort=True)["success"].mean()
-    cells = {f"{p}/{c}/{s}": float(v) for (p, c, s), v in
-             zip(rates.index.tolist(), rates.to_numpy(dtype=float))}  # fmt: skip
+    # a (plant, controller, scenario) key: pandas' stubs type a MultiIndex key as Hashable
+    cells = {f"{p}/{c}/{s}": float(v) for (p, c, s), v in cast(Any, rates).items()}
     return {"run_dir": str(run_dir), "wall_time": wall, "success_rate": cells}, models
 
 

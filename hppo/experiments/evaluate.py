@@ -41,7 +41,7 @@ OUTPUT_FILES: tuple[str, ...] = ("episodes.csv", "trajectories.csv", "summary.cs
 
 def _run_id(cfg: DictConfig) -> str:
     """A deterministic id of the resolved config (no timestamp): ``evaluate-<8 hex>``."""
-    d = {k: cfg[k] for k in cfg if k not in ("hydra", "logger")}  # logger: not what ran
+    d = {k: cfg[k] for k in cfg if k not in tracking.NOT_RUN_KEYS}
     text = OmegaConf.to_yaml(OmegaConf.create(d), resolve=True, sort_keys=True)
     return "evaluate-" + hashlib.sha1(text.encode()).hexdigest()[:8]
 
@@ -108,7 +108,7 @@ def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     """The ``hppo evaluate`` task (:func:`evaluate_run`), tracked as ``logger`` says
     (:mod:`hppo.experiments.tracking`)."""
     with tracking.tracked("evaluate", cfg, run_dir) as tracker:
-        return tracker.finish(evaluate_run(cfg, run_dir, command), run_dir)
+        return tracker.finish(evaluate_run(cfg, run_dir, command))
 
 
 def evaluate_run(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:

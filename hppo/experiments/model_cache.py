@@ -27,6 +27,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.experiments.tracking import NOT_RUN_KEYS
+
 #: (plant, learner, protocol, seed) -> model folder
 Models = dict[tuple[str, str, str, int], Path]
 LEARNERS = ("ppo", "hybrid")
@@ -98,10 +100,11 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
 
 
 def cache_key(tcfg: DictConfig) -> str:
-    """16 hex digits of the SHA-256 of the resolved training config (its ``logger`` aside)."""
+    """16 hex digits of the SHA-256 of the resolved training config (its ``logger`` aside:
+    :data:`~hppo.experiments.tracking.NOT_RUN_KEYS`; a composed config has no ``hydra``)."""
     plain = OmegaConf.to_container(tcfg, resolve=True)
     assert isinstance(plain, dict)
-    blob = json.dumps({k: v for k, v in plain.items() if k != "logger"}, sort_keys=True)
+    blob = json.dumps({k: v for k, v in plain.items() if k not in NOT_RUN_KEYS}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -15,12 +15,13 @@
 
   - params: the resolved config, flattened to dot keys (``plant.name``),
     each value as text (JSON for numbers, lists, null), cut to MLflow's length
-    limit (:data:`PARAM_LIMIT`);
+    limit (``mlflow.utils.validation.MAX_PARAM_VAL_LENGTH``);
   - metrics: during training every ``train/*`` and ``eval/*`` scalar SB3's
-    logger writes, at its step (:func:`callbacks` adds the hook to the
-    training callbacks); at the end the numbers of the command's result
-    (``hppo evaluate``: ``success_rate``, ``success_ci_low/high``, each
-    metric's mean; ``hppo compare``: ``success_rate/<plant>/<controller>/<scenario>``;
+    logger writes, at its step (:meth:`Tracker.attach` adds an output format
+    to the model's SB3 logger when training starts); at the end the numbers
+    of the command's result (``hppo evaluate``: ``success_rate``,
+    ``success_ci_low/high``, each metric's mean; ``hppo compare``:
+    ``success_rate/<plant>/<controller>/<scenario>``;
     ``hppo train``: ``episodes``, ``last_eval/eval/...``, ``best_eval/eval/...``);
   - artifacts: the run folder's files (``learning_curve.csv``, the model
     folders, reports, plots, ``.hydra/``; not ``tensorboard/``, whose values are
@@ -64,20 +65,19 @@ DEFAULT_STORE = Path("outputs") / "mlruns"
 NOT_ARTIFACTS = ("tensorboard",)
 #: the SB3 logger keys forwarded as metrics during training
 TRACKED_PREFIXES = ("train/", "eval/")
-#: MLflow's limit on a param value (``mlflow.utils.validation.MAX_PARAM_VAL_LENGTH``)
-PARAM_LIMIT = 6000
-#: MLflow's limits on one ``log_batch`` call
-BATCH_PARAMS, BATCH_METRICS = 100, 1000
+#: top-level config keys that say how a run is launched and recorded, not what ran:
+#: ids and cache keys hashed from a config leave them out
+NOT_RUN_KEYS = ("hydra", "logger")
 
 
-def logger_name(cfg: DictConfig | Mapping[str, Any] | None) -> str:
+def logger_name(cfg: DictConfig | Mapping[str, Any]) -> str:
     """The config's ``logger.name`` (``tensorboard`` when it has none)."""
-    node = None if cfg is None else cfg.get("logger")
+    node = cfg.get("logger")
     name = None if node is None else node.get("name")
     return "tensorboard" if name is None else str(name)
 
 
-def check_logger(cfg: DictConfig | Mapping[str, Any] | None) -> str | None:
+def check_logger(cfg: DictConfig | Mapping[str, Any]) -> str | None:
     """Why the config's logger cannot run here (one line), else None. Imports MLflow if chosen."""
     name = logger_name(cfg)
     if name not in LOGGERS:
@@ -106,21 +106,21 @@ def default_run_name(run_dir: Path) -> str:
     return run_dir.name
 
 
-def flatten_params(node: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
-    """A nested config as MLflow params: dot keys, text values, cut to :data:`PARAM_LIMIT`.
+def flatten_params(node: Mapping[str, Any], limit: int, prefix: str = "") -> dict[str, str]:
+    """A nested config as MLflow params: dot keys, text values, cut to ``limit`` characters.
 
-    >>> flatten_params({"plant": {"name": "cartpole", "dt": None}, "seeds": [1, 2]})
+    >>> flatten_params({"plant": {"name": "cartpole", "dt": None}, "seeds": [1, 2]}, 6000)
     {'plant.name': 'cartpole', 'plant.dt': 'null', 'seeds': '[1, 2]'}
     """
     out: dict[str, str] = {}
     for k, v in node.items():
         key = f"{prefix}{k}"
         if isinstance(v, Mapping) and v:
-            out.update(flatten_params(v, f"{key}."))
+            out.update(flatten_params(v, limit, f"{key}."))
             continue
         text = v if isinstance(v, str) else json.dumps(v, default=str)
-        if len(text) > PARAM_LIMIT:
-            text = text[: PARAM_LIMIT - 3] + "..."
+        if len(text) > limit:
+            text = text[: limit - 3] + "..."
         out[key] = text
     return out
 
@@ -171,11 +171,21 @@ class Tracker:
     """Where a run is tracked besides its folder; this one (``logger=tensorboard``): nowhere.
 
     Every method is safe to call whatever happens: a tracker never stops a run.
+
+    Parameters
+    ----------
+    run_dir : path
+        The hppo run folder (:meth:`finish` logs its files).
     """
 
-    name = "tensorboard"
     #: how the run ended, as :meth:`finish` found it
     status = "FINISHED"
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = Path(run_dir)
+
+    def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
+        """Record the run's config."""
 
     def log_params(self, params: Mapping[str, str]) -> None:
         """Record the run's settings."""
@@ -186,22 +196,15 @@ class Tracker:
     def log_artifacts(self, folder: Path, artifact_path: str | None = None) -> None:
         """Copy a folder's files (but :data:`NOT_ARTIFACTS`) into the run's artifacts."""
 
+    def attach(self, logger: Any) -> None:
+        """Forward the ``train/*`` and ``eval/*`` scalars an SB3 logger writes, at their step."""
+
     def close(self, status: str) -> None:
         """End the run: ``FINISHED``, ``KILLED`` (interrupted) or ``FAILED``."""
 
     # ---------------------------------------------------------------- shared logic
 
-    def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
-        """Record the resolved config as params (the ``hydra`` node left out)."""
-        if OmegaConf.is_config(cfg):
-            plain = OmegaConf.to_container(cfg, resolve=True)
-        else:
-            plain = dict(cfg)
-        assert isinstance(plain, dict)
-        self.log_params(flatten_params({str(k): v for k, v in plain.items() if k != "hydra"}))
-
-    def finish(self, result: R, run_dir: Path,
-               artifacts: Mapping[str, Path] | None = None) -> R:  # fmt: skip
+    def finish(self, result: R, artifacts: Mapping[str, Path] | None = None) -> R:
         """Log the result's numbers and the run's files; returns ``result`` unchanged.
 
         The numbers are logged at the run's last training step (``num_timesteps``), else 0.
@@ -212,7 +215,7 @@ class Tracker:
             self.log_metrics(result_metrics(result), step)
             if result.get("interrupted"):
                 self.status = "KILLED"
-        self.log_artifacts(Path(run_dir))
+        self.log_artifacts(self.run_dir)
         for path, folder in (artifacts or {}).items():
             self.log_artifacts(Path(folder), path)
         return result
@@ -236,19 +239,18 @@ class MLflowTracker(Tracker):
         None: ``hppo-<command>`` and :func:`default_run_name`.
     """
 
-    name = "mlflow"
-
     def __init__(self, command: str, run_dir: Path, tracking_uri: str | None = None,
                  experiment_name: str | None = None,
                  run_name: str | None = None) -> None:  # fmt: skip
+        super().__init__(run_dir)
         self.command = command
-        self.run_dir = Path(run_dir)
         self.uri = default_store() if tracking_uri is None else str(tracking_uri)
         self.experiment_name = experiment_name or f"hppo-{command}"
         self.run_name = run_name or default_run_name(self.run_dir)
         self.failed = False
         self.run_id: str | None = None
         self._client: Any = None
+        self._output: Any = None  # the SB3 logger output format of :meth:`attach`
         self._call(self._create)
 
     def _create(self) -> None:
@@ -283,13 +285,29 @@ class MLflowTracker(Tracker):
                   f"the rest of this run is not tracked ({why}); the run's files are in "
                   f"{self.run_dir}", file=sys.stderr)  # fmt: skip
 
+    def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
+        """Record the resolved config as params (the ``hydra`` node left out), each value cut
+        to MLflow's length limit; a config that does not resolve costs one warning line."""
+        try:
+            from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
+
+            if OmegaConf.is_config(cfg):
+                plain = OmegaConf.to_container(cfg, resolve=True)
+            else:
+                plain = dict(cfg)
+            assert isinstance(plain, dict)
+            ours = {str(k): v for k, v in plain.items() if k != "hydra"}
+            self.log_params(flatten_params(ours, MAX_PARAM_VAL_LENGTH))
+        except Exception as e:  # a config that does not resolve: the command says so
+            print(f"hppo {self.command}: warning: config not tracked "
+                  f"({type(e).__name__}: {e})", file=sys.stderr)  # fmt: skip
+
     def log_params(self, params: Mapping[str, str]) -> None:
         from mlflow.entities import Param
 
         items = [Param(k, v) for k, v in params.items()]
-        for i in range(0, len(items), BATCH_PARAMS):
-            self._call(lambda chunk: self._client.log_batch(self.run_id, params=chunk),
-                       items[i : i + BATCH_PARAMS])  # fmt: skip
+        # MlflowClient.log_batch splits a long list into batches within MLflow's limits
+        self._call(lambda: self._client.log_batch(self.run_id, params=items))
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
         if not metrics or self.failed:
@@ -298,9 +316,7 @@ class MLflowTracker(Tracker):
 
         now = int(time.time() * 1000)
         items = [Metric(_metric_key(k), float(v), now, int(step)) for k, v in metrics.items()]
-        for i in range(0, len(items), BATCH_METRICS):
-            self._call(lambda chunk: self._client.log_batch(self.run_id, metrics=chunk),
-                       items[i : i + BATCH_METRICS])  # fmt: skip
+        self._call(lambda: self._client.log_batch(self.run_id, metrics=items))
 
     def log_artifacts(self, folder: Path, artifact_path: str | None = None) -> None:
         folder = Path(folder)
@@ -319,6 +335,14 @@ class MLflowTracker(Tracker):
 
         self._call(copy)
 
+    def attach(self, logger: Any) -> None:
+        """Add an output format to the SB3 logger (once), so every value TensorBoard gets
+        (``EpisodeLogger``, ``EvalCallback``, PPO's losses) reaches this run too."""
+        if self._output is None:
+            self._output = _sb3_output(self)
+        if not any(f is self._output for f in logger.output_formats):
+            logger.output_formats.append(self._output)
+
     def close(self, status: str) -> None:
         if self.run_id is None:  # never started (that failure was reported)
             return
@@ -331,8 +355,7 @@ class MLflowTracker(Tracker):
             pass
 
 
-def make_tracker(command: str, cfg: DictConfig | Mapping[str, Any] | None,
-                 run_dir: Path) -> Tracker:  # fmt: skip
+def make_tracker(command: str, cfg: DictConfig | Mapping[str, Any], run_dir: Path) -> Tracker:
     """The tracker of the config's ``logger`` (ConfigError if it cannot run here)."""
     problem = check_logger(cfg)
     if problem is not None:
@@ -340,20 +363,15 @@ def make_tracker(command: str, cfg: DictConfig | Mapping[str, Any] | None,
 
         raise ConfigError(problem)
     if logger_name(cfg) != "mlflow":
-        return Tracker()
-    assert cfg is not None
+        return Tracker(Path(run_dir))
     node = cfg["logger"]
     return MLflowTracker(command, Path(run_dir), tracking_uri=node.get("tracking_uri"),
                          experiment_name=node.get("experiment_name"),
                          run_name=node.get("run_name"))  # fmt: skip
 
 
-#: the tracker of each run folder being run (what :func:`callbacks` hooks into training)
-_ACTIVE: dict[Path, Tracker] = {}
-
-
 @contextlib.contextmanager
-def tracked(command: str, cfg: DictConfig | Mapping[str, Any] | None,
+def tracked(command: str, cfg: DictConfig | Mapping[str, Any],
             run_dir: Path) -> Iterator[Tracker]:  # fmt: skip
     """Run a command's work inside its tracker (see the module's docstring).
 
@@ -363,38 +381,21 @@ def tracked(command: str, cfg: DictConfig | Mapping[str, Any] | None,
     ``FAILED`` on an error, which propagates as it would untracked.
     """
     tracker = make_tracker(command, cfg, run_dir)
-    key = Path(run_dir).resolve()
-    _ACTIVE[key] = tracker
     status = "FAILED"
     try:
-        if cfg is not None:
-            try:
-                tracker.start(cfg)
-            except Exception as e:  # a config that does not resolve: the command says so
-                print(f"hppo {command}: warning: config not tracked "
-                      f"({type(e).__name__}: {e})", file=sys.stderr)  # fmt: skip
+        tracker.start(cfg)
         yield tracker
-        status = getattr(tracker, "status", "FINISHED")
+        status = tracker.status
     except KeyboardInterrupt:
         status = "KILLED"
         raise
     finally:
-        _ACTIVE.pop(key, None)
         tracker.close(status)
 
 
-def callbacks(run_dir: Path) -> list[Any]:
-    """SB3 callbacks that forward ``train/*`` and ``eval/*`` to the run's tracker (if any).
-
-    One hook: on training start it adds an output format to the model's SB3
-    logger, so every value TensorBoard gets (``EpisodeLogger``,
-    ``EvalCallback``, PPO's losses) reaches the tracker too, at its step.
-    """
-    found = _ACTIVE.get(Path(run_dir).resolve())
-    if found is None or type(found) is Tracker:
-        return []
-    tracker: Tracker = found
-    from stable_baselines3.common.callbacks import BaseCallback
+def _sb3_output(tracker: Tracker) -> Any:
+    """An SB3 logger output format that logs the ``train/*`` and ``eval/*`` scalars
+    (:data:`TRACKED_PREFIXES`) it is given to ``tracker``, at their step."""
     from stable_baselines3.common.logger import KVWriter
 
     class TrackerOutput(KVWriter):
@@ -414,13 +415,4 @@ def callbacks(run_dir: Path) -> list[Any]:
         def close(self) -> None:
             pass
 
-    class TrackMetrics(BaseCallback):
-        def _on_training_start(self) -> None:
-            formats = self.model.logger.output_formats
-            if not any(isinstance(f, TrackerOutput) for f in formats):
-                formats.append(TrackerOutput(tracker))
-
-        def _on_step(self) -> bool:
-            return True
-
-    return [TrackMetrics()]
+    return TrackerOutput(tracker)

@@ -449,8 +449,22 @@ class _Signals:
             signal.signal(signum, previous)
 
 
-def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path,
-           signals: _Signals) -> tuple[float, KeyboardInterrupt | None]:  # fmt: skip
+class _Hooks(CallbackList):
+    """The training callbacks; once training starts, the tracker's output format joins the
+    model's SB3 logger (``learn`` makes a new logger before that, and a callback on every
+    step only to do it once would sit on PPO's hot path)."""
+
+    def __init__(self, callbacks: list[BaseCallback], tracker: tracking.Tracker) -> None:
+        super().__init__(callbacks)
+        self.tracker = tracker
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self.tracker.attach(self.model.logger)
+
+
+def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path, signals: _Signals,
+           tracker: tracking.Tracker) -> tuple[float, KeyboardInterrupt | None]:  # fmt: skip
     """Train ``steps`` more steps; Ctrl-C or SIGTERM saves a checkpoint.
 
     Returns the wall time and the interruption (KeyboardInterrupt / Terminated), or None.
@@ -459,8 +473,8 @@ def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path,
     t0 = time.perf_counter()
     try:
         if steps > 0 and signals.pending is None:
-            hooks = [*cbs.all(), signals.callback(), *tracking.callbacks(run_dir)]
-            model.learn(steps, callback=CallbackList(hooks), tb_log_name="ppo",
+            hooks = _Hooks([*cbs.all(), signals.callback()], tracker)
+            model.learn(steps, callback=hooks, tb_log_name="ppo",
                         reset_num_timesteps=False)  # fmt: skip
     except KeyboardInterrupt as e:
         interrupted = e
@@ -591,7 +605,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         )
     run_dir.mkdir(parents=True, exist_ok=True)
     with _Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
-        result = tracker.finish(_run_train(cfg, run_dir, signals), run_dir)
+        result = tracker.finish(_run_train(cfg, run_dir, signals, tracker))
     stop = signals.pending
     if result["interrupted"] and stop is not None and stop.chain is not None:
         stop.chain(stop.signum, None)  # submitit's preemption handler: requeue (it exits the job)
@@ -623,7 +637,8 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
     return out
 
 
-def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals) -> dict[str, Any]:
+def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals,
+               tracker: tracking.Tracker) -> dict[str, Any]:  # fmt: skip
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = ppo_settings(cfg)
     check_training(factory.plant, settings, _get(cfg, "experiment.n_envs"),
@@ -634,7 +649,7 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals) -> dict[str, A
     steps0 = model.num_timesteps
     remaining = max(0, int(_get(cfg, "total_steps")) - steps0)
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
-    wall, interrupted = _learn(model, cbs, remaining, run_dir, signals)
+    wall, interrupted = _learn(model, cbs, remaining, run_dir, signals, tracker)
     save_model(run_dir, model, meta)
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0

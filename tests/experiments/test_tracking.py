@@ -135,7 +135,9 @@ def test_without_mlflow_logger_mlflow_fails_in_one_line_before_any_work(
     assert len(err.splitlines()) == 1 and err.startswith("hppo evaluate: error: logger=mlflow")
     assert "pip install 'hppo[mlflow]'" in err
     assert not (tmp_path / "run").exists()  # nothing ran, nothing was written
-    with pytest.raises(Exception, match=r"pip install 'hppo\[mlflow\]'"):
+    from hppo.experiments.builders import ConfigError
+
+    with pytest.raises(ConfigError, match=r"pip install 'hppo\[mlflow\]'"):
         tracking.make_tracker("train", {"logger": {"name": "mlflow"}}, tmp_path)
 
 
@@ -178,13 +180,20 @@ def test_a_backend_failing_midway_ends_the_run_failed_and_keeps_the_files(
 
 
 @needs_mlflow
-def test_params_are_dot_keys_cut_to_mlflows_limit() -> None:
-    params = tracking.flatten_params({"a": {"b": {"c": 1.5}, "d": []}, "e": "x" * 10_000})
-    assert params["a.b.c"] == "1.5" and params["a.d"] == "[]"
-    assert len(params["e"]) == tracking.PARAM_LIMIT and params["e"].endswith("...")
+def test_params_are_dot_keys_cut_to_mlflows_limit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import mlflow.utils.validation as v
 
-    assert tracking.PARAM_LIMIT <= v.MAX_PARAM_VAL_LENGTH
+    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
+    store = (tmp_path / "store").as_uri()
+    tracker = tracking.MLflowTracker("evaluate", tmp_path / "run", tracking_uri=store)
+    tracker.start({"a": {"b": {"c": 1.5}, "d": []}, "e": "x" * 10_000})
+    tracker.close("FINISHED")
+    assert not tracker.failed
+    params = _only_run(_client(store), "hppo-evaluate").data.params
+    assert params["a.b.c"] == "1.5" and params["a.d"] == "[]"
+    assert len(params["e"]) == v.MAX_PARAM_VAL_LENGTH and params["e"].endswith("...")
 
 
 @needs_mlflow
