@@ -19,9 +19,14 @@ import numba
 
 #: the modules with cached compiled functions, relative to the package
 SOURCES: tuple[str, ...] = (
+    "rng.py",
     "plants/kernels.py",
+    "controllers/laws.py",
+    "disturbances/hooks.py",
+    "estimation/filtering.py",
     "envs/stepping.py",
     "envs/tasks.py",
+    "envs/chain.py",
     "rl/compiled_update.py",
 )
 ROOT = Path(__file__).resolve().parent

@@ -75,6 +75,15 @@ class Controller(ABC):
                 self.reset_rows(rows)
         return n
 
+    def law(self) -> Any:
+        """This controller as a compiled law (:class:`hppo.controllers.laws.Law`), or None.
+
+        A controller with a law runs inside the compiled control period
+        (:mod:`hppo.envs.chain`); one without (the default, e.g. a user's own
+        ``control``) runs through Python, period by period.
+        """
+        return None
+
     @property
     def mode(self) -> np.ndarray:
         """Active sub-controller per row (0 = the only/first one), shape (n,)."""

@@ -15,13 +15,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.plants.base import Plant, wrap_angle
+from hppo.controllers.laws import Law, control_rows, law_of
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import positive
-
-#: Rates below this [rad/s] count as "at rest" for the kick out of hanging.
-_REST_TOL = 1e-9
 
 #: :class:`AcrobotEnergySwingUp`'s defaults (tuned on the ``paper`` preset); a preset listed
 #: in :data:`ACROBOT_PRESET_DEFAULTS` replaces some of them.
@@ -148,28 +147,21 @@ class CartPoleEnergySwingUp(Controller):
         p = self.plant.params
         return float(p.polemass_length * p.gravity)
 
+    def law(self) -> Law:
+        p = self.plant.params
+        g = [self.energy_gain, self.position_gain, self.velocity_gain, self.accel_limit,
+             self.smoothing, float(p.pole_inertia_pivot), float(p.polemass_length),
+             float(p.gravity), self.upright_energy]  # fmt: skip
+        return law_of(laws.ENERGY_CARTPOLE, g, self.plant)
+
     def desired_acceleration(self, x: FloatArray) -> FloatArray:
         """Saturated cart acceleration :math:`a` [m/s^2], shape (n,)."""
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        z = x[:, 3] * np.cos(x[:, 2])
-        if self.smoothing > 0:
-            s = np.tanh(z / self.smoothing)
-        else:
-            s = np.sign(z)
-        s = np.where(np.abs(z) <= _REST_TOL, 1.0, s)
-        e_up = self.upright_energy
-        a = (
-            self.energy_gain * (self.pendulum_energy(x) - e_up) / e_up * s
-            - self.position_gain * x[:, 0]
-            - self.velocity_gain * x[:, 1]
-        )
-        return np.clip(a, -self.accel_limit, self.accel_limit)  # type: ignore[no-any-return]
+        return laws.cartpole_acceleration_rows(self.law().gains, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        _, f0, g = _affine_split(self.plant, x, 1)
-        u = (self.desired_acceleration(x) - f0) / g
-        return np.clip(u, -self.plant.input_limit, self.plant.input_limit)  # type: ignore[no-any-return]
+        """The force :math:`F = (a - f_0(x)) / g(x)` within the limit (compiled:
+        :mod:`hppo.controllers.laws`)."""
+        return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -394,52 +386,22 @@ class AcrobotEnergySwingUp(Controller):
         _, f0, g = _affine_split(self.plant, x, 3)
         return f0, g
 
-    def _atan_v2(self, x: FloatArray, e_err: FloatArray) -> FloatArray:
-        th2 = wrap_angle(x[:, 1])
-        es = 0.5 * (self.top_energy - self.bottom_energy)
-        scale = (
-            np.ones_like(e_err)
-            if np.isinf(self.energy_gain)
-            else np.clip(-self.energy_gain * e_err / es, -1.0, 1.0)
-        )
-        th2_d = self.alpha * (2.0 / np.pi) * np.arctan(x[:, 2] / self.rate_scale) * scale
-        return self.kp * (th2_d - th2) - self.kd * x[:, 3]  # type: ignore[no-any-return]
-
-    def _xk_v2(self, x: FloatArray, e_err: FloatArray) -> FloatArray:
-        f02, g2 = self._elbow_split(x)
-        th2 = wrap_angle(x[:, 1])
-        pd = self.xk_kv * x[:, 3] + self.xk_kp * th2
-        return (f02 * e_err - g2 * pd) / (e_err + self.xk_kd * g2)  # type: ignore[no-any-return]
+    def law(self) -> Law:
+        g = [laws.ACROBOT_VARIANTS.index(self.variant), self.kp, self.kd, self.alpha,
+             self.energy_gain, self.kick, self.rate_scale, self.xk_kd, self.xk_kp, self.xk_kv,
+             self.pump_energy, self.excess_energy, self.top_energy,
+             self.bottom_energy]  # fmt: skip
+        return law_of(laws.ENERGY_ACROBOT, g, self.plant)
 
     def outer_loop(self, x: FloatArray) -> FloatArray:
         """Desired elbow acceleration :math:`v_2` [rad/s^2], shape (n,)."""
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        e_err = self.plant.energy(x) - self.top_energy
-        if self.variant == "atan":
-            return self._atan_v2(x, e_err)
-        if self.variant == "xin_kaneda":
-            return self._xk_v2(x, e_err)
-        if self.variant == "hybrid":
-            e = e_err + self.top_energy
-            use_xk = (e < self.pump_energy) | (e > self.excess_energy)
-            return np.where(use_xk, self._xk_v2(x, e_err), self._atan_v2(x, e_err))  # type: ignore[no-any-return]
-        th2 = wrap_angle(x[:, 1])
-        return (  # type: ignore[no-any-return]
-            -self.kp * th2 - self.kd * x[:, 3] + self.energy_gain * e_err * np.clip(x[:, 2], -1, 1)
-        )
+        law = self.law()
+        return laws.acrobot_outer_rows(law.gains, law.params, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        f0, _, _ = _affine_split(self.plant, x, 3)
-        M = self.plant.mass_matrix(x)  # type: ignore[attr-defined]
-        b = -np.einsum("nij,nj->ni", M, f0[:, 2:4])
-        m11, m12, m21, m22 = M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1]
-        v2 = self.outer_loop(x)
-        tau = (m22 - m21 * m12 / m11) * v2 + b[:, 1] - m21 / m11 * b[:, 0]
-        at_rest = (np.abs(x[:, 2]) <= _REST_TOL) & (np.abs(x[:, 3]) <= _REST_TOL)
-        at_rest &= self.plant.energy(x) < self.top_energy - 1e-9
-        tau = np.where(at_rest, self.kick, tau)
-        return np.clip(tau, -self.plant.input_limit, self.plant.input_limit)  # type: ignore[no-any-return]
+        """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick),
+        within the limit (compiled: :mod:`hppo.controllers.laws`)."""
+        return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {

@@ -12,8 +12,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.controllers.errors import state_error
+from hppo.controllers.laws import Law, control_rows, law_of
 from hppo.controllers.linear import lqr_design
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
@@ -119,10 +120,12 @@ class LQRController(Controller):
         self.A, self.B = plant.linearize("upright")
         self.K, self.P, self.poles = lqr_design(self.A, self.B, self.Q, self.R)
 
+    def law(self) -> Law:
+        return law_of(laws.LQR, self.K[0], self.plant)
+
     def control(self, x: FloatArray) -> FloatArray:
         """Force [N] or torque [N m] ``-K e`` for states ``x`` (n, 4), shape (n,)."""
-        e = state_error(self.plant, x)
-        return -(e @ self.K[0])  # type: ignore[no-any-return]
+        return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
         return {

@@ -20,8 +20,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.controllers import laws
 from hppo.controllers.base import Controller
 from hppo.controllers.errors import state_error
+from hppo.controllers.laws import Law, control_rows, law_of
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.lqr import complex_pairs, weight_matrix
 from hppo.plants.base import Plant
@@ -280,20 +282,20 @@ class SlidingModeController(Controller):
         )
         return si, si @ np.asarray(self.weights)
 
-    def control(self, x: FloatArray) -> FloatArray:
-        """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,)."""
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        si, s = self.surfaces(x)
-        reach = self.eta * sat(s / self.phi)
+    def law(self) -> Law:
         if self.variant == "paper":
-            return -(si @ np.asarray(self.gains)) - reach  # type: ignore[no-any-return]
-        n = x.shape[0]
-        f0 = self.plant.derivatives(x, np.zeros((n, 1)))
-        g = self.plant.derivatives(x, np.ones((n, 1))) - f0
-        cf0, cg = f0 @ self.c, g @ self.c
-        floor = self.min_gain_ratio  # c B = 1
-        cg = np.where(cg >= floor, cg, floor)
-        return -(cf0 + self.k * s + reach) / cg  # type: ignore[no-any-return]
+            per_angle = [(a, r, lam, K, w) for (a, r), lam, K, w
+                         in zip(self.pairs, self.lambdas, self.gains, self.weights)]  # fmt: skip
+            g = [self.eta, self.phi, self.error_sign, len(per_angle)]
+            return law_of(laws.SMC_PAPER, g + [v for p in per_angle for v in p], self.plant)
+        # c B = 1: the floor of c g(x) is min_gain_ratio itself
+        g = [self.eta, self.phi, self.k, self.min_gain_ratio, *self.c]
+        return law_of(laws.SMC_DESIGNED, g, self.plant)
+
+    def control(self, x: FloatArray) -> FloatArray:
+        """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,) (the law above,
+        compiled: :mod:`hppo.controllers.laws`)."""
+        return control_rows(self, x)
 
     def boundary_layer_gain(self, eta_over_phi: float | None = None) -> FloatArray:
         """Row ``G`` (1, 4) of the law linearised at upright inside the boundary layer.

@@ -19,8 +19,9 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.controllers.errors import state_error
+from hppo.controllers.laws import Rule, rule_batch
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.lqr import DEFAULT_WEIGHTS as LQR_WEIGHTS
 from hppo.plants.base import Plant
@@ -33,13 +34,6 @@ class SwitchRule(Protocol):
     """What :class:`SwitchedController` needs from a rule."""
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray: ...
-
-
-def _as_mode(balancing: np.ndarray, n: int) -> np.ndarray:
-    b = np.asarray(balancing, dtype=bool).reshape(-1)
-    if b.shape != (n,):
-        raise ValueError(f"balancing must have shape ({n},) to match x, got {b.shape}")
-    return b
 
 
 class VerticalitySwitch:
@@ -93,15 +87,15 @@ class VerticalitySwitch:
         self.release = release
         self.latch = bool(latch)
 
+    def rule(self) -> Rule:
+        """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
+        release = np.nan if self.release is None else self.release
+        return Rule(laws.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
+                    self.plant.kernel)  # fmt: skip
+
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
-        v = self.plant.verticality(x)
-        b = _as_mode(balancing, v.shape[0])
-        on = v > self.threshold
-        if self.latch:
-            return b | on
-        assert self.release is not None
-        return np.where(b, v >= self.release, on)
+        return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "verticality", "threshold": self.threshold, "release": self.release,
@@ -154,19 +148,20 @@ class LevelSetSwitch:
         self.c = c
         self.release_c = release_c
 
+    def rule(self) -> Rule:
+        """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
+        release = np.inf if self.release_c is None else self.release_c
+        g = np.concatenate([[self.c, release], self.P.reshape(-1)])
+        return Rule(laws.LEVELSET, g, self.plant.kernel)
+
     def value(self, x: FloatArray) -> FloatArray:
         """:math:`e^\\top P e` for states ``x`` (n, 4), shape (n,)."""
-        e = state_error(self.plant, x)
-        return np.einsum("ni,ij,nj->n", e, self.P, e)  # type: ignore[no-any-return]
+        r = self.rule()
+        return laws.levelset_rows(r.gains, r.plant, laws.states(x))  # type: ignore[no-any-return]
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
-        V = self.value(x)
-        b = _as_mode(balancing, V.shape[0])
-        on = V < self.c
-        if self.release_c is None:
-            return b | on
-        return np.where(b, V <= self.release_c, on)
+        return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "levelset", "c": self.c, "release_c": self.release_c}
@@ -353,7 +348,7 @@ class ModeTracker:
         first = (change > 0) & (self.first_switch_step < 0)
         self.first_switch_step[first] = self.step[first]
         self.n_switches += change != 0
-        self.mode = new
+        self.mode[:] = new  # in place: compiled loops keep the same arrays
         self.step += 1
         return change
 

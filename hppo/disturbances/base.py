@@ -8,11 +8,19 @@ same seed gives the same disturbance and N copies equal N single runs.
 
 Order within one control step of the simulation:
 
-1. ``u = actuate(u_command, rngs)`` — saturation, noise, delay, response
+1. ``u = actuate(u_command, rngs, rows)`` — saturation, noise, delay, response
 2. ``w = force(t)`` — generalised external force on the plant's coordinates
 3. integrate the plant with ``params()`` (the *true* plant)
 4. ``advanced(x, rows)`` — the true states the period ended in (a delay keeps them)
 5. ``y = measure(x, rngs, rows)`` — what the controller sees; ``x`` is untouched
+
+``rows`` are the batch rows the period runs in (None: every row); rows whose
+episode has ended are not actuated, advanced or measured.
+
+The same hooks run compiled, one row at a time (:mod:`hppo.disturbances.hooks`),
+from the arrays :meth:`Disturbance.hook_fields` names: a scenario keeps its
+per-row state (levels, buffers, profiles) in arrays bound once in :meth:`bind`
+and changed in place afterwards, so that either path can run any period.
 
 A scenario's size (a noise's standard deviation, a delay, a parameter's value)
 may be one value for every row or one per row, so that one batch runs every
@@ -66,8 +74,9 @@ class Disturbance:
         """Generalised external force (n, 2) at times ``t`` (n,) [s], or None."""
         return None
 
-    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
-        """The input the plant receives, from the commanded ``u`` (n, 1)."""
+    def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """The input the plant receives, from the commanded ``u`` (k, 1) of ``rows`` (None:
+        every row); ``rngs[j]`` is the generator of the ``j``-th of them."""
         return u
 
     def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
@@ -89,6 +98,23 @@ class Disturbance:
     HOOKS: ClassVar[tuple[str, ...]] = (
         "reset_rows", "params", "force", "actuate", "advanced", "measure",
     )  # fmt: skip
+
+    def hook_fields(self) -> dict[str, Any] | None:
+        """What this scenario puts into the compiled hooks' record
+        (:class:`hppo.disturbances.hooks.Hooks`): its arrays by field name, and the ops it
+        adds under ``actuate`` / ``measure`` (lists, in its order of application), or None
+        if its hooks exist in Python only.  The identity hooks put nothing."""
+        return None if self.overridden_hooks() - {"reset_rows", "params"} else {}
+
+    def compiled_fields(self) -> dict[str, Any] | None:
+        """:meth:`hook_fields`, unless a subclass changed a per-period hook below the class
+        that defines them (its compiled form would then not be its hooks): None."""
+        cls = type(self)
+        owner = next(c for c in cls.__mro__ if "hook_fields" in vars(c))
+        period_hooks = ("force", "actuate", "advanced", "measure")
+        if any(getattr(cls, h) is not getattr(owner, h) for h in period_hooks):
+            return None
+        return self.hook_fields()
 
     def overridden_hooks(self) -> frozenset[str]:
         """The hooks this disturbance changes (the others are the identity of :class:`Disturbance`).

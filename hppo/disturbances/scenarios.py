@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hppo.disturbances import hooks
 from hppo.disturbances.base import Disturbance, Rngs
 from hppo.plants.base import Plant, PlantParams
 from hppo.types import FloatArray
@@ -150,6 +151,10 @@ class Impulse(Disturbance):
         if self._magnitude is not None:
             return self._magnitude
         return IMPULSE_MAGNITUDE.get(self._nominal().name, 5.0)
+
+    def hook_fields(self) -> dict[str, Any]:
+        imp = [self.start, self.duration, float(self.coordinate), self.magnitude]
+        return {"impulse": np.array(imp), "has_forces": True}
 
     def force(self, t: FloatArray) -> FloatArray | None:
         t = np.asarray(t, dtype=np.float64)
@@ -298,6 +303,11 @@ class SensorNoise(Disturbance):
     def measurement_std(self) -> FloatArray | None:
         return None if self.per_row else self.std.copy()
 
+    def hook_fields(self) -> dict[str, Any]:
+        if not np.any(self.std):
+            return {}
+        return {"measure": [hooks.NOISE], "noise_std": self.std.reshape(-1, 4)}
+
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         if not np.any(self.std):
             return x
@@ -432,26 +442,38 @@ class Actuator(Disturbance):
         self.saturation = float(saturation)
         self.noise_std = float(noise_std)
         self.delay_steps = int(delay_steps)
-        self._buffer = np.zeros((0, 0))
+        #: the delay line per row, a ring buffer read and written at ``_head``
+        self._buffer = np.zeros((0, 1))
+        self._head = np.zeros(0, dtype=np.int64)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
         super().bind(plant, n)
-        self._buffer = np.zeros((n, self.delay_steps))
+        self._buffer = np.zeros((n, max(self.delay_steps, 1)))
+        self._head = np.zeros(n, dtype=np.int64)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
         self._buffer[rows] = 0.0
         return x0
 
-    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+    def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
         if self.delay_steps:
-            out = self._buffer[:, :1].copy()
-            self._buffer = np.concatenate([self._buffer[:, 1:], u], axis=1)
+            idx = np.arange(self.n) if rows is None else np.asarray(rows)
+            head = self._head[idx]
+            out = self._buffer[idx, head][:, None]
+            self._buffer[idx, head] = u[:, 0]
+            self._head[idx] = (head + 1) % self.delay_steps
             u = out
         if self.noise_std:
             u = u + self.noise_std * _normal_rows(rngs, 1)
         lim = self.saturation * self._nominal().input_limit
         return np.clip(u, -lim, lim)
+
+    def hook_fields(self) -> dict[str, Any]:
+        return {"actuate": [hooks.ACTUATOR], "actuator_buffer": self._buffer,
+                "actuator_head": self._head,
+                "actuator": np.array([self.saturation, self.noise_std,
+                                      float(self.delay_steps)])}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -488,9 +510,13 @@ class TorqueNoise(Disturbance):
             self._std[rows] = _draw_levels(self.std_range, rngs)
         return x0
 
-    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+    def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
-        return u + self._std[:, None] * _normal_rows(rngs, 1)
+        std = self._std if rows is None else self._std[rows]
+        return u + std[:, None] * _normal_rows(rngs, 1)
+
+    def hook_fields(self) -> dict[str, Any]:
+        return {"actuate": [hooks.TORQUE_NOISE], "torque_std": self._std}
 
     def describe(self) -> dict[str, Any]:
         if self.std_range is not None:
@@ -516,24 +542,31 @@ class TorqueResponse(Disturbance):
         self.k_range = _level_range("torque_response.k_range", k_range, high=2.0,
                                     low_open=True)  # fmt: skip
         self._k = np.zeros(0)
-        self._last = np.zeros((0, 1))
+        self._last = np.zeros(0)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
         super().bind(plant, n)
-        self._k = _per_row(self.k, n, "torque_response.k")[:, None]
-        self._last = np.zeros((n, 1))
+        self._k = _per_row(self.k, n, "torque_response.k")
+        self._last = np.zeros(n)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
         self._last[rows] = 0.0
         if self.k_range is not None and len(rows):
-            self._k[rows, 0] = _draw_levels(self.k_range, rngs)
+            self._k[rows] = _draw_levels(self.k_range, rngs)
         return x0
 
-    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
-        u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
+    def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        u = np.asarray(u, dtype=np.float64).reshape(-1)
+        idx = slice(None) if rows is None else np.asarray(rows)
         lim = self._nominal().input_limit
-        self._last = np.clip(self._last + self._k * (u - self._last), -lim, lim)
-        return self._last.copy()
+        last = self._last[idx]
+        last = np.clip(last + self._k[idx] * (u - last), -lim, lim)
+        self._last[idx] = last
+        return last.reshape(-1, 1)
+
+    def hook_fields(self) -> dict[str, Any]:
+        return {"actuate": [hooks.TORQUE_RESPONSE], "response_k": self._k,
+                "response_last": self._last}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         if self.k_range is not None:
@@ -614,6 +647,12 @@ class MeasurementDelay(Disturbance):
         y[:, rates] = then[:, rates]
         return y
 
+    def hook_fields(self) -> dict[str, Any]:
+        rates = [] if self.channels == "all" else list(self._nominal().rate_index)
+        return {"measure": [hooks.DELAY], "delay_buffer": self._buf, "delay_at": self._at,
+                "delay_steps": self.steps, "delay_fresh": self._fresh,
+                "delay_rates": np.array(rates, dtype=np.int64)}  # fmt: skip
+
     def describe(self) -> dict[str, Any]:
         if self.delay_range is not None:
             return {"disturbance": self.name, "delay_range": list(self.delay_range),
@@ -678,10 +717,12 @@ class Pulses(Disturbance):
         return x0
 
     def force(self, t: FloatArray) -> FloatArray | None:
-        t = np.asarray(t, dtype=np.float64)[:, None, None]
-        with np.errstate(under="ignore"):
-            g = self.amp * np.exp(-((t - self.mu) ** 2) / (2.0 * self.sigma**2))
-        return g.sum(axis=2)  # type: ignore[no-any-return]
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        return hooks.pulse_forces(t, self.mu, self.sigma, self.amp)  # type: ignore[no-any-return]
+
+    def hook_fields(self) -> dict[str, Any]:
+        return {"pulse_mu": self.mu, "pulse_sigma": self.sigma, "pulse_amp": self.amp,
+                "has_forces": True}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         return {"disturbance": self.name, "per_coordinate": self.per_coordinate,
@@ -758,9 +799,9 @@ class Combined(Disturbance):
         ws = [w for w in (p.force(t) for p in self.parts) if w is not None]
         return sum(ws[1:], ws[0]) if ws else None
 
-    def actuate(self, u: FloatArray, rngs: Rngs) -> FloatArray:
+    def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         for p in self.parts:
-            u = p.actuate(u, rngs)
+            u = p.actuate(u, rngs, rows)
         return u
 
     def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:

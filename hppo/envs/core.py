@@ -7,7 +7,6 @@ so the two cannot drift apart.
 
 from __future__ import annotations
 
-import ctypes
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,12 +14,16 @@ import numpy as np
 from gymnasium import spaces
 
 from hppo.disturbances.base import Disturbance
+from hppo.disturbances.hooks import hooks_of
 from hppo.disturbances.scenarios import default_sensor_std
-from hppo.envs import stepping
+from hppo.envs import chain, stepping
+from hppo.envs.chain import Control
 from hppo.envs.tasks import Task
 from hppo.estimation import Estimator
+from hppo.estimation.filtering import TRUE_STATE, Filter
 from hppo.plants import kernels
 from hppo.plants.base import Plant
+from hppo.rng import draws_of
 from hppo.types import FloatArray
 
 #: observations are clipped to +-OBS_BOUND (cos/sin never get there; rates only if diverging)
@@ -30,6 +33,15 @@ DISCRETE_INPUTS: dict[str, tuple[float, ...]] = {
     "cartpole": (-1.0, 1.0),  # push left, push right
     "acrobot": (-1.0, 0.0, 1.0),  # -, 0, +
 }
+
+
+#: what a batch without a sensor model reads: the true state
+TRUE_STATE_FILTER = Filter(kind=TRUE_STATE, x_hat=np.zeros((0, 4)), gain=np.zeros((4, 0)),
+                           channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
+                           params=np.zeros((1, 1)),
+                           integration=(0, False, 1.0, 1, True, False, 0.0, 0.0))  # fmt: skip
+#: no trajectory recorded by :meth:`EpisodeBatch.run_block`
+_NO_RECORD = (np.zeros((0, 1, 4)), np.zeros((0, 1)), np.zeros((0, 1)))
 
 
 def make_spaces(plant: Plant[Any], action: str) -> tuple[spaces.Box, spaces.Space[Any]]:
@@ -62,9 +74,15 @@ class EpisodeBatch:
         estimator: observations are of the measurements.
 
     The chain is plant -> sensor (``disturbance.measure``) -> estimator ->
-    observation.  With an estimator every row is measured once per control
-    period, in :meth:`step` (and at its episode start); without, once per
-    :meth:`observe`.
+    observation.  Every row is measured once per control period, in
+    :meth:`step` (and at its episode start), when the disturbance measures
+    anything or there is an estimator; :meth:`observe` only reads.
+
+    Two paths run a period, with the same numbers: :meth:`step` (numpy, the
+    hooks and the estimator in Python; any disturbance, estimator and
+    controller) and :meth:`run_block` (:mod:`hppo.envs.chain`: whole blocks of
+    periods in one compiled call, for the toolkit's own disturbances,
+    estimators and controllers; :attr:`compiled` says whether it applies).
 
     Row ``i`` draws everything random (its start states, its disturbance)
     from ``rngs[i]``; ``rngs`` is replaced as a whole, never item by item.
@@ -83,11 +101,18 @@ class EpisodeBatch:
         self.n = n
         disturbance.bind(plant, n)
         self.estimator = None if estimator is None or estimator.passthrough else estimator
-        if self.estimator is not None:
+        hooks = disturbance.overridden_hooks()
+        #: what observations read: the estimator, the last measurement (a ``none`` estimator)
+        #: when the disturbance measures anything, or (None) the true state
+        self._store = self.estimator
+        if self._store is None and "measure" in hooks:
+            self._store = Estimator()
+        if self._store is not None:
             std = disturbance.measurement_std()
-            self.estimator.bind(plant, n, default_sensor_std(plant) if std is None else std)
+            self._store.bind(plant, n, default_sensor_std(plant) if std is None else std)
         self.discrete = task.spec.action == "discrete"
-        self._table = np.asarray(DISCRETE_INPUTS[plant.name]) * plant.input_limit
+        self._fractions = np.asarray(DISCRETE_INPUTS[plant.name], dtype=np.float64)
+        self._table = self._fractions * plant.input_limit
         x = np.tile(task.start_state, (n, 1))
         vert = plant.verticality(x)
         #: every row's episode so far; the compiled loops update these arrays in place
@@ -95,12 +120,19 @@ class EpisodeBatch:
             x=x, t=np.zeros(n), steps=np.zeros(n, dtype=np.int64), u=np.zeros(n),
             hold_ok=np.ones(n, dtype=bool), verticality=vert, max_verticality=vert.copy(),
         )  # fmt: skip
-        hooks = disturbance.overridden_hooks()
         self._passive = not (self.RESTART_HOOKS & hooks) and self.estimator is None
         self._advanced = "advanced" in hooks
         # the plant's step arguments, if no disturbance changes the parameters
         self._fixed_args = None if "params" in hooks else plant.step_args(n).plain()
+        self._compiled_parts()
         self.rngs = [np.random.default_rng() for _ in range(n)]
+
+    def _compiled_parts(self) -> None:
+        """The disturbance's and estimator's compiled records (None: Python only)."""
+        h = hooks_of(self.disturbance)
+        self._hooks = None if h is None else tuple(h)
+        f = TRUE_STATE_FILTER if self._store is None else self._store.filter()
+        self._filter = None if f is None else tuple(f)
 
     # the episode state by name (the arrays of :attr:`state`, changed in place, never rebound)
     x = property(lambda self: self.state.x, doc="true states (n, 4)")
@@ -122,22 +154,27 @@ class EpisodeBatch:
         if len(rngs) != self.n:
             raise ValueError(f"need one generator per row ({self.n}), got {len(rngs)}")
         self._rngs = rngs
-        # the rows' bit generators for the compiled restart (one kind, so one next_double)
-        iface = [r.bit_generator.ctypes for r in rngs]
-        draws = {ctypes.cast(c.next_double, ctypes.c_void_p).value for c in iface}
-        self._draw = draws.pop() if len(draws) == 1 else None
-        self._states = np.array([c.state_address for c in iface], dtype=np.int64)
+        # the rows' bit generators for compiled draws (one kind, so one pair of functions)
+        self._draws = draws_of(rngs)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        # copies and unpickled batches have new generators: point the compiled draws at those
+        # copies and unpickled batches have new generators and arrays: point the compiled
+        # draws and records at those
         self.__dict__.update(state)
+        self._compiled_parts()
         self.rngs = self._rngs
 
     @property
     def can_restart(self) -> bool:
         """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use
         and no estimator."""
-        return self._passive and self._draw is not None
+        return self._passive and self._draws is not None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`run_block` applies: the disturbance and the estimator have compiled
+        forms and the rows' generators are of one kind."""
+        return self._hooks is not None and self._filter is not None and self._draws is not None
 
     # -- inputs ------------------------------------------------------------------------
     def inputs(self, actions: Any) -> FloatArray:
@@ -151,6 +188,19 @@ class EpisodeBatch:
             return u  # type: ignore[no-any-return]
         a = a.astype(np.float64).reshape(self.n)
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0) * self.plant.input_limit  # type: ignore[no-any-return]
+
+    def normalized(self, actions: Any) -> FloatArray:
+        """The actions as normalised inputs (n,): what :meth:`inputs` scales by the limit
+        (discrete: the fractions of the limit; continuous: finite, within [-1, 1])."""
+        a = np.asarray(actions)
+        if self.discrete:
+            idx = a.reshape(self.n).astype(np.int64, copy=False)
+            u, ok = stepping.discrete_inputs(idx, self._fractions)
+            if not ok:
+                raise ValueError(f"discrete actions must be in 0..{len(self._table) - 1}, got {a}")
+            return u  # type: ignore[no-any-return]
+        a = a.astype(np.float64).reshape(self.n)
+        return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0)  # type: ignore[no-any-return]
 
     # -- episodes ----------------------------------------------------------------------
     def reset_rows(self, rows: np.ndarray, states: FloatArray | None = None) -> None:
@@ -167,23 +217,23 @@ class EpisodeBatch:
                 raise ValueError(f"start state must be finite, got {x0}")
         x0 = np.ascontiguousarray(self.disturbance.reset_rows(rows, x0, rngs), dtype=np.float64)
         stepping.start_rows(self.plant.kernel, rows, x0, tuple(self.state))
-        if self.estimator is not None:
-            self.estimator.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs, rows))
+        if self._store is not None:
+            self._store.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs, rows))
+
+    def estimate(self, rows: np.ndarray | None = None) -> FloatArray:
+        """What the controllers are told of the state (n, 4) (or of ``rows``): the estimator's
+        estimate, the last measurement, or the true state when nothing is measured."""
+        if self._store is not None:
+            return self._store.estimate(rows)
+        return self.x.copy() if rows is None else self.x[rows]
 
     def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """Observations float32 of the *measured* (or estimated) states, of all rows or ``rows``.
+        """Observations float32 of the estimated (or measured) states, of all rows or ``rows``.
 
-        Measuring draws sensor noise from each measured row's generator, so
-        rows are measured exactly once per step (as a single env would).
-        With an estimator, the observations are of its estimates.
+        Reading only: the rows were measured in their last period (:meth:`step`,
+        :meth:`run_block`) or at their episode start.
         """
-        if self.estimator is not None:
-            y = self.estimator.estimate(rows)
-        elif rows is None:
-            y = self.disturbance.measure(self.x, self.rngs)
-        else:
-            y = self.disturbance.measure(self.x[rows], [self.rngs[i] for i in rows], rows)
-        y = np.ascontiguousarray(y, dtype=np.float64)
+        y = np.ascontiguousarray(self.estimate(rows), dtype=np.float64)
         return kernels.observe(self.plant.kernel, y, OBS_BOUND)  # type: ignore[no-any-return]
 
     def step(
@@ -196,22 +246,63 @@ class EpisodeBatch:
         Rows not ``active`` keep their state and time and report reward 0 and
         no episode end (for action repeat, where some rows end inside a block).
         """
-        u_cmd = self.inputs(actions).reshape(self.n, 1)
-        u = self.disturbance.actuate(u_cmd, self.rngs)  # clipped to the input limit below
+        u_cmd = self.inputs(actions)
+        if active is None:  # the input is clipped to the limit in the compiled step
+            u = self.disturbance.actuate(u_cmd.reshape(self.n, 1), self.rngs)
+        else:
+            idx = np.flatnonzero(active)
+            u = u_cmd.copy()
+            u[idx] = np.reshape(self.disturbance.actuate(
+                u_cmd[idx].reshape(-1, 1), [self.rngs[i] for i in idx], idx), -1)  # fmt: skip
         u = np.ascontiguousarray(u, dtype=np.float64).reshape(self.n)
         args = self._step_args(self.disturbance.force(self.t))
         rows = stepping.ALL if active is None else active
         out = stepping.advance_rows(args, tuple(self.task.constants), tuple(self.state), u, rows)
-        if not (self._advanced or self.estimator is not None):
+        if not (self._advanced or self._store is not None):
             return out  # type: ignore[no-any-return]
         idx = np.arange(self.n) if active is None else np.flatnonzero(active)
         if self._advanced:  # every row: the whole state, no copy
             self.disturbance.advanced(self.x if active is None else self.x[idx],
                                       None if active is None else idx)  # fmt: skip
-        if self.estimator is not None:
+        if self._store is not None:
             y = self.disturbance.measure(self.x[idx], [self.rngs[i] for i in idx], idx)
-            self.estimator.update(idx, y, u_cmd.reshape(self.n)[idx])
+            self._store.update(idx, y, u_cmd[idx])
         return out  # type: ignore[no-any-return]
+
+    def sim(self) -> tuple[Any, ...]:
+        """The batch as :mod:`hppo.envs.chain` reads it (a :class:`~hppo.envs.chain.Sim`,
+        plain); requires :attr:`compiled`."""
+        assert self._hooks is not None and self._filter is not None and self._draws is not None
+        return (self._step_args(None), tuple(self.task.constants), tuple(self.state),
+                self._hooks, self._filter, tuple(self._draws), OBS_BOUND)  # fmt: skip
+
+    def run_block(
+        self, control: Control, held: FloatArray, periods: int, *, live: np.ndarray | None = None,
+        acc: FloatArray | None = None, trajectory: Any = None,
+    ) -> chain.Block:  # fmt: skip
+        """Up to ``periods`` control periods of the ``live`` rows (default: every row) in one
+        compiled call (:func:`hppo.envs.chain.run_block`); rows stop where their episode
+        ends and are not reset.  ``held`` (n,): the normalised input of a held primary law
+        (PPO's action), finite and within [-1, 1]; ``acc`` (n,): the rewards are added to
+        it in place (default: a new zero array); ``trajectory``: a
+        :class:`~hppo.envs.rollout.Trajectory` to record into.
+        """
+        n = self.n
+        live = np.ones(n, dtype=np.bool_) if live is None else np.asarray(live, dtype=np.bool_)
+        acc = np.zeros(n) if acc is None else acc
+        rec = _NO_RECORD if trajectory is None else (trajectory.x, trajectory.u, trajectory.mode)
+        held = np.ascontiguousarray(held, dtype=np.float64).reshape(n)
+        te, tr, why, ok, bonus = chain.run_block(self.sim(), tuple(control), held, int(periods),
+                                                 live, acc, *rec)  # fmt: skip
+        return chain.Block(terminated=te, truncated=tr, reason=why, success=ok, reward=acc,
+                           final_bonus=bonus)  # fmt: skip
+
+    def start_control(self, control: Control, rows: np.ndarray) -> None:
+        """Rows ``rows`` (just reset) start their episodes under ``control``: modes reset and
+        the first decision from their first estimate (:func:`hppo.envs.chain.start_rows`)."""
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        if rows.size:
+            chain.start_rows(self.sim(), tuple(control), rows)
 
     def step_restart(
         self, actions: Any, repeat: int = 1
@@ -230,12 +321,12 @@ class EpisodeBatch:
                 "step_restart needs a disturbance without reset/input/force/measurement hooks "
                 "and one kind of bit generator; use step()"
             )
-        draw = self._draw
-        assert draw is not None  # can_restart checked it
+        draws = self._draws
+        assert draws is not None  # can_restart checked it
         u = self.inputs(actions)
         return stepping.advance_restart(  # type: ignore[no-any-return]
             self._step_args(None), tuple(self.task.constants), tuple(self.state), u, repeat,
-            draw, self._states, OBS_BOUND,
+            draws.next_double, draws.states, OBS_BOUND,
         )  # fmt: skip
 
     def _step_args(self, w: FloatArray | None) -> tuple[Any, ...]:

@@ -18,9 +18,8 @@ fields of :class:`EpisodeEnd` (:data:`ENDED`).
 
 Start states are drawn as :meth:`hppo.envs.tasks.Task.initial_states` draws
 them, ``rng.uniform(-spread, spread, size=4)``, through the generators' own
-bit generators (NumPy's ``BitGenerator.ctypes`` interface: ``next_double``
-called on each row's ``state_address``), so the numbers, and the generator
-states after, are exactly those of the numpy call.
+bit generators (:mod:`hppo.rng`), so the numbers, and the generator states
+after, are exactly those of the numpy call.
 """
 
 from __future__ import annotations
@@ -28,9 +27,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.envs.tasks import (
@@ -46,6 +43,7 @@ from hppo.envs.tasks import (
 )
 from hppo.plants import kernels
 from hppo.plants.kernels import Integration
+from hppo.rng import next_double
 from hppo.types import FloatArray
 
 
@@ -114,25 +112,6 @@ class _Period(NamedTuple):
     verticality: float
 
 
-@intrinsic
-def next_double(typingctx: Any, fn: Any, state: Any) -> Any:  # pragma: no cover - compiled
-    """``fn(state)`` for a C ``double (*fn)(void *)`` at address ``fn`` (int64 addresses).
-
-    NumPy's ``BitGenerator.ctypes.next_double`` on ``state_address``: the
-    generator's next double in [0, 1), advancing its state.  A raw call on
-    integer addresses, so numba unboxes no ctypes function pointer.
-    """
-    sig = types.float64(types.int64, types.int64)
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        void_p = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.DoubleType(), [void_p])
-        f = builder.inttoptr(args[0], fnty.as_pointer())
-        return builder.call(f, [builder.inttoptr(args[1], void_p)])
-
-    return sig, codegen
-
-
 @njit(cache=True, inline="always")
 def _arrays(
     s: EpisodeState,
@@ -146,17 +125,18 @@ def _arrays(
 
 
 @njit(cache=True, inline="always")
-def _period(
-    m: Integration, P: FloatArray, W: FloatArray, c: TaskConstants, i: int, s0: float,
-    s1: float, s2: float, s3: float, ui: float, step: int, hold_ok: bool,
+def period(
+    m: Integration, P: FloatArray, c: TaskConstants, i: int, s0: float, s1: float, s2: float,
+    s3: float, ui: float, step: int, hold_ok: bool, w0: float, w1: float,
 ) -> _Period:  # fmt: skip
-    """One control period of row ``i`` from state ``s0..s3`` with input ``ui``.
+    """One control period of row ``i`` from state ``s0..s3`` with input ``ui`` and the
+    generalised forces ``(w0, w1)`` held over it.
 
     A step to a state with a channel not within +-``DIVERGENCE_BOUND`` (NaN
     fails the comparison too) keeps the state and ends the episode
     ``diverged`` with reward 0.
     """
-    n0, n1, n2, n3 = kernels.advance(m, P, W, i, s0, s1, s2, s3, ui)
+    n0, n1, n2, n3 = kernels.advance_forced(m, P, i, s0, s1, s2, s3, ui, w0, w1)
     b = DIVERGENCE_BOUND
     bounded = abs(n0) <= b and abs(n1) <= b and abs(n2) <= b and abs(n3) <= b
     if bounded:
@@ -211,7 +191,10 @@ def advance_rows(
         if not (everyone or active[i]):
             continue
         ui = kernels.clamp(u[i], c.input_limit)
-        p = _period(m, P, W, c, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, steps[i], hold_ok[i])
+        w0 = W[i, 0] if m.has_forces else 0.0
+        w1 = W[i, 1] if m.has_forces else 0.0
+        p = period(m, P, c, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ui, steps[i], hold_ok[i],
+                   w0, w1)  # fmt: skip
         x[i, 0], x[i, 1], x[i, 2], x[i, 3] = p.s0, p.s1, p.s2, p.s3
         steps[i], t[i], u_now[i], hold_ok[i] = p.step, p.step * m.dt, ui, p.hold_ok
         vert[i] = p.verticality
@@ -240,7 +223,7 @@ def advance_restart(
     (k, d) float32, and their episode ends (k, len(ENDED)), columns
     :data:`ENDED`.
     """
-    (P, W, m), c, s = kernels.parts(step_args), TaskConstants(*task), EpisodeState(*state)
+    (P, _, m), c, s = kernels.parts(step_args), TaskConstants(*task), EpisodeState(*state)
     x, t, steps, u_now, hold_ok, vert, max_vert = _arrays(s)
     n = x.shape[0]
     last = np.empty((n, len(ENDED)))
@@ -252,7 +235,7 @@ def advance_restart(
         step, ok_so_far, mv = steps[i], hold_ok[i], max_vert[i]
         total, te, tr, why, ok, v = 0.0, False, False, RUNNING, False, vert[i]
         for _ in range(repeat):
-            p = _period(m, P, W, c, i, s0, s1, s2, s3, ui, step, ok_so_far)
+            p = period(m, P, c, i, s0, s1, s2, s3, ui, step, ok_so_far, 0.0, 0.0)
             s0, s1, s2, s3, step, ok_so_far = p.s0, p.s1, p.s2, p.s3, p.step, p.hold_ok
             te, tr, why, ok, v = p.terminated, p.truncated, p.reason, p.success, p.verticality
             total += p.reward

@@ -10,7 +10,9 @@ import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from hppo.controllers.laws import held_law
 from hppo.disturbances import Disturbance
+from hppo.envs.chain import Control, control_of
 from hppo.envs.core import EpisodeBatch, make_spaces
 from hppo.envs.env import build_parts
 from hppo.envs.stepping import END_STATE, EpisodeEnd
@@ -47,11 +49,15 @@ class BatchedVecEnv(VecEnv):
     ``estimator``: observations are of its estimates (plant -> sensor ->
     estimator -> PPO; :class:`~hppo.envs.core.EpisodeBatch`).
 
-    Without a disturbance (or one that only changes the plant's
-    parameters) and without an estimator, a step is one compiled call,
-    :meth:`~hppo.envs.core.EpisodeBatch.step_restart`; otherwise, and in
-    subclasses that change a control period (``_inner_step``), the periods
-    run one by one with the disturbance's hooks between them.
+    A step is one compiled call: without a disturbance (or one that only
+    changes the plant's parameters) and without an estimator,
+    :meth:`~hppo.envs.core.EpisodeBatch.step_restart` (the resets inside);
+    otherwise the ``action_repeat`` periods with every hook, the sensor and
+    the estimator, :meth:`~hppo.envs.core.EpisodeBatch.run_block`, then the
+    resets.  A disturbance or estimator without a compiled form, or a
+    subclass that changes a control period (``_inner_step``) without a
+    compiled control (:attr:`control`), runs the periods one by one through
+    Python, the hooks between them.
     """
 
     def __init__(
@@ -88,6 +94,11 @@ class BatchedVecEnv(VecEnv):
         self._rngs_seeded = False
         # one compiled call per step, unless a subclass changes what a period does
         self._compiled_step = type(self)._inner_step is BatchedVecEnv._inner_step
+        #: what acts in each row in the compiled block (PPO's action, held); a subclass that
+        #: changes a period sets its own, or None to run through Python
+        self.control: Control | None = None
+        if self._compiled_step and self.batch.compiled:
+            self.control = control_of(held_law(), num_envs)
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -120,6 +131,12 @@ class BatchedVecEnv(VecEnv):
         actions, self._actions = self._actions, None
         if self._compiled_step and self.batch.can_restart:
             return self._step_restart(actions)
+        if self.control is not None and self.batch.compiled:
+            out = self.batch.run_block(self.control, self.batch.normalized(actions),
+                                       self.action_repeat)  # fmt: skip
+            self.final_bonus = out.final_bonus
+            return self._finish(out.reward, out.terminated, out.truncated, out.reason,
+                                out.success)  # fmt: skip
         if self.action_repeat == 1:
             reward, terminated, truncated, reason, success = self._inner_step(actions, None, True)
         else:
@@ -140,6 +157,11 @@ class BatchedVecEnv(VecEnv):
                 active &= ~ended
                 if not active.any():
                     break
+        return self._finish(reward, terminated, truncated, reason, success)
+
+    def _finish(self, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+                reason: np.ndarray, success: np.ndarray) -> VecEnvStepReturn:  # fmt: skip
+        """The step's infos, the episode ends and the resets, after its periods have run."""
         done = terminated | truncated
         infos = self._running_infos()
         obs = self.batch.observe()

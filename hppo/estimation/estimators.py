@@ -36,8 +36,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hppo.controllers.linear import c2d, kalman_design
+from hppo.estimation import filtering
+from hppo.estimation.filtering import Filter
 from hppo.plants import kernels
-from hppo.plants.base import Plant, wrap_angle
+from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import require
 
@@ -82,8 +84,21 @@ class Estimator:
         """The estimates (n, 4), or those of ``rows``."""
         return self.x_hat.copy() if rows is None else self.x_hat[rows]
 
+    def filter(self) -> Filter | None:
+        """The estimator as the compiled control period reads it
+        (:class:`hppo.estimation.filtering.Filter`), or None (Python only)."""
+        if type(self).update is not Estimator.update:
+            return None
+        return Filter(kind=filtering.MEASUREMENT, x_hat=self.x_hat, gain=np.zeros((4, 0)),
+                      channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
+                      params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
+
     def describe(self) -> dict[str, Any]:
         return {"estimator": self.name}
+
+
+_NO_STEP = kernels.Integration(kind=0, has_forces=False, dt=1.0, substeps=1, euler=True,
+                               clip_rates=False, rate_limit_1=0.0, rate_limit_2=0.0)  # fmt: skip
 
 
 class KalmanFilter(Estimator):
@@ -150,7 +165,8 @@ class KalmanFilter(Estimator):
     def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
         super().bind(plant, n, sensor_std)
         self.design(plant, sensor_std)
-        self._args = plant.step_args(n).plain()  # the predictor's step over every row, kept
+        # the predictor's step: the model's parameters, no external forces
+        self._args = plant.step_args(1).plain()
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
         x = np.zeros((len(np.atleast_1d(rows)), 4))
@@ -158,23 +174,24 @@ class KalmanFilter(Estimator):
         self.x_hat[rows] = x
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
-        plant = self.plant
-        assert plant is not None, "bind() first"
-        with np.errstate(all="ignore"):
-            x = np.ascontiguousarray(self.x_hat[rows])
-            u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(len(x)))
-            prior = kernels.step(x, u, self._args if len(x) == self.n else
-                                 plant.step_args(len(x)).plain())  # fmt: skip
-            nu = np.asarray(y)[:, self.channels] - prior[:, self.channels]
-            nu[:, self._angles] = wrap_angle(nu[:, self._angles])
-            post = prior + nu @ self.M.T
-        post[:, list(plant.angle_index)] = wrap_angle(post[:, list(plant.angle_index)])
-        # a diverged row restarts from its measurement rather than poisoning the controller
-        bad = ~np.all(np.isfinite(post), axis=1)
-        if bad.any():
-            post[bad] = 0.0
-            post[np.ix_(bad, self.channels)] = np.asarray(y)[np.ix_(bad, self.channels)]
-        self.x_hat[rows] = post
+        """Predict and correct ``rows`` (compiled: :func:`hppo.estimation.filtering.kalman_rows`;
+        a diverged row restarts from its measurement rather than poisoning the controller)."""
+        f = self.filter()
+        assert f is not None and self.plant is not None, "bind() first"
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.int64))
+        y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(len(rows), 4))
+        u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(len(rows)))
+        filtering.kalman_rows(tuple(f), rows, y, u)
+
+    def filter(self) -> Filter | None:
+        if type(self).update is not KalmanFilter.update:
+            return None
+        args = self._args
+        return Filter(kind=filtering.KALMAN, x_hat=self.x_hat,
+                      gain=np.ascontiguousarray(self.M, dtype=np.float64),
+                      channels=np.ascontiguousarray(self.channels, dtype=np.int64),
+                      angles=np.ascontiguousarray(self._angles, dtype=np.bool_),
+                      params=args[0], integration=args[2])  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         return {"estimator": self.name, "measured": self.measured,

@@ -49,7 +49,6 @@ from hppo.disturbances import (
     TorqueResponse,
     TrueParams,
 )
-from hppo.envs.core import EpisodeBatch
 from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.estimation import Estimator
@@ -245,22 +244,6 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
     return runs, disturbance
 
 
-class _Final:
-    """Recorder keeping each row's last true state, and a callback per control period."""
-
-    def __init__(self, n: int, tick: Callable[[], object] | None) -> None:
-        self.x = np.full((n, 4), np.nan)
-        self.tick = tick
-
-    def state(self, k: int, batch: EpisodeBatch, live: np.ndarray) -> None:
-        self.x[live] = batch.x[live]
-
-    def action(self, k: int, batch: EpisodeBatch, mode: np.ndarray | None,
-               live: np.ndarray) -> None:  # fmt: skip
-        if self.tick is not None:
-            self.tick()
-
-
 def final_errors(plant: Plant[Any], x: FloatArray) -> FloatArray:
     """``|x - upright|`` per channel, angles wrapped (:func:`state_error`), shape (n, 4)."""
     return np.abs(state_error(plant, x))  # type: ignore[no-any-return]
@@ -304,9 +287,8 @@ def run_protocol(
         if batch.estimator is not None:
             designed[category] = batch.estimator.describe()
         seed_rows(batch, seed, np.asarray(protocol.start, dtype=np.float64))
-        final = _Final(len(runs), None if progress is None else lambda: progress(1))
-        ends = run_episodes(batch, controller, batch.task.max_steps, recorder=final)
-        err = final_errors(plant, final.x)
+        ends = run_episodes(batch, controller, batch.task.max_steps, progress=progress)
+        err = final_errors(plant, batch.x)  # each run's last state: ended rows stop
         ok = np.all(err < np.asarray(protocol.tolerance), axis=1) & np.all(np.isfinite(err), 1)
         ok &= ends.reason != END_REASONS.index("diverged")
         runs.insert(0, "category", category)

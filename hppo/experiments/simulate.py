@@ -16,8 +16,7 @@ from typing import Any
 import numpy as np
 
 from hppo.disturbances import Combined, Disturbance, Impulse
-from hppo.envs.core import EpisodeBatch
-from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
+from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants.base import Plant
@@ -97,42 +96,23 @@ def find_impulse(disturbance: Disturbance) -> tuple[float, float] | None:
     return None
 
 
+def derived(plant: Plant[Any], traj: Trajectory) -> tuple[FloatArray, FloatArray,
+                                                           FloatArray | None]:  # fmt: skip
+    """The angle errors (n, K, n_angles), verticality (n, K) and, for a cart-pole, the cart's
+    position (n, K; a view of the trajectory) of a trajectory's true states."""
+    n, K, _ = traj.x.shape
+    x = traj.x.reshape(-1, plant.n_state)
+    err = plant.angle_errors(x).reshape(n, K, -1)
+    vert = plant.verticality(x).reshape(n, K)
+    return err, vert, traj.x[:, :, 0] if plant.name == "cartpole" else None
+
+
 def recorded_values(plant: Plant[Any]) -> tuple[int, int]:
-    """float64 values :func:`simulate` keeps per sample: of every episode (its angle errors,
-    verticality, input, mode and, for a cart-pole, the cart's position) and of each of the
-    first ``record`` episodes (its full state).  What :mod:`hppo.experiments.resources`
-    counts before a run."""
-    return len(plant.angle_index) + 3 + (plant.name == "cartpole"), plant.n_state
-
-
-class _Record:
-    """A :class:`~hppo.envs.rollout.Recorder` keeping errors, verticality, inputs and modes
-    (:func:`recorded_values` per sample)."""
-
-    def __init__(self, plant: Plant[Any], n: int, K: int, record: int) -> None:
-        self.plant = plant
-        self.rec = min(record, n)
-        self.err = np.full((n, K, len(plant.angle_index)), np.nan)
-        self.vert = np.full((n, K), np.nan)
-        self.u = np.full((n, K), np.nan)
-        self.mode = np.full((n, K), np.nan)
-        self.states = np.full((self.rec, K, plant.n_state), np.nan)
-        self.cart_x = np.full((n, K), np.nan) if plant.name == "cartpole" else None
-
-    def state(self, k: int, batch: EpisodeBatch, live: np.ndarray) -> None:
-        x = batch.x
-        self.err[live, k] = self.plant.angle_errors(x[live])
-        self.vert[live, k] = self.plant.verticality(x[live])
-        if self.cart_x is not None:
-            self.cart_x[live, k] = x[live, 0]
-        r = live[: self.rec]
-        self.states[: self.rec][r, k] = x[: self.rec][r]
-
-    def action(self, k: int, batch: EpisodeBatch, mode: np.ndarray | None,
-               live: np.ndarray) -> None:  # fmt: skip
-        if mode is not None:
-            self.mode[live, k] = mode[live]
-        self.u[live, k] = batch.u[live]
+    """float64 values :func:`simulate` holds per sample at most: of every episode (its
+    trajectory's state, input and mode, and the angle errors and verticality
+    :func:`derived` from it) and of each of the first ``record`` episodes (its full state,
+    a copy).  What :mod:`hppo.experiments.resources` counts before a run."""
+    return plant.n_state + 2 + len(plant.angle_index) + 1, plant.n_state
 
 
 def simulate(
@@ -180,21 +160,22 @@ def simulate(
     batch = evaluation_batch(plant, task_spec, disturbance, episodes, estimator)
     seed_rows(batch, seed, start_states)
     task = batch.task
-    rec = _Record(plant, episodes, task.max_steps + 1, record)
-    ends = run_episodes(batch, controller, task.max_steps, recorder=rec)
+    traj = Trajectory.empty(episodes, task.max_steps)
+    ends = run_episodes(batch, controller, task.max_steps, trajectory=traj)
+    err, vert, cart_x = derived(plant, traj)
     return EvalResult(
         dt=plant.dt,
-        angle_errors=rec.err,
-        verticality=rec.vert,
-        u=rec.u,
-        cart_x=rec.cart_x,
-        mode=rec.mode,
+        angle_errors=err,
+        verticality=vert,
+        u=traj.u,
+        cart_x=cart_x,
+        mode=traj.mode,
         steps=ends.steps,
         end_reason=ends.end_reasons,
         success=ends.success,
         switched=hasattr(controller, "n_switches"),
         impulse=find_impulse(disturbance),
-        states=rec.states,
+        states=traj.x[: min(record, episodes)].copy(),
         seeds=seed + np.arange(episodes, dtype=np.int64),
         state_names=tuple(plant.state_names),
         angle_names=tuple(plant.state_names[i] for i in plant.angle_index),

@@ -311,13 +311,3 @@ class Acrobot(Plant[AcrobotParams]):
     def verticality(self, x: FloatArray) -> FloatArray:
         """Paper eq. 14 with the sign fixed: ``(-cos th1 - cos(th1 + th2)) / 2``."""
         return self._errors_and_verticality(x)[1]
-
-    def observe(self, x: FloatArray) -> FloatArray:
-        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
-        return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
-
-    def state_from_obs(self, obs: FloatArray) -> FloatArray:
-        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        return np.stack(
-            [np.arctan2(o[:, 1], o[:, 0]), np.arctan2(o[:, 3], o[:, 2]), o[:, 4], o[:, 5]], axis=-1
-        )

@@ -235,13 +235,17 @@ class Plant(ABC, Generic[P]):
     def verticality(self, x: FloatArray) -> FloatArray:
         """1 at upright, -1 hanging, shape (n,)."""
 
-    @abstractmethod
     def observe(self, x: FloatArray) -> FloatArray:
-        """Observation vector (angles as cos/sin) for states ``x``."""
+        """Observation vectors (angles as cos/sin) for states ``x``, float32
+        (:func:`hppo.plants.kernels.observe`)."""
+        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
-    @abstractmethod
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
-        """Invert :meth:`observe` (angles through ``arctan2``)."""
+        """Invert :meth:`observe` (angles through ``atan2``; :func:`hppo.plants.kernels.from_obs`,
+        the function compiled controllers use)."""
+        o = np.ascontiguousarray(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
+        return kernels.from_obs(self.kernel, o)  # type: ignore[no-any-return]
 
     # -- shared ---------------------------------------------------------------------------
     def fastest_mode(self) -> tuple[float, str]:

@@ -181,14 +181,6 @@ class CartPole(Plant[CartPoleParams]):
     def verticality(self, x: FloatArray) -> FloatArray:
         return self._errors_and_verticality(x)[1]
 
-    def observe(self, x: FloatArray) -> FloatArray:
-        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
-        return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
-
-    def state_from_obs(self, obs: FloatArray) -> FloatArray:
-        o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        return np.stack([o[:, 0], o[:, 1], np.arctan2(o[:, 3], o[:, 2]), o[:, 4]], axis=-1)
-
     def describe(self) -> dict[str, Any]:
         d = super().describe()
         d["track_limit"] = self.track_limit

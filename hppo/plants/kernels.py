@@ -253,9 +253,19 @@ def advance(
     Row ``i``'s parameters ``P`` (or the only row) and forces ``W`` (if
     ``m.has_forces``), as :func:`parts` gives them; see :func:`step`.
     """
-    r = i if P.shape[0] > 1 else 0
     w0 = W[i, 0] if m.has_forces else 0.0
     w1 = W[i, 1] if m.has_forces else 0.0
+    return advance_forced(m, P, i, s0, s1, s2, s3, ui, w0, w1)
+
+
+@njit(cache=True, inline="always")
+def advance_forced(
+    m: Integration, P: FloatArray, i: int, s0: float, s1: float, s2: float, s3: float,
+    ui: float, w0: float, w1: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """:func:`advance` with the row's generalised forces ``(w0, w1)`` given (held over the
+    period); ``m.has_forces`` is not read."""
+    r = i if P.shape[0] > 1 else 0
     h = m.dt / m.substeps
     for _ in range(m.substeps):
         s0, s1, s2, s3 = _substep(m, P, r, s0, s1, s2, s3, ui, w0, w1, h)
@@ -286,6 +296,44 @@ def step(x: FloatArray, u: FloatArray, args: tuple[Any, ...]) -> FloatArray:  # 
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = advance(
             m, P, W, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i]
         )
+    return out
+
+
+@njit(cache=True, inline="always")
+def seen(
+    kind: int, s0: float, s1: float, s2: float, s3: float, bound: float
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """The state a controller reads from the observation of ``(s0, s1, s2, s3)``.
+
+    :func:`observe` (float32, every entry clipped to +-``bound``), then
+    :func:`from_obs` of it: angles through ``atan2`` of their float32 cosine and
+    sine, the other channels rounded to float32.  What ``controller.predict(obs)``
+    sees of a state, in one step.
+    """
+    f32 = np.float32
+    if kind == CARTPOLE:
+        c, s = np.float64(f32(math.cos(s2))), np.float64(f32(math.sin(s2)))
+        return (np.float64(f32(clamp(s0, bound))), np.float64(f32(clamp(s1, bound))),
+                math.atan2(s, c), np.float64(f32(clamp(s3, bound))))  # fmt: skip
+    c1, n1 = np.float64(f32(math.cos(s0))), np.float64(f32(math.sin(s0)))
+    c2, n2 = np.float64(f32(math.cos(s1))), np.float64(f32(math.sin(s1)))
+    return (math.atan2(n1, c1), math.atan2(n2, c2), np.float64(f32(clamp(s2, bound))),
+            np.float64(f32(clamp(s3, bound))))  # fmt: skip
+
+
+@njit(cache=True)
+def from_obs(kind: int, obs: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """States (n, 4) from observations (float64 of them): the inverse of :func:`observe`,
+    angles through ``atan2``."""
+    n = obs.shape[0]
+    out = np.empty((n, 4))
+    for i in range(n):
+        o = obs[i]
+        if kind == CARTPOLE:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = o[0], o[1], math.atan2(o[3], o[2]), o[4]
+        else:
+            out[i, 0], out[i, 1] = math.atan2(o[1], o[0]), math.atan2(o[3], o[2])
+            out[i, 2], out[i, 3] = o[4], o[5]
     return out
 
 

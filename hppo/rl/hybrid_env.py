@@ -65,7 +65,9 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from hppo.controllers.base import Controller
+from hppo.controllers.laws import HELD, held_law
 from hppo.controllers.switching import ModeTracker, SwitchRule
+from hppo.envs.chain import control_of
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.vector import BatchedVecEnv
 from hppo.types import FloatArray
@@ -125,7 +127,15 @@ class HybridVecEnv(BatchedVecEnv):
         n = num_envs
         self.episode_bonus = np.zeros(n)
         self._a_bal = np.zeros(n)
-        self.last_inputs = np.zeros(n)  #: the normalised inputs applied in the last step
+        # the whole block compiled (hppo.envs.chain), when the balancer and the rule have
+        # compiled forms (the toolkit's own do); else period by period in Python
+        law, rule_of = balancer.law(), getattr(rule, "rule", None)
+        if self.batch.compiled and law is not None and law.kind != HELD and callable(rule_of):
+            self.control = control_of(
+                held_law(), n, balancer=law, rule=rule_of(), modes=self.modes,
+                shaping=(self.bonus, self.lookahead_steps) if self.shaping else None,
+                episode_bonus=self.episode_bonus,
+            )  # fmt: skip
 
     # -- modes ---------------------------------------------------------------------------
     @property
@@ -191,7 +201,10 @@ class HybridVecEnv(BatchedVecEnv):
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         obs = super().reset()
-        self._update_modes(obs, np.ones(self.num_envs, dtype=bool))
+        if self.control is not None:
+            self.batch.start_control(self.control, np.arange(self.num_envs))
+        else:
+            self._update_modes(obs, np.ones(self.num_envs, dtype=bool))
         for i, info in enumerate(self.reset_infos):
             info["hybrid_mode"] = int(self.modes.mode[i])
         return obs
@@ -218,7 +231,6 @@ class HybridVecEnv(BatchedVecEnv):
         """
         a_ppo = np.asarray(actions, dtype=np.float64).reshape(-1)
         u = np.where(self.modes.mode, self._a_bal, a_ppo)
-        self.last_inputs = u
         r, te, tr, reason, success = self.batch.step(u.reshape(self.num_envs, 1), active)
         if not last:
             going = ~(te | tr) if active is None else active & ~(te | tr)
@@ -248,9 +260,13 @@ class HybridVecEnv(BatchedVecEnv):
             infos[i]["switch_time"] = float(switch_time[i])
             infos[i]["n_switches"] = int(n_switches[i])
             infos[i]["shaping_bonus"] = float(self.episode_bonus[i])
-        x_true = self.batch.x.copy()
-        change = self._update_modes(np.asarray(obs), done)
-        reward = (reward + self._bonus(change, x_true, done)).astype(np.float32)
+        if self.control is not None:  # the live rows decided in the block; the new ones now
+            self.batch.start_control(self.control, np.flatnonzero(done))
+            reward = (reward + self.final_bonus).astype(np.float32)
+        else:
+            x_true = self.batch.x.copy()
+            change = self._update_modes(np.asarray(obs), done)
+            reward = (reward + self._bonus(change, x_true, done)).astype(np.float32)
         for info, m in zip(infos, self.modes.mode.tolist()):
             info["hybrid_mode"] = int(m)
         return obs, reward, done, infos

@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gymnasium import spaces
 
+from hppo.controllers import laws
 from hppo.controllers.base import Controller
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.tasks import TaskSpec
@@ -139,6 +140,18 @@ class PPOController(Controller):
             self._held[fresh] = a[fresh]
         self._count = (self._count + 1) % self.action_repeat
         return self._held.copy(), None
+
+    def law(self) -> Any:
+        """``HELD``: the compiled period holds the action :meth:`held_inputs` gives once per
+        block of ``action_repeat`` periods (:mod:`hppo.envs.chain`)."""
+        return laws.held_law()
+
+    def held_inputs(self, observation: np.ndarray, deterministic: bool = True) -> FloatArray:
+        """The normalised inputs (n,) of a new action for every row: what :meth:`predict`
+        returns at a block's start."""
+        obs = np.atleast_2d(np.asarray(observation))
+        a = self.to_inputs(self.predict_native(obs, deterministic), obs.shape[0])
+        return a.reshape(-1).astype(np.float64)
 
     def control(self, x: FloatArray) -> FloatArray:
         """Physical input for true states ``x`` (observed without noise)."""

@@ -159,7 +159,7 @@ def test_level_ranges_draw_each_episodes_level_from_its_own_generator() -> None:
     for d in (noise, response, delay):
         d.bind(plant, n)
         d.reset_rows(np.arange(n), np.zeros((n, 4)), _rngs(3, n))
-    levels = (noise._std, response._k[:, 0], delay.steps * plant.dt)
+    levels = (noise._std, response._k, delay.steps * plant.dt)
     for got, (lo, hi) in zip(levels, [(0.2, 1.1), (0.1, 2.0), (0.0, 0.04)]):
         assert got.min() >= lo - 1e-12 and got.max() <= hi + 1e-12
         assert got.max() - got.min() > 0.9 * (hi - lo)  # spread over the range, per row

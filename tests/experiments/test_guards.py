@@ -12,10 +12,11 @@ import pytest
 from hppo.cli.main import main
 from hydra import compose, initialize_config_module
 
+from hppo.envs.rollout import Trajectory
 from hppo.experiments import builders, resources
 from hppo.experiments import evaluate as ev
 from hppo.experiments.config import register_configs
-from hppo.experiments.simulate import _Record, recorded_values
+from hppo.experiments.simulate import derived, recorded_values
 from hppo.plants import make_plant
 
 register_configs()
@@ -105,9 +106,12 @@ def test_the_evaluation_estimate_is_within_3x_of_the_memory_it_takes(
 def test_the_record_holds_the_values_counted(capsys: pytest.CaptureFixture[str]) -> None:
     for name in ("cartpole", "acrobot"):
         plant = make_plant(name)
-        rec = _Record(plant, n=7, K=11, record=2)
-        arrays = [rec.err, rec.vert, rec.u, rec.mode, rec.states, rec.cart_x]
-        held = sum(a.nbytes for a in arrays if a is not None)
+        traj = Trajectory.empty(7, 10)  # 11 samples
+        err, vert, cart_x = derived(plant, traj)
+        kept = traj.x[:2].copy()
+        arrays = [traj.x, traj.u, traj.mode, err, vert, kept]
+        held = sum(a.nbytes for a in arrays)  # the cart's position is a view of the states
+        assert cart_x is None or np.shares_memory(cart_x, traj.x)
         per_episode, per_kept = recorded_values(plant)
         assert held == 8 * 11 * (7 * per_episode + 2 * per_kept)
 

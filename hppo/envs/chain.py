@@ -1,0 +1,373 @@
+r"""The whole control period of a batch, compiled: entered once per block of periods.
+
+One call of :func:`run_block` runs up to ``periods`` control periods of every
+live row of an :class:`~hppo.envs.core.EpisodeBatch` — the chain plant ->
+sensor -> estimator -> switch rule -> controller, with every disturbance hook
+— and stops a row where its episode ends.  The episode's resets, and the
+policy evaluated outside (PPO, once per block: its action is held), stay in
+Python.  Training (:class:`~hppo.envs.vector.BatchedVecEnv`,
+:class:`~hppo.rl.hybrid_env.HybridVecEnv`: a block is one PPO decision, the
+action repeat inside) and evaluation (:func:`hppo.envs.rollout.run_episodes`:
+a block is a PPO decision, or a whole episode of a classical controller) run
+through it.
+
+Each row, each period (``k`` its control periods so far):
+
+1. the input: the balancer's action if the row's mode is *balance*, else the
+   primary law's (or the held action), ``u = a * limit``;
+2. ``actuate``, ``force`` at ``t = k dt``, the plant's step and the task's
+   reward and end (:func:`hppo.envs.stepping.period`), ``advanced``,
+   ``measure`` (:mod:`hppo.disturbances.hooks`) and the estimator's update
+   with the commanded ``u`` (:mod:`hppo.estimation.filtering`);
+3. if the episode goes on, the *decision* for the next period from the
+   controller's view of the estimate (its observation, float32, read back:
+   :func:`hppo.plants.kernels.seen`): the switch rule's new mode, the active
+   law's action (:mod:`hppo.controllers.laws`) and, when training the hybrid
+   with shaping, the hand-over bonus (:mod:`hppo.rl.hybrid_env`).
+
+That is the order of the Python path (``EpisodeBatch.step``, the hooks, the
+estimator and ``controller.predict`` period by period), which stays as the
+reference the tests hold this against (bit for bit) and as the path of
+controllers, disturbances and estimators without a compiled form.  The
+decision at an episode's start is :func:`start_rows`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
+from hppo.controllers import laws
+from hppo.disturbances import hooks as hk
+from hppo.envs.stepping import EpisodeState, period
+from hppo.envs.tasks import TaskConstants, evaluate_row
+from hppo.estimation import filtering
+from hppo.plants import kernels
+from hppo.types import FloatArray
+
+
+class Control(NamedTuple):
+    """What acts in each row, as the compiled period reads it; arrays changed in place.
+
+    ``primary`` acts in rows whose mode is swing-up (or always, without a rule),
+    ``balancer`` in the others; both are :meth:`hppo.controllers.laws.Law.plain`.
+    The mode arrays are those of a :class:`~hppo.controllers.switching.ModeTracker`.
+    """
+
+    primary: tuple[Any, ...]
+    balancer: tuple[Any, ...]
+    #: the switch rule (:class:`hppo.controllers.laws.Rule`, kind ``NO_RULE``: none)
+    rule: tuple[Any, ...]
+    #: per row: balance, mode changes, first switch's update index, updates so far
+    mode: np.ndarray
+    n_switches: np.ndarray
+    first_switch: np.ndarray
+    updates: np.ndarray
+    #: per row: the actions decided for the next period (normalised, float32 values)
+    a_primary: FloatArray
+    a_balancer: FloatArray
+    #: hybrid shaping: ``[bonus, look-ahead periods]``, or empty for none
+    shaping: FloatArray
+    #: per row: the shaping bonus of its episode so far
+    episode_bonus: FloatArray
+
+
+class Sim(NamedTuple):
+    """A batch's simulation as the compiled period reads it (plain tuples inside)."""
+
+    step_args: tuple[Any, ...]
+    task: tuple[Any, ...]
+    state: tuple[Any, ...]
+    hooks: tuple[Any, ...]
+    filter: tuple[Any, ...]
+    #: :class:`hppo.rng.Draws` as a plain tuple
+    draws: tuple[Any, ...]
+    #: observations are clipped to +-bound (:data:`hppo.envs.core.OBS_BOUND`)
+    bound: float
+
+
+class Block(NamedTuple):
+    """What a block of periods did (:meth:`hppo.envs.core.EpisodeBatch.run_block`), per row."""
+
+    #: how the row's episode ended in this block (False, False, running, False: it goes on)
+    terminated: np.ndarray
+    truncated: np.ndarray
+    reason: np.ndarray
+    success: np.ndarray
+    #: the rewards, added to the ``acc`` given (shaping bonuses included)
+    reward: FloatArray
+    #: the shaping bonus of the block's last decision, not in ``reward``
+    final_bonus: FloatArray
+
+
+def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
+               rule: laws.Rule | None = None, modes: Any = None,
+               shaping: tuple[float, int] | None = None,
+               episode_bonus: FloatArray | None = None) -> Control:  # fmt: skip
+    """A :class:`Control` for ``n`` rows; ``modes``: the rule's ModeTracker (its arrays)."""
+    if rule is None or modes is None:
+        mode, n_sw, first, upd = (
+            np.zeros(n, dtype=np.bool_),
+            np.zeros(n, dtype=np.int64),
+            np.full(n, -1, dtype=np.int64),
+            np.zeros(n, dtype=np.int64),
+        )
+    else:
+        mode, n_sw, first, upd = modes.mode, modes.n_switches, modes.first_switch_step, modes.step
+    return Control(
+        primary=primary.plain(), balancer=(balancer or laws.held_law()).plain(),
+        rule=tuple(rule or laws.NO_RULE_RECORD), mode=mode, n_switches=n_sw,
+        first_switch=first, updates=upd, a_primary=np.zeros(n), a_balancer=np.zeros(n),
+        shaping=np.zeros(0) if shaping is None else np.array(shaping, dtype=np.float64),
+        episode_bonus=np.zeros(n) if episode_bonus is None else episode_bonus,
+    )  # fmt: skip
+
+
+class Plan(NamedTuple):
+    """How a controller runs compiled: its :class:`Control`, and the policy evaluated in
+    Python once per block (its ``held_inputs``), if any, with the block's length."""
+
+    control: Control
+    #: a controller with ``held_inputs(obs, deterministic) -> (n,)`` (PPO), or None
+    policy: Any
+    #: control periods per block: the policy's action repeat (0: no policy, any length)
+    block: int
+
+
+def plan_of(controller: Any, n: int) -> Plan | None:
+    """The :class:`Plan` of a controller for ``n`` rows, or None if a part of it has no
+    compiled form (it then runs through Python, period by period).
+
+    A :class:`~hppo.controllers.switching.SwitchedController` runs its swing-up as the
+    primary law and its balancer under its rule, on its own mode arrays (so its
+    ``first_switch_step`` and ``n_switches`` are those of the run); a controller whose law
+    is ``HELD`` (PPO) is evaluated once per block of ``action_repeat`` periods.
+    """
+    from hppo.controllers.switching import SwitchedController
+
+    if isinstance(controller, SwitchedController):
+        swing, bal = controller.swingup, controller.balancer
+        primary, balancer = _law(swing), _law(bal)
+        rule = getattr(controller.rule, "rule", None)
+        if primary is None or balancer is None or balancer.kind == laws.HELD or rule is None:
+            return None
+        controller.start_episodes(n, np.ones(n, dtype=bool))
+        control = control_of(primary, n, balancer=balancer, rule=rule(), modes=controller.modes)
+        return _with_policy(control, swing, primary)
+    law = _law(controller)
+    if law is None:
+        return None
+    controller.start_episodes(n, np.ones(n, dtype=bool))
+    return _with_policy(control_of(law, n), controller, law)
+
+
+def _law(controller: Any) -> laws.Law | None:
+    law = getattr(controller, "law", None)
+    return law() if callable(law) else None
+
+
+def _with_policy(control: Control, primary: Any, law: laws.Law) -> Plan | None:
+    if law.kind != laws.HELD:
+        return Plan(control, None, 0)
+    if not callable(getattr(primary, "held_inputs", None)):
+        return None
+    return Plan(control, primary, int(getattr(primary, "action_repeat", 1) or 1))
+
+
+# ------------------------------------------------------------------------------ compiled
+
+
+@njit(cache=True, inline="always")
+def _estimate(
+    f: filtering.Filter, x: FloatArray, i: int
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    if f.kind == filtering.TRUE_STATE:
+        return x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+    return f.x_hat[i, 0], f.x_hat[i, 1], f.x_hat[i, 2], f.x_hat[i, 3]
+
+
+@njit(cache=True)
+def _lookahead(
+    bal: tuple[Any, ...], H: int, kind: int, c: TaskConstants, s0: float, s1: float, s2: float,
+    s3: float,
+) -> float:  # fmt: skip  # pragma: no cover - compiled
+    """Fraction of the second half of ``H`` periods in which the balancer alone, on its own
+    model from the true state ``s`` (input saturated, undisturbed), holds the task's bar."""
+    lk, g, P, integ, lim = bal
+    m = kernels.Integration(*integ)
+    held = 0.0
+    for j in range(1, H + 1):
+        u = laws.clip(laws.control(lk, g, P, m.kind, lim, s0, s1, s2, s3), -lim, lim)
+        s0, s1, s2, s3 = kernels.advance_forced(m, P, 0, s0, s1, s2, s3, u, 0.0, 0.0)
+        if j > H // 2:
+            ok = evaluate_row(kind, c, s0, s1, s2, s3, 0.0).holding
+            if ok and np.isfinite(s0) and np.isfinite(s1) and np.isfinite(s2) and np.isfinite(s3):
+                held += 1.0
+    return held / (H - H // 2)
+
+
+@njit(cache=True)
+def _decide(
+    ctl: Control, i: int, kind: int, bound: float, c: TaskConstants, e0: float, e1: float,
+    e2: float, e3: float, x0: float, x1: float, x2: float, x3: float, shape: bool,
+) -> float:  # fmt: skip  # pragma: no cover - compiled
+    """Row ``i``'s mode and next action from its estimate ``e`` (true state ``x`` for the
+    look-ahead); returns the shaping bonus of a mode change (0 without shaping, or if not
+    ``shape``: a switch at an episode's start earns nothing)."""
+    pk, pg, pP, pinteg, plim = ctl.primary
+    bk, bg, bP, binteg, blim = ctl.balancer
+    rk, rg, rplant = ctl.rule
+    v0, v1, v2, v3 = kernels.seen(kind, e0, e1, e2, e3, bound)
+    change = 0
+    if rk != laws.NO_RULE:
+        now = ctl.mode[i]
+        new = laws.rule_update(rk, rg, rplant, now, v0, v1, v2, v3)
+        change = int(new) - int(now)
+        if change > 0 and ctl.first_switch[i] < 0:
+            ctl.first_switch[i] = ctl.updates[i]
+        if change != 0:
+            ctl.n_switches[i] += 1
+        ctl.mode[i] = new
+        ctl.updates[i] += 1
+    if ctl.mode[i]:
+        u = laws.control(bk, bg, bP, binteg[0], blim, v0, v1, v2, v3)
+        ctl.a_balancer[i] = laws.action(u, blim)
+    elif pk != laws.HELD:
+        u = laws.control(pk, pg, pP, pinteg[0], plim, v0, v1, v2, v3)
+        ctl.a_primary[i] = laws.action(u, plim)
+    bonus = 0.0
+    if shape and ctl.shaping.shape[0] and change != 0:
+        b = ctl.shaping[0]
+        if change > 0:
+            bonus = b * _lookahead(ctl.balancer, int(ctl.shaping[1]), kind, c, x0, x1, x2, x3)
+        else:
+            bonus = -b
+        ctl.episode_bonus[i] += bonus
+    return bonus
+
+
+@njit(cache=True)
+def start_rows(
+    sim: tuple[Any, ...], control: tuple[Any, ...], rows: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Rows ``rows`` start episodes: their modes reset (swing-up, no switches), and the
+    first decision from their first estimate (:func:`_decide`)."""
+    step_args, task, state, _, filt, _, bound = sim
+    m = kernels.Integration(*step_args[2])
+    c, s, f = TaskConstants(*task), EpisodeState(*state), filtering.Filter(*filt)
+    ctl = Control(*control)
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        ctl.mode[i] = False
+        ctl.n_switches[i] = 0
+        ctl.first_switch[i] = -1
+        ctl.updates[i] = 0
+        ctl.episode_bonus[i] = 0.0
+        e0, e1, e2, e3 = _estimate(f, s.x, i)
+        _decide(ctl, i, m.kind, bound, c, e0, e1, e2, e3, s.x[i, 0], s.x[i, 1], s.x[i, 2],
+                s.x[i, 3], False)  # fmt: skip
+
+
+@njit(cache=True)
+def run_block(
+    sim: tuple[Any, ...], control: tuple[Any, ...], held: FloatArray, periods: int,
+    live: np.ndarray, acc: FloatArray, rec_x: FloatArray, rec_u: FloatArray,
+    rec_mode: FloatArray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, FloatArray]:  # fmt: skip
+    """Up to ``periods`` control periods of every ``live`` row (see the module docstring).
+
+    ``held`` (n,): the held action of a ``HELD`` primary law.  Each period's reward
+    (plus any shaping bonus) is added to ``acc`` (n,) in place, except the bonus of the
+    block's last decision, returned apart (``final_bonus``: the vector env adds it after
+    rounding the block's reward to float32, as the Python path does).  ``rec_x`` (n, K + 1,
+    4), ``rec_u``, ``rec_mode`` (n, K): the trajectory, written at each row's period index
+    when not empty (sample ``k``: the state before period ``k``, its input and mode; the
+    state an episode ends in at its length).
+
+    Returns per row: terminated, truncated, end reason, success (of the period its episode
+    ended in, in this block) and ``final_bonus``.
+    """
+    step_args, task, state, hooks, filt, draws, bound = sim
+    P, _, m = kernels.parts(step_args)
+    c, s = TaskConstants(*task), EpisodeState(*state)
+    h, f = hk.Hooks(*hooks), filtering.Filter(*filt)
+    ctl = Control(*control)
+    d_fn, u_fn, states = draws
+    x, t, steps, u_now, hold_ok, vert, max_vert = (
+        s.x,
+        s.t,
+        s.steps,
+        s.u,
+        s.hold_ok,
+        s.verticality,
+        s.max_verticality,
+    )
+    pk = ctl.primary[0]
+    shaping = ctl.shaping.shape[0] > 0
+    record = rec_x.shape[0] > 0
+    fk, x_hat, gain, channels, angles, fP, finteg = filt
+    fm = kernels.Integration(*finteg)
+    lim = c.input_limit
+    n = x.shape[0]
+    terminated = np.zeros(n, dtype=np.bool_)
+    truncated = np.zeros(n, dtype=np.bool_)
+    reason = np.zeros(n, dtype=np.int64)
+    success = np.zeros(n, dtype=np.bool_)
+    final_bonus = np.zeros(n)
+    for i in range(n):
+        if not live[i]:
+            continue
+        st = states[i] if states.shape[0] else 0
+        s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        step, ok_so_far, mv, ui = steps[i], hold_ok[i], max_vert[i], u_now[i]
+        for j in range(periods):
+            if ctl.mode[i]:
+                a = ctl.a_balancer[i]
+            elif pk == laws.HELD:
+                a = held[i]
+            else:
+                a = ctl.a_primary[i]
+            if record:
+                rec_x[i, step, 0], rec_x[i, step, 1] = s0, s1
+                rec_x[i, step, 2], rec_x[i, step, 3] = s2, s3
+                rec_mode[i, step] = 1.0 if ctl.mode[i] else 0.0
+            u_cmd = a * lim
+            u = hk.actuate_row(h, i, u_cmd, lim, d_fn, u_fn, st)
+            w0, w1 = hk.force_row(h, i, step * m.dt) if h.has_forces else (0.0, 0.0)
+            ui = kernels.clamp(u, lim)
+            p = period(m, P, c, i, s0, s1, s2, s3, ui, step, ok_so_far, w0, w1)
+            if record:
+                rec_u[i, step] = ui
+            s0, s1, s2, s3, step, ok_so_far = p.s0, p.s1, p.s2, p.s3, p.step, p.hold_ok
+            mv = max(mv, p.verticality)
+            vert[i] = p.verticality
+            hk.advanced_row(h, i, s0, s1, s2, s3)
+            if fk != filtering.TRUE_STATE:
+                y0, y1, y2, y3 = hk.measure_row(h, i, s0, s1, s2, s3, d_fn, u_fn, st)
+                filtering.update_row(fk, x_hat, gain, channels, angles, fP, fm, i, y0, y1, y2,
+                                     y3, u_cmd)  # fmt: skip
+            if p.terminated or p.truncated:
+                acc[i] += p.reward
+                terminated[i], truncated[i] = p.terminated, p.truncated
+                reason[i], success[i] = p.reason, p.success
+                if record:
+                    rec_x[i, step, 0], rec_x[i, step, 1] = s0, s1
+                    rec_x[i, step, 2], rec_x[i, step, 3] = s2, s3
+                break
+            x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
+            e0, e1, e2, e3 = _estimate(f, x, i)
+            bonus = _decide(ctl, i, m.kind, bound, c, e0, e1, e2, e3, s0, s1, s2, s3, True)
+            if not shaping:
+                acc[i] += p.reward
+            elif j == periods - 1:
+                acc[i] += p.reward
+                final_bonus[i] = bonus
+            else:
+                acc[i] += p.reward + bonus
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
+        steps[i], t[i], u_now[i], hold_ok[i] = step, step * m.dt, ui, ok_so_far
+        max_vert[i] = mv
+    return terminated, truncated, reason, success, final_bonus

@@ -1,0 +1,104 @@
+r"""An estimator's update of one batch row, compiled.
+
+:class:`~hppo.estimation.KalmanFilter` updates its rows through
+:func:`kalman_rows`, and the compiled control period
+(:mod:`hppo.envs.chain`) through :func:`update_row`: one function, so the two
+paths estimate alike, bit for bit.  The record :class:`Filter` is what the
+compiled code reads of an estimator (:meth:`hppo.estimation.Estimator.filter`).
+
+Per row and period, the Kalman filter predicts one control period of its
+plant model (RK4, the commanded input held, no external forces) and corrects
+with the measured channels, the innovation of the angles wrapped:
+
+.. math::
+
+    \hat x^- = f_d(\hat x, u),\qquad
+    \hat x = \hat x^- + M\,(y \ominus C \hat x^-)
+
+A row whose estimate is not finite restarts from its measurement (zeros in
+the channels not measured).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
+from hppo.plants import kernels
+from hppo.types import FloatArray
+
+#: estimator kinds: the true state itself (no sensor model in the loop), the measurement
+#: (``none``), a Kalman filter
+TRUE_STATE = 0
+MEASUREMENT = 1
+KALMAN = 2
+
+
+class Filter(NamedTuple):
+    """An estimator as the compiled period reads it."""
+
+    kind: int
+    #: the estimates (n, 4), updated in place
+    x_hat: FloatArray
+    #: Kalman: gain on the innovation of the measured channels (4, p)
+    gain: FloatArray
+    #: the measured channels (p,) and whether each is an angle (p,)
+    channels: np.ndarray
+    angles: np.ndarray
+    #: the predictor: the model's parameters (1, k) and step (a plain Integration)
+    params: FloatArray
+    integration: tuple[Any, ...]
+
+
+@njit(cache=True)
+def update_row(
+    kind: int, x_hat: FloatArray, gain: FloatArray, channels: np.ndarray, angles: np.ndarray,
+    P: FloatArray, m: kernels.Integration, i: int, y0: float, y1: float, y2: float, y3: float,
+    u: float,
+) -> None:  # fmt: skip  # pragma: no cover - compiled
+    """Row ``i``'s estimate after a period with commanded input ``u`` and measurement ``y``."""
+    if kind == TRUE_STATE:
+        return
+    if kind == MEASUREMENT:
+        x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = y0, y1, y2, y3
+        return
+    y = (y0, y1, y2, y3)
+    p0, p1, p2, p3 = kernels.advance_forced(
+        m, P, 0, x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3], u, 0.0, 0.0
+    )
+    prior = (p0, p1, p2, p3)
+    post = [p0, p1, p2, p3]
+    for a in range(4):
+        s = 0.0
+        for j in range(channels.shape[0]):
+            nu = y[channels[j]] - prior[channels[j]]
+            if angles[j]:
+                nu = kernels.wrap(nu)
+            s += nu * gain[a, j]
+        post[a] = prior[a] + s
+    if m.kind == kernels.CARTPOLE:
+        post[2] = kernels.wrap(post[2])
+    else:
+        post[0], post[1] = kernels.wrap(post[0]), kernels.wrap(post[1])
+    if not (np.isfinite(post[0]) and np.isfinite(post[1]) and np.isfinite(post[2])
+            and np.isfinite(post[3])):  # fmt: skip
+        post = [0.0, 0.0, 0.0, 0.0]
+        for j in range(channels.shape[0]):
+            post[channels[j]] = y[channels[j]]
+    x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = post[0], post[1], post[2], post[3]
+
+
+@njit(cache=True)
+def kalman_rows(
+    f: tuple[Any, ...], rows: np.ndarray, y: FloatArray, u: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """:func:`update_row` of ``rows`` with measurements ``y`` (k, 4) and inputs ``u`` (k,);
+    ``f``: a :class:`Filter` as a plain tuple."""
+    kind, x_hat, gain, channels, angles, P, integ = f
+    m = kernels.Integration(*integ)
+    for k in range(rows.shape[0]):
+        update_row(kind, x_hat, gain, channels, angles, P, m, rows[k], y[k, 0], y[k, 1],
+                   y[k, 2], y[k, 3], u[k])  # fmt: skip
