@@ -133,30 +133,37 @@ def _clip(a: float, lo: float, hi: float) -> float:  # pragma: no cover - compil
     return min(max(a, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def actuate_row(
-    h: Hooks, i: int, u: float, limit: float, d_fn: int, u_fn: int, state: int
-) -> float:  # pragma: no cover - compiled
-    """The input the plant receives in row ``i`` from the commanded ``u`` (``actuate``)."""
-    for op in h.actuate:
+    ops: np.ndarray, actuator: FloatArray, buffer: FloatArray, head: np.ndarray,
+    torque_std: FloatArray, response_k: FloatArray, response_last: FloatArray, i: int,
+    u: float, limit: float, d_fn: int, u_fn: int, state: int,
+) -> float:  # fmt: skip  # pragma: no cover - compiled
+    """The input the plant receives in row ``i`` from the commanded ``u`` (``actuate``); the
+    arrays are :class:`Hooks`' fields of the same names (``ops``: ``Hooks.actuate``).
+
+    Compiled code passes a record's arrays one by one: a record of arrays passed to a
+    function costs a reference count increment and decrement of each, per call.
+    """
+    for op in ops:
         if op == ACTUATOR:
-            sat, noise, delay = h.actuator[0], h.actuator[1], int(h.actuator[2])
+            sat, noise, delay = actuator[0], actuator[1], int(actuator[2])
             if delay:
-                k = h.actuator_head[i]
-                out = h.actuator_buffer[i, k]
-                h.actuator_buffer[i, k] = u
-                h.actuator_head[i] = (k + 1) % delay
+                k = head[i]
+                out = buffer[i, k]
+                buffer[i, k] = u
+                head[i] = (k + 1) % delay
                 u = out
             if noise != 0.0:
                 u = u + noise * rng.standard_normal(d_fn, u_fn, state)
             lim = sat * limit
             u = _clip(u, -lim, lim)
         elif op == TORQUE_NOISE:
-            u = u + h.torque_std[i] * rng.standard_normal(d_fn, u_fn, state)
+            u = u + torque_std[i] * rng.standard_normal(d_fn, u_fn, state)
         elif op == TORQUE_RESPONSE:
-            last = h.response_last[i]
-            last = _clip(last + h.response_k[i] * (u - last), -limit, limit)
-            h.response_last[i] = last
+            last = response_last[i]
+            last = _clip(last + response_k[i] * (u - last), -limit, limit)
+            response_last[i] = last
             u = last
     return u
 
@@ -197,65 +204,69 @@ def pulse_forces(
 
 
 @njit(cache=True, inline="always")
-def force_row(h: Hooks, i: int, t: float) -> tuple[float, float]:  # pragma: no cover
+def force_row(
+    impulse: FloatArray, mu: FloatArray, sigma: FloatArray, amp: FloatArray, i: int, t: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
     """The generalised forces on row ``i`` at time ``t`` [s] (``force``, parts summed)."""
     w0 = w1 = 0.0
-    if h.impulse.shape[0]:
-        a, b = impulse_force(h.impulse, t)
+    if impulse.shape[0]:
+        a, b = impulse_force(impulse, t)
         w0, w1 = w0 + a, w1 + b
-    if h.pulse_mu.shape[0]:
-        a, b = pulse_force(h.pulse_mu, h.pulse_sigma, h.pulse_amp, i, t)
+    if mu.shape[0]:
+        a, b = pulse_force(mu, sigma, amp, i, t)
         w0, w1 = w0 + a, w1 + b
     return w0, w1
 
 
 @njit(cache=True, inline="always")
 def _fill(
-    h: Hooks, i: int, s0: float, s1: float, s2: float, s3: float
-) -> None:  # pragma: no cover - compiled
+    buf: FloatArray, at: np.ndarray, fresh: np.ndarray, i: int, s0: float, s1: float,
+    s2: float, s3: float,
+) -> None:  # fmt: skip  # pragma: no cover - compiled
     """A delay line not yet filled since its episode start: every slot holds ``s``."""
-    if h.delay_fresh[i]:
-        for k in range(h.delay_buffer.shape[1]):
-            h.delay_buffer[i, k, 0], h.delay_buffer[i, k, 1] = s0, s1
-            h.delay_buffer[i, k, 2], h.delay_buffer[i, k, 3] = s2, s3
-        h.delay_at[i] = 0
-        h.delay_fresh[i] = False
+    if fresh[i]:
+        for k in range(buf.shape[1]):
+            buf[i, k, 0], buf[i, k, 1], buf[i, k, 2], buf[i, k, 3] = s0, s1, s2, s3
+        at[i] = 0
+        fresh[i] = False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def advanced_row(
-    h: Hooks, i: int, s0: float, s1: float, s2: float, s3: float
-) -> None:  # pragma: no cover - compiled
-    """Row ``i``'s period ended in true state ``s`` (``advanced``: a delay keeps it)."""
-    if h.delay_buffer.shape[0] == 0:
+    buf: FloatArray, at: np.ndarray, fresh: np.ndarray, i: int, s0: float, s1: float, s2: float,
+    s3: float,
+) -> None:  # fmt: skip  # pragma: no cover - compiled
+    """Row ``i``'s period ended in true state ``s`` (``advanced``: a delay line keeps it);
+    the arrays are ``Hooks.delay_buffer``, ``delay_at``, ``delay_fresh``."""
+    if buf.shape[0] == 0:
         return
-    _fill(h, i, s0, s1, s2, s3)
-    k = (h.delay_at[i] + 1) % h.delay_buffer.shape[1]
-    h.delay_at[i] = k
-    h.delay_buffer[i, k, 0], h.delay_buffer[i, k, 1] = s0, s1
-    h.delay_buffer[i, k, 2], h.delay_buffer[i, k, 3] = s2, s3
+    _fill(buf, at, fresh, i, s0, s1, s2, s3)
+    k = (at[i] + 1) % buf.shape[1]
+    at[i] = k
+    buf[i, k, 0], buf[i, k, 1], buf[i, k, 2], buf[i, k, 3] = s0, s1, s2, s3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_row(
-    h: Hooks, i: int, s0: float, s1: float, s2: float, s3: float, d_fn: int, u_fn: int,
-    state: int,
+    ops: np.ndarray, noise_std: FloatArray, buf: FloatArray, at: np.ndarray, steps: np.ndarray,
+    fresh: np.ndarray, rates: np.ndarray, i: int, s0: float, s1: float, s2: float, s3: float,
+    d_fn: int, u_fn: int, state: int,
 ) -> tuple[float, float, float, float]:  # fmt: skip  # pragma: no cover - compiled
-    """What the sensors report of row ``i``'s state ``s`` (``measure``, ops in order)."""
+    """What the sensors report of row ``i``'s state ``s`` (``measure``, ops in order); the
+    arrays are :class:`Hooks`' ``measure``, ``noise_std`` and ``delay_*`` fields."""
     y = [s0, s1, s2, s3]
-    for op in h.measure:
+    for op in ops:
         if op == DELAY:
-            _fill(h, i, y[0], y[1], y[2], y[3])
-            L = h.delay_buffer.shape[1]
-            k = (h.delay_at[i] - h.delay_steps[i]) % L
-            if h.delay_rates.shape[0] == 0:
+            _fill(buf, at, fresh, i, y[0], y[1], y[2], y[3])
+            k = (at[i] - steps[i]) % buf.shape[1]
+            if rates.shape[0] == 0:
                 for c in range(4):
-                    y[c] = h.delay_buffer[i, k, c]
+                    y[c] = buf[i, k, c]
             else:
-                for c in h.delay_rates:
-                    y[c] = h.delay_buffer[i, k, c]
+                for c in rates:
+                    y[c] = buf[i, k, c]
         elif op == NOISE:
-            r = i if h.noise_std.shape[0] > 1 else 0
+            r = i if noise_std.shape[0] > 1 else 0
             for c in range(4):
-                y[c] = y[c] + rng.standard_normal(d_fn, u_fn, state) * h.noise_std[r, c]
+                y[c] = y[c] + rng.standard_normal(d_fn, u_fn, state) * noise_std[r, c]
     return y[0], y[1], y[2], y[3]

@@ -180,28 +180,19 @@ def _with_policy(control: Control, primary: Any, law: laws.Law) -> Plan | None:
 # ------------------------------------------------------------------------------ compiled
 
 
-@njit(cache=True, inline="always")
-def _estimate(
-    f: filtering.Filter, x: FloatArray, i: int
-) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
-    if f.kind == filtering.TRUE_STATE:
-        return x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-    return f.x_hat[i, 0], f.x_hat[i, 1], f.x_hat[i, 2], f.x_hat[i, 3]
-
-
 @njit(cache=True)
 def _lookahead(
-    bal: tuple[Any, ...], H: int, kind: int, c: TaskConstants, s0: float, s1: float, s2: float,
-    s3: float,
+    bk: int, bg: FloatArray, bP: FloatArray, binteg: tuple[Any, ...], blim: float, H: int,
+    kind: int, c: TaskConstants, s0: float, s1: float, s2: float, s3: float,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
-    """Fraction of the second half of ``H`` periods in which the balancer alone, on its own
-    model from the true state ``s`` (input saturated, undisturbed), holds the task's bar."""
-    lk, g, P, integ, lim = bal
-    m = kernels.Integration(*integ)
+    """Fraction of the second half of ``H`` periods in which the balancer alone (law ``bk``,
+    gains ``bg``, its model ``bP`` and step ``binteg``), from the true state ``s`` (input
+    saturated, undisturbed), holds the task's bar."""
+    m = kernels.Integration(*binteg)
     held = 0.0
     for j in range(1, H + 1):
-        u = laws.clip(laws.control(lk, g, P, m.kind, lim, s0, s1, s2, s3), -lim, lim)
-        s0, s1, s2, s3 = kernels.advance_forced(m, P, 0, s0, s1, s2, s3, u, 0.0, 0.0)
+        u = laws.clip(laws.control(bk, bg, bP, m.kind, blim, s0, s1, s2, s3), -blim, blim)
+        s0, s1, s2, s3 = kernels.advance_forced(m, bP, 0, s0, s1, s2, s3, u, 0.0, 0.0)
         if j > H // 2:
             ok = evaluate_row(kind, c, s0, s1, s2, s3, 0.0).holding
             if ok and np.isfinite(s0) and np.isfinite(s1) and np.isfinite(s2) and np.isfinite(s3):
@@ -209,43 +200,48 @@ def _lookahead(
     return held / (H - H // 2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _decide(
-    ctl: Control, i: int, kind: int, bound: float, c: TaskConstants, e0: float, e1: float,
-    e2: float, e3: float, x0: float, x1: float, x2: float, x3: float, shape: bool,
+    pk: int, pg: FloatArray, pP: FloatArray, plim: float, bk: int, bg: FloatArray,
+    bP: FloatArray, binteg: tuple[Any, ...], blim: float, rk: int, rg: FloatArray, rplant: int,
+    mode: np.ndarray, n_switches: np.ndarray, first_switch: np.ndarray, updates: np.ndarray,
+    a_primary: FloatArray, a_balancer: FloatArray, shaping: FloatArray,
+    episode_bonus: FloatArray, i: int, kind: int, bound: float, c: TaskConstants,
+    e: tuple[float, float, float, float], x: tuple[float, float, float, float], shape: bool,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
     """Row ``i``'s mode and next action from its estimate ``e`` (true state ``x`` for the
     look-ahead); returns the shaping bonus of a mode change (0 without shaping, or if not
-    ``shape``: a switch at an episode's start earns nothing)."""
-    pk, pg, pP, pinteg, plim = ctl.primary
-    bk, bg, bP, binteg, blim = ctl.balancer
-    rk, rg, rplant = ctl.rule
-    v0, v1, v2, v3 = kernels.seen(kind, e0, e1, e2, e3, bound)
+    ``shape``: a switch at an episode's start earns nothing).  The arguments are the
+    :class:`Control`'s laws and arrays, taken apart (records of arrays cost a reference
+    count update of each array per call; and no call may take more than 30 arguments, or
+    Python passes them as ``*args``, which numba can neither inline nor call cheaply)."""
+    if rk == laws.NO_RULE and pk == laws.HELD:
+        return 0.0  # nothing to decide: the held action acts
+    v0, v1, v2, v3 = kernels.seen(kind, e[0], e[1], e[2], e[3], bound)
     change = 0
     if rk != laws.NO_RULE:
-        now = ctl.mode[i]
+        now = mode[i]
         new = laws.rule_update(rk, rg, rplant, now, v0, v1, v2, v3)
         change = int(new) - int(now)
-        if change > 0 and ctl.first_switch[i] < 0:
-            ctl.first_switch[i] = ctl.updates[i]
+        if change > 0 and first_switch[i] < 0:
+            first_switch[i] = updates[i]
         if change != 0:
-            ctl.n_switches[i] += 1
-        ctl.mode[i] = new
-        ctl.updates[i] += 1
-    if ctl.mode[i]:
-        u = laws.control(bk, bg, bP, binteg[0], blim, v0, v1, v2, v3)
-        ctl.a_balancer[i] = laws.action(u, blim)
+            n_switches[i] += 1
+        mode[i] = new
+        updates[i] += 1
+    if mode[i]:
+        a_balancer[i] = laws.action(laws.control(bk, bg, bP, kind, blim, v0, v1, v2, v3), blim)
     elif pk != laws.HELD:
-        u = laws.control(pk, pg, pP, pinteg[0], plim, v0, v1, v2, v3)
-        ctl.a_primary[i] = laws.action(u, plim)
+        a_primary[i] = laws.action(laws.control(pk, pg, pP, kind, plim, v0, v1, v2, v3), plim)
     bonus = 0.0
-    if shape and ctl.shaping.shape[0] and change != 0:
-        b = ctl.shaping[0]
+    if shape and shaping.shape[0] and change != 0:
+        b = shaping[0]
         if change > 0:
-            bonus = b * _lookahead(ctl.balancer, int(ctl.shaping[1]), kind, c, x0, x1, x2, x3)
+            bonus = b * _lookahead(bk, bg, bP, binteg, blim, int(shaping[1]), kind, c, x[0], x[1],
+                                   x[2], x[3])  # fmt: skip
         else:
             bonus = -b
-        ctl.episode_bonus[i] += bonus
+        episode_bonus[i] += bonus
     return bonus
 
 
@@ -257,18 +253,25 @@ def start_rows(
     first decision from their first estimate (:func:`_decide`)."""
     step_args, task, state, _, filt, _, bound = sim
     m = kernels.Integration(*step_args[2])
-    c, s, f = TaskConstants(*task), EpisodeState(*state), filtering.Filter(*filt)
-    ctl = Control(*control)
+    c, s = TaskConstants(*task), EpisodeState(*state)
+    x = s.x
+    fk, x_hat = filt[0], filt[1]
+    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus = control
+    pk, pg, pP, _, plim = primary
+    bk, bg, bP, binteg, blim = balancer
+    rk, rg, rplant = rule
     for k in range(rows.shape[0]):
         i = rows[k]
-        ctl.mode[i] = False
-        ctl.n_switches[i] = 0
-        ctl.first_switch[i] = -1
-        ctl.updates[i] = 0
-        ctl.episode_bonus[i] = 0.0
-        e0, e1, e2, e3 = _estimate(f, s.x, i)
-        _decide(ctl, i, m.kind, bound, c, e0, e1, e2, e3, s.x[i, 0], s.x[i, 1], s.x[i, 2],
-                s.x[i, 3], False)  # fmt: skip
+        mode[i] = False
+        n_sw[i] = 0
+        first[i] = -1
+        upd[i] = 0
+        ep_bonus[i] = 0.0
+        est = x if fk == filtering.TRUE_STATE else x_hat
+        e = (est[i, 0], est[i, 1], est[i, 2], est[i, 3])
+        _decide(pk, pg, pP, plim, bk, bg, bP, binteg, blim, rk, rg, rplant, mode, n_sw, first,
+                upd, a_p, a_b, shaping, ep_bonus, i, m.kind, bound, c, e,
+                (x[i, 0], x[i, 1], x[i, 2], x[i, 3]), False)  # fmt: skip
 
 
 @njit(cache=True)
@@ -283,19 +286,17 @@ def run_block(
     (plus any shaping bonus) is added to ``acc`` (n,) in place, except the bonus of the
     block's last decision, returned apart (``final_bonus``: the vector env adds it after
     rounding the block's reward to float32, as the Python path does).  ``rec_x`` (n, K + 1,
-    4), ``rec_u``, ``rec_mode`` (n, K): the trajectory, written at each row's period index
-    when not empty (sample ``k``: the state before period ``k``, its input and mode; the
-    state an episode ends in at its length).
+    4), ``rec_u``, ``rec_mode`` (n, K + 1): the trajectory, written at each row's period
+    index when not empty (sample ``k``: the state before period ``k``, its input and mode;
+    the state an episode ends in at its length).
 
     Returns per row: terminated, truncated, end reason, success (of the period its episode
-    ended in, in this block) and ``final_bonus``.
+    ended in, in this block) and ``final_bonus``.  Every record is taken apart here, once
+    per call (see :func:`_decide`).
     """
     step_args, task, state, hooks, filt, draws, bound = sim
     P, _, m = kernels.parts(step_args)
     c, s = TaskConstants(*task), EpisodeState(*state)
-    h, f = hk.Hooks(*hooks), filtering.Filter(*filt)
-    ctl = Control(*control)
-    d_fn, u_fn, states = draws
     x, t, steps, u_now, hold_ok, vert, max_vert = (
         s.x,
         s.t,
@@ -305,11 +306,37 @@ def run_block(
         s.verticality,
         s.max_verticality,
     )
-    pk = ctl.primary[0]
-    shaping = ctl.shaping.shape[0] > 0
-    record = rec_x.shape[0] > 0
+    h = hk.Hooks(*hooks)
+    a_ops, act, a_buf, a_head, t_std, r_k, r_last = (
+        h.actuate,
+        h.actuator,
+        h.actuator_buffer,
+        h.actuator_head,
+        h.torque_std,
+        h.response_k,
+        h.response_last,
+    )
+    imp, mu, sigma, amp, forces = h.impulse, h.pulse_mu, h.pulse_sigma, h.pulse_amp, h.has_forces
+    m_ops, n_std, d_buf, d_at, d_steps, d_fresh, d_rates = (
+        h.measure,
+        h.noise_std,
+        h.delay_buffer,
+        h.delay_at,
+        h.delay_steps,
+        h.delay_fresh,
+        h.delay_rates,
+    )
     fk, x_hat, gain, channels, angles, fP, finteg = filt
     fm = kernels.Integration(*finteg)
+    d_fn, u_fn, states = draws
+    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus = control
+    pk, pg, pP, _, plim = primary
+    bk, bg, bP, binteg, blim = balancer
+    rk, rg, rplant = rule
+    shaped = shaping.shape[0] > 0
+    record = rec_x.shape[0] > 0
+    actuated, delayed = a_ops.shape[0] > 0, d_buf.shape[0] > 0
+    decides = not (rk == laws.NO_RULE and pk == laws.HELD)
     lim = c.input_limit
     n = x.shape[0]
     terminated = np.zeros(n, dtype=np.bool_)
@@ -324,19 +351,21 @@ def run_block(
         s0, s1, s2, s3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         step, ok_so_far, mv, ui = steps[i], hold_ok[i], max_vert[i], u_now[i]
         for j in range(periods):
-            if ctl.mode[i]:
-                a = ctl.a_balancer[i]
+            if mode[i]:
+                a = a_b[i]
             elif pk == laws.HELD:
                 a = held[i]
             else:
-                a = ctl.a_primary[i]
+                a = a_p[i]
             if record:
                 rec_x[i, step, 0], rec_x[i, step, 1] = s0, s1
                 rec_x[i, step, 2], rec_x[i, step, 3] = s2, s3
-                rec_mode[i, step] = 1.0 if ctl.mode[i] else 0.0
-            u_cmd = a * lim
-            u = hk.actuate_row(h, i, u_cmd, lim, d_fn, u_fn, st)
-            w0, w1 = hk.force_row(h, i, step * m.dt) if h.has_forces else (0.0, 0.0)
+                rec_mode[i, step] = 1.0 if mode[i] else 0.0
+            u = u_cmd = a * lim
+            if actuated:  # (passing the hooks' arrays costs time even when there is nothing to do)
+                u = hk.actuate_row(a_ops, act, a_buf, a_head, t_std, r_k, r_last, i, u_cmd, lim,
+                                   d_fn, u_fn, st)  # fmt: skip
+            w0, w1 = hk.force_row(imp, mu, sigma, amp, i, step * m.dt) if forces else (0.0, 0.0)
             ui = kernels.clamp(u, lim)
             p = period(m, P, c, i, s0, s1, s2, s3, ui, step, ok_so_far, w0, w1)
             if record:
@@ -344,9 +373,12 @@ def run_block(
             s0, s1, s2, s3, step, ok_so_far = p.s0, p.s1, p.s2, p.s3, p.step, p.hold_ok
             mv = max(mv, p.verticality)
             vert[i] = p.verticality
-            hk.advanced_row(h, i, s0, s1, s2, s3)
+            if delayed:
+                hk.advanced_row(d_buf, d_at, d_fresh, i, s0, s1, s2, s3)
             if fk != filtering.TRUE_STATE:
-                y0, y1, y2, y3 = hk.measure_row(h, i, s0, s1, s2, s3, d_fn, u_fn, st)
+                y0, y1, y2, y3 = hk.measure_row(m_ops, n_std, d_buf, d_at, d_steps, d_fresh,
+                                                d_rates, i, s0, s1, s2, s3, d_fn, u_fn,
+                                                st)  # fmt: skip
                 filtering.update_row(fk, x_hat, gain, channels, angles, fP, fm, i, y0, y1, y2,
                                      y3, u_cmd)  # fmt: skip
             if p.terminated or p.truncated:
@@ -357,10 +389,15 @@ def run_block(
                     rec_x[i, step, 0], rec_x[i, step, 1] = s0, s1
                     rec_x[i, step, 2], rec_x[i, step, 3] = s2, s3
                 break
-            x[i, 0], x[i, 1], x[i, 2], x[i, 3] = s0, s1, s2, s3
-            e0, e1, e2, e3 = _estimate(f, x, i)
-            bonus = _decide(ctl, i, m.kind, bound, c, e0, e1, e2, e3, s0, s1, s2, s3, True)
-            if not shaping:
+            xs = (s0, s1, s2, s3)
+            e = xs if fk == filtering.TRUE_STATE else (x_hat[i, 0], x_hat[i, 1], x_hat[i, 2],
+                                                       x_hat[i, 3])  # fmt: skip
+            bonus = 0.0
+            if decides:
+                bonus = _decide(pk, pg, pP, plim, bk, bg, bP, binteg, blim, rk, rg, rplant, mode,
+                                n_sw, first, upd, a_p, a_b, shaping, ep_bonus, i, m.kind, bound,
+                                c, e, xs, True)  # fmt: skip
+            if not shaped:
                 acc[i] += p.reward
             elif j == periods - 1:
                 acc[i] += p.reward

@@ -53,7 +53,7 @@ class Filter(NamedTuple):
     integration: tuple[Any, ...]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_row(
     kind: int, x_hat: FloatArray, gain: FloatArray, channels: np.ndarray, angles: np.ndarray,
     P: FloatArray, m: kernels.Integration, i: int, y0: float, y1: float, y2: float, y3: float,

@@ -1,4 +1,5 @@
-"""PPO's update for SB3's ``MlpPolicy`` as one compiled loop (``ppo.update=compiled``).
+"""PPO's arithmetic for SB3's ``MlpPolicy`` compiled (``ppo.update=compiled``): the update
+as one loop, and the policy's forward pass while collecting rollouts.
 
 Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` runs each
 minibatch as a chain of small torch operations (forward, autograd's backward,
@@ -25,6 +26,14 @@ stopping checked before each step, ``clip_grad_norm_`` and torch's Adam
 another order, so trajectories drift apart after some updates; the tests
 check the gradient against torch's autograd and one whole update against
 SB3's.
+
+Rollouts (:func:`collect_rollouts`, SB3's ``collect_rollouts`` line for
+line) evaluate the policy and value nets with the same compiled forward pass
+instead of torch's, for the few rows of a vector env per step, where torch's
+per-call overhead is most of the time.  Actions are sampled from torch's
+generator, as SB3 samples them (Gaussian: ``mean + std * randn``; discrete:
+the inverse of the categorical CDF at ``rand``), so ``set_random_seed`` seeds
+them; the callbacks see the same locals.
 
 Supported: two hidden layers each for the policy and the value net (as all
 hppo presets), ReLU or tanh, separate networks, ``Discrete`` actions or a
@@ -234,8 +243,9 @@ class FlatPolicy:
             self.opt.state[p]["step"].fill_(self.step)
 
 
-def train_compiled(model: Any) -> None:
-    """SB3 ``PPO.train()`` for the current rollout, through :func:`ppo_epoch` (module docs)."""
+def flat_policy(model: Any) -> FlatPolicy:
+    """The model's :class:`FlatPolicy` (made once, again if a load replaced the parameters);
+    raises ValueError naming what the compiled arithmetic does not support."""
     flat = getattr(model, "_flat_policy", None)
     if flat is None or not flat.is_current():
         why = unsupported(model)
@@ -245,6 +255,12 @@ def train_compiled(model: Any) -> None:
                 "(SB3's own update) for this policy"
             )
         flat = model._flat_policy = FlatPolicy(model)
+    return flat  # type: ignore[no-any-return]
+
+
+def train_compiled(model: Any) -> None:
+    """SB3 ``PPO.train()`` for the current rollout, through :func:`ppo_epoch` (module docs)."""
+    flat = flat_policy(model)
     policy = model.policy
     policy.set_training_mode(True)
     model._update_learning_rate(policy.optimizer)
@@ -319,6 +335,124 @@ def train_compiled(model: Any) -> None:
         model.logger.record("train/std", float(np.exp(model.policy.log_std.detach().numpy()[0])))
     model.logger.record("train/n_updates", model._n_updates, exclude="tensorboard")
     model.logger.record("train/clip_range", clip_range)
+
+
+def collect_rollouts(model: Any, env: Any, callback: Any, rollout_buffer: Any,
+                     n_rollout_steps: int) -> bool:  # fmt: skip
+    """SB3's ``OnPolicyAlgorithm.collect_rollouts`` with the policy's forward pass compiled
+    (:func:`act`, :func:`values_of`; module docstring)."""
+    import torch as th
+
+    flat = flat_policy(model)
+    assert model._last_obs is not None, "No previous observation was provided"
+    model.policy.set_training_mode(False)
+    n_steps = 0
+    rollout_buffer.reset()
+    callback.on_rollout_start()
+    box = not flat.discrete
+    low = high = None
+    if box:
+        low, high = model.action_space.low, model.action_space.high
+    theta, net = flat.theta.numpy(), flat.net
+    n = env.num_envs
+    dones = np.zeros(n, dtype=bool)
+    new_obs = model._last_obs
+    while n_steps < n_rollout_steps:
+        obs = np.ascontiguousarray(model._last_obs, dtype=np.float32).reshape(n, -1)
+        if box:
+            noise = th.randn((n, net.n_act)).numpy()
+        else:
+            noise = th.rand((n, 1)).numpy()
+        actions, value, log_prob = act(obs, theta, net, noise)
+        values, log_probs = th.from_numpy(value).reshape(-1, 1), th.from_numpy(log_prob)
+        clipped_actions = np.clip(actions, low, high) if box else actions[:, 0].astype(np.int64)
+        new_obs, rewards, dones, infos = env.step(clipped_actions)
+        model.num_timesteps += env.num_envs
+        callback.update_locals(locals())
+        if not callback.on_step():
+            return False
+        model._update_info_buffer(infos, dones)
+        n_steps += 1
+        ends = [i for i, done in enumerate(dones) if done
+                and infos[i].get("terminal_observation") is not None
+                and infos[i].get("TimeLimit.truncated", False)]  # fmt: skip
+        if ends:  # a time-out: bootstrap with the value of the last observation
+            last = np.stack([infos[i]["terminal_observation"] for i in ends])
+            v = values_of(np.ascontiguousarray(last, dtype=np.float32).reshape(len(ends), -1),
+                          theta, net)  # fmt: skip
+            for k, i in enumerate(ends):
+                rewards[i] += model.gamma * v[k]
+        rollout_buffer.add(model._last_obs, actions, rewards, model._last_episode_starts, values,
+                           log_probs)  # fmt: skip
+        model._last_obs = new_obs
+        model._last_episode_starts = dones
+    last_obs = np.ascontiguousarray(new_obs, dtype=np.float32).reshape(n, -1)
+    values = th.from_numpy(values_of(last_obs, theta, net)).reshape(-1, 1)
+    rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+    callback.update_locals(locals())
+    callback.on_rollout_end()
+    return True
+
+
+@njit(cache=True)
+def act(
+    obs: np.ndarray, theta: np.ndarray, net: Net, noise: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Sampled actions, values and log-probabilities for observations ``obs`` (n, d).
+
+    ``noise``: standard normals (n, k) for a Gaussian policy (``mean + std * noise``),
+    uniforms in [0, 1) (n, 1) for a categorical one (the first action whose cumulative
+    probability exceeds it).  Actions: (n, k) float32; categorical: the indices as floats,
+    (n, 1).
+    """
+    f32 = np.float32
+    wts = _views(theta, net)
+    _, _, Z = _forward(obs, wts.pi_w1, wts.pi_b1, wts.pi_w2, wts.pi_b2, wts.action_w,
+                       wts.action_b, net.tanh)  # fmt: skip
+    _, _, V = _forward(obs, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w,
+                       wts.value_b, net.tanh)  # fmt: skip
+    n, k = Z.shape
+    logp = np.empty(n, dtype=f32)
+    if net.discrete:
+        idx = np.empty((n, 1), dtype=f32)
+        for i in range(n):
+            zmax = Z[i].max()
+            s = f32(0.0)
+            for j in range(k):
+                s += np.exp(Z[i, j] - zmax)
+            lse = zmax + np.log(s)
+            u = noise[i, 0]
+            cum = f32(0.0)
+            a = k - 1
+            for j in range(k):
+                cum += np.exp(Z[i, j] - lse)
+                if u < cum:
+                    a = j
+                    break
+            idx[i, 0] = a
+            logp[i] = Z[i, a] - lse
+        return idx, V[:, 0].copy(), logp
+    log_std = wts.log_std
+    sig = np.exp(log_std)
+    A = np.empty((n, k), dtype=f32)
+    for i in range(n):
+        lp = f32(0.0)
+        for j in range(k):
+            a = Z[i, j] + sig[j] * f32(noise[i, j])
+            A[i, j] = a
+            dz = a - Z[i, j]
+            lp += -(dz * dz) / (f32(2.0) * sig[j] * sig[j]) - log_std[j] - f32(_LOG_SQRT_2PI)
+        logp[i] = lp
+    return A, V[:, 0].copy(), logp
+
+
+@njit(cache=True)
+def values_of(obs: np.ndarray, theta: np.ndarray, net: Net) -> np.ndarray:  # pragma: no cover
+    """The value net's estimates (n,) float32 for observations ``obs`` (n, d)."""
+    wts = _views(theta, net)
+    _, _, V = _forward(obs, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w,
+                       wts.value_b, net.tanh)  # fmt: skip
+    return V[:, 0].copy()
 
 
 @njit(cache=True, inline="always")

@@ -207,14 +207,20 @@ class PPOSettings:
 
 
 def one_torch_thread() -> None:
-    """Run torch on one thread, as every hppo command does.
+    """Run torch and the BLAS libraries on one thread, as every hppo command does.
 
     The networks here are tiny (2 x 64): a second intra-op thread saves
     nothing and, on a machine whose cores are busy with a sweep or a second
     job, spin-waiting threads make each small matmul slow (an earlier
-    session's profile: ``benchmarks/README.md``, "Measurement history").
+    session's profile: ``benchmarks/README.md``, "Measurement history").  The
+    compiled update's matrix products go to NumPy's and SciPy's OpenBLAS
+    (through numba), which start a thread per core unless told otherwise:
+    ``threadpoolctl`` limits them to one.
     """
     torch.set_num_threads(1)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
 
 
 def linear_schedule(initial: float) -> Callable[[float], float]:
@@ -259,6 +265,14 @@ class HppoPPO(PPO):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_flat_policy"]
+
+    def collect_rollouts(self, env: VecEnv, callback: Any, rollout_buffer: Any,
+                         n_rollout_steps: int) -> bool:  # fmt: skip
+        if self.update == "compiled":
+            from hppo.rl.compiled_update import collect_rollouts
+
+            return collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps)
+        return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
 
     def train(self) -> None:
         if self.update == "compiled":

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 from torch.nn import functional as F
 
@@ -76,8 +77,8 @@ def _params(model: PPO) -> np.ndarray:
 
 @pytest.mark.parametrize("action", ["discrete", "continuous"])
 def test_one_update_matches_sb3(action: str) -> None:
-    # one rollout, 4 epochs x 16 minibatches with Adam and KL early stopping armed:
-    # the compiled update lands where SB3's does, to float32 rounding
+    # one rollout (SB3's own collection for both), 4 epochs x 16 minibatches with Adam and KL
+    # early stopping armed: the compiled update lands where SB3's does, to float32 rounding
     out = {}
     for update in ("torch", "compiled"):
         settings = PPOSettings.from_preset("paper", rollout_batch=1024, n_epochs=4,
@@ -85,11 +86,75 @@ def test_one_update_matches_sb3(action: str) -> None:
         env = VecNormalize(BatchedVecEnv(16, task="balance", action=action), gamma=0.99)
         model = build_ppo(env, settings, seed=0)
         start = _params(model)
-        model.learn(1024)
+        model._setup_learn(1024)
+        cb = CallbackList([])
+        cb.init_callback(model)
+        PPO.collect_rollouts(model, model.env, cb, model.rollout_buffer, model.n_steps)
+        model.train()
         out[update] = _params(model)
         assert model._n_updates >= 1
     np.testing.assert_allclose(out["compiled"], out["torch"], atol=1e-4)
     assert np.abs(out["compiled"] - start).max() > 1e-3  # the update moved the parameters
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_the_compiled_rollout_forward_equals_the_policys(action: str) -> None:
+    """Actions, values and log-probabilities of the compiled forward pass are the torch
+    policy's for the same noise (Gaussian: mean + std * noise; discrete: the inverse CDF)."""
+    env = BatchedVecEnv(4, task="balance", action=action)
+    model = build_ppo(env, PPOSettings.from_preset("paper", update="compiled"), seed=3)
+    if action == "continuous":
+        with torch.no_grad():
+            model.policy.log_std.fill_(-0.4)
+    flat = cu.flat_policy(model)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(300, 5)).astype(np.float32)
+    k = 1 if action == "continuous" else 2
+    noise = (rng.normal(size=(300, 1)) if action == "continuous"
+             else rng.random((300, 1))).astype(np.float32)  # fmt: skip
+    a, v, logp = cu.act(obs, flat.theta.numpy(), flat.net, noise)
+    with torch.no_grad():
+        t_obs = torch.as_tensor(obs)
+        dist = model.policy.get_distribution(t_obs)
+        values = model.policy.predict_values(t_obs)[:, 0].numpy()
+        if action == "continuous":
+            mean = dist.distribution.mean.numpy()
+            std = dist.distribution.stddev.numpy()
+            np.testing.assert_allclose(a, mean + std * noise, rtol=1e-5, atol=1e-6)
+            want_logp = dist.log_prob(torch.as_tensor(a)).numpy()
+        else:
+            probs = dist.distribution.probs.numpy()
+            want_a = (noise >= np.cumsum(probs, axis=1)).sum(axis=1, keepdims=True)
+            np.testing.assert_array_equal(a, np.minimum(want_a, k - 1))
+            want_logp = dist.log_prob(torch.as_tensor(a[:, 0]).long()).numpy()
+            assert len(np.unique(a)) == k  # both actions drawn
+    np.testing.assert_allclose(v, values, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(logp, want_logp, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(cu.values_of(obs, flat.theta.numpy(), flat.net), values,
+                               rtol=1e-5, atol=1e-6)  # fmt: skip
+
+
+def test_compiled_rollouts_fill_the_buffer_as_sb3_does() -> None:
+    """The compiled collection fills SB3's rollout buffer (returns and advantages from the
+    same GAE) and calls the callbacks with SB3's locals; time-outs are bootstrapped."""
+    settings = PPOSettings.from_preset("paper", rollout_batch=256, n_epochs=1, update="compiled")
+    env = BatchedVecEnv(4, task="balance", action="discrete", task_options={"duration": 0.3})
+    model = build_ppo(env, settings, seed=0)
+    seen: dict[str, Any] = {}
+
+    class Spy(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.setdefault("keys", set(self.locals))
+            seen["dones"] = seen.get("dones", 0) + int(np.sum(self.locals["dones"]))
+            return True
+
+    model.learn(256, callback=Spy())
+    assert {"infos", "dones", "rewards", "actions", "new_obs"} <= seen["keys"]
+    assert seen["dones"] > 0  # episodes of 15 steps ended (time-outs: bootstrapped)
+    buf = model.rollout_buffer
+    assert buf.full and np.isfinite(buf.returns).all() and np.isfinite(buf.advantages).all()
+    np.testing.assert_allclose(buf.returns, buf.advantages + buf.values, rtol=1e-6)
+    assert set(np.unique(buf.actions)) <= {0.0, 1.0}
 
 
 def test_compiled_training_saves_loads_and_resumes(tmp_path: Path) -> None:
