@@ -2,8 +2,11 @@
 
 Ours: :func:`hppo.experiments.train.run_train` on the composed config
 ``hppo train plant=cartpole plant.preset=gymnasium task=balance
-task.action=discrete controller=ppo ppo=<preset> seed=S`` (one run per preset
-in ``--presets``; ``experiment.n_envs`` as composed, 16 by default).
+task.action=discrete controller=ppo disturbance=none estimator=none
+action_repeat=1 ppo=<preset> seed=S`` (one run per preset in ``--presets``;
+``experiment.n_envs`` as composed, 16 by default): Gymnasium's balance task,
+undisturbed and with the state observed, not train's robust defaults
+(``disturbance=robust estimator=kalman``, for the swing-up).
 Theirs: SB3 PPO on Gymnasium's ``CartPole-v1`` with RL-Baselines3-Zoo's tuned
 hyper-parameters (``hyperparams/ppo.yml``, written out in :data:`ZOO_CARTPOLE`).
 
@@ -11,8 +14,11 @@ Both are judged by the same rule, every 5000 env steps: 10 deterministic
 episodes (the same evaluation seed each time), mean return >= 475 = solved,
 and training stops there, through hppo's ``EvalCallback`` with
 ``StopOnEvalMetric("eval/mean_return", 475)``.  Ours is evaluated as
-``hppo train`` evaluates (``eval_every=5000 eval_episodes=10``: the toolkit's
-episode loop on our task, the model's VecNormalize statistics applied);
+``hppo train`` evaluates (``eval_every=5000 eval_episodes=10 eval_scenarios=[]``,
+i.e. under the training disturbance, none, rather than train's default mix of
+scenarios; train's default ``stop_metric``/``stop_at``, ``total_steps`` and
+``max_seconds`` are overridden too: the toolkit's episode loop on our task, the
+model's VecNormalize statistics applied);
 theirs on Gymnasium's ``CartPole-v1`` (no normalisation, as in the Zoo),
 which is not an :class:`~hppo.envs.core.EpisodeBatch`, so it is stepped by
 :func:`evaluate_gym`, a plain loop over 10 copies in a ``DummyVecEnv``.
@@ -115,14 +121,22 @@ def run_ours(preset: str, seed: int, budget: int, extra: list[str]) -> dict[str,
         "task=balance",
         "task.action=discrete",
         "controller=ppo",
+        # Gymnasium's balance task: undisturbed, PPO sees the state (train's defaults,
+        # disturbance=robust estimator=kalman, are for the robust swing-up)
+        "disturbance=none",
+        "estimator=none",
+        "action_repeat=1",  # a PPO step is an env step, as in CartPole-v1
         f"ppo={preset}",
         f"seed={seed}",
         f"total_steps={budget}",
+        # the benchmark's evaluation rule, not train's (its mixed scenarios, success stop)
         f"eval_every={EVAL_EVERY}",
         f"eval_episodes={EVAL_EPISODES}",
+        "eval_scenarios=[]",  # evaluate under the training disturbance (none)
         f"eval_seed={EVAL_SEED}",
         f"stop_metric={SOLVED_METRIC}",
         f"stop_at={SOLVED_RETURN}",
+        "max_seconds=null",
         "checkpoint_every=0",
         "progress=false",
         *extra,
