@@ -6,11 +6,12 @@ one table row per figure::
 
     cores | figure | ours | baseline | ratio | bar | PASS/FAIL
 
-and writes ``benchmarks/results/<name>.json``.
+and writes ``benchmarks/results/<name>.json`` (``--out DIR``: into ``DIR``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -137,11 +138,18 @@ def print_table(title: str, rows: list[Row], info: dict[str, Any]) -> None:
             print(f"  note ({r.figure}): {r.note}")
 
 
+def add_out_option(ap: argparse.ArgumentParser) -> None:
+    """``--out DIR``: where :func:`write_json` writes (default ``benchmarks/results``)."""
+    ap.add_argument("--out", default=None, help=f"folder for the JSON result (default {RESULTS})")
+
+
 def write_json(
     name: str, args: Any, rows: list[Row], info: dict[str, Any], raw: Any = None
 ) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
+    """``<name>.json`` in ``args.out`` (the ``--out`` option) or ``benchmarks/results``."""
+    folder = Path(getattr(args, "out", None) or RESULTS)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
     doc = {
         "benchmark": name,
         "command": " ".join([Path(sys.executable).name, *sys.argv]),

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 from time_to_solve import compose_train
 
 from hppo.experiments.train import run_train
@@ -99,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--target", type=float, default=0.95, help="evaluation success rate")
     ap.add_argument("--override", action="append", default=[], help="extra hppo train override")
     ap.add_argument("--keep", action="store_true", help="keep the run folders")
+    add_out_option(ap)
     args = ap.parse_args(argv)
 
     info = machine()

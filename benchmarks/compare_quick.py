@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 HPPO = Path(sys.executable).with_name("hppo")
@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--hppo", default=str(HPPO), help="the hppo executable")
     ap.add_argument("args", nargs="*", help="extra overrides for hppo compare")
+    add_out_option(ap)
     a = ap.parse_args(argv)
 
     info = machine()

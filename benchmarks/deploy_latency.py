@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, print_table, write_json
+from _common import Row, add_out_option, machine, print_table, write_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export", required=True, help="a folder written by hppo export")
     ap.add_argument("--seconds", type=float, default=10.0, help="closed-loop episode length")
     ap.add_argument("--budget-us", type=float, default=200.0)
+    add_out_option(ap)
     args = ap.parse_args(argv)
     from omegaconf import OmegaConf
 

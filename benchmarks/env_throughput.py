@@ -36,7 +36,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.envs.vector import BatchedVecEnv
 
@@ -108,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="skip Gymnasium's own CartPoleVectorEnv reference rows",
     )
+    add_out_option(ap)
     args = ap.parse_args(argv)
 
     info = machine()

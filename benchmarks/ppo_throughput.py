@@ -40,7 +40,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 import hppo.envs  # noqa: F401  (registers hppo/... ids)
 from hppo.envs.registration import env_id
@@ -140,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=["sb3", "hppo"],
         help="the baseline's PPO: SB3's own class (default) or hppo's HppoPPO (env-only ratio)",
     )
+    add_out_option(ap)
     args = ap.parse_args(argv)
 
     default_threads = torch.get_num_threads()

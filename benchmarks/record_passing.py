@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.envs import stepping
 from hppo.envs.core import OBS_BOUND, EpisodeBatch
@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--calls", type=int, default=20_000, help="calls per measurement")
     ap.add_argument("--copies", type=int, default=64)
+    add_out_option(ap)
     args = ap.parse_args(argv)
     info = machine()
     env = BatchedVecEnv(args.copies, task="balance", action="discrete", preset="gymnasium")

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 #: the issue's budget for the whole protocol of one controller on 2 cores [s]
 BUDGET_S = 180.0
@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default=None, help="a trained hybrid run: adds controller=hybrid")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sample", type=int, default=3, help="one-at-a-time runs per category")
+    add_out_option(ap)
     args = ap.parse_args(argv)
     from hppo.rl.ppo import one_torch_thread
 

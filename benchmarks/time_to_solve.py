@@ -63,7 +63,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.experiments.train import run_train
 from hppo.rl.callbacks import EvalCallback, StopOnEvalMetric
@@ -232,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="extra hppo train override for ours, e.g. experiment.n_envs=8",
     )
+    add_out_option(ap)
     args = ap.parse_args(argv)
 
     info = machine()
