@@ -39,12 +39,13 @@ from hppo.envs.vector import BatchedVecEnv
 def per_call_us(batch: EpisodeBatch, records: tuple[Any, Any, Any], calls: int) -> float:
     """Mean microseconds of one ``advance_restart`` call with ``records`` as given."""
     u = batch.inputs(np.ones(batch.n, dtype=np.int64))
-    draw = batch._draw
-    assert draw is not None  # one kind of bit generator: the compiled restart applies
+    draws = batch._draws
+    assert draws is not None  # one kind of bit generator: the compiled restart applies
+    draw, states = draws.next_double, draws.states
     step_args, task, state = records
     t0 = time.perf_counter()
     for _ in range(calls):
-        stepping.advance_restart(step_args, task, state, u, 1, draw, batch._states, OBS_BOUND)
+        stepping.advance_restart(step_args, task, state, u, 1, draw, states, OBS_BOUND)
     return (time.perf_counter() - t0) / calls * 1e6
 
 
