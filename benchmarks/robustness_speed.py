@@ -8,11 +8,16 @@ the same protocol's runs one at a time (a batch of one row, as a loop over runs
 would do), measured on ``--sample`` runs of every category and extrapolated to the
 category's count.  Rows per controller: the batched wall time against the
 one-at-a-time estimate (the speed-up; no bar), and against the issue's budget of
-180 s (bar: ratio <= 1).  Median over ``--repeats``.
+180 s (bar: ratio <= 1).  Median over ``--repeats``.  ``--tiny`` runs a small
+protocol instead (2 levels, 1 repeat, 1 perturbation run of one pulse per
+joint, 0.1 s runs), against
+the budget scaled by its share of the full protocol's simulated time: it checks
+that the script works and measures nothing.
 
 Command (from the checkout root)::
 
     .venv/bin/python benchmarks/robustness_speed.py --model <train run>/best
+    .venv/bin/python benchmarks/robustness_speed.py --tiny   # smoke
 """
 
 from __future__ import annotations
@@ -29,6 +34,14 @@ from _common import Row, add_out_option, machine, median, print_table, write_jso
 
 #: the issue's budget for the whole protocol of one controller on 2 cores [s]
 BUDGET_S = 180.0
+#: --tiny's protocol (Protocol fields)
+TINY = {"levels": 2, "repeats": 1, "perturbation_runs": 1, "duration": 0.1,
+        "pulses_per_joint": 1, "pulse_gap": 0.02}  # fmt: skip
+
+
+def simulated_seconds(protocol: Any) -> float:
+    """Run-seconds the protocol simulates: runs x duration over its categories."""
+    return sum(protocol.runs(c) for c in protocol.categories) * float(protocol.duration)
 
 
 def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
@@ -47,15 +60,14 @@ def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
     return plant, ctrl, cfg.estimator
 
 
-def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int) -> float:
-    """Seconds the whole protocol would take one run per batch, from ``sample`` runs of
-    every category (each a protocol of one run: the category's first levels)."""
+def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int, full: Any) -> float:
+    """Seconds the whole protocol ``full`` would take one run per batch, from ``sample`` runs
+    of every category (each a protocol of one run: the category's first levels)."""
     from hppo.experiments import builders
-    from hppo.experiments.robustness import CATEGORIES, Protocol, run_protocol
+    from hppo.experiments.robustness import run_protocol
 
-    full = Protocol()
     total = 0.0
-    for cat in CATEGORIES:
+    for cat in full.categories:
         one = dataclasses.replace(full, categories=(cat,), levels=1, repeats=1,
                                   perturbation_runs=1)  # fmt: skip
         t0 = time.perf_counter()
@@ -66,12 +78,12 @@ def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int) -> float:
     return total
 
 
-def batched(plant: Any, ctrl: Any, estimator: Any) -> float:
+def batched(plant: Any, ctrl: Any, estimator: Any, protocol: Any) -> float:
     from hppo.experiments import builders
-    from hppo.experiments.robustness import Protocol, run_protocol
+    from hppo.experiments.robustness import run_protocol
 
     t0 = time.perf_counter()
-    run_protocol(plant, ctrl, Protocol(),
+    run_protocol(plant, ctrl, protocol,
                  estimator_factory=lambda: builders.build_estimator(estimator))  # fmt: skip
     return time.perf_counter() - t0
 
@@ -82,26 +94,41 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default=None, help="a trained hybrid run: adds controller=hybrid")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sample", type=int, default=3, help="one-at-a-time runs per category")
+    ap.add_argument(
+        "--tiny",
+        action="store_true",
+        help="a small protocol (smoke size), the budget scaled to its simulated time",
+    )
     add_out_option(ap)
     args = ap.parse_args(argv)
+    from hppo.experiments.robustness import Protocol
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()
+    full = Protocol()
+    protocol = Protocol(**TINY) if args.tiny else full  # type: ignore[arg-type]
+    share = simulated_seconds(protocol) / simulated_seconds(full)
+    budget = BUDGET_S * share
     info = machine()
     names = list(args.controllers) + (["hybrid"] if args.model else [])
     rows, raw = [], {}
     for name in names:
         plant, ctrl, est = _controller(name, args.model if name in ("ppo", "hybrid") else None)
-        ours = [batched(plant, ctrl, est) for _ in range(args.repeats)]
-        base = [one_at_a_time(plant, ctrl, est, args.sample) for _ in range(args.repeats)]
+        ours = [batched(plant, ctrl, est, protocol) for _ in range(args.repeats)]
+        base = [one_at_a_time(plant, ctrl, est, args.sample, protocol)
+                for _ in range(args.repeats)]  # fmt: skip
         raw[name] = {"batched_s": ours, "one_at_a_time_s": base}
         t = median(ours)
         rows.append(Row(f"{name}: protocol, batched vs one run at a time", t, median(base),
                         higher_is_better=False, unit="s",
                         note="baseline extrapolated from --sample runs per category"))  # fmt: skip
-        rows.append(Row(f"{name}: protocol vs the 180 s budget", t, BUDGET_S, bar=1.0,
-                        higher_is_better=False, unit="s"))  # fmt: skip
-    print_table("robustness protocol wall time (722 runs of 10 s, dt 0.002 s)", rows, info)
+        rows.append(Row(f"{name}: protocol vs the {budget:.3g} s budget", t, budget, bar=1.0,
+                        higher_is_better=False, unit="s",
+                        note="" if share == 1 else f"--tiny: {BUDGET_S:g} s x {share:.2g}, the "
+                        "protocol's share of the full one's simulated time"))  # fmt: skip
+    runs = sum(protocol.runs(c) for c in protocol.categories)
+    print_table(f"robustness protocol wall time ({runs} runs of {protocol.duration:g} s, "
+                f"dt {plant.dt:g} s)", rows, info)  # fmt: skip
     write_json("robustness_speed", args, rows, info, raw)
     return 0 if all(r.verdict != "FAIL" for r in rows) else 1
 
