@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import Row, machine, median, print_table, write_json
+from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.envs import stepping
 from hppo.envs.core import OBS_BOUND, EpisodeBatch
@@ -39,12 +39,13 @@ from hppo.envs.vector import BatchedVecEnv
 def per_call_us(batch: EpisodeBatch, records: tuple[Any, Any, Any], calls: int) -> float:
     """Mean microseconds of one ``advance_restart`` call with ``records`` as given."""
     u = batch.inputs(np.ones(batch.n, dtype=np.int64))
-    draw = batch._draw
-    assert draw is not None  # one kind of bit generator: the compiled restart applies
+    draws = batch._draws
+    assert draws is not None  # one kind of bit generator: the compiled restart applies
+    draw, states = draws.next_double, draws.states
     step_args, task, state = records
     t0 = time.perf_counter()
     for _ in range(calls):
-        stepping.advance_restart(step_args, task, state, u, 1, draw, batch._states, OBS_BOUND)
+        stepping.advance_restart(step_args, task, state, u, 1, draw, states, OBS_BOUND)
     return (time.perf_counter() - t0) / calls * 1e6
 
 
@@ -53,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--calls", type=int, default=20_000, help="calls per measurement")
     ap.add_argument("--copies", type=int, default=64)
+    add_out_option(ap)
     args = ap.parse_args(argv)
     info = machine()
     env = BatchedVecEnv(args.copies, task="balance", action="discrete", preset="gymnasium")
