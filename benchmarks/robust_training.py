@@ -6,7 +6,7 @@ PPO acting every ``action_repeat`` control periods (null: a 0.1 s PPO period).
 Every one of those is read from the config composed at run time (Hydra's
 compose API on ``hppo.conf``, ``train`` with ``plant=acrobot`` and any
 ``--override``), never written here, so the figure follows the defaults as
-they change.  Three ways in one run, alternating, ``--repeats`` each:
+they change.  Four ways in one run, alternating, ``--repeats`` each:
 
 ``ours``
     The env and PPO as ``hppo train`` builds them:
@@ -17,11 +17,20 @@ they change.  Three ways in one run, alternating, ``--repeats`` each:
     :func:`hppo.experiments.train.ppo_settings` (``ppo.update`` as composed).
     Without train's callbacks (learning curve, evaluations, checkpoints) and
     TensorBoard.
+``released``
+    Today's path as it was released, before the compiled control period: the
+    same command's env and PPO at commit ``--released`` (default
+    :data:`RELEASED`, the issue's main), run from a snapshot of that commit
+    (``git archive``, unpacked once under ``benchmarks/results/``, with its own
+    numba cache) in a subprocess per repeat, with this script's own code:
+    each control period in Python, SB3's torch update.  ``--released none``
+    skips it.
 ``today``
-    The same, but the env runs each control period through Python, as before
-    the compiled control period existed (``env.control = None`` on the raw
-    env, the reference path of ``BatchedVecEnv``/``HybridVecEnv``), and SB3's
-    own torch update (``update="torch"``).
+    This checkout, but the env runs each control period through Python, the
+    reference path the compiled period is tested against (``env.control =
+    None`` on the raw env), and SB3's own torch update (``update="torch"``).
+    Faster than ``released``: its laws, Kalman update and pulse forces are the
+    compiled row functions the compiled period calls.
 ``sb3``
     What a plain SB3 user gets: SB3's ``DummyVecEnv`` of ``n_envs``
     ``gymnasium.make("hppo/AcrobotSwingUpBalance-v0", ...)`` (the same plant,
@@ -37,7 +46,8 @@ and update), median over ``--repeats``.  Also, without a bar: rollout-only
 steps/s (between SB3's rollout start and end callbacks) and the update's share
 of wall time.  Each way is warmed up first (one rollout and update: numba
 compiles or loads its cache, torch's first calls) before the clock starts.
-Bar: ours >= 8x today's path.
+Bar: ours >= 8x today's path as released (``released``); the ratio to the
+Python reference path of this checkout (``today``) is reported beside it.
 
 Command (from the checkout root)::
 
@@ -49,6 +59,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import os
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -75,12 +89,16 @@ from hppo.experiments.train import EnvFactory, ppo_settings
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 
 BAR = 8.0
-KINDS = ("ours", "today", "sb3")
+KINDS = ("ours", "released", "today", "sb3")
 LABELS = {
     "ours": "ours (hppo train's env and PPO)",
-    "today": "today's path (Python control period, SB3's torch update)",
+    "released": "today's path as released (Python control period, SB3's torch update)",
+    "today": "the Python reference path of this checkout, SB3's torch update",
     "sb3": "SB3 PPO on DummyVecEnv(gymnasium.make), PPO alone",
 }
+#: the commit whose ``hppo train`` is today's path: the main the issue measured
+RELEASED = "ffc4832"
+ROOT = Path(__file__).resolve().parent.parent
 #: PPO rollouts per timed run when --steps is not given
 ROLLOUTS = 4
 
@@ -166,12 +184,52 @@ def make_venv(kind: str, s: Setup) -> tuple[VecEnv, PPOSettings, dict[str, Any]]
     raw = s.factory(s.n_envs)
     compiled = getattr(raw, "control", None) is not None
     settings = s.settings
-    if kind == "today":
+    if kind in ("today", "released"):  # (released: the attribute did not exist yet)
         raw.control = None  # type: ignore[attr-defined]  # the Python reference path
         settings = dataclasses.replace(settings, update="torch")
     facts = {"env": type(raw).__name__, "compiled_control": compiled and kind == "ours",
              "periods_per_step": s.factory.action_repeat}  # fmt: skip
     return raw, settings, facts
+
+
+def released_tree(commit: str) -> Path:
+    """A snapshot of ``commit`` laid out as installed (``cli`` and ``conf`` inside the
+    package), unpacked once under ``benchmarks/results/``."""
+    dest = ROOT / "benchmarks" / "results" / f".released-{commit}"
+    if (dest / "hppo" / "conf").is_dir():
+        return dest
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True,
+                             capture_output=True).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+    for part in ("cli", "conf"):
+        (tmp / part).rename(tmp / "hppo" / part)
+    shutil.rmtree(dest, ignore_errors=True)
+    tmp.rename(dest)
+    return dest
+
+
+def train_released(commit: str, overrides: list[str], steps: int, seed: int,
+                   warm: int) -> dict[str, Any]:  # fmt: skip
+    """One timed run (after a warm-up of ``warm`` steps) of ``commit``'s code, in a
+    subprocess that imports hppo from :func:`released_tree` and runs this script."""
+    tree = released_tree(commit)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--steps", str(steps),
+           "--seed", str(seed), "--warm", str(warm)]  # fmt: skip
+    for o in overrides:
+        cmd += ["--override", o]
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(cmd, env=env, cwd=str(tree), capture_output=True, text=True)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith(WORKER_TAG)]
+    if out.returncode or not lines:
+        raise RuntimeError(f"the released run failed ({out.returncode}): {out.stderr[-2000:]}")
+    result: dict[str, Any] = json.loads(lines[-1][len(WORKER_TAG) :])
+    return result
+
+
+WORKER_TAG = "released-result: "
 
 
 def train_once(kind: str, s: Setup, steps: int, seed: int) -> dict[str, Any]:
@@ -216,6 +274,11 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="extra hppo train override for all three, e.g. experiment.n_envs=8",
     )
+    ap.add_argument("--released", default=RELEASED,
+                    help=f"the commit of today's path as released (default {RELEASED}); "
+                    "'none' skips it")  # fmt: skip
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--warm", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument(
         "--tiny",
         action="store_true",
@@ -228,6 +291,11 @@ def main(argv: list[str] | None = None) -> int:
     one_torch_thread()
     overrides = list(args.override)
     s = setup(overrides)
+    if args.worker:  # inside a released snapshot (train_released): one timed run, as JSON
+        train_once("released", s, args.warm, args.seed)
+        r = train_once("released", s, args.steps, args.seed)
+        print(WORKER_TAG + json.dumps(r), flush=True)
+        return 0
     if args.tiny:
         batch = 4 * s.n_envs
         overrides += [f"ppo.rollout_batch={batch}", f"ppo.batch_size={batch}"]
@@ -246,14 +314,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"config: {config}", flush=True)
     info = {**machine(), "torch_threads": 1}
 
+    kinds = [k for k in KINDS if k != "released" or args.released != "none"]
     warmup: dict[str, Any] = {}
-    for kind in KINDS:  # numba compiles or loads its cache, torch's first calls
-        warmup[kind] = train_once(kind, s, rollout, args.seed)
+    for kind in kinds:  # numba compiles or loads its cache, torch's first calls
+        if kind == "released":  # (each of its runs warms up in its own process)
+            warmup[kind] = train_released(args.released, overrides, rollout, args.seed, rollout)
+        else:
+            warmup[kind] = train_once(kind, s, rollout, args.seed)
         print(f"warm-up {kind}: {warmup[kind]['wall']:.1f} s", flush=True)
-    samples: dict[str, list[dict[str, Any]]] = {k: [] for k in KINDS}
+    samples: dict[str, list[dict[str, Any]]] = {k: [] for k in kinds}
     for rep in range(args.repeats):
-        for kind in KINDS:
-            r = train_once(kind, s, steps, args.seed)
+        for kind in kinds:
+            if kind == "released":
+                r = train_released(args.released, overrides, steps, args.seed, rollout)
+            else:
+                r = train_once(kind, s, steps, args.seed)
             samples[kind].append(r)
             print(
                 f"repeat {rep} {kind}: {r['steps_per_s']:,.0f} steps/s overall, "
@@ -265,25 +340,34 @@ def main(argv: list[str] | None = None) -> int:
     def med(kind: str, key: str) -> float:
         return median([x[key] for x in samples[kind]])
 
-    upd = {k: samples[k][0]["update"] for k in KINDS}
+    upd = {k: samples[k][0]["update"] for k in kinds}
     label = (f"{config['controller']} {config['disturbance']} {config['estimator']}, "
              f"n={s.n_envs}, action_repeat={s.factory.action_repeat}, "
              f"ppo={s.settings.preset} update={upd['ours']}")  # fmt: skip
     alone = ("PPO alone (no balancer), one control period per step "
              f"(ours: {s.factory.action_repeat})")  # fmt: skip
+    released = "released" in samples
     rows = [
-        Row(f"PPO steps/s vs today's path, {label}", med("ours", "steps_per_s"),
-            med("today", "steps_per_s"), BAR, unit="steps/s",
+        Row(f"PPO steps/s vs today's path as released ({args.released}), {label}",
+            med("ours", "steps_per_s"), med("released", "steps_per_s"), BAR, unit="steps/s",
+            note=f"released: hppo train's env and PPO at {args.released}, each period in "
+            f"Python, update={upd['released']}")
+        if released else None,
+        Row("PPO steps/s vs the Python reference path of this checkout",
+            med("ours", "steps_per_s"), med("today", "steps_per_s"), unit="steps/s",
             note=f"today's: env.control=None, update={upd['today']}; "
             f"ours compiled control: {samples['ours'][0]['compiled_control']}"),
         Row("PPO steps/s vs SB3 on DummyVecEnv(gymnasium.make)", med("ours", "steps_per_s"),
             med("sb3", "steps_per_s"), unit="steps/s", note=alone),
-        Row("rollout steps/s vs today's path", med("ours", "rollout_steps_per_s"),
+        Row("rollout steps/s vs today's path as released", med("ours", "rollout_steps_per_s"),
+            med("released", "rollout_steps_per_s"), unit="steps/s") if released else None,
+        Row("rollout steps/s vs the Python reference path", med("ours", "rollout_steps_per_s"),
             med("today", "rollout_steps_per_s"), unit="steps/s"),
         Row("rollout steps/s vs SB3 DummyVecEnv", med("ours", "rollout_steps_per_s"),
             med("sb3", "rollout_steps_per_s"), unit="steps/s"),
-        Row("update share of wall time vs today's path", med("ours", "update_share"),
-            med("today", "update_share"), higher_is_better=False, unit="fraction"),
+        Row("update share of wall time vs today's path as released", med("ours", "update_share"),
+            med("released", "update_share"), higher_is_better=False, unit="fraction")
+        if released else None,
         Row("update share of wall time vs SB3 DummyVecEnv", med("ours", "update_share"),
             med("sb3", "update_share"), higher_is_better=False, unit="fraction"),
         Row("control periods/s vs SB3 DummyVecEnv", med("ours", "periods_per_s"),
@@ -291,7 +375,8 @@ def main(argv: list[str] | None = None) -> int:
             note="PPO steps/s x periods per step (an upper bound for ours: a row that ends "
             "inside a block is not stepped on)"),
     ]  # fmt: skip
-    for kind in KINDS:
+    rows = [r for r in rows if r is not None]
+    for kind in kinds:
         print(f"{kind}: {LABELS[kind]}: {med(kind, 'steps_per_s'):,.0f} steps/s")
     print_table(
         f"robust_training: hppo train plant=acrobot, PPO steps/s end to end, {steps} steps "
@@ -301,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     write_json("robust_training", args, rows, info,
                {"config": config, "warmup": warmup, "samples": samples})  # fmt: skip
-    return 0 if rows[0].verdict == "PASS" else 1
+    return 0 if all(r.verdict in ("PASS", "-") for r in rows) else 1
 
 
 if __name__ == "__main__":

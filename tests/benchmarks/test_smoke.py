@@ -168,15 +168,14 @@ def test_acrobot_hybrid(run: Run) -> None:
 
 
 def test_robust_training(run: Run) -> None:
-    _, text, doc = run("robust_training", "robust_training", "--tiny")
+    _, text, doc = run("robust_training", "robust_training", "--tiny", "--released", "none")
     rows = doc["rows"]
-    assert rows[0]["figure"].startswith("PPO steps/s vs today's path, hybrid robust kalman")
-    assert rows[0]["bar"] == 8.0 and all(r["bar"] is None for r in rows[1:])
+    assert rows[0]["figure"] == "PPO steps/s vs the Python reference path of this checkout"
+    assert all(r["bar"] is None for r in rows)  # the bar is against the release, skipped here
     assert figures(doc)[1:] == [
         "PPO steps/s vs SB3 on DummyVecEnv(gymnasium.make)",
-        "rollout steps/s vs today's path",
+        "rollout steps/s vs the Python reference path",
         "rollout steps/s vs SB3 DummyVecEnv",
-        "update share of wall time vs today's path",
         "update share of wall time vs SB3 DummyVecEnv",
         "control periods/s vs SB3 DummyVecEnv",
     ]
@@ -193,6 +192,20 @@ def test_robust_training(run: Run) -> None:
     assert ours["periods_per_step"] == cfg["action_repeat"] and sb3["periods_per_step"] == 1
     for s in (ours, today, sb3):
         assert s["steps"] == cfg["steps"] == 4 * cfg["n_envs"] and s["steps_per_s"] > 0
+    printed(text, doc)
+
+
+@pytest.mark.slow
+def test_robust_training_against_the_release(run: Run) -> None:
+    """The released path: a snapshot of the issue's main, run in its own process (slow: its
+    numba kernels compile once, in the snapshot)."""
+    _, text, doc = run("robust_training", "robust_training", "--tiny")
+    row = doc["rows"][0]
+    assert row["figure"].startswith("PPO steps/s vs today's path as released (ffc4832)")
+    assert row["bar"] == 8.0 and row["baseline"] > 0
+    released = doc["raw"]["samples"]["released"][0]
+    assert released["update"] == "torch" and released["env"] == "HybridVecEnv"
+    assert not released["compiled_control"]
     printed(text, doc)
 
 
