@@ -236,7 +236,10 @@ def train_once(kind: str, s: Setup, steps: int, seed: int) -> dict[str, Any]:
     raw, settings, facts = make_venv(kind, s)
     venv: VecEnv = VecMonitor(raw)
     if settings.norm_obs or settings.norm_reward:
-        venv = VecNormalize(venv, norm_obs=settings.norm_obs, norm_reward=settings.norm_reward,
+        normalize: Any = VecNormalize
+        if kind == "ours":  # as hppo train wraps it (SB3's numbers, its statistics compiled)
+            from hppo.rl.normalize import FastVecNormalize as normalize
+        venv = normalize(venv, norm_obs=settings.norm_obs, norm_reward=settings.norm_reward,
                             clip_obs=settings.clip_obs,
                             gamma=settings.gamma_for(s.agent_dt))  # fmt: skip
     model = build_ppo(venv, settings, seed=seed, dt=s.agent_dt, plain=kind == "sb3")

@@ -28,6 +28,7 @@ SOURCES: tuple[str, ...] = (
     "envs/tasks.py",
     "envs/chain.py",
     "rl/compiled_update.py",
+    "rl/normalize.py",
 )
 ROOT = Path(__file__).resolve().parent
 

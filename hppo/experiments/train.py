@@ -45,7 +45,7 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import hppo
 from hppo.controllers.base import Controller
@@ -92,6 +92,7 @@ from hppo.rl.model_io import (
     read_meta,
     save_model,
 )
+from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 from hppo.validation import positive
@@ -320,7 +321,7 @@ def _build_model(
     if not resume:
         venv: VecEnv = monitored
         if settings.norm_obs or settings.norm_reward:
-            venv = VecNormalize(monitored, norm_obs=settings.norm_obs,
+            venv = FastVecNormalize(monitored, norm_obs=settings.norm_obs,
                                 norm_reward=settings.norm_reward, clip_obs=settings.clip_obs,
                                 gamma=meta["gamma"])  # fmt: skip
         agent_dt = factory.plant.dt * factory.action_repeat

@@ -55,6 +55,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.ppo import ACTIVATIONS, HppoPPO, PPOSettings, build_ppo
 
 FORMAT = "hppo-model"
@@ -316,7 +317,7 @@ class Normalization:
 
     def wrap(self, venv: VecEnv) -> VecNormalize:
         """A fresh VecNormalize (training on) around ``venv``, with these statistics."""
-        norm = VecNormalize(venv, **self.settings)
+        norm = FastVecNormalize(venv, **self.settings)
         for k, r in self._running(norm).items():
             r.mean = self.stats[f"{k}_mean"].copy()
             r.var = self.stats[f"{k}_var"].copy()
