@@ -297,3 +297,28 @@ def _check_compare(rc: int, text: str, doc: dict[str, Any], work: Path) -> None:
     runs = list((work / "outputs" / "compare").iterdir())
     assert len(runs) == 1 and (runs[0] / "table1.csv").is_file()
     printed(text, doc)
+
+
+def test_update_equivalence(run: Run) -> None:
+    """Two seeds of each update on one task at a toy budget (one process: --jobs 1 in a
+    spawned worker), every run evaluated afresh, the tests' statistics in the table."""
+    tiny = ["total_steps=128", "eval_every=128", "eval_episodes=1", "experiment.n_envs=4",
+            "ppo.rollout_batch=128", "ppo.batch_size=64", "ppo.n_epochs=1", "task.duration=2",
+            "task.hold_window=1"]  # fmt: skip
+    argv = ["--seeds", "2", "--tasks", "cartpole_swingup", "--jobs", "1", "--fresh", "2",
+            "--boot", "50", *[a for o in tiny for a in ("--override", o)]]  # fmt: skip
+    _, text, doc = run("update_equivalence", "update_equivalence", *argv)
+    runs = doc["raw"]["runs"]
+    assert sorted((r["update"], r["seed"]) for r in runs) == [
+        ("compiled", 0), ("compiled", 1), ("torch", 0), ("torch", 1)]  # fmt: skip
+    for r in runs:
+        assert r["steps"] == r["budget"] == 128 and 0 <= r["fresh_success"] <= 1
+        assert set(r["fresh_by_scenario"]) == {"none", "random_init", "param_mismatch",
+                                               "sensor_noise"}  # fmt: skip
+    stats = doc["raw"]["stats"]
+    assert set(stats) == {"cartpole_swingup/steps_to_threshold", "cartpole_swingup/fresh_success"}
+    for s in stats.values():
+        assert 0 <= s["p_mannwhitney"] <= 1 and s["ci_lo"] <= s["diff"] <= s["ci_hi"]
+    assert [r["figure"].split(" (")[0] for r in doc["rows"]] == [
+        "cartpole_swingup steps_to_threshold", "cartpole_swingup fresh_success"]  # fmt: skip
+    printed(text, doc)
