@@ -14,12 +14,13 @@ seeds: ${experiment.seeds}
 episodes: ${experiment.episodes}
 compare:
   cartpole:
+    # every learner gets the same budget (total_steps, an upper bound: training stops once
+    # the mixed evaluation holds); the report states each budget and how each run ended
     convergence:  # the paper's Gym setup for the convergence row
       preset: gymnasium
       task: balance
       action: discrete
-      total_steps: 15000  # the hybrid: its balancer holds from the first episode
-      ppo_total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
+      total_steps: 50000  # ppo=balance's learning rate decays to 0 over this budget
       ppo: balance
       n_envs: 4  # ppo=balance: rollouts of 4 x 32 steps
       estimator: none  # the Gym task as the paper ran it: the state, undisturbed
@@ -29,7 +30,6 @@ compare:
       task: swingup_balance
       action: continuous
       total_steps: 300000  # an upper bound: training stops at mixed success >= 0.95
-      ppo_total_steps: 200000
       eval_every: 25000  # keep the best evaluated model (PPO can get worse)
       action_repeat: 5
       ppo: tuned
@@ -43,7 +43,6 @@ compare:
       task: swingup_balance
       action: continuous
       total_steps: 800000  # an upper bound: training stops at mixed success >= 0.95
-      ppo_total_steps: 100000  # standalone PPO does not hold the acrobot at any budget here
       eval_every: 50000
       action_repeat: 10
       ppo: tuned

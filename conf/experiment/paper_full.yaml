@@ -1,8 +1,11 @@
 # @package _global_
-# The full-size compare run: 100 evaluation episodes per cell and larger training budgets.
-# Budgets in agent steps (SB3 timesteps), upper bounds: training stops once the mixed
-# evaluation holds (stop_at). The acrobot's PPO acts every 0.1 s, so 1.5M steps are
-# 7500 episodes of 20 s; the best evaluated model is kept because PPO can get worse.
+# The full-size compare run: 100 evaluation episodes per cell, and every learner trained
+# until its evaluation curve plateaus: no stop at a bar, an evaluation every 25k agent steps
+# (SB3 timesteps), and training ends once 8 evaluations in a row have not raised the best
+# mixed success rate by 0.01 (plateau_evals), or at the budget, the same for every learner
+# of a plant (an upper bound; the report says how each run ended). The acrobot's PPO acts
+# every 0.1 s, so 4M steps are 20000 episodes of 20 s; the best evaluated model is kept
+# because PPO can get worse.
 experiment:
   name: paper_full
   seeds: 5
@@ -10,11 +13,13 @@ experiment:
 compare:
   cartpole:
     main:
-      total_steps: 500000
-      ppo_total_steps: 500000
+      total_steps: 2000000
       eval_every: 25000
+      stop_at: null
+      plateau_evals: 8
   acrobot:
     main:
-      total_steps: 1500000
-      ppo_total_steps: 400000
+      total_steps: 4000000
       eval_every: 25000
+      stop_at: null
+      plateau_evals: 8

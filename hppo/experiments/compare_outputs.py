@@ -7,6 +7,7 @@ and writes the report's text about what ran from the objects' own
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from pathlib import Path
@@ -243,6 +244,43 @@ def _what_ran(plant: str, ran: dict[str, Any], protocol: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: how a training run ended, from its ``train_summary.json``
+ENDINGS = {"stop_when": "reached the bar", "plateau": "plateaued", "max_seconds": "time limit"}
+
+
+def budget_table(models: Models) -> pd.DataFrame:
+    """Every training run: its budget (``total_steps``), the steps it trained and how it
+    ended (:data:`ENDINGS`, else ``budget`` spent, or ``interrupted``)."""
+    rows = []
+    for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
+        summary = json.loads((folder / "train_summary.json").read_text())
+        meta = json.loads((folder / "model_meta.json").read_text())
+        stopped = summary.get("stopped_early") or {}
+        ended = ("interrupted" if summary.get("interrupted")
+                 else ENDINGS.get(str(stopped.get("reason")), "budget"))  # fmt: skip
+        rows.append({"plant": plant, "protocol": proto, "controller": learner, "seed": seed,
+                     "budget": int(meta["config"]["total_steps"]),
+                     "steps": int(summary["num_timesteps"]), "ended": ended})  # fmt: skip
+    return pd.DataFrame(rows, columns=["plant", "protocol", "controller", "seed", "budget",
+                                       "steps", "ended"])  # fmt: skip
+
+
+def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
+    """The training budgets of a plant's learners, as report lines."""
+    lines = ["\nTraining budgets (agent steps; the same upper bound for every learner of a "
+             "protocol):", ""]  # fmt: skip
+    for (proto, learner), g in budgets[budgets.plant == plant].groupby(
+            ["protocol", "controller"], sort=False):  # fmt: skip
+        ends = ", ".join(f"{v} {k}" for k, v in g["ended"].value_counts().items())
+        plateau = "plateaued" if (g["ended"] == "plateaued").all() else (
+            "did not plateau in every run" if (g["ended"] == "budget").any() else "")  # fmt: skip
+        lines.append(f"- {proto} / {paper.LABELS.get(str(learner), str(learner))}: budget "
+                     f"{g['budget'].max():,}, trained {int(g['steps'].median()):,} steps "
+                     f"(median; {g['steps'].min():,}-{g['steps'].max():,}) over {len(g)} "
+                     f"seed(s); {ends}" + (f"; {plateau}" if plateau else ""))  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def write_compare_outputs(
     run_dir: Path, plants: list[str], episodes: pd.DataFrame, conv: pd.DataFrame,
     records: dict[str, EvalResult], models: Models, ran: dict[str, dict[str, Any]], *,
@@ -254,6 +292,8 @@ def write_compare_outputs(
     """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
     write_csv(episodes, run_dir / "episodes.csv")
     write_csv(conv, run_dir / "convergence.csv")
+    budgets = budget_table(models)
+    write_csv(budgets, run_dir / "budgets.csv")
     report = ["# hppo compare: the paper's Tables, measured\n", f"Command: `{command}`\n",
               f"Seeds: {seeds} (training and evaluation); {episodes_per_cell} evaluation "
               "episodes per (controller, scenario, seed); "
@@ -283,7 +323,8 @@ def write_compare_outputs(
         defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
-                   _what_ran(plant, ran[plant], protocols[plant])]  # fmt: skip
+                   _what_ran(plant, ran[plant], protocols[plant]),
+                   _budget_text(budgets, plant)]  # fmt: skip
     if robustness:
         from hppo.experiments.robustness import robustness_markdown
 

@@ -86,6 +86,10 @@ class TrainConfig:
     #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
     stop_metric: Optional[str] = None
     stop_at: Optional[float] = None
+    #: stop once this many evaluations in a row have not raised the best stop_metric (or,
+    #: without one, eval/success_rate) by plateau_delta: the curve has plateaued; null: off
+    plateau_evals: Optional[int] = None
+    plateau_delta: float = 0.01
     eval_seed: Optional[int] = None  #: evaluation starts; null = seed + 10000
     max_seconds: Optional[float] = None  #: stop training after this wall time
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
@@ -119,6 +123,9 @@ class LearnerProtocol:
     eval_episodes: int = 25
     #: stop once the mixed evaluation's success rate reaches this (null: train the budget)
     stop_at: Optional[float] = 0.95
+    #: stop once this many evaluations have not raised the best success rate (hppo train's
+    #: plateau_evals; null: off)
+    plateau_evals: Optional[int] = None
     #: standalone PPO's budget (null: total_steps)
     ppo_total_steps: Optional[int] = None
 

@@ -74,6 +74,9 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
     stops = proto.stop_at is not None and bool(proto.eval_every)
     stop = ["stop_metric=eval/success_rate", f"stop_at={proto.stop_at}"] if stops else [
         "stop_metric=null", "stop_at=null"]  # fmt: skip
+    plateau = proto.get("plateau_evals")
+    if plateau is not None and proto.eval_every:
+        stop.append(f"plateau_evals={plateau}")
     ov = [
         f"plant={plant}",
         f"plant.preset={proto.preset}",

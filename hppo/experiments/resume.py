@@ -30,6 +30,8 @@ SAFE_ON_RESUME: dict[str, str] = {
     "eval_scenarios": "what the evaluation runs",
     "stop_metric": "the early-stop rule",
     "stop_at": "the early-stop bar",
+    "plateau_evals": "the stop on a plateaued evaluation curve",
+    "plateau_delta": "what counts as a gain on that curve",
     "trust_model": "whether a pickled (old-format) checkpoint may be loaded",
     "logger": "where the run is tracked besides its folder (logger=mlflow)",
     "resume": "the run to continue",

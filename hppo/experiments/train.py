@@ -70,6 +70,7 @@ from hppo.experiments.resources import check_training
 from hppo.experiments.schemas import BalancerConfig, SwitchConfig
 from hppo.plants.base import Plant
 from hppo.rl.callbacks import (
+    AnyStop,
     Checkpointer,
     EpisodeLogger,
     EvalCallback,
@@ -78,6 +79,7 @@ from hppo.rl.callbacks import (
     SaveBestModel,
     StopAfterSeconds,
     StopOnEvalMetric,
+    StopOnPlateau,
     TrainCallbacks,
     checkpoint_dir,
     copy_curve,
@@ -348,10 +350,15 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
     if (metric is None) != (bar is None):
         raise ConfigError("stop_metric and stop_at go together, e.g. "
                           "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
+    patience = _get(cfg, "plateau_evals")
     try:
-        stop_rule = None if metric is None else StopOnEvalMetric(str(metric), float(bar))
+        rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar))]
+        if patience is not None:
+            rules.append(StopOnPlateau(str(metric or "eval/success_rate"), patience,
+                                       float(_get(cfg, "plateau_delta"))))  # fmt: skip
     except ValueError as e:
         raise ConfigError(str(e)) from None
+    stop_rule = None if not rules else rules[0] if len(rules) == 1 else AnyStop(rules)
     cbs = TrainCallbacks(
         EpisodeLogger(run_dir / "learning_curve.csv", int(_get(cfg, "total_steps")),
                       progress=bool(_get(cfg, "progress")), start_episode=start_episode),
@@ -525,8 +532,21 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
 
 
 def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
-    metric, bar = _get(cfg, "stop_metric"), _get(cfg, "stop_at")
-    return None if metric is None else {"metric": str(metric), "bar": float(bar)}
+    metric, bar, patience = (
+        _get(cfg, "stop_metric"),
+        _get(cfg, "stop_at"),
+        _get(cfg, "plateau_evals"),
+    )
+    if metric is None and patience is None:
+        return None
+    rule: dict[str, Any] = {} if metric is None else {"metric": str(metric), "bar": float(bar)}
+    if patience is not None:
+        rule["plateau"] = {
+            "metric": str(metric or "eval/success_rate"),
+            "evaluations": int(patience),
+            "delta": float(_get(cfg, "plateau_delta")),
+        }
+    return rule
 
 
 def _eval_episodes(cb: EvalCallback) -> int | None:
@@ -570,12 +590,23 @@ def _verdict(result: dict[str, Any]) -> str:
     rates = f"success {best[key]:.2f}" + (f" ({', '.join(parts)})" if parts else "")
     n = result.get("eval_episodes")
     where = f"at {int(best['env_steps'])} steps, {n} evaluation episodes; kept in {result['best']}"
-    if stop is None:
-        return f"verdict: best evaluation {rates} {where}"
+    stopped = result.get("stopped_early") or {}
+    plateau = (
+        (
+            f" (stopped: its curve plateaued, {stopped['evaluations_without_gain']} "
+            "evaluations without a gain)"
+        )
+        if stopped.get("reason") == "plateau"
+        else ""
+    )
+    if stop is None or "bar" not in stop:
+        return f"verdict: best evaluation {rates} {where}{plateau}"
     metric, bar = stop["metric"], float(stop["bar"])
     value = float(best.get(metric, float("nan")))
     if value >= bar:
         return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}"
+    if plateau:
+        return f"verdict: did not reach {metric} >= {bar:g}: best {rates} {where}{plateau}"
     return (
         f"verdict: did not reach {metric} >= {bar:g} within {result['num_timesteps']} steps: "
         f"best {rates} {where}; train longer (total_steps=...)"

@@ -474,6 +474,71 @@ class StopOnEvalMetric(_Stopper):
         return self._stop("stop_when", self._wall(), **out)
 
 
+class StopOnPlateau(_Stopper):
+    """Stop training once ``patience`` evaluations in a row have not raised the best
+    ``metric`` by ``min_delta`` (the evaluation curve has plateaued).
+
+    Child of an :class:`EvalCallback`, as SB3's ``StopTrainingOnNoModelImprovement``;
+    ``stopped`` then holds ``reason: "plateau"``, the best value and when it was reached.
+    """
+
+    def __init__(self, metric: str, patience: int, min_delta: float = 0.01) -> None:
+        super().__init__()
+        if metric not in EVAL_METRICS:
+            raise ValueError(
+                f"plateau: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
+            )
+        if int(patience) != patience or patience < 1:
+            raise ValueError(f"plateau_evals must be a whole number >= 1, got {patience}")
+        if not (np.isfinite(min_delta) and min_delta >= 0):
+            raise ValueError(f"plateau_delta must be >= 0, got {min_delta}")
+        self.metric, self.patience, self.min_delta = metric, int(patience), float(min_delta)
+        self.best = -math.inf
+        self.best_steps = 0
+        self.since = 0
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "StopOnPlateau is an EvalCallback's child"
+        value = float(self.parent.last_eval[self.metric])
+        if value >= self.best + self.min_delta or self.best == -math.inf:
+            self.best, self.best_steps, self.since = value, self.num_timesteps, 0
+            return True
+        self.since += 1
+        if self.since < self.patience:
+            return True
+        return self._stop("plateau", self._wall(), best=self.best, best_steps=self.best_steps,
+                          evaluations_without_gain=self.since)  # fmt: skip
+
+
+class AnyStop(BaseCallback):
+    """Several stop rules after each evaluation: training stops at the first that fires;
+    ``stopped`` is that rule's record."""
+
+    def __init__(self, rules: list[_Stopper]) -> None:
+        super().__init__()
+        self.rules = rules
+
+    def _init_callback(self) -> None:
+        for r in self.rules:
+            r.parent = self.parent
+            r.init_callback(self.model)
+
+    def _on_training_start(self) -> None:
+        for r in self.rules:
+            r.on_training_start(self.locals, self.globals)
+
+    def _on_step(self) -> bool:
+        for r in self.rules:
+            r.parent = self.parent
+            if not r.on_step():
+                return False
+        return True
+
+    @property
+    def stopped(self) -> dict[str, Any] | None:
+        return next((r.stopped for r in self.rules if r.stopped is not None), None)
+
+
 class StopAfterSeconds(_Stopper):
     """Stop training after ``max_seconds`` of wall time; ``stopped`` then records it."""
 

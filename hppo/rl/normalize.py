@@ -74,8 +74,11 @@ def _pairwise(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - co
                     half = stack_n[top] // 2
                     half -= half % 8
                     top += 1
-                    stack_lo[top], stack_n[top], stack_state[top] = (stack_lo[top - 1] + half,
-                                                                     stack_n[top - 1] - half, 0)
+                    stack_lo[top], stack_n[top], stack_state[top] = (
+                        stack_lo[top - 1] + half,
+                        stack_n[top - 1] - half,
+                        0,
+                    )
                     break
                 value = partial[top] + value
                 top -= 1
@@ -171,15 +174,17 @@ class FastVecNormalize(VecNormalize):
     arguments, attributes, saving and loading."""
 
     def step_wait(self) -> VecEnvStepReturn:
+        obs: Any
         obs, rewards, dones, infos = self.venv.step_wait()
         if isinstance(obs, dict) or np.ndim(obs) != 2:  # not a flat Box: SB3's own
             return self._sb3_step(obs, rewards, dones, infos)
         self.old_obs = obs
         self.old_reward = rewards
         x = np.ascontiguousarray(obs, dtype=np.float32)
+        rms: Any = self.obs_rms
         if self.training and self.norm_obs:
             mean, var = row_moments(x)
-            _update(self.obs_rms, mean, var, x.shape[0])
+            _update(rms, mean, var, x.shape[0])
         obs = self.normalize_obs(x)
         if self.training:
             self.returns = self.returns * self.gamma + rewards
@@ -216,7 +221,7 @@ class FastVecNormalize(VecNormalize):
         if not self.norm_obs or isinstance(obs, dict) or np.ndim(obs) not in (1, 2):
             return super().normalize_obs(obs)
         x = np.asarray(obs)
-        rms = self.obs_rms
+        rms: Any = self.obs_rms
         out = normalized(np.ascontiguousarray(np.atleast_2d(x)),
                          np.atleast_1d(np.asarray(rms.mean, dtype=np.float64)),
                          np.atleast_1d(np.asarray(rms.var, dtype=np.float64)),

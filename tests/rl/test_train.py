@@ -308,6 +308,27 @@ def test_stop_metric_ends_training_at_the_passing_evaluation(make_cfg: Any, tmp_
     assert res["last_eval"]["eval/mean_length"] == stopped["eval/mean_length"]
 
 
+def test_plateau_ends_training_when_evaluations_stop_improving(
+    make_cfg: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A bar that is never met, and a curve that cannot rise (the longest episode is the
+    whole episode from the first evaluation): the plateau rule stops after two more."""
+    res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
+                             stop_metric="eval/mean_length", stop_at=10**9, plateau_evals=2,
+                             plateau_delta=0.0 + 1e9, eval_seed=7), tmp_path / "p")  # fmt: skip
+    stopped = res["stopped_early"]
+    assert stopped["reason"] == "plateau" and stopped["evaluations_without_gain"] == 2
+    # three evaluations in training (512, 1024, 1536 steps), then the final model's
+    assert [e["env_steps"] for e in res["evaluations"]][:3] == [512.0, 1024.0, 1536.0]
+    assert len(res["evaluations"]) == 4 and res["num_timesteps"] < 4 * 512
+    assert stopped["best"] == res["evaluations"][0]["eval/mean_length"]
+    assert res["stop_rule"]["plateau"] == {"metric": "eval/mean_length", "evaluations": 2,
+                                           "delta": 1e9}  # fmt: skip
+    assert "its curve plateaued, 2 evaluations without a gain" in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="plateau_evals must be a whole number >= 1"):
+        run_train(make_cfg(plateau_evals=0, eval_every=512), tmp_path / "q")
+
+
 def test_max_seconds_and_bad_stop_settings(make_cfg: Any, tmp_path: Path) -> None:
     res = run_train(make_cfg(total_steps=10**6, eval_episodes=0, max_seconds=1e-6),
                     tmp_path / "t")  # fmt: skip
