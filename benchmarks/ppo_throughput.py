@@ -6,9 +6,10 @@ Baseline: the *same task* as single Gymnasium envs, ``gymnasium.make("hppo/...")
 (:class:`hppo.envs.env.HppoEnv` behind Gymnasium's standard wrappers), ``n`` of
 them in SB3's ``DummyVecEnv``, then the same VecMonitor + VecNormalize and the
 same PPO settings and seed, trained by SB3's own ``PPO`` (``--baseline-trainer
-hppo``: by ``HppoPPO`` too, so that only the env differs).  ``--update
-compiled`` trains ours with ``ppo.update=compiled`` (:mod:`hppo.rl.compiled_update`,
-the same update as one numba loop).  One torch thread
+hppo``: by ``HppoPPO`` too, so that only the env differs).  Ours trains with
+hppo's default ``ppo.update`` (``compiled``: :mod:`hppo.rl.compiled_update`, the
+rollouts' forward pass and the update compiled); ``--update torch`` with SB3's own
+code, so that only the env differs.  One torch thread
 for ours (as ``hppo train``) and, by default, for the baseline too.
 Figure: ``total_timesteps / wall time of model.learn`` (median over
 ``--repeats``, ours and the baseline alternating).  Also reported, without a
@@ -130,9 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--update",
-        default="torch",
+        default=PPOSettings().update,
         choices=["torch", "compiled"],
-        help="ours: ppo.update (torch = SB3's update; compiled = hppo.rl.compiled_update)",
+        help="ours: ppo.update (default: hppo's, compiled = hppo.rl.compiled_update; "
+        "torch = SB3's own code)",
     )
     ap.add_argument(
         "--baseline-trainer",
@@ -199,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     name = f"ppo_throughput_{args.ppo}" + ("" if args.baseline_threads == 1 else "_threads")
     name += "" if args.baseline_trainer == "sb3" else "_hppo_baseline"
-    name += "" if args.update == "torch" else "_compiled"
+    name += "" if args.update == PPOSettings().update else f"_{args.update}"
     write_json(name, args, rows, info, samples)
     return 0 if rows[0].verdict == "PASS" else 1
 

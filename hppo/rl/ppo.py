@@ -112,8 +112,10 @@ class PPOSettings:
     norm_reward: bool = False
     clip_obs: float = 10.0
     device: str = "cpu"
-    #: torch: SB3's update (bit-identical to SB3); compiled: :mod:`hppo.rl.compiled_update`
-    update: str = "torch"
+    #: compiled (the default): the rollouts' forward pass and the update compiled
+    #: (:mod:`hppo.rl.compiled_update`; learning-equivalent to SB3's, measured in
+    #: ``benchmarks/update_equivalence.py``); torch: SB3's own code (bit-identical to SB3)
+    update: str = "compiled"
 
     def __post_init__(self) -> None:
         _check_update(self.update)
@@ -237,10 +239,18 @@ def _scaled(initial: float, progress_remaining: float) -> float:
 
 
 class HppoPPO(PPO):
-    """Stable-Baselines3's PPO with the same arithmetic and less per-minibatch overhead.
+    """Stable-Baselines3's PPO with the same algorithm, compiled by default.
 
-    Two changes that leave every number as SB3 computes it (the parameters
-    after training are bit-identical, checked in the tests):
+    ``update="compiled"`` (``ppo.update=compiled``, :class:`PPOSettings`' default)
+    collects rollouts with the compiled forward pass and replaces SB3's update by
+    :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in numba
+    loops, equal to float32 rounding rather than bit for bit; its learning results
+    match SB3's over seeds (``benchmarks/update_equivalence.py``) and its speed is
+    measured by ``benchmarks/ppo_throughput.py``.
+
+    ``update="torch"`` is SB3's own code, with two changes that leave every number
+    as SB3 computes it (the parameters after training are bit-identical, checked in
+    the tests):
 
     - Adam runs its ``foreach`` implementation (one call over all tensors
       instead of a Python loop over them; :func:`build_ppo` sets it);
@@ -252,11 +262,6 @@ class HppoPPO(PPO):
     hppo stores models with :func:`hppo.rl.model_io.save_model`, which pickles
     nothing.  (Its speed against SB3's PPO, from an earlier session:
     ``benchmarks/README.md``, "Measurement history".)
-
-    ``update="compiled"`` (``ppo.update=compiled``) replaces SB3's update
-    by :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in
-    one numba loop, equal to float32 rounding rather than bit for bit
-    (``benchmarks/ppo_throughput.py --update compiled`` measures its speed).
     """
 
     def __init__(self, *args: Any, update: str = "torch", **kwargs: Any) -> None:

@@ -110,7 +110,7 @@ def test_ppo_throughput(run: Run) -> None:
     _, text, doc = run("ppo_throughput", "ppo_throughput_balance", "--repeats", "1",
                         "--ppo", "balance", "--steps", "128", "--n-envs", "4")  # fmt: skip
     assert figures(doc) == [
-        "PPO frames/s, cartpole balance discrete n=4 ppo=balance update=torch",
+        "PPO frames/s, cartpole balance discrete n=4 ppo=balance update=compiled",
         "rollout collection frames/s",
         "PPO update share of wall time",
     ]

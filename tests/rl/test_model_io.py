@@ -69,8 +69,8 @@ def _meta(action: str) -> dict[str, Any]:
 def models() -> dict[str, PPO]:
     """A PPO trained for 512 steps (2 updates) per action space, in VecNormalize."""
     out = {}
-    for action in ACTIONS:
-        model = build_ppo(VecNormalize(_env(action), gamma=0.99), SETTINGS, seed=0)
+    for action in ACTIONS:  # (seed 1: a policy whose actions differ across the test's batch)
+        model = build_ppo(VecNormalize(_env(action), gamma=0.99), SETTINGS, seed=1)
         model.learn(512)
         out[action] = model
     return out

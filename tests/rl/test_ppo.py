@@ -18,9 +18,10 @@ def _params(model: PPO) -> np.ndarray:
 
 @pytest.mark.parametrize("action", ["discrete", "continuous"])
 def test_hppo_ppo_trains_bit_identically_to_sb3(action: str) -> None:
-    # build_ppo's model (foreach Adam, no per-minibatch distribution validation)
-    # against SB3's PPO with SB3's own defaults, same settings and seed
-    settings = PPOSettings.from_preset("paper", rollout_batch=256, n_epochs=3, target_kl=0.05)
+    # build_ppo's model with SB3's own code (ppo.update=torch: foreach Adam, no per-minibatch
+    # distribution validation) against SB3's PPO with SB3's own defaults, same settings, seed
+    settings = PPOSettings.from_preset("paper", rollout_batch=256, n_epochs=3, target_kl=0.05,
+                                       update="torch")  # fmt: skip
 
     def venv() -> VecNormalize:
         env = BatchedVecEnv(4, plant="cartpole", task="balance", action=action)
