@@ -1,11 +1,14 @@
-"""Typed wrappers around python-control's ``*args`` API (one place, as STYLE asks)."""
+"""Typed wrappers around python-control's ``*args`` API (one place, as STYLE asks).
+
+python-control (some 2 s to import) is imported by the functions that call it, so
+importing the controllers, the estimators or the builders does not pay for it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
 
-import control as ct
 import numpy as np
 
 from hppo.types import FloatArray
@@ -14,6 +17,8 @@ from hppo.types import FloatArray
 @contextlib.contextmanager
 def _solving(what: str) -> Iterator[None]:
     """python-control's failures (a Riccati equation without a solution) as one ValueError."""
+    import control as ct
+
     try:
         yield
     except (ct.ControlArgument, ct.ControlDimension, np.linalg.LinAlgError,
@@ -50,6 +55,8 @@ def lqr_design(
         raise ValueError(f"Q must have shape {A.shape}, got {Q.shape}")
     if R.shape != (B.shape[1], B.shape[1]):
         raise ValueError(f"R must have shape {(B.shape[1], B.shape[1])}, got {R.shape}")
+    import control as ct
+
     with _solving("the LQR design"):
         K, P, E = ct.lqr(A, B, Q, R)
     return np.asarray(K, dtype=np.float64), np.asarray(P, dtype=np.float64), np.asarray(E)
@@ -64,6 +71,8 @@ def dlqr_design(
     A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, dt: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Discrete-time LQR on the zero-order-hold discretisation at period ``dt``."""
+    import control as ct
+
     A, B = _check(A, B)
     Ad, Bd = c2d(A, B, dt)
     with _solving("the discrete LQR design"):
@@ -76,6 +85,8 @@ def c2d(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray
     A, B = _check(A, B)
     if dt <= 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
+    import control as ct
+
     n, m = B.shape
     sysd = ct.c2d(ct.ss(A, B, np.eye(n), np.zeros((n, m))), dt, method="zoh")
     return np.asarray(sysd.A, dtype=np.float64), np.asarray(sysd.B, dtype=np.float64)
@@ -83,12 +94,16 @@ def c2d(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray
 
 def place_poles(A: FloatArray, B: FloatArray, poles: FloatArray) -> FloatArray:
     """State-feedback gain ``K`` placing the eigenvalues of ``A - B K`` at ``poles``."""
+    import control as ct
+
     A, B = _check(A, B)
     return np.asarray(ct.place(A, B, np.asarray(poles)), dtype=np.float64)
 
 
 def controllability_rank(A: FloatArray, B: FloatArray) -> int:
     """Rank of the controllability matrix ``[B, AB, A^2 B, ...]``."""
+    import control as ct
+
     A, B = _check(A, B)
     return int(np.linalg.matrix_rank(ct.ctrb(A, B)))
 
@@ -124,6 +139,8 @@ def kalman_design(
     if QN.shape != (G.shape[1],) * 2 or RN.shape != (C.shape[0],) * 2:
         raise ValueError(f"QN must be {(G.shape[1],) * 2} and RN {(C.shape[0],) * 2}, "
                          f"got {QN.shape}, {RN.shape}")  # fmt: skip
+    import control as ct
+
     with _solving("the Kalman filter design"):
         _, P, _ = ct.dlqe(A, G, C, QN, RN)
         P = np.asarray(P, dtype=np.float64)

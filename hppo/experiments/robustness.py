@@ -34,10 +34,9 @@ import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from hppo.controllers.errors import state_error
 from hppo.disturbances import (
@@ -56,6 +55,9 @@ from hppo.plants.acrobot import AcrobotParams
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import count, require
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported where used: `hppo robustness` checks its config first
 
 #: the categories, in the leaderboard's order
 CATEGORIES: tuple[str, ...] = (
@@ -198,6 +200,8 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
                    category: str) -> tuple[pd.DataFrame, Disturbance]:  # fmt: skip
     """The runs of ``category`` (parameter, level_index, level, repeat) and the one
     disturbance that gives every row its level."""
+    import pandas as pd
+
     n, reps = protocol.levels, protocol.repeats
     if category == "model":
         require(isinstance(plant.params, AcrobotParams),
@@ -277,6 +281,8 @@ def run_protocol(
     ``attrs["estimators"]``: per category, the estimator as bound and designed for it
     (its ``describe()``; absent when measurements reach the controller).
     """
+    import pandas as pd
+
     protocol = protocol or Protocol()
     spec = protocol_task(protocol)
     frames = []
@@ -308,6 +314,8 @@ def run_protocol(
 def scores(runs: pd.DataFrame) -> pd.DataFrame:
     """Per category: runs, successes and the score (their fraction); then ``overall``, the
     mean of the category scores (the leaderboard's score)."""
+    import pandas as pd
+
     g = runs.groupby("category", sort=False)["success"]
     out = pd.DataFrame({"runs": g.size(), "successes": g.sum().astype(int)}).reset_index()
     out["score"] = out["successes"] / out["runs"]
@@ -333,6 +341,8 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.Data
     run hanging, so the balance-only controllers (LQR, SMC) are expected near 0.  One row
     per (controller, seed, category).
     """
+    import pandas as pd
+
     from hppo.experiments import builders, paper
     from hppo.experiments.compare import cell_config
     from hppo.experiments.model_cache import evaluated_model
@@ -365,6 +375,8 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.Data
 def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
     """The compare report's section: a row per controller, a column per category; learned
     controllers as the mean over seeds [95 % bootstrap CI]."""
+    import pandas as pd
+
     from hppo.reports.robustness import CATEGORY_TITLES
     from hppo.reports.stats import format_ci, mean_ci
     from hppo.reports.tables import markdown_table

@@ -24,11 +24,10 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from hppo.reports import CURVE_WINDOW
 from hppo.reports.stats import Method, mean_ci
 from hppo.reports.tables import unit_of
 
-#: episodes of the rolling mean applied to each run's learning curve
-CURVE_WINDOW = 20
 #: interval of the learning-curve band's mean over runs
 CURVE_METHOD: Method = "bootstrap"
 
