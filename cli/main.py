@@ -106,6 +106,11 @@ _NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
                  "--shell-completion", "-sc")  # fmt: skip
 
 
+def _prints_only(args: list[str]) -> bool:
+    """The command line has a Hydra flag that prints something and runs nothing."""
+    return any(a.split("=")[0] in _NO_RUN_FLAGS for a in args if a.startswith("-"))
+
+
 def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
@@ -114,14 +119,17 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     never one that cannot be written (a sweep's folder, resolved, goes into
     ``found["sweep"]``).  ``hppo train resume=<run>``: overrides
     that would change the run are refused (:mod:`hppo.experiments.resume`).
+    Last, for one run, the first value checks of the command's task
+    (:mod:`hppo.cli.checks`: the plant, task, disturbance, ... it builds), before the
+    task's module and its heavy imports.
     """
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    flags = [a.split("=")[0] for a in args if a.startswith("-")]
-    if any(f in _NO_RUN_FLAGS for f in flags):
+    if _prints_only(args):
         return None
+    flags = [a.split("=")[0] for a in args if a.startswith("-")]
     plain = [a for a in args if not a.startswith("-")]
     try:
         parsed = OverridesParser.create().parse_overrides(plain)
@@ -178,16 +186,39 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
             check_resume_overrides(plain, cfg)
         except (ConfigError, ValueError) as e:
             problem = str(e)
+    if problem is None and not multirun and not flags:
+        # the task's first value checks (hppo.cli.checks), before its heavy imports; a sweep's
+        # jobs fail one by one, and a flag (--config-dir, -cn, ...) may change what is composed
+        from hppo.cli.checks import check, task_config
+
+        problem = check(cmd, task_config(cfg))
     return problem
 
 
+def _share_config_store() -> None:
+    """Let copies of Hydra's config repository share its one ConfigStore.
+
+    Hydra 1.3 deep-copies the repository, and with it the whole ConfigStore (every schema,
+    Hydra's own and its plugins'), each time it composes or lists a group: ~0.1 s a copy,
+    100 copies for ``--help`` (one per config group).  The copy is never written to (the
+    store's ``load`` returns copies of its nodes), and Hydra's main branch reads
+    ``ConfigStore.instance()`` instead of keeping a copy (facebookresearch/hydra#2928).
+    """
+    from hydra.core.config_store import ConfigStore
+
+    def same(self: ConfigStore, memo: dict[int, Any]) -> ConfigStore:
+        return self
+
+    setattr(ConfigStore, "__deepcopy__", same)  # noqa: B010
+
+
 def run_hydra(cmd: str, args: list[str]) -> int:
+    _share_config_store()
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig, open_dict
     from omegaconf.errors import OmegaConfBaseException
 
-    from hppo.experiments.builders import ConfigError
     from hppo.experiments.config import register_configs
     from hppo.experiments.runs import set_command, write_run_info
 
@@ -197,12 +228,14 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     if problem:
         return _fail(cmd, problem)
     sweep = found.get("sweep")
-    run_task = _task(cmd)
+    # the task's module (torch, Stable-Baselines3, the compiled kernels, ...) only for a run:
+    # --help, --cfg and the like print without it
+    run_task = None if _prints_only(args) else _task(cmd)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
 
     def task(cfg: DictConfig) -> Any:
-        from hppo.experiments.objective import objective_value, write_job_error
+        from hppo.experiments.builders import ConfigError
         from hppo.experiments.runs import requeued, scheduler_job
 
         run_dir = Path(HydraConfig.get().runtime.output_dir)
@@ -216,17 +249,21 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         objective = cfg.get("objective")
         metric = None if objective is None else objective.get("metric")
         try:
-            result = run_task(cfg, run_dir)
+            result = (run_task or _task(cmd))(cfg, run_dir)
         except (ConfigError, ValueError, FileExistsError, OmegaConfBaseException) as e:
             status["code"] = _fail(cmd, str(e))
             if not multirun:
                 return None
+            from hppo.experiments.objective import write_job_error  # pandas: only when needed
+
             # `hppo report` lists the job with this reason; the others go on, and the
             # sweep ends by counting the failed jobs (_failed_jobs, any launcher)
             write_job_error(run_dir, e)
             return None if metric is None else float(objective.penalty)  # Optuna goes on
         except Exception as e:
             if multirun:
+                from hppo.experiments.objective import write_job_error
+
                 write_job_error(run_dir, e)
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
@@ -241,6 +278,8 @@ def run_hydra(cmd: str, args: list[str]) -> int:
             status["code"] = 128 + int(getattr(signal, str(by), signal.SIGINT))
         if metric is None:
             return result
+        from hppo.experiments.objective import objective_value
+
         try:  # the float an Optuna sweeper optimises
             return objective_value(result, str(metric), penalty=float(objective.penalty),
                                    success_weight=float(objective.success_weight))  # fmt: skip
@@ -254,6 +293,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     old = sys.argv
     # the sweep folder as resolved here (its default has a timestamp): known after the sweep
     sys.argv = [f"hppo {cmd}", *args, *([f"hydra.sweep.dir={sweep}"] if sweep else [])]
+    _ran["job"] = run_task is not None
     try:
         main()
     except KeyboardInterrupt as e:  # before or after training (train handles its own)
@@ -323,12 +363,26 @@ def main(argv: list[str] | None = None) -> int:
     if cmd == "report":
         from hppo.cli.report import report_main
 
+        _ran["job"] = True
         return report_main(rest)
     return run_hydra(cmd, rest)
 
 
+#: set when the command goes on past its checks to run something (see :func:`entry`)
+_ran: dict[str, bool] = {"job": False}
+
+
 def entry() -> None:
-    sys.exit(main())
+    try:
+        code = main()
+    finally:  # also for Hydra's sys.exit after --help
+        if not _ran["job"]:
+            # nothing ran: the interpreter's last garbage collection would go over every
+            # object the imports made (~0.3 s after numba's); freeze them instead
+            import gc
+
+            gc.freeze()
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hppo.reports.figures import CURVE_WINDOW
-from hppo.reports.sweep_report import build_report
+from hppo.reports import CURVE_WINDOW
 
 #: what :func:`build_report` raises for a sweep it cannot report on (a ``--by`` key the jobs
 #: lack, a folder it cannot write)
@@ -73,6 +72,8 @@ def report_main(args: Sequence[str]) -> int:
         print(f"hppo report: error: --window must be >= 1, got {ns.window}", file=sys.stderr)
         return 2
     out = ns.out if ns.out is not None else sweep / "report"
+    from hppo.reports.sweep_report import build_report  # pandas, matplotlib: after the checks
+
     try:
         res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
     except REPORT_ERRORS as e:

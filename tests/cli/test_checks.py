@@ -1,0 +1,110 @@
+"""The command's first value checks (:mod:`hppo.cli.checks`): the task's message, found
+before the task's heavy imports."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hppo.cli import checks
+from hppo.cli.main import main
+
+#: one bad value per check of each command's prefix, and a few its prefix leaves to the task
+CASES: list[list[str]] = [
+    ["evaluate", "episodes=0"],
+    ["evaluate", "experiment.trajectories=-1"],
+    ["evaluate", "plant.pole_mass=-1"],
+    ["evaluate", "task.duration=-1"],
+    ["evaluate", "disturbance=impulse", "disturbance.duration=-1"],
+    ["evaluate", "controller=smc", "controller.eta=-1"],
+    ["evaluate", "controller=ppo"],
+    ["evaluate", "estimator.process_std=-1"],
+    ["evaluate", "episodes=1000000000000"],
+    ["evaluate", "plant.pole_mass=-1", "episodes=0"],  # two errors: the task's first
+    ["evaluate", "plant.pole_mass=-1", "controller=ppo", "model=nowhere"],
+    ["train", "plant.link_mass_1=-1"],
+    ["train", "task.duration=-1"],
+    ["train", "disturbance.random_init.angle=-1"],
+    ["train", "controller=lqr", "disturbance.random_init.angle=-1"],
+    ["train", "action_repeat=0", "disturbance.random_init.angle=-1"],
+    ["linearize", "plant.dt=0"],
+    ["linearize", "region_samples=-1"],
+    ["robustness", "protocol.levels=0"],
+    ["robustness", "plant=cartpole", "plant.pole_mass=-1"],
+    ["robustness", "plant.link_mass_1=-1"],
+    ["robustness", "controller=lqr", "controller.Q=[1,2]"],
+    ["export", "plant.link_mass_1=-1"],
+    ["export", "controller=ppo"],
+    ["export", "format=tflite", "plant.link_mass_1=-1"],
+]
+
+
+def _run(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
+         monkeypatch: pytest.MonkeyPatch) -> tuple[int, list[str]]:  # fmt: skip
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    capsys.readouterr()
+    code = main(args)
+    return code, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+
+
+@pytest.mark.parametrize("args", CASES, ids=[" ".join(c) for c in CASES])
+def test_the_checks_report_what_the_task_reports(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    """Exit status and line with the checks and without them (the task alone)."""
+    early = _run(args, tmp_path / "checked", capsys, monkeypatch)
+    with monkeypatch.context() as m:
+        m.setattr(checks, "CHECKS", {})
+        late = _run(args, tmp_path / "task", capsys, monkeypatch)
+    assert early == late
+    assert early[0] == 2 and len(early[1]) == 1, early
+
+
+def test_a_valid_config_passes_the_checks() -> None:
+    from hydra import compose, initialize_config_module
+
+    from hppo.experiments.config import register_configs
+
+    register_configs()
+    for cmd in checks.CHECKS:
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            cfg = compose(cmd, return_hydra_config=True)
+        assert checks.check(cmd, checks.task_config(cfg)) is None, cmd
+
+
+HEAVY = ("torch", "stable_baselines3", "control", "pandas", "matplotlib", "scipy.stats")
+
+
+@pytest.mark.parametrize(
+    ("args", "heavy"),
+    [
+        (["train", "--help"], (*HEAVY, "numba", "gymnasium")),
+        (["robustness", "--help"], (*HEAVY, "numba", "gymnasium")),
+        (["report", "--help"], (*HEAVY, "numba", "hydra")),
+        (["evaluate", "plant=pendulum"], (*HEAVY, "numba")),
+        (["evaluate", "plant.pole_mass=-1"], HEAVY),
+        (["train", "plant.link_mass_1=-1"], HEAVY),
+        (["robustness", "plant.link_mass_1=-1"], HEAVY),
+        (["export", "plant.link_mass_1=-1"], HEAVY),
+    ],
+)  # fmt: skip
+def test_help_and_config_errors_import_nothing_heavy(
+    args: list[str], heavy: tuple[str, ...], tmp_path: Path
+) -> None:
+    """What makes ``--help`` and a config error take seconds is not imported for them."""
+    code = (
+        "import json, sys\nfrom hppo.cli.main import main\n"
+        f"try:\n    code = main({args!r})\nexcept SystemExit as e:\n    code = e.code\n"
+        f"print(json.dumps([code, [m for m in {list(heavy)!r} if m in sys.modules]]))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    status, imported = json.loads(r.stdout.splitlines()[-1])
+    assert status == (0 if "--help" in args else 2), r.stderr
+    assert imported == [], imported
