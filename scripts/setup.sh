@@ -16,3 +16,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[$EXTRAS]"
   echo "$want" > "$stamp"
 fi
+# compile hppo's numba loops into their on-disk cache (hppo/_numba_cache.py) now, so the
+# first command loads them instead of compiling for most of a minute: a few minutes the
+# first time, under a second once the cache is warm (hppo/warmup.py; --force runs it again)
+if ! .venv/bin/python -m hppo.warmup; then
+  echo "scripts/setup.sh: warning: the numba warm-up failed; the first command will compile" >&2
+fi

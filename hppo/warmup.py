@@ -1,0 +1,271 @@
+"""Fill numba's on-disk cache of hppo's compiled loops, so a first command does not compile.
+
+``python -m hppo.warmup`` (the last step of ``scripts/setup.sh``) runs the toolkit's
+public paths at a tiny size, in this process: ``run_train`` of the acrobot hybrid with
+``hppo train``'s defaults (robust disturbance, Kalman filter) and of PPO alone,
+the cart-pole's, the Gym convergence setting (discrete actions) and the compiled PPO
+update; ``run_evaluate`` of every classical controller on both plants (with and
+without the estimator), under every disturbance, and of the trained policies;
+``run_linearize``'s hand-over check; ``run_robustness``'s categories; and a few steps of
+the Gymnasium env and of ``BatchedVecEnv`` from Python.  Numba
+compiles one specialisation per argument types, and these calls pass the types the
+real commands pass because they are the real commands' code, so every loop a command
+runs is in the cache afterwards (:mod:`hppo._numba_cache`: a folder named after the
+compiled sources).  Nothing is written into the checkout but that cache: each run's
+output goes to a temporary folder, and what the commands print is dropped.
+
+A warm cache makes the whole pass cheap (the compiled loops load from disk), and a
+stamp in the cache's folder (the compiled sources' stat, this module's source, the
+interpreter and the CPU) makes a repeated warm-up skip it entirely: ``--force`` runs it
+anyway.  Prints one line: what it did and how long it took.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+STAMP = "warmed.json"
+
+#: the tiny budgets every training run here gets (one rollout, one update, one evaluation)
+TRAIN_TINY = ["total_steps=64", "eval_every=0", "eval_episodes=1", "checkpoint_every=0",
+              "progress=false", "experiment.n_envs=2", "ppo.rollout_batch=64",
+              "ppo.batch_size=32", "ppo.n_epochs=1"]  # fmt: skip
+#: the tiny evaluation
+EVAL_TINY = ["episodes=2", "experiment.trajectories=1", "task.duration=0.5", "task.hold_window=0.2",
+             "plots=false"]  # fmt: skip
+#: the robustness protocol's, tiny (its pulses need more than 7 s)
+ROBUSTNESS_TINY = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
+                   "protocol.duration=8", "progress=false", "plots=false"]  # fmt: skip
+DISTURBANCES = ("none", "impulse", "sensor_noise", "random_init", "param_mismatch", "actuator",
+                "torque_noise", "torque_response", "measurement_delay", "pulses", "true_params",
+                "robust")  # fmt: skip
+
+
+def _stamp() -> dict[str, Any]:
+    """What a warm cache depends on beyond its folder's name (the sources' content and
+    numba's version): numba checks each cached loop against its source file's time and
+    size, the interpreter and the CPU; and what this module runs."""
+    import llvmlite.binding as llvm
+
+    from hppo import _numba_cache
+
+    stat = {s: [(_numba_cache.ROOT / s).stat().st_mtime_ns, (_numba_cache.ROOT / s).stat().st_size]
+            for s in _numba_cache.SOURCES}  # fmt: skip
+    return {
+        "sources": stat,
+        "warmup": hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16],
+        "python": sys.version,
+        "cpu": llvm.get_host_cpu_name(),
+    }
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """The commands' output (tables, progress, warnings) is not the warm-up's."""
+    import warnings
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+
+
+def _compose(cmd: str, overrides: list[str]) -> Any:
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_module("hppo.conf", version_base="1.3"):
+        cfg = compose(cmd, overrides=overrides)
+    GlobalHydra.instance().clear()
+    return cfg
+
+
+@dataclass(frozen=True)
+class Run:
+    """One warm-up run: a command's task on its composed config."""
+
+    name: str
+    #: train | evaluate | linearize | robustness (the commands' tasks, ``overrides`` theirs);
+    #: env (a Gymnasium id) | vec (``BatchedVecEnv``: plant, task, action, action_repeat)
+    command: str
+    overrides: tuple[str, ...]
+    keep: str | None = None  #: train: the model's name, for a later run's ``model``
+    model: str | None = None  #: evaluate, robustness: the model trained as this name
+
+
+def plan() -> list[Run]:
+    """Every warm-up run, in order (a model is trained before it is evaluated)."""
+    out: list[Run] = []
+
+    def add(name: str, command: str, *overrides: str, **kw: str) -> None:
+        tiny = {"train": TRAIN_TINY, "evaluate": EVAL_TINY, "robustness": ROBUSTNESS_TINY}
+        out.append(Run(name, command, (*tiny.get(command, ()), *overrides), **kw))
+
+    gym = ("plant.preset=gymnasium", "task=balance", "task.action=discrete", "disturbance=none",
+           "estimator=none", "ppo=balance")  # fmt: skip
+    # training: hppo train's defaults (acrobot hybrid, robust disturbance, Kalman filter),
+    # PPO alone, the cart-pole's; compare's convergence row (Gym's discrete balance); the
+    # compiled PPO update
+    for plant in ("acrobot", "cartpole"):
+        for ctrl in ("hybrid", "ppo"):
+            add(f"train {plant} {ctrl}", "train", f"plant={plant}", f"controller={ctrl}",
+                keep=f"{plant}/{ctrl}")  # fmt: skip
+            add(f"train {plant} {ctrl} discrete", "train", f"plant={plant}", f"controller={ctrl}",
+                *gym)  # fmt: skip
+        add(f"train {plant} ppo compiled", "train", f"plant={plant}", "controller=ppo",
+            "ppo.update=compiled")  # fmt: skip
+        add(f"train {plant} ppo discrete compiled", "train", f"plant={plant}", "controller=ppo",
+            *gym, "ppo.update=compiled")  # fmt: skip
+    # evaluation: each classical controller, with and without the estimator; every
+    # disturbance; the policies trained above
+    for plant in ("cartpole", "acrobot"):
+        for ctrl in ("energy", "lqr", "smc", "smc_paper"):
+            for task in ("swingup_balance", "balance"):
+                for est in ("kalman", "none"):
+                    add(f"evaluate {plant} {ctrl} {task} estimator={est}", "evaluate",
+                        f"plant={plant}", f"controller={ctrl}", f"task={task}",
+                        f"estimator={est}")  # fmt: skip
+        for dist in DISTURBANCES:
+            add(f"evaluate {plant} energy {dist}", "evaluate", f"plant={plant}",
+                f"disturbance={dist}")  # fmt: skip
+        for ctrl in ("hybrid", "ppo"):
+            for est in ("kalman", "none"):
+                add(f"evaluate {plant} {ctrl} estimator={est}", "evaluate", f"plant={plant}",
+                    f"controller={ctrl}", f"estimator={est}", model=f"{plant}/{ctrl}")  # fmt: skip
+        # the linear analysis' hand-over check
+        add(f"linearize {plant}", "linearize", f"plant={plant}", "region_samples=4")
+    # the robustness protocol (the acrobot's): every category, the classical controllers and
+    # the hybrid
+    for ctrl in ("energy", "lqr", "smc"):
+        add(f"robustness {ctrl}", "robustness", f"controller={ctrl}")
+    add("robustness hybrid", "robustness", "controller=hybrid", model="acrobot/hybrid")
+    # the Gymnasium envs, stepped from Python: one env by its id, the vector env
+    from hppo.envs.registration import env_id
+
+    for plant in ("cartpole", "acrobot"):
+        for action in ("continuous", "discrete"):
+            add(f"env {plant} {action}", "env", env_id(plant, "swingup_balance", action))
+            for repeat in ("1", "3"):
+                add(f"vec {plant} {action} action_repeat={repeat}", "vec", plant,
+                    "swingup_balance", action, repeat)  # fmt: skip
+    return out
+
+
+def execute(run: Run, run_dir: Path, models: dict[str, Path]) -> Any:
+    """``run``'s task on its config, its output in ``run_dir``; a kept model goes into
+    ``models``."""
+    if run.command in ("env", "vec"):
+        return _step_env(run)
+    given = [] if run.model is None else [f"model={models[run.model]}"]
+    cfg = _compose(run.command, [*run.overrides, *given])
+    if run.command == "train":
+        from hppo.experiments.train import run_train
+
+        result = run_train(cfg, run_dir)
+        if run.keep is not None:
+            models[run.keep] = run_dir
+        return result
+    if run.command == "evaluate":
+        from hppo.experiments.evaluate import run_evaluate
+
+        return run_evaluate(cfg, run_dir, command="warmup")
+    if run.command == "linearize":
+        from hppo.experiments.linearize import run_linearize
+
+        return run_linearize(cfg, run_dir)
+    from hppo.experiments.robustness import run_robustness
+
+    return run_robustness(cfg, run_dir, command="warmup")
+
+
+def _step_env(run: Run, steps: int = 8) -> None:
+    """A few seeded random steps of a Gymnasium env (``env``) or a vector env (``vec``)."""
+    import numpy as np
+
+    if run.command == "env":
+        import gymnasium
+
+        import hppo.envs  # noqa: F401  (registers the ids)
+
+        env = gymnasium.make(run.overrides[0])
+        env.action_space.seed(0)
+        env.reset(seed=0)
+        for _ in range(steps):
+            env.step(env.action_space.sample())
+        env.close()
+        return
+    from hppo.envs.vector import BatchedVecEnv
+
+    plant, task, action, repeat = run.overrides
+    vec = BatchedVecEnv(4, plant=plant, task=task, action=action, action_repeat=int(repeat))
+    vec.seed(0)
+    vec.reset()
+    vec.action_space.seed(0)
+    for _ in range(steps):
+        vec.step(np.stack([vec.action_space.sample() for _ in range(vec.num_envs)]))
+    vec.close()
+
+
+def warm(force: bool = False, verbose: bool = False) -> str:
+    """Run the warm-up (unless the stamp says the cache is warm); the line to print.
+    ``verbose``: also each run's name and seconds, on stderr."""
+    from hppo import _numba_cache
+
+    t0 = time.perf_counter()
+    folder = Path(_numba_cache.cache_dir())
+    stamp = folder / STAMP
+    want = _stamp()
+    if not force and stamp.is_file():
+        try:
+            if json.loads(stamp.read_text()) == want:
+                return (f"hppo warm-up: numba cache already warm in {folder} "
+                        f"({time.perf_counter() - t0:.1f} s)")  # fmt: skip
+        except (OSError, ValueError):
+            pass
+    before = sum(1 for _ in folder.rglob("*.nbc"))
+    from hppo.experiments.config import register_configs
+
+    register_configs()
+    done = 0
+    with tempfile.TemporaryDirectory(prefix="hppo-warmup-") as tmp:
+        models: dict[str, Path] = {}
+        for i, run in enumerate(plan()):
+            t = time.perf_counter()
+            with _quiet():
+                execute(run, Path(tmp) / f"run{i}", models)
+            done += 1
+            if verbose:
+                print(f"  {run.name}: {time.perf_counter() - t:.1f} s", file=sys.stderr,
+                      flush=True)  # fmt: skip
+    after = sum(1 for _ in folder.rglob("*.nbc"))
+    stamp.write_text(json.dumps(want, indent=1))
+    return (f"hppo warm-up: {done} tiny runs (train, evaluate, linearize, robustness) "
+            f"compiled {after - before} new loop specialisations into {folder} in "
+            f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hppo.warmup", description=__doc__.split("\n")[0])
+    ap.add_argument("--force", action="store_true", help="run even if the cache is stamped warm")
+    ap.add_argument("--verbose", action="store_true", help="each run's name and time (stderr)")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    print(warm(force=args.force, verbose=args.verbose), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
