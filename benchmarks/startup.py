@@ -54,6 +54,8 @@ ERRORS: dict[str, tuple[list[str], str]] = {
     "export_mass": (["export", "plant.link_mass_1=-1"], "AcrobotParams.link_mass_1 must be"),
     "evaluate_lqr_weights": (["evaluate", "controller=lqr", "controller.R=-1"],
                              "R must be symmetric positive semi-definite"),
+    "evaluate_estimator": (["evaluate", "estimator.process_std=-1"],
+                           "estimator.process_std must be > 0"),  # after the LQR design
     "train_ppo": (["train", "ppo.learning_rate=-1"], "learning_rate"),
     "compare_seeds": (["compare", "seeds=0"], "seeds must be a whole number"),
 }  # fmt: skip

@@ -18,9 +18,10 @@ changes the order of its checks, its prefix here follows (``tests/cli/test_check
 compares the two on one bad value per check).
 
 Not covered (checked by the task, seconds later): ``compare`` (its first check is in
-:mod:`hppo.experiments.compare`), the PPO settings and training sizes of ``train``
-(:class:`hppo.rl.ppo.PPOSettings` comes with torch), anything after a trained model is
-loaded, and errors in the LQR-based designs (they import python-control, ~2 s).
+:mod:`hppo.experiments.compare`, after torch), the PPO settings and training sizes of
+``train`` (:class:`hppo.rl.ppo.PPOSettings` comes with torch), and anything after a
+trained model is loaded.  Covered but not as cheap: what a classical controller's design
+finds, and every check after it, costs python-control's import (~1.5 s) on top.
 """
 
 from __future__ import annotations

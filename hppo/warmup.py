@@ -252,7 +252,7 @@ def warm(force: bool = False, verbose: bool = False) -> str:
                       flush=True)  # fmt: skip
     after = sum(1 for _ in folder.rglob("*.nbc"))
     stamp.write_text(json.dumps(want, indent=1))
-    return (f"hppo warm-up: {done} tiny runs (train, evaluate, linearize, robustness) "
+    return (f"hppo warm-up: {done} tiny runs (train, evaluate, linearize, robustness, envs) "
             f"compiled {after - before} new loop specialisations into {folder} in "
             f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
 
