@@ -195,7 +195,7 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     return problem
 
 
-def _share_config_store() -> None:
+def share_config_store() -> None:
     """Let copies of Hydra's config repository share its one ConfigStore.
 
     Hydra 1.3 deep-copies the repository, and with it the whole ConfigStore (every schema,
@@ -213,7 +213,7 @@ def _share_config_store() -> None:
 
 
 def run_hydra(cmd: str, args: list[str]) -> int:
-    _share_config_store()
+    share_config_store()
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig, open_dict

@@ -48,9 +48,17 @@ EVAL_TINY = ["episodes=2", "experiment.trajectories=1", "task.duration=0.5", "ta
 #: the robustness protocol's, tiny (its pulses need more than 7 s)
 ROBUSTNESS_TINY = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
                    "protocol.duration=8", "progress=false", "plots=false"]  # fmt: skip
-DISTURBANCES = ("none", "impulse", "sensor_noise", "random_init", "param_mismatch", "actuator",
-                "torque_noise", "torque_response", "measurement_delay", "pulses", "true_params",
-                "robust")  # fmt: skip
+#: the trained controllers (the other options of the controller group are classical)
+LEARNED = ("ppo", "hybrid")
+
+
+def options(group: str) -> list[str]:
+    """The options of a config group (``conf/<group>/*.yaml``), so the warm-up covers an
+    option added later."""
+    from importlib.resources import files
+
+    folder = files("hppo.conf") / group
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
 def _stamp() -> dict[str, Any]:
@@ -119,8 +127,8 @@ def plan() -> list[Run]:
     # training: hppo train's defaults (acrobot hybrid, robust disturbance, Kalman filter),
     # PPO alone, the cart-pole's; compare's convergence row (Gym's discrete balance); the
     # compiled PPO update
-    for plant in ("acrobot", "cartpole"):
-        for ctrl in ("hybrid", "ppo"):
+    for plant in options("plant"):
+        for ctrl in LEARNED:
             add(f"train {plant} {ctrl}", "train", f"plant={plant}", f"controller={ctrl}",
                 keep=f"{plant}/{ctrl}")  # fmt: skip
             add(f"train {plant} {ctrl} discrete", "train", f"plant={plant}", f"controller={ctrl}",
@@ -129,33 +137,34 @@ def plan() -> list[Run]:
             "ppo.update=compiled")  # fmt: skip
         add(f"train {plant} ppo discrete compiled", "train", f"plant={plant}", "controller=ppo",
             *gym, "ppo.update=compiled")  # fmt: skip
-    # evaluation: each classical controller, with and without the estimator; every
-    # disturbance; the policies trained above
-    for plant in ("cartpole", "acrobot"):
-        for ctrl in ("energy", "lqr", "smc", "smc_paper"):
-            for task in ("swingup_balance", "balance"):
-                for est in ("kalman", "none"):
+    # evaluation: each classical controller on each task, with and without the estimator;
+    # every disturbance; the policies trained above
+    classical = [c for c in options("controller") if c not in LEARNED]
+    for plant in options("plant"):
+        for ctrl in classical:
+            for task in options("task"):
+                for est in options("estimator"):
                     add(f"evaluate {plant} {ctrl} {task} estimator={est}", "evaluate",
                         f"plant={plant}", f"controller={ctrl}", f"task={task}",
                         f"estimator={est}")  # fmt: skip
-        for dist in DISTURBANCES:
+        for dist in options("disturbance"):
             add(f"evaluate {plant} energy {dist}", "evaluate", f"plant={plant}",
                 f"disturbance={dist}")  # fmt: skip
-        for ctrl in ("hybrid", "ppo"):
-            for est in ("kalman", "none"):
+        for ctrl in LEARNED:
+            for est in options("estimator"):
                 add(f"evaluate {plant} {ctrl} estimator={est}", "evaluate", f"plant={plant}",
                     f"controller={ctrl}", f"estimator={est}", model=f"{plant}/{ctrl}")  # fmt: skip
         # the linear analysis' hand-over check
         add(f"linearize {plant}", "linearize", f"plant={plant}", "region_samples=4")
     # the robustness protocol (the acrobot's): every category, the classical controllers and
     # the hybrid
-    for ctrl in ("energy", "lqr", "smc"):
+    for ctrl in classical:
         add(f"robustness {ctrl}", "robustness", f"controller={ctrl}")
     add("robustness hybrid", "robustness", "controller=hybrid", model="acrobot/hybrid")
     # the Gymnasium envs, stepped from Python: one env by its id, the vector env
     from hppo.envs.registration import env_id
 
-    for plant in ("cartpole", "acrobot"):
+    for plant in options("plant"):
         for action in ("continuous", "discrete"):
             add(f"env {plant} {action}", "env", env_id(plant, "swingup_balance", action))
             for repeat in ("1", "3"):
@@ -236,8 +245,10 @@ def warm(force: bool = False, verbose: bool = False) -> str:
         except (OSError, ValueError):
             pass
     before = sum(1 for _ in folder.rglob("*.nbc"))
+    from hppo.cli.main import share_config_store
     from hppo.experiments.config import register_configs
 
+    share_config_store()  # 100 and more compositions: as cheap as the command line's
     register_configs()
     done = 0
     with tempfile.TemporaryDirectory(prefix="hppo-warmup-") as tmp:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from hppo.cli.checks import check, task_config
+from hppo.cli.main import share_config_store
 from hydra import compose, initialize_config_module
 
 from hppo import _numba_cache, warmup
@@ -16,6 +17,7 @@ from hppo.experiments.config import register_configs
 def test_every_warmup_run_is_a_valid_command_line() -> None:
     """Each run's config composes, and passes its command's first checks (a renamed option
     or a tiny size a command refuses fails here, not in scripts/setup.sh)."""
+    share_config_store()  # as the command line composes (a copy of Hydra's store is slow)
     register_configs()
     runs = warmup.plan()
     kept = {r.keep for r in runs if r.keep}
