@@ -17,11 +17,10 @@ OmegaConf's errors) is left to the task, which reports it in its own way.  When 
 changes the order of its checks, its prefix here follows (``tests/cli/test_checks.py``
 compares the two on one bad value per check).
 
-Not covered (checked by the task, seconds later): ``compare`` (its first check is in
-:mod:`hppo.experiments.compare`, after torch), the PPO settings and training sizes of
-``train`` (:class:`hppo.rl.ppo.PPOSettings` comes with torch), and anything after a
-trained model is loaded.  Covered but not as cheap: what a classical controller's design
-finds, and every check after it, costs python-control's import (~1.5 s) on top.
+Not covered (checked by the task, seconds later): ``compare``'s memory check and what
+follows it, and anything after a trained model is loaded.  Covered but not as cheap: what
+a classical controller's design finds, and every check after it, costs python-control's
+import (~1.5 s) on top.
 """
 
 from __future__ import annotations
@@ -73,17 +72,22 @@ def _evaluate(cfg: DictConfig) -> None:
 
 
 def _train(cfg: DictConfig) -> None:
-    """:func:`hppo.experiments.train.run_train` up to its env factory's disturbance."""
+    """:func:`hppo.experiments.train.run_train` up to its sizes' check."""
     from hppo.experiments import builders
 
     _unless(lambda: not cfg.get("resume"))  # the run's own config, checked by resume
     plant = builders.build_plant(cfg.plant)
-    builders.build_task(cfg.task)
+    spec = builders.build_task(cfg.task)
     # EnvFactory: train's own checks of the controller and the action repeat come first
     _unless(lambda: str(cfg.controller.name) in ("ppo", "hybrid"))
     repeat = OmegaConf.select(cfg, "action_repeat", default=None)
     _unless(lambda: repeat is None or int(repeat) >= 1)
-    builders.build_disturbance(cfg.disturbance, plant)
+    builders.check_balance_starts(spec, builders.build_disturbance(cfg.disturbance, plant))
+    settings = builders.build_ppo_settings(cfg)
+    from hppo.experiments.resources import check_training
+
+    scenarios = OmegaConf.select(cfg, "eval_scenarios", default=None) or ()
+    check_training(plant, settings, cfg.experiment.n_envs, cfg.eval_episodes, len(scenarios))
 
 
 def _linearize(cfg: DictConfig) -> None:
@@ -124,12 +128,20 @@ def _export(cfg: DictConfig) -> None:
 
 
 #: the prefix of each command's checks (``compare``: none, see the module's docstring)
+def _compare(cfg: DictConfig) -> None:
+    """:func:`hppo.experiments.compare.run_compare` up to its memory check."""
+    from hppo.experiments import builders
+
+    builders.check_compare(cfg)
+
+
 CHECKS: dict[str, Callable[[DictConfig], None]] = {
     "evaluate": _evaluate,
     "train": _train,
     "linearize": _linearize,
     "robustness": _robustness,
     "export": _export,
+    "compare": _compare,
 }
 
 

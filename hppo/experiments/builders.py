@@ -9,13 +9,14 @@ here, so a default lives in one place: a config field that is ``None`` means
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.controllers.base import Controller
-from hppo.disturbances import Disturbance, make_disturbance
+from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import Estimator, make_estimator
 from hppo.plants import Plant, make_plant
@@ -268,3 +269,49 @@ def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any
             f"{spec.action!r}"
         )
     return controller
+
+
+def build_ppo_settings(cfg: DictConfig) -> Any:
+    """The PPO settings of a ``train`` config's ``ppo`` section (:class:`hppo.rl.settings.
+    PPOSettings`; ``preset`` first, the fields set override it)."""
+    from hppo.rl.settings import PPOSettings
+
+    node = OmegaConf.select(cfg, "ppo", default=None)
+    d: dict[str, Any] = {}
+    if node is not None:
+        c = OmegaConf.to_container(node, resolve=True)
+        assert isinstance(c, dict)
+        d = {str(k): v for k, v in c.items()}
+    preset = d.pop("preset", None) or "paper"
+    try:
+        return PPOSettings.from_preset(preset, **d)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
+    """Refuse a random start that would put most balance episodes past their angle limit."""
+    parts = getattr(disturbance, "parts", [disturbance])
+    spread = max((p.spreads[0] for p in parts if isinstance(p, RandomInit)), default=0.0)
+    if spec.name == "balance" and math.degrees(spread) >= spec.angle_limit:
+        raise ConfigError(
+            f"disturbance {disturbance.name!r} starts balance episodes up to "
+            f"{math.degrees(spread):.0f} deg off upright, past task.angle_limit="
+            f"{spec.angle_limit:g} deg (the default disturbance=robust is for the swing-up "
+            "tasks); use disturbance=none, or a smaller random_init.angle"
+        )
+
+
+def check_compare(cfg: DictConfig) -> None:
+    """A ``compare`` config's sizes and scenarios, before anything is built."""
+    from hppo.experiments import paper
+    from hppo.validation import count
+
+    for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
+        count(key, cfg[key], least)
+    bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
+    if bad or "none" not in cfg.scenarios:
+        raise ConfigError(
+            f"compare.scenarios must include none and be among {', '.join(paper.SCENARIOS)}; "
+            f"got {list(cfg.scenarios)}"
+        )

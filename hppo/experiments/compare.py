@@ -209,17 +209,6 @@ def convergence_table(models: Models) -> pd.DataFrame:
     )
 
 
-def _check(cfg: DictConfig) -> None:
-    for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
-        count(key, cfg[key], least)
-    bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
-    if bad or "none" not in cfg.scenarios:
-        raise builders.ConfigError(
-            f"compare.scenarios must include none and be among {', '.join(paper.SCENARIOS)}; "
-            f"got {list(cfg.scenarios)}"
-        )
-
-
 def _warn_diverged(episodes: pd.DataFrame) -> None:
     """One line on stderr if any episode of the tables diverged, naming the cells."""
     warning = divergence_warning(episodes["end_reason"])
@@ -301,7 +290,7 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     one_torch_thread()  # the evaluations run PPO policies in this process
     t0 = time.perf_counter()
     plants = [str(cfg.plant.name)] if cfg.get("plant") else ["cartpole", "acrobot"]
-    _check(cfg)
+    builders.check_compare(cfg)
     _check_memory(cfg, plants)
     seeds = int(cfg.seeds)
     command = command_line()

@@ -50,7 +50,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 import hppo
 from hppo.controllers.base import Controller
 from hppo.controllers.switching import SwitchRule
-from hppo.disturbances import Disturbance, RandomInit, make_disturbance
+from hppo.disturbances import Disturbance, make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.estimation import Estimator
@@ -61,8 +61,10 @@ from hppo.experiments.builders import (
     build_disturbance,
     build_estimator,
     build_plant,
+    build_ppo_settings,
     build_switch,
     build_task,
+    check_balance_starts,
 )
 from hppo.experiments.config import ExperimentConfig, TrainConfig
 from hppo.experiments.convergence import convergence_line, convergence_summary
@@ -116,18 +118,8 @@ def _get(cfg: DictConfig, key: str) -> Any:
     return OmegaConf.select(_SCHEMA, key, default=None) if v is None else v
 
 
-def ppo_settings(cfg: DictConfig) -> PPOSettings:
-    node = OmegaConf.select(cfg, "ppo", default=None)
-    d: dict[str, Any] = {}
-    if node is not None:
-        c = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(c, dict)
-        d = {str(k): v for k, v in c.items()}
-    preset = d.pop("preset", None) or "paper"
-    try:
-        return PPOSettings.from_preset(preset, **d)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+#: the PPO settings of a config (:func:`hppo.experiments.builders.build_ppo_settings`)
+ppo_settings = build_ppo_settings
 
 
 def _controller(cfg: DictConfig) -> dict[str, Any]:
@@ -176,7 +168,7 @@ class EnvFactory:
         given = {"bonus": _get(cfg, "shaping_bonus"), "lookahead": _get(cfg, "shaping_lookahead")}
         self.shaping_kw = {k: float(v) for k, v in given.items() if v is not None}
         self.action_repeat = default_action_repeat(plant, spec, _get(cfg, "action_repeat"))
-        _check_balance_starts(spec, build_disturbance(cfg.disturbance, plant))
+        check_balance_starts(spec, build_disturbance(cfg.disturbance, plant))
 
     def balancer(self) -> Controller:
         """The hybrid's balancer (a new one each call)."""
@@ -232,19 +224,6 @@ class EnvFactory:
         if not names:
             return one(build_disturbance(self.cfg.disturbance, self.plant))
         return MixedEvaluation({str(n): one(_scenario(str(n))) for n in names})
-
-
-def _check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
-    """Refuse a random start that would put most balance episodes past their angle limit."""
-    parts = getattr(disturbance, "parts", [disturbance])
-    spread = max((p.spreads[0] for p in parts if isinstance(p, RandomInit)), default=0.0)
-    if spec.name == "balance" and math.degrees(spread) >= spec.angle_limit:
-        raise ConfigError(
-            f"disturbance {disturbance.name!r} starts balance episodes up to "
-            f"{math.degrees(spread):.0f} deg off upright, past task.angle_limit="
-            f"{spec.angle_limit:g} deg (the default disturbance=robust is for the swing-up "
-            "tasks); use disturbance=none, or a smaller random_init.angle"
-        )
 
 
 def _scenario(name: str) -> Disturbance:

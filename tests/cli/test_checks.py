@@ -30,6 +30,13 @@ CASES: list[list[str]] = [
     ["train", "disturbance.random_init.angle=-1"],
     ["train", "controller=lqr", "disturbance.random_init.angle=-1"],
     ["train", "action_repeat=0", "disturbance.random_init.angle=-1"],
+    ["train", "task=balance"],  # the robust random start past the balance task's limit
+    ["train", "ppo.learning_rate=-1"],
+    ["train", "ppo.device=quantum"],
+    ["train", "experiment.n_envs=0"],
+    ["train", "eval_episodes=1000000000000"],
+    ["compare", "seeds=0"],
+    ["compare", "scenarios=[impulse]"],
     ["linearize", "plant.dt=0"],
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
