@@ -101,11 +101,19 @@ def fresh_success(cfg: Any, best: Path, seed: int, episodes: int) -> dict[str, f
 
 
 def run_one(task: str, update: str, seed: int, fresh: int, extra: list[str]) -> dict[str, Any]:
-    """One training run and its fresh evaluation (in a worker process)."""
+    """One training run of ``task`` with ``update`` and its fresh evaluation."""
+    return train_and_test([*TASKS[task], f"ppo.update={update}"], seed, fresh, extra,
+                          task=task, update=update)  # fmt: skip
+
+
+def train_and_test(overrides: list[str], seed: int, fresh: int, extra: list[str],
+                   **tags: Any) -> dict[str, Any]:  # fmt: skip
+    """One ``hppo train`` run (``overrides``, ``seed``) and its kept model's success on
+    fresh episodes; ``tags`` are copied into the result (in a worker process)."""
     from hppo.experiments.train import run_train
 
-    cfg = compose([*TASKS[task], f"seed={seed}", f"ppo.update={update}", "progress=false",
-                   "checkpoint_every=0", *extra])  # fmt: skip
+    cfg = compose([*overrides, f"seed={seed}", "progress=false", "checkpoint_every=0",
+                   *extra])  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="hppo-equiv-"))
     try:
         t0 = time.perf_counter()
@@ -117,11 +125,13 @@ def run_one(task: str, update: str, seed: int, fresh: int, extra: list[str]) -> 
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {
-        "task": task, "update": update, "seed": seed, "wall": wall,
+        **tags, "seed": seed, "wall": wall,
         "budget": int(cfg.total_steps), "steps": int(r["num_timesteps"]),
         "steps_to_threshold": float(hits[0]) if hits else math.inf,
         "reached": bool(hits), "fresh_success": float(np.mean(list(success.values()))),
         "fresh_by_scenario": success, "best_eval": r["best_eval"],
+        "evaluations": r["evaluations"], "stopped_early": r["stopped_early"],
+        "stop_refuted": r.get("stop_refuted", []),
     }  # fmt: skip
 
 

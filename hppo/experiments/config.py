@@ -86,6 +86,9 @@ class TrainConfig:
     #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
     stop_metric: Optional[str] = None
     stop_at: Optional[float] = None
+    #: confirm a passing evaluation on this many fresh episodes per scenario (seeds from
+    #: eval_seed + 10000) before stopping; 0: stop at the first evaluation that passes
+    stop_confirm: int = 0
     #: stop once this many evaluations in a row have not raised the best stop_metric (or,
     #: without one, eval/success_rate) by plateau_delta: the curve has plateaued; null: off
     plateau_evals: Optional[int] = None

@@ -30,6 +30,7 @@ SAFE_ON_RESUME: dict[str, str] = {
     "eval_scenarios": "what the evaluation runs",
     "stop_metric": "the early-stop rule",
     "stop_at": "the early-stop bar",
+    "stop_confirm": "the confirmation of a stop",
     "plateau_evals": "the stop on a plateaued evaluation curve",
     "plateau_delta": "what counts as a gain on that curve",
     "trust_model": "whether a pickled (old-format) checkpoint may be loaded",

@@ -99,7 +99,7 @@ from hppo.rl.model_io import (
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
-from hppo.validation import positive
+from hppo.validation import count, positive
 
 log = logging.getLogger(__name__)
 
@@ -330,8 +330,13 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         raise ConfigError("stop_metric and stop_at go together, e.g. "
                           "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
     patience = _get(cfg, "plateau_evals")
+    episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
+    seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
     try:
-        rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar))]
+        confirm_n = count("stop_confirm", _get(cfg, "stop_confirm"), 0)
+        confirm = factory.evaluation(confirm_n, seed + 10_000) if confirm_n and episodes else None
+        rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar),
+                                                                       confirm)]  # fmt: skip
         if patience is not None:
             rules.append(StopOnPlateau(str(metric or "eval/success_rate"), patience,
                                        float(_get(cfg, "plateau_delta"))))  # fmt: skip
@@ -349,9 +354,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         except ValueError as e:
             raise ConfigError(f"{e} (or null: no time limit)") from None
         cbs.time_limit = StopAfterSeconds(seconds)
-    episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
     if episodes > 0:
-        seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
         cbs.evaluation = EvalCallback(factory.evaluation(episodes, seed),
                                       int(_get(cfg, "eval_every")),
                                       callback_on_new_best=SaveBestModel(run_dir / "best", meta),
@@ -505,9 +508,17 @@ def _summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wa
         "checkpoint": str(ck) if interrupted else None,
         "best_eval": {} if cbs.evaluation is None else cbs.evaluation.best_eval,
         "stop_rule": _stop_rule(factory.cfg),
+        "stop_refuted": _refuted(cbs),
         "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
         "best": str(run_dir / "best"),
     }  # fmt: skip
+
+
+def _refuted(cbs: TrainCallbacks) -> list[dict[str, float]]:
+    """The passing evaluations a confirmation on fresh episodes did not confirm."""
+    rule = None if cbs.evaluation is None else cbs.evaluation.callback
+    rules = getattr(rule, "rules", [rule])
+    return [r for s in rules for r in getattr(s, "refuted", [])]
 
 
 def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
@@ -518,7 +529,9 @@ def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
     )
     if metric is None and patience is None:
         return None
-    rule: dict[str, Any] = {} if metric is None else {"metric": str(metric), "bar": float(bar)}
+    rule: dict[str, Any] = {} if metric is None else {
+        "metric": str(metric), "bar": float(bar),
+        "confirm_episodes": int(_get(cfg, "stop_confirm"))}  # fmt: skip
     if patience is not None:
         rule["plateau"] = {
             "metric": str(metric or "eval/success_rate"),
@@ -583,7 +596,11 @@ def _verdict(result: dict[str, Any]) -> str:
     metric, bar = stop["metric"], float(stop["bar"])
     value = float(best.get(metric, float("nan")))
     if value >= bar:
-        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}"
+        confirmed = stopped.get("confirmed")
+        again = "" if not confirmed else (
+            f"; confirmed on {stop['confirm_episodes']} fresh episodes per scenario: "
+            f"{metric} {confirmed[metric]:.2f}")  # fmt: skip
+        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}{again}"
     if plateau:
         return f"verdict: did not reach {metric} >= {bar:g}: best {rates} {where}{plateau}"
     return (

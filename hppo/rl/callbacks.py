@@ -449,15 +449,22 @@ class _Stopper(BaseCallback):
 
 
 class StopOnEvalMetric(_Stopper):
-    """Stop training once an evaluation's ``metric`` is ``>= bar``.
+    """Stop training once an evaluation's ``metric`` is ``>= bar`` (and, with ``confirm``,
+    once a confirmation on other episodes agrees).
 
     Child of an :class:`EvalCallback` (``callback_after_eval``), as SB3's
     ``StopTrainingOnRewardThreshold``.  ``stopped`` then holds ``reason:
     "stop_when"``, the step count, the wall time since training began and
     that evaluation.
+
+    ``confirm``: an evaluation on fresh episodes (e.g. a :class:`MixedEvaluation` with
+    other seeds) run when the bar is passed: training stops only if it passes too (the
+    first of many noisy checks to pass favours a lucky checkpoint); its figures are kept
+    in ``stopped["confirmed"]``, and every confirmation that failed in ``refuted``.
     """
 
-    def __init__(self, metric: str, bar: float) -> None:
+    def __init__(self, metric: str, bar: float,
+                 confirm: Callable[[Any], dict[str, float]] | None = None) -> None:  # fmt: skip
         super().__init__()
         if metric not in EVAL_METRICS:
             raise ValueError(
@@ -465,13 +472,21 @@ class StopOnEvalMetric(_Stopper):
             )
         self.metric = metric
         self.bar = float(bar)
+        self.confirm = confirm
+        self.refuted: list[dict[str, float]] = []
 
     def _on_step(self) -> bool:
         assert isinstance(self.parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
         out = self.parent.last_eval
         if not out[self.metric] >= self.bar:
             return True
-        return self._stop("stop_when", self._wall(), **out)
+        if self.confirm is None:
+            return self._stop("stop_when", self._wall(), **out)
+        check = self.confirm(self.model)
+        if not check[self.metric] >= self.bar:
+            self.refuted.append({"env_steps": float(self.num_timesteps), **check})
+            return True
+        return self._stop("stop_when", self._wall(), **out, confirmed=check)
 
 
 class StopOnPlateau(_Stopper):

@@ -298,6 +298,7 @@ def train_compiled(model: Any) -> None:
     )
     buffers = flat.buffers()
     total = np.zeros(len(Losses._fields))
+    latest = np.zeros(len(Losses._fields))
     batches = 0
     for _ in range(model.n_epochs):
         perm = np.random.permutation(n)  # noqa: NPY002 - the global generator, as SB3's buffer
@@ -312,6 +313,7 @@ def train_compiled(model: Any) -> None:
             loss,
             optimizer,
             stats,
+            latest,
         )
         total += stats
         batches += done
@@ -327,6 +329,9 @@ def train_compiled(model: Any) -> None:
     model.logger.record("train/value_loss", mean.value_loss)
     model.logger.record("train/entropy_loss", mean.entropy_loss)
     model.logger.record("train/approx_kl", last.approx_kl)
+    final = Losses._make(latest)  # SB3 logs the last minibatch's total loss
+    model.logger.record("train/loss", final.policy_gradient_loss + loss.ent_coef
+                        * final.entropy_loss + loss.vf_coef * final.value_loss)  # fmt: skip
     model.logger.record(
         "train/explained_variance",
         explained_variance(buf.values.flatten(), buf.returns.flatten()),
@@ -638,13 +643,13 @@ def minibatch_gradient(
 @njit(cache=True)
 def ppo_epoch(
     rollout: Rollout, perm: np.ndarray, batch_size: int, net: Net, buffers: Buffers, step: float,
-    loss: Loss, opt: Optimizer, stats: FloatArray,
+    loss: Loss, opt: Optimizer, stats: FloatArray, last: FloatArray,
 ) -> tuple[int, bool, float]:  # fmt: skip  # pragma: no cover - compiled
     """One epoch of PPO minibatch updates in place; returns (minibatches, stopped, Adam step).
 
     Minibatches of ``batch_size`` rows of ``rollout`` in the order ``perm``;
     ``step``: Adam's step count so far.  ``stats`` accumulates the
-    minibatches' :class:`Losses`, one entry per field.
+    minibatches' :class:`Losses`, one entry per field; ``last`` holds the last one's.
     """
     theta, grad, m, v = buffers.theta, buffers.grad, buffers.exp_avg, buffers.exp_avg_sq
     n = perm.shape[0]
@@ -659,6 +664,7 @@ def ppo_epoch(
         losses = minibatch_gradient(mb, net, theta, grad, loss)
         for j in range(len(losses)):
             stats[j] += losses[j]
+            last[j] = losses[j]
         done += 1
         if opt.target_kl >= 0 and losses.approx_kl > 1.5 * opt.target_kl:
             return done, True, step

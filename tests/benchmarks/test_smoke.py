@@ -322,3 +322,23 @@ def test_update_equivalence(run: Run) -> None:
     assert [r["figure"].split(" (")[0] for r in doc["rows"]] == [
         "cartpole_swingup steps_to_threshold", "cartpole_swingup fresh_success"]  # fmt: skip
     printed(text, doc)
+
+
+def test_train_defaults(run: Run) -> None:
+    """Two variants of a toy cart-pole training on one validation seed, evaluated afresh;
+    seed 0 (the command as typed) is refused."""
+    tiny = ["total_steps=128", "eval_every=128", "eval_episodes=1", "experiment.n_envs=4",
+            "ppo.rollout_batch=128", "ppo.batch_size=64", "ppo.n_epochs=1", "task.duration=2",
+            "task.hold_window=1"]  # fmt: skip
+    argv = ["--seeds", "101", "--variants", "default", "--variant", "confirm=stop_confirm=1",
+            "--base", "plant=cartpole", "controller=ppo", "--jobs", "1", "--fresh", "1",
+            *[a for o in tiny for a in ("--override", o)]]  # fmt: skip
+    _, text, doc = run("train_defaults", "train_defaults", *argv)
+    runs = doc["raw"]["runs"]
+    assert sorted(r["variant"] for r in runs) == ["confirm", "default"]
+    assert all(r["seed"] == 101 and r["steps"] == 128 for r in runs)
+    assert set(doc["raw"]["summary"]) == {"default", "confirm"}
+    assert [r["figure"].split(":")[0] for r in doc["rows"]] == ["default", "confirm"]
+    printed(text, doc)
+    with pytest.raises(SystemExit):
+        script("train_defaults").main(["--seeds", "0"])

@@ -83,7 +83,8 @@ def test_sigterm_at_a_random_moment_then_resume_alone_reaches_the_same_total(
     tmp_path: Path,
 ) -> None:
     """SIGTERM mid-training, then ``hppo train resume=<run>`` with nothing else typed."""
-    budget = ["total_steps=40000", *TRAIN]
+    # (a budget the compiled loop still needs seconds for: the signal lands mid-training)
+    budget = ["total_steps=300000", *TRAIN]
     full = _hppo(tmp_path, "train", *budget, "hydra.run.dir=full")
     assert full.returncode == 0, full.stderr[-2000:]
     uninterrupted = _summary(tmp_path / "full")["num_timesteps"]

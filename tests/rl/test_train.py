@@ -329,6 +329,21 @@ def test_plateau_ends_training_when_evaluations_stop_improving(
         run_train(make_cfg(plateau_evals=0, eval_every=512), tmp_path / "q")
 
 
+def test_a_stop_is_confirmed_on_fresh_episodes(make_cfg: Any, tmp_path: Path) -> None:
+    """stop_confirm: the passing evaluation is checked again on other episodes before the
+    run stops, and the verdict says what the confirmation measured."""
+    res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
+                             stop_metric="eval/mean_length", stop_at=0.0, stop_confirm=3,
+                             eval_seed=7), tmp_path / "c")  # fmt: skip
+    stopped = res["stopped_early"]
+    assert stopped["reason"] == "stop_when" and len(res["evaluations"]) == 1
+    confirmed = stopped["confirmed"]
+    assert confirmed["eval/mean_length"] >= 0.0 and res["stop_refuted"] == []
+    assert res["stop_rule"]["confirm_episodes"] == 3
+    with pytest.raises(ConfigError, match="stop_confirm must be a whole number"):
+        run_train(make_cfg(stop_confirm=-1, eval_every=512), tmp_path / "d")
+
+
 def test_max_seconds_and_bad_stop_settings(make_cfg: Any, tmp_path: Path) -> None:
     res = run_train(make_cfg(total_steps=10**6, eval_episodes=0, max_seconds=1e-6),
                     tmp_path / "t")  # fmt: skip
@@ -375,8 +390,8 @@ def test_mixed_evaluation_keeps_best_on_every_scenario_and_says_a_verdict(
     for ev in res["evaluations"]:
         per = [ev["eval/none/success_rate"], ev["eval/sensor_noise/success_rate"]]
         assert ev["eval/success_rate"] == pytest.approx(np.mean(per))
-    assert res["eval_episodes"] == 6 and res["stop_rule"] == {"metric": "eval/success_rate",
-                                                               "bar": 1.0}  # fmt: skip
+    assert res["eval_episodes"] == 6 and res["stop_rule"] == {
+        "metric": "eval/success_rate", "bar": 1.0, "confirm_episodes": 0}  # fmt: skip
     best = max(ev["eval/success_rate"] for ev in res["evaluations"])
     out = capsys.readouterr().out
     (line,) = [ln for ln in out.splitlines() if ln.startswith("verdict:")]
