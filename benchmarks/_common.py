@@ -106,7 +106,7 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-def print_table(title: str, rows: list[Row], info: dict[str, Any]) -> None:
+def print_table(title: str, rows: Sequence[Row], info: dict[str, Any]) -> None:
     head = ("cores", "figure", "ours", "baseline", "ratio", "bar", "result")
     cells = [
         (
@@ -144,7 +144,7 @@ def add_out_option(ap: argparse.ArgumentParser) -> None:
 
 
 def write_json(
-    name: str, args: Any, rows: list[Row], info: dict[str, Any], raw: Any = None
+    name: str, args: Any, rows: Sequence[Row], info: dict[str, Any], raw: Any = None
 ) -> Path:
     """``<name>.json`` in ``args.out`` (the ``--out`` option) or ``benchmarks/results``."""
     folder = Path(getattr(args, "out", None) or RESULTS)

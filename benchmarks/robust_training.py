@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     alone = ("PPO alone (no balancer), one control period per step "
              f"(ours: {s.factory.action_repeat})")  # fmt: skip
     released = "released" in samples
-    rows = [
+    maybe_rows: list[Row | None] = [
         Row(f"PPO steps/s vs today's path as released ({args.released}), {label}",
             med("ours", "steps_per_s"), med("released", "steps_per_s"), BAR, unit="steps/s",
             note=f"released: hppo train's env and PPO at {args.released}, each period in "
@@ -378,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
             note="PPO steps/s x periods per step (an upper bound for ours: a row that ends "
             "inside a block is not stepped on)"),
     ]  # fmt: skip
-    rows = [r for r in rows if r is not None]
+    rows = [r for r in maybe_rows if r is not None]
     for kind in kinds:
         print(f"{kind}: {LABELS[kind]}: {med(kind, 'steps_per_s'):,.0f} steps/s")
     print_table(

@@ -120,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         f"hppo {c} --help": ([c, "--help"], c, None) for c in args.commands
     }
     for name in args.errors:
-        line, expect = ERRORS[name]
-        figures[f"hppo {' '.join(line)}"] = (line, line[0], expect)
+        line, error = ERRORS[name]
+        figures[f"hppo {' '.join(line)}"] = (line, line[0], error)
     samples: dict[str, list[float]] = {"python -c pass": [], **{f: [] for f in figures}}
     failed: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="hppo_startup_") as tmp:

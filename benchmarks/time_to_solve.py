@@ -100,18 +100,12 @@ SOLVED_METRIC = "eval/mean_return"
 
 
 def compose_train(overrides: list[str]) -> Any:
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
+    """``hppo train``'s config with ``overrides``, as the command composes it."""
     from hppo.experiments.config import register_configs
+    from hppo.experiments.model_cache import compose
 
     register_configs()
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_module("hppo.conf", version_base="1.3"):
-            return compose("train", overrides=overrides)
-    finally:
-        GlobalHydra.instance().clear()
+    return compose("train", overrides)
 
 
 def run_ours(preset: str, seed: int, budget: int, extra: list[str]) -> dict[str, Any]:

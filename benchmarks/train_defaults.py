@@ -27,8 +27,6 @@ Command (from the checkout root; ~25 min on 2 cores)::
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
-import multiprocessing
 import sys
 from pathlib import Path
 from typing import Any
@@ -37,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, print_table, write_json
-from update_equivalence import train_and_test
+from update_equivalence import run_jobs, train_and_test
 
 VARIANTS: dict[str, list[str]] = {
     "default": [],
@@ -79,29 +77,14 @@ def main(argv: list[str] | None = None) -> int:
         name, _, ovs = v.partition("=")
         variants[name] = [o for o in ovs.split(",") if o]
     jobs = [(name, ov, seed) for name, ov in variants.items() for seed in args.seeds]
-    runs: list[dict[str, Any]] = []
 
-    def done(r: dict[str, Any]) -> None:
-        runs.append(r)
+    def report(r: dict[str, Any]) -> None:
         print(f"{r['variant']} seed {r['seed']}: bar at {r['steps_to_threshold']:.0f} steps, "
               f"fresh {r['fresh_by_scenario']} ({r['wall']:.0f} s)", flush=True)  # fmt: skip
 
-    def go(name: str, ov: list[str], seed: int) -> Any:
-        return (train_and_test, [*args.base, *ov], seed, args.fresh, args.override)
-
-    if args.jobs <= 1:
-        for name, ov, seed in jobs:
-            fn, *a = go(name, ov, seed)
-            done(fn(*a, variant=name))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-            futures = []
-            for name, ov, seed in jobs:
-                fn, *a = go(name, ov, seed)
-                futures.append(pool.submit(fn, *a, variant=name))
-            for f in cf.as_completed(futures):
-                done(f.result())
+    calls = [(([*args.base, *ov], seed, args.fresh, args.override), {"variant": name})
+             for name, ov, seed in jobs]  # fmt: skip
+    runs = run_jobs(train_and_test, calls, args.jobs, report)
     rows, summary = [], {}
     for name in variants:
         got = [r for r in runs if r["variant"] == name]

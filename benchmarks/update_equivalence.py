@@ -53,6 +53,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, print_table, write_json
+from time_to_solve import compose_train
 
 #: overrides of each task's ``hppo train``
 TASKS: dict[str, list[str]] = {
@@ -65,22 +66,6 @@ TASKS: dict[str, list[str]] = {
 UPDATES = ("torch", "compiled")
 #: first seed of the fresh evaluation episodes (training evaluates from seed + 10000)
 FRESH_SEED = 500_000
-
-
-def compose(overrides: list[str]) -> Any:
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
-    from hppo.experiments.config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_module("hppo.conf", version_base="1.3"):
-            return hydra_compose("train", overrides=overrides)
-    finally:
-        GlobalHydra.instance().clear()
 
 
 def fresh_success(cfg: Any, best: Path, seed: int, episodes: int) -> dict[str, float]:
@@ -112,7 +97,7 @@ def train_and_test(overrides: list[str], seed: int, fresh: int, extra: list[str]
     fresh episodes; ``tags`` are copied into the result (in a worker process)."""
     from hppo.experiments.train import run_train
 
-    cfg = compose([*overrides, f"seed={seed}", "progress=false", "checkpoint_every=0",
+    cfg = compose_train([*overrides, f"seed={seed}", "progress=false", "checkpoint_every=0",
                    *extra])  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="hppo-equiv-"))
     try:
@@ -133,6 +118,25 @@ def train_and_test(overrides: list[str], seed: int, fresh: int, extra: list[str]
         "evaluations": r["evaluations"], "stopped_early": r["stopped_early"],
         "stop_refuted": r.get("stop_refuted", []),
     }  # fmt: skip
+
+
+def run_jobs(fn: Any, calls: list[tuple[tuple[Any, ...], dict[str, Any]]], jobs: int,
+             report: Any) -> list[dict[str, Any]]:  # fmt: skip
+    """``fn(*args, **kw)`` for each call, ``jobs`` at once in spawned processes (in this one
+    for 1); ``report(result)`` as each finishes; the results in the order they finished."""
+    runs: list[dict[str, Any]] = []
+    if jobs <= 1:
+        for a, kw in calls:
+            runs.append(fn(*a, **kw))
+            report(runs[-1])
+        return runs
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = [pool.submit(fn, *a, **kw) for a, kw in calls]
+        for f in cf.as_completed(futures):
+            runs.append(f.result())
+            report(runs[-1])
+    return runs
 
 
 def compare(a: np.ndarray, b: np.ndarray, boot: int, seed: int = 0) -> dict[str, float]:
@@ -167,24 +171,16 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     jobs = [(t, u, s) for t in args.tasks for s in range(args.seeds) for u in UPDATES]
-    runs: list[dict[str, Any]] = []
 
-    def done(r: dict[str, Any]) -> None:
-        runs.append(r)
+    def report(r: dict[str, Any]) -> None:
         print(f"{r['task']} {r['update']} seed {r['seed']}: threshold at "
               f"{r['steps_to_threshold']:.0f} steps, fresh success {r['fresh_success']:.3f} "
               f"({r['wall']:.0f} s)", flush=True)  # fmt: skip
 
-    if args.jobs <= 1:  # in this process
-        for t, u, s in jobs:
-            done(run_one(t, u, s, args.fresh, args.override))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-            futures = [pool.submit(run_one, t, u, s, args.fresh, args.override)
-                       for t, u, s in jobs]  # fmt: skip
-            for f in cf.as_completed(futures):
-                done(f.result())
+    calls: list[tuple[tuple[Any, ...], dict[str, Any]]] = [
+        ((t, u, s, args.fresh, args.override), {}) for t, u, s in jobs
+    ]
+    runs = run_jobs(run_one, calls, args.jobs, report)
     rows, stats = [], {}
     for task in args.tasks:
         got = {u: [r for r in runs if r["task"] == task and r["update"] == u] for u in UPDATES}
