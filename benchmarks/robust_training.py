@@ -70,11 +70,11 @@ from typing import Any
 
 import gymnasium as gym
 from omegaconf import DictConfig, OmegaConf, open_dict
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, median, print_table, write_json
+from ppo_throughput import PhaseTimer
 
 import hppo.envs  # noqa: F401  (registers the hppo/... ids)
 from hppo.envs.registration import env_id
@@ -101,24 +101,6 @@ RELEASED = "ffc4832"
 ROOT = Path(__file__).resolve().parent.parent
 #: PPO rollouts per timed run when --steps is not given
 ROLLOUTS = 4
-
-
-class PhaseTimer(BaseCallback):
-    """Wall time spent collecting rollouts (rollout start -> end)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.collect = 0.0
-        self._t = 0.0
-
-    def _on_rollout_start(self) -> None:
-        self._t = time.perf_counter()
-
-    def _on_rollout_end(self) -> None:
-        self.collect += time.perf_counter() - self._t
-
-    def _on_step(self) -> bool:
-        return True
 
 
 def compose_train(overrides: list[str]) -> tuple[DictConfig, dict[str, str]]:

@@ -119,14 +119,6 @@ def error(
 
 
 @njit(cache=True, inline="always")
-def clip(a: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
-    """``np.clip`` of a scalar (NaN stays NaN)."""
-    if a != a:
-        return a
-    return min(max(a, lo), hi)
-
-
-@njit(cache=True, inline="always")
 def action(u: float, limit: float) -> float:  # pragma: no cover - compiled
     """``Controller.predict``'s action of input ``u``: ``u / limit`` clipped to [-1, 1], NaN
     as 0, rounded to float32."""
@@ -191,7 +183,7 @@ def _smc_paper(
         si = sign * (e[r] + lam * e[a])
         s += w * si
         ks += K * si
-    return -ks - eta * clip(s / phi, -1.0, 1.0)
+    return -ks - eta * kernels.clip(s / phi, -1.0, 1.0)
 
 
 @njit(cache=True, inline="always")
@@ -207,7 +199,7 @@ def _smc_designed(
     cg = g0 * c0 + g1 * c1 + g2 * c2 + g3 * c3
     if not cg >= floor:
         cg = floor
-    return -(cf0 + k * s + eta * clip(s / phi, -1.0, 1.0)) / cg
+    return -(cf0 + k * s + eta * kernels.clip(s / phi, -1.0, 1.0)) / cg
 
 
 @njit(cache=True)
@@ -226,7 +218,7 @@ def cartpole_acceleration(
         sg = 1.0
     energy = 0.5 * j_pivot * s3**2 - ml * grav * math.cos(s2)
     a = ke * (energy - e_up) / e_up * sg - kx * s0 - kv * s1
-    return clip(a, -amax, amax)
+    return kernels.clip(a, -amax, amax)
 
 
 @njit(cache=True, inline="always")
@@ -235,7 +227,7 @@ def _energy_cartpole(
 ) -> float:  # pragma: no cover - compiled
     _, f1, _, _, _, g1, _, _ = _split(kernels.CARTPOLE, P, s0, s1, s2, s3)
     u = (cartpole_acceleration(g, s0, s1, s2, s3) - f1) / g1
-    return clip(u, -limit, limit)
+    return kernels.clip(u, -limit, limit)
 
 
 @njit(cache=True)
@@ -249,7 +241,7 @@ def acrobot_outer(
     e_err = acrobot_energy(P, s0, s1, s2, s3) - top
     th2 = kernels.wrap(s1)
     if variant == 3:  # energy
-        return -kp * th2 - kd * s3 + ke * e_err * clip(s2, -1.0, 1.0)
+        return -kp * th2 - kd * s3 + ke * e_err * kernels.clip(s2, -1.0, 1.0)
     use_xk = variant == 1
     if variant == 0:  # hybrid
         e = e_err + top
@@ -259,7 +251,7 @@ def acrobot_outer(
         pd = xk_kv * s3 + xk_kp * th2
         return (f3 * e_err - g3 * pd) / (e_err + xk_kd * g3)
     es = 0.5 * (top - bottom)
-    scale = 1.0 if math.isinf(ke) else clip(-ke * e_err / es, -1.0, 1.0)
+    scale = 1.0 if math.isinf(ke) else kernels.clip(-ke * e_err / es, -1.0, 1.0)
     th2_d = alpha * (2.0 / math.pi) * math.atan(s2 / rate_scale) * scale
     return kp * (th2_d - th2) - kd * s3
 
@@ -278,7 +270,7 @@ def _energy_acrobot(
     if abs(s2) <= REST_TOL and abs(s3) <= REST_TOL:
         if acrobot_energy(P, s0, s1, s2, s3) < top - 1e-9:
             tau = kick
-    return clip(tau, -limit, limit)
+    return kernels.clip(tau, -limit, limit)
 
 
 @njit(cache=True)

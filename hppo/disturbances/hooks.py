@@ -27,6 +27,7 @@ from numba import njit
 
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo import rng
+from hppo.plants import kernels
 from hppo.types import FloatArray
 
 #: ``actuate`` ops
@@ -126,14 +127,6 @@ def hooks_of(disturbance: Any) -> Hooks | None:
 
 
 @njit(cache=True, inline="always")
-def _clip(a: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
-    """``np.clip`` of a scalar (NaN stays NaN)."""
-    if a != a:
-        return a
-    return min(max(a, lo), hi)
-
-
-@njit(cache=True, inline="always")
 def actuate_row(
     ops: np.ndarray, actuator: FloatArray, buffer: FloatArray, head: np.ndarray,
     torque_std: FloatArray, response_k: FloatArray, response_last: FloatArray, i: int,
@@ -157,12 +150,12 @@ def actuate_row(
             if noise != 0.0:
                 u = u + noise * rng.standard_normal(d_fn, u_fn, state)
             lim = sat * limit
-            u = _clip(u, -lim, lim)
+            u = kernels.clip(u, -lim, lim)
         elif op == TORQUE_NOISE:
             u = u + torque_std[i] * rng.standard_normal(d_fn, u_fn, state)
         elif op == TORQUE_RESPONSE:
             last = response_last[i]
-            last = _clip(last + response_k[i] * (u - last), -limit, limit)
+            last = kernels.clip(last + response_k[i] * (u - last), -limit, limit)
             response_last[i] = last
             u = last
     return u

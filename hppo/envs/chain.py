@@ -191,7 +191,7 @@ def _lookahead(
     m = kernels.Integration(*binteg)
     held = 0.0
     for j in range(1, H + 1):
-        u = laws.clip(laws.control(bk, bg, bP, m.kind, blim, s0, s1, s2, s3), -blim, blim)
+        u = kernels.clip(laws.control(bk, bg, bP, m.kind, blim, s0, s1, s2, s3), -blim, blim)
         s0, s1, s2, s3 = kernels.advance_forced(m, bP, 0, s0, s1, s2, s3, u, 0.0, 0.0)
         if j > H // 2:
             ok = evaluate_row(kind, c, s0, s1, s2, s3, 0.0).holding

@@ -171,6 +171,14 @@ def wrap(a: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def clip(a: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
+    """``np.clip`` of a scalar (NaN stays NaN)."""
+    if a != a:
+        return a
+    return min(max(a, lo), hi)
+
+
+@njit(cache=True, inline="always")
 def clamp(a: float, lim: float) -> float:
     """``a`` clipped to [-lim, lim]."""
     return min(max(a, -lim), lim)
