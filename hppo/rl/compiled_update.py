@@ -13,10 +13,12 @@ update: ``benchmarks/ppo_throughput.py --update compiled`` (figures in
 ``benchmarks/README.md``).
 
 The compiled code takes named records (:class:`Net`, :class:`Rollout`,
-:class:`Buffers`, :class:`Loss`, :class:`Optimizer`) and reads the parameter
-buffer through :class:`Layers`.  It is called once per epoch, so the records
-are passed as they are (the plain-tuple form of :mod:`hppo.plants.kernels`
-saves microseconds per call, nothing here).
+:class:`Buffers`, :class:`Loss`, :class:`Optimizer`) and finds the layers in
+the flat parameter buffer from :class:`Layers`' offsets and the nets' widths
+(an int64 array each, so one compiled specialisation serves every depth).
+It is called once per epoch, so the records are passed as they are (the
+plain-tuple form of :mod:`hppo.plants.kernels` saves microseconds per call,
+nothing here).
 
 Same algorithm and hyper-parameters as SB3's ``train()``: minibatches from
 the same permutation of the rollout (``np.random.permutation``, as SB3's
@@ -35,10 +37,13 @@ generator, as SB3 samples them (Gaussian: ``mean + std * randn``; discrete:
 the inverse of the categorical CDF at ``rand``), so ``set_random_seed`` seeds
 them; the callbacks see the same locals.
 
-Supported: two hidden layers each for the policy and the value net (as all
-hppo presets), ReLU or tanh, separate networks, ``Discrete`` actions or a
-``Box`` with a state-independent log std; no value clipping.  Anything else
-is refused with a message naming what to change.
+Supported: SB3's ``MlpPolicy`` with separate policy and value MLPs of any
+number (at least one) of hidden layers each, each net its own depth and
+widths (``ppo.pi_layers``, ``ppo.vf_layers``), ReLU or tanh; ``Discrete``
+actions or a 1-d ``Box`` with a state-independent log std; Adam without
+weight decay; no value clipping.  Anything else (a net without hidden
+layers, state-dependent exploration, other activations, optimizers or
+feature extractors) is refused with a message naming what to change.
 """
 
 from __future__ import annotations
@@ -56,11 +61,6 @@ import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's fold
 from hppo.types import FloatArray
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
-#: names of the policy's parameters, in the order of the flat buffer (log_std first if any)
-LAYERS = (
-    "mlp_extractor.policy_net.0", "mlp_extractor.policy_net.2",
-    "mlp_extractor.value_net.0", "mlp_extractor.value_net.2", "action_net", "value_net",
-)  # fmt: skip
 
 
 class Net(NamedTuple):
@@ -71,31 +71,27 @@ class Net(NamedTuple):
     #: tanh activations, else ReLU
     tanh: bool
     n_obs: int
-    pi_hidden_1: int
-    pi_hidden_2: int
-    vf_hidden_1: int
-    vf_hidden_2: int
+    #: the policy net's hidden layers' widths, first to last (int64, at least one)
+    pi_widths: np.ndarray
+    #: the value net's hidden layers' widths (int64, at least one)
+    vf_widths: np.ndarray
     #: number of actions (Discrete) or action dimensions (Box)
     n_act: int
 
 
 class Layers(NamedTuple):
-    """Views of one flat buffer (parameters or gradients) as the policy's layers."""
+    """Where the policy's parts start in one flat buffer (parameters or gradients).
 
-    #: the Gaussian's log std (k,); empty for Discrete actions
-    log_std: np.ndarray
-    pi_w1: np.ndarray
-    pi_b1: np.ndarray
-    pi_w2: np.ndarray
-    pi_b2: np.ndarray
-    vf_w1: np.ndarray
-    vf_b1: np.ndarray
-    vf_w2: np.ndarray
-    vf_b2: np.ndarray
-    action_w: np.ndarray
-    action_b: np.ndarray
-    value_w: np.ndarray
-    value_b: np.ndarray
+    The Gaussian's log std (``n_act``) comes first (Box actions only), then
+    the policy net's hidden layers (each a weight (width, inputs) row-major,
+    then its bias), the value net's, the action layer (weight, bias) and the
+    value layer: the order of :func:`param_names`.
+    """
+
+    pi: int
+    vf: int
+    action: int
+    value: int
 
 
 class Rollout(NamedTuple):
@@ -149,25 +145,48 @@ class Losses(NamedTuple):
     approx_kl: float
 
 
-def param_names(discrete: bool) -> list[str]:
-    """The policy's parameter names in the order of the flat buffer."""
-    names = [f"{layer}.{k}" for layer in LAYERS for k in ("weight", "bias")]
+def param_names(discrete: bool, pi_depth: int = 2, vf_depth: int = 2) -> list[str]:
+    """The policy's parameter names in the order of the flat buffer, for ``pi_depth`` and
+    ``vf_depth`` hidden layers (SB3's ``MlpExtractor``: a Linear layer every other module)."""
+    layers = [*(f"mlp_extractor.policy_net.{2 * i}" for i in range(pi_depth)),
+              *(f"mlp_extractor.value_net.{2 * i}" for i in range(vf_depth)),
+              "action_net", "value_net"]  # fmt: skip
+    names = [f"{layer}.{k}" for layer in layers for k in ("weight", "bias")]
     return names if discrete else ["log_std", *names]
+
+
+def _hidden(seq: Any) -> list[torch.nn.Linear] | None:
+    """The Linear layers of an ``MlpExtractor`` net (Linear, activation, Linear, ...),
+    or None if it is not of that form."""
+    mods = list(seq) if isinstance(seq, torch.nn.Sequential) else None
+    if mods is None or len(mods) % 2:
+        return None
+    linear = mods[0::2]
+    if not all(type(m) is torch.nn.Linear and m.bias is not None for m in linear):
+        return None
+    return linear  # type: ignore[return-value]
 
 
 def unsupported(model: Any) -> str | None:
     """Why ``model``'s policy cannot use the compiled update, or None if it can."""
     p = model.policy
     names = [n for n, _ in p.named_parameters()]
-    want = param_names(isinstance(model.action_space, spaces.Discrete))
+    discrete = isinstance(model.action_space, spaces.Discrete)
     if isinstance(model.action_space, spaces.Box):
         if getattr(p, "use_sde", False) or len(model.action_space.shape) != 1:
             return "state-dependent exploration or multi-dimensional Box actions"
-    elif not isinstance(model.action_space, spaces.Discrete):
+    elif not discrete:
         return f"action space {type(model.action_space).__name__}"
-    if sorted(names) != sorted(want):
-        return "a policy other than 2 hidden layers each for the policy and value nets"
-    acts = {type(m).__name__ for m in p.mlp_extractor.modules()} & {"ReLU", "Tanh", "ELU", "GELU"}
+    ext = getattr(p, "mlp_extractor", None)
+    pi = _hidden(getattr(ext, "policy_net", None))
+    vf = _hidden(getattr(ext, "value_net", None))
+    if pi is None or vf is None or sorted(names) != sorted(param_names(discrete, len(pi),
+                                                                       len(vf))):  # fmt: skip
+        return "a policy other than SB3's MlpPolicy (separate MLPs for the policy and value nets)"
+    if not pi or not vf:
+        return "a policy or value net without hidden layers (ppo.pi_layers=[] or ppo.vf_layers=[])"
+    nets = (p.mlp_extractor.policy_net, p.mlp_extractor.value_net)
+    acts = {type(m).__name__ for net in nets for m in list(net)[1::2]}
     if acts not in ({"ReLU"}, {"Tanh"}):
         return f"activation {sorted(acts)} (ReLU or Tanh only)"
     if model.clip_range_vf is not None:
@@ -191,7 +210,10 @@ class FlatPolicy:
         policy = model.policy
         self.discrete = isinstance(model.action_space, spaces.Discrete)
         named = dict(policy.named_parameters())
-        self.params = [named[n] for n in param_names(self.discrete)]
+        ext = policy.mlp_extractor
+        pi, vf = _hidden(ext.policy_net), _hidden(ext.value_net)
+        assert pi and vf, "a policy unsupported() refuses"
+        self.params = [named[n] for n in param_names(self.discrete, len(pi), len(vf))]
         total = sum(p.numel() for p in self.params)
         self.theta = torch.zeros(total)
         opt = policy.optimizer
@@ -215,17 +237,15 @@ class FlatPolicy:
             off += n
         self.opt = opt
         self.grad = np.zeros(total, dtype=np.float32)
-        w1 = named["mlp_extractor.policy_net.0.weight"]
         self.net = Net(
             discrete=self.discrete,
-            tanh=any(isinstance(m, torch.nn.Tanh) for m in policy.mlp_extractor.modules()),
-            n_obs=w1.shape[1],
-            pi_hidden_1=w1.shape[0],
-            pi_hidden_2=named["mlp_extractor.policy_net.2.weight"].shape[0],
-            vf_hidden_1=named["mlp_extractor.value_net.0.weight"].shape[0],
-            vf_hidden_2=named["mlp_extractor.value_net.2.weight"].shape[0],
+            tanh=any(isinstance(m, torch.nn.Tanh) for m in ext.modules()),
+            n_obs=pi[0].in_features,
+            pi_widths=np.array([m.out_features for m in pi], dtype=np.int64),
+            vf_widths=np.array([m.out_features for m in vf], dtype=np.int64),
             n_act=named["action_net.weight"].shape[0],
         )
+        assert total == _layers(self.net).value + self.net.vf_widths[-1] + 1, "the layout"
 
     def buffers(self) -> Buffers:
         """The flat parameters, gradient and Adam moments as numpy views."""
@@ -411,11 +431,9 @@ def act(
     (n, 1).
     """
     f32 = np.float32
-    wts = _views(theta, net)
-    _, _, Z = _forward(obs, wts.pi_w1, wts.pi_b1, wts.pi_w2, wts.pi_b2, wts.action_w,
-                       wts.action_b, net.tanh)  # fmt: skip
-    _, _, V = _forward(obs, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w,
-                       wts.value_b, net.tanh)  # fmt: skip
+    lay = _layers(net)
+    _, Z = _forward(obs, theta, lay.pi, net.pi_widths, lay.action, net.n_act, net.tanh)
+    _, V = _forward(obs, theta, lay.vf, net.vf_widths, lay.value, 1, net.tanh)
     n, k = Z.shape
     logp = np.empty(n, dtype=f32)
     if net.discrete:
@@ -437,7 +455,7 @@ def act(
             idx[i, 0] = a
             logp[i] = Z[i, a] - lse
         return idx, V[:, 0].copy(), logp
-    log_std = wts.log_std
+    log_std = theta[0:k]
     sig = np.exp(log_std)
     A = np.empty((n, k), dtype=f32)
     for i in range(n):
@@ -454,84 +472,138 @@ def act(
 @njit(cache=True)
 def values_of(obs: np.ndarray, theta: np.ndarray, net: Net) -> np.ndarray:  # pragma: no cover
     """The value net's estimates (n,) float32 for observations ``obs`` (n, d)."""
-    wts = _views(theta, net)
-    _, _, V = _forward(obs, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w,
-                       wts.value_b, net.tanh)  # fmt: skip
+    lay = _layers(net)
+    _, V = _forward(obs, theta, lay.vf, net.vf_widths, lay.value, 1, net.tanh)
     return V[:, 0].copy()
 
 
-@njit(cache=True, inline="always")
-def _act(z: np.ndarray, tanh: bool) -> np.ndarray:  # pragma: no cover - compiled
-    return np.tanh(z) if tanh else np.maximum(z, np.float32(0.0))
-
-
-@njit(cache=True, inline="always")
-def _dact(h: np.ndarray, tanh: bool) -> np.ndarray:  # pragma: no cover - compiled
-    """The activation's derivative, from its output ``h``."""
-    if tanh:
-        return np.float32(1.0) - h * h
-    return (h > 0).astype(np.float32)
-
-
-@njit(cache=True, inline="always")
-def _forward(
-    X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2: np.ndarray,
-    Wo: np.ndarray, bo: np.ndarray, tanh: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip  # pragma: no cover - compiled
-    """Both hidden layers' outputs and the output layer of a 2-hidden-layer MLP."""
-    H1 = _act(np.dot(X, W1.T) + b1, tanh)
-    H2 = _act(np.dot(H1, W2.T) + b2, tanh)
-    return H1, H2, np.dot(H2, Wo.T) + bo
-
-
-@njit(cache=True, inline="always")
-def _backward(
-    d_out: np.ndarray, X: np.ndarray, H1: np.ndarray, H2: np.ndarray, W2: np.ndarray,
-    Wo: np.ndarray, gW1: np.ndarray, gb1: np.ndarray, gW2: np.ndarray, gb2: np.ndarray,
-    gWo: np.ndarray, gbo: np.ndarray, tanh: bool,
-) -> None:  # fmt: skip  # pragma: no cover - compiled
-    """Gradients of :func:`_forward`'s weights from the output gradient ``d_out``, in place."""
-    gWo[:, :] = np.dot(d_out.T, H2)
-    gbo[:] = d_out.sum(axis=0)
-    d2 = np.dot(d_out, Wo) * _dact(H2, tanh)
-    gW2[:, :] = np.dot(d2.T, H1)
-    gb2[:] = d2.sum(axis=0)
-    d1 = np.dot(d2, W2) * _dact(H1, tanh)
-    gW1[:, :] = np.dot(d1.T, X)
-    gb1[:] = d1.sum(axis=0)
-
-
-@njit(cache=True, inline="always")
-def _layer(
-    theta: np.ndarray, o: int, n_out: int, n_in: int
-) -> tuple[np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
-    """A linear layer's weight (n_out, n_in) and bias at offset ``o``, and the next offset."""
-    W = theta[o : o + n_out * n_in].reshape(n_out, n_in)
-    o += n_out * n_in
-    return W, theta[o : o + n_out], o + n_out
+@njit(cache=True)
+def _size(n_in: int, widths: np.ndarray) -> int:  # pragma: no cover - compiled
+    """The number of parameters of hidden layers ``widths`` on ``n_in`` inputs."""
+    total = 0
+    for w in widths:
+        total += w * (n_in + 1)
+        n_in = w
+    return total
 
 
 @njit(cache=True)
-def _views(flat: np.ndarray, net: Net) -> Layers:  # pragma: no cover - compiled
-    """The flat buffer ``flat`` (parameters or gradients) as the policy's layers."""
-    k = net.n_act
-    o = 0
-    if net.discrete:
-        log_std = flat[0:0]
+def _layers(net: Net) -> Layers:  # pragma: no cover - compiled
+    """The offsets of the policy's parts in a flat buffer (:class:`Layers`)."""
+    pi = 0 if net.discrete else net.n_act
+    vf = pi + _size(net.n_obs, net.pi_widths)
+    action = vf + _size(net.n_obs, net.vf_widths)
+    value = action + net.n_act * (net.pi_widths[-1] + 1)
+    return Layers(pi=pi, vf=vf, action=action, value=value)
+
+
+@njit(cache=True)
+def _bias_act(Z: np.ndarray, b: np.ndarray, tanh: bool) -> None:  # pragma: no cover - compiled
+    """``Z = activation(Z + b)`` in place (b broadcast over the rows)."""
+    n, m = Z.shape
+    if tanh:
+        for i in range(n):
+            for j in range(m):
+                Z[i, j] = np.tanh(Z[i, j] + b[j])
     else:
-        log_std = flat[0:k]
-        o = k
-    pi_w1, pi_b1, o = _layer(flat, o, net.pi_hidden_1, net.n_obs)
-    pi_w2, pi_b2, o = _layer(flat, o, net.pi_hidden_2, net.pi_hidden_1)
-    vf_w1, vf_b1, o = _layer(flat, o, net.vf_hidden_1, net.n_obs)
-    vf_w2, vf_b2, o = _layer(flat, o, net.vf_hidden_2, net.vf_hidden_1)
-    action_w, action_b, o = _layer(flat, o, k, net.pi_hidden_2)
-    value_w, value_b, o = _layer(flat, o, 1, net.vf_hidden_2)
-    return Layers(
-        log_std=log_std, pi_w1=pi_w1, pi_b1=pi_b1, pi_w2=pi_w2, pi_b2=pi_b2, vf_w1=vf_w1,
-        vf_b1=vf_b1, vf_w2=vf_w2, vf_b2=vf_b2, action_w=action_w, action_b=action_b,
-        value_w=value_w, value_b=value_b,
-    )  # fmt: skip
+        for i in range(n):
+            for j in range(m):
+                Z[i, j] = np.maximum(Z[i, j] + b[j], np.float32(0.0))
+
+
+@njit(cache=True)
+def _times_dact(D: np.ndarray, H: np.ndarray, tanh: bool) -> None:  # pragma: no cover
+    """``D *= activation'`` in place, the derivative from the activation's output ``H``."""
+    n, m = D.shape
+    if tanh:
+        for i in range(n):
+            for j in range(m):
+                D[i, j] *= np.float32(1.0) - H[i, j] * H[i, j]
+    else:
+        for i in range(n):
+            for j in range(m):
+                D[i, j] *= np.float32(H[i, j] > 0)
+
+
+@njit(cache=True)
+def _col_sum(D: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = D.sum(axis=0)`` (float32, row after row)."""
+    out[:] = np.float32(0.0)
+    for i in range(D.shape[0]):
+        for j in range(D.shape[1]):
+            out[j] += D[i, j]
+
+
+@njit(cache=True)
+def _forward(
+    X: np.ndarray, theta: np.ndarray, o: int, widths: np.ndarray, o_out: int, n_out: int,
+    tanh: bool,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip  # pragma: no cover - compiled
+    """An MLP on ``X`` (B, d): its hidden layers' outputs and its output (B, n_out).
+
+    The hidden layers (``widths``) start at offset ``o`` of ``theta``, the
+    output layer at ``o_out`` (:class:`Layers`).  The hidden outputs come
+    flat, layer after layer, each (B, width) row-major (:func:`_backward` reads them).
+    """
+    B, n_in = X.shape
+    H = np.empty(B * widths.sum(), dtype=np.float32)
+    inp = X
+    h = 0
+    for w in widths:
+        W = theta[o : o + w * n_in].reshape(w, n_in)
+        o += w * n_in
+        out = H[h : h + B * w].reshape(B, w)
+        h += B * w
+        np.dot(inp, W.T, out)
+        _bias_act(out, theta[o : o + w], tanh)
+        o += w
+        inp = out
+        n_in = w
+    Wo = theta[o_out : o_out + n_out * n_in].reshape(n_out, n_in)
+    bo = theta[o_out + n_out * n_in : o_out + n_out * (n_in + 1)]
+    return H, np.dot(inp, Wo.T) + bo
+
+
+@njit(cache=True)
+def _backward(
+    d_out: np.ndarray, X: np.ndarray, H: np.ndarray, theta: np.ndarray, o: int,
+    widths: np.ndarray, o_out: int, grad: np.ndarray, tanh: bool,
+) -> None:  # fmt: skip  # pragma: no cover - compiled
+    """The gradients of :func:`_forward`'s parameters from the output gradient ``d_out``,
+    into ``grad`` at the parameters' offsets; ``H``: :func:`_forward`'s hidden outputs."""
+    B, n_obs = X.shape
+    L = widths.shape[0]
+    n_out = d_out.shape[1]
+    # each hidden layer's offset in theta (and grad), and in H
+    po = np.empty(L, dtype=np.int64)
+    ho = np.empty(L, dtype=np.int64)
+    n_in, p, h = n_obs, o, 0
+    for i in range(L):
+        po[i], ho[i] = p, h
+        p += widths[i] * (n_in + 1)
+        h += B * widths[i]
+        n_in = widths[i]
+    # the output layer
+    w = widths[L - 1]
+    gWo = grad[o_out : o_out + n_out * w].reshape(n_out, w)
+    np.dot(d_out.T, H[ho[L - 1] : ho[L - 1] + B * w].reshape(B, w), gWo)
+    _col_sum(d_out, grad[o_out + n_out * w : o_out + n_out * (w + 1)])
+    W_next = theta[o_out : o_out + n_out * w].reshape(n_out, w)
+    d = d_out
+    for i in range(L - 1, -1, -1):  # the hidden layers, last to first
+        w = widths[i]
+        n_in = widths[i - 1] if i > 0 else n_obs
+        dh = np.dot(d, W_next)
+        _times_dact(dh, H[ho[i] : ho[i] + B * w].reshape(B, w), tanh)
+        p = po[i]
+        gW = grad[p : p + w * n_in].reshape(w, n_in)
+        if i > 0:
+            np.dot(dh.T, H[ho[i - 1] : ho[i - 1] + B * n_in].reshape(B, n_in), gW)
+        else:
+            np.dot(dh.T, X, gW)
+        _col_sum(dh, grad[p + w * n_in : p + w * (n_in + 1)])
+        W_next = theta[p : p + w * n_in].reshape(w, n_in)
+        d = dh
 
 
 @njit(cache=True)
@@ -549,18 +621,13 @@ def minibatch_gradient(
     discrete, tanh = net.discrete, net.tanh
     clip_range, ent_coef, vf_coef = loss.clip_range, loss.ent_coef, loss.vf_coef
     B = X.shape[0]
-    wts = _views(theta, net)
-    gr = _views(grad, net)  # the gradient buffer, layer by layer
-    log_std = wts.log_std
+    lay = _layers(net)
+    k = net.n_act
+    log_std = theta[0 : 0 if discrete else k]
     # forward
-    H1, H2, Z = _forward(
-        X, wts.pi_w1, wts.pi_b1, wts.pi_w2, wts.pi_b2, wts.action_w, wts.action_b, tanh
-    )
-    K1, K2, V2 = _forward(
-        X, wts.vf_w1, wts.vf_b1, wts.vf_w2, wts.vf_b2, wts.value_w, wts.value_b, tanh
-    )
+    H, Z = _forward(X, theta, lay.pi, net.pi_widths, lay.action, k, tanh)
+    K, V2 = _forward(X, theta, lay.vf, net.vf_widths, lay.value, 1, tanh)
     V = V2[:, 0]
-    k = Z.shape[1]
     logp = np.empty(B, dtype=f32)
     ent = np.empty(B, dtype=f32)
     if discrete:
@@ -620,7 +687,7 @@ def minibatch_gradient(
                 dZ[i, j] = g + f32(ent_coef / B) * P[i, j] * (LP[i, j] + ent[i])
     else:
         sig2 = np.exp(log_std) ** 2
-        gls = gr.log_std
+        gls = grad[0:k]
         for j in range(k):
             gls[j] = f32(-ent_coef)
         for i in range(B):
@@ -629,10 +696,8 @@ def minibatch_gradient(
                 dZ[i, j] = dlp[i] * dz / sig2[j]
                 gls[j] += dlp[i] * (dz * dz / sig2[j] - f32(1.0))
     dV = (f32(2.0 * vf_coef / B) * (V - ret)).reshape(B, 1)
-    _backward(dZ, X, H1, H2, wts.pi_w2, wts.action_w, gr.pi_w1, gr.pi_b1, gr.pi_w2, gr.pi_b2,
-              gr.action_w, gr.action_b, tanh)  # fmt: skip  # policy net
-    _backward(dV, X, K1, K2, wts.vf_w2, wts.value_w, gr.vf_w1, gr.vf_b1, gr.vf_w2, gr.vf_b2,
-              gr.value_w, gr.value_b, tanh)  # fmt: skip  # value net
+    _backward(dZ, X, H, theta, lay.pi, net.pi_widths, lay.action, grad, tanh)  # policy net
+    _backward(dV, X, K, theta, lay.vf, net.vf_widths, lay.value, grad, tanh)  # value net
     f64 = np.float64  # one type for every field, so that ppo_epoch can sum them by index
     return Losses(
         policy_gradient_loss=f64(-pg / B), clip_fraction=f64(clipped / B), value_loss=f64(vloss),
