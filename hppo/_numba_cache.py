@@ -59,4 +59,15 @@ def cache_dir(root: Path = ROOT) -> Path:
     return root / "__pycache__" / f"numba-{key}"  # numba falls back to its own locators
 
 
+def stale(root: Path = ROOT) -> list[Path]:
+    """The package's cache folders of other sources (an earlier checkout or version):
+    ``<package>/__pycache__/numba-*`` but the current one.  Only there, never under
+    ``NUMBA_CACHE_DIR`` or the user's cache, which other checkouts may share."""
+    current = f"numba-{source_hash(root)}"
+    folder = root / "__pycache__"
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.glob("numba-*") if p.is_dir() and p.name != current)
+
+
 numba.config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]

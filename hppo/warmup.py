@@ -12,7 +12,8 @@ compiles one specialisation per argument types, and these calls pass the types t
 real commands pass because they are the real commands' code, so every loop a command
 runs is in the cache afterwards (:mod:`hppo._numba_cache`: a folder named after the
 compiled sources).  Nothing is written into the checkout but that cache: each run's
-output goes to a temporary folder, and what the commands print is dropped.
+output goes to a temporary folder, and what the commands print is dropped.  The
+package's cache folders of other sources (an earlier version's) are removed first.
 
 A warm cache makes the whole pass cheap (the compiled loops load from disk), and a
 stamp in the cache's folder (the compiled sources' stat, this module's source, the
@@ -28,6 +29,7 @@ import hashlib
 import io
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -234,6 +236,8 @@ def warm(force: bool = False, verbose: bool = False) -> str:
     from hppo import _numba_cache
 
     t0 = time.perf_counter()
+    for old in _numba_cache.stale():  # an upgrade's leftovers: they would only take space
+        shutil.rmtree(old, ignore_errors=True)
     folder = Path(_numba_cache.cache_dir())
     stamp = folder / STAMP
     want = _stamp()

@@ -40,3 +40,21 @@ def test_the_cache_folder_is_keyed_by_every_compiled_source(
         before = after
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
     assert _numba_cache.cache_dir(copy) == tmp_path / "nb" / f"hppo-{after}"
+
+
+def test_stale_lists_other_sources_folders_in_the_package_only(tmp_path: Path) -> None:
+    """An upgrade leaves the old sources' folder behind (a few MB each); the warm-up removes
+    what :func:`_numba_cache.stale` lists: the package's other ``numba-*`` folders, never the
+    current one nor anything else in ``__pycache__``."""
+    copy = tmp_path / "hppo"
+    for s in _numba_cache.SOURCES:
+        (copy / s).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(_numba_cache.ROOT / s, copy / s)
+    assert _numba_cache.stale(copy) == []  # no __pycache__ yet
+    pyc = copy / "__pycache__"
+    current = pyc / f"numba-{_numba_cache.source_hash(copy)}"
+    old = [pyc / "numba-0123456789abcdef", pyc / "numba-fedcba9876543210"]
+    for d in (current, *old, pyc / "other"):
+        d.mkdir(parents=True)
+    (pyc / "numba-notafolder").write_text("")
+    assert _numba_cache.stale(copy) == old
