@@ -112,7 +112,6 @@ class EpisodeBatch:
             self._store.bind(plant, n, default_sensor_std(plant) if std is None else std)
         self.discrete = task.spec.action == "discrete"
         self._fractions = np.asarray(DISCRETE_INPUTS[plant.name], dtype=np.float64)
-        self._table = self._fractions * plant.input_limit
         x = np.tile(task.start_state, (n, 1))
         vert = plant.verticality(x)
         #: every row's episode so far; the compiled loops update these arrays in place
@@ -178,16 +177,8 @@ class EpisodeBatch:
 
     # -- inputs ------------------------------------------------------------------------
     def inputs(self, actions: Any) -> FloatArray:
-        """Physical inputs (n,) for a batch of actions."""
-        a = np.asarray(actions)
-        if self.discrete:
-            idx = a.reshape(self.n).astype(np.int64, copy=False)
-            u, ok = stepping.discrete_inputs(idx, self._table)
-            if not ok:
-                raise ValueError(f"discrete actions must be in 0..{len(self._table) - 1}, got {a}")
-            return u  # type: ignore[no-any-return]
-        a = a.astype(np.float64).reshape(self.n)
-        return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0) * self.plant.input_limit  # type: ignore[no-any-return]
+        """Physical inputs (n,) for a batch of actions: :meth:`normalized` times the limit."""
+        return self.normalized(actions) * self.plant.input_limit  # type: ignore[no-any-return]
 
     def normalized(self, actions: Any) -> FloatArray:
         """The actions as normalised inputs (n,): what :meth:`inputs` scales by the limit
@@ -197,7 +188,8 @@ class EpisodeBatch:
             idx = a.reshape(self.n).astype(np.int64, copy=False)
             u, ok = stepping.discrete_inputs(idx, self._fractions)
             if not ok:
-                raise ValueError(f"discrete actions must be in 0..{len(self._table) - 1}, got {a}")
+                last = len(self._fractions) - 1
+                raise ValueError(f"discrete actions must be in 0..{last}, got {a}")
             return u  # type: ignore[no-any-return]
         a = a.astype(np.float64).reshape(self.n)
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0)  # type: ignore[no-any-return]

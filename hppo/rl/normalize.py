@@ -190,14 +190,7 @@ class FastVecNormalize(VecNormalize):
             self.returns = self.returns * self.gamma + rewards
             m, v = vector_moments(np.ascontiguousarray(self.returns, dtype=np.float64))
             _update(self.ret_rms, m, v, self.returns.shape[0])
-        rewards = self.normalize_reward(rewards)
-        for idx in np.flatnonzero(dones):
-            if "terminal_observation" in infos[idx]:
-                infos[idx]["terminal_observation"] = self.normalize_obs(
-                    infos[idx]["terminal_observation"]
-                )
-        self.returns[dones] = 0
-        return obs, rewards, dones, infos
+        return self._finish(obs, rewards, dones, infos)
 
     def _sb3_step(self, obs: Any, rewards: Any, dones: Any, infos: Any) -> VecEnvStepReturn:
         """SB3's ``step_wait`` after ``venv.step_wait()`` (dict observations)."""
@@ -208,6 +201,11 @@ class FastVecNormalize(VecNormalize):
         obs = self.normalize_obs(obs)
         if self.training:
             self._update_reward(rewards)
+        return self._finish(obs, rewards, dones, infos)
+
+    def _finish(self, obs: Any, rewards: Any, dones: Any, infos: Any) -> VecEnvStepReturn:
+        """The end of SB3's ``step_wait``: rewards scaled, terminal observations normalised,
+        the ended rows' returns reset."""
         rewards = self.normalize_reward(rewards)
         for idx in np.flatnonzero(dones):
             if "terminal_observation" in infos[idx]:
