@@ -88,6 +88,9 @@ def _train(cfg: DictConfig) -> None:
 
     scenarios = OmegaConf.select(cfg, "eval_scenarios", default=None) or ()
     check_training(plant, settings, cfg.experiment.n_envs, cfg.eval_episodes, len(scenarios))
+    from hppo.rl.stopping import check_stop_settings
+
+    check_stop_settings(lambda key: OmegaConf.select(cfg, key, default=None))
 
 
 def _linearize(cfg: DictConfig) -> None:

@@ -99,7 +99,8 @@ from hppo.rl.model_io import (
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
-from hppo.validation import count, positive
+from hppo.rl.stopping import check_stop_settings
+from hppo.validation import count
 
 log = logging.getLogger(__name__)
 
@@ -326,9 +327,6 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
                start_episode: int) -> TrainCallbacks:  # fmt: skip
     """Learning curve, checkpoints, the time limit and evaluation (best model, stop rule)."""
     metric, bar = _get(cfg, "stop_metric"), _get(cfg, "stop_at")
-    if (metric is None) != (bar is None):
-        raise ConfigError("stop_metric and stop_at go together, e.g. "
-                          "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
     patience = _get(cfg, "plateau_evals")
     episodes, eval_seed = int(_get(cfg, "eval_episodes")), _get(cfg, "eval_seed")
     seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
@@ -349,11 +347,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         Checkpointer(run_dir / "checkpoints", int(_get(cfg, "checkpoint_every")), meta),
     )  # fmt: skip
     if _get(cfg, "max_seconds") is not None:
-        try:
-            seconds = positive("max_seconds", _get(cfg, "max_seconds"), "s")
-        except ValueError as e:
-            raise ConfigError(f"{e} (or null: no time limit)") from None
-        cbs.time_limit = StopAfterSeconds(seconds)
+        cbs.time_limit = StopAfterSeconds(float(_get(cfg, "max_seconds")))
     if episodes > 0:
         cbs.evaluation = EvalCallback(factory.evaluation(episodes, seed),
                                       int(_get(cfg, "eval_every")),
@@ -671,6 +665,10 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: _Signals,
     settings = ppo_settings(cfg)
     check_training(factory.plant, settings, _get(cfg, "experiment.n_envs"),
                    _get(cfg, "eval_episodes"), len(_get(cfg, "eval_scenarios") or ()))  # fmt: skip
+    try:
+        check_stop_settings(lambda key: _get(cfg, key))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
     raw = factory(int(_get(cfg, "experiment.n_envs")))
     meta = _train_meta(cfg, factory, settings, raw)
     model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)

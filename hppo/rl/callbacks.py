@@ -46,6 +46,7 @@ from hppo.estimation import Estimator
 from hppo.plants.base import Plant
 from hppo.rl.model_io import is_model_folder, save_model
 from hppo.rl.policy import PPOController
+from hppo.rl.stopping import EVAL_METRICS, check_metric, check_plateau
 
 CURVE_COLUMNS: tuple[str, ...] = (
     "episode",
@@ -320,16 +321,6 @@ class MixedEvaluation:
         return out
 
 
-#: What an evaluation reports (see :meth:`PolicyEvaluation.run`).
-EVAL_METRICS: tuple[str, ...] = (
-    "eval/mean_return",
-    "eval/success_rate",
-    "eval/mean_length",
-    "eval/max_verticality",
-    "eval/switch_rate",
-)
-
-
 class EvalCallback(EventCallback):
     """Evaluate every ``eval_every`` steps and log ``eval/...``, as SB3's ``EvalCallback``.
 
@@ -466,11 +457,7 @@ class StopOnEvalMetric(_Stopper):
     def __init__(self, metric: str, bar: float,
                  confirm: Callable[[Any], dict[str, float]] | None = None) -> None:  # fmt: skip
         super().__init__()
-        if metric not in EVAL_METRICS:
-            raise ValueError(
-                f"stop_metric: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
-            )
-        self.metric = metric
+        self.metric = check_metric(metric, "stop_metric")
         self.bar = float(bar)
         self.confirm = confirm
         self.refuted: list[dict[str, float]] = []
@@ -499,15 +486,8 @@ class StopOnPlateau(_Stopper):
 
     def __init__(self, metric: str, patience: int, min_delta: float = 0.01) -> None:
         super().__init__()
-        if metric not in EVAL_METRICS:
-            raise ValueError(
-                f"plateau: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}"
-            )
-        if int(patience) != patience or patience < 1:
-            raise ValueError(f"plateau_evals must be a whole number >= 1, got {patience}")
-        if not (np.isfinite(min_delta) and min_delta >= 0):
-            raise ValueError(f"plateau_delta must be >= 0, got {min_delta}")
-        self.metric, self.patience, self.min_delta = metric, int(patience), float(min_delta)
+        self.metric = check_metric(metric, "plateau")
+        self.patience, self.min_delta = check_plateau(patience, min_delta)
         self.best = -math.inf
         self.best_steps = 0
         self.since = 0

@@ -1,0 +1,73 @@
+"""What an evaluation reports and the checks of the rules that stop training on it.
+
+No torch here: :mod:`hppo.cli.checks` runs these checks before a command imports
+Stable-Baselines3, and :mod:`hppo.rl.callbacks`' stop rules run them again for a caller
+that builds the rules itself.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hppo.validation import count, positive
+
+#: What an evaluation reports (see :meth:`hppo.rl.callbacks.PolicyEvaluation.run`).
+EVAL_METRICS: tuple[str, ...] = (
+    "eval/mean_return",
+    "eval/success_rate",
+    "eval/mean_length",
+    "eval/max_verticality",
+    "eval/switch_rate",
+)
+
+
+def check_metric(metric: Any, what: str) -> str:
+    """``metric`` if an evaluation reports it, else ValueError naming ``what`` asked."""
+    if metric not in EVAL_METRICS:
+        raise ValueError(f"{what}: unknown metric {metric!r}; choose one of {list(EVAL_METRICS)}")
+    return str(metric)
+
+
+def check_plateau(patience: Any, min_delta: Any) -> tuple[int, float]:
+    """``(plateau_evals, plateau_delta)`` as numbers, else ValueError."""
+    if (
+        isinstance(patience, bool)
+        or not isinstance(patience, (int, float))
+        or (int(patience) != patience or patience < 1)
+    ):
+        raise ValueError(f"plateau_evals must be a whole number >= 1, got {patience}")
+    try:
+        delta = float(min_delta)
+    except (TypeError, ValueError):
+        delta = math.nan
+    if not (math.isfinite(delta) and delta >= 0):
+        raise ValueError(f"plateau_delta must be >= 0, got {min_delta}")
+    return int(patience), delta
+
+
+def check_stop_settings(get: Any) -> None:
+    """ValueError for the first bad stop setting of ``hppo train``: ``get(key)`` reads
+    ``stop_metric``, ``stop_at``, ``stop_confirm``, ``plateau_evals``, ``plateau_delta``
+    and ``max_seconds`` (None where unset)."""
+    metric, bar = get("stop_metric"), get("stop_at")
+    if (metric is None) != (bar is None):
+        raise ValueError("stop_metric and stop_at go together, e.g. "
+                         "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
+    if metric is not None:
+        check_metric(metric, "stop_metric")
+        try:
+            level = float(bar)
+        except (TypeError, ValueError):
+            level = math.nan
+        if math.isnan(level):
+            raise ValueError(f"stop_at must be a number, got {bar!r}")
+    count("stop_confirm", get("stop_confirm") or 0, 0)
+    if get("plateau_evals") is not None:
+        check_metric(metric or "eval/success_rate", "plateau")
+        check_plateau(get("plateau_evals"), get("plateau_delta"))
+    if get("max_seconds") is not None:
+        try:
+            positive("max_seconds", get("max_seconds"), "s")
+        except ValueError as e:
+            raise ValueError(f"{e} (or null: no time limit)") from None
