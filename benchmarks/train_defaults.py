@@ -17,7 +17,9 @@ Built-in variants:
 - ``budget``: a 1.5M-step budget;
 - ``budget+confirm``: that, and a stop confirmed on 100 fresh episodes per scenario;
 - ``budget+linear``: that budget with the learning rate and clip range decaying
-  linearly over it.
+  linearly over it;
+- ``budget+worst``, ``budget+worst96``: that budget, stopping once the worst
+  scenario's success rate (``eval/min_success_rate``) reaches 0.92 or 0.96.
 
 Command (from the checkout root; ~25 min on 2 cores)::
 
@@ -42,8 +44,23 @@ VARIANTS: dict[str, list[str]] = {
     "budget": ["total_steps=1500000"],
     "budget+confirm": ["total_steps=1500000", "stop_confirm=100"],
     "budget+linear": ["total_steps=1500000", "ppo.schedule=linear"],
+    "budget+worst": ["total_steps=1500000", "stop_metric=eval/min_success_rate", "stop_at=0.92"],
+    "budget+worst96": [
+        "total_steps=1500000",
+        "stop_metric=eval/min_success_rate",
+        "stop_at=0.96",
+    ],
 }
 SEEDS = tuple(range(100, 108))
+#: The bar a kept model is held to on fresh episodes: from hanging ("none") and under
+#: every other scenario.
+HOLDS = {"none": 0.95}
+HOLDS_OTHERS = 0.90
+
+
+def holds(fresh: dict[str, float]) -> bool:
+    """Whether fresh success by scenario meets :data:`HOLDS` (others: HOLDS_OTHERS)."""
+    return all(v >= HOLDS.get(k, HOLDS_OTHERS) for k, v in fresh.items())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def report(r: dict[str, Any]) -> None:
         print(f"{r['variant']} seed {r['seed']}: bar at {r['steps_to_threshold']:.0f} steps, "
-              f"fresh {r['fresh_by_scenario']} ({r['wall']:.0f} s)", flush=True)  # fmt: skip
+              f"fresh {r['fresh_by_scenario']} "
+              f"({'holds' if holds(r['fresh_by_scenario']) else 'fails'}, {r['wall']:.0f} s)",
+              flush=True)  # fmt: skip
 
     calls = [(([*args.base, *ov], seed, args.fresh, args.override), {"variant": name})
              for name, ov, seed in jobs]  # fmt: skip
@@ -92,11 +111,14 @@ def main(argv: list[str] | None = None) -> int:
                 for k in got[0]["fresh_by_scenario"]}  # fmt: skip
         worst = float(np.mean([min(r["fresh_by_scenario"].values()) for r in got]))
         reached = float(np.mean([r["reached"] for r in got]))
-        summary[name] = {"reached": reached, "fresh": scen, "mean_worst_scenario": worst,
+        passed = [r["seed"] for r in got if holds(r["fresh_by_scenario"])]
+        summary[name] = {"reached": reached, "holds": passed, "fresh": scen,
+                         "mean_worst_scenario": worst,
                          "median_wall": float(np.median([r["wall"] for r in got])),
                          "median_steps": float(np.median([r["steps"] for r in got]))}  # fmt: skip
         text = ", ".join(f"{k} {v:.3f}" for k, v in scen.items())
         rows.append(Row(f"{name}: fresh success ({text}); reached the bar in {reached:.0%}; "
+                        f"holds for {len(passed)}/{len(got)} seeds {passed}; "
                         f"median {summary[name]['median_steps']:,.0f} steps, "
                         f"{summary[name]['median_wall']:.0f} s", worst, reached,
                         unit="worst scenario vs share reached"))  # fmt: skip

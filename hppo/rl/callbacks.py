@@ -272,7 +272,9 @@ class PolicyEvaluation:
         ``eval/mean_length`` is in agent steps (``action_repeat`` control
         periods each, the last one possibly cut short by the episode's end);
         a switch counts if the controller's first switch to the balancer
-        (``first_switch_step``) came before the episode ended.
+        (``first_switch_step``) came before the episode ended;
+        ``eval/min_success_rate`` is the success rate (one scenario: its worst is
+        itself).
         """
         batch, n = self.batch, self.batch.n
         seed_rows(batch, self.seed)
@@ -283,6 +285,7 @@ class PolicyEvaluation:
         return {
             "eval/mean_return": float(np.mean(ends.returns)),
             "eval/success_rate": float(np.mean(ends.success)),
+            "eval/min_success_rate": float(np.mean(ends.success)),
             "eval/mean_length": float(np.mean(agent_steps)),
             "eval/max_verticality": float(np.mean(ends.max_verticality)),
             "eval/switch_rate": float(np.mean(switched)),
@@ -297,10 +300,12 @@ class MixedEvaluation:
     """Several :class:`PolicyEvaluation` at once, one per scenario; their metrics averaged.
 
     Returns every :data:`EVAL_METRICS` key as the mean over the scenarios
-    (each scenario weighing the same: equal episode counts), and
+    (each scenario weighing the same: equal episode counts), except
+    ``eval/min_success_rate``, the worst scenario's success rate, and
     ``eval/<scenario>/success_rate`` per scenario.  So the best model and a
     stop rule judge the policy on all of them at once, not on one lucky set
-    of starts.
+    of starts, and a model that holds on average but fails one scenario does
+    not rank first.
     """
 
     def __init__(self, evaluations: dict[str, PolicyEvaluation]) -> None:
@@ -316,6 +321,7 @@ class MixedEvaluation:
     def __call__(self, model: Any) -> dict[str, float]:
         per = {name: ev(model) for name, ev in self.evaluations.items()}
         out = {k: float(np.mean([m[k] for m in per.values()])) for k in EVAL_METRICS}
+        out["eval/min_success_rate"] = min(m["eval/success_rate"] for m in per.values())
         for name, m in per.items():
             out[f"eval/{name}/success_rate"] = m["eval/success_rate"]
         return out
@@ -334,7 +340,8 @@ class EvalCallback(EventCallback):
         can still be called, e.g. after it).
     callback_on_new_best : BaseCallback, optional
         Called (``on_step``) when an evaluation beats the best so far, by
-        success rate, then mean return (e.g. :class:`SaveBestModel`).
+        its worst scenario's success rate, then the mean success rate, then the
+        mean return (e.g. :class:`SaveBestModel`).
     callback_after_eval : BaseCallback, optional
         Called after every evaluation during training (e.g.
         :class:`StopOnEvalMetric`); returning False stops training.
@@ -346,7 +353,8 @@ class EvalCallback(EventCallback):
     history : list of dict
         Every evaluation with its ``env_steps``.
     best_eval : dict
-        The best of them (by success rate, then mean return), with its ``env_steps``.
+        The best of them (by worst-scenario success, mean success, mean return), with
+        its ``env_steps``.
     """
 
     def __init__(
@@ -362,7 +370,7 @@ class EvalCallback(EventCallback):
         self.callback_on_new_best = callback_on_new_best
         if callback_on_new_best is not None:
             callback_on_new_best.parent = self
-        self.best: tuple[float, float] | None = None
+        self.best: tuple[float, ...] | None = None
         self.best_eval: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.history: list[dict[str, float]] = []
@@ -391,7 +399,8 @@ class EvalCallback(EventCallback):
         self.logger.dump(self.num_timesteps)
         self.last_eval = out
         self.history.append({"env_steps": float(self.num_timesteps), **out})
-        score = (out["eval/success_rate"], out["eval/mean_return"])
+        score = (out.get("eval/min_success_rate", out["eval/success_rate"]),
+                 out["eval/success_rate"], out["eval/mean_return"])  # fmt: skip
         if self.best is not None and score <= self.best:
             return True
         self.best = score

@@ -16,6 +16,7 @@ from hppo.validation import count, positive
 EVAL_METRICS: tuple[str, ...] = (
     "eval/mean_return",
     "eval/success_rate",
+    "eval/min_success_rate",
     "eval/mean_length",
     "eval/max_verticality",
     "eval/switch_rate",

@@ -390,9 +390,14 @@ def test_mixed_evaluation_keeps_best_on_every_scenario_and_says_a_verdict(
     for ev in res["evaluations"]:
         per = [ev["eval/none/success_rate"], ev["eval/sensor_noise/success_rate"]]
         assert ev["eval/success_rate"] == pytest.approx(np.mean(per))
+        assert ev["eval/min_success_rate"] == min(per)
     assert res["eval_episodes"] == 6 and res["stop_rule"] == {
         "metric": "eval/success_rate", "bar": 1.0, "confirm_episodes": 0}  # fmt: skip
-    best = max(ev["eval/success_rate"] for ev in res["evaluations"])
+    # ranked by the worst scenario first, then the mean
+    ranked = max(res["evaluations"],
+                 key=lambda ev: (ev["eval/min_success_rate"], ev["eval/success_rate"],
+                                 ev["eval/mean_return"]))  # fmt: skip
+    best = ranked["eval/success_rate"]
     out = capsys.readouterr().out
     (line,) = [ln for ln in out.splitlines() if ln.startswith("verdict:")]
     assert f"success {best:.2f} (none " in line and "sensor_noise" in line
@@ -410,6 +415,7 @@ def test_mixed_evaluation_averages_its_scenarios() -> None:
     mixed = callbacks.MixedEvaluation({"a": Fixed(0.2), "b": Fixed(1.0)})  # type: ignore[dict-item]
     out = mixed(None)
     assert out["eval/success_rate"] == pytest.approx(0.6)
+    assert out["eval/min_success_rate"] == 0.2  # the worst scenario, not the mean
     assert out["eval/a/success_rate"] == 0.2 and out["eval/b/success_rate"] == 1.0
     with pytest.raises(ValueError, match="at least one scenario"):
         callbacks.MixedEvaluation({})
