@@ -38,9 +38,13 @@ def one_torch_thread() -> None:
     session's profile: ``benchmarks/README.md``, "Measurement history").  The
     compiled update's matrix products go to NumPy's and SciPy's OpenBLAS
     (through numba), which start a thread per core unless told otherwise:
-    ``threadpoolctl`` limits them to one.
+    ``threadpoolctl`` limits them to one.  It can only limit a library that is
+    loaded, so SciPy's BLAS (what numba's compiled matrix products call) is
+    loaded first: left to itself it ran a second thread that spun at some 40 %
+    of a core beside every training process.
     """
     torch.set_num_threads(1)
+    import scipy.linalg.cython_blas  # noqa: F401  (loads SciPy's OpenBLAS to limit it)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1, user_api="blas")

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -49,3 +53,18 @@ def test_hppo_ppo_trains_bit_identically_to_sb3(action: str) -> None:
     np.testing.assert_array_equal(_params(ours), _params(theirs))
     # validation is back on after the update (rollouts still catch a NaN policy)
     assert torch.distributions.Distribution._validate_args
+
+
+def test_one_torch_thread_limits_every_thread_pool_the_update_uses() -> None:
+    # in a fresh process: thread limits are per process and the libraries load lazily;
+    # SciPy's OpenBLAS (numba's matrix products) loads after torch's and NumPy's
+    code = (
+        "import json; from hppo.rl.ppo import one_torch_thread; one_torch_thread()\n"
+        "import scipy.linalg, hppo.rl.compiled_update\n"
+        "from threadpoolctl import threadpool_info\n"
+        "print(json.dumps([[i['filepath'], i['num_threads']] for i in threadpool_info()]))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    pools = json.loads(out.stdout.strip().splitlines()[-1])
+    assert any("scipy_openblas" in path and "64" not in path for path, _ in pools)
+    assert {path: n for path, n in pools if n != 1} == {}
