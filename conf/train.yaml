@@ -18,7 +18,7 @@ hydra:
 seed: 0
 # train until the policy holds, within a budget: keep the best model on a mixed
 # evaluation every eval_every steps and stop once its success rate reaches stop_at
-total_steps: 700000
+total_steps: 1500000  # an upper bound, chosen on validation seeds: benchmarks/train_defaults.py
 eval_every: 50000
 eval_scenarios: [none, random_init, param_mismatch, sensor_noise]
 eval_episodes: 25  # per scenario

@@ -304,8 +304,8 @@ class MixedEvaluation:
     ``eval/min_success_rate``, the worst scenario's success rate, and
     ``eval/<scenario>/success_rate`` per scenario.  So the best model and a
     stop rule judge the policy on all of them at once, not on one lucky set
-    of starts, and a model that holds on average but fails one scenario does
-    not rank first.
+    of starts; ``stop_metric=eval/min_success_rate`` stops only once every
+    scenario holds.
     """
 
     def __init__(self, evaluations: dict[str, PolicyEvaluation]) -> None:
@@ -340,8 +340,7 @@ class EvalCallback(EventCallback):
         can still be called, e.g. after it).
     callback_on_new_best : BaseCallback, optional
         Called (``on_step``) when an evaluation beats the best so far, by
-        its worst scenario's success rate, then the mean success rate, then the
-        mean return (e.g. :class:`SaveBestModel`).
+        success rate, then mean return (e.g. :class:`SaveBestModel`).
     callback_after_eval : BaseCallback, optional
         Called after every evaluation during training (e.g.
         :class:`StopOnEvalMetric`); returning False stops training.
@@ -353,8 +352,7 @@ class EvalCallback(EventCallback):
     history : list of dict
         Every evaluation with its ``env_steps``.
     best_eval : dict
-        The best of them (by worst-scenario success, mean success, mean return), with
-        its ``env_steps``.
+        The best of them (by success rate, then mean return), with its ``env_steps``.
     """
 
     def __init__(
@@ -370,7 +368,7 @@ class EvalCallback(EventCallback):
         self.callback_on_new_best = callback_on_new_best
         if callback_on_new_best is not None:
             callback_on_new_best.parent = self
-        self.best: tuple[float, ...] | None = None
+        self.best: tuple[float, float] | None = None
         self.best_eval: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.history: list[dict[str, float]] = []
@@ -399,8 +397,7 @@ class EvalCallback(EventCallback):
         self.logger.dump(self.num_timesteps)
         self.last_eval = out
         self.history.append({"env_steps": float(self.num_timesteps), **out})
-        score = (out.get("eval/min_success_rate", out["eval/success_rate"]),
-                 out["eval/success_rate"], out["eval/mean_return"])  # fmt: skip
+        score = (out["eval/success_rate"], out["eval/mean_return"])
         if self.best is not None and score <= self.best:
             return True
         self.best = score
