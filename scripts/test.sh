@@ -6,4 +6,5 @@ bash scripts/setup.sh
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy
-.venv/bin/python -m pytest "$@"
+# two workers: the tests are single-threaded and many start an hppo subprocess
+.venv/bin/python -m pytest -n 2 "$@"

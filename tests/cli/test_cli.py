@@ -75,7 +75,9 @@ def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: s
     assert "Traceback" not in r.stderr
 
 
-@pytest.mark.parametrize(("sig", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
+@pytest.mark.parametrize(
+    ("sig", "code"), [("SIGTERM", 143), pytest.param("SIGINT", 130, marks=pytest.mark.slow)]
+)
 def test_a_signal_during_training_checkpoints_and_says_so(
     tmp_path: Path, sig: str, code: int
 ) -> None:

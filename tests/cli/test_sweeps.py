@@ -39,7 +39,11 @@ def the_sweep(cwd: Path, command: str = "evaluate") -> Path:
     return sweep
 
 
-@pytest.mark.parametrize("launcher", ["basic", "joblib", "submitit_local"])
+@pytest.mark.parametrize(
+    "launcher",
+    ["basic", pytest.param("joblib", marks=pytest.mark.slow),
+     pytest.param("submitit_local", marks=pytest.mark.slow)],
+)  # fmt: skip
 def test_failed_job_keeps_the_others_and_report_lists_it(tmp_path: Path, launcher: str) -> None:
     extra = [] if launcher == "basic" else [f"hydra/launcher={launcher}"]
     r = hppo("evaluate", "-m", *extra, "plant.pole_mass=0.5,-1", *TINY, cwd=tmp_path)
@@ -67,6 +71,7 @@ def test_failed_job_keeps_the_others_and_report_lists_it(tmp_path: Path, launche
     assert "## Failed or missing jobs" in md and "pole_mass=-1" in md
 
 
+@pytest.mark.slow
 def test_two_plant_sweep_reports_one_row_per_job_and_episode(tmp_path: Path) -> None:
     r = hppo("evaluate", "-m", "plant=cartpole,acrobot", *TINY, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -85,6 +90,7 @@ def test_two_plant_sweep_reports_one_row_per_job_and_episode(tmp_path: Path) -> 
     assert "| plant |" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_ablation_experiment_sweeps_its_params(tmp_path: Path) -> None:
     r = hppo("evaluate", "-m", "experiment=ablate_boundary_layer", "episodes=2",
              "task.duration=1", "plots=false", "controller.phi=0.05,0.5",
@@ -98,6 +104,7 @@ def test_ablation_experiment_sweeps_its_params(tmp_path: Path) -> None:
     assert (sweep / "report" / "tv_u_per_s_vs_controller.phi.png").is_file()
 
 
+@pytest.mark.slow
 def test_policy_width_ablation_keeps_the_critic_in_step(tmp_path: Path) -> None:
     """The escaped ``${ppo.pi_layers}`` of ablate_policy_width reaches each job intact."""
     # the command line replaces the preset's values of the same keys (smaller, one seed)
@@ -120,6 +127,7 @@ def test_policy_width_ablation_keeps_the_critic_in_step(tmp_path: Path) -> None:
     assert (report / "learning_curve_return.png").is_file()
 
 
+@pytest.mark.slow
 def test_optuna_smc_gains_search_with_an_on_disk_study(tmp_path: Path) -> None:
     r = hppo("evaluate", "-m", "hparams_search=smc_gains", "hydra.sweeper.n_trials=2",
              "hydra.sweeper.storage=sqlite:///study.db", "episodes=2", "task.duration=1",

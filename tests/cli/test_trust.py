@@ -79,6 +79,7 @@ def _snapshot(folder: Path) -> dict[str, tuple[int, bytes]]:
             for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_sigterm_at_a_random_moment_then_resume_alone_reaches_the_same_total(
     tmp_path: Path,
 ) -> None:

@@ -57,6 +57,7 @@ def _artifacts(client: Any, run_id: str, path: str | None = None) -> set[str]:
     return out
 
 
+@pytest.mark.slow
 @needs_mlflow
 def test_train_is_tracked_params_metrics_with_steps_and_artifacts(tmp_path: Path) -> None:
     store = (tmp_path / "store").as_uri()
@@ -97,6 +98,7 @@ def test_train_is_tracked_params_metrics_with_steps_and_artifacts(tmp_path: Path
     assert steps and min(steps) > 2048
 
 
+@pytest.mark.slow
 @needs_mlflow
 def test_evaluate_is_tracked_in_the_default_store_under_outputs(tmp_path: Path) -> None:
     r = _hppo(tmp_path, "evaluate", "episodes=2", "logger=mlflow", "logger.run_name=ev")
@@ -196,6 +198,7 @@ def test_params_are_dot_keys_cut_to_mlflows_limit(
     assert len(params["e"]) == v.MAX_PARAM_VAL_LENGTH and params["e"].endswith("...")
 
 
+@pytest.mark.slow
 @needs_mlflow
 def test_compare_is_tracked_with_its_cells_and_models(tmp_path: Path) -> None:
     store = (tmp_path / "store").as_uri()

@@ -14,6 +14,7 @@ from hppo import _numba_cache, warmup
 from hppo.experiments.config import register_configs
 
 
+@pytest.mark.slow
 def test_every_warmup_run_is_a_valid_command_line() -> None:
     """Each run's config composes, and passes its command's first checks (a renamed option
     or a tiny size a command refuses fails here, not in scripts/setup.sh)."""

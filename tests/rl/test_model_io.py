@@ -247,6 +247,7 @@ def test_a_payload_in_policy_pt_is_refused(
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_the_real_command_refuses_a_pickle_and_loads_it_on_trust(
     models: dict[str, PPO], tmp_path: Path
 ) -> None:
