@@ -109,8 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tiny", action="store_true",
                     help="one repeat of `hppo linearize --help` only (a smoke test)")  # fmt: skip
     ap.add_argument("--hppo", default=str(HPPO), help="the hppo executable")
-    ap.add_argument("--results", type=Path, default=_common.RESULTS,
-                    help="folder of startup.json (default benchmarks/results)")  # fmt: skip
+    _common.add_out_option(ap)
     args = ap.parse_args(argv)
     if args.tiny:
         args.repeats, args.commands, args.errors = 1, ["linearize"], []
@@ -142,7 +141,6 @@ def main(argv: list[str] | None = None) -> int:
         for figure in figures
     ]  # fmt: skip
     print_table(f"startup (median of {args.repeats}; baseline: python -c pass)", rows, info)
-    _common.RESULTS = args.results
     write_json("startup", args, rows, info, samples)
     return 0 if all(r.verdict == "PASS" for r in rows) else 1
 

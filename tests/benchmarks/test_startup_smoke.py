@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_startup_benchmark_at_tiny_size(tmp_path: Path) -> None:
     r = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "startup.py"), "--tiny",
-         "--results", str(tmp_path)],
+         "--out", str(tmp_path)],
         cwd=ROOT, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode in (0, 1), r.stderr  # 1: a bar failed (a busy machine), not a crash
