@@ -66,8 +66,9 @@ def holds(fresh: dict[str, float]) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS),
-                    help="built-in variants to run (default: all)")  # fmt: skip
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS),
+                    help="built-in variants to run (default: all; --variants alone: none, "
+                         "for --variant only)")  # fmt: skip
     ap.add_argument(
         "--variant", action="append", default=[], help="an extra variant NAME=override,override"
     )
@@ -93,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     for v in args.variant:
         name, _, ovs = v.partition("=")
         variants[name] = [o for o in ovs.split(",") if o]
+    if not variants:
+        ap.error("no variant to run: name built-in ones (--variants) or add one (--variant)")
     jobs = [(name, ov, seed) for name, ov in variants.items() for seed in args.seeds]
 
     def report(r: dict[str, Any]) -> None:
