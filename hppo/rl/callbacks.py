@@ -282,10 +282,11 @@ class PolicyEvaluation:
         first = getattr(controller, "first_switch_step", None)
         switched = np.zeros(n, bool) if first is None else (first >= 0) & (first < ends.steps)
         agent_steps = -(-ends.steps // self.action_repeat)
+        success = float(np.mean(ends.success))
         return {
             "eval/mean_return": float(np.mean(ends.returns)),
-            "eval/success_rate": float(np.mean(ends.success)),
-            "eval/min_success_rate": float(np.mean(ends.success)),
+            "eval/success_rate": success,
+            "eval/min_success_rate": success,
             "eval/mean_length": float(np.mean(agent_steps)),
             "eval/max_verticality": float(np.mean(ends.max_verticality)),
             "eval/switch_rate": float(np.mean(switched)),

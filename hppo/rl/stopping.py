@@ -38,13 +38,7 @@ def check_plateau(patience: Any, min_delta: Any) -> tuple[int, float]:
         or (int(patience) != patience or patience < 1)
     ):
         raise ValueError(f"plateau_evals must be a whole number >= 1, got {patience}")
-    try:
-        delta = float(min_delta)
-    except (TypeError, ValueError):
-        delta = math.nan
-    if not (math.isfinite(delta) and delta >= 0):
-        raise ValueError(f"plateau_delta must be >= 0, got {min_delta}")
-    return int(patience), delta
+    return int(patience), positive("plateau_delta", min_delta, allow_zero=True)
 
 
 def check_stop_settings(get: Any) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -66,5 +67,6 @@ def test_one_torch_thread_limits_every_thread_pool_the_update_uses() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     pools = json.loads(out.stdout.strip().splitlines()[-1])
-    assert any("scipy_openblas" in path and "64" not in path for path, _ in pools)
+    # SciPy's own OpenBLAS (libscipy_openblas-*.so; NumPy's is libscipy_openblas64_-*.so)
+    assert any(Path(path).name.startswith("libscipy_openblas-") for path, _ in pools)
     assert {path: n for path, n in pools if n != 1} == {}
