@@ -30,11 +30,8 @@ commands:
   export      a controller for a robot (ONNX + JSON)  hppo export model=outputs/train/<run>/best
   report      aggregate a sweep folder                hppo report outputs/multirun/...
 
-Config groups: plant (cartpole, acrobot), task (balance, swingup, swingup_balance),
-controller (lqr, smc, smc_paper, energy, ppo, hybrid), disturbance (none, impulse,
-sensor_noise, random_init, param_mismatch, actuator, torque_noise, torque_response,
-measurement_delay, pulses, true_params, combined), experiment.
-`hppo <command> --cfg job` prints the composed config; `-m` runs a Hydra sweep.
+`hppo <command> --help` lists its config groups and settings; `--cfg job` prints the
+composed config; `-m` runs a Hydra sweep.
 """
 
 COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "export", "report")
@@ -350,7 +347,9 @@ def _failed_jobs(cmd: str, sweep: Path | None) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
-        print(USAGE, end="")
+        from hppo.cli.help import groups_overview
+
+        print(USAGE + groups_overview(), end="")
         return 0
     if args[0] in ("-V", "--version"):
         import hppo
@@ -360,6 +359,11 @@ def main(argv: list[str] | None = None) -> int:
     cmd, rest = args[0], args[1:]
     if cmd not in COMMANDS:
         return _fail("", f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
+    if any(a in ("-h", "--help") for a in rest) and cmd in TASKS:
+        from hppo.cli.help import command_help  # no Hydra: ~0.1 s (Hydra's page: --hydra-help)
+
+        print(command_help(cmd, rest), end="")
+        return 0
     if cmd == "report":
         from hppo.cli.report import report_main
 

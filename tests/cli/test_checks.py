@@ -96,8 +96,8 @@ HEAVY = ("torch", "stable_baselines3", "control", "pandas", "matplotlib", "scipy
 @pytest.mark.parametrize(
     ("args", "heavy"),
     [
-        (["train", "--help"], (*HEAVY, "numba", "gymnasium")),
-        (["robustness", "--help"], (*HEAVY, "numba", "gymnasium")),
+        (["train", "--help"], (*HEAVY, "numba", "gymnasium", "hydra", "omegaconf")),
+        (["robustness", "--help"], (*HEAVY, "numba", "gymnasium", "hydra", "omegaconf")),
         (["report", "--help"], (*HEAVY, "numba", "hydra")),
         (["evaluate", "plant=pendulum"], (*HEAVY, "numba")),
         (["evaluate", "plant.pole_mass=-1"], HEAVY),
