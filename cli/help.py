@@ -142,8 +142,9 @@ def schema_settings(command: str) -> tuple[list[Setting], set[str]]:
     classes = {n.name: n for n in tree.body if isinstance(n, ast.ClassDef)}
     table: dict[str, str] = {}
     for n in tree.body:
-        target = n.target if isinstance(n, ast.AnnAssign) else (
-            n.targets[0] if isinstance(n, ast.Assign) else None)  # fmt: skip
+        if not isinstance(n, (ast.AnnAssign, ast.Assign)):
+            continue
+        target = n.target if isinstance(n, ast.AnnAssign) else n.targets[0]
         if getattr(target, "id", "") == "COMMAND_SCHEMAS" and isinstance(n.value, ast.Dict):
             table = {ast.literal_eval(k): v.id for k, v in zip(n.value.keys, n.value.values)
                      if isinstance(k, ast.expr) and isinstance(v, ast.Name)}  # fmt: skip
