@@ -177,33 +177,39 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 
 
 #: Default level ``c`` of the level-set switch per (plant, preset), with ``P`` from
-#: :data:`DEFAULT_LQR_WEIGHTS`; measured, not derived: the acrobot ``paper`` value is
-#: the largest round level from which the saturated balancers (designed SMC and
-#: LQR, 10 N m) caught every one of 400 sampled boundary states, and ``spong1994``
-#: (20 N m) the level at which energy swing-up + LQR with ``release_c = 2 c`` swings
-#: up from hanging and holds (smaller levels are rarely entered).  The cart–pole
-#: ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from hanging
-#: and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
+#: :data:`DEFAULT_LQR_WEIGHTS`: the hybrid's (PPO's swing-up; other swing-ups may have their
+#: own, :data:`SWINGUP_LEVELSET`); measured, not derived.  The acrobot ``paper`` and
+#: ``realaigym`` values are the hybrid's, each with its fall-back
+#: (:data:`DEFAULT_LEVELSET_RELEASE_C`): on ``paper``, ``c = 24`` with a fall-back at 100
+#: held on all 8 validation seeds of ``benchmarks/train_defaults.py`` where c = 8
+#: latched (the largest round level from which the saturated balancers, designed SMC and
+#: LQR at 10 N m, caught every one of 400 sampled boundary states) held on 4, c = 12 on
+#: 3 and c = 16 on 6 (benchmarks/README, measurement history): a wider region is entered
+#: sooner and under parameter errors, and a hand-over the balancer loses goes back to PPO.
+#: ``spong1994`` (20 N m) is the level at which energy swing-up + LQR with ``release_c =
+#: 2 c`` swings up from hanging and holds (smaller levels are rarely entered).  The
+#: cart–pole ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from
+#: hanging and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
 #: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
-#: also holds the level's boundary under parameter mismatch and sensor noise (with
-#: and without the estimator) is what ``hppo linearize`` samples and reports
-#: (:mod:`hppo.experiments.handover`).  The acrobot ``realaigym`` value (6 N m) is the
-#: hybrid's, with its fall-back (:data:`DEFAULT_LEVELSET_RELEASE_C`); that preset's
-#: energy swing-up has its own (:data:`SWINGUP_LEVELSET`).
+#: holds the level's boundary, also under parameter mismatch and sensor noise (with and
+#: without the estimator), is what ``hppo linearize`` samples and reports
+#: (:mod:`hppo.experiments.handover`).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
-    ("acrobot", "paper"): 8.0,
+    ("acrobot", "paper"): 24.0,
     ("acrobot", "spong1994"): 20.0,
     ("acrobot", "realaigym"): 16.0,
 }
 
 #: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
-#: none is given; absent: latched (never switch back), as before.  The acrobot
-#: ``realaigym`` value lets PPO swing up again after the balancer has lost the acrobot (a
-#: torque pulse of RealAIGym's robustness protocol knocks it over; chosen against latched
-#: switches on ``hppo robustness controller=hybrid``, each with its own training run).
+#: none is given; absent: latched (never switch back).  The acrobot values let PPO swing up
+#: again after the balancer has lost the acrobot: on ``realaigym`` a torque pulse of
+#: RealAIGym's robustness protocol knocks it over (chosen against latched switches on
+#: ``hppo robustness controller=hybrid``, each with its own training run); on ``paper`` a
+#: hand-over from the wide region (above) that the balancer does not hold.
 #: ``release_c=.inf`` latches on any preset.
 DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
+    ("acrobot", "paper"): 100.0,
     ("acrobot", "realaigym"): 100.0,
 }
 
@@ -214,7 +220,9 @@ DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
 #: overall, 0.589 with ``controller.switch.c=1`` and 0.670 with a fall-back at
 #: ``controller.switch.release_c=6`` (measured 2026-12-15).  The hybrid's
 #: levels (16, 100) arrive faster and from further off: its PPO passes near upright.
+#: The acrobot ``paper`` energy swing-up keeps the balancers' certified level, 8, latched.
 SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
+    ("acrobot", "paper", "energy"): (8.0, np.inf),
     ("acrobot", "realaigym", "energy"): (3.0, np.inf),
 }
 
@@ -249,11 +257,11 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` and ``release_c`` default to :func:`default_levels` (``c``:
-        acrobot ``paper`` 8, ``spong1994`` 20, ``realaigym`` 16, otherwise 1.0;
-        ``release_c``: acrobot ``realaigym`` 100, otherwise latched, and latched when
-        a ``c`` given exceeds it); a ``swingup`` listed in :data:`SWINGUP_LEVELSET`
-        for the plant and preset has its own (the realaigym energy swing-up: 3,
-        latched).
+        acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 16, cart-pole ``paper``
+        10, otherwise 1.0; ``release_c``: acrobot ``paper`` and ``realaigym`` 100,
+        otherwise latched, and latched when a ``c`` given exceeds it); a ``swingup``
+        listed in :data:`SWINGUP_LEVELSET` for the plant and preset has its own (the
+        acrobot energy swing-up: 8 on ``paper``, 3 on ``realaigym``, latched).
     plant : Plant
     swingup : str, optional
         The swing-up controller's name (``energy``; None: PPO's, the hybrid), for

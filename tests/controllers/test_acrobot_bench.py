@@ -68,8 +68,8 @@ def paper() -> Any:
 
 
 def levelset(plant: Any) -> Any:
-    c = make_switch("levelset", plant).c  # the per-preset default level (8 on paper)
-    return make_switch("levelset", plant, release_c=2 * c)
+    c = make_switch("levelset", plant, "energy").c  # the energy swing-up's level (8 on paper)
+    return make_switch("levelset", plant, "energy", release_c=2 * c)
 
 
 def test_paper_from_hanging_levelset_smc(paper: Any) -> None:

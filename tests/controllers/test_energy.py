@@ -203,7 +203,7 @@ def test_acrobot_levelset_vs_paper_switch(acrobot: Any) -> None:
             f"switched {np.mean(ctrl.first_switch_step >= 0):.2f}"
         )
     # measured on the paper preset with this small latched level (c = 1) and the hybrid
-    # swing-up: level set 0.89, paper switch 0.78 (with the default c = 8, a fall-back and
+    # swing-up: level set 0.89, paper switch 0.78 (with the energy swing-up's c = 8, a fall-back and
     # the designed SMC the bench reaches 0.99: test_acrobot_bench.py)
     assert out["levelset"][0] and out["paper"][0]
     assert out["levelset"][1:].mean() >= 0.85
@@ -284,7 +284,7 @@ def test_acrobot_other_presets_keep_the_generic_defaults(preset: str) -> None:
     assert {k: d[k] for k in GENERIC} == GENERIC
     ctrl = AcrobotEnergySwingUp(plant)
     assert ctrl.xk_kd == pytest.approx(1.12 * ctrl.xk_kd_min)
-    assert make_switch("levelset", plant).c == {"paper": 8.0, "spong1994": 20.0}.get(preset, 1.0)
+    assert make_switch("levelset", plant, "energy").c == {"paper": 8.0, "spong1994": 20.0}.get(preset, 1.0)
 
 
 def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:

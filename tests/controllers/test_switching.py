@@ -192,14 +192,15 @@ def test_switched_rejects_bad_children(cartpole: Any) -> None:
 
 
 def test_levelset_default_level_per_preset(acrobot: Any, cartpole: Any) -> None:
-    assert make_switch("levelset", acrobot).c == 8.0
+    assert make_switch("levelset", acrobot).c == 24.0  # the hybrid's
+    assert make_switch("levelset", acrobot, "energy").c == 8.0  # the energy swing-up's
     assert make_switch("levelset", make_plant("acrobot", "spong1994")).c == 20.0
     assert make_switch("levelset", cartpole).c == 10.0
     assert make_switch("levelset", make_plant("cartpole", "gymnasium")).c == 1.0
     assert make_switch("levelset", acrobot, c=3.0).c == 3.0
 
 
-def test_levelset_release_per_preset_falls_back_on_realaigym_only(acrobot: Any) -> None:
+def test_levelset_release_per_preset_falls_back_on_the_acrobots_hybrid(acrobot: Any) -> None:
     real = make_plant("acrobot", "realaigym")
     rule = make_switch("levelset", real)
     assert (rule.c, rule.release_c) == (16.0, 100.0)
@@ -211,8 +212,12 @@ def test_levelset_release_per_preset_falls_back_on_realaigym_only(acrobot: Any) 
     np.testing.assert_allclose(rule.value(x), [10.0, 50.0, 150.0])
     np.testing.assert_array_equal(rule.update(x, np.zeros(3, dtype=bool)), [True, False, False])
     np.testing.assert_array_equal(rule.update(x, np.ones(3, dtype=bool)), [True, True, False])
-    # the other presets stay latched; .inf latches on realaigym too
-    for plant in (acrobot, make_plant("acrobot", "spong1994"), make_plant("cartpole", "paper")):
+    # the paper acrobot's hybrid falls back too, its energy swing-up and the other presets
+    # stay latched; .inf latches on realaigym too
+    assert (make_switch("levelset", acrobot).release_c, make_switch("levelset", acrobot).c) == (
+        100.0, 24.0)  # fmt: skip
+    assert make_switch("levelset", acrobot, "energy").release_c is None
+    for plant in (make_plant("acrobot", "spong1994"), make_plant("cartpole", "paper")):
         assert make_switch("levelset", plant).release_c is None
     latched = make_switch("levelset", real, release_c=float("inf"))
     assert latched.release_c is None and latched.describe()["release_c"] is None
