@@ -29,8 +29,12 @@ compare:
       preset: paper
       task: swingup_balance
       action: continuous
-      total_steps: 300000  # an upper bound: training stops at mixed success >= 0.95
+      total_steps: 300000  # an upper bound: training stops once every scenario holds
       eval_every: 25000  # keep the best evaluated model (PPO can get worse)
+      # the worst evaluation scenario >= 0.92, not the mix >= 0.95: on validation seeds
+      # 108-119 10 of 12 hybrids held every scenario on fresh episodes against 8 of 12
+      stop_metric: eval/min_success_rate
+      stop_at: 0.92
       action_repeat: 5
       ppo: tuned
   acrobot:

@@ -124,7 +124,9 @@ class LearnerProtocol:
         default_factory=lambda: ["none", "random_init", "param_mismatch", "sensor_noise"]
     )
     eval_episodes: int = 25
-    #: stop once the mixed evaluation's success rate reaches this (null: train the budget)
+    #: stop once the evaluation's stop_metric reaches stop_at (null: train the budget):
+    #: eval/success_rate (the mix) or eval/min_success_rate (its worst scenario)
+    stop_metric: str = "eval/success_rate"
     stop_at: Optional[float] = 0.95
     #: stop once this many evaluations have not raised the best success rate (hppo train's
     #: plateau_evals; null: off)

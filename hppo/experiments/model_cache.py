@@ -72,7 +72,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
     ppo_budget = learner == "ppo" and proto.ppo_total_steps is not None
     steps = proto.ppo_total_steps if ppo_budget else proto.total_steps
     stops = proto.stop_at is not None and bool(proto.eval_every)
-    stop = ["stop_metric=eval/success_rate", f"stop_at={proto.stop_at}"] if stops else [
+    stop = [f"stop_metric={proto.stop_metric}", f"stop_at={proto.stop_at}"] if stops else [
         "stop_metric=null", "stop_at=null"]  # fmt: skip
     plateau = proto.get("plateau_evals")
     if plateau is not None and proto.eval_every:

@@ -284,7 +284,8 @@ def test_acrobot_other_presets_keep_the_generic_defaults(preset: str) -> None:
     assert {k: d[k] for k in GENERIC} == GENERIC
     ctrl = AcrobotEnergySwingUp(plant)
     assert ctrl.xk_kd == pytest.approx(1.12 * ctrl.xk_kd_min)
-    assert make_switch("levelset", plant, "energy").c == {"paper": 8.0, "spong1994": 20.0}.get(preset, 1.0)
+    levels = {"paper": 8.0, "spong1994": 20.0}
+    assert make_switch("levelset", plant, "energy").c == levels.get(preset, 1.0)
 
 
 def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from hppo.experiments import paper
 from hppo.experiments.compare import convergence_table
@@ -152,3 +153,22 @@ def test_representative_episode_is_a_typical_one_of_the_majority_outcome() -> No
     k, label = representative(r)
     # failed like 3 of 5; errors 0.5, 0.3, 9.0: the median is 0.5 (episode 1)
     assert k == 1 and label.endswith("failed like 3 of 5")
+
+
+def test_each_protocol_trains_with_its_own_stop_rule() -> None:
+    """compare's cart-pole learners stop on the worst scenario, the acrobot's on the mix
+    (conf/compare.yaml), and a misspelt stop metric is refused before any training."""
+    from hppo.experiments.compare import _check_memory
+    from hppo.experiments.config import register_configs
+    from hppo.experiments.model_cache import compose, train_config
+
+    register_configs()
+    cfg = compose("compare", [])
+    for plant, metric, bar in (("cartpole", "eval/min_success_rate", 0.92),
+                               ("acrobot", "eval/success_rate", 0.95)):  # fmt: skip
+        for learner in ("ppo", "hybrid"):
+            tcfg = train_config(cfg, plant, learner, cfg.compare[plant].main, 0)
+            assert (tcfg.stop_metric, tcfg.stop_at) == (metric, bar), (plant, learner)
+    bad = compose("compare", ["compare.acrobot.main.stop_metric=eval/succes_rate"])
+    with pytest.raises(ValueError, match=r"compare\.acrobot\.main\.stop_metric: unknown metric"):
+        _check_memory(bad, ["acrobot"])
