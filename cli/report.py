@@ -72,6 +72,14 @@ def report_main(args: Sequence[str]) -> int:
         print(f"hppo report: error: --window must be >= 1, got {ns.window}", file=sys.stderr)
         return 2
     out = ns.out if ns.out is not None else sweep / "report"
+    from hppo.experiments.runs import holds_run
+
+    found = holds_run(out)
+    if found:  # its episodes.csv and summary.csv would be overwritten
+        print(f"hppo report: error: --out {out} holds a run ({', '.join(found)}); hppo report "
+              f"never writes into a run: choose a new folder (default: {sweep / 'report'})",
+              file=sys.stderr)  # fmt: skip
+        return 2
     from hppo.reports.sweep_report import build_report  # pandas, matplotlib: after the checks
 
     try:

@@ -230,3 +230,22 @@ def test_compact_table_marks_a_metric_a_group_lacks() -> None:
     assert head == "| k | success_rate [1] | swingup_time_s [s] | n |"
     assert one.startswith("| 1 | 0.5 [") and one.endswith(" | 2 |")
     assert two.startswith("| 2 | 1 [") and " | n/a | 2 |" in two  # no swing-up: no mean
+
+
+def test_report_never_writes_into_a_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--out`` an earlier run folder is refused before anything is written (it overwrote
+    that run's episodes.csv and summary.csv); the default folder can be written again."""
+    sweep = tmp_path / "sweep"
+    multirun_yaml(sweep, ["seed=0,1"])
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model_meta.json").write_text("{}")
+    (run / "episodes.csv").write_text("the run's own episodes\n")
+    assert report_main([str(sweep), "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds a run (model_meta.json)" in err[0], err
+    assert (run / "episodes.csv").read_text() == "the run's own episodes\n"
+    assert sorted(p.name for p in run.iterdir()) == ["episodes.csv", "model_meta.json"]
+    # the sweep folder itself holds the sweep's multirun.yaml: refused too
+    assert report_main([str(sweep), "--out", str(sweep)]) == 2
+    assert "holds a run (multirun.yaml)" in capsys.readouterr().err
