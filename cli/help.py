@@ -133,8 +133,8 @@ def _yaml_text(v: Any) -> str:
     return str(v)
 
 
-def schema_settings(command: str) -> tuple[list[Setting], set[str]]:
-    """The fields of ``command``'s schema (key, default, doc) and the keys that are groups."""
+def schema_settings(command: str) -> list[Setting]:
+    """The fields of ``command``'s schema: key, default (``???``: none) and ``#:`` doc."""
     path = _config_source()
     text = path.read_text(encoding="utf-8")
     lines = text.splitlines()
@@ -149,46 +149,33 @@ def schema_settings(command: str) -> tuple[list[Setting], set[str]]:
             table = {ast.literal_eval(k): v.id for k, v in zip(n.value.keys, n.value.values)
                      if isinstance(k, ast.expr) and isinstance(v, ast.Name)}  # fmt: skip
     cls = classes[table[command]]
-    settings: list[Setting] = []
-    groups: set[str] = set()
-    for node in cls.body:
-        if not isinstance(node, ast.AnnAssign) or not isinstance(node.target, ast.Name):
-            continue
-        key = node.target.id
-        value = _default_text(node.value)
-        if value == "???" and ast.unparse(node.annotation).endswith("Config"):
-            groups.add(key)  # a config group (plant=..., controller=...)
-            continue
-        settings.append(Setting(key, value, _field_docs(lines, node)))
-    return settings, groups
+    return [
+        Setting(node.target.id, _default_text(node.value), _field_docs(lines, node))
+        for node in cls.body
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+    ]
 
 
 _TOP = re.compile(r"^([A-Za-z_][\w]*):\s*(.*?)\s*(?:#\s*(.*))?$")
 
 
-def command_yaml(command: str) -> tuple[dict[str, str | None], dict[str, tuple[str, str]], str]:
-    """The command's primary config: its group defaults, its top-level values with their
-    comments, and its first comment line (the usage it documents)."""
+def command_yaml(command: str) -> tuple[dict[str, str | None], dict[str, tuple[str, str]]]:
+    """The command's primary config: its group defaults, and its top-level values as YAML
+    shows them (nested ones ``{...}``) with their line's comment."""
     import yaml
 
-    path = _conf_dir() / f"{command}.yaml"
-    text = path.read_text(encoding="utf-8")
+    text = (_conf_dir() / f"{command}.yaml").read_text(encoding="utf-8")
     doc = yaml.safe_load(text) or {}
     defaults: dict[str, str | None] = {}
     for entry in doc.get("defaults", []):
         if isinstance(entry, dict):
             for group, option in entry.items():
                 defaults[str(group)] = None if option is None else str(option)
-    values: dict[str, tuple[str, str]] = {}
-    for line in text.splitlines():
-        m = _TOP.match(line)
-        if m and m.group(1) in doc and m.group(1) not in ("defaults", "hydra"):
-            value = doc[m.group(1)]
-            shown = m.group(2) if isinstance(value, (dict, list)) and m.group(2) else _yaml_text(
-                value) if not isinstance(value, dict) else "{...}"  # fmt: skip
-            values[m.group(1)] = (shown, (m.group(3) or "").strip())
-    first = next((ln[1:].strip() for ln in text.splitlines() if ln.startswith("#")), "")
-    return defaults, values, first
+    comments = {m.group(1): (m.group(3) or "").strip()
+                for m in map(_TOP.match, text.splitlines()) if m}  # fmt: skip
+    values = {k: ("{...}" if isinstance(v, dict) else _yaml_text(v), comments.get(k, ""))
+              for k, v in doc.items() if k not in ("defaults", "hydra")}  # fmt: skip
+    return defaults, values
 
 
 def group_options(group: str) -> list[str]:
@@ -207,6 +194,11 @@ def _overrides(args: list[str]) -> dict[str, str]:
         key, _, value = a.lstrip("+~").partition("=")
         out[key] = value
     return out
+
+
+def _width() -> int:
+    """The page's width: the terminal's, at most 100 columns."""
+    return min(shutil.get_terminal_size((100, 24)).columns, 100)
 
 
 def _rows(rows: list[tuple[str, str]], width: int, gap: int = 2) -> list[str]:
@@ -230,7 +222,7 @@ def shown_groups(
     """``(group, options, chosen)`` for each config group of ``command`` (chosen: on the
     command line, else the command's default; None: no option by default)."""
     given = given or {}
-    defaults, _, _ = command_yaml(command)
+    defaults, _ = command_yaml(command)
     out = []
     for group, default in defaults.items():
         options = group_options(group)
@@ -243,11 +235,10 @@ def shown_settings(command: str, given: dict[str, str] | None = None) -> list[Se
     """The command's own settings as the page shows them: the value the command's ``.yaml``
     sets (or the schema's default; nested configs ``{...}``), and the doc."""
     given = given or {}
-    defaults, values, _ = command_yaml(command)
-    settings, groups = schema_settings(command)
+    defaults, values = command_yaml(command)
     out = []
-    for s in settings:
-        if s.key in groups or s.key in defaults:  # a config group: listed with the groups
+    for s in schema_settings(command):
+        if s.key in defaults:  # a config group: listed with the groups
             continue
         value, comment = values.get(s.key, (s.value, ""))
         doc = s.doc if comment in s.doc else f"{s.doc}; {comment}" if s.doc else comment
@@ -261,7 +252,7 @@ def shown_settings(command: str, given: dict[str, str] | None = None) -> list[Se
 
 def command_help(command: str, args: list[str] | None = None, width: int | None = None) -> str:
     """The page ``hppo <command> --help`` prints (``args``: the rest of its command line)."""
-    width = width or min(shutil.get_terminal_size((100, 24)).columns, 100)
+    width = width or _width()
     given = _overrides(args or [])
     about, example = ABOUT[command]
     out = [f"usage: hppo {command} [group=option ...] [key=value ...] [-m] [--cfg job]", ""]
@@ -295,7 +286,7 @@ def command_help(command: str, args: list[str] | None = None, width: int | None 
 
 def groups_overview(width: int | None = None) -> str:
     """The config groups of every command and their options (``hppo --help``)."""
-    width = width or min(shutil.get_terminal_size((100, 24)).columns, 100)
+    width = width or _width()
     folders = sorted(p for p in _conf_dir().iterdir() if p.is_dir() and group_options(p.name))
     rows = [(p.name, ", ".join(group_options(p.name))) for p in folders]
     return "\nconfig groups (group=option):\n" + "\n".join(_rows(rows, width)) + "\n"

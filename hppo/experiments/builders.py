@@ -303,8 +303,9 @@ def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
 
 
 def check_compare(cfg: DictConfig) -> None:
-    """A ``compare`` config's sizes and scenarios, before anything is built."""
+    """A ``compare`` config's sizes, scenarios and stop metrics, before anything is built."""
     from hppo.experiments import paper
+    from hppo.rl.stopping import check_metric  # torch-free
     from hppo.validation import count
 
     for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
@@ -315,3 +316,7 @@ def check_compare(cfg: DictConfig) -> None:
             f"compare.scenarios must include none and be among {', '.join(paper.SCENARIOS)}; "
             f"got {list(cfg.scenarios)}"
         )
+    for plant, protocols in cfg.compare.items():
+        for name in ("main", "convergence"):  # the learner protocols
+            if protocols.get(name) is not None:
+                check_metric(protocols[name].stop_metric, f"compare.{plant}.{name}.stop_metric")

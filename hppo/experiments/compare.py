@@ -230,7 +230,6 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
     """
     from hppo.experiments.model_cache import LEARNERS, PROTOCOLS, train_config
     from hppo.experiments.train import ppo_settings
-    from hppo.rl.stopping import check_metric
 
     seeds, episodes, noise = int(cfg.seeds), int(cfg.episodes), int(cfg.noise_episodes)
     workers = max(1, min(int(cfg.workers), os.cpu_count() or 1))
@@ -250,7 +249,6 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
             if proto is None:
                 continue
             where = f"compare.{plant}.{proto_name}"
-            check_metric(proto.stop_metric, f"{where}.stop_metric")  # before any training
             for learner in LEARNERS:
                 tcfg = train_config(cfg, plant, learner, proto, 0)
                 resources.require_memory(resources.training_needs(

@@ -43,8 +43,7 @@ def test_help_shows_what_hydra_composes(command: str, overrides: list[str]) -> N
     shown = cli_help.shown_settings(command, given)
     keys = [s.key for s in shown]
     # every top-level key of the composed config is on the page, as a setting or a group
-    named = {g for g, _, _ in groups} | cli_help.schema_settings(command)[1]
-    assert set(ours) - {"hydra"} - named == set(keys), command
+    assert set(ours) - {"hydra"} - {g for g, _, _ in groups} == set(keys), command
     assert {g for g, _, c in groups if c} <= set(ours), command
     for s in shown:
         value = ours[s.key]

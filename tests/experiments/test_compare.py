@@ -158,7 +158,7 @@ def test_representative_episode_is_a_typical_one_of_the_majority_outcome() -> No
 def test_each_protocol_trains_with_its_own_stop_rule() -> None:
     """compare's cart-pole learners stop on the worst scenario, the acrobot's on the mix
     (conf/compare.yaml), and a misspelt stop metric is refused before any training."""
-    from hppo.experiments.compare import _check_memory
+    from hppo.experiments.builders import check_compare
     from hppo.experiments.config import register_configs
     from hppo.experiments.model_cache import compose, train_config
 
@@ -171,4 +171,4 @@ def test_each_protocol_trains_with_its_own_stop_rule() -> None:
             assert (tcfg.stop_metric, tcfg.stop_at) == (metric, bar), (plant, learner)
     bad = compose("compare", ["compare.acrobot.main.stop_metric=eval/succes_rate"])
     with pytest.raises(ValueError, match=r"compare\.acrobot\.main\.stop_metric: unknown metric"):
-        _check_memory(bad, ["acrobot"])
+        check_compare(bad)

@@ -233,8 +233,8 @@ def test_compact_table_marks_a_metric_a_group_lacks() -> None:
 
 
 def test_report_never_writes_into_a_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """``--out`` an earlier run folder is refused before anything is written (it overwrote
-    that run's episodes.csv and summary.csv); the default folder can be written again."""
+    """``--out`` an earlier run folder (or the sweep's own) is refused before anything is
+    written (it overwrote that run's episodes.csv and summary.csv)."""
     sweep = tmp_path / "sweep"
     multirun_yaml(sweep, ["seed=0,1"])
     run = tmp_path / "run"
