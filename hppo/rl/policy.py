@@ -109,7 +109,12 @@ class PPOController(Controller):
 
     def predict_native(self, observation: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """The model's own actions for raw observations (discrete: indices)."""
-        a, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
+        obs = self.normalize(observation)
+        if deterministic:
+            fast = deterministic_actions(self.model, obs)
+            if fast is not None:
+                return fast
+        a, _ = self.model.predict(obs, deterministic=deterministic)
         return np.asarray(a)
 
     def to_inputs(self, actions: np.ndarray, n: int) -> np.ndarray:
@@ -162,6 +167,46 @@ class PPOController(Controller):
     def describe(self) -> dict[str, Any]:
         keys = ("plant", "preset", "task", "action", "controller", "ppo", "num_timesteps")
         return {"controller": self.name, **{k: self.meta.get(k) for k in keys}}
+
+
+def deterministic_actions(model: Any, obs: np.ndarray) -> np.ndarray | None:
+    """SB3's ``predict(obs, deterministic=True)`` for a batch (n, d) of normalised
+    observations, without its per-call overhead; None for a model it does not cover.
+
+    The same torch operations in the same order as SB3's (the actor's features, its MLP
+    and ``action_net``; a Gaussian's mean clipped to the action space, a categorical's
+    most probable action), so the actions are bit-identical, at a third of the time:
+    SB3 also switches every module to eval mode and builds the distribution object on
+    each call, which is most of an evaluation's time for these small networks.
+    """
+    import torch as th
+    from stable_baselines3.common.distributions import (
+        CategoricalDistribution,
+        DiagGaussianDistribution,
+    )
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    policy = getattr(model, "policy", model)
+    if type(policy) is not ActorCriticPolicy or policy.squash_output:
+        return None
+    gaussian = type(policy.action_dist) is DiagGaussianDistribution
+    if not (gaussian or type(policy.action_dist) is CategoricalDistribution):
+        return None
+    if policy.training:
+        policy.set_training_mode(False)  # as SB3's predict does
+    obs_space, act_space = policy.observation_space, policy.action_space
+    with th.no_grad():
+        x = th.as_tensor(np.asarray(obs).reshape((-1, *(obs_space.shape or ()))))
+        features = policy.extract_features(x, policy.pi_features_extractor)
+        assert isinstance(features, th.Tensor)  # a Box observation's flattened features
+        z = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        if gaussian:
+            assert isinstance(act_space, spaces.Box)
+            a = z.numpy().reshape((-1, *act_space.shape))
+            return np.clip(a, act_space.low, act_space.high)
+        # torch's Categorical(logits=z).probs, then SB3's mode: argmax
+        probs = th.softmax(z - z.logsumexp(dim=-1, keepdim=True), dim=-1)
+        return np.asarray(th.argmax(probs, dim=1).numpy())
 
 
 def check_fits(meta: dict[str, Any], plant: Plant[Any], task_spec: TaskSpec, where: str) -> None:

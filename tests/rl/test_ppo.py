@@ -70,3 +70,32 @@ def test_one_torch_thread_limits_every_thread_pool_the_update_uses() -> None:
     # SciPy's own OpenBLAS (libscipy_openblas-*.so; NumPy's is libscipy_openblas64_-*.so)
     assert any(Path(path).name.startswith("libscipy_openblas-") for path, _ in pools)
     assert {path: n for path, n in pools if n != 1} == {}
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_deterministic_actions_are_sb3_predicts_bit_for_bit(action: str) -> None:
+    # the evaluation's fast path against SB3's predict, on a policy trained a little (so
+    # its weights are not the initial ones); the Gaussian's output layer is made large, so
+    # that its means reach past the action bounds and are clipped the same way
+    from hppo.rl.policy import deterministic_actions
+
+    env = BatchedVecEnv(4, plant="cartpole", task="balance", action=action)
+    model = build_ppo(VecNormalize(env), PPOSettings.from_preset("paper", rollout_batch=256,
+                                                                 n_epochs=2), seed=1)  # fmt: skip
+    model.learn(512)
+    model.policy.set_training_mode(True)  # left in training mode, as a training run leaves it
+    if action == "continuous":
+        with torch.no_grad():  # means well beyond the action bounds, so the clip matters
+            w = model.policy.action_net.weight
+            w.copy_(torch.linspace(-20.0, 20.0, w.numel()).reshape(w.shape))
+    dim = model.observation_space.shape[0]
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (257, dim)).astype(np.float32)
+    fast = deterministic_actions(model, obs)
+    assert fast is not None and not model.policy.training
+    slow, _ = model.predict(obs, deterministic=True)
+    assert fast.dtype == slow.dtype and fast.shape == slow.shape
+    assert np.array_equal(fast, slow)
+    if action == "continuous":  # the clip was exercised, at both bounds
+        assert (slow == 1.0).any() and (slow == -1.0).any()
+    else:
+        assert len(set(slow.tolist())) == 2
