@@ -38,7 +38,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import pandas as pd
@@ -85,8 +85,12 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
 
 #: one evaluation job: a plant and a controller, every scenario and seed
 Cell = tuple[str, str]
-#: what a job returns: per-episode rows, seed 0's records, and what ran (describe())
+#: what :func:`_evaluate_cells` returns: per-episode rows, seed 0's records, and what ran
+#: (describe())
 CellResult = tuple[list[pd.DataFrame], dict[str, EvalResult], dict[str, Any]]
+#: what a job returns: its cells, and its rows of the noise sweep and of the robustness
+#: protocol (None where they do not run)
+JobResult = tuple[CellResult, pd.DataFrame | None, pd.DataFrame | None]
 
 
 def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
@@ -123,8 +127,30 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
     return rows, records, ran
 
 
-def _cells_job(args: tuple[str, str, str, int, Models]) -> CellResult:
-    """Worker: :func:`_evaluate_cells` from a YAML config (runs in a subprocess)."""
+def _robustness_plants() -> tuple[str, ...]:
+    from hppo.experiments.robustness import PROTOCOL_PLANTS
+
+    return tuple(PROTOCOL_PLANTS)
+
+
+def _controller_job(cfg: DictConfig, plant: str, name: str, seeds: int,
+                    models: Models) -> JobResult:  # fmt: skip
+    """All compare measures of one (plant, controller): its cells of the tables, its points
+    of the noise figure (``noise_episodes`` > 0) and its rows of the robustness protocol
+    (``robustness`` set, on a plant the protocol has)."""
+    cells = _evaluate_cells(cfg, plant, name, seeds, models)
+    noise = robust = None
+    if int(cfg.noise_episodes) > 0:
+        noise = noise_sweep(cfg, plant, models, int(cfg.noise_episodes), controllers=(name,))
+    if cfg.get("robustness") is not None and plant in _robustness_plants():
+        from hppo.experiments.robustness import compare_robustness
+
+        robust = compare_robustness(cfg, plant, models, seeds, controllers=(name,))
+    return cells, noise, robust
+
+
+def _controller_worker(args: tuple[str, str, str, int, Models]) -> JobResult:
+    """Worker: :func:`_controller_job` from a YAML config (runs in a subprocess)."""
     from hppo.experiments.config import register_configs
     from hppo.rl.ppo import one_torch_thread
 
@@ -133,20 +159,27 @@ def _cells_job(args: tuple[str, str, str, int, Models]) -> CellResult:
     yaml_text, plant, name, seeds, models = args
     cfg = OmegaConf.create(yaml_text)
     assert isinstance(cfg, DictConfig)
-    return _evaluate_cells(cfg, plant, name, seeds, models)
+    return _controller_job(cfg, plant, name, seeds, models)
 
 
-def evaluate_all(
-    cfg: DictConfig, plants: list[str], seeds: int, models: Models
-) -> tuple[pd.DataFrame, dict[str, EvalResult], dict[str, dict[str, Any]]]:
-    """Every (plant, controller, scenario, seed): ``episodes`` batched episodes.
+class Measured(NamedTuple):
+    """What :func:`evaluate_all` measured."""
+
+    episodes: pd.DataFrame  #: one row per (plant, controller, scenario, seed, episode)
+    records: dict[str, EvalResult]  #: seed 0's record of every cell, by plant/controller/scenario
+    ran: dict[str, dict[str, Any]]  #: per plant, describe() of what ran
+    noise: dict[str, pd.DataFrame]  #: per plant, the noise sweep (empty when off)
+    robustness: dict[str, pd.DataFrame]  #: per plant the protocol has (empty when off)
+
+
+def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models) -> Measured:
+    """Every (plant, controller, scenario, seed): ``episodes`` batched episodes; and, per
+    (plant, controller), its noise sweep and robustness protocol.
 
     One job per (plant, controller), ``workers`` at a time (in subprocesses
-    when more than one); the results are merged in the order of the loops, so
-    the table does not depend on the number of workers.  Returns the
-    per-episode table, the record of seed 0 of every cell (by
-    ``plant/controller/scenario``) and, per plant, the objects' descriptions
-    (``describe()`` of what ran) the report states.
+    when more than one; the learned controllers first, as the longest); the
+    results are merged in the order of the loops, so the tables do not depend
+    on the number of workers.
     """
     import concurrent.futures as cf
     import multiprocessing
@@ -154,19 +187,21 @@ def evaluate_all(
     from tqdm.auto import tqdm
 
     cells: list[Cell] = [(p, n) for p in plants for n in paper.CONTROLLERS]
+    longest = sorted(cells, key=lambda c: (c[1] not in ("ppo", "hybrid"),
+                                           c[0] not in _robustness_plants()))  # fmt: skip
     workers = max(1, min(int(cfg.workers), len(cells), os.cpu_count() or 1))
-    done: dict[Cell, CellResult] = {}
+    done: dict[Cell, JobResult] = {}
     with tqdm(total=len(cells), desc="evaluate", unit="controller") as bar:
         if workers == 1:
-            for cell in cells:
-                done[cell] = _evaluate_cells(cfg, *cell, seeds, models)
+            for cell in longest:
+                done[cell] = _controller_job(cfg, *cell, seeds, models)
                 bar.update()
         else:
             text = OmegaConf.to_yaml(cfg, resolve=True)
             ctx = multiprocessing.get_context("spawn")
             with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-                futures = {pool.submit(_cells_job, (text, *cell, seeds, models)): cell
-                           for cell in cells}  # fmt: skip
+                futures = {pool.submit(_controller_worker, (text, *cell, seeds, models)): cell
+                           for cell in longest}  # fmt: skip
                 for fut in cf.as_completed(futures):
                     done[futures[fut]] = fut.result()
                     bar.set_postfix_str(" ".join(futures[fut]), refresh=False)
@@ -175,14 +210,21 @@ def evaluate_all(
     records: dict[str, EvalResult] = {}
     ran: dict[str, dict[str, Any]] = {p: {"scenarios": {}, "controllers": {}, "tasks": {}}
                                       for p in plants}  # fmt: skip
+    noise: dict[str, list[pd.DataFrame]] = {}
+    robust: dict[str, list[pd.DataFrame]] = {}
     for plant, name in cells:
-        r, rec, what = done[(plant, name)]
+        (r, rec, what), n, rb = done[(plant, name)]
         rows += r
         records.update(rec)
         for k in ("scenarios", "controllers", "tasks"):
             ran[plant][k].update(what[k])
         ran[plant].update({k: what[k] for k in ("estimator", "plant") if k in what})
-    return pd.concat(rows, ignore_index=True), records, ran
+        for table, part in ((noise, n), (robust, rb)):
+            if part is not None:
+                table.setdefault(plant, []).append(part)
+    return Measured(pd.concat(rows, ignore_index=True), records, ran,
+                    {p: pd.concat(v, ignore_index=True) for p, v in noise.items()},
+                    {p: pd.concat(v, ignore_index=True) for p, v in robust.items()})  # fmt: skip
 
 
 def convergence_table(models: Models) -> pd.DataFrame:
@@ -296,20 +338,11 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     command = command_line()
     run_dir.mkdir(parents=True, exist_ok=True)
     models = train_models(cfg, plants, seeds)
-    print("evaluating ...", flush=True)
-    episodes, records, ran = evaluate_all(cfg, plants, seeds, models)
+    parts = ["the tables"] + ["the sensor-noise sweep"] * (int(cfg.noise_episodes) > 0) + [
+        "the robustness protocol"] * (cfg.get("robustness") is not None)  # fmt: skip
+    print(f"evaluating ({', '.join(parts)}) ...", flush=True)
+    episodes, records, ran, noise, robust = evaluate_all(cfg, plants, seeds, models)
     _warn_diverged(episodes)
-    noise = {}
-    if int(cfg.noise_episodes) > 0:
-        print("sensor-noise sweep ...", flush=True)
-        noise = {p: noise_sweep(cfg, p, models, int(cfg.noise_episodes)) for p in plants}
-    robust = {}
-    if cfg.get("robustness") is not None:
-        from hppo.experiments.robustness import PROTOCOL_PLANTS, compare_robustness
-
-        for p in (p for p in plants if p in PROTOCOL_PLANTS):
-            print(f"robustness protocol ({p}) ...", flush=True)
-            robust[p] = compare_robustness(cfg, p, models, seeds)
     protocols = {p: OmegaConf.to_container(cfg.compare[p]) for p in plants}
     tables = write_compare_outputs(
         run_dir, plants, episodes, convergence_table(models), records, models, ran,

@@ -10,6 +10,7 @@ sees the raw measurements).  Each point is ``episodes`` batched episodes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -20,12 +21,13 @@ from hppo.experiments.model_cache import Models, evaluated_model
 from hppo.experiments.simulate import simulate
 
 
-def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int) -> pd.DataFrame:
+def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
+                controllers: Sequence[str] = paper.CONTROLLERS) -> pd.DataFrame:  # fmt: skip
     """One row per (controller, estimator, scale, episode): the angle noise and success."""
     from hppo.experiments.compare import cell_config
 
     rows = []
-    for name in paper.CONTROLLERS:
+    for name in controllers:
         model = evaluated_model(models, plant, name, 0)
         for estimator in dict.fromkeys((str(cfg.estimator), "none")):
             for scale in cfg.noise_scales:

@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -331,7 +331,8 @@ def scores(runs: pd.DataFrame) -> pd.DataFrame:
 PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot",)
 
 
-def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.DataFrame:
+def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int,
+                       controllers: Sequence[str] | None = None) -> pd.DataFrame:  # fmt: skip
     """``hppo compare``'s robustness table: every controller of its tables scored on the
     protocol (``cfg.robustness``) on compare's plant (its preset), PPO and the hybrid once
     per training seed.
@@ -339,7 +340,7 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.Data
     Each controller runs as its ``swingup_balance`` cell would (same builders, estimator
     and model, :func:`hppo.experiments.compare.cell_config`); the protocol starts every
     run hanging, so the balance-only controllers (LQR, SMC) are expected near 0.  One row
-    per (controller, seed, category).
+    per (controller, seed, category); ``controllers``: these of the tables' (default all).
     """
     import pandas as pd
 
@@ -349,7 +350,7 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int) -> pd.Data
 
     protocol = build_protocol(cfg.robustness)
     frames = []
-    for name in paper.CONTROLLERS:
+    for name in paper.CONTROLLERS if controllers is None else controllers:
         learned = name in ("ppo", "hybrid")
         for seed in range(seeds if learned else 1):
             ecfg = cell_config(cfg, plant, name, "none")
