@@ -3,8 +3,8 @@
 A config error (a negative mass, a bad ``dt``, an unknown disturbance setting) is found
 while the task builds its objects, after it has imported torch, Stable-Baselines3,
 pandas and the rest: seconds before the one line it prints.  :func:`check` runs the
-same checks first, with only the builders imported (numpy, numba, omegaconf), so that
-line comes in well under a second.
+same checks first, with only the builders imported (numpy, omegaconf: the compiled
+kernels, numba, are imported when something steps), so that line comes in under a second.
 
 Each ``_<command>`` below is a *prefix* of its task's own checks: the same library
 calls (:mod:`hppo.experiments.builders`, :func:`hppo.validation.count`,
@@ -119,8 +119,8 @@ def _export(cfg: DictConfig) -> None:
     """:func:`hppo.experiments.export.run_export` up to the estimator (no model given)."""
     import importlib.util
 
-    from hppo.envs.tasks import TaskSpec
     from hppo.experiments import builders
+    from hppo.task_spec import TaskSpec
 
     _unless(lambda: str(cfg.get("format", "onnx")) == "onnx")  # export.FORMATS
     _unless(lambda: importlib.util.find_spec("onnx") is not None)  # export imports it here

@@ -11,16 +11,17 @@ the controller's own plant model), the input giving a desired acceleration
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.controllers.laws import Law, control_rows, law_of
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import positive
+
+if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
+    from hppo.controllers.laws import Law
 
 #: :class:`AcrobotEnergySwingUp`'s defaults (tuned on the ``paper`` preset); a preset listed
 #: in :data:`ACROBOT_PRESET_DEFAULTS` replaces some of them.
@@ -148,19 +149,25 @@ class CartPoleEnergySwingUp(Controller):
         return float(p.polemass_length * p.gravity)
 
     def law(self) -> Law:
+        from hppo.controllers import laws
+
         p = self.plant.params
         g = [self.energy_gain, self.position_gain, self.velocity_gain, self.accel_limit,
              self.smoothing, float(p.pole_inertia_pivot), float(p.polemass_length),
              float(p.gravity), self.upright_energy]  # fmt: skip
-        return law_of(laws.ENERGY_CARTPOLE, g, self.plant)
+        return laws.law_of(laws.ENERGY_CARTPOLE, g, self.plant)
 
     def desired_acceleration(self, x: FloatArray) -> FloatArray:
         """Saturated cart acceleration :math:`a` [m/s^2], shape (n,)."""
+        from hppo.controllers import laws
+
         return laws.cartpole_acceleration_rows(self.law().gains, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
         """The force :math:`F = (a - f_0(x)) / g(x)` within the limit (compiled:
         :mod:`hppo.controllers.laws`)."""
+        from hppo.controllers.laws import control_rows
+
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
@@ -387,20 +394,26 @@ class AcrobotEnergySwingUp(Controller):
         return f0, g
 
     def law(self) -> Law:
+        from hppo.controllers import laws
+
         g = [laws.ACROBOT_VARIANTS.index(self.variant), self.kp, self.kd, self.alpha,
              self.energy_gain, self.kick, self.rate_scale, self.xk_kd, self.xk_kp, self.xk_kv,
              self.pump_energy, self.excess_energy, self.top_energy,
              self.bottom_energy]  # fmt: skip
-        return law_of(laws.ENERGY_ACROBOT, g, self.plant)
+        return laws.law_of(laws.ENERGY_ACROBOT, g, self.plant)
 
     def outer_loop(self, x: FloatArray) -> FloatArray:
         """Desired elbow acceleration :math:`v_2` [rad/s^2], shape (n,)."""
+        from hppo.controllers import laws
+
         law = self.law()
         return laws.acrobot_outer_rows(law.gains, law.params, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
         """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick),
         within the limit (compiled: :mod:`hppo.controllers.laws`)."""
+        from hppo.controllers.laws import control_rows
+
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:

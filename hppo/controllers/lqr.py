@@ -8,16 +8,17 @@ plant's analytic linearisation ``plant.linearize("upright")``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.controllers.laws import Law, control_rows, law_of
 from hppo.controllers.linear import lqr_design
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
+
+if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
+    from hppo.controllers.laws import Law
 
 #: Default state weights ``diag(Q)`` on the error ``e`` (see :func:`state_error`)
 #: and input weight ``R``, per plant name.
@@ -121,10 +122,14 @@ class LQRController(Controller):
         self.K, self.P, self.poles = lqr_design(self.A, self.B, self.Q, self.R)
 
     def law(self) -> Law:
-        return law_of(laws.LQR, self.K[0], self.plant)
+        from hppo.controllers import laws
+
+        return laws.law_of(laws.LQR, self.K[0], self.plant)
 
     def control(self, x: FloatArray) -> FloatArray:
         """Force [N] or torque [N m] ``-K e`` for states ``x`` (n, 4), shape (n,)."""
+        from hppo.controllers.laws import control_rows
+
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:

@@ -16,19 +16,20 @@ Two variants share one class:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from hppo.controllers import laws
 from hppo.controllers.base import Controller
 from hppo.controllers.errors import state_error
-from hppo.controllers.laws import Law, control_rows, law_of
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.lqr import complex_pairs, weight_matrix
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 from hppo.validation import positive
+
+if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
+    from hppo.controllers.laws import Law
 
 VARIANTS = ("paper", "designed")
 
@@ -283,18 +284,22 @@ class SlidingModeController(Controller):
         return si, si @ np.asarray(self.weights)
 
     def law(self) -> Law:
+        from hppo.controllers import laws
+
         if self.variant == "paper":
             per_angle = [(a, r, lam, K, w) for (a, r), lam, K, w
                          in zip(self.pairs, self.lambdas, self.gains, self.weights)]  # fmt: skip
             g = [self.eta, self.phi, self.error_sign, len(per_angle)]
-            return law_of(laws.SMC_PAPER, g + [v for p in per_angle for v in p], self.plant)
+            return laws.law_of(laws.SMC_PAPER, g + [v for p in per_angle for v in p], self.plant)
         # c B = 1: the floor of c g(x) is min_gain_ratio itself
         g = [self.eta, self.phi, self.k, self.min_gain_ratio, *self.c]
-        return law_of(laws.SMC_DESIGNED, g, self.plant)
+        return laws.law_of(laws.SMC_DESIGNED, g, self.plant)
 
     def control(self, x: FloatArray) -> FloatArray:
         """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,) (the law above,
         compiled: :mod:`hppo.controllers.laws`)."""
+        from hppo.controllers.laws import control_rows
+
         return control_rows(self, x)
 
     def boundary_layer_gain(self, eta_over_phi: float | None = None) -> FloatArray:

@@ -15,17 +15,18 @@ evaluation-time :class:`SwitchedController` and the training env
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
-from hppo.controllers import laws
 from hppo.controllers.base import Controller
-from hppo.controllers.laws import Rule, rule_batch
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.lqr import DEFAULT_WEIGHTS as LQR_WEIGHTS
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
+
+if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
+    from hppo.controllers.laws import Rule
 
 SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
 
@@ -89,12 +90,16 @@ class VerticalitySwitch:
 
     def rule(self) -> Rule:
         """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
+        from hppo.controllers import laws
+
         release = np.nan if self.release is None else self.release
-        return Rule(laws.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
+        return laws.Rule(laws.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
                     self.plant.kernel)  # fmt: skip
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
+        from hppo.controllers.laws import rule_batch
+
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
@@ -150,17 +155,23 @@ class LevelSetSwitch:
 
     def rule(self) -> Rule:
         """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
+        from hppo.controllers import laws
+
         release = np.inf if self.release_c is None else self.release_c
         g = np.concatenate([[self.c, release], self.P.reshape(-1)])
-        return Rule(laws.LEVELSET, g, self.plant.kernel)
+        return laws.Rule(laws.LEVELSET, g, self.plant.kernel)
 
     def value(self, x: FloatArray) -> FloatArray:
         """:math:`e^\\top P e` for states ``x`` (n, 4), shape (n,)."""
+        from hppo.controllers import laws
+
         r = self.rule()
         return laws.levelset_rows(r.gains, r.plant, laws.states(x))  # type: ignore[no-any-return]
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
+        from hppo.controllers.laws import rule_batch
+
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:

@@ -4,7 +4,9 @@ RealAIGym's robustness protocol: torque noise, torque response, measurement
 delay, Gaussian torque pulses and a true plant with other parameters.
 
 Sizes given as arrays (one value per batch row) let one batch run every level
-of a test; the sizes a user types are single values."""
+of a test; the sizes a user types are single values.  The compiled hooks
+(:mod:`hppo.disturbances.hooks`, numba) are imported by the methods that use them,
+so building a scenario, and checking its settings, needs numpy only."""
 
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from hppo.disturbances import hooks
 from hppo.disturbances.base import Disturbance, Rngs
 from hppo.plants.base import Plant, PlantParams
 from hppo.types import FloatArray
@@ -306,6 +307,8 @@ class SensorNoise(Disturbance):
     def hook_fields(self) -> dict[str, Any]:
         if not np.any(self.std):
             return {}
+        from hppo.disturbances import hooks
+
         return {"measure": [hooks.NOISE], "noise_std": self.std.reshape(-1, 4)}
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
@@ -470,6 +473,8 @@ class Actuator(Disturbance):
         return np.clip(u, -lim, lim)
 
     def hook_fields(self) -> dict[str, Any]:
+        from hppo.disturbances import hooks
+
         return {"actuate": [hooks.ACTUATOR], "actuator_buffer": self._buffer,
                 "actuator_head": self._head,
                 "actuator": np.array([self.saturation, self.noise_std,
@@ -516,6 +521,8 @@ class TorqueNoise(Disturbance):
         return u + std[:, None] * _normal_rows(rngs, 1)
 
     def hook_fields(self) -> dict[str, Any]:
+        from hppo.disturbances import hooks
+
         return {"actuate": [hooks.TORQUE_NOISE], "torque_std": self._std}
 
     def describe(self) -> dict[str, Any]:
@@ -565,6 +572,8 @@ class TorqueResponse(Disturbance):
         return last.reshape(-1, 1)
 
     def hook_fields(self) -> dict[str, Any]:
+        from hppo.disturbances import hooks
+
         return {"actuate": [hooks.TORQUE_RESPONSE], "response_k": self._k,
                 "response_last": self._last}  # fmt: skip
 
@@ -649,6 +658,8 @@ class MeasurementDelay(Disturbance):
 
     def hook_fields(self) -> dict[str, Any]:
         rates = [] if self.channels == "all" else list(self._nominal().rate_index)
+        from hppo.disturbances import hooks
+
         return {"measure": [hooks.DELAY], "delay_buffer": self._buf, "delay_at": self._at,
                 "delay_steps": self.steps, "delay_fresh": self._fresh,
                 "delay_rates": np.array(rates, dtype=np.int64)}  # fmt: skip
@@ -718,6 +729,8 @@ class Pulses(Disturbance):
 
     def force(self, t: FloatArray) -> FloatArray | None:
         t = np.ascontiguousarray(t, dtype=np.float64)
+        from hppo.disturbances import hooks
+
         return hooks.pulse_forces(t, self.mu, self.sigma, self.amp)  # type: ignore[no-any-return]
 
     def hook_fields(self) -> dict[str, Any]:

@@ -42,7 +42,8 @@ Success: ``balance`` truncated, not terminated; ``swingup`` swung up;
 ``hold_window`` seconds.
 
 ## Arguments
-:class:`TaskSpec` (``task_options`` of the env).
+:class:`TaskSpec` (``task_options`` of the env), defined with the task names in
+:mod:`hppo.task_spec` (without numba) and re-exported here.
 
 The per-step functions (reward, end reason, the success check, verticality)
 are one compiled loop over the batch, :func:`evaluate_rows`, reading the
@@ -51,8 +52,7 @@ task's settings by name from its :class:`TaskConstants`.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Literal, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -60,87 +60,26 @@ from numba import njit
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
 from hppo.plants import kernels
 from hppo.plants.base import Plant
+from hppo.task_spec import (  # noqa: F401  (re-exported: hppo.envs.tasks.TaskSpec, ...)
+    ACTIONS,
+    ANGLE_LIMIT,
+    BALANCE,
+    DIVERGED,
+    DIVERGENCE_BOUND,
+    END_REASONS,
+    RUNNING,
+    SWINGUP,
+    SWINGUP_BALANCE,
+    SWUNG_UP,
+    TASKS,
+    TIME_LIMIT,
+    TRACK_LIMIT,
+    TaskSpec,
+)
 from hppo.types import FloatArray
 from hppo.validation import INT64_MAX
 
-TASKS: tuple[str, ...] = ("balance", "swingup", "swingup_balance")
-ACTIONS: tuple[str, ...] = ("continuous", "discrete")
-#: Why an episode ended; index into this tuple is stored per row (0 = still running).
-END_REASONS: tuple[str, ...] = (
-    "running",
-    "time_limit",
-    "angle_limit",
-    "track_limit",
-    "swung_up",
-    "diverged",
-)
-#: task kinds and end reasons by name, for the compiled code
-BALANCE = TASKS.index("balance")
-SWINGUP = TASKS.index("swingup")
-SWINGUP_BALANCE = TASKS.index("swingup_balance")
-RUNNING = END_REASONS.index("running")
-TIME_LIMIT = END_REASONS.index("time_limit")
-ANGLE_LIMIT = END_REASONS.index("angle_limit")
-TRACK_LIMIT = END_REASONS.index("track_limit")
-SWUNG_UP = END_REASONS.index("swung_up")
-DIVERGED = END_REASONS.index("diverged")
-#: a state channel beyond this in magnitude (or not finite) ends the episode ``diverged``
-DIVERGENCE_BOUND = 1e6
 _BONUS_ANGLE = float(np.deg2rad(5.0))
-_DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
-
-
-@dataclasses.dataclass(frozen=True)
-class TaskSpec:
-    """Settings of a task (SI units, angles in degrees for readability)."""
-
-    name: Literal["balance", "swingup", "swingup_balance"] = "swingup_balance"
-    action: Literal["continuous", "discrete"] = "continuous"
-    #: episode length [s]; None = 10 s (balance, swingup) or 20 s (swingup_balance)
-    duration: float | None = None
-    #: swingup_balance: success window at the end of the episode [s]
-    hold_window: float = 10.0
-    #: swingup_balance: every angle error must stay below this in the window [deg]
-    success_angle: float = 2.0
-    #: balance: the episode ends when an angle error exceeds this [deg]
-    angle_limit: float = 12.0
-    #: half-width of the uniform spread of the start state around upright/hanging
-    start_spread: float = 0.05
-    #: swingup: success (and end) when the verticality reaches this
-    swingup_verticality: float = 0.95
-    #: acrobot reward weights a1..a4 (paper eq. 15, sign fixed)
-    acrobot_weights: tuple[float, float, float, float] = (1.0, 0.05, 0.001, 0.001)
-    #: cart-pole swing-up reward weights (position, rate, effort)
-    cartpole_weights: tuple[float, float, float] = (0.1, 0.001, 0.001)
-    #: bonus per step when the first link / pole is within 5 deg of upright
-    upright_bonus: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.name not in TASKS:
-            raise ValueError(f"unknown task {self.name!r}; choose one of {list(TASKS)}")
-        if self.action not in ACTIONS:
-            raise ValueError(f"task action must be one of {list(ACTIONS)}, got {self.action!r}")
-        if self.duration is not None and not 0 < self.duration < np.inf:
-            raise ValueError(f"task duration must be > 0 s and finite, got {self.duration}")
-        if not self.hold_window > 0:
-            raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
-        if not 0 < self.angle_limit <= 180:
-            raise ValueError(f"task angle_limit must be in (0, 180] deg, got {self.angle_limit}")
-        if not self.success_angle > 0:
-            raise ValueError(f"task success_angle must be > 0 deg, got {self.success_angle}")
-        if not self.start_spread >= 0:
-            raise ValueError(f"task start_spread must be >= 0, got {self.start_spread}")
-        if not -1 < self.swingup_verticality <= 1:
-            raise ValueError(
-                f"task swingup_verticality must be in (-1, 1], got {self.swingup_verticality}"
-            )
-
-    @property
-    def episode_time(self) -> float:
-        return _DEFAULT_DURATION[self.name] if self.duration is None else float(self.duration)
-
-    def max_steps(self, dt: float) -> int:
-        return max(1, round(self.episode_time / dt))
 
 
 class TaskConstants(NamedTuple):

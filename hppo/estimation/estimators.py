@@ -27,21 +27,25 @@ held) and :math:`M` from :func:`hppo.controllers.linear.kalman_design`.
 Process noise: a random generalised acceleration held over each period on every
 coordinate, standard deviation ``process_std`` — what the model does not know
 (parameter errors, friction, pushes).
+
+The compiled filter (:mod:`hppo.estimation.filtering`, numba) is imported by the methods
+that run it, so building an estimator, and checking its settings, needs numpy only.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from hppo.controllers.linear import c2d, kalman_design
-from hppo.estimation import filtering
-from hppo.estimation.filtering import Filter
-from hppo.plants import kernels
 from hppo.plants.base import Plant
+from hppo.plants.records import Integration
 from hppo.types import FloatArray
 from hppo.validation import require
+
+if TYPE_CHECKING:  # the compiled filter (numba): imported by the methods that run it
+    from hppo.estimation.filtering import Filter
 
 #: sensor models: which channels the filter reads
 MEASURED: tuple[str, ...] = ("positions", "all")
@@ -89,6 +93,9 @@ class Estimator:
         (:class:`hppo.estimation.filtering.Filter`), or None (Python only)."""
         if type(self).update is not Estimator.update:
             return None
+        from hppo.estimation import filtering
+        from hppo.estimation.filtering import Filter
+
         return Filter(kind=filtering.MEASUREMENT, x_hat=self.x_hat, gain=np.zeros((4, 0)),
                       channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
                       params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
@@ -97,8 +104,8 @@ class Estimator:
         return {"estimator": self.name}
 
 
-_NO_STEP = kernels.Integration(kind=0, has_forces=False, dt=1.0, substeps=1, euler=True,
-                               clip_rates=False, rate_limit_1=0.0, rate_limit_2=0.0)  # fmt: skip
+_NO_STEP = Integration(kind=0, has_forces=False, dt=1.0, substeps=1, euler=True,
+                       clip_rates=False, rate_limit_1=0.0, rate_limit_2=0.0)  # fmt: skip
 
 
 class KalmanFilter(Estimator):
@@ -181,12 +188,17 @@ class KalmanFilter(Estimator):
         rows = np.atleast_1d(np.asarray(rows, dtype=np.int64))
         y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(len(rows), 4))
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(len(rows)))
+        from hppo.estimation import filtering
+
         filtering.kalman_rows(tuple(f), rows, y, u)
 
     def filter(self) -> Filter | None:
         if type(self).update is not KalmanFilter.update:
             return None
         args = self._args
+        from hppo.estimation import filtering
+        from hppo.estimation.filtering import Filter
+
         return Filter(kind=filtering.KALMAN, x_hat=self.x_hat,
                       gain=np.ascontiguousarray(self.M, dtype=np.float64),
                       channels=np.ascontiguousarray(self.channels, dtype=np.int64),

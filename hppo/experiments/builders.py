@@ -17,9 +17,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.controllers.base import Controller
 from hppo.disturbances import Disturbance, RandomInit, make_disturbance
-from hppo.envs.tasks import TaskSpec
 from hppo.estimation import Estimator, make_estimator
 from hppo.plants import Plant, make_plant
+from hppo.task_spec import TaskSpec
 
 
 class ConfigError(ValueError):

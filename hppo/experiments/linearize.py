@@ -46,9 +46,9 @@ def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[s
 
 def _check_samples(cfg: DictConfig, plant: Any) -> None:
     """``region_samples``: a whole number >= 0 whose episodes fit in memory."""
-    from hppo.experiments.handover import hold_task
-
     n = count("region_samples", cfg.region_samples, 0)
+    from hppo.experiments.handover import hold_task  # the simulation's modules: numba
+
     needs = evaluation_needs(plant, hold_task(), n, 0, size="region_samples", metrics=False,
                              fix="or region_samples=0 to skip the check")  # fmt: skip
     require_memory(needs)

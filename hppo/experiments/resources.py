@@ -35,10 +35,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hppo.envs.tasks import TaskSpec
 from hppo.experiments.builders import ConfigError
-from hppo.experiments.simulate import recorded_values
 from hppo.plants.base import Plant
+from hppo.task_spec import TaskSpec
 from hppo.validation import count
 
 #: float64 values :func:`~hppo.experiments.metrics.episode_metrics` holds per sample at its
@@ -144,6 +143,8 @@ def samples(plant: Plant[Any], spec: TaskSpec) -> int:
 def episode_bytes(plant: Plant[Any], spec: TaskSpec, *, metrics: bool = True) -> float:
     """What one evaluation episode of ``spec`` on ``plant`` holds: its record, the metrics'
     working arrays (``metrics``) and its row."""
+    from hppo.experiments.simulate import recorded_values  # the simulation's modules: numba
+
     values = recorded_values(plant)[0] + (METRICS_VALUES if metrics else 0)
     return samples(plant, spec) * 8.0 * values + ROW_BYTES
 
@@ -166,6 +167,8 @@ def evaluation_needs(
     ``size``: the name the user sets the number of episodes by; ``fix``: what else
     shortens an episode.
     """
+    from hppo.experiments.simulate import recorded_values
+
     K = samples(plant, spec)
     kept = min(trajectories, episodes)
     return [

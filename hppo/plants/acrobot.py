@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from hppo.plants import kernels
+from hppo.plants import records
 from hppo.plants.base import Plant, PlantParams, finite, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
@@ -205,7 +205,7 @@ class Acrobot(Plant[AcrobotParams]):
     1.0
     """
 
-    kernel: ClassVar[int] = kernels.ACROBOT
+    kernel: ClassVar[int] = records.ACROBOT
     name: ClassVar[str] = "acrobot"
     state_names: ClassVar[tuple[str, ...]] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
     angle_index: ClassVar[tuple[int, ...]] = (0, 1)
@@ -293,7 +293,7 @@ class Acrobot(Plant[AcrobotParams]):
             ]
         )
         # viscous friction, and Coulomb friction's slope at rest: d/dv cf atan(k v) = k cf
-        k = kernels.COULOMB_SLOPE
+        k = records.COULOMB_SLOPE
         b1 = p.joint_friction_1 + k * p.coulomb_friction_1
         b2 = p.joint_friction_2 + k * p.coulomb_friction_2
         D = np.diag([b1, b2]).astype(float)

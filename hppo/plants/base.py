@@ -1,7 +1,9 @@
 """What every plant shares: validated parameters, the integration step, angle wrapping.
 
 A plant is pure physics: parameters in, derivatives out, batched over states
-shaped ``(n, 4)``.  Nothing here knows about RL, Hydra or files.
+shaped ``(n, 4)``.  Nothing here knows about RL, Hydra or files.  The compiled
+kernels (:mod:`hppo.plants.kernels`, numba) are imported by the methods that run
+them, so building a plant, and checking its parameters, needs numpy only.
 """
 
 from __future__ import annotations
@@ -13,9 +15,8 @@ from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
-from hppo.plants import kernels
 from hppo.plants.integrators import INTEGRATORS
-from hppo.plants.kernels import Integration, StepArgs
+from hppo.plants.records import Integration, StepArgs
 from hppo.types import FloatArray, FloatLike
 from hppo.validation import count
 
@@ -211,6 +212,8 @@ class Plant(ABC, Generic[P]):
         n = x.shape[0]
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
         W = _NO_W if w is None else external_forces(w, n)
+        from hppo.plants import kernels
+
         return kernels.derivatives(cls.kernel, x, u, param_matrix(p, n), W, w is not None)  # type: ignore[no-any-return]
 
     @abstractmethod
@@ -239,12 +242,16 @@ class Plant(ABC, Generic[P]):
         """Observation vectors (angles as cos/sin) for states ``x``, float32
         (:func:`hppo.plants.kernels.observe`)."""
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        from hppo.plants import kernels
+
         return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
         """Invert :meth:`observe` (angles through ``atan2``; :func:`hppo.plants.kernels.from_obs`,
         the function compiled controllers use)."""
         o = np.ascontiguousarray(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
+        from hppo.plants import kernels
+
         return kernels.from_obs(self.kernel, o)  # type: ignore[no-any-return]
 
     # -- shared ---------------------------------------------------------------------------
@@ -297,6 +304,8 @@ class Plant(ABC, Generic[P]):
     def _errors_and_verticality(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Angle errors (n, 2) and verticality (n,), from :mod:`hppo.plants.kernels`."""
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        from hppo.plants import kernels
+
         return kernels.errors_rows(self.kernel, x)  # type: ignore[no-any-return]
 
     def derivatives(
@@ -324,6 +333,8 @@ class Plant(ABC, Generic[P]):
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         n = x.shape[0]
         u = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(n))
+        from hppo.plants import kernels
+
         return kernels.step(x, u, self.step_args(n, params, w).plain())  # type: ignore[no-any-return]
 
     def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:

@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from hppo.plants import kernels
+from hppo.plants import records
 from hppo.plants.base import Plant, PlantParams, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
@@ -91,7 +91,7 @@ class CartPole(Plant[CartPoleParams]):
     ((4, 4), (4, 1))
     """
 
-    kernel: ClassVar[int] = kernels.CARTPOLE
+    kernel: ClassVar[int] = records.CARTPOLE
     name: ClassVar[str] = "cartpole"
     state_names: ClassVar[tuple[str, ...]] = ("x", "x_dot", "theta", "theta_dot")
     angle_index: ClassVar[tuple[int, ...]] = (2,)

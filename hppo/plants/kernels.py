@@ -7,9 +7,10 @@ and each plant's ``dynamics`` call these kernels; the numpy integrators in
 against.
 
 What a step needs besides the states and inputs is one :class:`StepArgs`
-record (:meth:`hppo.plants.base.Plant.step_args`).  Parameters are a matrix
-of shape ``(1, k)`` (one plant for all rows) or ``(n, k)`` (one per row),
-columns in the order of the plant's parameter dataclass fields
+record (:meth:`hppo.plants.base.Plant.step_args`; the records and the kernel ids
+live in :mod:`hppo.plants.records`, without numba, and are re-exported here).
+Parameters are a matrix of shape ``(1, k)`` (one plant for all rows) or ``(n, k)``
+(one per row), columns in the order of the plant's parameter dataclass fields
 (:meth:`hppo.plants.base.PlantParams.matrix`).  External generalised forces
 are ``(n, 2)``, ignored unless ``Integration.has_forces``.
 
@@ -29,62 +30,22 @@ compile happens once per machine, later processes load the cache.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
+from hppo.plants.records import (  # noqa: F401  (re-exported: hppo.plants.kernels.ACROBOT, ...)
+    ACROBOT,
+    CARTPOLE,
+    COULOMB_SLOPE,
+    Integration,
+    StepArgs,
+)
 from hppo.types import FloatArray
 
-CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`
-ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
 TWO_PI = 2.0 * math.pi
-#: slope of the smooth Coulomb friction ``cf atan(COULOMB_SLOPE qdot)`` at rest [s/rad],
-#: as the RealAIGym ``double_pendulum`` package models it (its torque tends to
-#: ``cf pi / 2``, not ``cf``, at speed)
-COULOMB_SLOPE = 100.0
-
-
-class Integration(NamedTuple):
-    """How a plant's step integrates: the scalars of :class:`StepArgs`.
-
-    The per-row helpers take this record and the arrays separately: a record
-    holding arrays, passed into a helper inside the row loop, costs a
-    reference count increment and decrement of each array per row.
-    """
-
-    #: which equations: :data:`CARTPOLE` or :data:`ACROBOT`
-    kind: int
-    #: whether the external forces of :attr:`StepArgs.forces` act
-    has_forces: bool
-    #: control period [s]; the input is held over it
-    dt: float
-    substeps: int
-    #: explicit Euler sub-steps, else classical RK4
-    euler: bool
-    #: clip the two rates to +-``rate_limit_1``, +-``rate_limit_2`` after each period
-    clip_rates: bool
-    rate_limit_1: float
-    rate_limit_2: float
-
-
-class StepArgs(NamedTuple):
-    """One plant's integration step for a batch: what :func:`step` needs besides ``x`` and ``u``.
-
-    Built by :meth:`hppo.plants.base.Plant.step_args`; compiled code takes
-    :meth:`plain` (module docstring) and splits it with :func:`parts`.
-    """
-
-    #: parameter matrix, (1, k) for every row or (n, k) one row each
-    params: FloatArray
-    #: external generalised forces (n, 2), read only if ``integration.has_forces``
-    forces: FloatArray
-    integration: Integration
-
-    def plain(self) -> tuple[Any, ...]:
-        """This record as plain tuples, the form compiled entry points take."""
-        return self.params, self.forces, tuple(self.integration)
 
 
 @njit(cache=True, inline="always")

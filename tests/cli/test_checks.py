@@ -91,6 +91,9 @@ def test_a_valid_config_passes_the_checks() -> None:
 
 
 HEAVY = ("torch", "stable_baselines3", "control", "pandas", "matplotlib", "scipy.stats")
+#: and what the simulation needs: a value error found while building is reported without it
+#: (``robustness``'s task module imports the simulation before its first check)
+SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
 
 
 @pytest.mark.parametrize(
@@ -100,11 +103,17 @@ HEAVY = ("torch", "stable_baselines3", "control", "pandas", "matplotlib", "scipy
         (["robustness", "--help"], (*HEAVY, "numba", "gymnasium", "hydra", "omegaconf")),
         (["report", "--help"], (*HEAVY, "numba", "hydra")),
         (["evaluate", "plant=pendulum"], (*HEAVY, "numba")),
-        (["evaluate", "plant.pole_mass=-1"], HEAVY),
-        (["train", "plant.link_mass_1=-1"], HEAVY),
-        (["train", "stop_at=null"], HEAVY),
+        (["evaluate", "plant.pole_mass=-1"], SIMULATION),
+        (["evaluate", "disturbance=impulse", "disturbance.duration=-1"], SIMULATION),
+        (["evaluate", "controller=lqr", "controller.R=-1"], SIMULATION),
+        (["train", "plant.link_mass_1=-1"], SIMULATION),
+        (["train", "plant.dt=0"], SIMULATION),
+        (["train", "ppo.learning_rate=-1"], SIMULATION),
+        (["train", "stop_at=null"], HEAVY),  # after the memory check, which observes a state
+        (["linearize", "region_samples=-1"], SIMULATION),
+        (["compare", "seeds=0"], SIMULATION),
         (["robustness", "plant.link_mass_1=-1"], HEAVY),
-        (["export", "plant.link_mass_1=-1"], HEAVY),
+        (["export", "plant.link_mass_1=-1"], SIMULATION),
     ],
 )  # fmt: skip
 def test_help_and_config_errors_import_nothing_heavy(
