@@ -20,7 +20,8 @@ compares the two on one bad value per check).
 Not covered (checked by the task, seconds later): ``compare``'s memory check and what
 follows it, and anything after a trained model is loaded.  Covered but not as cheap: what
 a classical controller's design finds, and every check after it, costs python-control's
-import (~1.5 s) on top.
+import (~1.5 s) on top (``evaluate`` and ``export`` check the estimator's settings before
+the controller).
 """
 
 from __future__ import annotations
@@ -65,9 +66,9 @@ def _evaluate(cfg: DictConfig) -> None:
     plant = builders.build_plant(cfg.plant)
     spec = builders.build_task(cfg.task)
     builders.build_disturbance(cfg.disturbance, plant)
+    builders.build_estimator(cfg.get("estimator"))
     _unless(lambda: _needs_no_model(cfg))
     builders.config_controller(cfg, plant, spec)
-    builders.build_estimator(cfg.get("estimator"))
     resources.require_memory(resources.evaluation_needs(plant, spec, episodes, trajectories))
 
 
@@ -116,7 +117,7 @@ def _robustness(cfg: DictConfig) -> None:
 
 
 def _export(cfg: DictConfig) -> None:
-    """:func:`hppo.experiments.export.run_export` up to the estimator (no model given)."""
+    """:func:`hppo.experiments.export.run_export` up to the controller (no model given)."""
     import importlib.util
 
     from hppo.experiments import builders
@@ -126,8 +127,8 @@ def _export(cfg: DictConfig) -> None:
     _unless(lambda: importlib.util.find_spec("onnx") is not None)  # export imports it here
     _unless(lambda: cfg.get("model") is None)  # exported as it trained
     plant = builders.build_plant(cfg.plant)
-    builders.config_controller(cfg, plant, TaskSpec(action="continuous"))
     builders.build_estimator(cfg.get("estimator"))
+    builders.config_controller(cfg, plant, TaskSpec(action="continuous"))
 
 
 #: the prefix of each command's checks (``compare``: none, see the module's docstring)

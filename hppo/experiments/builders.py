@@ -238,13 +238,15 @@ def build_evaluation(
 
     Raises :class:`ConfigError` when the controller cannot drive the task
     (e.g. a classical controller on discrete actions) or PPO / the hybrid
-    lack a model.
+    lack a model.  The estimator's settings are checked before the controller is
+    designed or loaded (which imports python-control, or torch).
     """
     plant = build_plant(cfg.plant)
     spec = build_task(cfg.task)
     disturbance = build_disturbance(cfg.disturbance, plant)
+    estimator = build_estimator(cfg.get("estimator"))
     controller = config_controller(cfg, plant, spec)
-    return plant, spec, disturbance, controller, build_estimator(cfg.get("estimator"))
+    return plant, spec, disturbance, controller, estimator
 
 
 def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:

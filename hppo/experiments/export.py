@@ -287,8 +287,8 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
     else:
         ecfg = cfg
     plant = builders.build_plant(ecfg.plant)
+    estimator = builders.build_estimator(ecfg.get("estimator"))  # before the controller's design
     controller = builders.config_controller(ecfg, plant, TaskSpec(action=action))  # type: ignore[arg-type]
-    estimator = builders.build_estimator(ecfg.get("estimator"))
     if estimator.name != "none":
         estimator.bind(plant, 1, default_sensor_std(plant))
     source = {"model": None if model is None else str(Path(str(model)).resolve()),

@@ -106,6 +106,7 @@ SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
         (["evaluate", "plant.pole_mass=-1"], SIMULATION),
         (["evaluate", "disturbance=impulse", "disturbance.duration=-1"], SIMULATION),
         (["evaluate", "controller=lqr", "controller.R=-1"], SIMULATION),
+        (["evaluate", "estimator.process_std=-1"], SIMULATION),  # before the LQR design
         (["train", "plant.link_mass_1=-1"], SIMULATION),
         (["train", "plant.dt=0"], SIMULATION),
         (["train", "ppo.learning_rate=-1"], SIMULATION),
