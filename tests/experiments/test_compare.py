@@ -172,3 +172,48 @@ def test_each_protocol_trains_with_its_own_stop_rule() -> None:
     bad = compose("compare", ["compare.acrobot.main.stop_metric=eval/succes_rate"])
     with pytest.raises(ValueError, match=r"compare\.acrobot\.main\.stop_metric: unknown metric"):
         check_compare(bad)
+
+
+def test_compare_s_compose_is_hydras_compose(monkeypatch: pytest.MonkeyPatch) -> None:
+    # compose keeps Hydra's composition of the group overrides and applies the value
+    # overrides to a copy: each config compare builds must be the one Hydra composes
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from omegaconf import OmegaConf
+
+    from hppo.experiments import model_cache
+    from hppo.experiments.compare import cell_config
+    from hppo.experiments.config import register_configs
+
+    register_configs()
+    monkeypatch.setattr(model_cache, "_BASES", {})
+    calls: list[tuple[str, list[str]]] = []
+    real = model_cache._compose
+
+    def recorded(name: str, overrides: list[str]) -> object:
+        calls.append((name, list(overrides)))
+        return real(name, overrides)
+
+    monkeypatch.setattr(model_cache, "_compose", recorded)
+    cfg = model_cache.compose("compare", ["+extra_key=1"])  # an add goes with the groups
+    assert cfg.extra_key == 1
+    for plant in ("cartpole", "acrobot"):
+        for learner in model_cache.LEARNERS:
+            for seed in (0, 1):
+                model_cache.train_config(cfg, plant, learner, cfg.compare[plant].main, seed)
+        for name in ("ppo", "hybrid", "lqr"):
+            for scenario in ("none", "sensor_noise"):
+                cell_config(cfg, plant, name, scenario)
+            cell_config(cfg, plant, name, "sensor_noise", ["disturbance.scale=30.0",
+                                                           "estimator=none"])  # fmt: skip
+    # the groups were composed once per choice of groups: compare's, a learner's per plant
+    # (its seeds share it), a cell's per (plant, controller, scenario, estimator) (the noise
+    # scales share it) ...
+    assert len(calls) == 1 + 2 * (2 * 2 + 3 * 3)
+    assert len(model_cache._BASES) == 1 + 2 * (2 + 3 * 3)
+    # ... and every config is Hydra's, values, types and struct flag alike
+    with initialize_config_module("hppo.conf", version_base="1.3"):
+        for name, overrides in calls:
+            ours, hydras = real(name, overrides), hydra_compose(name, overrides=overrides)
+            assert OmegaConf.to_yaml(ours) == OmegaConf.to_yaml(hydras), overrides
+            assert OmegaConf.is_struct(ours) and OmegaConf.is_struct(hydras)
