@@ -47,8 +47,8 @@ def test_linearize_writes_report_and_command(tmp_path: Path) -> None:
 
 
 def test_runs_never_overwrite(tmp_path: Path) -> None:
-    for _ in range(2):
-        assert hppo("linearize", cwd=tmp_path).returncode == 0
+    for _ in range(2):  # a small boundary sample: the folders are what is checked
+        assert hppo("linearize", "region_samples=4", cwd=tmp_path).returncode == 0
     assert len(list((tmp_path / "outputs" / "linearize").iterdir())) == 2
 
 

@@ -11,8 +11,8 @@ error: ...``) or 1 (``hppo report`` found nothing to read), prints no
 valid case cheap (small budgets, a time limit for training); keys that only
 set how long a valid run takes are fuzzed with wrong values only.
 
-``pytest -m slow tests/cli/test_fuzz.py`` runs the full fuzz (400 cases);
-the default suite runs the first 100.
+``pytest -m slow tests/cli/test_fuzz.py`` runs the full fuzz (``N_FULL`` cases);
+the default suite runs the first ``N_DEFAULT`` (``HPPO_FUZZ_CASES`` sets another number).
 """
 
 from __future__ import annotations

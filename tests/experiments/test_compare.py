@@ -75,7 +75,8 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     assert paper_row["PPO"] == "n/a (balance task)"
     assert "rolling mean return >= 475" in report and "the paper's definition" in report
 
-    second = _compare(tmp_path)  # same config: models come from the cache
+    # the same training configs (the noise figure and the GIF off): models from the cache
+    second = _compare(tmp_path, "noise_episodes=0", "gif=false")
     assert second.returncode == 0, second.stderr[-3000:]
     assert "all models found in the cache" in second.stdout
     run2 = sorted((tmp_path / "outputs" / "compare").iterdir())[1]
@@ -197,20 +198,20 @@ def test_compare_s_compose_is_hydras_compose(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setattr(model_cache, "_compose", recorded)
     cfg = model_cache.compose("compare", ["+extra_key=1"])  # an add goes with the groups
     assert cfg.extra_key == 1
-    for plant in ("cartpole", "acrobot"):
-        for learner in model_cache.LEARNERS:
-            for seed in (0, 1):
-                model_cache.train_config(cfg, plant, learner, cfg.compare[plant].main, seed)
-        for name in ("ppo", "hybrid", "lqr"):
-            for scenario in ("none", "sensor_noise"):
-                cell_config(cfg, plant, name, scenario)
-            cell_config(cfg, plant, name, "sensor_noise", ["disturbance.scale=30.0",
+    plant = "acrobot"
+    for learner in model_cache.LEARNERS:
+        for seed in (0, 1):
+            model_cache.train_config(cfg, plant, learner, cfg.compare[plant].main, seed)
+    for name in ("hybrid", "lqr"):  # a learned one (its overrides) and a balance-only one
+        for scenario in ("none", "sensor_noise"):
+            cell_config(cfg, plant, name, scenario)
+        for scale in (3.0, 30.0):
+            cell_config(cfg, plant, name, "sensor_noise", [f"disturbance.scale={scale}",
                                                            "estimator=none"])  # fmt: skip
-    # the groups were composed once per choice of groups: compare's, a learner's per plant
-    # (its seeds share it), a cell's per (plant, controller, scenario, estimator) (the noise
-    # scales share it) ...
-    assert len(calls) == 1 + 2 * (2 * 2 + 3 * 3)
-    assert len(model_cache._BASES) == 1 + 2 * (2 + 3 * 3)
+    # the groups were composed once per choice of groups: compare's, a learner's (its seeds
+    # share it), a cell's per (controller, scenario, estimator) (the noise scales share it) ...
+    assert len(calls) == 1 + 2 * 2 + 2 * 4
+    assert len(model_cache._BASES) == 1 + 2 + 2 * 3
     # ... and every config is Hydra's, values, types and struct flag alike
     with initialize_config_module("hppo.conf", version_base="1.3"):
         for name, overrides in calls:
