@@ -48,11 +48,10 @@ from hppo.disturbances import (
     TorqueResponse,
     TrueParams,
 )
-from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
-from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants.acrobot import AcrobotParams
 from hppo.plants.base import Plant
+from hppo.task_spec import END_REASONS, TaskSpec
 from hppo.types import FloatArray
 from hppo.validation import count, require
 
@@ -282,6 +281,10 @@ def run_protocol(
     (its ``describe()``; absent when measurements reach the controller).
     """
     import pandas as pd
+
+    # the batched simulation (numba) here, not at the top: `hppo robustness` checks its
+    # config without it
+    from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 
     protocol = protocol or Protocol()
     spec = protocol_task(protocol)

@@ -92,7 +92,6 @@ def test_a_valid_config_passes_the_checks() -> None:
 
 HEAVY = ("torch", "stable_baselines3", "control", "pandas", "matplotlib", "scipy.stats")
 #: and what the simulation needs: a value error found while building is reported without it
-#: (``robustness``'s task module imports the simulation before its first check)
 SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
 
 
@@ -113,7 +112,7 @@ SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
         (["train", "stop_at=null"], HEAVY),  # after the memory check, which observes a state
         (["linearize", "region_samples=-1"], SIMULATION),
         (["compare", "seeds=0"], SIMULATION),
-        (["robustness", "plant.link_mass_1=-1"], HEAVY),
+        (["robustness", "plant.link_mass_1=-1"], SIMULATION),
         (["export", "plant.link_mass_1=-1"], SIMULATION),
     ],
 )  # fmt: skip
