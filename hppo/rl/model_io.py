@@ -44,7 +44,7 @@ import struct
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -217,20 +217,37 @@ def _lookup(table: dict[str, Any], name: Any, what: str) -> Any:
     return table[name]
 
 
+class NoOptimizer:
+    """The optimizer of a policy rebuilt to predict (:func:`build_policy`): it holds the
+    settings and steps nothing.
+
+    A torch optimizer's first construction in a process imports ``torch._dynamo``
+    (2.3 s of a 2.4 s model load here), and a loaded policy's optimizer is never used:
+    training builds its own PPO and gives it the saved optimizer state
+    (:meth:`SavedModel.load_into`).
+    """
+
+    def __init__(self, params: Any, lr: float, **kwargs: Any) -> None:
+        self.defaults = {"lr": lr, **kwargs}
+
+
 def build_policy(desc: dict[str, Any]) -> ActorCriticPolicy:
-    """A policy as :func:`describe_policy` described it, to load saved weights into.
+    """A policy as :func:`describe_policy` described it, to load saved weights into and
+    predict with (its ``optimizer`` is a :class:`NoOptimizer`; ``desc``'s optimizer and
+    its settings are checked).
 
     Its initial weights are torch's defaults, not SB3's orthogonal ones (half
     the time of a load goes into those QR decompositions otherwise).
     """
     cls = _lookup(POLICY_CLASSES, desc["class"], "policy class")
+    _lookup(OPTIMIZERS, desc["optimizer"], "optimizer")
     return cls(  # type: ignore[no-any-return]
         space_from_json(desc["observation_space"]),
         space_from_json(desc["action_space"]),
         ConstantSchedule(0.0),  # the learning rate: training sets it from PPO's schedule
         net_arch=_net_arch(desc["net_arch"]),
         activation_fn=_lookup(ACTIVATIONS, desc["activation"], "activation"),
-        optimizer_class=_lookup(OPTIMIZERS, desc["optimizer"], "optimizer"),
+        optimizer_class=cast(Any, NoOptimizer),
         optimizer_kwargs=_scalars(desc["optimizer_kwargs"]),
         ortho_init=False,
     )

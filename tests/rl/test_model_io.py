@@ -31,7 +31,7 @@ from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError, load_controller
 from hppo.experiments.train import run_train
 from hppo.plants import make_plant
-from hppo.rl.model_io import load_for_training, save_model
+from hppo.rl.model_io import NoOptimizer, load_for_training, save_model
 from hppo.rl.policy import PPOController
 from hppo.rl.ppo import PPOSettings, build_ppo
 
@@ -149,6 +149,8 @@ def test_a_saved_model_predicts_exactly_as_the_ppo_that_saved_it(
     assert np.unique(expected, axis=0).shape[0] > 1  # the batch tells the actions apart
     for k, v in model.policy.state_dict().items():
         assert torch.equal(ctrl.model.state_dict()[k], v), k
+    # a policy loaded to predict steps nothing (resume builds its own Adam: the test below)
+    assert isinstance(ctrl.model.optimizer, NoOptimizer)
     # a file in the folder names it as well
     again = load_controller(plant, _spec(action), {"name": "ppo"}, folder / "policy.pt")
     assert np.array_equal(again.predict(obs)[0], ctrl.predict(obs)[0])
