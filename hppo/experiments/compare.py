@@ -56,6 +56,7 @@ from hppo.experiments.model_cache import (
     train_models,
 )
 from hppo.experiments.noise_sweep import noise_sweep
+from hppo.experiments.robustness import PROTOCOL_PLANTS, compare_robustness
 from hppo.experiments.runs import command_line
 from hppo.experiments.simulate import EvalResult, recorded_values, simulate
 from hppo.validation import count
@@ -127,12 +128,6 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
     return rows, records, ran
 
 
-def _robustness_plants() -> tuple[str, ...]:
-    from hppo.experiments.robustness import PROTOCOL_PLANTS
-
-    return tuple(PROTOCOL_PLANTS)
-
-
 def _controller_job(cfg: DictConfig, plant: str, name: str, seeds: int,
                     models: Models) -> JobResult:  # fmt: skip
     """All compare measures of one (plant, controller): its cells of the tables, its points
@@ -142,9 +137,7 @@ def _controller_job(cfg: DictConfig, plant: str, name: str, seeds: int,
     noise = robust = None
     if int(cfg.noise_episodes) > 0:
         noise = noise_sweep(cfg, plant, models, int(cfg.noise_episodes), controllers=(name,))
-    if cfg.get("robustness") is not None and plant in _robustness_plants():
-        from hppo.experiments.robustness import compare_robustness
-
+    if cfg.get("robustness") is not None and plant in PROTOCOL_PLANTS:
         robust = compare_robustness(cfg, plant, models, seeds, controllers=(name,))
     return cells, noise, robust
 
@@ -188,7 +181,7 @@ def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models)
 
     cells: list[Cell] = [(p, n) for p in plants for n in paper.CONTROLLERS]
     longest = sorted(cells, key=lambda c: (c[1] not in ("ppo", "hybrid"),
-                                           c[0] not in _robustness_plants()))  # fmt: skip
+                                           c[0] not in PROTOCOL_PLANTS))  # fmt: skip
     workers = max(1, min(int(cfg.workers), len(cells), os.cpu_count() or 1))
     done: dict[Cell, JobResult] = {}
     with tqdm(total=len(cells), desc="evaluate", unit="controller") as bar:
@@ -338,8 +331,11 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     command = command_line()
     run_dir.mkdir(parents=True, exist_ok=True)
     models = train_models(cfg, plants, seeds)
-    parts = ["the tables"] + ["the sensor-noise sweep"] * (int(cfg.noise_episodes) > 0) + [
-        "the robustness protocol"] * (cfg.get("robustness") is not None)  # fmt: skip
+    parts = ["the tables"]
+    if int(cfg.noise_episodes) > 0:
+        parts.append("the sensor-noise sweep")
+    if cfg.get("robustness") is not None:
+        parts.append("the robustness protocol")
     print(f"evaluating ({', '.join(parts)}) ...", flush=True)
     episodes, records, ran, noise, robust = evaluate_all(cfg, plants, seeds, models)
     _warn_diverged(episodes)

@@ -81,17 +81,19 @@ def _compose(config_name: str, overrides: list[str]) -> DictConfig:
     assert isinstance(loader, ConfigLoaderImpl)
     parsed = OverridesParser.create().parse_overrides(overrides)
 
-    def value(o: Any) -> bool:
+    groups, values = [], []
+    for o in parsed:
         group = o.package is not None or loader.repository.group_exists(o.key_or_group)
-        return not (o.is_add() or o.is_delete() or o.is_hydra_override() or group)
-
-    groups = [str(o.input_line) for o in parsed if not value(o)]
+        if o.is_add() or o.is_delete() or o.is_hydra_override() or group:
+            groups.append(str(o.input_line))
+        else:
+            values.append(o)
     sources = tuple((s.provider, s.path) for s in loader.get_sources())
     key = (config_name, tuple(groups), sources)
     if key not in _BASES:
         _BASES[key] = hydra_compose(config_name, overrides=groups)
     cfg = copy.deepcopy(_BASES[key])
-    ConfigLoaderImpl._apply_overrides_to_config([o for o in parsed if value(o)], cfg)
+    ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
     return cfg
 
 

@@ -20,7 +20,10 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.distributions import CategoricalDistribution, DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hppo.controllers import laws
 from hppo.controllers.base import Controller
@@ -175,17 +178,10 @@ def deterministic_actions(model: Any, obs: np.ndarray) -> np.ndarray | None:
 
     The same torch operations in the same order as SB3's (the actor's features, its MLP
     and ``action_net``; a Gaussian's mean clipped to the action space, a categorical's
-    most probable action), so the actions are bit-identical, at a third of the time:
+    most probable action), so the actions are bit-identical, in less than half the time:
     SB3 also switches every module to eval mode and builds the distribution object on
     each call, which is most of an evaluation's time for these small networks.
     """
-    import torch as th
-    from stable_baselines3.common.distributions import (
-        CategoricalDistribution,
-        DiagGaussianDistribution,
-    )
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
     policy = getattr(model, "policy", model)
     if type(policy) is not ActorCriticPolicy or policy.squash_output:
         return None
