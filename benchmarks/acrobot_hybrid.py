@@ -1,6 +1,6 @@
 """Wall time of `hppo train plant=acrobot controller=hybrid` until 95 % evaluation success.
 
-Runs :func:`hppo.experiments.train.run_train` on the composed config
+Runs :func:`hppo.commands.train.run_train` on the composed config
 ``hppo train plant=acrobot task=swingup_balance controller=hybrid seed=S
 eval_every=E eval_episodes=N total_steps=<budget-steps> checkpoint_every=0``
 (plus any ``--override``), i.e. exactly what the CLI runs, with
@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, median, print_table, write_json
 from time_to_solve import compose_train
 
-from hppo.experiments.train import run_train
+from hppo.commands.train import run_train
 
 
 def run_one(seed: int, args: argparse.Namespace) -> dict[str, Any]:

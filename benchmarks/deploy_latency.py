@@ -38,12 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     from omegaconf import OmegaConf
 
     import hppo.deploy
+    from hppo.commands.export import _model_config
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
     from hppo.disturbances.scenarios import default_sensor_std
     from hppo.envs.core import OBS_BOUND
     from hppo.envs.tasks import TaskSpec
-    from hppo.experiments import builders
-    from hppo.experiments.config import register_configs
-    from hppo.experiments.export import _model_config
     from hppo.plants import kernels
     from hppo.rl.ppo import one_torch_thread
 

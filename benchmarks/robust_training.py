@@ -10,11 +10,11 @@ they change.  Four ways in one run, alternating, ``--repeats`` each:
 
 ``ours``
     The env and PPO as ``hppo train`` builds them:
-    :class:`hppo.experiments.train.EnvFactory` gives the raw env (a
+    :class:`hppo.commands.train.EnvFactory` gives the raw env (a
     :class:`~hppo.rl.hybrid_env.HybridVecEnv`, its whole control period
     compiled), wrapped in VecMonitor and VecNormalize (the settings' norms,
     gamma at PPO's period), :func:`hppo.rl.ppo.build_ppo` with
-    :func:`hppo.experiments.train.ppo_settings` (``ppo.update`` as composed).
+    :func:`hppo.commands.train.ppo_settings` (``ppo.update`` as composed).
     Without train's callbacks (learning curve, evaluations, checkpoints) and
     TensorBoard.
 ``released``
@@ -77,15 +77,15 @@ from _common import Row, add_out_option, machine, median, print_table, write_jso
 from ppo_throughput import PhaseTimer
 
 import hppo.envs  # noqa: F401  (registers the hppo/... ids)
-from hppo.envs.registration import env_id
-from hppo.experiments.builders import (
+from hppo.commands.train import EnvFactory, ppo_settings
+from hppo.config.builders import (
     build_disturbance,
     build_estimator,
     build_plant,
     build_task,
 )
-from hppo.experiments.config import register_configs
-from hppo.experiments.train import EnvFactory, ppo_settings
+from hppo.config.commands import register_configs
+from hppo.envs.registration import env_id
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 
 BAR = 8.0
@@ -186,8 +186,9 @@ def released_tree(commit: str) -> Path:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True,
                              capture_output=True).stdout  # fmt: skip
     subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
-    for part in ("cli", "conf"):
-        (tmp / part).rename(tmp / "hppo" / part)
+    for part in ("cli", "conf"):  # at the top of the checkout in that commit
+        if (tmp / part).is_dir():
+            (tmp / part).rename(tmp / "hppo" / part)
     shutil.rmtree(dest, ignore_errors=True)
     tmp.rename(dest)
     return dest

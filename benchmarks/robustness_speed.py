@@ -1,6 +1,6 @@
 """Wall time of the whole robustness protocol of one controller, batched vs one run at a time.
 
-Ours: :func:`hppo.experiments.robustness.run_protocol` (every level and repeat of a
+Ours: :func:`hppo.evaluation.protocol.run_protocol` (every level and repeat of a
 category in one batch; the published protocol, 722 runs of 10 s at dt 0.002 s on
 ``plant.preset=realaigym``), for each controller asked for (``--controllers``,
 default the classical ``energy``; ``--model <run>`` adds the hybrid).  Baseline:
@@ -47,9 +47,9 @@ def simulated_seconds(protocol: Any) -> float:
 def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
     from hydra import compose, initialize_config_module
 
-    from hppo.experiments import builders
-    from hppo.experiments.config import register_configs
-    from hppo.experiments.robustness import Protocol, protocol_task
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.evaluation.protocol import Protocol, protocol_task
 
     register_configs()
     ov = [f"controller={name}"] + ([f"model={model}"] if model else [])
@@ -63,8 +63,8 @@ def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
 def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int, full: Any) -> float:
     """Seconds the whole protocol ``full`` would take one run per batch, from ``sample`` runs
     of every category (each a protocol of one run: the category's first levels)."""
-    from hppo.experiments import builders
-    from hppo.experiments.robustness import run_protocol
+    from hppo.config import builders
+    from hppo.evaluation.protocol import run_protocol
 
     total = 0.0
     for cat in full.categories:
@@ -79,8 +79,8 @@ def one_at_a_time(plant: Any, ctrl: Any, estimator: Any, sample: int, full: Any)
 
 
 def batched(plant: Any, ctrl: Any, estimator: Any, protocol: Any) -> float:
-    from hppo.experiments import builders
-    from hppo.experiments.robustness import run_protocol
+    from hppo.config import builders
+    from hppo.evaluation.protocol import run_protocol
 
     t0 = time.perf_counter()
     run_protocol(plant, ctrl, protocol,
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_out_option(ap)
     args = ap.parse_args(argv)
-    from hppo.experiments.robustness import Protocol
+    from hppo.evaluation.protocol import Protocol
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()

@@ -1,6 +1,6 @@
 """Time to solve cart-pole balance: `hppo train` against SB3 PPO with RL-Zoo hyper-parameters.
 
-Ours: :func:`hppo.experiments.train.run_train` on the composed config
+Ours: :func:`hppo.commands.train.run_train` on the composed config
 ``hppo train plant=cartpole plant.preset=gymnasium task=balance
 task.action=discrete controller=ppo disturbance=none estimator=none
 action_repeat=1 ppo=<preset> seed=S`` (one run per preset in ``--presets``;
@@ -65,7 +65,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, median, print_table, write_json
 
-from hppo.experiments.train import run_train
+from hppo.commands.train import run_train
 from hppo.rl.callbacks import EvalCallback, StopOnEvalMetric
 
 SOLVED_RETURN = 475.0
@@ -101,8 +101,8 @@ SOLVED_METRIC = "eval/mean_return"
 
 def compose_train(overrides: list[str]) -> Any:
     """``hppo train``'s config with ``overrides``, as the command composes it."""
-    from hppo.experiments.config import register_configs
-    from hppo.experiments.model_cache import compose
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
 
     register_configs()
     return compose("train", overrides)

@@ -5,7 +5,7 @@ hanging and under the evaluation scenarios on fresh episodes, within a laptop's 
 This runs variants of its defaults (``--variant NAME=override,override``; the built-in
 ones below) on **validation seeds** (``--seeds``, default 100..107: never seed 0, the
 seed of the command as typed, which is the test), each as
-:func:`hppo.experiments.train.run_train` runs it, and reports per variant: the share of
+:func:`hppo.commands.train.run_train` runs it, and reports per variant: the share of
 runs whose training evaluation reached the stop bar, their steps and wall time, and the
 kept model's success on fresh episodes of each scenario
 (:func:`update_equivalence.fresh_success`: seeds training never evaluates).  No bar:

@@ -6,7 +6,7 @@ and its ``train()``); ``ppo.update=compiled`` is the same algorithm compiled
 loops, equal to torch's to float32 rounding, not bit for bit).  Over a run the two
 drift apart, so they can only be compared as distributions over seeds.  For each
 task below, ``--seeds`` runs of each update (seeds 0..n-1, the same for both), as
-:func:`hppo.experiments.train.run_train` runs ``hppo train`` with the task's
+:func:`hppo.commands.train.run_train` runs ``hppo train`` with the task's
 overrides (stop rule, budget and evaluations as composed), then:
 
 - **steps to threshold**: env steps of the first training evaluation whose mixed
@@ -70,9 +70,9 @@ FRESH_SEED = 500_000
 
 def fresh_success(cfg: Any, best: Path, seed: int, episodes: int) -> dict[str, float]:
     """The kept model's success rate on fresh episodes of each evaluation scenario."""
+    from hppo.config.builders import build_estimator, build_plant, build_task, load_controller
     from hppo.disturbances import make_disturbance
-    from hppo.experiments.builders import build_estimator, build_plant, build_task, load_controller
-    from hppo.experiments.simulate import simulate
+    from hppo.evaluation.simulate import simulate
 
     plant, spec = build_plant(cfg.plant), build_task(cfg.task)
     out = {}
@@ -95,7 +95,7 @@ def train_and_test(overrides: list[str], seed: int, fresh: int, extra: list[str]
                    **tags: Any) -> dict[str, Any]:  # fmt: skip
     """One ``hppo train`` run (``overrides``, ``seed``) and its kept model's success on
     fresh episodes; ``tags`` are copied into the result (in a worker process)."""
-    from hppo.experiments.train import run_train
+    from hppo.commands.train import run_train
 
     cfg = compose_train([*overrides, f"seed={seed}", "progress=false", "checkpoint_every=0",
                    *extra])  # fmt: skip

@@ -183,21 +183,21 @@ def execute(run: Run, run_dir: Path, models: dict[str, Path]) -> Any:
     given = [] if run.model is None else [f"model={models[run.model]}"]
     cfg = _compose(run.command, [*run.overrides, *given])
     if run.command == "train":
-        from hppo.experiments.train import run_train
+        from hppo.commands.train import run_train
 
         result = run_train(cfg, run_dir)
         if run.keep is not None:
             models[run.keep] = run_dir
         return result
     if run.command == "evaluate":
-        from hppo.experiments.evaluate import run_evaluate
+        from hppo.commands.evaluate import run_evaluate
 
         return run_evaluate(cfg, run_dir, command="warmup")
     if run.command == "linearize":
-        from hppo.experiments.linearize import run_linearize
+        from hppo.commands.linearize import run_linearize
 
         return run_linearize(cfg, run_dir)
-    from hppo.experiments.robustness import run_robustness
+    from hppo.commands.robustness import run_robustness
 
     return run_robustness(cfg, run_dir, command="warmup")
 
@@ -250,7 +250,7 @@ def warm(force: bool = False, verbose: bool = False) -> str:
             pass
     before = sum(1 for _ in folder.rglob("*.nbc"))
     from hppo.cli.main import share_config_store
-    from hppo.experiments.config import register_configs
+    from hppo.config.commands import register_configs
 
     share_config_store()  # 100 and more compositions: as cheap as the command line's
     register_configs()

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Set up (scripts/setup.sh), then lint, format-check, type-check and run the tests.
+# Set up (scripts/setup.sh), then lint, format-check, check the import layers, type-check and
+# run the tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
+.venv/bin/lint-imports
 .venv/bin/mypy
 # two workers: the tests are single-threaded and many start an hppo subprocess
 .venv/bin/python -m pytest -n 2 "$@"

@@ -204,7 +204,7 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
 #: holds the level's boundary, also under parameter mismatch and sensor noise (with and
 #: without the estimator), is what ``hppo linearize`` samples and reports
-#: (:mod:`hppo.experiments.handover`).
+#: (:mod:`hppo.evaluation.handover`).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 24.0,

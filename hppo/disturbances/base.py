@@ -24,7 +24,7 @@ and changed in place afterwards, so that either path can run any period.
 
 A scenario's size (a noise's standard deviation, a delay, a parameter's value)
 may be one value for every row or one per row, so that one batch runs every
-level of a robustness test (:mod:`hppo.experiments.robustness`).
+level of a robustness test (:mod:`hppo.evaluation.protocol`).
 """
 
 from __future__ import annotations

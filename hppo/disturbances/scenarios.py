@@ -90,7 +90,7 @@ IMPULSE_MAGNITUDE: dict[str, float] = {"cartpole": 5.0, "acrobot": 0.2}
 #: preset) to its random start, parameter mismatch and sensor noise: components it lacks are
 #: added, and fields a component leaves null take these values (:func:`preset_parts`).
 #: ``realaigym``: the kinds of disturbance of RealAIGym's robustness protocol
-#: (:mod:`hppo.experiments.robustness`), each episode drawing its own level, so the policy
+#: (:mod:`hppo.evaluation.protocol`), each episode drawing its own level, so the policy
 #: is trained on what it is scored on; the other presets add nothing.
 ROBUST_PRESET_PARTS: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
     ("acrobot", "realaigym"): {

@@ -3,7 +3,7 @@
 :func:`run_episodes` steps an :class:`~hppo.envs.core.EpisodeBatch` with a
 controller until every row's episode has ended, and returns how each ended
 (:class:`EpisodeEnds`).  ``hppo evaluate``, ``hppo compare`` and ``hppo
-robustness`` (:func:`hppo.experiments.simulate.simulate`, which records what
+robustness`` (:func:`hppo.evaluation.simulate.simulate`, which records what
 the metrics need in a :class:`Trajectory`) and the evaluation during training
 run their episodes through it.
 

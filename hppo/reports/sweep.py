@@ -13,7 +13,7 @@ Failed or missing jobs are listed, not fatal: a job folder without results
 (with :data:`JOB_ERROR_FILE` the CLI wrote when it failed, when there is one)
 and job numbers absent although ``multirun.yaml`` implies them.  The report
 is :mod:`hppo.reports.sweep_report`, the command line :mod:`hppo.cli.report`,
-what a job hands its sweeper :mod:`hppo.experiments.objective`.
+what a job hands its sweeper :mod:`hppo.runs.objective`.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ A model folder (a ``hppo train`` run folder, its ``best/``, a
     VecNormalize's running statistics, numeric arrays (:data:`NORM_ARRAYS`), read
     with ``np.load(allow_pickle=False)``; absent when training used no VecNormalize.
 ``model_meta.json`` (:data:`META_FILE`)
-    What the model was trained on (``hppo.experiments.train``: plant, task, action,
+    What the model was trained on (``hppo.commands.train``: plant, task, action,
     PPO settings ``ppo``, ``seed``, the config ...) and what rebuilds it:
     ``format`` and ``format_version``; ``policy`` (its class, ``net_arch``,
     activation, optimizer and its settings, the observation and action spaces as

@@ -7,7 +7,7 @@
 
 :func:`check_fits` refuses a model that does not fit the plant, the action
 space or the observation size it is asked to drive, with a
-:class:`ModelMismatch` that says both (``hppo.experiments.builders.load_controller``
+:class:`ModelMismatch` that says both (``hppo.config.builders.load_controller``
 builds the PPO or the hybrid from a folder and turns it into a config error).
 A different preset or task is allowed (and is recorded in
 ``PPOController.meta``): a policy trained on one preset, evaluated on

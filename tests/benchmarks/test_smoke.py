@@ -218,8 +218,8 @@ def hybrid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     protocol's plant), and its ``hppo export``: (run folder, export folder)."""
     from hppo.cli.main import main
 
-    from hppo.experiments.model_cache import compose
-    from hppo.experiments.train import run_train
+    from hppo.commands.train import run_train
+    from hppo.config.compose import compose
 
     root = tmp_path_factory.mktemp("hybrid")
     ov = ["plant=acrobot", "plant.preset=realaigym", "controller=hybrid", "total_steps=64",

@@ -81,7 +81,7 @@ def test_the_checks_report_what_the_task_reports(
 def test_a_valid_config_passes_the_checks() -> None:
     from hydra import compose, initialize_config_module
 
-    from hppo.experiments.config import register_configs
+    from hppo.config.commands import register_configs
 
     register_configs()
     for cmd in checks.CHECKS:

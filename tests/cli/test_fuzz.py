@@ -82,7 +82,7 @@ def _leaves(cmd: str) -> dict[str, Any]:
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
-    from hppo.experiments.config import register_configs
+    from hppo.config.commands import register_configs
 
     register_configs()
     GlobalHydra.instance().clear()

@@ -11,7 +11,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from hppo.experiments.config import register_configs
+from hppo.config.commands import register_configs
 
 
 def _composed(command: str, overrides: list[str]) -> Any:

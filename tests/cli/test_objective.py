@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from hppo.experiments.objective import objective_value, write_job_error
 from hppo.reports.sweep import JOB_ERROR_FILE
+from hppo.runs.objective import objective_value, write_job_error
 
 
 def test_objective_value() -> None:

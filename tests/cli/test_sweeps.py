@@ -20,7 +20,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from hppo.experiments.config import register_configs
+from hppo.config.commands import register_configs
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 TINY = ["controller=lqr", "task=balance", "episodes=2", "task.duration=1", "plots=false"]

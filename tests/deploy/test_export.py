@@ -13,14 +13,14 @@ from hppo.cli.main import main
 from omegaconf import OmegaConf
 
 import hppo.deploy
+from hppo.commands.export import _model_config
+from hppo.commands.train import run_train
+from hppo.config import builders
+from hppo.config.commands import register_configs
+from hppo.config.compose import compose
 from hppo.disturbances.scenarios import default_sensor_std
 from hppo.envs.core import OBS_BOUND
 from hppo.envs.tasks import TaskSpec
-from hppo.experiments import builders
-from hppo.experiments.config import register_configs
-from hppo.experiments.export import _model_config
-from hppo.experiments.model_cache import compose
-from hppo.experiments.train import run_train
 from hppo.plants import kernels
 
 register_configs()
@@ -144,6 +144,6 @@ def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(
 def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
     code = ("import sys, hppo.deploy; "
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'numba', 'gymnasium', "
-            "'hppo.plants', 'hppo.experiments') if m in sys.modules))")  # fmt: skip
+            "'hppo.plants', 'hppo.config', 'hppo.commands') if m in sys.modules))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout

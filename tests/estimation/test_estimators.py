@@ -6,14 +6,14 @@ import control as ct
 import numpy as np
 import pytest
 
+from hppo.config.builders import build_balancer
 from hppo.controllers.linear import c2d, kalman_design
 from hppo.disturbances import make_disturbance
 from hppo.disturbances.scenarios import default_sensor_std, sensor_stds
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import KalmanFilter, make_estimator
 from hppo.estimation.analysis import estimator_report
-from hppo.experiments.builders import build_balancer
-from hppo.experiments.simulate import simulate
+from hppo.evaluation.simulate import simulate
 from hppo.plants import make_plant
 from hppo.plants.base import wrap_angle
 
@@ -176,7 +176,7 @@ def test_acrobot_balancers_hold_encoder_noise_only_through_the_filter(controller
 
 def test_handover_boundary_states_lie_on_the_level_and_are_checked() -> None:
     from hppo.controllers.switching import make_switch
-    from hppo.experiments.handover import boundary_hold_rates, boundary_states
+    from hppo.evaluation.handover import boundary_hold_rates, boundary_states
 
     plant = make_plant("cartpole")
     rule = make_switch("levelset", plant)

@@ -43,7 +43,7 @@ def test_wheel_holds_only_hppo_and_its_configs(tmp_path: Path) -> None:
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     code = (
-        "import hppo, hppo.cli.main as m; from hppo.experiments.config import register_configs;"
+        "import hppo, hppo.cli.main as m; from hppo.config.commands import register_configs;"
         "from hydra import compose, initialize_config_module; register_configs();"
         "ctx = initialize_config_module('hppo.conf', version_base='1.3'); ctx.__enter__();"
         "cfg = compose('evaluate', overrides=['plant=acrobot']);"

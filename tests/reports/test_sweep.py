@@ -12,12 +12,12 @@ import pytest
 import yaml
 from hppo.cli.report import report_main
 
-from hppo.experiments.objective import write_job_error
 from hppo.reports.figures import CURVE_METHOD, curve_band
 from hppo.reports.stats import METHOD_NAMES, format_ci
 from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
 from hppo.reports.sweep_markdown import compact_table
 from hppo.reports.tables import interval_note, summarize
+from hppo.runs.objective import write_job_error
 
 
 def multirun_yaml(sweep: Path, task: list[str], params: dict[str, str] | None = None,

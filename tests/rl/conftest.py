@@ -35,7 +35,7 @@ def train_cfg(**overrides: Any) -> DictConfig:
 @pytest.fixture(scope="session")
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     """One tiny cart-pole balance run (discrete), shared by the tests that only read it."""
-    from hppo.experiments.train import run_train
+    from hppo.commands.train import run_train
 
     run = tmp_path_factory.mktemp("train") / "run"
     return run, run_train(train_cfg(), run)

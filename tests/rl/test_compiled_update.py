@@ -212,7 +212,7 @@ def test_compiled_training_saves_loads_and_resumes(tmp_path: Path) -> None:
 
 
 def test_unsupported_policy_is_refused_by_name(make_cfg: Any, tmp_path: Path) -> None:
-    from hppo.experiments.train import run_train
+    from hppo.commands.train import run_train
 
     # a linear policy (no hidden layers): SB3's update trains it, the compiled one refuses
     cfg = make_cfg(ppo={"preset": "paper", "rollout_batch": 256, "batch_size": 64,

@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hppo.commands.train import run_train
+from hppo.config.builders import load_controller
 from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import SwitchedController, VerticalitySwitch
 from hppo.envs.tasks import TaskSpec
-from hppo.experiments.builders import load_controller
-from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.policy import PPOController

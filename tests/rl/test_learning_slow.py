@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from hppo.experiments.train import run_train
+from hppo.commands.train import run_train
 
 
 @pytest.mark.slow

@@ -26,10 +26,10 @@ from omegaconf import OmegaConf
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from hppo.commands.train import run_train
+from hppo.config.builders import ConfigError, load_controller
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
-from hppo.experiments.builders import ConfigError, load_controller
-from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl.model_io import NoOptimizer, load_for_training, save_model
 from hppo.rl.policy import PPOController

@@ -11,18 +11,18 @@ import pandas as pd
 import pytest
 from stable_baselines3.common.vec_env import VecMonitor
 
+from hppo.commands.train import run_train
+from hppo.config.builders import ConfigError, load_controller
+from hppo.config.commands import ExperimentConfig
 from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
-from hppo.experiments.builders import ConfigError, load_controller
-from hppo.experiments.config import ExperimentConfig
-from hppo.experiments.convergence import (
+from hppo.evaluation.convergence import (
     convergence_summary,
     episodes_to_converge,
     paper_episodes_to_converge,
     run_convergence,
 )
-from hppo.experiments.train import run_train
 from hppo.plants import make_plant
 from hppo.rl import callbacks
 from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation

@@ -1,0 +1,60 @@
+"""``hppo compare``'s noise figure: success against the sensor-noise level, raw and estimated.
+
+For every controller of the tables, the first seed's model and each level
+``scale`` of ``compare.noise_scales`` (the ``encoder`` sensor's standard deviations times ``scale``,
+:class:`hppo.disturbances.SensorNoise`), it runs the table's cell under
+``disturbance=sensor_noise disturbance.scale=<scale>`` twice: with the
+estimator the tables use and without one (``estimator=none``: the controller
+sees the raw measurements).  Each point is ``episodes`` batched episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+from omegaconf import DictConfig
+
+from hppo.commands.compare.models import Models, evaluated_model
+from hppo.config import builders, paper
+from hppo.evaluation.simulate import simulate
+
+
+def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
+                controllers: Sequence[str] = paper.CONTROLLERS) -> pd.DataFrame:  # fmt: skip
+    """One row per (controller, estimator, scale, episode): the angle noise and success."""
+    from hppo.commands.compare.cells import cell_config
+
+    rows = []
+    for name in controllers:
+        model = evaluated_model(models, plant, name, 0)
+        for estimator in dict.fromkeys((str(cfg.estimator), "none")):
+            for scale in cfg.noise_scales:
+                ecfg = cell_config(cfg, plant, name, "sensor_noise",
+                                   [f"disturbance.scale={float(scale)}",
+                                    f"estimator={estimator}"])  # fmt: skip
+                ecfg.model = None if model is None else str(model)
+                p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
+                res = simulate(p, spec, dist, ctrl, episodes=episodes, seed=0, record=0,
+                               estimator=est)  # fmt: skip
+                angle_std = float(dist.describe()["angle_std"])
+                rows.append(pd.DataFrame({
+                    "plant": plant, "controller": name, "estimator": estimator,
+                    "scale": float(scale), "angle_std_rad": angle_std,
+                    "episode": range(episodes), "success": res.success,
+                }))  # fmt: skip
+    return pd.concat(rows, ignore_index=True)
+
+
+def noise_figure(table: pd.DataFrame, path: Path, estimator: str) -> Path:
+    """The figure of :func:`noise_sweep`'s table (:func:`hppo.reports.figures.plot_noise`)."""
+    from hppo.reports.figures import plot_noise
+
+    plant = str(table["plant"].iloc[0])
+    title = (
+        f"{plant}: success against sensor noise\n(encoder level x "
+        f"{', '.join(f'{v:g}' for v in sorted(set(table['scale'])))}; rates and "
+        f"positions scaled alike; {table['episode'].nunique()} episodes per point)"
+    )
+    return plot_noise(table, path, labels=paper.LABELS, estimated=estimator, title=title)

@@ -1,0 +1,345 @@
+"""The files of ``hppo compare``: tables, figures, GIFs and ``report.md``.
+
+Every rendering is :mod:`hppo.reports`'; this module says what goes where
+and writes the report's text about what ran from the objects' own
+``describe()`` (never typed by hand).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from hppo.commands.compare.models import Models
+from hppo.commands.compare.noise import noise_figure
+from hppo.config import paper
+from hppo.evaluation.convergence import describe_rule, paper_converge_rule, run_convergence
+from hppo.evaluation.metrics import (
+    HOLD_ANGLE,
+    HOLD_VERTICALITY,
+    RECOVERY_TOLERANCE,
+    SWINGUP_ANGLE,
+)
+from hppo.evaluation.simulate import EvalResult
+from hppo.reports.animation import write_gif
+from hppo.reports.figures import CurvePanel, plot_first_episodes, plot_learning_curves
+from hppo.reports.paper_tables import build_table
+from hppo.reports.stats import METHOD_NAMES
+from hppo.reports.tables import describe_text, latex_table, markdown_table, write_csv, write_text
+
+
+def _success_bar(tasks: dict[str, Any]) -> str:
+    parts = []
+    for name, spec in sorted(tasks.items(), reverse=True):
+        if name == "swingup_balance":
+            parts.append(f"swingup_balance: every angle error < {spec.success_angle:g} deg over "
+                         f"the last {spec.hold_window:g} s of {spec.episode_time:g} s")  # fmt: skip
+        elif name == "balance":
+            parts.append(f"balance: no fall for {spec.episode_time:g} s")
+    return f"episodes meeting the task's bar ({'; '.join(parts)}), {METHOD_NAMES['wilson']} CI"
+
+
+def convergence_rules(plant: str, models: Models, protocol: dict[str, Any]) -> dict[str, Any]:
+    """The convergence rules the training runs applied, from a run's summary.
+
+    ``rule``: the toolkit's (``converge_metric``), ``paper``: the paper's
+    (``paper_converge_metric``, None where it does not apply), ``protocol``:
+    the training protocol of the convergence row.
+    """
+    name = "convergence" if plant == "cartpole" else "main"
+    for (pl, _, pr, _), folder in sorted(models.items(), key=str):
+        if (pl, pr) == (plant, name):
+            conv = run_convergence(folder)
+            return {"rule": conv["converge_metric"], "paper": conv["paper_converge_metric"],
+                    "protocol": protocol[name]}  # fmt: skip
+    return {"rule": {"column": "return", "bar": np.nan, "window": 0, "op": ">="}, "paper": None,
+            "protocol": protocol[name]}  # fmt: skip
+
+
+_MEDIAN = "median over seeds, a seed that never gets there counting as infinite"
+
+
+def _convergence_text(rules: dict[str, Any]) -> str:
+    rule, p = rules["rule"], rules["protocol"]
+    what = (" (each training episode's is_success: the training task's own bar)"
+            if rule["column"] == "success" else "")  # fmt: skip
+    return (f"training episodes until the {describe_rule(rule)}{what} ({p['task']} task, "
+            f"{p['preset']} preset, {p['action']} actions); {_MEDIAN}")  # fmt: skip
+
+
+def _paper_convergence_text(rules: dict[str, Any]) -> str:
+    paper, p = rules["paper"], rules["protocol"]
+    if paper is None:
+        swingup = paper_converge_rule("swingup")
+        assert swingup is not None
+        return (f"the paper's definition ({describe_rule(swingup.as_dict())}) is for the "
+                f"swing-up tasks: n/a for the {p['task']} task this row trained on")  # fmt: skip
+    return (f"the paper's definition: training episodes until the {describe_rule(paper)} "
+            f"({p['task']} task, {p['preset']} preset, {p['action']} actions); an episode's "
+            "maximum verticality passes the bar once the pendulum swings near upright, which "
+            f"exploration alone can do, so it need not measure learning; {_MEDIAN}")  # fmt: skip
+
+
+def _facts(ran: dict[str, Any], rules: dict[str, Any]) -> dict[str, Any]:
+    """What the row definitions quote, from the objects that ran."""
+    imp = ran["scenarios"].get("impulse")
+    return {
+        "convergence": _convergence_text(rules),
+        "paper_convergence": _paper_convergence_text(rules),
+        "success": _success_bar(ran["tasks"]),
+        "impulse": describe_text(imp) if imp else "no push",
+        "dt": f"{ran['plant'].dt:g}",
+        "recovery_tolerance": f"{RECOVERY_TOLERANCE:g}",
+        "swingup_angle": f"{SWINGUP_ANGLE:g}",
+        "hold_verticality": f"{HOLD_VERTICALITY:g}",
+        "hold_angle": f"{HOLD_ANGLE:g}",
+    }
+
+
+LEARNER_COLOURS = {"ppo": "tab:blue", "hybrid": "tab:red"}
+
+
+def _curves(plant: str, models: Models) -> pd.DataFrame:
+    """Learning curves of the convergence protocol, one row per (learner, seed, episode)."""
+    proto = "convergence" if plant == "cartpole" else "main"
+    frames = []
+    for (pl, learner, pr, seed), folder in sorted(models.items(), key=str):
+        if (pl, pr) == (plant, proto):
+            c = pd.read_csv(folder / "learning_curve.csv")
+            frames.append(c.assign(job=f"{learner}-{seed}", learner=learner))
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def representative(r: EvalResult) -> tuple[int, str]:
+    """The episode that shows a cell as it is, and a label saying which and why.
+
+    The cell's majority outcome (held if at least half the episodes succeeded),
+    and among the episodes with that outcome the one whose mean absolute first
+    angle error is the median: a typical episode, not the luckiest.
+    """
+    ok = np.asarray(r.success, dtype=bool)
+    held = ok.mean() >= 0.5
+    pool = np.flatnonzero(ok == held)
+    err = np.nanmean(np.abs(np.where(r.valid, r.angle_errors[:, :, 0], np.nan)), axis=1)
+    k = int(pool[np.argsort(err[pool], kind="stable")[(len(pool) - 1) // 2]])
+    outcome = "held" if held else "failed"
+    return k, f"episode {k} (seed {int(r.seeds[k])}), {outcome} like {len(pool)} of {r.n}"
+
+
+def _typical(records: dict[str, EvalResult], plant: str,
+             scenario: str) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
+    """Each controller's :func:`representative` episode under ``scenario``: the
+    frame (t, first angle, verticality) and the label of each."""
+    frames, which = [], {}
+    for name in paper.CONTROLLERS:
+        r = records.get(f"{plant}/{name}/{scenario}")
+        if r is not None:
+            k, which[name] = representative(r)
+            frames.append(pd.DataFrame({"controller": name, "t": r.t,
+                                        "angle_error_deg": np.rad2deg(r.angle_errors[k, :, 0]),
+                                        "verticality": r.verticality[k]}))  # fmt: skip
+    return pd.concat(frames, ignore_index=True), which
+
+
+_CURVE_NAMES = {"success": "task success rate", "max_verticality": "max verticality"}
+
+
+def _panel(rule: dict[str, Any], bar_name: str) -> CurvePanel:
+    """The learning-curve panel of a convergence rule: its column and its bar."""
+    col, bar = str(rule["column"]), float(rule["bar"])
+    rate = col == "success"
+    return CurvePanel(col, f"{_CURVE_NAMES.get(col, col)}\n({rule['window']}-episode "
+                      f"{'rate' if rate else 'mean'})",
+                      (bar, f"{bar_name} ({rule.get('op', '>=')} {bar:g})"),
+                      (-0.03, 1.03) if rate else None)  # fmt: skip
+
+
+def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
+             ran: dict[str, Any], rules: dict[str, Any],
+             gif_seconds: float) -> list[str]:  # fmt: skip
+    conv, rule = rules["protocol"], rules["rule"]
+    panels = [_panel(rule, "convergence bar")]
+    if rules["paper"] is not None:
+        panels.append(_panel(rules["paper"], "the paper's convergence bar"))
+    written = []
+    curves = _curves(plant, models)
+    path = plot_learning_curves(
+        curves, panels, ["learner"], out / f"{plant}_learning_curves.png",
+        max(1, int(rule["window"])), labels=paper.LABELS, colours=LEARNER_COLOURS,
+        title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
+              f"{conv['action']} actions)")  # fmt: skip
+    if path is not None:
+        written.append(path)
+    angle = "theta1" if plant == "acrobot" else "theta"
+    start = {c: "from hanging" if c in paper.SWINGING else "from near upright"
+             for c in paper.CONTROLLERS}  # fmt: skip
+    none, which = _typical(records, plant, "none")
+    written.append(plot_first_episodes(
+        none, "angle_error_deg", out / f"{plant}_trajectories.png", labels=paper.LABELS,
+        starts={c: f" ({start[c]}; {w})" for c, w in which.items()}, size=(9, 4.0),
+        ylabel=f"{angle} - upright [deg]",
+        title=f"{plant}: a typical episode of each controller, no disturbance"))  # fmt: skip
+    imp = ran["scenarios"].get("impulse")
+    if imp is not None:
+        t0, t1 = imp["start"], imp["start"] + imp["duration"]
+        pushed, which_p = _typical(records, plant, "impulse")
+        written.append(plot_first_episodes(
+            pushed, "angle_error_deg", out / f"{plant}_push_response.png", labels=paper.LABELS,
+            starts={c: f" ({w})" for c, w in which_p.items()}, size=(9, 3.8),
+            t_range=(t0 - 0.5, t1 + 1.9), ylim=(-15.0, 15.0),
+            span=(t0, t1, f"push ({t0:g}-{t1:g} s)"), ylabel=f"{angle} - upright [deg]",
+            title=f"{plant}: response to the push at t = {t0:g} s (typical episode; axis +-15 deg)",
+        ))  # fmt: skip
+    if plant == "acrobot":
+        written.append(plot_first_episodes(
+            none, "verticality", out / "acrobot_verticality.png", labels=paper.LABELS,
+            starts={c: f" ({w})" for c, w in which.items()}, size=(9, 3.6),
+            ylim=(-1.05, 1.05), ylabel="verticality [1]",
+            hline=(HOLD_VERTICALITY, f"{HOLD_VERTICALITY:g} (paper's switch)"),
+            title="acrobot: verticality (typical episode, no disturbance)"))  # fmt: skip
+    r = records.get(f"{plant}/hybrid/none")
+    if r is not None and r.states.shape[0] and gif_seconds > 0:
+        k, label = representative(r)
+        if k < r.states.shape[0]:
+            frames = _frames(ran["plant"], r, gif_seconds, episode=k)
+            gif = write_gif(frames, out / f"{plant}_hybrid_swingup.gif")
+            if gif is not None:
+                written.append(gif)
+                ran["gif"] = f"the hybrid's {label}"  # what the report says the GIF shows
+    return [Path(p).name for p in written]
+
+
+def _frames(plant: Any, r: EvalResult, seconds: float, fps: float = 25.0,
+            episode: int = 0) -> list[np.ndarray]:  # fmt: skip
+    """Rendered frames of recorded ``episode``, ``fps`` per second, ``seconds`` long."""
+    from hppo.envs.rendering import render_frame
+
+    every = max(1, round(1.0 / fps / r.dt))
+    frames = []
+    for k in range(0, min(r.states.shape[1], round(seconds / r.dt)), every):
+        x = r.states[episode, k]
+        if not np.all(np.isfinite(x)):
+            break
+        frames.append(render_frame(plant, x, float(np.nan_to_num(r.u[episode, k])), k * r.dt))
+    return frames
+
+
+def _what_ran(plant: str, ran: dict[str, Any], protocol: dict[str, Any]) -> str:
+    train = ", ".join(f"{k}: {protocol[k]}" for k in ("convergence", "main") if protocol.get(k))
+    lines = [f"\nTraining protocol: {train}.", "", "What ran (each object's `describe()`):", ""]
+    for name, spec in sorted(ran["tasks"].items()):
+        who = ", ".join(paper.LABELS[c] for c in paper.CONTROLLERS
+                        if (c in paper.SWINGING) == (name != "balance"))  # fmt: skip
+        lines.append(f"- task {name} ({who}): start spread ±{spec.start_spread:g} on every "
+                     f"state channel around the task's start, {spec.episode_time:g} s")  # fmt: skip
+    lines += [f"- scenario {describe_text(d)}" for d in ran["scenarios"].values()]
+    lines += [f"- controller {paper.LABELS[c]}: {describe_text(d)}"
+              for c, d in ran["controllers"].items()]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+#: how a training run ended, from its ``train_summary.json``
+ENDINGS = {"stop_when": "reached the bar", "plateau": "plateaued", "max_seconds": "time limit"}
+
+
+def budget_table(models: Models) -> pd.DataFrame:
+    """Every training run: its budget (``total_steps``), the steps it trained and how it
+    ended (:data:`ENDINGS`, else ``budget`` spent, or ``interrupted``)."""
+    rows = []
+    for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
+        summary = json.loads((folder / "train_summary.json").read_text())
+        meta = json.loads((folder / "model_meta.json").read_text())
+        stopped = summary.get("stopped_early") or {}
+        ended = ("interrupted" if summary.get("interrupted")
+                 else ENDINGS.get(str(stopped.get("reason")), "budget"))  # fmt: skip
+        rows.append({"plant": plant, "protocol": proto, "controller": learner, "seed": seed,
+                     "budget": int(meta["config"]["total_steps"]),
+                     "steps": int(summary["num_timesteps"]), "ended": ended})  # fmt: skip
+    return pd.DataFrame(rows, columns=["plant", "protocol", "controller", "seed", "budget",
+                                       "steps", "ended"])  # fmt: skip
+
+
+def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
+    """The training budgets of a plant's learners, as report lines."""
+    lines = ["\nTraining budgets (agent steps; the same upper bound for every learner of a "
+             "protocol):", ""]  # fmt: skip
+    for (proto, learner), g in budgets[budgets.plant == plant].groupby(
+            ["protocol", "controller"], sort=False):  # fmt: skip
+        ends = ", ".join(f"{v} {k}" for k, v in g["ended"].value_counts().items())
+        plateau = "plateaued" if (g["ended"] == "plateaued").all() else (
+            "did not plateau in every run" if (g["ended"] == "budget").any() else "")  # fmt: skip
+        lines.append(f"- {proto} / {paper.LABELS.get(str(learner), str(learner))}: budget "
+                     f"{g['budget'].max():,}, trained {int(g['steps'].median()):,} steps "
+                     f"(median; {g['steps'].min():,}-{g['steps'].max():,}) over {len(g)} "
+                     f"seed(s); {ends}" + (f"; {plateau}" if plateau else ""))  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_compare_outputs(
+    run_dir: Path, plants: list[str], episodes: pd.DataFrame, conv: pd.DataFrame,
+    records: dict[str, EvalResult], models: Models, ran: dict[str, dict[str, Any]], *,
+    command: str, seeds: int, episodes_per_cell: int, experiment: str,
+    protocols: dict[str, Any], gif_seconds: float, t0: float,
+    noise: dict[str, pd.DataFrame] | None = None, estimator: str = "kalman",
+    robustness: dict[str, pd.DataFrame] | None = None,
+) -> dict[str, pd.DataFrame]:  # fmt: skip
+    """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
+    write_csv(episodes, run_dir / "episodes.csv")
+    write_csv(conv, run_dir / "convergence.csv")
+    budgets = budget_table(models)
+    write_csv(budgets, run_dir / "budgets.csv")
+    report = ["# hppo compare: the paper's Tables, measured\n", f"Command: `{command}`\n",
+              f"Seeds: {seeds} (training and evaluation); {episodes_per_cell} evaluation "
+              "episodes per (controller, scenario, seed); "
+              f"experiment `{experiment}`.\n"]  # fmt: skip
+    tables = {}
+    rules = {p: convergence_rules(p, models, protocols[p]) for p in plants}
+    for plant in plants:
+        n = paper.TABLE_NUMBER[plant]
+        na = {("swingup_time_s", c): "n/a (starts upright)" for c in paper.BALANCING}
+        if rules[plant]["paper"] is None:  # the paper's rule is for the swing-up tasks
+            task = rules[plant]["protocol"]["task"]
+            na |= {("paper_convergence_episodes", c): f"n/a ({task} task)"
+                   for c in paper.CONTROLLERS}  # fmt: skip
+        table = build_table(plant, paper.ROWS[plant], episodes, conv,
+                            controllers=paper.CONTROLLERS, labels=paper.LABELS,
+                            claims=paper.PAPER, claimed=paper.CLAIMED,
+                            not_applicable=na)  # fmt: skip
+        tables[plant] = table
+        caption = (f"Table {n} ({plant}, {protocols[plant]['main']['preset']} preset): "
+                   f"{seeds} seed(s) x {episodes_per_cell} episodes; success rates with the "
+                   f"{METHOD_NAMES['wilson']} 95 % CI, other metrics mean [95 % CI, "
+                   f"{METHOD_NAMES['bootstrap']}]; the paper's claim beside.")  # fmt: skip
+        write_csv(table, run_dir / f"table{n}.csv")
+        write_text(run_dir / f"table{n}.md", f"{caption}\n\n" + markdown_table(table))
+        write_text(run_dir / f"table{n}.tex", latex_table(table, caption))
+        facts = _facts(ran[plant], rules[plant])
+        defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
+        report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
+                   "\nMetrics:\n\n" + defs + "\n",
+                   _what_ran(plant, ran[plant], protocols[plant]),
+                   _budget_text(budgets, plant)]  # fmt: skip
+    if robustness:
+        from hppo.commands.compare.robustness import robustness_markdown
+
+        write_csv(pd.concat(robustness.values(), ignore_index=True), run_dir / "robustness.csv")
+        report += [robustness_markdown(t, paper.LABELS) for t in robustness.values()]
+    for plant in plants:
+        names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds)
+        if noise and plant in noise:
+            names.append(noise_figure(noise[plant], run_dir / f"{plant}_noise.png", estimator).name)
+        report.append(f"\n## Figures: {plant}\n")
+        if "gif" in ran[plant]:
+            report.append(f"The GIF shows {ran[plant]['gif']}.\n")
+        report += [f"![{f}]({f})\n" for f in names]
+    if noise:
+        write_csv(pd.concat(noise.values(), ignore_index=True), run_dir / "noise.csv")
+    report.append(f"\nWall time: {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores.\n")
+    write_text(run_dir / "report.md", "\n".join(report))
+    return tables

@@ -1,0 +1,344 @@
+"""Config -> objects: the only place that turns a composed config into plants,
+tasks, disturbances and controllers (library code takes typed objects).
+
+``evaluate``, ``compare``, ``train`` and ``linearize`` all build their objects
+here, so a default lives in one place: a config field that is ``None`` means
+"the constructor's default" and is not passed on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from hppo.controllers.base import Controller
+from hppo.disturbances import Disturbance, RandomInit, make_disturbance
+from hppo.estimation import Estimator, make_estimator
+from hppo.plants import Plant, make_plant
+from hppo.task_spec import TaskSpec
+
+if TYPE_CHECKING:
+    from hppo.evaluation.protocol import Protocol
+
+
+class ConfigError(ValueError):
+    """A config value is wrong; the message names the field and what is allowed."""
+
+
+def _plain(node: Any) -> dict[str, Any]:
+    if isinstance(node, DictConfig):
+        out = OmegaConf.to_container(node, resolve=True)
+        assert isinstance(out, dict)
+        return {str(k): v for k, v in out.items()}
+    return dict(node)
+
+
+def _given(d: dict[str, Any], drop: tuple[str, ...] = ("name",)) -> dict[str, Any]:
+    """The fields that are set (not None), without ``drop``."""
+    return {k: v for k, v in d.items() if v is not None and k not in drop}
+
+
+def _wrap(section: str, fn: Any, *args: Any, **kw: Any) -> Any:
+    try:
+        return fn(*args, **kw)
+    except TypeError as e:  # an unexpected keyword: name it
+        raise ConfigError(f"{section}: {e}") from None
+    except ValueError as e:
+        raise ConfigError(f"{section}: {e}") from None
+
+
+def build_plant(cfg: Any) -> Plant[Any]:
+    d = _plain(cfg)
+    kw = _given(d, drop=("name", "preset"))
+    if "velocity_limit" in kw:
+        kw["velocity_limit"] = tuple(kw["velocity_limit"])
+    return _wrap("plant", make_plant, d["name"], d.get("preset", "paper"), **kw)  # type: ignore[no-any-return]
+
+
+def build_task(cfg: Any) -> TaskSpec:
+    d = _given(_plain(cfg), drop=())
+    for k in ("acrobot_weights", "cartpole_weights"):
+        if k in d:
+            d[k] = tuple(d[k])
+    fields = {f.name for f in dataclasses.fields(TaskSpec)}
+    unknown = sorted(set(d) - fields)
+    if unknown:
+        raise ConfigError(f"task: unknown field(s) {unknown}; valid: {sorted(fields)}")
+    return _wrap("task", TaskSpec, **d)  # type: ignore[no-any-return]
+
+
+def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
+    """The disturbance of a ``disturbance`` section; a ``combined`` one with
+    ``preset_parts: true`` (``robust``) also gets ``plant``'s preset components
+    (:func:`hppo.disturbances.scenarios.preset_parts`), so it needs the plant."""
+    from hppo.disturbances.scenarios import preset_parts
+
+    d = _plain(cfg)
+    name = d.pop("name")
+    if name == "combined":
+        with_preset = bool(d.pop("preset_parts", False))
+        parts = {k: _given(v) for k, v in d.items() if v is not None}
+        if with_preset:
+            if plant is None:
+                raise ConfigError("disturbance combined with preset_parts needs the plant")
+            from hppo.config.schemas import CombinedConfig
+
+            order = [f.name for f in dataclasses.fields(CombinedConfig)
+                     if f.name not in ("name", "preset_parts")]  # fmt: skip
+            parts = _wrap("disturbance", preset_parts, plant, parts, order)
+        if not parts:
+            raise ConfigError(
+                f"disturbance combined: set at least one component ({', '.join(f for f in d)})"
+            )
+        return _wrap("disturbance", make_disturbance, "combined", parts=parts)  # type: ignore[no-any-return]
+    return _wrap(f"disturbance {name}", make_disturbance, name, **_given(d))  # type: ignore[no-any-return]
+
+
+def build_estimator(cfg: Any) -> Estimator:
+    """The estimator of an ``estimator`` section; a config without one gets ``none``."""
+    if cfg is None:
+        return make_estimator("none")
+    d = _plain(cfg)
+    name = d.get("name", "none")
+    return _wrap(f"estimator {name}", make_estimator, name, **_given(d))  # type: ignore[no-any-return]
+
+
+def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
+    from hppo.controllers.lqr import LQRController
+    from hppo.controllers.sliding_mode import SlidingModeController
+
+    cfg = dict(cfg)
+    name = cfg.pop("name")
+    if name == "lqr":
+        kw = _given({k: cfg.get(k) for k in ("Q", "R")}, drop=())
+        return _wrap("balancer lqr", LQRController, plant, **kw)  # type: ignore[no-any-return]
+    if name == "smc":
+        variant = cfg.get("variant", "designed")
+        # every field that is set; the controller refuses those of the other variant
+        keys = ("eta", "phi", "k", "Q", "lambdas", "gains", "weights")
+        kw = _given({k: cfg.get(k) for k in keys}, drop=())
+        return _wrap(  # type: ignore[no-any-return]
+            f"balancer smc ({variant})", SlidingModeController, plant, variant=variant, **kw
+        )
+    raise ConfigError(f"balancer.name must be one of ['lqr', 'smc'], got {name!r}")
+
+
+def build_switch(plant: Plant[Any], cfg: dict[str, Any], swingup: str | None = None) -> Any:
+    """The switch rule of a ``switch`` section; ``swingup`` names the controller it hands
+    over from (its own default levels, :data:`hppo.controllers.switching.SWINGUP_LEVELSET`)."""
+    from hppo.controllers.switching import make_switch
+
+    cfg = dict(cfg)
+    kind = cfg.pop("kind")
+    return _wrap("switch", make_switch, kind, plant, swingup, **_given(cfg, drop=()))
+
+
+def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous") -> Controller:
+    """A classical controller (lqr, smc, energy) from its config section.
+
+    PPO and the hybrid need a trained model: :func:`load_controller`.
+    """
+    from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+    from hppo.controllers.switching import SwitchedController
+
+    d = _plain(cfg)
+    name = d["name"]
+    if name in ("lqr", "smc", "energy") and action != "continuous":
+        raise ConfigError(
+            f"controller {name!r} outputs a continuous force/torque and cannot drive a "
+            f"{action!r} action space; use task.action=continuous, or controller=ppo/hybrid "
+            "for discrete actions"
+        )
+    if name in ("lqr", "smc"):
+        return build_balancer(plant, d)
+    if name == "energy":
+        swing_cls: Any = CartPoleEnergySwingUp if plant.name == "cartpole" else AcrobotEnergySwingUp
+        swingup = _wrap("controller.gains", swing_cls, plant, **d.get("gains", {}))
+        balancer = build_balancer(plant, d["balancer"])
+        rule = build_switch(plant, d["switch"], swingup=name)
+        return SwitchedController(plant, swingup, balancer, rule)
+    raise ConfigError(
+        f"controller {name!r} cannot be built here; classical controllers are "
+        "['energy', 'lqr', 'smc'] (ppo and hybrid need model=<trained run>)"
+    )
+
+
+def load_controller(
+    plant: Plant[Any],
+    task_spec: TaskSpec,
+    controller_cfg: Any,
+    model_path: str | Path,
+    *,
+    trust_model: bool = False,
+) -> Controller:
+    """A trained PPO (``name: ppo``) or the hybrid (``name: hybrid``) from a model folder.
+
+    Parameters
+    ----------
+    plant : Plant
+        The controller's plant model.
+    task_spec : TaskSpec
+        Its ``action`` must be the one the model was trained with.
+    controller_cfg : dict or DictConfig
+        ``{"name": "ppo"}`` or ``{"name": "hybrid", "balancer": {...}, "switch": {...}}``
+        (shapes of ``BalancerConfig`` and ``SwitchConfig``).
+    model_path : path
+        A model folder (a train run folder, its ``best/``, a checkpoint) or a file in it.
+    trust_model : bool
+        Also load a legacy folder (SB3 ``model.zip`` / ``vecnormalize.pkl``), which
+        runs code stored in its pickles: only for files you trust.
+
+    Returns
+    -------
+    PPOController, or SwitchedController(PPO swing-up, balancer, rule).
+
+    Raises
+    ------
+    ConfigError
+        No model there, one that cannot be loaded safely (damaged, inconsistent, or
+        legacy without ``trust_model``), or one that does not fit the plant / action space.
+    """
+    from hppo.controllers.switching import SwitchedController
+    from hppo.rl.model_io import ModelFileError, model_folder, read_meta
+    from hppo.rl.policy import ModelMismatch, PPOController, check_fits
+
+    cfg = _plain(controller_cfg)
+    name = cfg.get("name")
+    if name not in ("ppo", "hybrid"):
+        raise ConfigError(
+            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
+        )
+    try:
+        folder = model_folder(model_path)
+        check_fits(read_meta(folder), plant, task_spec, str(folder))
+        ppo = PPOController.from_folder(plant, folder, trust_model=trust_model)
+    except (ModelFileError, ModelMismatch) as e:
+        raise ConfigError(f"controller {name}: {e}") from None
+    if name == "ppo":
+        return ppo
+    from hppo.config.schemas import BalancerConfig, SwitchConfig
+
+    balancer = build_balancer(plant, cfg.get("balancer") or dataclasses.asdict(BalancerConfig()))
+    rule = build_switch(plant, cfg.get("switch") or dataclasses.asdict(SwitchConfig()))
+    return SwitchedController(plant, ppo, balancer, rule)
+
+
+def controller_label(cfg: Any) -> str:
+    """``smc_paper`` for the paper's SMC variant, else the controller's name."""
+    name = str(cfg.name)
+    variant = cfg.get("variant") if hasattr(cfg, "get") else None
+    return f"{name}_{variant}" if variant not in (None, "designed") else name
+
+
+def build_evaluation(
+    cfg: DictConfig,
+) -> tuple[Plant[Any], TaskSpec, Disturbance, Any, Estimator]:
+    """Plant, task, disturbance, controller and estimator of an ``evaluate`` config, checked.
+
+    Raises :class:`ConfigError` when the controller cannot drive the task
+    (e.g. a classical controller on discrete actions) or PPO / the hybrid
+    lack a model.  The estimator's settings are checked before the controller is
+    designed or loaded (which imports python-control, or torch).
+    """
+    plant = build_plant(cfg.plant)
+    spec = build_task(cfg.task)
+    disturbance = build_disturbance(cfg.disturbance, plant)
+    estimator = build_estimator(cfg.get("estimator"))
+    controller = config_controller(cfg, plant, spec)
+    return plant, spec, disturbance, controller, estimator
+
+
+def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
+    """The controller of a command's config (``controller``, ``model``, ``trust_model``) for
+    ``plant`` and the task ``spec``: classical, or loaded from the trained model."""
+    name = str(cfg.controller.name)
+    if name in ("ppo", "hybrid"):
+        model = cfg.get("model") or cfg.controller.get("model")
+        if model is None:
+            raise ConfigError(
+                f"controller {name} needs a trained model: model=<run folder, its best/ or a "
+                "checkpoint>"
+            )
+        controller = load_controller(plant, spec, cfg.controller, Path(str(model)),
+                                     trust_model=bool(cfg.get("trust_model")))  # fmt: skip
+    else:
+        controller = build_controller(plant, cfg.controller, action=spec.action)
+    kinds = getattr(controller, "action_kinds", None)
+    if kinds is not None and spec.action not in kinds:
+        raise ConfigError(
+            f"controller {name!r} drives {list(kinds)} action spaces, not task.action="
+            f"{spec.action!r}"
+        )
+    return controller
+
+
+def build_protocol(cfg: Any) -> Protocol:
+    """:class:`Protocol` from a ``protocol`` config section (null: the published value)."""
+    from hppo.evaluation.protocol import Protocol
+
+    d = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else dict(cfg)
+    assert isinstance(d, dict)
+    name = d.pop("name", "realaigym")
+    if name != "realaigym":
+        raise ConfigError(f"protocol.name: unknown protocol {name!r}; choose realaigym")
+    given: dict[str, Any] = {str(k): tuple(v) if isinstance(v, list) else v
+                             for k, v in d.items() if v is not None}  # fmt: skip
+    try:
+        return Protocol(**given)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(str(e)) from None
+
+
+def build_ppo_settings(cfg: DictConfig) -> Any:
+    """The PPO settings of a ``train`` config's ``ppo`` section (:class:`hppo.rl.settings.
+    PPOSettings`; ``preset`` first, the fields set override it)."""
+    from hppo.rl.settings import PPOSettings
+
+    node = OmegaConf.select(cfg, "ppo", default=None)
+    d: dict[str, Any] = {}
+    if node is not None:
+        c = OmegaConf.to_container(node, resolve=True)
+        assert isinstance(c, dict)
+        d = {str(k): v for k, v in c.items()}
+    preset = d.pop("preset", None) or "paper"
+    try:
+        return PPOSettings.from_preset(preset, **d)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
+    """Refuse a random start that would put most balance episodes past their angle limit."""
+    parts = getattr(disturbance, "parts", [disturbance])
+    spread = max((p.spreads[0] for p in parts if isinstance(p, RandomInit)), default=0.0)
+    if spec.name == "balance" and math.degrees(spread) >= spec.angle_limit:
+        raise ConfigError(
+            f"disturbance {disturbance.name!r} starts balance episodes up to "
+            f"{math.degrees(spread):.0f} deg off upright, past task.angle_limit="
+            f"{spec.angle_limit:g} deg (the default disturbance=robust is for the swing-up "
+            "tasks); use disturbance=none, or a smaller random_init.angle"
+        )
+
+
+def check_compare(cfg: DictConfig) -> None:
+    """A ``compare`` config's sizes, scenarios and stop metrics, before anything is built."""
+    from hppo.config import paper
+    from hppo.rl.stopping import check_metric  # torch-free
+    from hppo.validation import count
+
+    for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
+        count(key, cfg[key], least)
+    bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
+    if bad or "none" not in cfg.scenarios:
+        raise ConfigError(
+            f"compare.scenarios must include none and be among {', '.join(paper.SCENARIOS)}; "
+            f"got {list(cfg.scenarios)}"
+        )
+    for plant, protocols in cfg.compare.items():
+        for name in ("main", "convergence"):  # the learner protocols
+            if protocols.get(name) is not None:
+                check_metric(protocols[name].stop_metric, f"compare.{plant}.{name}.stop_metric")

@@ -1,0 +1,274 @@
+"""Typed config schemas, registered in Hydra's ConfigStore.
+
+Every group (``plant``, ``task``, ``controller``, ``disturbance``,
+``experiment``; their schemas are in :mod:`hppo.config.schemas`) and
+every command's primary config (here) is backed by a dataclass,
+so a misspelt key or a wrong type fails when the config is composed, with
+Hydra's own message.  A field that mirrors a constructor's argument is
+``None`` (``null`` in YAML) = "the constructor's default" (for the plant's
+parameters: the preset's value): every default lives once, in the library,
+and ``tests/config/test_defaults.py`` checks that none is restated here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from hppo.config.schemas import (
+    GROUP_SCHEMAS,
+    BalancerConfig,
+    ControllerConfig,
+    DisturbanceConfig,
+    EstimatorConfig,
+    ExperimentConfig,
+    KalmanConfig,
+    LoggerConfig,
+    LQRConfig,
+    ObjectiveConfig,
+    PlantConfig,
+    PPOConfig,
+    SMCConfig,
+    SwitchConfig,
+    TaskConfig,
+)
+
+# ------------------------------------------------------------------------- commands
+
+
+@dataclass
+class EvaluateConfig:
+    plant: PlantConfig = MISSING
+    task: TaskConfig = MISSING
+    controller: ControllerConfig = MISSING
+    disturbance: DisturbanceConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    experiment: ExperimentConfig = MISSING
+    seed: int = 0
+    episodes: Optional[int] = None  #: default: experiment.episodes
+    model: Optional[str] = None  #: shortcut for controller.model
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl, written before hppo's
+    #: own format): runs code stored in the model's pickles; only for files you trust
+    trust_model: bool = False
+    plots: bool = True
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    logger: LoggerConfig = MISSING  #: tensorboard (the run folder) | mlflow
+
+
+@dataclass
+class TrainConfig:
+    plant: PlantConfig = MISSING
+    task: TaskConfig = MISSING
+    controller: ControllerConfig = MISSING
+    disturbance: DisturbanceConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    experiment: ExperimentConfig = MISSING
+    ppo: PPOConfig = MISSING
+    seed: int = 0
+    total_steps: int = 100_000  #: training budget (resume trains the remainder)
+    checkpoint_every: int = 50_000  #: steps; 0 = off
+    eval_every: int = 25_000  #: steps; 0 = only a final evaluation
+    eval_episodes: int = 8  #: per scenario; 0 = no evaluation
+    #: evaluate under each of these scenarios (their defaults), metrics averaged; the best
+    #: model is kept on that mix.  Empty: under the training disturbance.
+    eval_scenarios: list[str] = field(default_factory=list)
+    resume: Optional[str] = None  #: an earlier train run folder
+    #: resume from a pickled model (SB3 model.zip / vecnormalize.pkl, written before hppo's
+    #: own format): runs code stored in the model's pickles; only for files you trust
+    trust_model: bool = False
+    shaping: bool = True  #: hybrid: reward hand-overs the balancer then holds
+    shaping_bonus: Optional[float] = None  #: hybrid, reward units (HybridVecEnv's default)
+    shaping_lookahead: Optional[float] = None  #: hybrid, [s] (HybridVecEnv's default)
+    progress: bool = True  #: tqdm progress bar
+    #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
+    stop_metric: Optional[str] = None
+    stop_at: Optional[float] = None
+    #: confirm a passing evaluation on this many fresh episodes per scenario (seeds from
+    #: eval_seed + 10000) before stopping; 0: stop at the first evaluation that passes
+    stop_confirm: int = 0
+    #: stop once this many evaluations in a row have not raised the best stop_metric (or,
+    #: without one, eval/success_rate) by plateau_delta: the curve has plateaued; null: off
+    plateau_evals: Optional[int] = None
+    plateau_delta: float = 0.01
+    eval_seed: Optional[int] = None  #: evaluation starts; null = seed + 10000
+    max_seconds: Optional[float] = None  #: stop training after this wall time
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    #: PPO acts every action_repeat control periods (its period is action_repeat * dt);
+    #: the balancer always acts every period. null: 1 for balance, else a 0.1 s period
+    action_repeat: Optional[int] = None
+    logger: LoggerConfig = MISSING  #: tensorboard (the default) | mlflow
+
+
+@dataclass
+class LearnerProtocol:
+    """How ``hppo compare`` trains PPO and the hybrid for one table."""
+
+    preset: str = "paper"
+    task: str = "swingup_balance"
+    action: str = "continuous"
+    total_steps: int = 50_000  #: agent steps
+    action_repeat: int = 1
+    ppo: str = "tuned"  #: paper | tuned | balance
+    n_envs: int = 16
+    #: evaluate every N agent steps and keep the best model (0: keep the last)
+    eval_every: int = 0
+    #: estimator in the training loop (none | kalman); null = compare's ``estimator``
+    estimator: Optional[str] = None
+    #: the training disturbance (a ``disturbance`` option: robust, none, ...)
+    disturbance: str = "robust"
+    #: best/ is chosen on these scenarios (eval_episodes each), as ``hppo train``'s
+    eval_scenarios: list[str] = field(
+        default_factory=lambda: ["none", "random_init", "param_mismatch", "sensor_noise"]
+    )
+    eval_episodes: int = 25
+    #: stop once the evaluation's stop_metric reaches stop_at (null: train the budget):
+    #: eval/success_rate (the mix) or eval/min_success_rate (its worst scenario)
+    stop_metric: str = "eval/success_rate"
+    stop_at: Optional[float] = 0.95
+    #: stop once this many evaluations have not raised the best success rate (hppo train's
+    #: plateau_evals; null: off)
+    plateau_evals: Optional[int] = None
+    #: standalone PPO's budget (null: total_steps)
+    ppo_total_steps: Optional[int] = None
+
+
+@dataclass
+class PlantProtocol:
+    #: training for the swing-up controllers that are evaluated
+    main: LearnerProtocol = field(default_factory=LearnerProtocol)
+    #: training for the convergence row (None: use main)
+    convergence: Optional[LearnerProtocol] = None
+    #: start spread of the balance task the balance-only controllers are evaluated on
+    balance_spread: float = 0.05
+    #: magnitude of the impulse scenario's push [N or N m]
+    impulse_magnitude: Optional[float] = None  #: null: the plant's default push
+
+
+@dataclass
+class CompareProtocols:
+    cartpole: PlantProtocol = field(default_factory=PlantProtocol)
+    acrobot: PlantProtocol = field(default_factory=PlantProtocol)
+
+
+@dataclass
+class HybridSettings:
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+@dataclass
+class ProtocolConfig:
+    """:class:`hppo.evaluation.protocol.Protocol`; null = the published protocol's value."""
+
+    name: str = "realaigym"
+    levels: Optional[int] = None  #: per category
+    repeats: Optional[int] = None  #: runs per level of the noise categories
+    perturbation_runs: Optional[int] = None
+    duration: Optional[float] = None  #: [s]
+    start: Optional[list[float]] = None  #: (theta1, theta2, rates)
+    tolerance: Optional[list[float]] = None  #: of the final state from upright
+    categories: Optional[list[str]] = None
+    model_scale: Optional[list[float]] = None
+    motor_inertia: Optional[list[float]] = None
+    viscous_friction: Optional[list[float]] = None
+    coulomb_friction: Optional[list[float]] = None
+    velocity_noise: Optional[list[float]] = None
+    torque_noise: Optional[list[float]] = None
+    torque_response: Optional[list[float]] = None
+    delay: Optional[list[float]] = None
+    pulses_per_joint: Optional[int] = None
+    pulse_gap: Optional[float] = None
+    pulse_width: Optional[list[float]] = None
+    pulse_amplitude: Optional[list[float]] = None
+
+
+@dataclass
+class CompareConfig:
+    plant: Optional[PlantConfig] = None  #: null = both plants
+    experiment: ExperimentConfig = MISSING
+    seeds: int = 5
+    episodes: int = 20
+    scenarios: list[str] = field(
+        default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
+                                 "param_mismatch"]
+    )  # fmt: skip
+    #: between the sensor and every controller, in every cell: none | kalman
+    estimator: str = "kalman"
+    retrain: bool = False  #: train again even if a model with the same config exists
+    workers: int = 2  #: training processes at once
+    model_cache: str = "outputs/models"
+    #: episodes per point of the noise figure (success vs sensor noise, raw and estimated); 0 = off
+    noise_episodes: int = 20
+    #: its levels: multiples of the encoder sensor's standard deviations
+    noise_scales: list[float] = field(default_factory=lambda: [1.0, 3.0, 10.0, 30.0])
+    gif: bool = True
+    gif_seconds: float = 8.0
+    #: score every controller on RealAIGym's robustness protocol (robustness.csv and a
+    #: table in report.md) for the plants it is defined for (the acrobot); null: off
+    robustness: Optional[ProtocolConfig] = field(default_factory=lambda: ProtocolConfig())
+    hybrid: HybridSettings = field(default_factory=HybridSettings)
+    compare: CompareProtocols = field(default_factory=CompareProtocols)
+    logger: LoggerConfig = MISSING  #: tensorboard (the run folder) | mlflow
+
+
+@dataclass
+class RobustnessConfig:
+    plant: PlantConfig = MISSING
+    controller: ControllerConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    seed: int = 0
+    model: Optional[str] = None  #: a trained run (controller=ppo | hybrid)
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl): runs code stored in it
+    trust_model: bool = False
+    plots: bool = True
+    progress: bool = True  #: tqdm progress bar
+
+
+@dataclass
+class ExportConfig:
+    plant: PlantConfig = MISSING
+    controller: ControllerConfig = MISSING
+    estimator: EstimatorConfig = MISSING
+    #: a trained run (its run folder, best/ or a checkpoint): its plant, controller and
+    #: estimator are exported as it trained them; null: the classical controller given
+    model: Optional[str] = None
+    format: str = "onnx"
+    #: also load a pickled model (SB3 model.zip / vecnormalize.pkl): runs code stored in it
+    trust_model: bool = False
+
+
+@dataclass
+class LinearizeConfig:
+    plant: PlantConfig = MISSING
+    lqr: LQRConfig = field(default_factory=LQRConfig)
+    smc: SMCConfig = field(default_factory=SMCConfig)
+    #: the estimator reported with its LQG closed loops, designed for the encoder sensor level
+    estimator: KalmanConfig = field(default_factory=KalmanConfig)
+    #: the hand-over region checked by sampling its boundary (a levelset switch)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+    region_samples: int = 200  #: boundary states sampled; 0 = skip the check
+    eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
+
+
+COMMAND_SCHEMAS: dict[str, type] = {
+    "evaluate": EvaluateConfig,
+    "linearize": LinearizeConfig,
+    "train": TrainConfig,
+    "compare": CompareConfig,
+    "robustness": RobustnessConfig,
+    "export": ExportConfig,
+}
+
+
+def register_configs() -> None:
+    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``."""
+    cs = ConfigStore.instance()
+    for group, schemas in GROUP_SCHEMAS.items():
+        for name, node in schemas.items():
+            cs.store(group=group, name=f"schema_{name}", node=node)
+    for name, node in COMMAND_SCHEMAS.items():
+        cs.store(name=f"schema_{name}", node=node)

@@ -1,0 +1,429 @@
+"""Typed schemas of the config groups (``plant``, ``task``, ``controller``,
+``disturbance``, ``estimator``, ``experiment``, ``ppo``, ``objective``, ``logger``),
+registered in Hydra's ConfigStore by :func:`hppo.config.commands.register_configs`.
+
+A field that mirrors a constructor's argument is ``None`` (``null`` in YAML)
+= "the constructor's default" (for the plant's parameters: the preset's
+value): every default lives once, in the library, and
+``tests/config/test_defaults.py`` checks that none is restated here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+# ---------------------------------------------------------------------------- plant
+
+
+@dataclass
+class PlantConfig:
+    """Plant preset plus optional overrides of its settings and parameters."""
+
+    name: str = MISSING
+    preset: str = "paper"
+    dt: Optional[float] = None  #: control period [s]
+    integrator: Optional[str] = None  #: rk4 | euler
+    substeps: Optional[int] = None
+    input_limit: Optional[float] = None  #: |u| <= input_limit [N or N m]
+
+
+@dataclass
+class CartPoleConfig(PlantConfig):
+    name: str = "cartpole"
+    track_limit: Optional[float] = None  #: [m]
+    cart_mass: Optional[float] = None  #: [kg]
+    pole_mass: Optional[float] = None  #: [kg]
+    pole_length: Optional[float] = None  #: pivot to centre of mass [m]
+    pole_inertia: Optional[float] = None  #: about the centre of mass [kg m^2]
+    gravity: Optional[float] = None  #: [m/s^2]
+    cart_friction: Optional[float] = None  #: [N s/m]
+    pole_friction: Optional[float] = None  #: [N m s/rad]
+
+
+@dataclass
+class AcrobotConfig(PlantConfig):
+    name: str = "acrobot"
+    velocity_limit: Optional[list[float]] = None  #: [rad/s] per joint
+    link_mass_1: Optional[float] = None
+    link_mass_2: Optional[float] = None
+    link_length_1: Optional[float] = None
+    link_length_2: Optional[float] = None
+    link_com_1: Optional[float] = None
+    link_com_2: Optional[float] = None
+    link_inertia_1: Optional[float] = None
+    link_inertia_2: Optional[float] = None
+    gravity: Optional[float] = None
+    joint_friction_1: Optional[float] = None
+    joint_friction_2: Optional[float] = None
+    coulomb_friction_1: Optional[float] = None  #: cf atan(100 qdot) [N m]
+    coulomb_friction_2: Optional[float] = None
+    motor_inertia: Optional[float] = None  #: rotor, before the gear [kg m^2]
+    gear_ratio: Optional[float] = None
+
+
+# ----------------------------------------------------------------------------- task
+
+
+@dataclass
+class TaskConfig:
+    """See :class:`hppo.envs.tasks.TaskSpec` for the meaning and the default of each field."""
+
+    name: str = MISSING  #: balance | swingup | swingup_balance
+    action: Optional[str] = None  #: continuous | discrete
+    duration: Optional[float] = None  #: [s]
+    hold_window: Optional[float] = None  #: [s]
+    success_angle: Optional[float] = None  #: [deg]
+    angle_limit: Optional[float] = None  #: [deg]
+    start_spread: Optional[float] = None
+    swingup_verticality: Optional[float] = None
+    acrobot_weights: Optional[list[float]] = None
+    cartpole_weights: Optional[list[float]] = None
+    upright_bonus: Optional[float] = None
+
+
+# ---------------------------------------------------------------------- disturbance
+
+
+@dataclass
+class DisturbanceConfig:
+    name: str = MISSING
+
+
+@dataclass
+class NoDisturbanceConfig(DisturbanceConfig):
+    name: str = "none"
+
+
+@dataclass
+class ImpulseConfig(DisturbanceConfig):
+    name: str = "impulse"
+    magnitude: Optional[float] = None  #: [N] on the cart / [N m] on the shoulder
+    start: Optional[float] = None  #: [s]
+    duration: Optional[float] = None  #: [s]
+    coordinate: Optional[int] = None
+
+
+@dataclass
+class SensorNoiseConfig(DisturbanceConfig):
+    name: str = "sensor_noise"
+    level: Optional[str] = None  #: encoder (real sensors) | harsh (0.01 rad, 0.05 rad/s)
+    scale: Optional[float] = None  #: multiplies the level's standard deviations
+    angle_std: Optional[float] = None  #: [rad]; replaces the level's value
+    rate_std: Optional[float] = None  #: [rad/s]
+    position_std: Optional[float] = None  #: [m]
+    velocity_std: Optional[float] = None  #: [m/s]
+
+
+@dataclass
+class RandomInitConfig(DisturbanceConfig):
+    name: str = "random_init"
+    angle: Optional[float] = None  #: half-width [rad]
+    rate: Optional[float] = None  #: [rad/s]
+    position: Optional[float] = None  #: [m]
+    velocity: Optional[float] = None  #: [m/s]
+
+
+@dataclass
+class ParamMismatchConfig(DisturbanceConfig):
+    name: str = "param_mismatch"
+    error: Optional[float] = None  #: relative error of masses and lengths
+    random: Optional[bool] = None  #: draw per episode in [1 - error, 1 + error]
+    friction: Optional[float] = None  #: extra viscous friction on every joint and the cart
+
+
+@dataclass
+class ActuatorConfig(DisturbanceConfig):
+    name: str = "actuator"
+    saturation: Optional[float] = None  #: usable fraction of the input limit
+    noise_std: Optional[float] = None  #: [N or N m]
+    delay_steps: Optional[int] = None
+
+
+@dataclass
+class TorqueNoiseConfig(DisturbanceConfig):
+    name: str = "torque_noise"
+    std: Optional[float] = None  #: [N or N m] on the commanded input
+    std_range: Optional[list[float]] = None  #: [low, high]: each episode draws its std
+
+
+@dataclass
+class TorqueResponseConfig(DisturbanceConfig):
+    name: str = "torque_response"
+    k: Optional[float] = None  #: u = u_prev + k (u_cmd - u_prev), 0 < k <= 2
+    k_range: Optional[list[float]] = None  #: [low, high]: each episode draws its k
+
+
+@dataclass
+class MeasurementDelayConfig(DisturbanceConfig):
+    name: str = "measurement_delay"
+    delay: Optional[float] = None  #: [s], in whole control periods
+    channels: Optional[str] = None  #: all | rates
+    delay_range: Optional[list[float]] = None  #: [low, high] [s]: each episode draws its delay
+
+
+@dataclass
+class PulsesConfig(DisturbanceConfig):
+    name: str = "pulses"
+    per_coordinate: Optional[int] = None  #: pulses on each coordinate
+    min_gap: Optional[float] = None  #: [s] between pulse centres
+    width: Optional[list[float]] = None  #: [low, high] of the Gaussian's sigma [s]
+    amplitude: Optional[list[float]] = None  #: [low, high] of the size [N m or N]
+    horizon: Optional[float] = None  #: [s] the pulses fall in (0, horizon)
+
+
+@dataclass
+class TrueParamsConfig(DisturbanceConfig):
+    name: str = "true_params"
+    #: the simulated plant's parameters, e.g. {joint_friction_1: -0.05}
+    values: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class CombinedConfig(DisturbanceConfig):
+    """Components that are not null act together, in this order."""
+
+    name: str = "combined"
+    #: also the plant preset's components (hppo.disturbances.scenarios.ROBUST_PRESET_PARTS)
+    preset_parts: bool = False
+    random_init: Optional[RandomInitConfig] = None
+    param_mismatch: Optional[ParamMismatchConfig] = None
+    true_params: Optional[TrueParamsConfig] = None
+    actuator: Optional[ActuatorConfig] = None
+    torque_response: Optional[TorqueResponseConfig] = None
+    torque_noise: Optional[TorqueNoiseConfig] = None
+    impulse: Optional[ImpulseConfig] = None
+    pulses: Optional[PulsesConfig] = None
+    measurement_delay: Optional[MeasurementDelayConfig] = None
+    sensor_noise: Optional[SensorNoiseConfig] = None
+
+
+# ------------------------------------------------------------------------ estimator
+
+
+@dataclass
+class EstimatorConfig:
+    """Between the sensor and every controller (:mod:`hppo.estimation`)."""
+
+    name: str = MISSING
+
+
+@dataclass
+class NoEstimatorConfig(EstimatorConfig):
+    name: str = "none"
+
+
+@dataclass
+class KalmanConfig(EstimatorConfig):
+    name: str = "kalman"
+    measured: Optional[str] = None  #: sensor model: positions (angles, cart) | all
+    process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
+
+
+# ----------------------------------------------------------------------- controller
+
+
+@dataclass
+class SwitchConfig:
+    """When the balancer takes over (see :mod:`hppo.controllers.switching`)."""
+
+    kind: str = "levelset"  #: verticality | hysteresis | levelset
+    threshold: Optional[float] = None  #: verticality above which to switch
+    release: Optional[float] = None  #: verticality below which to fall back
+    latch: Optional[bool] = None  #: never fall back
+    c: Optional[float] = None  #: level set e'Pe < c
+    #: fall back when e'Pe > release_c (null: the preset's default, latched but for acrobot
+    #: realaigym; .inf latches)
+    release_c: Optional[float] = None
+
+
+@dataclass
+class BalancerConfig:
+    """The balance controller: ``smc`` (variant designed | paper) or ``lqr``."""
+
+    name: str = "smc"
+    variant: str = "designed"
+    Q: Optional[list[float]] = None
+    R: Optional[float] = None
+    eta: Optional[float] = None
+    phi: Optional[float] = None
+    k: Optional[float] = None
+
+
+@dataclass
+class ControllerConfig:
+    name: str = MISSING
+
+
+@dataclass
+class LQRConfig(ControllerConfig):
+    name: str = "lqr"
+    Q: Optional[list[float]] = None  #: diagonal of Q (per-plant default)
+    R: Optional[float] = None
+
+
+@dataclass
+class SMCConfig(ControllerConfig):
+    name: str = "smc"
+    variant: str = "designed"  #: designed | paper
+    eta: Optional[float] = None  #: switching gain [N or N m]
+    phi: Optional[float] = None  #: boundary layer
+    k: Optional[float] = None  #: designed: proportional reaching gain
+    Q: Optional[list[float]] = None  #: designed: weights of the surface design
+    lambdas: Optional[list[float]] = None  #: paper: surface slopes per angle
+    gains: Optional[list[float]] = None  #: paper: K_i per angle
+    weights: Optional[list[float]] = None  #: paper: surface weights (acrobot 0.7, 0.3)
+
+
+@dataclass
+class EnergyConfig(ControllerConfig):
+    """Energy-shaping swing-up, then a balancer once the switch rule fires."""
+
+    name: str = "energy"
+    #: gains of the swing-up law (see hppo.controllers.energy); unset ones take the
+    #: constructor's per-preset defaults (energy.ACROBOT_PRESET_DEFAULTS, e.g. realaigym)
+    gains: dict[str, Any] = field(default_factory=dict)
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+@dataclass
+class PPOControllerConfig(ControllerConfig):
+    name: str = "ppo"
+    model: Optional[str] = None  #: a model folder (run, best/, checkpoint) or a file in it
+
+
+@dataclass
+class HybridConfig(ControllerConfig):
+    """PPO swings up; the balancer takes over when the switch rule fires."""
+
+    name: str = "hybrid"
+    model: Optional[str] = None
+    balancer: BalancerConfig = field(default_factory=BalancerConfig)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+
+
+# ----------------------------------------------------------------------- experiment
+
+
+@dataclass
+class ExperimentConfig:
+    """Sizes of a run; ``experiment=<name>`` swaps them all at once."""
+
+    name: str = "default"
+    episodes: int = 20  #: evaluation episodes per (controller, scenario, seed)
+    seeds: int = 5  #: seeds for compare
+    trajectories: int = 3  #: episodes whose per-step trajectories are saved
+    n_envs: int = 16  #: vector env copies for training
+
+
+# ------------------------------------------------------------------------ objective
+
+
+@dataclass
+class ObjectiveConfig:
+    """The number a sweep job returns to its sweeper (``hparams_search=...``, Optuna).
+
+    ``metric`` null: the job returns its result dict, as without a sweeper.
+    Otherwise ``result[metric]`` (dotted for nested keys:
+    ``last_eval.eval/mean_return``) ``+ success_weight * (1 - success_rate)``,
+    or ``penalty`` when the run fails or the value is not finite; see
+    :func:`hppo.runs.objective.objective_value`.
+    """
+
+    metric: Optional[str] = None
+    penalty: float = 1.0e6
+    success_weight: float = 0.0
+
+
+# ------------------------------------------------------------------------------ ppo
+
+
+@dataclass
+class PPOConfig:
+    """Stable-Baselines3 PPO settings; null = the preset's value (hppo.rl.ppo.PPOSettings)."""
+
+    preset: str = "paper"  #: paper | tuned | custom
+    rollout_batch: Optional[int] = None  #: steps per update over all envs (paper 2048)
+    batch_size: Optional[int] = None  #: minibatch
+    n_epochs: Optional[int] = None
+    learning_rate: Optional[float] = None
+    gamma: Optional[float] = None
+    horizon: Optional[float] = None  #: [s], derives gamma from dt when gamma is null
+    gae_lambda: Optional[float] = None
+    clip_range: Optional[float] = None
+    ent_coef: Optional[float] = None
+    vf_coef: Optional[float] = None
+    max_grad_norm: Optional[float] = None
+    target_kl: Optional[float] = None
+    schedule: Optional[str] = None  #: constant | linear (lr and clip decay to 0 over the budget)
+    pi_layers: Optional[list[int]] = None  #: actor hidden sizes (paper 64, 64)
+    vf_layers: Optional[list[int]] = None  #: critic hidden sizes
+    activation: Optional[str] = None  #: relu | tanh
+    norm_obs: Optional[bool] = None
+    norm_reward: Optional[bool] = None
+    clip_obs: Optional[float] = None
+    device: Optional[str] = None
+    #: torch (SB3's own update) | compiled (the same update as one numba loop)
+    update: Optional[str] = None
+
+
+# --------------------------------------------------------------------------- logger
+
+
+@dataclass
+class LoggerConfig:
+    """Where a run is tracked besides its own folder (:mod:`hppo.runs.tracking`)."""
+
+    name: str = MISSING  #: tensorboard | mlflow
+
+
+@dataclass
+class TensorBoardLoggerConfig(LoggerConfig):
+    """The default: the run folder is the record (``hppo train`` writes ``tensorboard/``)."""
+
+    name: str = "tensorboard"
+
+
+@dataclass
+class MLflowLoggerConfig(LoggerConfig):
+    """MLflow (``pip install 'hppo[mlflow]'``): :class:`hppo.runs.tracking.MLflowTracker`."""
+
+    name: str = "mlflow"
+    tracking_uri: Optional[str] = None  #: null: the local file store outputs/mlruns
+    experiment_name: Optional[str] = None  #: null: hppo-<command>
+    run_name: Optional[str] = None  #: null: the run folder's name
+
+
+#: the schema of each option of each group (``<group>/schema_<option>`` in the ConfigStore)
+GROUP_SCHEMAS: dict[str, dict[str, type]] = {
+    "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
+    "task": {"task": TaskConfig},
+    "disturbance": {
+        "none": NoDisturbanceConfig,
+        "impulse": ImpulseConfig,
+        "sensor_noise": SensorNoiseConfig,
+        "random_init": RandomInitConfig,
+        "param_mismatch": ParamMismatchConfig,
+        "actuator": ActuatorConfig,
+        "torque_noise": TorqueNoiseConfig,
+        "torque_response": TorqueResponseConfig,
+        "measurement_delay": MeasurementDelayConfig,
+        "pulses": PulsesConfig,
+        "true_params": TrueParamsConfig,
+        "combined": CombinedConfig,
+    },
+    "estimator": {"none": NoEstimatorConfig, "kalman": KalmanConfig},
+    "controller": {
+        "lqr": LQRConfig,
+        "smc": SMCConfig,
+        "energy": EnergyConfig,
+        "ppo": PPOControllerConfig,
+        "hybrid": HybridConfig,
+    },
+    "experiment": {"experiment": ExperimentConfig},
+    "ppo": {"ppo": PPOConfig},
+    "logger": {"tensorboard": TensorBoardLoggerConfig, "mlflow": MLflowLoggerConfig},
+}

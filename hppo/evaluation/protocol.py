@@ -1,0 +1,327 @@
+"""RealAIGym's robustness protocol: a controller scored on its categories, batched.
+
+The protocol is that of the RealAIGym acrobot simulation robustness leaderboard
+(v2), re-implemented on this toolkit's plants and scenarios (not their code):
+a run starts hanging at ``(0, 0, 0, 0)``, lasts 10 s, and succeeds when its
+*final* true state lies within ``(0.35, 0.35, 1.0, 1.0)`` of upright
+``(pi, 0, 0, 0)`` (angles wrapped, rad and rad/s).  Six categories, each at
+21 levels; a category's score is its fraction of successful runs, the overall
+score their mean:
+
+- ``model``: one parameter of the simulated plant at a time, the controller
+  keeping the nominal model (:class:`~hppo.disturbances.TrueParams`): motor
+  inertia 0 .. 1e-4, m1 r1, I1, m2 r2, m2, I2 (inertias about the joints)
+  x0.75 .. x1.25, viscous friction b1, b2 -0.1 .. 0.1, Coulomb friction cf1,
+  cf2 -0.2 .. 0.2 (one run per level);
+- ``velocity_noise``: Gaussian noise on the measured rates, sigma 0 .. 0.5
+  rad/s (10 runs per level);
+- ``torque_noise``: on the commanded torque, sigma 0 .. 1.1 N m (10 per level);
+- ``torque_response``: ``u = u_prev + k (u_cmd - u_prev)``, k 0.1 .. 2 (one);
+- ``delay``: positions and rates measured 0 .. 0.04 s late (one);
+- ``perturbation``: 50 random profiles of 3 Gaussian torque pulses per joint,
+  0.5 .. 5 N m, sigma 0.05 .. 0.1 s, centres at least 1 s apart.
+
+Every level and repeat of a category runs as one batch
+(:func:`hppo.envs.rollout.run_episodes`), row ``i`` seeded ``seed + i``.
+:func:`run_protocol` is usable without Hydra; :func:`hppo.commands.robustness.run_robustness`
+is the ``hppo robustness`` command's task.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hppo.controllers.errors import state_error
+from hppo.disturbances import (
+    Disturbance,
+    MeasurementDelay,
+    Pulses,
+    SensorNoise,
+    TorqueNoise,
+    TorqueResponse,
+    TrueParams,
+)
+from hppo.estimation import Estimator
+from hppo.plants.acrobot import AcrobotParams
+from hppo.plants.base import Plant
+from hppo.task_spec import END_REASONS, TaskSpec
+from hppo.types import FloatArray
+from hppo.validation import count, require
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported where used: `hppo robustness` checks its config first
+
+#: the categories, in the leaderboard's order
+CATEGORIES: tuple[str, ...] = (
+    "model",
+    "velocity_noise",
+    "torque_noise",
+    "torque_response",
+    "delay",
+    "perturbation",
+)
+#: the model category's parameters, as RealAIGym names them (inertias about the joints)
+MODEL_PARAMETERS: tuple[str, ...] = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2",
+                                     "cf2")  # fmt: skip
+#: the parameter each category varies (the model category names its own)
+CATEGORY_PARAMETER: dict[str, str] = {
+    "velocity_noise": "rate_std",
+    "torque_noise": "torque_std",
+    "torque_response": "k",
+    "delay": "delay_s",
+    "perturbation": "profile",
+}
+#: the plants the protocol is defined for (``hppo compare`` adds its table for these)
+PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot",)
+#: the published bar of a run: final state within this of upright (rad, rad, rad/s, rad/s)
+TOLERANCE = (0.35, 0.35, 1.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """The protocol's settings (defaults: RealAIGym's acrobot robustness v2)."""
+
+    #: levels per category
+    levels: int = 21
+    #: runs per level of the two noise categories
+    repeats: int = 10
+    #: runs (random pulse profiles) of the perturbation category
+    perturbation_runs: int = 50
+    #: run length [s]
+    duration: float = 10.0
+    #: start state (theta1, theta2, theta1_dot, theta2_dot)
+    start: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    #: success: every |final state - upright| below this (angles wrapped)
+    tolerance: tuple[float, ...] = TOLERANCE
+    #: the categories run
+    categories: tuple[str, ...] = CATEGORIES
+    #: the model category's relative range of m1 r1, I1, m2 r2, m2 and I2
+    model_scale: tuple[float, float] = (0.75, 1.25)
+    motor_inertia: tuple[float, float] = (0.0, 1e-4)  #: [kg m^2]
+    viscous_friction: tuple[float, float] = (-0.1, 0.1)  #: [N m s/rad]
+    coulomb_friction: tuple[float, float] = (-0.2, 0.2)  #: [N m]
+    velocity_noise: tuple[float, float] = (0.0, 0.5)  #: sigma [rad/s]
+    torque_noise: tuple[float, float] = (0.0, 1.1)  #: sigma [N m]
+    torque_response: tuple[float, float] = (0.1, 2.0)  #: k
+    delay: tuple[float, float] = (0.0, 0.04)  #: [s]
+    pulses_per_joint: int = 3
+    pulse_gap: float = 1.0  #: [s] at least between pulse centres
+    pulse_width: tuple[float, float] = (0.05, 0.1)  #: sigma [s]
+    pulse_amplitude: tuple[float, float] = (0.5, 5.0)  #: [N m]
+
+    def __post_init__(self) -> None:
+        count("protocol.levels", self.levels)
+        count("protocol.repeats", self.repeats)
+        count("protocol.perturbation_runs", self.perturbation_runs)
+        require(np.isfinite(self.duration) and self.duration > 0,
+                f"protocol.duration must be > 0 s, got {self.duration}")  # fmt: skip
+        require(len(self.start) == 4 and all(np.isfinite(self.start)),
+                f"protocol.start must be 4 finite numbers, got {list(self.start)}")  # fmt: skip
+        require(len(self.tolerance) == 4 and all(t > 0 for t in self.tolerance),
+                f"protocol.tolerance must be 4 numbers > 0, "
+                f"got {list(self.tolerance)}")  # fmt: skip
+        unknown = [c for c in self.categories if c not in CATEGORIES]
+        require(not unknown and len(self.categories) > 0,
+                f"protocol.categories: unknown {unknown}; "
+                f"choose from {list(CATEGORIES)}")  # fmt: skip
+
+    def runs(self, category: str) -> int:
+        """Runs of ``category``."""
+        if category == "model":
+            return self.levels * len(MODEL_PARAMETERS)
+        if category in ("velocity_noise", "torque_noise"):
+            return self.levels * self.repeats
+        if category == "perturbation":
+            return self.perturbation_runs
+        return self.levels
+
+
+def _linspace(lo_hi: tuple[float, float], n: int) -> FloatArray:
+    return np.linspace(float(lo_hi[0]), float(lo_hi[1]), n)
+
+
+def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatArray]:
+    """The model category's values of each parameter, in RealAIGym's parameterisation.
+
+    Relative ranges scale the nominal value (``linspace(0.75, 1.25, n) * x0``, as
+    their ``get_par_list``); the others are absolute.
+    """
+    n = protocol.levels
+    rel = _linspace(protocol.model_scale, n)
+    m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
+    r1, r2 = float(params.link_com_1), float(params.link_com_2)
+    return {
+        "Ir": _linspace(protocol.motor_inertia, n),
+        "m1r1": rel * m1 * r1,
+        "I1": rel * float(params.link_inertia_pivot_1),
+        "b1": _linspace(protocol.viscous_friction, n),
+        "cf1": _linspace(protocol.coulomb_friction, n),
+        "m2r2": rel * m2 * r2,
+        "m2": rel * m2,
+        "I2": rel * float(params.link_inertia_pivot_2),
+        "b2": _linspace(protocol.viscous_friction, n),
+        "cf2": _linspace(protocol.coulomb_friction, n),
+    }
+
+
+def model_change(params: AcrobotParams, name: str, value: float) -> dict[str, float]:
+    """Our parameter fields for RealAIGym's parameter ``name`` set to ``value``.
+
+    Their link inertias are about the joints and stay put when a mass or a
+    centre of mass changes; ours are about the centres of mass, so those
+    changes move them too (:func:`hppo.plants.acrobot.inertia_about_com`).
+    """
+    m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
+    r1, r2 = float(params.link_com_1), float(params.link_com_2)
+    i1, i2 = float(params.link_inertia_pivot_1), float(params.link_inertia_pivot_2)
+    v = float(value)
+    table: dict[str, Callable[[], dict[str, float]]] = {
+        "Ir": lambda: {"motor_inertia": v},
+        "m1r1": lambda: {"link_com_1": v / m1, "link_inertia_1": i1 - m1 * (v / m1) ** 2},
+        "I1": lambda: {"link_inertia_1": v - m1 * r1**2},
+        "b1": lambda: {"joint_friction_1": v},
+        "cf1": lambda: {"coulomb_friction_1": v},
+        "m2r2": lambda: {"link_com_2": v / m2, "link_inertia_2": i2 - m2 * (v / m2) ** 2},
+        "m2": lambda: {"link_mass_2": v, "link_inertia_2": i2 - v * r2**2},
+        "I2": lambda: {"link_inertia_2": v - m2 * r2**2},
+        "b2": lambda: {"joint_friction_2": v},
+        "cf2": lambda: {"coulomb_friction_2": v},
+    }
+    return table[name]()
+
+
+def category_batch(protocol: Protocol, plant: Plant[Any],
+                   category: str) -> tuple[pd.DataFrame, Disturbance]:  # fmt: skip
+    """The runs of ``category`` (parameter, level_index, level, repeat) and the one
+    disturbance that gives every row its level."""
+    import pandas as pd
+
+    n, reps = protocol.levels, protocol.repeats
+    if category == "model":
+        require(isinstance(plant.params, AcrobotParams),
+                f"the robustness protocol's model category is defined for the acrobot, not "
+                f"the {plant.name}")  # fmt: skip
+        params = plant.params
+        assert isinstance(params, AcrobotParams)
+        rows, values = [], []
+        for name, levels in model_levels(protocol, params).items():
+            for i, v in enumerate(levels):
+                rows.append({"parameter": name, "level_index": i, "level": float(v), "repeat": 0})
+                values.append(model_change(params, name, float(v)))
+        fields = sorted({k for d in values for k in d})
+        per_row = {f: np.array([d.get(f, float(getattr(params, f))) for d in values])
+                   for f in fields}  # fmt: skip
+        return pd.DataFrame(rows), TrueParams(per_row)
+    if category == "perturbation":
+        k = protocol.perturbation_runs
+        runs = pd.DataFrame({"parameter": "profile", "level_index": np.arange(k),
+                             "level": np.arange(k, dtype=float), "repeat": 0})  # fmt: skip
+        pulses = Pulses(per_coordinate=protocol.pulses_per_joint, min_gap=protocol.pulse_gap,
+                        width=protocol.pulse_width, amplitude=protocol.pulse_amplitude,
+                        horizon=protocol.duration)  # fmt: skip
+        return runs, pulses
+    ranges = {"velocity_noise": protocol.velocity_noise, "torque_noise": protocol.torque_noise,
+              "torque_response": protocol.torque_response, "delay": protocol.delay}  # fmt: skip
+    levels = _linspace(ranges[category], n)
+    r = reps if category in ("velocity_noise", "torque_noise") else 1
+    level = np.repeat(levels, r)
+    runs = pd.DataFrame({"parameter": CATEGORY_PARAMETER[category],
+                         "level_index": np.repeat(np.arange(n), r), "level": level,
+                         "repeat": np.tile(np.arange(r), n)})  # fmt: skip
+    disturbance: Disturbance
+    if category == "velocity_noise":
+        zero = np.zeros_like(level)
+        disturbance = SensorNoise(angle_std=zero, rate_std=level, position_std=zero,
+                                  velocity_std=zero)  # fmt: skip
+    elif category == "torque_noise":
+        disturbance = TorqueNoise(level)
+    elif category == "torque_response":
+        disturbance = TorqueResponse(level)
+    else:
+        disturbance = MeasurementDelay(level, channels="all")
+    return runs, disturbance
+
+
+def final_errors(plant: Plant[Any], x: FloatArray) -> FloatArray:
+    """``|x - upright|`` per channel, angles wrapped (:func:`state_error`), shape (n, 4)."""
+    return np.abs(state_error(plant, x))  # type: ignore[no-any-return]
+
+
+def protocol_task(protocol: Protocol) -> TaskSpec:
+    """The episodes the protocol runs: swing-up-and-balance for ``duration``, no start spread
+    (its success window is not used: success is judged on the final state)."""
+    return TaskSpec(name="swingup_balance", duration=protocol.duration,
+                    hold_window=protocol.duration, start_spread=0.0)  # fmt: skip
+
+
+def run_protocol(
+    plant: Plant[Any],
+    controller: Any,
+    protocol: Protocol | None = None,
+    *,
+    estimator_factory: Callable[[], Estimator | None] = lambda: None,
+    seed: int = 0,
+    progress: Callable[[int], object] | None = None,
+) -> pd.DataFrame:
+    """Every run of the protocol's categories: one row each, batched by category.
+
+    ``controller``: anything with ``predict`` (reset at each category's start);
+    ``estimator_factory``: a new estimator per category (None: measurements).
+    ``progress(k)``: called after every ``k`` control periods of a batch.
+
+    Columns: ``category, parameter, level_index, level, repeat, seed, success,
+    end_reason``, the final ``|error|`` of each state channel and, for the
+    perturbation runs, ``largest_pulse`` (the largest |amplitude| of the profile).
+    ``attrs["estimators"]``: per category, the estimator as bound and designed for it
+    (its ``describe()``; absent when measurements reach the controller).
+    """
+    import pandas as pd
+
+    # the batched simulation (numba) here, not at the top: `hppo robustness` checks its
+    # config without it
+    from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
+
+    protocol = protocol or Protocol()
+    spec = protocol_task(protocol)
+    frames = []
+    designed: dict[str, dict[str, Any]] = {}
+    for category in protocol.categories:
+        runs, disturbance = category_batch(protocol, plant, category)
+        batch = evaluation_batch(plant, spec, disturbance, len(runs), estimator_factory())
+        if batch.estimator is not None:
+            designed[category] = batch.estimator.describe()
+        seed_rows(batch, seed, np.asarray(protocol.start, dtype=np.float64))
+        ends = run_episodes(batch, controller, batch.task.max_steps, progress=progress)
+        err = final_errors(plant, batch.x)  # each run's last state: ended rows stop
+        ok = np.all(err < np.asarray(protocol.tolerance), axis=1) & np.all(np.isfinite(err), 1)
+        ok &= ends.reason != END_REASONS.index("diverged")
+        runs.insert(0, "category", category)
+        runs["seed"] = seed + np.arange(len(runs))
+        runs["success"] = ok
+        runs["end_reason"] = ends.end_reasons
+        if isinstance(disturbance, Pulses):  # the largest pulse of each run's profile
+            runs["largest_pulse"] = np.abs(disturbance.amp).max(axis=(1, 2))
+        for j, name in enumerate(plant.state_names):
+            runs[f"final_abs_error_{name}"] = err[:, j]
+        frames.append(runs)
+    out = pd.concat(frames, ignore_index=True)
+    out.attrs["estimators"] = designed
+    return out
+
+
+def scores(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per category: runs, successes and the score (their fraction); then ``overall``, the
+    mean of the category scores (the leaderboard's score)."""
+    import pandas as pd
+
+    g = runs.groupby("category", sort=False)["success"]
+    out = pd.DataFrame({"runs": g.size(), "successes": g.sum().astype(int)}).reset_index()
+    out["score"] = out["successes"] / out["runs"]
+    overall = {"category": "overall", "runs": int(out["runs"].sum()),
+               "successes": int(out["successes"].sum()),
+               "score": float(out["score"].mean())}  # fmt: skip
+    return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)

@@ -1,1 +1,0 @@
-"""hppo.experiments."""

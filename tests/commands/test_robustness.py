@@ -1,0 +1,184 @@
+"""The robustness protocol against cases with a known answer, its parameterisation against
+RealAIGym's, and the command's files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hppo.cli.main import main
+from hppo.controllers.lqr import LQRController
+from hppo.disturbances.scenarios import default_sensor_std
+from hppo.evaluation.protocol import (
+    CATEGORIES,
+    MODEL_PARAMETERS,
+    Protocol,
+    category_batch,
+    model_change,
+    model_levels,
+    run_protocol,
+    scores,
+)
+from hppo.plants import make_plant
+
+
+class Zero:
+    """No torque, ever."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):  # type: ignore[no-untyped-def]
+        return np.zeros((len(obs), 1)), None
+
+
+def test_the_published_protocol_has_722_runs_in_six_categories() -> None:
+    p = Protocol()
+    runs = {c: p.runs(c) for c in CATEGORIES}
+    assert runs == {"model": 210, "velocity_noise": 210, "torque_noise": 210,
+                    "torque_response": 21, "delay": 21, "perturbation": 50}  # fmt: skip
+    plant = make_plant("acrobot", "realaigym")
+    for c in CATEGORIES:
+        table, _ = category_batch(p, plant, c)
+        assert len(table) == runs[c]
+
+
+def test_zero_torque_scores_zero_everywhere() -> None:
+    plant = make_plant("acrobot", "realaigym")
+    runs = run_protocol(plant, Zero(), Protocol(levels=5, repeats=2, perturbation_runs=5))
+    s = scores(runs).set_index("category")["score"]
+    assert (s == 0).all(), s
+    assert set(runs["category"]) == set(CATEGORIES)
+
+
+def test_nominal_lqr_from_upright_succeeds_at_level_zero_of_every_category() -> None:
+    """From upright with nothing wrong the LQR holds, so every category's undisturbed level
+    succeeds; the first perturbation profile knocks it over (pulses up to 5 N m)."""
+    plant = make_plant("acrobot", "realaigym")
+    p = Protocol(levels=3, repeats=2, perturbation_runs=4, start=(np.pi, 0.0, 0.0, 0.0),
+                 torque_response=(1.0, 2.0))  # level 0 of the response test: k = 1  # fmt: skip
+    runs = run_protocol(plant, LQRController(plant), p)
+    zero = runs[(runs["category"] != "perturbation")]
+    nominal = zero[(zero["level"] == 0) | ((zero["category"] == "torque_response")
+                                           & (zero["level"] == 1.0))]  # fmt: skip
+    model_mid = zero[(zero["category"] == "model") & (zero["level_index"] == 1)
+                     & zero["parameter"].isin(["m1r1", "I1", "m2r2", "m2", "I2"])]  # fmt: skip
+    assert nominal["success"].all(), nominal[~nominal["success"]]
+    assert model_mid["success"].all()  # x1.0 of the relative ranges is the nominal plant
+    assert set(nominal["category"]) == set(CATEGORIES) - {"perturbation"}
+    s = scores(runs)
+    cats = s[s["category"] != "overall"]
+    assert s.iloc[-1]["score"] == pytest.approx(cats["score"].mean())
+
+
+def test_model_levels_keep_their_parameterisation() -> None:
+    """Their inertias are about the joints: changing m1 r1 or m2 moves the centre of mass or
+    the mass but not the inertia about the joint; I1 / I2 set that inertia."""
+    plant = make_plant("acrobot", "realaigym")
+    p = plant.params
+    lv = model_levels(Protocol(), p)
+    assert set(lv) == set(MODEL_PARAMETERS) and all(len(v) == 21 for v in lv.values())
+    np.testing.assert_allclose(
+        lv["m2"][[0, 10, 20]], np.array([0.75, 1.0, 1.25]) * 0.6255677234174437
+    )
+    np.testing.assert_allclose(lv["cf1"][[0, 10, 20]], [-0.2, 0.0, 0.2], atol=1e-15)
+    for name, v in (("m1r1", lv["m1r1"][20]), ("m2", lv["m2"][0]), ("m2r2", lv["m2r2"][3])):
+        q = p.replace(**model_change(p, name, float(v)))
+        assert q.link_inertia_pivot_1 == pytest.approx(p.link_inertia_pivot_1, rel=1e-12)
+        assert q.link_inertia_pivot_2 == pytest.approx(p.link_inertia_pivot_2, rel=1e-12)
+    q = p.replace(**model_change(p, "m1r1", float(lv["m1r1"][20])))
+    assert q.link_mass_1 * q.link_com_1 == pytest.approx(1.25 * p.link_mass_1 * p.link_com_1)
+    q = p.replace(**model_change(p, "I2", float(lv["I2"][0])))
+    assert q.link_inertia_pivot_2 == pytest.approx(0.75 * p.link_inertia_pivot_2)
+    assert (q.link_mass_2, q.link_com_2) == (p.link_mass_2, p.link_com_2)
+
+
+def test_robustness_command_writes_scores_and_refuses_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "r"
+    small = ["protocol.levels=3", "protocol.repeats=2", "protocol.perturbation_runs=3"]
+    code = main(["robustness", "controller=lqr", *small, "progress=false",
+                 f"hydra.run.dir={out}"])  # fmt: skip
+    assert code == 0
+    for f in ("runs.csv", "scores.csv", "scores.md", "scores.png", "levels.png"):
+        assert (out / f).is_file(), f
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 3 * 10 + 3 * 2 * 2 + 3 + 3 + 3
+    table = pd.read_csv(out / "scores.csv")
+    assert list(table["category"]) == [*CATEGORIES, "overall"]
+    md = (out / "scores.md").read_text()
+    assert "hppo robustness controller=lqr" in md and "not their code" in md
+    # the Kalman filter is described as each category bound it, not as built (no sensor yet)
+    est = next(line for line in md.splitlines() if "estimator" in line and "designed" in line)
+    std = default_sensor_std(make_plant("acrobot", "realaigym"))
+    assert std[0] > 0 and f"{std[0]:g}" in est and "design_sensor_std [0, 0, 0, 0]" not in est
+    assert all(c in est for c in CATEGORIES), est
+    capsys.readouterr()
+    code = main(["robustness", "controller=lqr", "protocol.categories=[model,wind]",
+                 f"hydra.run.dir={tmp_path / 'bad'}"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "unknown ['wind']" in err[0], err
+    code = main(["robustness", "plant=cartpole", "controller=lqr",
+                 f"hydra.run.dir={tmp_path / 'cp'}"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "defined for the acrobot" in err[-1], err
+
+
+def test_compare_scores_every_controller_of_its_tables_on_the_protocol(tmp_path: Path) -> None:
+    """compare's table: its own cells' controllers (tiny trained PPO and hybrid models), the
+    learned ones per seed, on compare's acrobot preset."""
+    from hppo.commands.compare.models import train_config
+    from hppo.commands.compare.robustness import compare_robustness, robustness_markdown
+    from hppo.commands.compare.run import run_compare  # noqa: F401  (compare's module loads)
+    from hppo.commands.train import run_train
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+
+    register_configs()
+    cfg = compose("compare", ["plant=acrobot", "seeds=1", "compare.acrobot.main.total_steps=256",
+                              "compare.acrobot.main.n_envs=2", "compare.acrobot.main.eval_every=0",
+                              "compare.acrobot.main.ppo_total_steps=256",
+                              "robustness.levels=2", "robustness.repeats=1",
+                              "robustness.categories=[delay,perturbation]",
+                              "robustness.perturbation_runs=2"])  # fmt: skip
+    models = {}
+    for learner in ("ppo", "hybrid"):
+        tcfg = train_config(cfg, "acrobot", learner, cfg.compare.acrobot.main, 0)
+        run_train(tcfg, tmp_path / learner)
+        models[("acrobot", learner, "main", 0)] = tmp_path / learner
+    table = compare_robustness(cfg, "acrobot", models, 1)
+    assert list(dict.fromkeys(table["controller"])) == list(paper_controllers())
+    assert set(table["preset"]) == {"paper"}
+    for _, g in table.groupby("controller"):
+        cats = g[g["category"] != "overall"]
+        assert list(cats["category"]) == ["delay", "perturbation"]
+        assert g[g["category"] == "overall"]["score"].iloc[0] == pytest.approx(cats["score"].mean())
+        assert g[g["category"] == "overall"]["runs"].iloc[0] == 2 + 2
+    md = robustness_markdown(table, {"hybrid": "Hybrid PPO-SMC"})
+    assert "## Robustness: acrobot (paper preset)" in md and "| Hybrid PPO-SMC |" in md
+
+
+def paper_controllers() -> tuple[str, ...]:
+    from hppo.config import paper
+
+    return paper.CONTROLLERS
+
+
+def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    small = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
+             "protocol.categories=[torque_noise,delay]", "progress=false"]  # fmt: skip
+    assert main(["robustness", "-m", "controller=lqr,smc", *small,
+                 f"hydra.sweep.dir={sweep}"]) == 0  # fmt: skip
+    report = sweep / "report"
+    wide = pd.read_csv(report / "robustness_scores.csv")
+    assert sorted(set(wide["controller"])) == ["lqr", "smc"]
+    for job, label in ((0, "lqr"), (1, "smc")):
+        own = pd.read_csv(sweep / str(job) / "scores.csv")
+        got = wide[wide["controller"] == label].set_index("category")["score"]
+        np.testing.assert_allclose(got.loc[own["category"]].to_numpy(), own["score"].to_numpy())
+    md = (report / "report.md").read_text()
+    assert "## Robustness scores" in md and "| lqr |" in md and "| smc |" in md
+    assert (report / "robustness_scores.png").is_file()
+    assert md.count("](robustness_scores.png)") == 1  # linked once, beside its table
