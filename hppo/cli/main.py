@@ -176,7 +176,7 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     if multirun:
         found["sweep"] = Path(folder)
     if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
-        from hppo.config.builders import ConfigError
+        from hppo.config.base import ConfigError
         from hppo.config.resume import check_resume_overrides
 
         try:
@@ -232,7 +232,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     status: dict[str, int] = {"code": 0}
 
     def task(cfg: DictConfig) -> Any:
-        from hppo.config.builders import ConfigError
+        from hppo.config.base import ConfigError
         from hppo.runs.folders import requeued, scheduler_job
 
         run_dir = Path(HydraConfig.get().runtime.output_dir)

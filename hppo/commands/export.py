@@ -23,7 +23,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.config import builders
-from hppo.config.builders import ConfigError
+from hppo.config.base import ConfigError
 from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import ANGLE_RATE, SlidingModeController

@@ -9,13 +9,12 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.config.base import ConfigError
 from hppo.config.builders import (
-    ConfigError,
-    build_balancer,
     build_estimator,
     build_plant,
-    build_switch,
 )
+from hppo.config.controllers import build_balancer, build_switch
 from hppo.disturbances.scenarios import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report

@@ -61,6 +61,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     ``scores.png`` and ``levels.png``, into ``run_dir``.  Returns the scores by category
     and ``score`` (overall)."""
     from hppo.config import builders
+    from hppo.config.base import ConfigError
     from hppo.reports.robustness import plot_levels, plot_scores, score_table, scores_markdown
     from hppo.reports.tables import write_csv, write_text
     from hppo.rl.ppo import one_torch_thread
@@ -77,7 +78,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
         )
     protocol = builders.build_protocol(cfg.protocol)
     if str(cfg.plant.name) not in PROTOCOL_PLANTS:
-        raise builders.ConfigError(
+        raise ConfigError(
             f"the robustness protocol (RealAIGym's) is defined for the acrobot, not the "
             f"{cfg.plant.name}: use plant=acrobot (its preset realaigym by default, or "
             "plant.preset=paper | spong1994 | gymnasium)"

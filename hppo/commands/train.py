@@ -45,18 +45,17 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import hppo
+from hppo.config.base import ConfigError
 from hppo.config.builders import (
-    ConfigError,
-    build_balancer,
     build_disturbance,
     build_estimator,
     build_plant,
     build_ppo_settings,
-    build_switch,
     build_task,
     check_balance_starts,
 )
 from hppo.config.commands import ExperimentConfig, TrainConfig
+from hppo.config.controllers import build_balancer, build_switch
 from hppo.config.resume import resume_source
 from hppo.config.schemas import BalancerConfig, SwitchConfig
 from hppo.controllers.base import Controller

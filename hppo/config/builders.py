@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.config.base import ConfigError, given, plain, wrap
+from hppo.config.controllers import build_balancer, build_switch
 from hppo.controllers.base import Controller
 from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.estimation import Estimator, make_estimator
@@ -25,42 +27,16 @@ if TYPE_CHECKING:
     from hppo.evaluation.protocol import Protocol
 
 
-class ConfigError(ValueError):
-    """A config value is wrong; the message names the field and what is allowed."""
-
-
-def _plain(node: Any) -> dict[str, Any]:
-    if isinstance(node, DictConfig):
-        out = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(out, dict)
-        return {str(k): v for k, v in out.items()}
-    return dict(node)
-
-
-def _given(d: dict[str, Any], drop: tuple[str, ...] = ("name",)) -> dict[str, Any]:
-    """The fields that are set (not None), without ``drop``."""
-    return {k: v for k, v in d.items() if v is not None and k not in drop}
-
-
-def _wrap(section: str, fn: Any, *args: Any, **kw: Any) -> Any:
-    try:
-        return fn(*args, **kw)
-    except TypeError as e:  # an unexpected keyword: name it
-        raise ConfigError(f"{section}: {e}") from None
-    except ValueError as e:
-        raise ConfigError(f"{section}: {e}") from None
-
-
 def build_plant(cfg: Any) -> Plant[Any]:
-    d = _plain(cfg)
-    kw = _given(d, drop=("name", "preset"))
+    d = plain(cfg)
+    kw = given(d, drop=("name", "preset"))
     if "velocity_limit" in kw:
         kw["velocity_limit"] = tuple(kw["velocity_limit"])
-    return _wrap("plant", make_plant, d["name"], d.get("preset", "paper"), **kw)  # type: ignore[no-any-return]
+    return wrap("plant", make_plant, d["name"], d.get("preset", "paper"), **kw)  # type: ignore[no-any-return]
 
 
 def build_task(cfg: Any) -> TaskSpec:
-    d = _given(_plain(cfg), drop=())
+    d = given(plain(cfg), drop=())
     for k in ("acrobot_weights", "cartpole_weights"):
         if k in d:
             d[k] = tuple(d[k])
@@ -68,7 +44,7 @@ def build_task(cfg: Any) -> TaskSpec:
     unknown = sorted(set(d) - fields)
     if unknown:
         raise ConfigError(f"task: unknown field(s) {unknown}; valid: {sorted(fields)}")
-    return _wrap("task", TaskSpec, **d)  # type: ignore[no-any-return]
+    return wrap("task", TaskSpec, **d)  # type: ignore[no-any-return]
 
 
 def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
@@ -77,11 +53,11 @@ def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
     (:func:`hppo.disturbances.scenarios.preset_parts`), so it needs the plant."""
     from hppo.disturbances.scenarios import preset_parts
 
-    d = _plain(cfg)
+    d = plain(cfg)
     name = d.pop("name")
     if name == "combined":
         with_preset = bool(d.pop("preset_parts", False))
-        parts = {k: _given(v) for k, v in d.items() if v is not None}
+        parts = {k: given(v) for k, v in d.items() if v is not None}
         if with_preset:
             if plant is None:
                 raise ConfigError("disturbance combined with preset_parts needs the plant")
@@ -89,82 +65,48 @@ def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
 
             order = [f.name for f in dataclasses.fields(CombinedConfig)
                      if f.name not in ("name", "preset_parts")]  # fmt: skip
-            parts = _wrap("disturbance", preset_parts, plant, parts, order)
+            parts = wrap("disturbance", preset_parts, plant, parts, order)
         if not parts:
             raise ConfigError(
                 f"disturbance combined: set at least one component ({', '.join(f for f in d)})"
             )
-        return _wrap("disturbance", make_disturbance, "combined", parts=parts)  # type: ignore[no-any-return]
-    return _wrap(f"disturbance {name}", make_disturbance, name, **_given(d))  # type: ignore[no-any-return]
+        return wrap("disturbance", make_disturbance, "combined", parts=parts)  # type: ignore[no-any-return]
+    return wrap(f"disturbance {name}", make_disturbance, name, **given(d))  # type: ignore[no-any-return]
 
 
 def build_estimator(cfg: Any) -> Estimator:
     """The estimator of an ``estimator`` section; a config without one gets ``none``."""
     if cfg is None:
         return make_estimator("none")
-    d = _plain(cfg)
+    d = plain(cfg)
     name = d.get("name", "none")
-    return _wrap(f"estimator {name}", make_estimator, name, **_given(d))  # type: ignore[no-any-return]
-
-
-def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
-    from hppo.controllers.lqr import LQRController
-    from hppo.controllers.sliding_mode import SlidingModeController
-
-    cfg = dict(cfg)
-    name = cfg.pop("name")
-    if name == "lqr":
-        kw = _given({k: cfg.get(k) for k in ("Q", "R")}, drop=())
-        return _wrap("balancer lqr", LQRController, plant, **kw)  # type: ignore[no-any-return]
-    if name == "smc":
-        variant = cfg.get("variant", "designed")
-        # every field that is set; the controller refuses those of the other variant
-        keys = ("eta", "phi", "k", "Q", "lambdas", "gains", "weights")
-        kw = _given({k: cfg.get(k) for k in keys}, drop=())
-        return _wrap(  # type: ignore[no-any-return]
-            f"balancer smc ({variant})", SlidingModeController, plant, variant=variant, **kw
-        )
-    raise ConfigError(f"balancer.name must be one of ['lqr', 'smc'], got {name!r}")
-
-
-def build_switch(plant: Plant[Any], cfg: dict[str, Any], swingup: str | None = None) -> Any:
-    """The switch rule of a ``switch`` section; ``swingup`` names the controller it hands
-    over from (its own default levels, :data:`hppo.controllers.switching.SWINGUP_LEVELSET`)."""
-    from hppo.controllers.switching import make_switch
-
-    cfg = dict(cfg)
-    kind = cfg.pop("kind")
-    return _wrap("switch", make_switch, kind, plant, swingup, **_given(cfg, drop=()))
+    return wrap(f"estimator {name}", make_estimator, name, **given(d))  # type: ignore[no-any-return]
 
 
 def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous") -> Controller:
-    """A classical controller (lqr, smc, energy) from its config section.
+    """A controller that needs no trained model from its config section, by its
+    registry entry (:mod:`hppo.config.registry`).
 
     PPO and the hybrid need a trained model: :func:`load_controller`.
     """
-    from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
-    from hppo.controllers.switching import SwitchedController
+    from hppo.config.registry import CONTROLLERS, controller_entry
 
-    d = _plain(cfg)
+    d = plain(cfg)
     name = d["name"]
-    if name in ("lqr", "smc", "energy") and action != "continuous":
+    entry = controller_entry(name)
+    if action not in entry.actions:
         raise ConfigError(
             f"controller {name!r} outputs a continuous force/torque and cannot drive a "
             f"{action!r} action space; use task.action=continuous, or controller=ppo/hybrid "
             "for discrete actions"
         )
-    if name in ("lqr", "smc"):
-        return build_balancer(plant, d)
-    if name == "energy":
-        swing_cls: Any = CartPoleEnergySwingUp if plant.name == "cartpole" else AcrobotEnergySwingUp
-        swingup = _wrap("controller.gains", swing_cls, plant, **d.get("gains", {}))
-        balancer = build_balancer(plant, d["balancer"])
-        rule = build_switch(plant, d["switch"], swingup=name)
-        return SwitchedController(plant, swingup, balancer, rule)
-    raise ConfigError(
-        f"controller {name!r} cannot be built here; classical controllers are "
-        "['energy', 'lqr', 'smc'] (ppo and hybrid need model=<trained run>)"
-    )
+    if entry.build is None:
+        built = sorted(n for n, e in CONTROLLERS.items() if e.build is not None)
+        raise ConfigError(
+            f"controller {name!r} cannot be built here; controllers without a model are "
+            f"{built} ({name} needs model=<trained run>)"
+        )
+    return wrap(f"controller {name}", entry.build, plant, d)  # type: ignore[no-any-return]
 
 
 def load_controller(
@@ -202,15 +144,17 @@ def load_controller(
         No model there, one that cannot be loaded safely (damaged, inconsistent, or
         legacy without ``trust_model``), or one that does not fit the plant / action space.
     """
+    from hppo.config.registry import CONTROLLERS
     from hppo.controllers.switching import SwitchedController
     from hppo.rl.model_io import ModelFileError, model_folder, read_meta
     from hppo.rl.policy import ModelMismatch, PPOController, check_fits
 
-    cfg = _plain(controller_cfg)
+    cfg = plain(controller_cfg)
     name = cfg.get("name")
     if name not in ("ppo", "hybrid"):
+        learned = sorted(n for n, e in CONTROLLERS.items() if e.learned)
         raise ConfigError(
-            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
+            f"load_controller: controller.name must be one of {learned}, got {name!r}"
         )
     try:
         folder = model_folder(model_path)
@@ -255,8 +199,10 @@ def build_evaluation(
 def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
     """The controller of a command's config (``controller``, ``model``, ``trust_model``) for
     ``plant`` and the task ``spec``: classical, or loaded from the trained model."""
+    from hppo.config.registry import controller_entry
+
     name = str(cfg.controller.name)
-    if name in ("ppo", "hybrid"):
+    if controller_entry(name).learned:
         model = cfg.get("model") or cfg.controller.get("model")
         if model is None:
             raise ConfigError(

@@ -195,6 +195,10 @@ class CompareConfig:
         default_factory=lambda: ["none", "impulse", "sensor_noise", "random_init",
                                  "param_mismatch"]
     )  # fmt: skip
+    #: the controllers of the tables, any registered ones (hppo.config.registry; smc_paper:
+    #: SMC as the paper printed it); null: the paper's (hppo.config.paper.CONTROLLERS). The
+    #: learned ones among them (ppo, hybrid) are trained
+    controllers: Optional[list[str]] = None
     #: between the sensor and every controller, in every cell: none | kalman
     estimator: str = "kalman"
     retrain: bool = False  #: train again even if a model with the same config exists
@@ -264,11 +268,24 @@ COMMAND_SCHEMAS: dict[str, type] = {
 }
 
 
+def group_schemas() -> dict[str, dict[str, type]]:
+    """group -> option -> its schema: :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the
+    registered controllers (:mod:`hppo.config.registry`)."""
+    import hppo.config.controllers  # noqa: F401  (registers the built-in controllers)
+    from hppo.config.registry import controller_schemas
+
+    return {**GROUP_SCHEMAS, "controller": dict(controller_schemas())}
+
+
 def register_configs() -> None:
-    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``."""
+    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each
+    registered controller without a yaml file as ``controller/<name>``."""
+    from hppo.config.registry import store_options
+
     cs = ConfigStore.instance()
-    for group, schemas in GROUP_SCHEMAS.items():
+    for group, schemas in group_schemas().items():
         for name, node in schemas.items():
             cs.store(group=group, name=f"schema_{name}", node=node)
+    store_options()
     for name, node in COMMAND_SCHEMAS.items():
         cs.store(name=f"schema_{name}", node=node)

@@ -19,7 +19,7 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from hppo.config.builders import ConfigError
+    from hppo.config.base import ConfigError
 
     try:
         if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)

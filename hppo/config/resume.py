@@ -45,7 +45,7 @@ class ResumeConflict(ValueError):
 
 def resume_source(resume: str | Path) -> Path:
     """The model folder to resume from: the run's latest checkpoint or final model."""
-    from hppo.config.builders import ConfigError
+    from hppo.config.base import ConfigError
     from hppo.rl.callbacks import latest_checkpoint
     from hppo.rl.model_io import MODEL_FILE, ModelFileError, is_model_folder, read_meta
 
@@ -69,7 +69,7 @@ def saved_run(run: str | Path) -> tuple[DictConfig, dict[str, str], Path]:
     src = resume_source(str(run))
     meta = read_meta(src)
     if not isinstance(meta.get("config"), dict):
-        from hppo.config.builders import ConfigError
+        from hppo.config.base import ConfigError
 
         raise ConfigError(
             f"resume={str(run)!r}: its model {src} records no training config "

@@ -416,13 +416,6 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
         "combined": CombinedConfig,
     },
     "estimator": {"none": NoEstimatorConfig, "kalman": KalmanConfig},
-    "controller": {
-        "lqr": LQRConfig,
-        "smc": SMCConfig,
-        "energy": EnergyConfig,
-        "ppo": PPOControllerConfig,
-        "hybrid": HybridConfig,
-    },
     "experiment": {"experiment": ExperimentConfig},
     "ppo": {"ppo": PPOConfig},
     "logger": {"tensorboard": TensorBoardLoggerConfig, "mlflow": MLflowLoggerConfig},

@@ -433,3 +433,10 @@ class AcrobotEnergySwingUp(Controller):
         if self.variant == "hybrid":
             d.update(pump_fraction=self.pump_fraction, excess_fraction=self.excess_fraction)
         return d
+
+
+#: the energy swing-up of each plant, by plant name (``controller=energy`` builds it)
+SWINGUPS: dict[str, type[Controller]] = {
+    "cartpole": CartPoleEnergySwingUp,
+    "acrobot": AcrobotEnergySwingUp,
+}

@@ -35,7 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hppo.config.builders import ConfigError
+from hppo.config.base import ConfigError
 from hppo.plants.base import Plant
 from hppo.task_spec import TaskSpec
 from hppo.validation import count

@@ -359,7 +359,7 @@ def make_tracker(command: str, cfg: DictConfig | Mapping[str, Any], run_dir: Pat
     """The tracker of the config's ``logger`` (ConfigError if it cannot run here)."""
     problem = check_logger(cfg)
     if problem is not None:
-        from hppo.config.builders import ConfigError
+        from hppo.config.base import ConfigError
 
         raise ConfigError(problem)
     if logger_name(cfg) != "mlflow":

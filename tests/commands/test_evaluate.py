@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 
 from hppo.commands import evaluate as ev
 from hppo.config import builders
-from hppo.config.builders import ConfigError
+from hppo.config.base import ConfigError
 from hppo.config.commands import register_configs
 from hppo.envs.env import HppoEnv
 from hppo.evaluation import simulate as simulation

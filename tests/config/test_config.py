@@ -13,7 +13,8 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.config import builders
-from hppo.config.commands import GROUP_SCHEMAS, register_configs
+from hppo.config.base import ConfigError
+from hppo.config.commands import group_schemas, register_configs
 from hppo.config.schemas import CombinedConfig
 from hppo.disturbances.scenarios import preset_parts
 from hppo.plants import make_plant
@@ -41,7 +42,7 @@ def _compose(name: str, *overrides: str) -> DictConfig:
 def test_every_group_has_options_and_a_schema() -> None:
     for group in ("plant", "task", "controller", "disturbance", "experiment"):
         assert _options(group), group
-        assert group in GROUP_SCHEMAS
+        assert group in group_schemas()
 
 
 @pytest.mark.parametrize("group", ["plant", "task", "controller", "disturbance", "experiment"])
@@ -60,7 +61,7 @@ def test_every_option_composes(group: str) -> None:
         for cfg in composed:
             node = cfg[group]
             # backed by a dataclass schema: the node is typed, so a misspelt key is caught
-            assert OmegaConf.get_type(node) in GROUP_SCHEMAS[group].values(), (group, option)
+            assert OmegaConf.get_type(node) in group_schemas()[group].values(), (group, option)
             assert OmegaConf.is_missing(node, "name") is False
 
 
@@ -108,7 +109,7 @@ def test_robust_adds_the_presets_parts_and_leaves_the_other_presets_as_they_were
                    "disturbance.preset_parts=false")  # fmt: skip
     d = builders.build_disturbance(cfg.disturbance, builders.build_plant(cfg.plant))
     assert [p.name for p in d.parts] == base  # type: ignore[attr-defined]
-    with pytest.raises(builders.ConfigError, match="preset_parts needs the plant"):
+    with pytest.raises(ConfigError, match="preset_parts needs the plant"):
         builders.build_disturbance(OmegaConf.merge(cfg.disturbance, {"preset_parts": True}))
 
 
@@ -161,28 +162,28 @@ def test_unknown_option_fails_at_compose_time() -> None:
 )  # fmt: skip
 def test_bad_plant_values_name_the_field(override: str, pattern: str) -> None:
     cfg = _compose("evaluate", override)
-    with pytest.raises(builders.ConfigError, match=pattern):
+    with pytest.raises(ConfigError, match=pattern):
         builders.build_plant(cfg.plant)
 
 
 def test_bad_task_and_disturbance_values_name_the_field() -> None:
     cfg = _compose("evaluate", "task.duration=-2")
-    with pytest.raises(builders.ConfigError, match="duration must be > 0"):
+    with pytest.raises(ConfigError, match="duration must be > 0"):
         builders.build_task(cfg.task)
     cfg = _compose("evaluate", "disturbance=impulse", "disturbance.duration=0")
-    with pytest.raises(builders.ConfigError, match=r"impulse\.duration"):
+    with pytest.raises(ConfigError, match=r"impulse\.duration"):
         builders.build_disturbance(cfg.disturbance)
 
 
 def test_classical_controller_on_discrete_actions_says_what_fits() -> None:
     cfg = _compose("evaluate", "controller=smc", "task.action=discrete")
     p = builders.build_plant(cfg.plant)
-    with pytest.raises(builders.ConfigError, match=r"continuous.*task.action=continuous"):
+    with pytest.raises(ConfigError, match=r"continuous.*task.action=continuous"):
         builders.build_controller(p, cfg.controller, action=cfg.task.action)
 
 
 def test_unknown_swingup_gain_is_named() -> None:
     cfg = _compose("evaluate", "controller=energy", "+controller.gains.energy_gian=3")
     p = builders.build_plant(cfg.plant)
-    with pytest.raises(builders.ConfigError, match="energy_gian"):
+    with pytest.raises(ConfigError, match="energy_gian"):
         builders.build_controller(p, cfg.controller)

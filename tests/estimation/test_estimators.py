@@ -6,7 +6,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from hppo.config.builders import build_balancer
+from hppo.config.controllers import build_balancer
 from hppo.controllers.linear import c2d, kalman_design
 from hppo.disturbances import make_disturbance
 from hppo.disturbances.scenarios import default_sensor_std, sensor_stds

@@ -12,7 +12,8 @@ import pytest
 from stable_baselines3.common.vec_env import VecMonitor
 
 from hppo.commands.train import run_train
-from hppo.config.builders import ConfigError, load_controller
+from hppo.config.base import ConfigError
+from hppo.config.builders import load_controller
 from hppo.config.commands import ExperimentConfig
 from hppo.disturbances import make_disturbance
 from hppo.envs.tasks import TaskSpec

@@ -14,6 +14,7 @@ from hydra import compose, initialize_config_module
 from hppo.cli.main import main
 from hppo.commands import evaluate as ev
 from hppo.config import builders
+from hppo.config.base import ConfigError
 from hppo.config.commands import register_configs
 from hppo.envs.rollout import Trajectory
 from hppo.evaluation.simulate import derived, recorded_values
@@ -122,7 +123,7 @@ def test_require_memory_adds_the_needs_and_names_the_largest() -> None:
     needs = [Need("episodes=10", 10, 100.0, "episode", "use fewer episodes"),
              Need("seeds=2", 2, 30.0, "seed", "use fewer seeds")]  # fmt: skip
     assert resources.require_memory(needs, available=1060) == 1060
-    with pytest.raises(builders.ConfigError) as e:
+    with pytest.raises(ConfigError) as e:
         resources.require_memory(needs, available=1059)
     assert str(e.value) == ("episodes=10 would need about 1.0 KiB of memory (100 B per episode); "
                             "this machine has 1.0 KiB available: use fewer episodes")  # fmt: skip

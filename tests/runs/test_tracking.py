@@ -137,7 +137,7 @@ def test_without_mlflow_logger_mlflow_fails_in_one_line_before_any_work(
     assert len(err.splitlines()) == 1 and err.startswith("hppo evaluate: error: logger=mlflow")
     assert "pip install 'hppo[mlflow]'" in err
     assert not (tmp_path / "run").exists()  # nothing ran, nothing was written
-    from hppo.config.builders import ConfigError
+    from hppo.config.base import ConfigError
 
     with pytest.raises(ConfigError, match=r"pip install 'hppo\[mlflow\]'"):
         tracking.make_tracker("train", {"logger": {"name": "mlflow"}}, tmp_path)

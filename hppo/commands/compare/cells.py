@@ -3,11 +3,37 @@ controller, scenario), built as a user would type it."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from omegaconf import DictConfig
 
 from hppo.commands.compare.models import hybrid_overrides
 from hppo.config import paper
 from hppo.config.compose import compose
+
+
+def swings_up(name: str) -> bool:
+    """Whether compare evaluates controller ``name`` from hanging (``swingup_balance``): the
+    paper's controllers as :data:`~hppo.config.paper.SWINGING` says, others by their registry
+    entry."""
+    from hppo.config.base import ConfigError
+    from hppo.config.registry import CONTROLLERS
+
+    if name in paper.CONTROLLERS:
+        return name in paper.SWINGING
+    if name not in CONTROLLERS:
+        known = sorted({*paper.CONTROLLERS, *CONTROLLERS})
+        raise ConfigError(f"compare.controllers: unknown controller {name!r}; choose among {known}")
+    return CONTROLLERS[name].swings_up
+
+
+def controller_labels(names: Sequence[str]) -> dict[str, str]:
+    """Each controller's name in tables and figures: the paper's labels
+    (:data:`~hppo.config.paper.LABELS`), else its registry entry's."""
+    from hppo.config.registry import CONTROLLERS
+
+    return {n: paper.LABELS.get(n) or (CONTROLLERS[n].label if n in CONTROLLERS else n)
+            for n in names}  # fmt: skip
 
 
 def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
@@ -18,11 +44,11 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
     """
     pp = cfg.compare[plant]
     proto = pp.main
-    task = "swingup_balance" if name in paper.SWINGING else "balance"
+    task = "swingup_balance" if swings_up(name) else "balance"
     ov = [f"plant={plant}", f"plant.preset={proto.preset}", f"task={task}",
           f"task.action={proto.action}", f"disturbance={scenario}",
           f"estimator={cfg.estimator}"]  # fmt: skip
-    ov.append("controller=smc_paper" if name == "smc_paper" else f"controller={name}")
+    ov.append(f"controller={name}")
     if task == "balance":
         ov.append(f"task.start_spread={pp.balance_spread}")
     if scenario == "impulse" and pp.impulse_magnitude is not None:

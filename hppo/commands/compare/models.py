@@ -27,6 +27,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.config import paper
 from hppo.config.compose import compose
 from hppo.runs.tracking import NOT_RUN_KEYS
 
@@ -213,6 +214,17 @@ def _run_jobs(todo: list[tuple[str, str]], workers: int) -> str | None:
     return got.get("signal") or interrupted
 
 
+def compared(cfg: DictConfig) -> list[str]:
+    """The controllers of compare's tables: its ``controllers``, or the paper's."""
+    names = cfg.get("controllers")
+    return list(paper.CONTROLLERS) if names is None else [str(n) for n in names]
+
+
+def learners(cfg: DictConfig) -> list[str]:
+    """The learners compare trains: those of :data:`LEARNERS` among its ``controllers``."""
+    return [name for name in LEARNERS if name in compared(cfg)]
+
+
 def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
     """Train (or reuse) every model; returns {(plant, learner, protocol, seed): folder}."""
     from hppo.rl.model_io import MODEL_FILE
@@ -225,7 +237,7 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
             proto = cfg.compare[plant].get(proto_name)
             if proto is None:
                 continue
-            for learner in LEARNERS:
+            for learner in learners(cfg):
                 for seed in range(seeds):
                     tcfg = train_config(cfg, plant, learner, proto, seed)
                     folder = cache / plant / f"{learner}-{proto_name}-s{seed}-{cache_key(tcfg)}"

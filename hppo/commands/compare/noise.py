@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 from omegaconf import DictConfig
 
+from hppo.commands.compare.cells import cell_config, controller_labels
 from hppo.commands.compare.models import Models, evaluated_model
 from hppo.config import builders, paper
 from hppo.evaluation.simulate import simulate
@@ -24,8 +25,6 @@ from hppo.evaluation.simulate import simulate
 def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
                 controllers: Sequence[str] = paper.CONTROLLERS) -> pd.DataFrame:  # fmt: skip
     """One row per (controller, estimator, scale, episode): the angle noise and success."""
-    from hppo.commands.compare.cells import cell_config
-
     rows = []
     for name in controllers:
         model = evaluated_model(models, plant, name, 0)
@@ -57,4 +56,5 @@ def noise_figure(table: pd.DataFrame, path: Path, estimator: str) -> Path:
         f"{', '.join(f'{v:g}' for v in sorted(set(table['scale'])))}; rates and "
         f"positions scaled alike; {table['episode'].nunique()} episodes per point)"
     )
-    return plot_noise(table, path, labels=paper.LABELS, estimated=estimator, title=title)
+    labels = controller_labels(list(dict.fromkeys(table["controller"])))
+    return plot_noise(table, path, labels=labels, estimated=estimator, title=title)

@@ -10,12 +10,14 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from hppo.commands.compare.cells import controller_labels, swings_up
 from hppo.commands.compare.models import Models
 from hppo.commands.compare.noise import noise_figure
 from hppo.config import paper
@@ -132,12 +134,12 @@ def representative(r: EvalResult) -> tuple[int, str]:
     return k, f"episode {k} (seed {int(r.seeds[k])}), {outcome} like {len(pool)} of {r.n}"
 
 
-def _typical(records: dict[str, EvalResult], plant: str,
-             scenario: str) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
+def _typical(records: dict[str, EvalResult], plant: str, scenario: str,
+             controllers: Sequence[str]) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
     """Each controller's :func:`representative` episode under ``scenario``: the
     frame (t, first angle, verticality) and the label of each."""
     frames, which = [], {}
-    for name in paper.CONTROLLERS:
+    for name in controllers:
         r = records.get(f"{plant}/{name}/{scenario}")
         if r is not None:
             k, which[name] = representative(r)
@@ -161,8 +163,8 @@ def _panel(rule: dict[str, Any], bar_name: str) -> CurvePanel:
 
 
 def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
-             ran: dict[str, Any], rules: dict[str, Any],
-             gif_seconds: float) -> list[str]:  # fmt: skip
+             ran: dict[str, Any], rules: dict[str, Any], gif_seconds: float,
+             controllers: Sequence[str], labels: dict[str, str]) -> list[str]:  # fmt: skip
     conv, rule = rules["protocol"], rules["rule"]
     panels = [_panel(rule, "convergence bar")]
     if rules["paper"] is not None:
@@ -171,26 +173,26 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
     curves = _curves(plant, models)
     path = plot_learning_curves(
         curves, panels, ["learner"], out / f"{plant}_learning_curves.png",
-        max(1, int(rule["window"])), labels=paper.LABELS, colours=LEARNER_COLOURS,
+        max(1, int(rule["window"])), labels=labels, colours=LEARNER_COLOURS,
         title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
               f"{conv['action']} actions)")  # fmt: skip
     if path is not None:
         written.append(path)
     angle = "theta1" if plant == "acrobot" else "theta"
-    start = {c: "from hanging" if c in paper.SWINGING else "from near upright"
-             for c in paper.CONTROLLERS}  # fmt: skip
-    none, which = _typical(records, plant, "none")
+    start = {c: "from hanging" if swings_up(c) else "from near upright"
+             for c in controllers}  # fmt: skip
+    none, which = _typical(records, plant, "none", controllers)
     written.append(plot_first_episodes(
-        none, "angle_error_deg", out / f"{plant}_trajectories.png", labels=paper.LABELS,
+        none, "angle_error_deg", out / f"{plant}_trajectories.png", labels=labels,
         starts={c: f" ({start[c]}; {w})" for c, w in which.items()}, size=(9, 4.0),
         ylabel=f"{angle} - upright [deg]",
         title=f"{plant}: a typical episode of each controller, no disturbance"))  # fmt: skip
     imp = ran["scenarios"].get("impulse")
     if imp is not None:
         t0, t1 = imp["start"], imp["start"] + imp["duration"]
-        pushed, which_p = _typical(records, plant, "impulse")
+        pushed, which_p = _typical(records, plant, "impulse", controllers)
         written.append(plot_first_episodes(
-            pushed, "angle_error_deg", out / f"{plant}_push_response.png", labels=paper.LABELS,
+            pushed, "angle_error_deg", out / f"{plant}_push_response.png", labels=labels,
             starts={c: f" ({w})" for c, w in which_p.items()}, size=(9, 3.8),
             t_range=(t0 - 0.5, t1 + 1.9), ylim=(-15.0, 15.0),
             span=(t0, t1, f"push ({t0:g}-{t1:g} s)"), ylabel=f"{angle} - upright [deg]",
@@ -198,7 +200,7 @@ def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Mode
         ))  # fmt: skip
     if plant == "acrobot":
         written.append(plot_first_episodes(
-            none, "verticality", out / "acrobot_verticality.png", labels=paper.LABELS,
+            none, "verticality", out / "acrobot_verticality.png", labels=labels,
             starts={c: f" ({w})" for c, w in which.items()}, size=(9, 3.6),
             ylim=(-1.05, 1.05), ylabel="verticality [1]",
             hline=(HOLD_VERTICALITY, f"{HOLD_VERTICALITY:g} (paper's switch)"),
@@ -230,16 +232,17 @@ def _frames(plant: Any, r: EvalResult, seconds: float, fps: float = 25.0,
     return frames
 
 
-def _what_ran(plant: str, ran: dict[str, Any], protocol: dict[str, Any]) -> str:
+def _what_ran(plant: str, ran: dict[str, Any], protocol: dict[str, Any],
+              controllers: Sequence[str], labels: dict[str, str]) -> str:  # fmt: skip
     train = ", ".join(f"{k}: {protocol[k]}" for k in ("convergence", "main") if protocol.get(k))
     lines = [f"\nTraining protocol: {train}.", "", "What ran (each object's `describe()`):", ""]
     for name, spec in sorted(ran["tasks"].items()):
-        who = ", ".join(paper.LABELS[c] for c in paper.CONTROLLERS
-                        if (c in paper.SWINGING) == (name != "balance"))  # fmt: skip
+        who = ", ".join(labels[c] for c in controllers
+                        if swings_up(c) == (name != "balance"))  # fmt: skip
         lines.append(f"- task {name} ({who}): start spread ±{spec.start_spread:g} on every "
                      f"state channel around the task's start, {spec.episode_time:g} s")  # fmt: skip
     lines += [f"- scenario {describe_text(d)}" for d in ran["scenarios"].values()]
-    lines += [f"- controller {paper.LABELS[c]}: {describe_text(d)}"
+    lines += [f"- controller {labels[c]}: {describe_text(d)}"
               for c, d in ran["controllers"].items()]  # fmt: skip
     return "\n".join(lines) + "\n"
 
@@ -274,7 +277,7 @@ def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
         ends = ", ".join(f"{v} {k}" for k, v in g["ended"].value_counts().items())
         plateau = "plateaued" if (g["ended"] == "plateaued").all() else (
             "did not plateau in every run" if (g["ended"] == "budget").any() else "")  # fmt: skip
-        lines.append(f"- {proto} / {paper.LABELS.get(str(learner), str(learner))}: budget "
+        lines.append(f"- {proto} / {controller_labels([str(learner)])[str(learner)]}: budget "
                      f"{g['budget'].max():,}, trained {int(g['steps'].median()):,} steps "
                      f"(median; {g['steps'].min():,}-{g['steps'].max():,}) over {len(g)} "
                      f"seed(s); {ends}" + (f"; {plateau}" if plateau else ""))  # fmt: skip
@@ -288,8 +291,11 @@ def write_compare_outputs(
     protocols: dict[str, Any], gif_seconds: float, t0: float,
     noise: dict[str, pd.DataFrame] | None = None, estimator: str = "kalman",
     robustness: dict[str, pd.DataFrame] | None = None,
+    controllers: Sequence[str] = paper.CONTROLLERS,
 ) -> dict[str, pd.DataFrame]:  # fmt: skip
-    """Write every file of a compare run into ``run_dir``; returns the tables by plant."""
+    """Write every file of a compare run into ``run_dir``; returns the tables by plant
+    (a column per controller of ``controllers``, in that order)."""
+    labels = controller_labels(controllers)
     write_csv(episodes, run_dir / "episodes.csv")
     write_csv(conv, run_dir / "convergence.csv")
     budgets = budget_table(models)
@@ -302,13 +308,14 @@ def write_compare_outputs(
     rules = {p: convergence_rules(p, models, protocols[p]) for p in plants}
     for plant in plants:
         n = paper.TABLE_NUMBER[plant]
-        na = {("swingup_time_s", c): "n/a (starts upright)" for c in paper.BALANCING}
+        na = {("swingup_time_s", c): "n/a (starts upright)" for c in controllers
+              if not swings_up(c)}  # fmt: skip
         if rules[plant]["paper"] is None:  # the paper's rule is for the swing-up tasks
             task = rules[plant]["protocol"]["task"]
             na |= {("paper_convergence_episodes", c): f"n/a ({task} task)"
-                   for c in paper.CONTROLLERS}  # fmt: skip
+                   for c in controllers}  # fmt: skip
         table = build_table(plant, paper.ROWS[plant], episodes, conv,
-                            controllers=paper.CONTROLLERS, labels=paper.LABELS,
+                            controllers=tuple(controllers), labels=labels,
                             claims=paper.PAPER, claimed=paper.CLAIMED,
                             not_applicable=na)  # fmt: skip
         tables[plant] = table
@@ -323,15 +330,16 @@ def write_compare_outputs(
         defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
-                   _what_ran(plant, ran[plant], protocols[plant]),
+                   _what_ran(plant, ran[plant], protocols[plant], controllers, labels),
                    _budget_text(budgets, plant)]  # fmt: skip
     if robustness:
         from hppo.commands.compare.robustness import robustness_markdown
 
         write_csv(pd.concat(robustness.values(), ignore_index=True), run_dir / "robustness.csv")
-        report += [robustness_markdown(t, paper.LABELS) for t in robustness.values()]
+        report += [robustness_markdown(t, labels) for t in robustness.values()]
     for plant in plants:
-        names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds)
+        names = _figures(run_dir, plant, records, models, ran[plant], rules[plant], gif_seconds,
+                         controllers, labels)  # fmt: skip
         if noise and plant in noise:
             names.append(noise_figure(noise[plant], run_dir / f"{plant}_noise.png", estimator).name)
         report.append(f"\n## Figures: {plant}\n")

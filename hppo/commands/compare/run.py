@@ -45,7 +45,7 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.commands.compare.cells import cell_config
-from hppo.commands.compare.models import Models, evaluated_model, train_models
+from hppo.commands.compare.models import Models, compared, evaluated_model, train_models
 from hppo.commands.compare.noise import noise_sweep
 from hppo.commands.compare.outputs import write_compare_outputs
 from hppo.commands.compare.robustness import compare_robustness
@@ -153,7 +153,7 @@ def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models)
 
     from tqdm.auto import tqdm
 
-    cells: list[Cell] = [(p, n) for p in plants for n in paper.CONTROLLERS]
+    cells: list[Cell] = [(p, n) for p in plants for n in compared(cfg)]
     longest = sorted(cells, key=lambda c: (c[1] not in ("ppo", "hybrid"),
                                            c[0] not in PROTOCOL_PLANTS))  # fmt: skip
     workers = max(1, min(int(cfg.workers), len(cells), os.cpu_count() or 1))
@@ -237,7 +237,7 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
     every seed, the noise figure's episodes one point at a time; and, in each training
     process, one training run.
     """
-    from hppo.commands.compare.models import LEARNERS, PROTOCOLS, train_config
+    from hppo.commands.compare.models import PROTOCOLS, learners, train_config
     from hppo.commands.train import ppo_settings
 
     seeds, episodes, noise = int(cfg.seeds), int(cfg.episodes), int(cfg.noise_episodes)
@@ -246,7 +246,7 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
     kept = cell = noise_cell = 0.0
     cells = jobs = 0
     for plant in plants:
-        for name in paper.CONTROLLERS:
+        for name in compared(cfg):
             ecfg = cell_config(cfg, plant, name, "none")
             p, spec = builders.build_plant(ecfg.plant), builders.build_task(ecfg.task)
             kept += scenarios * resources.samples(p, spec) * 8.0 * sum(recorded_values(p))
@@ -258,7 +258,7 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
             if proto is None:
                 continue
             where = f"compare.{plant}.{proto_name}"
-            for learner in LEARNERS:
+            for learner in learners(cfg):
                 tcfg = train_config(cfg, plant, learner, proto, 0)
                 resources.require_memory(resources.training_needs(
                     builders.build_plant(tcfg.plant), ppo_settings(tcfg),
@@ -320,6 +320,7 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
         experiment=str(cfg.experiment.name), protocols=protocols,
         gif_seconds=float(cfg.gif_seconds) if cfg.gif else 0.0, t0=t0, noise=noise,
         estimator=str(cfg.estimator), robustness=robust,
+        controllers=compared(cfg),
     )  # fmt: skip
     wall = time.perf_counter() - t0
     for plant in plants:
