@@ -66,7 +66,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.experiments.train import run_train
-from hppo.rl.callbacks import EvalCallback, StopOnEvalMetric
+from hppo.rl.evaluation import EvalCallback
+from hppo.rl.stop_rules import StopOnEvalMetric
 
 SOLVED_RETURN = 475.0
 EVAL_EVERY = 5000

@@ -1,7 +1,7 @@
 """When a training run has converged: two rules over the learning curve.
 
 Both read ``learning_curve.csv`` (one row per training episode, written by
-:class:`hppo.rl.callbacks.EpisodeLogger`) and answer with the 1-based
+:class:`hppo.rl.learning_curve.EpisodeLogger`) and answer with the 1-based
 episode ``k`` of the first full ``window``-episode rolling window (episodes
 ``k - window + 1 .. k``, in the order they finished) that meets the bar, or
 None if none does.

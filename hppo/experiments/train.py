@@ -71,23 +71,10 @@ from hppo.experiments.convergence import convergence_line, convergence_summary
 from hppo.experiments.resources import check_training
 from hppo.experiments.schemas import BalancerConfig, SwitchConfig
 from hppo.plants.base import Plant
-from hppo.rl.callbacks import (
-    AnyStop,
-    Checkpointer,
-    EpisodeLogger,
-    EvalCallback,
-    MixedEvaluation,
-    PolicyEvaluation,
-    SaveBestModel,
-    StopAfterSeconds,
-    StopOnEvalMetric,
-    StopOnPlateau,
-    TrainCallbacks,
-    checkpoint_dir,
-    copy_curve,
-    latest_checkpoint,
-)
+from hppo.rl.checkpoints import Checkpointer, SaveBestModel, checkpoint_dir, latest_checkpoint
+from hppo.rl.evaluation import EvalCallback, MixedEvaluation, PolicyEvaluation
 from hppo.rl.hybrid_env import HybridVecEnv
+from hppo.rl.learning_curve import EpisodeLogger, copy_curve
 from hppo.rl.model_io import (
     MODEL_FILE,
     ModelFileError,
@@ -99,7 +86,9 @@ from hppo.rl.model_io import (
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
+from hppo.rl.stop_rules import AnyStop, StopAfterSeconds, StopOnEvalMetric, StopOnPlateau
 from hppo.rl.stopping import check_stop_settings
+from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.validation import count
 
 log = logging.getLogger(__name__)

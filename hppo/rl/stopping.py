@@ -1,8 +1,8 @@
 """What an evaluation reports and the checks of the rules that stop training on it.
 
 No torch here: :mod:`hppo.cli.checks` runs these checks before a command imports
-Stable-Baselines3, and :mod:`hppo.rl.callbacks`' stop rules run them again for a caller
-that builds the rules itself.
+Stable-Baselines3, and the stop rules of :mod:`hppo.rl.stop_rules` run them again for a
+caller that builds the rules itself.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any
 
 from hppo.validation import count, positive
 
-#: What an evaluation reports (see :meth:`hppo.rl.callbacks.PolicyEvaluation.run`).
+#: What an evaluation reports (see :meth:`hppo.rl.evaluation.PolicyEvaluation.run`).
 EVAL_METRICS: tuple[str, ...] = (
     "eval/mean_return",
     "eval/success_rate",

@@ -24,10 +24,11 @@ from hppo.experiments.convergence import (
 )
 from hppo.experiments.train import run_train
 from hppo.plants import make_plant
-from hppo.rl import callbacks
-from hppo.rl.callbacks import CURVE_COLUMNS, PolicyEvaluation
+from hppo.rl.evaluation import MixedEvaluation, PolicyEvaluation
+from hppo.rl.learning_curve import CURVE_COLUMNS, EpisodeLogger
 from hppo.rl.model_io import load_for_training
 from hppo.rl.policy import PPOController
+from hppo.rl.stopping import EVAL_METRICS
 
 
 def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:
@@ -129,20 +130,20 @@ def test_resume_continues_the_step_count(
 def test_ctrl_c_saves_a_checkpoint_that_resumes(
     make_cfg: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    original = callbacks.EpisodeLogger._on_step
+    original = EpisodeLogger._on_step
 
     def interrupt(self: Any) -> bool:
         if self.num_timesteps >= 600:
             raise KeyboardInterrupt
         return original(self)  # type: ignore[no-any-return]
 
-    monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", interrupt)
+    monkeypatch.setattr(EpisodeLogger, "_on_step", interrupt)
     run = tmp_path / "interrupted"
     result = run_train(make_cfg(checkpoint_every=0, eval_episodes=0), run)
     # the 88 steps of the rollout being collected never reached the weights: not counted
     assert result["interrupted"] and result["num_timesteps"] == 512
     assert (Path(result["checkpoint"]) / "policy.pt").is_file()
-    monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", original)
+    monkeypatch.setattr(EpisodeLogger, "_on_step", original)
     again = run_train(make_cfg(resume=str(run), eval_episodes=0), tmp_path / "again")
     # SB3 trains whole rollouts (512 steps here): it ends where an uninterrupted run does
     assert again["num_timesteps"] == 1024 and not again["interrupted"]
@@ -406,12 +407,12 @@ def test_mixed_evaluation_averages_its_scenarios() -> None:
             self.rate = rate
 
         def __call__(self, model: Any) -> dict[str, float]:
-            return {k: self.rate for k in callbacks.EVAL_METRICS}
+            return {k: self.rate for k in EVAL_METRICS}
 
-    mixed = callbacks.MixedEvaluation({"a": Fixed(0.2), "b": Fixed(1.0)})  # type: ignore[dict-item]
+    mixed = MixedEvaluation({"a": Fixed(0.2), "b": Fixed(1.0)})  # type: ignore[dict-item]
     out = mixed(None)
     assert out["eval/success_rate"] == pytest.approx(0.6)
     assert out["eval/min_success_rate"] == 0.2  # the worst scenario, not the mean
     assert out["eval/a/success_rate"] == 0.2 and out["eval/b/success_rate"] == 1.0
     with pytest.raises(ValueError, match="at least one scenario"):
-        callbacks.MixedEvaluation({})
+        MixedEvaluation({})

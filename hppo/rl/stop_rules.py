@@ -1,0 +1,154 @@
+"""The callbacks that stop ``hppo train`` early, each recording why in ``stopped``.
+
+- After each evaluation (children of :class:`~hppo.rl.evaluation.EvalCallback`):
+  :class:`StopOnEvalMetric` (a metric reached a bar, optionally confirmed on other
+  episodes), :class:`StopOnPlateau` (no gain for ``patience`` evaluations) and
+  :class:`AnyStop` (several of them, the first to fire stops).
+- :class:`StopAfterSeconds`: stop training after a wall time.
+
+Their settings are checked by :mod:`hppo.rl.stopping` (no torch there), which these
+rules call again for a caller that builds them itself.  A callback's ``_on_step``
+returns False to stop training.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from hppo.rl.evaluation import EvalCallback
+from hppo.rl.stopping import check_metric, check_plateau
+
+
+class _Stopper(BaseCallback):
+    """A callback that stops training and records why in ``stopped`` (None until then)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stopped: dict[str, Any] | None = None
+        self._t0 = math.nan
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def _wall(self) -> float:
+        """Wall time since training began [s]."""
+        return time.perf_counter() - self._t0
+
+    def _stop(self, reason: str, wall: float, **extra: Any) -> bool:
+        self.stopped = {"reason": reason, "env_steps": self.num_timesteps, "wall_time": wall,
+                        **extra}  # fmt: skip
+        return False
+
+
+class StopOnEvalMetric(_Stopper):
+    """Stop training once an evaluation's ``metric`` is ``>= bar`` (and, with ``confirm``,
+    once a confirmation on other episodes agrees).
+
+    Child of an :class:`~hppo.rl.evaluation.EvalCallback` (``callback_after_eval``),
+    as SB3's ``StopTrainingOnRewardThreshold``.  ``stopped`` then holds ``reason:
+    "stop_when"``, the step count, the wall time since training began and
+    that evaluation.
+
+    ``confirm``: an evaluation on fresh episodes (e.g. a
+    :class:`~hppo.rl.evaluation.MixedEvaluation` with other seeds) run when the bar is
+    passed: training stops only if it passes too (the first of many noisy checks to pass
+    favours a lucky checkpoint); its figures are kept in ``stopped["confirmed"]``, and
+    every confirmation that failed in ``refuted``.
+    """
+
+    def __init__(self, metric: str, bar: float,
+                 confirm: Callable[[Any], dict[str, float]] | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.metric = check_metric(metric, "stop_metric")
+        self.bar = float(bar)
+        self.confirm = confirm
+        self.refuted: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
+        out = self.parent.last_eval
+        if not out[self.metric] >= self.bar:
+            return True
+        if self.confirm is None:
+            return self._stop("stop_when", self._wall(), **out)
+        check = self.confirm(self.model)
+        if not check[self.metric] >= self.bar:
+            self.refuted.append({"env_steps": float(self.num_timesteps), **check})
+            return True
+        return self._stop("stop_when", self._wall(), **out, confirmed=check)
+
+
+class StopOnPlateau(_Stopper):
+    """Stop training once ``patience`` evaluations in a row have not raised the best
+    ``metric`` by ``min_delta`` (the evaluation curve has plateaued).
+
+    Child of an :class:`~hppo.rl.evaluation.EvalCallback`, as SB3's
+    ``StopTrainingOnNoModelImprovement``; ``stopped`` then holds ``reason: "plateau"``,
+    the best value and when it was reached.
+    """
+
+    def __init__(self, metric: str, patience: int, min_delta: float = 0.01) -> None:
+        super().__init__()
+        self.metric = check_metric(metric, "plateau")
+        self.patience, self.min_delta = check_plateau(patience, min_delta)
+        self.best = -math.inf
+        self.best_steps = 0
+        self.since = 0
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "StopOnPlateau is an EvalCallback's child"
+        value = float(self.parent.last_eval[self.metric])
+        if value >= self.best + self.min_delta or self.best == -math.inf:
+            self.best, self.best_steps, self.since = value, self.num_timesteps, 0
+            return True
+        self.since += 1
+        if self.since < self.patience:
+            return True
+        return self._stop("plateau", self._wall(), best=self.best, best_steps=self.best_steps,
+                          evaluations_without_gain=self.since)  # fmt: skip
+
+
+class AnyStop(BaseCallback):
+    """Several stop rules after each evaluation: training stops at the first that fires;
+    ``stopped`` is that rule's record."""
+
+    def __init__(self, rules: list[_Stopper]) -> None:
+        super().__init__()
+        self.rules = rules
+
+    def _init_callback(self) -> None:
+        for r in self.rules:
+            r.parent = self.parent
+            r.init_callback(self.model)
+
+    def _on_training_start(self) -> None:
+        for r in self.rules:
+            r.on_training_start(self.locals, self.globals)
+
+    def _on_step(self) -> bool:
+        for r in self.rules:
+            r.parent = self.parent
+            if not r.on_step():
+                return False
+        return True
+
+    @property
+    def stopped(self) -> dict[str, Any] | None:
+        return next((r.stopped for r in self.rules if r.stopped is not None), None)
+
+
+class StopAfterSeconds(_Stopper):
+    """Stop training after ``max_seconds`` of wall time; ``stopped`` then records it."""
+
+    def __init__(self, max_seconds: float) -> None:
+        super().__init__()
+        self.max_seconds = float(max_seconds)
+
+    def _on_step(self) -> bool:
+        wall = self._wall()
+        return wall <= self.max_seconds or self._stop("max_seconds", wall)
