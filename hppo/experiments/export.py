@@ -163,7 +163,7 @@ def export_onnx(ppo: Any, plant: Plant[Any], path: Path) -> dict[str, Any]:
 def _model_config(model: Path) -> tuple[DictConfig, str]:
     """The evaluate config of the run that trained ``model``: its plant, controller and
     estimator sections, as its ``model_meta.json`` recorded them."""
-    from hppo.rl.model_io import ModelFileError, model_folder, read_meta
+    from hppo.rl.model_format import ModelFileError, model_folder, read_meta
 
     try:
         meta = read_meta(model_folder(model))

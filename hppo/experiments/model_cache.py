@@ -182,7 +182,7 @@ def _train_job(args: tuple[str, str]) -> tuple[str, str]:
     if _STOP is not None and _STOP.is_set():
         return "skipped", str(out)
     from hppo.experiments.train import run_train
-    from hppo.rl.model_io import MODEL_FILE
+    from hppo.rl.model_format import MODEL_FILE
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()
@@ -276,7 +276,7 @@ def _run_jobs(todo: list[tuple[str, str]], workers: int) -> str | None:
 
 def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
     """Train (or reuse) every model; returns {(plant, learner, protocol, seed): folder}."""
-    from hppo.rl.model_io import MODEL_FILE
+    from hppo.rl.model_format import MODEL_FILE
 
     cache = Path(str(cfg.model_cache))
     todo: list[tuple[str, str]] = []
@@ -314,7 +314,7 @@ def train_models(cfg: DictConfig, plants: list[str], seeds: int) -> Models:
 
 def evaluated_model(models: Models, plant: str, name: str, seed: int) -> Path | None:
     """The model a learner is evaluated with: its run's best evaluated policy if kept."""
-    from hppo.rl.model_io import MODEL_FILE
+    from hppo.rl.model_format import MODEL_FILE
 
     model = models.get((plant, name, "main", seed))
     if model is not None and (model / "best" / MODEL_FILE).is_file():

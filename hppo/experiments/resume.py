@@ -46,7 +46,7 @@ class ResumeConflict(ValueError):
 def saved_run(run: str | Path) -> tuple[DictConfig, dict[str, str], Path]:
     """The run's config, its Hydra group choices (may be empty) and the model it resumes from."""
     from hppo.experiments.train import _resume_source
-    from hppo.rl.model_io import read_meta
+    from hppo.rl.model_format import read_meta
 
     src = _resume_source(str(run))
     meta = read_meta(src)

@@ -75,14 +75,8 @@ from hppo.rl.checkpoints import Checkpointer, SaveBestModel, checkpoint_dir, lat
 from hppo.rl.evaluation import EvalCallback, MixedEvaluation, PolicyEvaluation
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.learning_curve import EpisodeLogger, copy_curve
-from hppo.rl.model_io import (
-    MODEL_FILE,
-    ModelFileError,
-    is_model_folder,
-    load_for_training,
-    read_meta,
-    save_model,
-)
+from hppo.rl.model_format import MODEL_FILE, ModelFileError, is_model_folder, read_meta
+from hppo.rl.model_io import load_for_training, save_model
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread

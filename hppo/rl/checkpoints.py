@@ -19,7 +19,8 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 from hppo.rl.evaluation import EvalCallback
-from hppo.rl.model_io import is_model_folder, save_model
+from hppo.rl.model_format import is_model_folder
+from hppo.rl.model_io import save_model
 
 
 class Checkpointer(BaseCallback):

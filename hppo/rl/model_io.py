@@ -1,35 +1,19 @@
-"""How a trained model is stored, and loaded without unpickling anything.
+"""Saving a model folder (:mod:`hppo.rl.model_format`), and loading it without unpickling
+anything.
 
-A model folder (a ``hppo train`` run folder, its ``best/``, a
-``checkpoints/step_<N>/``) holds three files:
-
-``policy.pt`` (:data:`MODEL_FILE`)
-    ``torch.save({"policy": <policy state_dict>, "optimizer": <Adam state_dict>})``:
-    tensors, numbers and strings only.  Read with ``torch.load(weights_only=True)``,
-    which refuses anything else (an object to rebuild, a function to call).
-``normalization.npz`` (:data:`NORM_FILE`)
-    VecNormalize's running statistics, numeric arrays (:data:`NORM_ARRAYS`), read
-    with ``np.load(allow_pickle=False)``; absent when training used no VecNormalize.
-``model_meta.json`` (:data:`META_FILE`)
-    What the model was trained on (``hppo.experiments.train``: plant, task, action,
-    PPO settings ``ppo``, ``seed``, the config ...) and what rebuilds it:
-    ``format`` and ``format_version``; ``policy`` (its class, ``net_arch``,
-    activation, optimizer and its settings, the observation and action spaces as
-    plain JSON); ``normalization`` (VecNormalize's settings, or null);
-    ``num_timesteps``, ``n_updates`` (SB3's ``_n_updates``) and ``n_envs``.
-
-The policy is rebuilt from ``policy`` (class, activation and optimizer looked up
-by name in fixed tables; an unknown name is refused) and its weights loaded with
-``load_state_dict(strict=True)``.  Nothing in these files is executed, so a model
-from anyone can be loaded.  One writer (:func:`save_model`), two readers over one
-reading of the files (:func:`read_model`): :func:`load_policy` for prediction and
-:func:`load_for_training` for ``hppo train resume=``.
+One writer (:func:`save_model`), two readers over one reading of the files
+(:func:`read_model`): :func:`load_policy` for prediction and :func:`load_for_training`
+for ``hppo train resume=``.  The policy is rebuilt from the meta's ``policy``
+(:func:`hppo.rl.policy_spec.build_policy`) and its weights loaded with
+``load_state_dict(strict=True)``; ``policy.pt`` is read with
+``torch.load(weights_only=True)`` and ``normalization.npz`` without pickles
+(:class:`hppo.rl.vecnormalize_state.Normalization`).  Nothing in these files is
+executed, so a model from anyone can be loaded.
 
 Folders written before this format hold Stable-Baselines3's ``model.zip`` and a
-pickled ``vecnormalize.pkl`` (:data:`LEGACY_FILES`).  Loading those (``PPO.load``,
-``pickle.load``) runs code stored in them, so both readers refuse them unless
-``trust_model=True``.  Every problem with a folder's files is a
-:class:`ModelFileError` (a ``ValueError``) that names the file and what to do.
+pickled ``vecnormalize.pkl``.  Loading those (``PPO.load``, ``pickle.load``) runs
+code stored in them, so both readers refuse them unless ``trust_model=True``.  Every
+problem with a folder's files is a :class:`~hppo.rl.model_format.ModelFileError`.
 """
 
 from __future__ import annotations
@@ -39,308 +23,36 @@ import dataclasses
 import json
 import os
 import pickle
-import re
 import struct
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
-import numpy as np
 import torch
-from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.torch_layers import FlattenExtractor
-from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from hppo.rl.normalize import FastVecNormalize
-from hppo.rl.ppo import ACTIVATIONS, HppoPPO, PPOSettings, build_ppo
-
-FORMAT = "hppo-model"
-FORMAT_VERSION = 1
-MODEL_FILE = "policy.pt"
-NORM_FILE = "normalization.npz"
-META_FILE = "model_meta.json"
-LEGACY_MODEL_FILE = "model.zip"
-LEGACY_NORM_FILE = "vecnormalize.pkl"
-#: the pickled files of a folder written before this format
-LEGACY_FILES: tuple[str, ...] = (LEGACY_MODEL_FILE, LEGACY_NORM_FILE)
-
-#: the policy classes and optimizers a model folder may name (by ``type(...).__name__``)
-POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {"ActorCriticPolicy": ActorCriticPolicy}
-OPTIMIZERS: dict[str, type[torch.optim.Optimizer]] = {"Adam": torch.optim.Adam}
-#: VecNormalize's settings, kept in ``model_meta.json`` under ``normalization``
-NORM_SETTINGS: tuple[str, ...] = ("norm_obs", "norm_reward", "clip_obs", "clip_reward",
-                                  "epsilon", "gamma")  # fmt: skip
-#: its running statistics in ``normalization.npz`` (``obs_*`` only with ``norm_obs``)
-NORM_ARRAYS: tuple[str, ...] = ("obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var",
-                                "ret_count")  # fmt: skip
-
-
-class ModelFileError(ValueError):
-    """A model folder's files are missing, damaged, unsafe to load or inconsistent."""
-
-
-#: what to do about a damaged file (the end of many messages)
-_DAMAGED = "the folder is damaged or not written by hppo: copy it again, or train again"
-
-
-# ------------------------------------------------------------------------ folders
-
-
-def model_folder(model_path: str | Path) -> Path:
-    """The model folder ``model_path`` names: the folder itself, or any file in it."""
-    p = Path(model_path).expanduser()
-    folder = p.parent if p.is_file() else p
-    if is_model_folder(folder):
-        return folder
-    raise ModelFileError(
-        f"no trained model at {str(model_path)!r}: give a folder written by `hppo train` "
-        f"(holding {MODEL_FILE} and {META_FILE}: the run folder, its best/ or a checkpoint) "
-        "or a file in it"
-    )
-
-
-def is_model_folder(folder: str | Path) -> bool:
-    """Whether ``folder`` holds a model, in this format or the legacy one."""
-    return any((Path(folder) / f).is_file() for f in (MODEL_FILE, LEGACY_MODEL_FILE))
-
-
-def read_meta(folder: str | Path) -> dict[str, Any]:
-    """``model_meta.json`` of ``folder`` ({} if there is none)."""
-    f = Path(folder) / META_FILE
-    if not f.is_file():
-        return {}
-    try:
-        meta = json.loads(f.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ModelFileError(f"{f} is not JSON ({_reason(e)}); {_DAMAGED}") from None
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"{f} holds no JSON object; {_DAMAGED}")
-    return meta
-
-
-def _reason(e: BaseException) -> str:
-    """A short one-line account of a reader's exception."""
-    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
-    if isinstance(e, pickle.UnpicklingError) and lines[:1] and "Weights only" in lines[0]:
-        # torch's refusal: drop its advice (to load with weights_only=False) and links
-        skip = ("Check the documentation", "Please file an issue")
-        lines = [ln for ln in lines[1:] if not ln.startswith(skip)]
-    if lines[:1] and lines[0].startswith("Error(s) in loading state_dict"):
-        lines = lines[1:2]  # torch's first mismatch names the tensor and both shapes
-    text = " ".join(lines) or type(e).__name__
-    text = re.sub(r"^\[enforce fail at [^\]]*\]\s*\.?\s*", "", text)  # torch's C++ prefix
-    text = text.split(". ")[0].rstrip(".")
-    return text if len(text) <= 200 else text[:197] + "..."
-
-
-# ------------------------------------------------------------------------- spaces
-
-
-def space_to_json(space: spaces.Space[Any]) -> dict[str, Any]:
-    """A Box or Discrete space as plain JSON."""
-    if isinstance(space, spaces.Box):
-        return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),
-                "low": space.low.ravel().tolist(), "high": space.high.ravel().tolist()}  # fmt: skip
-    if isinstance(space, spaces.Discrete):
-        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
-    raise ValueError(f"hppo stores Box and Discrete spaces only, not {space}")
-
-
-def space_from_json(d: dict[str, Any]) -> spaces.Space[Any]:
-    """The space :func:`space_to_json` described; ValueError/KeyError/TypeError if malformed."""
-    if d["type"] == "Discrete":
-        return spaces.Discrete(int(d["n"]), start=int(d.get("start", 0)))
-    if d["type"] != "Box":
-        raise ValueError(f"unknown space type {d['type']!r} (Box or Discrete)")
-    if d["dtype"] not in ("float32", "float64"):
-        raise ValueError(f"unsupported Box dtype {d['dtype']!r} (float32 or float64)")
-    shape = tuple(int(n) for n in d["shape"])
-    low, high = (np.array([float(v) for v in d[k]], dtype=d["dtype"]).reshape(shape)
-                 for k in ("low", "high"))  # fmt: skip
-    return spaces.Box(low, high, shape, dtype=d["dtype"])
-
-
-# ------------------------------------------------------------------------- policy
-
-
-def describe_policy(policy: ActorCriticPolicy) -> dict[str, Any]:
-    """What :func:`build_policy` needs to rebuild ``policy`` (the ``policy`` entry of the meta)."""
-    activation = {c: n for n, c in ACTIVATIONS.items()}.get(policy.activation_fn)
-    kind, optimizer = type(policy).__name__, type(policy.optimizer).__name__
-    if POLICY_CLASSES.get(kind) is not type(policy) or OPTIMIZERS.get(optimizer) is None:
-        raise ValueError(f"hppo stores {sorted(POLICY_CLASSES)} with {sorted(OPTIMIZERS)}, "
-                         f"not {kind} with {optimizer}")  # fmt: skip
-    if activation is None:
-        raise ValueError(f"hppo stores the activations {sorted(ACTIVATIONS)}, not "
-                         f"{policy.activation_fn.__name__}")  # fmt: skip
-    if (policy.use_sde or policy.squash_output or not policy.share_features_extractor
-            or policy.features_extractor_class is not FlattenExtractor):  # fmt: skip
-        raise ValueError("hppo stores MLP policies with SB3's defaults (a shared flatten "
-                         "extractor, no gSDE, no squashing) only")  # fmt: skip
-    return {
-        "class": kind, "net_arch": policy.net_arch, "activation": activation,
-        "optimizer": optimizer, "optimizer_kwargs": dict(policy.optimizer_kwargs),
-        "observation_space": space_to_json(policy.observation_space),
-        "action_space": space_to_json(policy.action_space),
-    }  # fmt: skip
-
-
-def _net_arch(v: Any) -> list[int] | dict[str, list[int]]:
-    def layers(x: Any) -> list[int]:
-        if not isinstance(x, list) or not all(isinstance(n, int) and n > 0 for n in x):
-            raise ValueError(f"net_arch layers must be lists of positive integers, got {x!r}")
-        return list(x)
-
-    if isinstance(v, dict) and set(v) <= {"pi", "vf"}:
-        return {str(k): layers(x) for k, x in v.items()}
-    return layers(v)
-
-
-def _scalars(v: Any) -> dict[str, Any]:
-    """An optimizer's keyword arguments: numbers, booleans, null, lists of numbers."""
-    ok = (bool, int, float, type(None))
-    if not isinstance(v, dict) or not all(
-        isinstance(x, ok) or (isinstance(x, list) and all(isinstance(y, ok) for y in x))
-        for x in v.values()
-    ):
-        raise ValueError(f"optimizer_kwargs must map names to numbers, got {v!r}")
-    return {str(k): tuple(x) if isinstance(x, list) else x for k, x in v.items()}
-
-
-def _lookup(table: dict[str, Any], name: Any, what: str) -> Any:
-    if name not in table:
-        raise ValueError(f"unknown {what} {name!r} (known: {', '.join(sorted(table))})")
-    return table[name]
-
-
-class NoOptimizer:
-    """The optimizer of a policy rebuilt to predict (:func:`build_policy`): it holds the
-    settings and steps nothing.
-
-    A torch optimizer's first construction in a process imports ``torch._dynamo``
-    (2.3 s of a 2.4 s model load here), and a loaded policy's optimizer is never used:
-    training builds its own PPO and gives it the saved optimizer state
-    (:meth:`SavedModel.load_into`).
-    """
-
-    def __init__(self, params: Any, lr: float, **kwargs: Any) -> None:
-        self.defaults = {"lr": lr, **kwargs}
-
-
-def build_policy(desc: dict[str, Any]) -> ActorCriticPolicy:
-    """A policy as :func:`describe_policy` described it, to load saved weights into and
-    predict with (its ``optimizer`` is a :class:`NoOptimizer`; ``desc``'s optimizer and
-    its settings are checked).
-
-    Its initial weights are torch's defaults, not SB3's orthogonal ones (half
-    the time of a load goes into those QR decompositions otherwise).
-    """
-    cls = _lookup(POLICY_CLASSES, desc["class"], "policy class")
-    _lookup(OPTIMIZERS, desc["optimizer"], "optimizer")
-    return cls(  # type: ignore[no-any-return]
-        space_from_json(desc["observation_space"]),
-        space_from_json(desc["action_space"]),
-        ConstantSchedule(0.0),  # the learning rate: training sets it from PPO's schedule
-        net_arch=_net_arch(desc["net_arch"]),
-        activation_fn=_lookup(ACTIVATIONS, desc["activation"], "activation"),
-        optimizer_class=cast(Any, NoOptimizer),
-        optimizer_kwargs=_scalars(desc["optimizer_kwargs"]),
-        ortho_init=False,
-    )
-
-
-# -------------------------------------------------------------------- normalization
-
-
-@dataclasses.dataclass(frozen=True)
-class Normalization:
-    """VecNormalize's settings (:data:`NORM_SETTINGS`) and statistics (:data:`NORM_ARRAYS`).
-
-    :meth:`normalize_obs` is VecNormalize's arithmetic, number for number, for
-    prediction without an env; :meth:`wrap` is a fresh VecNormalize on an env
-    with these statistics, for training on.
-    """
-
-    settings: dict[str, Any]
-    stats: dict[str, np.ndarray]
-
-    @property
-    def norm_obs(self) -> bool:
-        return bool(self.settings["norm_obs"])
-
-    @staticmethod
-    def _settings(d: Any) -> dict[str, Any]:
-        return {k: bool(d[k]) if k.startswith("norm_") else float(d[k]) for k in NORM_SETTINGS}
-
-    @staticmethod
-    def _running(norm: VecNormalize) -> dict[str, Any]:
-        """VecNormalize's RunningMeanStd by prefix (it has ``obs_rms`` only with ``norm_obs``)."""
-        return {"ret": norm.ret_rms, **({"obs": norm.obs_rms} if norm.norm_obs else {})}
-
-    @classmethod
-    def of(cls, norm: VecNormalize) -> Normalization:
-        """The settings and statistics of ``norm``."""
-        stats = {f"{k}_{s}": np.asarray(getattr(r, s), dtype=np.float64)
-                 for k, r in cls._running(norm).items()
-                 for s in ("mean", "var", "count")}  # fmt: skip
-        return cls(cls._settings(vars(norm)), stats)
-
-    def save(self, path: Path) -> None:
-        np.savez(path, allow_pickle=False, **self.stats)
-
-    @classmethod
-    def load(cls, path: Path, settings: Any, obs_shape: tuple[int, ...]) -> Normalization:
-        """The statistics in ``path`` with the meta's ``settings``, checked for ``obs_shape``."""
-        try:
-            s = cls._settings(settings)
-        except (TypeError, KeyError, ValueError) as e:
-            raise ModelFileError(f"{path.parent / META_FILE}: bad normalization settings "
-                                 f"({_reason(e)}); {_DAMAGED}") from None  # fmt: skip
-        want = {k: obs_shape if k in ("obs_mean", "obs_var") else () for k in NORM_ARRAYS
-                if s["norm_obs"] or k.startswith("ret_")}  # fmt: skip
-        if not path.is_file():
-            raise ModelFileError(f"{path} is missing (its {META_FILE} says the model normalises "
-                                 "its inputs); copy the whole model folder")  # fmt: skip
-        try:
-            with path.open("rb") as fh:  # ours to close, also when np.load fails
-                data = np.load(fh, allow_pickle=False)
-                if not isinstance(data, np.lib.npyio.NpzFile):  # a plain .npy: one array
-                    raise ValueError("not an .npz archive")
-                stats = {k: np.asarray(data[k]) for k in want}
-        except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as e:
-            raise ModelFileError(
-                f"{path} cannot be read safely ({_reason(e)}); only numeric arrays are read, "
-                f"never pickled objects: {_DAMAGED}"
-            ) from None
-        for k, shape in want.items():
-            a = stats[k]
-            if a.dtype.kind != "f" or a.shape != shape:
-                raise ModelFileError(f"{path}: {k} is {a.dtype} {a.shape}, expected float "
-                                     f"{shape}; {_DAMAGED}")  # fmt: skip
-            stats[k] = a.astype(np.float64)
-        return cls(s, stats)
-
-    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
-        """Observations as VecNormalize's ``normalize_obs`` returns them (float32)."""
-        if not self.norm_obs:
-            return np.asarray(obs)
-        s, eps, clip = self.stats, self.settings["epsilon"], self.settings["clip_obs"]
-        z = (obs - s["obs_mean"]) / np.sqrt(s["obs_var"] + eps)
-        return np.clip(z, -clip, clip).astype(np.float32)
-
-    def wrap(self, venv: VecEnv) -> VecNormalize:
-        """A fresh VecNormalize (training on) around ``venv``, with these statistics."""
-        norm = FastVecNormalize(venv, **self.settings)
-        for k, r in self._running(norm).items():
-            r.mean = self.stats[f"{k}_mean"].copy()
-            r.var = self.stats[f"{k}_var"].copy()
-            r.count = float(self.stats[f"{k}_count"])
-        return norm
-
+from hppo.rl.model_format import (
+    DAMAGED,
+    FORMAT,
+    FORMAT_VERSION,
+    LEGACY_MODEL_FILE,
+    LEGACY_NORM_FILE,
+    META_FILE,
+    MODEL_FILE,
+    NORM_FILE,
+    ModelFileError,
+    checked_meta,
+    model_folder,
+    read_meta,
+    refuse_legacy,
+    short_reason,
+)
+from hppo.rl.policy_spec import build_policy, describe_policy
+from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo
+from hppo.rl.vecnormalize_state import Normalization
 
 # ------------------------------------------------------------------------- writing
 
@@ -419,30 +131,8 @@ class SavedModel:
         except (RuntimeError, ValueError, KeyError) as e:
             raise ModelFileError(
                 f"{self.folder / MODEL_FILE} does not fit the PPO its {META_FILE} settings build "
-                f"({_reason(e)}); {_DAMAGED}"
+                f"({short_reason(e)}); {DAMAGED}"
             ) from None
-
-
-def refuse_legacy(folder: Path) -> None:
-    """Raise the ModelFileError that says ``folder`` holds pickles and how to load it anyway."""
-    raise ModelFileError(
-        f"{folder} holds a pickled model (Stable-Baselines3 {LEGACY_MODEL_FILE} / "
-        f"{LEGACY_NORM_FILE}), which runs code stored in it when loaded; load it only if you "
-        "trust its source, with trust_model=true"
-    )
-
-
-def _checked_meta(folder: Path) -> dict[str, Any]:
-    meta, m = read_meta(folder), folder / META_FILE
-    if not meta:
-        raise ModelFileError(f"{m} is missing (it describes the policy in {MODEL_FILE}); copy "
-                             "the whole model folder")  # fmt: skip
-    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
-        raise ModelFileError(
-            f"{m} is format {meta.get('format')!r} version {meta.get('format_version')!r}; this "
-            f"hppo reads {FORMAT!r} version {FORMAT_VERSION}: load it with the hppo that wrote it"
-        )
-    return meta
 
 
 #: what torch's weights-only unpickler raises for bytes that are no pickle it accepts
@@ -453,45 +143,47 @@ _UNPICKLER_ERRORS = (AttributeError, EOFError, IndexError, KeyError, TypeError, 
 def _state_dicts(f: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """``policy.pt``'s two state dicts, through ``torch.load(weights_only=True)``."""
     if not zipfile.is_zipfile(f):  # torch.save writes a zip archive (torch >= 1.6)
-        raise ModelFileError(f"{f} is not a torch.save archive; {_DAMAGED}")
+        raise ModelFileError(f"{f} is not a torch.save archive; {DAMAGED}")
     try:
         with f.open("rb") as fh:  # ours to close, also when torch.load fails
             payload = torch.load(fh, weights_only=True, map_location="cpu")
     except pickle.UnpicklingError as e:
         raise ModelFileError(
-            f"{f} holds more than tensors and numbers ({_reason(e)}), which hppo never "
+            f"{f} holds more than tensors and numbers ({short_reason(e)}), which hppo never "
             "unpickles: it was not written by hppo or is damaged; do not load it, train again"
         ) from None
     except (RuntimeError, OSError, *_UNPICKLER_ERRORS) as e:
-        raise ModelFileError(f"{f} cannot be read ({_reason(e)}); {_DAMAGED}") from None
+        raise ModelFileError(f"{f} cannot be read ({short_reason(e)}); {DAMAGED}") from None
     if not (isinstance(payload, dict) and isinstance(payload.get("policy"), dict)
             and isinstance(payload.get("optimizer"), dict)):  # fmt: skip
-        raise ModelFileError(f"{f} lacks the 'policy' and 'optimizer' state dicts; {_DAMAGED}")
+        raise ModelFileError(f"{f} lacks the 'policy' and 'optimizer' state dicts; {DAMAGED}")
     return payload["policy"], payload["optimizer"]
 
 
 def read_model(folder: str | Path) -> SavedModel:
     """Read a model folder in this format, safely; ModelFileError on any problem.
 
-    A folder without ``policy.pt`` is refused (:func:`refuse_legacy` if it holds
-    the legacy files).
+    A folder without ``policy.pt`` is refused
+    (:func:`~hppo.rl.model_format.refuse_legacy` if it holds the legacy files).
     """
     folder = model_folder(folder)
     f, m = folder / MODEL_FILE, folder / META_FILE
     if not f.is_file():
         refuse_legacy(folder)
-    meta = _checked_meta(folder)
+    meta = checked_meta(folder)
     weights, optimizer = _state_dicts(f)
     try:
         policy = build_policy(meta["policy"])
         norm_settings = meta["normalization"]
     except (KeyError, TypeError, ValueError) as e:
-        raise ModelFileError(f"{m}: cannot rebuild the policy ({_reason(e)}); {_DAMAGED}") from None
+        raise ModelFileError(
+            f"{m}: cannot rebuild the policy ({short_reason(e)}); {DAMAGED}"
+        ) from None
     try:
         policy.load_state_dict(weights, strict=True)
     except (RuntimeError, TypeError) as e:
         raise ModelFileError(
-            f"{f} does not fit the policy {META_FILE} describes ({_reason(e)}); the two files "
+            f"{f} does not fit the policy {META_FILE} describes ({short_reason(e)}); the two files "
             "come from different models: copy the whole model folder"
         ) from None
     policy.set_training_mode(False)
@@ -517,7 +209,9 @@ _LEGACY_ERRORS = (pickle.UnpicklingError, EOFError, ValueError, KeyError, Attrib
 
 
 def _legacy_error(folder: Path, e: BaseException) -> ModelFileError:
-    return ModelFileError(f"{folder}: its legacy model cannot be loaded ({_reason(e)}); {_DAMAGED}")
+    return ModelFileError(
+        f"{folder}: its legacy model cannot be loaded ({short_reason(e)}); {DAMAGED}"
+    )
 
 
 def load_policy(
@@ -593,7 +287,7 @@ def load_for_training(
         seed = None if meta.get("seed") is None else int(meta["seed"])
         steps, updates = int(meta["num_timesteps"]), int(meta["n_updates"])
     except (KeyError, TypeError, ValueError) as e:
-        raise ModelFileError(f"{m}: no PPO settings to resume with ({_reason(e)}); resume "
+        raise ModelFileError(f"{m}: no PPO settings to resume with ({short_reason(e)}); resume "
                              "needs a folder written by `hppo train`") from None  # fmt: skip
     for what in ("observation", "action"):
         mine, env_space = getattr(saved.policy, f"{what}_space"), getattr(venv, f"{what}_space")

@@ -56,7 +56,7 @@ class PPOController(Controller):
         Anything with SB3's ``predict(obs, deterministic=...)``.
     obs_norm : VecNormalize-like, optional
         Anything with ``normalize_obs(obs)`` (a VecNormalize, a
-        :class:`~hppo.rl.model_io.Normalization`); None = no normalisation.
+        :class:`~hppo.rl.vecnormalize_state.Normalization`); None = no normalisation.
     action : {"continuous", "discrete"}
         The action space the model was trained with.
     meta : dict, optional
@@ -96,7 +96,7 @@ class PPOController(Controller):
     ) -> PPOController:
         """The model saved in ``folder`` or a file in it (:func:`~hppo.rl.model_io.load_policy`).
 
-        Raises :class:`~hppo.rl.model_io.ModelFileError` for a folder that cannot be
+        Raises :class:`~hppo.rl.model_format.ModelFileError` for a folder that cannot be
         loaded safely (a legacy one without ``trust_model``).
         """
         policy, norm, meta = load_policy(folder, trust_model=trust_model)

@@ -31,8 +31,9 @@ from hppo.envs.vector import BatchedVecEnv
 from hppo.experiments.builders import ConfigError, load_controller
 from hppo.experiments.train import run_train
 from hppo.plants import make_plant
-from hppo.rl.model_io import NoOptimizer, load_for_training, save_model
+from hppo.rl.model_io import load_for_training, save_model
 from hppo.rl.policy import PPOController
+from hppo.rl.policy_spec import NoOptimizer
 from hppo.rl.ppo import PPOSettings, build_ppo
 
 SETTINGS = PPOSettings.from_preset("paper", rollout_batch=256, batch_size=64, n_epochs=2)
