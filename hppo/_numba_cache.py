@@ -27,6 +27,7 @@ SOURCES: tuple[str, ...] = (
     "envs/stepping.py",
     "envs/tasks.py",
     "envs/chain.py",
+    "rl/compiled_policy.py",
     "rl/compiled_update.py",
     "rl/normalize.py",
 )

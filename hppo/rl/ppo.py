@@ -67,7 +67,8 @@ class HppoPPO(PPO):
     """Stable-Baselines3's PPO with the same algorithm, compiled by default.
 
     ``update="compiled"`` (``ppo.update=compiled``, :class:`PPOSettings`' default)
-    collects rollouts with the compiled forward pass and replaces SB3's update by
+    collects rollouts with the compiled forward pass
+    (:func:`hppo.rl.compiled_policy.collect_rollouts`) and replaces SB3's update by
     :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in numba
     loops, equal to float32 rounding rather than bit for bit; its learning results
     match SB3's over seeds (``benchmarks/update_equivalence.py``) and its speed is
@@ -99,7 +100,7 @@ class HppoPPO(PPO):
     def collect_rollouts(self, env: VecEnv, callback: Any, rollout_buffer: Any,
                          n_rollout_steps: int) -> bool:  # fmt: skip
         if self.update == "compiled":
-            from hppo.rl.compiled_update import collect_rollouts
+            from hppo.rl.compiled_policy import collect_rollouts
 
             return collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps)
         return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)

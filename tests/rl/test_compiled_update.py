@@ -1,4 +1,6 @@
-"""``ppo.update=compiled``: PPO's update as one numba loop, checked against torch and SB3."""
+"""``ppo.update=compiled``: PPO's update as one numba loop (:mod:`hppo.rl.compiled_update`)
+and the policy's compiled forward pass and rollouts (:mod:`hppo.rl.compiled_policy`),
+checked against torch and SB3."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from torch.nn import functional as F
 
 from hppo.envs.vector import BatchedVecEnv
+from hppo.rl import compiled_policy as cp
 from hppo.rl import compiled_update as cu
 from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo
 
@@ -41,11 +44,11 @@ def test_minibatch_gradient_equals_torch_autograd(
     model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, seed=1,
                 policy_kwargs={"activation_fn": activation,
                                "net_arch": {"pi": list(pi), "vf": list(vf)}})  # fmt: skip
-    assert cu.unsupported(model) is None
+    assert cp.unsupported(model) is None
     if action == "continuous":
         with torch.no_grad():
             model.policy.log_std.fill_(-0.3)
-    flat = cu.FlatPolicy(model)
+    flat = cp.FlatPolicy(model)
     assert list(flat.net.pi_widths) == list(pi) and list(flat.net.vf_widths) == list(vf)
     assert len(flat.params) == len(list(model.policy.parameters()))  # every parameter
     rng = np.random.default_rng(0)
@@ -136,13 +139,13 @@ def test_the_compiled_rollout_forward_equals_the_policys(
     if action == "continuous":
         with torch.no_grad():
             model.policy.log_std.fill_(-0.4)
-    flat = cu.flat_policy(model)
+    flat = cp.flat_policy(model)
     rng = np.random.default_rng(1)
     obs = rng.normal(size=(300, 5)).astype(np.float32)
     k = 1 if action == "continuous" else 2
     noise = (rng.normal(size=(300, 1)) if action == "continuous"
              else rng.random((300, 1))).astype(np.float32)  # fmt: skip
-    a, v, logp = cu.act(obs, flat.theta.numpy(), flat.net, noise)
+    a, v, logp = cp.act(obs, flat.theta.numpy(), flat.net, noise)
     with torch.no_grad():
         t_obs = torch.as_tensor(obs)
         dist = model.policy.get_distribution(t_obs)
@@ -160,7 +163,7 @@ def test_the_compiled_rollout_forward_equals_the_policys(
             assert len(np.unique(a)) == k  # both actions drawn
     np.testing.assert_allclose(v, values, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(logp, want_logp, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(cu.values_of(obs, flat.theta.numpy(), flat.net), values,
+    np.testing.assert_allclose(cp.values_of(obs, flat.theta.numpy(), flat.net), values,
                                rtol=1e-5, atol=1e-6)  # fmt: skip
 
 
@@ -246,7 +249,7 @@ def test_unsupported_names_what_is_not_supported(
     env = BatchedVecEnv(2, task="balance", action="continuous")
     model = PPO("MlpPolicy", env, n_steps=8, batch_size=8, policy_kwargs=policy_kwargs,
                 **kwargs)  # fmt: skip
-    got = cu.unsupported(model)
+    got = cp.unsupported(model)
     if why is None:
         assert got is None
     else:
