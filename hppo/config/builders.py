@@ -146,7 +146,7 @@ def load_controller(
     """
     from hppo.config.registry import CONTROLLERS
     from hppo.controllers.switching import SwitchedController
-    from hppo.rl.model_io import ModelFileError, model_folder, read_meta
+    from hppo.rl.model_format import ModelFileError, model_folder, read_meta
     from hppo.rl.policy import ModelMismatch, PPOController, check_fits
 
     cfg = plain(controller_cfg)

@@ -46,8 +46,8 @@ class ResumeConflict(ValueError):
 def resume_source(resume: str | Path) -> Path:
     """The model folder to resume from: the run's latest checkpoint or final model."""
     from hppo.config.base import ConfigError
-    from hppo.rl.callbacks import latest_checkpoint
-    from hppo.rl.model_io import MODEL_FILE, ModelFileError, is_model_folder, read_meta
+    from hppo.rl.checkpoints import latest_checkpoint
+    from hppo.rl.model_format import MODEL_FILE, ModelFileError, is_model_folder, read_meta
 
     run = Path(resume).expanduser()
     cands = [p for p in (latest_checkpoint(run), run) if p is not None and is_model_folder(p)]
@@ -64,7 +64,7 @@ def resume_source(resume: str | Path) -> Path:
 
 def saved_run(run: str | Path) -> tuple[DictConfig, dict[str, str], Path]:
     """The run's config, its Hydra group choices (may be empty) and the model it resumes from."""
-    from hppo.rl.model_io import read_meta
+    from hppo.rl.model_format import read_meta
 
     src = resume_source(str(run))
     meta = read_meta(src)
