@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     from omegaconf import OmegaConf
 
     import hppo.deploy
-    from hppo.disturbances.scenarios import default_sensor_std
+    from hppo.disturbances.sensor import default_sensor_std
     from hppo.envs.core import OBS_BOUND
     from hppo.envs.tasks import TaskSpec
     from hppo.experiments import builders

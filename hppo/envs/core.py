@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from hppo.disturbances.base import Disturbance
 from hppo.disturbances.hooks import hooks_of
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs import chain, stepping
 from hppo.envs.chain import Control
 from hppo.envs.tasks import Task

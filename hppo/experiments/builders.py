@@ -71,8 +71,8 @@ def build_task(cfg: Any) -> TaskSpec:
 def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
     """The disturbance of a ``disturbance`` section; a ``combined`` one with
     ``preset_parts: true`` (``robust``) also gets ``plant``'s preset components
-    (:func:`hppo.disturbances.scenarios.preset_parts`), so it needs the plant."""
-    from hppo.disturbances.scenarios import preset_parts
+    (:func:`hppo.disturbances.combined.preset_parts`), so it needs the plant."""
+    from hppo.disturbances.combined import preset_parts
 
     d = _plain(cfg)
     name = d.pop("name")

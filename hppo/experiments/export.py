@@ -27,7 +27,7 @@ from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import ANGLE_RATE, SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, SwitchedController, VerticalitySwitch
 from hppo.deploy.runtime import FORMAT, FORMAT_VERSION
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import Estimator, KalmanFilter

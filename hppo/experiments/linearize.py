@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
 from hppo.experiments.builders import (

@@ -186,7 +186,7 @@ class CombinedConfig(DisturbanceConfig):
     """Components that are not null act together, in this order."""
 
     name: str = "combined"
-    #: also the plant preset's components (hppo.disturbances.scenarios.ROBUST_PRESET_PARTS)
+    #: also the plant preset's components (hppo.disturbances.combined.ROBUST_PRESET_PARTS)
     preset_parts: bool = False
     random_init: Optional[RandomInitConfig] = None
     param_mismatch: Optional[ParamMismatchConfig] = None

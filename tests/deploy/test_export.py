@@ -13,7 +13,7 @@ from hppo.cli.main import main
 from omegaconf import OmegaConf
 
 import hppo.deploy
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs.core import OBS_BOUND
 from hppo.envs.tasks import TaskSpec
 from hppo.experiments import builders

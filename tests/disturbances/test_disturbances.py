@@ -172,7 +172,7 @@ def test_descriptions_name_only_the_channels_the_plant_has() -> None:
 
 
 def test_the_push_has_one_default_per_plant() -> None:
-    from hppo.disturbances.scenarios import IMPULSE_MAGNITUDE
+    from hppo.disturbances.pushes import IMPULSE_MAGNITUDE
 
     d = make_disturbance("impulse")
     assert d.describe()["magnitude"] is None  # unbound: not known yet

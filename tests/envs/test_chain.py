@@ -20,7 +20,7 @@ from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import SwitchedController, make_switch
 from hppo.disturbances import make_disturbance
-from hppo.disturbances.scenarios import preset_parts
+from hppo.disturbances.combined import preset_parts
 from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
@@ -236,7 +236,7 @@ def test_hybrid_env_check_is_not_vacuous() -> None:
 
 def test_a_python_only_disturbance_runs_through_python() -> None:
     """A scenario with its own hook (no compiled form) still runs, through the Python path."""
-    from hppo.disturbances.scenarios import SensorNoise
+    from hppo.disturbances.sensor import SensorNoise
 
     class Doubled(SensorNoise):
         def measure(self, x: Any, rngs: Any, rows: Any = None) -> Any:

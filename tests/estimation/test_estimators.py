@@ -8,7 +8,7 @@ import pytest
 
 from hppo.controllers.linear import c2d, kalman_design
 from hppo.disturbances import make_disturbance
-from hppo.disturbances.scenarios import default_sensor_std, sensor_stds
+from hppo.disturbances.sensor import default_sensor_std, sensor_stds
 from hppo.envs.tasks import TaskSpec
 from hppo.estimation import KalmanFilter, make_estimator
 from hppo.estimation.analysis import estimator_report

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.disturbances.scenarios import preset_parts
+from hppo.disturbances.combined import preset_parts
 from hppo.experiments import builders
 from hppo.experiments.config import GROUP_SCHEMAS, register_configs
 from hppo.experiments.schemas import CombinedConfig

@@ -11,7 +11,7 @@ import pytest
 from hppo.cli.main import main
 
 from hppo.controllers.lqr import LQRController
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.experiments.robustness import (
     CATEGORIES,
     MODEL_PARAMETERS,

@@ -1,0 +1,121 @@
+"""The true plant (the ``params`` hook): the simulated plant differs from the controller's
+model.
+
+:class:`ParamMismatch` scales masses, lengths and inertias (each episode its own scales)
+and adds friction; :class:`TrueParams` sets parameter fields to given values, one or one
+per row (RealAIGym's model test)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hppo.disturbances.base import Disturbance, Rngs
+from hppo.disturbances.common import _levels, _per_row, _plain, _uniform_rows
+from hppo.plants.base import Plant, PlantParams
+from hppo.types import FloatArray
+from hppo.validation import require
+
+_MASS_FIELDS = ("cart_mass", "pole_mass", "link_mass_1", "link_mass_2")
+_LENGTH_FIELDS = ("pole_length", "link_length_1", "link_length_2", "link_com_1", "link_com_2")
+_INERTIA_FIELDS = ("pole_inertia", "link_inertia_1", "link_inertia_2")
+_FRICTION_FIELDS = ("cart_friction", "pole_friction", "joint_friction_1", "joint_friction_2")
+
+
+class ParamMismatch(Disturbance):
+    """The simulated plant differs from the controller's model.
+
+    Masses are scaled by ``s_m``, lengths by ``s_l`` and inertias by
+    ``s_m s_l^2``; with ``random=True`` each episode draws ``s_m, s_l``
+    uniformly in ``[1 - error, 1 + error]`` from its own generator, otherwise
+    ``s_m = s_l = 1 + error``.  ``friction`` adds viscous friction to every
+    joint (and the cart) of the true plant [N m s/rad or N s/m].
+    """
+
+    name: ClassVar[str] = "param_mismatch"
+
+    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.02) -> None:
+        super().__init__()
+        require(0 <= error < 1, f"param_mismatch.error must be in [0, 1), got {error}")
+        require(friction >= 0, f"param_mismatch.friction must be >= 0, got {friction}")
+        self.error = float(error)
+        self.random = bool(random)
+        self.friction = float(friction)
+        self._scales = np.ones((0, 2))
+        self._params: PlantParams | None = None
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        self._scales = np.full((n, 2), 1.0 + (0.0 if self.random else self.error))
+        self._params = None
+
+    def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        if self.random and len(rows):
+            self._scales[rows] = 1.0 + self.error * _uniform_rows(rngs, 2)
+            self._params = None
+        return x0
+
+    def params(self) -> PlantParams:
+        if self._params is None:
+            nominal = self._nominal().params
+            sm, sl = self._scales[:, 0], self._scales[:, 1]
+            changes: dict[str, Any] = {}
+            for f in dataclasses.fields(nominal):
+                v = getattr(nominal, f.name)
+                if f.name in _MASS_FIELDS:
+                    changes[f.name] = v * sm
+                elif f.name in _LENGTH_FIELDS:
+                    changes[f.name] = v * sl
+                elif f.name in _INERTIA_FIELDS:
+                    changes[f.name] = v * sm * sl**2
+                elif f.name in _FRICTION_FIELDS:
+                    changes[f.name] = v + self.friction
+            self._params = nominal.replace(**changes)
+        return self._params
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "disturbance": self.name,
+            "error": self.error,
+            "random": self.random,
+            "friction": self.friction,
+        }
+
+
+class TrueParams(Disturbance):
+    """The simulated plant has other parameters; the controller keeps the nominal model.
+
+    ``values``: parameter fields and the true plant's values (one value, or one
+    per row), e.g. ``{"joint_friction_1": -0.05}``.  RealAIGym's model test
+    varies one parameter at a time this way.
+    """
+
+    name: ClassVar[str] = "true_params"
+
+    def __init__(self, values: Mapping[str, Any] = MappingProxyType({})) -> None:
+        super().__init__()
+        self.values = {str(k): _levels(f"true_params.values.{k}", v, low=-np.inf)
+                       for k, v in dict(values).items()}  # fmt: skip
+        self._params: PlantParams | None = None
+
+    def bind(self, plant: Plant[Any], n: int) -> None:
+        super().bind(plant, n)
+        fields = {f.name for f in dataclasses.fields(plant.params)}
+        unknown = sorted(set(self.values) - fields)
+        require(not unknown, f"true_params.values: {unknown} are not {plant.name} parameters; "
+                f"choose from {sorted(fields)}")  # fmt: skip
+        changes = {k: _per_row(v, n, f"true_params.values.{k}") if v.ndim else float(v)
+                   for k, v in self.values.items()}  # fmt: skip
+        self._params = plant.params.replace(**changes)
+
+    def params(self) -> PlantParams:
+        if self._params is None:
+            raise RuntimeError("true_params used before bind(plant, n)")
+        return self._params
+
+    def describe(self) -> dict[str, Any]:
+        return {"disturbance": self.name, "values": {k: _plain(v) for k, v in self.values.items()}}
