@@ -17,9 +17,11 @@ from pathlib import Path
 
 import numba
 
-#: the modules with cached compiled functions, relative to the package
+#: the modules with cached compiled functions, relative to the package, and the plain
+#: Python one they compile (``plants/equations.py``, inlined by ``plants/kernels.py``)
 SOURCES: tuple[str, ...] = (
     "rng.py",
+    "plants/equations.py",
     "plants/kernels.py",
     "controllers/laws.py",
     "disturbances/hooks.py",

@@ -1,10 +1,11 @@
 """The plants' equations of motion and their integration step, compiled with numba.
 
-A whole batched step — every row, every sub-step, angle wrapping and rate
-clipping — is one call of a compiled loop.  :meth:`hppo.plants.base.Plant.step`
-and each plant's ``dynamics`` call these kernels; the numpy integrators in
-:mod:`hppo.plants.integrators` remain the generic reference they are tested
-against.
+The equations themselves are plain Python in :mod:`hppo.plants.equations` (which
+:mod:`hppo.deploy` runs without numba), compiled here and inlined.  A whole batched
+step — every row, every sub-step, angle wrapping and rate clipping — is one call of a
+compiled loop.  :meth:`hppo.plants.base.Plant.step` and each plant's ``dynamics`` call
+these kernels; the numpy integrators in :mod:`hppo.plants.integrators` remain the
+generic reference they are tested against.
 
 What a step needs besides the states and inputs is one :class:`StepArgs`
 record (:meth:`hppo.plants.base.Plant.step_args`; the records and the kernel ids
@@ -36,6 +37,7 @@ import numpy as np
 from numba import njit
 
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
+from hppo.plants import equations
 from hppo.plants.records import (  # noqa: F401  (re-exported: hppo.plants.kernels.ACROBOT, ...)
     ACROBOT,
     CARTPOLE,
@@ -55,63 +57,10 @@ def parts(args: tuple[Any, ...]) -> tuple[FloatArray, FloatArray, Integration]:
     return a.params, a.forces, Integration(*a.integration)
 
 
-@njit(cache=True, inline="always")
-def _cartpole(
-    s0: float, s1: float, s2: float, s3: float, u: float, P: FloatArray, r: int, w0: float,
-    w1: float,
-) -> tuple[float, float, float, float]:  # fmt: skip
-    """Cart-pole derivatives (see :mod:`hppo.plants.cartpole`) with parameters ``P[r]``."""
-    mc, mp, length, inertia = P[r, 0], P[r, 1], P[r, 2], P[r, 3]
-    g, bx, bth = P[r, 4], P[r, 5], P[r, 6]
-    s, c = math.sin(s2), math.cos(s2)
-    ml = mp * length
-    m11 = mc + mp
-    m12 = ml * c
-    m22 = inertia + mp * length**2
-    f1 = u - bx * s1 + ml * s3**2 * s + w0
-    f2 = -bth * s3 - ml * g * s + w1
-    det = m11 * m22 - m12 * m12
-    return s1, (m22 * f1 - m12 * f2) / det, s3, (m11 * f2 - m12 * f1) / det
-
-
-@njit(cache=True, inline="always")
-def _acrobot(
-    th1: float, th2: float, d1t: float, d2t: float, u: float, P: FloatArray, r: int, w0: float,
-    w1: float,
-) -> tuple[float, float, float, float]:  # fmt: skip
-    """Acrobot derivatives (see :mod:`hppo.plants.acrobot`) with parameters ``P[r]``.
-
-    Spong's "book" form (as Gymnasium's Acrobot-v1): the first row of
-    ``M qdd = f`` solved for ``qdd1`` and substituted into the second.  The
-    rotor inertia ``Ir`` adds constants to ``M`` and Coulomb friction
-    ``cf atan(COULOMB_SLOPE qdot)`` to the joint torques; at their default 0
-    the rotor terms add exact zeros and the friction's ``atan`` is skipped, so the
-    presets without them are unchanged bit for bit.
-    """
-    m1, m2, l1, lc1, lc2 = P[r, 0], P[r, 1], P[r, 2], P[r, 4], P[r, 5]
-    i1, i2, g, b1, b2 = P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10]
-    cf1, cf2, ir, gr = P[r, 11], P[r, 12], P[r, 13], P[r, 14]
-    # atan only where there is Coulomb friction: it costs about a third of a derivative
-    fc1 = cf1 * math.atan(COULOMB_SLOPE * d1t) if cf1 != 0.0 else 0.0
-    fc2 = cf2 * math.atan(COULOMB_SLOPE * d2t) if cf2 != 0.0 else 0.0
-    tau1 = -b1 * d1t - fc1 + w0
-    tau2 = u - b2 * d2t - fc2 + w1
-    c2, s2 = math.cos(th2), math.sin(th2)
-    h = m2 * l1 * lc2
-    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2 + (1.0 + gr * gr) * ir
-    d2 = m2 * (lc2**2 + l1 * lc2 * c2) + i2 - gr * ir
-    d22 = m2 * lc2**2 + i2 + gr * gr * ir
-    phi2 = m2 * lc2 * g * math.sin(th1 + th2)
-    phi1 = (
-        -h * d2t**2 * s2
-        - 2 * h * d2t * d1t * s2
-        + (m1 * lc1 + m2 * l1) * g * math.sin(th1)
-        + phi2
-        - tau1
-    )
-    dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (d22 - d2**2 / d1)
-    dd1 = -(d2 * dd2 + phi1) / d1
-    return d1t, d2t, dd1, dd2
+#: the equations of motion (:mod:`hppo.plants.equations`, plain Python), compiled: inlined
+#: into every caller, so a change there must change the cache's key (``_numba_cache.SOURCES``)
+_cartpole = njit(cache=True, inline="always")(equations.cartpole)
+_acrobot = njit(cache=True, inline="always")(equations.acrobot)
 
 
 @njit(cache=True, inline="always")
@@ -119,10 +68,13 @@ def _f(
     kind: int, s0: float, s1: float, s2: float, s3: float, u: float, P: FloatArray, r: int,
     w0: float, w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """The plant's derivatives with parameter row ``P[r]``."""
+    """The plant's derivatives with parameter row ``P[r]`` (columns in field order)."""
     if kind == CARTPOLE:
-        return _cartpole(s0, s1, s2, s3, u, P, r, w0, w1)
-    return _acrobot(s0, s1, s2, s3, u, P, r, w0, w1)
+        return _cartpole(s0, s1, s2, s3, u, w0, w1, P[r, 0], P[r, 1], P[r, 2], P[r, 3],
+                         P[r, 4], P[r, 5], P[r, 6])  # fmt: skip
+    return _acrobot(s0, s1, s2, s3, u, w0, w1, P[r, 0], P[r, 1], P[r, 2], P[r, 3], P[r, 4],
+                    P[r, 5], P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10], P[r, 11], P[r, 12],
+                    P[r, 13], P[r, 14])  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -25,7 +25,9 @@ def test_the_cache_folder_is_keyed_by_every_compiled_source(
     root = _numba_cache.ROOT
     cached = {p.relative_to(root).as_posix() for p in root.rglob("*.py")
               if p.name != "_numba_cache.py" and "cache=True" in p.read_text()}  # fmt: skip
-    assert cached == set(_numba_cache.SOURCES)
+    # ... and so is the plain module the kernels compile (hppo.deploy runs it without numba)
+    assert "from hppo.plants import equations" in (root / "plants/kernels.py").read_text()
+    assert cached | {"plants/equations.py"} == set(_numba_cache.SOURCES)
     assert stepping.advance_rows._cache._cache_path.startswith(numba.config.CACHE_DIR)
     copy = tmp_path / "hppo"
     for s in _numba_cache.SOURCES:
