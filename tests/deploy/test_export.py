@@ -142,8 +142,15 @@ def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(
 
 
 def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
-    code = ("import sys, hppo.deploy; "
-            "print(sorted(m for m in ('torch', 'stable_baselines3', 'numba', 'gymnasium', "
-            "'hppo.plants', 'hppo.experiments') if m in sys.modules))")  # fmt: skip
+    """Nor numba, scipy, gymnasium or hydra; of hppo, only the numpy modules of hppo.plants
+    (the equations of motion the simulation compiles, the parameters and their checks)."""
+    code = "import json, sys, hppo.deploy; print(json.dumps(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]", out.stdout
+    loaded = json.loads(out.stdout)
+    heavy = {"torch", "stable_baselines3", "numba", "llvmlite", "scipy", "gymnasium", "hydra",
+             "omegaconf", "onnxruntime", "pandas"}  # fmt: skip
+    assert [m for m in loaded if m.split(".")[0] in heavy] == []
+    ours = [m for m in loaded if m.startswith("hppo.")]
+    assert "hppo.plants.equations" in ours and "hppo.plants.kernels" not in ours
+    allowed = ("hppo.deploy", "hppo.plants", "hppo.types", "hppo.validation")
+    assert [m for m in ours if not m.startswith(allowed)] == [], ours
