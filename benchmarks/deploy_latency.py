@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from hppo.commands.export import _model_config
     from hppo.config import builders
     from hppo.config.commands import register_configs
-    from hppo.disturbances.scenarios import default_sensor_std
+    from hppo.disturbances.sensor import default_sensor_std
     from hppo.envs.core import OBS_BOUND
     from hppo.envs.tasks import TaskSpec
     from hppo.plants import kernels

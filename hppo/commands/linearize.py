@@ -15,7 +15,7 @@ from hppo.config.builders import (
     build_plant,
 )
 from hppo.config.controllers import build_balancer, build_switch
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
 from hppo.reports.linearize import render_text

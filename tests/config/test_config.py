@@ -16,7 +16,7 @@ from hppo.config import builders
 from hppo.config.base import ConfigError
 from hppo.config.commands import group_schemas, register_configs
 from hppo.config.schemas import CombinedConfig
-from hppo.disturbances.scenarios import preset_parts
+from hppo.disturbances.combined import preset_parts
 from hppo.plants import make_plant
 
 CONF = Path(__file__).resolve().parents[2] / "conf"

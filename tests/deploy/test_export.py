@@ -9,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hppo.cli.main import main
 from omegaconf import OmegaConf
 
 import hppo.deploy
+from hppo.cli.main import main
 from hppo.commands.export import _model_config
 from hppo.commands.train import run_train
 from hppo.config import builders
 from hppo.config.commands import register_configs
 from hppo.config.compose import compose
-from hppo.disturbances.scenarios import default_sensor_std
+from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs.core import OBS_BOUND
 from hppo.envs.tasks import TaskSpec
 from hppo.plants import kernels
@@ -142,8 +142,15 @@ def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(
 
 
 def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
-    code = ("import sys, hppo.deploy; "
-            "print(sorted(m for m in ('torch', 'stable_baselines3', 'numba', 'gymnasium', "
-            "'hppo.plants', 'hppo.config', 'hppo.commands') if m in sys.modules))")  # fmt: skip
+    """Nor numba, scipy, gymnasium or hydra; of hppo, only the numpy modules of hppo.plants
+    (the equations of motion the simulation compiles, the parameters and their checks)."""
+    code = "import json, sys, hppo.deploy; print(json.dumps(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]", out.stdout
+    loaded = json.loads(out.stdout)
+    heavy = {"torch", "stable_baselines3", "numba", "llvmlite", "scipy", "gymnasium", "hydra",
+             "omegaconf", "onnxruntime", "pandas"}  # fmt: skip
+    assert [m for m in loaded if m.split(".")[0] in heavy] == []
+    ours = [m for m in loaded if m.startswith("hppo.")]
+    assert "hppo.plants.equations" in ours and "hppo.plants.kernels" not in ours
+    allowed = ("hppo.deploy", "hppo.plants", "hppo.types", "hppo.validation")
+    assert [m for m in ours if not m.startswith(allowed)] == [], ours
