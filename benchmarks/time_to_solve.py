@@ -66,8 +66,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Row, add_out_option, machine, median, print_table, write_json
 
 from hppo.commands.train import run_train
-from hppo.rl.evaluation import EvalCallback
 from hppo.rl.stop_rules import StopOnEvalMetric
+from hppo.rl.train_evaluation import EvalCallback
 
 SOLVED_RETURN = 475.0
 EVAL_EVERY = 5000

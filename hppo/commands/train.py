@@ -67,7 +67,6 @@ from hppo.estimation import Estimator
 from hppo.evaluation.convergence import convergence_line, convergence_summary
 from hppo.plants.base import Plant
 from hppo.rl.checkpoints import Checkpointer, SaveBestModel, checkpoint_dir
-from hppo.rl.evaluation import EvalCallback, MixedEvaluation, PolicyEvaluation
 from hppo.rl.hybrid_env import HybridVecEnv
 from hppo.rl.learning_curve import EpisodeLogger, copy_curve
 from hppo.rl.model_format import MODEL_FILE, ModelFileError, read_meta
@@ -78,6 +77,7 @@ from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 from hppo.rl.stop_rules import AnyStop, StopAfterSeconds, StopOnEvalMetric, StopOnPlateau
 from hppo.rl.stopping import check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
+from hppo.rl.train_evaluation import EvalCallback, MixedEvaluation, PolicyEvaluation
 from hppo.runs import tracking
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name

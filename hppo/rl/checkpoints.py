@@ -7,7 +7,7 @@
   (:meth:`Checkpointer.save_interrupted`).
 - :func:`latest_checkpoint`: the checkpoint ``resume=`` reads.
 - :class:`SaveBestModel`: on a new best evaluation (a child of
-  :class:`~hppo.rl.evaluation.EvalCallback`), that model (``hppo train``: in ``best/``).
+  :class:`~hppo.rl.train_evaluation.EvalCallback`), that model (``hppo train``: in ``best/``).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from hppo.rl.evaluation import EvalCallback
 from hppo.rl.model_format import is_model_folder
 from hppo.rl.model_io import save_model
+from hppo.rl.train_evaluation import EvalCallback
 
 
 class Checkpointer(BaseCallback):
@@ -88,7 +88,7 @@ class SaveBestModel(BaseCallback):
 
     PPO can get worse with more training, and the best evaluated policy is
     the one to use (SB3's ``EvalCallback`` keeps ``best_model`` for this).
-    Child of an :class:`~hppo.rl.evaluation.EvalCallback` (``callback_on_new_best``).
+    Child of an :class:`~hppo.rl.train_evaluation.EvalCallback` (``callback_on_new_best``).
     """
 
     def __init__(self, folder: str | Path, meta: dict[str, Any]) -> None:

@@ -1,6 +1,6 @@
 """The callbacks that stop ``hppo train`` early, each recording why in ``stopped``.
 
-- After each evaluation (children of :class:`~hppo.rl.evaluation.EvalCallback`):
+- After each evaluation (children of :class:`~hppo.rl.train_evaluation.EvalCallback`):
   :class:`StopOnEvalMetric` (a metric reached a bar, optionally confirmed on other
   episodes), :class:`StopOnPlateau` (no gain for ``patience`` evaluations) and
   :class:`AnyStop` (several of them, the first to fire stops).
@@ -20,8 +20,8 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from hppo.rl.evaluation import EvalCallback
 from hppo.rl.stopping import check_metric, check_plateau
+from hppo.rl.train_evaluation import EvalCallback
 
 
 class _Stopper(BaseCallback):
@@ -49,13 +49,13 @@ class StopOnEvalMetric(_Stopper):
     """Stop training once an evaluation's ``metric`` is ``>= bar`` (and, with ``confirm``,
     once a confirmation on other episodes agrees).
 
-    Child of an :class:`~hppo.rl.evaluation.EvalCallback` (``callback_after_eval``),
+    Child of an :class:`~hppo.rl.train_evaluation.EvalCallback` (``callback_after_eval``),
     as SB3's ``StopTrainingOnRewardThreshold``.  ``stopped`` then holds ``reason:
     "stop_when"``, the step count, the wall time since training began and
     that evaluation.
 
     ``confirm``: an evaluation on fresh episodes (e.g. a
-    :class:`~hppo.rl.evaluation.MixedEvaluation` with other seeds) run when the bar is
+    :class:`~hppo.rl.train_evaluation.MixedEvaluation` with other seeds) run when the bar is
     passed: training stops only if it passes too (the first of many noisy checks to pass
     favours a lucky checkpoint); its figures are kept in ``stopped["confirmed"]``, and
     every confirmation that failed in ``refuted``.
@@ -87,7 +87,7 @@ class StopOnPlateau(_Stopper):
     """Stop training once ``patience`` evaluations in a row have not raised the best
     ``metric`` by ``min_delta`` (the evaluation curve has plateaued).
 
-    Child of an :class:`~hppo.rl.evaluation.EvalCallback`, as SB3's
+    Child of an :class:`~hppo.rl.train_evaluation.EvalCallback`, as SB3's
     ``StopTrainingOnNoModelImprovement``; ``stopped`` then holds ``reason: "plateau"``,
     the best value and when it was reached.
     """

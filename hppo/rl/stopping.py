@@ -12,7 +12,7 @@ from typing import Any
 
 from hppo.validation import count, positive
 
-#: What an evaluation reports (see :meth:`hppo.rl.evaluation.PolicyEvaluation.run`).
+#: What an evaluation reports (see :meth:`hppo.rl.train_evaluation.PolicyEvaluation.run`).
 EVAL_METRICS: tuple[str, ...] = (
     "eval/mean_return",
     "eval/success_rate",

@@ -4,7 +4,7 @@
   and ``train/...`` metrics.
 - :class:`~hppo.rl.checkpoints.Checkpointer`: the periodic checkpoints.
 - :class:`~hppo.rl.stop_rules.StopAfterSeconds`: the time limit.
-- :class:`~hppo.rl.evaluation.EvalCallback`: the evaluations, with its children
+- :class:`~hppo.rl.train_evaluation.EvalCallback`: the evaluations, with its children
   :class:`~hppo.rl.checkpoints.SaveBestModel` and a stop rule of :mod:`hppo.rl.stop_rules`.
 
 :attr:`TrainCallbacks.stopped` says why training stopped early (a stop rule fired),
@@ -19,9 +19,9 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 from hppo.rl.checkpoints import Checkpointer
-from hppo.rl.evaluation import EvalCallback
 from hppo.rl.learning_curve import EpisodeLogger
 from hppo.rl.stop_rules import StopAfterSeconds
+from hppo.rl.train_evaluation import EvalCallback
 
 
 @dataclasses.dataclass

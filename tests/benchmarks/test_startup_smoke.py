@@ -22,5 +22,6 @@ def test_startup_benchmark_at_tiny_size(tmp_path: Path) -> None:
     (row,) = doc["rows"]
     assert row["figure"] == "hppo linearize --help" and row["unit"] == "s"
     assert row["failed"] == "" and row["verdict"] in ("PASS", "FAIL")  # it ran as expected
-    assert 0 < row["baseline"] < row["ours"] < 60
+    # one repeat each: on a busy machine `python -c pass` can take longer than the command
+    assert 0 < row["baseline"] < 60 and 0 < row["ours"] < 60
     assert len(doc["raw"]["hppo linearize --help"]) == 1  # one repeat

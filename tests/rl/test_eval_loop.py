@@ -1,6 +1,6 @@
 """The training-time evaluation (the toolkit's episode loop) against the VecEnv loop it replaced.
 
-:class:`hppo.rl.evaluation.PolicyEvaluation` runs the model as a
+:class:`hppo.rl.train_evaluation.PolicyEvaluation` runs the model as a
 ``PPOController`` (inside ``SwitchedController`` for the hybrid) through
 :func:`hppo.envs.rollout.run_episodes`.  Before, the evaluation stepped the
 training env itself (``BatchedVecEnv`` / ``HybridVecEnv`` without shaping)

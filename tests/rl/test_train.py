@@ -25,11 +25,11 @@ from hppo.evaluation.convergence import (
     run_convergence,
 )
 from hppo.plants import make_plant
-from hppo.rl.evaluation import MixedEvaluation, PolicyEvaluation
 from hppo.rl.learning_curve import CURVE_COLUMNS, EpisodeLogger
 from hppo.rl.model_io import load_for_training
 from hppo.rl.policy import PPOController
 from hppo.rl.stopping import EVAL_METRICS
+from hppo.rl.train_evaluation import MixedEvaluation, PolicyEvaluation
 
 
 def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:
