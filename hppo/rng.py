@@ -51,7 +51,8 @@ class Draws(NamedTuple):
 
 def draws_of(rngs: Sequence[np.random.Generator]) -> Draws | None:
     """The :class:`Draws` of one generator per row, or None if they are of several kinds
-    (their C functions differ; compiled code then cannot draw for them)."""
+    (their C functions differ; compiled code then cannot draw for them).
+    """
     iface = [r.bit_generator.ctypes for r in rngs]
     doubles = {ctypes.cast(c.next_double, ctypes.c_void_p).value for c in iface}
     uint64s = {ctypes.cast(c.next_uint64, ctypes.c_void_p).value for c in iface}

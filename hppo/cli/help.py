@@ -161,7 +161,8 @@ _TOP = re.compile(r"^([A-Za-z_][\w]*):\s*(.*?)\s*(?:#\s*(.*))?$")
 
 def command_yaml(command: str) -> tuple[dict[str, str | None], dict[str, tuple[str, str]]]:
     """The command's primary config: its group defaults, and its top-level values as YAML
-    shows them (nested ones ``{...}``) with their line's comment."""
+    shows them (nested ones ``{...}``) with their line's comment.
+    """
     import yaml
 
     text = (_conf_dir() / f"{command}.yaml").read_text(encoding="utf-8")
@@ -220,7 +221,8 @@ def shown_groups(
     command: str, given: dict[str, str] | None = None
 ) -> list[tuple[str, list[str], str | None]]:
     """``(group, options, chosen)`` for each config group of ``command`` (chosen: on the
-    command line, else the command's default; None: no option by default)."""
+    command line, else the command's default; None: no option by default).
+    """
     given = given or {}
     defaults, _ = command_yaml(command)
     out = []
@@ -233,7 +235,8 @@ def shown_groups(
 
 def shown_settings(command: str, given: dict[str, str] | None = None) -> list[Setting]:
     """The command's own settings as the page shows them: the value the command's ``.yaml``
-    sets (or the schema's default; nested configs ``{...}``), and the doc."""
+    sets (or the schema's default; nested configs ``{...}``), and the doc.
+    """
     given = given or {}
     defaults, values = command_yaml(command)
     out = []

@@ -178,7 +178,8 @@ class EnvFactory:
     def describe(self) -> dict[str, Any]:
         """What the training env is built of, as the objects report themselves (their
         defaults resolved for the plant and preset): ``disturbance``, and for the hybrid
-        ``balancer`` and ``switch``."""
+        ``balancer`` and ``switch``.
+        """
         disturbance = build_disturbance(self.cfg.disturbance, self.plant)
         disturbance.bind(self.plant, 1)
         d: dict[str, Any] = {"disturbance": disturbance.describe()}
@@ -325,7 +326,8 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
 class _Hooks(CallbackList):
     """The training callbacks; once training starts, the tracker's output format joins the
     model's SB3 logger (``learn`` makes a new logger before that, and a callback on every
-    step only to do it once would sit on PPO's hot path)."""
+    step only to do it once would sit on PPO's hot path).
+    """
 
     def __init__(self, callbacks: list[BaseCallback], tracker: tracking.Tracker) -> None:
         super().__init__(callbacks)

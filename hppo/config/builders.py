@@ -50,7 +50,8 @@ def build_task(cfg: Any) -> TaskSpec:
 def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
     """The disturbance of a ``disturbance`` section; a ``combined`` one with
     ``preset_parts: true`` (``robust``) also gets ``plant``'s preset components
-    (:func:`hppo.disturbances.combined.preset_parts`), so it needs the plant."""
+    (:func:`hppo.disturbances.combined.preset_parts`), so it needs the plant.
+    """
     from hppo.disturbances.combined import preset_parts
 
     d = plain(cfg)
@@ -198,7 +199,8 @@ def build_evaluation(
 
 def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
     """The controller of a command's config (``controller``, ``model``, ``trust_model``) for
-    ``plant`` and the task ``spec``: classical, or loaded from the trained model."""
+    ``plant`` and the task ``spec``: classical, or loaded from the trained model.
+    """
     from hppo.config.registry import controller_entry
 
     name = str(cfg.controller.name)
@@ -241,7 +243,8 @@ def build_protocol(cfg: Any) -> Protocol:
 
 def build_ppo_settings(cfg: DictConfig) -> Any:
     """The PPO settings of a ``train`` config's ``ppo`` section (:class:`hppo.rl.settings.
-    PPOSettings`; ``preset`` first, the fields set override it)."""
+    PPOSettings`; ``preset`` first, the fields set override it).
+    """
     from hppo.rl.settings import PPOSettings
 
     node = OmegaConf.select(cfg, "ppo", default=None)

@@ -85,7 +85,8 @@ def _annotation(cls: type, param: inspect.Parameter) -> Any:
 
 def schema_of(name: str, cls: type) -> type:
     """A config dataclass for ``cls``'s constructor keywords after ``plant``, each
-    defaulting to None (the constructor's default)."""
+    defaulting to None (the constructor's default).
+    """
     fields: list[tuple[str, Any, Any]] = [("name", str, dataclasses.field(default=name))]
     for p in list(inspect.signature(cls.__init__).parameters.values())[2:]:  # type: ignore[misc]  # self, plant
         if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
@@ -172,13 +173,14 @@ def controller_entry(name: str, section: str = "controller") -> ControllerEntry:
 
 
 def controller_schemas() -> Mapping[str, type]:
-    """name -> config schema of every registered controller (Hydra's ``schema_<name>``)."""
+    """Name -> config schema of every registered controller (Hydra's ``schema_<name>``)."""
     return {name: e.schema for name, e in CONTROLLERS.items()}
 
 
 def store_options() -> None:
     """Store ``controller/<name>`` in Hydra's ConfigStore for each registered controller
-    that has no ``conf/controller/<name>.yaml`` (the yaml files document the built-ins)."""
+    that has no ``conf/controller/<name>.yaml`` (the yaml files document the built-ins).
+    """
     from hydra.core.config_store import ConfigStore
 
     folder = importlib.resources.files("hppo.conf") / "controller"

@@ -165,7 +165,8 @@ class CartPoleEnergySwingUp(Controller):
 
     def control(self, x: FloatArray) -> FloatArray:
         """The force :math:`F = (a - f_0(x)) / g(x)` within the limit (compiled:
-        :mod:`hppo.controllers.laws`)."""
+        :mod:`hppo.controllers.laws`).
+        """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)
@@ -411,7 +412,8 @@ class AcrobotEnergySwingUp(Controller):
 
     def control(self, x: FloatArray) -> FloatArray:
         """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick),
-        within the limit (compiled: :mod:`hppo.controllers.laws`)."""
+        within the limit (compiled: :mod:`hppo.controllers.laws`).
+        """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)

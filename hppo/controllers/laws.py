@@ -121,7 +121,8 @@ def error(
 @njit(cache=True, inline="always")
 def action(u: float, limit: float) -> float:  # pragma: no cover - compiled
     """``Controller.predict``'s action of input ``u``: ``u / limit`` clipped to [-1, 1], NaN
-    as 0, rounded to float32."""
+    as 0, rounded to float32.
+    """
     a = u / limit
     if a != a:
         return 0.0
@@ -279,7 +280,8 @@ def control(
     s2: float, s3: float,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
     """The physical input [N or N m] of law ``kind`` (gains ``g``, model ``P``, plant kind
-    ``pk``, input ``limit``) for state ``(s0, s1, s2, s3)``; may exceed the limit."""
+    ``pk``, input ``limit``) for state ``(s0, s1, s2, s3)``; may exceed the limit.
+    """
     if kind == LQR:
         e0, e1, e2, e3 = error(pk, s0, s1, s2, s3)
         return -(e0 * g[0] + e1 * g[1] + e2 * g[2] + e3 * g[3])
@@ -304,7 +306,8 @@ def states(x: Any) -> FloatArray:
 
 def control_rows(controller: Any, x: Any) -> FloatArray:
     """The physical inputs (n,) of ``controller``'s law (:meth:`~hppo.controllers.base.
-    Controller.law`) for states ``x`` (n, 4): what its ``control`` returns."""
+    Controller.law`) for states ``x`` (n, 4): what its ``control`` returns.
+    """
     return _control_rows(controller.law().plain(), states(x))  # type: ignore[no-any-return]
 
 

@@ -297,7 +297,8 @@ class SlidingModeController(Controller):
 
     def control(self, x: FloatArray) -> FloatArray:
         """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,) (the law above,
-        compiled: :mod:`hppo.controllers.laws`)."""
+        compiled: :mod:`hppo.controllers.laws`).
+        """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)

@@ -241,7 +241,8 @@ SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
 def default_levels(plant: Plant[Any], swingup: str | None = None) -> tuple[float, float]:
     """Levels ``(c, release_c)`` used when none are given: :data:`SWINGUP_LEVELSET` for
     ``swingup`` on the plant and preset, else :data:`DEFAULT_LEVELSET_C` (1.0 when absent)
-    and :data:`DEFAULT_LEVELSET_RELEASE_C` (inf when absent: latched)."""
+    and :data:`DEFAULT_LEVELSET_RELEASE_C` (inf when absent: latched).
+    """
     key = (plant.name, str(plant.preset))
     own = SWINGUP_LEVELSET.get((*key, str(swingup)))
     if own:

@@ -5,7 +5,8 @@ control periods; :class:`TorqueNoise` and :class:`TorqueResponse` are RealAIGym'
 torque-noise and torque-responsiveness tests, their levels one, one per row, or drawn per
 episode.  The compiled hooks (:mod:`hppo.disturbances.hooks`, numba) are imported by the
 methods that use them, so building an actuator, and checking its settings, needs numpy
-only."""
+only.
+"""
 
 from __future__ import annotations
 

@@ -76,7 +76,8 @@ class Disturbance:
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         """The input the plant receives, from the commanded ``u`` (k, 1) of ``rows`` (None:
-        every row); ``rngs[j]`` is the generator of the ``j``-th of them."""
+        every row); ``rngs[j]`` is the generator of the ``j``-th of them.
+        """
         return u
 
     def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
@@ -84,7 +85,8 @@ class Disturbance:
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
         """What the sensors report of the true states ``x`` of ``rows`` (None: every row);
-        never modifies ``x``."""
+        never modifies ``x``.
+        """
         return x
 
     def measurement_std(self) -> FloatArray | None:
@@ -103,12 +105,14 @@ class Disturbance:
         """What this scenario puts into the compiled hooks' record
         (:class:`hppo.disturbances.hooks.Hooks`): its arrays by field name, and the ops it
         adds under ``actuate`` / ``measure`` (lists, in its order of application), or None
-        if its hooks exist in Python only.  The identity hooks put nothing."""
+        if its hooks exist in Python only.  The identity hooks put nothing.
+        """
         return None if self.overridden_hooks() - {"reset_rows", "params"} else {}
 
     def compiled_fields(self) -> dict[str, Any] | None:
         """:meth:`hook_fields`, unless a subclass changed a per-period hook below the class
-        that defines them (its compiled form would then not be its hooks): None."""
+        that defines them (its compiled form would then not be its hooks): None.
+        """
         cls = type(self)
         owner = next(c for c in cls.__mro__ if "hook_fields" in vars(c))
         period_hooks = ("force", "actuate", "advanced", "measure")

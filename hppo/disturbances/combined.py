@@ -2,7 +2,8 @@
 
 :class:`Combined` runs every hook of its parts in their order (the forces summed, the
 independent noises' standard deviations added in quadrature); :func:`preset_parts` merges
-:data:`ROBUST_PRESET_PARTS` into a combined disturbance's components."""
+:data:`ROBUST_PRESET_PARTS` into a combined disturbance's components.
+"""
 
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ def preset_parts(plant: Plant[Any], parts: dict[str, dict[str, Any]],
                  order: list[str]) -> dict[str, dict[str, Any]]:  # fmt: skip
     """``parts`` of a combined disturbance with the plant's :data:`ROBUST_PRESET_PARTS` merged
     in: a component given keeps every field it sets; in the order ``order`` (the components'
-    order of application)."""
+    order of application).
+    """
     extra = ROBUST_PRESET_PARTS.get((plant.name, str(plant.preset)), {})
     unknown = sorted(set(parts) - set(order))
     require(not unknown, f"combined: unknown component(s) {unknown}")

@@ -3,7 +3,8 @@ and described; draws from each row's generator; one value per state channel.
 
 A scenario's size (a noise's standard deviation, a delay, a parameter's value) is one value
 for every row or one per row (:func:`_levels`, :func:`_per_row`), or a range from which each
-episode draws its own (:func:`_level_range`, :func:`_draw_levels`).  Numpy only."""
+episode draws its own (:func:`_level_range`, :func:`_draw_levels`).  Numpy only.
+"""
 
 from __future__ import annotations
 
@@ -50,7 +51,8 @@ def _per_row(v: FloatArray, n: int, name: str) -> FloatArray:
 def _span(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
           low_open: bool = False) -> tuple[float, float]:  # fmt: skip
     """A ``[low, high]`` pair, both ends checked as a level (:func:`_levels`) and
-    ``low <= high``."""
+    ``low <= high``.
+    """
     pair = np.asarray(value, dtype=np.float64)
     require(pair.shape == (2,) and bool(pair[0] <= pair[1]),
             f"{name} must be [low, high] with low <= high, got {value!r}")  # fmt: skip
@@ -78,7 +80,8 @@ def _plain(v: FloatArray) -> Any:
 def _per_kind(plant: Plant[Any] | None, names: tuple[str, ...],
               values: tuple[Any, ...]) -> dict[str, Any]:  # fmt: skip
     """Values by channel kind (angle, rate, position, velocity), without the position and
-    velocity kinds once bound to a plant that has no such channel (the acrobot)."""
+    velocity kinds once bound to a plant that has no such channel (the acrobot).
+    """
     out = dict(zip(names, values))
     if plant is not None and 2 * len(plant.angle_index) == plant.n_state:
         out = {k: v for k, v in out.items() if not k.startswith(("position", "velocity"))}

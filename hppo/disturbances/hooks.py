@@ -102,7 +102,8 @@ _EMPTY: dict[str, Any] = {
 
 def hooks_of(disturbance: Any) -> Hooks | None:
     """The :class:`Hooks` of a bound disturbance (a ``combined`` one's parts merged in their
-    order), or None if a part has no compiled form or two parts would share a field."""
+    order), or None if a part has no compiled form or two parts would share a field.
+    """
     parts = getattr(disturbance, "parts", None) or [disturbance]
     fields: dict[str, Any] = {}
     actuate: list[int] = []
@@ -230,7 +231,8 @@ def advanced_row(
     s3: float,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """Row ``i``'s period ended in true state ``s`` (``advanced``: a delay line keeps it);
-    the arrays are ``Hooks.delay_buffer``, ``delay_at``, ``delay_fresh``."""
+    the arrays are ``Hooks.delay_buffer``, ``delay_at``, ``delay_fresh``.
+    """
     if buf.shape[0] == 0:
         return
     _fill(buf, at, fresh, i, s0, s1, s2, s3)
@@ -246,7 +248,8 @@ def measure_row(
     d_fn: int, u_fn: int, state: int,
 ) -> tuple[float, float, float, float]:  # fmt: skip  # pragma: no cover - compiled
     """What the sensors report of row ``i``'s state ``s`` (``measure``, ops in order); the
-    arrays are :class:`Hooks`' ``measure``, ``noise_std`` and ``delay_*`` fields."""
+    arrays are :class:`Hooks`' ``measure``, ``noise_std`` and ``delay_*`` fields.
+    """
     y = [s0, s1, s2, s3]
     for op in ops:
         if op == DELAY:

@@ -3,7 +3,8 @@
 :class:`Impulse` is one constant push over a window; :class:`Pulses` are random Gaussian
 torque pulses, each episode its own profile (RealAIGym's perturbation test).  The compiled
 pulse forces (:mod:`hppo.disturbances.hooks`, numba) are imported where they run, so
-building a push, and checking its settings, needs numpy only."""
+building a push, and checking its settings, needs numpy only.
+"""
 
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ of earlier releases) and what an estimator is designed for (:func:`default_senso
 :class:`SensorNoise`, Gaussian noise on the measured channels; :class:`MeasurementDelay`,
 the state of some control periods ago.  The compiled hooks (:mod:`hppo.disturbances.hooks`,
 numba) are imported by the methods that use them, so building a sensor, and checking its
-settings, needs numpy only."""
+settings, needs numpy only.
+"""
 
 from __future__ import annotations
 
@@ -119,7 +120,8 @@ class SensorNoise(Disturbance):
     @property
     def stds(self) -> tuple[Any, Any, Any, Any]:
         """(angle, rate, position, velocity) standard deviations, once bound to a plant
-        (floats, or (n,) arrays for the values given per row)."""
+        (floats, or (n,) arrays for the values given per row).
+        """
         level = sensor_stds(self.level, self._nominal().dt)
         out = [self._given.get(k, self.scale * v) for k, v in zip(self._KINDS, level)]
         return tuple(float(v) if np.ndim(v) == 0 else v for v in out)  # type: ignore[return-value]

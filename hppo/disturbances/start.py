@@ -1,6 +1,7 @@
 """The start (the ``reset_rows`` hook): where each episode begins.
 
-:class:`RandomInit` spreads the task's start uniformly over every state channel."""
+:class:`RandomInit` spreads the task's start uniformly over every state channel.
+"""
 
 from __future__ import annotations
 

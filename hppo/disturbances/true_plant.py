@@ -3,7 +3,8 @@ model.
 
 :class:`ParamMismatch` scales masses, lengths and inertias (each episode its own scales)
 and adds friction; :class:`TrueParams` sets parameter fields to given values, one or one
-per row (RealAIGym's model test)."""
+per row (RealAIGym's model test).
+"""
 
 from __future__ import annotations
 

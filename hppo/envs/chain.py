@@ -128,7 +128,8 @@ def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
 
 class Plan(NamedTuple):
     """How a controller runs compiled: its :class:`Control`, and the policy evaluated in
-    Python once per block (its ``held_inputs``), if any, with the block's length."""
+    Python once per block (its ``held_inputs``), if any, with the block's length.
+    """
 
     control: Control
     #: a controller with ``held_inputs(obs, deterministic) -> (n,)`` (PPO), or None
@@ -187,7 +188,8 @@ def _lookahead(
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
     """Fraction of the second half of ``H`` periods in which the balancer alone (law ``bk``,
     gains ``bg``, its model ``bP`` and step ``binteg``), from the true state ``s`` (input
-    saturated, undisturbed), holds the task's bar."""
+    saturated, undisturbed), holds the task's bar.
+    """
     m = kernels.Integration(*binteg)
     held = 0.0
     for j in range(1, H + 1):
@@ -214,7 +216,8 @@ def _decide(
     ``shape``: a switch at an episode's start earns nothing).  The arguments are the
     :class:`Control`'s laws and arrays, taken apart (records of arrays cost a reference
     count update of each array per call; and no call may take more than 30 arguments, or
-    Python passes them as ``*args``, which numba can neither inline nor call cheaply)."""
+    Python passes them as ``*args``, which numba can neither inline nor call cheaply).
+    """
     if rk == laws.NO_RULE and pk == laws.HELD:
         return 0.0  # nothing to decide: the held action acts
     v0, v1, v2, v3 = kernels.seen(kind, e[0], e[1], e[2], e[3], bound)
@@ -250,7 +253,8 @@ def start_rows(
     sim: tuple[Any, ...], control: tuple[Any, ...], rows: np.ndarray
 ) -> None:  # pragma: no cover - compiled
     """Rows ``rows`` start episodes: their modes reset (swing-up, no switches), and the
-    first decision from their first estimate (:func:`_decide`)."""
+    first decision from their first estimate (:func:`_decide`).
+    """
     step_args, task, state, _, filt, _, bound = sim
     m = kernels.Integration(*step_args[2])
     c, s = TaskConstants(*task), EpisodeState(*state)

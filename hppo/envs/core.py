@@ -166,13 +166,15 @@ class EpisodeBatch:
     @property
     def can_restart(self) -> bool:
         """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use
-        and no estimator."""
+        and no estimator.
+        """
         return self._passive and self._draws is not None
 
     @property
     def compiled(self) -> bool:
         """Whether :meth:`run_block` applies: the disturbance and the estimator have compiled
-        forms and the rows' generators are of one kind."""
+        forms and the rows' generators are of one kind.
+        """
         return self._hooks is not None and self._filter is not None and self._draws is not None
 
     # -- inputs ------------------------------------------------------------------------
@@ -182,7 +184,8 @@ class EpisodeBatch:
 
     def normalized(self, actions: Any) -> FloatArray:
         """The actions as normalised inputs (n,): what :meth:`inputs` scales by the limit
-        (discrete: the fractions of the limit; continuous: finite, within [-1, 1])."""
+        (discrete: the fractions of the limit; continuous: finite, within [-1, 1]).
+        """
         a = np.asarray(actions)
         if self.discrete:
             idx = a.reshape(self.n).astype(np.int64, copy=False)
@@ -214,7 +217,8 @@ class EpisodeBatch:
 
     def estimate(self, rows: np.ndarray | None = None) -> FloatArray:
         """What the controllers are told of the state (n, 4) (or of ``rows``): the estimator's
-        estimate, the last measurement, or the true state when nothing is measured."""
+        estimate, the last measurement, or the true state when nothing is measured.
+        """
         if self._store is not None:
             return self._store.estimate(rows)
         return self.x.copy() if rows is None else self.x[rows]
@@ -263,7 +267,8 @@ class EpisodeBatch:
 
     def sim(self) -> tuple[Any, ...]:
         """The batch as :mod:`hppo.envs.chain` reads it (a :class:`~hppo.envs.chain.Sim`,
-        plain); requires :attr:`compiled`."""
+        plain); requires :attr:`compiled`.
+        """
         assert self._hooks is not None and self._filter is not None and self._draws is not None
         return (self._step_args(None), tuple(self.task.constants), tuple(self.state),
                 self._hooks, self._filter, tuple(self._draws), OBS_BOUND)  # fmt: skip
@@ -291,7 +296,8 @@ class EpisodeBatch:
 
     def start_control(self, control: Control, rows: np.ndarray) -> None:
         """Rows ``rows`` (just reset) start their episodes under ``control``: modes reset and
-        the first decision from their first estimate (:func:`hppo.envs.chain.start_rows`)."""
+        the first decision from their first estimate (:func:`hppo.envs.chain.start_rows`).
+        """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         if rows.size:
             chain.start_rows(self.sim(), tuple(control), rows)

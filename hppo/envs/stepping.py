@@ -296,7 +296,8 @@ def start_rows(
     kind: int, rows: np.ndarray, x0: FloatArray, state: tuple[Any, ...]
 ) -> None:  # pragma: no cover - compiled
     """Rows ``rows`` start new episodes at ``x0`` (angles wrapped), in ``state`` (an
-    :class:`EpisodeState`) in place."""
+    :class:`EpisodeState`) in place.
+    """
     s = EpisodeState(*state)
     for k in range(rows.shape[0]):
         i = rows[k]

@@ -90,7 +90,8 @@ class Estimator:
 
     def filter(self) -> Filter | None:
         """The estimator as the compiled control period reads it
-        (:class:`hppo.estimation.filtering.Filter`), or None (Python only)."""
+        (:class:`hppo.estimation.filtering.Filter`), or None (Python only).
+        """
         if type(self).update is not Estimator.update:
             return None
         from hppo.estimation import filtering
@@ -182,7 +183,8 @@ class KalmanFilter(Estimator):
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
         """Predict and correct ``rows`` (compiled: :func:`hppo.estimation.filtering.kalman_rows`;
-        a diverged row restarts from its measurement rather than poisoning the controller)."""
+        a diverged row restarts from its measurement rather than poisoning the controller).
+        """
         f = self.filter()
         assert f is not None and self.plant is not None, "bind() first"
         rows = np.atleast_1d(np.asarray(rows, dtype=np.int64))

@@ -96,7 +96,8 @@ def kalman_rows(
     f: tuple[Any, ...], rows: np.ndarray, y: FloatArray, u: FloatArray
 ) -> None:  # pragma: no cover - compiled
     """:func:`update_row` of ``rows`` with measurements ``y`` (k, 4) and inputs ``u`` (k,);
-    ``f``: a :class:`Filter` as a plain tuple."""
+    ``f``: a :class:`Filter` as a plain tuple.
+    """
     kind, x_hat, gain, channels, angles, P, integ = f
     m = kernels.Integration(*integ)
     for k in range(rows.shape[0]):

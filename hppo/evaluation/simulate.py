@@ -99,7 +99,8 @@ def find_impulse(disturbance: Disturbance) -> tuple[float, float] | None:
 def derived(plant: Plant[Any], traj: Trajectory) -> tuple[FloatArray, FloatArray,
                                                            FloatArray | None]:  # fmt: skip
     """The angle errors (n, K, n_angles), verticality (n, K) and, for a cart-pole, the cart's
-    position (n, K; a view of the trajectory) of a trajectory's true states."""
+    position (n, K; a view of the trajectory) of a trajectory's true states.
+    """
     n, K, _ = traj.x.shape
     x = traj.x.reshape(-1, plant.n_state)
     err = plant.angle_errors(x).reshape(n, K, -1)
@@ -111,7 +112,8 @@ def recorded_values(plant: Plant[Any]) -> tuple[int, int]:
     """float64 values :func:`simulate` holds per sample at most: of every episode (its
     trajectory's state, input and mode, and the angle errors and verticality
     :func:`derived` from it) and of each of the first ``record`` episodes (its full state,
-    a copy).  What :mod:`hppo.runs.resources` counts before a run."""
+    a copy).  What :mod:`hppo.runs.resources` counts before a run.
+    """
     return plant.n_state + 2 + len(plant.angle_index) + 1, plant.n_state
 
 

@@ -103,7 +103,8 @@ class AcrobotParams(PlantParams):
 
 def mass_entries(p: AcrobotParams, c2: Any) -> tuple[Any, Any, Any]:
     """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2`` (rotor inertia
-    included); ``c2`` and the parameters may be arrays."""
+    included); ``c2`` and the parameters may be arrays.
+    """
     m2, l1, lc2 = p.link_mass_2, p.link_length_1, p.link_com_2
     ir, gr = p.motor_inertia, p.gear_ratio
     m11 = (p.link_inertia_1 + p.link_inertia_2 + p.link_mass_1 * p.link_com_1**2

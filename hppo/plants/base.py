@@ -71,7 +71,8 @@ def nonnegative(unit: str, doc: str = "") -> dict[str, Any]:
 
 def finite(unit: str, doc: str = "") -> dict[str, Any]:
     """Field metadata: any finite value (a sign the physics allows, e.g. friction that feeds
-    energy in, as a robustness test varies it)."""
+    energy in, as a robustness test varies it).
+    """
     return {"unit": unit, "doc": doc, "min": -np.inf, "strict": False}
 
 
@@ -240,7 +241,8 @@ class Plant(ABC, Generic[P]):
 
     def observe(self, x: FloatArray) -> FloatArray:
         """Observation vectors (angles as cos/sin) for states ``x``, float32
-        (:func:`hppo.plants.kernels.observe`)."""
+        (:func:`hppo.plants.kernels.observe`).
+        """
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         from hppo.plants import kernels
 
@@ -248,7 +250,8 @@ class Plant(ABC, Generic[P]):
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
         """Invert :meth:`observe` (angles through ``atan2``; :func:`hppo.plants.kernels.from_obs`,
-        the function compiled controllers use)."""
+        the function compiled controllers use).
+        """
         o = np.ascontiguousarray(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
         from hppo.plants import kernels
 
@@ -279,7 +282,8 @@ class Plant(ABC, Generic[P]):
 
     def _check_step(self) -> None:
         """Refuse an integration step longer than :data:`STEP_BOUND` time constants of the
-        fastest mode: the simulation would explode or be meaningless."""
+        fastest mode: the simulation would explode or be meaningless.
+        """
         lam, where = self.fastest_mode()
         h = self.dt / self.substeps
         if h * lam <= STEP_BOUND:

@@ -24,7 +24,8 @@ def cartpole(
 ) -> tuple[float, float, float, float]:  # fmt: skip
     """Cart-pole derivatives; parameters in the order of
     :class:`~hppo.plants.cartpole.CartPoleParams` (cart and pole mass, pole length and
-    inertia, gravity, cart and pole friction)."""
+    inertia, gravity, cart and pole friction).
+    """
     s, c = math.sin(s2), math.cos(s2)
     ml = mp * length
     m11 = mc + mp

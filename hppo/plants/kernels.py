@@ -185,7 +185,8 @@ def advance_forced(
     ui: float, w0: float, w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
     """:func:`advance` with the row's generalised forces ``(w0, w1)`` given (held over the
-    period); ``m.has_forces`` is not read."""
+    period); ``m.has_forces`` is not read.
+    """
     r = i if P.shape[0] > 1 else 0
     h = m.dt / m.substeps
     for _ in range(m.substeps):
@@ -245,7 +246,8 @@ def seen(
 @njit(cache=True)
 def from_obs(kind: int, obs: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """States (n, 4) from observations (float64 of them): the inverse of :func:`observe`,
-    angles through ``atan2``."""
+    angles through ``atan2``.
+    """
     n = obs.shape[0]
     out = np.empty((n, 4))
     for i in range(n):

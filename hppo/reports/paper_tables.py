@@ -27,7 +27,8 @@ CONVERGENCE_ROWS = {
 
 def convergence_cell(v: pd.Series) -> str:
     """Median episodes to converge over seeds (a seed that never converged counts as
-    infinite), then the mean [95 % CI] of the seeds that did."""
+    infinite), then the mean [95 % CI] of the seeds that did.
+    """
     if not len(v):
         return "n/a"
     never = int(v.isna().sum())

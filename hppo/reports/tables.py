@@ -195,7 +195,8 @@ def write_text(path: Path, text: str, *, overwrite: bool = False) -> Path:
 
 def write_csv(df: pd.DataFrame, path: Path, *, overwrite: bool = False) -> Path:
     """Deterministic CSV: no index, ``%.6g`` floats, ``\\n`` line ends; never overwrites
-    unless ``overwrite`` (a report refreshed on every call)."""
+    unless ``overwrite`` (a report refreshed on every call).
+    """
     text = df.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     return write_text(path, text, overwrite=overwrite)
 

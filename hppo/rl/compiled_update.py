@@ -205,7 +205,8 @@ def _backward(
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """The gradients of :func:`~hppo.rl.compiled_policy.mlp_forward`'s parameters from the
     output gradient ``d_out``, into ``grad`` at the parameters' offsets; ``H``: its hidden
-    outputs."""
+    outputs.
+    """
     B, n_obs = X.shape
     L = widths.shape[0]
     n_out = d_out.shape[1]

@@ -53,7 +53,8 @@ def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compi
 def _pairwise(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """NumPy's pairwise sum of ``a[lo:lo + n]``: halves (rounded to a multiple of 8) down to
     blocks of at most 128, summed as NumPy's recursion does, without recursion (numba's
-    cache cannot hold a recursive function)."""
+    cache cannot hold a recursive function).
+    """
     # the recursion's leaves, left to right, and how they pair up: a post-order walk
     stack_lo = np.empty(64, dtype=np.int64)
     stack_n = np.empty(64, dtype=np.int64)
@@ -107,7 +108,8 @@ def vector_moments(a: FloatArray) -> tuple[float, float]:  # pragma: no cover - 
 @njit(cache=True)
 def row_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """``np.mean(x, axis=0)``, ``np.var(x, axis=0)`` of an (n, d) float32 array (float32,
-    each column summed from the top, as NumPy reduces a non-contiguous axis)."""
+    each column summed from the top, as NumPy reduces a non-contiguous axis).
+    """
     n, k = x.shape
     f32 = np.float32
     mean = np.zeros(k, dtype=f32)
@@ -171,7 +173,8 @@ def _update(rms: RunningMeanStd, batch_mean: Any, batch_var: Any, n: int) -> Non
 class FastVecNormalize(VecNormalize):
     """:class:`~stable_baselines3.common.vec_env.VecNormalize` for flat ``Box``
     observations with each step's statistics compiled (module docstring); the same
-    arguments, attributes, saving and loading."""
+    arguments, attributes, saving and loading.
+    """
 
     def step_wait(self) -> VecEnvStepReturn:
         obs: Any
@@ -205,7 +208,8 @@ class FastVecNormalize(VecNormalize):
 
     def _finish(self, obs: Any, rewards: Any, dones: Any, infos: Any) -> VecEnvStepReturn:
         """The end of SB3's ``step_wait``: rewards scaled, terminal observations normalised,
-        the ended rows' returns reset."""
+        the ended rows' returns reset.
+        """
         rewards = self.normalize_reward(rewards)
         for idx in np.flatnonzero(dones):
             if "terminal_observation" in infos[idx]:

@@ -151,12 +151,14 @@ class PPOController(Controller):
 
     def law(self) -> Any:
         """``HELD``: the compiled period holds the action :meth:`held_inputs` gives once per
-        block of ``action_repeat`` periods (:mod:`hppo.envs.chain`)."""
+        block of ``action_repeat`` periods (:mod:`hppo.envs.chain`).
+        """
         return laws.held_law()
 
     def held_inputs(self, observation: np.ndarray, deterministic: bool = True) -> FloatArray:
         """The normalised inputs (n,) of a new action for every row: what :meth:`predict`
-        returns at a block's start."""
+        returns at a block's start.
+        """
         obs = np.atleast_2d(np.asarray(observation))
         a = self.to_inputs(self.predict_native(obs, deterministic), obs.shape[0])
         return a.reshape(-1).astype(np.float64)

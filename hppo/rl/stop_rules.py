@@ -115,7 +115,8 @@ class StopOnPlateau(_Stopper):
 
 class AnyStop(BaseCallback):
     """Several stop rules after each evaluation: training stops at the first that fires;
-    ``stopped`` is that rule's record."""
+    ``stopped`` is that rule's record.
+    """
 
     def __init__(self, rules: list[_Stopper]) -> None:
         super().__init__()

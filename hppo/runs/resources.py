@@ -70,7 +70,8 @@ UNITS = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
 
 def available_memory() -> int | None:
     """Bytes this machine can still give: ``MemAvailable`` of ``/proc/meminfo``, else the
-    free physical pages (``os.sysconf``); None if neither says."""
+    free physical pages (``os.sysconf``); None if neither says.
+    """
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
             if line.startswith("MemAvailable:"):
@@ -142,7 +143,8 @@ def samples(plant: Plant[Any], spec: TaskSpec) -> int:
 
 def episode_bytes(plant: Plant[Any], spec: TaskSpec, *, metrics: bool = True) -> float:
     """What one evaluation episode of ``spec`` on ``plant`` holds: its record, the metrics'
-    working arrays (``metrics``) and its row."""
+    working arrays (``metrics``) and its row.
+    """
     from hppo.evaluation.simulate import recorded_values  # the simulation's modules: numba
 
     values = recorded_values(plant)[0] + (METRICS_VALUES if metrics else 0)

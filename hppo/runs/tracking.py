@@ -287,7 +287,8 @@ class MLflowTracker(Tracker):
 
     def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
         """Record the resolved config as params (the ``hydra`` node left out), each value cut
-        to MLflow's length limit; a config that does not resolve costs one warning line."""
+        to MLflow's length limit; a config that does not resolve costs one warning line.
+        """
         try:
             from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
 
@@ -337,7 +338,8 @@ class MLflowTracker(Tracker):
 
     def attach(self, logger: Any) -> None:
         """Add an output format to the SB3 logger (once), so every value TensorBoard gets
-        (``EpisodeLogger``, ``EvalCallback``, PPO's losses) reaches this run too."""
+        (``EpisodeLogger``, ``EvalCallback``, PPO's losses) reaches this run too.
+        """
         if self._output is None:
             self._output = _sb3_output(self)
         if not any(f is self._output for f in logger.output_formats):
@@ -395,7 +397,8 @@ def tracked(command: str, cfg: DictConfig | Mapping[str, Any],
 
 def _sb3_output(tracker: Tracker) -> Any:
     """An SB3 logger output format that logs the ``train/*`` and ``eval/*`` scalars
-    (:data:`TRACKED_PREFIXES`) it is given to ``tracker``, at their step."""
+    (:data:`TRACKED_PREFIXES`) it is given to ``tracker``, at their step.
+    """
     from stable_baselines3.common.logger import KVWriter
 
     class TrackerOutput(KVWriter):

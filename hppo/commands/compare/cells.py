@@ -1,5 +1,6 @@
 """The ``hppo evaluate`` config of each cell of compare's tables: one (plant,
-controller, scenario), built as a user would type it."""
+controller, scenario), built as a user would type it.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from hppo.config.compose import compose
 def swings_up(name: str) -> bool:
     """Whether compare evaluates controller ``name`` from hanging (``swingup_balance``): the
     paper's controllers as :data:`~hppo.config.paper.SWINGING` says, others by their registry
-    entry."""
+    entry.
+    """
     from hppo.config.base import ConfigError
     from hppo.config.registry import CONTROLLERS
 
@@ -29,7 +31,8 @@ def swings_up(name: str) -> bool:
 
 def controller_labels(names: Sequence[str]) -> dict[str, str]:
     """Each controller's name in tables and figures: the paper's labels
-    (:data:`~hppo.config.paper.LABELS`), else its registry entry's."""
+    (:data:`~hppo.config.paper.LABELS`), else its registry entry's.
+    """
     from hppo.config.registry import CONTROLLERS
 
     return {n: paper.LABELS.get(n) or (CONTROLLERS[n].label if n in CONTROLLERS else n)

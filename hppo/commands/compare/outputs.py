@@ -137,7 +137,8 @@ def representative(r: EvalResult) -> tuple[int, str]:
 def _typical(records: dict[str, EvalResult], plant: str, scenario: str,
              controllers: Sequence[str]) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
     """Each controller's :func:`representative` episode under ``scenario``: the
-    frame (t, first angle, verticality) and the label of each."""
+    frame (t, first angle, verticality) and the label of each.
+    """
     frames, which = [], {}
     for name in controllers:
         r = records.get(f"{plant}/{name}/{scenario}")
@@ -253,7 +254,8 @@ ENDINGS = {"stop_when": "reached the bar", "plateau": "plateaued", "max_seconds"
 
 def budget_table(models: Models) -> pd.DataFrame:
     """Every training run: its budget (``total_steps``), the steps it trained and how it
-    ended (:data:`ENDINGS`, else ``budget`` spent, or ``interrupted``)."""
+    ended (:data:`ENDINGS`, else ``budget`` spent, or ``interrupted``).
+    """
     rows = []
     for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
         summary = json.loads((folder / "train_summary.json").read_text())
@@ -294,7 +296,8 @@ def write_compare_outputs(
     controllers: Sequence[str] = paper.CONTROLLERS,
 ) -> dict[str, pd.DataFrame]:  # fmt: skip
     """Write every file of a compare run into ``run_dir``; returns the tables by plant
-    (a column per controller of ``controllers``, in that order)."""
+    (a column per controller of ``controllers``, in that order).
+    """
     labels = controller_labels(controllers)
     write_csv(episodes, run_dir / "episodes.csv")
     write_csv(conv, run_dir / "convergence.csv")

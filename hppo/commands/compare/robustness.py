@@ -1,6 +1,7 @@
 """``hppo compare``'s robustness rows: every controller of its tables scored on the
 RealAIGym protocol (:mod:`hppo.evaluation.protocol`) as its cell would run, and the
-report's section."""
+report's section.
+"""
 
 from __future__ import annotations
 
@@ -59,7 +60,8 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int,
 
 def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
     """The compare report's section: a row per controller, a column per category; learned
-    controllers as the mean over seeds [95 % bootstrap CI]."""
+    controllers as the mean over seeds [95 % bootstrap CI].
+    """
     import pandas as pd
 
     from hppo.reports.robustness import CATEGORY_TITLES

@@ -106,7 +106,8 @@ def _controller_job(cfg: DictConfig, plant: str, name: str, seeds: int,
                     models: Models) -> JobResult:  # fmt: skip
     """All compare measures of one (plant, controller): its cells of the tables, its points
     of the noise figure (``noise_episodes`` > 0) and its rows of the robustness protocol
-    (``robustness`` set, on a plant the protocol has)."""
+    (``robustness`` set, on a plant the protocol has).
+    """
     cells = _evaluate_cells(cfg, plant, name, seeds, models)
     noise = robust = None
     if int(cfg.noise_episodes) > 0:
