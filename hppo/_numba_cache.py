@@ -46,8 +46,10 @@ def source_hash(root: Path = ROOT) -> str:
 
 
 def cache_dir(root: Path = ROOT) -> Path:
-    """Where the compiled loops are cached: ``$NUMBA_CACHE_DIR/hppo-<hash>``, else
-    ``<package>/__pycache__/numba-<hash>`` when writable, else ``~/.cache/hppo/numba-<hash>``.
+    """The folder the compiled loops are cached in.
+
+    ``$NUMBA_CACHE_DIR/hppo-<hash>``, else ``<package>/__pycache__/numba-<hash>`` when
+    writable, else ``~/.cache/hppo/numba-<hash>``.
     """
     key = source_hash(root)
     given = os.environ.get("NUMBA_CACHE_DIR")
@@ -64,7 +66,8 @@ def cache_dir(root: Path = ROOT) -> Path:
 
 
 def stale(root: Path = ROOT) -> list[Path]:
-    """The package's cache folders of other sources (an earlier checkout or version):
+    """The package's cache folders of other sources (an earlier checkout or version).
+
     ``<package>/__pycache__/numba-*`` but the current one.  Only there, never under
     ``NUMBA_CACHE_DIR`` or the user's cache, which other checkouts may share.
     """

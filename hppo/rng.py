@@ -50,8 +50,10 @@ class Draws(NamedTuple):
 
 
 def draws_of(rngs: Sequence[np.random.Generator]) -> Draws | None:
-    """The :class:`Draws` of one generator per row, or None if they are of several kinds
-    (their C functions differ; compiled code then cannot draw for them).
+    """The :class:`Draws` of one generator per row, or None if they are of several kinds.
+
+    Generators of several kinds have different C functions; compiled code then cannot draw
+    for them.
     """
     iface = [r.bit_generator.ctypes for r in rngs]
     doubles = {ctypes.cast(c.next_double, ctypes.c_void_p).value for c in iface}

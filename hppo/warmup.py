@@ -55,8 +55,9 @@ LEARNED = ("ppo", "hybrid")
 
 
 def options(group: str) -> list[str]:
-    """The options of a config group (``conf/<group>/*.yaml``), so the warm-up covers an
-    option added later.
+    """The options of a config group (``conf/<group>/*.yaml``).
+
+    Read from the files, so the warm-up covers an option added later.
     """
     from importlib.resources import files
 
@@ -65,9 +66,10 @@ def options(group: str) -> list[str]:
 
 
 def _stamp() -> dict[str, Any]:
-    """What a warm cache depends on beyond its folder's name (the sources' content and
-    numba's version): numba checks each cached loop against its source file's time and
-    size, the interpreter and the CPU; and what this module runs.
+    """What a warm cache depends on beyond its folder's name.
+
+    The sources' content and numba's version: numba checks each cached loop against its
+    source file's time and size, the interpreter and the CPU; and what this module runs.
     """
     import llvmlite.binding as llvm
 
@@ -178,8 +180,9 @@ def plan() -> list[Run]:
 
 
 def execute(run: Run, run_dir: Path, models: dict[str, Path]) -> Any:
-    """``run``'s task on its config, its output in ``run_dir``; a kept model goes into
-    ``models``.
+    """``run``'s task on its config, its output in ``run_dir``.
+
+    A kept model goes into ``models``.
     """
     if run.command in ("env", "vec"):
         return _step_env(run)
@@ -235,6 +238,7 @@ def _step_env(run: Run, steps: int = 8) -> None:
 
 def warm(force: bool = False, verbose: bool = False) -> str:
     """Run the warm-up (unless the stamp says the cache is warm); the line to print.
+
     ``verbose``: also each run's name and seconds, on stderr.
     """
     from hppo import _numba_cache

@@ -151,8 +151,9 @@ CHECKS: dict[str, Callable[[DictConfig], None]] = {
 
 
 def check(cmd: str, cfg: DictConfig) -> str | None:
-    """The error the task of ``cmd`` would report first for ``cfg`` among its first checks
-    (its message, unchanged), else None.
+    """The error the task of ``cmd`` would report first for ``cfg``, else None.
+
+    Of the checks the task runs first; the message unchanged.
 
     ``cfg`` is the command's composed config, without the ``hydra`` node, as the task
     receives it.  What the checks build is dropped; warnings are not shown (the task

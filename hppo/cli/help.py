@@ -160,8 +160,9 @@ _TOP = re.compile(r"^([A-Za-z_][\w]*):\s*(.*?)\s*(?:#\s*(.*))?$")
 
 
 def command_yaml(command: str) -> tuple[dict[str, str | None], dict[str, tuple[str, str]]]:
-    """The command's primary config: its group defaults, and its top-level values as YAML
-    shows them (nested ones ``{...}``) with their line's comment.
+    """The command's primary config: its group defaults and its top-level values.
+
+    The values as YAML shows them (nested ones ``{...}``), with their line's comment.
     """
     import yaml
 
@@ -220,8 +221,9 @@ def _rows(rows: list[tuple[str, str]], width: int, gap: int = 2) -> list[str]:
 def shown_groups(
     command: str, given: dict[str, str] | None = None
 ) -> list[tuple[str, list[str], str | None]]:
-    """``(group, options, chosen)`` for each config group of ``command`` (chosen: on the
-    command line, else the command's default; None: no option by default).
+    """``(group, options, chosen)`` for each config group of ``command``.
+
+    ``chosen``: on the command line, else the command's default; None: no option by default.
     """
     given = given or {}
     defaults, _ = command_yaml(command)
@@ -234,8 +236,10 @@ def shown_groups(
 
 
 def shown_settings(command: str, given: dict[str, str] | None = None) -> list[Setting]:
-    """The command's own settings as the page shows them: the value the command's ``.yaml``
-    sets (or the schema's default; nested configs ``{...}``), and the doc.
+    """The command's own settings as the page shows them: each value and its doc.
+
+    The value is the one the command's ``.yaml`` sets (or the schema's default; nested
+    configs ``{...}``).
     """
     given = given or {}
     defaults, values = command_yaml(command)

@@ -106,8 +106,9 @@ def _headline(df: pd.DataFrame, metrics: pd.DataFrame, run_dir: Path, run: str) 
 
 
 def run_evaluate(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
-    """The ``hppo evaluate`` task (:func:`evaluate_run`), tracked as ``logger`` says
-    (:mod:`hppo.runs.tracking`).
+    """The ``hppo evaluate`` task (:func:`evaluate_run`), tracked as ``logger`` says.
+
+    Tracking: :mod:`hppo.runs.tracking`.
     """
     with tracking.tracked("evaluate", cfg, run_dir) as tracker:
         return tracker.finish(evaluate_run(cfg, run_dir, command))

@@ -41,8 +41,9 @@ FORMATS = ("onnx",)
 
 
 def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
-    """The plant section: the model the estimator's predictor and the balancer use
-    (:meth:`~hppo.plants.base.Plant.describe`, and what the runtime needs besides).
+    """The plant section: the model the estimator's predictor and the balancer use.
+
+    :meth:`~hppo.plants.base.Plant.describe`, and what the runtime needs besides.
     """
     d = plant.describe()
     return {
@@ -162,8 +163,9 @@ def export_onnx(ppo: Any, plant: Plant[Any], path: Path) -> dict[str, Any]:
 
 
 def _model_config(model: Path) -> tuple[DictConfig, str]:
-    """The evaluate config of the run that trained ``model``: its plant, controller and
-    estimator sections, as its ``model_meta.json`` recorded them.
+    """The evaluate config of the run that trained ``model``.
+
+    Its plant, controller and estimator sections, as its ``model_meta.json`` recorded them.
     """
     from hppo.rl.model_format import ModelFileError, model_folder, read_meta
 
@@ -256,8 +258,9 @@ def _task_overrides() -> list[str]:
 
 
 def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
-    """The ``hppo export`` task: the controller of ``model=<run>`` (or a classical
-    ``controller=``) exported into ``run_dir``.
+    """The ``hppo export`` task: a controller exported into ``run_dir``.
+
+    The controller of ``model=<run>``, or a classical ``controller=``.
     """
     from hppo.runs.folders import command_line
 

@@ -1,6 +1,7 @@
-"""``hppo robustness``: one controller scored on RealAIGym's robustness protocol
-(:mod:`hppo.evaluation.protocol`), its runs, scores, report and figures written to the
-run folder.
+"""``hppo robustness``: one controller scored on RealAIGym's robustness protocol.
+
+The protocol is :mod:`hppo.evaluation.protocol`; its runs, scores, report and figures are
+written to the run folder.
 """
 
 from __future__ import annotations
@@ -19,8 +20,10 @@ PLOT_FILES: tuple[str, ...] = ("scores.png", "levels.png")
 
 
 def _estimator_line(estimator: Any, designed: dict[str, dict[str, Any]]) -> str:
-    """What reached the controller: the measurements, or the estimator as each category
-    bound and designed it (categories with the same design share one entry).
+    """What reached the controller: the measurements, or the estimator of each category.
+
+    The estimator as each category bound and designed it (categories with the same design
+    share one entry).
     """
     from hppo.commands.evaluate import _describe
     from hppo.reports.tables import describe_text
@@ -58,10 +61,11 @@ def _settings(plant: Plant[Any], controller: Any, estimator: Any, protocol: Prot
 
 
 def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[str, Any]:
-    """The ``hppo robustness`` task: the protocol's runs, then ``runs.csv`` (one row per run),
-    ``scores.csv`` and ``scores.md`` (per category and overall) and, with ``plots``,
-    ``scores.png`` and ``levels.png``, into ``run_dir``.  Returns the scores by category
-    and ``score`` (overall).
+    """The ``hppo robustness`` task: the protocol's runs and their tables, into ``run_dir``.
+
+    The runs, then ``runs.csv`` (one row per run), ``scores.csv`` and ``scores.md`` (per
+    category and overall) and, with ``plots``, ``scores.png`` and ``levels.png``.  Returns
+    the scores by category and ``score`` (overall).
     """
     from hppo.config import builders
     from hppo.config.base import ConfigError

@@ -176,9 +176,10 @@ class EnvFactory:
                             **self.shaping_kw, **kw)  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
-        """What the training env is built of, as the objects report themselves (their
-        defaults resolved for the plant and preset): ``disturbance``, and for the hybrid
-        ``balancer`` and ``switch``.
+        """What the training env is built of, as the objects report themselves.
+
+        Their defaults resolved for the plant and preset: ``disturbance``, and for the
+        hybrid ``balancer`` and ``switch``.
         """
         disturbance = build_disturbance(self.cfg.disturbance, self.plant)
         disturbance.bind(self.plant, 1)
@@ -189,8 +190,9 @@ class EnvFactory:
         return d
 
     def evaluation(self, episodes: int, seed: int) -> PolicyEvaluation | MixedEvaluation:
-        """Deterministic episodes of the policy as trained: the same task, estimator, action
-        repeat and (hybrid) balancer and rule, without the shaping bonus.
+        """Deterministic episodes of the policy as trained, without the shaping bonus.
+
+        The same task, estimator, action repeat and (hybrid) balancer and rule.
 
         Under the training disturbance, or (``eval_scenarios``) under each of those
         scenarios with ``episodes`` episodes each, their metrics averaged.
@@ -324,9 +326,10 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
 
 
 class _Hooks(CallbackList):
-    """The training callbacks; once training starts, the tracker's output format joins the
-    model's SB3 logger (``learn`` makes a new logger before that, and a callback on every
-    step only to do it once would sit on PPO's hot path).
+    """The training callbacks, and the tracker's output format once training starts.
+
+    The format joins the model's SB3 logger then (``learn`` makes a new logger before that,
+    and a callback on every step only to do it once would sit on PPO's hot path).
     """
 
     def __init__(self, callbacks: list[BaseCallback], tracker: tracking.Tracker) -> None:

@@ -1,5 +1,7 @@
-"""What every builder of the config layer shares: :class:`ConfigError` and the helpers
-that read a section (as a plain dict, the fields set) and name it in an error.
+"""What every builder of the config layer shares.
+
+:class:`ConfigError` and the helpers that read a section (as a plain dict, the fields set)
+and name it in an error.
 """
 
 from __future__ import annotations

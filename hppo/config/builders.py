@@ -1,5 +1,7 @@
-"""Config -> objects: the only place that turns a composed config into plants,
-tasks, disturbances and controllers (library code takes typed objects).
+"""Config -> objects: plants, tasks, disturbances and controllers from a composed config.
+
+The only place that turns a composed config into plants, tasks, disturbances and
+controllers (library code takes typed objects).
 
 ``evaluate``, ``compare``, ``train`` and ``linearize`` all build their objects
 here, so a default lives in one place: a config field that is ``None`` means
@@ -48,9 +50,11 @@ def build_task(cfg: Any) -> TaskSpec:
 
 
 def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
-    """The disturbance of a ``disturbance`` section; a ``combined`` one with
-    ``preset_parts: true`` (``robust``) also gets ``plant``'s preset components
-    (:func:`hppo.disturbances.combined.preset_parts`), so it needs the plant.
+    """The disturbance of a ``disturbance`` section.
+
+    A ``combined`` one with ``preset_parts: true`` (``robust``) also gets ``plant``'s
+    preset components (:func:`hppo.disturbances.combined.preset_parts`), so it needs the
+    plant.
     """
     from hppo.disturbances.combined import preset_parts
 
@@ -85,8 +89,9 @@ def build_estimator(cfg: Any) -> Estimator:
 
 
 def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous") -> Controller:
-    """A controller that needs no trained model from its config section, by its
-    registry entry (:mod:`hppo.config.registry`).
+    """A controller that needs no trained model from its config section.
+
+    Built by its registry entry (:mod:`hppo.config.registry`).
 
     PPO and the hybrid need a trained model: :func:`load_controller`.
     """
@@ -198,8 +203,10 @@ def build_evaluation(
 
 
 def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
-    """The controller of a command's config (``controller``, ``model``, ``trust_model``) for
-    ``plant`` and the task ``spec``: classical, or loaded from the trained model.
+    """The controller of a command's config for ``plant`` and the task ``spec``.
+
+    From ``controller``, ``model`` and ``trust_model``: classical, or loaded from the
+    trained model.
     """
     from hppo.config.registry import controller_entry
 
@@ -242,8 +249,9 @@ def build_protocol(cfg: Any) -> Protocol:
 
 
 def build_ppo_settings(cfg: DictConfig) -> Any:
-    """The PPO settings of a ``train`` config's ``ppo`` section (:class:`hppo.rl.settings.
-    PPOSettings`; ``preset`` first, the fields set override it).
+    """The PPO settings of a ``train`` config's ``ppo`` section.
+
+    A :class:`hppo.rl.settings.PPOSettings`: ``preset`` first, the fields set override it.
     """
     from hppo.rl.settings import PPOSettings
 

@@ -269,8 +269,10 @@ COMMAND_SCHEMAS: dict[str, type] = {
 
 
 def group_schemas() -> dict[str, dict[str, type]]:
-    """Group -> option -> its schema: :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the
-    registered controllers (:mod:`hppo.config.registry`).
+    """Group -> option -> its schema, the registered controllers included.
+
+    :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the registered controllers
+    (:mod:`hppo.config.registry`).
     """
     import hppo.config.controllers  # noqa: F401  (registers the built-in controllers)
     from hppo.config.registry import controller_schemas
@@ -279,8 +281,10 @@ def group_schemas() -> dict[str, dict[str, type]]:
 
 
 def register_configs() -> None:
-    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each
-    registered controller without a yaml file as ``controller/<name>``.
+    """Store every schema in Hydra's ConfigStore, and the controllers without a yaml file.
+
+    Every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each registered
+    controller without a yaml file as ``controller/<name>``.
     """
     from hppo.config.registry import store_options
 

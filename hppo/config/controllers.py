@@ -1,6 +1,7 @@
-"""The built-in controllers: how the balancers, the switch rules and the energy swing-up
-are built from their config sections, and their lines in the registry
-(:mod:`hppo.config.registry`).
+"""The built-in controllers: how they are built from their config sections.
+
+How the balancers, the switch rules and the energy swing-up are built, and their lines in
+the registry (:mod:`hppo.config.registry`).
 """
 
 from __future__ import annotations
@@ -42,8 +43,10 @@ def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
 
 
 def build_switch(plant: Plant[Any], cfg: dict[str, Any], swingup: str | None = None) -> Any:
-    """The switch rule of a ``switch`` section; ``swingup`` names the controller it hands
-    over from (its own default levels, :data:`hppo.controllers.switching.SWINGUP_LEVELSET`).
+    """The switch rule of a ``switch`` section.
+
+    ``swingup`` names the controller it hands over from (its own default levels,
+    :data:`hppo.controllers.switching.SWINGUP_LEVELSET`).
     """
     from hppo.controllers.switching import make_switch
 

@@ -84,8 +84,9 @@ def _annotation(cls: type, param: inspect.Parameter) -> Any:
 
 
 def schema_of(name: str, cls: type) -> type:
-    """A config dataclass for ``cls``'s constructor keywords after ``plant``, each
-    defaulting to None (the constructor's default).
+    """A config dataclass for ``cls``'s constructor keywords after ``plant``.
+
+    Each field defaults to None (the constructor's default).
     """
     fields: list[tuple[str, Any, Any]] = [("name", str, dataclasses.field(default=name))]
     for p in list(inspect.signature(cls.__init__).parameters.values())[2:]:  # type: ignore[misc]  # self, plant
@@ -178,8 +179,10 @@ def controller_schemas() -> Mapping[str, type]:
 
 
 def store_options() -> None:
-    """Store ``controller/<name>`` in Hydra's ConfigStore for each registered controller
-    that has no ``conf/controller/<name>.yaml`` (the yaml files document the built-ins).
+    """Store ``controller/<name>`` in Hydra's ConfigStore for the controllers without a yaml.
+
+    For each registered controller that has no ``conf/controller/<name>.yaml`` (the yaml
+    files document the built-ins).
     """
     from hydra.core.config_store import ConfigStore
 

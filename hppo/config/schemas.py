@@ -1,6 +1,8 @@
-"""Typed schemas of the config groups (``plant``, ``task``, ``controller``,
-``disturbance``, ``estimator``, ``experiment``, ``ppo``, ``objective``, ``logger``),
-registered in Hydra's ConfigStore by :func:`hppo.config.commands.register_configs`.
+"""Typed schemas of the config groups, registered in Hydra's ConfigStore.
+
+The groups: ``plant``, ``task``, ``controller``, ``disturbance``, ``estimator``,
+``experiment``, ``ppo``, ``objective``, ``logger``; registered by
+:func:`hppo.config.commands.register_configs`.
 
 A field that mirrors a constructor's argument is ``None`` (``null`` in YAML)
 = "the constructor's default" (for the plant's parameters: the preset's

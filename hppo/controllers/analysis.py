@@ -81,15 +81,15 @@ def linearize_report(
     paper_smc: SlidingModeController | Mapping[str, Any] | None = None,
     eta_over_phi: Sequence[float] = ETA_OVER_PHI,
 ) -> dict[str, Any]:
-    """Linear analysis at upright of a plant and its balance controllers, as plain data.
+    r"""Linear analysis at upright of a plant and its balance controllers, as plain data.
 
     With ``A, B = plant.linearize("upright")`` and ``(Ad, Bd)`` its zero-order
     hold at ``plant.dt``, every linear law ``u = -G e`` is checked through
 
     .. math::
 
-        \\operatorname{eig}(A - B G) \\subset \\{\\Re < 0\\},\\qquad
-        |\\operatorname{eig}(A_d - B_d G)| < 1
+        \operatorname{eig}(A - B G) \subset \{\Re < 0\},\qquad
+        |\operatorname{eig}(A_d - B_d G)| < 1
 
     Parameters
     ----------

@@ -76,7 +76,7 @@ class Controller(ABC):
         return n
 
     def law(self) -> Any:
-        """This controller as a compiled law (:class:`hppo.controllers.laws.Law`), or None.
+        """The controller as a compiled law (:class:`hppo.controllers.laws.Law`), or None.
 
         A controller with a law runs inside the compiled control period
         (:mod:`hppo.envs.chain`); one without (the default, e.g. a user's own

@@ -144,7 +144,7 @@ class CartPoleEnergySwingUp(Controller):
 
     @property
     def upright_energy(self) -> float:
-        """:math:`E_\\mathrm{up} = m_p g l` [J]."""
+        r""":math:`E_\mathrm{up} = m_p g l` [J]."""
         p = self.plant.params
         return float(p.polemass_length * p.gravity)
 
@@ -164,8 +164,9 @@ class CartPoleEnergySwingUp(Controller):
         return laws.cartpole_acceleration_rows(self.law().gains, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        """The force :math:`F = (a - f_0(x)) / g(x)` within the limit (compiled:
-        :mod:`hppo.controllers.laws`).
+        """The force :math:`F = (a - f_0(x)) / g(x)` within the limit.
+
+        Compiled: :mod:`hppo.controllers.laws`.
         """
         from hppo.controllers.laws import control_rows
 
@@ -411,8 +412,9 @@ class AcrobotEnergySwingUp(Controller):
         return laws.acrobot_outer_rows(law.gains, law.params, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick),
-        within the limit (compiled: :mod:`hppo.controllers.laws`).
+        """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick).
+
+        Within the limit (compiled: :mod:`hppo.controllers.laws`).
         """
         from hppo.controllers.laws import control_rows
 

@@ -11,15 +11,15 @@ from hppo.types import FloatArray
 
 
 def state_error(plant: Plant[Any], x: FloatArray) -> FloatArray:
-    """Error ``e = x - x_upright`` with the angles wrapped to (-pi, pi], shape (n, 4).
+    r"""Error ``e = x - x_upright`` with the angles wrapped to (-pi, pi], shape (n, 4).
 
     The error has the same order as the state, so the plant's linearisation
     ``A, B`` at upright is also the linear model ``de/dt = A e + B u``.
 
     .. math::
 
-        e_i = \\operatorname{wrap}(x_i - x^\\star_i) \\text{ for angles},\\qquad
-        e_i = x_i - x^\\star_i \\text{ otherwise}
+        e_i = \operatorname{wrap}(x_i - x^\star_i) \text{ for angles},\qquad
+        e_i = x_i - x^\star_i \text{ otherwise}
 
     Cart–pole: ``(x, x_dot, wrap(theta - pi), theta_dot)``; acrobot:
     ``(wrap(theta1 - pi), wrap(theta2), theta1_dot, theta2_dot)``.

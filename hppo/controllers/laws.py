@@ -120,8 +120,9 @@ def error(
 
 @njit(cache=True, inline="always")
 def action(u: float, limit: float) -> float:  # pragma: no cover - compiled
-    """``Controller.predict``'s action of input ``u``: ``u / limit`` clipped to [-1, 1], NaN
-    as 0, rounded to float32.
+    """``Controller.predict``'s action of input ``u``.
+
+    ``u / limit`` clipped to [-1, 1], NaN as 0, rounded to float32.
     """
     a = u / limit
     if a != a:
@@ -279,8 +280,10 @@ def control(
     kind: int, g: FloatArray, P: FloatArray, pk: int, limit: float, s0: float, s1: float,
     s2: float, s3: float,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
-    """The physical input [N or N m] of law ``kind`` (gains ``g``, model ``P``, plant kind
-    ``pk``, input ``limit``) for state ``(s0, s1, s2, s3)``; may exceed the limit.
+    """The physical input [N or N m] of law ``kind`` for state ``(s0, s1, s2, s3)``.
+
+    With gains ``g``, model ``P``, plant kind ``pk`` and input ``limit``; may exceed the
+    limit.
     """
     if kind == LQR:
         e0, e1, e2, e3 = error(pk, s0, s1, s2, s3)
@@ -305,8 +308,9 @@ def states(x: Any) -> FloatArray:
 
 
 def control_rows(controller: Any, x: Any) -> FloatArray:
-    """The physical inputs (n,) of ``controller``'s law (:meth:`~hppo.controllers.base.
-    Controller.law`) for states ``x`` (n, 4): what its ``control`` returns.
+    """The physical inputs (n,) of ``controller``'s law for states ``x`` (n, 4).
+
+    The law of :meth:`~hppo.controllers.base.Controller.law`: what its ``control`` returns.
     """
     return _control_rows(controller.law().plain(), states(x))  # type: ignore[no-any-return]
 

@@ -63,12 +63,12 @@ def complex_pairs(z: Any) -> list[list[float]]:
 
 
 class LQRController(Controller):
-    """LQR state feedback about upright, with wrapped angle errors.
+    r"""LQR state feedback about upright, with wrapped angle errors.
 
     .. math::
 
-        u = -K e,\\qquad K = R^{-1} B^\\top P,\\qquad
-        A^\\top P + P A - P B R^{-1} B^\\top P + Q = 0
+        u = -K e,\qquad K = R^{-1} B^\top P,\qquad
+        A^\top P + P A - P B R^{-1} B^\top P + Q = 0
 
     with ``A, B = plant.linearize("upright")`` and ``e = state_error(plant, x)``.
 

@@ -85,7 +85,7 @@ def regular_form(B: FloatArray) -> FloatArray:
 def design_surface(
     A: FloatArray, B: FloatArray, Q: FloatArray
 ) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray]:
-    """Optimal sliding surface ``s = c e`` of a single-input linear system.
+    r"""Optimal sliding surface ``s = c e`` of a single-input linear system.
 
     In regular form ``z = T e`` (``T B = (0, b2)``) the reduced dynamics are
     ``z1' = A11 z1 + A12 z2`` with ``z2`` a virtual input.  LQR on the cost
@@ -93,8 +93,8 @@ def design_surface(
 
     .. math::
 
-        s = z_2 + K_1 z_1 = [K_1\\;\\; 1]\\, T e,\\qquad
-        \\dot z_1 = (A_{11} - A_{12} K_1) z_1 \\text{ on } s = 0
+        s = z_2 + K_1 z_1 = [K_1\;\; 1]\, T e,\qquad
+        \dot z_1 = (A_{11} - A_{12} K_1) z_1 \text{ on } s = 0
 
     scaled so that ``c B = 1``.
 
@@ -135,15 +135,15 @@ def _per_angle(value: Any, n: int, name: str) -> tuple[float, ...]:
 
 
 class SlidingModeController(Controller):
-    """Sliding-mode balance controller, ``variant="paper"`` or ``"designed"``.
+    r"""Sliding-mode balance controller, ``variant="paper"`` or ``"designed"``.
 
     **paper** — the law as printed (section 3 and 4.2).  Per angle ``i``
     with error ``e_i`` (wrapped, see :func:`state_error`):
 
     .. math::
 
-        s_i = \\dot e_i + \\lambda_i e_i,\\qquad s = \\sum_i \\alpha_i s_i,\\qquad
-        u = -\\sum_i K_i s_i - \\eta\\,\\mathrm{sat}(s/\\varphi)
+        s_i = \dot e_i + \lambda_i e_i,\qquad s = \sum_i \alpha_i s_i,\qquad
+        u = -\sum_i K_i s_i - \eta\,\mathrm{sat}(s/\varphi)
 
     Acrobot: ``lambda = (1.2, 1)``, ``K = (30, 2)``, ``alpha = (0.7, 0.3)`` on
     ``(theta1 - pi, theta2)`` in our convention (``theta = 0`` down, CCW, the
@@ -167,8 +167,8 @@ class SlidingModeController(Controller):
 
     .. math::
 
-        u = -\\frac{c f_0(x) + k s + \\eta\\,\\mathrm{sat}(s/\\varphi)}{\\max(c\\,g(x),\\;
-            \\rho\\, c B)}
+        u = -\frac{c f_0(x) + k s + \eta\,\mathrm{sat}(s/\varphi)}{\max(c\,g(x),\;
+            \rho\, c B)}
 
     which gives ``ds/dt = -k s - eta sat(s/phi)`` wherever ``c g(x) >= rho c B``.
     Far from upright ``c g(x)`` can shrink or change sign; the denominator is
@@ -296,24 +296,25 @@ class SlidingModeController(Controller):
         return laws.law_of(laws.SMC_DESIGNED, g, self.plant)
 
     def control(self, x: FloatArray) -> FloatArray:
-        """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,) (the law above,
-        compiled: :mod:`hppo.controllers.laws`).
+        """Force [N] or torque [N m] for states ``x`` (n, 4), shape (n,).
+
+        The law above, compiled: :mod:`hppo.controllers.laws`.
         """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)
 
     def boundary_layer_gain(self, eta_over_phi: float | None = None) -> FloatArray:
-        """Row ``G`` (1, 4) of the law linearised at upright inside the boundary layer.
+        r"""Row ``G`` (1, 4) of the law linearised at upright inside the boundary layer.
 
         Where ``|s| < phi``, ``sat(s/phi) = s/phi`` and the law near upright is
         ``u = -G e``; ``A - B G`` is the linear closed loop.
 
         .. math::
 
-            G_\\text{paper} = \\sum_i (K_i + \\alpha_i \\eta/\\varphi)\\,
-                (\\lambda_i \\mathbf{1}_{e_i} + \\mathbf{1}_{\\dot e_i}),\\qquad
-            G_\\text{designed} = c A + (k + \\eta/\\varphi)\\, c
+            G_\text{paper} = \sum_i (K_i + \alpha_i \eta/\varphi)\,
+                (\lambda_i \mathbf{1}_{e_i} + \mathbf{1}_{\dot e_i}),\qquad
+            G_\text{designed} = c A + (k + \eta/\varphi)\, c
 
         Parameters
         ----------

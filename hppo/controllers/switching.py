@@ -1,4 +1,4 @@
-"""Switching between a swing-up controller and a balancer, shared by the bench and the hybrid.
+r"""Switching between a swing-up controller and a balancer, shared by the bench and the hybrid.
 
 A *rule* maps the batched states and the current mode to the new mode:
 ``rule.update(x, balancing) -> balancing`` with ``x`` of shape (n, 4) and
@@ -10,7 +10,7 @@ evaluation-time :class:`SwitchedController` and the training env
 - :class:`VerticalitySwitch`: the paper's rule (verticality > 0.9, latched),
   optionally with hysteresis (fall back to swing-up below ``release``).
 - :class:`LevelSetSwitch`: switch inside the LQR Lyapunov level set
-  :math:`e^\\top P e < c`, optionally falling back above ``release_c``.
+  :math:`e^\top P e < c`, optionally falling back above ``release_c``.
 """
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ class LevelSetSwitch:
         return laws.Rule(laws.LEVELSET, g, self.plant.kernel)
 
     def value(self, x: FloatArray) -> FloatArray:
-        """:math:`e^\\top P e` for states ``x`` (n, 4), shape (n,)."""
+        r""":math:`e^\top P e` for states ``x`` (n, 4), shape (n,)."""
         from hppo.controllers import laws
 
         r = self.rule()
@@ -239,9 +239,11 @@ SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
 
 
 def default_levels(plant: Plant[Any], swingup: str | None = None) -> tuple[float, float]:
-    """Levels ``(c, release_c)`` used when none are given: :data:`SWINGUP_LEVELSET` for
-    ``swingup`` on the plant and preset, else :data:`DEFAULT_LEVELSET_C` (1.0 when absent)
-    and :data:`DEFAULT_LEVELSET_RELEASE_C` (inf when absent: latched).
+    """Levels ``(c, release_c)`` used when none are given.
+
+    :data:`SWINGUP_LEVELSET` for ``swingup`` on the plant and preset, else
+    :data:`DEFAULT_LEVELSET_C` (1.0 when absent) and :data:`DEFAULT_LEVELSET_RELEASE_C`
+    (inf when absent: latched).
     """
     key = (plant.name, str(plant.preset))
     own = SWINGUP_LEVELSET.get((*key, str(swingup)))

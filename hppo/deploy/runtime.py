@@ -29,8 +29,9 @@ OBS_BOUND = 1e6
 
 
 def as_action(u: float, limit: float) -> float:
-    """An input as a controller's ``predict`` returns it: ``u / limit`` clipped to [-1, 1]
-    (0 if not finite), as float32.
+    """An input as a controller's ``predict`` returns it.
+
+    ``u / limit`` clipped to [-1, 1] (0 if not finite), as float32.
     """
     a = u / limit
     a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
@@ -38,8 +39,9 @@ def as_action(u: float, limit: float) -> float:
 
 
 class Kalman:
-    """The stationary Kalman filter with the nonlinear model as predictor
-    (:class:`hppo.estimation.KalmanFilter`): ``x = f_d(x, u) + M (y - C f_d(x, u))``.
+    """The stationary Kalman filter with the nonlinear model as predictor.
+
+    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``.
     """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
@@ -81,8 +83,10 @@ class Passthrough:
 
 
 class Policy:
-    """The ONNX policy: raw observation in, applied input out (normalisation and the
-    action's scaling are in the graph); acts every ``action_repeat`` periods and holds.
+    """The ONNX policy: raw observation in, applied input out.
+
+    Normalisation and the action's scaling are in the graph; it acts every
+    ``action_repeat`` periods and holds.
     """
 
     def __init__(self, path: Path, action_repeat: int, input_limit: float) -> None:
@@ -168,9 +172,10 @@ REST_TOL = 1e-9
 
 
 class SwingUp:
-    """The energy swing-up (:mod:`hppo.controllers.energy`): the acrobot's through collocated
-    partial feedback linearisation (variants hybrid, xin_kaneda, atan, energy), the
-    cart-pole's Åström–Furuta law.
+    """The energy swing-up (:mod:`hppo.controllers.energy`) of either plant.
+
+    The acrobot's through collocated partial feedback linearisation (variants hybrid,
+    xin_kaneda, atan, energy), the cart-pole's Åström–Furuta law.
     """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
@@ -326,8 +331,9 @@ class DeployedController:
         return self.estimator.x.copy()
 
     def step(self, y: Any) -> float:
-        """The input [N or N m] to apply over the next period, from the measurement ``y``
-        (the state's four channels, as the sensor reports them, at the period's start).
+        """The input [N or N m] to apply over the next period, from the measurement ``y``.
+
+        ``y``: the state's four channels, as the sensor reports them, at the period's start.
         """
         y = np.asarray(y, dtype=np.float64).reshape(4)
         if not self._started:

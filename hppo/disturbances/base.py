@@ -75,8 +75,9 @@ class Disturbance:
         return None
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
-        """The input the plant receives, from the commanded ``u`` (k, 1) of ``rows`` (None:
-        every row); ``rngs[j]`` is the generator of the ``j``-th of them.
+        """The input the plant receives, from the commanded ``u`` (k, 1) of ``rows``.
+
+        ``rows`` None: every row; ``rngs[j]`` is the generator of the ``j``-th of them.
         """
         return u
 
@@ -84,8 +85,9 @@ class Disturbance:
         """A control period ended with true states ``x`` in ``rows`` (None: every row)."""
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
-        """What the sensors report of the true states ``x`` of ``rows`` (None: every row);
-        never modifies ``x``.
+        """What the sensors report of the true states ``x`` of ``rows`` (None: every row).
+
+        Never modifies ``x``.
         """
         return x
 
@@ -102,16 +104,20 @@ class Disturbance:
     )  # fmt: skip
 
     def hook_fields(self) -> dict[str, Any] | None:
-        """What this scenario puts into the compiled hooks' record
-        (:class:`hppo.disturbances.hooks.Hooks`): its arrays by field name, and the ops it
-        adds under ``actuate`` / ``measure`` (lists, in its order of application), or None
-        if its hooks exist in Python only.  The identity hooks put nothing.
+        """What this scenario puts into the compiled hooks' record, or None (Python only).
+
+        The record is :class:`hppo.disturbances.hooks.Hooks`: its arrays by field name, and
+        the ops it adds under ``actuate`` / ``measure`` (lists, in its order of
+        application); None if its hooks exist in Python only.  The identity hooks put
+        nothing.
         """
         return None if self.overridden_hooks() - {"reset_rows", "params"} else {}
 
     def compiled_fields(self) -> dict[str, Any] | None:
-        """:meth:`hook_fields`, unless a subclass changed a per-period hook below the class
-        that defines them (its compiled form would then not be its hooks): None.
+        """:meth:`hook_fields`, unless a subclass changed a per-period hook below it: None.
+
+        None when a subclass changed a per-period hook below the class that defines them
+        (its compiled form would then not be its hooks).
         """
         cls = type(self)
         owner = next(c for c in cls.__mro__ if "hook_fields" in vars(c))

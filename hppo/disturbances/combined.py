@@ -34,9 +34,10 @@ ROBUST_PRESET_PARTS: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
 
 def preset_parts(plant: Plant[Any], parts: dict[str, dict[str, Any]],
                  order: list[str]) -> dict[str, dict[str, Any]]:  # fmt: skip
-    """``parts`` of a combined disturbance with the plant's :data:`ROBUST_PRESET_PARTS` merged
-    in: a component given keeps every field it sets; in the order ``order`` (the components'
-    order of application).
+    """``parts`` of a combined disturbance with the plant's :data:`ROBUST_PRESET_PARTS`.
+
+    Merged in: a component given keeps every field it sets; in the order ``order`` (the
+    components' order of application).
     """
     extra = ROBUST_PRESET_PARTS.get((plant.name, str(plant.preset)), {})
     unknown = sorted(set(parts) - set(order))

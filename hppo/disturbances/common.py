@@ -1,5 +1,7 @@
-"""What the scenario modules share: sizes checked, set per batch row, drawn per episode
-and described; draws from each row's generator; one value per state channel.
+"""What the scenario modules share: sizes checked, set per row and drawn; rows' draws.
+
+Sizes checked, set per batch row, drawn per episode and described; draws from each row's
+generator; one value per state channel.
 
 A scenario's size (a noise's standard deviation, a delay, a parameter's value) is one value
 for every row or one per row (:func:`_levels`, :func:`_per_row`), or a range from which each
@@ -50,8 +52,9 @@ def _per_row(v: FloatArray, n: int, name: str) -> FloatArray:
 
 def _span(name: str, value: Any, *, low: float = 0.0, high: float = np.inf,
           low_open: bool = False) -> tuple[float, float]:  # fmt: skip
-    """A ``[low, high]`` pair, both ends checked as a level (:func:`_levels`) and
-    ``low <= high``.
+    """A ``[low, high]`` pair, both ends checked as a level and ``low <= high``.
+
+    The ends are checked by :func:`_levels`.
     """
     pair = np.asarray(value, dtype=np.float64)
     require(pair.shape == (2,) and bool(pair[0] <= pair[1]),
@@ -79,8 +82,10 @@ def _plain(v: FloatArray) -> Any:
 
 def _per_kind(plant: Plant[Any] | None, names: tuple[str, ...],
               values: tuple[Any, ...]) -> dict[str, Any]:  # fmt: skip
-    """Values by channel kind (angle, rate, position, velocity), without the position and
-    velocity kinds once bound to a plant that has no such channel (the acrobot).
+    """Values by channel kind (angle, rate, position, velocity), as the plant has them.
+
+    Without the position and velocity kinds once bound to a plant that has no such channel
+    (the acrobot).
     """
     out = dict(zip(names, values))
     if plant is not None and 2 * len(plant.angle_index) == plant.n_state:

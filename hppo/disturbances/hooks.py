@@ -101,8 +101,10 @@ _EMPTY: dict[str, Any] = {
 
 
 def hooks_of(disturbance: Any) -> Hooks | None:
-    """The :class:`Hooks` of a bound disturbance (a ``combined`` one's parts merged in their
-    order), or None if a part has no compiled form or two parts would share a field.
+    """The :class:`Hooks` of a bound disturbance, or None if it has no compiled form.
+
+    A ``combined`` one's parts are merged in their order; None if a part has no compiled
+    form or two parts would share a field.
     """
     parts = getattr(disturbance, "parts", None) or [disturbance]
     fields: dict[str, Any] = {}
@@ -133,8 +135,9 @@ def actuate_row(
     torque_std: FloatArray, response_k: FloatArray, response_last: FloatArray, i: int,
     u: float, limit: float, d_fn: int, u_fn: int, state: int,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
-    """The input the plant receives in row ``i`` from the commanded ``u`` (``actuate``); the
-    arrays are :class:`Hooks`' fields of the same names (``ops``: ``Hooks.actuate``).
+    """The input the plant receives in row ``i`` from the commanded ``u`` (``actuate``).
+
+    The arrays are :class:`Hooks`' fields of the same names (``ops``: ``Hooks.actuate``).
 
     Compiled code passes a record's arrays one by one: a record of arrays passed to a
     function costs a reference count increment and decrement of each, per call.
@@ -230,8 +233,9 @@ def advanced_row(
     buf: FloatArray, at: np.ndarray, fresh: np.ndarray, i: int, s0: float, s1: float, s2: float,
     s3: float,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
-    """Row ``i``'s period ended in true state ``s`` (``advanced``: a delay line keeps it);
-    the arrays are ``Hooks.delay_buffer``, ``delay_at``, ``delay_fresh``.
+    """Row ``i``'s period ended in true state ``s`` (``advanced``: a delay line keeps it).
+
+    The arrays are ``Hooks.delay_buffer``, ``delay_at``, ``delay_fresh``.
     """
     if buf.shape[0] == 0:
         return
@@ -247,8 +251,9 @@ def measure_row(
     fresh: np.ndarray, rates: np.ndarray, i: int, s0: float, s1: float, s2: float, s3: float,
     d_fn: int, u_fn: int, state: int,
 ) -> tuple[float, float, float, float]:  # fmt: skip  # pragma: no cover - compiled
-    """What the sensors report of row ``i``'s state ``s`` (``measure``, ops in order); the
-    arrays are :class:`Hooks`' ``measure``, ``noise_std`` and ``delay_*`` fields.
+    """What the sensors report of row ``i``'s state ``s`` (``measure``, ops in order).
+
+    The arrays are :class:`Hooks`' ``measure``, ``noise_std`` and ``delay_*`` fields.
     """
     y = [s0, s1, s2, s3]
     for op in ops:

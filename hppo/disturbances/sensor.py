@@ -1,5 +1,6 @@
-"""The sensor (the ``measure`` hook; ``advanced`` for a delay): what the controller sees of
-the true state, which stays untouched.
+"""The sensor (the ``measure`` hook; ``advanced`` for a delay): what the controller sees.
+
+What the controller sees of the true state, which stays untouched.
 
 The named sensor levels (:func:`sensor_stds`: a real rig's encoders, or the harsher level
 of earlier releases) and what an estimator is designed for (:func:`default_sensor_std`);
@@ -119,8 +120,9 @@ class SensorNoise(Disturbance):
 
     @property
     def stds(self) -> tuple[Any, Any, Any, Any]:
-        """(angle, rate, position, velocity) standard deviations, once bound to a plant
-        (floats, or (n,) arrays for the values given per row).
+        """(angle, rate, position, velocity) standard deviations, once bound to a plant.
+
+        Floats, or (n,) arrays for the values given per row.
         """
         level = sensor_stds(self.level, self._nominal().dt)
         out = [self._given.get(k, self.scale * v) for k, v in zip(self._KINDS, level)]

@@ -1,5 +1,4 @@
-"""The true plant (the ``params`` hook): the simulated plant differs from the controller's
-model.
+"""The true plant (the ``params`` hook): the simulated plant differs from the controller's model.
 
 :class:`ParamMismatch` scales masses, lengths and inertias (each episode its own scales)
 and adds friction; :class:`TrueParams` sets parameter fields to given values, one or one

@@ -127,8 +127,10 @@ def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
 
 
 class Plan(NamedTuple):
-    """How a controller runs compiled: its :class:`Control`, and the policy evaluated in
-    Python once per block (its ``held_inputs``), if any, with the block's length.
+    """How a controller runs compiled: its :class:`Control`, and its policy's block.
+
+    The policy evaluated in Python once per block (its ``held_inputs``), if any, with the
+    block's length.
     """
 
     control: Control
@@ -139,8 +141,10 @@ class Plan(NamedTuple):
 
 
 def plan_of(controller: Any, n: int) -> Plan | None:
-    """The :class:`Plan` of a controller for ``n`` rows, or None if a part of it has no
-    compiled form (it then runs through Python, period by period).
+    """The :class:`Plan` of a controller for ``n`` rows, or None if it has no compiled form.
+
+    None if a part of it has no compiled form (it then runs through Python, period by
+    period).
 
     A :class:`~hppo.controllers.switching.SwitchedController` runs its swing-up as the
     primary law and its balancer under its rule, on its own mode arrays (so its
@@ -186,9 +190,10 @@ def _lookahead(
     bk: int, bg: FloatArray, bP: FloatArray, binteg: tuple[Any, ...], blim: float, H: int,
     kind: int, c: TaskConstants, s0: float, s1: float, s2: float, s3: float,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
-    """Fraction of the second half of ``H`` periods in which the balancer alone (law ``bk``,
-    gains ``bg``, its model ``bP`` and step ``binteg``), from the true state ``s`` (input
-    saturated, undisturbed), holds the task's bar.
+    """Fraction of the second half of ``H`` periods in which the balancer alone holds the bar.
+
+    The balancer (law ``bk``, gains ``bg``, its model ``bP`` and step ``binteg``), from the
+    true state ``s`` (input saturated, undisturbed), holding the task's bar.
     """
     m = kernels.Integration(*binteg)
     held = 0.0
@@ -211,12 +216,14 @@ def _decide(
     episode_bonus: FloatArray, i: int, kind: int, bound: float, c: TaskConstants,
     e: tuple[float, float, float, float], x: tuple[float, float, float, float], shape: bool,
 ) -> float:  # fmt: skip  # pragma: no cover - compiled
-    """Row ``i``'s mode and next action from its estimate ``e`` (true state ``x`` for the
-    look-ahead); returns the shaping bonus of a mode change (0 without shaping, or if not
-    ``shape``: a switch at an episode's start earns nothing).  The arguments are the
-    :class:`Control`'s laws and arrays, taken apart (records of arrays cost a reference
-    count update of each array per call; and no call may take more than 30 arguments, or
-    Python passes them as ``*args``, which numba can neither inline nor call cheaply).
+    """Row ``i``'s mode and next action from its estimate ``e``; returns a switch's bonus.
+
+    The true state ``x`` is for the look-ahead; the bonus is the shaping bonus of a mode
+    change (0 without shaping, or if not ``shape``: a switch at an episode's start earns
+    nothing).  The arguments are the :class:`Control`'s laws and arrays, taken apart
+    (records of arrays cost a reference count update of each array per call; and no call
+    may take more than 30 arguments, or Python passes them as ``*args``, which numba can
+    neither inline nor call cheaply).
     """
     if rk == laws.NO_RULE and pk == laws.HELD:
         return 0.0  # nothing to decide: the held action acts
@@ -252,8 +259,10 @@ def _decide(
 def start_rows(
     sim: tuple[Any, ...], control: tuple[Any, ...], rows: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """Rows ``rows`` start episodes: their modes reset (swing-up, no switches), and the
-    first decision from their first estimate (:func:`_decide`).
+    """Rows ``rows`` start episodes: their modes reset and their first decision made.
+
+    Modes reset (swing-up, no switches), and the first decision from their first estimate
+    (:func:`_decide`).
     """
     step_args, task, state, _, filt, _, bound = sim
     m = kernels.Integration(*step_args[2])

@@ -165,15 +165,18 @@ class EpisodeBatch:
 
     @property
     def can_restart(self) -> bool:
-        """Whether :meth:`step_restart` applies: no disturbance hook it leaves out is in use
-        and no estimator.
+        """Whether :meth:`step_restart` applies.
+
+        No disturbance hook it leaves out is in use, and no estimator.
         """
         return self._passive and self._draws is not None
 
     @property
     def compiled(self) -> bool:
-        """Whether :meth:`run_block` applies: the disturbance and the estimator have compiled
-        forms and the rows' generators are of one kind.
+        """Whether :meth:`run_block` applies.
+
+        The disturbance and the estimator have compiled forms and the rows' generators are
+        of one kind.
         """
         return self._hooks is not None and self._filter is not None and self._draws is not None
 
@@ -183,8 +186,9 @@ class EpisodeBatch:
         return self.normalized(actions) * self.plant.input_limit  # type: ignore[no-any-return]
 
     def normalized(self, actions: Any) -> FloatArray:
-        """The actions as normalised inputs (n,): what :meth:`inputs` scales by the limit
-        (discrete: the fractions of the limit; continuous: finite, within [-1, 1]).
+        """The actions as normalised inputs (n,): what :meth:`inputs` scales by the limit.
+
+        Discrete: the fractions of the limit; continuous: finite, within [-1, 1].
         """
         a = np.asarray(actions)
         if self.discrete:
@@ -216,8 +220,10 @@ class EpisodeBatch:
             self._store.reset_rows(rows, self.disturbance.measure(self.x[rows], rngs, rows))
 
     def estimate(self, rows: np.ndarray | None = None) -> FloatArray:
-        """What the controllers are told of the state (n, 4) (or of ``rows``): the estimator's
-        estimate, the last measurement, or the true state when nothing is measured.
+        """What the controllers are told of the state (n, 4) (or of ``rows``).
+
+        The estimator's estimate, the last measurement, or the true state when nothing is
+        measured.
         """
         if self._store is not None:
             return self._store.estimate(rows)
@@ -266,8 +272,9 @@ class EpisodeBatch:
         return out  # type: ignore[no-any-return]
 
     def sim(self) -> tuple[Any, ...]:
-        """The batch as :mod:`hppo.envs.chain` reads it (a :class:`~hppo.envs.chain.Sim`,
-        plain); requires :attr:`compiled`.
+        """The batch as :mod:`hppo.envs.chain` reads it; requires :attr:`compiled`.
+
+        A :class:`~hppo.envs.chain.Sim`, plain.
         """
         assert self._hooks is not None and self._filter is not None and self._draws is not None
         return (self._step_args(None), tuple(self.task.constants), tuple(self.state),
@@ -277,12 +284,13 @@ class EpisodeBatch:
         self, control: Control, held: FloatArray, periods: int, *, live: np.ndarray | None = None,
         acc: FloatArray | None = None, trajectory: Any = None,
     ) -> chain.Block:  # fmt: skip
-        """Up to ``periods`` control periods of the ``live`` rows (default: every row) in one
-        compiled call (:func:`hppo.envs.chain.run_block`); rows stop where their episode
-        ends and are not reset.  ``held`` (n,): the normalised input of a held primary law
-        (PPO's action), finite and within [-1, 1]; ``acc`` (n,): the rewards are added to
-        it in place (default: a new zero array); ``trajectory``: a
-        :class:`~hppo.envs.rollout.Trajectory` to record into.
+        """Up to ``periods`` control periods of the ``live`` rows in one compiled call.
+
+        ``live`` defaults to every row; the call is :func:`hppo.envs.chain.run_block`; rows
+        stop where their episode ends and are not reset.  ``held`` (n,): the normalised
+        input of a held primary law (PPO's action), finite and within [-1, 1]; ``acc``
+        (n,): the rewards are added to it in place (default: a new zero array);
+        ``trajectory``: a :class:`~hppo.envs.rollout.Trajectory` to record into.
         """
         n = self.n
         live = np.ones(n, dtype=np.bool_) if live is None else np.asarray(live, dtype=np.bool_)
@@ -295,8 +303,10 @@ class EpisodeBatch:
                            final_bonus=bonus)  # fmt: skip
 
     def start_control(self, control: Control, rows: np.ndarray) -> None:
-        """Rows ``rows`` (just reset) start their episodes under ``control``: modes reset and
-        the first decision from their first estimate (:func:`hppo.envs.chain.start_rows`).
+        """Rows ``rows`` (just reset) start their episodes under ``control``.
+
+        Modes reset and the first decision from their first estimate
+        (:func:`hppo.envs.chain.start_rows`).
         """
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         if rows.size:

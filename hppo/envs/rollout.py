@@ -64,8 +64,9 @@ def seed_rows(batch: EpisodeBatch, seed: int, start_states: FloatArray | None = 
 
 @dataclasses.dataclass
 class Trajectory:
-    """Per-sample record of ``n`` episodes of at most ``K`` control periods (the sampling
-    convention of the module docstring); NaN where an episode has no sample.
+    """Per-sample record of ``n`` episodes of at most ``K`` control periods.
+
+    The sampling convention of the module docstring; NaN where an episode has no sample.
 
     Attributes
     ----------

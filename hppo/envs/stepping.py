@@ -129,8 +129,9 @@ def period(
     m: Integration, P: FloatArray, c: TaskConstants, i: int, s0: float, s1: float, s2: float,
     s3: float, ui: float, step: int, hold_ok: bool, w0: float, w1: float,
 ) -> _Period:  # fmt: skip
-    """One control period of row ``i`` from state ``s0..s3`` with input ``ui`` and the
-    generalised forces ``(w0, w1)`` held over it.
+    """One control period of row ``i`` from state ``s0..s3`` with input ``ui``.
+
+    The generalised forces ``(w0, w1)`` are held over it.
 
     A step to a state with a channel not within +-``DIVERGENCE_BOUND`` (NaN
     fails the comparison too) keeps the state and ends the episode
@@ -295,8 +296,9 @@ def _started(
 def start_rows(
     kind: int, rows: np.ndarray, x0: FloatArray, state: tuple[Any, ...]
 ) -> None:  # pragma: no cover - compiled
-    """Rows ``rows`` start new episodes at ``x0`` (angles wrapped), in ``state`` (an
-    :class:`EpisodeState`) in place.
+    """Rows ``rows`` start new episodes at ``x0`` (angles wrapped).
+
+    In ``state`` (an :class:`EpisodeState`), in place.
     """
     s = EpisodeState(*state)
     for k in range(rows.shape[0]):

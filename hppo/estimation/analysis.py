@@ -1,4 +1,4 @@
-"""The estimator in ``hppo linearize``: its gain and poles, and the closed loop with it (LQG).
+r"""The estimator in ``hppo linearize``: its gain and poles, and the closed loop with it (LQG).
 
 With the current-estimate Kalman filter of :class:`~hppo.estimation.KalmanFilter`
 and a linear law ``u_k = -G x_hat_k`` on the zero-order-hold model
@@ -7,7 +7,7 @@ and a linear law ``u_k = -G x_hat_k`` on the zero-order-hold model
 
 .. math::
 
-    z_{k+1} = \\begin{pmatrix} A_d & -B_d G \\\\ M C A_d & A_d - B_d G - M C A_d \\end{pmatrix} z_k
+    z_{k+1} = \begin{pmatrix} A_d & -B_d G \\ M C A_d & A_d - B_d G - M C A_d \end{pmatrix} z_k
 
 whose eigenvalues are those of the controller, :math:`A_d - B_d G`, and of the
 estimator, :math:`(I - M C) A_d` (the separation principle; the report

@@ -89,8 +89,9 @@ class Estimator:
         return self.x_hat.copy() if rows is None else self.x_hat[rows]
 
     def filter(self) -> Filter | None:
-        """The estimator as the compiled control period reads it
-        (:class:`hppo.estimation.filtering.Filter`), or None (Python only).
+        """The estimator as the compiled control period reads it, or None (Python only).
+
+        The record is :class:`hppo.estimation.filtering.Filter`.
         """
         if type(self).update is not Estimator.update:
             return None
@@ -182,8 +183,10 @@ class KalmanFilter(Estimator):
         self.x_hat[rows] = x
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
-        """Predict and correct ``rows`` (compiled: :func:`hppo.estimation.filtering.kalman_rows`;
-        a diverged row restarts from its measurement rather than poisoning the controller).
+        """Predict and correct ``rows``.
+
+        Compiled: :func:`hppo.estimation.filtering.kalman_rows`; a diverged row restarts
+        from its measurement rather than poisoning the controller.
         """
         f = self.filter()
         assert f is not None and self.plant is not None, "bind() first"

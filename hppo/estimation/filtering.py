@@ -95,7 +95,8 @@ def update_row(
 def kalman_rows(
     f: tuple[Any, ...], rows: np.ndarray, y: FloatArray, u: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """:func:`update_row` of ``rows`` with measurements ``y`` (k, 4) and inputs ``u`` (k,);
+    """:func:`update_row` of ``rows`` with measurements ``y`` (k, 4) and inputs ``u`` (k,).
+
     ``f``: a :class:`Filter` as a plain tuple.
     """
     kind, x_hat, gain, channels, angles, P, integ = f

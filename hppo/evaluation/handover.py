@@ -1,7 +1,7 @@
-"""Is the hand-over region one the balancer holds?  A sampled check for ``hppo linearize``.
+r"""Is the hand-over region one the balancer holds?  A sampled check for ``hppo linearize``.
 
 The level-set switch hands a state to the balancer once
-:math:`e^\\top P e < c`.  Its boundary :math:`e^\\top P e = c` holds the worst
+:math:`e^\top P e < c`.  Its boundary :math:`e^\top P e = c` holds the worst
 states the balancer is ever given, so :func:`boundary_hold_rates` samples it
 (uniform random directions scaled onto the level) and runs the balancer from
 each sample: nominally with exact states, and under the parameter mismatch

@@ -242,9 +242,10 @@ def divergence_warning(end_reason: Any) -> str | None:
 
 
 def trajectory_table(result: EvalResult) -> pd.DataFrame:
-    """Tidy per-step table of the recorded episodes: ``episode, step, t``, the
-    true state channels, angle errors [deg] (``<angle>_error_deg``), ``u``,
-    ``verticality`` and ``mode``.
+    """Tidy per-step table of the recorded episodes.
+
+    Columns ``episode, step, t``, the true state channels, angle errors [deg]
+    (``<angle>_error_deg``), ``u``, ``verticality`` and ``mode``.
     """
     frames = []
     for i in range(result.states.shape[0]):

@@ -196,8 +196,9 @@ def model_change(params: AcrobotParams, name: str, value: float) -> dict[str, fl
 
 def category_batch(protocol: Protocol, plant: Plant[Any],
                    category: str) -> tuple[pd.DataFrame, Disturbance]:  # fmt: skip
-    """The runs of ``category`` (parameter, level_index, level, repeat) and the one
-    disturbance that gives every row its level.
+    """The runs of ``category`` and the one disturbance that gives every row its level.
+
+    A run is (parameter, level_index, level, repeat).
     """
     import pandas as pd
 
@@ -253,8 +254,10 @@ def final_errors(plant: Plant[Any], x: FloatArray) -> FloatArray:
 
 
 def protocol_task(protocol: Protocol) -> TaskSpec:
-    """The episodes the protocol runs: swing-up-and-balance for ``duration``, no start spread
-    (its success window is not used: success is judged on the final state).
+    """The episodes the protocol runs: swing-up-and-balance for ``duration``.
+
+    No start spread (its success window is not used: success is judged on the final
+    state).
     """
     return TaskSpec(name="swingup_balance", duration=protocol.duration,
                     hold_window=protocol.duration, start_spread=0.0)  # fmt: skip
@@ -316,8 +319,9 @@ def run_protocol(
 
 
 def scores(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per category: runs, successes and the score (their fraction); then ``overall``, the
-    mean of the category scores (the leaderboard's score).
+    """Per category: runs, successes and the score (their fraction); then ``overall``.
+
+    ``overall`` is the mean of the category scores (the leaderboard's score).
     """
     import pandas as pd
 

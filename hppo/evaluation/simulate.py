@@ -98,8 +98,10 @@ def find_impulse(disturbance: Disturbance) -> tuple[float, float] | None:
 
 def derived(plant: Plant[Any], traj: Trajectory) -> tuple[FloatArray, FloatArray,
                                                            FloatArray | None]:  # fmt: skip
-    """The angle errors (n, K, n_angles), verticality (n, K) and, for a cart-pole, the cart's
-    position (n, K; a view of the trajectory) of a trajectory's true states.
+    """The angle errors, verticality and (cart-pole) cart position of a trajectory's states.
+
+    Angle errors (n, K, n_angles), verticality (n, K) and, for a cart-pole, the cart's
+    position (n, K; a view of the trajectory), of the true states.
     """
     n, K, _ = traj.x.shape
     x = traj.x.reshape(-1, plant.n_state)
@@ -109,10 +111,11 @@ def derived(plant: Plant[Any], traj: Trajectory) -> tuple[FloatArray, FloatArray
 
 
 def recorded_values(plant: Plant[Any]) -> tuple[int, int]:
-    """float64 values :func:`simulate` holds per sample at most: of every episode (its
-    trajectory's state, input and mode, and the angle errors and verticality
-    :func:`derived` from it) and of each of the first ``record`` episodes (its full state,
-    a copy).  What :mod:`hppo.runs.resources` counts before a run.
+    """float64 values :func:`simulate` holds per sample at most.
+
+    Of every episode (its trajectory's state, input and mode, and the angle errors and
+    verticality :func:`derived` from it) and of each of the first ``record`` episodes (its
+    full state, a copy).  What :mod:`hppo.runs.resources` counts before a run.
     """
     return plant.n_state + 2 + len(plant.angle_index) + 1, plant.n_state
 

@@ -1,4 +1,4 @@
-"""Acrobot: two links, a passive shoulder and a torque at the elbow (Spong's model).
+r"""Acrobot: two links, a passive shoulder and a torque at the elbow (Spong's model).
 
 State ``(theta1, theta2, theta1_dot, theta2_dot)``; ``theta1 = 0`` hangs down,
 ``theta2`` is the elbow angle relative to link 1, counter-clockwise positive;
@@ -7,16 +7,16 @@ centre of mass,
 
 .. math::
 
-    M(\\theta)\\ddot\\theta + C(\\theta, \\dot\\theta)\\dot\\theta + G(\\theta)
-        = (w_1 - F_1(\\dot\\theta_1),\\; \\tau + w_2 - F_2(\\dot\\theta_2))
+    M(\theta)\ddot\theta + C(\theta, \dot\theta)\dot\theta + G(\theta)
+        = (w_1 - F_1(\dot\theta_1),\; \tau + w_2 - F_2(\dot\theta_2))
 
-    M_{11} = I_1 + I_2 + m_1 l_{c1}^2 + m_2 (l_1^2 + l_{c2}^2 + 2 l_1 l_{c2}\\cos\\theta_2)
+    M_{11} = I_1 + I_2 + m_1 l_{c1}^2 + m_2 (l_1^2 + l_{c2}^2 + 2 l_1 l_{c2}\cos\theta_2)
         + (1 + g_r^2) I_r
 
-    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\\cos\\theta_2) - g_r I_r,\\quad
+    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\cos\theta_2) - g_r I_r,\quad
     M_{22} = I_2 + m_2 l_{c2}^2 + g_r^2 I_r
 
-    F_i(\\dot\\theta_i) = b_i \\dot\\theta_i + c_{f,i} \\arctan(100\\,\\dot\\theta_i)
+    F_i(\dot\theta_i) = b_i \dot\theta_i + c_{f,i} \arctan(100\,\dot\theta_i)
 
 The paper prints ``M22 = I2`` (and ``M12`` without ``m2 lc2^2``), which holds
 only if ``I2`` were taken about the elbow; we take ``I`` about the centre of
@@ -102,8 +102,9 @@ class AcrobotParams(PlantParams):
 
 
 def mass_entries(p: AcrobotParams, c2: Any) -> tuple[Any, Any, Any]:
-    """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2`` (rotor inertia
-    included); ``c2`` and the parameters may be arrays.
+    """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2``.
+
+    Rotor inertia included; ``c2`` and the parameters may be arrays.
     """
     m2, l1, lc2 = p.link_mass_2, p.link_length_1, p.link_com_2
     ir, gr = p.motor_inertia, p.gear_ratio

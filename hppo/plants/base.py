@@ -70,8 +70,9 @@ def nonnegative(unit: str, doc: str = "") -> dict[str, Any]:
 
 
 def finite(unit: str, doc: str = "") -> dict[str, Any]:
-    """Field metadata: any finite value (a sign the physics allows, e.g. friction that feeds
-    energy in, as a robustness test varies it).
+    """Field metadata: any finite value (a sign the physics allows).
+
+    E.g. friction that feeds energy in, as a robustness test varies it.
     """
     return {"unit": unit, "doc": doc, "min": -np.inf, "strict": False}
 
@@ -240,8 +241,9 @@ class Plant(ABC, Generic[P]):
         """1 at upright, -1 hanging, shape (n,)."""
 
     def observe(self, x: FloatArray) -> FloatArray:
-        """Observation vectors (angles as cos/sin) for states ``x``, float32
-        (:func:`hppo.plants.kernels.observe`).
+        """Observation vectors (angles as cos/sin) for states ``x``, float32.
+
+        Computed by :func:`hppo.plants.kernels.observe`.
         """
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         from hppo.plants import kernels
@@ -249,8 +251,10 @@ class Plant(ABC, Generic[P]):
         return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
-        """Invert :meth:`observe` (angles through ``atan2``; :func:`hppo.plants.kernels.from_obs`,
-        the function compiled controllers use).
+        """Invert :meth:`observe` (angles through ``atan2``).
+
+        Computed by :func:`hppo.plants.kernels.from_obs`, the function compiled controllers
+        use.
         """
         o = np.ascontiguousarray(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
         from hppo.plants import kernels
@@ -281,8 +285,10 @@ class Plant(ABC, Generic[P]):
         return fastest, where
 
     def _check_step(self) -> None:
-        """Refuse an integration step longer than :data:`STEP_BOUND` time constants of the
-        fastest mode: the simulation would explode or be meaningless.
+        """Refuse an integration step too long for the fastest mode.
+
+        Longer than :data:`STEP_BOUND` time constants of the fastest mode, the simulation
+        would explode or be meaningless.
         """
         lam, where = self.fastest_mode()
         h = self.dt / self.substeps
@@ -342,7 +348,7 @@ class Plant(ABC, Generic[P]):
         return kernels.step(x, u, self.step_args(n, params, w).plain())  # type: ignore[no-any-return]
 
     def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:
-        """This plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
+        """The plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
 
         ``params``: parameters other than the plant's own (one set, or one per
         row); ``w`` (n, 2): external generalised forces.

@@ -1,4 +1,4 @@
-"""Cart–pole: a pole on a pivot on a cart driven by a horizontal force.
+r"""Cart–pole: a pole on a pivot on a cart driven by a horizontal force.
 
 State ``(x, x_dot, theta, theta_dot)``; ``theta = 0`` hangs straight down,
 counter-clockwise positive, upright is ``theta = pi``.  The pole's centre of
@@ -7,11 +7,11 @@ its centre of mass the Euler–Lagrange equations are
 
 .. math::
 
-    (m_c + m_p)\\ddot x + m_p l \\ddot\\theta\\cos\\theta - m_p l\\dot\\theta^2\\sin\\theta
-        = F + w_x - b_x \\dot x
+    (m_c + m_p)\ddot x + m_p l \ddot\theta\cos\theta - m_p l\dot\theta^2\sin\theta
+        = F + w_x - b_x \dot x
 
-    m_p l \\ddot x\\cos\\theta + (J + m_p l^2)\\ddot\\theta + m_p g l\\sin\\theta
-        = w_\\theta - b_\\theta\\dot\\theta
+    m_p l \ddot x\cos\theta + (J + m_p l^2)\ddot\theta + m_p g l\sin\theta
+        = w_\theta - b_\theta\dot\theta
 
 ``J = 0`` is the paper's point mass; ``J = m_p l^2 / 3`` (a uniform rod of
 half-length ``l``) is Gymnasium's CartPole-v1, whose angle is ``pi - theta``.

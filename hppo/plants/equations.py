@@ -22,9 +22,10 @@ def cartpole(
     s0: float, s1: float, s2: float, s3: float, u: float, w0: float, w1: float, mc: float,
     mp: float, length: float, inertia: float, g: float, bx: float, bth: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """Cart-pole derivatives; parameters in the order of
-    :class:`~hppo.plants.cartpole.CartPoleParams` (cart and pole mass, pole length and
-    inertia, gravity, cart and pole friction).
+    """Cart-pole derivatives; parameters in the order of the fields of its parameters.
+
+    The order of :class:`~hppo.plants.cartpole.CartPoleParams` (cart and pole mass, pole
+    length and inertia, gravity, cart and pole friction).
     """
     s, c = math.sin(s2), math.cos(s2)
     ml = mp * length
@@ -42,9 +43,10 @@ def acrobot(
     m2: float, l1: float, l2: float, lc1: float, lc2: float, i1: float, i2: float, g: float,
     b1: float, b2: float, cf1: float, cf2: float, ir: float, gr: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """Acrobot derivatives; parameters in the order of
-    :class:`~hppo.plants.acrobot.AcrobotParams` (the second link's length ``l2`` is not in
-    the equations).
+    """Acrobot derivatives; parameters in the order of the fields of its parameters.
+
+    The order of :class:`~hppo.plants.acrobot.AcrobotParams` (the second link's length
+    ``l2`` is not in the equations).
 
     Spong's "book" form (as Gymnasium's Acrobot-v1): the first row of
     ``M qdd = f`` solved for ``qdd1`` and substituted into the second.  The

@@ -184,8 +184,9 @@ def advance_forced(
     m: Integration, P: FloatArray, i: int, s0: float, s1: float, s2: float, s3: float,
     ui: float, w0: float, w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """:func:`advance` with the row's generalised forces ``(w0, w1)`` given (held over the
-    period); ``m.has_forces`` is not read.
+    """:func:`advance` with the row's generalised forces ``(w0, w1)`` given.
+
+    The forces are held over the period; ``m.has_forces`` is not read.
     """
     r = i if P.shape[0] > 1 else 0
     h = m.dt / m.substeps
@@ -245,8 +246,9 @@ def seen(
 
 @njit(cache=True)
 def from_obs(kind: int, obs: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """States (n, 4) from observations (float64 of them): the inverse of :func:`observe`,
-    angles through ``atan2``.
+    """States (n, 4) from observations (float64 of them): the inverse of :func:`observe`.
+
+    Angles through ``atan2``.
     """
     n = obs.shape[0]
     out = np.empty((n, 4))

@@ -43,8 +43,9 @@ class Integration(NamedTuple):
 
 
 class StepArgs(NamedTuple):
-    """One plant's integration step for a batch: what :func:`hppo.plants.kernels.step`
-    needs besides ``x`` and ``u``.
+    """One plant's integration step for a batch.
+
+    What :func:`hppo.plants.kernels.step` needs besides ``x`` and ``u``.
 
     Built by :meth:`hppo.plants.base.Plant.step_args`; compiled code takes
     :meth:`plain` (see :mod:`hppo.plants.kernels`) and splits it with
@@ -58,5 +59,5 @@ class StepArgs(NamedTuple):
     integration: Integration
 
     def plain(self) -> tuple[Any, ...]:
-        """This record as plain tuples, the form compiled entry points take."""
+        """The record as plain tuples, the form compiled entry points take."""
         return self.params, self.forces, tuple(self.integration)

@@ -26,8 +26,9 @@ CONVERGENCE_ROWS = {
 
 
 def convergence_cell(v: pd.Series) -> str:
-    """Median episodes to converge over seeds (a seed that never converged counts as
-    infinite), then the mean [95 % CI] of the seeds that did.
+    """Median episodes to converge over seeds, then the mean [95 % CI] of those that did.
+
+    A seed that never converged counts as infinite in the median.
     """
     if not len(v):
         return "n/a"

@@ -30,8 +30,9 @@ CATEGORY_TITLES: dict[str, str] = {
 
 
 def score_table(scores: pd.DataFrame) -> pd.DataFrame:
-    """Scores with their Wilson 95 % interval (the overall row: the mean of the categories,
-    no interval).
+    """Scores with their Wilson 95 % interval.
+
+    The overall row: the mean of the categories, no interval.
     """
     out = scores.copy()
     lows, highs = [], []
@@ -68,8 +69,9 @@ def scores_markdown(title: str, command: str, settings: Sequence[str],
 
 
 def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
-    """Bar plot of the category scores and the overall score (one group per controller when
-    ``table`` has a ``controller`` column).
+    """Bar plot of the category scores and the overall score.
+
+    One group per controller when ``table`` has a ``controller`` column.
     """
     t = table if "controller" in table else table.assign(controller="")
     cats = list(dict.fromkeys(t["category"]))
@@ -98,9 +100,11 @@ def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
 
 
 def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
-    """Success against the level of each category: the model category as a map (parameter x
-    level, the fraction of runs that succeed), the noise, response and delay categories as
-    curves, the perturbation runs against the largest pulse of their profile.
+    """Success against the level of each category.
+
+    The model category as a map (parameter x level, the fraction of runs that succeed), the
+    noise, response and delay categories as curves, the perturbation runs against the
+    largest pulse of their profile.
     """
     cats = list(dict.fromkeys(runs["category"]))
     cols = 3

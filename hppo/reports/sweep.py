@@ -329,8 +329,9 @@ def _train_row(job: Job, window: int) -> tuple[dict[str, Any], pd.DataFrame | No
 def read_evaluate_jobs(
     jobs: Sequence[Job], table: str = "episodes.csv", kind: str = "evaluate"
 ) -> tuple[list[pd.DataFrame], dict[str, str]]:
-    """Each evaluate job's ``episodes.csv`` (or ``table`` of the jobs of ``kind``: a
-    robustness job's ``scores.csv``) with its overrides as columns.
+    """Each evaluate job's ``episodes.csv`` with its overrides as columns.
+
+    Or the ``table`` of the jobs of ``kind`` (a robustness job's ``scores.csv``).
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Tables from per-episode results, and every way the toolkit writes one.
+r"""Tables from per-episode results, and every way the toolkit writes one.
 
 The one home of the tidy-table renderings every command uses:
 
@@ -6,7 +6,7 @@ The one home of the tidy-table renderings every command uses:
   (intervals from :mod:`hppo.reports.stats`: Wilson for rates, bootstrap
   percentile for continuous metrics; the ``interval`` column names it);
 - :func:`write_csv`, :func:`write_text`: deterministic files (``%.6g``
-  floats, ``\\n`` line ends) that never overwrite an earlier result unless
+  floats, ``\n`` line ends) that never overwrite an earlier result unless
   asked to;
 - :func:`markdown_table`, :func:`latex_table`: a DataFrame as Markdown or
   LaTeX; :func:`summary_markdown` a :func:`summarize` result;
@@ -186,7 +186,7 @@ def describe_text(d: Mapping[str, Any]) -> str:
 
 # -------------------------------------------------------------------------- writing
 def write_text(path: Path, text: str, *, overwrite: bool = False) -> Path:
-    """Write ``text`` with ``\\n`` line ends; refuses an existing file unless ``overwrite``."""
+    r"""Write ``text`` with ``\n`` line ends; refuses an existing file unless ``overwrite``."""
     path = Path(path)
     with path.open("w" if overwrite else "x", newline="\n") as f:
         f.write(text)
@@ -194,8 +194,9 @@ def write_text(path: Path, text: str, *, overwrite: bool = False) -> Path:
 
 
 def write_csv(df: pd.DataFrame, path: Path, *, overwrite: bool = False) -> Path:
-    """Deterministic CSV: no index, ``%.6g`` floats, ``\\n`` line ends; never overwrites
-    unless ``overwrite`` (a report refreshed on every call).
+    r"""Deterministic CSV: no index, ``%.6g`` floats, ``\n`` line ends.
+
+    Never overwrites unless ``overwrite`` (a report refreshed on every call).
     """
     text = df.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     return write_text(path, text, overwrite=overwrite)

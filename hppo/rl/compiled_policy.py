@@ -1,5 +1,7 @@
-"""SB3's ``MlpPolicy`` for the compiled arithmetic (``ppo.update=compiled``): its
-parameters as one flat buffer, its forward pass compiled, and rollouts collected with it.
+"""SB3's ``MlpPolicy`` for the compiled arithmetic (``ppo.update=compiled``).
+
+Its parameters as one flat buffer, its forward pass compiled, and rollouts collected with
+it.
 
 :func:`flat_policy` makes the policy's parameters views into one flat float32 buffer,
 and Adam's moments too (:class:`FlatPolicy`: numpy views of the torch tensors, so
@@ -84,8 +86,10 @@ class Buffers(NamedTuple):
 
 
 def param_names(discrete: bool, pi_depth: int = 2, vf_depth: int = 2) -> list[str]:
-    """The policy's parameter names in the order of the flat buffer, for ``pi_depth`` and
-    ``vf_depth`` hidden layers (SB3's ``MlpExtractor``: a Linear layer every other module).
+    """The policy's parameter names in the order of the flat buffer.
+
+    For ``pi_depth`` and ``vf_depth`` hidden layers (SB3's ``MlpExtractor``: a Linear layer
+    every other module).
     """
     layers = [*(f"mlp_extractor.policy_net.{2 * i}" for i in range(pi_depth)),
               *(f"mlp_extractor.value_net.{2 * i}" for i in range(vf_depth)),
@@ -95,8 +99,9 @@ def param_names(discrete: bool, pi_depth: int = 2, vf_depth: int = 2) -> list[st
 
 
 def _hidden(seq: Any) -> list[torch.nn.Linear] | None:
-    """The Linear layers of an ``MlpExtractor`` net (Linear, activation, Linear, ...),
-    or None if it is not of that form.
+    """The Linear layers of an ``MlpExtractor`` net (Linear, activation, Linear, ...).
+
+    None if it is not of that form.
     """
     mods = list(seq) if isinstance(seq, torch.nn.Sequential) else None
     if mods is None or len(mods) % 2:
@@ -204,8 +209,9 @@ class FlatPolicy:
 
 
 def flat_policy(model: Any) -> FlatPolicy:
-    """The model's :class:`FlatPolicy` (made once, again if a load replaced the parameters);
-    raises ValueError naming what the compiled arithmetic does not support.
+    """The model's :class:`FlatPolicy`, made once (again if a load replaced the parameters).
+
+    Raises ValueError naming what the compiled arithmetic does not support.
     """
     flat = getattr(model, "_flat_policy", None)
     if flat is None or not flat.is_current():
@@ -221,8 +227,9 @@ def flat_policy(model: Any) -> FlatPolicy:
 
 def collect_rollouts(model: Any, env: Any, callback: Any, rollout_buffer: Any,
                      n_rollout_steps: int) -> bool:  # fmt: skip
-    """SB3's ``OnPolicyAlgorithm.collect_rollouts`` with the policy's forward pass compiled
-    (:func:`act`, :func:`values_of`; module docstring).
+    """SB3's ``OnPolicyAlgorithm.collect_rollouts`` with the policy's forward pass compiled.
+
+    Through :func:`act` and :func:`values_of` (module docstring).
     """
     import torch as th
 

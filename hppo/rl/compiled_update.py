@@ -1,5 +1,6 @@
-"""PPO's update for SB3's ``MlpPolicy`` compiled (``ppo.update=compiled``): one numba
-loop over an epoch's minibatches.
+"""PPO's update for SB3's ``MlpPolicy`` compiled (``ppo.update=compiled``).
+
+One numba loop over an epoch's minibatches.
 
 Stable-Baselines3's :meth:`~stable_baselines3.PPO.train` runs each
 minibatch as a chain of small torch operations (forward, autograd's backward,
@@ -203,9 +204,10 @@ def _backward(
     d_out: np.ndarray, X: np.ndarray, H: np.ndarray, theta: np.ndarray, o: int,
     widths: np.ndarray, o_out: int, grad: np.ndarray, tanh: bool,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
-    """The gradients of :func:`~hppo.rl.compiled_policy.mlp_forward`'s parameters from the
-    output gradient ``d_out``, into ``grad`` at the parameters' offsets; ``H``: its hidden
-    outputs.
+    """The gradients of :func:`~hppo.rl.compiled_policy.mlp_forward`'s parameters.
+
+    From the output gradient ``d_out``, into ``grad`` at the parameters' offsets; ``H``:
+    its hidden outputs.
     """
     B, n_obs = X.shape
     L = widths.shape[0]

@@ -114,8 +114,9 @@ def refuse_legacy(folder: Path) -> None:
 
 
 def checked_meta(folder: Path) -> dict[str, Any]:
-    """``model_meta.json`` of ``folder``; ModelFileError if it is missing or of another
-    format or version.
+    """``model_meta.json`` of ``folder``.
+
+    ModelFileError if it is missing or of another format or version.
     """
     meta, m = read_meta(folder), folder / META_FILE
     if not meta:

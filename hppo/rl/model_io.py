@@ -1,5 +1,4 @@
-"""Saving a model folder (:mod:`hppo.rl.model_format`), and loading it without unpickling
-anything.
+"""Saving a model folder (:mod:`hppo.rl.model_format`); loading one unpickles nothing.
 
 One writer (:func:`save_model`), two readers over one reading of the files
 (:func:`read_model`): :func:`load_policy` for prediction and :func:`load_for_training`

@@ -51,9 +51,10 @@ def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compi
 
 @njit(cache=True)
 def _pairwise(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
-    """NumPy's pairwise sum of ``a[lo:lo + n]``: halves (rounded to a multiple of 8) down to
-    blocks of at most 128, summed as NumPy's recursion does, without recursion (numba's
-    cache cannot hold a recursive function).
+    """NumPy's pairwise sum of ``a[lo:lo + n]``, without recursion.
+
+    Halves (rounded to a multiple of 8) down to blocks of at most 128, summed as NumPy's
+    recursion does, without recursion (numba's cache cannot hold a recursive function).
     """
     # the recursion's leaves, left to right, and how they pair up: a post-order walk
     stack_lo = np.empty(64, dtype=np.int64)
@@ -107,8 +108,9 @@ def vector_moments(a: FloatArray) -> tuple[float, float]:  # pragma: no cover - 
 
 @njit(cache=True)
 def row_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """``np.mean(x, axis=0)``, ``np.var(x, axis=0)`` of an (n, d) float32 array (float32,
-    each column summed from the top, as NumPy reduces a non-contiguous axis).
+    """``np.mean(x, axis=0)``, ``np.var(x, axis=0)`` of an (n, d) float32 array.
+
+    In float32, each column summed from the top, as NumPy reduces a non-contiguous axis.
     """
     n, k = x.shape
     f32 = np.float32
@@ -171,9 +173,10 @@ def _update(rms: RunningMeanStd, batch_mean: Any, batch_var: Any, n: int) -> Non
 
 
 class FastVecNormalize(VecNormalize):
-    """:class:`~stable_baselines3.common.vec_env.VecNormalize` for flat ``Box``
-    observations with each step's statistics compiled (module docstring); the same
-    arguments, attributes, saving and loading.
+    """:class:`~stable_baselines3.common.vec_env.VecNormalize` with its statistics compiled.
+
+    For flat ``Box`` observations, each step's statistics compiled (module docstring); the
+    same arguments, attributes, saving and loading.
     """
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -207,8 +210,9 @@ class FastVecNormalize(VecNormalize):
         return self._finish(obs, rewards, dones, infos)
 
     def _finish(self, obs: Any, rewards: Any, dones: Any, infos: Any) -> VecEnvStepReturn:
-        """The end of SB3's ``step_wait``: rewards scaled, terminal observations normalised,
-        the ended rows' returns reset.
+        """The end of SB3's ``step_wait``.
+
+        Rewards scaled, terminal observations normalised, the ended rows' returns reset.
         """
         rewards = self.normalize_reward(rewards)
         for idx in np.flatnonzero(dones):

@@ -150,14 +150,16 @@ class PPOController(Controller):
         return self._held.copy(), None
 
     def law(self) -> Any:
-        """``HELD``: the compiled period holds the action :meth:`held_inputs` gives once per
-        block of ``action_repeat`` periods (:mod:`hppo.envs.chain`).
+        """``HELD``: the compiled period holds the action :meth:`held_inputs` gives.
+
+        Given once per block of ``action_repeat`` periods (:mod:`hppo.envs.chain`).
         """
         return laws.held_law()
 
     def held_inputs(self, observation: np.ndarray, deterministic: bool = True) -> FloatArray:
-        """The normalised inputs (n,) of a new action for every row: what :meth:`predict`
-        returns at a block's start.
+        """The normalised inputs (n,) of a new action for every row.
+
+        What :meth:`predict` returns at a block's start.
         """
         obs = np.atleast_2d(np.asarray(observation))
         a = self.to_inputs(self.predict_native(obs, deterministic), obs.shape[0])
@@ -175,8 +177,9 @@ class PPOController(Controller):
 
 
 def deterministic_actions(model: Any, obs: np.ndarray) -> np.ndarray | None:
-    """SB3's ``predict(obs, deterministic=True)`` for a batch (n, d) of normalised
-    observations, without its per-call overhead; None for a model it does not cover.
+    """SB3's ``predict(obs, deterministic=True)`` for a batch, without its per-call overhead.
+
+    The batch is (n, d) of normalised observations; None for a model it does not cover.
 
     The same torch operations in the same order as SB3's (the actor's features, its MLP
     and ``action_net``; a Gaussian's mean clipped to the action space, a categorical's

@@ -1,5 +1,6 @@
-"""A policy's description in ``model_meta.json`` (its ``policy`` entry), and the policy
-rebuilt from it.
+"""A policy's description in ``model_meta.json``, and the policy rebuilt from it.
+
+The description is the meta's ``policy`` entry.
 
 :func:`describe_policy` gives the plain JSON of an SB3 ``ActorCriticPolicy``: its class,
 ``net_arch``, activation, optimizer and its settings, and the observation and action
@@ -102,8 +103,9 @@ def _lookup(table: dict[str, Any], name: Any, what: str) -> Any:
 
 
 class NoOptimizer:
-    """The optimizer of a policy rebuilt to predict (:func:`build_policy`): it holds the
-    settings and steps nothing.
+    """The optimizer of a policy rebuilt to predict: it holds the settings, steps nothing.
+
+    The policy is :func:`build_policy`'s.
 
     A torch optimizer's first construction in a process imports ``torch._dynamo``
     (2.3 s of a 2.4 s model load here), and a loaded policy's optimizer is never used:
@@ -116,9 +118,10 @@ class NoOptimizer:
 
 
 def build_policy(desc: dict[str, Any]) -> ActorCriticPolicy:
-    """A policy as :func:`describe_policy` described it, to load saved weights into and
-    predict with (its ``optimizer`` is a :class:`NoOptimizer`; ``desc``'s optimizer and
-    its settings are checked).
+    """A policy as :func:`describe_policy` described it, to load weights into and predict.
+
+    Saved weights are loaded into it; its ``optimizer`` is a :class:`NoOptimizer`;
+    ``desc``'s optimizer and its settings are checked.
 
     Its initial weights are torch's defaults, not SB3's orthogonal ones (half
     the time of a load goes into those QR decompositions otherwise).

@@ -46,8 +46,9 @@ class _Stopper(BaseCallback):
 
 
 class StopOnEvalMetric(_Stopper):
-    """Stop training once an evaluation's ``metric`` is ``>= bar`` (and, with ``confirm``,
-    once a confirmation on other episodes agrees).
+    """Stop training once an evaluation's ``metric`` is ``>= bar`` (confirmed if asked).
+
+    With ``confirm``, only once a confirmation on other episodes agrees.
 
     Child of an :class:`~hppo.rl.train_evaluation.EvalCallback` (``callback_after_eval``),
     as SB3's ``StopTrainingOnRewardThreshold``.  ``stopped`` then holds ``reason:
@@ -84,8 +85,10 @@ class StopOnEvalMetric(_Stopper):
 
 
 class StopOnPlateau(_Stopper):
-    """Stop training once ``patience`` evaluations in a row have not raised the best
-    ``metric`` by ``min_delta`` (the evaluation curve has plateaued).
+    """Stop training once the evaluations have stopped raising the best ``metric``.
+
+    Once ``patience`` evaluations in a row have not raised it by ``min_delta`` (the
+    evaluation curve has plateaued).
 
     Child of an :class:`~hppo.rl.train_evaluation.EvalCallback`, as SB3's
     ``StopTrainingOnNoModelImprovement``; ``stopped`` then holds ``reason: "plateau"``,
@@ -114,7 +117,8 @@ class StopOnPlateau(_Stopper):
 
 
 class AnyStop(BaseCallback):
-    """Several stop rules after each evaluation: training stops at the first that fires;
+    """Several stop rules after each evaluation: training stops at the first that fires.
+
     ``stopped`` is that rule's record.
     """
 

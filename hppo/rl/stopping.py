@@ -42,9 +42,10 @@ def check_plateau(patience: Any, min_delta: Any) -> tuple[int, float]:
 
 
 def check_stop_settings(get: Any) -> None:
-    """ValueError for the first bad stop setting of ``hppo train``: ``get(key)`` reads
-    ``stop_metric``, ``stop_at``, ``stop_confirm``, ``plateau_evals``, ``plateau_delta``
-    and ``max_seconds`` (None where unset).
+    """ValueError for the first bad stop setting of ``hppo train``.
+
+    ``get(key)`` reads ``stop_metric``, ``stop_at``, ``stop_confirm``, ``plateau_evals``,
+    ``plateau_delta`` and ``max_seconds`` (None where unset).
     """
     metric, bar = get("stop_metric"), get("stop_at")
     if (metric is None) != (bar is None):

@@ -69,8 +69,10 @@ UNITS = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
 
 
 def available_memory() -> int | None:
-    """Bytes this machine can still give: ``MemAvailable`` of ``/proc/meminfo``, else the
-    free physical pages (``os.sysconf``); None if neither says.
+    """Bytes this machine can still give, or None if nothing says.
+
+    ``MemAvailable`` of ``/proc/meminfo``, else the free physical pages (``os.sysconf``);
+    None if neither says.
     """
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
@@ -118,8 +120,10 @@ class Need:
 
 
 def require_memory(needs: Sequence[Need], available: int | None = None) -> float:
-    """The total of ``needs`` [bytes]; :class:`ConfigError` naming the largest if the total
-    is more than the machine has available (``available``: :func:`available_memory`).
+    """The total of ``needs`` [bytes], refused if the machine has not that much available.
+
+    :class:`ConfigError` naming the largest if the total is more than the machine has
+    available (``available``: :func:`available_memory`).
 
     Without a figure for the available memory nothing is refused.
     """
@@ -142,8 +146,9 @@ def samples(plant: Plant[Any], spec: TaskSpec) -> int:
 
 
 def episode_bytes(plant: Plant[Any], spec: TaskSpec, *, metrics: bool = True) -> float:
-    """What one evaluation episode of ``spec`` on ``plant`` holds: its record, the metrics'
-    working arrays (``metrics``) and its row.
+    """What one evaluation episode of ``spec`` on ``plant`` holds.
+
+    Its record, the metrics' working arrays (``metrics``) and its row.
     """
     from hppo.evaluation.simulate import recorded_values  # the simulation's modules: numba
 
@@ -163,8 +168,9 @@ def evaluation_needs(
     size: str = "episodes", metrics: bool = True,
     fix: str = "a shorter task.duration or a longer plant.dt",
 ) -> list[Need]:  # fmt: skip
-    """What ``episodes`` episodes of :func:`~hppo.evaluation.simulate.simulate` hold, the
-    first ``trajectories`` with their full states, and (``metrics``) their metrics.
+    """What ``episodes`` episodes of :func:`~hppo.evaluation.simulate.simulate` hold.
+
+    The first ``trajectories`` with their full states, and (``metrics``) their metrics.
 
     ``size``: the name the user sets the number of episodes by; ``fix``: what else
     shortens an episode.
@@ -196,8 +202,10 @@ def network_parameters(inputs: int, layers: Sequence[int], outputs: int) -> int:
 def training_needs(plant: Plant[Any], settings: Any, *, n_envs: int, eval_episodes: int,
                    scenarios: int, envs_key: str = "experiment.n_envs",
                    eval_key: str = "eval_episodes") -> list[Need]:  # fmt: skip
-    """What a training run holds: ``n_envs`` env copies, ``eval_episodes`` evaluation
-    episodes under each of ``scenarios``, the rollout buffer and the networks.
+    """What a training run holds: env copies, evaluation episodes, rollout buffer, networks.
+
+    ``n_envs`` env copies, ``eval_episodes`` evaluation episodes under each of
+    ``scenarios``, the rollout buffer and the networks.
 
     ``settings``: its :class:`~hppo.rl.ppo.PPOSettings`; ``envs_key``, ``eval_key``: where
     the two sizes sit in the user's config (``compare.cartpole.main.n_envs`` for

@@ -1,5 +1,7 @@
-"""Signals during a run: Ctrl-C, SIGTERM and a scheduler's preemption signal end training
-at the next step with a checkpoint, instead of killing it mid-write.
+"""Signals during a run end training at the next step with a checkpoint.
+
+Ctrl-C, SIGTERM and a scheduler's preemption signal end training at the next step with a
+checkpoint, instead of killing it mid-write.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ if TYPE_CHECKING:
 
 
 class Terminated(KeyboardInterrupt):
-    """A signal during training (SIGTERM from SLURM or ``timeout``; submitit's preemption
-    signal): handled as Ctrl-C.  ``chain`` is the handler to call once the run is saved.
+    """A signal during training, handled as Ctrl-C.
+
+    SIGTERM from SLURM or ``timeout``, or submitit's preemption signal.  ``chain`` is the
+    handler to call once the run is saved.
     """
 
     def __init__(self, signum: int, chain: Any = None) -> None:

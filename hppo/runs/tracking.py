@@ -286,8 +286,10 @@ class MLflowTracker(Tracker):
                   f"{self.run_dir}", file=sys.stderr)  # fmt: skip
 
     def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
-        """Record the resolved config as params (the ``hydra`` node left out), each value cut
-        to MLflow's length limit; a config that does not resolve costs one warning line.
+        """Record the resolved config as params (the ``hydra`` node left out).
+
+        Each value is cut to MLflow's length limit; a config that does not resolve costs
+        one warning line.
         """
         try:
             from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
@@ -337,8 +339,10 @@ class MLflowTracker(Tracker):
         self._call(copy)
 
     def attach(self, logger: Any) -> None:
-        """Add an output format to the SB3 logger (once), so every value TensorBoard gets
-        (``EpisodeLogger``, ``EvalCallback``, PPO's losses) reaches this run too.
+        """Add an output format to the SB3 logger (once), so this run gets every value.
+
+        Every value TensorBoard gets (``EpisodeLogger``, ``EvalCallback``, PPO's losses)
+        reaches this run too.
         """
         if self._output is None:
             self._output = _sb3_output(self)
@@ -396,8 +400,10 @@ def tracked(command: str, cfg: DictConfig | Mapping[str, Any],
 
 
 def _sb3_output(tracker: Tracker) -> Any:
-    """An SB3 logger output format that logs the ``train/*`` and ``eval/*`` scalars
-    (:data:`TRACKED_PREFIXES`) it is given to ``tracker``, at their step.
+    """An SB3 logger output format that logs the tracked scalars to ``tracker``.
+
+    The ``train/*`` and ``eval/*`` scalars (:data:`TRACKED_PREFIXES`) it is given, at their
+    step.
     """
     from stable_baselines3.common.logger import KVWriter
 

@@ -1,5 +1,6 @@
-"""The ``hppo evaluate`` config of each cell of compare's tables: one (plant,
-controller, scenario), built as a user would type it.
+"""The ``hppo evaluate`` config of each cell of compare's tables.
+
+A cell is one (plant, controller, scenario), built as a user would type it.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from hppo.config.compose import compose
 
 
 def swings_up(name: str) -> bool:
-    """Whether compare evaluates controller ``name`` from hanging (``swingup_balance``): the
-    paper's controllers as :data:`~hppo.config.paper.SWINGING` says, others by their registry
-    entry.
+    """Whether compare evaluates controller ``name`` from hanging (``swingup_balance``).
+
+    The paper's controllers as :data:`~hppo.config.paper.SWINGING` says, others by their
+    registry entry.
     """
     from hppo.config.base import ConfigError
     from hppo.config.registry import CONTROLLERS
@@ -30,8 +32,9 @@ def swings_up(name: str) -> bool:
 
 
 def controller_labels(names: Sequence[str]) -> dict[str, str]:
-    """Each controller's name in tables and figures: the paper's labels
-    (:data:`~hppo.config.paper.LABELS`), else its registry entry's.
+    """Each controller's name in tables and figures.
+
+    The paper's labels (:data:`~hppo.config.paper.LABELS`), else its registry entry's.
     """
     from hppo.config.registry import CONTROLLERS
 

@@ -85,8 +85,10 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
 
 
 def cache_key(tcfg: DictConfig) -> str:
-    """16 hex digits of the SHA-256 of the resolved training config (its ``logger`` aside:
-    :data:`~hppo.runs.tracking.NOT_RUN_KEYS`; a composed config has no ``hydra``).
+    """16 hex digits of the SHA-256 of the resolved training config.
+
+    Its ``logger`` aside (:data:`~hppo.runs.tracking.NOT_RUN_KEYS`); a composed config has
+    no ``hydra``.
     """
     plain = OmegaConf.to_container(tcfg, resolve=True)
     assert isinstance(plain, dict)

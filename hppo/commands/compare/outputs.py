@@ -136,8 +136,9 @@ def representative(r: EvalResult) -> tuple[int, str]:
 
 def _typical(records: dict[str, EvalResult], plant: str, scenario: str,
              controllers: Sequence[str]) -> tuple[pd.DataFrame, dict[str, str]]:  # fmt: skip
-    """Each controller's :func:`representative` episode under ``scenario``: the
-    frame (t, first angle, verticality) and the label of each.
+    """Each controller's :func:`representative` episode under ``scenario``.
+
+    The frame (t, first angle, verticality) and the label of each.
     """
     frames, which = [], {}
     for name in controllers:
@@ -253,8 +254,10 @@ ENDINGS = {"stop_when": "reached the bar", "plateau": "plateaued", "max_seconds"
 
 
 def budget_table(models: Models) -> pd.DataFrame:
-    """Every training run: its budget (``total_steps``), the steps it trained and how it
-    ended (:data:`ENDINGS`, else ``budget`` spent, or ``interrupted``).
+    """Every training run: its budget, the steps it trained and how it ended.
+
+    The budget is ``total_steps``; the ending one of :data:`ENDINGS`, else ``budget``
+    (spent) or ``interrupted``.
     """
     rows = []
     for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
@@ -295,8 +298,9 @@ def write_compare_outputs(
     robustness: dict[str, pd.DataFrame] | None = None,
     controllers: Sequence[str] = paper.CONTROLLERS,
 ) -> dict[str, pd.DataFrame]:  # fmt: skip
-    """Write every file of a compare run into ``run_dir``; returns the tables by plant
-    (a column per controller of ``controllers``, in that order).
+    """Write every file of a compare run into ``run_dir``; returns the tables by plant.
+
+    Each table has a column per controller of ``controllers``, in that order.
     """
     labels = controller_labels(controllers)
     write_csv(episodes, run_dir / "episodes.csv")

@@ -1,6 +1,7 @@
-"""``hppo compare``'s robustness rows: every controller of its tables scored on the
-RealAIGym protocol (:mod:`hppo.evaluation.protocol`) as its cell would run, and the
-report's section.
+"""``hppo compare``'s robustness rows and the report's section.
+
+Every controller of its tables scored on the RealAIGym protocol
+(:mod:`hppo.evaluation.protocol`) as its cell would run.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ if TYPE_CHECKING:
 
 def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int,
                        controllers: Sequence[str] | None = None) -> pd.DataFrame:  # fmt: skip
-    """``hppo compare``'s robustness table: every controller of its tables scored on the
-    protocol (``cfg.robustness``) on compare's plant (its preset), PPO and the hybrid once
-    per training seed.
+    """``hppo compare``'s robustness table: every controller of its tables scored.
+
+    Scored on the protocol (``cfg.robustness``) on compare's plant (its preset), PPO and the
+    hybrid once per training seed.
 
     Each controller runs as its ``swingup_balance`` cell would (same builders, estimator
     and model, :func:`hppo.commands.compare.cells.cell_config`); the protocol starts every
@@ -59,8 +61,9 @@ def compare_robustness(cfg: Any, plant: str, models: Any, seeds: int,
 
 
 def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
-    """The compare report's section: a row per controller, a column per category; learned
-    controllers as the mean over seeds [95 % bootstrap CI].
+    """The compare report's section: a row per controller, a column per category.
+
+    Learned controllers as the mean over seeds [95 % bootstrap CI].
     """
     import pandas as pd
 

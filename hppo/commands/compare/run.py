@@ -104,9 +104,10 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
 
 def _controller_job(cfg: DictConfig, plant: str, name: str, seeds: int,
                     models: Models) -> JobResult:  # fmt: skip
-    """All compare measures of one (plant, controller): its cells of the tables, its points
-    of the noise figure (``noise_episodes`` > 0) and its rows of the robustness protocol
-    (``robustness`` set, on a plant the protocol has).
+    """All compare measures of one (plant, controller).
+
+    Its cells of the tables, its points of the noise figure (``noise_episodes`` > 0) and
+    its rows of the robustness protocol (``robustness`` set, on a plant the protocol has).
     """
     cells = _evaluate_cells(cfg, plant, name, seeds, models)
     noise = robust = None
@@ -141,7 +142,9 @@ class Measured(NamedTuple):
 
 
 def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models) -> Measured:
-    """Every (plant, controller, scenario, seed): ``episodes`` batched episodes; and, per
+    """Every (plant, controller, scenario, seed)'s episodes, and each pair's sweeps.
+
+    ``episodes`` batched episodes per (plant, controller, scenario, seed); and, per
     (plant, controller), its noise sweep and robustness protocol.
 
     One job per (plant, controller), ``workers`` at a time (in subprocesses
@@ -230,8 +233,9 @@ def _warn_diverged(episodes: pd.DataFrame) -> None:
 
 
 def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
-    """Refuse sizes this machine cannot hold, before anything is trained
-    (:mod:`hppo.runs.resources`).
+    """Refuse sizes this machine cannot hold, before anything is trained.
+
+    The sizes are estimated by :mod:`hppo.runs.resources`.
 
     Held at once: seed 0's records of every cell (every episode with its states, for the
     figures), one cell's episodes with their metrics per worker, the per-episode table of
@@ -280,8 +284,9 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
 
 
 def run_compare(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """The Hydra task of ``hppo compare``, tracked as ``logger`` says
-    (:mod:`hppo.runs.tracking`; the models it used are artifacts there too).
+    """The Hydra task of ``hppo compare``, tracked as ``logger`` says.
+
+    Tracking: :mod:`hppo.runs.tracking`; the models it used are artifacts there too.
 
     Returns the run folder, the wall time and the success rate of every
     (plant, controller, scenario) cell over its seeds (``success_rate``).
