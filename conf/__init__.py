@@ -1,0 +1,1 @@
+"""The Hydra config files of the ``hppo`` commands, installed as the package ``hppo.conf``."""

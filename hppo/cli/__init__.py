@@ -1,0 +1,1 @@
+"""The ``hppo`` command line: its entry point, ``--help`` pages, first checks and ``report``."""

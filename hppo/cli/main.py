@@ -210,6 +210,12 @@ def share_config_store() -> None:
 
 
 def run_hydra(cmd: str, args: list[str]) -> int:
+    """Run ``cmd``'s Hydra task with the arguments ``args``; returns the exit status.
+
+    0 on success; 2 for bad input (one line ``hppo <command>: error: ...``) or when jobs of a
+    sweep failed; 1 for an internal error (a bug); 128 + the signal's number when interrupted.
+    With an ``objective`` metric the task returns the float an Optuna sweeper optimises.
+    """
     share_config_store()
     import hydra
     from hydra.core.hydra_config import HydraConfig
@@ -344,6 +350,12 @@ def _failed_jobs(cmd: str, sweep: Path | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``hppo`` command on ``argv`` (default: ``sys.argv[1:]``); returns the exit status.
+
+    ``-h``/``--help`` and ``-V``/``--version`` print and return 0; ``<command> --help`` prints
+    the command's page without Hydra (:mod:`hppo.cli.help`); ``report`` runs
+    :func:`hppo.cli.report.report_main`; the other commands run through :func:`run_hydra`.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
         from hppo.cli.help import groups_overview
@@ -376,6 +388,11 @@ _ran: dict[str, bool] = {"job": False}
 
 
 def entry() -> None:
+    """The ``hppo`` console script: :func:`main`, then exit with its status.
+
+    When nothing ran past the checks, the objects the imports made are frozen
+    (``gc.freeze``) rather than collected once more at the interpreter's exit (~0.3 s).
+    """
     try:
         code = main()
     finally:  # also for Hydra's sys.exit after --help

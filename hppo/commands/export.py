@@ -59,6 +59,7 @@ def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
 
 
 def estimator_spec(est: Estimator) -> dict[str, Any]:
+    """The estimator section: a Kalman filter's gain ``M``, design and poles, else ``none``."""
     if isinstance(est, KalmanFilter):
         return {"kind": "kalman", "measured": est.measured, "process_std": est.process_std,
                 "channels": [int(c) for c in est.channels], "M": est.M.tolist(),
@@ -68,6 +69,13 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
 
 
 def balancer_spec(b: Any) -> dict[str, Any]:
+    """The balancer section: LQR's gain ``K``, or the sliding-mode law (designed or the paper's).
+
+    Raises
+    ------
+    ConfigError
+        For any other balancer (only LQR and SMC are exportable).
+    """
     if isinstance(b, LQRController):
         return {"kind": "lqr", "K": b.K[0].tolist()}
     if isinstance(b, SlidingModeController) and b.variant == "designed":
@@ -100,6 +108,15 @@ def swingup_spec(c: Any) -> dict[str, Any]:
 
 
 def switch_spec(rule: Any) -> dict[str, Any]:
+    """The switch rule section: the verticality threshold or the level set ``e^T P e < c``.
+
+    Each with its release (and the verticality rule's latch).
+
+    Raises
+    ------
+    ConfigError
+        For any other rule.
+    """
     if isinstance(rule, VerticalitySwitch):
         return {"kind": "verticality", "threshold": rule.threshold, "release": rule.release,
                 "latch": rule.latch}  # fmt: skip

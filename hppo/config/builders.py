@@ -30,6 +30,13 @@ if TYPE_CHECKING:
 
 
 def build_plant(cfg: Any) -> Plant[Any]:
+    """The plant of a ``plant`` section: its ``preset`` (default ``paper``), the fields set over it.
+
+    Raises
+    ------
+    ConfigError
+        For a bad or unknown field, naming the section.
+    """
     d = plain(cfg)
     kw = given(d, drop=("name", "preset"))
     if "velocity_limit" in kw:
@@ -38,6 +45,13 @@ def build_plant(cfg: Any) -> Plant[Any]:
 
 
 def build_task(cfg: Any) -> TaskSpec:
+    """The :class:`~hppo.task_spec.TaskSpec` of a ``task`` section: the fields set, else defaults.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown field (listing the valid ones) or a bad value.
+    """
     d = given(plain(cfg), drop=())
     for k in ("acrobot_weights", "cartpole_weights"):
         if k in d:

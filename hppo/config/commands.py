@@ -41,6 +41,8 @@ from hppo.config.schemas import (
 
 @dataclass
 class EvaluateConfig:
+    """``hppo evaluate``'s primary config (``conf/evaluate.yaml``): one controller over episodes."""
+
     plant: PlantConfig = MISSING
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
@@ -60,6 +62,8 @@ class EvaluateConfig:
 
 @dataclass
 class TrainConfig:
+    """``hppo train``'s primary config (``conf/train.yaml``): PPO alone or inside the hybrid."""
+
     plant: PlantConfig = MISSING
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
@@ -137,6 +141,8 @@ class LearnerProtocol:
 
 @dataclass
 class PlantProtocol:
+    """``hppo compare``'s protocol on one plant: its training runs, balance spread and push."""
+
     #: training for the swing-up controllers that are evaluated
     main: LearnerProtocol = field(default_factory=LearnerProtocol)
     #: training for the convergence row (None: use main)
@@ -149,12 +155,16 @@ class PlantProtocol:
 
 @dataclass
 class CompareProtocols:
+    """``hppo compare``'s protocol of each plant (``compare.cartpole``, ``compare.acrobot``)."""
+
     cartpole: PlantProtocol = field(default_factory=PlantProtocol)
     acrobot: PlantProtocol = field(default_factory=PlantProtocol)
 
 
 @dataclass
 class HybridSettings:
+    """The balancer and the switch rule of ``hppo compare``'s hybrid."""
+
     balancer: BalancerConfig = field(default_factory=BalancerConfig)
     switch: SwitchConfig = field(default_factory=SwitchConfig)
 
@@ -187,6 +197,8 @@ class ProtocolConfig:
 
 @dataclass
 class CompareConfig:
+    """``hppo compare``'s primary config (``conf/compare.yaml``): the paper's tables, measured."""
+
     plant: Optional[PlantConfig] = None  #: null = both plants
     experiment: ExperimentConfig = MISSING
     seeds: int = 5
@@ -220,6 +232,8 @@ class CompareConfig:
 
 @dataclass
 class RobustnessConfig:
+    """``hppo robustness``'s primary config: one controller on RealAIGym's robustness protocol."""
+
     plant: PlantConfig = MISSING
     controller: ControllerConfig = MISSING
     estimator: EstimatorConfig = MISSING
@@ -234,6 +248,8 @@ class RobustnessConfig:
 
 @dataclass
 class ExportConfig:
+    """``hppo export``'s primary config: a trained or classical controller for a robot."""
+
     plant: PlantConfig = MISSING
     controller: ControllerConfig = MISSING
     estimator: EstimatorConfig = MISSING
@@ -247,6 +263,8 @@ class ExportConfig:
 
 @dataclass
 class LinearizeConfig:
+    """``hppo linearize``'s primary config: the python-control checks behind the gains."""
+
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
     smc: SMCConfig = field(default_factory=SMCConfig)

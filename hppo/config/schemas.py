@@ -34,6 +34,11 @@ class PlantConfig:
 
 @dataclass
 class CartPoleConfig(PlantConfig):
+    """The cart-pole's settings and parameters (:class:`~hppo.plants.CartPoleParams`).
+
+    Null: the preset's value.
+    """
+
     name: str = "cartpole"
     track_limit: Optional[float] = None  #: [m]
     cart_mass: Optional[float] = None  #: [kg]
@@ -47,6 +52,11 @@ class CartPoleConfig(PlantConfig):
 
 @dataclass
 class AcrobotConfig(PlantConfig):
+    """The acrobot's settings and parameters (:class:`~hppo.plants.AcrobotParams`).
+
+    Null: the preset's value.
+    """
+
     name: str = "acrobot"
     velocity_limit: Optional[list[float]] = None  #: [rad/s] per joint
     link_mass_1: Optional[float] = None
@@ -91,16 +101,22 @@ class TaskConfig:
 
 @dataclass
 class DisturbanceConfig:
+    """A ``disturbance`` option: the base of the schemas below, one per disturbance."""
+
     name: str = MISSING
 
 
 @dataclass
 class NoDisturbanceConfig(DisturbanceConfig):
+    """No disturbance: the nominal plant, exact measurements."""
+
     name: str = "none"
 
 
 @dataclass
 class ImpulseConfig(DisturbanceConfig):
+    """A push on one coordinate over a time window (:class:`~hppo.disturbances.Impulse`)."""
+
     name: str = "impulse"
     magnitude: Optional[float] = None  #: [N] on the cart / [N m] on the shoulder
     start: Optional[float] = None  #: [s]
@@ -110,6 +126,8 @@ class ImpulseConfig(DisturbanceConfig):
 
 @dataclass
 class SensorNoiseConfig(DisturbanceConfig):
+    """Gaussian noise on the measured channels (:class:`~hppo.disturbances.SensorNoise`)."""
+
     name: str = "sensor_noise"
     level: Optional[str] = None  #: encoder (real sensors) | harsh (0.01 rad, 0.05 rad/s)
     scale: Optional[float] = None  #: multiplies the level's standard deviations
@@ -121,6 +139,8 @@ class SensorNoiseConfig(DisturbanceConfig):
 
 @dataclass
 class RandomInitConfig(DisturbanceConfig):
+    """Uniform perturbations of the start state (:class:`~hppo.disturbances.RandomInit`)."""
+
     name: str = "random_init"
     angle: Optional[float] = None  #: half-width [rad]
     rate: Optional[float] = None  #: [rad/s]
@@ -130,6 +150,8 @@ class RandomInitConfig(DisturbanceConfig):
 
 @dataclass
 class ParamMismatchConfig(DisturbanceConfig):
+    """Scaled masses and lengths and extra friction (:class:`~hppo.disturbances.ParamMismatch`)."""
+
     name: str = "param_mismatch"
     error: Optional[float] = None  #: relative error of masses and lengths
     random: Optional[bool] = None  #: draw per episode in [1 - error, 1 + error]
@@ -138,6 +160,8 @@ class ParamMismatchConfig(DisturbanceConfig):
 
 @dataclass
 class ActuatorConfig(DisturbanceConfig):
+    """Lower saturation, input noise and a delay (:class:`~hppo.disturbances.Actuator`)."""
+
     name: str = "actuator"
     saturation: Optional[float] = None  #: usable fraction of the input limit
     noise_std: Optional[float] = None  #: [N or N m]
@@ -146,6 +170,8 @@ class ActuatorConfig(DisturbanceConfig):
 
 @dataclass
 class TorqueNoiseConfig(DisturbanceConfig):
+    """Gaussian noise on the commanded input (:class:`~hppo.disturbances.TorqueNoise`)."""
+
     name: str = "torque_noise"
     std: Optional[float] = None  #: [N or N m] on the commanded input
     std_range: Optional[list[float]] = None  #: [low, high]: each episode draws its std
@@ -153,6 +179,8 @@ class TorqueNoiseConfig(DisturbanceConfig):
 
 @dataclass
 class TorqueResponseConfig(DisturbanceConfig):
+    """A motor that follows its command at a rate (:class:`~hppo.disturbances.TorqueResponse`)."""
+
     name: str = "torque_response"
     k: Optional[float] = None  #: u = u_prev + k (u_cmd - u_prev), 0 < k <= 2
     k_range: Optional[list[float]] = None  #: [low, high]: each episode draws its k
@@ -160,6 +188,8 @@ class TorqueResponseConfig(DisturbanceConfig):
 
 @dataclass
 class MeasurementDelayConfig(DisturbanceConfig):
+    """The sensors report an earlier state (:class:`~hppo.disturbances.MeasurementDelay`)."""
+
     name: str = "measurement_delay"
     delay: Optional[float] = None  #: [s], in whole control periods
     channels: Optional[str] = None  #: all | rates
@@ -168,6 +198,8 @@ class MeasurementDelayConfig(DisturbanceConfig):
 
 @dataclass
 class PulsesConfig(DisturbanceConfig):
+    """Random Gaussian torque pulses on every coordinate (:class:`~hppo.disturbances.Pulses`)."""
+
     name: str = "pulses"
     per_coordinate: Optional[int] = None  #: pulses on each coordinate
     min_gap: Optional[float] = None  #: [s] between pulse centres
@@ -178,6 +210,8 @@ class PulsesConfig(DisturbanceConfig):
 
 @dataclass
 class TrueParamsConfig(DisturbanceConfig):
+    """The simulated plant's parameters set to values (:class:`~hppo.disturbances.TrueParams`)."""
+
     name: str = "true_params"
     #: the simulated plant's parameters, e.g. {joint_friction_1: -0.05}
     values: dict[str, float] = field(default_factory=dict)
@@ -214,11 +248,15 @@ class EstimatorConfig:
 
 @dataclass
 class NoEstimatorConfig(EstimatorConfig):
+    """No estimator: the controllers get the measurements."""
+
     name: str = "none"
 
 
 @dataclass
 class KalmanConfig(EstimatorConfig):
+    """The stationary Kalman filter (:class:`~hppo.estimation.KalmanFilter`)."""
+
     name: str = "kalman"
     measured: Optional[str] = None  #: sensor model: positions (angles, cart) | all
     process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
@@ -256,11 +294,15 @@ class BalancerConfig:
 
 @dataclass
 class ControllerConfig:
+    """A ``controller`` option: the base of the controllers' schemas."""
+
     name: str = MISSING
 
 
 @dataclass
 class LQRConfig(ControllerConfig):
+    """The LQR balancer (:class:`~hppo.controllers.lqr.LQRController`)."""
+
     name: str = "lqr"
     Q: Optional[list[float]] = None  #: diagonal of Q (per-plant default)
     R: Optional[float] = None
@@ -268,6 +310,8 @@ class LQRConfig(ControllerConfig):
 
 @dataclass
 class SMCConfig(ControllerConfig):
+    """The sliding-mode balancer (:class:`~hppo.controllers.sliding_mode.SlidingModeController`)."""
+
     name: str = "smc"
     variant: str = "designed"  #: designed | paper
     eta: Optional[float] = None  #: switching gain [N or N m]
@@ -293,6 +337,8 @@ class EnergyConfig(ControllerConfig):
 
 @dataclass
 class PPOControllerConfig(ControllerConfig):
+    """PPO alone, from a trained model (:class:`~hppo.rl.policy.PPOController`)."""
+
     name: str = "ppo"
     model: Optional[str] = None  #: a model folder (run, best/, checkpoint) or a file in it
 
