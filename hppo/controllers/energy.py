@@ -149,6 +149,7 @@ class CartPoleEnergySwingUp(Controller):
         return float(p.polemass_length * p.gravity)
 
     def law(self) -> Law:
+        """The Åström–Furuta law compiled: its gains, the pole's inertia and the upright energy."""
         from hppo.controllers import laws
 
         p = self.plant.params
@@ -173,6 +174,7 @@ class CartPoleEnergySwingUp(Controller):
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
+        """The swing-up's gains and limits as plain data, for reports."""
         return {
             "controller": self.name,
             "energy_gain": self.energy_gain,
@@ -396,6 +398,7 @@ class AcrobotEnergySwingUp(Controller):
         return f0, g
 
     def law(self) -> Law:
+        """The acrobot's swing-up compiled: the variant's index, its gains and energy levels."""
         from hppo.controllers import laws
 
         g = [laws.ACROBOT_VARIANTS.index(self.variant), self.kp, self.kd, self.alpha,
@@ -421,6 +424,7 @@ class AcrobotEnergySwingUp(Controller):
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
+        """The variant, where its defaults come from and the gains it uses, for reports."""
         d: dict[str, Any] = {
             "controller": self.name,
             "variant": self.variant,

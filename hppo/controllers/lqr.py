@@ -122,6 +122,7 @@ class LQRController(Controller):
         self.K, self.P, self.poles = lqr_design(self.A, self.B, self.Q, self.R)
 
     def law(self) -> Law:
+        """The law ``u = -K e`` compiled, with this controller's gain ``K``."""
         from hppo.controllers import laws
 
         return laws.law_of(laws.LQR, self.K[0], self.plant)
@@ -133,6 +134,7 @@ class LQRController(Controller):
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
+        """``Q``, ``R``, the gain ``K`` and the closed-loop poles as plain data, for reports."""
         return {
             "controller": self.name,
             "Q": self.Q.tolist(),

@@ -284,6 +284,7 @@ class SlidingModeController(Controller):
         return si, si @ np.asarray(self.weights)
 
     def law(self) -> Law:
+        """The law compiled: the paper's per-angle surfaces, or the designed surface ``c``."""
         from hppo.controllers import laws
 
         if self.variant == "paper":
@@ -332,6 +333,7 @@ class SlidingModeController(Controller):
         return G
 
     def describe(self) -> dict[str, Any]:
+        """The variant's gains and surface, and the boundary layer's linear gain, for reports."""
         d: dict[str, Any] = {
             "controller": self.name,
             "variant": self.variant,

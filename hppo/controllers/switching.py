@@ -34,7 +34,8 @@ SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
 class SwitchRule(Protocol):
     """What :class:`SwitchedController` needs from a rule."""
 
-    def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray: ...
+    def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
+        """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
 
 
 class VerticalitySwitch:
@@ -103,6 +104,7 @@ class VerticalitySwitch:
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
+        """The rule's kind, ``threshold``, ``release`` and ``latch`` as plain data, for reports."""
         return {"kind": "verticality", "threshold": self.threshold, "release": self.release,
                 "latch": self.latch}  # fmt: skip
 
@@ -175,6 +177,7 @@ class LevelSetSwitch:
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
+        """The rule's kind, ``c`` and ``release_c`` (None: latched) as plain data, for reports."""
         return {"kind": "levelset", "c": self.c, "release_c": self.release_c}
 
 
@@ -431,6 +434,7 @@ class SwitchedController(Controller):
 
     # -- per-row state -------------------------------------------------------------------
     def reset(self, n: int) -> None:
+        """Start ``n`` fresh episodes: the modes and each :class:`Controller` child reset."""
         self.n = n
         self.modes.reset(n)
         for c in (self.swingup, self.balancer):
@@ -438,6 +442,7 @@ class SwitchedController(Controller):
                 c.reset(n)
 
     def reset_rows(self, rows: np.ndarray) -> None:
+        """Forget the state of ``rows``: swing-up, no switches, and the children's rows reset."""
         rows = np.asarray(rows, dtype=np.int64)
         self.modes.reset_rows(rows)
         for c in (self.swingup, self.balancer):
@@ -446,14 +451,17 @@ class SwitchedController(Controller):
 
     @property
     def mode(self) -> np.ndarray:
+        """Mode per row (0 swing-up, 1 balance), shape (n,)."""
         return self.modes.mode.astype(np.int64)
 
     @property
     def n_switches(self) -> np.ndarray:
+        """Mode changes per row since its episode started, a copy, shape (n,)."""
         return self.modes.n_switches.copy()
 
     @property
     def first_switch_step(self) -> np.ndarray:
+        """Step of each row's first switch to the balancer (-1: none yet), a copy, shape (n,)."""
         return self.modes.first_switch_step.copy()
 
     def _update_mode(self, x: FloatArray) -> np.ndarray:
@@ -462,6 +470,10 @@ class SwitchedController(Controller):
 
     # -- the law -------------------------------------------------------------------------
     def control(self, x: FloatArray) -> FloatArray:
+        """The swing-up's or the balancer's input per row, after the rule updated the modes.
+
+        Both children's ``control`` run on every row; the batch is reset when its size changes.
+        """
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         n = x.shape[0]
         if n != self.n:
@@ -488,6 +500,7 @@ class SwitchedController(Controller):
         return np.where(bal[:, None], a_b, a_s).astype(np.float32), None
 
     def describe(self) -> dict[str, Any]:
+        """The swing-up, the balancer and the rule as each describes itself (else its class)."""
         d: dict[str, Any] = {"controller": self.name}
         for nm, c in (("swingup", self.swingup), ("balancer", self.balancer), ("rule", self.rule)):
             desc = getattr(c, "describe", None)

@@ -56,15 +56,22 @@ class Actuator(Disturbance):
         self._head = np.zeros(0, dtype=np.int64)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows, with an empty delay line per row."""
         super().bind(plant, n)
         self._buffer = np.zeros((n, max(self.delay_steps, 1)))
         self._head = np.zeros(n, dtype=np.int64)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """Empty the delay lines of ``rows`` (zeros until their first command comes out)."""
         self._buffer[rows] = 0.0
         return x0
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """The command ``delay_steps`` periods old, plus noise, clipped to the lowered limit.
+
+        The delay lines of ``rows`` take in ``u``; the noise is drawn from each row's generator;
+        the limit is ``saturation`` times the plant's input limit.
+        """
         u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
         if self.delay_steps:
             idx = np.arange(self.n) if rows is None else np.asarray(rows)
@@ -79,6 +86,7 @@ class Actuator(Disturbance):
         return np.clip(u, -lim, lim)
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled ``actuate`` op and its arrays: delay lines, their heads, the settings."""
         from hppo.disturbances import hooks
 
         return {"actuate": [hooks.ACTUATOR], "actuator_buffer": self._buffer,
@@ -87,6 +95,7 @@ class Actuator(Disturbance):
                                       float(self.delay_steps)])}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """Name, ``saturation``, ``noise_std`` and ``delay_steps`` as plain data, for reports."""
         return {
             "disturbance": self.name,
             "saturation": self.saturation,
@@ -113,25 +122,30 @@ class TorqueNoise(Disturbance):
         self._std = np.zeros(0)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows, each row's ``std`` set (one value, or its own)."""
         super().bind(plant, n)
         self._std = _per_row(self.std, n, "torque_noise.std")
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes in ``rows``: with ``std_range``, each draws its ``std`` (its generator)."""
         if self.std_range is not None and len(rows):
             self._std[rows] = _draw_levels(self.std_range, rngs)
         return x0
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """The commanded ``u`` plus Gaussian noise of each row's ``std``, not clipped here."""
         u = np.asarray(u, dtype=np.float64).reshape(-1, 1)
         std = self._std if rows is None else self._std[rows]
         return u + std[:, None] * _normal_rows(rngs, 1)
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled ``actuate`` op and its array: each row's ``std``."""
         from hppo.disturbances import hooks
 
         return {"actuate": [hooks.TORQUE_NOISE], "torque_std": self._std}
 
     def describe(self) -> dict[str, Any]:
+        """Name and ``std`` (or ``std_range``) as plain data, for reports."""
         if self.std_range is not None:
             return {"disturbance": self.name, "std_range": list(self.std_range)}
         return {"disturbance": self.name, "std": _plain(self.std)}
@@ -158,17 +172,20 @@ class TorqueResponse(Disturbance):
         self._last = np.zeros(0)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows, each row's ``k`` set and its last input 0."""
         super().bind(plant, n)
         self._k = _per_row(self.k, n, "torque_response.k")
         self._last = np.zeros(n)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes in ``rows``: last input 0; with ``k_range``, each draws its ``k``."""
         self._last[rows] = 0.0
         if self.k_range is not None and len(rows):
             self._k[rows] = _draw_levels(self.k_range, rngs)
         return x0
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """``u_prev + k (u - u_prev)`` within the plant's input limit; it becomes ``u_prev``."""
         u = np.asarray(u, dtype=np.float64).reshape(-1)
         idx = slice(None) if rows is None else np.asarray(rows)
         lim = self._nominal().input_limit
@@ -178,12 +195,14 @@ class TorqueResponse(Disturbance):
         return last.reshape(-1, 1)
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled ``actuate`` op and its arrays: each row's ``k`` and last input."""
         from hppo.disturbances import hooks
 
         return {"actuate": [hooks.TORQUE_RESPONSE], "response_k": self._k,
                 "response_last": self._last}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """Name and ``k`` (or ``k_range``) as plain data, for reports."""
         if self.k_range is not None:
             return {"disturbance": self.name, "k_range": list(self.k_range)}
         return {"disturbance": self.name, "k": _plain(self.k)}

@@ -135,4 +135,5 @@ class Disturbance:
         return frozenset(h for h in self.HOOKS if getattr(cls, h) is not getattr(Disturbance, h))
 
     def describe(self) -> dict[str, Any]:
+        """The disturbance as plain data, for reports: its name (subclasses: and settings)."""
         return {"disturbance": self.name}

@@ -62,42 +62,51 @@ class Combined(Disturbance):
         self.parts = parts
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach itself and every part to ``plant`` for ``n`` rows."""
         super().bind(plant, n)
         for p in self.parts:
             p.bind(plant, n)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """Every part's ``reset_rows`` in order, each from the start states of the one before."""
         for p in self.parts:
             x0 = p.reset_rows(rows, x0, rngs)
         return x0
 
     def params(self) -> PlantParams:
+        """The parameters of the part that changes the plant (at most one does), else nominal."""
         for p in self.parts:
             if "params" in p.overridden_hooks():
                 return p.params()
         return self._nominal().params
 
     def force(self, t: FloatArray) -> FloatArray | None:
+        """The parts' generalised forces summed, or None if no part pushes."""
         ws = [w for w in (p.force(t) for p in self.parts) if w is not None]
         return sum(ws[1:], ws[0]) if ws else None
 
     def actuate(self, u: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """Every part's ``actuate`` in order, each on the input the one before returned."""
         for p in self.parts:
             u = p.actuate(u, rngs, rows)
         return u
 
     def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
+        """Every part's ``advanced`` in order."""
         for p in self.parts:
             p.advanced(x, rows)
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """Every part's ``measure`` in order, each on the measurement the one before returned."""
         for p in self.parts:
             x = p.measure(x, rngs, rows)
         return x
 
     def measurement_std(self) -> FloatArray | None:
+        """The parts' noise standard deviations added in quadrature (independent), or None."""
         stds = [s for s in (p.measurement_std() for p in self.parts) if s is not None]
         return np.sqrt(sum(s**2 for s in stds)) if stds else None  # independent noises add
 
     def describe(self) -> dict[str, Any]:
+        """Name and each part's description, in order, as plain data for reports."""
         return {"disturbance": self.name, "parts": [p.describe() for p in self.parts]}

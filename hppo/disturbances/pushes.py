@@ -62,10 +62,12 @@ class Impulse(Disturbance):
         return IMPULSE_MAGNITUDE.get(self._nominal().name, 5.0)
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled record's push: start, duration, coordinate and magnitude; forces on."""
         imp = [self.start, self.duration, float(self.coordinate), self.magnitude]
         return {"impulse": np.array(imp), "has_forces": True}
 
     def force(self, t: FloatArray) -> FloatArray | None:
+        """The push on its coordinate while ``t`` is in ``[start, start + duration)``, else 0."""
         t = np.asarray(t, dtype=np.float64)
         eps = 1e-9  # control instants are sums of dt: compare with a tolerance
         on = (t >= self.start - eps) & (t < self.start + self.duration - eps)
@@ -74,6 +76,7 @@ class Impulse(Disturbance):
         return w
 
     def describe(self) -> dict[str, Any]:
+        """Name, ``magnitude`` (None if not given, until bound), window and coordinate."""
         bound = self.plant is not None or self._magnitude is not None
         return {
             "disturbance": self.name,
@@ -117,6 +120,7 @@ class Pulses(Disturbance):
         self.mu = self.sigma = self.amp = np.zeros((0, 2, self.per_coordinate))
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows, no pulse yet (centres at infinity)."""
         super().bind(plant, n)
         self.mu = np.full((n, 2, self.per_coordinate), np.inf)
         self.sigma = np.ones((n, 2, self.per_coordinate))
@@ -136,21 +140,25 @@ class Pulses(Disturbance):
         return mu.reshape(2, p), sigma, a
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes in ``rows``: each draws its pulse :meth:`profile` from its generator."""
         for i, r in zip(rows, rngs):
             self.mu[i], self.sigma[i], self.amp[i] = self.profile(r)
         return x0
 
     def force(self, t: FloatArray) -> FloatArray | None:
+        """Every row's pulses summed on each coordinate at times ``t`` (compiled), shape (n, 2)."""
         t = np.ascontiguousarray(t, dtype=np.float64)
         from hppo.disturbances import hooks
 
         return hooks.pulse_forces(t, self.mu, self.sigma, self.amp)  # type: ignore[no-any-return]
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled record's pulse centres, widths and sizes per row; forces on."""
         return {"pulse_mu": self.mu, "pulse_sigma": self.sigma, "pulse_amp": self.amp,
                 "has_forces": True}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """Name and the pulses' settings as plain data, for reports."""
         return {"disturbance": self.name, "per_coordinate": self.per_coordinate,
                 "min_gap": self.min_gap, "width": list(self.width),
                 "amplitude": list(self.amplitude), "horizon": self.horizon}  # fmt: skip

@@ -129,6 +129,7 @@ class SensorNoise(Disturbance):
         return tuple(float(v) if np.ndim(v) == 0 else v for v in out)  # type: ignore[return-value]
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows: each channel's standard deviation (per row)."""
         super().bind(plant, n)
         if not self.per_row:
             self.std = _channel_vector(plant, *self.stds)
@@ -138,9 +139,11 @@ class SensorNoise(Disturbance):
         self.std = np.stack([_channel_vector(plant, *row) for row in zip(*cols)])
 
     def measurement_std(self) -> FloatArray | None:
+        """The noise's standard deviations (4,), or None if given per row (design: ``encoder``)."""
         return None if self.per_row else self.std.copy()
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled ``measure`` op and its standard deviations; nothing when they are all 0."""
         if not np.any(self.std):
             return {}
         from hppo.disturbances import hooks
@@ -148,12 +151,14 @@ class SensorNoise(Disturbance):
         return {"measure": [hooks.NOISE], "noise_std": self.std.reshape(-1, 4)}
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """``x`` plus Gaussian noise from each row's generator, as a new array (``x`` unchanged)."""
         if not np.any(self.std):
             return x
         std = self.std if not self.per_row or rows is None else self.std[rows]
         return x + _normal_rows(rngs, 4) * std  # a new array: x is not modified
 
     def describe(self) -> dict[str, Any]:
+        """Name, level, scale and standard deviations by channel kind (given ones until bound)."""
         d: dict[str, Any] = {"disturbance": self.name, "level": self.level, "scale": self.scale}
         if self.plant is None:
             return d | {k: _plain(v) for k, v in self._given.items()}
@@ -192,6 +197,7 @@ class MeasurementDelay(Disturbance):
         self._fresh = np.zeros(0, dtype=bool)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows: each row's delay in whole periods and its history."""
         super().bind(plant, n)
         self.steps = (_per_row(self.delay, n, "measurement_delay.delay") / plant.dt).astype(
             np.int64
@@ -204,6 +210,10 @@ class MeasurementDelay(Disturbance):
         self._fresh = np.ones(n, dtype=bool)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes in ``rows``: histories refilled at the first measurement; delays drawn.
+
+        With ``delay_range``, each row draws its delay from its generator.
+        """
         self._fresh[rows] = True  # filled with the start state when first measured
         if self.delay_range is not None and len(rows):
             dt = self._nominal().dt
@@ -218,12 +228,14 @@ class MeasurementDelay(Disturbance):
             self._fresh[rows[new]] = False
 
     def advanced(self, x: FloatArray, rows: np.ndarray | None = None) -> None:
+        """Append the true states ``x`` the period of ``rows`` ended in to their histories."""
         rows = np.arange(self.n) if rows is None else np.asarray(rows)
         self._fill(x, rows)  # (a row stepped before it was ever measured)
         self._at[rows] = (self._at[rows] + 1) % self._buf.shape[1]
         self._buf[rows, self._at[rows]] = x
 
     def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        """The states each row's delay ago (``channels="rates"``: only the rates held back)."""
         rows = np.arange(self.n) if rows is None else np.asarray(rows)
         self._fill(x, rows)
         then = self._buf[rows, (self._at[rows] - self.steps[rows]) % self._buf.shape[1]]
@@ -235,6 +247,7 @@ class MeasurementDelay(Disturbance):
         return y
 
     def hook_fields(self) -> dict[str, Any]:
+        """The compiled ``measure`` op and its arrays: histories, their heads, delays, the rates."""
         rates = [] if self.channels == "all" else list(self._nominal().rate_index)
         from hppo.disturbances import hooks
 
@@ -243,6 +256,7 @@ class MeasurementDelay(Disturbance):
                 "delay_rates": np.array(rates, dtype=np.int64)}  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """Name, ``delay`` (or ``delay_range``) and ``channels`` as plain data, for reports."""
         if self.delay_range is not None:
             return {"disturbance": self.name, "delay_range": list(self.delay_range),
                     "channels": self.channels}  # fmt: skip

@@ -36,12 +36,15 @@ class RandomInit(Disturbance):
         self.spread = np.zeros(4)
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows: the half-width of each of its state channels."""
         super().bind(plant, n)
         self.spread = _channel_vector(plant, *self.spreads)
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """``x0`` plus a uniform draw in ``[-spread, spread]`` per channel (its row's generator)."""
         return x0 + _uniform_rows(rngs, 4) * self.spread
 
     def describe(self) -> dict[str, Any]:
+        """Name and the half-widths by channel kind (the plant's kinds once bound), for reports."""
         names = ("angle", "rate", "position", "velocity")
         return {"disturbance": self.name, **_per_kind(self.plant, names, self.spreads)}

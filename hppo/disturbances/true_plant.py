@@ -49,17 +49,20 @@ class ParamMismatch(Disturbance):
         self._params: PlantParams | None = None
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows, each with scales ``1 + error`` (1 if random)."""
         super().bind(plant, n)
         self._scales = np.full((n, 2), 1.0 + (0.0 if self.random else self.error))
         self._params = None
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
+        """New episodes in ``rows``: with ``random``, each draws its mass and length scales."""
         if self.random and len(rows):
             self._scales[rows] = 1.0 + self.error * _uniform_rows(rngs, 2)
             self._params = None
         return x0
 
     def params(self) -> PlantParams:
+        """The nominal parameters scaled per row, plus the friction (cached until a new draw)."""
         if self._params is None:
             nominal = self._nominal().params
             sm, sl = self._scales[:, 0], self._scales[:, 1]
@@ -78,6 +81,7 @@ class ParamMismatch(Disturbance):
         return self._params
 
     def describe(self) -> dict[str, Any]:
+        """Name, ``error``, ``random`` and ``friction`` as plain data, for reports."""
         return {
             "disturbance": self.name,
             "error": self.error,
@@ -103,6 +107,13 @@ class TrueParams(Disturbance):
         self._params: PlantParams | None = None
 
     def bind(self, plant: Plant[Any], n: int) -> None:
+        """Attach to ``plant`` for ``n`` rows: its parameters with the given values.
+
+        Raises
+        ------
+        ValueError
+            For a name that is not one of the plant's parameter fields.
+        """
         super().bind(plant, n)
         fields = {f.name for f in dataclasses.fields(plant.params)}
         unknown = sorted(set(self.values) - fields)
@@ -113,9 +124,11 @@ class TrueParams(Disturbance):
         self._params = plant.params.replace(**changes)
 
     def params(self) -> PlantParams:
+        """The nominal parameters with the given values; only after :meth:`bind`."""
         if self._params is None:
             raise RuntimeError("true_params used before bind(plant, n)")
         return self._params
 
     def describe(self) -> dict[str, Any]:
+        """Name and the given values as plain data, for reports."""
         return {"disturbance": self.name, "values": {k: _plain(v) for k, v in self.values.items()}}

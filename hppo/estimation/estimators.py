@@ -103,6 +103,7 @@ class Estimator:
                       params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """The estimator's name as plain data, for reports."""
         return {"estimator": self.name}
 
 
@@ -172,12 +173,14 @@ class KalmanFilter(Estimator):
         self._angles = np.isin(self.channels, plant.angle_index)
 
     def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
+        """Design the gain for ``plant`` and ``sensor_std`` (:meth:`design`), and the predictor."""
         super().bind(plant, n, sensor_std)
         self.design(plant, sensor_std)
         # the predictor's step: the model's parameters, no external forces
         self._args = plant.step_args(1).plain()
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
+        """New episodes in ``rows``: the measured channels of ``y``, the others 0."""
         x = np.zeros((len(np.atleast_1d(rows)), 4))
         x[:, self.channels] = np.asarray(y)[:, self.channels]
         self.x_hat[rows] = x
@@ -198,6 +201,10 @@ class KalmanFilter(Estimator):
         filtering.kalman_rows(tuple(f), rows, y, u)
 
     def filter(self) -> Filter | None:
+        """The filter's gain, channels and predictor as compiled code reads them, or None.
+
+        None when a subclass changed :meth:`update` (it then runs through Python).
+        """
         if type(self).update is not KalmanFilter.update:
             return None
         args = self._args
@@ -211,6 +218,7 @@ class KalmanFilter(Estimator):
                       params=args[0], integration=args[2])  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
+        """Name, ``measured``, ``process_std`` and the sensor's design deviations, for reports."""
         return {"estimator": self.name, "measured": self.measured,
                 "process_std": self.process_std,
                 "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip

@@ -75,6 +75,7 @@ class AcrobotParams(PlantParams):
     gear_ratio: FloatLike = dataclasses.field(default=6.0, metadata=positive("1"))
 
     def __post_init__(self) -> None:
+        """Check the bounds, and that ``M(theta)`` is positive definite at every elbow angle."""
         super().__post_init__()
         # M(theta2) must be positive definite for every elbow angle.  M22 does not depend on
         # theta2 and det M = -b^2 c^2 + ... is concave in c = cos(theta2): both ends suffice
@@ -244,6 +245,7 @@ class Acrobot(Plant[AcrobotParams]):
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
     def potential(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
+        """Potential energy [J] of each state, zero at the shoulder's height, shape (n,)."""
         p = self.params if params is None else params
         x = np.atleast_2d(x)
         return -p.gravity * (  # type: ignore[no-any-return]
@@ -252,6 +254,7 @@ class Acrobot(Plant[AcrobotParams]):
         )
 
     def energy(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
+        """Total mechanical energy [J], ``0.5 qd^T M(theta) qd`` + :meth:`potential`, shape (n,)."""
         x = np.atleast_2d(x)
         q_dot = x[:, 2:4]
         M = self.mass_matrix(x, params)
@@ -264,6 +267,7 @@ class Acrobot(Plant[AcrobotParams]):
         return np.einsum("nij,nj->ni", self.mass_matrix(x, params), x[:, 2:4])  # type: ignore[no-any-return]
 
     def equilibria(self) -> dict[str, FloatArray]:
+        """``hanging``, ``upright`` and the two mixed ones, ``down_up`` and ``up_down``."""
         return {
             "hanging": np.array([0.0, 0.0, 0.0, 0.0]),
             "upright": np.array([np.pi, 0.0, 0.0, 0.0]),
@@ -274,6 +278,15 @@ class Acrobot(Plant[AcrobotParams]):
     def linearize(
         self, x0: FloatArray | str = "upright", params: AcrobotParams | None = None
     ) -> tuple[FloatArray, FloatArray]:
+        """Analytic ``A, B`` at an equilibrium ``(k pi, k pi, 0, 0)`` (or its name), ``u = 0``.
+
+        Viscous friction and the Coulomb friction's slope at rest are in ``A``.
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` is not such an equilibrium.
+        """
         p = self.params if params is None else params
         if isinstance(x0, str):
             x0 = self.equilibria()[x0]
@@ -308,6 +321,7 @@ class Acrobot(Plant[AcrobotParams]):
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:
+        """Wrapped errors of both joint angles from upright [rad], shape (n, 2)."""
         return self._errors_and_verticality(x)[0][:, :2]
 
     def verticality(self, x: FloatArray) -> FloatArray:

@@ -86,6 +86,7 @@ class PlantParams:
     """
 
     def __post_init__(self) -> None:
+        """Check each field's bound (its metadata's ``min``); a ValueError names field and unit."""
         for f in dataclasses.fields(self):
             if "min" not in f.metadata:
                 continue
@@ -105,6 +106,7 @@ class PlantParams:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
+        """The fields by name (scalars, or arrays per row)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def matrix(self) -> FloatArray:
@@ -305,10 +307,12 @@ class Plant(ABC, Generic[P]):
 
     @property
     def upright(self) -> FloatArray:
+        """The upright equilibrium state (4,)."""
         return self.equilibria()["upright"]
 
     @property
     def hanging(self) -> FloatArray:
+        """The hanging equilibrium state (4,), where the swing-up tasks start."""
         return self.equilibria()["hanging"]
 
     def _errors_and_verticality(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -47,10 +47,12 @@ class CartPoleParams(PlantParams):
 
     @property
     def total_mass(self) -> FloatLike:
+        """Cart plus pole mass [kg]."""
         return self.cart_mass + self.pole_mass
 
     @property
     def polemass_length(self) -> FloatLike:
+        """Pole mass times the pivot-to-centre-of-mass length [kg m]."""
         return self.pole_mass * self.pole_length
 
     @property
@@ -119,6 +121,7 @@ class CartPole(Plant[CartPoleParams]):
         return cls(params.replace(**pchanges), preset=preset, **spec)
 
     def energy(self, x: FloatArray, params: CartPoleParams | None = None) -> FloatArray:
+        """Total mechanical energy [J] of cart and pole (potential 0 at the pivot), shape (n,)."""
         p = self.params if params is None else params
         x = np.atleast_2d(x)
         xd, th, thd = x[:, 1], x[:, 2], x[:, 3]
@@ -139,6 +142,7 @@ class CartPole(Plant[CartPoleParams]):
         return np.stack([px, pth], axis=-1)
 
     def equilibria(self) -> dict[str, FloatArray]:
+        """``hanging`` and ``upright``, the cart at the origin."""
         return {
             "hanging": np.array([0.0, 0.0, 0.0, 0.0]),
             "upright": np.array([0.0, 0.0, np.pi, 0.0]),
@@ -147,6 +151,13 @@ class CartPole(Plant[CartPoleParams]):
     def linearize(
         self, x0: FloatArray | str = "upright", params: CartPoleParams | None = None
     ) -> tuple[FloatArray, FloatArray]:
+        """Analytic ``A, B`` at an equilibrium ``(x, 0, k pi, 0)`` (or its name), ``u = 0``.
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` is not such an equilibrium.
+        """
         p = self.params if params is None else params
         if isinstance(x0, str):
             x0 = self.equilibria()[x0]
@@ -176,12 +187,15 @@ class CartPole(Plant[CartPoleParams]):
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:
+        """Wrapped error of the pole angle from upright [rad], shape (n, 1)."""
         return self._errors_and_verticality(x)[0][:, :1]
 
     def verticality(self, x: FloatArray) -> FloatArray:
+        """``-cos theta``: 1 upright, -1 hanging, shape (n,)."""
         return self._errors_and_verticality(x)[1]
 
     def describe(self) -> dict[str, Any]:
+        """Parameters and settings as plain data (:meth:`Plant.describe`), with the track limit."""
         d = super().describe()
         d["track_limit"] = self.track_limit
         return d
