@@ -65,6 +65,10 @@ class TaskSpec:
     upright_bonus: float = 0.1
 
     def __post_init__(self) -> None:
+        """Check the name, action, duration, hold window, angles, spread and verticality.
+
+        Each bad one raises a one-line ValueError naming it.
+        """
         if self.name not in TASKS:
             raise ValueError(f"unknown task {self.name!r}; choose one of {list(TASKS)}")
         if self.action not in ACTIONS:
@@ -86,7 +90,9 @@ class TaskSpec:
 
     @property
     def episode_time(self) -> float:
+        """The episode's length [s]: ``duration``, else the task's default."""
         return _DEFAULT_DURATION[self.name] if self.duration is None else float(self.duration)
 
     def max_steps(self, dt: float) -> int:
+        """Control periods in an episode at period ``dt`` [s] (at least 1)."""
         return max(1, round(self.episode_time / dt))

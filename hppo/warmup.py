@@ -281,6 +281,7 @@ def warm(force: bool = False, verbose: bool = False) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m hppo.warmup [--force] [--verbose]``: warm the cache, print its line; 0."""
     ap = argparse.ArgumentParser(prog="python -m hppo.warmup", description=__doc__.split("\n")[0])
     ap.add_argument("--force", action="store_true", help="run even if the cache is stamped warm")
     ap.add_argument("--verbose", action="store_true", help="each run's name and time (stderr)")

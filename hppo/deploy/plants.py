@@ -94,6 +94,7 @@ class Model:
         return np.asarray(out, dtype=np.float64)
 
     def derivatives(self, x: np.ndarray, u: float) -> np.ndarray:
+        """``dx/dt`` (4,) at state ``x`` with input ``u`` [N or N m] (no external force)."""
         return np.asarray(self.f(tuple(float(v) for v in x), u), dtype=np.float64)
 
     # -- energies (the swing-up's) ---------------------------------------------------------
@@ -143,6 +144,7 @@ class Model:
         return e
 
     def verticality(self, x: np.ndarray) -> float:
+        """How upright the pendulum is: 1 upright, -1 hanging (as ``Plant.verticality``)."""
         if self.name == "cartpole":
             return -math.cos(float(x[2]))
         return (-math.cos(float(x[0])) - math.cos(float(x[0]) + float(x[1]))) / 2.0

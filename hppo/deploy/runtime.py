@@ -52,10 +52,15 @@ class Kalman:
         self.x = np.zeros(4)
 
     def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y``: its measured channels, the others 0."""
         self.x = np.zeros(4)
         self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
 
     def update(self, y: np.ndarray, u: float) -> None:
+        """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
+
+        A non-finite estimate restarts from the measurement, as hppo's filter does.
+        """
         prior = self.model.step(self.x, u)
         nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
         for i in self.angles:
@@ -76,9 +81,11 @@ class Passthrough:
         self.x = np.zeros(4)
 
     def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y`` (a copy)."""
         self.x = np.asarray(y, dtype=np.float64).copy()
 
     def update(self, y: np.ndarray, u: float) -> None:
+        """The estimate is the measurement ``y`` (a copy); ``u`` is not used."""
         self.x = np.asarray(y, dtype=np.float64).copy()
 
 
@@ -107,6 +114,7 @@ class Policy:
         self.held = 0.0
 
     def reset(self) -> None:
+        """A new episode: the next :meth:`act` evaluates the policy."""
         self.count = 0
 
     def act(self, obs: np.ndarray) -> float:
@@ -164,6 +172,7 @@ class Balancer:
         return -sum(k * v for k, v in zip(self.gains, si)) - reach
 
     def act(self, x: np.ndarray) -> float:
+        """The balancer's input for state ``x`` as an action (:func:`as_action`)."""
         return as_action(self.control(x), self.model.input_limit)
 
 
@@ -193,6 +202,7 @@ class SwingUp:
         return f0, float(f0[index]), float(f1[index] - f0[index])
 
     def control(self, x: np.ndarray) -> float:
+        """The swing-up's input [N or N m] for state ``x``, within the input limit."""
         s, lim = self.s, self.model.input_limit
         if self.kind == "energy_cartpole":
             z = float(x[3]) * math.cos(float(x[2]))
@@ -242,6 +252,7 @@ class SwingUp:
         return float(min(max(tau, -lim), lim))
 
     def act(self, x: np.ndarray) -> float:
+        """The swing-up's input for state ``x`` as an action (:func:`as_action`)."""
         return as_action(self.control(x), self.model.input_limit)
 
 
@@ -263,6 +274,7 @@ class Switch:
             raise ValueError(f"unknown switch {self.kind!r} in controller.json")
 
     def update(self, x: np.ndarray, balancing: bool) -> bool:
+        """The new mode (True: balancing) for state ``x`` and the current mode ``balancing``."""
         if self.kind == "verticality":
             v = self.model.verticality(x)
             on = v > self.threshold
@@ -328,6 +340,7 @@ class DeployedController:
 
     @property
     def estimate(self) -> np.ndarray:
+        """The estimator's state estimate after the last measurement, a copy (4,)."""
         return self.estimator.x.copy()
 
     def step(self, y: Any) -> float:

@@ -45,6 +45,11 @@ _NO_RECORD = (np.zeros((0, 1, 4)), np.zeros((0, 1)), np.zeros((0, 1)))
 
 
 def make_spaces(plant: Plant[Any], action: str) -> tuple[spaces.Box, spaces.Space[Any]]:
+    """The observation and action spaces of ``plant`` for an ``action`` kind.
+
+    The observations are a float32 ``Box`` bounded by :data:`OBS_BOUND`; the actions a
+    ``Discrete`` of :data:`DISCRETE_INPUTS` (``action="discrete"``) or a ``Box`` in [-1, 1].
+    """
     obs_dim = len(plant.observe(plant.hanging)[0])
     high = np.full(obs_dim, OBS_BOUND, dtype=np.float32)
     obs_space = spaces.Box(-high, high, dtype=np.float32)
@@ -157,6 +162,7 @@ class EpisodeBatch:
         self._draws = draws_of(rngs)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore a copied or unpickled batch: its compiled draws and records on its own arrays."""
         # copies and unpickled batches have new generators and arrays: point the compiled
         # draws and records at those
         self.__dict__.update(state)

@@ -170,6 +170,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Gymnasium's ``reset``, seeded by ``seed``; ``options={"state": x0}`` starts at ``x0``."""
         super().reset(seed=seed)
         self.batch.rngs = [self.np_random]
         state = None if options is None else options.get("state")
@@ -178,6 +179,15 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
         return self.batch.observe()[0], self.batch.row_info(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Gymnasium's ``step``: one control period; the last ``info`` has the episode's ending.
+
+        The ending is ``info["end_reason"]`` and ``info["is_success"]``.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`, and after an episode has ended.
+        """
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and after an episode has ended")
         reward, terminated, truncated, reason, success = self.batch.step(np.asarray(action)[None])
@@ -191,6 +201,7 @@ class HppoEnv(gym.Env[np.ndarray, Any]):
         return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """The frame as an RGB array (``render_mode="rgb_array"``), else a warning and None."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None

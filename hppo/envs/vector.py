@@ -102,6 +102,11 @@ class BatchedVecEnv(VecEnv):
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
+        """SB3's ``reset``: every copy restarts, seeded as :meth:`seed` set (or on its generator).
+
+        A copy not seeded again keeps its generator; ``options={"state": x0}`` starts it at
+        ``x0``.
+        """
         rngs = []
         for i, s in enumerate(self._seeds):
             if s is None and self._rngs_seeded:
@@ -123,9 +128,19 @@ class BatchedVecEnv(VecEnv):
         return self.batch.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Keep the actions for :meth:`step_wait`."""
         self._actions = np.asarray(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
+        """SB3's ``step_wait``: ``action_repeat`` periods of every copy, in one compiled call.
+
+        Through Python, period by period, when a part has no compiled form.
+
+        Raises
+        ------
+        RuntimeError
+            Without a :meth:`step_async` before.
+        """
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
         actions, self._actions = self._actions, None
@@ -207,9 +222,11 @@ class BatchedVecEnv(VecEnv):
         return self.batch.step(actions, active)
 
     def close(self) -> None:
+        """Nothing to release."""
         pass
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:  # type: ignore[override]
+        """Seed copy ``i`` with ``seed + i`` at the next :meth:`reset` (``seed`` None: random)."""
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
         self._seeds = [seed + i for i in range(self.num_envs)]
@@ -223,24 +240,29 @@ class BatchedVecEnv(VecEnv):
         return indices
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The batch's attribute ``attr_name`` once per copy of ``indices`` (one object has all)."""
         value = getattr(self, attr_name)
         return [value for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set the batch's attribute ``attr_name`` (for every copy: one object holds them all)."""
         setattr(self, attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kw: Any
     ) -> list[Any]:
+        """The batch's method ``method_name`` called once; its result per copy of ``indices``."""
         out = getattr(self, method_name)(*method_args, **kw)
         return [out for _ in self._indices(indices)]
 
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
     ) -> list[bool]:
+        """False for every copy: the copies are not Gymnasium envs, so none is wrapped."""
         return [False for _ in self._indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """Each copy's current frame as an RGB array."""
         from hppo.envs.rendering import render_frame
 
         b = self.batch

@@ -114,6 +114,7 @@ class Protocol:
     pulse_amplitude: tuple[float, float] = (0.5, 5.0)  #: [N m]
 
     def __post_init__(self) -> None:
+        """Check the sizes, duration, start, tolerance and categories; one-line ValueErrors."""
         count("protocol.levels", self.levels)
         count("protocol.repeats", self.repeats)
         count("protocol.perturbation_runs", self.perturbation_runs)

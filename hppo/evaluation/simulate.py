@@ -74,10 +74,12 @@ class EvalResult:
 
     @property
     def n(self) -> int:
+        """Number of episodes."""
         return int(self.verticality.shape[0])
 
     @property
     def t(self) -> FloatArray:
+        """Time of each sample, ``k dt`` [s], shape (K,)."""
         return np.arange(self.verticality.shape[1], dtype=np.float64) * self.dt
 
     @property

@@ -74,6 +74,7 @@ class Checkpointer(BaseCallback):
 
 
 def checkpoint_dir(folder: str | Path, steps: int) -> Path:
+    """The checkpoint folder of ``steps`` in ``folder``: ``step_<steps>`` (10 digits, padded)."""
     return Path(folder) / f"step_{int(steps):010d}"
 
 

@@ -204,6 +204,7 @@ class FlatPolicy:
         )
 
     def sync_step(self) -> None:
+        """Set Adam's torch ``step`` counters to the compiled update's count (:attr:`step`)."""
         for p in self.params:
             self.opt.state[p]["step"].fill_(self.step)
 

@@ -200,6 +200,7 @@ class HybridVecEnv(BatchedVecEnv):
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
+        """SB3's ``reset``, then each row's first mode from the rule (``info["hybrid_mode"]``)."""
         obs = super().reset()
         if self.control is not None:
             self.batch.start_control(self.control, np.arange(self.num_envs))
@@ -210,6 +211,16 @@ class HybridVecEnv(BatchedVecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        """PPO's actions as normalised inputs, kept for :meth:`step_wait`.
+
+        Discrete: the fractions of the limit (:data:`~hppo.envs.core.DISCRETE_INPUTS`);
+        continuous: clipped to [-1, 1].
+
+        Raises
+        ------
+        ValueError
+            For a discrete action out of range.
+        """
         a = np.asarray(actions)
         if self.ppo_discrete:
             idx = a.reshape(self.num_envs).astype(np.int64)
@@ -252,6 +263,11 @@ class HybridVecEnv(BatchedVecEnv):
         return bonus
 
     def step_wait(self) -> VecEnvStepReturn:
+        """SB3's ``step_wait`` with the hand-over: the rule's new modes and the shaping bonus.
+
+        An ended episode's ``info`` also has ``switched``, ``switch_time``, ``n_switches`` and
+        ``shaping_bonus``; every ``info`` has the row's ``hybrid_mode``.
+        """
         obs, reward, done, infos = super().step_wait()
         done = np.asarray(done, dtype=bool)
         switch_time, n_switches = self.switch_time, self.modes.n_switches

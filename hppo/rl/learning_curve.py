@@ -165,6 +165,7 @@ class EpisodeLogger(BaseCallback):
 
     @property
     def steps_per_second(self) -> float:
+        """Environment steps per second of wall time since training started (NaN before)."""
         dt = time.perf_counter() - self._t0
         return (self.num_timesteps - self._steps0) / dt if dt > 0 else math.nan
 

@@ -180,6 +180,7 @@ class FastVecNormalize(VecNormalize):
     """
 
     def step_wait(self) -> VecEnvStepReturn:
+        """SB3's ``step_wait`` with a flat ``Box``'s statistics compiled (other spaces: SB3's)."""
         obs: Any
         obs, rewards, dones, infos = self.venv.step_wait()
         if isinstance(obs, dict) or np.ndim(obs) != 2:  # not a flat Box: SB3's own
@@ -224,6 +225,7 @@ class FastVecNormalize(VecNormalize):
         return obs, rewards, dones, infos
 
     def normalize_obs(self, obs: Any) -> Any:
+        """VecNormalize's observation normalisation, compiled for 1-d and 2-d arrays (or SB3's)."""
         if not self.norm_obs or isinstance(obs, dict) or np.ndim(obs) not in (1, 2):
             return super().normalize_obs(obs)
         x = np.asarray(obs)

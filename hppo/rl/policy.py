@@ -85,6 +85,7 @@ class PPOController(Controller):
         self._count = np.zeros(0, dtype=np.int64)
 
     def reset_rows(self, rows: np.ndarray) -> None:
+        """Restart the action-repeat blocks of ``rows`` (the buffers sized anew for a new batch)."""
         if self._count.shape[0] != self.n:
             self._count = np.zeros(self.n, dtype=np.int64)
             self._held = np.zeros((self.n, 1), dtype=np.float32)
@@ -105,6 +106,7 @@ class PPOController(Controller):
         return cls(plant, policy, norm, action, meta)
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Observations (n, d) float32 normalised as in training (as given without a normaliser)."""
         o = np.atleast_2d(np.asarray(obs, dtype=np.float32))
         if self.obs_norm is None or not getattr(self.obs_norm, "norm_obs", True):
             return o
@@ -135,6 +137,7 @@ class PPOController(Controller):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        """SB3-style call: normalised inputs (n, 1) float32, each held ``action_repeat`` calls."""
         obs = np.atleast_2d(np.asarray(observation))
         n = self.start_episodes(obs.shape[0], episode_start)
         if self.action_repeat == 1:
@@ -172,6 +175,7 @@ class PPOController(Controller):
         return a.reshape(-1).astype(np.float64) * self.plant.input_limit  # type: ignore[no-any-return]
 
     def describe(self) -> dict[str, Any]:
+        """Name and the model's meta (plant, preset, task, action, PPO settings, steps)."""
         keys = ("plant", "preset", "task", "action", "controller", "ppo", "num_timesteps")
         return {"controller": self.name, **{k: self.meta.get(k) for k in keys}}
 

@@ -99,6 +99,10 @@ class HppoPPO(PPO):
 
     def collect_rollouts(self, env: VecEnv, callback: Any, rollout_buffer: Any,
                          n_rollout_steps: int) -> bool:  # fmt: skip
+        """SB3's ``collect_rollouts``; ``update="compiled"``: the policy's forward pass compiled.
+
+        The compiled one is :func:`hppo.rl.compiled_policy.collect_rollouts`.
+        """
         if self.update == "compiled":
             from hppo.rl.compiled_policy import collect_rollouts
 
@@ -106,6 +110,10 @@ class HppoPPO(PPO):
         return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
 
     def train(self) -> None:
+        """SB3's ``train``, the minibatches' distributions not validated; or the compiled update.
+
+        ``update="compiled"``: :func:`hppo.rl.compiled_update.train_compiled`.
+        """
         if self.update == "compiled":
             from hppo.rl.compiled_update import train_compiled
 

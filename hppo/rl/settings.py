@@ -116,6 +116,10 @@ class PPOSettings:
     update: str = "compiled"
 
     def __post_init__(self) -> None:
+        """Check every setting (preset, schedule, activation, sizes, coefficients, layers, device).
+
+        Each bad one raises a one-line ValueError naming it.
+        """
         _check_update(self.update)
         if self.preset not in PRESETS and self.preset != "custom":
             raise ValueError(
@@ -199,6 +203,7 @@ class PPOSettings:
         return max(0.99, 1.0 - dt / self.horizon)
 
     def as_dict(self) -> dict[str, Any]:
+        """The settings as plain data (the layer widths as lists), for the model's meta."""
         d = dataclasses.asdict(self)
         d["pi_layers"] = list(self.pi_layers)
         d["vf_layers"] = list(self.vf_layers)

@@ -144,6 +144,7 @@ class AnyStop(BaseCallback):
 
     @property
     def stopped(self) -> dict[str, Any] | None:
+        """The record of the first rule that fired, or None."""
         return next((r.stopped for r in self.rules if r.stopped is not None), None)
 
 

@@ -157,6 +157,7 @@ class MixedEvaluation:
         return sum(e.batch.n for e in self.evaluations.values())
 
     def __call__(self, model: Any) -> dict[str, float]:
+        """Evaluate ``model`` in every scenario: mean metrics, the worst and each success rate."""
         per = {name: ev(model) for name, ev in self.evaluations.items()}
         out = {k: float(np.mean([m[k] for m in per.values()])) for k in EVAL_METRICS}
         out["eval/min_success_rate"] = min(m["eval/success_rate"] for m in per.values())

@@ -43,6 +43,7 @@ class Normalization:
 
     @property
     def norm_obs(self) -> bool:
+        """Whether the observations are normalised (VecNormalize's ``norm_obs``)."""
         return bool(self.settings["norm_obs"])
 
     @staticmethod
@@ -63,6 +64,7 @@ class Normalization:
         return cls(cls._settings(vars(norm)), stats)
 
     def save(self, path: Path) -> None:
+        """Write the statistics to ``path`` as ``.npz``, without pickles (settings: in the meta)."""
         np.savez(path, allow_pickle=False, **self.stats)
 
     @classmethod

@@ -116,6 +116,7 @@ class Need:
 
     @property
     def total(self) -> float:
+        """The bytes held in all: ``count`` times ``each``."""
         return self.count * self.each
 
 

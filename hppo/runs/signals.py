@@ -61,6 +61,7 @@ class Signals:
         self.pending: Terminated | None = None
 
     def __enter__(self) -> Signals:
+        """Install the handlers (on the main thread; a Ctrl-C handler someone else set stays)."""
         if threading.current_thread() is not threading.main_thread():
             return self
         preempt = _submitit_signal()
@@ -93,11 +94,13 @@ class Signals:
         return StopOnSignal()
 
     def __exit__(self, *exc: Any) -> None:
+        """Put the previous handlers back."""
         for signum, previous in self.installed.items():
             signal.signal(signum, previous)
 
 
 def signal_name(e: BaseException | None) -> str | None:
+    """The name of the signal that ended training (``SIGINT`` for Ctrl-C), or None."""
     if e is None:
         return None
     return signal.Signals(e.signum).name if isinstance(e, Terminated) else "SIGINT"

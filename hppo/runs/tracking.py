@@ -306,6 +306,7 @@ class MLflowTracker(Tracker):
                   f"({type(e).__name__}: {e})", file=sys.stderr)  # fmt: skip
 
     def log_params(self, params: Mapping[str, str]) -> None:
+        """Log ``params`` by ``MlflowClient.log_batch`` (it splits them within MLflow's limits)."""
         from mlflow.entities import Param
 
         items = [Param(k, v) for k, v in params.items()]
@@ -313,6 +314,7 @@ class MLflowTracker(Tracker):
         self._call(lambda: self._client.log_batch(self.run_id, params=items))
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        """Log ``metrics`` at ``step``, the keys made MLflow-safe; nothing once tracking failed."""
         if not metrics or self.failed:
             return
         from mlflow.entities import Metric
@@ -322,6 +324,7 @@ class MLflowTracker(Tracker):
         self._call(lambda: self._client.log_batch(self.run_id, metrics=items))
 
     def log_artifacts(self, folder: Path, artifact_path: str | None = None) -> None:
+        """Copy ``folder``'s files and folders, but :data:`NOT_ARTIFACTS`, to ``artifact_path``."""
         folder = Path(folder)
         if not folder.is_dir():
             return
@@ -350,6 +353,7 @@ class MLflowTracker(Tracker):
             logger.output_formats.append(self._output)
 
     def close(self, status: str) -> None:
+        """End the MLflow run with ``status`` (``FAILED`` if a call failed); never raises."""
         if self.run_id is None:  # never started (that failure was reported)
             return
         if not self.failed:
