@@ -41,8 +41,10 @@ FORMATS = ("onnx",)
 
 
 def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
-    """The plant section: the model the estimator's predictor and the balancer use
-    (:meth:`~hppo.plants.base.Plant.describe`, and what the runtime needs besides)."""
+    """The plant section: the model the estimator's predictor and the balancer use.
+
+    :meth:`~hppo.plants.base.Plant.describe`, and what the runtime needs besides.
+    """
     d = plant.describe()
     return {
         "name": d.pop("plant"),
@@ -57,6 +59,7 @@ def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
 
 
 def estimator_spec(est: Estimator) -> dict[str, Any]:
+    """The estimator section: a Kalman filter's gain ``M``, design and poles, else ``none``."""
     if isinstance(est, KalmanFilter):
         return {"kind": "kalman", "measured": est.measured, "process_std": est.process_std,
                 "channels": [int(c) for c in est.channels], "M": est.M.tolist(),
@@ -66,6 +69,13 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
 
 
 def balancer_spec(b: Any) -> dict[str, Any]:
+    """The balancer section: LQR's gain ``K``, or the sliding-mode law (designed or the paper's).
+
+    Raises
+    ------
+    ConfigError
+        For any other balancer (only LQR and SMC are exportable).
+    """
     if isinstance(b, LQRController):
         return {"kind": "lqr", "K": b.K[0].tolist()}
     if isinstance(b, SlidingModeController) and b.variant == "designed":
@@ -98,6 +108,15 @@ def swingup_spec(c: Any) -> dict[str, Any]:
 
 
 def switch_spec(rule: Any) -> dict[str, Any]:
+    """The switch rule section: the verticality threshold or the level set ``e^T P e < c``.
+
+    Each with its release (and the verticality rule's latch).
+
+    Raises
+    ------
+    ConfigError
+        For any other rule.
+    """
     if isinstance(rule, VerticalitySwitch):
         return {"kind": "verticality", "threshold": rule.threshold, "release": rule.release,
                 "latch": rule.latch}  # fmt: skip
@@ -161,8 +180,10 @@ def export_onnx(ppo: Any, plant: Plant[Any], path: Path) -> dict[str, Any]:
 
 
 def _model_config(model: Path) -> tuple[DictConfig, str]:
-    """The evaluate config of the run that trained ``model``: its plant, controller and
-    estimator sections, as its ``model_meta.json`` recorded them."""
+    """The evaluate config of the run that trained ``model``.
+
+    Its plant, controller and estimator sections, as its ``model_meta.json`` recorded them.
+    """
     from hppo.rl.model_format import ModelFileError, model_folder, read_meta
 
     try:
@@ -254,8 +275,10 @@ def _task_overrides() -> list[str]:
 
 
 def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
-    """The ``hppo export`` task: the controller of ``model=<run>`` (or a classical
-    ``controller=``) exported into ``run_dir``."""
+    """The ``hppo export`` task: a controller exported into ``run_dir``.
+
+    The controller of ``model=<run>``, or a classical ``controller=``.
+    """
     from hppo.runs.folders import command_line
 
     fmt = str(cfg.get("format", "onnx"))

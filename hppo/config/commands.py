@@ -41,6 +41,8 @@ from hppo.config.schemas import (
 
 @dataclass
 class EvaluateConfig:
+    """``hppo evaluate``'s primary config (``conf/evaluate.yaml``): one controller over episodes."""
+
     plant: PlantConfig = MISSING
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
@@ -60,6 +62,8 @@ class EvaluateConfig:
 
 @dataclass
 class TrainConfig:
+    """``hppo train``'s primary config (``conf/train.yaml``): PPO alone or inside the hybrid."""
+
     plant: PlantConfig = MISSING
     task: TaskConfig = MISSING
     controller: ControllerConfig = MISSING
@@ -137,6 +141,8 @@ class LearnerProtocol:
 
 @dataclass
 class PlantProtocol:
+    """``hppo compare``'s protocol on one plant: its training runs, balance spread and push."""
+
     #: training for the swing-up controllers that are evaluated
     main: LearnerProtocol = field(default_factory=LearnerProtocol)
     #: training for the convergence row (None: use main)
@@ -149,12 +155,16 @@ class PlantProtocol:
 
 @dataclass
 class CompareProtocols:
+    """``hppo compare``'s protocol of each plant (``compare.cartpole``, ``compare.acrobot``)."""
+
     cartpole: PlantProtocol = field(default_factory=PlantProtocol)
     acrobot: PlantProtocol = field(default_factory=PlantProtocol)
 
 
 @dataclass
 class HybridSettings:
+    """The balancer and the switch rule of ``hppo compare``'s hybrid."""
+
     balancer: BalancerConfig = field(default_factory=BalancerConfig)
     switch: SwitchConfig = field(default_factory=SwitchConfig)
 
@@ -187,6 +197,8 @@ class ProtocolConfig:
 
 @dataclass
 class CompareConfig:
+    """``hppo compare``'s primary config (``conf/compare.yaml``): the paper's tables, measured."""
+
     plant: Optional[PlantConfig] = None  #: null = both plants
     experiment: ExperimentConfig = MISSING
     seeds: int = 5
@@ -220,6 +232,8 @@ class CompareConfig:
 
 @dataclass
 class RobustnessConfig:
+    """``hppo robustness``'s primary config: one controller on RealAIGym's robustness protocol."""
+
     plant: PlantConfig = MISSING
     controller: ControllerConfig = MISSING
     estimator: EstimatorConfig = MISSING
@@ -234,6 +248,8 @@ class RobustnessConfig:
 
 @dataclass
 class ExportConfig:
+    """``hppo export``'s primary config: a trained or classical controller for a robot."""
+
     plant: PlantConfig = MISSING
     controller: ControllerConfig = MISSING
     estimator: EstimatorConfig = MISSING
@@ -247,6 +263,8 @@ class ExportConfig:
 
 @dataclass
 class LinearizeConfig:
+    """``hppo linearize``'s primary config: the python-control checks behind the gains."""
+
     plant: PlantConfig = MISSING
     lqr: LQRConfig = field(default_factory=LQRConfig)
     smc: SMCConfig = field(default_factory=SMCConfig)
@@ -269,8 +287,11 @@ COMMAND_SCHEMAS: dict[str, type] = {
 
 
 def group_schemas() -> dict[str, dict[str, type]]:
-    """group -> option -> its schema: :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the
-    registered controllers (:mod:`hppo.config.registry`)."""
+    """Group -> option -> its schema, the registered controllers included.
+
+    :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the registered controllers
+    (:mod:`hppo.config.registry`).
+    """
     import hppo.config.controllers  # noqa: F401  (registers the built-in controllers)
     from hppo.config.registry import controller_schemas
 
@@ -278,8 +299,11 @@ def group_schemas() -> dict[str, dict[str, type]]:
 
 
 def register_configs() -> None:
-    """Store every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each
-    registered controller without a yaml file as ``controller/<name>``."""
+    """Store every schema in Hydra's ConfigStore, and the controllers without a yaml file.
+
+    Every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each registered
+    controller without a yaml file as ``controller/<name>``.
+    """
     from hppo.config.registry import store_options
 
     cs = ConfigStore.instance()

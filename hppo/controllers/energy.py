@@ -144,11 +144,12 @@ class CartPoleEnergySwingUp(Controller):
 
     @property
     def upright_energy(self) -> float:
-        """:math:`E_\\mathrm{up} = m_p g l` [J]."""
+        r""":math:`E_\mathrm{up} = m_p g l` [J]."""
         p = self.plant.params
         return float(p.polemass_length * p.gravity)
 
     def law(self) -> Law:
+        """The Åström–Furuta law compiled: its gains, the pole's inertia and the upright energy."""
         from hppo.controllers import laws
 
         p = self.plant.params
@@ -164,13 +165,16 @@ class CartPoleEnergySwingUp(Controller):
         return laws.cartpole_acceleration_rows(self.law().gains, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        """The force :math:`F = (a - f_0(x)) / g(x)` within the limit (compiled:
-        :mod:`hppo.controllers.laws`)."""
+        """The force :math:`F = (a - f_0(x)) / g(x)` within the limit.
+
+        Compiled: :mod:`hppo.controllers.laws`.
+        """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
+        """The swing-up's gains and limits as plain data, for reports."""
         return {
             "controller": self.name,
             "energy_gain": self.energy_gain,
@@ -394,6 +398,7 @@ class AcrobotEnergySwingUp(Controller):
         return f0, g
 
     def law(self) -> Law:
+        """The acrobot's swing-up compiled: the variant's index, its gains and energy levels."""
         from hppo.controllers import laws
 
         g = [laws.ACROBOT_VARIANTS.index(self.variant), self.kp, self.kd, self.alpha,
@@ -410,13 +415,16 @@ class AcrobotEnergySwingUp(Controller):
         return laws.acrobot_outer_rows(law.gains, law.params, laws.states(x))  # type: ignore[no-any-return]
 
     def control(self, x: FloatArray) -> FloatArray:
-        """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick),
-        within the limit (compiled: :mod:`hppo.controllers.laws`)."""
+        """The elbow torque of the inner loop for :meth:`outer_loop`'s ``v2`` (or the kick).
+
+        Within the limit (compiled: :mod:`hppo.controllers.laws`).
+        """
         from hppo.controllers.laws import control_rows
 
         return control_rows(self, x)
 
     def describe(self) -> dict[str, Any]:
+        """The variant, where its defaults come from and the gains it uses, for reports."""
         d: dict[str, Any] = {
             "controller": self.name,
             "variant": self.variant,

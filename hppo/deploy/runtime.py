@@ -29,16 +29,20 @@ OBS_BOUND = 1e6
 
 
 def as_action(u: float, limit: float) -> float:
-    """An input as a controller's ``predict`` returns it: ``u / limit`` clipped to [-1, 1]
-    (0 if not finite), as float32."""
+    """An input as a controller's ``predict`` returns it.
+
+    ``u / limit`` clipped to [-1, 1] (0 if not finite), as float32.
+    """
     a = u / limit
     a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
     return float(np.float32(a))
 
 
 class Kalman:
-    """The stationary Kalman filter with the nonlinear model as predictor
-    (:class:`hppo.estimation.KalmanFilter`): ``x = f_d(x, u) + M (y - C f_d(x, u))``."""
+    """The stationary Kalman filter with the nonlinear model as predictor.
+
+    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``.
+    """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
         self.model = model
@@ -48,10 +52,15 @@ class Kalman:
         self.x = np.zeros(4)
 
     def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y``: its measured channels, the others 0."""
         self.x = np.zeros(4)
         self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
 
     def update(self, y: np.ndarray, u: float) -> None:
+        """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
+
+        A non-finite estimate restarts from the measurement, as hppo's filter does.
+        """
         prior = self.model.step(self.x, u)
         nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
         for i in self.angles:
@@ -72,15 +81,20 @@ class Passthrough:
         self.x = np.zeros(4)
 
     def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y`` (a copy)."""
         self.x = np.asarray(y, dtype=np.float64).copy()
 
     def update(self, y: np.ndarray, u: float) -> None:
+        """The estimate is the measurement ``y`` (a copy); ``u`` is not used."""
         self.x = np.asarray(y, dtype=np.float64).copy()
 
 
 class Policy:
-    """The ONNX policy: raw observation in, applied input out (normalisation and the
-    action's scaling are in the graph); acts every ``action_repeat`` periods and holds."""
+    """The ONNX policy: raw observation in, applied input out.
+
+    Normalisation and the action's scaling are in the graph; it acts every
+    ``action_repeat`` periods and holds.
+    """
 
     def __init__(self, path: Path, action_repeat: int, input_limit: float) -> None:
         try:
@@ -100,6 +114,7 @@ class Policy:
         self.held = 0.0
 
     def reset(self) -> None:
+        """A new episode: the next :meth:`act` evaluates the policy."""
         self.count = 0
 
     def act(self, obs: np.ndarray) -> float:
@@ -157,6 +172,7 @@ class Balancer:
         return -sum(k * v for k, v in zip(self.gains, si)) - reach
 
     def act(self, x: np.ndarray) -> float:
+        """The balancer's input for state ``x`` as an action (:func:`as_action`)."""
         return as_action(self.control(x), self.model.input_limit)
 
 
@@ -165,9 +181,11 @@ REST_TOL = 1e-9
 
 
 class SwingUp:
-    """The energy swing-up (:mod:`hppo.controllers.energy`): the acrobot's through collocated
-    partial feedback linearisation (variants hybrid, xin_kaneda, atan, energy), the
-    cart-pole's Åström–Furuta law."""
+    """The energy swing-up (:mod:`hppo.controllers.energy`) of either plant.
+
+    The acrobot's through collocated partial feedback linearisation (variants hybrid,
+    xin_kaneda, atan, energy), the cart-pole's Åström–Furuta law.
+    """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
         self.kind = str(spec["kind"])
@@ -184,6 +202,7 @@ class SwingUp:
         return f0, float(f0[index]), float(f1[index] - f0[index])
 
     def control(self, x: np.ndarray) -> float:
+        """The swing-up's input [N or N m] for state ``x``, within the input limit."""
         s, lim = self.s, self.model.input_limit
         if self.kind == "energy_cartpole":
             z = float(x[3]) * math.cos(float(x[2]))
@@ -233,6 +252,7 @@ class SwingUp:
         return float(min(max(tau, -lim), lim))
 
     def act(self, x: np.ndarray) -> float:
+        """The swing-up's input for state ``x`` as an action (:func:`as_action`)."""
         return as_action(self.control(x), self.model.input_limit)
 
 
@@ -254,6 +274,7 @@ class Switch:
             raise ValueError(f"unknown switch {self.kind!r} in controller.json")
 
     def update(self, x: np.ndarray, balancing: bool) -> bool:
+        """The new mode (True: balancing) for state ``x`` and the current mode ``balancing``."""
         if self.kind == "verticality":
             v = self.model.verticality(x)
             on = v > self.threshold
@@ -319,11 +340,14 @@ class DeployedController:
 
     @property
     def estimate(self) -> np.ndarray:
+        """The estimator's state estimate after the last measurement, a copy (4,)."""
         return self.estimator.x.copy()
 
     def step(self, y: Any) -> float:
-        """The input [N or N m] to apply over the next period, from the measurement ``y``
-        (the state's four channels, as the sensor reports them, at the period's start)."""
+        """The input [N or N m] to apply over the next period, from the measurement ``y``.
+
+        ``y``: the state's four channels, as the sensor reports them, at the period's start.
+        """
         y = np.asarray(y, dtype=np.float64).reshape(4)
         if not self._started:
             self.estimator.reset(y)

@@ -1,4 +1,4 @@
-"""Acrobot: two links, a passive shoulder and a torque at the elbow (Spong's model).
+r"""Acrobot: two links, a passive shoulder and a torque at the elbow (Spong's model).
 
 State ``(theta1, theta2, theta1_dot, theta2_dot)``; ``theta1 = 0`` hangs down,
 ``theta2`` is the elbow angle relative to link 1, counter-clockwise positive;
@@ -7,16 +7,16 @@ centre of mass,
 
 .. math::
 
-    M(\\theta)\\ddot\\theta + C(\\theta, \\dot\\theta)\\dot\\theta + G(\\theta)
-        = (w_1 - F_1(\\dot\\theta_1),\\; \\tau + w_2 - F_2(\\dot\\theta_2))
+    M(\theta)\ddot\theta + C(\theta, \dot\theta)\dot\theta + G(\theta)
+        = (w_1 - F_1(\dot\theta_1),\; \tau + w_2 - F_2(\dot\theta_2))
 
-    M_{11} = I_1 + I_2 + m_1 l_{c1}^2 + m_2 (l_1^2 + l_{c2}^2 + 2 l_1 l_{c2}\\cos\\theta_2)
+    M_{11} = I_1 + I_2 + m_1 l_{c1}^2 + m_2 (l_1^2 + l_{c2}^2 + 2 l_1 l_{c2}\cos\theta_2)
         + (1 + g_r^2) I_r
 
-    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\\cos\\theta_2) - g_r I_r,\\quad
+    M_{12} = I_2 + m_2 (l_{c2}^2 + l_1 l_{c2}\cos\theta_2) - g_r I_r,\quad
     M_{22} = I_2 + m_2 l_{c2}^2 + g_r^2 I_r
 
-    F_i(\\dot\\theta_i) = b_i \\dot\\theta_i + c_{f,i} \\arctan(100\\,\\dot\\theta_i)
+    F_i(\dot\theta_i) = b_i \dot\theta_i + c_{f,i} \arctan(100\,\dot\theta_i)
 
 The paper prints ``M22 = I2`` (and ``M12`` without ``m2 lc2^2``), which holds
 only if ``I2`` were taken about the elbow; we take ``I`` about the centre of
@@ -75,6 +75,7 @@ class AcrobotParams(PlantParams):
     gear_ratio: FloatLike = dataclasses.field(default=6.0, metadata=positive("1"))
 
     def __post_init__(self) -> None:
+        """Check the bounds, and that ``M(theta)`` is positive definite at every elbow angle."""
         super().__post_init__()
         # M(theta2) must be positive definite for every elbow angle.  M22 does not depend on
         # theta2 and det M = -b^2 c^2 + ... is concave in c = cos(theta2): both ends suffice
@@ -102,8 +103,10 @@ class AcrobotParams(PlantParams):
 
 
 def mass_entries(p: AcrobotParams, c2: Any) -> tuple[Any, Any, Any]:
-    """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2`` (rotor inertia
-    included); ``c2`` and the parameters may be arrays."""
+    """``M11, M12, M22`` of the acrobot's mass matrix at ``cos(theta2) = c2``.
+
+    Rotor inertia included; ``c2`` and the parameters may be arrays.
+    """
     m2, l1, lc2 = p.link_mass_2, p.link_length_1, p.link_com_2
     ir, gr = p.motor_inertia, p.gear_ratio
     m11 = (p.link_inertia_1 + p.link_inertia_2 + p.link_mass_1 * p.link_com_1**2
@@ -242,6 +245,7 @@ class Acrobot(Plant[AcrobotParams]):
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
     def potential(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
+        """Potential energy [J] of each state, zero at the shoulder's height, shape (n,)."""
         p = self.params if params is None else params
         x = np.atleast_2d(x)
         return -p.gravity * (  # type: ignore[no-any-return]
@@ -250,6 +254,7 @@ class Acrobot(Plant[AcrobotParams]):
         )
 
     def energy(self, x: FloatArray, params: AcrobotParams | None = None) -> FloatArray:
+        """Total mechanical energy [J], ``0.5 qd^T M(theta) qd`` + :meth:`potential`, shape (n,)."""
         x = np.atleast_2d(x)
         q_dot = x[:, 2:4]
         M = self.mass_matrix(x, params)
@@ -262,6 +267,7 @@ class Acrobot(Plant[AcrobotParams]):
         return np.einsum("nij,nj->ni", self.mass_matrix(x, params), x[:, 2:4])  # type: ignore[no-any-return]
 
     def equilibria(self) -> dict[str, FloatArray]:
+        """``hanging``, ``upright`` and the two mixed ones, ``down_up`` and ``up_down``."""
         return {
             "hanging": np.array([0.0, 0.0, 0.0, 0.0]),
             "upright": np.array([np.pi, 0.0, 0.0, 0.0]),
@@ -272,6 +278,15 @@ class Acrobot(Plant[AcrobotParams]):
     def linearize(
         self, x0: FloatArray | str = "upright", params: AcrobotParams | None = None
     ) -> tuple[FloatArray, FloatArray]:
+        """Analytic ``A, B`` at an equilibrium ``(k pi, k pi, 0, 0)`` (or its name), ``u = 0``.
+
+        Viscous friction and the Coulomb friction's slope at rest are in ``A``.
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` is not such an equilibrium.
+        """
         p = self.params if params is None else params
         if isinstance(x0, str):
             x0 = self.equilibria()[x0]
@@ -306,6 +321,7 @@ class Acrobot(Plant[AcrobotParams]):
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:
+        """Wrapped errors of both joint angles from upright [rad], shape (n, 2)."""
         return self._errors_and_verticality(x)[0][:, :2]
 
     def verticality(self, x: FloatArray) -> FloatArray:

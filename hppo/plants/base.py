@@ -70,8 +70,10 @@ def nonnegative(unit: str, doc: str = "") -> dict[str, Any]:
 
 
 def finite(unit: str, doc: str = "") -> dict[str, Any]:
-    """Field metadata: any finite value (a sign the physics allows, e.g. friction that feeds
-    energy in, as a robustness test varies it)."""
+    """Field metadata: any finite value (a sign the physics allows).
+
+    E.g. friction that feeds energy in, as a robustness test varies it.
+    """
     return {"unit": unit, "doc": doc, "min": -np.inf, "strict": False}
 
 
@@ -84,6 +86,7 @@ class PlantParams:
     """
 
     def __post_init__(self) -> None:
+        """Check each field's bound (its metadata's ``min``); a ValueError names field and unit."""
         for f in dataclasses.fields(self):
             if "min" not in f.metadata:
                 continue
@@ -103,6 +106,7 @@ class PlantParams:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
+        """The fields by name (scalars, or arrays per row)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def matrix(self) -> FloatArray:
@@ -239,16 +243,21 @@ class Plant(ABC, Generic[P]):
         """1 at upright, -1 hanging, shape (n,)."""
 
     def observe(self, x: FloatArray) -> FloatArray:
-        """Observation vectors (angles as cos/sin) for states ``x``, float32
-        (:func:`hppo.plants.kernels.observe`)."""
+        """Observation vectors (angles as cos/sin) for states ``x``, float32.
+
+        Computed by :func:`hppo.plants.kernels.observe`.
+        """
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
         from hppo.plants import kernels
 
         return kernels.observe(self.kernel, x, np.inf)  # type: ignore[no-any-return]
 
     def state_from_obs(self, obs: FloatArray) -> FloatArray:
-        """Invert :meth:`observe` (angles through ``atan2``; :func:`hppo.plants.kernels.from_obs`,
-        the function compiled controllers use)."""
+        """Invert :meth:`observe` (angles through ``atan2``).
+
+        Computed by :func:`hppo.plants.kernels.from_obs`, the function compiled controllers
+        use.
+        """
         o = np.ascontiguousarray(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
         from hppo.plants import kernels
 
@@ -278,8 +287,11 @@ class Plant(ABC, Generic[P]):
         return fastest, where
 
     def _check_step(self) -> None:
-        """Refuse an integration step longer than :data:`STEP_BOUND` time constants of the
-        fastest mode: the simulation would explode or be meaningless."""
+        """Refuse an integration step too long for the fastest mode.
+
+        Longer than :data:`STEP_BOUND` time constants of the fastest mode, the simulation
+        would explode or be meaningless.
+        """
         lam, where = self.fastest_mode()
         h = self.dt / self.substeps
         if h * lam <= STEP_BOUND:
@@ -295,10 +307,12 @@ class Plant(ABC, Generic[P]):
 
     @property
     def upright(self) -> FloatArray:
+        """The upright equilibrium state (4,)."""
         return self.equilibria()["upright"]
 
     @property
     def hanging(self) -> FloatArray:
+        """The hanging equilibrium state (4,), where the swing-up tasks start."""
         return self.equilibria()["hanging"]
 
     def _errors_and_verticality(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -338,7 +352,7 @@ class Plant(ABC, Generic[P]):
         return kernels.step(x, u, self.step_args(n, params, w).plain())  # type: ignore[no-any-return]
 
     def step_args(self, n: int, params: P | None = None, w: FloatArray | None = None) -> StepArgs:
-        """This plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
+        """The plant's integration step for ``n`` rows (:class:`hppo.plants.kernels.StepArgs`).
 
         ``params``: parameters other than the plant's own (one set, or one per
         row); ``w`` (n, 2): external generalised forces.

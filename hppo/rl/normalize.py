@@ -51,9 +51,11 @@ def _block(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compi
 
 @njit(cache=True)
 def _pairwise(a: FloatArray, lo: int, n: int) -> float:  # pragma: no cover - compiled
-    """NumPy's pairwise sum of ``a[lo:lo + n]``: halves (rounded to a multiple of 8) down to
-    blocks of at most 128, summed as NumPy's recursion does, without recursion (numba's
-    cache cannot hold a recursive function)."""
+    """NumPy's pairwise sum of ``a[lo:lo + n]``, without recursion.
+
+    Halves (rounded to a multiple of 8) down to blocks of at most 128, summed as NumPy's
+    recursion does, without recursion (numba's cache cannot hold a recursive function).
+    """
     # the recursion's leaves, left to right, and how they pair up: a post-order walk
     stack_lo = np.empty(64, dtype=np.int64)
     stack_n = np.empty(64, dtype=np.int64)
@@ -106,8 +108,10 @@ def vector_moments(a: FloatArray) -> tuple[float, float]:  # pragma: no cover - 
 
 @njit(cache=True)
 def row_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """``np.mean(x, axis=0)``, ``np.var(x, axis=0)`` of an (n, d) float32 array (float32,
-    each column summed from the top, as NumPy reduces a non-contiguous axis)."""
+    """``np.mean(x, axis=0)``, ``np.var(x, axis=0)`` of an (n, d) float32 array.
+
+    In float32, each column summed from the top, as NumPy reduces a non-contiguous axis.
+    """
     n, k = x.shape
     f32 = np.float32
     mean = np.zeros(k, dtype=f32)
@@ -169,11 +173,14 @@ def _update(rms: RunningMeanStd, batch_mean: Any, batch_var: Any, n: int) -> Non
 
 
 class FastVecNormalize(VecNormalize):
-    """:class:`~stable_baselines3.common.vec_env.VecNormalize` for flat ``Box``
-    observations with each step's statistics compiled (module docstring); the same
-    arguments, attributes, saving and loading."""
+    """:class:`~stable_baselines3.common.vec_env.VecNormalize` with its statistics compiled.
+
+    For flat ``Box`` observations, each step's statistics compiled (module docstring); the
+    same arguments, attributes, saving and loading.
+    """
 
     def step_wait(self) -> VecEnvStepReturn:
+        """SB3's ``step_wait`` with a flat ``Box``'s statistics compiled (other spaces: SB3's)."""
         obs: Any
         obs, rewards, dones, infos = self.venv.step_wait()
         if isinstance(obs, dict) or np.ndim(obs) != 2:  # not a flat Box: SB3's own
@@ -204,8 +211,10 @@ class FastVecNormalize(VecNormalize):
         return self._finish(obs, rewards, dones, infos)
 
     def _finish(self, obs: Any, rewards: Any, dones: Any, infos: Any) -> VecEnvStepReturn:
-        """The end of SB3's ``step_wait``: rewards scaled, terminal observations normalised,
-        the ended rows' returns reset."""
+        """The end of SB3's ``step_wait``.
+
+        Rewards scaled, terminal observations normalised, the ended rows' returns reset.
+        """
         rewards = self.normalize_reward(rewards)
         for idx in np.flatnonzero(dones):
             if "terminal_observation" in infos[idx]:
@@ -216,6 +225,7 @@ class FastVecNormalize(VecNormalize):
         return obs, rewards, dones, infos
 
     def normalize_obs(self, obs: Any) -> Any:
+        """VecNormalize's observation normalisation, compiled for 1-d and 2-d arrays (or SB3's)."""
         if not self.norm_obs or isinstance(obs, dict) or np.ndim(obs) not in (1, 2):
             return super().normalize_obs(obs)
         x = np.asarray(obs)

@@ -1,5 +1,8 @@
-"""Signals during a run: Ctrl-C, SIGTERM and a scheduler's preemption signal end training
-at the next step with a checkpoint, instead of killing it mid-write."""
+"""Signals during a run end training at the next step with a checkpoint.
+
+Ctrl-C, SIGTERM and a scheduler's preemption signal end training at the next step with a
+checkpoint, instead of killing it mid-write.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +16,11 @@ if TYPE_CHECKING:
 
 
 class Terminated(KeyboardInterrupt):
-    """A signal during training (SIGTERM from SLURM or ``timeout``; submitit's preemption
-    signal): handled as Ctrl-C.  ``chain`` is the handler to call once the run is saved."""
+    """A signal during training, handled as Ctrl-C.
+
+    SIGTERM from SLURM or ``timeout``, or submitit's preemption signal.  ``chain`` is the
+    handler to call once the run is saved.
+    """
 
     def __init__(self, signum: int, chain: Any = None) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -55,6 +61,7 @@ class Signals:
         self.pending: Terminated | None = None
 
     def __enter__(self) -> Signals:
+        """Install the handlers (on the main thread; a Ctrl-C handler someone else set stays)."""
         if threading.current_thread() is not threading.main_thread():
             return self
         preempt = _submitit_signal()
@@ -87,11 +94,13 @@ class Signals:
         return StopOnSignal()
 
     def __exit__(self, *exc: Any) -> None:
+        """Put the previous handlers back."""
         for signum, previous in self.installed.items():
             signal.signal(signum, previous)
 
 
 def signal_name(e: BaseException | None) -> str | None:
+    """The name of the signal that ended training (``SIGINT`` for Ctrl-C), or None."""
     if e is None:
         return None
     return signal.Signals(e.signum).name if isinstance(e, Terminated) else "SIGINT"

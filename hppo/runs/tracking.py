@@ -286,8 +286,11 @@ class MLflowTracker(Tracker):
                   f"{self.run_dir}", file=sys.stderr)  # fmt: skip
 
     def start(self, cfg: DictConfig | Mapping[str, Any]) -> None:
-        """Record the resolved config as params (the ``hydra`` node left out), each value cut
-        to MLflow's length limit; a config that does not resolve costs one warning line."""
+        """Record the resolved config as params (the ``hydra`` node left out).
+
+        Each value is cut to MLflow's length limit; a config that does not resolve costs
+        one warning line.
+        """
         try:
             from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
 
@@ -303,6 +306,7 @@ class MLflowTracker(Tracker):
                   f"({type(e).__name__}: {e})", file=sys.stderr)  # fmt: skip
 
     def log_params(self, params: Mapping[str, str]) -> None:
+        """Log ``params`` by ``MlflowClient.log_batch`` (it splits them within MLflow's limits)."""
         from mlflow.entities import Param
 
         items = [Param(k, v) for k, v in params.items()]
@@ -310,6 +314,7 @@ class MLflowTracker(Tracker):
         self._call(lambda: self._client.log_batch(self.run_id, params=items))
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        """Log ``metrics`` at ``step``, the keys made MLflow-safe; nothing once tracking failed."""
         if not metrics or self.failed:
             return
         from mlflow.entities import Metric
@@ -319,6 +324,7 @@ class MLflowTracker(Tracker):
         self._call(lambda: self._client.log_batch(self.run_id, metrics=items))
 
     def log_artifacts(self, folder: Path, artifact_path: str | None = None) -> None:
+        """Copy ``folder``'s files and folders, but :data:`NOT_ARTIFACTS`, to ``artifact_path``."""
         folder = Path(folder)
         if not folder.is_dir():
             return
@@ -336,14 +342,18 @@ class MLflowTracker(Tracker):
         self._call(copy)
 
     def attach(self, logger: Any) -> None:
-        """Add an output format to the SB3 logger (once), so every value TensorBoard gets
-        (``EpisodeLogger``, ``EvalCallback``, PPO's losses) reaches this run too."""
+        """Add an output format to the SB3 logger (once), so this run gets every value.
+
+        Every value TensorBoard gets (``EpisodeLogger``, ``EvalCallback``, PPO's losses)
+        reaches this run too.
+        """
         if self._output is None:
             self._output = _sb3_output(self)
         if not any(f is self._output for f in logger.output_formats):
             logger.output_formats.append(self._output)
 
     def close(self, status: str) -> None:
+        """End the MLflow run with ``status`` (``FAILED`` if a call failed); never raises."""
         if self.run_id is None:  # never started (that failure was reported)
             return
         if not self.failed:
@@ -394,8 +404,11 @@ def tracked(command: str, cfg: DictConfig | Mapping[str, Any],
 
 
 def _sb3_output(tracker: Tracker) -> Any:
-    """An SB3 logger output format that logs the ``train/*`` and ``eval/*`` scalars
-    (:data:`TRACKED_PREFIXES`) it is given to ``tracker``, at their step."""
+    """An SB3 logger output format that logs the tracked scalars to ``tracker``.
+
+    The ``train/*`` and ``eval/*`` scalars (:data:`TRACKED_PREFIXES`) it is given, at their
+    step.
+    """
     from stable_baselines3.common.logger import KVWriter
 
     class TrackerOutput(KVWriter):
