@@ -217,7 +217,6 @@ def hybrid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """A hybrid trained for one small rollout on RealAIGym's acrobot (the robustness
     protocol's plant), and its ``hppo export``: (run folder, export folder)."""
     from hppo.cli.main import main
-
     from hppo.commands.train import run_train
     from hppo.config.compose import compose
 

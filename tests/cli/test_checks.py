@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from hppo.cli import checks
 from hppo.cli.main import main
 

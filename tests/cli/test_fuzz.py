@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hppo.cli.main import main
 from omegaconf import OmegaConf
+
+from hppo.cli.main import main
 
 #: a valid case of each command stays small: (base overrides, keys fuzzed with bad values only)
 BASE: dict[str, tuple[list[str], tuple[str, ...]]] = {

@@ -5,12 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from hppo.cli import help as cli_help
-from hppo.cli.main import TASKS, main
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
+from hppo.cli import help as cli_help
+from hppo.cli.main import TASKS, main
 from hppo.config.commands import register_configs
 
 

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hppo.cli.main import main
 from omegaconf import OmegaConf
 
 import hppo.deploy
+from hppo.cli.main import main
 from hppo.commands.export import _model_config
 from hppo.commands.train import run_train
 from hppo.config import builders

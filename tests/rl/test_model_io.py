@@ -21,11 +21,11 @@ import cloudpickle
 import numpy as np
 import pytest
 import torch
-from hppo.cli.main import main
 from omegaconf import OmegaConf
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from hppo.cli.main import main
 from hppo.commands.train import run_train
 from hppo.config.builders import ConfigError, load_controller
 from hppo.envs.tasks import TaskSpec
