@@ -93,7 +93,7 @@ from hppo.rl.model_io import (
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
-from hppo.rl.stopping import check_stop_settings
+from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.runs import tracking
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
@@ -318,7 +318,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar),
                                                                        confirm)]  # fmt: skip
         if patience is not None:
-            rules.append(StopOnPlateau(str(metric or "eval/success_rate"), patience,
+            rules.append(StopOnPlateau(str(metric or STOP_METRIC), patience,
                                        float(_get(cfg, "plateau_delta"))))  # fmt: skip
     except ValueError as e:
         raise ConfigError(str(e)) from None
@@ -427,7 +427,7 @@ def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
         "confirm_episodes": int(_get(cfg, "stop_confirm"))}  # fmt: skip
     if patience is not None:
         rule["plateau"] = {
-            "metric": str(metric or "eval/success_rate"),
+            "metric": str(metric or STOP_METRIC),
             "evaluations": int(patience),
             "delta": float(_get(cfg, "plateau_delta")),
         }

@@ -35,6 +35,7 @@ from hppo.config.schemas import (
     SwitchConfig,
     TaskConfig,
 )
+from hppo.rl.stopping import STOP_METRIC  # torch-free
 
 # ------------------------------------------------------------------------- commands
 
@@ -126,7 +127,7 @@ class LearnerProtocol:
     eval_episodes: int = 25
     #: stop once the evaluation's stop_metric reaches stop_at (null: train the budget):
     #: eval/success_rate (the mix) or eval/min_success_rate (its worst scenario)
-    stop_metric: str = "eval/success_rate"
+    stop_metric: str = STOP_METRIC
     stop_at: Optional[float] = 0.95
     #: stop once this many evaluations have not raised the best success rate (hppo train's
     #: plateau_evals; null: off)

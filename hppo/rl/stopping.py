@@ -12,10 +12,15 @@ from typing import Any
 
 from hppo.validation import count, positive
 
+#: The evaluation's success rate (under several scenarios: their mix's): what training stops
+#: on by default (``hppo train``'s and ``hppo compare``'s ``stop_metric``) and the plateau
+#: rule's metric when no ``stop_metric`` is set.
+STOP_METRIC = "eval/success_rate"
+
 #: What an evaluation reports (see :meth:`hppo.rl.callbacks.PolicyEvaluation.run`).
 EVAL_METRICS: tuple[str, ...] = (
     "eval/mean_return",
-    "eval/success_rate",
+    STOP_METRIC,
     "eval/min_success_rate",
     "eval/mean_length",
     "eval/max_verticality",
@@ -48,7 +53,7 @@ def check_stop_settings(get: Any) -> None:
     metric, bar = get("stop_metric"), get("stop_at")
     if (metric is None) != (bar is None):
         raise ValueError("stop_metric and stop_at go together, e.g. "
-                         "stop_metric=eval/success_rate stop_at=0.95")  # fmt: skip
+                         f"stop_metric={STOP_METRIC} stop_at=0.95")  # fmt: skip
     if metric is not None:
         check_metric(metric, "stop_metric")
         try:
@@ -59,7 +64,7 @@ def check_stop_settings(get: Any) -> None:
             raise ValueError(f"stop_at must be a number, got {bar!r}")
     count("stop_confirm", get("stop_confirm") or 0, 0)
     if get("plateau_evals") is not None:
-        check_metric(metric or "eval/success_rate", "plateau")
+        check_metric(metric or STOP_METRIC, "plateau")
         check_plateau(get("plateau_evals"), get("plateau_delta"))
     if get("max_seconds") is not None:
         try:
