@@ -14,4 +14,3 @@ defaults:
 hydra:
   job:
     name: evaluate
-seed: 0

@@ -11,6 +11,5 @@ defaults:
 hydra:
   job:
     name: robustness
-plant:
+plant:  # the chosen plant at the protocol's own parameters (RealAIGym's acrobot)
   preset: realaigym
-seed: 0

@@ -1,4 +1,6 @@
 # hppo train plant=... task=... controller=ppo|hybrid seed=... [ppo=paper|tuned]
+# The budget, the evaluation and the stop rule are the schema's defaults (TrainConfig in
+# hppo/config/commands.py); this file chooses the groups.
 defaults:
   - base
   - schema_train
@@ -15,12 +17,3 @@ defaults:
 hydra:
   job:
     name: train
-seed: 0
-# train until the policy holds, within a budget: keep the best model on a mixed
-# evaluation every eval_every steps and stop once its success rate reaches stop_at
-total_steps: 1500000  # an upper bound, chosen on validation seeds: benchmarks/train_defaults.py
-eval_every: 50000
-eval_scenarios: [none, random_init, param_mismatch, sensor_noise]
-eval_episodes: 25  # per scenario
-stop_metric: eval/success_rate
-stop_at: 0.95

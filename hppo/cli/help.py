@@ -99,8 +99,9 @@ def _field_docs(lines: list[str], node: ast.AnnAssign) -> str:
     return " ".join([*before, after]).strip()
 
 
-def _default_text(value: ast.expr | None) -> str:
-    """A field's default as YAML would show it (``MISSING``: ``???``; factories: their value)."""
+def _default_text(value: ast.expr | None, names: dict[str, Any]) -> str:
+    """A field's default as YAML would show it (``MISSING``: ``???``; factories: their value;
+    ``names``: the module's constants, :func:`_constants`)."""
     if value is None:
         return "???"
     if isinstance(value, ast.Call) and getattr(value.func, "id", "") == "field":
@@ -108,19 +109,62 @@ def _default_text(value: ast.expr | None) -> str:
             if kw.arg == "default_factory":
                 f = kw.value
                 if isinstance(f, ast.Lambda):
-                    return _literal(f.body)
+                    return _literal(f.body, names)
                 return f"{ast.unparse(f)}()"  # a nested config: its own keys
         return "???"
     if isinstance(value, ast.Name) and value.id == "MISSING":
         return "???"
-    return _literal(value)
+    return _literal(value, names)
 
 
-def _literal(node: ast.expr) -> str:
+def _literal(node: ast.expr, names: dict[str, Any]) -> str:
     try:
-        return _yaml_text(ast.literal_eval(node))
+        return _yaml_text(_value(node, names))
     except ValueError:
         return ast.unparse(node)
+
+
+def _value(node: ast.expr, names: dict[str, Any]) -> Any:
+    """A literal, a constant's name or ``list(<constant>)``, evaluated (else ValueError)."""
+    if isinstance(node, ast.Name) and node.id in names:
+        return names[node.id]
+    if (isinstance(node, ast.Call) and getattr(node.func, "id", "") in ("list", "tuple")
+            and len(node.args) == 1 and not node.keywords):  # fmt: skip
+        return list(_value(node.args[0], names))
+    return ast.literal_eval(node)
+
+
+def _module_constants(tree: ast.Module) -> dict[str, Any]:
+    """``NAME = <literal>`` at a module's top level."""
+    out: dict[str, Any] = {}
+    for n in tree.body:
+        target: ast.expr
+        if isinstance(n, ast.AnnAssign) and n.value is not None:
+            target, value = n.target, n.value
+        elif isinstance(n, ast.Assign) and len(n.targets) == 1:
+            target, value = n.targets[0], n.value
+        else:
+            continue
+        if isinstance(target, ast.Name):
+            try:
+                out[target.id] = _value(value, out)
+            except (ValueError, TypeError, SyntaxError):
+                continue
+    return out
+
+
+def _constants(tree: ast.Module, package: Path) -> dict[str, Any]:
+    """The constants a schema's defaults may name: the module's own and those it imports
+    by name from another hppo module (read from its file, not imported)."""
+    out: dict[str, Any] = {}
+    for n in tree.body:
+        if isinstance(n, ast.ImportFrom) and (n.module or "").startswith("hppo."):
+            src = package.joinpath(*str(n.module).split(".")[1:]).with_suffix(".py")
+            if not src.is_file():
+                continue
+            theirs = _module_constants(ast.parse(src.read_text(encoding="utf-8")))
+            out.update({a.asname or a.name: theirs[a.name] for a in n.names if a.name in theirs})
+    return {**out, **_module_constants(tree)}
 
 
 def _yaml_text(v: Any) -> str:
@@ -140,6 +184,7 @@ def schema_settings(command: str) -> list[Setting]:
     lines = text.splitlines()
     tree = ast.parse(text)
     classes = {n.name: n for n in tree.body if isinstance(n, ast.ClassDef)}
+    names = _constants(tree, path.parent.parent)
     table: dict[str, str] = {}
     for n in tree.body:
         if not isinstance(n, (ast.AnnAssign, ast.Assign)):
@@ -150,7 +195,7 @@ def schema_settings(command: str) -> list[Setting]:
                      if isinstance(k, ast.expr) and isinstance(v, ast.Name)}  # fmt: skip
     cls = classes[table[command]]
     return [
-        Setting(node.target.id, _default_text(node.value), _field_docs(lines, node))
+        Setting(node.target.id, _default_text(node.value, names), _field_docs(lines, node))
         for node in cls.body
         if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
     ]

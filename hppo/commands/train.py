@@ -110,10 +110,14 @@ _SCHEMA = OmegaConf.merge(
 )
 
 
+_ABSENT = object()
+
+
 def _get(cfg: DictConfig, key: str) -> Any:
-    """``key`` of ``cfg``, or its default in the train schema if ``cfg`` lacks it or has null."""
-    v = OmegaConf.select(cfg, key, default=None)
-    return OmegaConf.select(_SCHEMA, key, default=None) if v is None else v
+    """``key`` of ``cfg``, or its default in the train schema if ``cfg`` lacks it (a null
+    it has is kept: ``stop_at=null`` turns the stop rule off)."""
+    v = OmegaConf.select(cfg, key, default=_ABSENT)
+    return OmegaConf.select(_SCHEMA, key, default=None) if v is _ABSENT else v
 
 
 #: the PPO settings of a config (:func:`hppo.config.builders.build_ppo_settings`)

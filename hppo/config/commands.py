@@ -39,6 +39,13 @@ from hppo.rl.stopping import STOP_METRIC  # torch-free
 
 # ------------------------------------------------------------------------- commands
 
+#: the mixed evaluation ``hppo train`` and ``hppo compare`` keep the best model on and stop
+#: on: these scenarios (each at its defaults), ``EVAL_EPISODES`` episodes each
+EVAL_SCENARIOS: tuple[str, ...] = ("none", "random_init", "param_mismatch", "sensor_noise")
+EVAL_EPISODES = 25
+#: the stop rule's bar: training stops once ``stop_metric >= STOP_AT``
+STOP_AT = 0.95
+
 
 @dataclass
 class EvaluateConfig:
@@ -69,13 +76,17 @@ class TrainConfig:
     experiment: ExperimentConfig = MISSING
     ppo: PPOConfig = MISSING
     seed: int = 0
-    total_steps: int = 100_000  #: training budget (resume trains the remainder)
+    # train until the policy holds, within a budget: keep the best model on a mixed
+    # evaluation every eval_every steps and stop once its success rate reaches stop_at
+    #: training budget, an upper bound chosen on validation seeds (benchmarks/train_defaults.py);
+    #: resume trains the remainder
+    total_steps: int = 1_500_000
     checkpoint_every: int = 50_000  #: steps; 0 = off
-    eval_every: int = 25_000  #: steps; 0 = only a final evaluation
-    eval_episodes: int = 8  #: per scenario; 0 = no evaluation
+    eval_every: int = 50_000  #: steps; 0 = only a final evaluation
+    eval_episodes: int = EVAL_EPISODES  #: per scenario; 0 = no evaluation
     #: evaluate under each of these scenarios (their defaults), metrics averaged; the best
     #: model is kept on that mix.  Empty: under the training disturbance.
-    eval_scenarios: list[str] = field(default_factory=list)
+    eval_scenarios: list[str] = field(default_factory=lambda: list(EVAL_SCENARIOS))
     resume: Optional[str] = None  #: an earlier train run folder
     #: resume from a pickled model (SB3 model.zip / vecnormalize.pkl, written before hppo's
     #: own format): runs code stored in the model's pickles; only for files you trust
@@ -84,9 +95,10 @@ class TrainConfig:
     shaping_bonus: Optional[float] = None  #: hybrid, reward units (HybridVecEnv's default)
     shaping_lookahead: Optional[float] = None  #: hybrid, [s] (HybridVecEnv's default)
     progress: bool = True  #: tqdm progress bar
-    #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at
-    stop_metric: Optional[str] = None
-    stop_at: Optional[float] = None
+    #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at; both
+    #: null: train the budget
+    stop_metric: Optional[str] = STOP_METRIC
+    stop_at: Optional[float] = STOP_AT
     #: confirm a passing evaluation on this many fresh episodes per scenario (seeds from
     #: eval_seed + 10000) before stopping; 0: stop at the first evaluation that passes
     stop_confirm: int = 0
@@ -121,14 +133,12 @@ class LearnerProtocol:
     #: the training disturbance (a ``disturbance`` option: robust, none, ...)
     disturbance: str = "robust"
     #: best/ is chosen on these scenarios (eval_episodes each), as ``hppo train``'s
-    eval_scenarios: list[str] = field(
-        default_factory=lambda: ["none", "random_init", "param_mismatch", "sensor_noise"]
-    )
-    eval_episodes: int = 25
+    eval_scenarios: list[str] = field(default_factory=lambda: list(EVAL_SCENARIOS))
+    eval_episodes: int = EVAL_EPISODES
     #: stop once the evaluation's stop_metric reaches stop_at (null: train the budget):
     #: eval/success_rate (the mix) or eval/min_success_rate (its worst scenario)
     stop_metric: str = STOP_METRIC
-    stop_at: Optional[float] = 0.95
+    stop_at: Optional[float] = STOP_AT
     #: stop once this many evaluations have not raised the best success rate (hppo train's
     #: plateau_evals; null: off)
     plateau_evals: Optional[int] = None
@@ -148,10 +158,52 @@ class PlantProtocol:
     impulse_magnitude: Optional[float] = None  #: null: the plant's default push
 
 
+def _cartpole_protocol() -> PlantProtocol:
+    # every learner gets the same budget (total_steps, an upper bound: training stops once
+    # the mixed evaluation holds); the report states each budget and how each run ended
+    return PlantProtocol(
+        main=LearnerProtocol(
+            total_steps=300_000,  # an upper bound: training stops once every scenario holds
+            eval_every=25_000,  # keep the best evaluated model (PPO can get worse)
+            # the worst evaluation scenario >= 0.92, not the mix >= 0.95: on validation seeds
+            # 108-119 10 of 12 hybrids held every scenario on fresh episodes against 8 of 12
+            stop_metric="eval/min_success_rate",
+            stop_at=0.92,
+            action_repeat=5,
+        ),
+        convergence=LearnerProtocol(  # the paper's Gym setup for the convergence row
+            preset="gymnasium",
+            task="balance",
+            action="discrete",
+            total_steps=50_000,  # ppo=balance's learning rate decays to 0 over this budget
+            ppo="balance",
+            n_envs=4,  # ppo=balance: rollouts of 4 x 32 steps
+            estimator="none",  # the Gym task as the paper ran it: the state, undisturbed
+            disturbance="none",
+        ),
+    )
+
+
+def _acrobot_protocol() -> PlantProtocol:
+    return PlantProtocol(
+        main=LearnerProtocol(
+            total_steps=800_000,  # an upper bound: training stops at mixed success >= 0.95
+            eval_every=50_000,
+            action_repeat=10,
+        ),
+        # the paper preset's acrobot is weakly actuated (10 N m): its balancers catch
+        # about +-2 deg, so the balance-only controllers start within +-0.01 rad (its push,
+        # the acrobot's default impulse, is 0.2 N m x 0.1 s: 0.5 N m already defeats LQR and SMC)
+        balance_spread=0.01,
+    )
+
+
 @dataclass
 class CompareProtocols:
-    cartpole: PlantProtocol = field(default_factory=PlantProtocol)
-    acrobot: PlantProtocol = field(default_factory=PlantProtocol)
+    """How ``hppo compare`` trains on each plant (``experiment=paper_full``: the full run)."""
+
+    cartpole: PlantProtocol = field(default_factory=_cartpole_protocol)
+    acrobot: PlantProtocol = field(default_factory=_acrobot_protocol)
 
 
 @dataclass

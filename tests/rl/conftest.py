@@ -1,4 +1,4 @@
-"""Train configs built by hand (the train schema lives with the CLI)."""
+"""Train configs built by hand (a key one lacks takes the train schema's default)."""
 
 from __future__ import annotations
 
@@ -23,6 +23,9 @@ def train_cfg(**overrides: Any) -> DictConfig:
         "checkpoint_every": 512,
         "eval_every": 0,
         "eval_episodes": 4,
+        "eval_scenarios": [],  # under the training disturbance (the schema: a mix)
+        "stop_metric": None,  # train the budget (the schema: stop at a success rate)
+        "stop_at": None,
         "resume": None,
         "shaping": True,
         "progress": False,
