@@ -304,7 +304,7 @@ def build_ppo_settings(cfg: DictConfig) -> Any:
         c = OmegaConf.to_container(node, resolve=True)
         assert isinstance(c, dict)
         d = {str(k): v for k, v in c.items()}
-    preset = d.pop("preset", None) or "paper"
+    preset = d.pop("preset", None) or None  # None: PPOSettings' default preset
     try:
         return PPOSettings.from_preset(preset, **d)
     except ValueError as e:

@@ -345,7 +345,8 @@ class ObjectiveConfig:
 class PPOConfig:
     """Stable-Baselines3 PPO settings; null = the preset's value (hppo.rl.ppo.PPOSettings)."""
 
-    preset: str = "paper"  #: paper | tuned | custom
+    #: paper | tuned | balance (the ``ppo`` group's options set it); null: PPOSettings' default
+    preset: Optional[str] = None
     rollout_batch: Optional[int] = None  #: steps per update over all envs (paper 2048)
     batch_size: Optional[int] = None  #: minibatch
     n_epochs: Optional[int] = None

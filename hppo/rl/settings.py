@@ -160,8 +160,10 @@ class PPOSettings:
             )
 
     @classmethod
-    def from_preset(cls, preset: str = "paper", **overrides: Any) -> PPOSettings:
-        """The preset's settings with ``overrides`` (None values are ignored)."""
+    def from_preset(cls, preset: str | None = None, **overrides: Any) -> PPOSettings:
+        """The preset's settings (None: the class's default, ``paper``) with ``overrides``
+        (None values are ignored)."""
+        preset = cls.preset if preset is None else preset
         base: dict[str, Any] = {"preset": preset}
         if preset == "tuned":
             base.update(gamma=None, horizon=2.0, batch_size=256, gae_lambda=0.95, norm_reward=True)
