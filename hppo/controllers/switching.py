@@ -29,6 +29,10 @@ if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run
     from hppo.controllers.laws import Rule
 
 SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
+#: the paper's switch bar: its balancer takes over once the verticality exceeds this (also
+#: the verticality of a hold in :mod:`hppo.evaluation.metrics` and of the paper's convergence
+#: rule in :mod:`hppo.evaluation.convergence`)
+PAPER_VERTICALITY = 0.9
 
 
 class SwitchRule(Protocol):
@@ -52,7 +56,7 @@ class VerticalitySwitch:
     plant : Plant
         Supplies ``verticality`` (1 upright, -1 hanging).
     threshold : float
-        :math:`v_\mathrm{on}` in (-1, 1]; the paper uses 0.9.
+        :math:`v_\mathrm{on}` in (-1, 1]; the paper uses 0.9 (:data:`PAPER_VERTICALITY`).
     release : float, optional
         Fall back to swing-up when the verticality drops below this, in
         [-1, threshold]; hysteresis when it is below ``threshold``.
@@ -64,7 +68,7 @@ class VerticalitySwitch:
     def __init__(
         self,
         plant: Plant[Any],
-        threshold: float = 0.9,
+        threshold: float = PAPER_VERTICALITY,
         release: float | None = None,
         latch: bool | None = None,
     ) -> None:

@@ -46,16 +46,18 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from hppo.controllers.switching import PAPER_VERTICALITY
 from hppo.envs.tasks import TaskSpec
 
 #: episodes of the rolling window of both rules
 CONVERGE_WINDOW = 20
 #: balance: the rolling mean return must reach this fraction of the episode's steps
 BALANCE_RETURN_FRACTION = 0.95  # 475 of 500 for CartPole-v1's 500 steps
-#: swing-up tasks: the rolling rate of the task's success must reach this
+#: swing-up tasks: the rolling rate of the task's success must reach this (a share of
+#: episodes, not a verticality)
 SWINGUP_SUCCESS_RATE = 0.9
-#: the paper's rule: the rolling mean maximum verticality must exceed this
-PAPER_VERTICALITY = 0.9
+# the paper's rule: the rolling mean maximum verticality must exceed the paper's switch bar
+# (PAPER_VERTICALITY, hppo.controllers.switching's)
 
 SWINGUP_TASKS = ("swingup", "swingup_balance")
 

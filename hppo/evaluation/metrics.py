@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from hppo.controllers.switching import PAPER_VERTICALITY
 from hppo.envs.tasks import DIVERGENCE_BOUND
 from hppo.evaluation.simulate import EvalResult
 from hppo.types import FloatArray
@@ -23,8 +24,8 @@ from hppo.types import FloatArray
 SWINGUP_ANGLE = 20.0
 #: recovery tolerance on every angle error after a push [deg]
 RECOVERY_TOLERANCE = 0.5
-#: a hold needs verticality above this ...
-HOLD_VERTICALITY = 0.9
+#: a hold needs verticality above the paper's switch bar (0.9) ...
+HOLD_VERTICALITY = PAPER_VERTICALITY
 #: ... and every angle error below this [deg]
 HOLD_ANGLE = 2.0
 BALANCED_FROM = ("auto", "start", "switch", "swingup")
