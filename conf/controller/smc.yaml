@@ -2,4 +2,3 @@
 defaults:
   - schema_smc
   - _self_
-variant: designed

@@ -26,7 +26,7 @@ from hppo.config import builders
 from hppo.config.builders import ConfigError
 from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
-from hppo.controllers.sliding_mode import ANGLE_RATE, SlidingModeController
+from hppo.controllers.sliding_mode import ANGLE_RATE, DESIGNED, SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, SwitchedController, VerticalitySwitch
 from hppo.deploy.runtime import FORMAT, FORMAT_VERSION
 from hppo.disturbances.scenarios import default_sensor_std
@@ -68,7 +68,7 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
 def balancer_spec(b: Any) -> dict[str, Any]:
     if isinstance(b, LQRController):
         return {"kind": "lqr", "K": b.K[0].tolist()}
-    if isinstance(b, SlidingModeController) and b.variant == "designed":
+    if isinstance(b, SlidingModeController) and b.variant == DESIGNED:
         return {"kind": "smc_designed", "c": b.c.tolist(), "k": b.k, "eta": b.eta, "phi": b.phi,
                 "min_gain_ratio": b.min_gain_ratio}  # fmt: skip
     if isinstance(b, SlidingModeController):

@@ -16,6 +16,7 @@ from hppo.config.builders import (
     build_plant,
     build_switch,
 )
+from hppo.controllers.sliding_mode import DESIGNED
 from hppo.disturbances.scenarios import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
@@ -40,7 +41,7 @@ def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[s
     rule = build_switch(plant, _set_fields(cfg.switch))
     if n <= 0 or not isinstance(rule, LevelSetSwitch):
         return {"skipped": "region_samples=0" if n <= 0 else "the switch is not a level set"}
-    balancer = build_balancer(plant, {"name": "smc", "variant": "designed", **smc})
+    balancer = build_balancer(plant, {"name": "smc", "variant": DESIGNED, **smc})
     return {"balancer": "smc (designed)", **boundary_hold_rates(plant, balancer, rule, kf, n=n)}
 
 

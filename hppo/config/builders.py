@@ -229,9 +229,11 @@ def load_controller(
 
 def controller_label(cfg: Any) -> str:
     """``smc_paper`` for the paper's SMC variant, else the controller's name."""
+    from hppo.controllers.sliding_mode import DESIGNED
+
     name = str(cfg.name)
     variant = cfg.get("variant") if hasattr(cfg, "get") else None
-    return f"{name}_{variant}" if variant not in (None, "designed") else name
+    return f"{name}_{variant}" if variant not in (None, DESIGNED) else name
 
 
 def build_evaluation(

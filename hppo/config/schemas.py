@@ -244,6 +244,8 @@ class BalancerConfig:
     """The balance controller: ``smc`` (variant designed | paper) or ``lqr``."""
 
     name: str = "smc"
+    #: designed | paper: with ``name`` it picks the balancer's law, so it is set, not null
+    #: (hppo.controllers.sliding_mode.DESIGNED, written out: the schemas import no numpy)
     variant: str = "designed"
     Q: Optional[list[float]] = None
     R: Optional[float] = None
@@ -267,7 +269,9 @@ class LQRConfig(ControllerConfig):
 @dataclass
 class SMCConfig(ControllerConfig):
     name: str = "smc"
-    variant: str = "designed"  #: designed | paper
+    #: designed | paper: the law, set, not null (controller=smc and smc_paper differ by it;
+    #: hppo.controllers.sliding_mode.DESIGNED, written out as in BalancerConfig)
+    variant: str = "designed"
     eta: Optional[float] = None  #: switching gain [N or N m]
     phi: Optional[float] = None  #: boundary layer
     k: Optional[float] = None  #: designed: proportional reaching gain

@@ -16,7 +16,7 @@ import numpy as np
 
 from hppo.controllers.linear import c2d, controllability_rank, dlqr_design
 from hppo.controllers.lqr import LQRController, complex_pairs
-from hppo.controllers.sliding_mode import SlidingModeController
+from hppo.controllers.sliding_mode import DESIGNED, PAPER, SlidingModeController
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
@@ -142,8 +142,8 @@ def linearize_report(
     }
 
     # -- designed SMC --------------------------------------------------------------------
-    sd: SlidingModeController = _build(SlidingModeController, plant, smc, variant="designed")
-    if sd.variant != "designed":
+    sd: SlidingModeController = _build(SlidingModeController, plant, smc, variant=DESIGNED)
+    if sd.variant != DESIGNED:
         raise ValueError(f"smc must be variant='designed', got {sd.variant!r}")
     scls = classify(sd.sliding_poles)
     smc_rep: dict[str, Any] = {
@@ -163,8 +163,8 @@ def linearize_report(
     smc_rep.update(_closed_loop(A, B, sd.boundary_layer_gain(), dt))
 
     # -- the paper's SMC -----------------------------------------------------------------
-    sp: SlidingModeController = _build(SlidingModeController, plant, paper_smc, variant="paper")
-    if sp.variant != "paper":
+    sp: SlidingModeController = _build(SlidingModeController, plant, paper_smc, variant=PAPER)
+    if sp.variant != PAPER:
         raise ValueError(f"paper_smc must be variant='paper', got {sp.variant!r}")
     sweep = []
     for r in ratios:

@@ -31,7 +31,10 @@ from hppo.validation import positive
 if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
     from hppo.controllers.laws import Law
 
-VARIANTS = ("paper", "designed")
+#: the variants: the law as the paper prints it, and ours with a surface designed from the
+#: linearised plant (the default everywhere)
+PAPER, DESIGNED = "paper", "designed"
+VARIANTS = (PAPER, DESIGNED)
 
 #: (angle index, rate index) in the error vector, per plant.
 ANGLE_RATE: dict[str, tuple[tuple[int, int], ...]] = {
@@ -216,7 +219,7 @@ class SlidingModeController(Controller):
         self,
         plant: Plant[Any],
         *,
-        variant: str = "designed",
+        variant: str = DESIGNED,
         eta: float | None = None,
         phi: float | None = None,
         lambdas: Sequence[float] | None = None,
@@ -233,11 +236,11 @@ class SlidingModeController(Controller):
         self.A, self.B = plant.linearize("upright")
         self.pairs = ANGLE_RATE[plant.name]
         d = DESIGNED_DEFAULTS[plant.name]
-        if variant == "paper":
+        if variant == PAPER:
             d = {**d, "eta": PAPER_ETA, "phi": PAPER_PHI}
         self.eta = positive("eta", d["eta"] if eta is None else eta, allow_zero=True)
         self.phi = positive("phi", d["phi"] if phi is None else phi)
-        if variant == "paper":
+        if variant == PAPER:
             extra = {"Q": Q, "k": k}
             given = [name for name, v in extra.items() if v is not None]
             if given:
@@ -271,7 +274,7 @@ class SlidingModeController(Controller):
         ``designed`` has one surface: ``s_i`` is ``s`` as a column.
         """
         e = state_error(self.plant, x)
-        if self.variant == "designed":
+        if self.variant == DESIGNED:
             s = e @ self.c
             return s[:, None], s
         si = np.stack(
@@ -286,7 +289,7 @@ class SlidingModeController(Controller):
     def law(self) -> Law:
         from hppo.controllers import laws
 
-        if self.variant == "paper":
+        if self.variant == PAPER:
             per_angle = [(a, r, lam, K, w) for (a, r), lam, K, w
                          in zip(self.pairs, self.lambdas, self.gains, self.weights)]  # fmt: skip
             g = [self.eta, self.phi, self.error_sign, len(per_angle)]
@@ -321,7 +324,7 @@ class SlidingModeController(Controller):
         """
         r = self.eta / self.phi if eta_over_phi is None else float(eta_over_phi)
         G = np.zeros((1, self.plant.n_state))
-        if self.variant == "designed":
+        if self.variant == DESIGNED:
             G[0] = self.c @ self.A + (self.k + r) * self.c
             return G
         for (a, rt), lam, K, w in zip(self.pairs, self.lambdas, self.gains, self.weights):
@@ -336,7 +339,7 @@ class SlidingModeController(Controller):
             "eta": self.eta,
             "phi": self.phi,
         }
-        if self.variant == "paper":
+        if self.variant == PAPER:
             d.update(
                 lambdas=list(self.lambdas),
                 gains=list(self.gains),
