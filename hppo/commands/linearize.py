@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from hppo.config.builders import (
     ConfigError,
@@ -16,6 +16,7 @@ from hppo.config.builders import (
     build_plant,
     build_switch,
 )
+from hppo.config.plain import as_dict
 from hppo.controllers.sliding_mode import DESIGNED
 from hppo.disturbances.scenarios import default_sensor_std
 from hppo.estimation import KalmanFilter
@@ -27,9 +28,7 @@ from hppo.validation import count
 
 
 def _set_fields(node: Any) -> dict[str, Any]:
-    d = OmegaConf.to_container(node, resolve=True)
-    assert isinstance(d, dict)
-    return {str(k): v for k, v in d.items() if k != "name" and v is not None}
+    return {k: v for k, v in as_dict(node).items() if k != "name" and v is not None}
 
 
 def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[str, Any]:

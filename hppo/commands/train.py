@@ -57,6 +57,7 @@ from hppo.config.builders import (
     check_balance_starts,
 )
 from hppo.config.commands import ExperimentConfig, TrainConfig
+from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
 from hppo.config.schemas import BalancerConfig, SwitchConfig
 from hppo.controllers.base import Controller
@@ -125,9 +126,7 @@ ppo_settings = build_ppo_settings
 
 
 def _controller(cfg: DictConfig) -> dict[str, Any]:
-    c = OmegaConf.to_container(cfg.controller, resolve=True)
-    assert isinstance(c, dict)
-    d = {str(k): v for k, v in c.items()}
+    d = as_dict(cfg.controller)
     if d.get("name") not in ("ppo", "hybrid"):
         raise ConfigError(
             f"hppo train needs controller=ppo or controller=hybrid, got {d.get('name')!r}"
@@ -253,7 +252,7 @@ def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
         "shaping": factory.shaping if factory.hybrid else None,
         "action_repeat": factory.action_repeat, "ppo": settings.as_dict(),
         "gamma": settings.gamma_for(agent_dt), "seed": int(_get(cfg, "seed")),
-        "config": OmegaConf.to_container(cfg, resolve=True), "choices": _choices(cfg),
+        "config": as_dict(cfg), "choices": _choices(cfg),
         **factory.describe(),
     }  # fmt: skip
 
@@ -268,9 +267,8 @@ def _choices(cfg: DictConfig) -> dict[str, str]:
 
     if not HydraConfig.initialized():
         return {}
-    choices = OmegaConf.to_container(HydraConfig.get().runtime.choices)
-    assert isinstance(choices, dict)
-    return {str(k): str(v) for k, v in choices.items() if not str(k).startswith("hydra/")}
+    choices = as_dict(HydraConfig.get().runtime.choices, resolve=False)
+    return {k: str(v) for k, v in choices.items() if not k.startswith("hydra/")}
 
 
 def _build_model(

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.config.plain import as_dict as _plain
 from hppo.controllers.base import Controller
 from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.estimation import Estimator, make_estimator
@@ -27,14 +28,6 @@ if TYPE_CHECKING:
 
 class ConfigError(ValueError):
     """A config value is wrong; the message names the field and what is allowed."""
-
-
-def _plain(node: Any) -> dict[str, Any]:
-    if isinstance(node, DictConfig):
-        out = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(out, dict)
-        return {str(k): v for k, v in out.items()}
-    return dict(node)
 
 
 def _given(d: dict[str, Any], drop: tuple[str, ...] = ("name",)) -> dict[str, Any]:
@@ -282,8 +275,7 @@ def build_protocol(cfg: Any) -> Protocol:
     """:class:`Protocol` from a ``protocol`` config section (null: the published value)."""
     from hppo.evaluation.protocol import Protocol
 
-    d = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else dict(cfg)
-    assert isinstance(d, dict)
+    d = _plain(cfg)
     name = d.pop("name", "realaigym")
     if name != "realaigym":
         raise ConfigError(f"protocol.name: unknown protocol {name!r}; choose realaigym")
@@ -301,11 +293,7 @@ def build_ppo_settings(cfg: DictConfig) -> Any:
     from hppo.rl.settings import PPOSettings
 
     node = OmegaConf.select(cfg, "ppo", default=None)
-    d: dict[str, Any] = {}
-    if node is not None:
-        c = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(c, dict)
-        d = {str(k): v for k, v in c.items()}
+    d = {} if node is None else _plain(node)
     preset = d.pop("preset", None) or None  # None: PPOSettings' default preset
     try:
         return PPOSettings.from_preset(preset, **d)

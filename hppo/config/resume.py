@@ -18,6 +18,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hppo.config.plain import as_dict
+
 #: what a resumed run may change, and why that is safe: none of it changes what is learned
 SAFE_ON_RESUME: dict[str, str] = {
     "total_steps": "the budget: the run continues to it",
@@ -82,7 +84,7 @@ def saved_run(run: str | Path) -> tuple[DictConfig, dict[str, str], Path]:
     hydra_yaml = run_root / ".hydra" / "hydra.yaml"
     if not choices and hydra_yaml.is_file():
         saved = OmegaConf.load(hydra_yaml)
-        choices = dict(OmegaConf.to_container(saved.hydra.runtime.choices) or {})  # type: ignore[arg-type]
+        choices = as_dict(saved.hydra.runtime.choices, resolve=False)
     return cfg, {str(k): str(v) for k, v in choices.items()}, src
 
 
@@ -161,7 +163,7 @@ def resumed_config(cfg: DictConfig, typed: list[str] | None) -> DictConfig:
             raise ResumeConflict(f"resume={cfg.resume}: {'; '.join(bad)} differ from the run")
     else:
         keys = set(SAFE_ON_RESUME)
-    out = OmegaConf.create(OmegaConf.to_container(run_cfg, resolve=True))
+    out = OmegaConf.create(as_dict(run_cfg))
     assert isinstance(out, DictConfig)
     for key in SAFE_ON_RESUME:
         if key in keys and key in cfg:

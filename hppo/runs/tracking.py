@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import urlparse
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 R = TypeVar("R")
 
@@ -291,12 +291,9 @@ class MLflowTracker(Tracker):
         try:
             from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
 
-            if OmegaConf.is_config(cfg):
-                plain = OmegaConf.to_container(cfg, resolve=True)
-            else:
-                plain = dict(cfg)
-            assert isinstance(plain, dict)
-            ours = {str(k): v for k, v in plain.items() if k != "hydra"}
+            from hppo.config.plain import as_dict
+
+            ours = {k: v for k, v in as_dict(cfg).items() if k != "hydra"}
             self.log_params(flatten_params(ours, MAX_PARAM_VAL_LENGTH))
         except Exception as e:  # a config that does not resolve: the command says so
             print(f"hppo {self.command}: warning: config not tracked "

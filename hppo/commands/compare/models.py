@@ -28,6 +28,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.config.compose import compose
+from hppo.config.plain import as_dict
 from hppo.runs.tracking import NOT_RUN_KEYS
 
 #: (plant, learner, protocol, seed) -> model folder
@@ -40,11 +41,8 @@ def hybrid_overrides(cfg: DictConfig) -> list[str]:
     """``controller.balancer.* / controller.switch.*`` overrides from ``compare.hybrid``."""
     ov = []
     for k in ("balancer", "switch"):
-        section = OmegaConf.to_container(cfg.hybrid[k])
-        assert isinstance(section, dict)
-        ov += [
-            f"controller.{k}.{kk!s}={json.dumps(v)}" for kk, v in section.items() if v is not None
-        ]
+        section = as_dict(cfg.hybrid[k], resolve=False)
+        ov += [f"controller.{k}.{kk}={json.dumps(v)}" for kk, v in section.items() if v is not None]
     return ov
 
 
@@ -86,8 +84,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
 def cache_key(tcfg: DictConfig) -> str:
     """16 hex digits of the SHA-256 of the resolved training config (its ``logger`` aside:
     :data:`~hppo.runs.tracking.NOT_RUN_KEYS`; a composed config has no ``hydra``)."""
-    plain = OmegaConf.to_container(tcfg, resolve=True)
-    assert isinstance(plain, dict)
+    plain = as_dict(tcfg)
     blob = json.dumps({k: v for k, v in plain.items() if k not in NOT_RUN_KEYS}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -50,6 +50,7 @@ from hppo.commands.compare.noise import noise_sweep
 from hppo.commands.compare.outputs import write_compare_outputs
 from hppo.commands.compare.robustness import compare_robustness
 from hppo.config import builders, paper
+from hppo.config.plain import as_dict
 from hppo.evaluation.convergence import run_convergence
 from hppo.evaluation.metrics import divergence_warning, episode_metrics
 from hppo.evaluation.protocol import PROTOCOL_PLANTS
@@ -313,7 +314,7 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     print(f"evaluating ({', '.join(parts)}) ...", flush=True)
     episodes, records, ran, noise, robust = evaluate_all(cfg, plants, seeds, models)
     _warn_diverged(episodes)
-    protocols = {p: OmegaConf.to_container(cfg.compare[p]) for p in plants}
+    protocols = {p: as_dict(cfg.compare[p], resolve=False) for p in plants}
     tables = write_compare_outputs(
         run_dir, plants, episodes, convergence_table(models), records, models, ran,
         command=command, seeds=seeds, episodes_per_cell=int(cfg.episodes),
