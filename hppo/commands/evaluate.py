@@ -34,7 +34,7 @@ from hppo.reports.evaluation import (
 from hppo.reports.stats import mean_ci, wilson
 from hppo.reports.tables import describe_text, summarize, write_csv, write_text
 from hppo.runs import resources, tracking
-from hppo.runs.folders import command_line
+from hppo.runs.folders import command_line, refuse_overwrite
 from hppo.validation import count
 
 OUTPUT_FILES: tuple[str, ...] = ("episodes.csv", "trajectories.csv", "summary.csv", "summary.md")
@@ -131,13 +131,7 @@ def evaluate_run(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     one_torch_thread()
     run_dir = Path(run_dir)
     plots = bool(cfg.get("plots", True))
-    existing = [
-        f for f in (*OUTPUT_FILES, *(PLOT_FILES if plots else ())) if (run_dir / f).exists()
-    ]
-    if existing:
-        raise FileExistsError(
-            f"{run_dir} already holds {existing}; evaluate never overwrites, use a new folder"
-        )
+    refuse_overwrite(run_dir, (*OUTPUT_FILES, *(PLOT_FILES if plots else ())), "evaluate")
     given = cfg.get("episodes")
     episodes = count("episodes", cfg.experiment.episodes if given is None else given)
     trajectories = count("experiment.trajectories", cfg.experiment.trajectories, 0)

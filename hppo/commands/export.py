@@ -256,7 +256,7 @@ def _task_overrides() -> list[str]:
 def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> dict[str, Any]:
     """The ``hppo export`` task: the controller of ``model=<run>`` (or a classical
     ``controller=``) exported into ``run_dir``."""
-    from hppo.runs.folders import command_line
+    from hppo.runs.folders import command_line, refuse_overwrite
 
     fmt = str(cfg.get("format", "onnx"))
     if fmt not in FORMATS:
@@ -268,10 +268,7 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
             "hppo export needs the onnx package: pip install 'hppo[deploy]'"
         ) from None
     run_dir = Path(run_dir)
-    existing = [f for f in OUTPUT_FILES if (run_dir / f).exists()]
-    if existing:
-        raise FileExistsError(f"{run_dir} already holds {existing}; export never overwrites, "
-                              "use a new folder")  # fmt: skip
+    refuse_overwrite(run_dir, OUTPUT_FILES, "export")
     model = cfg.get("model")
     action = "continuous"
     given = [o for o in _task_overrides() if o.split("=")[0].lstrip("+~").split(".")[0]

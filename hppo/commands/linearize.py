@@ -22,7 +22,7 @@ from hppo.disturbances.scenarios import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
 from hppo.reports.linearize import render_text
-from hppo.runs.folders import command_line
+from hppo.runs.folders import command_line, refuse_overwrite
 from hppo.runs.resources import evaluation_needs, require_memory
 from hppo.validation import count
 
@@ -54,9 +54,15 @@ def _check_samples(cfg: DictConfig, plant: Any) -> None:
     require_memory(needs)
 
 
+#: the files of a linearize run (never overwritten)
+OUTPUT_FILES: tuple[str, ...] = ("linearize.yaml", "linearize.json")
+
+
 def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """Print and save (``linearize.yaml``, ``linearize.json``) the linear analysis."""
+    """Print and save (``linearize.yaml``, ``linearize.json``) the linear analysis; a folder
+    that holds them already is refused before the analysis."""
     command = command_line()
+    refuse_overwrite(run_dir, OUTPUT_FILES, "linearize")
     from hppo.controllers.analysis import linearize_report
 
     plant = build_plant(cfg.plant)

@@ -64,17 +64,12 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     from hppo.reports.robustness import plot_levels, plot_scores, score_table, scores_markdown
     from hppo.reports.tables import write_csv, write_text
     from hppo.rl.ppo import one_torch_thread
-    from hppo.runs.folders import command_line
+    from hppo.runs.folders import command_line, refuse_overwrite
 
     one_torch_thread()
     run_dir = Path(run_dir)
     plots = bool(cfg.get("plots", True))
-    existing = [f for f in (*OUTPUT_FILES, *(PLOT_FILES if plots else ()))
-                if (run_dir / f).exists()]  # fmt: skip
-    if existing:
-        raise FileExistsError(
-            f"{run_dir} already holds {existing}; robustness never overwrites, use a new folder"
-        )
+    refuse_overwrite(run_dir, (*OUTPUT_FILES, *(PLOT_FILES if plots else ())), "robustness")
     protocol = builders.build_protocol(cfg.protocol)
     if str(cfg.plant.name) not in PROTOCOL_PLANTS:
         raise builders.ConfigError(

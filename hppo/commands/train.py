@@ -96,6 +96,7 @@ from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.runs import tracking
+from hppo.runs.folders import refuse_overwrite
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
 from hppo.validation import count
@@ -521,11 +522,9 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     run_dir = Path(run_dir)
     if _get(cfg, "resume"):
         cfg = _resumed(cfg, run_dir)
-    elif _trained_here(run_dir):
-        raise FileExistsError(
-            f"{run_dir} already holds a training run ({', '.join(_trained_here(run_dir))}); "
-            f"train never writes into one: continue it with resume={run_dir}, or use a new folder"
-        )
+    else:
+        refuse_overwrite(run_dir, TRAIN_OUTPUTS, "train", held="a training run",
+                         fix=f"continue it with resume={run_dir}, or use a new folder")  # fmt: skip
     run_dir.mkdir(parents=True, exist_ok=True)
     with Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
         result = tracker.finish(_run_train(cfg, run_dir, signals, tracker))
@@ -537,10 +536,6 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 #: what a training run writes into its folder (any of them: the folder holds one)
 TRAIN_OUTPUTS = ("train_summary.json", "learning_curve.csv", "checkpoints", "model_meta.json")
-
-
-def _trained_here(run_dir: Path) -> list[str]:
-    return [f for f in TRAIN_OUTPUTS if (run_dir / f).exists()]
 
 
 def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:

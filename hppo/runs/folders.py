@@ -6,6 +6,7 @@ import json
 import platform
 import shlex
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -57,10 +58,38 @@ RUN_MARKERS: tuple[str, ...] = (
 )  # fmt: skip
 
 
+def present(folder: str | Path, names: Iterable[str]) -> list[str]:
+    """Those of ``names`` (files or folders) that exist in ``folder``."""
+    p = Path(folder)
+    return [n for n in names if (p / n).exists()] if p.is_dir() else []
+
+
 def holds_run(folder: str | Path) -> list[str]:
     """The run markers (:data:`RUN_MARKERS`) in ``folder``: non-empty if it holds a run."""
-    p = Path(folder)
-    return [m for m in RUN_MARKERS if (p / m).exists()] if p.is_dir() else []
+    return present(folder, RUN_MARKERS)
+
+
+def refuse_overwrite(run_dir: str | Path, outputs: Iterable[str], command: str, *,
+                     held: str | None = None, fix: str = "use a new folder") -> None:  # fmt: skip
+    """The guard of every command's task: FileExistsError, before anything is written, if
+    ``run_dir`` holds any of ``outputs`` (what ``command`` writes there); no command
+    overwrites a result.  ``held`` names what those files are (``train``: a training run),
+    ``fix`` what to do instead.
+
+    The CLI checks the run folder before Hydra writes into it (:func:`check_output_dir`);
+    this guard also holds for a task called from Python.
+    """
+    existing = present(run_dir, outputs)
+    if not existing:
+        return
+    if held is None:
+        raise FileExistsError(
+            f"{run_dir} already holds {existing}; {command} never overwrites, {fix}"
+        )
+    raise FileExistsError(
+        f"{run_dir} already holds {held} ({', '.join(existing)}); {command} never writes "
+        f"into one: {fix}"
+    )
 
 
 def check_output_dir(folder: str | Path, what: str = "hydra.run.dir") -> str | None:

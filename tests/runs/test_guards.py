@@ -182,3 +182,38 @@ def test_compare_names_the_cells_whose_episodes_diverged(
     )
     _warn_diverged(table[table["end_reason"] != "diverged"])
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("command", "task", "output", "pattern"),
+    [
+        ("linearize", "hppo.commands.linearize:run_linearize", "linearize.yaml",
+         "linearize never overwrites, use a new folder"),
+        ("evaluate", "hppo.commands.evaluate:run_evaluate", "summary.md",
+         "evaluate never overwrites, use a new folder"),
+        ("robustness", "hppo.commands.robustness:run_robustness", "scores.csv",
+         "robustness never overwrites, use a new folder"),
+        ("export", "hppo.commands.export:run_export", "controller.json",
+         "export never overwrites, use a new folder"),
+        ("train", "hppo.commands.train:run_train", "learning_curve.csv",
+         "already holds a training run (learning_curve.csv); train never writes into one"),
+    ],
+)  # fmt: skip
+def test_no_task_overwrites_a_result(
+    command: str, task: str, output: str, pattern: str, tmp_path: Path
+) -> None:
+    """Called from Python (no CLI check of the folder first), every command's task refuses
+    a folder holding one of its outputs before it writes anything (hppo.runs.folders)."""
+    import importlib
+
+    module, name = task.split(":")
+    with initialize_config_module("hppo.conf", version_base="1.3"):
+        cfg = compose(command)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / output).write_text("an earlier result\n")
+    with pytest.raises(FileExistsError) as e:
+        getattr(importlib.import_module(module), name)(cfg, run)
+    assert pattern in str(e.value) and "\n" not in str(e.value)
+    assert [p.name for p in run.iterdir()] == [output]
+    assert (run / output).read_text() == "an earlier result\n"
