@@ -1,15 +1,39 @@
 """Signals during a run: Ctrl-C, SIGTERM and a scheduler's preemption signal end training
-at the next step with a checkpoint, instead of killing it mid-write."""
+at the next step with a checkpoint, instead of killing it mid-write.
+
+:func:`handling` is the one way a command installs handlers for a while (train's
+:class:`Signals`; compare forwarding Ctrl-C and SIGTERM to its training workers)."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import signal
 import threading
+from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
+
+#: what stops a run: Ctrl-C and SIGTERM (SLURM's and ``timeout``'s)
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def handling(handlers: Mapping[int, Callable[[int, Any], Any]]) -> Iterator[dict[int, Any]]:
+    """``handlers`` (signal -> handler) installed for the block, the previous ones put back
+    after it; yields the previous ones.  Off the main thread (Hydra's joblib workers), where
+    Python installs no handler, nothing is installed (and an empty dict yielded)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield {}
+        return
+    previous = {s: signal.signal(s, h) for s, h in handlers.items()}
+    try:
+        yield previous
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 class Terminated(KeyboardInterrupt):
@@ -53,18 +77,21 @@ class Signals:
     def __init__(self) -> None:
         self.installed: dict[int, Any] = {}
         self.pending: Terminated | None = None
+        self._stack = contextlib.ExitStack()
 
     def __enter__(self) -> Signals:
         if threading.current_thread() is not threading.main_thread():
             return self
         preempt = _submitit_signal()
+        handlers: dict[int, Callable[[int, Any], Any]] = {}
         for signum in [signal.SIGINT, signal.SIGTERM if preempt is None else preempt]:
             chain = signal.getsignal(signum)
             if signum == signal.SIGINT and chain is not signal.default_int_handler:
                 continue  # Ctrl-C ignored (a background job) or someone else's: leave it
-            self.installed[signum] = signal.signal(
-                signum, functools.partial(self._handle, chain=chain if callable(chain) else None)
+            handlers[signum] = functools.partial(
+                self._handle, chain=chain if callable(chain) else None
             )
+        self.installed = self._stack.enter_context(handling(handlers))
         return self
 
     def _handle(self, signum: int, frame: Any, chain: Any = None) -> None:
@@ -87,8 +114,7 @@ class Signals:
         return StopOnSignal()
 
     def __exit__(self, *exc: Any) -> None:
-        for signum, previous in self.installed.items():
-            signal.signal(signum, previous)
+        self._stack.close()
 
 
 def signal_name(e: BaseException | None) -> str | None:

@@ -20,7 +20,6 @@ import multiprocessing
 import os
 import shutil
 import signal
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.config.compose import compose
 from hppo.config.plain import as_dict
+from hppo.runs.signals import STOP_SIGNALS, handling
 from hppo.runs.tracking import NOT_RUN_KEYS
 
 #: (plant, learner, protocol, seed) -> model folder
@@ -165,13 +165,8 @@ def _forwarding(pool: cf.ProcessPoolExecutor, stop: Any) -> Iterator[dict[str, s
             with contextlib.suppress(OSError):
                 os.kill(proc.pid, signal.SIGTERM)
 
-    main = threading.current_thread() is threading.main_thread()
-    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
-    try:
+    with handling(dict.fromkeys(STOP_SIGNALS, forward)):
         yield got
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
 
 
 def _run_jobs(todo: list[tuple[str, str]], workers: int) -> str | None:
