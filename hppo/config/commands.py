@@ -7,7 +7,9 @@ so a misspelt key or a wrong type fails when the config is composed, with
 Hydra's own message.  A field that mirrors a constructor's argument is
 ``None`` (``null`` in YAML) = "the constructor's default" (for the plant's
 parameters: the preset's value): every default lives once, in the library,
-and ``tests/config/test_defaults.py`` checks that none is restated here.
+and ``tests/config/test_defaults.py`` checks that none is restated here.  A command's own
+settings (train's budget and stop rule, compare's per-plant protocols) have their
+defaults here, not in ``conf/<command>.yaml``, which only composes (the same test).
 """
 
 from __future__ import annotations
