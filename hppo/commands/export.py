@@ -26,7 +26,7 @@ from hppo.config import builders
 from hppo.config.base import ConfigError
 from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
-from hppo.controllers.sliding_mode import ANGLE_RATE, SlidingModeController
+from hppo.controllers.sliding_mode import ANGLE_RATE, DESIGNED, SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, SwitchedController, VerticalitySwitch
 from hppo.deploy.runtime import FORMAT, FORMAT_VERSION
 from hppo.disturbances.sensor import default_sensor_std
@@ -78,7 +78,7 @@ def balancer_spec(b: Any) -> dict[str, Any]:
     """
     if isinstance(b, LQRController):
         return {"kind": "lqr", "K": b.K[0].tolist()}
-    if isinstance(b, SlidingModeController) and b.variant == "designed":
+    if isinstance(b, SlidingModeController) and b.variant == DESIGNED:
         return {"kind": "smc_designed", "c": b.c.tolist(), "k": b.k, "eta": b.eta, "phi": b.phi,
                 "min_gain_ratio": b.min_gain_ratio}  # fmt: skip
     if isinstance(b, SlidingModeController):
@@ -279,7 +279,7 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
 
     The controller of ``model=<run>``, or a classical ``controller=``.
     """
-    from hppo.runs.folders import command_line
+    from hppo.runs.folders import command_line, refuse_overwrite
 
     fmt = str(cfg.get("format", "onnx"))
     if fmt not in FORMATS:
@@ -291,10 +291,7 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
             "hppo export needs the onnx package: pip install 'hppo[deploy]'"
         ) from None
     run_dir = Path(run_dir)
-    existing = [f for f in OUTPUT_FILES if (run_dir / f).exists()]
-    if existing:
-        raise FileExistsError(f"{run_dir} already holds {existing}; export never overwrites, "
-                              "use a new folder")  # fmt: skip
+    refuse_overwrite(run_dir, OUTPUT_FILES, "export")
     model = cfg.get("model")
     action = "continuous"
     given = [o for o in _task_overrides() if o.split("=")[0].lstrip("+~").split(".")[0]

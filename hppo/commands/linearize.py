@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from hppo.config.base import ConfigError
 from hppo.config.builders import (
@@ -15,19 +15,19 @@ from hppo.config.builders import (
     build_plant,
 )
 from hppo.config.controllers import build_balancer, build_switch
+from hppo.config.plain import as_dict
+from hppo.controllers.sliding_mode import DESIGNED
 from hppo.disturbances.sensor import default_sensor_std
 from hppo.estimation import KalmanFilter
 from hppo.estimation.analysis import estimator_report
 from hppo.reports.linearize import render_text
-from hppo.runs.folders import command_line
+from hppo.runs.folders import command_line, refuse_overwrite
 from hppo.runs.resources import evaluation_needs, require_memory
 from hppo.validation import count
 
 
 def _set_fields(node: Any) -> dict[str, Any]:
-    d = OmegaConf.to_container(node, resolve=True)
-    assert isinstance(d, dict)
-    return {str(k): v for k, v in d.items() if k != "name" and v is not None}
+    return {k: v for k, v in as_dict(node).items() if k != "name" and v is not None}
 
 
 def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[str, Any]:
@@ -39,7 +39,7 @@ def _region(cfg: DictConfig, plant: Any, smc: dict[str, Any], kf: Any) -> dict[s
     rule = build_switch(plant, _set_fields(cfg.switch))
     if n <= 0 or not isinstance(rule, LevelSetSwitch):
         return {"skipped": "region_samples=0" if n <= 0 else "the switch is not a level set"}
-    balancer = build_balancer(plant, {"name": "smc", "variant": "designed", **smc})
+    balancer = build_balancer(plant, {"name": "smc", "variant": DESIGNED, **smc})
     return {"balancer": "smc (designed)", **boundary_hold_rates(plant, balancer, rule, kf, n=n)}
 
 
@@ -53,9 +53,17 @@ def _check_samples(cfg: DictConfig, plant: Any) -> None:
     require_memory(needs)
 
 
+#: the files of a linearize run (never overwritten)
+OUTPUT_FILES: tuple[str, ...] = ("linearize.yaml", "linearize.json")
+
+
 def run_linearize(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """Print and save (``linearize.yaml``, ``linearize.json``) the linear analysis."""
+    """Print and save the linear analysis (``linearize.yaml``, ``linearize.json``).
+
+    A folder that holds them already is refused before the analysis.
+    """
     command = command_line()
+    refuse_overwrite(run_dir, OUTPUT_FILES, "linearize")
     from hppo.controllers.analysis import linearize_report
 
     plant = build_plant(cfg.plant)

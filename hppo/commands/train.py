@@ -56,6 +56,7 @@ from hppo.config.builders import (
 )
 from hppo.config.commands import ExperimentConfig, TrainConfig
 from hppo.config.controllers import build_balancer, build_switch
+from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
 from hppo.config.schemas import BalancerConfig, SwitchConfig
 from hppo.controllers.base import Controller
@@ -75,10 +76,11 @@ from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 from hppo.rl.stop_rules import AnyStop, StopAfterSeconds, StopOnEvalMetric, StopOnPlateau
-from hppo.rl.stopping import check_stop_settings
+from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback, MixedEvaluation, PolicyEvaluation
 from hppo.runs import tracking
+from hppo.runs.folders import refuse_overwrite
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
 from hppo.validation import count
@@ -94,10 +96,16 @@ _SCHEMA = OmegaConf.merge(
 )
 
 
+_ABSENT = object()
+
+
 def _get(cfg: DictConfig, key: str) -> Any:
-    """``key`` of ``cfg``, or its default in the train schema if ``cfg`` lacks it or has null."""
-    v = OmegaConf.select(cfg, key, default=None)
-    return OmegaConf.select(_SCHEMA, key, default=None) if v is None else v
+    """``key`` of ``cfg``, or its default in the train schema if ``cfg`` lacks it.
+
+    A null it has is kept: ``stop_at=null`` turns the stop rule off.
+    """
+    v = OmegaConf.select(cfg, key, default=_ABSENT)
+    return OmegaConf.select(_SCHEMA, key, default=None) if v is _ABSENT else v
 
 
 #: the PPO settings of a config (:func:`hppo.config.builders.build_ppo_settings`)
@@ -105,9 +113,7 @@ ppo_settings = build_ppo_settings
 
 
 def _controller(cfg: DictConfig) -> dict[str, Any]:
-    c = OmegaConf.to_container(cfg.controller, resolve=True)
-    assert isinstance(c, dict)
-    d = {str(k): v for k, v in c.items()}
+    d = as_dict(cfg.controller)
     if d.get("name") not in ("ppo", "hybrid"):
         raise ConfigError(
             f"hppo train needs controller=ppo or controller=hybrid, got {d.get('name')!r}"
@@ -236,7 +242,7 @@ def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
         "shaping": factory.shaping if factory.hybrid else None,
         "action_repeat": factory.action_repeat, "ppo": settings.as_dict(),
         "gamma": settings.gamma_for(agent_dt), "seed": int(_get(cfg, "seed")),
-        "config": OmegaConf.to_container(cfg, resolve=True), "choices": _choices(cfg),
+        "config": as_dict(cfg), "choices": _choices(cfg),
         **factory.describe(),
     }  # fmt: skip
 
@@ -251,9 +257,8 @@ def _choices(cfg: DictConfig) -> dict[str, str]:
 
     if not HydraConfig.initialized():
         return {}
-    choices = OmegaConf.to_container(HydraConfig.get().runtime.choices)
-    assert isinstance(choices, dict)
-    return {str(k): str(v) for k, v in choices.items() if not str(k).startswith("hydra/")}
+    choices = as_dict(HydraConfig.get().runtime.choices, resolve=False)
+    return {k: str(v) for k, v in choices.items() if not k.startswith("hydra/")}
 
 
 def _build_model(
@@ -305,7 +310,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar),
                                                                        confirm)]  # fmt: skip
         if patience is not None:
-            rules.append(StopOnPlateau(str(metric or "eval/success_rate"), patience,
+            rules.append(StopOnPlateau(str(metric or STOP_METRIC), patience,
                                        float(_get(cfg, "plateau_delta"))))  # fmt: skip
     except ValueError as e:
         raise ConfigError(str(e)) from None
@@ -416,7 +421,7 @@ def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
         "confirm_episodes": int(_get(cfg, "stop_confirm"))}  # fmt: skip
     if patience is not None:
         rule["plateau"] = {
-            "metric": str(metric or "eval/success_rate"),
+            "metric": str(metric or STOP_METRIC),
             "evaluations": int(patience),
             "delta": float(_get(cfg, "plateau_delta")),
         }
@@ -508,11 +513,9 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     run_dir = Path(run_dir)
     if _get(cfg, "resume"):
         cfg = _resumed(cfg, run_dir)
-    elif _trained_here(run_dir):
-        raise FileExistsError(
-            f"{run_dir} already holds a training run ({', '.join(_trained_here(run_dir))}); "
-            f"train never writes into one: continue it with resume={run_dir}, or use a new folder"
-        )
+    else:
+        refuse_overwrite(run_dir, TRAIN_OUTPUTS, "train", held="a training run",
+                         fix=f"continue it with resume={run_dir}, or use a new folder")  # fmt: skip
     run_dir.mkdir(parents=True, exist_ok=True)
     with Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
         result = tracker.finish(_run_train(cfg, run_dir, signals, tracker))
@@ -524,10 +527,6 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 #: what a training run writes into its folder (any of them: the folder holds one)
 TRAIN_OUTPUTS = ("train_summary.json", "learning_curve.csv", "checkpoints", "model_meta.json")
-
-
-def _trained_here(run_dir: Path) -> list[str]:
-    return [f for f in TRAIN_OUTPUTS if (run_dir / f).exists()]
 
 
 def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:

@@ -1,27 +1,16 @@
 """What every builder of the config layer shares.
 
-:class:`ConfigError` and the helpers that read a section (as a plain dict, the fields set)
-and name it in an error.
+:class:`ConfigError`, the fields of a section that are set, and errors that name their
+section (a section as a dict: :func:`hppo.config.plain.as_dict`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
-
 
 class ConfigError(ValueError):
     """A config value is wrong; the message names the field and what is allowed."""
-
-
-def plain(node: Any) -> dict[str, Any]:
-    """A config section (DictConfig or mapping) as a plain dict, interpolations resolved."""
-    if isinstance(node, DictConfig):
-        out = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(out, dict)
-        return {str(k): v for k, v in out.items()}
-    return dict(node)
 
 
 def given(d: dict[str, Any], drop: tuple[str, ...] = ("name",)) -> dict[str, Any]:

@@ -17,8 +17,9 @@ from typing import TYPE_CHECKING, Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.config.base import ConfigError, given, plain, wrap
+from hppo.config.base import ConfigError, given, wrap
 from hppo.config.controllers import build_balancer, build_switch
+from hppo.config.plain import as_dict
 from hppo.controllers.base import Controller
 from hppo.disturbances import Disturbance, RandomInit, make_disturbance
 from hppo.estimation import Estimator, make_estimator
@@ -37,7 +38,7 @@ def build_plant(cfg: Any) -> Plant[Any]:
     ConfigError
         For a bad or unknown field, naming the section.
     """
-    d = plain(cfg)
+    d = as_dict(cfg)
     kw = given(d, drop=("name", "preset"))
     if "velocity_limit" in kw:
         kw["velocity_limit"] = tuple(kw["velocity_limit"])
@@ -52,7 +53,7 @@ def build_task(cfg: Any) -> TaskSpec:
     ConfigError
         For an unknown field (listing the valid ones) or a bad value.
     """
-    d = given(plain(cfg), drop=())
+    d = given(as_dict(cfg), drop=())
     for k in ("acrobot_weights", "cartpole_weights"):
         if k in d:
             d[k] = tuple(d[k])
@@ -72,7 +73,7 @@ def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
     """
     from hppo.disturbances.combined import preset_parts
 
-    d = plain(cfg)
+    d = as_dict(cfg)
     name = d.pop("name")
     if name == "combined":
         with_preset = bool(d.pop("preset_parts", False))
@@ -97,7 +98,7 @@ def build_estimator(cfg: Any) -> Estimator:
     """The estimator of an ``estimator`` section; a config without one gets ``none``."""
     if cfg is None:
         return make_estimator("none")
-    d = plain(cfg)
+    d = as_dict(cfg)
     name = d.get("name", "none")
     return wrap(f"estimator {name}", make_estimator, name, **given(d))  # type: ignore[no-any-return]
 
@@ -111,7 +112,7 @@ def build_controller(plant: Plant[Any], cfg: Any, *, action: str = "continuous")
     """
     from hppo.config.registry import CONTROLLERS, controller_entry
 
-    d = plain(cfg)
+    d = as_dict(cfg)
     name = d["name"]
     entry = controller_entry(name)
     if action not in entry.actions:
@@ -169,7 +170,7 @@ def load_controller(
     from hppo.rl.model_format import ModelFileError, model_folder, read_meta
     from hppo.rl.policy import ModelMismatch, PPOController, check_fits
 
-    cfg = plain(controller_cfg)
+    cfg = as_dict(controller_cfg)
     name = cfg.get("name")
     if name not in ("ppo", "hybrid"):
         learned = sorted(n for n, e in CONTROLLERS.items() if e.learned)
@@ -193,9 +194,11 @@ def load_controller(
 
 def controller_label(cfg: Any) -> str:
     """``smc_paper`` for the paper's SMC variant, else the controller's name."""
+    from hppo.controllers.sliding_mode import DESIGNED
+
     name = str(cfg.name)
     variant = cfg.get("variant") if hasattr(cfg, "get") else None
-    return f"{name}_{variant}" if variant not in (None, "designed") else name
+    return f"{name}_{variant}" if variant not in (None, DESIGNED) else name
 
 
 def build_evaluation(
@@ -249,8 +252,7 @@ def build_protocol(cfg: Any) -> Protocol:
     """:class:`Protocol` from a ``protocol`` config section (null: the published value)."""
     from hppo.evaluation.protocol import Protocol
 
-    d = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else dict(cfg)
-    assert isinstance(d, dict)
+    d = as_dict(cfg)
     name = d.pop("name", "realaigym")
     if name != "realaigym":
         raise ConfigError(f"protocol.name: unknown protocol {name!r}; choose realaigym")
@@ -270,12 +272,8 @@ def build_ppo_settings(cfg: DictConfig) -> Any:
     from hppo.rl.settings import PPOSettings
 
     node = OmegaConf.select(cfg, "ppo", default=None)
-    d: dict[str, Any] = {}
-    if node is not None:
-        c = OmegaConf.to_container(node, resolve=True)
-        assert isinstance(c, dict)
-        d = {str(k): v for k, v in c.items()}
-    preset = d.pop("preset", None) or "paper"
+    d = {} if node is None else as_dict(node)
+    preset = d.pop("preset", None) or None  # None: PPOSettings' default preset
     try:
         return PPOSettings.from_preset(preset, **d)
     except ValueError as e:

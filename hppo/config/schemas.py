@@ -284,6 +284,8 @@ class BalancerConfig:
     """The balance controller: ``smc`` (variant designed | paper) or ``lqr``."""
 
     name: str = "smc"
+    #: designed | paper: with ``name`` it picks the balancer's law, so it is set, not null
+    #: (hppo.controllers.sliding_mode.DESIGNED, written out: the schemas import no numpy)
     variant: str = "designed"
     Q: Optional[list[float]] = None
     R: Optional[float] = None
@@ -313,7 +315,9 @@ class SMCConfig(ControllerConfig):
     """The sliding-mode balancer (:class:`~hppo.controllers.sliding_mode.SlidingModeController`)."""
 
     name: str = "smc"
-    variant: str = "designed"  #: designed | paper
+    #: designed | paper: the law, set, not null (controller=smc and smc_paper differ by it;
+    #: hppo.controllers.sliding_mode.DESIGNED, written out as in BalancerConfig)
+    variant: str = "designed"
     eta: Optional[float] = None  #: switching gain [N or N m]
     phi: Optional[float] = None  #: boundary layer
     k: Optional[float] = None  #: designed: proportional reaching gain
@@ -393,7 +397,8 @@ class ObjectiveConfig:
 class PPOConfig:
     """Stable-Baselines3 PPO settings; null = the preset's value (hppo.rl.ppo.PPOSettings)."""
 
-    preset: str = "paper"  #: paper | tuned | custom
+    #: paper | tuned | balance (the ``ppo`` group's options set it); null: PPOSettings' default
+    preset: Optional[str] = None
     rollout_batch: Optional[int] = None  #: steps per update over all envs (paper 2048)
     batch_size: Optional[int] = None  #: minibatch
     n_epochs: Optional[int] = None

@@ -20,7 +20,6 @@ import multiprocessing
 import os
 import shutil
 import signal
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.config import paper
 from hppo.config.compose import compose
+from hppo.config.plain import as_dict
+from hppo.runs.signals import STOP_SIGNALS, handling
 from hppo.runs.tracking import NOT_RUN_KEYS
 
 #: (plant, learner, protocol, seed) -> model folder
@@ -41,11 +42,8 @@ def hybrid_overrides(cfg: DictConfig) -> list[str]:
     """``controller.balancer.* / controller.switch.*`` overrides from ``compare.hybrid``."""
     ov = []
     for k in ("balancer", "switch"):
-        section = OmegaConf.to_container(cfg.hybrid[k])
-        assert isinstance(section, dict)
-        ov += [
-            f"controller.{k}.{kk!s}={json.dumps(v)}" for kk, v in section.items() if v is not None
-        ]
+        section = as_dict(cfg.hybrid[k], resolve=False)
+        ov += [f"controller.{k}.{kk}={json.dumps(v)}" for kk, v in section.items() if v is not None]
     return ov
 
 
@@ -90,8 +88,7 @@ def cache_key(tcfg: DictConfig) -> str:
     Its ``logger`` aside (:data:`~hppo.runs.tracking.NOT_RUN_KEYS`); a composed config has
     no ``hydra``.
     """
-    plain = OmegaConf.to_container(tcfg, resolve=True)
-    assert isinstance(plain, dict)
+    plain = as_dict(tcfg)
     blob = json.dumps({k: v for k, v in plain.items() if k not in NOT_RUN_KEYS}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -172,13 +169,8 @@ def _forwarding(pool: cf.ProcessPoolExecutor, stop: Any) -> Iterator[dict[str, s
             with contextlib.suppress(OSError):
                 os.kill(proc.pid, signal.SIGTERM)
 
-    main = threading.current_thread() is threading.main_thread()
-    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
-    try:
+    with handling(dict.fromkeys(STOP_SIGNALS, forward)):
         yield got
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
 
 
 def _run_jobs(todo: list[tuple[str, str]], workers: int) -> str | None:
