@@ -74,8 +74,8 @@ def refuse_overwrite(run_dir: str | Path, outputs: Iterable[str], command: str, 
     """The guard of every command's task: nothing is overwritten.
 
     FileExistsError, before anything is written, if ``run_dir`` holds any of ``outputs``
-    (what ``command`` writes there); no command overwrites a result.  ``held`` names what those files are (``train``: a training run),
-    ``fix`` what to do instead.
+    (what ``command`` writes there); no command overwrites a result.  ``held`` names what
+    those files are (``train``: a training run), ``fix`` what to do instead.
 
     The CLI checks the run folder before Hydra writes into it (:func:`check_output_dir`);
     this guard also holds for a task called from Python.
