@@ -16,7 +16,7 @@ import yaml
 from omegaconf import MISSING, OmegaConf
 
 from hppo.config import schemas
-from hppo.config.commands import COMMAND_SCHEMAS, ProtocolConfig, register_configs
+from hppo.config.commands import COMMAND_SCHEMAS, ProtocolConfig, group_schemas, register_configs
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
 from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
@@ -111,7 +111,7 @@ def _schema(doc: dict[str, Any], group: str | None) -> type | None:
     for entry in doc.get("defaults") or []:
         if isinstance(entry, str) and entry.startswith("schema_"):
             name = entry.removeprefix("schema_")
-            return COMMAND_SCHEMAS[name] if group is None else schemas.GROUP_SCHEMAS[group][name]
+            return COMMAND_SCHEMAS[name] if group is None else group_schemas()[group][name]
     return None
 
 
