@@ -77,14 +77,20 @@ from _common import Row, add_out_option, machine, median, print_table, write_jso
 from ppo_throughput import PhaseTimer
 
 import hppo.envs  # noqa: F401  (registers the hppo/... ids)
-from hppo.commands.train import EnvFactory, ppo_settings
-from hppo.config.builders import (
-    build_disturbance,
-    build_estimator,
-    build_plant,
-    build_task,
-)
-from hppo.config.commands import register_configs
+
+try:  # this checkout's rooms
+    from hppo.commands.train import EnvFactory, ppo_settings
+    from hppo.config.builders import build_disturbance, build_estimator, build_plant, build_task
+    from hppo.config.commands import register_configs
+except ModuleNotFoundError:  # --released: the snapshot runs this script, with hppo.experiments
+    from hppo.experiments.builders import (  # type: ignore[no-redef]
+        build_disturbance,
+        build_estimator,
+        build_plant,
+        build_task,
+    )
+    from hppo.experiments.config import register_configs  # type: ignore[no-redef]
+    from hppo.experiments.train import EnvFactory, ppo_settings  # type: ignore[no-redef]
 from hppo.envs.registration import env_id
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
 
