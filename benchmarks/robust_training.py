@@ -10,11 +10,11 @@ they change.  Four ways in one run, alternating, ``--repeats`` each:
 
 ``ours``
     The env and PPO as ``hppo train`` builds them:
-    :class:`hppo.commands.train.EnvFactory` gives the raw env (a
+    :class:`hppo.commands.train_envs.EnvFactory` gives the raw env (a
     :class:`~hppo.rl.hybrid_env.HybridVecEnv`, its whole control period
     compiled), wrapped in VecMonitor and VecNormalize (the settings' norms,
     gamma at PPO's period), :func:`hppo.rl.ppo.build_ppo` with
-    :func:`hppo.commands.train.ppo_settings` (``ppo.update`` as composed).
+    :func:`hppo.config.builders.build_ppo_settings` (``ppo.update`` as composed).
     Without train's callbacks (learning curve, evaluations, checkpoints) and
     TensorBoard.
 ``released``
@@ -79,8 +79,9 @@ from ppo_throughput import PhaseTimer
 import hppo.envs  # noqa: F401  (registers the hppo/... ids)
 
 try:  # this checkout's rooms
-    from hppo.commands.train import EnvFactory, ppo_settings
+    from hppo.commands.train_envs import EnvFactory
     from hppo.config.builders import build_disturbance, build_estimator, build_plant, build_task
+    from hppo.config.builders import build_ppo_settings as ppo_settings
     from hppo.config.commands import register_configs
 except ModuleNotFoundError:  # --released: the snapshot runs this script, with hppo.experiments
     from hppo.experiments.builders import (  # type: ignore[no-redef]

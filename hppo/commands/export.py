@@ -24,10 +24,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.config import builders
 from hppo.config.base import ConfigError
-from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
+from hppo.controllers.energy import CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import ANGLE_RATE, DESIGNED, SlidingModeController
-from hppo.controllers.switching import LevelSetSwitch, SwitchedController, VerticalitySwitch
+from hppo.controllers.switched import SwitchedController
+from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
 from hppo.deploy.runtime import FORMAT, FORMAT_VERSION
 from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs.core import DISCRETE_INPUTS

@@ -166,7 +166,7 @@ def load_controller(
         legacy without ``trust_model``), or one that does not fit the plant / action space.
     """
     from hppo.config.registry import CONTROLLERS
-    from hppo.controllers.switching import SwitchedController
+    from hppo.controllers.switched import SwitchedController
     from hppo.rl.model_format import ModelFileError, model_folder, read_meta
     from hppo.rl.policy import ModelMismatch, PPOController, check_fits
 

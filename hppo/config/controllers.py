@@ -57,14 +57,21 @@ def build_switch(plant: Plant[Any], cfg: dict[str, Any], swingup: str | None = N
 
 def build_energy(plant: Plant[Any], d: dict[str, Any]) -> Controller:
     """The energy swing-up of ``plant`` (its class by plant name), then the balancer."""
-    from hppo.controllers.energy import SWINGUPS
-    from hppo.controllers.switching import SwitchedController
+    from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
+    from hppo.controllers.energy import CartPoleEnergySwingUp
+    from hppo.controllers.switched import SwitchedController
 
-    swing_cls = SWINGUPS.get(plant.name)
+    #: the energy swing-up of each plant, by plant name
+    swingups: dict[str, type[Controller]] = {
+        "cartpole": CartPoleEnergySwingUp,
+        "acrobot": AcrobotEnergySwingUp,
+    }
+
+    swing_cls = swingups.get(plant.name)
     if swing_cls is None:
         raise ConfigError(
             f"controller energy: no energy swing-up for the {plant.name}; there is one for "
-            f"{sorted(SWINGUPS)} (or train one: controller=hybrid)"
+            f"{sorted(swingups)} (or train one: controller=hybrid)"
         )
     swingup = wrap("controller.gains", swing_cls, plant, **d.get("gains", {}))
     balancer = build_balancer(plant, d["balancer"])

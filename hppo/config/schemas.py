@@ -333,7 +333,7 @@ class EnergyConfig(ControllerConfig):
 
     name: str = "energy"
     #: gains of the swing-up law (see hppo.controllers.energy); unset ones take the
-    #: constructor's per-preset defaults (energy.ACROBOT_PRESET_DEFAULTS, e.g. realaigym)
+    #: constructor's per-preset defaults (acrobot_energy.ACROBOT_PRESET_DEFAULTS, e.g. realaigym)
     gains: dict[str, Any] = field(default_factory=dict)
     balancer: BalancerConfig = field(default_factory=BalancerConfig)
     switch: SwitchConfig = field(default_factory=SwitchConfig)

@@ -54,7 +54,7 @@ class Control(NamedTuple):
 
     ``primary`` acts in rows whose mode is swing-up (or always, without a rule),
     ``balancer`` in the others; both are :meth:`hppo.controllers.laws.Law.plain`.
-    The mode arrays are those of a :class:`~hppo.controllers.switching.ModeTracker`.
+    The mode arrays are those of a :class:`~hppo.controllers.switched.ModeTracker`.
     """
 
     primary: tuple[Any, ...]
@@ -146,12 +146,12 @@ def plan_of(controller: Any, n: int) -> Plan | None:
     None if a part of it has no compiled form (it then runs through Python, period by
     period).
 
-    A :class:`~hppo.controllers.switching.SwitchedController` runs its swing-up as the
+    A :class:`~hppo.controllers.switched.SwitchedController` runs its swing-up as the
     primary law and its balancer under its rule, on its own mode arrays (so its
     ``first_switch_step`` and ``n_switches`` are those of the run); a controller whose law
     is ``HELD`` (PPO) is evaluated once per block of ``action_repeat`` periods.
     """
-    from hppo.controllers.switching import SwitchedController
+    from hppo.controllers.switched import SwitchedController
 
     if isinstance(controller, SwitchedController):
         swing, bal = controller.swingup, controller.balancer

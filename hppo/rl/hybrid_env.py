@@ -4,8 +4,8 @@ Design
 ------
 :class:`HybridVecEnv` is a :class:`~hppo.envs.vector.BatchedVecEnv` in which
 every row carries a *mode*, kept by the same
-:class:`~hppo.controllers.switching.ModeTracker` as
-:class:`~hppo.controllers.switching.SwitchedController` keeps it at
+:class:`~hppo.controllers.switched.ModeTracker` as
+:class:`~hppo.controllers.switched.SwitchedController` keeps it at
 evaluation time:
 
 1. When an observation :math:`o_k` is produced (reset or step), the switch
@@ -66,7 +66,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from hppo.controllers.base import Controller
 from hppo.controllers.laws import HELD, held_law
-from hppo.controllers.switching import ModeTracker, SwitchRule
+from hppo.controllers.switched import ModeTracker
+from hppo.controllers.switching import SwitchRule
 from hppo.envs.chain import control_of
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.vector import BatchedVecEnv

@@ -20,7 +20,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
 from hppo.controllers.base import Controller
-from hppo.controllers.switching import SwitchedController, SwitchRule
+from hppo.controllers.switched import SwitchedController
+from hppo.controllers.switching import SwitchRule
 from hppo.disturbances.base import Disturbance
 from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
 from hppo.envs.tasks import TaskSpec
@@ -40,7 +41,7 @@ class PolicyEvaluation:
     ``seed=seed + i``).  The policy is the model as a
     :class:`~hppo.rl.policy.PPOController` (the model's current VecNormalize
     observation statistics, its action held for ``action_repeat`` control
-    periods), inside :class:`~hppo.controllers.switching.SwitchedController`
+    periods), inside :class:`~hppo.controllers.switched.SwitchedController`
     when a balancer and rule are given (the hybrid).
 
     The loop measures the state every control period, as ``hppo evaluate``

@@ -18,10 +18,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hppo.controllers.energy import AcrobotEnergySwingUp
+from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
-from hppo.controllers.switching import SwitchedController, make_switch
+from hppo.controllers.switched import SwitchedController
+from hppo.controllers.switching import make_switch
 from hppo.plants import make_plant
 from hppo.types import FloatArray
 

@@ -7,13 +7,14 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
+from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
 from hppo.controllers.base import Controller
-from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+from hppo.controllers.energy import CartPoleEnergySwingUp
 from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
+from hppo.controllers.switched import SwitchedController
 from hppo.controllers.switching import (
     LevelSetSwitch,
-    SwitchedController,
     VerticalitySwitch,
     default_lqr_weights,
     make_switch,
@@ -289,7 +290,7 @@ def test_acrobot_other_presets_keep_the_generic_defaults(preset: str) -> None:
 
 
 def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:
-    from hppo.controllers.energy import ACROBOT_DEFAULTS, ACROBOT_PRESET_DEFAULTS
+    from hppo.controllers.acrobot_energy import ACROBOT_DEFAULTS, ACROBOT_PRESET_DEFAULTS
 
     plant = make_plant("acrobot", "realaigym")
     table = ACROBOT_PRESET_DEFAULTS[("acrobot", "realaigym")]
@@ -323,7 +324,7 @@ def realaigym_run(ctrl: Any, plant: Any, T: float) -> tuple[FloatArray, FloatArr
 
 def test_acrobot_realaigym_generic_gains_stay_at_the_bottom() -> None:
     """Why realaigym has its own defaults: with the generic ones it never leaves hanging."""
-    from hppo.controllers.energy import ACROBOT_DEFAULTS
+    from hppo.controllers.acrobot_energy import ACROBOT_DEFAULTS
 
     plant = make_plant("acrobot", "realaigym")
     ctrl = AcrobotEnergySwingUp(plant, **ACROBOT_DEFAULTS)

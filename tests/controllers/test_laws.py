@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
+from hppo.controllers.energy import CartPoleEnergySwingUp
 from hppo.controllers.errors import state_error
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController

@@ -10,10 +10,9 @@ import pytest
 from hppo.controllers.base import Controller
 from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
+from hppo.controllers.switched import ModeTracker, SwitchedController
 from hppo.controllers.switching import (
     LevelSetSwitch,
-    ModeTracker,
-    SwitchedController,
     VerticalitySwitch,
     default_lqr_weights,
     make_switch,

@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hppo.controllers.energy import AcrobotEnergySwingUp, CartPoleEnergySwingUp
+from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
+from hppo.controllers.energy import CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
-from hppo.controllers.switching import SwitchedController, make_switch
+from hppo.controllers.switched import SwitchedController
+from hppo.controllers.switching import make_switch
 from hppo.disturbances import make_disturbance
 from hppo.disturbances.combined import preset_parts
 from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows

@@ -19,7 +19,8 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-from hppo.commands.train import EnvFactory, run_train
+from hppo.commands.train import run_train
+from hppo.commands.train_envs import EnvFactory
 from hppo.config.builders import build_plant, build_task
 from hppo.rl.model_io import load_for_training
 

@@ -12,7 +12,8 @@ import pytest
 from hppo.commands.train import run_train
 from hppo.config.builders import load_controller
 from hppo.controllers.sliding_mode import SlidingModeController
-from hppo.controllers.switching import SwitchedController, VerticalitySwitch
+from hppo.controllers.switched import SwitchedController
+from hppo.controllers.switching import VerticalitySwitch
 from hppo.envs.tasks import TaskSpec
 from hppo.plants import make_plant
 from hppo.rl.hybrid_env import HybridVecEnv

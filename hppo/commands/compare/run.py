@@ -244,7 +244,6 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
     process, one training run.
     """
     from hppo.commands.compare.models import PROTOCOLS, learners, train_config
-    from hppo.commands.train import ppo_settings
 
     seeds, episodes, noise = int(cfg.seeds), int(cfg.episodes), int(cfg.noise_episodes)
     workers = max(1, min(int(cfg.workers), os.cpu_count() or 1))
@@ -267,7 +266,7 @@ def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
             for learner in learners(cfg):
                 tcfg = train_config(cfg, plant, learner, proto, 0)
                 resources.require_memory(resources.training_needs(
-                    builders.build_plant(tcfg.plant), ppo_settings(tcfg),
+                    builders.build_plant(tcfg.plant), builders.build_ppo_settings(tcfg),
                     n_envs=count(f"{where}.n_envs", proto.n_envs),
                     eval_episodes=count(f"{where}.eval_episodes", proto.eval_episodes, 0),
                     scenarios=max(1, len(proto.eval_scenarios)), envs_key=f"{where}.n_envs",

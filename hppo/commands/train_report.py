@@ -1,0 +1,149 @@
+"""What ``hppo train`` reports when it ends.
+
+``train_summary.json``'s record (the stop rule, the evaluations, convergence) and the lines
+it prints.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import DictConfig
+from stable_baselines3 import PPO
+
+from hppo.commands.train_envs import EnvFactory, setting
+from hppo.evaluation.convergence import convergence_line, convergence_summary
+from hppo.rl.checkpoints import checkpoint_dir
+from hppo.rl.model_format import MODEL_FILE
+from hppo.rl.stopping import STOP_METRIC
+from hppo.rl.train_callbacks import TrainCallbacks
+from hppo.rl.train_evaluation import EvalCallback
+
+log = logging.getLogger(__name__)
+
+
+def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wall: float,
+             cbs: TrainCallbacks, last_eval: dict[str, float],
+             interrupted: str | None) -> dict[str, Any]:  # fmt: skip
+    """What ``train_summary.json`` holds (see :func:`run_train`)."""
+    plant, spec = factory.plant, factory.spec
+    max_steps = spec.max_steps(plant.dt)
+    curve = run_dir / "learning_curve.csv"
+    df = pd.read_csv(curve) if curve.is_file() else None
+    n_episodes = 0 if df is None else len(df)
+    ck = checkpoint_dir(run_dir / "checkpoints", model.num_timesteps)
+    return {
+        "run_dir": str(run_dir), "model": str(run_dir / MODEL_FILE),
+        "num_timesteps": int(model.num_timesteps), "episodes": n_episodes,
+        **convergence_summary(df, plant.name, spec.name, max_steps),
+        "wall_time": wall,
+        "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
+        "last_eval": last_eval, "stopped_early": cbs.stopped,
+        "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
+        "interrupted": interrupted is not None, "interrupted_by": interrupted,
+        "checkpoint": str(ck) if interrupted else None,
+        "best_eval": {} if cbs.evaluation is None else cbs.evaluation.best_eval,
+        "stop_rule": _stop_rule(factory.cfg),
+        "stop_refuted": _refuted(cbs),
+        "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
+        "best": str(run_dir / "best"),
+    }  # fmt: skip
+
+
+def _refuted(cbs: TrainCallbacks) -> list[dict[str, float]]:
+    """The passing evaluations a confirmation on fresh episodes did not confirm."""
+    rule = None if cbs.evaluation is None else cbs.evaluation.callback
+    rules = getattr(rule, "rules", [rule])
+    return [r for s in rules for r in getattr(s, "refuted", [])]
+
+
+def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
+    metric, bar, patience = (
+        setting(cfg, "stop_metric"),
+        setting(cfg, "stop_at"),
+        setting(cfg, "plateau_evals"),
+    )
+    if metric is None and patience is None:
+        return None
+    rule: dict[str, Any] = {} if metric is None else {
+        "metric": str(metric), "bar": float(bar),
+        "confirm_episodes": int(setting(cfg, "stop_confirm"))}  # fmt: skip
+    if patience is not None:
+        rule["plateau"] = {
+            "metric": str(metric or STOP_METRIC),
+            "evaluations": int(patience),
+            "delta": float(setting(cfg, "plateau_delta")),
+        }
+    return rule
+
+
+def _eval_episodes(cb: EvalCallback) -> int | None:
+    n = getattr(cb.evaluation, "episodes", None)
+    return None if n is None else int(n)
+
+
+def print_outcome(result: dict[str, Any], steps_done: int) -> None:
+    """What ``hppo train`` prints at its end."""
+    run_dir, steps, wall = result["run_dir"], result["num_timesteps"], result["wall_time"]
+    if result["interrupted"]:
+        print(f"hppo train: interrupted ({result['interrupted_by']}) at {steps} steps; "
+              f"checkpoint saved. Continue with resume={run_dir}")  # fmt: skip
+        return
+    print(
+        f"trained {steps_done} steps ({steps} in all) in {wall:.1f} s, "
+        f"{result['episodes']} episodes; {convergence_line(result)}"
+    )
+    evals = ", ".join(f"{k} {v:.4g}" for k, v in result["last_eval"].items())
+    if evals:
+        print(f"final evaluation: {evals}")
+    verdict = _verdict(result)
+    if verdict:
+        print(verdict)
+    best = Path(result["best"])
+    if (best / MODEL_FILE).is_file():
+        print(f"model: {best} (the best evaluation; the last one: {Path(run_dir) / MODEL_FILE})")
+    else:
+        print(f"model: {Path(run_dir) / MODEL_FILE}")
+    print(f"written to {run_dir}")
+
+
+def _verdict(result: dict[str, Any]) -> str:
+    """One line: did the best evaluated model meet the stop bar, with the rates measured."""
+    best, stop = result["best_eval"], result.get("stop_rule")
+    if not best:
+        return ""
+    key = "eval/success_rate"
+    parts = [f"{k.split('/')[1]} {v:.2f}" for k, v in best.items()
+             if k.startswith("eval/") and k.endswith("/success_rate") and k != key]  # fmt: skip
+    rates = f"success {best[key]:.2f}" + (f" ({', '.join(parts)})" if parts else "")
+    n = result.get("eval_episodes")
+    where = f"at {int(best['env_steps'])} steps, {n} evaluation episodes; kept in {result['best']}"
+    stopped = result.get("stopped_early") or {}
+    plateau = (
+        (
+            f" (stopped: its curve plateaued, {stopped['evaluations_without_gain']} "
+            "evaluations without a gain)"
+        )
+        if stopped.get("reason") == "plateau"
+        else ""
+    )
+    if stop is None or "bar" not in stop:
+        return f"verdict: best evaluation {rates} {where}{plateau}"
+    metric, bar = stop["metric"], float(stop["bar"])
+    value = float(best.get(metric, float("nan")))
+    if value >= bar:
+        confirmed = stopped.get("confirmed")
+        again = "" if not confirmed else (
+            f"; confirmed on {stop['confirm_episodes']} fresh episodes per scenario: "
+            f"{metric} {confirmed[metric]:.2f}")  # fmt: skip
+        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}{again}"
+    if plateau:
+        return f"verdict: did not reach {metric} >= {bar:g}: best {rates} {where}{plateau}"
+    return (
+        f"verdict: did not reach {metric} >= {bar:g} within {result['num_timesteps']} steps: "
+        f"best {rates} {where}; train longer (total_steps=...)"
+    )
