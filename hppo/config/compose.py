@@ -24,6 +24,9 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
     try:
         if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)
             return _compose(config_name, overrides)
+        from hppo.config.commands import register_configs
+
+        register_configs()  # the schemas the yamls name (ConfigStore keeps the last stored)
         with initialize_config_module("hppo.conf", version_base="1.3"):
             return _compose(config_name, overrides)
     except (HydraException, OmegaConfBaseException, OSError) as e:  # OSError: a name too long

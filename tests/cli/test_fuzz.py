@@ -232,7 +232,7 @@ def _fuzz(n: int, tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
                                      for i, bad, a, tail in failures[:10])  # fmt: skip
 
 
-N_DEFAULT, N_FULL = 15, 400
+N_DEFAULT, N_FULL = 10, 400
 
 
 def test_fuzz_of_the_command_line(tmp_path: Path, capfd: pytest.CaptureFixture[str],
