@@ -8,6 +8,5 @@ bash scripts/setup.sh
 .venv/bin/ruff format --check .
 .venv/bin/lint-imports
 .venv/bin/mypy
-# two workers: the tests are single-threaded and many start an hppo subprocess; a worker
-# that runs out takes tests from the other's queue (worksteal), so neither idles at the end
-.venv/bin/python -m pytest -n 2 --dist worksteal "$@"
+# two workers: the tests are single-threaded and many start an hppo subprocess
+.venv/bin/python -m pytest -n 2 "$@"
