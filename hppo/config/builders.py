@@ -81,7 +81,7 @@ def build_disturbance(cfg: Any, plant: Plant[Any] | None = None) -> Disturbance:
         if with_preset:
             if plant is None:
                 raise ConfigError("disturbance combined with preset_parts needs the plant")
-            from hppo.config.schemas import CombinedConfig
+            from hppo.config.disturbance_schemas import CombinedConfig
 
             order = [f.name for f in dataclasses.fields(CombinedConfig)
                      if f.name not in ("name", "preset_parts")]  # fmt: skip

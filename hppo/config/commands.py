@@ -20,11 +20,11 @@ from typing import Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from hppo.config.disturbance_schemas import DisturbanceConfig
 from hppo.config.schemas import (
     GROUP_SCHEMAS,
     BalancerConfig,
     ControllerConfig,
-    DisturbanceConfig,
     EstimatorConfig,
     ExperimentConfig,
     KalmanConfig,

@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from hppo.config import builders
 from hppo.config.base import ConfigError
 from hppo.config.commands import group_schemas, register_configs
-from hppo.config.schemas import CombinedConfig
+from hppo.config.disturbance_schemas import CombinedConfig
 from hppo.disturbances.combined import preset_parts
 from hppo.plants import make_plant
 

@@ -15,7 +15,7 @@ import pytest
 import yaml
 from omegaconf import MISSING, OmegaConf
 
-from hppo.config import schemas
+from hppo.config import disturbance_schemas, schemas
 from hppo.config.commands import COMMAND_SCHEMAS, ProtocolConfig, group_schemas, register_configs
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
@@ -29,16 +29,16 @@ from hppo.rl.ppo import PPOSettings
 #: schema -> the constructors whose arguments its fields mirror
 MIRRORS: list[tuple[type, tuple[Callable[..., Any], ...]]] = [
     (schemas.TaskConfig, (TaskSpec,)),
-    (schemas.ImpulseConfig, (DISTURBANCES["impulse"],)),
-    (schemas.SensorNoiseConfig, (DISTURBANCES["sensor_noise"],)),
-    (schemas.RandomInitConfig, (DISTURBANCES["random_init"],)),
-    (schemas.ParamMismatchConfig, (DISTURBANCES["param_mismatch"],)),
-    (schemas.ActuatorConfig, (DISTURBANCES["actuator"],)),
-    (schemas.TorqueNoiseConfig, (DISTURBANCES["torque_noise"],)),
-    (schemas.TorqueResponseConfig, (DISTURBANCES["torque_response"],)),
-    (schemas.MeasurementDelayConfig, (DISTURBANCES["measurement_delay"],)),
-    (schemas.PulsesConfig, (DISTURBANCES["pulses"],)),
-    (schemas.TrueParamsConfig, (DISTURBANCES["true_params"],)),
+    (disturbance_schemas.ImpulseConfig, (DISTURBANCES["impulse"],)),
+    (disturbance_schemas.SensorNoiseConfig, (DISTURBANCES["sensor_noise"],)),
+    (disturbance_schemas.RandomInitConfig, (DISTURBANCES["random_init"],)),
+    (disturbance_schemas.ParamMismatchConfig, (DISTURBANCES["param_mismatch"],)),
+    (disturbance_schemas.ActuatorConfig, (DISTURBANCES["actuator"],)),
+    (disturbance_schemas.TorqueNoiseConfig, (DISTURBANCES["torque_noise"],)),
+    (disturbance_schemas.TorqueResponseConfig, (DISTURBANCES["torque_response"],)),
+    (disturbance_schemas.MeasurementDelayConfig, (DISTURBANCES["measurement_delay"],)),
+    (disturbance_schemas.PulsesConfig, (DISTURBANCES["pulses"],)),
+    (disturbance_schemas.TrueParamsConfig, (DISTURBANCES["true_params"],)),
     (ProtocolConfig, (Protocol,)),
     (schemas.KalmanConfig, (ESTIMATORS["kalman"],)),
     (schemas.LQRConfig, (LQRController,)),
