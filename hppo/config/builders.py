@@ -165,7 +165,6 @@ def load_controller(
         No model there, one that cannot be loaded safely (damaged, inconsistent, or
         legacy without ``trust_model``), or one that does not fit the plant / action space.
     """
-    from hppo.config.registry import CONTROLLERS
     from hppo.controllers.switched import SwitchedController
     from hppo.rl.model_format import ModelFileError, model_folder, read_meta
     from hppo.rl.policy import ModelMismatch, PPOController, check_fits
@@ -173,9 +172,8 @@ def load_controller(
     cfg = as_dict(controller_cfg)
     name = cfg.get("name")
     if name not in ("ppo", "hybrid"):
-        learned = sorted(n for n, e in CONTROLLERS.items() if e.learned)
         raise ConfigError(
-            f"load_controller: controller.name must be one of {learned}, got {name!r}"
+            f"load_controller: controller.name must be 'ppo' or 'hybrid', got {name!r}"
         )
     try:
         folder = model_folder(model_path)

@@ -11,6 +11,23 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+#: whether this process has stored the schemas in Hydra's ConfigStore (:func:`_register_once`)
+_REGISTERED = False
+
+
+def _register_once() -> None:
+    """Store the schemas the yamls name in Hydra's ConfigStore, once per process.
+
+    A registration takes 0.13-0.30 s here, and compare's evaluation workers compose every
+    cell outside a Hydra app.
+    """
+    global _REGISTERED
+    if not _REGISTERED:
+        from hppo.config.commands import register_configs
+
+        register_configs()
+        _REGISTERED = True
+
 
 def compose(config_name: str, overrides: list[str]) -> DictConfig:
     """A command's config composed with ``overrides`` (inside a Hydra app or not)."""
@@ -24,9 +41,7 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
     try:
         if GlobalHydra.instance().is_initialized():  # inside `hppo compare` (a Hydra app)
             return _compose(config_name, overrides)
-        from hppo.config.commands import register_configs
-
-        register_configs()  # the schemas the yamls name (ConfigStore keeps the last stored)
+        _register_once()
         with initialize_config_module("hppo.conf", version_base="1.3"):
             return _compose(config_name, overrides)
     except (HydraException, OmegaConfBaseException, OSError) as e:  # OSError: a name too long

@@ -83,10 +83,9 @@ def build_energy(plant: Plant[Any], d: dict[str, Any]) -> Controller:
 
 
 register_controller("ppo", schema=PPOControllerConfig, swings_up=True, learned=True,
-                    label="PPO", actions=("continuous", "discrete"))  # fmt: skip
-register_controller("smc", schema=SMCConfig, build=build_balancer, label="SMC")
+                    actions=("continuous", "discrete"))  # fmt: skip
+register_controller("smc", schema=SMCConfig, build=build_balancer)
 register_controller("hybrid", schema=HybridConfig, swings_up=True, learned=True,
-                    label="Hybrid PPO-SMC", actions=("continuous", "discrete"))  # fmt: skip
-register_controller("lqr", schema=LQRConfig, build=build_balancer, label="LQR")
-register_controller("energy", schema=EnergyConfig, build=build_energy, swings_up=True,
-                    label="Energy + SMC")  # fmt: skip
+                    actions=("continuous", "discrete"))  # fmt: skip
+register_controller("lqr", schema=LQRConfig, build=build_balancer)
+register_controller("energy", schema=EnergyConfig, build=build_energy, swings_up=True)

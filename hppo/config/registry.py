@@ -30,6 +30,7 @@ import typing
 from collections.abc import Callable, Mapping
 from typing import Any, Optional
 
+from hppo.config.base import given
 from hppo.config.schemas import ControllerConfig
 
 #: builds a controller from the plant and its plain config section (``name`` included)
@@ -55,7 +56,8 @@ class ControllerEntry:
     learned : bool
         It needs a trained model (``model=<run>``): ``hppo compare`` trains it.
     label : str
-        Its name in tables and figures.
+        Its name in tables and figures (the paper's controllers take theirs from
+        :data:`hppo.config.paper.LABELS`).
     actions : tuple of str
         The action spaces it can drive (``task.action``): "continuous", "discrete".
     """
@@ -99,8 +101,7 @@ def schema_of(name: str, cls: type) -> type:
 
 def _construct(cls: type) -> Build:
     def build(plant: Any, section: dict[str, Any]) -> Any:
-        given = {k: v for k, v in section.items() if k != "name" and v is not None}
-        return cls(plant, **given)
+        return cls(plant, **given(section))
 
     return build
 
