@@ -50,8 +50,12 @@ STOP_AT = 0.95
 
 
 @dataclass
-class EvaluateConfig:
-    """``hppo evaluate``'s primary config (``conf/evaluate.yaml``): one controller over episodes."""
+class SimulationGroups:
+    """The groups a simulation is composed of: the base of train's and evaluate's configs.
+
+    plant -> sensor (``disturbance``) -> ``estimator`` -> ``controller``, on a ``task``,
+    with the ``experiment``'s batch settings.
+    """
 
     plant: PlantConfig = MISSING
     task: TaskConfig = MISSING
@@ -59,6 +63,12 @@ class EvaluateConfig:
     disturbance: DisturbanceConfig = MISSING
     estimator: EstimatorConfig = MISSING
     experiment: ExperimentConfig = MISSING
+
+
+@dataclass
+class EvaluateConfig(SimulationGroups):
+    """``hppo evaluate``'s primary config (``conf/evaluate.yaml``): one controller over episodes."""
+
     seed: int = 0
     episodes: Optional[int] = None  #: default: experiment.episodes
     model: Optional[str] = None  #: shortcut for controller.model
@@ -71,15 +81,9 @@ class EvaluateConfig:
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(SimulationGroups):
     """``hppo train``'s primary config (``conf/train.yaml``): PPO alone or inside the hybrid."""
 
-    plant: PlantConfig = MISSING
-    task: TaskConfig = MISSING
-    controller: ControllerConfig = MISSING
-    disturbance: DisturbanceConfig = MISSING
-    estimator: EstimatorConfig = MISSING
-    experiment: ExperimentConfig = MISSING
     ppo: PPOConfig = MISSING
     seed: int = 0
     # train until the policy holds, within a budget: keep the best model on a mixed
@@ -340,22 +344,24 @@ COMMAND_SCHEMAS: dict[str, type] = {
 
 
 def group_schemas() -> dict[str, dict[str, type]]:
-    """Group -> option -> its schema, the registered controllers included.
+    """Group -> option -> its schema, the registered options included.
 
-    :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the registered controllers
-    (:mod:`hppo.config.registry`).
+    :data:`~hppo.config.schemas.GROUP_SCHEMAS` and the registered controllers, plants,
+    disturbances and estimators (:mod:`hppo.config.registry`).
     """
-    import hppo.config.controllers  # noqa: F401  (registers the built-in controllers)
-    from hppo.config.registry import controller_schemas
+    # the built-ins' registry lines: controllers; plants, disturbances and estimators
+    import hppo.config.controllers
+    import hppo.config.options  # noqa: F401
+    from hppo.config.registry import option_schemas
 
-    return {**GROUP_SCHEMAS, "controller": dict(controller_schemas())}
+    return {**GROUP_SCHEMAS, **option_schemas()}
 
 
 def register_configs() -> None:
-    """Store every schema in Hydra's ConfigStore, and the controllers without a yaml file.
+    """Store every schema in Hydra's ConfigStore, and the options without a yaml file.
 
     Every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each registered
-    controller without a yaml file as ``controller/<name>``.
+    option without a yaml file as ``<group>/<name>``.
     """
     from hppo.config.registry import store_options
 

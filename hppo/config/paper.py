@@ -11,8 +11,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-SWINGING = ("ppo", "hybrid", "energy")  #: evaluated on swingup_balance from hanging
-BALANCING = ("smc_paper", "smc", "lqr")  #: evaluated on balance from near upright
 CONTROLLERS = ("ppo", "smc_paper", "smc", "hybrid", "lqr", "energy")
 #: controllers whose paper claim is printed beside our cell
 CLAIMED = ("ppo", "smc_paper", "hybrid")

@@ -1,10 +1,12 @@
-"""The controller registry: a name → its class, its config schema and how it is built.
+"""The registry: a name → its class and its config schema, for every swappable part.
 
 As Stable-Baselines3's ``policy_aliases`` and Gymnasium's registry, one line makes a
-controller a choice of every command (``controller=<name>``), of ``hppo compare``'s
-``controllers`` and of the ``--help`` pages::
+controller a choice of every command (``controller=<name>``) and of ``hppo compare``'s
+``controllers``, and a plant, disturbance or estimator the option ``plant=<name>``,
+``disturbance=<name>`` or ``estimator=<name>``::
 
     register_controller("pd", PDController)
+    register_disturbance("gust", Gust)
 
 The schema is derived from the class's constructor when none is given: one field per
 keyword after ``plant``, each ``None`` (= the constructor's default, the project's rule
@@ -12,13 +14,17 @@ for schemas), typed as annotated; Hydra then checks a misspelt key or a wrong ty
 the config is composed.  Without a ``conf/controller/<name>.yaml`` the option is stored
 in Hydra's ConfigStore as ``controller/<name>`` (:func:`store_options`).
 
-The built-ins (lqr, smc, energy, ppo, hybrid) are registered by
-:mod:`hppo.config.controllers`, which :mod:`hppo.config.builders` imports.
+A plant, disturbance or estimator is built by its layer's factory
+(:func:`hppo.plants.make_plant`, :func:`hppo.disturbances.make_disturbance`,
+:func:`hppo.estimation.make_estimator`) from that layer's name → class map, which
+registering here fills: the lower layers know no config, this one holds the schemas.  A
+schema is derived from the constructor when none is given (each keyword a field,
+``None``); a plant's must be given (its parameters are a dataclass, not keywords).
 
-Plants, disturbances and estimators have their registries beside their classes
-(:data:`hppo.plants.PLANTS`, :data:`hppo.disturbances.DISTURBANCES`,
-:data:`hppo.estimation.ESTIMATORS`); a controller needs this layer's config schema,
-so its registry lives here.
+The built-ins are registered by :mod:`hppo.config.controllers` (lqr, smc, energy, ppo,
+hybrid) and :mod:`hppo.config.options` (the plants, disturbances and estimators), which
+:func:`hppo.config.commands.group_schemas` imports.  ``hppo --help`` lists the options that
+have a ``.yaml`` file (it reads no Python, to answer at once).
 """
 
 from __future__ import annotations
@@ -85,18 +91,20 @@ def _annotation(cls: type, param: inspect.Parameter) -> Any:
     return Optional[hint] if hint is not Any else Any
 
 
-def schema_of(name: str, cls: type) -> type:
-    """A config dataclass for ``cls``'s constructor keywords after ``plant``.
+def schema_of(name: str, cls: type, base: type = ControllerConfig, skip: int = 2) -> type:
+    """A config dataclass for ``cls``'s constructor keywords.
 
-    Each field defaults to None (the constructor's default).
+    One field per keyword after the first ``skip`` parameters (``self, plant`` for a
+    controller, ``self`` for a disturbance or an estimator), each defaulting to None (the
+    constructor's default), on top of ``base``'s ``name``.
     """
     fields: list[tuple[str, Any, Any]] = [("name", str, dataclasses.field(default=name))]
-    for p in list(inspect.signature(cls.__init__).parameters.values())[2:]:  # type: ignore[misc]  # self, plant
+    for p in list(inspect.signature(cls.__init__).parameters.values())[skip:]:  # type: ignore[misc]
         if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
             continue
         fields.append((p.name, _annotation(cls, p), dataclasses.field(default=None)))
     title = "".join(part.title() for part in name.split("_"))
-    return dataclasses.make_dataclass(f"{title}Config", fields, bases=(ControllerConfig,))
+    return dataclasses.make_dataclass(f"{title}Config", fields, bases=(base,))
 
 
 def _construct(cls: type) -> Build:
@@ -174,21 +182,182 @@ def controller_entry(name: str, section: str = "controller") -> ControllerEntry:
         ) from None
 
 
+def option_entry(option: str, section: str = "controller") -> ControllerEntry:
+    """The entry the ``controller=<option>`` builds.
+
+    Its own, or, for a yaml option on another's schema (``smc_paper``: ``schema_smc``, the
+    paper's variant), that one's; a one-line ConfigError naming the choices otherwise.
+    """
+    import yaml
+
+    if option in CONTROLLERS:
+        return CONTROLLERS[option]
+    path = importlib.resources.files("hppo.conf") / "controller" / f"{option}.yaml"
+    if path.is_file():
+        defaults = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("defaults", [])
+        for d in defaults:
+            if isinstance(d, str) and d.startswith("schema_") and d[7:] in CONTROLLERS:
+                return CONTROLLERS[d[7:]]
+    return controller_entry(option, section)
+
+
 def controller_schemas() -> Mapping[str, type]:
     """Name -> config schema of every registered controller (Hydra's ``schema_<name>``)."""
     return {name: e.schema for name, e in CONTROLLERS.items()}
 
 
-def store_options() -> None:
-    """Store ``controller/<name>`` in Hydra's ConfigStore for the controllers without a yaml.
+# ------------------------------------------------------ plants, disturbances, estimators
 
-    For each registered controller that has no ``conf/controller/<name>.yaml`` (the yaml
-    files document the built-ins).
+
+@dataclasses.dataclass(frozen=True)
+class OptionEntry:
+    """One registered plant, disturbance or estimator.
+
+    Attributes
+    ----------
+    group : str
+        ``plant``, ``disturbance`` or ``estimator``.
+    name : str
+        Its ``<group>=<name>``.
+    cls : type
+        The class its layer's factory builds.
+    schema : type
+        Its config dataclass.
+    """
+
+    group: str
+    name: str
+    cls: type
+    schema: type
+
+
+#: group -> name -> entry, in registration order
+OPTIONS: dict[str, dict[str, OptionEntry]] = {"plant": {}, "disturbance": {}, "estimator": {}}
+
+
+def _classes(group: str) -> dict[str, Any]:
+    """The name -> class map of ``group``'s layer, the one its factory builds from."""
+    if group == "plant":
+        from hppo.plants import PLANTS
+
+        return PLANTS  # type: ignore[return-value]
+    if group == "disturbance":
+        from hppo.disturbances import DISTURBANCES
+
+        return DISTURBANCES  # type: ignore[return-value]
+    from hppo.estimation import ESTIMATORS
+
+    return ESTIMATORS  # type: ignore[return-value]
+
+
+def _register(group: str, name: str, cls: type, schema: type | None, base: type) -> OptionEntry:
+    if group not in OPTIONS:
+        raise ValueError(f"no registry for the group {group!r}; one of {sorted(OPTIONS)}")
+    classes = _classes(group)
+    if name in OPTIONS[group] or classes.get(name, cls) is not cls:
+        raise ValueError(f"{group} {name!r} is registered already")
+    if schema is None:
+        schema = schema_of(name, cls, base=base, skip=1)
+    if not (isinstance(schema, type) and issubclass(schema, base)):
+        raise ValueError(f"register_{group}({name!r}): its schema must subclass {base.__name__}")
+    classes[name] = cls
+    entry = OptionEntry(group, name, cls, schema)
+    OPTIONS[group][name] = entry
+    return entry
+
+
+def register_plant(name: str, cls: type, schema: type) -> OptionEntry:
+    """Make ``plant=<name>`` a choice of every command.
+
+    Parameters
+    ----------
+    name : str
+        The option's name (the plant's ``name``).
+    cls : type
+        A :class:`~hppo.plants.Plant` subclass, built by ``cls.from_preset(preset, ...)``.
+    schema : type
+        Its config dataclass, a :class:`~hppo.config.schemas.PlantConfig` with one field per
+        parameter and setting, each None (the preset's value).
+
+    Raises
+    ------
+    ValueError
+        The name is taken, or the schema is not a PlantConfig.
+    """
+    from hppo.config.schemas import PlantConfig
+
+    return _register("plant", name, cls, schema, PlantConfig)
+
+
+def register_disturbance(name: str, cls: type, schema: type | None = None) -> OptionEntry:
+    """Make ``disturbance=<name>`` a choice of every command.
+
+    Parameters
+    ----------
+    name : str
+        The option's name.
+    cls : type
+        A :class:`~hppo.disturbances.Disturbance` subclass, built as ``cls(**set fields)``.
+    schema : type, optional
+        Its config dataclass (default: derived from the constructor, :func:`schema_of`).
+
+    Raises
+    ------
+    ValueError
+        The name is taken, or the schema is not a DisturbanceConfig.
+    """
+    from hppo.config.disturbance_schemas import DisturbanceConfig
+
+    return _register("disturbance", name, cls, schema, DisturbanceConfig)
+
+
+def register_estimator(name: str, cls: type, schema: type | None = None) -> OptionEntry:
+    """Make ``estimator=<name>`` a choice of every command.
+
+    Parameters
+    ----------
+    name : str
+        The option's name.
+    cls : type
+        An :class:`~hppo.estimation.Estimator` subclass, built as ``cls(**set fields)``.
+    schema : type, optional
+        Its config dataclass (default: derived from the constructor, :func:`schema_of`).
+
+    Raises
+    ------
+    ValueError
+        The name is taken, or the schema is not an EstimatorConfig.
+    """
+    from hppo.config.schemas import EstimatorConfig
+
+    return _register("estimator", name, cls, schema, EstimatorConfig)
+
+
+def unregister(group: str, name: str) -> None:
+    """Remove a registered plant, disturbance or estimator (tests register toy ones)."""
+    if OPTIONS.get(group, {}).pop(name, None) is not None:
+        _classes(group).pop(name, None)
+
+
+def option_schemas() -> dict[str, dict[str, type]]:
+    """Group -> name -> config schema of every registered option, controllers included."""
+    out = {group: {name: e.schema for name, e in entries.items()}
+           for group, entries in OPTIONS.items()}  # fmt: skip
+    out["controller"] = dict(controller_schemas())
+    return out
+
+
+def store_options() -> None:
+    """Store ``<group>/<name>`` in Hydra's ConfigStore for each registered option without a yaml.
+
+    The yaml files (``conf/<group>/<name>.yaml``) document the built-ins; an option
+    registered without one is composed from its schema alone.
     """
     from hydra.core.config_store import ConfigStore
 
-    folder = importlib.resources.files("hppo.conf") / "controller"
+    conf = importlib.resources.files("hppo.conf")
     cs = ConfigStore.instance()
-    for name, e in CONTROLLERS.items():
-        if not (folder / f"{name}.yaml").is_file():
-            cs.store(group="controller", name=name, node=e.schema)
+    for group, schemas in option_schemas().items():
+        for name, schema in schemas.items():
+            if not (conf / group / f"{name}.yaml").is_file():
+                cs.store(group=group, name=name, node=schema)

@@ -17,21 +17,6 @@ from typing import Any, Optional
 
 from omegaconf import MISSING
 
-from hppo.config.disturbance_schemas import (
-    ActuatorConfig,
-    CombinedConfig,
-    ImpulseConfig,
-    MeasurementDelayConfig,
-    NoDisturbanceConfig,
-    ParamMismatchConfig,
-    PulsesConfig,
-    RandomInitConfig,
-    SensorNoiseConfig,
-    TorqueNoiseConfig,
-    TorqueResponseConfig,
-    TrueParamsConfig,
-)
-
 # ---------------------------------------------------------------------------- plant
 
 
@@ -325,25 +310,10 @@ class MLflowLoggerConfig(LoggerConfig):
     run_name: Optional[str] = None  #: null: the run folder's name
 
 
-#: the schema of each option of each group (``<group>/schema_<option>`` in the ConfigStore)
+#: the schema of each option of the groups with no registry (the plants, disturbances,
+#: estimators and controllers are registered: :mod:`hppo.config.registry`)
 GROUP_SCHEMAS: dict[str, dict[str, type]] = {
-    "plant": {"cartpole": CartPoleConfig, "acrobot": AcrobotConfig},
     "task": {"task": TaskConfig},
-    "disturbance": {
-        "none": NoDisturbanceConfig,
-        "impulse": ImpulseConfig,
-        "sensor_noise": SensorNoiseConfig,
-        "random_init": RandomInitConfig,
-        "param_mismatch": ParamMismatchConfig,
-        "actuator": ActuatorConfig,
-        "torque_noise": TorqueNoiseConfig,
-        "torque_response": TorqueResponseConfig,
-        "measurement_delay": MeasurementDelayConfig,
-        "pulses": PulsesConfig,
-        "true_params": TrueParamsConfig,
-        "combined": CombinedConfig,
-    },
-    "estimator": {"none": NoEstimatorConfig, "kalman": KalmanConfig},
     "experiment": {"experiment": ExperimentConfig},
     "ppo": {"ppo": PPOConfig},
     "logger": {"tensorboard": TensorBoardLoggerConfig, "mlflow": MLflowLoggerConfig},

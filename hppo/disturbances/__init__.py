@@ -30,6 +30,8 @@ from hppo.disturbances.sensor import MeasurementDelay, SensorNoise
 from hppo.disturbances.start import RandomInit
 from hppo.disturbances.true_plant import ParamMismatch, TrueParams
 
+#: name -> class, built by :func:`make_disturbance` (the config layer registers options with
+#: their schemas here: :func:`hppo.config.registry.register_disturbance`)
 DISTURBANCES: dict[str, type[Disturbance]] = {
     "none": Disturbance,
     "impulse": Impulse,
@@ -42,6 +44,7 @@ DISTURBANCES: dict[str, type[Disturbance]] = {
     "measurement_delay": MeasurementDelay,
     "pulses": Pulses,
     "true_params": TrueParams,
+    "combined": Combined,
 }
 
 
@@ -53,9 +56,7 @@ def make_disturbance(name: str, **kwargs: Any) -> Disturbance:
             raise ValueError(f"combined takes only 'parts', got {sorted(kwargs)}")
         return Combined([make_disturbance(k, **dict(v)) for k, v in dict(parts).items()])
     if name not in DISTURBANCES:
-        raise ValueError(
-            f"unknown disturbance {name!r}; choose one of {sorted([*DISTURBANCES, 'combined'])}"
-        )
+        raise ValueError(f"unknown disturbance {name!r}; choose one of {sorted(DISTURBANCES)}")
     return DISTURBANCES[name](**kwargs)
 
 

@@ -12,24 +12,25 @@ from __future__ import annotations
 
 import gymnasium
 
-_PLANTS = {"cartpole": "CartPole", "acrobot": "Acrobot"}
+from hppo.plants import PLANTS
+
 _TASKS = {"balance": "Balance", "swingup": "SwingUp", "swingup_balance": "SwingUpBalance"}
 
 
 def env_id(plant: str, task: str, action: str = "continuous") -> str:
-    """The registered id, e.g. ``env_id("acrobot", "swingup")``."""
+    """The registered id, e.g. ``env_id("acrobot", "swingup")`` (``<Plant>``: its class's name)."""
     suffix = "Discrete" if action == "discrete" else ""
-    return f"hppo/{_PLANTS[plant]}{_TASKS[task]}{suffix}-v0"
+    return f"hppo/{PLANTS[plant].__name__}{_TASKS[task]}{suffix}-v0"
 
 
 ENV_IDS: tuple[str, ...] = tuple(
-    env_id(p, t, a) for p in _PLANTS for t in _TASKS for a in ("continuous", "discrete")
+    env_id(p, t, a) for p in PLANTS for t in _TASKS for a in ("continuous", "discrete")
 )
 
 
 def register_envs() -> None:
-    """Register every id (idempotent)."""
-    for p in _PLANTS:
+    """Register every id of the plants there are now (idempotent)."""
+    for p in PLANTS:
         for t in _TASKS:
             for a in ("continuous", "discrete"):
                 i = env_id(p, t, a)

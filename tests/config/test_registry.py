@@ -1,7 +1,8 @@
-"""The controller registry: one line makes a controller a choice of every command.
+"""The registry: one line makes a controller, disturbance or estimator a choice of every command.
 
-A toy controller is registered here (its schema derived from its constructor, no yaml)
-and run through ``hppo evaluate``'s task and ``hppo compare``'s, as a user's would be.
+A toy controller, disturbance and estimator are registered here (their schemas derived from
+their constructors, no yaml) and run through ``hppo evaluate`` (and the controller through
+``hppo compare``), as a user's would be.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from hppo.config.base import ConfigError
 from hppo.config.commands import register_configs
 from hppo.config.compose import compose
 from hppo.controllers.base import Controller
+from hppo.disturbances import Disturbance, Rngs
+from hppo.estimation import Estimator
 from hppo.plants import Plant, make_plant
 from hppo.types import FloatArray
 
@@ -119,3 +122,116 @@ def test_a_plant_without_an_energy_swing_up_is_one_line() -> None:
     with pytest.raises(ConfigError, match=r"no energy swing-up for the pendubot; there is one"):
         build_energy(plant, {"name": "energy", "gains": {}, "balancer": {"name": "lqr"},
                              "switch": {"kind": "verticality"}})  # fmt: skip
+
+
+# ------------------------------------------------------ plants, disturbances, estimators
+
+
+class AngleBias(Disturbance):
+    """A toy sensor fault: the first angle channel reads ``bias`` rad too much."""
+
+    name: ClassVar[str] = "angle_bias"
+
+    def __init__(self, bias: float = 0.05) -> None:
+        super().__init__()
+        self.bias = float(bias)
+
+    def measure(self, x: FloatArray, rngs: Rngs, rows: np.ndarray | None = None) -> FloatArray:
+        y = np.array(x, dtype=float)
+        y[:, 2 if self._nominal().name == "cartpole" else 0] += self.bias
+        return y
+
+
+class Smoother(Estimator):
+    """A toy estimator: an exponential average of the measurements."""
+
+    name: ClassVar[str] = "smoother"
+    passthrough: ClassVar[bool] = False
+
+    def __init__(self, alpha: float = 0.5) -> None:
+        super().__init__()
+        self.alpha = float(alpha)
+
+    def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
+        self.x_hat[rows] = self.alpha * y + (1 - self.alpha) * self.x_hat[rows]
+
+    def describe(self) -> dict[str, Any]:
+        return {"estimator": self.name, "alpha": self.alpha}
+
+
+@pytest.fixture
+def toy_options() -> Iterator[None]:
+    registry.register_disturbance("angle_bias", AngleBias)
+    registry.register_estimator("smoother", Smoother)
+    register_configs()
+    try:
+        yield
+    finally:
+        registry.unregister("disturbance", "angle_bias")
+        registry.unregister("estimator", "smoother")
+        repo = ConfigStore.instance().repo
+        for group, name in (("disturbance", "angle_bias"), ("estimator", "smoother")):
+            for key in (f"{name}.yaml", f"schema_{name}.yaml"):
+                repo[group].pop(key, None)
+
+
+def test_registered_disturbance_and_estimator_are_options(toy_options: None) -> None:
+    cfg = compose("evaluate", ["plant=cartpole", "disturbance=angle_bias", "estimator=smoother",
+                               "disturbance.bias=0.2"])  # fmt: skip
+    assert OmegaConf.to_container(cfg.disturbance) == {"name": "angle_bias", "bias": 0.2}
+    assert OmegaConf.to_container(cfg.estimator) == {"name": "smoother", "alpha": None}
+    with pytest.raises(ConfigError, match="alpah"):
+        compose("evaluate", ["estimator=smoother", "estimator.alpah=1"])
+
+
+def test_registered_disturbance_and_estimator_run_through_evaluate(
+    toy_options: None, tmp_path: Path
+) -> None:
+    from hppo.commands.evaluate import run_evaluate
+
+    base = ["plant=cartpole", "task=balance", "controller=lqr", "episodes=3", "plots=false",
+            "experiment.trajectories=0", "task.duration=2", "task.start_spread=0"]  # fmt: skip
+    clean = run_evaluate(compose("evaluate", base), tmp_path / "clean", command="test")
+    biased = run_evaluate(compose("evaluate", [*base, "disturbance=angle_bias",
+                                               "disturbance.bias=0.1", "estimator=smoother"]),
+                          tmp_path / "biased", command="test")  # fmt: skip
+    episodes = pd.read_csv(tmp_path / "biased" / "episodes.csv")
+    assert set(episodes.scenario) == {"angle_bias"} and len(episodes) == 3
+    assert "smoother" in (tmp_path / "biased" / "summary.md").read_text()
+    # LQR balances the biased reading: the true pole settles 0.1 rad off upright
+    assert biased["rms_angle_error_deg"] > clean["rms_angle_error_deg"] + 1.0
+
+
+def test_registering_an_option_twice_or_off_schema_is_refused() -> None:
+    from hppo.config.schemas import KalmanConfig
+
+    with pytest.raises(ValueError, match="registered already"):
+        registry.register_disturbance("impulse", AngleBias)
+    with pytest.raises(ValueError, match="must subclass DisturbanceConfig"):
+        registry.register_disturbance("angle_bias", AngleBias, KalmanConfig)
+    assert "angle_bias" not in registry.OPTIONS["disturbance"]
+
+
+def test_every_built_in_option_is_registered_with_its_class() -> None:
+    from hppo.config.commands import group_schemas
+    from hppo.disturbances import DISTURBANCES
+    from hppo.estimation import ESTIMATORS
+    from hppo.plants import PLANTS
+
+    schemas = group_schemas()
+    for group, classes in (("plant", PLANTS), ("disturbance", DISTURBANCES),
+                           ("estimator", ESTIMATORS)):  # fmt: skip
+        assert set(registry.OPTIONS[group]) == set(classes) == set(schemas[group]), group
+        for name, entry in registry.OPTIONS[group].items():
+            assert entry.cls is classes[name]
+            assert getattr(entry.cls, "name", name) == name or group == "plant"
+
+
+def test_the_paper_variant_of_smc_is_a_balancer() -> None:
+    from hppo.commands.compare.cells import swings_up
+
+    assert registry.option_entry("smc_paper").name == "smc"
+    assert [swings_up(c) for c in ("ppo", "smc_paper", "smc", "hybrid", "lqr", "energy")] == [
+        True, False, False, True, False, True]  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^compare\.controllers: unknown controller 'pid'"):
+        swings_up("pid")

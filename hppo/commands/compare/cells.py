@@ -17,18 +17,12 @@ from hppo.config.compose import compose
 def swings_up(name: str) -> bool:
     """Whether compare evaluates controller ``name`` from hanging (``swingup_balance``).
 
-    The paper's controllers as :data:`~hppo.config.paper.SWINGING` says, others by their
-    registry entry.
+    As its registry entry says (:func:`hppo.config.registry.option_entry`).
     """
-    from hppo.config.base import ConfigError
-    from hppo.config.registry import CONTROLLERS
+    import hppo.config.controllers  # noqa: F401  (registers the built-in controllers)
+    from hppo.config.registry import option_entry
 
-    if name in paper.CONTROLLERS:
-        return name in paper.SWINGING
-    if name not in CONTROLLERS:
-        known = sorted({*paper.CONTROLLERS, *CONTROLLERS})
-        raise ConfigError(f"compare.controllers: unknown controller {name!r}; choose among {known}")
-    return CONTROLLERS[name].swings_up
+    return option_entry(name, "compare.controllers").swings_up
 
 
 def controller_labels(names: Sequence[str]) -> dict[str, str]:
