@@ -68,6 +68,7 @@ def _evaluate(cfg: DictConfig) -> None:
     spec = builders.build_task(cfg.task)
     builders.build_disturbance(cfg.disturbance, plant)
     builders.build_estimator(cfg.get("estimator"))
+    builders.refuse_balancer_from_hanging(cfg, spec)
     _unless(lambda: _needs_no_model(cfg))
     builders.config_controller(cfg, plant, spec)
     resources.require_memory(resources.evaluation_needs(plant, spec, episodes, trajectories))
@@ -112,6 +113,7 @@ def _robustness(cfg: DictConfig) -> None:
     protocol = builders.build_protocol(cfg.protocol)
     _unless(lambda: str(cfg.plant.name) in PROTOCOL_PLANTS)  # the task's message
     plant = builders.build_plant(cfg.plant)
+    builders.refuse_balancer_from_hanging(cfg, protocol_task(protocol))
     _unless(lambda: _needs_no_model(cfg))
     builders.config_controller(cfg, plant, protocol_task(protocol))
     builders.build_estimator(cfg.get("estimator"))

@@ -86,6 +86,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
             "plant.preset=paper | spong1994 | gymnasium)"
         )
     plant = builders.build_plant(cfg.plant)
+    builders.refuse_balancer_from_hanging(cfg, protocol_task(protocol))
     controller = builders.config_controller(cfg, plant, protocol_task(protocol))
     seed = int(cfg.seed)
     label = builders.controller_label(cfg.controller)

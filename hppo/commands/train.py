@@ -127,7 +127,11 @@ def _build_model(
         agent_dt = factory.plant.dt * factory.action_repeat
         return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
     src = resume_source(str(resume))
-    check_fits(read_meta(src), factory.plant, factory.spec, str(src))
+    est, meta_src = cfg.get("estimator"), read_meta(src)
+    if meta_src:  # without one, the loader below says what the folder is
+        check_fits(meta_src, factory.plant, factory.spec, str(src),
+                   estimator=None if est is None else str(est.name),
+                   allow_mismatch=bool(cfg.controller.get("allow_mismatch")))  # fmt: skip
     try:
         model = load_for_training(src, monitored, device=settings.device, tensorboard_log=tb,
                                   trust_model=bool(setting(cfg, "trust_model")))  # fmt: skip

@@ -137,6 +137,7 @@ def load_controller(
     model_path: str | Path,
     *,
     trust_model: bool = False,
+    estimator: str | None = None,
 ) -> Controller:
     """A trained PPO (``name: ppo``) or the hybrid (``name: hybrid``) from a model folder.
 
@@ -154,6 +155,8 @@ def load_controller(
     trust_model : bool
         Also load a legacy folder (SB3 ``model.zip`` / ``vecnormalize.pkl``), which
         runs code stored in its pickles: only for files you trust.
+    estimator : str, optional
+        The estimator it will read from, checked against the one it was trained with.
 
     Returns
     -------
@@ -177,8 +180,19 @@ def load_controller(
         )
     try:
         folder = model_folder(model_path)
-        check_fits(read_meta(folder), plant, task_spec, str(folder))
+
+        def fits(meta: dict[str, Any]) -> list[str]:
+            return check_fits(meta, plant, task_spec, str(folder), estimator=estimator,
+                              allow_mismatch=bool(cfg.get("allow_mismatch")))  # fmt: skip
+
+        # checked before loading (torch); without a meta file the loader says what it is
+        meta = read_meta(folder)
+        allowed = fits(meta) if meta else []
         ppo = PPOController.from_folder(plant, folder, trust_model=trust_model)
+        if not meta:  # a legacy model, trusted: what it records
+            allowed = fits(ppo.meta)
+        if allowed:
+            ppo.meta["mismatch"] = allowed
     except (ModelFileError, ModelMismatch) as e:
         raise ConfigError(f"controller {name}: {e}") from None
     if name == "ppo":
@@ -213,8 +227,26 @@ def build_evaluation(
     spec = build_task(cfg.task)
     disturbance = build_disturbance(cfg.disturbance, plant)
     estimator = build_estimator(cfg.get("estimator"))
+    refuse_balancer_from_hanging(cfg, spec)
     controller = config_controller(cfg, plant, spec)
     return plant, spec, disturbance, controller, estimator
+
+
+def refuse_balancer_from_hanging(cfg: DictConfig, spec: TaskSpec) -> None:
+    """A ConfigError if ``cfg``'s controller only balances and the task ``spec`` starts hanging.
+
+    It would run, and fail every episode: a silent 0 % (the evaluation's and the
+    robustness protocol's check; an export of a balancer is fine).
+    """
+    from hppo.config.registry import controller_entry
+
+    name = str(cfg.controller.name)
+    if spec.name != "balance" and not controller_entry(name).swings_up:
+        balance = "run it with task=balance (from near upright), or " if "task" in cfg else ""
+        raise ConfigError(
+            f"controller {name} only balances: from hanging ({spec.name}) it cannot succeed; "
+            f"{balance}swing up with controller=energy or a trained controller=hybrid"
+        )
 
 
 def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any:
@@ -233,8 +265,10 @@ def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any
                 f"controller {name} needs a trained model: model=<run folder, its best/ or a "
                 "checkpoint>"
             )
+        est = cfg.get("estimator")
         controller = load_controller(plant, spec, cfg.controller, Path(str(model)),
-                                     trust_model=bool(cfg.get("trust_model")))  # fmt: skip
+                                     trust_model=bool(cfg.get("trust_model")),
+                                     estimator=None if est is None else str(est.name))  # fmt: skip
     else:
         controller = build_controller(plant, cfg.controller, action=spec.action)
     kinds = getattr(controller, "action_kinds", None)

@@ -200,19 +200,28 @@ class EnergyConfig(ControllerConfig):
 
 
 @dataclass
-class PPOControllerConfig(ControllerConfig):
-    """PPO alone, from a trained model (:class:`~hppo.rl.policy.PPOController`)."""
+class LearnedConfig(ControllerConfig):
+    """A controller driven by a trained model: the base of ``ppo`` and ``hybrid``."""
 
-    name: str = "ppo"
+    name: str = MISSING
     model: Optional[str] = None  #: a model folder (run, best/, checkpoint) or a file in it
+    #: run a model trained on another preset, task, estimator, period or input limit (a
+    #: robustness test; the differences are recorded); false: each is a one-line error
+    allow_mismatch: bool = False
 
 
 @dataclass
-class HybridConfig(ControllerConfig):
+class PPOControllerConfig(LearnedConfig):
+    """PPO alone, from a trained model (:class:`~hppo.rl.policy.PPOController`)."""
+
+    name: str = "ppo"
+
+
+@dataclass
+class HybridConfig(LearnedConfig):
     """PPO swings up; the balancer takes over when the switch rule fires."""
 
     name: str = "hybrid"
-    model: Optional[str] = None
     balancer: BalancerConfig = field(default_factory=BalancerConfig)
     switch: SwitchConfig = field(default_factory=SwitchConfig)
 

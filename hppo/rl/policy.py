@@ -5,13 +5,14 @@
 ``model_meta.json``, read without unpickling anything; a legacy SB3
 ``model.zip`` only with ``trust_model=True``).
 
-:func:`check_fits` refuses a model that does not fit the plant, the action
-space or the observation size it is asked to drive, with a
-:class:`ModelMismatch` that says both (``hppo.config.builders.load_controller``
-builds the PPO or the hybrid from a folder and turns it into a config error).
-A different preset or task is allowed (and is recorded in
-``PPOController.meta``): a policy trained on one preset, evaluated on
-another, is a robustness test.
+:func:`check_fits` refuses a model that cannot drive the plant, the action space or
+the observation size it is asked to, and one trained on another preset, task,
+estimator, control period or input limit unless ``controller.allow_mismatch=true``
+(a policy trained on one preset, evaluated on another, is a robustness test; the
+differences are recorded in ``PPOController.meta["mismatch"]``), with a
+:class:`ModelMismatch` that names each difference
+(``hppo.config.builders.load_controller`` builds the PPO or the hybrid from a
+folder and turns it into a config error).
 """
 
 from __future__ import annotations
@@ -177,7 +178,10 @@ class PPOController(Controller):
     def describe(self) -> dict[str, Any]:
         """Name and the model's meta (plant, preset, task, action, PPO settings, steps)."""
         keys = ("plant", "preset", "task", "action", "controller", "ppo", "num_timesteps")
-        return {"controller": self.name, **{k: self.meta.get(k) for k in keys}}
+        out = {"controller": self.name, **{k: self.meta.get(k) for k in keys}}
+        if self.meta.get("mismatch"):  # run on purpose where it was not trained
+            out["mismatch"] = list(self.meta["mismatch"])
+        return out
 
 
 def deterministic_actions(model: Any, obs: np.ndarray) -> np.ndarray | None:
@@ -214,26 +218,73 @@ def deterministic_actions(model: Any, obs: np.ndarray) -> np.ndarray | None:
         return np.asarray(th.argmax(probs, dim=1).numpy())
 
 
-def check_fits(meta: dict[str, Any], plant: Plant[Any], task_spec: TaskSpec, where: str) -> None:
-    """Raise ModelMismatch if a model trained per ``meta`` cannot drive ``plant``, ``task_spec``."""
+def _recorded(meta: dict[str, Any], *path: str) -> Any:
+    """``meta[path[0]][path[1]]...``, or None where the model does not record it."""
+    value: Any = meta
+    for key in path:
+        value = value.get(key) if isinstance(value, dict) else None
+    return value
+
+
+def check_fits(
+    meta: dict[str, Any],
+    plant: Plant[Any],
+    task_spec: TaskSpec,
+    where: str,
+    *,
+    estimator: str | None = None,
+    allow_mismatch: bool = False,
+) -> list[str]:
+    """Check that a model trained per ``meta`` is asked to drive what it was trained for.
+
+    Two kinds of difference.  The plant, the action space and the observation size (and
+    a model that does not record them) make it unable to run: always a
+    :class:`ModelMismatch`.  The preset, the task, the estimator, the control period and
+    the input limit let it run, wrongly unless on purpose (a robustness test): a
+    ModelMismatch too, unless ``allow_mismatch``.
+
+    Returns
+    -------
+    list of str
+        The differences allowed (``"preset paper -> realaigym"``), for the record.
+
+    Raises
+    ------
+    ModelMismatch
+        One line naming each difference, what it was trained on and what it is asked.
+    """
     obs_dim = len(plant.observe(plant.hanging)[0])
-    trained = (
-        f"plant={meta.get('plant')} (preset {meta.get('preset')}), task={meta.get('task')}, "
-        f"action={meta.get('action')}, obs_dim={meta.get('obs_dim')}"
-    )
-    asked = (
-        f"plant={plant.name} (preset {plant.preset}), task={task_spec.name}, "
-        f"action={task_spec.action}, obs_dim={obs_dim}"
-    )
-    bad = []
-    if meta.get("plant") not in (None, plant.name):
-        bad.append("plant")
-    if meta.get("action") not in (None, task_spec.action):
-        bad.append("action space")
-    if meta.get("obs_dim") not in (None, obs_dim):
-        bad.append("observation size")
-    if bad:
+    fixed = [("plant", meta.get("plant"), plant.name),
+             ("action space", meta.get("action"), task_spec.action),
+             ("observation size", meta.get("obs_dim"), obs_dim)]  # fmt: skip
+    # what the model was trained on, where it records it (an older model: None, not checked)
+    trained_estimator = _recorded(meta, "config", "estimator", "name")
+    loose = [("preset", meta.get("preset"), plant.preset),
+             ("task", meta.get("task"), task_spec.name),
+             ("estimator", trained_estimator, estimator),
+             ("dt", _recorded(meta, "plant_describe", "dt"), plant.dt),
+             ("input_limit", _recorded(meta, "plant_describe", "input_limit"),
+              plant.input_limit)]  # fmt: skip
+    unknown = [name for name, was, _ in fixed if was is None]
+    if unknown:
         raise ModelMismatch(
-            f"model {where} does not fit ({', '.join(bad)}): it was trained on {trained}; "
-            f"asked to drive {asked}"
+            f"model {where} does not record its {', '.join(unknown)}, so it cannot be checked "
+            "against what it is asked to drive; retrain it with this version of hppo"
         )
+    cannot = [f"{name} {was} -> {now}" for name, was, now in fixed if was != now]
+    differ = [f"{name} {was} -> {now}" for name, was, now in loose
+              if was is not None and now is not None and not _same(was, now)]  # fmt: skip
+    if cannot:
+        raise ModelMismatch(f"model {where} cannot drive this ({'; '.join(cannot)})")
+    if differ and not allow_mismatch:
+        raise ModelMismatch(
+            f"model {where} was trained on another {'; '.join(differ)}; train one for this, "
+            "or run it anyway with controller.allow_mismatch=true (a robustness test)"
+        )
+    return differ
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return bool(np.isclose(float(a), float(b), rtol=1e-12, atol=0.0))
+    return bool(a == b)

@@ -22,6 +22,8 @@ CASES: list[list[str]] = [
     ["evaluate", "disturbance=impulse", "disturbance.duration=-1"],
     ["evaluate", "controller=smc", "controller.eta=-1"],
     ["evaluate", "controller=ppo"],
+    ["evaluate", "controller=lqr"],  # a balancer from hanging: a silent 0 % otherwise
+    ["evaluate", "controller=smc_paper", "task=swingup"],
     ["evaluate", "estimator.process_std=-1"],
     ["evaluate", "episodes=1000000000000"],
     ["evaluate", "plant.pole_mass=-1", "episodes=0"],  # two errors: the task's first
@@ -49,7 +51,8 @@ CASES: list[list[str]] = [
     ["robustness", "protocol.levels=0"],
     ["robustness", "plant=cartpole", "plant.pole_mass=-1"],
     ["robustness", "plant.link_mass_1=-1"],
-    ["robustness", "controller=lqr", "controller.Q=[1,2]"],
+    ["robustness", "controller=lqr"],
+    ["robustness", "controller=energy", "controller.balancer.Q=[1,2]"],
     ["export", "plant.link_mass_1=-1"],
     ["export", "controller=ppo"],
     ["export", "format=tflite", "plant.link_mass_1=-1"],
@@ -105,7 +108,7 @@ SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
         (["evaluate", "plant=pendulum"], (*HEAVY, "numba")),
         (["evaluate", "plant.pole_mass=-1"], SIMULATION),
         (["evaluate", "disturbance=impulse", "disturbance.duration=-1"], SIMULATION),
-        (["evaluate", "controller=lqr", "controller.R=-1"], SIMULATION),
+        (["evaluate", "task=balance", "controller=lqr", "controller.R=-1"], SIMULATION),
         (["evaluate", "estimator.process_std=-1"], SIMULATION),  # before the LQR design
         (["train", "plant.link_mass_1=-1"], SIMULATION),
         (["train", "plant.dt=0"], SIMULATION),

@@ -55,7 +55,7 @@ BASE: dict[str, tuple[list[str], tuple[str, ...]]] = {
                  "n_envs", "eval_every", "eval_episodes", "gif_seconds", "experiment.seeds",
                  "experiment.episodes", "duration", "noise_scales", "workers", "levels",
                  "repeats", "perturbation_runs")),
-    "robustness": (["controller=lqr", "protocol.levels=2", "protocol.repeats=1",
+    "robustness": (["controller=energy", "protocol.levels=2", "protocol.repeats=1",
                     "protocol.perturbation_runs=2", "protocol.categories=[delay,perturbation]",
                     "progress=false", "plots=false"],
                    ("protocol.levels", "protocol.repeats", "protocol.perturbation_runs",

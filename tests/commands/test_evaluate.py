@@ -80,7 +80,8 @@ def test_every_scenario_runs(plant: str, controller: str) -> None:
             extra = ["disturbance.start=0.1"]
         elif scenario == "combined":
             extra = ["disturbance.impulse.start=0.1"]
-        cfg = compose_eval(f"plant={plant}", f"controller={controller}",
+        task = "swingup_balance" if controller == "energy" else "balance"  # the balancers'
+        cfg = compose_eval(f"plant={plant}", f"controller={controller}", f"task={task}",
                            f"disturbance={scenario}", "task.duration=0.5",
                            "task.hold_window=0.25", *extra)  # fmt: skip
         p, spec, dist, ctrl, est = builders.build_evaluation(cfg)
@@ -100,7 +101,8 @@ def test_every_scenario_runs(plant: str, controller: str) -> None:
     [
         (["plant=cartpole", "controller=energy", "task.duration=2.0", "task.hold_window=1.0"],
          ["angles.png", "cart.png", "input.png", "verticality.png"]),
-        (["plant=acrobot", "controller=lqr", "task.duration=2.0", "task.hold_window=1.0"],
+        (["plant=acrobot", "task=balance", "controller=lqr", "task.duration=2.0",
+          "task.hold_window=1.0"],
          ["angles.png", "input.png", "verticality.png"]),
     ],
 )  # fmt: skip
@@ -145,7 +147,7 @@ def test_classical_controller_on_discrete_actions_fails_before_simulating(
         raise AssertionError("simulated despite a bad config")
 
     monkeypatch.setattr(ev, "simulate", boom)
-    cfg = compose_eval("controller=lqr", "task.action=discrete")
+    cfg = compose_eval("controller=lqr", "task=balance", "task.action=discrete")
     with pytest.raises(ConfigError, match="continuous") as e:
         ev.run_evaluate(cfg, tmp_path / "run")
     assert "ppo/hybrid" in str(e.value)

@@ -102,7 +102,7 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
 ) -> None:
     out = tmp_path / "r"
     small = ["protocol.levels=3", "protocol.repeats=2", "protocol.perturbation_runs=3"]
-    code = main(["robustness", "controller=lqr", *small, "progress=false",
+    code = main(["robustness", "controller=energy", *small, "progress=false",
                  f"hydra.run.dir={out}"])  # fmt: skip
     assert code == 0
     for f in ("runs.csv", "scores.csv", "scores.md", "scores.png", "levels.png"):
@@ -112,14 +112,14 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     table = pd.read_csv(out / "scores.csv")
     assert list(table["category"]) == [*CATEGORIES, "overall"]
     md = (out / "scores.md").read_text()
-    assert "hppo robustness controller=lqr" in md and "not their code" in md
+    assert "hppo robustness controller=energy" in md and "not their code" in md
     # the Kalman filter is described as each category bound it, not as built (no sensor yet)
     est = next(line for line in md.splitlines() if "estimator" in line and "designed" in line)
     std = default_sensor_std(make_plant("acrobot", "realaigym"))
     assert std[0] > 0 and f"{std[0]:g}" in est and "design_sensor_std [0, 0, 0, 0]" not in est
     assert all(c in est for c in CATEGORIES), est
     capsys.readouterr()
-    code = main(["robustness", "controller=lqr", "protocol.categories=[model,wind]",
+    code = main(["robustness", "controller=energy", "protocol.categories=[model,wind]",
                  f"hydra.run.dir={tmp_path / 'bad'}"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "unknown ['wind']" in err[0], err
@@ -127,6 +127,10 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
                  f"hydra.run.dir={tmp_path / 'cp'}"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and "defined for the acrobot" in err[-1], err
+    # a balancer alone, from hanging: a one-line refusal, not a silent score near 0
+    code = main(["robustness", "controller=lqr", f"hydra.run.dir={tmp_path / 'lqr'}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "controller lqr only balances" in err[0], err
 
 
 def test_compare_scores_every_controller_of_its_tables_on_the_protocol(tmp_path: Path) -> None:
@@ -173,16 +177,19 @@ def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: 
     sweep = tmp_path / "sweep"
     small = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
              "protocol.categories=[torque_noise,delay]", "progress=false"]  # fmt: skip
-    assert main(["robustness", "-m", "controller=lqr,smc", *small,
-                 f"hydra.sweep.dir={sweep}"]) == 0  # fmt: skip
+    assert main(["robustness", "-m", "controller=energy", "controller.balancer.name=lqr,smc",
+                 *small, f"hydra.sweep.dir={sweep}"]) == 0  # fmt: skip
     report = sweep / "report"
     wide = pd.read_csv(report / "robustness_scores.csv")
-    assert sorted(set(wide["controller"])) == ["lqr", "smc"]
+    by = "controller.balancer.name"
+    assert sorted(set(wide[by])) == ["lqr", "smc"]
     for job, label in ((0, "lqr"), (1, "smc")):
         own = pd.read_csv(sweep / str(job) / "scores.csv")
-        got = wide[wide["controller"] == label].set_index("category")["score"]
+        got = wide[wide[by] == label].set_index("category")["score"]
         np.testing.assert_allclose(got.loc[own["category"]].to_numpy(), own["score"].to_numpy())
     md = (report / "report.md").read_text()
-    assert "## Robustness scores" in md and "| lqr |" in md and "| smc |" in md
+    assert "## Robustness scores" in md
+    assert "| energy, controller.balancer.name=lqr |" in md
+    assert "| energy, controller.balancer.name=smc |" in md
     assert (report / "robustness_scores.png").is_file()
     assert md.count("](robustness_scores.png)") == 1  # linked once, beside its table

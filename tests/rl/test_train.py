@@ -101,14 +101,49 @@ def test_saved_model_reloads_with_same_deterministic_actions(
 
 def test_mismatched_model_is_refused(trained_run: tuple[Path, dict[str, Any]]) -> None:
     run, _ = trained_run
-    with pytest.raises(ConfigError, match=r"trained on plant=cartpole.*asked.*plant=acrobot"):
-        load_controller(make_plant("acrobot"), TaskSpec(name="balance", action="discrete"),
-                        {"name": "ppo"}, run)  # fmt: skip
-    with pytest.raises(ConfigError, match=r"action space.*action=discrete.*action=continuous"):
-        load_controller(make_plant("cartpole", "gymnasium"), TaskSpec(name="balance"),
-                        {"name": "ppo"}, run)  # fmt: skip
+    gym = make_plant("cartpole", "gymnasium")
+    balance = TaskSpec(name="balance", action="discrete")
+    # what it cannot run on: refused even when mismatches are allowed
+    loose = {"name": "ppo", "allow_mismatch": True}
+    with pytest.raises(ConfigError, match=r"cannot drive this \(plant cartpole -> acrobot;"):
+        load_controller(make_plant("acrobot"), balance, loose, run)
+    with pytest.raises(ConfigError, match=r"cannot drive this \(action space discrete -> cont"):
+        load_controller(gym, TaskSpec(name="balance"), loose, run)
     with pytest.raises(ConfigError, match="no trained model"):
         load_controller(make_plant("cartpole"), TaskSpec(), {"name": "ppo"}, run / "nothing")
+    # what it runs on, wrongly: each difference named, with the flag that allows it
+    with pytest.raises(
+        ConfigError,
+        match=r"another preset gymnasium -> paper; dt 0.02 -> 0.01; "
+        r"input_limit 10.0 -> 20.0; .*allow_mismatch=true",
+    ):
+        load_controller(make_plant("cartpole"), balance, {"name": "ppo"}, run)
+    with pytest.raises(ConfigError, match=r"another task balance -> swingup_balance;"):
+        load_controller(gym, TaskSpec(name="swingup_balance", action="discrete"),
+                        {"name": "ppo"}, run)  # fmt: skip
+    ctrl = load_controller(make_plant("cartpole"), balance, loose, run)
+    assert ctrl.describe()["mismatch"] == [
+        "preset gymnasium -> paper", "dt 0.02 -> 0.01", "input_limit 10.0 -> 20.0"]  # fmt: skip
+    assert "mismatch" not in load_controller(gym, balance, {"name": "ppo"}, run).describe()
+
+
+def test_fit_check_compares_the_estimator_and_refuses_an_unrecorded_model(
+    trained_run: tuple[Path, dict[str, Any]],
+) -> None:
+    from hppo.rl.model_format import read_meta
+    from hppo.rl.policy import ModelMismatch, check_fits
+
+    meta = read_meta(trained_run[0])
+    gym, balance = make_plant("cartpole", "gymnasium"), TaskSpec(name="balance", action="discrete")
+    assert check_fits(meta, gym, balance, "m", estimator="kalman") == []  # it records none
+    kalman = {**meta, "config": {**meta["config"], "estimator": {"name": "kalman"}}}
+    assert check_fits(kalman, gym, balance, "m", estimator="kalman") == []
+    with pytest.raises(ModelMismatch, match="another estimator kalman -> none"):
+        check_fits(kalman, gym, balance, "m", estimator="none")
+    for key, name in (("plant", "plant"), ("action", "action space"),
+                      ("obs_dim", "observation size")):  # fmt: skip
+        with pytest.raises(ModelMismatch, match=f"does not record its {name}, so"):
+            check_fits({**meta, key: None}, gym, balance, "m", allow_mismatch=True)
 
 
 def test_resume_continues_the_step_count(
@@ -169,14 +204,14 @@ def test_continuous_training_and_mismatch(
     curve = pd.read_csv(tmp_path / "acro" / "learning_curve.csv")
     assert (curve["success"] == (curve["end_reason"] == "swung_up")).all()
     acrobot = make_plant("acrobot")
-    ctrl = load_controller(acrobot, TaskSpec(name="swingup_balance"), {"name": "ppo"},
-                           tmp_path / "acro")  # fmt: skip
+    ctrl = load_controller(acrobot, TaskSpec(name="swingup"), {"name": "ppo"}, tmp_path / "acro")
     a, _ = ctrl.predict(acrobot.observe(np.tile(acrobot.hanging, (3, 1))))
     assert a.shape == (3, 1) and np.all(np.abs(a) <= 1)
-    with pytest.raises(ConfigError, match="trained on plant=acrobot"):
+    with pytest.raises(ConfigError, match="plant acrobot -> cartpole"):
         load_controller(make_plant("cartpole"), TaskSpec(), {"name": "ppo"}, tmp_path / "acro")
-    with pytest.raises(ConfigError, match="action=continuous"):
-        load_controller(acrobot, TaskSpec(action="discrete"), {"name": "ppo"}, tmp_path / "acro")
+    with pytest.raises(ConfigError, match="action space continuous -> discrete"):
+        load_controller(acrobot, TaskSpec(name="swingup", action="discrete"), {"name": "ppo"},
+                        tmp_path / "acro")  # fmt: skip
 
 
 def test_hybrid_meta_records_the_disturbance_balancer_and_switch_that_trained(

@@ -25,14 +25,19 @@ from hppo.evaluation.simulate import simulate
 def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
                 controllers: Sequence[str] = paper.CONTROLLERS) -> pd.DataFrame:  # fmt: skip
     """One row per (controller, estimator, scale, episode): the angle noise and success."""
+    from hppo.config.registry import option_entry
+
     rows = []
     for name in controllers:
         model = evaluated_model(models, plant, name, 0)
         for estimator in dict.fromkeys((str(cfg.estimator), "none")):
+            # a learned one, trained with the tables' estimator, run without it on purpose
+            raw = estimator != str(cfg.estimator) and option_entry(name).learned
+            allow = ["controller.allow_mismatch=true"] if raw else []
             for scale in cfg.noise_scales:
                 ecfg = cell_config(cfg, plant, name, "sensor_noise",
                                    [f"disturbance.scale={float(scale)}",
-                                    f"estimator={estimator}"])  # fmt: skip
+                                    f"estimator={estimator}", *allow])  # fmt: skip
                 ecfg.model = None if model is None else str(model)
                 p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
                 res = simulate(p, spec, dist, ctrl, episodes=episodes, seed=0, record=0,
