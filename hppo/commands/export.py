@@ -30,7 +30,7 @@ from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import ANGLE_RATE, DESIGNED, SlidingModeController
 from hppo.controllers.switched import SwitchedController
 from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
-from hppo.deploy.runtime import FORMAT, FORMAT_VERSION
+from hppo.deploy.schema import FORMAT, FORMAT_VERSION
 from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs.core import DISCRETE_INPUTS
 from hppo.envs.tasks import TaskSpec

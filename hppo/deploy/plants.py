@@ -26,6 +26,10 @@ from hppo.plants.base import PlantParams
 from hppo.plants.cartpole import CartPoleParams
 
 TWO_PI = 2.0 * math.pi
+#: what the model's (and a law's) float arithmetic raises where it fails: an overflow,
+#: a zero divisor, math's domain errors (``math.sin(inf)``); hppo.deploy's estimator
+#: restarts from the measurement, its step gives the input 0
+ARITHMETIC = (ArithmeticError, ValueError)
 #: each plant's parameters and equations of motion
 PLANTS: dict[str, tuple[type[PlantParams], Callable[..., tuple[float, ...]]]] = {
     "cartpole": (CartPoleParams, equations.cartpole),

@@ -11,19 +11,19 @@ chain sensor -> estimator -> controller does (``hppo evaluate``).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
-from hppo.deploy.plants import Model, wrap
+from hppo.deploy.checks import DeployError, measurement
+from hppo.deploy.estimators import Kalman, Passthrough
+from hppo.deploy.plants import ARITHMETIC, Model, wrap
+from hppo.deploy.policy import Policy
+from hppo.deploy.schema import read
 
-#: the format of controller.json this runtime reads
-FORMAT = "hppo-controller"
-FORMAT_VERSION = 1
 #: observations are clipped to this (as hppo's env does)
 OBS_BOUND = 1e6
 
@@ -36,96 +36,6 @@ def as_action(u: float, limit: float) -> float:
     a = u / limit
     a = min(max(a, -1.0), 1.0) if math.isfinite(a) else 0.0
     return float(np.float32(a))
-
-
-class Kalman:
-    """The stationary Kalman filter with the nonlinear model as predictor.
-
-    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``.
-    """
-
-    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
-        self.model = model
-        self.channels = [int(c) for c in spec["channels"]]
-        self.M = np.asarray(spec["M"], dtype=np.float64)
-        self.angles = [i for i, c in enumerate(self.channels) if c in model.angle_index]
-        self.x = np.zeros(4)
-
-    def reset(self, y: np.ndarray) -> None:
-        """Start from the measurement ``y``: its measured channels, the others 0."""
-        self.x = np.zeros(4)
-        self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
-
-    def update(self, y: np.ndarray, u: float) -> None:
-        """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
-
-        A non-finite estimate restarts from the measurement, as hppo's filter does.
-        """
-        prior = self.model.step(self.x, u)
-        nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
-        for i in self.angles:
-            nu[i] = wrap(nu[i])
-        post = prior + nu @ self.M.T
-        for i in self.model.angle_index:
-            post[i] = wrap(post[i])
-        if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
-            post = np.zeros(4)
-            post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
-        self.x = post
-
-
-class Passthrough:
-    """No estimator: the controller sees the measurement."""
-
-    def __init__(self) -> None:
-        self.x = np.zeros(4)
-
-    def reset(self, y: np.ndarray) -> None:
-        """Start from the measurement ``y`` (a copy)."""
-        self.x = np.asarray(y, dtype=np.float64).copy()
-
-    def update(self, y: np.ndarray, u: float) -> None:
-        """The estimate is the measurement ``y`` (a copy); ``u`` is not used."""
-        self.x = np.asarray(y, dtype=np.float64).copy()
-
-
-class Policy:
-    """The ONNX policy: raw observation in, applied input out.
-
-    Normalisation and the action's scaling are in the graph; it acts every
-    ``action_repeat`` periods and holds.
-    """
-
-    def __init__(self, path: Path, action_repeat: int, input_limit: float) -> None:
-        try:
-            import onnxruntime as ort
-        except ImportError:
-            raise ImportError("hppo.deploy runs the policy with onnxruntime: "
-                              "pip install 'hppo[deploy]'") from None  # fmt: skip
-
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        opts.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        self.input = self.session.get_inputs()[0].name
-        self.repeat = int(action_repeat)
-        self.input_limit = float(input_limit)
-        self.count = 0
-        self.held = 0.0
-
-    def reset(self) -> None:
-        """A new episode: the next :meth:`act` evaluates the policy."""
-        self.count = 0
-
-    def act(self, obs: np.ndarray) -> float:
-        """The policy's action as a fraction of the input limit (float32, in [-1, 1])."""
-        if self.count == 0:
-            u = self.session.run(None, {self.input: obs.reshape(1, -1)})[0]
-            self.held = float(
-                np.float32(np.float32(u.reshape(-1)[0]) / np.float32(self.input_limit))
-            )
-        self.count = (self.count + 1) % self.repeat
-        return self.held
 
 
 class Balancer:
@@ -149,7 +59,7 @@ class Balancer:
             self.error_sign = float(spec["error_sign"])
             self.eta, self.phi = float(spec["eta"]), float(spec["phi"])
         else:
-            raise ValueError(f"unknown balancer {self.kind!r} in controller.json")
+            raise DeployError(f"unknown balancer {self.kind!r} in controller.json")
 
     def control(self, x: np.ndarray) -> float:
         """The input [N or N m] for the state ``x`` (unclipped)."""
@@ -190,7 +100,7 @@ class SwingUp:
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
         self.kind = str(spec["kind"])
         if self.kind not in ("energy_acrobot", "energy_cartpole"):
-            raise ValueError(f"unknown swing-up {self.kind!r} in controller.json")
+            raise DeployError(f"unknown swing-up {self.kind!r} in controller.json")
         self.variant = str(spec.get("variant", ""))
         self.s: dict[str, float] = {k: float(v) for k, v in spec.items()
                                     if k not in ("kind", "variant")}  # fmt: skip
@@ -271,7 +181,7 @@ class Switch:
             self.c = float(spec["c"])
             self.release_c = None if spec["release_c"] is None else float(spec["release_c"])
         else:
-            raise ValueError(f"unknown switch {self.kind!r} in controller.json")
+            raise DeployError(f"unknown switch {self.kind!r} in controller.json")
 
     def update(self, x: np.ndarray, balancing: bool) -> bool:
         """The new mode (True: balancing) for state ``x`` and the current mode ``balancing``."""
@@ -290,8 +200,32 @@ class Switch:
         return V <= self.release_c if balancing else on
 
 
+#: what :meth:`DeployedController.step` does with a measurement :func:`measurement` refuses
+ON_BAD_MEASUREMENT = ("raise", "zero")
+
+
+def _safe(law: Balancer | SwingUp, x: np.ndarray) -> float:
+    """``law.act(x)``, or 0 where its arithmetic fails (see :data:`ARITHMETIC`)."""
+    try:
+        return law.act(x)
+    except ARITHMETIC:
+        return 0.0
+
+
 class DeployedController:
     """One exported controller, one plant: :meth:`step` per control period.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder written by ``hppo export``; its ``controller.json`` is checked
+        against :mod:`hppo.deploy.schema` (a :class:`DeployError` names the field).
+    on_bad_measurement : {"raise", "zero"}
+        What :meth:`step` does with a measurement that is not 4 finite numbers:
+        ``"raise"`` (default) a :class:`DeployError`; ``"zero"`` returns the input 0
+        for that period, the estimator predicting through it without a correction
+        (the Kalman filter; no estimator keeps the last measurement) and the mode
+        and the policy's held action unchanged.
 
     Attributes
     ----------
@@ -305,27 +239,30 @@ class DeployedController:
         The estimator's state estimate after the last measurement.
     """
 
-    def __init__(self, folder: str | Path) -> None:
+    def __init__(self, folder: str | Path,
+                 on_bad_measurement: Literal["raise", "zero"] = "raise") -> None:  # fmt: skip
+        if on_bad_measurement not in ON_BAD_MEASUREMENT:
+            raise DeployError(f"on_bad_measurement must be one of {ON_BAD_MEASUREMENT}, "
+                              f"got {on_bad_measurement!r}")  # fmt: skip
+        self.on_bad_measurement = on_bad_measurement
         folder = Path(folder)
-        spec = json.loads((folder / "controller.json").read_text())
-        if spec.get("format") != FORMAT or int(spec.get("format_version", 0)) > FORMAT_VERSION:
-            raise ValueError(f"{folder}/controller.json is not an {FORMAT} v{FORMAT_VERSION} file")
+        spec = read(folder)
         self.spec = spec
         self.model = Model(spec["plant"])
         self.dt = self.model.dt
         self.input_limit = self.model.input_limit
-        est = spec.get("estimator") or {"kind": "none"}
+        est = spec["estimator"]
         self.estimator: Kalman | Passthrough = (
             Kalman(est, self.model) if est["kind"] == "kalman" else Passthrough()
         )
         self.kind = str(spec["controller"])
         self.policy = None
-        if spec.get("policy"):
+        if "policy" in spec:
             self.policy = Policy(folder / spec["policy"]["file"], int(spec["action_repeat"]),
-                                 self.input_limit)  # fmt: skip
-        self.balancer = Balancer(spec["balancer"], self.model) if spec.get("balancer") else None
-        self.swingup = SwingUp(spec["swingup"], self.model) if spec.get("swingup") else None
-        self.switch = Switch(spec["switch"], self.model) if spec.get("switch") else None
+                                 self.input_limit, int(spec["policy"]["obs_dim"]))  # fmt: skip
+        self.balancer = Balancer(spec["balancer"], self.model) if "balancer" in spec else None
+        self.swingup = SwingUp(spec["swingup"], self.model) if "swingup" in spec else None
+        self.switch = Switch(spec["switch"], self.model) if "switch" in spec else None
         self.mode = 0
         self._started = False
         self._u = 0.0
@@ -346,32 +283,58 @@ class DeployedController:
     def step(self, y: Any) -> float:
         """The input [N or N m] to apply over the next period, from the measurement ``y``.
 
-        ``y``: the state's four channels, as the sensor reports them, at the period's start.
+        ``y``: the state's four channels (shape ``(4,)``, finite), as the sensor reports
+        them, at the period's start.  The input is finite and within
+        ``[-input_limit, input_limit]``; where a law's arithmetic fails (a zero divisor,
+        an overflow) or gives no finite input, it is 0.
+
+        Raises
+        ------
+        DeployError
+            For a measurement that is not 4 finite numbers (unless
+            ``on_bad_measurement="zero"``).
         """
-        y = np.asarray(y, dtype=np.float64).reshape(4)
-        if not self._started:
-            self.estimator.reset(y)
-            self._started = True
-        else:
-            self.estimator.update(y, self._u)
-        obs = self.model.observe(self.estimator.x, OBS_BOUND)
-        x = self.model.state_from_obs(obs)
-        if self.switch is not None:
-            self.mode = int(self.switch.update(x, bool(self.mode)))
-        if self.policy is not None:
-            a_s = self.policy.act(obs)  # every period: the held action counts periods
-        elif self.swingup is not None:
-            a_s = self.swingup.act(x)
-        swinging = self.policy is not None or self.swingup is not None
-        if self.balancer is not None and (not swinging or self.mode == 1):
-            a = self.balancer.act(x)
-        else:
-            a = a_s
-        a = min(max(a, -1.0), 1.0)
-        self._u = a * self.input_limit
+        with np.errstate(all="ignore"):  # what is not finite is handled below
+            try:
+                y = measurement(y)
+            except DeployError:
+                if self.on_bad_measurement == "raise":
+                    raise
+                if self._started:
+                    self.estimator.predict(self._u)
+                self._u = 0.0
+                return self._u
+            if not self._started:
+                self.estimator.reset(y)
+                self._started = True
+            else:
+                self.estimator.update(y, self._u)
+            obs = self.model.observe(self.estimator.x, OBS_BOUND)
+            x = self.model.state_from_obs(obs)
+            if self.switch is not None:
+                self.mode = int(self.switch.update(x, bool(self.mode)))
+            a_s = 0.0
+            if self.policy is not None:
+                a_s = self.policy.act(obs)  # every period: the held action counts periods
+            elif self.swingup is not None:
+                a_s = _safe(self.swingup, x)
+            swinging = self.policy is not None or self.swingup is not None
+            if self.balancer is not None and (not swinging or self.mode == 1):
+                a = _safe(self.balancer, x)
+            else:
+                a = a_s
+            self._u = as_action(a, 1.0) * self.input_limit  # finite, in [-1, 1] times the limit
         return self._u
 
 
-def load(folder: str | Path) -> DeployedController:
-    """The controller exported into ``folder`` by ``hppo export``."""
-    return DeployedController(folder)
+def load(folder: str | Path,
+         on_bad_measurement: Literal["raise", "zero"] = "raise") -> DeployedController:  # fmt: skip
+    """The controller exported into ``folder`` by ``hppo export`` (:class:`DeployedController`).
+
+    Raises
+    ------
+    DeployError
+        If the folder's ``controller.json`` or policy file is not as
+        :mod:`hppo.deploy.schema` says (one line naming the field and the value).
+    """
+    return DeployedController(folder, on_bad_measurement)

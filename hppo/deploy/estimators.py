@@ -1,0 +1,80 @@
+"""The exported estimator at run time: the Kalman filter with the plant model, or none."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from hppo.deploy.plants import ARITHMETIC, Model, wrap
+
+
+class Kalman:
+    """The stationary Kalman filter with the nonlinear model as predictor.
+
+    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``.
+    """
+
+    def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
+        self.model = model
+        self.channels = [int(c) for c in spec["channels"]]
+        self.M = np.asarray(spec["M"], dtype=np.float64)
+        self.angles = [i for i, c in enumerate(self.channels) if c in model.angle_index]
+        self.x = np.zeros(4)
+
+    def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y``: its measured channels, the others 0."""
+        self.x = np.zeros(4)
+        self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
+
+    def update(self, y: np.ndarray, u: float) -> None:
+        """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
+
+        A non-finite estimate (or a prediction whose arithmetic fails) restarts from the
+        measurement, as hppo's filter does.
+        """
+        try:
+            prior = self.model.step(self.x, u)
+            nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
+            for i in self.angles:
+                nu[i] = wrap(nu[i])
+            post = prior + nu @ self.M.T
+            for i in self.model.angle_index:
+                post[i] = wrap(post[i])
+        except ARITHMETIC:
+            post = np.full(4, np.nan)
+        if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
+            post = np.zeros(4)
+            post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
+        self.x = post
+
+    def predict(self, u: float) -> None:
+        """A period without a measurement: the model's prediction with input ``u``.
+
+        The estimate is kept where the prediction fails or is not finite.
+        """
+        try:
+            prior = self.model.step(self.x, u)
+        except ARITHMETIC:
+            return
+        if np.all(np.isfinite(prior)):
+            self.x = prior
+
+
+class Passthrough:
+    """No estimator: the controller sees the measurement."""
+
+    def __init__(self) -> None:
+        self.x = np.zeros(4)
+
+    def reset(self, y: np.ndarray) -> None:
+        """Start from the measurement ``y`` (a copy)."""
+        self.x = np.asarray(y, dtype=np.float64).copy()
+
+    def update(self, y: np.ndarray, u: float) -> None:
+        """The estimate is the measurement ``y`` (a copy); ``u`` is not used."""
+        self.x = np.asarray(y, dtype=np.float64).copy()
+
+    def predict(self, u: float) -> None:
+        """A period without a measurement: the estimate stays the last measurement."""
