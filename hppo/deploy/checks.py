@@ -20,8 +20,8 @@ class DeployError(ValueError):
 
 
 def show(value: Any) -> str:
-    """``repr(value)``, cut to 60 characters."""
-    text = repr(value)
+    """``repr(value)`` on one line (an array's too), cut to 60 characters."""
+    text = " ".join(repr(value).split())
     return text if len(text) <= 60 else text[:57] + "..."
 
 

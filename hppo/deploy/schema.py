@@ -138,10 +138,15 @@ def _plant(p: dict[str, Any]) -> Plant[Any]:
           ("preset", "velocity_limit", "input", "state", "observation",
            *PLANT_SETTINGS[name]))  # fmt: skip
     params_cls, cls = MODELS[name][0], PLANTS[name]
-    fields = tuple(f.name for f in dataclasses.fields(params_cls))
+    fields = dataclasses.fields(params_cls)
     raw = obj(p["params"], "plant.params")
-    keys(raw, "plant.params", fields)
-    values = {k: number(raw[k], f"plant.params.{k}") for k in fields}
+    keys(raw, "plant.params", tuple(f.name for f in fields))
+    values = {}
+    for f in fields:  # each field's bound and unit, from the dataclass's metadata
+        lo, meta = float(f.metadata.get("min", -math.inf)), f.metadata
+        values[f.name] = number(raw[f.name], f"plant.params.{f.name}",
+                                lo if math.isfinite(lo) else None, None,
+                                bool(meta.get("strict")), str(meta.get("unit", "")))  # fmt: skip
     dt = number(p["dt"], "plant.dt", 0.0, MAX_DT, True, "s")
     vlim = p.get("velocity_limit")
     if vlim is not None:
