@@ -136,7 +136,7 @@ def _plant(p: dict[str, Any]) -> Plant[Any]:
     keys(p, "plant", ("name", "params", "dt", "integrator", "substeps", "input_limit",
                        "upright", "angle_index"),
           ("preset", "velocity_limit", "input", "state", "observation",
-           *PLANT_SETTINGS[name]))  # fmt: skip
+           *PLANT_SETTINGS.get(name, {})))  # fmt: skip
     params_cls, cls = MODELS[name][0], PLANTS[name]
     fields = dataclasses.fields(params_cls)
     raw = obj(p["params"], "plant.params")
@@ -163,7 +163,7 @@ def _plant(p: dict[str, Any]) -> Plant[Any]:
         "input_limit": number(p["input_limit"], "plant.input_limit", 0.0, MAX_INPUT_LIMIT, True,
                               cls.input_unit),
         **{k: number(p[k], f"plant.{k}", 0.0, None, True, unit)
-           for k, unit in PLANT_SETTINGS[name].items() if k in p}}  # fmt: skip
+           for k, unit in PLANT_SETTINGS.get(name, {}).items() if k in p}}  # fmt: skip
     try:
         with np.errstate(all="ignore"):
             plant = cls(params, **settings)
