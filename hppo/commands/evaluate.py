@@ -140,8 +140,15 @@ def evaluate_run(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
     plant, spec, disturbance, controller, estimator = builders.build_evaluation(cfg)
     resources.require_memory(resources.evaluation_needs(plant, spec, episodes, trajectories))
     seed = int(cfg.seed)
-    result = simulate(plant, spec, disturbance, controller, episodes=episodes, seed=seed,
-                      record=trajectories, estimator=estimator)  # fmt: skip
+    from tqdm.auto import tqdm
+
+    # one batch: the bar counts its control periods (on a terminal; progress=false: never)
+    with tqdm(total=spec.max_steps(plant.dt), desc=f"evaluate {episodes} episodes",
+              unit="period", mininterval=0.5, leave=False,
+              disable=None if bool(cfg.get("progress", True)) else True) as bar:  # fmt: skip
+        result = simulate(plant, spec, disturbance, controller, episodes=episodes,
+                          seed=seed, record=trajectories, estimator=estimator,
+                          progress=bar.update)  # fmt: skip
     metrics = episode_metrics(result, balanced_from="start" if spec.name == "balance" else "auto")
     run, ctrl = _run_id(cfg), builders.controller_label(cfg.controller)
     ids: dict[str, Any] = {"run": run, "plant": plant.name, "preset": str(plant.preset),

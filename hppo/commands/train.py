@@ -43,7 +43,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import hppo
 from hppo.commands.train_envs import EnvFactory, setting
-from hppo.commands.train_report import print_outcome, summary
+from hppo.commands.train_report import learning_curve_figure, print_outcome, summary
 from hppo.config.base import ConfigError
 from hppo.config.builders import (
     build_plant,
@@ -295,5 +295,6 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
     by = signal_name(interrupted)
     result = summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
     (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
+    learning_curve_figure(run_dir, factory)
     print_outcome(result, steps_done)
     return result

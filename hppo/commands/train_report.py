@@ -54,6 +54,33 @@ def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wal
     }  # fmt: skip
 
 
+def learning_curve_figure(run_dir: Path, factory: EnvFactory) -> Path | None:
+    """``learning_curve.png``: the run's return, success and verticality per episode.
+
+    Each a rolling mean over :data:`~hppo.reports.CURVE_WINDOW` episodes (one run: no
+    interval); None when no episode ended.
+    """
+    from hppo.reports import CURVE_WINDOW
+    from hppo.reports.figures import CurvePanel, plot_learning_curves
+
+    curve = run_dir / "learning_curve.csv"
+    df = pd.read_csv(curve) if curve.is_file() else None
+    if df is None or df.empty:
+        return None
+    w = CURVE_WINDOW
+    rolling = f"(rolling mean, {w} episodes)"
+    panels = [CurvePanel("return", f"return\n{rolling}"),
+              CurvePanel("success", f"success rate\n{rolling}", ylim=(-0.02, 1.02)),
+              CurvePanel("max_verticality", f"max verticality\n{rolling}")]  # fmt: skip
+    plant, spec, cfg = factory.plant, factory.spec, factory.cfg
+    title = (
+        f"hppo train: {setting(cfg, 'controller.name')} on the {plant.name} "
+        f"({plant.preset}), {spec.name}, seed {setting(cfg, 'seed')}"
+    )
+    return plot_learning_curves(df.assign(job=0), panels, [], run_dir / "learning_curve.png",
+                                w, title=title)  # fmt: skip
+
+
 def _refuted(cbs: TrainCallbacks) -> list[dict[str, float]]:
     """The passing evaluations a confirmation on fresh episodes did not confirm."""
     rule = None if cbs.evaluation is None else cbs.evaluation.callback

@@ -76,6 +76,7 @@ class EvaluateConfig(SimulationGroups):
     #: own format): runs code stored in the model's pickles; only for files you trust
     trust_model: bool = False
     plots: bool = True
+    progress: bool = True  #: a progress bar over the control periods (on a terminal)
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     logger: LoggerConfig = MISSING  #: tensorboard (the run folder) | mlflow
 

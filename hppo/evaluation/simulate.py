@@ -11,6 +11,7 @@ see :mod:`hppo.envs.rollout`; samples after an episode's end are NaN).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -133,6 +134,7 @@ def simulate(
     record: int = 3,
     start_states: FloatArray | None = None,
     estimator: Estimator | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> EvalResult:
     """Run ``episodes`` episodes batched and record what the metrics need.
 
@@ -161,6 +163,8 @@ def simulate(
         ``reset_rows`` still applies, e.g. ``random_init``).
     estimator : Estimator, optional
         Between the sensor and the controller (None: the measurements).
+    progress : callable, optional
+        ``progress(k)`` after every ``k`` control periods of the batch.
     """
     if record < 0:
         raise ValueError(f"record must be >= 0, got {record}")
@@ -168,7 +172,7 @@ def simulate(
     seed_rows(batch, seed, start_states)
     task = batch.task
     traj = Trajectory.empty(episodes, task.max_steps)
-    ends = run_episodes(batch, controller, task.max_steps, trajectory=traj)
+    ends = run_episodes(batch, controller, task.max_steps, trajectory=traj, progress=progress)
     err, vert, cart_x = derived(plant, traj)
     return EvalResult(
         dt=plant.dt,

@@ -30,12 +30,21 @@ def evaluation_markdown(title: str, command: str, settings: Sequence[str],
 
 
 def summary_lines(summary: pd.DataFrame) -> list[str]:
-    """One console line per metric: mean, 95 % CI and the count."""
-    out = []
+    """One console line per metric: mean, 95 % CI and the count.
+
+    A metric no episode has (a recovery without a push, the cart's travel on the
+    acrobot) gets no line of numbers: one last line names them.
+    """
+    out, absent = [], []
     for _, r in summary.iterrows():
+        if int(r["n"]) == 0:
+            absent.append(str(r["metric"]))
+            continue
         m, lo, hi = float(r["mean"]), float(r["ci_low"]), float(r["ci_high"])
         ci = f"[{lo:.4g}, {hi:.4g}]" if np.isfinite(lo) else "[n/a]"
         out.append(f"  {r['metric']:<22} {m:>10.4g}  95% CI {ci}  (n={int(r['n'])})")
+    if absent:
+        out.append(f"  (not defined in this run: {', '.join(absent)})")
     return out
 
 

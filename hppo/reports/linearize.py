@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -12,26 +13,54 @@ def _fmt(v: Any) -> str:
     return np.array2string(np.asarray(v), precision=4, suppress_small=True) if a.size else "[]"
 
 
+def _table(m: Any, rows: Sequence[str], cols: Sequence[str], indent: str = "  ") -> str:
+    """A matrix with its rows and columns named, aligned."""
+    a = np.atleast_2d(np.asarray(m, dtype=float))
+    cells = [[f"{v:.4g}" for v in row] for row in a]
+    w = max(len(c) for c in [*cols, *(x for row in cells for x in row)]) + 2
+    left = max(len(r) for r in rows) + 1
+    out = [indent + " " * left + "".join(c.rjust(w) for c in cols)]
+    out += [indent + name.ljust(left) + "".join(c.rjust(w) for c in row)
+            for name, row in zip(rows, cells)]  # fmt: skip
+    return "\n".join(out)
+
+
+def _stable(d: dict[str, Any]) -> str:
+    """``stable, max |eig| = 0.9888`` of a discrete closed loop."""
+    return f"{d['stability']}, max |eig| = {d['max_magnitude']:.4g}"
+
+
 def render_text(r: dict[str, Any]) -> str:
     """A readable summary of a :func:`linearize_report` dict."""
     p = r["plant"]
+    names = list(r.get("state_names") or [f"x{i}" for i in range(len(r["A"]))])
+    errors = [f"e_{n}" for n in names]
     lines = [
         f"plant {p['plant']} (preset {p['preset']}), dt = {p['dt']} s, |u| <= {p['input_limit']}",
-        f"A (upright) =\n{_fmt(r['A'])}",
-        f"B = {_fmt(np.asarray(r['B']).ravel())}",
+        f"linearised about upright: e = x - x_upright, state order ({', '.join(names)}), "
+        f"input u = {r.get('input', 'u')}",
+        "de/dt = A e + B u:",
+        _table(
+            np.hstack([np.asarray(r["A"]), np.asarray(r["B"]).reshape(-1, 1)]),
+            [f"d{e}/dt" for e in errors],
+            [*errors, "u"],
+        ),  # fmt: skip
         f"open-loop poles: {_fmt(_cplx(r['open_loop_poles']))}",
         f"controllability rank: {r['controllability_rank']} of {len(r['A'])}",
     ]
     lq = r["lqr"]
     lines += [
-        f"LQR K = {_fmt(np.asarray(lq['K']).ravel())}",
+        "LQR u = -K e:",
+        _table(np.asarray(lq["K"]).reshape(1, -1), ["K"], errors),
         f"LQR closed-loop poles: {_fmt(_cplx(lq['closed_loop_poles']))}",
     ]
     if "discrete" in lq:
-        lines.append(f"LQR at dt (ZOH): {_summ(lq['discrete'])}")
+        d = lq["discrete"]
+        lines.append(f"LQR at dt = {d['dt']:g} s (zero-order hold): {_stable(d)}")
     sd = r["smc_designed"]
     lines += [
-        f"designed sliding surface c = {_fmt(np.asarray(sd['c']).ravel())}",
+        "designed sliding surface s = c e:",
+        _table(np.asarray(sd["c"]).reshape(1, -1), ["c"], errors),
         f"sliding (reduced) poles: {_fmt(_cplx(sd['sliding_poles']))}",
     ]
     lines.append(
@@ -53,7 +82,8 @@ def render_text(r: dict[str, Any]) -> str:
         lines += [
             f"Kalman filter ({est['measured']} measured: {', '.join(est['measured_channels'])}; "
             f"sensor std {_fmt(est['design_sensor_std'])}, process std {est['process_std']:g}):",
-            f"  gain M =\n{_fmt(est['M'])}",
+            "  gain M (state estimate += M x innovation of each measured channel):",
+            _table(est["M"], names, list(est["measured_channels"]), indent="    "),
             f"  estimator pole magnitudes: {_fmt(est['estimator_pole_magnitudes'])}",
         ]
         for name, q in est["lqg"].items():
@@ -78,9 +108,3 @@ def render_text(r: dict[str, Any]) -> str:
 def _cplx(v: Any) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     return a[..., 0] + 1j * a[..., 1] if a.ndim == 2 and a.shape[-1] == 2 else a
-
-
-def _summ(d: Any) -> str:
-    if isinstance(d, dict):
-        return ", ".join(f"{k}: {v}" for k, v in d.items() if not isinstance(v, list))
-    return str(d)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -115,3 +116,24 @@ def test_classify() -> None:
     assert classify(np.array([-1.0, 1e-3])) == "unstable"
     assert classify(np.array([0.999, 1.0]), discrete=True) == "marginal"
     assert classify(np.array([1.01]), discrete=True) == "unstable"
+
+
+@pytest.mark.parametrize("name", ["cartpole", "acrobot"])
+def test_the_printed_report_names_its_rows_and_columns(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hppo.cli.main import main
+
+    assert main(["linearize", f"plant={name}", "region_samples=0",
+                 f"hydra.run.dir={tmp_path / 'run'}"]) == 0  # fmt: skip
+    lines = capsys.readouterr().out.splitlines()
+    names = make_plant(name).state_names
+    assert any(f"state order ({', '.join(names)})" in ln for ln in lines)
+    # the A | B table: a column per state error and the input
+    header = next(ln for ln in lines if ln.strip().startswith(f"e_{names[0]}"))
+    assert header.split() == [*(f"e_{n}" for n in names), "u"]
+    # the Kalman gain: a column per measured channel (the angles, the cart's position)
+    i = next(k for k, ln in enumerate(lines) if "gain M" in ln)
+    measured = lines[i - 1].split("measured: ")[1].split(";")[0].split(", ")
+    assert lines[i + 1].split() == measured
+    assert any("max |eig|" in ln for ln in lines) and not any("max_magnitude" in ln for ln in lines)

@@ -35,7 +35,7 @@ from hppo.rl.train_evaluation import MixedEvaluation, PolicyEvaluation
 def test_train_writes_its_files(trained_run: tuple[Path, dict[str, Any]]) -> None:
     run, result = trained_run
     for f in ("policy.pt", "normalization.npz", "model_meta.json", "learning_curve.csv",
-              "train_summary.json"):  # fmt: skip
+              "learning_curve.png", "train_summary.json"):  # fmt: skip
         assert (run / f).is_file(), f
     assert not (run / "model.zip").exists() and not (run / "vecnormalize.pkl").exists()
     assert any((run / "tensorboard").rglob("events.out.tfevents.*"))
