@@ -113,8 +113,10 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
 
     Composes the config once (bad groups, keys, values), then checks the
     folder the run (or the sweep) will write: never one that holds a run,
-    never one that cannot be written (a sweep's folder, resolved, goes into
-    ``found["sweep"]``).  ``hppo train resume=<run>``: overrides
+    never one that cannot be written.  Once every check has passed, the folder is
+    reserved (:func:`hppo.runs.folders.reserve`: of two commands given one folder, one
+    gets it) and, resolved, goes into ``found["run"]`` (``found["sweep"]``), where Hydra
+    is told to write.  ``hppo train resume=<run>``: overrides
     that would change the run are refused (:mod:`hppo.config.resume`).
     Last, for one run, the first value checks of the command's task
     (:mod:`hppo.cli.checks`: the plant, task, disturbance, ... it builds), before the
@@ -173,8 +175,6 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     where = "hydra.sweep.dir" if multirun else "hydra.run.dir"
     folder = str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir)
     problem = check_output_dir(folder, where)
-    if multirun:
-        found["sweep"] = Path(folder)
     if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
         from hppo.config.base import ConfigError
         from hppo.config.resume import check_resume_overrides
@@ -189,6 +189,16 @@ def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         from hppo.cli.checks import check, task_config
 
         problem = check(cmd, task_config(cfg))
+    if problem is None:  # last: the folder taken, atomically, before Hydra writes into it
+        from hppo.runs.folders import reserve
+
+        try:
+            reserve(folder, " ".join(["hppo", cmd, *args]), where)
+        except OSError as e:  # FileExistsError: another command took it first
+            return str(e) if isinstance(e, FileExistsError) else (
+                f"{where}={folder!r} cannot be made ({e.strerror or e}): choose a folder you "
+                "can write")  # fmt: skip
+        found["sweep" if multirun else "run"] = Path(folder)
     return problem
 
 
@@ -230,7 +240,7 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     problem = _preflight(cmd, args, found)
     if problem:
         return _fail(cmd, problem)
-    sweep = found.get("sweep")
+    sweep, run = found.get("sweep"), found.get("run")
     # the task's module (torch, Stable-Baselines3, the compiled kernels, ...) only for a run:
     # --help, --cfg and the like print without it
     run_task = None if _prints_only(args) else _task(cmd)
@@ -251,10 +261,11 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         multirun = mode is not None and mode.name == "MULTIRUN"
         objective = cfg.get("objective")
         metric = None if objective is None else objective.get("metric")
+        status["started"] = 1
         try:
             result = (run_task or _task(cmd))(cfg, run_dir)
         except (ConfigError, ValueError, FileExistsError, OmegaConfBaseException) as e:
-            status["code"] = _fail(cmd, str(e))
+            status["code"] = status["refused"] = _fail(cmd, str(e))
             if not multirun:
                 return None
             from hppo.runs.objective import write_job_error  # pandas: only when needed
@@ -295,7 +306,10 @@ def run_hydra(cmd: str, args: list[str]) -> int:
     main = hydra.main(config_path="pkg://hppo.conf", config_name=cmd, version_base="1.3")(task)
     old = sys.argv
     # the sweep folder as resolved here (its default has a timestamp): known after the sweep
-    sys.argv = [f"hppo {cmd}", *args, *([f"hydra.sweep.dir={sweep}"] if sweep else [])]
+    at = [f"hydra.sweep.dir={sweep}"] if sweep else []
+    if run is not None:  # the folder reserved: Hydra would resolve its timestamp again
+        at = [f"hydra.run.dir={_quoted(run)}"]
+    sys.argv = [f"hppo {cmd}", *args, *at]
     _ran["job"] = run_task is not None
     try:
         main()
@@ -305,9 +319,22 @@ def run_hydra(cmd: str, args: list[str]) -> int:
         return 128 + signum
     finally:
         sys.argv = old
+        if run is not None and (status.get("refused") or not status.get("started")):
+            from hppo.runs.folders import release
+
+            release(run, refused=True)  # refused: no run, and no folder that looks like one
     if cmd == "robustness" and sweep is not None and sweep.is_dir():
         _compare_controllers(sweep)
     return _failed_jobs(cmd, sweep) or status["code"]
+
+
+def _quoted(path: Path) -> str:
+    """``path`` as a quoted Hydra override value (spaces, commas, ``=`` taken as they are).
+
+    In Hydra's quoted values a backslash is literal except before a quote.
+    """
+    text = str(path).replace("'", "\\'")
+    return f"'{text}'"
 
 
 def _compare_controllers(sweep: Path) -> None:

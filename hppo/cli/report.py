@@ -80,13 +80,24 @@ def report_main(args: Sequence[str]) -> int:
               f"never writes into a run: choose a new folder (default: {sweep / 'report'})",
               file=sys.stderr)  # fmt: skip
         return 2
+    from hppo.runs.folders import release, reserve
+
+    try:  # while it writes: a second report into the same folder is refused
+        reserve(out, " ".join(["hppo", "report", *args]), "--out")
+    except OSError as e:
+        print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
+        return 2
     from hppo.reports.sweep_report import build_report  # pandas, matplotlib: after the checks
 
+    failed = True
     try:
         res = build_report(sweep, out, by=ns.by, metrics=ns.metric, window=ns.window)
+        failed = False
     except REPORT_ERRORS as e:
         print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
         return 2
+    finally:
+        release(out, refused=failed)
     jobs, problems = res["jobs"], res["problems"]
     for j in problems:
         print(f"  job {j.num}: {j.status}: {j.reason}", file=sys.stderr)

@@ -51,10 +51,42 @@ def write_run_info(run_dir: Path, command: str, extra: dict[str, Any] | None = N
     (run_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
 
 
-#: what every command writes first into its run folder (Hydra's ``.hydra/`` and
-#: ``multirun.yaml``, :func:`write_run_info`'s files), and a saved model's metadata
+def json_safe(value: Any) -> Any:
+    """``value`` with every NaN or infinite number as None (JSON's null), all the way down.
+
+    NumPy scalars become Python numbers; JSON has no NaN, and a bare ``NaN`` in a file makes
+    it unreadable to most JSON readers.
+    """
+    import math
+
+    if hasattr(value, "item") and not hasattr(value, "__len__"):  # a NumPy scalar
+        value = value.item()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def write_json(path: str | Path, value: Any) -> None:
+    """``value`` as strict JSON (:func:`json_safe`: null for NaN), written aside and renamed."""
+    import os
+
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.tmp")
+    tmp.write_text(json.dumps(json_safe(value), indent=2, default=str, allow_nan=False) + "\n")
+    os.replace(tmp, p)
+
+
+#: the file that reserves a run folder for one command (:func:`reserve`)
+RESERVED = ".hppo-reserved"
+
+#: what every command writes first into its run folder (its reservation, Hydra's ``.hydra/``
+#: and ``multirun.yaml``, :func:`write_run_info`'s files), and a saved model's metadata
 RUN_MARKERS: tuple[str, ...] = (
-    ".hydra", "multirun.yaml", "command.txt", "run_info.json", "model_meta.json",
+    RESERVED, ".hydra", "multirun.yaml", "command.txt", "run_info.json", "model_meta.json",
 )  # fmt: skip
 
 
@@ -105,6 +137,13 @@ def check_output_dir(folder: str | Path, what: str = "hydra.run.dir") -> str | N
 
     p = Path(folder).expanduser()
     found = holds_run(p)
+    holder = _holder(p, running=True) if RESERVED in found else None
+    if holder is not None:
+        return (
+            f"{what}={str(folder)!r} is taken by another hppo command ({holder}); two "
+            f"commands never write into one folder: choose a new folder (or leave {what} to "
+            "its timestamped default)"
+        )
     if found:
         return (
             f"{what}={str(folder)!r} already holds a run ({', '.join(found)}); hppo never "
@@ -126,6 +165,111 @@ def check_output_dir(folder: str | Path, what: str = "hydra.run.dir") -> str | N
             f"choose a folder you can write, e.g. {what}=outputs/<name>"
         )
     return None
+
+
+#: the folders this process reserved (:func:`reserve`), as :func:`release` may give them up
+_RESERVED_HERE: set[Path] = set()
+#: what a command writes into its run folder before its task starts (Hydra's ``.hydra/``
+#: and job log, :func:`write_run_info`'s files): :func:`release` removes them
+_BEFORE_THE_TASK = (".hydra", "command.txt", "run_info.json", "multirun.yaml")
+
+
+def reserve(folder: str | Path, command: str, what: str = "hydra.run.dir") -> None:
+    """Take ``folder`` for ``command``, atomically, before anything is written there.
+
+    The folder (and its parents) is made if needed, then :data:`RESERVED` created in it
+    with ``O_CREAT | O_EXCL``: of two commands given one folder, exactly one gets it.  The
+    file holds this process's id and command, and what it found there, so :func:`release`
+    removes only what the command made.  It stays in a run folder once the run has started
+    (a run folder's marker, :data:`RUN_MARKERS`).
+
+    Raises
+    ------
+    FileExistsError
+        One line naming the folder and who has it, if another command reserved it first.
+    """
+    import os
+
+    p = Path(folder).expanduser()
+    made = [str(d) for d in reversed([p, *p.parents]) if not d.exists()]
+    p.mkdir(parents=True, exist_ok=True)
+    existed = sorted(c.name for c in p.iterdir())
+    try:
+        fd = os.open(p / RESERVED, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        holder = _holder(p) or "an earlier hppo command"
+        raise FileExistsError(
+            f"{what}={str(folder)!r} is taken by another hppo command ({holder}); two "
+            "commands never write into one folder: choose a new folder"
+        ) from None
+    record = {"pid": os.getpid(), "host": platform.node(), "command": command, "made": made,
+              "existed": existed}  # fmt: skip
+    with os.fdopen(fd, "w") as fh:
+        fh.write(json.dumps(record) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    _RESERVED_HERE.add(p.resolve())
+
+
+def _holder(folder: Path, running: bool = False) -> str | None:
+    """Who reserved ``folder`` (``pid N on <host>: <command>``), if its reservation is readable.
+
+    ``running``: only if that process may still run (it does on this machine, or it ran on
+    another one), else None.
+    """
+    import os
+
+    try:
+        record = json.loads((folder / RESERVED).read_text())
+        pid, host, command = int(record["pid"]), str(record["host"]), str(record["command"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if running and host == platform.node():
+        if pid == os.getpid():  # an earlier command of this process: it has ended
+            return None
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except OSError:  # someone else's process: it runs
+            pass
+    return f"pid {pid} on {host}: {command}"
+
+
+def release(folder: str | Path, *, refused: bool) -> None:
+    """Give up this process's reservation of ``folder`` (:func:`reserve`); else do nothing.
+
+    ``refused`` (the command stopped before its task ran, or its task refused the input):
+    what the command wrote before the task (:data:`_BEFORE_THE_TASK`, Hydra's job log) goes
+    too, and the folders :func:`reserve` made, if nothing else is in them.  Only what was
+    not there before the reservation is removed.
+    """
+    import shutil
+
+    p = Path(folder).expanduser()
+    if p.resolve() not in _RESERVED_HERE:
+        return
+    _RESERVED_HERE.discard(p.resolve())
+    try:
+        record = json.loads((p / RESERVED).read_text())
+    except (OSError, ValueError):
+        return
+    (p / RESERVED).unlink(missing_ok=True)
+    if not refused:
+        return
+    existed = set(record.get("existed", ()))
+    for c in list(p.iterdir()) if p.is_dir() else []:
+        if c.name in existed or not (c.name in _BEFORE_THE_TASK or c.suffix == ".log"):
+            continue
+        if c.is_dir() and not c.is_symlink():
+            shutil.rmtree(c, ignore_errors=True)
+        else:
+            c.unlink(missing_ok=True)
+    for d in reversed(record.get("made", [])):  # the innermost first
+        try:
+            Path(d).rmdir()  # only if empty
+        except OSError:
+            break
 
 
 def scheduler_job() -> str | None:
