@@ -30,7 +30,6 @@ A folder that already holds a training run is refused (resume it instead).
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 from pathlib import Path
@@ -64,7 +63,7 @@ from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
 from hppo.runs import tracking
-from hppo.runs.folders import refuse_overwrite
+from hppo.runs.folders import refuse_overwrite, write_json
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
 from hppo.validation import count
@@ -212,8 +211,13 @@ def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path, signals: 
         if not hasattr(cbs.checkpoints, "model"):  # before learning started
             cbs.checkpoints.init_callback(model)
         ck = cbs.checkpoints.save_interrupted()
-        log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
-                    signal_name(interrupted), model.num_timesteps, ck, run_dir)  # fmt: skip
+        if ck is None:
+            log.warning("interrupted (%s) inside PPO's update, at %d steps: no checkpoint of "
+                        "it; resume=%s continues from the last one", signal_name(interrupted),
+                        model.num_timesteps, run_dir)  # fmt: skip
+        else:
+            log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
+                        signal_name(interrupted), model.num_timesteps, ck, run_dir)  # fmt: skip
     return time.perf_counter() - t0, interrupted
 
 
@@ -285,11 +289,12 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
     remaining = max(0, int(setting(cfg, "total_steps")) - steps0)
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
     wall, interrupted = _learn(model, cbs, remaining, run_dir, signals, tracker)
-    save_model(run_dir, model, meta)
+    # at a rollout boundary (the budget trained, or interrupted) with what resumes it exactly
+    save_model(run_dir, model, meta, training_state=cbs.checkpoints.boundary_state())
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0
     by = signal_name(interrupted)
     result = summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
-    (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
+    write_json(run_dir / "train_summary.json", result)
     print_outcome(result, steps_done)
     return result

@@ -18,7 +18,7 @@ from stable_baselines3 import PPO
 from hppo.commands.train_envs import EnvFactory, setting
 from hppo.evaluation.convergence import convergence_line, convergence_summary
 from hppo.rl.checkpoints import checkpoint_dir
-from hppo.rl.model_format import MODEL_FILE
+from hppo.rl.model_format import MODEL_FILE, is_model_folder
 from hppo.rl.stopping import STOP_METRIC
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
@@ -36,6 +36,7 @@ def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wal
     df = pd.read_csv(curve) if curve.is_file() else None
     n_episodes = 0 if df is None else len(df)
     ck = checkpoint_dir(run_dir / "checkpoints", model.num_timesteps)
+    best = run_dir / "best"
     return {
         "run_dir": str(run_dir), "model": str(run_dir / MODEL_FILE),
         "num_timesteps": int(model.num_timesteps), "episodes": n_episodes,
@@ -45,12 +46,12 @@ def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wal
         "last_eval": last_eval, "stopped_early": cbs.stopped,
         "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
         "interrupted": interrupted is not None, "interrupted_by": interrupted,
-        "checkpoint": str(ck) if interrupted else None,
+        "checkpoint": str(ck) if interrupted and is_model_folder(ck) else None,
         "best_eval": {} if cbs.evaluation is None else cbs.evaluation.best_eval,
         "stop_rule": _stop_rule(factory.cfg),
         "stop_refuted": _refuted(cbs),
         "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
-        "best": str(run_dir / "best"),
+        "best": str(best) if is_model_folder(best) else None,  # a path that is there
     }  # fmt: skip
 
 
@@ -90,8 +91,10 @@ def print_outcome(result: dict[str, Any], steps_done: int) -> None:
     """What ``hppo train`` prints at its end."""
     run_dir, steps, wall = result["run_dir"], result["num_timesteps"], result["wall_time"]
     if result["interrupted"]:
+        saved = "checkpoint saved" if result["checkpoint"] else "no checkpoint of it (inside " \
+            "PPO's update): the last one stands"  # fmt: skip
         print(f"hppo train: interrupted ({result['interrupted_by']}) at {steps} steps; "
-              f"checkpoint saved. Continue with resume={run_dir}")  # fmt: skip
+              f"{saved}. Continue with resume={run_dir}")  # fmt: skip
         return
     print(
         f"trained {steps_done} steps ({steps} in all) in {wall:.1f} s, "
@@ -103,9 +106,9 @@ def print_outcome(result: dict[str, Any], steps_done: int) -> None:
     verdict = _verdict(result)
     if verdict:
         print(verdict)
-    best = Path(result["best"])
-    if (best / MODEL_FILE).is_file():
-        print(f"model: {best} (the best evaluation; the last one: {Path(run_dir) / MODEL_FILE})")
+    if result["best"] is not None:
+        print(f"model: {result['best']} (the best evaluation; the last one: "
+              f"{Path(run_dir) / MODEL_FILE})")  # fmt: skip
     else:
         print(f"model: {Path(run_dir) / MODEL_FILE}")
     print(f"written to {run_dir}")

@@ -46,9 +46,15 @@ class ResumeConflict(ValueError):
 
 
 def resume_source(resume: str | Path) -> Path:
-    """The model folder to resume from: the run's latest checkpoint or final model."""
+    """The model folder to resume from: the run's newest consistent checkpoint or final model.
+
+    Consistent: saved at a rollout boundary with its training state
+    (:func:`hppo.rl.checkpoints.is_consistent`), so the run continues exactly; the one with
+    the most steps of those (a checkpoint before the run's own model of as many).  A run
+    without any (an earlier hppo's) resumes from its model with the most steps.
+    """
     from hppo.config.base import ConfigError
-    from hppo.rl.checkpoints import latest_checkpoint
+    from hppo.rl.checkpoints import is_consistent, latest_checkpoint
     from hppo.rl.model_format import MODEL_FILE, ModelFileError, is_model_folder, read_meta
 
     run = Path(resume).expanduser()
@@ -58,6 +64,7 @@ def resume_source(resume: str | Path) -> Path:
             f"resume={str(resume)!r}: no model there nor in checkpoints/step_*/ "
             f"({MODEL_FILE}); give the run folder of an earlier `hppo train`"
         )
+    cands = [p for p in cands if is_consistent(p)] or cands
     try:
         return max(cands, key=lambda p: int(read_meta(p).get("num_timesteps", -1)))
     except ModelFileError as e:

@@ -22,6 +22,7 @@ import dataclasses
 import json
 import os
 import pickle
+import shutil
 import struct
 import zipfile
 from collections.abc import Iterator
@@ -51,15 +52,25 @@ from hppo.rl.model_format import (
 )
 from hppo.rl.policy_spec import build_policy, describe_policy
 from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo
+from hppo.rl.training_state import (
+    TRAINING_STATE_FILE,
+    TrainingState,
+    read_state,
+    restore,
+    write_state,
+)
 from hppo.rl.vecnormalize_state import Normalization
 
 # ------------------------------------------------------------------------- writing
 
 
 def save_model(
-    folder: str | Path, model: Any, meta: dict[str, Any], num_timesteps: int | None = None
-) -> Path:
+    folder: str | Path, model: Any, meta: dict[str, Any], num_timesteps: int | None = None,
+    training_state: TrainingState | None = None,
+) -> Path:  # fmt: skip
     """Write ``policy.pt``, ``normalization.npz`` (if any) and ``model_meta.json`` into ``folder``.
+
+    Each file is written aside, flushed to disk and renamed over the old one; the meta last.
 
     Parameters
     ----------
@@ -72,9 +83,15 @@ def save_model(
         ``gamma`` and ``seed`` (``hppo train`` writes them).
     num_timesteps : int, optional
         Default: the model's.
+    training_state : TrainingState, optional
+        Written as ``training_state.npz`` (:mod:`hppo.rl.training_state`): what resumes the
+        run exactly.  Taken at a rollout boundary, with the model as it is then.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    if training_state is not None:
+        with _replacing(folder / TRAINING_STATE_FILE) as tmp:
+            write_state(tmp, training_state)
     policy = model.policy
     with _replacing(folder / MODEL_FILE) as tmp:
         torch.save({"policy": policy.state_dict(), "optimizer": policy.optimizer.state_dict()},
@@ -98,13 +115,53 @@ def save_model(
 
 @contextlib.contextmanager
 def _replacing(path: Path) -> Iterator[Path]:
-    """A temporary file beside ``path`` that replaces it once written (never half a file)."""
+    """A temporary file beside ``path`` that replaces it once written (never half a file).
+
+    Flushed to disk (``fsync``) before the rename, so the rename never outlives the data.
+    """
     tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
     try:
         yield tmp
+        _fsync(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path`` (a file, or a folder's entries) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def save_model_aside(folder: str | Path, model: Any, meta: dict[str, Any],
+                     training_state: TrainingState | None = None) -> Path:  # fmt: skip
+    """:func:`save_model` into ``folder`` whole or not at all (checkpoints, ``best/``).
+
+    Written into a temporary sibling (``.<name>.tmp``, never taken for a model), flushed to
+    disk and renamed into place.  An earlier ``folder`` is first renamed aside
+    (``.<name>.old``) and removed after: a kill leaves the old folder or the new one whole
+    (between the two renames, for an instant, the two siblings whole and ``folder`` absent),
+    never a folder of two models' files.
+    """
+    final = Path(folder)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp, old = final.with_name(f".{final.name}.tmp"), final.with_name(f".{final.name}.old")
+    for left in (tmp, old):  # an earlier save's, killed
+        if left.exists():
+            shutil.rmtree(left)
+    save_model(tmp, model, meta, training_state=training_state)
+    _fsync(tmp)
+    if final.exists():
+        final.rename(old)
+    tmp.rename(final)
+    _fsync(final.parent)
+    if old.exists():
+        shutil.rmtree(old)
+    return final
 
 
 # ------------------------------------------------------------------------- reading
@@ -251,8 +308,11 @@ def load_for_training(
     Built the normal way (:func:`hppo.rl.ppo.build_ppo` with the saved PPO
     settings, gamma and seed, on ``venv`` inside a fresh VecNormalize with the
     saved statistics), then given the saved policy weights, optimizer state,
-    ``num_timesteps`` and ``_n_updates``.  A legacy folder (``trust_model=True``
-    only) is read by ``VecNormalize.load`` and ``HppoPPO.load``, as before.
+    ``num_timesteps`` and ``_n_updates``, and, from a checkpoint that has one, the training
+    state (``training_state.npz``: the envs' episodes, the random generators, ...,
+    :mod:`hppo.rl.training_state`), so training continues as it would have without the
+    interruption.  A legacy folder (``trust_model=True`` only) is read by
+    ``VecNormalize.load`` and ``HppoPPO.load``, as before.
 
     Parameters
     ----------
@@ -301,4 +361,11 @@ def load_for_training(
         raise ModelFileError(f"{m}: its PPO settings do not fit this env ({e})") from None
     saved.load_into(model.policy)
     model.num_timesteps, model._n_updates = steps, updates
+    state_file = folder / TRAINING_STATE_FILE
+    if state_file.is_file():  # a checkpoint at a rollout boundary: continue exactly
+        state = read_state(state_file)
+        if (state.num_timesteps, state.n_updates) != (steps, updates):
+            raise ModelFileError(f"{state_file} is of {state.num_timesteps} steps, {m} of "
+                                 f"{steps}: the folder mixes two saves; {DAMAGED}")  # fmt: skip
+        restore(model, state, str(state_file))
     return model
