@@ -16,10 +16,15 @@ the run folder::
 ``total_steps`` is the *total* step budget: a resumed run trains
 ``total_steps - steps already done`` more.  SB3 collects whole rollouts
 (``ppo.rollout_batch`` steps), so a run ends at the first rollout boundary at
-or past the budget.  Ctrl-C, SIGTERM (what SLURM and ``timeout`` send) or a
-submitit job's preemption signal stops PPO at the next step (:class:`hppo.runs.signals.Signals`)
-and saves a checkpoint in ``checkpoints/``, counted at the last whole rollout
-(and the model files), and returns with ``interrupted: true`` and
+or past the budget.  Checkpoints are taken at rollout boundaries only
+(``checkpoint_every`` rounded up to whole rollouts), each with its training state
+(:mod:`hppo.rl.training_state`), so ``resume=`` (from the newest such checkpoint,
+:func:`hppo.config.resume.resume_source`) continues exactly: the resumed run ends with
+the steps, updates and weights of an uninterrupted one.  Ctrl-C, SIGTERM (what SLURM and
+``timeout`` send) or a submitit job's preemption signal stops PPO at the next step
+(:class:`hppo.runs.signals.Signals`), takes the run back to the start of the rollout being
+collected and saves that boundary's checkpoint in ``checkpoints/`` (and the model files),
+and returns with ``interrupted: true`` and
 ``interrupted_by`` (``SIGINT`` / ``SIGTERM`` / ``SIGUSR2``); ``hppo train``
 then exits with 128 + the signal's number (130, 143), and
 ``resume=<this run folder>`` carries on with the run's own config
@@ -290,7 +295,7 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
     wall, interrupted = _learn(model, cbs, remaining, run_dir, signals, tracker)
     # at a rollout boundary (the budget trained, or interrupted) with what resumes it exactly
-    save_model(run_dir, model, meta, training_state=cbs.checkpoints.boundary_state())
+    save_model(run_dir, model, meta, training_state=cbs.checkpoints.boundary_state(model))
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0
     by = signal_name(interrupted)

@@ -87,7 +87,8 @@ class TrainConfig:
     #: training budget, an upper bound chosen on validation seeds (benchmarks/train_defaults.py);
     #: resume trains the remainder
     total_steps: int = 1_500_000
-    checkpoint_every: int = 50_000  #: steps; 0 = off
+    #: steps, rounded up to a whole number of rollouts (ppo.rollout_batch); 0 = off
+    checkpoint_every: int = 50_000
     eval_every: int = 50_000  #: steps; 0 = only a final evaluation
     eval_episodes: int = EVAL_EPISODES  #: per scenario; 0 = no evaluation
     #: evaluate under each of these scenarios (their defaults), metrics averaged; the best

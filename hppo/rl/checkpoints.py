@@ -78,9 +78,12 @@ class Checkpointer(BaseCallback):
             self._next = (state.num_timesteps // self.every + 1) * self.every
             self.save(state)
 
-    def boundary_state(self) -> TrainingState | None:
-        """The training state now if the model is at a rollout boundary, else None."""
-        return capture(self.model) if self._phase == "boundary" else None
+    def boundary_state(self, model: Any) -> TrainingState | None:
+        """``model``'s training state now if it is at a rollout boundary, else None.
+
+        (``model``: the one this callback checkpoints, also if it never started learning.)
+        """
+        return capture(model) if self._phase == "boundary" else None
 
     def save(self, state: TrainingState | None = None) -> Path:
         """A checkpoint folder, whole or not at all (:func:`~hppo.rl.model_io.save_model_aside`).

@@ -1,7 +1,7 @@
 """What a model folder holds, how to find one and read its meta, and the error for its files.
 
 A model folder (a ``hppo train`` run folder, its ``best/``, a
-``checkpoints/step_<N>/``) holds three files:
+``checkpoints/step_<N>/``) holds three files (a checkpoint a fourth, its training state):
 
 ``policy.pt`` (:data:`MODEL_FILE`)
     ``torch.save({"policy": <policy state_dict>, "optimizer": <Adam state_dict>})``:
@@ -11,6 +11,9 @@ A model folder (a ``hppo train`` run folder, its ``best/``, a
     VecNormalize's running statistics, numeric arrays
     (:data:`hppo.rl.vecnormalize_state.NORM_ARRAYS`), read with
     ``np.load(allow_pickle=False)``; absent when training used no VecNormalize.
+``training_state.npz`` (checkpoints and a run's final model at a rollout boundary)
+    What resumes training exactly (the envs' episodes, the random generators, ...):
+    :mod:`hppo.rl.training_state`; numeric arrays and one JSON string, no pickles.
 ``model_meta.json`` (:data:`META_FILE`)
     What the model was trained on (``hppo.commands.train``: plant, task, action,
     PPO settings ``ppo``, ``seed``, the config ...) and what rebuilds it:

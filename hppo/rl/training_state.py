@@ -98,7 +98,7 @@ class _Capture:
             self.seen.add(id(v))
             attrs = {k: self.node(x) for k, x in vars(v).items()
                      if k not in _SKIPPED and not k.startswith("__")}  # fmt: skip
-            return {"obj": type(v).__qualname__,
+            return {"obj": type(v).__qualname__, "module": type(v).__module__,
                     "attrs": {k: x for k, x in attrs.items() if x is not _SKIP}}  # fmt: skip
         return _SKIP
 
@@ -153,6 +153,8 @@ class _Restore:
             for k, child in node["map"].items():
                 out[k] = self.value(out.get(k), child)
             return out
+        if live is None:  # made after the env was built (at a reset): made again here
+            live = self.made(node)
         if not (hasattr(live, "__dict__") and type(live).__qualname__ == node["obj"]):
             raise self.misfit(f"a {node['obj']} where it has {type(live).__qualname__}")
         attrs = vars(live)
@@ -161,6 +163,18 @@ class _Restore:
             if new is not attrs.get(k):
                 object.__setattr__(live, k, new)
         return live
+
+    def made(self, node: dict[str, Any]) -> Any:
+        """An empty object of the node's class (one :func:`capture` walks; no code of it run)."""
+        import importlib
+
+        module = str(node.get("module", ""))
+        if not module.startswith(_WALKED):
+            raise self.misfit(f"a {node['obj']} of {module!r}")
+        cls: Any = importlib.import_module(module)
+        for part in str(node["obj"]).split("."):
+            cls = getattr(cls, part)
+        return object.__new__(cls)
 
     def sequence(self, live: Any, node: dict[str, Any]) -> Any:
         items = node["seq"]
@@ -200,7 +214,9 @@ def restore(model: Any, state: TrainingState, where: str = "the training state")
         mt: Any = (nr["name"], r.arrays[nr["keys"]["a"]], *nr["rest"])
         np.random.set_state(mt)  # noqa: NPY002
         random.setstate(_tuples(r.value(None, tree["python_rng"])))
-    except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as e:
         raise r.misfit(short_reason(e)) from None
 
 

@@ -197,7 +197,15 @@ def reserve(folder: str | Path, command: str, what: str = "hydra.run.dir") -> No
     try:
         fd = os.open(p / RESERVED, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except FileExistsError:
-        holder = _holder(p) or "an earlier hppo command"
+        import time
+
+        holder = _holder(p)
+        for _ in range(25):  # the winner of a race may not have written its record yet
+            if holder is not None:
+                break
+            time.sleep(0.02)
+            holder = _holder(p)
+        holder = holder or "an earlier hppo command"
         raise FileExistsError(
             f"{what}={str(folder)!r} is taken by another hppo command ({holder}); two "
             "commands never write into one folder: choose a new folder"

@@ -95,3 +95,45 @@ def test_the_summary_is_strict_json_and_names_only_a_best_model_that_is_there(
     summary = json.loads((new / "train_summary.json").read_text(), parse_constant=bare)
     assert summary["steps_per_second"] is None
     assert summary["best"] is None and res["best"] is None and not (new / "best").exists()
+
+
+def test_a_restored_training_state_replays_the_same_steps(make_cfg: Any) -> None:
+    """The hybrid under every disturbance, through a Kalman filter: after restore, the
+    env, the normaliser and the generators give again what they gave after capture."""
+    import numpy as np
+    import torch
+
+    from hppo.commands.train_envs import EnvFactory
+    from hppo.config.builders import build_plant, build_ppo_settings, build_task
+    from hppo.rl.normalize import FastVecNormalize
+    from hppo.rl.training_state import capture, restore
+
+    robust = {"name": "combined", "preset_parts": True, "random_init": {},
+              "param_mismatch": {}, "sensor_noise": {}}  # fmt: skip
+    cfg = make_cfg(plant={"name": "acrobot", "preset": "realaigym"},
+                   task={"name": "swingup_balance", "action": "continuous", "duration": 0.4,
+                         "hold_window": 0.2},
+                   controller={"name": "hybrid"}, disturbance=robust, estimator={"name": "kalman"},
+                   ppo={"preset": "tuned", "rollout_batch": 64, "batch_size": 32})  # fmt: skip
+    factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
+    env = FastVecNormalize(VecMonitor(factory(4)), gamma=0.99)
+    model = build_ppo(env, build_ppo_settings(cfg), seed=3)
+    model._last_obs = env.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(60, 4, 1)).astype(np.float32)
+
+    def run() -> list[Any]:
+        out = [torch.rand(3), np.random.random(3)]  # noqa: NPY002 - the global one
+        for a in actions:  # long enough for episodes to end and start again
+            obs, reward, done, _ = env.step(a)
+            out += [obs, reward, done]
+        ends = (env.obs_rms.mean, env.returns, env.venv.episode_returns)
+        return [*out, *(np.array(x, copy=True) for x in ends)]  # restore writes into them
+
+    state = capture(model)
+    first = run()
+    restore(model, state)
+    assert model._last_obs is not None
+    again = run()
+    differ = [i for i, (a, b) in enumerate(zip(first, again)) if not np.array_equal(a, b)]
+    assert not differ, (differ, len(first))
+    assert any(first[2 + 3 * k + 2].any() for k in range(len(actions)))  # episodes ended

@@ -121,7 +121,7 @@ def test_a_resumed_run_ends_with_the_weights_of_the_uninterrupted_one(
     assert want.keys() == got.keys()
     assert all(torch.equal(want[k], got[k]) for k in want), "the weights differ"
     cols = ["episode", "env_steps", "return", "length", "end_reason"]
-    pd.testing.assert_frame_equal(pd.read_csv(again / "learning_curve.csv")[cols],
-                                  pd.read_csv(uninterrupted / "learning_curve.csv")[cols])  # fmt: skip
+    curves = [pd.read_csv(r / "learning_curve.csv")[cols] for r in (again, uninterrupted)]
+    pd.testing.assert_frame_equal(*curves)
     ck = sorted(p.name for p in (uninterrupted / "checkpoints").iterdir())
     assert ck == [f"step_{s:010d}" for s in range(1024, 6145, 1024)]  # 1000 rounded up
