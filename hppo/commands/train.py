@@ -16,10 +16,15 @@ the run folder::
 ``total_steps`` is the *total* step budget: a resumed run trains
 ``total_steps - steps already done`` more.  SB3 collects whole rollouts
 (``ppo.rollout_batch`` steps), so a run ends at the first rollout boundary at
-or past the budget.  Ctrl-C, SIGTERM (what SLURM and ``timeout`` send) or a
-submitit job's preemption signal stops PPO at the next step (:class:`hppo.runs.signals.Signals`)
-and saves a checkpoint in ``checkpoints/``, counted at the last whole rollout
-(and the model files), and returns with ``interrupted: true`` and
+or past the budget.  Checkpoints are taken at rollout boundaries only
+(``checkpoint_every`` rounded up to whole rollouts), each with its training state
+(:mod:`hppo.rl.training_state`), so ``resume=`` (from the newest such checkpoint,
+:func:`hppo.config.resume.resume_source`) continues exactly: the resumed run ends with
+the steps, updates and weights of an uninterrupted one.  Ctrl-C, SIGTERM (what SLURM and
+``timeout`` send) or a submitit job's preemption signal stops PPO at the next step
+(:class:`hppo.runs.signals.Signals`), takes the run back to the start of the rollout being
+collected and saves that boundary's checkpoint in ``checkpoints/`` (and the model files),
+and returns with ``interrupted: true`` and
 ``interrupted_by`` (``SIGINT`` / ``SIGTERM`` / ``SIGUSR2``); ``hppo train``
 then exits with 128 + the signal's number (130, 143), and
 ``resume=<this run folder>`` carries on with the run's own config
@@ -30,7 +35,6 @@ A folder that already holds a training run is refused (resume it instead).
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 from pathlib import Path
@@ -64,7 +68,7 @@ from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
 from hppo.runs import tracking
-from hppo.runs.folders import refuse_overwrite
+from hppo.runs.folders import refuse_overwrite, write_json
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
 from hppo.validation import count
@@ -216,8 +220,13 @@ def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path, signals: 
         if not hasattr(cbs.checkpoints, "model"):  # before learning started
             cbs.checkpoints.init_callback(model)
         ck = cbs.checkpoints.save_interrupted()
-        log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
-                    signal_name(interrupted), model.num_timesteps, ck, run_dir)  # fmt: skip
+        if ck is None:
+            log.warning("interrupted (%s) inside PPO's update, at %d steps: no checkpoint of "
+                        "it; resume=%s continues from the last one", signal_name(interrupted),
+                        model.num_timesteps, run_dir)  # fmt: skip
+        else:
+            log.warning("interrupted (%s) at %d steps; checkpoint %s; resume=%s to continue",
+                        signal_name(interrupted), model.num_timesteps, ck, run_dir)  # fmt: skip
     return time.perf_counter() - t0, interrupted
 
 
@@ -289,12 +298,13 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
     remaining = max(0, int(setting(cfg, "total_steps")) - steps0)
     cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
     wall, interrupted = _learn(model, cbs, remaining, run_dir, signals, tracker)
-    save_model(run_dir, model, meta)
+    # at a rollout boundary (the budget trained, or interrupted) with what resumes it exactly
+    save_model(run_dir, model, meta, training_state=cbs.checkpoints.boundary_state(model))
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)
     steps_done = model.num_timesteps - steps0
     by = signal_name(interrupted)
     result = summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
-    (run_dir / "train_summary.json").write_text(json.dumps(result, indent=2, default=str))
+    write_json(run_dir / "train_summary.json", result)
     learning_curve_figure(run_dir, factory)
     print_outcome(result, steps_done)
     return result

@@ -44,7 +44,7 @@ def render_text(r: dict[str, Any]) -> str:
             np.hstack([np.asarray(r["A"]), np.asarray(r["B"]).reshape(-1, 1)]),
             [f"d{e}/dt" for e in errors],
             [*errors, "u"],
-        ),  # fmt: skip
+        ),
         f"open-loop poles: {_fmt(_cplx(r['open_loop_poles']))}",
         f"controllability rank: {r['controllability_rank']} of {len(r['A'])}",
     ]
