@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import logging
 import os
 import pickle
 import shutil
@@ -60,6 +61,8 @@ from hppo.rl.training_state import (
     write_state,
 )
 from hppo.rl.vecnormalize_state import Normalization
+
+log = logging.getLogger(__name__)
 
 # ------------------------------------------------------------------------- writing
 
@@ -362,7 +365,13 @@ def load_for_training(
     saved.load_into(model.policy)
     model.num_timesteps, model._n_updates = steps, updates
     state_file = folder / TRAINING_STATE_FILE
-    if state_file.is_file():  # a checkpoint at a rollout boundary: continue exactly
+    saved_envs = meta.get("n_envs")
+    if state_file.is_file() and saved_envs is not None and int(saved_envs) != venv.num_envs:
+        # the envs' episodes are of another batch: the weights and statistics only
+        log.warning("%s holds the state of %s envs, this env has %d: continuing from the "
+                    "weights and statistics, not exactly", state_file, saved_envs,
+                    venv.num_envs)  # fmt: skip
+    elif state_file.is_file():  # a checkpoint at a rollout boundary: continue exactly
         state = read_state(state_file)
         if (state.num_timesteps, state.n_updates) != (steps, updates):
             raise ModelFileError(f"{state_file} is of {state.num_timesteps} steps, {m} of "
