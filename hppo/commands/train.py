@@ -67,6 +67,7 @@ from hppo.runs import tracking
 from hppo.runs.folders import refuse_overwrite
 from hppo.runs.resources import check_training
 from hppo.runs.signals import Signals, signal_name
+from hppo.runs.tracker import Tracker
 from hppo.validation import count
 
 log = logging.getLogger(__name__)
@@ -181,7 +182,7 @@ class _Hooks(CallbackList):
     and a callback on every step only to do it once would sit on PPO's hot path).
     """
 
-    def __init__(self, callbacks: list[BaseCallback], tracker: tracking.Tracker) -> None:
+    def __init__(self, callbacks: list[BaseCallback], tracker: Tracker) -> None:
         super().__init__(callbacks)
         self.tracker = tracker
 
@@ -191,7 +192,7 @@ class _Hooks(CallbackList):
 
 
 def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path, signals: Signals,
-           tracker: tracking.Tracker) -> tuple[float, KeyboardInterrupt | None]:  # fmt: skip
+           tracker: Tracker) -> tuple[float, KeyboardInterrupt | None]:  # fmt: skip
     """Train ``steps`` more steps; Ctrl-C or SIGTERM saves a checkpoint.
 
     Returns the wall time and the interruption (KeyboardInterrupt / Terminated), or None.
@@ -268,7 +269,7 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
 
 
 def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
-               tracker: tracking.Tracker) -> dict[str, Any]:  # fmt: skip
+               tracker: Tracker) -> dict[str, Any]:  # fmt: skip
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),

@@ -317,7 +317,7 @@ class TensorBoardLoggerConfig(LoggerConfig):
 
 @dataclass
 class MLflowLoggerConfig(LoggerConfig):
-    """MLflow (``pip install 'hppo[mlflow]'``): :class:`hppo.runs.tracking.MLflowTracker`."""
+    """MLflow (``pip install 'hppo[mlflow]'``): :class:`hppo.runs.mlflow_tracker.MLflowTracker`."""
 
     name: str = "mlflow"
     tracking_uri: Optional[str] = None  #: null: the local file store outputs/mlruns

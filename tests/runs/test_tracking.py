@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from hppo.runs import tracking
+from hppo.runs import mlflow_tracker, tracking
 
 #: the tests that read a store back need MLflow (scripts/setup.sh installs the extra)
 needs_mlflow = pytest.mark.skipif(
@@ -103,8 +103,8 @@ def test_train_is_tracked_params_metrics_with_steps_and_artifacts(tmp_path: Path
 def test_evaluate_is_tracked_in_the_default_store_under_outputs(tmp_path: Path) -> None:
     r = _hppo(tmp_path, "evaluate", "episodes=2", "logger=mlflow", "logger.run_name=ev")
     assert r.returncode == 0, r.stderr[-3000:]
-    assert (tmp_path / tracking.DEFAULT_STORE).is_dir()  # outputs/mlruns, beside the runs
-    client = _client((tmp_path / tracking.DEFAULT_STORE).as_uri())
+    assert (tmp_path / mlflow_tracker.DEFAULT_STORE).is_dir()  # outputs/mlruns, beside the runs
+    client = _client((tmp_path / mlflow_tracker.DEFAULT_STORE).as_uri())
     run = _only_run(client, "hppo-evaluate")
     assert run.info.status == "FINISHED" and run.info.run_name == "ev"
     assert run.data.params["controller.name"] == "energy"
@@ -189,7 +189,7 @@ def test_params_are_dot_keys_cut_to_mlflows_limit(
 
     monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
     store = (tmp_path / "store").as_uri()
-    tracker = tracking.MLflowTracker("evaluate", tmp_path / "run", tracking_uri=store)
+    tracker = mlflow_tracker.MLflowTracker("evaluate", tmp_path / "run", tracking_uri=store)
     tracker.start({"a": {"b": {"c": 1.5}, "d": []}, "e": "x" * 10_000})
     tracker.close("FINISHED")
     assert not tracker.failed
