@@ -17,7 +17,7 @@ from hppo.disturbances.base import Disturbance
 from hppo.disturbances.hooks import hooks_of
 from hppo.disturbances.sensor import default_sensor_std
 from hppo.envs import chain, stepping
-from hppo.envs.chain import Control
+from hppo.envs.plans import Control
 from hppo.envs.tasks import Task
 from hppo.estimation import Estimator
 from hppo.estimation.filtering import TRUE_STATE, Filter

@@ -24,8 +24,8 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from hppo.disturbances.base import Disturbance
-from hppo.envs.chain import Plan, plan_of
 from hppo.envs.core import EpisodeBatch
+from hppo.envs.plans import Plan, plan_of
 from hppo.envs.tasks import END_REASONS, Task, TaskSpec
 from hppo.estimation import Estimator
 from hppo.plants.base import Plant

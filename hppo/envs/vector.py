@@ -12,9 +12,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from hppo.controllers.laws import held_law
 from hppo.disturbances import Disturbance
-from hppo.envs.chain import Control, control_of
 from hppo.envs.core import EpisodeBatch, make_spaces
 from hppo.envs.env import build_parts
+from hppo.envs.plans import Control, control_of
 from hppo.envs.stepping import END_STATE, EpisodeEnd
 from hppo.envs.tasks import END_REASONS, TaskSpec
 from hppo.estimation import Estimator

@@ -68,8 +68,8 @@ from hppo.controllers.base import Controller
 from hppo.controllers.laws import HELD, held_law
 from hppo.controllers.switched import ModeTracker
 from hppo.controllers.switching import SwitchRule
-from hppo.envs.chain import control_of
 from hppo.envs.core import DISCRETE_INPUTS
+from hppo.envs.plans import control_of
 from hppo.envs.vector import BatchedVecEnv
 from hppo.types import FloatArray
 
