@@ -1,5 +1,5 @@
 """hppo.reports."""
 
 #: episodes of the rolling mean applied to each run's learning curve (defined here, not in
-#: :mod:`hppo.reports.figures`, so ``hppo report --help`` shows it without matplotlib)
+#: :mod:`hppo.reports.curves`, so ``hppo report --help`` shows it without matplotlib)
 CURVE_WINDOW = 20

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from hppo.reports.figures import CURVE_METHOD
+from hppo.reports.curves import CURVE_METHOD
 from hppo.reports.stats import METHOD_NAMES, format_ci
 from hppo.reports.sweep import Job
 from hppo.reports.tables import interval_note, markdown_table, summary_markdown, unit_of

@@ -26,7 +26,9 @@ from typing import Any, cast
 import numpy as np
 import pandas as pd
 
-from hppo.reports.figures import CURVE_WINDOW, plot_learning_curves, plot_metric_vs
+from hppo.reports import CURVE_WINDOW
+from hppo.reports.curves import plot_learning_curves
+from hppo.reports.figures import plot_metric_vs
 from hppo.reports.sweep import (
     CURVE_METRICS,
     Job,

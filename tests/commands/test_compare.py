@@ -23,7 +23,7 @@ from hppo.commands.compare.run import convergence_table
 from hppo.config import paper
 from hppo.evaluation.convergence import convergence_summary
 from hppo.evaluation.simulate import EvalResult
-from hppo.reports.figures import plot_learning_curves
+from hppo.reports.curves import plot_learning_curves
 from hppo.reports.paper_tables import build_table
 
 TINY = [

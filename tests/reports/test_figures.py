@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hppo.reports.figures import CurvePanel, curve_band, plot_learning_curves, plot_metric_vs
+from hppo.reports.curves import CurvePanel, curve_band, plot_learning_curves
+from hppo.reports.figures import plot_metric_vs
 from hppo.reports.stats import t_ci
 from hppo.reports.tables import summarize
 

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from hppo.cli.report import report_main
-from hppo.reports.figures import CURVE_METHOD, curve_band
+from hppo.reports.curves import CURVE_METHOD, curve_band
 from hppo.reports.stats import METHOD_NAMES, format_ci
 from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
 from hppo.reports.sweep_markdown import compact_table

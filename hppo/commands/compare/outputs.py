@@ -30,7 +30,8 @@ from hppo.evaluation.metrics import (
 )
 from hppo.evaluation.simulate import EvalResult
 from hppo.reports.animation import write_gif
-from hppo.reports.figures import CurvePanel, plot_first_episodes, plot_learning_curves
+from hppo.reports.curves import CurvePanel, plot_learning_curves
+from hppo.reports.figures import plot_first_episodes
 from hppo.reports.paper_tables import build_table
 from hppo.reports.stats import METHOD_NAMES
 from hppo.reports.tables import describe_text, latex_table, markdown_table, write_csv, write_text
