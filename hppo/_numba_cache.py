@@ -24,6 +24,7 @@ SOURCES: tuple[str, ...] = (
     "plants/equations.py",
     "plants/kernels.py",
     "controllers/laws.py",
+    "controllers/rules.py",
     "disturbances/hooks.py",
     "estimation/filtering.py",
     "envs/stepping.py",

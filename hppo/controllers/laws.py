@@ -1,17 +1,17 @@
-r"""The control laws and switch rules, compiled: one home for each formula.
+r"""The control laws, compiled: one home for each formula.
 
 Every classical controller's ``control(x)`` (LQR, both sliding-mode variants,
-both energy swing-ups) and every switch rule's ``update`` is a function of
-one state here, compiled with numba; the classes of :mod:`hppo.controllers`
-hold the gains, check them, document the law and call these on their batch.
-The episode loop that runs a whole control period in one compiled call
-(:mod:`hppo.envs.chain`) calls the very same functions, so the two paths
-compute every input bit for bit alike.
+both energy swing-ups) is a function of one state here, compiled with numba; the
+classes of :mod:`hppo.controllers` hold the gains, check them, document the law and
+call these on their batch.  The episode loop that runs a whole control period in one
+compiled call (:mod:`hppo.envs.chain`) calls the very same functions, so the two paths
+compute every input bit for bit alike.  The switch rules are compiled the same way, in
+:mod:`hppo.controllers.rules`.
 
 A law crosses into compiled code as a :class:`Law` record: a kind, a float
-vector of its gains (layout per kind below) and its plant model.  A rule is a
-:class:`Rule`.  ``HELD`` is the law of a policy evaluated outside (PPO): its
-input is given per row, held over a block of control periods.
+vector of its gains (layout per kind below) and its plant model.  ``HELD`` is the
+law of a policy evaluated outside (PPO): its input is given per row, held over a
+block of control periods.
 
 Gains by kind (``g``):
 
@@ -25,10 +25,6 @@ Gains by kind (``g``):
 - ``ENERGY_ACROBOT``: ``variant, kp, kd, alpha, energy_gain, kick,
   rate_scale, xk_kd, xk_kp, xk_kv, pump_energy, excess_energy, top_energy,
   bottom_energy`` (variant: index into :data:`ACROBOT_VARIANTS`).
-
-Rules (``Rule.gains``): ``VERTICALITY``: ``threshold, release, latch`` (1 =
-latched); ``LEVELSET``: ``c, release_c`` (inf = latched), then ``P`` (16, row
-major).
 """
 
 from __future__ import annotations
@@ -50,10 +46,6 @@ SMC_PAPER = 2
 SMC_DESIGNED = 3
 ENERGY_CARTPOLE = 4
 ENERGY_ACROBOT = 5
-#: rule kinds (``NO_RULE``: a single law, no switch)
-NO_RULE = 0
-VERTICALITY = 1
-LEVELSET = 2
 #: the acrobot energy swing-up's variants, by index (``Law.gains[0]``)
 ACROBOT_VARIANTS: tuple[str, ...] = ("hybrid", "xin_kaneda", "atan", "energy")
 #: rates below this [rad/s] count as "at rest" for the kick out of hanging
@@ -77,15 +69,6 @@ class Law(NamedTuple):
         return self.kind, self.gains, self.params, tuple(self.integration), self.limit
 
 
-class Rule(NamedTuple):
-    """A switch rule as compiled code reads it (module docstring)."""
-
-    kind: int
-    gains: FloatArray
-    #: the plant's kernel id (:data:`hppo.plants.kernels.CARTPOLE`, ``ACROBOT``)
-    plant: int
-
-
 def law_of(kind: int, gains: Any, plant: Any) -> Law:
     """A :class:`Law` of ``kind`` with ``gains`` on ``plant``'s model."""
     args = plant.step_args(1)
@@ -102,7 +85,6 @@ def held_law() -> Law:
 _NO_INTEGRATION = kernels.Integration(kind=0, has_forces=False, dt=1.0, substeps=1, euler=True,
                                       clip_rates=False, rate_limit_1=0.0,
                                       rate_limit_2=0.0)  # fmt: skip
-NO_RULE_RECORD = Rule(NO_RULE, np.zeros(0), 0)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -343,72 +325,4 @@ def cartpole_acceleration_rows(g: FloatArray, x: FloatArray) -> FloatArray:  # p
     out = np.empty(x.shape[0])
     for i in range(x.shape[0]):
         out[i] = cartpole_acceleration(g, x[i, 0], x[i, 1], x[i, 2], x[i, 3])
-    return out
-
-
-# ------------------------------------------------------------------------------- rules
-
-
-@njit(cache=True)
-def levelset_value(
-    g: FloatArray, pk: int, s0: float, s1: float, s2: float, s3: float
-) -> float:  # pragma: no cover - compiled
-    """``e' P e`` with ``P`` in ``g[2:18]`` (row major) and ``e`` the wrapped error."""
-    e = error(pk, s0, s1, s2, s3)
-    v = 0.0
-    for a in range(4):
-        row = 0.0
-        for b in range(4):
-            row += g[2 + 4 * a + b] * e[b]
-        v += e[a] * row
-    return v
-
-
-@njit(cache=True)
-def rule_update(
-    kind: int, g: FloatArray, pk: int, balancing: bool, s0: float, s1: float, s2: float,
-    s3: float,
-) -> bool:  # fmt: skip  # pragma: no cover - compiled
-    """The new mode (True = balance) of a row in mode ``balancing`` at state ``s``."""
-    if kind == VERTICALITY:
-        _, _, v = kernels.errors_and_verticality(pk, s0, s1, s2, s3)
-        on = v > g[0]
-        if g[2] != 0.0:  # latched
-            return balancing or on
-        return v >= g[1] if balancing else on
-    if kind == LEVELSET:
-        V = levelset_value(g, pk, s0, s1, s2, s3)
-        on = V < g[0]
-        if math.isinf(g[1]):
-            return balancing or on
-        return V <= g[1] if balancing else on
-    return balancing
-
-
-def rule_batch(rule: Rule, x: Any, balancing: Any) -> np.ndarray:
-    """The new modes (n,) of ``rule`` for states ``x`` (n, 4) in modes ``balancing`` (n,)."""
-    x = states(x)
-    b = np.asarray(balancing, dtype=bool).reshape(-1)
-    if b.shape != (x.shape[0],):
-        raise ValueError(f"balancing must have shape ({x.shape[0]},) to match x, got {b.shape}")
-    return _rule_rows(rule.kind, rule.gains, rule.plant, x, np.ascontiguousarray(b))  # type: ignore[no-any-return]
-
-
-@njit(cache=True)
-def _rule_rows(
-    kind: int, g: FloatArray, pk: int, x: FloatArray, balancing: np.ndarray
-) -> np.ndarray:  # pragma: no cover - compiled
-    """:func:`rule_update` of every row."""
-    out = np.empty(x.shape[0], dtype=np.bool_)
-    for i in range(x.shape[0]):
-        out[i] = rule_update(kind, g, pk, balancing[i], x[i, 0], x[i, 1], x[i, 2], x[i, 3])
-    return out
-
-
-@njit(cache=True)
-def levelset_rows(g: FloatArray, pk: int, x: FloatArray) -> FloatArray:  # pragma: no cover
-    """:func:`levelset_value` of every row."""
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        out[i] = levelset_value(g, pk, x[i, 0], x[i, 1], x[i, 2], x[i, 3])
     return out

@@ -24,8 +24,8 @@ from hppo.controllers.lqr import DEFAULT_WEIGHTS as LQR_WEIGHTS
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
-if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run them
-    from hppo.controllers.laws import Rule
+if TYPE_CHECKING:  # the compiled rules (numba): imported by the methods that run them
+    from hppo.controllers.rules import Rule
 
 SWITCH_KINDS: tuple[str, ...] = ("verticality", "hysteresis", "levelset")
 #: the paper's switch bar: its balancer takes over once the verticality exceeds this (also
@@ -93,16 +93,16 @@ class VerticalitySwitch:
         self.latch = bool(latch)
 
     def rule(self) -> Rule:
-        """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
-        from hppo.controllers import laws
+        """The rule as compiled code reads it (:mod:`hppo.controllers.rules`)."""
+        from hppo.controllers import rules
 
         release = np.nan if self.release is None else self.release
-        return laws.Rule(laws.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
+        return rules.Rule(rules.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
                     self.plant.kernel)  # fmt: skip
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
-        from hppo.controllers.laws import rule_batch
+        from hppo.controllers.rules import rule_batch
 
         return rule_batch(self.rule(), x, balancing)
 
@@ -159,23 +159,23 @@ class LevelSetSwitch:
         self.release_c = release_c
 
     def rule(self) -> Rule:
-        """The rule as compiled code reads it (:mod:`hppo.controllers.laws`)."""
-        from hppo.controllers import laws
+        """The rule as compiled code reads it (:mod:`hppo.controllers.rules`)."""
+        from hppo.controllers import rules
 
         release = np.inf if self.release_c is None else self.release_c
         g = np.concatenate([[self.c, release], self.P.reshape(-1)])
-        return laws.Rule(laws.LEVELSET, g, self.plant.kernel)
+        return rules.Rule(rules.LEVELSET, g, self.plant.kernel)
 
     def value(self, x: FloatArray) -> FloatArray:
         r""":math:`e^\top P e` for states ``x`` (n, 4), shape (n,)."""
-        from hppo.controllers import laws
+        from hppo.controllers import laws, rules
 
         r = self.rule()
-        return laws.levelset_rows(r.gains, r.plant, laws.states(x))  # type: ignore[no-any-return]
+        return rules.levelset_rows(r.gains, r.plant, laws.states(x))  # type: ignore[no-any-return]
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
-        from hppo.controllers.laws import rule_batch
+        from hppo.controllers.rules import rule_batch
 
         return rule_batch(self.rule(), x, balancing)
 

@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 import hppo._numba_cache  # noqa: F401  (before the first njit: the cache's folder)
-from hppo.controllers import laws
+from hppo.controllers import laws, rules
 from hppo.disturbances import hooks as hk
 from hppo.envs.stepping import EpisodeState, period
 from hppo.envs.tasks import TaskConstants, evaluate_row
@@ -121,13 +121,13 @@ def _decide(
     and no call may take more than 30 arguments, or Python passes them as ``*args``, which
     numba can neither inline nor call cheaply).
     """
-    if rk == laws.NO_RULE and pk == laws.HELD:
+    if rk == rules.NO_RULE and pk == laws.HELD:
         return 0.0  # nothing to decide: the held action acts
     v0, v1, v2, v3 = kernels.seen(kind, e[0], e[1], e[2], e[3], bound)
     change = 0
-    if rk != laws.NO_RULE:
+    if rk != rules.NO_RULE:
         now = mode[i]
-        new = laws.rule_update(rk, rg, rplant, now, v0, v1, v2, v3)
+        new = rules.rule_update(rk, rg, rplant, now, v0, v1, v2, v3)
         change = int(new) - int(now)
         if change > 0 and first_switch[i] < 0:
             first_switch[i] = updates[i]
@@ -245,7 +245,7 @@ def run_block(
     shaped = shaping.shape[0] > 0
     record = rec_x.shape[0] > 0
     actuated, delayed = a_ops.shape[0] > 0, d_buf.shape[0] > 0
-    decides = not (rk == laws.NO_RULE and pk == laws.HELD)
+    decides = not (rk == rules.NO_RULE and pk == laws.HELD)
     lim = c.input_limit
     n = x.shape[0]
     terminated = np.zeros(n, dtype=np.bool_)

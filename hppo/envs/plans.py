@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hppo.controllers import laws
+from hppo.controllers import laws, rules
 from hppo.types import FloatArray
 
 
@@ -28,7 +28,7 @@ class Control(NamedTuple):
 
     primary: tuple[Any, ...]
     balancer: tuple[Any, ...]
-    #: the switch rule (:class:`hppo.controllers.laws.Rule`, kind ``NO_RULE``: none)
+    #: the switch rule (:class:`hppo.controllers.rules.Rule`, kind ``NO_RULE``: none)
     rule: tuple[Any, ...]
     #: per row: balance, mode changes, first switch's update index, updates so far
     mode: np.ndarray
@@ -45,7 +45,7 @@ class Control(NamedTuple):
 
 
 def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
-               rule: laws.Rule | None = None, modes: Any = None,
+               rule: rules.Rule | None = None, modes: Any = None,
                shaping: tuple[float, int] | None = None,
                episode_bonus: FloatArray | None = None) -> Control:  # fmt: skip
     """A :class:`Control` for ``n`` rows; ``modes``: the rule's ModeTracker (its arrays)."""
@@ -60,7 +60,7 @@ def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
         mode, n_sw, first, upd = modes.mode, modes.n_switches, modes.first_switch_step, modes.step
     return Control(
         primary=primary.plain(), balancer=(balancer or laws.held_law()).plain(),
-        rule=tuple(rule or laws.NO_RULE_RECORD), mode=mode, n_switches=n_sw,
+        rule=tuple(rule or rules.NO_RULE_RECORD), mode=mode, n_switches=n_sw,
         first_switch=first, updates=upd, a_primary=np.zeros(n), a_balancer=np.zeros(n),
         shaping=np.zeros(0) if shaping is None else np.array(shaping, dtype=np.float64),
         episode_bonus=np.zeros(n) if episode_bonus is None else episode_bonus,
