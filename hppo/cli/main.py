@@ -5,18 +5,20 @@ checkout): ``hppo evaluate plant=acrobot`` composes ``evaluate.yaml`` with the
 override ``plant=acrobot``.  Everything after the subcommand is passed to
 Hydra, so ``-m`` (multirun), ``--cfg job``, ``--help`` and sweeps work as in
 any Hydra app.  Bad input (an unknown plant, a misspelt key, a negative mass)
-ends with one line ``hppo <command>: error: ...`` and exit status 2.
+ends with one line ``hppo <command>: error: ...`` and exit status 2; the command line
+is checked before Hydra runs it by :mod:`hppo.cli.preflight`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from hppo.cli.preflight import preflight, prints_only
 
 USAGE = """\
 usage: hppo <command> [key=value ...] [hydra flags]
@@ -64,134 +66,6 @@ def _task(cmd: str) -> Callable[..., Any]:
     return fn
 
 
-def _explain_compose_error(e: BaseException) -> str:
-    """Hydra/OmegaConf composition errors, shortened to one informative line."""
-    from hydra.errors import MissingConfigException
-
-    if isinstance(e, MissingConfigException):
-        opts = [o for o in (e.options or []) if not o.startswith("schema_")]
-        name = str(e.missing_cfg_file or "")
-        group, _, option = name.rpartition("/")
-        if group and opts:
-            return f"unknown {group} {option!r}; choose one of {', '.join(sorted(opts))}"
-    cause = e.__cause__
-    key = getattr(cause, "key", None)
-    otype = getattr(cause, "object_type", None)
-    if key is not None and otype is not None and dataclasses.is_dataclass(otype):
-        import difflib
-
-        fields = [f.name for f in dataclasses.fields(otype)]
-        if key not in fields:
-            full = getattr(cause, "full_key", key)
-            near = difflib.get_close_matches(str(key), fields, n=1)
-            hint = f"did you mean {near[0]!r}? " if near else ""
-            return f"unknown key {full!r}; {hint}valid keys here: {', '.join(fields)}"
-    text = str(e)
-    if cause is not None and str(cause) not in text:
-        text = f"{text} {cause}"
-    lines = [ln.strip() for ln in text.splitlines()]
-    keep = [
-        ln for ln in lines
-        if ln and not ln.startswith(("full_key", "object_type", "reference_type"))
-        and "To append to your config" not in ln
-    ]  # fmt: skip
-    return " ".join(keep)
-
-
-#: Hydra flags that print something and run nothing
-_NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
-                 "--shell-completion", "-sc")  # fmt: skip
-
-
-def _prints_only(args: list[str]) -> bool:
-    """The command line has a Hydra flag that prints something and runs nothing."""
-    return any(a.split("=")[0] in _NO_RUN_FLAGS for a in args if a.startswith("-"))
-
-
-def _preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
-    """Check the command line before Hydra runs (and writes anything): one line if it is bad.
-
-    Composes the config once (bad groups, keys, values), then checks the
-    folder the run (or the sweep) will write: never one that holds a run,
-    never one that cannot be written (a sweep's folder, resolved, goes into
-    ``found["sweep"]``).  ``hppo train resume=<run>``: overrides
-    that would change the run are refused (:mod:`hppo.config.resume`).
-    Last, for one run, the first value checks of the command's task
-    (:mod:`hppo.cli.checks`: the plant, task, disturbance, ... it builds), before the
-    task's module and its heavy imports.
-    """
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    if _prints_only(args):
-        return None
-    flags = [a.split("=")[0] for a in args if a.startswith("-")]
-    plain = [a for a in args if not a.startswith("-")]
-    try:
-        parsed = OverridesParser.create().parse_overrides(plain)
-    except Exception as e:  # hydra's OverrideParseException
-        return f"cannot read the command line: {_explain_compose_error(e)}"
-    multirun = "-m" in flags or "--multirun" in flags
-    sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
-    if sweeps and not multirun:
-        return (f"{sweeps[0]!r} sweeps over values: add -m to run one job per value, or "
-                "write a list as key=[a,b]")  # fmt: skip
-    fixed = [str(o.input_line) for o in parsed if not o.is_sweep_override()]
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_module("hppo.conf", version_base="1.3"):
-            cfg = compose(cmd, overrides=fixed, return_hydra_config=True)
-    except Exception as e:  # composition errors of every kind
-        # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
-        return None if multirun else _explain_compose_error(e)
-    finally:
-        GlobalHydra.instance().clear()
-    from omegaconf import OmegaConf
-
-    try:
-        ours = OmegaConf.masked_copy(cfg, [str(k) for k in cfg if k != "hydra"])
-        missing = sorted(OmegaConf.missing_keys(ours))
-    except Exception as e:  # an interpolation that does not resolve
-        return _explain_compose_error(e)
-    if missing:
-        return (f"{', '.join(missing)} must be given (it has no value), e.g. "
-                f"{missing[0]}=<choice>")  # fmt: skip
-    for key in ("seed", "eval_seed"):
-        seed = ours.get(key)
-        if isinstance(seed, int) and not 0 <= seed < 2**32:
-            return f"{key} must be in [0, 2**32), got {seed}"
-    from hppo.runs.tracking import check_logger
-
-    problem = check_logger(ours)  # logger=mlflow without MLflow installed: before any work
-    if problem:
-        return problem
-    from hppo.runs.folders import check_output_dir
-
-    mode = cfg.hydra.get("mode")
-    multirun = multirun or getattr(mode, "name", mode) == "MULTIRUN"
-    where = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    folder = str(cfg.hydra.sweep.dir if multirun else cfg.hydra.run.dir)
-    problem = check_output_dir(folder, where)
-    if multirun:
-        found["sweep"] = Path(folder)
-    if problem is None and cmd == "train" and not multirun and cfg.get("resume"):
-        from hppo.config.base import ConfigError
-        from hppo.config.resume import check_resume_overrides
-
-        try:
-            check_resume_overrides(plain, cfg)
-        except (ConfigError, ValueError) as e:
-            problem = str(e)
-    if problem is None and not multirun and not flags:
-        # the task's first value checks (hppo.cli.checks), before its heavy imports; a sweep's
-        # jobs fail one by one, and a flag (--config-dir, -cn, ...) may change what is composed
-        from hppo.cli.checks import check, task_config
-
-        problem = check(cmd, task_config(cfg))
-    return problem
-
-
 def share_config_store() -> None:
     """Let copies of Hydra's config repository share its one ConfigStore.
 
@@ -227,13 +101,13 @@ def run_hydra(cmd: str, args: list[str]) -> int:
 
     register_configs()
     found: dict[str, Path] = {}
-    problem = _preflight(cmd, args, found)
+    problem = preflight(cmd, args, found)
     if problem:
         return _fail(cmd, problem)
     sweep = found.get("sweep")
     # the task's module (torch, Stable-Baselines3, the compiled kernels, ...) only for a run:
     # --help, --cfg and the like print without it
-    run_task = None if _prints_only(args) else _task(cmd)
+    run_task = None if prints_only(args) else _task(cmd)
     command = set_command(cmd, args)
     status: dict[str, int] = {"code": 0}
 
