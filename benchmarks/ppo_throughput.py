@@ -8,7 +8,7 @@ them in SB3's ``DummyVecEnv``, then the same VecMonitor + VecNormalize and the
 same PPO settings and seed, trained by SB3's own ``PPO`` (``--baseline-trainer
 hppo``: by ``HppoPPO`` too, so that only the env differs).  Ours trains with
 hppo's default ``ppo.update`` (``compiled``: the rollouts' forward pass and the update
-compiled, :mod:`hppo.rl.compiled_policy` and :mod:`hppo.rl.compiled_update`);
+compiled, :mod:`hppo.rl.compiled_rollouts` and :mod:`hppo.rl.compiled_update`);
 ``--update torch`` with SB3's own code, so that only the env differs.  One torch thread
 for ours (as ``hppo train``) and, by default, for the baseline too.
 Figure: ``total_timesteps / wall time of model.learn`` (median over

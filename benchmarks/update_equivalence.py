@@ -2,7 +2,7 @@
 
 ``ppo.update=torch`` is Stable-Baselines3's own PPO code (its rollout collection
 and its ``train()``); ``ppo.update=compiled`` is the same algorithm compiled
-(:mod:`hppo.rl.compiled_policy` and :mod:`hppo.rl.compiled_update`: the rollouts' forward
+(:mod:`hppo.rl.compiled_rollouts` and :mod:`hppo.rl.compiled_update`: the rollouts' forward
 pass and the update as numba loops, equal to torch's to float32 rounding, not bit for
 bit).  Over a run the two drift apart, so they can only be compared as distributions
 over seeds.  For each task below, ``--seeds`` runs of each update (seeds 0..n-1, the

@@ -31,6 +31,7 @@ SOURCES: tuple[str, ...] = (
     "envs/tasks.py",
     "envs/chain.py",
     "rl/compiled_policy.py",
+    "rl/compiled_rollouts.py",
     "rl/compiled_update.py",
     "rl/normalize.py",
 )

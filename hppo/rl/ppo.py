@@ -68,7 +68,7 @@ class HppoPPO(PPO):
 
     ``update="compiled"`` (``ppo.update=compiled``, :class:`PPOSettings`' default)
     collects rollouts with the compiled forward pass
-    (:func:`hppo.rl.compiled_policy.collect_rollouts`) and replaces SB3's update by
+    (:func:`hppo.rl.compiled_rollouts.collect_rollouts`) and replaces SB3's update by
     :func:`hppo.rl.compiled_update.train_compiled`: the same algorithm in numba
     loops, equal to float32 rounding rather than bit for bit; its learning results
     match SB3's over seeds (``benchmarks/update_equivalence.py``) and its speed is
@@ -101,10 +101,10 @@ class HppoPPO(PPO):
                          n_rollout_steps: int) -> bool:  # fmt: skip
         """SB3's ``collect_rollouts``; ``update="compiled"``: the policy's forward pass compiled.
 
-        The compiled one is :func:`hppo.rl.compiled_policy.collect_rollouts`.
+        The compiled one is :func:`hppo.rl.compiled_rollouts.collect_rollouts`.
         """
         if self.update == "compiled":
-            from hppo.rl.compiled_policy import collect_rollouts
+            from hppo.rl.compiled_rollouts import collect_rollouts
 
             return collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps)
         return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)

@@ -110,7 +110,7 @@ class PPOSettings:
     clip_obs: float = 10.0
     device: str = "cpu"
     #: compiled (the default): the rollouts' forward pass and the update compiled
-    #: (:mod:`hppo.rl.compiled_policy`, :mod:`hppo.rl.compiled_update`; learning-equivalent
+    #: (:mod:`hppo.rl.compiled_rollouts`, :mod:`hppo.rl.compiled_update`; learning-equivalent
     #: to SB3's, measured in ``benchmarks/update_equivalence.py``); torch: SB3's own code
     #: (bit-identical to SB3)
     update: str = "compiled"

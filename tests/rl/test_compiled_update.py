@@ -1,6 +1,6 @@
 """``ppo.update=compiled``: PPO's update as one numba loop (:mod:`hppo.rl.compiled_update`)
-and the policy's compiled forward pass and rollouts (:mod:`hppo.rl.compiled_policy`),
-checked against torch and SB3."""
+and the policy's compiled forward pass (:mod:`hppo.rl.compiled_policy`) and rollouts
+(:mod:`hppo.rl.compiled_rollouts`), checked against torch and SB3."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from torch.nn import functional as F
 
 from hppo.envs.vector import BatchedVecEnv
 from hppo.rl import compiled_policy as cp
+from hppo.rl import compiled_rollouts as cr
 from hppo.rl import compiled_update as cu
 from hppo.rl.ppo import HppoPPO, PPOSettings, build_ppo
 
@@ -145,7 +146,7 @@ def test_the_compiled_rollout_forward_equals_the_policys(
     k = 1 if action == "continuous" else 2
     noise = (rng.normal(size=(300, 1)) if action == "continuous"
              else rng.random((300, 1))).astype(np.float32)  # fmt: skip
-    a, v, logp = cp.act(obs, flat.theta.numpy(), flat.net, noise)
+    a, v, logp = cr.act(obs, flat.theta.numpy(), flat.net, noise)
     with torch.no_grad():
         t_obs = torch.as_tensor(obs)
         dist = model.policy.get_distribution(t_obs)
@@ -163,7 +164,7 @@ def test_the_compiled_rollout_forward_equals_the_policys(
             assert len(np.unique(a)) == k  # both actions drawn
     np.testing.assert_allclose(v, values, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(logp, want_logp, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(cp.values_of(obs, flat.theta.numpy(), flat.net), values,
+    np.testing.assert_allclose(cr.values_of(obs, flat.theta.numpy(), flat.net), values,
                                rtol=1e-5, atol=1e-6)  # fmt: skip
 
 
