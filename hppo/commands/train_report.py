@@ -62,7 +62,7 @@ def learning_curve_figure(run_dir: Path, factory: EnvFactory) -> Path | None:
     interval); None when no episode ended.
     """
     from hppo.reports import CURVE_WINDOW
-    from hppo.reports.figures import CurvePanel, plot_learning_curves
+    from hppo.reports.curves import CurvePanel, plot_learning_curves
 
     curve = run_dir / "learning_curve.csv"
     df = pd.read_csv(curve) if curve.is_file() else None
