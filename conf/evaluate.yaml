@@ -9,7 +9,6 @@ defaults:
   - estimator: kalman  # estimator=none: controllers see raw measurements
   - experiment: default
   - logger: tensorboard  # logger=mlflow: also track the run in MLflow
-  - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:
   job:

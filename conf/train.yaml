@@ -12,7 +12,6 @@ defaults:
   - experiment: default
   - ppo: tuned  # ppo=paper: the paper's settings
   - logger: tensorboard  # logger=mlflow: also track the run in MLflow
-  - hparams_search: null  # Optuna presets: hparams_search=smc_gains | ppo_lr_width
   - _self_
 hydra:
   job:

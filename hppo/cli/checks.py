@@ -140,6 +140,21 @@ def _compare(cfg: DictConfig) -> None:
     builders.check_compare(cfg)
 
 
+def _tune(cfg: DictConfig) -> None:
+    """:func:`hppo.commands.tune.run_tune` up to its first trial, then that command's checks.
+
+    The search, the config its trials share (the searched keys at the command's
+    defaults) and the tuned command's own first checks on it: a bad value given to every
+    trial stops here, not once per trial.
+    """
+    from hppo.config.search import check_search, command_config
+
+    _unless(lambda: not cfg.get("resume"))  # the resumed run's search, checked by the task
+    check_search(cfg.hparams_search)
+    base = command_config(cfg.hparams_search, [str(o) for o in cfg.overrides])
+    CHECKS[str(cfg.hparams_search.command)](base)
+
+
 CHECKS: dict[str, Callable[[DictConfig], None]] = {
     "evaluate": _evaluate,
     "train": _train,
@@ -147,6 +162,7 @@ CHECKS: dict[str, Callable[[DictConfig], None]] = {
     "robustness": _robustness,
     "export": _export,
     "compare": _compare,
+    "tune": _tune,
 }
 
 

@@ -62,6 +62,14 @@ ABOUT: dict[str, tuple[str, str]] = {
         "with hppo.deploy.",
         "hppo export model=outputs/train/<run>/best",
     ),
+    "tune": (
+        "An Optuna study of the command the hparams_search preset names: each trial runs it "
+        "in its own folder with the preset's overrides, then any key=value given here, then "
+        "the trial's values; training trials can be pruned at their evaluations. "
+        "trials.csv, best.yaml and the study (study.db) in the run folder; resume=<run> "
+        "continues the study.",
+        "hppo tune hparams_search=smc_gains hparams_search.n_trials=20 plant=acrobot",
+    ),
 }
 
 

@@ -28,13 +28,15 @@ commands:
   linearize   python-control checks behind the gains  hppo linearize plant=acrobot
   robustness  RealAIGym's robustness score            hppo robustness controller=lqr
   export      a controller for a robot (ONNX + JSON)  hppo export model=outputs/train/<run>/best
+  tune        an Optuna study of a command's runs     hppo tune hparams_search=smc_gains
   report      aggregate a sweep folder                hppo report outputs/multirun/...
 
 `hppo <command> --help` lists its config groups and settings; `--cfg job` prints the
 composed config; `-m` runs a Hydra sweep.
 """
 
-COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "export", "report")
+COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "export", "tune",
+            "report")  # fmt: skip
 
 
 def _fail(cmd: str, msg: str) -> int:
@@ -51,6 +53,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "linearize": ("linearize", "run_linearize"),
     "robustness": ("robustness", "run_robustness"),
     "export": ("export", "run_export"),
+    "tune": ("tune", "run_tune"),
 }
 
 
@@ -380,6 +383,12 @@ def main(argv: list[str] | None = None) -> int:
 
         _ran["job"] = True
         return report_main(rest)
+    from hppo.cli.tune import hydra_args
+
+    try:  # tune's command line for Hydra; the hparams_search presets' old syntax
+        rest = hydra_args(cmd, rest)
+    except ValueError as e:
+        return _fail(cmd, str(e))
     return run_hydra(cmd, rest)
 
 

@@ -33,6 +33,7 @@ import dataclasses
 import json
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +60,13 @@ from hppo.rl.model_io import load_for_training, save_model
 from hppo.rl.normalize import FastVecNormalize
 from hppo.rl.policy import check_fits
 from hppo.rl.ppo import PPOSettings, build_ppo, one_torch_thread
-from hppo.rl.stop_rules import AnyStop, StopAfterSeconds, StopOnEvalMetric, StopOnPlateau
+from hppo.rl.stop_rules import (
+    AnyStop,
+    StopAfterSeconds,
+    StopOnEvalMetric,
+    StopOnPlateau,
+    StopOnPrune,
+)
 from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
@@ -70,6 +77,9 @@ from hppo.runs.signals import Signals, signal_name
 from hppo.validation import count
 
 log = logging.getLogger(__name__)
+
+#: a hyperparameter search's pruning: ``prune(env_steps, evaluation)`` -> stop training
+Prune = Callable[[int, dict[str, float]], bool]
 
 
 def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
@@ -99,8 +109,8 @@ def _choices(cfg: DictConfig) -> dict[str, str]:
         return saved_run(str(setting(cfg, "resume")))[1]
     from hydra.core.hydra_config import HydraConfig
 
-    if not HydraConfig.initialized():
-        return {}
+    if not HydraConfig.initialized() or HydraConfig.get().job.name != "train":
+        return {}  # run from Python, or inside another command (tune, compare): not train's
     choices = as_dict(HydraConfig.get().runtime.choices, resolve=False)
     return {k: str(v) for k, v in choices.items() if not k.startswith("hydra/")}
 
@@ -142,8 +152,11 @@ def _build_model(
 
 
 def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[str, Any],
-               start_episode: int) -> TrainCallbacks:  # fmt: skip
-    """Learning curve, checkpoints, the time limit and evaluation (best model, stop rule)."""
+               start_episode: int, prune: Prune | None = None) -> TrainCallbacks:  # fmt: skip
+    """Learning curve, checkpoints, the time limit and evaluation (best model, stop rules).
+
+    ``prune``: told each evaluation, it may stop training (:class:`StopOnPrune`).
+    """
     metric, bar = setting(cfg, "stop_metric"), setting(cfg, "stop_at")
     patience = setting(cfg, "plateau_evals")
     episodes, eval_seed = int(setting(cfg, "eval_episodes")), setting(cfg, "eval_seed")
@@ -156,6 +169,8 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         if patience is not None:
             rules.append(StopOnPlateau(str(metric or STOP_METRIC), patience,
                                        float(setting(cfg, "plateau_delta"))))  # fmt: skip
+        if prune is not None:  # after the stop rules: a run that holds stops as a success
+            rules.append(StopOnPrune(prune))
     except ValueError as e:
         raise ConfigError(str(e)) from None
     stop_rule = None if not rules else rules[0] if len(rules) == 1 else AnyStop(rules)
@@ -217,7 +232,7 @@ def _learn(model: PPO, cbs: TrainCallbacks, steps: int, run_dir: Path, signals: 
     return time.perf_counter() - t0, interrupted
 
 
-def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+def run_train(cfg: DictConfig, run_dir: Path, prune: Prune | None = None) -> dict[str, Any]:
     """Train PPO (``controller=ppo``) or PPO within the hybrid (``controller=hybrid``).
 
     Reads ``plant, task, controller, disturbance, experiment.n_envs, seed,
@@ -228,7 +243,9 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     Returns (and writes to ``train_summary.json``) the model path, steps,
     episodes, ``episodes_to_converge`` (:func:`episodes_to_converge`), wall
     time, steps per second, the last evaluation, the evaluations, why training
-    stopped early (``stopped_early``) and ``interrupted``.
+    stopped early (``stopped_early``) and ``interrupted``.  ``prune`` (``hppo tune``'s
+    trials) is told each evaluation during training and may stop it: ``stopped_early``
+    then has ``reason: "pruned"``.
     """
     one_torch_thread()
     run_dir = Path(run_dir)
@@ -239,7 +256,7 @@ def run_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                          fix=f"continue it with resume={run_dir}, or use a new folder")  # fmt: skip
     run_dir.mkdir(parents=True, exist_ok=True)
     with Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
-        result = tracker.finish(_run_train(cfg, run_dir, signals, tracker))
+        result = tracker.finish(_run_train(cfg, run_dir, signals, tracker, prune))
     stop = signals.pending
     if result["interrupted"] and stop is not None and stop.chain is not None:
         stop.chain(stop.signum, None)  # submitit's preemption handler: requeue (it exits the job)
@@ -267,8 +284,8 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
     return out
 
 
-def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
-               tracker: tracking.Tracker) -> dict[str, Any]:  # fmt: skip
+def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: tracking.Tracker,
+               prune: Prune | None = None) -> dict[str, Any]:  # fmt: skip
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),
@@ -283,7 +300,7 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals,
     model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)
     steps0 = model.num_timesteps
     remaining = max(0, int(setting(cfg, "total_steps")) - steps0)
-    cbs = _callbacks(cfg, run_dir, factory, meta, start_episode)
+    cbs = _callbacks(cfg, run_dir, factory, meta, start_episode, prune)
     wall, interrupted = _learn(model, cbs, remaining, run_dir, signals, tracker)
     save_model(run_dir, model, meta)
     last_eval = cbs.final_evaluation(trained=interrupted is None and remaining > 0)

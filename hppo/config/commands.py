@@ -37,6 +37,7 @@ from hppo.config.schemas import (
     SwitchConfig,
     TaskConfig,
 )
+from hppo.config.search_schemas import SearchConfig
 from hppo.rl.stopping import STOP_METRIC  # torch-free
 
 # ------------------------------------------------------------------------- commands
@@ -329,6 +330,20 @@ class LinearizeConfig:
     eta_over_phi: list[float] = field(default_factory=lambda: [0.0, 1.0, 5.0, 15.0, 50.0, 150.0])
 
 
+@dataclass
+class TuneConfig:
+    """``hppo tune``'s primary config (``conf/tune.yaml``): an Optuna study of a command's runs."""
+
+    hparams_search: SearchConfig = MISSING  #: the search: a preset of conf/hparams_search/
+    #: the tuned command's settings in every trial, after the preset's (`hppo tune` puts
+    #: each key=value of its command line that is not one of its own here)
+    overrides: list[str] = field(default_factory=lambda: [])
+    #: an earlier tune run folder: continue its study with its settings (only
+    #: hparams_search.n_trials, the study's size, and progress may be given)
+    resume: Optional[str] = None
+    progress: bool = True  #: tqdm progress bar over the trials
+
+
 COMMAND_SCHEMAS: dict[str, type] = {
     "evaluate": EvaluateConfig,
     "linearize": LinearizeConfig,
@@ -336,6 +351,7 @@ COMMAND_SCHEMAS: dict[str, type] = {
     "compare": CompareConfig,
     "robustness": RobustnessConfig,
     "export": ExportConfig,
+    "tune": TuneConfig,
 }
 
 

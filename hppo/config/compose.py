@@ -29,8 +29,11 @@ def _register_once() -> None:
         _REGISTERED = True
 
 
-def compose(config_name: str, overrides: list[str]) -> DictConfig:
-    """A command's config composed with ``overrides`` (inside a Hydra app or not)."""
+def compose(config_name: str, overrides: list[str], *, by: str = "compare") -> DictConfig:
+    """A command's config composed with ``overrides`` (inside a Hydra app or not).
+
+    ``by``: who composes it, as the error (a ConfigError) says.
+    """
     from hydra import initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
@@ -46,7 +49,7 @@ def compose(config_name: str, overrides: list[str]) -> DictConfig:
             return _compose(config_name, overrides)
     except (HydraException, OmegaConfBaseException, OSError) as e:  # OSError: a name too long
         why = " ".join(str(e).split()).split(" Config search path")[0]
-        raise ConfigError(f"the {config_name} config compare composes: {why}") from None
+        raise ConfigError(f"the {config_name} config {by} composes: {why}") from None
 
 
 #: Hydra's composition of a config name with its group overrides, by the config sources:

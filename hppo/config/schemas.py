@@ -31,6 +31,7 @@ from hppo.config.disturbance_schemas import (
     TorqueResponseConfig,
     TrueParamsConfig,
 )
+from hppo.config.search_schemas import SearchConfig
 
 # ---------------------------------------------------------------------------- plant
 
@@ -251,9 +252,10 @@ class ExperimentConfig:
 
 @dataclass
 class ObjectiveConfig:
-    """The number a sweep job returns to its sweeper (``hparams_search=...``, Optuna).
+    """The number a run of a search scores (``hppo tune hparams_search=...``, a sweeper).
 
-    ``metric`` null: the job returns its result dict, as without a sweeper.
+    ``hppo tune`` reads it from each trial's config; as a Hydra sweep's job the task
+    returns it to the sweeper.  ``metric`` null: the job returns its result dict.
     Otherwise ``result[metric]`` (dotted for nested keys:
     ``last_eval.eval/mean_return``) ``+ success_weight * (1 - success_rate)``,
     or ``penalty`` when the run fails or the value is not finite; see
@@ -347,4 +349,5 @@ GROUP_SCHEMAS: dict[str, dict[str, type]] = {
     "experiment": {"experiment": ExperimentConfig},
     "ppo": {"ppo": PPOConfig},
     "logger": {"tensorboard": TensorBoardLoggerConfig, "mlflow": MLflowLoggerConfig},
+    "hparams_search": {"search": SearchConfig},  # hppo tune's presets
 }

@@ -2,7 +2,8 @@
 
 - After each evaluation (children of :class:`~hppo.rl.train_evaluation.EvalCallback`):
   :class:`StopOnEvalMetric` (a metric reached a bar, optionally confirmed on other
-  episodes), :class:`StopOnPlateau` (no gain for ``patience`` evaluations) and
+  episodes), :class:`StopOnPlateau` (no gain for ``patience`` evaluations),
+  :class:`StopOnPrune` (a search's pruner gave up on the run: ``hppo tune``) and
   :class:`AnyStop` (several of them, the first to fire stops).
 - :class:`StopAfterSeconds`: stop training after a wall time.
 
@@ -114,6 +115,27 @@ class StopOnPlateau(_Stopper):
             return True
         return self._stop("plateau", self._wall(), best=self.best, best_steps=self.best_steps,
                           evaluations_without_gain=self.since)  # fmt: skip
+
+
+class StopOnPrune(_Stopper):
+    """Stop training when ``prune(env_steps, evaluation)``, told each evaluation, says so.
+
+    Child of an :class:`~hppo.rl.train_evaluation.EvalCallback`, as SB3's stop rules.
+    ``prune`` is a hyperparameter search's (``hppo tune``: it reports the evaluation to
+    its Optuna trial and asks the pruner); ``stopped`` then holds ``reason: "pruned"`` and
+    that evaluation.
+    """
+
+    def __init__(self, prune: Callable[[int, dict[str, float]], bool]) -> None:
+        super().__init__()
+        self.prune = prune
+
+    def _on_step(self) -> bool:
+        assert isinstance(self.parent, EvalCallback), "StopOnPrune is an EvalCallback's child"
+        out = dict(self.parent.last_eval)
+        if not self.prune(int(self.num_timesteps), out):
+            return True
+        return self._stop("pruned", self._wall(), **out)
 
 
 class AnyStop(BaseCallback):

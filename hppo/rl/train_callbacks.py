@@ -49,9 +49,13 @@ class TrainCallbacks:
         return None
 
     def final_evaluation(self, trained: bool) -> dict[str, float]:
-        """The evaluation that stopped training, else (if ``trained``) one of the final model."""
+        """The evaluation that stopped training, else (if ``trained``) one of the final model.
+
+        That evaluation: the one a stop rule passed (``stop_when``) or a search's pruner gave
+        up on (``pruned``).
+        """
         stopped = self.stopped
-        if stopped is not None and stopped["reason"] == "stop_when":
+        if stopped is not None and stopped["reason"] in ("stop_when", "pruned"):
             return {k: v for k, v in stopped.items() if k.startswith("eval/")}
         if self.evaluation is None or not trained:
             return {}
