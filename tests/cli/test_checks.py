@@ -53,6 +53,9 @@ CASES: list[list[str]] = [
     ["export", "plant.link_mass_1=-1"],
     ["export", "controller=ppo"],
     ["export", "format=tflite", "plant.link_mass_1=-1"],
+    ["tune", "hparams_search.direction=up"],
+    ["tune", "hparams_search.pruner.name=hyperband"],
+    ["tune", "hparams_search=ppo_lr_width", "hparams_search.n_trials=-1"],
 ]
 
 

@@ -21,6 +21,8 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from hppo.config.commands import register_configs
+from hppo.config.search import check_search, command_config
+from hppo.config.search_schemas import SearchConfig
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 TINY = ["controller=lqr", "task=balance", "episodes=2", "task.duration=1", "plots=false"]
@@ -127,22 +129,6 @@ def test_policy_width_ablation_keeps_the_critic_in_step(tmp_path: Path) -> None:
     assert (report / "learning_curve_return.png").is_file()
 
 
-@pytest.mark.slow
-def test_optuna_smc_gains_search_with_an_on_disk_study(tmp_path: Path) -> None:
-    r = hppo("evaluate", "-m", "hparams_search=smc_gains", "hydra.sweeper.n_trials=2",
-             "hydra.sweeper.storage=sqlite:///study.db", "episodes=2", "task.duration=1",
-             cwd=tmp_path)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    sweep = the_sweep(tmp_path)
-    best = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
-    assert set(best["best_params"]) == {"controller.k", "controller.eta", "controller.phi"}
-    assert 0 <= best["best_value"] < 1e6
-    assert (tmp_path / "study.db").stat().st_size > 0
-    r = hppo("report", str(sweep), cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert len(pd.read_csv(sweep / "report" / "episodes.csv")) == 2 * 2
-
-
 # ------------------------------------------------------------------ every config composes
 @pytest.fixture(scope="module")
 def hydra_conf() -> Iterator[None]:
@@ -194,18 +180,21 @@ def test_ablation_composes(name: str) -> None:
 @pytest.mark.usefixtures("hydra_conf")
 @pytest.mark.parametrize("name", sorted(SEARCHES))
 def test_hparams_search_composes(name: str) -> None:
-    cfg = compose(SEARCHES[name], overrides=[f"hparams_search={name}"], return_hydra_config=True)
-    assert "OptunaSweeper" in cfg.hydra.sweeper._target_
-    assert cfg.objective.metric
-    for key in cfg.hydra.sweeper.params:
-        node, _, leaf = key.rpartition(".")
-        assert leaf in OmegaConf.select(cfg, node), key
+    """Each preset is hppo tune's search of its command (``tests/cli/test_tune.py`` runs one)."""
+    cfg = compose("tune", overrides=[f"hparams_search={name}"])
+    search = cfg.hparams_search
+    assert OmegaConf.get_type(search) is SearchConfig and search.command == SEARCHES[name]
+    check_search(search)
+    base = command_config(search)  # every searched key is a setting of the command's config
+    assert base.objective.metric and set(search.params)
     if name == "ppo_lr_width":
-        assert cfg.hydra.sweeper.direction == "maximize"
-        assert cfg.ppo.vf_layers == cfg.ppo.pi_layers  # the critic follows the actor
+        assert search.direction == "maximize"
+        assert base.ppo.vf_layers == base.ppo.pi_layers  # the critic follows the actor
+        trial = compose("train", [*search.overrides, "ppo.pi_layers=[8]"])
+        assert trial.ppo.vf_layers == [8]
     else:
-        assert cfg.hydra.sweeper.direction == "minimize"
-        assert cfg.controller.name == "smc" and cfg.task.name == "balance"
+        assert search.direction == "minimize"
+        assert base.controller.name == "smc" and base.task.name == "balance"
 
 
 @pytest.mark.usefixtures("hydra_conf")

@@ -11,11 +11,12 @@ from pathlib import Path
 from typing import Any
 
 import hppo.conf
+import optuna
 import pytest
 import yaml
 from omegaconf import MISSING, OmegaConf
 
-from hppo.config import disturbance_schemas, schemas
+from hppo.config import disturbance_schemas, schemas, search_schemas
 from hppo.config.commands import COMMAND_SCHEMAS, ProtocolConfig, group_schemas, register_configs
 from hppo.controllers.lqr import LQRController
 from hppo.controllers.sliding_mode import SlidingModeController
@@ -46,6 +47,8 @@ MIRRORS: list[tuple[type, tuple[Callable[..., Any], ...]]] = [
     (schemas.BalancerConfig, (SlidingModeController, LQRController)),
     (schemas.SwitchConfig, (VerticalitySwitch, LevelSetSwitch)),
     (schemas.PPOConfig, (PPOSettings,)),
+    (search_schemas.SamplerConfig, (optuna.samplers.TPESampler, optuna.samplers.RandomSampler)),
+    (search_schemas.PrunerConfig, (optuna.pruners.MedianPruner,)),
 ]
 
 
@@ -101,6 +104,7 @@ def test_the_issue_drifts_are_gone() -> None:
 OPTION_CHOICES: dict[str, dict[str, str]] = {
     "controller/smc_paper.yaml": {"variant": "the paper's law is what smc_paper chooses"},
     "disturbance/robust.yaml": {"preset_parts": "robust is combined with the preset's parts"},
+    "hparams_search/smc_gains.yaml": {"n_trials": "an evaluation is cheap: twice the trials"},
 }
 CONF = Path(hppo.conf.__path__[0])
 YAMLS = sorted(str(p.relative_to(CONF)) for p in CONF.rglob("*.yaml"))

@@ -310,6 +310,24 @@ def test_stop_metric_ends_training_at_the_passing_evaluation(make_cfg: Any, tmp_
     assert res["last_eval"]["eval/mean_length"] == stopped["eval/mean_length"]
 
 
+def test_a_pruned_run_stops_at_that_evaluation(make_cfg: Any, tmp_path: Path) -> None:
+    """``hppo tune``'s pruner is told every evaluation; its "stop" ends training there."""
+    told: list[tuple[int, float]] = []
+
+    def prune(steps: int, evaluation: dict[str, float]) -> bool:
+        told.append((steps, evaluation["eval/mean_return"]))
+        return len(told) == 2
+
+    # beside a stop rule that never fires (the two are told each evaluation in turn)
+    res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
+                             stop_metric="eval/success_rate", stop_at=2.0, eval_seed=7),
+                    tmp_path / "r", prune=prune)  # fmt: skip
+    stopped = res["stopped_early"]
+    assert stopped["reason"] == "pruned" and [s for s, _ in told] == [512, 1024]
+    assert res["num_timesteps"] < 1536 and len(res["evaluations"]) == 2  # no final evaluation
+    assert res["last_eval"]["eval/mean_return"] == told[-1][1] == stopped["eval/mean_return"]
+
+
 def test_plateau_ends_training_when_evaluations_stop_improving(
     make_cfg: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
