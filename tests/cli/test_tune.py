@@ -46,8 +46,8 @@ def test_a_study_runs_its_trials_and_a_resumed_run_continues_it(tmp_path: Path) 
     assert best["value"] == pytest.approx(trials["value"].min(), rel=1e-5)  # minimised
     assert best["value"] < 1e6 and best["trials"] == {"complete": 2, "pruned": 0, "fail": 0}
     assert sorted(best["params"]) == ["controller.eta", "controller.k", "controller.phi"]
-    assert best["overrides"][0].startswith("controller.k=") and best["command"].startswith(
-        "hppo evaluate controller=smc")
+    assert best["overrides"][0].startswith("controller.k=")
+    assert best["command"].startswith("hppo evaluate controller=smc")
     assert (first / "study.db").stat().st_size > 0
 
     # the same study, two trials larger: only the missing one runs, in this run's folder
@@ -104,8 +104,8 @@ def test_the_command_line_splits_between_tune_and_the_command() -> None:
                         "job", "resume=r", "hydra.run.dir=o"]  # fmt: skip
     value = OverridesParser.create().parse_override(out[-1]).value()
     # read back as Hydra and OmegaConf read the saved config: what was typed
-    assert list(OmegaConf.create({"o": value}).o) == [
-        "plant=acrobot", "ppo.vf_layers=${ppo.pi_layers}", "a='x y'", "+seed=1"]
+    typed = ["plant=acrobot", "ppo.vf_layers=${ppo.pi_layers}", "a='x y'", "+seed=1"]
+    assert list(OmegaConf.create({"o": value}).o) == typed
     assert tune_args(["resume=r"]) == ["resume=r"]
     assert quoted("b=c\\") == "'b=c\\\\'"
     assert hydra_args("evaluate", ["plant=acrobot"]) == ["plant=acrobot"]
