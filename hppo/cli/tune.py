@@ -43,7 +43,8 @@ def tune_args(args: list[str]) -> list[str]:
     """``hppo tune``'s arguments for Hydra: its own, and the command's as ``overrides=[...]``.
 
     Raises ValueError when the command's settings come both as ``key=value`` and in an
-    ``overrides=[...]`` of the command line.
+    ``overrides=[...]`` of the command line, or for a searched key's space
+    (``hparams_search.params.<dotted key>``, which Hydra cannot reach).
     """
     own: list[str] = []
     theirs: list[str] = []
@@ -53,6 +54,11 @@ def tune_args(args: list[str]) -> list[str]:
             own.append(a)
             continue
         key = a.lstrip("+~").split("=", 1)[0].split("@")[0]
+        if key.startswith("hparams_search.params."):
+            raise ValueError(f"{a!r}: the search space is set in a preset (its keys are dotted, "
+                             "e.g. controller.k): copy conf/hparams_search/<preset>.yaml to "
+                             "<dir>/hparams_search/<name>.yaml and run hppo tune "
+                             "'hydra.searchpath=[file://<dir>]' hparams_search=<name>")  # fmt: skip
         (own if re.split(r"[./]", key, maxsplit=1)[0] in keys else theirs).append(a)
     if not theirs:
         return own

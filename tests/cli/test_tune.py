@@ -81,6 +81,7 @@ def test_a_study_runs_its_trials_and_a_resumed_run_continues_it(tmp_path: Path) 
         (["evaluate", "-m", "hparams_search=smc_gains"],
          "run with hppo tune, which names the command: hppo tune hparams_search=smc_gains"),
         (["tune", "plant=acrobot", "overrides=[plant=cartpole]"], "not both"),
+        (["tune", "hparams_search.params.controller.k.low=2"], "set in a preset"),
     ],
 )  # fmt: skip
 def test_bad_search_is_one_line_and_status_2(
