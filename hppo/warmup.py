@@ -145,10 +145,16 @@ def plan() -> list[Run]:
             *gym, "ppo.update=compiled")  # fmt: skip
     # evaluation: each classical controller on each task, with and without the estimator;
     # every disturbance; the policies trained above
+    import hppo.config.controllers  # noqa: F401  (the registry's built-in lines)
+    from hppo.config.registry import option_entry
+
     classical = [c for c in options("controller") if c not in LEARNED]
+    #: the tasks each can be asked to do (a balancer alone refuses to start hanging)
+    tasks = {c: [t for t in options("task") if t == "balance" or option_entry(c).swings_up]
+             for c in classical}  # fmt: skip
     for plant in options("plant"):
         for ctrl in classical:
-            for task in options("task"):
+            for task in tasks[ctrl]:
                 for est in options("estimator"):
                     add(f"evaluate {plant} {ctrl} {task} estimator={est}", "evaluate",
                         f"plant={plant}", f"controller={ctrl}", f"task={task}",
@@ -164,7 +170,7 @@ def plan() -> list[Run]:
         add(f"linearize {plant}", "linearize", f"plant={plant}", "region_samples=4")
     # the robustness protocol (the acrobot's): every category, the classical controllers and
     # the hybrid
-    for ctrl in classical:
+    for ctrl in (c for c in classical if option_entry(c).swings_up):
         add(f"robustness {ctrl}", "robustness", f"controller={ctrl}")
     add("robustness hybrid", "robustness", "controller=hybrid", model="acrobot/hybrid")
     # the Gymnasium envs, stepped from Python: one env by its id, the vector env
