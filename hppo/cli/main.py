@@ -238,6 +238,9 @@ def _failed_jobs(cmd: str, sweep: Path | None) -> int:
     jobs = [p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()]
     failed = sum(1 for p in jobs if (p / JOB_ERROR_FILE).is_file())
     if not failed:
+        if cmd != "robustness":  # robustness's sweep writes its report itself
+            print(f"{len(jobs)} sweep jobs in {sweep}; their tables and figures side by side: "
+                  f"hppo report {sweep}")  # fmt: skip
         return 0
     return _fail(cmd, f"{failed} of {len(jobs)} sweep jobs failed (the reasons are in their "
                       f"{JOB_ERROR_FILE}; `hppo report {sweep}` lists them)")  # fmt: skip
@@ -263,7 +266,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     cmd, rest = args[0], args[1:]
     if cmd not in COMMANDS:
-        return _fail("", f"unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}")
+        import difflib
+
+        near = difflib.get_close_matches(cmd.lower(), COMMANDS, n=1, cutoff=0.6)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        return _fail("", f"unknown command {cmd!r}; {hint}choose one of {', '.join(COMMANDS)}")
     if any(a in ("-h", "--help") for a in rest) and cmd in TASKS:
         from hppo.cli.help import command_help  # no Hydra: ~0.1 s (Hydra's page: --hydra-help)
 

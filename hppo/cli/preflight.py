@@ -6,13 +6,17 @@ one run, the first value checks of the command's task (:mod:`hppo.cli.checks`);
 :func:`hppo.cli.main.run_hydra` prints what it finds as ``hppo <command>: error: ...``.
 A command line that only prints (:func:`prints_only`: ``--cfg``, ``--help``, ...) is
 not checked.  Hydra's and OmegaConf's composition errors are shortened to one
-informative line (an unknown option names the choices, a misspelt key the nearest).
+informative line (an unknown option names the choices, a misspelt key the nearest); so are
+a sweep's bad values (each job composed first) and ``--key value`` written for ``key=value``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 from pathlib import Path
+from typing import Any
 
 
 def _explain_compose_error(e: BaseException) -> str:
@@ -59,6 +63,67 @@ def prints_only(args: list[str]) -> bool:
     return any(a.split("=")[0] in _NO_RUN_FLAGS for a in args if a.startswith("-"))
 
 
+#: Hydra's own flags (``hppo <command> --help`` lists them); any other ``--key`` is a slip
+HYDRA_FLAGS = ("-m", "--multirun", "--cfg", "-c", "--help", "-h", "--hydra-help", "--info",
+               "-i", "--shell-completion", "-sc", "--package", "-p", "--config-dir", "-cd",
+               "--config-path", "-cp", "--config-name", "-cn", "--resolve", "--run", "-r",
+               "--experimental-rerun", "--version")  # fmt: skip
+#: the most sweep jobs whose configs are composed before the sweep starts, to find a bad value
+MAX_CHECKED_JOBS = 16
+
+
+def _dashed_setting(args: list[str]) -> str | None:
+    """``--plant acrobot`` (argparse's habit): one line saying how hppo takes settings."""
+    for i, a in enumerate(args):
+        if not a.startswith("--") or a.split("=")[0] in HYDRA_FLAGS:
+            continue
+        key, eq, value = a[2:].partition("=")
+        if not eq:
+            nxt = args[i + 1] if i + 1 < len(args) else ""
+            value = nxt if nxt and not nxt.startswith("-") and "=" not in nxt else "<value>"
+        return f"{a!r} is not a flag: settings are key=value; did you mean {key}={value}?"
+    return None
+
+
+def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | None:
+    """A swept value no job can compose with (``-m controller=lqr,smcc``): its one line.
+
+    Each job's config is composed, for sweeps of up to :data:`MAX_CHECKED_JOBS` jobs; a
+    value is bad when every job that has it fails (a key of one swept plant is fine in
+    its own jobs).  Sweeps that Hydra expands lazily (``interval``, ``glob``) or larger
+    ones are left to their jobs.
+    """
+    from hydra import compose
+
+    swept: list[tuple[str, list[str]]] = []
+    for o in parsed:
+        if not o.is_sweep_override():
+            continue
+        try:
+            values = list(o.sweep_string_iterator())
+        except Exception:  # an interval or a glob: no list of values
+            return None
+        swept.append((o.get_key_element(), values))
+    if not swept or math.prod(len(v) for _, v in swept) > MAX_CHECKED_JOBS:
+        return None
+    errors: dict[tuple[str, str], str] = {}
+    good: set[tuple[str, str]] = set()
+    for combo in itertools.product(*(v for _, v in swept)):
+        job = [(k, v) for (k, _), v in zip(swept, combo)]
+        try:
+            compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
+        except Exception as e:
+            for kv in job:
+                errors.setdefault(kv, _explain_compose_error(e))
+        else:
+            good.update(job)
+    for key, values in swept:
+        for v in values:
+            if (key, v) in errors and (key, v) not in good:
+                return f"-m {key}={v} (a value of the sweep): {errors[(key, v)]}"
+    return None
+
+
 def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
@@ -79,6 +144,9 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
 
     if prints_only(args):
         return None
+    problem = _dashed_setting(args)
+    if problem:
+        return problem
     flags = [a.split("=")[0] for a in args if a.startswith("-")]
     plain = [a for a in args if not a.startswith("-")]
     try:
@@ -94,6 +162,10 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     GlobalHydra.instance().clear()
     try:
         with initialize_config_module("hppo.conf", version_base="1.3"):
+            if multirun:
+                problem = _bad_sweep_value(cmd, fixed, parsed)
+                if problem:
+                    return problem
             cfg = compose(cmd, overrides=fixed, return_hydra_config=True)
     except Exception as e:  # composition errors of every kind
         # in a sweep the fixed overrides alone may not compose (a key of one swept plant)

@@ -61,7 +61,16 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["linearize", "plant.dt=0"], "dt must be > 0"),
         (["linearize", "plant.input_limit=0"], "input_limit must be > 0"),
         (["linearize", "plant.dt=abc"], "could not be converted"),
-        (["frobnicate"], "unknown command 'frobnicate'"),
+        (["frobnicate"], "unknown command 'frobnicate'; choose one of"),
+        (["Train"], "unknown command 'Train'; did you mean 'train'?"),
+        (["evalute"], "unknown command 'evalute'; did you mean 'evaluate'?"),
+        (["train", "--plant", "acrobot"], "'--plant' is not a flag: settings are key=value; "
+                                          "did you mean plant=acrobot?"),
+        (["evaluate", "--episodes=3"], "did you mean episodes=3?"),
+        (["evaluate", "-m", "task=balance", "controller=lqr,smcc"],
+         "-m controller=smcc (a value of the sweep): unknown controller 'smcc'; choose one of"),
+        (["evaluate", "-m", "task=balance", "episodes=2,abc"],
+         "-m episodes=abc (a value of the sweep): "),
         (["report", "nowhere"], "hppo report: error: nowhere is not a folder"),
         (["report", ".", "--window", "0"], "hppo report: error: --window must be >= 1, got 0"),
     ],
@@ -73,6 +82,17 @@ def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: s
     assert len(lines) == 1, r.stderr
     assert pattern in lines[0]
     assert "Traceback" not in r.stderr
+    assert not (tmp_path / "outputs").exists() or not any((tmp_path / "outputs").rglob("*.yaml"))
+
+
+def test_a_sweep_ends_saying_where_its_results_are(tmp_path: Path) -> None:
+    r = hppo("evaluate", "-m", "task=balance", "controller=lqr,smc", "episodes=2", "plots=false",
+             "hydra.sweep.dir=sweep", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == (
+        "2 sweep jobs in sweep; their tables and figures side by side: hppo report sweep"
+    )
+    assert (tmp_path / "sweep" / "1" / "episodes.csv").is_file()
 
 
 @pytest.mark.parametrize(
