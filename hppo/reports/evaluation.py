@@ -48,6 +48,29 @@ def summary_lines(summary: pd.DataFrame) -> list[str]:
     return out
 
 
+def unwrapped(traj: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
+    """``traj`` with each episode's angle columns [deg] unwrapped (no jump of 360 deg).
+
+    A wrapped angle error jumps from +180 to -180 deg when the pole goes over the top;
+    drawn, the jump is a vertical line.  Unwrapped, a full turn reads 360 deg.
+
+    >>> t = pd.DataFrame({"episode": [0, 0, 0], "e_deg": [170.0, -170.0, -150.0]})
+    >>> unwrapped(t, ["e_deg"])["e_deg"].round(6).tolist()
+    [170.0, 190.0, 210.0]
+    """
+
+    def unwrap(v: pd.Series) -> np.ndarray:
+        a = v.to_numpy(dtype=float).copy()
+        ok = np.isfinite(a)  # NaN past an episode's end stays NaN
+        a[ok] = np.rad2deg(np.unwrap(np.deg2rad(a[ok])))
+        return a
+
+    out = traj.copy()
+    for c in columns:
+        out[c] = out.groupby("episode", sort=False)[c].transform(unwrap)
+    return out
+
+
 def evaluation_figures(
     run_dir: Path,
     traj: pd.DataFrame,
@@ -63,6 +86,7 @@ def evaluation_figures(
         return []
     angles = [c for c in traj.columns if c.endswith("_error_deg")]
     labels = [f"{c[: -len('_error_deg')]} − upright [deg]" for c in angles]
+    traj = unwrapped(traj, angles)
     kw = {"title": title, "switch_times": switch_times}
     out = [
         plot_time_series(traj, angles, labels, run_dir / "angles.png",

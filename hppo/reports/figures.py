@@ -98,6 +98,19 @@ def plot_time_series(
     return path
 
 
+def log_spaced(values: Sequence[float] | np.ndarray) -> bool:
+    """Positive values that span a decade or more, closer to even in log than in linear.
+
+    >>> log_spaced([1e-4, 1e-3, 1e-2]), log_spaced([1, 2, 3, 4]), log_spaced([0, 1, 10])
+    (True, False, False)
+    """
+    v = np.unique(np.asarray(values, dtype=float))
+    if v.size < 3 or not np.all(np.isfinite(v)) or v[0] <= 0 or v[-1] / v[0] < 10:
+        return False
+    return bool(np.std(np.diff(np.log(v))) / np.mean(np.diff(np.log(v)))
+                < np.std(np.diff(v)) / np.mean(np.diff(v)))  # fmt: skip
+
+
 def plot_metric_vs(
     summary: pd.DataFrame,
     metric: str,
@@ -108,6 +121,12 @@ def plot_metric_vs(
 ) -> Path | None:
     """``metric`` (mean with CI error bars) against the swept key ``x``.
 
+    A numeric ``x`` is drawn to scale, on a log axis when its values are log-spaced
+    (:func:`log_spaced`), one line per combination of ``others``; any other ``x`` (a
+    controller, a plant) as grouped bars, one per combination.  Error bars only where the
+    group has an interval (two or more values); a combination whose metric is not
+    defined (NaN throughout: no push, no cart) gets no line.
+
     Parameters
     ----------
     summary : DataFrame
@@ -115,10 +134,9 @@ def plot_metric_vs(
     metric : str
         The ``metric`` rows to draw.
     x : str
-        The swept key on the x axis: a numeric ``x`` is drawn to scale, any
-        other on evenly spaced, labelled positions.
+        The swept key on the x axis.
     others : sequence of str
-        The other grouping keys: one line per combination.
+        The other grouping keys.
     path : Path
         Where the PNG goes.
     title : str
@@ -136,23 +154,41 @@ def plot_metric_vs(
     labels = list(dict.fromkeys(str(v) for v in s[x]))
     fig = _new_figure()
     ax = fig.add_subplot(1, 1, 1)
-    groups = s.groupby(list(others), sort=True, dropna=False) if others else [((), s)]
-    for key, g in groups:
+    groups = [(k, g) for k, g in (s.groupby(list(others), sort=True, dropna=False) if others
+                                  else [((), s)])
+              if np.isfinite(g["mean"].to_numpy(dtype=float)).any()]  # fmt: skip
+    width = 0.8 / max(1, len(groups))
+    for j, (key, g) in enumerate(groups):
         g = g.sort_values(x) if numeric else g
-        xs = g[x].to_numpy(dtype=float) if numeric else [labels.index(str(v)) for v in g[x]]
         m = g["mean"].to_numpy(dtype=float)
-        lo = np.nan_to_num(m - g["ci_low"].to_numpy(dtype=float), nan=0.0)
-        hi = np.nan_to_num(g["ci_high"].to_numpy(dtype=float) - m, nan=0.0)
-        ax.errorbar(xs, m, yerr=np.vstack([lo, hi]), marker="o", capsize=4,
-                    label=_label(others, key) or None)  # fmt: skip
+        lo = g["ci_low"].to_numpy(dtype=float)
+        hi = g["ci_high"].to_numpy(dtype=float)
+        has = np.isfinite(lo) & np.isfinite(hi)  # an interval: n allows one
+        err = np.clip(np.vstack([np.where(has, m - lo, 0.0), np.where(has, hi - m, 0.0)]), 0, None)
+        label = _label(others, key) or None
+        if numeric:
+            xs = g[x].to_numpy(dtype=float)
+            (line,) = ax.plot(xs, m, marker="o", label=label)
+            if has.any():
+                ax.errorbar(xs[has], m[has], yerr=err[:, has], fmt="none", capsize=4,
+                            color=line.get_color())  # fmt: skip
+        else:
+            shift = (j - (len(groups) - 1) / 2) * width
+            pos = np.array([labels.index(str(v)) for v in g[x]]) + shift
+            ax.bar(pos, m, width=width * 0.95, label=label)
+            if has.any():
+                ax.errorbar(pos[has], m[has], yerr=err[:, has], fmt="none", capsize=3,
+                            color="k", lw=0.8)  # fmt: skip
+    if numeric and log_spaced(s[x].to_numpy(dtype=float)):
+        ax.set_xscale("log")
     if not numeric:
         ax.set_xticks(range(len(labels)), labels)
     unit = unit_of(metric)
     ax.set_xlabel(x)
-    ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
+    ax.set_ylabel(f"{metric.replace('_', ' ')} [{unit}]" if unit else metric.replace("_", " "))
     ax.set_title(title or f"{metric} vs {x} (mean, 95 % CI)")
-    ax.grid(True, alpha=0.3)
-    if others:
+    ax.grid(True, alpha=0.3, axis="y" if not numeric else "both")
+    if others and groups:
         ax.legend(fontsize="small")
     fig.savefig(path, dpi=110)
     return path
