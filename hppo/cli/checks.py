@@ -87,10 +87,11 @@ def _train(cfg: DictConfig) -> None:
     _unless(lambda: repeat is None or int(repeat) >= 1)
     builders.check_balance_starts(spec, builders.build_disturbance(cfg.disturbance, plant))
     settings = builders.build_ppo_settings(cfg)
-    from hppo.runs.resources import check_training
+    from hppo.runs.resources import BUDGET_KEYS, check_training
 
     scenarios = OmegaConf.select(cfg, "eval_scenarios", default=None) or ()
-    check_training(plant, settings, cfg.experiment.n_envs, cfg.eval_episodes, len(scenarios))
+    check_training(plant, settings, cfg.experiment.n_envs, cfg.eval_episodes, len(scenarios),
+                   **{k: OmegaConf.select(cfg, k) for k in BUDGET_KEYS})  # fmt: skip
     from hppo.rl.stopping import check_stop_settings
 
     check_stop_settings(lambda key: OmegaConf.select(cfg, key, default=None))

@@ -124,6 +124,28 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
     return None
 
 
+def _unread_add(cmd: str, parsed: list[Any], cfg: Any) -> str | None:
+    """``+foo=1``: a key no schema has, added, that nothing would read (a silent no-op)."""
+    from omegaconf import OmegaConf
+
+    for o in parsed:
+        key = str(o.key_or_group)
+        if not o.is_add() or key.startswith("hydra") or o.is_sweep_override():
+            continue
+        if OmegaConf.is_config(OmegaConf.select(cfg, key, default=None)):
+            continue  # a group (+experiment=...) or a whole section: its schema checks it
+        parent, _, leaf = key.rpartition(".")
+        node = cfg if not parent else OmegaConf.select(cfg, parent, default=None)
+        kind = None if node is None else OmegaConf.get_type(node)
+        if kind is not None and dataclasses.is_dataclass(kind):
+            fields = [f.name for f in dataclasses.fields(kind)]
+            if leaf not in fields:
+                where = f"{parent} " if parent else f"hppo {cmd} "
+                return (f"+{key}: {where}has no key {leaf!r}, so nothing would read it; "
+                        f"its keys: {', '.join(fields)}")  # fmt: skip
+    return None
+
+
 def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
@@ -182,6 +204,9 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     if missing:
         return (f"{', '.join(missing)} must be given (it has no value), e.g. "
                 f"{missing[0]}=<choice>")  # fmt: skip
+    problem = _unread_add(cmd, parsed, cfg)
+    if problem:
+        return problem
     for key in ("seed", "eval_seed"):
         seed = ours.get(key)
         if isinstance(seed, int) and not 0 <= seed < 2**32:

@@ -76,7 +76,7 @@ from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
 from hppo.runs import tracking
 from hppo.runs.folders import refuse_overwrite, write_json
-from hppo.runs.resources import check_training
+from hppo.runs.resources import BUDGET_KEYS, check_training
 from hppo.runs.signals import Signals, signal_name
 from hppo.runs.tracker import Tracker
 from hppo.validation import count
@@ -303,8 +303,8 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracke
     factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),
-                   setting(cfg, "eval_episodes"),
-                   len(setting(cfg, "eval_scenarios") or ()))  # fmt: skip
+                   setting(cfg, "eval_episodes"), len(setting(cfg, "eval_scenarios") or ()),
+                   **{k: setting(cfg, k) for k in BUDGET_KEYS})  # fmt: skip
     try:
         check_stop_settings(lambda key: setting(cfg, key))
     except ValueError as e:

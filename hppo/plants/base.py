@@ -188,9 +188,14 @@ class Plant(ABC, Generic[P]):
             raise ValueError(f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}")
         if velocity_limit is not None:
             velocity_limit = tuple(float(v) for v in velocity_limit)
-            if len(velocity_limit) != len(self.rate_index) or min(velocity_limit) <= 0:
+            finite = all(np.isfinite(v) for v in velocity_limit)
+            if (
+                len(velocity_limit) != len(self.rate_index)
+                or not finite
+                or min(velocity_limit) <= 0
+            ):
                 raise ValueError(
-                    f"plant velocity_limit must be {len(self.rate_index)} values > 0, "
+                    f"plant velocity_limit must be {len(self.rate_index)} finite values > 0, "
                     f"got {velocity_limit}"
                 )
         self.params = params

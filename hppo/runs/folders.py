@@ -133,9 +133,17 @@ def check_output_dir(folder: str | Path, what: str = "hydra.run.dir") -> str | N
     made there and removed at once, so a read-only disk or a file in the way is
     found, also when running as root).
     """
+    import os
     import tempfile
 
     p = Path(folder).expanduser()
+    limit = os.pathconf("/", "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+    long = next((part for part in p.parts if len(part.encode()) > limit), None)
+    if long is not None:
+        return (
+            f"{what}: a folder name of {len(long.encode())} bytes ({long[:24]}...) is "
+            f"longer than the {limit} the file system allows: choose a shorter name"
+        )
     found = holds_run(p)
     holder = _holder(p, running=True) if RESERVED in found else None
     if holder is not None:

@@ -230,9 +230,21 @@ def training_needs(plant: Plant[Any], settings: Any, *, n_envs: int, eval_episod
     ]  # fmt: skip
 
 
+#: train's budget keys :func:`check_training` checks
+BUDGET_KEYS = ("total_steps", "checkpoint_every", "eval_every")
+
+
 def check_training(plant: Plant[Any], settings: Any, n_envs: Any, eval_episodes: Any,
-                   scenarios: int) -> None:  # fmt: skip
-    """``hppo train``'s sizes: whole numbers in range, and memory for them (one line if not)."""
+                   scenarios: int, *, total_steps: Any = 1, checkpoint_every: Any = 0,
+                   eval_every: Any = 0) -> None:  # fmt: skip
+    """``hppo train``'s sizes: whole numbers in range, and memory for them (one line if not).
+
+    ``total_steps`` at least 1 (a budget of none would write an untrained model);
+    ``checkpoint_every`` and ``eval_every`` at least 0 (0: off).
+    """
+    count("total_steps", total_steps, 1)
+    count("checkpoint_every", checkpoint_every, 0)
+    count("eval_every", eval_every, 0)
     needs = training_needs(plant, settings, n_envs=count("experiment.n_envs", n_envs),
                            eval_episodes=count("eval_episodes", eval_episodes, 0),
                            scenarios=max(1, scenarios))  # fmt: skip

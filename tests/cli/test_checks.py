@@ -44,6 +44,11 @@ CASES: list[list[str]] = [
     ["train", "plateau_evals=0"],
     ["train", "plateau_delta=-1", "plateau_evals=2"],
     ["train", "max_seconds=0"],
+    ["train", "total_steps=-1"],  # an untrained model, rc 0, before
+    ["train", "total_steps=0"],
+    ["train", "checkpoint_every=-1"],
+    ["train", "eval_every=-5"],
+    ["train", "plant.velocity_limit=[nan,1]"],
     ["compare", "seeds=0"],
     ["compare", "scenarios=[impulse]"],
     ["linearize", "plant.dt=0"],
