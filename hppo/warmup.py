@@ -164,15 +164,18 @@ def plan() -> list[Run]:
                 f"disturbance={dist}")  # fmt: skip
         for ctrl in LEARNED:
             for est in options("estimator"):
+                # each with and without the estimator it trained with (as compare's noise sweep)
                 add(f"evaluate {plant} {ctrl} estimator={est}", "evaluate", f"plant={plant}",
-                    f"controller={ctrl}", f"estimator={est}", model=f"{plant}/{ctrl}")  # fmt: skip
+                    f"controller={ctrl}", f"estimator={est}", "controller.allow_mismatch=true",
+                    model=f"{plant}/{ctrl}")  # fmt: skip
         # the linear analysis' hand-over check
         add(f"linearize {plant}", "linearize", f"plant={plant}", "region_samples=4")
     # the robustness protocol (the acrobot's): every category, the classical controllers and
     # the hybrid
     for ctrl in (c for c in classical if option_entry(c).swings_up):
         add(f"robustness {ctrl}", "robustness", f"controller={ctrl}")
-    add("robustness hybrid", "robustness", "controller=hybrid", model="acrobot/hybrid")
+    add("robustness hybrid", "robustness", "controller=hybrid", "controller.allow_mismatch=true",
+        model="acrobot/hybrid")  # the model of the paper preset: any will do to compile
     # the Gymnasium envs, stepped from Python: one env by its id, the vector env
     from hppo.envs.registration import env_id
 
