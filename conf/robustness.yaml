@@ -1,6 +1,6 @@
 # hppo robustness [plant=acrobot plant.preset=realaigym] controller=... [model=<run>] [estimator=...]
 # RealAIGym's acrobot robustness protocol (v2), re-implemented: six categories x 21 levels,
-# success = the final state near upright; -m controller=lqr,energy,hybrid compares controllers.
+# success = the final state near upright; -m controller=energy,hybrid compares controllers.
 defaults:
   - base
   - schema_robustness

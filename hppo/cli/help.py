@@ -55,7 +55,7 @@ ABOUT: dict[str, tuple[str, str]] = {
     "robustness": (
         "RealAIGym's robustness protocol (v2) for the acrobot: six categories x 21 "
         "levels; -m controller=a,b compares controllers.",
-        "hppo robustness controller=lqr",
+        "hppo robustness controller=energy",
     ),
     "export": (
         "A controller for a robot: policy.onnx, controller.json and a README, run "

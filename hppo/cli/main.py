@@ -28,7 +28,7 @@ commands:
   evaluate    evaluate a controller over N episodes   hppo evaluate disturbance=impulse
   compare     the paper's Tables 1 and 2, measured    hppo compare seeds=5
   linearize   python-control checks behind the gains  hppo linearize plant=acrobot
-  robustness  RealAIGym's robustness score            hppo robustness controller=lqr
+  robustness  RealAIGym's robustness score            hppo robustness controller=energy
   export      a controller for a robot (ONNX + JSON)  hppo export model=outputs/train/<run>/best
   tune        an Optuna study of a command's runs     hppo tune hparams_search=smc_gains
   report      aggregate a sweep folder                hppo report outputs/multirun/...
