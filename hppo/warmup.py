@@ -174,8 +174,13 @@ def plan() -> list[Run]:
     # the hybrid
     for ctrl in (c for c in classical if option_entry(c).swings_up):
         add(f"robustness {ctrl}", "robustness", f"controller={ctrl}")
-    add("robustness hybrid", "robustness", "controller=hybrid", "controller.allow_mismatch=true",
-        model="acrobot/hybrid")  # the model of the paper preset: any will do to compile
+    add(
+        "robustness hybrid",
+        "robustness",
+        "controller=hybrid",
+        "controller.allow_mismatch=true",
+        model="acrobot/hybrid",
+    )  # the model of the paper preset: any will do to compile
     # the Gymnasium envs, stepped from Python: one env by its id, the vector env
     from hppo.envs.registration import env_id
 
