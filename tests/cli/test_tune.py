@@ -26,6 +26,7 @@ def hppo(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
                           capture_output=True, text=True, timeout=600, env=env)  # fmt: skip
 
 
+@pytest.mark.slow  # ~20 s; tests/commands/test_tune.py loads a study again at unit level
 def test_a_study_runs_its_trials_and_a_resumed_run_continues_it(tmp_path: Path) -> None:
     r = hppo("tune", "hparams_search=smc_gains", "hparams_search.n_trials=2", *TINY,
              "hydra.run.dir=outputs/first", cwd=tmp_path)  # fmt: skip
