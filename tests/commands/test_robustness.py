@@ -45,11 +45,11 @@ def test_the_published_protocol_has_722_runs_in_six_categories() -> None:
 
 def test_zero_torque_scores_zero_everywhere() -> None:
     plant = make_plant("acrobot", "realaigym")
-    # 1 s runs: without a law to compile, every control period of a zero controller runs
+    # 0.4 s runs: without a law to compile, every control period of a zero controller runs
     # through Python, and it cannot end near upright from hanging at any duration (the
-    # pulses 0.1 s apart to fit)
+    # pulses 0.05 s apart to fit)
     runs = run_protocol(plant, Zero(), Protocol(levels=5, repeats=2, perturbation_runs=5,
-                                                duration=1.0, pulse_gap=0.1))  # fmt: skip
+                                                duration=0.4, pulse_gap=0.05))  # fmt: skip
     s = scores(runs).set_index("category")["score"]
     assert (s == 0).all(), s
     assert set(runs["category"]) == set(CATEGORIES)
