@@ -85,7 +85,8 @@ def evaluation_figures(
     if traj.empty:
         return []
     angles = [c for c in traj.columns if c.endswith("_error_deg")]
-    labels = [f"{c[: -len('_error_deg')]} − upright [deg]" for c in angles]
+    labels = [f"{c[: -len('_error_deg')]} − upright [deg]\n(unwrapped: ±360 = a full turn)"
+              for c in angles]  # fmt: skip
     traj = unwrapped(traj, angles)
     kw = {"title": title, "switch_times": switch_times}
     out = [
