@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,13 @@ def _explain_compose_error(e: BaseException) -> str:
         if group and opts:
             return f"unknown {group} {option!r}; choose one of {', '.join(sorted(opts))}"
     cause = e.__cause__
+    msg = str(getattr(cause, "msg", ""))
+    wrong = (re.match(r"Value '(.*)' of type '\w+' could not be converted to (\w+)", msg)
+             or re.match(r"Value '(.*)' is not a valid (bool)", msg))  # fmt: skip
+    if wrong and getattr(cause, "full_key", None):
+        kind = {"Integer": "a whole number", "Float": "a number", "bool": "true or false"}
+        want = kind.get(wrong.group(2), wrong.group(2))
+        return f"{cause.full_key}={wrong.group(1)!r}: {cause.full_key} must be {want}"  # type: ignore[union-attr]
     key = getattr(cause, "key", None)
     otype = getattr(cause, "object_type", None)
     if key is not None and otype is not None and dataclasses.is_dataclass(otype):
