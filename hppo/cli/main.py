@@ -37,9 +37,6 @@ commands:
 composed config; `-m` runs a Hydra sweep.
 """
 
-COMMANDS = ("train", "evaluate", "compare", "linearize", "robustness", "export", "tune",
-            "report")  # fmt: skip
-
 
 def _fail(cmd: str, msg: str) -> int:
     first = " ".join(str(msg).split())  # one line
@@ -57,6 +54,8 @@ TASKS: dict[str, tuple[str, str]] = {
     "export": ("export", "run_export"),
     "tune": ("tune", "run_tune"),
 }
+#: every command: the Hydra tasks, and ``report`` (argparse, :mod:`hppo.cli.report`)
+COMMANDS = (*TASKS, "report")
 
 
 def _task(cmd: str) -> Callable[..., Any]:

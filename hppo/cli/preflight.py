@@ -72,8 +72,7 @@ def prints_only(args: list[str]) -> bool:
 
 
 #: Hydra's own flags (``hppo <command> --help`` lists them); any other ``--key`` is a slip
-HYDRA_FLAGS = ("-m", "--multirun", "--cfg", "-c", "--help", "-h", "--hydra-help", "--info",
-               "-i", "--shell-completion", "-sc", "--package", "-p", "--config-dir", "-cd",
+HYDRA_FLAGS = (*_NO_RUN_FLAGS, "-m", "--multirun", "--package", "-p", "--config-dir", "-cd",
                "--config-path", "-cp", "--config-name", "-cn", "--resolve", "--run", "-r",
                "--experimental-rerun", "--version")  # fmt: skip
 #: the most sweep jobs whose configs are composed before the sweep starts, to find a bad value

@@ -148,7 +148,7 @@ def evaluate_run(cfg: DictConfig, run_dir: Path, command: str | None = None) -> 
               disable=None if bool(cfg.get("progress", True)) else True) as bar:  # fmt: skip
         result = simulate(plant, spec, disturbance, controller, episodes=episodes,
                           seed=seed, record=trajectories, estimator=estimator,
-                          progress=bar.update)  # fmt: skip
+                          progress=None if bar.disable else bar.update)  # fmt: skip
     metrics = episode_metrics(result, balanced_from="start" if spec.name == "balance" else "auto")
     run, ctrl = _run_id(cfg), builders.controller_label(cfg.controller)
     ids: dict[str, Any] = {"run": run, "plant": plant.name, "preset": str(plant.preset),

@@ -54,6 +54,7 @@ from hppo.config.builders import (
     build_plant,
     build_ppo_settings,
     build_task,
+    estimator_name,
 )
 from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
@@ -142,10 +143,9 @@ def _build_model(
         agent_dt = factory.plant.dt * factory.action_repeat
         return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
     src = resume_source(str(resume))
-    est, meta_src = cfg.get("estimator"), read_meta(src)
+    meta_src = read_meta(src)
     if meta_src:  # without one, the loader below says what the folder is
-        check_fits(meta_src, factory.plant, factory.spec, str(src),
-                   estimator=None if est is None else str(est.name),
+        check_fits(meta_src, factory.plant, factory.spec, str(src), estimator=estimator_name(cfg),
                    allow_mismatch=bool(cfg.controller.get("allow_mismatch")))  # fmt: skip
     try:
         model = load_for_training(src, monitored, device=settings.device, tensorboard_log=tb,

@@ -232,6 +232,12 @@ def build_evaluation(
     return plant, spec, disturbance, controller, estimator
 
 
+def estimator_name(cfg: Any) -> str | None:
+    """The name of ``cfg``'s estimator (None: the config has no ``estimator`` section)."""
+    est = cfg.get("estimator")
+    return None if est is None else str(est.name)
+
+
 def refuse_balancer_from_hanging(cfg: DictConfig, spec: TaskSpec) -> None:
     """A ConfigError if ``cfg``'s controller only balances and the task ``spec`` starts hanging.
 
@@ -265,10 +271,9 @@ def config_controller(cfg: DictConfig, plant: Plant[Any], spec: TaskSpec) -> Any
                 f"controller {name} needs a trained model: model=<run folder, its best/ or a "
                 "checkpoint>"
             )
-        est = cfg.get("estimator")
         controller = load_controller(plant, spec, cfg.controller, Path(str(model)),
                                      trust_model=bool(cfg.get("trust_model")),
-                                     estimator=None if est is None else str(est.name))  # fmt: skip
+                                     estimator=estimator_name(cfg))  # fmt: skip
     else:
         controller = build_controller(plant, cfg.controller, action=spec.action)
     kinds = getattr(controller, "action_kinds", None)

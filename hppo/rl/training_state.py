@@ -107,6 +107,7 @@ def capture(model: Any) -> TrainingState:
     """The state of ``model`` (an SB3 PPO) and its env that the next rollout reads."""
     c = _Capture()
     np_state: Any = np.random.get_state()  # noqa: NPY002 - the global generator SB3 draws from
+    version, words, gauss = random.getstate()  # 625 ints: one array, not 625 nodes
     tree = {
         "model": {k: c.node(getattr(model, k, None)) for k in _MODEL_KEYS},
         "ep_info_buffer": c.node(list(model.ep_info_buffer or [])),
@@ -114,7 +115,8 @@ def capture(model: Any) -> TrainingState:
         "torch_rng": c.array(torch.get_rng_state().numpy()),
         "numpy_rng": {"name": np_state[0], "keys": c.array(np_state[1]),
                       "rest": [int(np_state[2]), int(np_state[3]), float(np_state[4])]},
-        "python_rng": c.node(random.getstate()),
+        "python_rng": {"version": version, "words": c.array(np.array(words, dtype=np.int64)),
+                       "gauss": gauss},
     }  # fmt: skip
     return TrainingState(tree, c.arrays)
 
@@ -213,16 +215,13 @@ def restore(model: Any, state: TrainingState, where: str = "the training state")
         nr = tree["numpy_rng"]
         mt: Any = (nr["name"], r.arrays[nr["keys"]["a"]], *nr["rest"])
         np.random.set_state(mt)  # noqa: NPY002
-        random.setstate(_tuples(r.value(None, tree["python_rng"])))
+        pr = tree["python_rng"]
+        words = tuple(int(w) for w in r.arrays[pr["words"]["a"]])
+        random.setstate((pr["version"], words, pr["gauss"]))
     except ModelFileError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as e:
         raise r.misfit(short_reason(e)) from None
-
-
-def _tuples(v: Any) -> Any:
-    """Lists as tuples, all the way down (``random.setstate`` takes tuples only)."""
-    return tuple(_tuples(x) for x in v) if isinstance(v, (list, tuple)) else v
 
 
 def write_state(path: Path, state: TrainingState) -> None:

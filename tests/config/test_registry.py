@@ -224,7 +224,7 @@ def test_every_built_in_option_is_registered_with_its_class() -> None:
         assert set(registry.OPTIONS[group]) == set(classes) == set(schemas[group]), group
         for name, entry in registry.OPTIONS[group].items():
             assert entry.cls is classes[name]
-            assert getattr(entry.cls, "name", name) == name or group == "plant"
+            assert entry.cls.name == name
 
 
 def test_the_paper_variant_of_smc_is_a_balancer() -> None:
