@@ -22,6 +22,7 @@ runs the trials it still lacks: raise ``hparams_search.n_trials`` to run more.
 
 from __future__ import annotations
 
+import json
 import logging
 import shlex
 from pathlib import Path
@@ -32,7 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hppo.commands.tune_trials import TRIAL_FILES, Outcome, run_trial
 from hppo.config.base import ConfigError
-from hppo.config.search import check_search, command_config, from_choice, param_override
+from hppo.config.search import check_search, command_config, from_choice, param_override, plain
 from hppo.reports.tables import write_csv
 from hppo.runs.folders import refuse_overwrite
 
@@ -166,6 +167,11 @@ def _tell(study: Any, trial: Any, outcome: Outcome) -> None:
         study.tell(trial, state=TrialState.FAIL)
 
 
+def _stored(param: Any, value: Any) -> Any:
+    """A value as Optuna stores it for ``param``'s space (a choice as its JSON text)."""
+    return json.dumps(plain(value)) if param.get("choices") is not None else plain(value)
+
+
 def _value(text: Any, key: str, search: Any) -> Any:
     p = search.params.get(key)
     return from_choice(text) if p is not None and p.get("choices") is not None else text
@@ -178,7 +184,8 @@ def write_outputs(study: Any, search: Any, shared: list[str], run_dir: Path) -> 
 
     keys = [str(k) for k in search.params]
     rows = [{"number": t.number, "state": t.state.name.lower(), "value": t.value,
-             **{k: t.params.get(k) for k in keys}, "error": t.user_attrs.get("error", ""),
+             **{k: _value(t.params[k], k, search) if k in t.params else None for k in keys},
+             "error": t.user_attrs.get("error", ""),
              "run_dir": t.user_attrs.get("run_dir", "")} for t in study.trials]  # fmt: skip
     write_csv(pd.DataFrame(rows), run_dir / "trials.csv", overwrite=True)
     if not any(t.state == TrialState.COMPLETE for t in study.trials):
@@ -226,6 +233,9 @@ def run_tune(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     storage = str(search.storage or sqlite_url(run_dir / "study.db"))
     study = open_study(search, storage)
     study.sampler = _sampler(search.sampler, len(study.trials))
+    if not study.trials:  # a new study: the preset's starting points first
+        for start in search.get("enqueue") or []:
+            study.enqueue_trial({str(k): _stored(search.params[k], v) for k, v in start.items()})
     n, done = int(search.n_trials), _finished(study)
     best: dict[str, Any] = {}
     stopped: str | None = None

@@ -81,32 +81,45 @@ def objective(result: Any, cfg: DictConfig) -> float:
         raise ConfigError(str(e)) from None
 
 
+#: the records of a training result an objective may read at each evaluation: the last
+#: evaluation, or the best so far (the model ``best/`` keeps)
+PRUNABLE = ("last_eval", "best_eval")
+
+
 class Reporter:
     """Reports each evaluation of a training trial to Optuna; True: the pruner stops it.
 
-    The value reported is the objective of the evaluation, as if it were the last
-    (``objective.metric=last_eval.<eval metric>``), at the trial's env steps.
+    The value reported is the objective of the evaluation at the trial's env steps: as
+    if it were the last (``objective.metric=last_eval.<eval metric>``), or, for
+    ``best_eval.<eval metric>``, the best objective of the evaluations so far (in the
+    study's direction), which the final objective can only equal or beat.
     """
 
     def __init__(self, trial: Any, cfg: DictConfig) -> None:
         self.trial = trial
         self.cfg = cfg
         self.error: ConfigError | None = None
+        self.record = str(cfg.objective.metric).split(".", 1)[0]
+        self.best: float | None = None
 
     def __call__(self, env_steps: int, evaluation: dict[str, float]) -> bool:
         """Report ``evaluation`` at ``env_steps``; whether the trial should stop (be pruned)."""
         try:
-            value = objective({"last_eval": evaluation}, self.cfg)
+            value = objective({self.record: evaluation}, self.cfg)
         except ConfigError as e:  # the final objective raises it again, and stops the study
             self.error = e
             return False
+        if self.record == "best_eval" and self.best is not None:
+            better = max if self.trial.study.direction.name == "MAXIMIZE" else min
+            value = better(value, self.best)
+        self.best = value
         self.trial.report(value, int(env_steps))
         return bool(self.trial.should_prune())
 
 
 def prunable(cfg: DictConfig) -> bool:
-    """Whether a ``train`` trial's evaluations score as its objective does (``last_eval.``)."""
-    return str(cfg.objective.metric).startswith("last_eval.")
+    """Whether a ``train`` trial's evaluations score as its objective does (:data:`PRUNABLE`)."""
+    return str(cfg.objective.metric).split(".", 1)[0] in PRUNABLE
 
 
 def _task(command: str) -> Callable[..., Any]:

@@ -77,6 +77,27 @@ def check_search(search: Any) -> None:
                           "controller.k: {low: 1, high: 100, log: true}")  # fmt: skip
     for key, param in search.params.items():
         check_param(str(key), param)
+    for i, start in enumerate(search.get("enqueue") or []):
+        for key, value in start.items():
+            check_start(f"hparams_search.enqueue[{i}].{key}", search.params.get(key), value)
+
+
+def check_start(where: str, param: Any, value: Any) -> None:
+    """Refuse a value of an enqueued trial that its key's space does not hold."""
+    if param is None:
+        raise ConfigError(f"{where}: not a searched key; enqueue values of hparams_search.params")
+    if param.get("choices") is not None:
+        if json.dumps(plain(value)) not in choice_texts(param.choices):
+            raise ConfigError(f"{where}={plain(value)!r} is not one of its choices "
+                              f"{choice_texts(param.choices)}")  # fmt: skip
+        return
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not float(param.low) <= number <= float(param.high):  # NaN too
+        raise ConfigError(f"{where}={number:g} is outside its range "
+                          f"[{float(param.low):g}, {float(param.high):g}]")  # fmt: skip
 
 
 def command_config(search: Any, extra: Sequence[str] = ()) -> DictConfig:

@@ -80,3 +80,6 @@ class SearchConfig:
     storage: Optional[str] = None
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     pruner: PrunerConfig = field(default_factory=PrunerConfig)
+    #: the trials a new study runs first, before its sampler draws (known-good settings to
+    #: start from, e.g. RL-Zoo's): each maps searched keys to values; a key left out is drawn
+    enqueue: list[dict[str, Any]] = field(default_factory=list)

@@ -39,7 +39,10 @@ def objective_value(
     success_weight : float
         When not 0, ``success_weight * (1 - success_rate)`` is added.  Pick
         signs to suit the direction: when maximising, a negative penalty and
-        a negative ``success_weight``.
+        a negative ``success_weight``.  The success rate is ``result["success_rate"]``,
+        or, for a dotted ``metric``, that of the same record (``best_eval.eval/mean_return``:
+        ``best_eval``'s ``eval/success_rate``): a training run's success first, then its
+        return.
 
     Returns
     -------
@@ -75,11 +78,23 @@ def objective_value(
     except (TypeError, ValueError):
         raise ValueError(f"objective.metric={metric!r} is not a number: {node!r}") from None
     if success_weight:
-        rate = result.get("success_rate")
+        rate = _success_rate(result, metric)
         if rate is None:
             raise ValueError("objective.success_weight needs a result with success_rate")
         value += float(success_weight) * (1.0 - float(rate))
     return value if math.isfinite(value) else float(penalty)
+
+
+def _success_rate(result: Mapping[str, Any], metric: str) -> Any:
+    """The success rate beside ``metric``: the result's, or its record's for a dotted one."""
+    if "success_rate" in result:
+        return result["success_rate"]
+    node: Any = result
+    for part in metric.split(".")[:-1]:
+        node = node.get(part) if isinstance(node, Mapping) else None
+    if not isinstance(node, Mapping):
+        return None
+    return node.get("success_rate", node.get("eval/success_rate"))
 
 
 def write_job_error(run_dir: Path, error: BaseException) -> Path:

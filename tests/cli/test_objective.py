@@ -25,3 +25,14 @@ def test_job_error_is_one_line_then_the_exception_type(tmp_path: Path) -> None:
     path = write_job_error(tmp_path / "3", RuntimeError("no\n  such   key"))
     assert path == tmp_path / "3" / JOB_ERROR_FILE
     assert path.read_text().splitlines() == ["no such key", "builtins.RuntimeError"]
+
+
+def test_a_training_result_scores_success_first_from_its_own_record() -> None:
+    """success_weight reads the success rate beside a dotted metric (best_eval's)."""
+    result = {"best_eval": {"eval/mean_return": -200.0, "eval/success_rate": 0.75}}
+    got = objective_value(result, "best_eval.eval/mean_return", penalty=-1e9,
+                          success_weight=-1000.0)  # fmt: skip
+    assert got == -200.0 - 1000.0 * 0.25
+    with pytest.raises(ValueError, match="needs a result with success_rate"):
+        objective_value({"best_eval": {"eval/mean_return": 1.0}}, "best_eval.eval/mean_return",
+                        penalty=0.0, success_weight=-1.0)  # fmt: skip

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import optuna
+import pandas as pd
 import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
@@ -108,3 +109,44 @@ def test_the_study_on_disk_is_loaded_again(tmp_path: Path) -> None:
     assert len(again.trials) == 1 and again.study_name == "evaluate"
     with pytest.raises(ConfigError, match="is to minimize, the search says maximize"):
         open_study(search(direction="maximize"), url)
+
+
+def _tune_cfg(n_trials: int, enqueue: list[dict[str, Any]]) -> Any:
+    """``hppo tune hparams_search=smc_gains`` at a tiny size, with these starting points."""
+    from hppo.config.compose import compose
+
+    cfg = compose("tune", ["hparams_search=smc_gains", f"hparams_search.n_trials={n_trials}",
+                           "progress=false"])  # fmt: skip
+    cfg.overrides = ["episodes=2", "task.duration=1", "progress=false"]
+    cfg.hparams_search.enqueue = enqueue
+    return cfg
+
+
+def test_enqueued_trials_run_first_and_bad_starts_are_refused(tmp_path: Path) -> None:
+    """A new study runs the preset's starting points before the sampler draws; a start
+    outside its key's space is a one-line ConfigError before any trial runs."""
+    from hppo.commands.tune import run_tune
+
+    starts = [{"controller.k": 3.0, "controller.phi": 0.05}, {"controller.k": 7.5}]
+    cfg = _tune_cfg(n_trials=3, enqueue=starts)
+    run_tune(cfg, tmp_path / "run")
+    trials = pd.read_csv(tmp_path / "run" / "trials.csv")
+    assert trials["controller.k"].tolist()[:2] == [3.0, 7.5]
+    assert trials["controller.phi"].iloc[0] == 0.05
+    bad = _tune_cfg(n_trials=1, enqueue=[{"controller.k": 1e6}])
+    with pytest.raises(ConfigError, match=r"enqueue\[0\]\.controller\.k=1e\+06 is outside"):
+        run_tune(bad, tmp_path / "bad")
+    assert not (tmp_path / "bad" / "trials.csv").exists()
+
+
+def test_a_best_eval_objective_reports_the_best_evaluation_so_far() -> None:
+    """best_eval.<metric>: each report is the best so far (what best/ keeps), in the
+    study's direction, so a trial is not pruned for a dip after a good evaluation."""
+    cfg = OmegaConf.create({"objective": {"metric": "best_eval.eval/mean_return",
+                                          "penalty": -1e9, "success_weight": 0.0}})  # fmt: skip
+    for direction, expect in (("maximize", [5.0, 5.0, 7.0]), ("minimize", [5.0, 2.0, 2.0])):
+        trial = optuna.create_study(direction=direction).ask()
+        report = Reporter(trial, cfg)
+        for steps, value in zip((1, 2, 3), (5.0, 2.0, 7.0), strict=True):
+            report(steps, {"eval/mean_return": value})
+        assert list(trial.study.trials[-1].intermediate_values.values()) == expect

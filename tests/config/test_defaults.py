@@ -105,6 +105,10 @@ OPTION_CHOICES: dict[str, dict[str, str]] = {
     "controller/smc_paper.yaml": {"variant": "the paper's law is what smc_paper chooses"},
     "disturbance/robust.yaml": {"preset_parts": "robust is combined with the preset's parts"},
     "hparams_search/smc_gains.yaml": {"n_trials": "an evaluation is cheap: twice the trials"},
+    "hparams_search/ppo_alone.yaml": {
+        "n_trials": "11 searched keys: a few more trials than the default",
+        "enqueue": "this search starts from RL-Zoo's settings: its starting points are its own",
+    },
 }
 CONF = Path(hppo.conf.__path__[0])
 YAMLS = sorted(str(p.relative_to(CONF)) for p in CONF.rglob("*.yaml"))
