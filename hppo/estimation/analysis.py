@@ -12,6 +12,21 @@ and a linear law ``u_k = -G x_hat_k`` on the zero-order-hold model
 whose eigenvalues are those of the controller, :math:`A_d - B_d G`, and of the
 estimator, :math:`(I - M C) A_d` (the separation principle; the report
 computes the 8 x 8 matrix and says whether they agree).
+
+Driven by white measurement noise ``v_k`` of covariance ``R`` on the measured channels
+(the estimate's update adds ``M v_k``), the loop's stationary covariance ``S`` solves
+
+.. math::
+
+    S = \mathcal{A} S \mathcal{A}^\top + \begin{pmatrix} 0 \\ M \end{pmatrix} R
+        \begin{pmatrix} 0 & M^\top \end{pmatrix}
+
+(:func:`noise_covariance`): how far the *true* state wanders from upright under sensor
+noise alone, through the filter and a law (:func:`noise_response`).  :func:`noise_floor`
+is the same for the linear-quadratic Gaussian optimum of the angles: a filter designed for
+the true process noise (none) and cheap control on the angle errors, a bound (to within
+its numerical limit) that no controller of the linearised plant, linear or not, beats on
+the angles' summed variance; it scales with the noise.
 """
 
 from __future__ import annotations
@@ -21,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from hppo.controllers.linear import c2d
+from hppo.controllers.linear import c2d, dlqr_design
 from hppo.estimation.estimators import KalmanFilter
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
@@ -32,6 +47,65 @@ def lqg_matrix(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
     """The closed-loop matrix of the module docstring, shape (2n, 2n)."""
     MCA = M @ C @ Ad
     return np.block([[Ad, -Bd @ G], [MCA, Ad - Bd @ G - MCA]])  # type: ignore[no-any-return]
+
+
+def noise_covariance(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
+                     C: FloatArray, R: FloatArray) -> FloatArray:  # fmt: skip
+    """Stationary covariance (2n, 2n) of ``(x, x_hat)`` under measurement noise ``R`` (p, p).
+
+    The module docstring's Lyapunov equation; infinite where the loop is not stable.
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+
+    Acl = lqg_matrix(Ad, Bd, G, M, C)
+    n = Ad.shape[0]
+    if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
+        return np.full((2 * n, 2 * n), np.inf)
+    Bn = np.vstack([np.zeros_like(M), M])
+    return solve_discrete_lyapunov(Acl, Bn @ R @ Bn.T, method="bilinear")  # type: ignore[no-any-return]
+
+
+def noise_response(plant: Plant[Any], kf: KalmanFilter, G: FloatArray,
+                   sensor_std: FloatArray) -> dict[str, Any]:  # fmt: skip
+    """Stationary standard deviations of the true state and the input under sensor noise.
+
+    The linear law ``u = -G x_hat`` (1, n) on ``kf``'s estimate (``kf`` designed already:
+    its gain is used as it is), measurement noise ``sensor_std`` (n,) on its channels, the
+    plant linearised at upright.  ``state_std`` (n,) in the state's units (angles in rad),
+    ``input_std`` in the input's; inf where the loop is unstable.
+    """
+    A, B = plant.linearize("upright")
+    Ad, Bd = c2d(A, B, plant.dt)
+    C = np.eye(plant.n_state)[kf.channels]
+    G = np.atleast_2d(np.asarray(G, dtype=np.float64))
+    R = np.diag(np.asarray(sensor_std, dtype=np.float64)[kf.channels] ** 2)
+    S = noise_covariance(Ad, Bd, G, kf.M, C, R)
+    n = plant.n_state
+    return {"state_std": np.sqrt(np.diag(S)[:n]),
+            "input_std": float(np.sqrt((G @ S[n:, n:] @ G.T)[0, 0]))}  # fmt: skip
+
+
+#: the floor's filter: process noise this small stands for none [rad/s^2 or m/s^2] ...
+FLOOR_PROCESS_STD = 1e-5
+#: ... and its law: LQR with the angle errors weighted 1, the other channels this, and the
+#: input this (cheap control: the floor's input is not bounded by the plant's limit)
+FLOOR_OTHER_WEIGHT, FLOOR_INPUT_WEIGHT = 1e-6, 1e-8
+
+
+def noise_floor(plant: Plant[Any], sensor_std: FloatArray) -> FloatArray:
+    """The angles' stationary standard deviations (n_angles,) at the LQG optimum.
+
+    See the module docstring: :data:`FLOOR_PROCESS_STD`, :data:`FLOOR_OTHER_WEIGHT`,
+    :data:`FLOOR_INPUT_WEIGHT`; positions measured, ``sensor_std`` (n,).
+    """
+    kf = KalmanFilter(measured="positions", process_std=FLOOR_PROCESS_STD)
+    kf.design(plant, sensor_std)
+    A, B = plant.linearize("upright")
+    q = np.full(plant.n_state, FLOOR_OTHER_WEIGHT)
+    q[list(plant.angle_index)] = 1.0
+    G, _, _ = dlqr_design(A, B, np.diag(q), np.array([[FLOOR_INPUT_WEIGHT]]), plant.dt)
+    std = noise_response(plant, kf, G, sensor_std)["state_std"]
+    return std[list(plant.angle_index)]  # type: ignore[no-any-return]
 
 
 def _mags(z: np.ndarray) -> list[float]:
@@ -51,6 +125,7 @@ def estimator_report(plant: Plant[Any], kf: KalmanFilter,
         "M": kf.M.tolist(),
         "estimator_pole_magnitudes": _mags(est),
         "estimator_stable": bool(np.max(np.abs(est)) < 1),
+        "noise_floor_angle_std_deg": np.rad2deg(noise_floor(plant, kf.sensor_std)).tolist(),
         "lqg": {},
     }
     for name, G in laws.items():
@@ -62,5 +137,8 @@ def estimator_report(plant: Plant[Any], kf: KalmanFilter,
             "max_magnitude": float(np.max(np.abs(z))),
             "stable": bool(np.max(np.abs(z)) < 1),
             "separation_holds": bool(np.allclose(_mags(z), _mags(union), atol=1e-8)),
+            "noise_angle_std_deg": np.rad2deg(
+                noise_response(plant, kf, G, kf.sensor_std)["state_std"][list(plant.angle_index)]
+            ).tolist(),
         }
     return out
