@@ -81,12 +81,15 @@ def noise_response(plant: Plant[Any], kf: KalmanFilter, G: FloatArray,
     R = np.diag(np.asarray(sensor_std, dtype=np.float64)[kf.channels] ** 2)
     S = noise_covariance(Ad, Bd, G, kf.M, C, R)
     n = plant.n_state
+    if not np.all(np.isfinite(S)):
+        return {"state_std": np.full(n, np.inf), "input_std": np.inf}
     return {"state_std": np.sqrt(np.diag(S)[:n]),
             "input_std": float(np.sqrt((G @ S[n:, n:] @ G.T)[0, 0]))}  # fmt: skip
 
 
-#: the floor's filter: process noise this small stands for none [rad/s^2 or m/s^2] ...
-FLOOR_PROCESS_STD = 1e-5
+#: the floor's filter: process noise this fraction of the largest measured noise stands for
+#: none (a fraction, so that the floor scales with the noise exactly) ...
+FLOOR_PROCESS_RATIO = 1e-2
 #: ... and its law: LQR with the angle errors weighted 1, the other channels this, and the
 #: input this (cheap control: the floor's input is not bounded by the plant's limit)
 FLOOR_OTHER_WEIGHT, FLOOR_INPUT_WEIGHT = 1e-6, 1e-8
@@ -95,10 +98,13 @@ FLOOR_OTHER_WEIGHT, FLOOR_INPUT_WEIGHT = 1e-6, 1e-8
 def noise_floor(plant: Plant[Any], sensor_std: FloatArray) -> FloatArray:
     """The angles' stationary standard deviations (n_angles,) at the LQG optimum.
 
-    See the module docstring: :data:`FLOOR_PROCESS_STD`, :data:`FLOOR_OTHER_WEIGHT`,
-    :data:`FLOOR_INPUT_WEIGHT`; positions measured, ``sensor_std`` (n,).
+    See the module docstring: :data:`FLOOR_PROCESS_RATIO`, :data:`FLOOR_OTHER_WEIGHT`,
+    :data:`FLOOR_INPUT_WEIGHT`; positions measured, ``sensor_std`` (n,), not all 0.
     """
-    kf = KalmanFilter(measured="positions", process_std=FLOOR_PROCESS_STD)
+    sensor_std = np.asarray(sensor_std, dtype=np.float64)
+    kf = KalmanFilter(measured="positions")
+    kf.design(plant, sensor_std)  # for its channels
+    kf.process_std = FLOOR_PROCESS_RATIO * float(np.max(sensor_std[kf.channels]))
     kf.design(plant, sensor_std)
     A, B = plant.linearize("upright")
     q = np.full(plant.n_state, FLOOR_OTHER_WEIGHT)
