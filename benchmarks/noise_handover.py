@@ -12,19 +12,23 @@ energy + SMC.  Success is the task's bar: every angle error below 2 deg over the
 Beside each success rate, what explains it (issue 23, item 6):
 
 - the hand-overs: the switches per episode (1: handed over once, never released);
-- the *late elbow std*: the standard deviation of the true elbow angle error over the
+- the *late elbow RMS error*: the root mean square of the true elbow angle error over the
   success window, pooled over the episodes, against the linear prediction of the designed
   SMC's boundary-layer law through the filter at that noise
   (:func:`hppo.estimation.analysis.noise_response`);
 - that prediction against the LQG floor (:func:`hppo.estimation.analysis.noise_floor`):
   the least elbow std any controller of the linearised acrobot reaches under that noise.
 
-Measured (2026-12-23, hybrid trained with seed 10, evaluation seed 1000, 20 episodes): one
+Measured (2026-12-23, 20 episodes a point).  Validation (a hybrid trained with seed 10,
+evaluation seed 1000): hybrid and energy + SMC 100 / 20 / 0 / 0 % at 1 / 3 / 10 / 30x, one
 hand-over per episode at every scale, never released, the same switch time (2.3 s); the
-late elbow std grows with the noise as predicted (0.27, 0.78, 2.57 deg at 1, 3, 10x),
-while the floor is 0.22, 0.67, 2.24 deg: at 3x the elbow's excursions reach the 2 deg bar
-within 10 s, at 10x every episode's do.  The switch, PPO and the filter are not what
-fails; holding the elbow within 2 deg at 10x is out of reach of any balancer here.
+late elbow RMS error 0.27 / 0.77 / 2.56 / 8.36 deg against the linear prediction 0.27 /
+0.78 / 2.57 / 8.48 and the floor 0.22 / 0.67 / 2.24 / 6.72 deg.  Compare's seeds (training
+seed 0, evaluation seed 0, nothing chosen on either): hybrid 100 / 5 / 0 / 0 %, energy +
+SMC 100 / 10 / 0 / 0 %, the elbow's the same (the hybrid's 3.42 deg at 10x: 1.4 switches per
+episode, some hand-overs lost and caught again).  At 3x the elbow's excursions reach the
+2 deg bar within 10 s, at 10x every episode's do: the switch, PPO and the filter are not
+what fails, and holding the elbow within 2 deg at 10x is out of reach of any balancer here.
 
 Command (from the checkout root)::
 

@@ -14,7 +14,8 @@ estimator, :math:`(I - M C) A_d` (the separation principle; the report
 computes the 8 x 8 matrix and says whether they agree).
 
 Driven by white measurement noise ``v_k`` of covariance ``R`` on the measured channels
-(the estimate's update adds ``M v_k``), the loop's stationary covariance ``S`` solves
+(the estimate's update adds ``M v_k``), the loop's stationary covariance ``S`` solves, with
+:math:`\mathcal{A}` the matrix above,
 
 .. math::
 
@@ -120,7 +121,12 @@ def _mags(z: np.ndarray) -> list[float]:
 
 def estimator_report(plant: Plant[Any], kf: KalmanFilter,
                      laws: Mapping[str, FloatArray]) -> dict[str, Any]:  # fmt: skip
-    """The filter's design and the LQG closed loop with each linear law ``u = -G e``."""
+    """The filter's design and the LQG closed loop with each linear law ``u = -G e``.
+
+    With, at the filter's design noise (``kf.sensor_std``), each law's stationary angle
+    standard deviations (``noise_angle_std_deg``, :func:`noise_response`) and the floor
+    (``noise_floor_angle_std_deg``, :func:`noise_floor`).
+    """
     A, B = plant.linearize("upright")
     Ad, Bd = c2d(A, B, plant.dt)
     C = np.eye(plant.n_state)[kf.channels]
