@@ -125,3 +125,61 @@ def test_samples_after_the_end_are_ignored() -> None:
     assert m["rms_angle_error_deg"] == pytest.approx(1.0)
     assert m["mean_abs_u"] == pytest.approx(1.0) and m["tv_u_per_s"] == 0.0
     assert m["duration_s"] == pytest.approx(0.2)
+
+
+# -- metrics by phase (the paper's "after switching", hold band, per-phase effort) ------------
+
+
+def test_settled_and_whole_episode_angle_error() -> None:
+    # switch at k = 2 (dt 0.5 s): balanced part k >= 2, settled part k >= 2 + 1 s / 0.5 = 4
+    errs = [90.0, 40.0, 8.0, 4.0, 1.0, -1.0, 1.0]
+    r = record(errs, dt=0.5, mode=[0, 0, 1, 1, 1, 1, 1], switched=True)
+    m = episode_metrics(r, settle_time=1.0).iloc[0]
+    assert m["rms_angle_error_deg"] == pytest.approx(np.sqrt((64 + 16 + 1 + 1 + 1) / 5))
+    assert m["settled_rms_angle_error_deg"] == pytest.approx(1.0)
+    assert m["episode_rms_angle_error_deg"] == pytest.approx(np.sqrt(np.mean(np.square(errs))))
+    # the episode ends before the settled part starts: NaN
+    short = record([90.0, 40.0, 8.0, 4.0], dt=0.5, mode=[0, 0, 1, 1], switched=True)
+    assert np.isnan(episode_metrics(short, settle_time=1.0)["settled_rms_angle_error_deg"][0])
+
+
+def test_recovery_into_the_hold_band_is_sooner_than_within_half_a_degree() -> None:
+    # pulse over [0.2, 0.3) s: from k = 3; within 2 deg (the band) from k = 4, within
+    # 0.5 deg from k = 6
+    errs = [0.1, 0.1, 0.1, 3.0, 1.5, 1.0, 0.4, 0.2, 0.1, 0.0]
+    m = episode_metrics(record(errs, impulse=(0.2, 0.3))).iloc[0]
+    assert (m["hold_recovery_steps"], m["recovery_steps"]) == (1, 3)
+    assert m["hold_recovery_time_s"] == pytest.approx(0.1)
+    # leaving the band later postpones it; the verticality is part of the band
+    v = np.cos(np.deg2rad(errs))
+    v[7] = 0.5
+    assert episode_metrics(record(errs, v=v, impulse=(0.2, 0.3)))["hold_recovery_steps"][0] == 5
+    assert np.isnan(episode_metrics(record(errs))["hold_recovery_steps"][0])  # no push
+
+
+def test_effort_and_chattering_per_phase() -> None:
+    # switch at k = 2: swing-up inputs u_0, u_1; balanced inputs u_2 .. u_4 (L = 5)
+    r = record([90.0, 30.0, 5.0, 1.0, 1.0, 1.0], dt=0.5, u=[4.0, -4.0, 1.0, -1.0, 1.0],
+               mode=[0, 0, 1, 1, 1, 1], switched=True)  # fmt: skip
+    m = episode_metrics(r).iloc[0]
+    assert m["swingup_mean_abs_u"] == pytest.approx(4.0)
+    assert m["swingup_tv_u_per_s"] == pytest.approx(8.0 / (2 * 0.5))  # the jump 4 -> -4
+    assert m["balanced_mean_abs_u"] == pytest.approx(1.0)
+    assert m["balanced_tv_u_per_s"] == pytest.approx(4.0 / (3 * 0.5))  # 1 -> -1 -> 1
+    # the phases split the episode: the switch's jump (-4 -> 1) is in neither
+    assert m["tv_u_per_s"] == pytest.approx((8 + 5 + 4) / (5 * 0.5))
+    # the balance task has no swing-up part; an episode never balanced no balanced part
+    b = episode_metrics(r, balanced_from="start").iloc[0]
+    assert np.isnan(b["swingup_mean_abs_u"]) and b["balanced_mean_abs_u"] == pytest.approx(2.2)
+    never = episode_metrics(record([170.0, 160.0, 150.0], u=[2.0, 2.0])).iloc[0]
+    assert never["swingup_mean_abs_u"] == 2.0 and np.isnan(never["balanced_mean_abs_u"])
+
+
+def test_verticality_within_steps_of_the_switch() -> None:
+    v = [0.1, 0.5, 0.91, 0.95, 0.97, 0.99, 0.96, 0.99]
+    r = record([0.0] * 8, v=v, mode=[0, 0, 1, 1, 1, 1, 1, 1], switched=True)
+    m = episode_metrics(r, vertical_steps=2).iloc[0]
+    assert m["early_verticality"] == pytest.approx(0.97)  # max over k = 2 .. 4
+    assert m["steps_to_vertical"] == 3  # v_5 = 0.99 > 0.98, 3 samples after the switch
+    m = episode_metrics(r, vertical_steps=3, vertical_bar=0.995).iloc[0]
+    assert m["early_verticality"] == pytest.approx(0.99) and np.isnan(m["steps_to_vertical"])
