@@ -214,20 +214,23 @@ def controller_label(cfg: Any) -> str:
 
 
 def build_evaluation(
-    cfg: DictConfig,
+    cfg: DictConfig, *, balancer_from_hanging: bool = False
 ) -> tuple[Plant[Any], TaskSpec, Disturbance, Any, Estimator]:
     """Plant, task, disturbance, controller and estimator of an ``evaluate`` config, checked.
 
     Raises :class:`ConfigError` when the controller cannot drive the task
     (e.g. a classical controller on discrete actions) or PPO / the hybrid
     lack a model.  The estimator's settings are checked before the controller is
-    designed or loaded (which imports python-control, or torch).
+    designed or loaded (which imports python-control, or torch).  ``balancer_from_hanging``:
+    run a balance-only controller from hanging all the same (compare's claims ledger
+    measures the paper's "SMC alone from hanging").
     """
     plant = build_plant(cfg.plant)
     spec = build_task(cfg.task)
     disturbance = build_disturbance(cfg.disturbance, plant)
     estimator = build_estimator(cfg.get("estimator"))
-    refuse_balancer_from_hanging(cfg, spec)
+    if not balancer_from_hanging:
+        refuse_balancer_from_hanging(cfg, spec)
     controller = config_controller(cfg, plant, spec)
     return plant, spec, disturbance, controller, estimator
 

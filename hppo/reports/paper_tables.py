@@ -2,7 +2,10 @@
 
 Cells: success rates in percent with their Wilson interval, continuous
 metrics as mean [bootstrap 95 % CI] (:mod:`hppo.reports.stats`), the
-episodes to converge (either rule) as the median over seeds.
+episodes to converge (either rule) as the median over seeds.  Each row says
+what its cells are over (:data:`N_COLUMN`: episodes = seeds x episodes per
+seed, or seeds), and a cell over fewer finite values (an event that did not
+happen in every episode, e.g. no recovery) says how many: ``(n=87)``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,29 @@ CONVERGENCE_ROWS = {
     "convergence_episodes": "episodes",
     "paper_convergence_episodes": "paper_episodes",
 }
+#: the column saying what a row's cells are over
+N_COLUMN = "n"
+
+
+def n_text(episodes: int, seeds: int) -> str:
+    """What a row is over: ``"100 (5 seeds x 20)"``; ``"5 seeds"`` without episodes.
+
+    >>> n_text(100, 5), n_text(7, 2), n_text(0, 5), n_text(2, 1)
+    ('100 (5 seeds x 20)', '7 (2 seeds)', '5 seeds', '2 (1 seed x 2)')
+    """
+    s = f"{seeds} seed" + ("s" if seeds != 1 else "")
+    if episodes == 0:
+        return s
+    per = f" x {episodes // seeds}" if seeds and episodes % seeds == 0 else ""
+    return f"{episodes} ({s}{per})"
+
+
+def _over(sel: pd.DataFrame, metric: str) -> tuple[int, int, int]:
+    """(episodes, seeds, finite values) of a cell."""
+    seeds = int(sel["seed"].nunique()) if "seed" in sel else int(len(sel) > 0)
+    finite = len(sel) if metric == "success" else int(np.isfinite(
+        sel[metric].astype(float)).sum())  # fmt: skip
+    return len(sel), seeds, finite
 
 
 def convergence_cell(v: pd.Series) -> str:
@@ -75,19 +101,34 @@ def build_table(
     conv = convergence[convergence["plant"] == plant] if len(convergence) else convergence
     for metric, scenarios, unit, _ in rows:
         for scenario in scenarios:
-            row: dict[str, Any] = {"metric": metric, "unit": unit, "scenario": scenario}
+            row: dict[str, Any] = {"metric": metric, "unit": unit, "scenario": scenario,
+                                   N_COLUMN: ""}  # fmt: skip
+            over: dict[str, tuple[int, int, int]] = {}
             for c in controllers:
                 if (metric, c) in na:
                     text = na[(metric, c)]
                 elif metric in CONVERGENCE_ROWS:
                     col = CONVERGENCE_ROWS[metric]
-                    text = convergence_cell(conv.loc[conv["controller"] == c, col]
-                                            if len(conv) else pd.Series(dtype=float))  # fmt: skip
+                    v = (conv.loc[conv["controller"] == c, col] if len(conv)
+                         else pd.Series(dtype=float))  # fmt: skip
+                    text = convergence_cell(v)
+                    if len(v):
+                        over[c] = (0, len(v), len(v))
                 else:
-                    sel = ep.loc[(ep["controller"] == c) & (ep["scenario"] == scenario), metric]
-                    text = metric_cell(sel, metric)
+                    sel = ep[(ep["controller"] == c) & (ep["scenario"] == scenario)]
+                    text = metric_cell(sel[metric], metric)
+                    if len(sel):
+                        over[c] = _over(sel, metric)
                 row[labels[c]] = text
                 if c in claimed:
                     row[f"{labels[c]}: paper"] = claims.get((plant, metric, c), "")
+            if over:
+                counts = [o[:2] for o in over.values()]
+                total, seeds = max(set(counts), key=counts.count)
+                row[N_COLUMN] = n_text(total, seeds)
+                row_n = total or seeds
+                for c, (_, _, finite) in over.items():
+                    if 1 < finite != row_n or (finite == 0 < row_n):
+                        row[labels[c]] += f" (n={finite})"
             out.append(row)
     return pd.DataFrame(out)

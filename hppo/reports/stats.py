@@ -14,7 +14,11 @@ interval over episodes (and seeds), never a single run:
   remains available (``method="t"``) for comparison.
 
 NaN (= "did not happen", e.g. no swing-up) is left out and the count ``n``
-says how many finite values the statistic is over.
+says how many finite values the statistic is over.  Two more, for the claims
+ledger: the bootstrap interval of a **median** that may be infinite (episodes to
+converge, a seed that never did counting as infinite: :func:`median_ci`) and of a
+**ratio** of two groups' means or medians, each group resampled on its own
+(:func:`ratio_ci`).
 """
 
 from __future__ import annotations
@@ -86,6 +90,99 @@ def bootstrap_ci(
     # a mean of resampled values cannot leave [min, max]; clip the summation's rounding
     lo, hi = np.clip([lo, hi], a.min(), a.max())
     return m, float(lo), float(hi), n
+
+
+def _statistic(a: np.ndarray, statistic: str) -> np.ndarray:
+    """Mean or median over the last axis."""
+    if statistic == "mean":
+        return np.asarray(a.mean(axis=-1))
+    if statistic == "median":
+        return np.asarray(np.median(a, axis=-1))
+    raise ValueError(f"statistic must be 'mean' or 'median', got {statistic!r}")
+
+
+def _resamples(a: np.ndarray, statistic: str, rng: np.random.Generator,
+               resamples: int) -> np.ndarray:  # fmt: skip
+    """The statistic of ``resamples`` resamples of ``a`` with replacement."""
+    return _statistic(a[rng.integers(0, a.size, size=(resamples, a.size))], statistic)
+
+
+def _percentiles(x: np.ndarray, confidence: float) -> tuple[float, float]:
+    """The interval's quantiles, without interpolating (an infinite value stays one)."""
+    lo, hi = np.quantile(x, [(1 - confidence) / 2, (1 + confidence) / 2], method="inverted_cdf")
+    return float(lo), float(hi)
+
+
+def median_ci(
+    values: Iterable[float],
+    confidence: float = 0.95,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float, int]:
+    """Median and bootstrap percentile interval of ``values``, infinite ones included.
+
+    NaN is left out; ``+inf`` (e.g. a seed that never converged) counts, so the
+    median and the bounds may be infinite.  Returns ``(median, low, high, n)``;
+    ``n < 2`` values give ``(nan, nan)`` as the interval.
+
+    Examples
+    --------
+    >>> median_ci([100.0, 120.0, 140.0, float("inf")])[0]
+    130.0
+    """
+    _check_confidence(confidence)
+    a = np.asarray(list(values), dtype=float)
+    a = a[~np.isnan(a)]
+    n = int(a.size)
+    m = float(np.median(a)) if n else math.nan
+    if n < 2:
+        return m, math.nan, math.nan, n
+    lo, hi = _percentiles(_resamples(a, "median", np.random.default_rng(seed), resamples),
+                          confidence)  # fmt: skip
+    return m, lo, hi, n
+
+
+def ratio_ci(
+    numerator: Iterable[float],
+    denominator: Iterable[float],
+    statistic: str = "mean",
+    confidence: float = 0.95,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float, int, int]:
+    """Ratio of two groups' means (or medians) and its bootstrap percentile interval.
+
+    Each group is resampled with replacement on its own (they are independent
+    samples, e.g. two controllers' episodes); the interval is the percentiles of
+    the resampled ratios.  NaN is left out of each group; ``+inf`` is kept for
+    medians (a never) and left out of means.  Returns ``(ratio, low, high,
+    n_numerator, n_denominator)``; fewer than 2 values in a group: no interval.
+
+    Examples
+    --------
+    >>> r, lo, hi, n1, n2 = ratio_ci([2.0, 2.2, 1.8], [1.0, 1.1, 0.9])
+    >>> round(r, 6), lo < 2.0 < hi, (n1, n2)
+    (2.0, True, (3, 3))
+    """
+    _check_confidence(confidence)
+    groups = []
+    for values in (numerator, denominator):
+        a = np.asarray(list(values), dtype=float)
+        groups.append(a[np.isfinite(a)] if statistic == "mean" else a[~np.isnan(a)])
+    num, den = groups
+    if not (num.size and den.size):
+        return math.nan, math.nan, math.nan, int(num.size), int(den.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = float(_statistic(num, statistic) / _statistic(den, statistic))
+        if min(num.size, den.size) < 2:
+            return r, math.nan, math.nan, int(num.size), int(den.size)
+        rng = np.random.default_rng(seed)
+        ratios = _resamples(num, statistic, rng, resamples) / _resamples(den, statistic, rng,
+                                                                         resamples)  # fmt: skip
+    if np.isnan(ratios).any():  # inf / inf: no ratio
+        return r, math.nan, math.nan, int(num.size), int(den.size)
+    lo, hi = _percentiles(ratios, confidence)
+    return r, lo, hi, int(num.size), int(den.size)
 
 
 def t_ci(values: Iterable[float], confidence: float = 0.95) -> tuple[float, float, float, int]:

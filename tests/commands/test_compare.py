@@ -54,7 +54,9 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
         assert (run / name).is_file(), name
     table = pd.read_csv(run / "table1.csv", dtype=str)
     assert {"PPO", "PPO: paper", "SMC (as printed)", "Hybrid PPO-SMC", "LQR"} <= set(table)
-    row = table[(table.metric == "rms_angle_error_deg") & (table.scenario == "none")].iloc[0]
+    # the paper's "after switching": beside the settled error
+    row = table[(table.metric == "settled_rms_angle_error_deg") & (table.scenario == "none")]
+    row = row.iloc[0]
     assert row["PPO: paper"] == "0.8" and "[" in row["LQR"]  # mean [95 % CI]
     episodes = pd.read_csv(run / "episodes.csv")
     # 6 controllers x 2 scenarios x 1 seed x 2 episodes
@@ -74,14 +76,51 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     paper_row = table[table.metric == "paper_convergence_episodes"].iloc[0]
     assert paper_row["PPO"] == "n/a (balance task)"
     assert "rolling mean return >= 475" in report and "the paper's definition" in report
+    # every row says what it is over; the claims ledger: every claim, a verdict each, the
+    # acrobot's not run here
+    assert set(table["n"].dropna()) >= {"2 (1 seed x 2)"}
+    claims = pd.read_csv(run / "claims.csv")
+    assert len(claims) >= 14 and len(claims) == len(paper.CLAIMS)
+    assert set(claims.verdict) <= {"holds", "does not hold", "not comparable"}
+    assert claims.reason.notna().all()
+    acrobot = claims[claims.plant == "acrobot"]
+    assert (acrobot.verdict == "not comparable").all()
+    assert acrobot.reason.str.startswith("not run").all()
+    measured = claims[(claims.plant == "cartpole") & claims.measured.notna()]
+    assert len(measured) and measured.n.str.contains("episodes|seeds").all()
+    assert "## Claims ledger" in report and "Verdict rule:" in report
 
     # the same training configs (the noise figure and the GIF off): models from the cache
     second = _compare(tmp_path, "noise_episodes=0", "gif=false")
     assert second.returncode == 0, second.stderr[-3000:]
     assert "all models found in the cache" in second.stdout
     run2 = sorted((tmp_path / "outputs" / "compare").iterdir())[1]
-    for name in ("table1.csv", "episodes.csv"):
+    for name in ("table1.csv", "episodes.csv", "claims.csv"):
         assert (run / name).read_bytes() == (run2 / name).read_bytes(), name
+
+
+def test_claim_only_cells_run_the_paper_s_smc_from_where_its_claims_start() -> None:
+    """SMC alone from within 10 deg (a balance task) and from hanging (the swing-up task),
+    for the claims ledger: undisturbed, and only for the controllers the claims name."""
+    from hppo.commands.compare.cells import cell_config, claim_cells
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+
+    register_configs()
+    assert claim_cells("acrobot", "smc_paper") == ["start_10deg", "from_hanging"]
+    assert claim_cells("acrobot", "lqr") == [] and claim_cells("cartpole", "smc_paper") == []
+    cfg = compose("compare", [])
+    near = cell_config(cfg, "acrobot", "smc_paper", "start_10deg")
+    assert near.task.name == "balance" and np.isclose(near.task.start_spread, np.deg2rad(10))
+    assert near.disturbance.name == "none"
+    hanging = cell_config(cfg, "acrobot", "smc_paper", "from_hanging")
+    assert hanging.task.name == "swingup_balance" and hanging.disturbance.name == "none"
+    # a balancer from hanging is refused, unless asked for on purpose
+    with pytest.raises(ValueError, match="only balances"):
+        builders.build_evaluation(hanging)
+    spec = builders.build_evaluation(hanging, balancer_from_hanging=True)[1]
+    assert spec.name == "swingup_balance"
 
 
 def test_compare_rejects_bad_scenarios(tmp_path: Path) -> None:

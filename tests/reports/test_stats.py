@@ -7,7 +7,15 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from hppo.reports.stats import BOOTSTRAP_RESAMPLES, bootstrap_ci, mean_ci, t_ci, wilson
+from hppo.reports.stats import (
+    BOOTSTRAP_RESAMPLES,
+    bootstrap_ci,
+    mean_ci,
+    median_ci,
+    ratio_ci,
+    t_ci,
+    wilson,
+)
 from hppo.reports.tables import summarize
 
 
@@ -72,3 +80,26 @@ def test_summarize_rows_name_their_interval() -> None:
     assert 1.0 <= s.loc["x", "ci_low"] < 2.0 < s.loc["x", "ci_high"] <= 3.0
     g = summarize(df.assign(controller=["a", "a", "b", "b"]), by=["controller"])
     assert len(g) == 4 and set(g["controller"]) == {"a", "b"}
+
+
+def test_median_interval_keeps_the_nevers() -> None:
+    # 3 of 8 seeds never converged (inf): the median is finite, its upper bound is not
+    m, lo, hi, n = median_ci([100.0, 110.0, 120.0, 130.0, 140.0, np.inf, np.inf, np.inf])
+    assert (m, n) == (135.0, 8) and 100.0 <= lo <= m and hi == np.inf
+    # most never: the median is infinite; NaN (no value at all) is left out
+    m, lo, hi, n = median_ci([100.0, np.inf, np.inf, np.nan])
+    assert (m, n, hi) == (np.inf, 3, np.inf)
+    assert np.isnan(median_ci([5.0])[1])
+
+
+def test_ratio_interval_covers_the_ratio_of_the_true_means() -> None:
+    rng = np.random.default_rng(3)
+    num, den = rng.normal(3.0, 0.3, 200), rng.normal(2.0, 0.2, 300)
+    r, lo, hi, n1, n2 = ratio_ci(num, den)
+    assert r == pytest.approx(num.mean() / den.mean()) and (n1, n2) == (200, 300)
+    assert lo < 1.5 < hi and hi - lo < 0.1
+    # a wider spread, a wider interval; medians with a never in the numerator
+    lo2, hi2 = ratio_ci(rng.normal(3.0, 3.0, 200), den)[1:3]
+    assert hi2 - lo2 > hi - lo
+    r, lo, hi, _, _ = ratio_ci([300.0, np.inf, 310.0], [100.0, 110.0, 120.0], statistic="median")
+    assert r == pytest.approx(310 / 110) and hi == np.inf

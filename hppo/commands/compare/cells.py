@@ -1,6 +1,8 @@
 """The ``hppo evaluate`` config of each cell of compare's tables.
 
-A cell is one (plant, controller, scenario), built as a user would type it.
+A cell is one (plant, controller, scenario), built as a user would type it:
+the tables' scenarios, and the cells only the claims ledger needs
+(:data:`~hppo.config.paper.CLAIM_CELLS`, e.g. SMC alone from hanging).
 """
 
 from __future__ import annotations
@@ -36,17 +38,33 @@ def controller_labels(names: Sequence[str]) -> dict[str, str]:
             for n in names}  # fmt: skip
 
 
+def claim_cells(plant: str, name: str) -> list[str]:
+    """The claim-only cells (:data:`~hppo.config.paper.CLAIM_CELLS`) of one (plant, controller).
+
+    Those a claim of :data:`~hppo.config.paper.CLAIMS` on ``plant`` names for ``name``.
+    """
+    return [s for s in paper.CLAIM_CELLS
+            if any(c.plant == plant and c.scenario == s and name in (c.controller, c.versus)
+                   for c in paper.CLAIMS)]  # fmt: skip
+
+
 def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
                 extra: list[str] | None = None) -> DictConfig:  # fmt: skip
     """The ``hppo evaluate`` config of one (plant, controller, scenario) of the tables.
 
-    ``extra``: further overrides, applied last (e.g. ``disturbance.scale=3``).
+    ``extra``: further overrides, applied last (e.g. ``disturbance.scale=3``).  A
+    claim-only ``scenario`` (:data:`~hppo.config.paper.CLAIM_CELLS`) is undisturbed, on its
+    task with its overrides.
     """
     pp = cfg.compare[plant]
     proto = pp.main
     task = "swingup_balance" if swings_up(name) else "balance"
+    disturbance, claim_ov = scenario, tuple[str, ...]()
+    if scenario in paper.CLAIM_CELLS:
+        task, claim_ov, _ = paper.CLAIM_CELLS[scenario]
+        disturbance = "none"
     ov = [f"plant={plant}", f"plant.preset={proto.preset}", f"task={task}",
-          f"task.action={proto.action}", f"disturbance={scenario}",
+          f"task.action={proto.action}", f"disturbance={disturbance}",
           f"estimator={cfg.estimator}"]  # fmt: skip
     ov.append(f"controller={name}")
     if task == "balance":
@@ -55,4 +73,4 @@ def cell_config(cfg: DictConfig, plant: str, name: str, scenario: str,
         ov.append(f"disturbance.magnitude={pp.impulse_magnitude}")
     if name == "hybrid":
         ov += hybrid_overrides(cfg)
-    return compose("evaluate", ov + list(extra or []))
+    return compose("evaluate", ov + list(claim_ov) + list(extra or []))

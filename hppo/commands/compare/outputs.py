@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from hppo.commands.compare.cells import controller_labels, swings_up
+from hppo.commands.compare.ledger import claims_section
 from hppo.commands.compare.models import Models
 from hppo.commands.compare.noise import noise_figure
 from hppo.config import paper
@@ -26,7 +27,10 @@ from hppo.evaluation.metrics import (
     HOLD_ANGLE,
     HOLD_VERTICALITY,
     RECOVERY_TOLERANCE,
+    SETTLE_TIME,
     SWINGUP_ANGLE,
+    VERTICAL_BAR,
+    VERTICAL_STEPS,
 )
 from hppo.evaluation.simulate import EvalResult
 from hppo.reports.animation import write_gif
@@ -102,6 +106,10 @@ def _facts(ran: dict[str, Any], rules: dict[str, Any]) -> dict[str, Any]:
         "swingup_angle": f"{SWINGUP_ANGLE:g}",
         "hold_verticality": f"{HOLD_VERTICALITY:g}",
         "hold_angle": f"{HOLD_ANGLE:g}",
+        "settle_time": f"{SETTLE_TIME:g}",
+        "vertical_bar": f"{VERTICAL_BAR:g}",
+        "vertical_steps": f"{VERTICAL_STEPS}",
+        "vertical_time": f"{VERTICAL_STEPS * ran['plant'].dt:g}",
     }
 
 
@@ -313,11 +321,12 @@ def write_compare_outputs(
               "episodes per (controller, scenario, seed); "
               f"experiment `{experiment}`.\n"]  # fmt: skip
     tables = {}
+    defined: dict[tuple[str, str], str] = {}
     rules = {p: convergence_rules(p, models, protocols[p]) for p in plants}
     for plant in plants:
         n = paper.TABLE_NUMBER[plant]
-        na = {("swingup_time_s", c): "n/a (starts upright)" for c in controllers
-              if not swings_up(c)}  # fmt: skip
+        na = {(m, c): "n/a (starts upright)" for c in controllers if not swings_up(c)
+              for m in ("swingup_time_s", "swingup_mean_abs_u", "swingup_tv_u_per_s")}  # fmt: skip
         if rules[plant]["paper"] is None:  # the paper's rule is for the swing-up tasks
             task = rules[plant]["protocol"]["task"]
             na |= {("paper_convergence_episodes", c): f"n/a ({task} task)"
@@ -330,16 +339,19 @@ def write_compare_outputs(
         caption = (f"Table {n} ({plant}, {protocols[plant]['main']['preset']} preset): "
                    f"{seeds} seed(s) x {episodes_per_cell} episodes; success rates with the "
                    f"{METHOD_NAMES['wilson']} 95 % CI, other metrics mean [95 % CI, "
-                   f"{METHOD_NAMES['bootstrap']}]; the paper's claim beside.")  # fmt: skip
+                   f"{METHOD_NAMES['bootstrap']}]; n: the episodes (seeds) a row is over, "
+                   "(n=k) a cell over fewer finite values; the paper's claim beside.")  # fmt: skip
         write_csv(table, run_dir / f"table{n}.csv")
         write_text(run_dir / f"table{n}.md", f"{caption}\n\n" + markdown_table(table))
         write_text(run_dir / f"table{n}.tex", latex_table(table, caption))
         facts = _facts(ran[plant], rules[plant])
+        defined |= {(plant, m): d for m, _, d in paper.definitions(plant, facts)}
         defs = "\n".join(f"- **{m}** [{u}]: {d}" for m, u, d in paper.definitions(plant, facts))
         report += [f"## Table {n}: {plant}\n", caption + "\n", markdown_table(table),
                    "\nMetrics:\n\n" + defs + "\n",
                    _what_ran(plant, ran[plant], protocols[plant], controllers, labels),
                    _budget_text(budgets, plant)]  # fmt: skip
+    report.append(claims_section(run_dir, plants, episodes, conv, ran, defined, labels))
     if robustness:
         from hppo.commands.compare.robustness import robustness_markdown
 

@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from hppo.commands.compare.cells import cell_config
+from hppo.commands.compare.cells import cell_config, claim_cells
 from hppo.commands.compare.models import Models, compared, evaluated_model, train_models
 from hppo.commands.compare.noise import noise_sweep
 from hppo.commands.compare.outputs import write_compare_outputs
@@ -74,17 +74,20 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
     """Every (scenario, seed) of one (plant, controller): ``episodes`` batched episodes."""
     rows: list[pd.DataFrame] = []
     records: dict[str, EvalResult] = {}
-    ran: dict[str, Any] = {"scenarios": {}, "controllers": {}, "tasks": {}}
-    for scenario in cfg.scenarios:
-        ecfg = cell_config(cfg, plant, name, str(scenario))
+    ran: dict[str, Any] = {"scenarios": {}, "controllers": {}, "tasks": {}, "claim_cells": {}}
+    tables = [str(s) for s in cfg.scenarios]
+    for scenario in tables + claim_cells(plant, name):  # the ledger's cells: no figures
+        ecfg = cell_config(cfg, plant, name, scenario)
         for seed in range(seeds):
             model = evaluated_model(models, plant, name, seed)
             ecfg.model = None if model is None else str(model)
-            p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
+            p, spec, dist, ctrl, est = builders.build_evaluation(
+                ecfg, balancer_from_hanging=scenario not in tables
+            )
             # seed 0's record feeds the figures: every episode's states, to pick a
             # typical one for the GIF
             res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes), seed=1000 * seed,
-                           record=int(cfg.episodes) if seed == 0 else 0,
+                           record=int(cfg.episodes) if seed == 0 and scenario in tables else 0,
                            estimator=est)  # fmt: skip
             df = episode_metrics(res, balanced_from="start" if spec.name == "balance"
                                  else "auto")  # fmt: skip
@@ -93,7 +96,9 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
                          ("controller", name), ("plant", plant)):  # fmt: skip
                 df.insert(0, k, v)
             rows.append(df)
-            if seed == 0:
+            if seed == 0 and scenario not in tables:
+                ran["claim_cells"][f"{scenario}/{name}"] = spec
+            elif seed == 0:
                 records[f"{plant}/{name}/{scenario}"] = res
                 ran["scenarios"][str(scenario)] = dist.describe()
                 ran["controllers"][name] = ctrl.describe()
@@ -180,15 +185,16 @@ def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models)
                     bar.update()
     rows: list[pd.DataFrame] = []
     records: dict[str, EvalResult] = {}
-    ran: dict[str, dict[str, Any]] = {p: {"scenarios": {}, "controllers": {}, "tasks": {}}
-                                      for p in plants}  # fmt: skip
+    ran: dict[str, dict[str, Any]] = {
+        p: {"scenarios": {}, "controllers": {}, "tasks": {}, "claim_cells": {}} for p in plants
+    }
     noise: dict[str, list[pd.DataFrame]] = {}
     robust: dict[str, list[pd.DataFrame]] = {}
     for plant, name in cells:
         (r, rec, what), n, rb = done[(plant, name)]
         rows += r
         records.update(rec)
-        for k in ("scenarios", "controllers", "tasks"):
+        for k in ("scenarios", "controllers", "tasks", "claim_cells"):
             ran[plant][k].update(what[k])
         ran[plant].update({k: what[k] for k in ("estimator", "plant") if k in what})
         for table, part in ((noise, n), (robust, rb)):
