@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from hppo.reports.claims import Claim
+from hppo.reports.claim_rule import Claim
 
 CONTROLLERS = ("ppo", "smc_paper", "smc", "hybrid", "lqr", "energy")
 #: controllers whose paper claim is printed beside our cell

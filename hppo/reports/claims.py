@@ -1,22 +1,8 @@
-"""The claims ledger: each quantitative claim of the paper, our measurement and a verdict.
+"""The claims ledger: each claim of the paper measured from compare's tables.
 
-A :class:`Claim` names a measured quantity — one row of a compare table
-(``metric``) for one controller in one cell (``scenario``), or the ratio of
-two controllers' — and what the paper says of it: a bar (``<``, ``<=``,
-``>``, ``>=``) or a value (``~``, within a relative ``tolerance``).  The
-claims themselves are data (:data:`hppo.config.paper.CLAIMS`);
-:func:`ledger` measures each from compare's per-episode and convergence
-tables and :func:`verdict` decides it, by this rule:
-
-- bar ``< b`` (``<=``): **holds** if the 95 % CI's upper bound is below
-  (at most) ``b``, **does not hold** if its lower bound is at or above
-  (above) ``b``; mirrored for ``>`` and ``>=``;
-- value ``~ v``: **holds** if the 95 % CI meets ``[v (1 - tol), v (1 + tol)]``,
-  **does not hold** if it misses it;
-- **not comparable**, with the reason, when the cell did not run, there is no
-  CI (fewer than 2 values), the CI straddles a bar (inconclusive at this size),
-  or our definition differs from the paper's in a way that decides it
-  (``differs``).
+:func:`ledger` measures each :class:`~hppo.reports.claim_rule.Claim` (the list is
+:data:`hppo.config.paper.CLAIMS`) from compare's per-episode and convergence
+tables and decides it by :func:`~hppo.reports.claim_rule.verdict`.
 
 Intervals (:mod:`hppo.reports.stats`): success rates Wilson; continuous
 metrics the bootstrap percentile CI of the mean over the cell's episodes (all
@@ -31,49 +17,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
+from hppo.reports.claim_rule import OPS, Claim, claimed_text, verdict
 from hppo.reports.stats import bootstrap_ci, format_ci, median_ci, ratio_ci, wilson
 from hppo.reports.tables import markdown_table
 
-#: relative tolerance of a value claim ("~") unless the claim states its own
-TOLERANCE = 0.25
-OPS = ("<", "<=", ">", ">=", "~")
-VERDICTS = ("holds", "does not hold", "not comparable")
 COLUMNS = ["claim", "plant", "paper", "claimed", "metric", "controller", "scenario",
            "definition", "statistic", "measured", "ci_low", "ci_high", "n", "verdict",
            "reason"]  # fmt: skip
 #: what :func:`ledger` measures, by the claim's statistic
 STATISTICS = {
-    "mean": "mean over episodes",
-    "median": "median over episodes, never = infinite",
-    "rate": "rate over episodes",
-    "convergence": "median over seeds, never = infinite",
+    "mean": ("mean", "over episodes"),
+    "median": ("median", "over episodes, never = infinite"),
+    "rate": ("rate", "over episodes"),
+    "convergence": ("median", "over seeds, never = infinite"),
 }
-
-
-class Claim(NamedTuple):
-    """One quantitative claim of the paper, and what of ours it is measured by."""
-
-    id: str
-    plant: str
-    words: str  #: the paper's words (and numbers)
-    metric: str  #: a row of the plant's table: a column of episodes.csv or a convergence row
-    controller: str
-    op: str  #: one of :data:`OPS`
-    value: float
-    unit: str
-    scenario: str = "none"
-    versus: str | None = None  #: a ratio claim: metric(controller) / metric(versus)
-    tolerance: float = TOLERANCE  #: relative, of a value claim
-    differs: str = ""  #: why our definition cannot decide the claim (-> not comparable)
-    note: str = ""  #: how the paper's number was read (e.g. its steps converted to s)
-    #: ``mean`` over the episodes with a value, or ``median`` for the time to an event, an
-    #: episode where it never happened (NaN) counting as infinite
-    statistic: str = "mean"
 
 
 def statistic_of(c: Claim, convergence_rows: Mapping[str, str]) -> str:
@@ -81,55 +42,6 @@ def statistic_of(c: Claim, convergence_rows: Mapping[str, str]) -> str:
     if c.metric in convergence_rows:
         return "convergence"
     return "rate" if c.metric == "success" else c.statistic
-
-
-def claimed_text(c: Claim) -> str:
-    """The claim as a bar or a value: ``"<= 200 episodes"``, ``"~ 1.75 x (+-25 %)"``."""
-    unit = f" {c.unit}" if c.unit else ""
-    text = f"{c.op} {c.value:g}{unit}"
-    if c.op == "~":
-        text += f" (+-{100 * c.tolerance:g} %)"
-    return text + (f"; {c.note}" if c.note else "")
-
-
-def verdict(op: str, value: float, low: float, high: float,
-            tolerance: float = TOLERANCE) -> tuple[str, str]:  # fmt: skip
-    """``(verdict, reason)`` of a claim ``op value`` given the 95 % CI ``[low, high]``.
-
-    The rule of the module docstring; ``reason`` says why in one phrase.
-
-    Examples
-    --------
-    >>> verdict("<", 0.5, 0.2, 0.4)
-    ('holds', 'the 95 % CI lies below 0.5')
-    >>> verdict("~", 100.0, 130.0, 160.0)[0]
-    'does not hold'
-    >>> verdict(">", 0.9, 0.85, 0.95)[0]
-    'not comparable'
-    """
-    if op not in OPS:
-        raise ValueError(f"a claim's op must be one of {', '.join(OPS)}, got {op!r}")
-    if math.isnan(low) or math.isnan(high):
-        return "not comparable", "no 95 % CI (fewer than 2 values)"
-    ci = f"[{low:.3g}, {high:.3g}]"
-    if op == "~":
-        lo, hi = value * (1 - tolerance), value * (1 + tolerance)
-        band = f"{value:g} +-{100 * tolerance:g} % ([{lo:.3g}, {hi:.3g}])"
-        if low <= hi and high >= lo:
-            return "holds", f"the 95 % CI {ci} meets {band}"
-        return "does not hold", f"the 95 % CI {ci} misses {band}"
-    below = op in ("<", "<=")
-    strict = op in ("<", ">")
-    side = "below" if below else "above"
-    inside = (high < value if strict else high <= value) if below else (
-        low > value if strict else low >= value)  # fmt: skip
-    outside = (low >= value if strict else low > value) if below else (
-        high <= value if strict else high < value)  # fmt: skip
-    if inside:
-        return "holds", f"the 95 % CI lies {side} {value:g}"
-    if outside:
-        return "does not hold", f"the 95 % CI {ci} lies {'above' if below else 'below'} {value:g}"
-    return "not comparable", f"inconclusive at this size: the 95 % CI {ci} straddles {value:g}"
 
 
 def _cell(episodes: pd.DataFrame, plant: str, controller: str, scenario: str) -> pd.DataFrame:
@@ -175,7 +87,7 @@ def _measure(c: Claim, episodes: pd.DataFrame, convergence: pd.DataFrame,
             np.isfinite(v.astype(float)).sum())  # fmt: skip
         if finite < 2:
             return (f"not measured: {finite} of {len(v)} episodes of {c.plant}/{c.controller}/"
-                    f"{c.scenario} have a {c.metric} (none: no balanced part)")  # fmt: skip
+                    f"{c.scenario} have a {c.metric} (NaN: e.g. no balanced part)")  # fmt: skip
         seeds = cell["seed"].nunique() if "seed" in cell else 1
         texts.append(f"{finite}" + (f" of {len(v)}" if finite < len(v) else "")
                      + f" episodes, {seeds} seeds")  # fmt: skip
@@ -203,6 +115,12 @@ def _estimate(groups: Sequence[pd.Series], statistic: str, n: str) -> Measured:
     else:
         m, lo, hi, _ = bootstrap_ci(groups[0])
     return m, lo, hi, n
+
+
+def _statistic_text(c: Claim, convergence_rows: Mapping[str, str]) -> str:
+    """``"mean over episodes"``, ``"ratio of medians over seeds, never = infinite"``."""
+    what, over = STATISTICS[statistic_of(c, convergence_rows)]
+    return f"ratio of {what}s {over}" if c.versus else f"{what} {over}"
 
 
 def ledger(
@@ -235,8 +153,7 @@ def ledger(
                "metric": c.metric + (" (ratio)" if c.versus else ""), "controller": who,
                "scenario": c.scenario if c.metric not in convergence_rows else "-",
                "definition": definitions.get((c.plant, c.metric), ""),
-               "statistic": ("ratio of " if c.versus else "")
-               + STATISTICS[statistic_of(c, convergence_rows)],
+               "statistic": _statistic_text(c, convergence_rows),
                "measured": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": ""}  # fmt: skip
         got = _measure(c, episodes, convergence, convergence_rows)
         if isinstance(got, str):
@@ -279,19 +196,3 @@ def ledger_markdown(table: pd.DataFrame) -> str:
         "verdict": [f"**{v}**: {r}" for v, r in zip(table["verdict"], table["reason"])],
     })  # fmt: skip
     return markdown_table(shown)
-
-
-def rule_text() -> str:
-    """The verdict rule, one paragraph, for the report."""
-    return ("Verdict rule: a bar claim (< b, <= b, > b, >= b) **holds** if the 95 % CI lies "
-            "on the claim's side of b, **does not hold** if it lies on the other side, and is "
-            "**not comparable** (inconclusive) if it straddles b; a value claim (~ v) holds "
-            "if the 95 % CI meets v within the row's relative tolerance (default "
-            f"{100 * TOLERANCE:g} %) and does not hold otherwise; **not comparable** also when "
-            "the cell did not run at this size, has fewer than 2 values, or our definition "
-            "differs from the paper's in a way that decides the claim (the reason says "
-            "which). Success rates: Wilson CI; continuous metrics: bootstrap CI of the mean "
-            "over the episodes (all seeds) that have a value; times to an event: bootstrap CI "
-            "of the median over episodes, one where it never happened counting as infinite; "
-            "episodes to converge: the same over seeds; ratios: bootstrap CI of the ratio, "
-            "each controller resampled on its own.")  # fmt: skip

@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 
 from hppo.config import paper
-from hppo.reports.claims import VERDICTS, Claim, ledger, verdict
+from hppo.reports.claim_rule import VERDICTS, Claim, verdict
+from hppo.reports.claims import ledger
 from hppo.reports.paper_tables import CONVERGENCE_ROWS
 
 INF = math.inf

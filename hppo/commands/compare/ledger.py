@@ -12,7 +12,8 @@ from typing import Any
 import pandas as pd
 
 from hppo.config import paper
-from hppo.reports.claims import ledger, ledger_markdown, rule_text
+from hppo.reports.claim_rule import rule_text
+from hppo.reports.claims import ledger, ledger_markdown
 from hppo.reports.paper_tables import CONVERGENCE_ROWS
 from hppo.reports.tables import write_csv
 
