@@ -113,8 +113,9 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
          "mean verticality (-cos th1 - cos(th1 + th2))/2 over the balanced part"),
         ("early_verticality", ("none",), "1",
          "highest verticality within {vertical_steps} control samples (dt = {dt} s: "
-         "{vertical_time} s) of the start of the balanced part (the switch for the hybrid); "
-         "the paper does not say how long its steps are"),
+         "{vertical_time} s) of the start of the balanced part (the switch for the hybrid: its "
+         "own rule, in What ran, not the paper's verticality > 0.9); the paper does not say "
+         "how long its steps are"),
         ("steps_to_vertical", ("none",), "steps",
          "control samples from the start of the balanced part until the verticality first "
          "exceeds {vertical_bar} (never: left out, n says how many did)"),
