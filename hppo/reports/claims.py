@@ -44,6 +44,10 @@ def statistic_of(c: Claim, convergence_rows: Mapping[str, str]) -> str:
     return "rate" if c.metric == "success" else c.statistic
 
 
+def _seeds(k: int) -> str:
+    return f"{k} seed" + ("s" if k != 1 else "")
+
+
 def _cell(episodes: pd.DataFrame, plant: str, controller: str, scenario: str) -> pd.DataFrame:
     sel = ((episodes["plant"] == plant) & (episodes["controller"] == controller)
            & (episodes["scenario"] == scenario))  # fmt: skip
@@ -69,7 +73,7 @@ def _measure(c: Claim, episodes: pd.DataFrame, convergence: pd.DataFrame,
             if not len(v):
                 return f"not run: {c.plant}/{w} was not trained for the {c.metric} row"
             groups.append(v.fillna(math.inf))  # never converged: infinite
-        n = " / ".join(f"{len(g)} seeds" for g in groups)
+        n = " / ".join(_seeds(len(g)) for g in groups)
         return _estimate(groups, "median", n)
     cells = []
     for w in who:
@@ -81,16 +85,16 @@ def _measure(c: Claim, episodes: pd.DataFrame, convergence: pd.DataFrame,
         cells.append(cell)
     texts = []
     median = c.statistic == "median"
-    for cell in cells:
+    for w, cell in zip(who, cells):
         v = cell[c.metric]
         finite = len(v) if c.metric == "success" or median else int(
             np.isfinite(v.astype(float)).sum())  # fmt: skip
         if finite < 2:
-            return (f"not measured: {finite} of {len(v)} episodes of {c.plant}/{c.controller}/"
+            return (f"not measured: {finite} of {len(v)} episodes of {c.plant}/{w}/"
                     f"{c.scenario} have a {c.metric} (NaN: e.g. no balanced part)")  # fmt: skip
-        seeds = cell["seed"].nunique() if "seed" in cell else 1
+        seeds = int(cell["seed"].nunique()) if "seed" in cell else 1
         texts.append(f"{finite}" + (f" of {len(v)}" if finite < len(v) else "")
-                     + f" episodes, {seeds} seeds")  # fmt: skip
+                     + f" episodes, {_seeds(seeds)}")  # fmt: skip
     n = " / ".join(texts)
     if c.metric == "success":
         if c.versus:
