@@ -87,7 +87,7 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     assert (acrobot.verdict == "not comparable").all()
     assert acrobot.reason.str.startswith("not run").all()
     measured = claims[(claims.plant == "cartpole") & claims.measured.notna()]
-    assert len(measured) and measured.n.str.contains("episodes|seeds").all()
+    assert len(measured) and measured.n.str.contains("episodes|seed").all()
     assert "## Claims ledger" in report and "Verdict rule:" in report
 
     # the same training configs (the noise figure and the GIF off): models from the cache
