@@ -18,6 +18,7 @@ import pandas as pd
 from hppo.controllers.switching import PAPER_VERTICALITY
 from hppo.envs.tasks import DIVERGENCE_BOUND
 from hppo.evaluation.simulate import EvalResult
+from hppo.task_spec import TaskSpec
 from hppo.types import FloatArray
 
 #: all |angle errors| below this count as swung up [deg]
@@ -313,6 +314,28 @@ def episode_metrics(
             "max_abs_x": max_x,
         }
     )
+
+
+def held(result: EvalResult, spec: TaskSpec) -> np.ndarray:
+    """Whether each episode held without a fall, by the ``balance`` task's bar.
+
+    ``balance``: its success (no angle error above ``angle_limit``).  ``swingup_balance``:
+    run to its time limit with every angle error below ``angle_limit`` (12 deg, not the
+    2 deg of ``success_angle``) over the last ``hold_window`` seconds: the bar that
+    compares a swing-up controller's hold with a balancer's under sensor noise, where the
+    2 deg bar measures the noise floor of the angles, not a fall.  ``swingup``: its success.
+    """
+    success = np.asarray(result.success, dtype=bool)
+    if spec.name != "swingup_balance":
+        return success
+    steps = np.asarray(result.steps, dtype=np.int64)
+    K = result.angle_errors.shape[1]
+    start = steps - round(spec.hold_window / result.dt)
+    window = result.valid & (np.arange(K)[None, :] >= start[:, None])
+    with np.errstate(invalid="ignore"):
+        over = np.rad2deg(np.abs(result.angle_errors)).max(axis=2) >= spec.angle_limit
+    ran = np.asarray(result.end_reason, dtype=str) == "time_limit"
+    return ran & ~(over & window).any(axis=1)  # type: ignore[no-any-return]
 
 
 def divergence_warning(end_reason: Any) -> str | None:

@@ -254,41 +254,54 @@ def plot_noise(
     """Success rate (Wilson 95 % CI) against the angle-noise level, per controller.
 
     ``table``: one row per episode with ``controller``, ``estimator``,
-    ``angle_std_rad`` and ``success``.  Left panel: through the estimator
+    ``angle_std_rad`` and ``success``.  Left panels: through the estimator
     ``estimated``; right: the raw measurements (every other estimator value).
-    One colour and marker per controller in both; log x axis, each controller's
-    points shifted by a few percent so equal rates stay visible.
+    With a ``held`` column, a second row of panels gives that rate (no fall: the
+    balance task's bar for every controller).  One colour and marker per controller
+    throughout; log x axis, each controller's points shifted by a few percent so equal
+    rates stay visible.
     """
     from hppo.reports.stats import wilson
 
-    fig = _new_figure(10.0, 4.0, layout=None)
-    axes = [fig.add_subplot(1, 2, 1)]
-    axes.append(fig.add_subplot(1, 2, 2, sharey=axes[0], sharex=axes[0]))
+    outcomes = [("success", "success rate [1]\n(the task's bar)")]
+    if "held" in table:
+        outcomes.append(("held", "held, no fall [1]\n(the balance task's bar)"))
+    rows = len(outcomes)
+    fig = _new_figure(10.0, 1.0 + 3.2 * rows, layout=None)
+    grid = [[fig.add_subplot(rows, 2, 2 * r + 1), fig.add_subplot(rows, 2, 2 * r + 2)]
+            for r in range(rows)]  # fmt: skip
     cycle = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     names = list(dict.fromkeys(str(c) for c in table["controller"]))
     markers = "osD^vP*X"
-    for (name, est), g in table.groupby(["controller", "estimator"], sort=False):
-        i = names.index(str(name))
-        shift = 10 ** (0.025 * (i - (len(names) - 1) / 2))
-        s = g.groupby("angle_std_rad")["success"].agg(["sum", "count"]).sort_index()
-        ci = np.array([wilson(int(k), int(n)) for k, n in zip(s["sum"], s["count"])])
-        rate = (s["sum"] / s["count"]).to_numpy(dtype=float)
-        ax = axes[0 if est == estimated else 1]
-        ax.errorbar(s.index.to_numpy(dtype=float) * shift, rate,
-                    yerr=np.vstack([rate - ci[:, 0], ci[:, 1] - rate]),
-                    color=cycle[i % len(cycle)], marker=markers[i % len(markers)], ms=5,
-                    capsize=2, alpha=0.85,
-                    label=(labels or {}).get(str(name), str(name)))  # fmt: skip
-    for ax, what in zip(axes, (f"through the estimator ({estimated})", "raw measurements")):
-        ax.set_xscale("log")
-        ax.set_xlabel("angle noise std [rad]")
-        ax.set_title(what, fontsize="medium")
-        ax.grid(True, alpha=0.3, which="both")
-    axes[0].set_ylabel("success rate [1]")
-    axes[0].set_ylim(-0.03, 1.03)
-    handles, labs = axes[0].get_legend_handles_labels()
+    for axes, (column, ylabel) in zip(grid, outcomes, strict=True):
+        for (name, est), g in table.groupby(["controller", "estimator"], sort=False):
+            i = names.index(str(name))
+            shift = 10 ** (0.025 * (i - (len(names) - 1) / 2))
+            s = g.groupby("angle_std_rad")[column].agg(["sum", "count"]).sort_index()
+            ci = np.array([wilson(int(k), int(n)) for k, n in zip(s["sum"], s["count"])])
+            rate = (s["sum"] / s["count"]).to_numpy(dtype=float)
+            ax = axes[0 if est == estimated else 1]
+            ax.errorbar(s.index.to_numpy(dtype=float) * shift, rate,
+                        yerr=np.vstack([rate - ci[:, 0], ci[:, 1] - rate]),
+                        color=cycle[i % len(cycle)], marker=markers[i % len(markers)], ms=5,
+                        capsize=2, alpha=0.85,
+                        label=(labels or {}).get(str(name), str(name)))  # fmt: skip
+        for ax, what in zip(axes, (f"through the estimator ({estimated})", "raw measurements")):
+            ax.set_xscale("log")
+            ax.set_ylim(-0.03, 1.03)
+            ax.grid(True, alpha=0.3, which="both")
+            if column == outcomes[0][0]:
+                ax.set_title(what, fontsize="medium")
+            if column == outcomes[-1][0]:
+                ax.set_xlabel("angle noise std [rad]")
+        axes[1].sharex(axes[0])
+        axes[1].tick_params(labelleft=False)
+        axes[0].set_ylabel(ylabel)
+    handles, labs = grid[0][0].get_legend_handles_labels()
     fig.legend(handles, labs, fontsize="small", loc="center right")
     fig.suptitle(title or "success against sensor noise")
-    fig.subplots_adjust(left=0.07, right=0.8, bottom=0.13, top=0.8, wspace=0.12)
+    top = 1.0 - 0.75 / (1.0 + 3.2 * rows)
+    fig.subplots_adjust(left=0.09, right=0.8, bottom=0.4 / rows / 2.5 + 0.05, top=top - 0.06,
+                        wspace=0.08, hspace=0.25)  # fmt: skip
     fig.savefig(path, dpi=110)
     return path

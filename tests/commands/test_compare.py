@@ -70,6 +70,11 @@ def test_compare_writes_tables_figures_report_and_reuses_models(tmp_path: Path) 
     assert len(noise) == 48 and set(noise.estimator) == {"kalman", "none"}
     stds = sorted(set(noise.angle_std_rad))
     assert np.isclose(stds[1], 30 * stds[0])
+    # held is the balance task's bar: the balancers' held is their success; it never
+    # fails where the 2 deg success bar passes
+    balancers = noise[noise.controller.isin(["lqr", "smc", "smc_paper"])]
+    assert (balancers.held == balancers.success).all()
+    assert not (noise.success & ~noise.held).any()
     # the Gym balance protocol: the mean return bar; the paper's (swing-up) rule is n/a
     conv = pd.read_csv(run / "convergence.csv")
     assert {"episodes", "paper_episodes"} <= set(conv) and conv["paper_episodes"].isna().all()

@@ -183,3 +183,23 @@ def test_verticality_within_steps_of_the_switch() -> None:
     assert m["steps_to_vertical"] == 3  # v_5 = 0.99 > 0.98, 3 samples after the switch
     m = episode_metrics(r, vertical_steps=3, vertical_bar=0.995).iloc[0]
     assert m["early_verticality"] == pytest.approx(0.99) and np.isnan(m["steps_to_vertical"])
+
+
+def test_held_is_the_balance_tasks_fall_bar_over_the_hold_window() -> None:
+    """held: no angle error >= angle_limit (12 deg) in the last hold_window seconds of an
+    episode run to its end; errors of 5 deg there fail the 2 deg success bar, not held."""
+    from dataclasses import replace
+
+    from hppo.evaluation.metrics import held
+    from hppo.task_spec import TaskSpec
+
+    spec = TaskSpec(name="swingup_balance", duration=1.0, hold_window=0.5)  # 5 of 10 steps
+    swing = [170.0, 90.0, 30.0, 13.0, 11.0]  # the swing-up, before the window
+    assert held(record([*swing, 5.0, -5.0, 4.0, 6.0, -3.0, 5.0]), spec)[0]
+    assert not held(record([*swing, 5.0, -5.0, 13.0, 6.0, -3.0, 5.0]), spec)[0]
+    assert not held(record([*swing, 5.0, -5.0, 13.0, 6.0, 3.0, 5.0][:5] + [170.0] * 6), spec)[0]
+    ended = record([*swing, 5.0, -5.0, 4.0, 6.0, -3.0, 5.0])
+    ended = replace(ended, end_reason=np.array(["diverged"]))
+    assert not held(ended, spec)[0]  # it did not run to its time limit
+    balance = replace(record([1.0, 2.0]), success=np.array([False]))
+    assert not held(balance, TaskSpec(name="balance"))[0]  # balance: its own success

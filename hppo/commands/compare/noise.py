@@ -19,12 +19,18 @@ from omegaconf import DictConfig
 from hppo.commands.compare.cells import cell_config, controller_labels
 from hppo.commands.compare.models import Models, evaluated_model
 from hppo.config import builders, paper
+from hppo.evaluation.metrics import held
 from hppo.evaluation.simulate import simulate
 
 
 def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
                 controllers: Sequence[str] = paper.CONTROLLERS) -> pd.DataFrame:  # fmt: skip
-    """One row per (controller, estimator, scale, episode): the angle noise and success."""
+    """One row per (controller, estimator, scale, episode): the angle noise, success, held.
+
+    ``success`` is the cell's task's bar; ``held`` the balance task's fall bar for every
+    controller (:func:`hppo.evaluation.metrics.held`), so swing-up controllers and
+    balancers are compared on the same bar.
+    """
     from hppo.config.registry import option_entry
 
     rows = []
@@ -47,6 +53,7 @@ def noise_sweep(cfg: DictConfig, plant: str, models: Models, episodes: int,
                     "plant": plant, "controller": name, "estimator": estimator,
                     "scale": float(scale), "angle_std_rad": angle_std,
                     "episode": range(episodes), "success": res.success,
+                    "held": held(res, spec),
                 }))  # fmt: skip
     return pd.concat(rows, ignore_index=True)
 

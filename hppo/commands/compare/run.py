@@ -14,7 +14,8 @@ writes:
   LaTeX, each cell with its 95 % CI and the paper's claim beside it;
 - figures (learning curves, a typical episode of each controller from
   hanging and under the push, the acrobot's verticality, success against the
-  sensor-noise level with and without the estimator: ``noise.csv``) and a GIF
+  sensor-noise level with and without the estimator, by the task's bar and held by the
+  balance task's fall bar: ``noise.csv``) and a GIF
   of a typical episode of the hybrid per plant;
 - ``report.md`` with the tables, the metric definitions, what ran and the figures.
 
