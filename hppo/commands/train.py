@@ -58,6 +58,7 @@ from hppo.config.builders import (
 )
 from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
+from hppo.evaluation.seeds import confirm_seed, train_eval_seed
 from hppo.rl.checkpoints import Checkpointer, SaveBestModel
 from hppo.rl.learning_curve import EpisodeLogger, copy_curve
 from hppo.rl.model_format import ModelFileError, read_meta
@@ -168,11 +169,14 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
     """
     metric, bar = setting(cfg, "stop_metric"), setting(cfg, "stop_at")
     patience = setting(cfg, "plateau_evals")
-    episodes, eval_seed = int(setting(cfg, "eval_episodes")), setting(cfg, "eval_seed")
-    seed = meta["seed"] + 10_000 if eval_seed is None else int(eval_seed)
+    episodes = int(setting(cfg, "eval_episodes"))
+    # chosen on one set of starts, confirmed on another, compare's tables on a third
+    seed = train_eval_seed(meta["seed"], setting(cfg, "eval_seed"))
     try:
+        early = [count("eval_early", k) for k in setting(cfg, "eval_early") or ()]
         confirm_n = count("stop_confirm", setting(cfg, "stop_confirm"), 0)
-        confirm = factory.evaluation(confirm_n, seed + 10_000) if confirm_n and episodes else None
+        confirm = (factory.evaluation(confirm_n, confirm_seed(seed))
+                   if confirm_n and episodes else None)  # fmt: skip
         rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar),
                                                                        confirm)]  # fmt: skip
         if patience is not None:
@@ -194,7 +198,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         cbs.evaluation = EvalCallback(factory.evaluation(episodes, seed),
                                       int(setting(cfg, "eval_every")),
                                       callback_on_new_best=SaveBestModel(run_dir / "best", meta),
-                                      callback_after_eval=stop_rule)  # fmt: skip
+                                      callback_after_eval=stop_rule, early=early)  # fmt: skip
     return cbs
 
 

@@ -37,19 +37,21 @@ def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wal
     n_episodes = 0 if df is None else len(df)
     ck = checkpoint_dir(run_dir / "checkpoints", model.num_timesteps)
     best = run_dir / "best"
+    evaluations = [] if cbs.evaluation is None else cbs.evaluation.history
     return {
         "run_dir": str(run_dir), "model": str(run_dir / MODEL_FILE),
         "num_timesteps": int(model.num_timesteps), "episodes": n_episodes,
-        **convergence_summary(df, plant.name, spec.name, max_steps),
+        **convergence_summary(df, plant.name, spec.name, max_steps, evaluations, cbs.stopped),
         "wall_time": wall,
         "steps_per_second": steps_done / wall if wall > 0 and steps_done else math.nan,
         "last_eval": last_eval, "stopped_early": cbs.stopped,
-        "evaluations": [] if cbs.evaluation is None else cbs.evaluation.history,
+        "evaluations": evaluations,
         "interrupted": interrupted is not None, "interrupted_by": interrupted,
         "checkpoint": str(ck) if interrupted and is_model_folder(ck) else None,
         "best_eval": {} if cbs.evaluation is None else cbs.evaluation.best_eval,
         "stop_rule": _stop_rule(factory.cfg),
         "stop_refuted": _refuted(cbs),
+        "stop_score": _stop_score(cbs, factory.cfg),
         "eval_episodes": None if cbs.evaluation is None else _eval_episodes(cbs.evaluation),
         "best": str(best) if is_model_folder(best) else None,  # a path that is there
     }  # fmt: skip
@@ -87,6 +89,33 @@ def _refuted(cbs: TrainCallbacks) -> list[dict[str, float]]:
     rule = None if cbs.evaluation is None else cbs.evaluation.callback
     rules = getattr(rule, "rules", [rule])
     return [r for s in rules for r in getattr(s, "refuted", [])]
+
+
+def _stop_score(cbs: TrainCallbacks, cfg: DictConfig) -> dict[str, Any] | None:
+    """The figure a confirmed stop reports: the confirmation's, with its Wilson 95 % CI.
+
+    ``metric``, ``value``, ``ci`` and ``episodes`` (those the value is a rate of: every
+    scenario's for the mix, one scenario's for ``eval/min_success_rate``), ``env_steps``
+    and the passing evaluation's own value (``evaluation``); None unless training stopped
+    at a confirmed pass.
+    """
+    from hppo.reports.stats import wilson
+
+    stopped = cbs.stopped or {}
+    confirmed = stopped.get("confirmed")
+    metric = setting(cfg, "stop_metric")
+    if stopped.get("reason") != "stop_when" or not confirmed or metric is None:
+        return None
+    if not str(metric).endswith("success_rate"):  # not a rate: no Wilson interval
+        return None
+    per = int(setting(cfg, "stop_confirm"))
+    scenarios = max(1, len(setting(cfg, "eval_scenarios") or ()))
+    n = per * scenarios if metric == STOP_METRIC else per
+    value = float(confirmed[metric])
+    lo, hi = wilson(round(value * n), n)
+    return {"metric": str(metric), "value": value, "ci": [lo, hi], "episodes": n,
+            "env_steps": int(stopped["env_steps"]),
+            "evaluation": float(stopped[metric])}  # fmt: skip
 
 
 def _stop_rule(cfg: DictConfig) -> dict[str, Any] | None:
@@ -165,12 +194,21 @@ def _verdict(result: dict[str, Any]) -> str:
         return f"verdict: best evaluation {rates} {where}{plateau}"
     metric, bar = stop["metric"], float(stop["bar"])
     value = float(best.get(metric, float("nan")))
+    score = result.get("stop_score")
+    if score is not None:  # the confirmation is the figure: the passing check was one of many
+        lo, hi = score["ci"]
+        return (f"verdict: holds: {metric} {score['value']:.3f} [{lo:.3f}, {hi:.3f}] >= {bar:g} "
+                f"confirmed on {score['episodes']} fresh episodes "
+                f"({stop['confirm_episodes']} per scenario) at {score['env_steps']} steps "
+                f"(the evaluation that passed: {score['evaluation']:.2f}); kept in "
+                f"{result['best']}")  # fmt: skip
+    refuted = best.get("refuted_by")
+    if value >= bar and refuted is not None:
+        return (f"verdict: did not hold: the best evaluation's {metric} {value:.2f} >= {bar:g} "
+                f"was refuted on fresh episodes ({refuted[metric]:.2f}); best {rates} {where}; "
+                "train longer (total_steps=...)")  # fmt: skip
     if value >= bar:
-        confirmed = stopped.get("confirmed")
-        again = "" if not confirmed else (
-            f"; confirmed on {stop['confirm_episodes']} fresh episodes per scenario: "
-            f"{metric} {confirmed[metric]:.2f}")  # fmt: skip
-        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}{again}"
+        return f"verdict: holds: {metric} {value:.2f} >= {bar:g}; {rates} {where}"
     if plateau:
         return f"verdict: did not reach {metric} >= {bar:g}: best {rates} {where}{plateau}"
     return (

@@ -48,6 +48,12 @@ EVAL_SCENARIOS: tuple[str, ...] = ("none", "random_init", "param_mismatch", "sen
 EVAL_EPISODES = 25
 #: the stop rule's bar: training stops once ``stop_metric >= STOP_AT``
 STOP_AT = 0.95
+#: fresh episodes per scenario that confirm a passing evaluation before training stops:
+#: 4 x 100 = 400 episodes put a success rate near 0.95 within about +-2 points (Wilson 95 %)
+STOP_CONFIRM = 100
+#: extra evaluations at these steps before the ``eval_every`` grid: a curve that rises
+#: early is resolved where it rises (the evaluation-based convergence reads them)
+EVAL_EARLY: tuple[int, ...] = (5_000, 10_000, 25_000)
 
 
 @dataclass
@@ -96,6 +102,8 @@ class TrainConfig(SimulationGroups):
     #: steps, rounded up to a whole number of rollouts (ppo.rollout_batch); 0 = off
     checkpoint_every: int = 50_000
     eval_every: int = 50_000  #: steps; 0 = only a final evaluation
+    #: extra evaluations at these steps, those below eval_every, before its grid
+    eval_early: list[int] = field(default_factory=lambda: list(EVAL_EARLY))
     eval_episodes: int = EVAL_EPISODES  #: per scenario; 0 = no evaluation
     #: evaluate under each of these scenarios (their defaults), metrics averaged; the best
     #: model is kept on that mix.  Empty: under the training disturbance.
@@ -113,8 +121,9 @@ class TrainConfig(SimulationGroups):
     stop_metric: Optional[str] = STOP_METRIC
     stop_at: Optional[float] = STOP_AT
     #: confirm a passing evaluation on this many fresh episodes per scenario (seeds from
-    #: eval_seed + 10000) before stopping; 0: stop at the first evaluation that passes
-    stop_confirm: int = 0
+    #: eval_seed + 10000) before stopping, and report that confirmation; 0: stop at the
+    #: first evaluation that passes (a lucky one, of many noisy checks)
+    stop_confirm: int = STOP_CONFIRM
     #: stop once this many evaluations in a row have not raised the best stop_metric (or,
     #: without one, eval/success_rate) by plateau_delta: the curve has plateaued; null: off
     plateau_evals: Optional[int] = None
@@ -141,6 +150,8 @@ class LearnerProtocol:
     n_envs: int = 16
     #: evaluate every N agent steps and keep the best model (0: keep the last)
     eval_every: int = 0
+    #: extra evaluations at these steps (those below eval_every) before its grid
+    eval_early: list[int] = field(default_factory=lambda: list(EVAL_EARLY))
     #: estimator in the training loop (none | kalman); null = compare's ``estimator``
     estimator: Optional[str] = None
     #: the training disturbance (a ``disturbance`` option: robust, none, ...)
@@ -152,6 +163,8 @@ class LearnerProtocol:
     #: eval/success_rate (the mix) or eval/min_success_rate (its worst scenario)
     stop_metric: str = STOP_METRIC
     stop_at: Optional[float] = STOP_AT
+    #: fresh episodes per scenario that confirm a pass before training stops (0: off)
+    stop_confirm: int = STOP_CONFIRM
     #: stop once this many evaluations have not raised the best success rate (hppo train's
     #: plateau_evals; null: off)
     plateau_evals: Optional[int] = None

@@ -1,6 +1,6 @@
-"""When a training run has converged: two rules over the learning curve.
+"""When a training run has converged: two rules over the learning curve, one over evaluations.
 
-Both read ``learning_curve.csv`` (one row per training episode, written by
+Two read ``learning_curve.csv`` (one row per training episode, written by
 :class:`hppo.rl.learning_curve.EpisodeLogger`) and answer with the 1-based
 episode ``k`` of the first full ``window``-episode rolling window (episodes
 ``k - window + 1 .. k``, in the order they finished) that meets the bar, or
@@ -28,11 +28,22 @@ None if none does.
   window on with nothing learnt.  It is kept so that the paper's numbers
   have their own definition beside them.
 
-``hppo train`` writes both into ``train_summary.json``
+Training episodes are stochastic (PPO samples its actions) and, under ``disturbance=robust``,
+disturbed, so a policy that holds every deterministic start can still fail the rolling
+training rate.  The third rule measures the policy itself:
+
+- :func:`eval_convergence`, **the evaluation-based rule** (:data:`EVAL_CONVERGE_METRIC`):
+  the environment steps (and the training episodes finished by then) until the periodic
+  deterministic evaluation on fresh starts (``hppo train``'s, on its evaluation seeds)
+  first reaches ``eval/success_rate >= 0.9`` *and stays there at the next evaluation*.  A
+  run that stopped at a pass its stop rule confirmed on fresh episodes has no next
+  evaluation: the confirmation counts as that next evaluation.
+
+``hppo train`` writes all three into ``train_summary.json``
 (:func:`convergence_summary`: ``episodes_to_converge`` with the rule it
-applied, ``converge_metric``, and ``paper_episodes_to_converge`` with
-``paper_converge_metric``); ``hppo compare`` reports both
-(:func:`run_convergence`).
+applied, ``converge_metric``, ``paper_episodes_to_converge`` with
+``paper_converge_metric``, and ``eval_convergence_steps`` / ``eval_convergence_episodes``
+with ``eval_converge_metric``); ``hppo compare`` reports them (:func:`run_convergence`).
 """
 
 from __future__ import annotations
@@ -60,6 +71,12 @@ SWINGUP_SUCCESS_RATE = 0.9
 # (PAPER_VERTICALITY, hppo.controllers.switching's)
 
 SWINGUP_TASKS = ("swingup", "swingup_balance")
+
+#: the evaluation-based rule: this metric of the deterministic evaluation must reach ``bar``
+#: and stay there at the next evaluation (or the stop rule's confirmation)
+EVAL_CONVERGE_METRIC: dict[str, Any] = {
+    "metric": "eval/success_rate", "bar": 0.9, "op": ">=", "stays": "the next evaluation",
+}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,16 +161,70 @@ def paper_episodes_to_converge(
     return None if rule is None else rule.first_episode(_read(curve))
 
 
+def eval_convergence(
+    evaluations: list[Mapping[str, Any]],
+    stopped: Mapping[str, Any] | None = None,
+    curve: pd.DataFrame | None = None,
+) -> dict[str, int | None]:
+    """Steps and training episodes until the evaluations reach 0.9 and stay there.
+
+    The first evaluation (of ``evaluations``, each with its ``env_steps``, in order) with
+    ``eval/success_rate >= 0.9`` whose next evaluation is ``>= 0.9`` too; the last one
+    counts when ``stopped`` (``train_summary.json``'s ``stopped_early``) is a stop at it
+    that a confirmation on fresh episodes passed (``stopped["confirmed"]``: the next
+    evaluation).  ``episodes``: the training episodes of ``curve`` finished by then.
+
+    >>> evs = [{"env_steps": k, "eval/success_rate": r}
+    ...        for k, r in ((5, 0.95), (10, 0.5), (20, 0.92), (30, 0.97))]
+    >>> eval_convergence(evs)  # 5 dropped at 10; 20 stayed at 30
+    {'steps': 20, 'episodes': None}
+    >>> eval_convergence(evs[:3])  # 20 is the last: nothing says it stayed
+    {'steps': None, 'episodes': None}
+    >>> stop = {"reason": "stop_when", "env_steps": 20, "confirmed": {"eval/success_rate": 0.93}}
+    >>> eval_convergence(evs[:3], stop)
+    {'steps': 20, 'episodes': None}
+    """
+    metric, bar = str(EVAL_CONVERGE_METRIC["metric"]), float(EVAL_CONVERGE_METRIC["bar"])
+    evs = [e for e in evaluations if metric in e]
+    confirmed = dict((stopped or {}).get("confirmed") or {})
+    steps: int | None = None
+    for i, e in enumerate(evs):
+        if not float(e[metric]) >= bar:
+            continue
+        if i + 1 < len(evs):
+            after: Mapping[str, Any] | None = evs[i + 1]
+        elif confirmed and int((stopped or {}).get("env_steps", -1)) == int(e["env_steps"]):
+            after = confirmed
+        else:
+            after = None
+        if after is not None and float(after.get(metric, np.nan)) >= bar:
+            steps = int(e["env_steps"])
+            break
+    episodes = None
+    if steps is not None and curve is not None:
+        episodes = int((curve["env_steps"].to_numpy() <= steps).sum())
+    return {"steps": steps, "episodes": episodes}
+
+
 def convergence_summary(
-    curve: pd.DataFrame | None, plant_name: str, task: str, max_steps: int
+    curve: pd.DataFrame | None,
+    plant_name: str,
+    task: str,
+    max_steps: int,
+    evaluations: list[Mapping[str, Any]] | None = None,
+    stopped: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The convergence keys of ``train_summary.json`` for a learning curve (None: no curve).
 
     ``episodes_to_converge`` and ``converge_metric`` (the toolkit's rule,
     :meth:`ConvergeRule.as_dict`), ``paper_episodes_to_converge`` and
-    ``paper_converge_metric`` (the paper's rule; both None for ``balance``).
+    ``paper_converge_metric`` (the paper's rule; both None for ``balance``), and
+    ``eval_convergence_steps`` / ``eval_convergence_episodes`` with
+    ``eval_converge_metric`` (:func:`eval_convergence` of ``evaluations`` and ``stopped``,
+    the run's evaluations and its ``stopped_early``).
     """
     rule, paper = converge_rule(plant_name, task, max_steps), paper_converge_rule(task)
+    ev = eval_convergence(evaluations or [], stopped, curve)
     return {
         "episodes_to_converge": None if curve is None else rule.first_episode(curve),
         "converge_metric": rule.as_dict(),
@@ -161,30 +232,36 @@ def convergence_summary(
             None if curve is None or paper is None else paper.first_episode(curve)
         ),
         "paper_converge_metric": None if paper is None else paper.as_dict(),
+        "eval_convergence_steps": ev["steps"],
+        "eval_convergence_episodes": ev["episodes"],
+        "eval_converge_metric": dict(EVAL_CONVERGE_METRIC),
     }
 
 
 def run_convergence(run_dir: str | Path) -> dict[str, Any]:
     """The :func:`convergence_summary` keys of a finished ``hppo train`` run folder.
 
-    Read from its ``train_summary.json``; a summary written before the
-    paper's rule was recorded beside the toolkit's (no
-    ``paper_converge_metric``, e.g. a model in ``hppo compare``'s cache) is
-    recomputed from the run's ``learning_curve.csv`` and ``model_meta.json``,
-    so that an old verticality count is never reported as the new rule's.
+    Read from its ``train_summary.json``; a summary written before a rule was recorded
+    (no ``paper_converge_metric`` or no ``eval_converge_metric``, e.g. a model in ``hppo
+    compare``'s cache) is recomputed from the run's ``learning_curve.csv``,
+    ``model_meta.json`` and the summary's evaluations, so that an old count is never
+    reported as a newer rule's.
     """
     run = Path(run_dir)
     summary = json.loads((run / "train_summary.json").read_text())
     keys = ("episodes_to_converge", "converge_metric", "paper_episodes_to_converge",
-            "paper_converge_metric")  # fmt: skip
-    if "paper_converge_metric" in summary:
+            "paper_converge_metric", "eval_convergence_steps", "eval_convergence_episodes",
+            "eval_converge_metric")  # fmt: skip
+    if "paper_converge_metric" in summary and "eval_converge_metric" in summary:
         return {k: summary.get(k) for k in keys}
     meta = json.loads((run / "model_meta.json").read_text())
     spec = TaskSpec(name=meta["task"], duration=meta["task_spec"].get("duration"))
     curve_path = run / "learning_curve.csv"
     curve = pd.read_csv(curve_path) if curve_path.is_file() else None
     max_steps = spec.max_steps(float(meta["plant_describe"]["dt"]))
-    return convergence_summary(curve, str(meta["plant"]), spec.name, max_steps)
+    return convergence_summary(curve, str(meta["plant"]), spec.name, max_steps,
+                               summary.get("evaluations") or [],
+                               summary.get("stopped_early"))  # fmt: skip
 
 
 def describe_rule(rule: Mapping[str, Any]) -> str:
@@ -204,7 +281,20 @@ def convergence_line(summary: Mapping[str, Any]) -> str:
         if paper is None
         else f"{summary.get('paper_episodes_to_converge')} ({describe_rule(paper)})"
     )
-    return (
+    line = (
         f"episodes to converge ({describe_rule(summary['converge_metric'])}): "
         f"{summary['episodes_to_converge']}; the paper's definition: {paper_text}"
     )
+    ev = summary.get("eval_converge_metric")
+    if ev is None:
+        return line
+    steps = summary.get("eval_convergence_steps")
+    at = ("never" if steps is None
+          else f"{steps} steps, {summary.get('eval_convergence_episodes')} episodes")  # fmt: skip
+    return f"{line}; by the evaluations ({describe_eval_rule(ev)}): {at}"
+
+
+def describe_eval_rule(rule: Mapping[str, Any]) -> str:
+    """The evaluation-based rule in words."""
+    return (f"deterministic {rule['metric']} {rule['op']} {float(rule['bar']):g} on fresh "
+            f"starts, staying there at {rule['stays']}")  # fmt: skip

@@ -59,8 +59,13 @@ class StopOnEvalMetric(_Stopper):
     ``confirm``: an evaluation on fresh episodes (e.g. a
     :class:`~hppo.rl.train_evaluation.MixedEvaluation` with other seeds) run when the bar is
     passed: training stops only if it passes too (the first of many noisy checks to pass
-    favours a lucky checkpoint); its figures are kept in ``stopped["confirmed"]``, and
-    every confirmation that failed in ``refuted``.
+    favours a lucky checkpoint, the winner's curse); its figures are kept in
+    ``stopped["confirmed"]``, and every confirmation that failed in ``refuted``.  A
+    confirmed model is the one kept as the best
+    (:meth:`~hppo.rl.train_evaluation.EvalCallback.keep_confirmed`), and a refuted best
+    is scored by its confirmation
+    (:meth:`~hppo.rl.train_evaluation.EvalCallback.rescore`), so the model kept is always
+    one a confirmation measured when training stopped at the bar.
     """
 
     def __init__(self, metric: str, bar: float,
@@ -72,8 +77,9 @@ class StopOnEvalMetric(_Stopper):
         self.refuted: list[dict[str, float]] = []
 
     def _on_step(self) -> bool:
-        assert isinstance(self.parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
-        out = self.parent.last_eval
+        parent = self.parent
+        assert isinstance(parent, EvalCallback), "StopOnEvalMetric is an EvalCallback's child"
+        out = parent.last_eval
         if not out[self.metric] >= self.bar:
             return True
         if self.confirm is None:
@@ -81,7 +87,9 @@ class StopOnEvalMetric(_Stopper):
         check = self.confirm(self.model)
         if not check[self.metric] >= self.bar:
             self.refuted.append({"env_steps": float(self.num_timesteps), **check})
+            parent.rescore(check)
             return True
+        parent.keep_confirmed(check)
         return self._stop("stop_when", self._wall(), **out, confirmed=check)
 
 

@@ -51,12 +51,14 @@ class TrainCallbacks:
     def final_evaluation(self, trained: bool) -> dict[str, float]:
         """The evaluation that stopped training, else (if ``trained``) one of the final model.
 
-        That evaluation: the one a stop rule passed (``stop_when``) or a search's pruner gave
-        up on (``pruned``).
+        That evaluation: the one a stop rule passed (``stop_when``; its confirmation on
+        fresh episodes when one confirmed it) or a search's pruner gave up on (``pruned``).
         """
         stopped = self.stopped
         if stopped is not None and stopped["reason"] in ("stop_when", "pruned"):
-            return {k: v for k, v in stopped.items() if k.startswith("eval/")}
+            # a confirmed stop reports its confirmation (more, fresh episodes)
+            src = stopped.get("confirmed") or stopped
+            return {k: v for k, v in src.items() if k.startswith("eval/")}
         if self.evaluation is None or not trained:
             return {}
         self.evaluation.evaluate()

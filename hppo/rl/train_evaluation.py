@@ -4,8 +4,9 @@
   observation statistics, through the toolkit's episode loop
   (:func:`hppo.envs.rollout.run_episodes`); :class:`MixedEvaluation`: several at once,
   one per scenario, their metrics averaged (and the worst scenario's success rate).
-- :class:`EvalCallback`: every ``eval_every`` steps an evaluation, logged as
-  ``eval/...`` (:data:`hppo.rl.stopping.EVAL_METRICS`); its children
+- :class:`EvalCallback`: at a few early points (``early``), then every ``eval_every``
+  steps, an evaluation, logged as ``eval/...`` (:data:`hppo.rl.stopping.EVAL_METRICS`);
+  its children
   :class:`~hppo.rl.checkpoints.SaveBestModel` (on a new best) and a stop rule of
   :mod:`hppo.rl.stop_rules` (after each evaluation), as SB3's
   ``EvalCallback(callback_on_new_best=..., callback_after_eval=...)``.
@@ -13,7 +14,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -178,6 +179,10 @@ class EvalCallback(EventCallback):
     eval_every : int
         Steps between evaluations; 0 = none during training (:meth:`evaluate`
         can still be called, e.g. after it).
+    early : sequence of int
+        Extra evaluations at these steps before the first of the ``eval_every`` grid
+        (:func:`evaluation_points`), so that a curve that rises fast is resolved where
+        it rises; ignored when ``eval_every`` is 0.
     callback_on_new_best : BaseCallback, optional
         Called (``on_step``) when an evaluation beats the best so far, by
         success rate, then mean return (e.g.
@@ -193,7 +198,9 @@ class EvalCallback(EventCallback):
     history : list of dict
         Every evaluation with its ``env_steps``.
     best_eval : dict
-        The best of them (by success rate, then mean return), with its ``env_steps``.
+        The best of them (by success rate, then mean return), with its ``env_steps``;
+        a best whose pass a stop rule's confirmation refuted is scored by that
+        confirmation instead (:meth:`rescore`).
     """
 
     def __init__(
@@ -202,10 +209,12 @@ class EvalCallback(EventCallback):
         eval_every: int,
         callback_on_new_best: BaseCallback | None = None,
         callback_after_eval: BaseCallback | None = None,
+        early: Sequence[int] = (),
     ) -> None:
         super().__init__(callback_after_eval)
         self.evaluation = evaluate
         self.eval_every = int(eval_every)
+        self.early = tuple(sorted({int(k) for k in early if 0 < int(k) < self.eval_every}))
         self.callback_on_new_best = callback_on_new_best
         if callback_on_new_best is not None:
             callback_on_new_best.parent = self
@@ -222,13 +231,39 @@ class EvalCallback(EventCallback):
     def _on_training_start(self) -> None:
         super()._on_training_start()
         if self.eval_every > 0:
-            self._next = (self.num_timesteps // self.eval_every + 1) * self.eval_every
+            self._next = self._after(self.num_timesteps)
+
+    def _after(self, steps: int) -> int:
+        """The first evaluation point past ``steps``: an early one, else the grid's next."""
+        early = [k for k in self.early if k > steps]
+        return early[0] if early else (steps // self.eval_every + 1) * self.eval_every
 
     def _on_step(self) -> bool:
         if self.eval_every <= 0 or self.num_timesteps < self._next:
             return True
-        self._next += self.eval_every
+        self._next = self._after(self.num_timesteps)
         return self.evaluate() and self._on_event()
+
+    def rescore(self, confirmation: dict[str, float]) -> None:
+        """The latest evaluation's pass was refuted by ``confirmation`` (more, fresh episodes).
+
+        If that evaluation is the best so far, its score becomes the confirmation's, so a
+        later evaluation that truly holds can replace a lucky best.
+        """
+        if self.best_eval is not self.history[-1]:
+            return
+        self.best = (confirmation["eval/success_rate"], confirmation["eval/mean_return"])
+        self.best_eval = {**self.best_eval, "refuted_by": confirmation}
+
+    def keep_confirmed(self, confirmation: dict[str, float]) -> bool:
+        """Keep the model now as the best, its latest evaluation confirmed by ``confirmation``.
+
+        Training stops at a confirmed pass: that model is the one kept and reported (the
+        new-best callback saves it), even if an earlier evaluation scored higher.
+        """
+        self.best = (confirmation["eval/success_rate"], confirmation["eval/mean_return"])
+        self.best_eval = {**self.history[-1], "confirmed": confirmation}
+        return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
 
     def evaluate(self) -> bool:
         """Evaluate now, log and record it; False if the new-best callback says stop."""
@@ -244,3 +279,17 @@ class EvalCallback(EventCallback):
         self.best = score
         self.best_eval = self.history[-1]
         return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
+
+
+def evaluation_points(eval_every: int, early: Sequence[int], until: int) -> list[int]:
+    """The steps :class:`EvalCallback` evaluates at up to ``until``, before rounding to rollouts.
+
+    ``early`` points below ``eval_every``, then the multiples of ``eval_every``.
+
+    >>> evaluation_points(50_000, [5_000, 10_000, 25_000, 80_000], 150_000)
+    [5000, 10000, 25000, 50000, 100000, 150000]
+    """
+    if eval_every <= 0:
+        return []
+    first = sorted({int(k) for k in early if 0 < int(k) < eval_every})
+    return first + list(range(eval_every, until + 1, eval_every))

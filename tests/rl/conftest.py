@@ -26,6 +26,7 @@ def train_cfg(**overrides: Any) -> DictConfig:
         "eval_scenarios": [],  # under the training disturbance (the schema: a mix)
         "stop_metric": None,  # train the budget (the schema: stop at a success rate)
         "stop_at": None,
+        "stop_confirm": 0,  # stop at the first pass (the schema: confirm on 100 per scenario)
         "resume": None,
         "shaping": True,
         "progress": False,

@@ -1,0 +1,72 @@
+"""The start seeds of the three sets of episodes a trained model is judged on, kept apart.
+
+An evaluation of ``n`` episodes from seed ``s`` runs row ``i`` from
+``gymnasium.utils.seeding.np_random(s + i)`` (:func:`hppo.envs.rollout.seed_rows`), so a
+set of episodes is the seed range ``[s, s + n)``.  A model is judged three times:
+
+- ``hppo train``'s evaluations (:func:`train_eval_seed`): the best model (``best/``) is
+  chosen and the stop rule fires on them, from ``seed + TRAIN_EVAL_OFFSET`` (its
+  ``eval_seed``, unless given);
+- the stop rule's confirmation (:func:`confirm_seed`): fresh episodes from
+  ``eval_seed + CONFIRM_OFFSET``, so a pass is confirmed on starts the choice never saw;
+- ``hppo compare``'s tables (:func:`table_seed`): training seed ``s``'s cells from
+  ``TABLE_STRIDE * s``.
+
+Chosen on one set, reported on another: :func:`overlap` says whether compare's tables
+would reuse any start of its training runs' evaluations or confirmations, and ``hppo
+compare`` refuses such a config.
+"""
+
+from __future__ import annotations
+
+#: hppo train's evaluations start at the training seed plus this (``eval_seed``'s default)
+TRAIN_EVAL_OFFSET = 10_000
+#: the stop rule's confirmation starts at ``eval_seed`` plus this
+CONFIRM_OFFSET = 10_000
+#: hppo compare: training seed ``s``'s table cells start at ``TABLE_STRIDE * s``
+TABLE_STRIDE = 1000
+
+
+def train_eval_seed(seed: int, eval_seed: int | None = None) -> int:
+    """The first start seed of ``hppo train``'s evaluations: ``eval_seed``, or seed + 10000."""
+    return int(seed) + TRAIN_EVAL_OFFSET if eval_seed is None else int(eval_seed)
+
+
+def confirm_seed(eval_seed: int) -> int:
+    """The first start seed of the stop rule's confirmation: ``eval_seed + 10000``."""
+    return int(eval_seed) + CONFIRM_OFFSET
+
+
+def table_seed(seed: int) -> int:
+    """The first start seed of ``hppo compare``'s cells of training seed ``seed``."""
+    return TABLE_STRIDE * int(seed)
+
+
+def _ranges_meet(a: tuple[int, int], b: tuple[int, int]) -> bool:
+    return a[0] < b[1] and b[0] < a[1]
+
+
+def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str | None:
+    """Where compare's tables would reuse a start of its training evaluations, or None.
+
+    ``seeds`` training seeds ``0 .. seeds - 1``, each run evaluated on ``eval_episodes``
+    and confirmed on ``confirm`` episodes per scenario, its table cells ``episodes`` each.
+
+    >>> overlap(5, 20, 25, 100) is None
+    True
+    >>> overlap(12, 20, 25, 100)
+    'seed 10: the tables start at 10000-10019, the training evaluations of seed 0 at 10000-10024'
+    """
+    sets: list[tuple[str, int, tuple[int, int]]] = []
+    for s in range(seeds):
+        ev = train_eval_seed(s)
+        sets.append(("training evaluations", s, (ev, ev + eval_episodes)))
+        if confirm:
+            sets.append(("stop confirmations", s, (confirm_seed(ev), confirm_seed(ev) + confirm)))
+    for s in range(seeds):
+        cell = (table_seed(s), table_seed(s) + episodes)
+        for what, t, r in sets:
+            if _ranges_meet(cell, r):
+                return (f"seed {s}: the tables start at {cell[0]}-{cell[1] - 1}, the {what} of "
+                        f"seed {t} at {r[0]}-{r[1] - 1}")  # fmt: skip
+    return None
