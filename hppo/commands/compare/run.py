@@ -8,8 +8,9 @@ same :func:`~hppo.evaluation.simulate.simulate` as ``hppo evaluate`` — and
 writes:
 
 - ``episodes.csv``: one row per (plant, controller, scenario, seed, episode);
-- ``convergence.csv``: episodes to converge per (plant, learner, seed), by
-  the toolkit's rule and by the paper's (:mod:`hppo.evaluation.convergence`);
+- ``convergence.csv``: convergence per (plant, learner, seed) by three rules, each
+  labelled: the paper's, the training success rate and the evaluations'
+  (:mod:`hppo.commands.compare.learning`, :mod:`hppo.evaluation.convergence`);
 - ``table1.*`` (cart–pole) and ``table2.*`` (acrobot) as CSV, Markdown and
   LaTeX, each cell with its 95 % CI and the paper's claim beside it;
 - figures (learning curves, a typical episode of each controller from
@@ -33,7 +34,6 @@ Controllers that can swing up (PPO, hybrid, energy) are evaluated on
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -45,15 +45,16 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from hppo.commands.compare.cells import cell_config
+from hppo.commands.compare.learning import convergence_table
 from hppo.commands.compare.models import Models, compared, evaluated_model, train_models
 from hppo.commands.compare.noise import noise_sweep
 from hppo.commands.compare.outputs import write_compare_outputs
 from hppo.commands.compare.robustness import compare_robustness
 from hppo.config import builders, paper
 from hppo.config.plain import as_dict
-from hppo.evaluation.convergence import run_convergence
 from hppo.evaluation.metrics import divergence_warning, episode_metrics
 from hppo.evaluation.protocol import PROTOCOL_PLANTS
+from hppo.evaluation.seeds import overlap, table_seed
 from hppo.evaluation.simulate import EvalResult, recorded_values, simulate
 from hppo.runs import resources, tracking
 from hppo.runs.folders import command_line
@@ -83,7 +84,7 @@ def _evaluate_cells(cfg: DictConfig, plant: str, name: str, seeds: int,
             p, spec, dist, ctrl, est = builders.build_evaluation(ecfg)
             # seed 0's record feeds the figures: every episode's states, to pick a
             # typical one for the GIF
-            res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes), seed=1000 * seed,
+            res = simulate(p, spec, dist, ctrl, episodes=int(cfg.episodes), seed=table_seed(seed),
                            record=int(cfg.episodes) if seed == 0 else 0,
                            estimator=est)  # fmt: skip
             df = episode_metrics(res, balanced_from="start" if spec.name == "balance"
@@ -199,30 +200,6 @@ def evaluate_all(cfg: DictConfig, plants: list[str], seeds: int, models: Models)
                     {p: pd.concat(v, ignore_index=True) for p, v in robust.items()})  # fmt: skip
 
 
-def convergence_table(models: Models) -> pd.DataFrame:
-    """Episodes to converge per (plant, learner, seed), from each training summary.
-
-    ``episodes``: the toolkit's rule (:func:`~hppo.evaluation.convergence.episodes_to_converge`),
-    ``paper_episodes``: the paper's
-    (:func:`~hppo.evaluation.convergence.paper_episodes_to_converge`); NaN
-    when a seed never got there or (the paper's) the rule does not apply.
-    """
-    rows = []
-    for (plant, learner, proto, seed), folder in sorted(models.items(), key=str):
-        if proto != ("convergence" if plant == "cartpole" else "main"):
-            continue
-        conv = run_convergence(folder)
-        steps = json.loads((folder / "train_summary.json").read_text()).get("num_timesteps")
-        e, pe = conv["episodes_to_converge"], conv["paper_episodes_to_converge"]
-        rows.append({"plant": plant, "controller": learner, "seed": seed,
-                     "episodes": np.nan if e is None else float(e),
-                     "paper_episodes": np.nan if pe is None else float(pe),
-                     "steps": steps})  # fmt: skip
-    return pd.DataFrame(
-        rows, columns=["plant", "controller", "seed", "episodes", "paper_episodes", "steps"]
-    )
-
-
 def _warn_diverged(episodes: pd.DataFrame) -> None:
     """One line on stderr if any episode of the tables diverged, naming the cells."""
     warning = divergence_warning(episodes["end_reason"])
@@ -231,6 +208,23 @@ def _warn_diverged(episodes: pd.DataFrame) -> None:
         cells = sorted({"/".join(map(str, k)) for k in
                         zip(bad["plant"], bad["controller"], bad["scenario"])})  # fmt: skip
         print(f"hppo compare: warning: {warning} (in {', '.join(cells)})", file=sys.stderr)
+
+
+def _check_seeds(cfg: DictConfig, plants: list[str]) -> None:
+    """Refuse tables that would reuse starts the training runs chose or confirmed on.
+
+    ``best/`` is chosen on the training evaluations' starts and a stop confirmed on
+    others (:mod:`hppo.evaluation.seeds`); the tables must be measured on neither.
+    """
+    from hppo.config.base import ConfigError
+
+    for plant in plants:
+        proto = cfg.compare[plant].main
+        confirm = int(proto.get("stop_confirm") or 0) if proto.stop_at is not None else 0
+        clash = overlap(int(cfg.seeds), int(cfg.episodes), int(proto.eval_episodes), confirm)
+        if clash is not None:
+            raise ConfigError(f"compare: {clash} (the tables must be measured on starts the "
+                              "training never chose on): use fewer seeds or episodes")  # fmt: skip
 
 
 def _check_memory(cfg: DictConfig, plants: list[str]) -> None:
@@ -306,6 +300,7 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     t0 = time.perf_counter()
     plants = [str(cfg.plant.name)] if cfg.get("plant") else ["cartpole", "acrobot"]
     builders.check_compare(cfg)
+    _check_seeds(cfg, plants)
     _check_memory(cfg, plants)
     seeds = int(cfg.seeds)
     command = command_line()
