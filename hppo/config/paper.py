@@ -52,6 +52,9 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "cartpole": [
         ("convergence_episodes", ("-",), "episodes", "{convergence}"),
         ("paper_convergence_episodes", ("-",), "episodes", "{paper_convergence}"),
+        ("eval_convergence_steps", ("-",), "steps", "{eval_convergence}"),
+        ("eval_convergence_episodes", ("-",), "episodes",
+         "the training episodes finished by then (the same rule, (c))"),
         ("success", SCENARIOS, "%", "{success}"),
         ("rms_angle_error_deg", SCENARIOS, "deg",
          "RMS wrapped angle error over the balanced part (after the switch for switching "
@@ -66,6 +69,9 @@ ROWS: dict[str, list[tuple[str, tuple[str, ...], str, str]]] = {
     "acrobot": [
         ("convergence_episodes", ("-",), "episodes", "{convergence}"),
         ("paper_convergence_episodes", ("-",), "episodes", "{paper_convergence}"),
+        ("eval_convergence_steps", ("-",), "steps", "{eval_convergence}"),
+        ("eval_convergence_episodes", ("-",), "episodes",
+         "the training episodes finished by then (the same rule, (c))"),
         ("success", SCENARIOS, "%", "{success}"),
         ("verticality_score", SCENARIOS, "1",
          "mean verticality (-cos th1 - cos(th1 + th2))/2 over the balanced part"),

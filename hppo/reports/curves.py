@@ -144,10 +144,10 @@ X_LABELS = {"env_steps": "environment steps (agent steps, all envs)",
 
 
 def _draw_group(ax: Any, g: pd.DataFrame, panel: CurvePanel, window: int, x: str,
-                min_runs: int, colour: Any, legend: str | None) -> Any:  # fmt: skip
+                min_runs: int, colour: Any, legend: str | None) -> tuple[Any, bool]:  # fmt: skip
     """One group's curves on ``ax``: mean and band where >= ``min_runs`` cover; else each run.
 
-    Returns the colour used.
+    Returns the colour used and whether single runs' lines were drawn.
     """
     grid, _, values = _aligned(g, panel.column, panel.window or window, x)
     covered = np.isfinite(values).sum(axis=0)
@@ -169,7 +169,7 @@ def _draw_group(ax: Any, g: pd.DataFrame, panel: CurvePanel, window: int, x: str
             ys = np.where(edge, row, np.nan)
             ax.plot(grid, ys, color=colour, lw=0.9, alpha=0.8,
                     label=legend if (j == 0 and not band.any()) else None)  # fmt: skip
-    return colour
+    return colour, bool(few.any() and values.shape[0] > 1)
 
 
 def plot_learning_curves(
@@ -241,6 +241,7 @@ def plot_learning_curves(
                   else [((), curves)])  # fmt: skip
     colour_of: dict[str, Any] = dict(colours or {})
     for j, (ax, panel) in enumerate(zip(axes, todo)):
+        singles = False
         for key, g in groups:
             g = g[g[panel.column].notna()]
             if g.empty:
@@ -250,8 +251,12 @@ def plot_learning_curves(
             runs = g["job"].nunique()
             # once, in the first panel; one run alone needs none
             legend = f"{lab} ({runs} runs)" if j == 0 and (by or runs > 1) else None
-            colour = _draw_group(ax, g, panel, window, x, min_runs, colour_of.get(name), legend)
+            colour, few = _draw_group(ax, g, panel, window, x, min_runs, colour_of.get(name),
+                                      legend)  # fmt: skip
             colour_of.setdefault(name, colour)
+            singles |= few
+        if singles and j == 0:
+            ax.plot([], [], color="0.4", lw=0.9, label=f"thin: each run, where < {min_runs} cover")
         if panel.bar is not None:
             ax.axhline(panel.bar[0], color="k", ls=":", lw=0.8, label=panel.bar[1])
         w = panel.window or window

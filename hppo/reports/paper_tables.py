@@ -18,17 +18,21 @@ from hppo.reports.stats import rate_cell, value_cell
 
 #: one row: (metric, scenarios it is reported for, unit, definition)
 Row = tuple[str, tuple[str, ...], str, str]
-#: the convergence rows and their column of the convergence table: the toolkit's rule, the paper's
+#: the convergence rows and their column of the convergence table: the toolkit's rule, the
+#: paper's, the evaluations' (steps and episodes; a never there says its ``eval_budget``)
 CONVERGENCE_ROWS = {
     "convergence_episodes": "episodes",
     "paper_convergence_episodes": "paper_episodes",
+    "eval_convergence_steps": "eval_convergence_steps",
+    "eval_convergence_episodes": "eval_convergence_episodes",
 }
 
 
-def convergence_cell(v: pd.Series) -> str:
-    """Median episodes to converge over seeds, then the mean [95 % CI] of those that did.
+def convergence_cell(v: pd.Series, budget: float | None = None) -> str:
+    """Median episodes (or steps) to converge over seeds, then the mean [95 % CI] of those that did.
 
-    A seed that never converged counts as infinite in the median.
+    A seed that never converged counts as infinite in the median; ``budget``: the steps
+    those seeds trained, said beside their count.
     """
     if not len(v):
         return "n/a"
@@ -38,6 +42,8 @@ def convergence_cell(v: pd.Series) -> str:
     text += f" (median of {len(v)}"
     if never:
         text += f", {never} never"
+        if budget is not None and np.isfinite(budget):
+            text += f" within {budget:,.0f} steps"
     if never < len(v):
         text += f"; mean {value_cell(v.dropna().astype(float))}"
     return text + ")"
@@ -81,8 +87,11 @@ def build_table(
                     text = na[(metric, c)]
                 elif metric in CONVERGENCE_ROWS:
                     col = CONVERGENCE_ROWS[metric]
-                    text = convergence_cell(conv.loc[conv["controller"] == c, col]
-                                            if len(conv) else pd.Series(dtype=float))  # fmt: skip
+                    mine = conv[conv["controller"] == c] if len(conv) else conv
+                    budget = (float(mine["eval_budget"].max()) if metric.startswith("eval_")
+                              and "eval_budget" in mine and len(mine) else None)  # fmt: skip
+                    text = convergence_cell(mine[col] if col in mine else pd.Series(dtype=float),
+                                            budget)  # fmt: skip
                 else:
                     sel = ep.loc[(ep["controller"] == c) & (ep["scenario"] == scenario), metric]
                     text = metric_cell(sel, metric)

@@ -84,13 +84,17 @@ class StopOnEvalMetric(_Stopper):
             return True
         if self.confirm is None:
             return self._stop("stop_when", self._wall(), **out)
+        t0 = time.perf_counter()
         check = self.confirm(self.model)
+        seconds = time.perf_counter() - t0
         if not check[self.metric] >= self.bar:
-            self.refuted.append({"env_steps": float(self.num_timesteps), **check})
+            self.refuted.append({"env_steps": float(self.num_timesteps), **check,
+                                 "seconds": seconds})  # fmt: skip
             parent.rescore(check)
             return True
         parent.keep_confirmed(check)
-        return self._stop("stop_when", self._wall(), **out, confirmed=check)
+        return self._stop("stop_when", self._wall(), **out, confirmed=check,
+                          confirm_seconds=seconds)  # fmt: skip
 
 
 class StopOnPlateau(_Stopper):

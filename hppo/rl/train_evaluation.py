@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -266,13 +267,18 @@ class EvalCallback(EventCallback):
         return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
 
     def evaluate(self) -> bool:
-        """Evaluate now, log and record it; False if the new-best callback says stop."""
+        """Evaluate now, log and record it; False if the new-best callback says stop.
+
+        The history's entry also holds the evaluation's wall time (``seconds``).
+        """
+        t0 = time.perf_counter()
         out = self.evaluation(self.model)
+        seconds = time.perf_counter() - t0
         for k, v in out.items():
             self.logger.record(k, v)
         self.logger.dump(self.num_timesteps)
         self.last_eval = out
-        self.history.append({"env_steps": float(self.num_timesteps), **out})
+        self.history.append({"env_steps": float(self.num_timesteps), **out, "seconds": seconds})
         score = (out["eval/success_rate"], out["eval/mean_return"])
         if self.best is not None and score <= self.best:
             return True

@@ -12,18 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hppo.commands.compare.outputs import (
-    _curves,
-    _facts,
-    _panel,
-    convergence_rules,
-    representative,
-)
+from hppo.commands.compare.learning import learning_curves, learning_curves_figure
+from hppo.commands.compare.outputs import _facts, budget_table, convergence_rules, representative
 from hppo.commands.compare.run import convergence_table
 from hppo.config import paper
 from hppo.evaluation.convergence import convergence_summary
 from hppo.evaluation.simulate import EvalResult
-from hppo.reports.curves import plot_learning_curves
 from hppo.reports.paper_tables import build_table
 
 TINY = [
@@ -90,52 +84,95 @@ def test_compare_rejects_bad_scenarios(tmp_path: Path) -> None:
     assert "compare.scenarios" in r.stderr and "Traceback" not in r.stderr
 
 
-def _run(folder: Path, task: str, success: list[int], verticality: float) -> Path:
-    """A hand-made training run folder: its learning curve and summary."""
+MAIN = {"task": "swingup_balance", "preset": "paper", "action": "continuous",
+        "eval_every": 50_000, "eval_early": [5_000, 10_000, 25_000], "eval_episodes": 25,
+        "eval_scenarios": ["none", "random_init"]}  # fmt: skip
+
+
+def _run(folder: Path, task: str, success: list[int], verticality: float,
+         evals: list[tuple[int, float]] = (), stopped: dict | None = None,
+         budget: int = 200_000) -> Path:  # fmt: skip
+    """A hand-made training run folder: its learning curve, evaluations and summary."""
     folder.mkdir(parents=True)
     curve = pd.DataFrame({"episode": np.arange(1, len(success) + 1), "success": success,
+                          "env_steps": 1000 * np.arange(1, len(success) + 1),
                           "max_verticality": verticality, "return": 0.0})  # fmt: skip
     curve.to_csv(folder / "learning_curve.csv", index=False)
-    summary = {**convergence_summary(curve, "acrobot", task, 2000), "num_timesteps": 1000}
+    evaluations = [{"env_steps": float(k), "eval/success_rate": r} for k, r in evals]
+    summary = {**convergence_summary(curve, "acrobot", task, 2000, evaluations, stopped),
+               "num_timesteps": 1000 * len(success), "evaluations": evaluations,
+               "stopped_early": stopped,
+               "stop_score": None if not stopped else {"value": 0.97, "episodes": 400}}
     (folder / "train_summary.json").write_text(json.dumps(summary))
+    (folder / "model_meta.json").write_text(json.dumps({"config": {"total_steps": budget}}))
     return folder
 
 
 def test_convergence_rows_text_and_figure_from_the_summaries(tmp_path: Path) -> None:
     # PPO: successes from episode 31 (converges at 48), the hybrid never succeeds; both
-    # get near upright every episode, so the paper's rule is met at the first window (20)
+    # get near upright every episode, so the paper's rule is met at the first window (20).
+    # By the evaluations: PPO reaches 0.9 at 30k and stays at 50k; the hybrid's 0.95 at
+    # 40k drops at 50k, its 0.96 at 60k is its last, confirmed by its stop rule
+    stop = {"reason": "stop_when", "env_steps": 60_000.0,
+            "confirmed": {"eval/success_rate": 0.97}}  # fmt: skip
     models = {
         ("acrobot", "ppo", "main", 0): _run(tmp_path / "p", "swingup_balance",
-                                             [0] * 30 + [1] * 30, 0.99),
-        ("acrobot", "hybrid", "main", 0): _run(tmp_path / "h", "swingup_balance", [0] * 60, 0.99),
+                                             [0] * 30 + [1] * 30, 0.99,
+                                             [(10_000, 0.2), (30_000, 0.9), (50_000, 0.95)]),
+        ("acrobot", "hybrid", "main", 0): _run(tmp_path / "h", "swingup_balance", [0] * 60, 0.99,
+                                                [(40_000, 0.95), (50_000, 0.5), (60_000, 0.96)],
+                                                stop),
+        ("acrobot", "hybrid", "main", 1): _run(tmp_path / "h1", "swingup_balance", [0] * 60,
+                                                0.99, [(40_000, 0.95)], budget=800_000),
     }  # fmt: skip
     conv = convergence_table(models)
     ppo, hybrid = (conv[conv.controller == c].iloc[0] for c in ("ppo", "hybrid"))
     assert (ppo["episodes"], ppo["paper_episodes"]) == (48.0, 20.0)
     assert np.isnan(hybrid["episodes"]) and hybrid["paper_episodes"] == 20.0
-    protocol = {"main": {"task": "swingup_balance", "preset": "paper", "action": "continuous"}}
+    # (c): steps, and the training episodes finished by then (one per 1000 steps)
+    assert (ppo["eval_convergence_steps"], ppo["eval_convergence_episodes"]) == (30_000, 30)
+    assert (hybrid["eval_convergence_steps"], hybrid["eval_convergence_episodes"]) == (60_000, 60)
+    never = conv[(conv.controller == "hybrid") & (conv.seed == 1)].iloc[0]
+    assert np.isnan(never["eval_convergence_steps"]) and never["eval_budget"] == 800_000
+    assert ppo["episodes_rule"].startswith("(b) training success")
+    assert ppo["paper_episodes_rule"].startswith("(a) the paper's")
+    assert ppo["eval_rule"].startswith("(c) evaluations")
+    protocol = {"main": MAIN}
     rules = convergence_rules("acrobot", models, protocol)
     assert rules["rule"]["column"] == "success" and rules["paper"]["column"] == "max_verticality"
     episodes = pd.DataFrame(columns=["plant", "controller", "scenario"])
-    table = build_table("acrobot", paper.ROWS["acrobot"][:2], episodes, conv,
+    table = build_table("acrobot", paper.ROWS["acrobot"][:4], episodes, conv,
                         controllers=paper.CONTROLLERS, labels=paper.LABELS, claims=paper.PAPER,
                         claimed=paper.CLAIMED).set_index("metric")  # fmt: skip
     assert table.loc["convergence_episodes", "PPO"].startswith("48 (median of 1")
-    assert table.loc["convergence_episodes", "Hybrid PPO-SMC"] == "never (median of 1, 1 never)"
+    assert table.loc["convergence_episodes", "Hybrid PPO-SMC"] == "never (median of 2, 2 never)"
     assert table.loc["paper_convergence_episodes", "Hybrid PPO-SMC"].startswith("20 (")
+    # the evaluation rows: a seed that never got there says its budget
+    assert table.loc["eval_convergence_steps", "PPO"].startswith("30000 (median of 1")
+    hyb = table.loc["eval_convergence_steps", "Hybrid PPO-SMC"]
+    assert hyb.startswith("never (median of 2, 1 never within 800,000 steps")
+    assert table.loc["eval_convergence_episodes", "SMC (designed)"] == "n/a"
     # the paper's claims sit beside the paper's definition
     assert table.loc["paper_convergence_episodes", "PPO: paper"] == "1200"
     ran = {"scenarios": {}, "tasks": {}, "plant": type("P", (), {"dt": 0.01})()}
     facts = _facts(ran, rules)
+    assert facts["convergence"].startswith("(b) the training success rate: ")
     assert "20-episode rolling rate of the task's success >= 0.9" in facts["convergence"]
-    assert facts["paper_convergence"].startswith("the paper's definition: ")
+    assert facts["paper_convergence"].startswith("(a) the paper's definition: ")
     assert "max_verticality > 0.9" in facts["paper_convergence"]
-    panels = [_panel(rules["rule"], "convergence bar"),
-              _panel(rules["paper"], "the paper's convergence bar")]  # fmt: skip
-    assert panels[1].bar == (0.9, "the paper's convergence bar (> 0.9)")
-    png = plot_learning_curves(_curves("acrobot", models), panels, ["learner"],
-                               tmp_path / "curves.png", 20, labels=paper.LABELS)  # fmt: skip
+    assert facts["eval_convergence"].startswith("(c) by the evaluations")
+    assert "at 5,000, 10,000, 25,000 steps, then every 50,000 steps" in facts["eval_convergence"]
+    # the figure: the evaluations and the training episodes, against environment steps
+    curves = learning_curves("acrobot", models)
+    evals = curves.dropna(subset=["eval_success"])
+    assert len(evals) == 7 and set(evals["job"]) == {"ppo-0", "hybrid-0", "hybrid-1"}
+    assert curves["success"].notna().sum() == 180
+    png = learning_curves_figure(tmp_path, "acrobot", models, MAIN, paper.LABELS,
+                                 {"ppo": "tab:blue", "hybrid": "tab:red"}, 20)  # fmt: skip
     assert png is not None and png.stat().st_size > 0
+    # the budgets line reports the confirmed score
+    budgets = budget_table(models)
+    assert budgets["confirmed"].notna().sum() == 1
 
 
 def test_representative_episode_is_a_typical_one_of_the_majority_outcome() -> None:

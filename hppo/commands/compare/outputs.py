@@ -18,6 +18,11 @@ import numpy as np
 import pandas as pd
 
 from hppo.commands.compare.cells import controller_labels, swings_up
+from hppo.commands.compare.learning import (
+    curve_protocol,
+    eval_convergence_text,
+    learning_curves_figure,
+)
 from hppo.commands.compare.models import Models
 from hppo.commands.compare.noise import noise_figure
 from hppo.config import paper
@@ -30,7 +35,6 @@ from hppo.evaluation.metrics import (
 )
 from hppo.evaluation.simulate import EvalResult
 from hppo.reports.animation import write_gif
-from hppo.reports.curves import CurvePanel, plot_learning_curves
 from hppo.reports.figures import plot_first_episodes
 from hppo.reports.paper_tables import build_table
 from hppo.reports.stats import METHOD_NAMES
@@ -55,14 +59,14 @@ def convergence_rules(plant: str, models: Models, protocol: dict[str, Any]) -> d
     (``paper_converge_metric``, None where it does not apply), ``protocol``:
     the training protocol of the convergence row.
     """
-    name = "convergence" if plant == "cartpole" else "main"
+    name = curve_protocol(plant)
     for (pl, _, pr, _), folder in sorted(models.items(), key=str):
         if (pl, pr) == (plant, name):
             conv = run_convergence(folder)
             return {"rule": conv["converge_metric"], "paper": conv["paper_converge_metric"],
-                    "protocol": protocol[name]}  # fmt: skip
+                    "protocol": protocol[name], "main": protocol["main"]}  # fmt: skip
     return {"rule": {"column": "return", "bar": np.nan, "window": 0, "op": ">="}, "paper": None,
-            "protocol": protocol[name]}  # fmt: skip
+            "protocol": protocol[name], "main": protocol["main"]}  # fmt: skip
 
 
 _MEDIAN = "median over seeds, a seed that never gets there counting as infinite"
@@ -72,8 +76,10 @@ def _convergence_text(rules: dict[str, Any]) -> str:
     rule, p = rules["rule"], rules["protocol"]
     what = (" (each training episode's is_success: the training task's own bar)"
             if rule["column"] == "success" else "")  # fmt: skip
-    return (f"training episodes until the {describe_rule(rule)}{what} ({p['task']} task, "
-            f"{p['preset']} preset, {p['action']} actions); {_MEDIAN}")  # fmt: skip
+    which = "(b) the training success rate" if rule["column"] == "success" else (
+        "(a) the paper's rule on its Gym task")  # fmt: skip
+    return (f"{which}: training episodes until the {describe_rule(rule)}{what} ({p['task']} "
+            f"task, {p['preset']} preset, {p['action']} actions); {_MEDIAN}")  # fmt: skip
 
 
 def _paper_convergence_text(rules: dict[str, Any]) -> str:
@@ -83,7 +89,7 @@ def _paper_convergence_text(rules: dict[str, Any]) -> str:
         assert swingup is not None
         return (f"the paper's definition ({describe_rule(swingup.as_dict())}) is for the "
                 f"swing-up tasks: n/a for the {p['task']} task this row trained on")  # fmt: skip
-    return (f"the paper's definition: training episodes until the {describe_rule(paper)} "
+    return (f"(a) the paper's definition: training episodes until the {describe_rule(paper)} "
             f"({p['task']} task, {p['preset']} preset, {p['action']} actions); an episode's "
             "maximum verticality passes the bar once the pendulum swings near upright, which "
             f"exploration alone can do, so it need not measure learning; {_MEDIAN}")  # fmt: skip
@@ -95,6 +101,7 @@ def _facts(ran: dict[str, Any], rules: dict[str, Any]) -> dict[str, Any]:
     return {
         "convergence": _convergence_text(rules),
         "paper_convergence": _paper_convergence_text(rules),
+        "eval_convergence": eval_convergence_text(rules["main"]),
         "success": _success_bar(ran["tasks"]),
         "impulse": describe_text(imp) if imp else "no push",
         "dt": f"{ran['plant'].dt:g}",
@@ -106,17 +113,6 @@ def _facts(ran: dict[str, Any], rules: dict[str, Any]) -> dict[str, Any]:
 
 
 LEARNER_COLOURS = {"ppo": "tab:blue", "hybrid": "tab:red"}
-
-
-def _curves(plant: str, models: Models) -> pd.DataFrame:
-    """Learning curves of the convergence protocol, one row per (learner, seed, episode)."""
-    proto = "convergence" if plant == "cartpole" else "main"
-    frames = []
-    for (pl, learner, pr, seed), folder in sorted(models.items(), key=str):
-        if (pl, pr) == (plant, proto):
-            c = pd.read_csv(folder / "learning_curve.csv")
-            frames.append(c.assign(job=f"{learner}-{seed}", learner=learner))
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def representative(r: EvalResult) -> tuple[int, str]:
@@ -152,33 +148,12 @@ def _typical(records: dict[str, EvalResult], plant: str, scenario: str,
     return pd.concat(frames, ignore_index=True), which
 
 
-_CURVE_NAMES = {"success": "task success rate", "max_verticality": "max verticality"}
-
-
-def _panel(rule: dict[str, Any], bar_name: str) -> CurvePanel:
-    """The learning-curve panel of a convergence rule: its column and its bar."""
-    col, bar = str(rule["column"]), float(rule["bar"])
-    rate = col == "success"
-    return CurvePanel(col, f"{_CURVE_NAMES.get(col, col)}\n({rule['window']}-episode "
-                      f"{'rate' if rate else 'mean'})",
-                      (bar, f"{bar_name} ({rule.get('op', '>=')} {bar:g})"),
-                      (-0.03, 1.03) if rate else None)  # fmt: skip
-
-
 def _figures(out: Path, plant: str, records: dict[str, EvalResult], models: Models,
              ran: dict[str, Any], rules: dict[str, Any], gif_seconds: float,
              controllers: Sequence[str], labels: dict[str, str]) -> list[str]:  # fmt: skip
-    conv, rule = rules["protocol"], rules["rule"]
-    panels = [_panel(rule, "convergence bar")]
-    if rules["paper"] is not None:
-        panels.append(_panel(rules["paper"], "the paper's convergence bar"))
     written = []
-    curves = _curves(plant, models)
-    path = plot_learning_curves(
-        curves, panels, ["learner"], out / f"{plant}_learning_curves.png",
-        max(1, int(rule["window"])), labels=labels, colours=LEARNER_COLOURS,
-        title=f"{plant}: learning curves ({conv['task']}, {conv['preset']} preset, "
-              f"{conv['action']} actions)")  # fmt: skip
+    path = learning_curves_figure(out, plant, models, rules["main"], labels, LEARNER_COLOURS,
+                                  max(1, int(rules["rule"]["window"])))  # fmt: skip
     if path is not None:
         written.append(path)
     angle = "theta1" if plant == "acrobot" else "theta"
@@ -267,11 +242,15 @@ def budget_table(models: Models) -> pd.DataFrame:
         stopped = summary.get("stopped_early") or {}
         ended = ("interrupted" if summary.get("interrupted")
                  else ENDINGS.get(str(stopped.get("reason")), "budget"))  # fmt: skip
+        score = summary.get("stop_score") or {}
         rows.append({"plant": plant, "protocol": proto, "controller": learner, "seed": seed,
                      "budget": int(meta["config"]["total_steps"]),
-                     "steps": int(summary["num_timesteps"]), "ended": ended})  # fmt: skip
+                     "steps": int(summary["num_timesteps"]), "ended": ended,
+                     "confirmed": score.get("value", np.nan),
+                     "confirmed_episodes": score.get("episodes", np.nan)})  # fmt: skip
     return pd.DataFrame(rows, columns=["plant", "protocol", "controller", "seed", "budget",
-                                       "steps", "ended"])  # fmt: skip
+                                       "steps", "ended", "confirmed",
+                                       "confirmed_episodes"])  # fmt: skip
 
 
 def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
@@ -286,8 +265,21 @@ def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
         lines.append(f"- {proto} / {controller_labels([str(learner)])[str(learner)]}: budget "
                      f"{g['budget'].max():,}, trained {int(g['steps'].median()):,} steps "
                      f"(median; {g['steps'].min():,}-{g['steps'].max():,}) over {len(g)} "
-                     f"seed(s); {ends}" + (f"; {plateau}" if plateau else ""))  # fmt: skip
+                     f"seed(s); {ends}" + (f"; {plateau}" if plateau else "")
+                     + _confirmed_text(g))  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _confirmed_text(g: pd.DataFrame) -> str:
+    """The confirmed scores of the runs that stopped at the bar (the figure they report)."""
+    c = g["confirmed"].dropna()
+    if c.empty:
+        return ""
+    n = int(g["confirmed_episodes"].dropna().iloc[0])
+    return (
+        f"; confirmed on {n} fresh episodes each: {c.min():.3f}-{c.max():.3f} "
+        f"(median {c.median():.3f}, {len(c)} run(s))"
+    )
 
 
 def write_compare_outputs(
