@@ -185,7 +185,14 @@ def eval_convergence(
     {'steps': 20, 'episodes': None}
     """
     metric, bar = str(EVAL_CONVERGE_METRIC["metric"]), float(EVAL_CONVERGE_METRIC["bar"])
-    evs = [e for e in evaluations if metric in e]
+    evs: list[Mapping[str, Any]] = []
+    for e in evaluations:  # one per step count: a repeat (the final model's) is no new check
+        if metric not in e:
+            continue
+        if evs and float(evs[-1]["env_steps"]) == float(e["env_steps"]):
+            evs[-1] = e
+        else:
+            evs.append(e)
     confirmed = dict((stopped or {}).get("confirmed") or {})
     steps: int | None = None
     for i, e in enumerate(evs):

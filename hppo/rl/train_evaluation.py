@@ -262,9 +262,10 @@ class EvalCallback(EventCallback):
         Training stops at a confirmed pass: that model is the one kept and reported (the
         new-best callback saves it), even if an earlier evaluation scored higher.
         """
+        saved = self.best_eval is self.history[-1]  # the new best already: kept
         self.best = (confirmation["eval/success_rate"], confirmation["eval/mean_return"])
         self.best_eval = {**self.history[-1], "confirmed": confirmation}
-        return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
+        return saved or self.callback_on_new_best is None or self.callback_on_new_best.on_step()
 
     def evaluate(self) -> bool:
         """Evaluate now, log and record it; False if the new-best callback says stop.

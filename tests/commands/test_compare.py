@@ -99,10 +99,13 @@ def _run(folder: Path, task: str, success: list[int], verticality: float,
                           "max_verticality": verticality, "return": 0.0})  # fmt: skip
     curve.to_csv(folder / "learning_curve.csv", index=False)
     evaluations = [{"env_steps": float(k), "eval/success_rate": r} for k, r in evals]
-    summary = {**convergence_summary(curve, "acrobot", task, 2000, evaluations, stopped),
-               "num_timesteps": 1000 * len(success), "evaluations": evaluations,
-               "stopped_early": stopped,
-               "stop_score": None if not stopped else {"value": 0.97, "episodes": 400}}
+    summary = {
+        **convergence_summary(curve, "acrobot", task, 2000, evaluations, stopped),
+        "num_timesteps": 1000 * len(success),
+        "evaluations": evaluations,
+        "stopped_early": stopped,
+        "stop_score": None if not stopped else {"value": 0.97, "episodes": 400},
+    }
     (folder / "train_summary.json").write_text(json.dumps(summary))
     (folder / "model_meta.json").write_text(json.dumps({"config": {"total_steps": budget}}))
     return folder

@@ -1,4 +1,4 @@
-"""The learning-curve band (smoothing, alignment by episode, the interval) and the sweep plots."""
+"""The learning-curve band (smoothing, alignment, the interval, where it is drawn), sweep plots."""
 
 from __future__ import annotations
 
@@ -90,3 +90,41 @@ def test_learning_curve_panels_stack_on_one_episode_axis(tmp_path: Path) -> None
     h1, h2 = imread(one).shape[0], imread(two).shape[0]
     assert h2 > 1.5 * h1  # a second panel below (the absent column's left out)
     assert plot_learning_curves(data, [CurvePanel("absent")], [], tmp_path / "none.png") is None
+
+
+def test_band_aligns_runs_on_environment_steps_within_their_spans() -> None:
+    # run 0 evaluated at 0, 10, 20; run 1 at 5, 15: read between its points, not past them
+    data = pd.DataFrame({"job": [0, 0, 0, 1, 1], "env_steps": [0, 10, 20, 5, 15],
+                         "rate": [0.0, 1.0, 1.0, 0.0, 0.5]})  # fmt: skip
+    band = curve_band(data, "rate", window=1, x="env_steps").set_index("env_steps")
+    assert list(band.index) == [0, 5, 10, 15, 20]
+    assert list(band["n"]) == [1, 2, 2, 2, 1]
+    assert band.loc[5, "mean"] == pytest.approx((0.5 + 0.0) / 2)  # run 0 halfway to 1.0
+    assert band.loc[10, "mean"] == pytest.approx((1.0 + 0.25) / 2)  # run 1 halfway to 0.5
+
+
+def test_mean_and_band_only_where_three_runs_cover_else_each_run() -> None:
+    from matplotlib.figure import Figure
+
+    from hppo.reports.curves import _draw_group
+
+    # runs 0-2 evaluated to 30 steps, runs 3-4 on to 50: 5 cover 0-30, 2 cover 40-50
+    rows = [{"job": j, "env_steps": k, "rate": 0.1 * j + 0.01 * k}
+            for j in range(5) for k in range(0, 60 if j >= 3 else 40, 10)]  # fmt: skip
+    ax = Figure().subplots()
+    _, singles = _draw_group(ax, pd.DataFrame(rows), CurvePanel("rate", window=1), 1,
+                                  "env_steps", 3, "tab:red", "runs")  # fmt: skip
+    mean, *thin = ax.get_lines()
+    x, y = mean.get_xdata(), np.asarray(mean.get_ydata(), float)
+    assert list(x) == [0, 10, 20, 30, 40, 50]
+    assert np.isfinite(y[:4]).all() and np.isnan(y[4:]).all()  # no mean of 2 runs
+    assert y[3] == pytest.approx(np.mean([0.1 * j + 0.3 for j in range(5)]))
+    # each run's own line where fewer than 3 cover (from the last covered point on, so it
+    # meets the mean); the runs that ended at 30 draw no more than that point
+    assert singles and len(thin) == 5
+    late = [np.asarray(line.get_ydata(), float) for line in thin][3]
+    assert np.isnan(late[:3]).all() and late[3:] == pytest.approx([0.6, 0.7, 0.8])
+    # the band is filled only where the mean is
+    (band,) = ax.collections
+    filled = band.get_paths()[0].vertices[:, 0]
+    assert filled.max() <= 30
