@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -162,7 +162,7 @@ def paper_episodes_to_converge(
 
 
 def eval_convergence(
-    evaluations: list[Mapping[str, Any]],
+    evaluations: Sequence[Mapping[str, Any]],
     stopped: Mapping[str, Any] | None = None,
     curve: pd.DataFrame | None = None,
 ) -> dict[str, int | None]:
@@ -218,7 +218,7 @@ def convergence_summary(
     plant_name: str,
     task: str,
     max_steps: int,
-    evaluations: list[Mapping[str, Any]] | None = None,
+    evaluations: Sequence[Mapping[str, Any]] | None = None,
     stopped: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The convergence keys of ``train_summary.json`` for a learning curve (None: no curve).

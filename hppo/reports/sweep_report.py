@@ -9,15 +9,19 @@ can be redone)::
     robustness_scores.csv robustness: one row per job x category (scores.csv + overrides);
                           robustness_scores.png their bars, one group per job
     learning_curves.csv   train: one row per job x training episode (+ overrides)
+    eval_curves.csv       train: one row per job x evaluation during training (+ overrides)
     train_jobs.csv        train: one row per job (train_summary.json + final returns)
     summary.csv           mean, 95 % CI per metric, grouped by the swept overrides
     <metric>_vs_<key>.png evaluate: the metric against a swept parameter, CI error bars
-    learning_curve_<column>.png  train: mean over seeds with a 95 % CI band
+    learning_curve_<column>.png  train: against environment steps, mean over seeds with a
+                          95 % CI band where >= 3 seeds cover a point (else each seed);
+                          ``eval_success``: the deterministic evaluations' success rate
     report.md             all of it in Markdown (:mod:`hppo.reports.sweep_markdown`)
 """
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -27,11 +31,12 @@ import numpy as np
 import pandas as pd
 
 from hppo.reports import CURVE_WINDOW
-from hppo.reports.curves import plot_learning_curves
+from hppo.reports.curves import CurvePanel, plot_learning_curves
 from hppo.reports.figures import plot_metric_vs
 from hppo.reports.sweep import (
     CURVE_METRICS,
     Job,
+    _attach,
     read_evaluate_jobs,
     read_train_jobs,
     scan_sweep,
@@ -129,6 +134,34 @@ def _curve_plots(curves: pd.DataFrame, by: Sequence[str], metrics: Sequence[str]
     return plots
 
 
+def _eval_curves(jobs: Sequence[Job], columns: Mapping[str, str]) -> pd.DataFrame | None:
+    """Each train job's evaluations during training (``train_summary.json``), with overrides.
+
+    One row per job x evaluation: ``env_steps`` and ``eval_success`` (its
+    ``eval/success_rate``); None when no job has any.
+    """
+    frames = []
+    for j in jobs:
+        summ = None if j.path is None else j.path / "train_summary.json"
+        try:
+            evs = json.loads(summ.read_text()).get("evaluations") if summ else None
+        except (OSError, ValueError):
+            evs = None
+        rows = [(float(e["env_steps"]), float(e["eval/success_rate"])) for e in evs or ()
+                if "env_steps" in e and "eval/success_rate" in e]  # fmt: skip
+        if rows:
+            df = pd.DataFrame(rows, columns=["env_steps", "eval_success"])
+            frames.append(_attach(df, j, columns))
+    return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def _eval_plot(evals: pd.DataFrame, by: Sequence[str], out_dir: Path) -> Path | None:
+    panel = CurvePanel("eval_success", "evaluation success rate\n(deterministic, fresh starts)",
+                       ylim=(-0.03, 1.03), window=1)  # fmt: skip
+    return plot_learning_curves(evals, [panel], by, out_dir / "learning_curve_eval_success.png",
+                                1, x="env_steps")  # fmt: skip
+
+
 def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = None,
                  metrics: Sequence[str] | None = None,
                  window: int = CURVE_WINDOW) -> dict[str, Any]:  # fmt: skip
@@ -187,6 +220,11 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         tables["learning_curves.csv"] = curves
         plots += _curve_plots(curves, _present(by_cols, curves), metrics or CURVE_METRICS,
                               out_dir, window)  # fmt: skip
+    evals = _eval_curves(tr_jobs, tr_cols) if tr_jobs else None
+    if evals is not None:
+        tables["eval_curves.csv"] = evals
+        png = _eval_plot(evals, _present(by_cols, evals), out_dir)
+        plots += [png] if png is not None else []
     extra, figures = "", []
     if rb_frames:
         scores = tables["robustness_scores.csv"] = pd.concat(rb_frames, ignore_index=True)

@@ -220,9 +220,9 @@ class EvalCallback(EventCallback):
         if callback_on_new_best is not None:
             callback_on_new_best.parent = self
         self.best: tuple[float, float] | None = None
-        self.best_eval: dict[str, float] = {}
+        self.best_eval: dict[str, Any] = {}
         self.last_eval: dict[str, float] = {}
-        self.history: list[dict[str, float]] = []
+        self.history: list[dict[str, Any]] = []
         self._next = 0
 
     def _init_callback(self) -> None:

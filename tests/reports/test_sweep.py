@@ -180,6 +180,11 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
                 "episodes": n,
                 "last_eval": {"eval/mean_return": float(ret[-1])},
                 "run_dir": str(d),
+                # evaluations during training: seed 1 stopped after two
+                "evaluations": [
+                    {"env_steps": 100.0 * (i + 1), "eval/success_rate": 0.3 * i}
+                    for i in range(3 - seed)
+                ],
             }
             (d / "train_summary.json").write_text(json.dumps(summary))
             k += 1
@@ -203,6 +208,11 @@ def test_train_sweep_learning_curves_and_per_job_table(tmp_path: Path) -> None:
     assert (paper["mean"] == 1.0).all() and (paper["n"] == 1).all()  # seed 0 only
     curves = pd.read_csv(out / "learning_curves.csv")
     assert len(curves) == 2 * (30 + 40)
+    # the evaluations: one row per job x evaluation, grouped by the sweep's overrides
+    evals = pd.read_csv(out / "eval_curves.csv")
+    assert len(evals) == 2 * (3 + 2) and set(evals["shaping"]) == {True, False}
+    assert list(evals.loc[evals["job"] == 0, "eval_success"]) == pytest.approx([0.0, 0.3, 0.6])
+    assert (out / "learning_curve_eval_success.png").stat().st_size > 0
     for col in ("return", "success", "max_verticality"):
         assert (out / f"learning_curve_{col}.png").stat().st_size > 0
     assert METHOD_NAMES[CURVE_METHOD] in (out / "report.md").read_text()

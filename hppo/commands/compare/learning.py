@@ -124,7 +124,8 @@ def learning_curves(plant: str, models: Models) -> pd.DataFrame:
     for (pl, learner, proto, seed), folder in sorted(models.items(), key=str):
         if (pl, proto) != (plant, "main"):
             continue
-        job = {"job": f"{learner}-{seed}", "learner": learner, "seed": seed}
+        name = f"{learner}-{seed}"
+        job: dict[str, Any] = {"job": name, "learner": learner, "seed": seed}
         evs = _summary(folder).get("evaluations") or []
         frames.append(pd.DataFrame(
             [{**job, "env_steps": float(e["env_steps"]),
@@ -132,8 +133,8 @@ def learning_curves(plant: str, models: Models) -> pd.DataFrame:
             columns=[*job, "env_steps", "eval_success"]))  # fmt: skip
         curve = folder / "learning_curve.csv"
         if curve.is_file():
-            c = pd.read_csv(curve, usecols=["env_steps", "success"])
-            frames.append(c.astype(float).assign(**job))
+            c = pd.read_csv(curve, usecols=["env_steps", "success"]).astype(float)
+            frames.append(c.assign(job=name, learner=learner, seed=seed))
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
