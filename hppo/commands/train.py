@@ -327,6 +327,6 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracke
     by = signal_name(interrupted)
     result = summary(run_dir, model, factory, steps_done, wall, cbs, last_eval, by)
     write_json(run_dir / "train_summary.json", result)
-    learning_curve_figure(run_dir, factory)
+    learning_curve_figure(run_dir, factory, result["evaluations"])
     print_outcome(result, steps_done)
     return result

@@ -57,10 +57,14 @@ def summary(run_dir: Path, model: PPO, factory: EnvFactory, steps_done: int, wal
     }  # fmt: skip
 
 
-def learning_curve_figure(run_dir: Path, factory: EnvFactory) -> Path | None:
-    """``learning_curve.png``: the run's return, success and verticality per episode.
+def learning_curve_figure(
+    run_dir: Path, factory: EnvFactory, evaluations: list[dict[str, Any]] | None = None
+) -> Path | None:
+    """``learning_curve.png``: the run's evaluations, return, success and verticality.
 
-    Each a rolling mean over :data:`~hppo.reports.CURVE_WINDOW` episodes (one run: no
+    Against environment steps: the deterministic evaluations' success rate (``evaluations``,
+    when there are any), then the training episodes' return, success and verticality, each
+    a rolling mean over :data:`~hppo.reports.CURVE_WINDOW` episodes (one run: no
     interval); None when no episode ended.
     """
     from hppo.reports import CURVE_WINDOW
@@ -75,13 +79,19 @@ def learning_curve_figure(run_dir: Path, factory: EnvFactory) -> Path | None:
     panels = [CurvePanel("return", f"return\n{rolling}"),
               CurvePanel("success", f"success rate\n{rolling}", ylim=(-0.02, 1.02)),
               CurvePanel("max_verticality", f"max verticality\n{rolling}")]  # fmt: skip
+    evs = pd.DataFrame([{"env_steps": e["env_steps"], "eval_success": e["eval/success_rate"]}
+                        for e in evaluations or () if "eval/success_rate" in e])  # fmt: skip
+    if not evs.empty:
+        panels.insert(0, CurvePanel("eval_success", "evaluation success rate\n(deterministic)",
+                                    ylim=(-0.02, 1.02), window=1))  # fmt: skip
+        df = pd.concat([df, evs], ignore_index=True)
     plant, spec, cfg = factory.plant, factory.spec, factory.cfg
     title = (
         f"hppo train: {setting(cfg, 'controller.name')} on the {plant.name} "
         f"({plant.preset}), {spec.name}, seed {setting(cfg, 'seed')}"
     )
     return plot_learning_curves(df.assign(job=0), panels, [], run_dir / "learning_curve.png",
-                                w, title=title)  # fmt: skip
+                                w, title=title, x="env_steps")  # fmt: skip
 
 
 def _refuted(cbs: TrainCallbacks) -> list[dict[str, float]]:

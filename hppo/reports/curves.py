@@ -157,7 +157,9 @@ def _draw_group(ax: Any, g: pd.DataFrame, panel: CurvePanel, window: int, x: str
     for k in np.flatnonzero(band):
         y = values[:, k]
         mean[k], lo[k], hi[k], _ = mean_ci(y[np.isfinite(y)], 0.95, CURVE_METHOD)
-    (line,) = ax.plot(grid, mean, color=colour, lw=1.8, label=legend if band.any() else None)
+    marker = "o" if grid.size <= 60 else None  # few points (evaluations): mark them
+    (line,) = ax.plot(grid, mean, color=colour, lw=1.8, marker=marker, ms=3,
+                      label=legend if band.any() else None)  # fmt: skip
     colour = line.get_color()
     ax.fill_between(grid, lo, hi, alpha=0.25, color=colour, linewidth=0)
     # where fewer runs cover a point: their own lines, thin, no band (one run: its line)
@@ -165,9 +167,10 @@ def _draw_group(ax: Any, g: pd.DataFrame, panel: CurvePanel, window: int, x: str
     if few.any():
         # one step either side, so the single lines meet the mean's ends
         edge = few | np.r_[few[1:], False] | np.r_[False, few[:-1]]
+        lw = 0.9 if values.shape[0] >= min_runs else 1.5
         for j, row in enumerate(values):
             ys = np.where(edge, row, np.nan)
-            ax.plot(grid, ys, color=colour, lw=0.9, alpha=0.8,
+            ax.plot(grid, ys, color=colour, lw=lw, alpha=0.8, marker=marker, ms=2,
                     label=legend if (j == 0 and not band.any()) else None)  # fmt: skip
     return colour, bool(few.any() and values.shape[0] > 1)
 
