@@ -27,6 +27,7 @@ SAFE_ON_RESUME: dict[str, str] = {
     "progress": "the progress bar",
     "checkpoint_every": "how often checkpoints are written",
     "eval_every": "how often the policy is evaluated",
+    "eval_early": "the extra early evaluations",
     "eval_episodes": "the size of each evaluation",
     "eval_seed": "the evaluation's seeds",
     "eval_scenarios": "what the evaluation runs",
