@@ -273,7 +273,7 @@ def plot_learning_curves(
             ax.legend(fontsize="small")
     axes[-1].set_xlabel(X_LABELS.get(x, x))
     what = f": {todo[0].column}" if len(todo) == 1 else ""
-    axes[0].set_title(title or f"learning curves{what}, mean and 95 % CI over seeds "
+    axes[0].set_title(title or f"learning curves{what}, mean and 95 % CI over seeds\n"
                       f"(where >= {min_runs} cover a point; else each run)")  # fmt: skip
     if outside:
         fig.savefig(path, dpi=110, bbox_inches="tight")  # the legends outside are kept

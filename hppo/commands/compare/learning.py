@@ -153,5 +153,5 @@ def learning_curves_figure(out: Path, plant: str, models: Models, protocol: dict
         learning_curves(plant, models), panels, ["learner"], out / f"{plant}_learning_curves.png",
         window, labels=labels, colours=colours, x="env_steps",
         title=f"{plant}: learning curves ({protocol['task']}, {protocol['preset']} preset, "
-              f"{protocol['action']} actions); mean and 95 % CI over seeds where >= 3 seeds "
+              f"{protocol['action']} actions)\nmean and 95 % CI over seeds where >= 3 seeds "
               "cover a point, else each seed")  # fmt: skip

@@ -247,10 +247,11 @@ def budget_table(models: Models) -> pd.DataFrame:
                      "budget": int(meta["config"]["total_steps"]),
                      "steps": int(summary["num_timesteps"]), "ended": ended,
                      "confirmed": score.get("value", np.nan),
-                     "confirmed_episodes": score.get("episodes", np.nan)})  # fmt: skip
+                     "confirmed_episodes": score.get("episodes", np.nan),
+                     "confirmed_metric": score.get("metric", "")})  # fmt: skip
     return pd.DataFrame(rows, columns=["plant", "protocol", "controller", "seed", "budget",
-                                       "steps", "ended", "confirmed",
-                                       "confirmed_episodes"])  # fmt: skip
+                                       "steps", "ended", "confirmed", "confirmed_episodes",
+                                       "confirmed_metric"])  # fmt: skip
 
 
 def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
@@ -276,9 +277,10 @@ def _confirmed_text(g: pd.DataFrame) -> str:
     if c.empty:
         return ""
     n = int(g["confirmed_episodes"].dropna().iloc[0])
+    metric = g.loc[g["confirmed"].notna(), "confirmed_metric"].iloc[0]
     return (
-        f"; confirmed on {n} fresh episodes each: {c.min():.3f}-{c.max():.3f} "
-        f"(median {c.median():.3f}, {len(c)} run(s))"
+        f"; the reported score, {metric} confirmed on {n} fresh episodes: "
+        f"{c.min():.3f}-{c.max():.3f} (median {c.median():.3f}, {len(c)} run(s))"
     )
 
 
