@@ -217,6 +217,9 @@ def _acrobot_protocol() -> PlantProtocol:
         main=LearnerProtocol(
             total_steps=800_000,  # an upper bound: training stops at mixed success >= 0.95
             eval_every=50_000,
+            # one early evaluation: at 5k and 10k steps the hybrid held 0 of 100 starts in
+            # every seed (compare, 5 seeds), each such evaluation ~3 % of a run's wall time
+            eval_early=[25_000],
             action_repeat=10,
         ),
         # the paper preset's acrobot is weakly actuated (10 N m): its balancers catch
