@@ -182,7 +182,7 @@ class EvalCallback(EventCallback):
         can still be called, e.g. after it).
     early : sequence of int
         Extra evaluations at these steps before the first of the ``eval_every`` grid
-        (:func:`evaluation_points`), so that a curve that rises fast is resolved where
+        (those below ``eval_every``), so that a curve that rises fast is resolved where
         it rises; ignored when ``eval_every`` is 0.
     callback_on_new_best : BaseCallback, optional
         Called (``on_step``) when an evaluation beats the best so far, by
@@ -286,17 +286,3 @@ class EvalCallback(EventCallback):
         self.best = score
         self.best_eval = self.history[-1]
         return self.callback_on_new_best is None or self.callback_on_new_best.on_step()
-
-
-def evaluation_points(eval_every: int, early: Sequence[int], until: int) -> list[int]:
-    """The steps :class:`EvalCallback` evaluates at up to ``until``, before rounding to rollouts.
-
-    ``early`` points below ``eval_every``, then the multiples of ``eval_every``.
-
-    >>> evaluation_points(50_000, [5_000, 10_000, 25_000, 80_000], 150_000)
-    [5000, 10000, 25000, 50000, 100000, 150000]
-    """
-    if eval_every <= 0:
-        return []
-    first = sorted({int(k) for k in early if 0 < int(k) < eval_every})
-    return first + list(range(eval_every, until + 1, eval_every))

@@ -11,7 +11,7 @@ from stable_baselines3.common.logger import configure
 
 from hppo.evaluation.seeds import confirm_seed, train_eval_seed
 from hppo.rl.stop_rules import StopOnEvalMetric
-from hppo.rl.train_evaluation import EvalCallback, evaluation_points
+from hppo.rl.train_evaluation import EvalCallback
 
 
 class FakeModel:
@@ -119,7 +119,6 @@ def test_early_evaluations_come_before_the_grid(tmp_path: Path) -> None:
     # 5000 is past the first grid point: not an early one
     assert [int(e["env_steps"]) for e in cb.history] == [100, 300, 1000, 2000]
     assert all(e["seconds"] >= 0 for e in cb.history)
-    assert evaluation_points(1000, [100, 300, 5000], 2600) == [100, 300, 1000, 2000]
 
 
 def test_a_resumed_run_takes_the_next_point_after_its_steps() -> None:
