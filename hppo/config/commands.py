@@ -146,7 +146,10 @@ class LearnerProtocol:
     action: str = "continuous"
     total_steps: int = 50_000  #: agent steps
     action_repeat: int = 1
-    ppo: str = "tuned"  #: paper | tuned | balance
+    ppo: str = "tuned"  #: the hybrid's PPO (a ``ppo`` option: paper | tuned | balance | ...)
+    #: standalone PPO's own settings (a ``ppo`` option, e.g. from hparams_search=ppo_alone);
+    #: null: ``ppo``
+    ppo_alone: Optional[str] = None
     n_envs: int = 16
     #: evaluate every N agent steps and keep the best model (0: keep the last)
     eval_every: int = 0
@@ -198,6 +201,7 @@ def _cartpole_protocol() -> PlantProtocol:
             stop_metric="eval/min_success_rate",
             stop_at=0.92,
             action_repeat=5,
+            ppo_alone="alone_cartpole",  # hparams_search=ppo_alone on validation seed 100
         ),
         convergence=LearnerProtocol(  # the paper's Gym setup for the convergence row
             preset="gymnasium",

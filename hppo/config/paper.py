@@ -141,14 +141,28 @@ CLAIM_CELLS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "from_hanging": ("swingup_balance", (), "swing-up task from hanging"),
 }  # fmt: skip
 _GYM = "Gym's CartPole-v1 steps of 0.02 s"
+_BALANCER_HOLDS = (
+    "on the Gym balance task the hybrid starts inside its balancer's region, "
+    "which holds from the first episode: the row measures the balancer, not "
+    "learning (the (c) rows, on the swing-up, compare the learning)"
+)
+_BY_EVALUATIONS = (
+    "(c): until the deterministic evaluation on fresh starts reaches 0.9 and "
+    "stays at the next; the swing-up task; a run that never does: infinite"
+)
 #: every quantitative claim of the paper (section 4 and Tables 1 and 2), the one list
 CLAIMS: tuple[Claim, ...] = (
     Claim("cp-conv-hybrid", "cartpole", "hybrid: stable balance (reward > 475) within 200 "
-          "episodes", "convergence_episodes", "hybrid", "<=", 200, "episodes"),
+          "episodes", "convergence_episodes", "hybrid", "<=", 200, "episodes",
+          differs=_BALANCER_HOLDS),
     Claim("cp-conv-ppo", "cartpole", "pure PPO: stable balance (reward > 475/500) within 350 "
           "episodes", "convergence_episodes", "ppo", "<=", 350, "episodes"),
     Claim("cp-conv-slower", "cartpole", "PPO's 350 episodes are 75 % slower than the hybrid's "
-          "200", "convergence_episodes", "ppo", "~", 1.75, "x", versus="hybrid"),
+          "200", "convergence_episodes", "ppo", "~", 1.75, "x", versus="hybrid",
+          differs=_BALANCER_HOLDS),
+    Claim("cp-slower-eval", "cartpole", "standalone PPO learns slower than the hybrid (75 % "
+          "slower), by the evaluations", "eval_convergence_steps", "ppo", ">", 1.0, "x",
+          versus="hybrid", statistic="median", note=_BY_EVALUATIONS),
     Claim("cp-length-hybrid", "cartpole", "average episode length: hybrid 495",
           "duration_s", "hybrid", "~", 495, "Gym steps", tolerance=0.01,
           differs="the paper's length is the Gym balance task's (500 steps, ends at 12 deg); "
@@ -198,6 +212,12 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("ac-conv-slower", "acrobot", "PPO's 1200 episodes are 50 % slower than the "
           "hybrid's 800", "paper_convergence_episodes", "ppo", "~", 1.5, "x",
           versus="hybrid"),
+    Claim("ac-conv-hybrid-eval", "acrobot", "the hybrid approach (800 episodes), by the "
+          "evaluations", "eval_convergence_episodes", "hybrid", "<=", 800, "episodes",
+          statistic="median", note=_BY_EVALUATIONS),
+    Claim("ac-slower-eval", "acrobot", "standalone PPO learns slower than the hybrid (50 % "
+          "slower), by the evaluations", "eval_convergence_episodes", "ppo", ">", 1.0, "x",
+          versus="hybrid", statistic="median", note=_BY_EVALUATIONS),
     Claim("ac-vertical-30", "acrobot", "a verticality bigger than 0.98 within 30 steps of "
           "the mode switch", "early_verticality", "hybrid", ">", 0.98, ""),
     Claim("ac-vert-hybrid", "acrobot", "verticality score 0.98 (Table 2, hybrid)",

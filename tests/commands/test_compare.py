@@ -255,6 +255,13 @@ def test_each_protocol_trains_with_its_own_stop_rule() -> None:
         for learner in ("ppo", "hybrid"):
             tcfg = train_config(cfg, plant, learner, cfg.compare[plant].main, 0)
             assert (tcfg.stop_metric, tcfg.stop_at) == (metric, bar), (plant, learner)
+            # standalone PPO with its own searched settings, the hybrid's PPO with tuned
+            alone = cfg.compare[plant].main.ppo_alone
+            want = alone if learner == "ppo" and alone else "tuned"
+            assert (
+                train_config(cfg, plant, learner, cfg.compare[plant].main, 0).ppo
+                == compose("train", [f"ppo={want}"]).ppo
+            ), (plant, learner)
     bad = compose("compare", ["compare.acrobot.main.stop_metric=eval/succes_rate"])
     with pytest.raises(ValueError, match=r"compare\.acrobot\.main\.stop_metric: unknown metric"):
         check_compare(bad)

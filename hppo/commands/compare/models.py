@@ -50,6 +50,7 @@ def hybrid_overrides(cfg: DictConfig) -> list[str]:
 def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: int) -> DictConfig:
     """The ``hppo train`` config of one (plant, learner, protocol, seed)."""
     ppo_budget = learner == "ppo" and proto.ppo_total_steps is not None
+    ppo = (proto.get("ppo_alone") or proto.ppo) if learner == "ppo" else proto.ppo
     steps = proto.ppo_total_steps if ppo_budget else proto.total_steps
     stops = proto.stop_at is not None and bool(proto.eval_every)
     stop = [f"stop_metric={proto.stop_metric}", f"stop_at={proto.stop_at}"] if stops else [
@@ -63,7 +64,7 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
         f"task={proto.task}",
         f"task.action={proto.action}",
         f"controller={learner}",
-        f"ppo={proto.ppo}",
+        f"ppo={ppo}",
         f"seed={seed}",
         f"total_steps={steps}",
         f"action_repeat={proto.action_repeat}",
