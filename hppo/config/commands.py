@@ -225,6 +225,7 @@ def _acrobot_protocol() -> PlantProtocol:
             # every seed (compare, 5 seeds), each such evaluation ~3 % of a run's wall time
             eval_early=[25_000],
             action_repeat=10,
+            ppo_alone="alone_acrobot",  # hparams_search=ppo_alone on validation seed 100
         ),
         # the paper preset's acrobot is weakly actuated (10 N m): its balancers catch
         # about +-2 deg, so the balance-only controllers start within +-0.01 rad (its push,
