@@ -12,10 +12,12 @@ a sweep's bad values (each job composed first) and ``--key value`` written for `
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,70 @@ HYDRA_FLAGS = (*_NO_RUN_FLAGS, "-m", "--multirun", "--package", "-p", "--config-
                "--experimental-rerun", "--version")  # fmt: skip
 #: the most sweep jobs whose configs are composed before the sweep starts, to find a bad value
 MAX_CHECKED_JOBS = 16
+#: Hydra's flags that take a value (the next argument, or after ``=``), by their long names
+_VALUE_FLAGS = {"--config-dir": "--config-dir", "-cd": "--config-dir",
+                "--config-path": "--config-path", "-cp": "--config-path",
+                "--config-name": "--config-name", "-cn": "--config-name",
+                "--package": "--package", "-p": "--package",
+                "--experimental-rerun": "--experimental-rerun"}  # fmt: skip
+
+
+def split_args(args: list[str]) -> tuple[dict[str, str | None], list[str]]:
+    """The command line as Hydra's flags (long name: value or None) and the overrides.
+
+    ``--config-dir X``, ``--config-dir=X`` and ``-cd X`` all give ``{"--config-dir": "X"}``;
+    a flag's value is not an override.
+    """
+    flags: dict[str, str | None] = {}
+    plain: list[str] = []
+    it = iter(args)
+    for a in it:
+        if not a.startswith("-"):
+            plain.append(a)
+            continue
+        name, eq, value = a.partition("=")
+        if name in _VALUE_FLAGS:
+            flags[_VALUE_FLAGS[name]] = value if eq else next(it, None)
+        else:
+            flags[name] = value if eq else None
+    return flags, plain
+
+
+@contextlib.contextmanager
+def hydra_for(config_dir: str | None) -> Iterator[None]:
+    """Hydra initialised as ``hppo`` runs it: hppo's configs, and ``--config-dir`` first.
+
+    The folder is searched before hppo's own configs, as Hydra's ``--config-dir`` does
+    (``hydra._internal.utils.run_hydra``).  Raises ValueError when it is not a folder.
+    """
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    if config_dir is None:
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            yield
+        return
+    folder = Path(config_dir).expanduser().absolute()
+    if not folder.is_dir():
+        raise ValueError(
+            f"--config-dir {config_dir!r} is not a folder: give the folder of your "
+            "config files (e.g. --config-dir my_conf, holding plant/my_plant.yaml)"
+        )
+    from hydra import version
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_automatic_config_search_path
+    from hydra.core.config_search_path import SearchPathQuery
+
+    version.setbase("1.3")
+    search = create_automatic_config_search_path(None, "hppo.conf.app", None)
+    search.prepend(provider="command-line", path=f"file://{folder}",
+                   anchor=SearchPathQuery(provider="schema"))  # fmt: skip
+    Hydra.create_main_hydra2(task_name="app", config_search_path=search)
+    try:
+        yield
+    finally:
+        GlobalHydra.instance().clear()
 
 
 def _dashed_setting(args: list[str]) -> str | None:
@@ -167,7 +233,7 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     (:mod:`hppo.cli.checks`: the plant, task, disturbance, ... it builds), before the
     task's module and its heavy imports.
     """
-    from hydra import compose, initialize_config_module
+    from hydra import compose
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
@@ -176,8 +242,11 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     problem = _dashed_setting(args)
     if problem:
         return problem
-    flags = [a.split("=")[0] for a in args if a.startswith("-")]
-    plain = [a for a in args if not a.startswith("-")]
+    given, plain = split_args(args)
+    if "--config-path" in given:  # another primary config folder: Hydra composes it
+        return None
+    config_dir, name = given.get("--config-dir"), given.get("--config-name") or cmd
+    flags = [f for f in given if f not in ("--config-dir", "--config-name")]
     try:
         parsed = OverridesParser.create().parse_overrides(plain)
     except Exception as e:  # hydra's OverrideParseException
@@ -188,14 +257,15 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         return (f"{sweeps[0]!r} sweeps over values: add -m to run one job per value, or "
                 "write a list as key=[a,b]")  # fmt: skip
     fixed = [str(o.input_line) for o in parsed if not o.is_sweep_override()]
-    GlobalHydra.instance().clear()
     try:
-        with initialize_config_module("hppo.conf", version_base="1.3"):
+        with hydra_for(config_dir):
             if multirun:
-                problem = _bad_sweep_value(cmd, fixed, parsed)
+                problem = _bad_sweep_value(name, fixed, parsed)
                 if problem:
                     return problem
-            cfg = compose(cmd, overrides=fixed, return_hydra_config=True)
+            cfg = compose(name, overrides=fixed, return_hydra_config=True)
+    except ValueError as e:  # hydra_for: not a folder
+        return str(e)
     except Exception as e:  # composition errors of every kind
         # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
         return None if multirun else _explain_compose_error(e)
@@ -239,11 +309,13 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         except (ConfigError, ValueError) as e:
             problem = str(e)
     if problem is None and not multirun and not flags:
-        # the task's first value checks (hppo.cli.checks), before its heavy imports; a sweep's
-        # jobs fail one by one, and a flag (--config-dir, -cn, ...) may change what is composed
+        # the task's first value checks (hppo.cli.checks), before its heavy imports, in the
+        # configs the task sees (--config-dir: what `hppo tune` composes too); a sweep's
+        # jobs fail one by one
         from hppo.cli.checks import check, task_config
 
-        problem = check(cmd, task_config(cfg))
+        with hydra_for(config_dir):
+            problem = check(cmd, task_config(cfg))
     if problem is None:  # last: the folder taken, atomically, before Hydra writes into it
         from hppo.runs.folders import reserve
 
