@@ -75,6 +75,7 @@ from hppo.rl.stop_rules import (
 from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
+from hppo.rl.training_state import TRAINING_STATE_FILE, read_state
 from hppo.runs import tracking
 from hppo.runs.folders import refuse_overwrite, write_json
 from hppo.runs.resources import BUDGET_KEYS, check_training
@@ -188,6 +189,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
                       progress=bool(setting(cfg, "progress")), start_episode=start_episode),
         Checkpointer(run_dir / "checkpoints", int(setting(cfg, "checkpoint_every")), meta),
     )  # fmt: skip
+    _keep_states(cbs.checkpoints, rules, meta.get("resumed_from"))
     if setting(cfg, "max_seconds") is not None:
         cbs.time_limit = StopAfterSeconds(float(setting(cfg, "max_seconds")))
     if episodes > 0:
@@ -196,6 +198,22 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
                                       callback_on_new_best=SaveBestModel(run_dir / "best", meta),
                                       callback_after_eval=stop_rule)  # fmt: skip
     return cbs
+
+
+def _keep_states(checkpoints: Checkpointer, rules: list[Any], resumed_from: str | None) -> None:
+    """The plateau rule's counters saved with every training state, and taken back on resume.
+
+    So a resumed run stops at the evaluation the uninterrupted run stops at.
+    """
+    plateau = next((r for r in rules if isinstance(r, StopOnPlateau)), None)
+    if plateau is None:
+        return
+    checkpoints.callback_states["plateau"] = plateau.state
+    state_file = None if resumed_from is None else Path(resumed_from) / TRAINING_STATE_FILE
+    if state_file is not None and state_file.is_file():  # read by the loader already
+        saved = read_state(state_file).callbacks.get("plateau")
+        if saved:
+            plateau.load_state(saved)
 
 
 class _Hooks(CallbackList):

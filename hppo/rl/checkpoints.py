@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +35,10 @@ class Checkpointer(BaseCallback):
     Only at rollout boundaries (after an update, before the next rollout), so a checkpoint
     counts only steps its weights were trained on; ``every`` is rounded up to a whole number
     of rollouts (``ppo.rollout_batch`` steps).  Each checkpoint holds the training state
-    (:mod:`hppo.rl.training_state`) that resumes the run exactly; the state at the start
-    of every rollout is kept in memory for :meth:`save_interrupted`.
+    (:mod:`hppo.rl.training_state`) that resumes the run exactly, with the states of the
+    callbacks in :attr:`callback_states` (a stop rule's counters); the state at the start
+    of every rollout is kept in memory for :meth:`save_interrupted` and
+    :meth:`boundary_state`.
     """
 
     def __init__(self, folder: str | Path, every: int, meta: dict[str, Any]) -> None:
@@ -47,6 +50,14 @@ class Checkpointer(BaseCallback):
         #: the state at the start of the rollout being collected (None: none started)
         self._start: TrainingState | None = None
         self._phase = "boundary"  # "rollout": collecting; "update": PPO's update running
+        #: name: a function giving that callback's state now (JSON-able), saved with each
+        #: training state (:attr:`~hppo.rl.training_state.TrainingState.callbacks`)
+        self.callback_states: dict[str, Callable[[], dict[str, Any]]] = {}
+
+    def capture(self, model: Any = None) -> TrainingState:
+        """The training state of ``model`` (default: this callback's) and of the callbacks."""
+        states = {name: get() for name, get in self.callback_states.items()}
+        return capture(self.model if model is None else model, states)
 
     def _on_training_start(self) -> None:
         rollout = int(self.model.n_steps * self.model.n_envs)  # type: ignore[attr-defined]
@@ -59,7 +70,7 @@ class Checkpointer(BaseCallback):
             self._next = (self.model.num_timesteps // self.every + 1) * self.every
 
     def _on_rollout_start(self) -> None:
-        self._start, self._phase = capture(self.model), "rollout"
+        self._start, self._phase = self.capture(), "rollout"
         self._due(self._start)
 
     def _on_step(self) -> bool:
@@ -71,7 +82,7 @@ class Checkpointer(BaseCallback):
     def _on_training_end(self) -> None:
         if self._phase == "update":  # learn ended after an update: a rollout boundary
             self._phase = "boundary"
-            self._due(capture(self.model))
+            self._due(self.capture())
 
     def _due(self, state: TrainingState) -> None:
         if self.every > 0 and state.num_timesteps >= self._next:
@@ -79,18 +90,26 @@ class Checkpointer(BaseCallback):
             self.save(state)
 
     def boundary_state(self, model: Any) -> TrainingState | None:
-        """``model``'s training state now if it is at a rollout boundary, else None.
+        """``model``'s training state at its last rollout boundary; None inside an update.
 
-        (``model``: the one this callback checkpoints, also if it never started learning.)
+        Training stopped inside a rollout (by the time limit or a stop rule), the model,
+        its envs and generators go back to that rollout's start, as
+        :meth:`save_interrupted` does: its steps never reached the weights, so the run's
+        model is that boundary's and ``resume=`` continues it exactly (``num_timesteps``
+        is then the steps trained on).  ``model``: the one this callback checkpoints,
+        also if it never started learning.
         """
-        return capture(model) if self._phase == "boundary" else None
+        if self._phase == "rollout" and self._start is not None:
+            restore(model, self._start)
+            self._phase = "boundary"
+        return self.capture(model) if self._phase == "boundary" else None
 
     def save(self, state: TrainingState | None = None) -> Path:
         """A checkpoint folder, whole or not at all (:func:`~hppo.rl.model_io.save_model_aside`).
 
         ``state``: the model's training state now (taken if not given).
         """
-        state = capture(self.model) if state is None else state
+        state = self.capture() if state is None else state
         final = checkpoint_dir(self.folder, state.num_timesteps)
         return save_model_aside(final, self.model, self.meta, state)
 

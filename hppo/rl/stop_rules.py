@@ -93,7 +93,9 @@ class StopOnPlateau(_Stopper):
 
     Child of an :class:`~hppo.rl.train_evaluation.EvalCallback`, as SB3's
     ``StopTrainingOnNoModelImprovement``; ``stopped`` then holds ``reason: "plateau"``,
-    the best value and when it was reached.
+    the best value and when it was reached.  Its counters (:meth:`state`) go into the
+    training state of every checkpoint, and a resumed run takes them back
+    (:meth:`load_state`), so it stops at the evaluation the uninterrupted run stops at.
     """
 
     def __init__(self, metric: str, patience: int, min_delta: float = 0.01) -> None:
@@ -103,6 +105,22 @@ class StopOnPlateau(_Stopper):
         self.best = -math.inf
         self.best_steps = 0
         self.since = 0
+
+    def state(self) -> dict[str, Any]:
+        """The counters the next evaluations are judged by (JSON-able)."""
+        return {"metric": self.metric, "best": self.best, "best_steps": self.best_steps,
+                "since": self.since}  # fmt: skip
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Take back the counters of :meth:`state` (of a run resumed with the same metric).
+
+        A state of another metric (``stop_metric`` changed on resume) is not taken: the
+        new metric's curve starts afresh.
+        """
+        if state.get("metric") != self.metric:
+            return
+        self.best = float(state["best"])
+        self.best_steps, self.since = int(state["best_steps"]), int(state["since"])
 
     def _on_step(self) -> bool:
         assert isinstance(self.parent, EvalCallback), "StopOnPlateau is an EvalCallback's child"

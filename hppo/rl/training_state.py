@@ -62,6 +62,11 @@ class TrainingState:
         """SB3's ``_n_updates`` when it was captured."""
         return int(self.tree["model"]["_n_updates"]["v"])
 
+    @property
+    def callbacks(self) -> dict[str, Any]:
+        """The training callbacks' own states (e.g. a stop rule's counters), by name."""
+        return dict(self.tree.get("callbacks") or {})
+
 
 class _Capture:
     def __init__(self) -> None:
@@ -103,8 +108,12 @@ class _Capture:
         return _SKIP
 
 
-def capture(model: Any) -> TrainingState:
-    """The state of ``model`` (an SB3 PPO) and its env that the next rollout reads."""
+def capture(model: Any, callbacks: dict[str, Any] | None = None) -> TrainingState:
+    """The state of ``model`` (an SB3 PPO) and its env that the next rollout reads.
+
+    ``callbacks``: the states of training callbacks that decide what follows (a stop
+    rule's counters), by name, JSON-able; kept as they are (:attr:`TrainingState.callbacks`).
+    """
     c = _Capture()
     np_state: Any = np.random.get_state()  # noqa: NPY002 - the global generator SB3 draws from
     version, words, gauss = random.getstate()  # 625 ints: one array, not 625 nodes
@@ -117,6 +126,7 @@ def capture(model: Any) -> TrainingState:
                       "rest": [int(np_state[2]), int(np_state[3]), float(np_state[4])]},
         "python_rng": {"version": version, "words": c.array(np.array(words, dtype=np.int64)),
                        "gauss": gauss},
+        "callbacks": json.loads(json.dumps(callbacks or {})),  # a copy, as it is now
     }  # fmt: skip
     return TrainingState(tree, c.arrays)
 
