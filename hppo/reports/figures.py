@@ -118,6 +118,7 @@ def plot_metric_vs(
     others: Sequence[str],
     path: Path,
     title: str = "",
+    unit: str | None = None,
 ) -> Path | None:
     """``metric`` (mean with CI error bars) against the swept key ``x``.
 
@@ -141,6 +142,9 @@ def plot_metric_vs(
         Where the PNG goes.
     title : str
         Default ``"<metric> vs <x> (mean, 95 % CI)"``.
+    unit : str, optional
+        The y axis's unit; default :func:`~hppo.reports.tables.unit_of` (``N or N m`` for
+        an input: a caller that knows the plant says which).
 
     Returns
     -------
@@ -183,7 +187,7 @@ def plot_metric_vs(
         ax.set_xscale("log")
     if not numeric:
         ax.set_xticks(range(len(labels)), labels)
-    unit = unit_of(metric)
+    unit = unit_of(metric) if unit is None else unit
     ax.set_xlabel(x)
     ax.set_ylabel(f"{metric.replace('_', ' ')} [{unit}]" if unit else metric.replace("_", " "))
     ax.set_title(title or f"{metric} vs {x} (mean, 95 % CI)")

@@ -39,7 +39,7 @@ from hppo.reports.sweep import (
     swept_keys,
 )
 from hppo.reports.sweep_markdown import Section, sweep_markdown
-from hppo.reports.tables import markdown_table, summarize, write_csv, write_text
+from hppo.reports.tables import markdown_table, summarize, unit_of, write_csv, write_text
 
 #: the metrics plotted against swept parameters when present (evaluate sweeps)
 HEADLINE_METRICS: tuple[str, ...] = (
@@ -106,13 +106,39 @@ def _metric_columns(df: pd.DataFrame, columns: Mapping[str, str]) -> list[str]:
     return [c for c in df.columns if c not in skip or c == "success"]
 
 
+#: the unit of each plant's input (``input_unit`` of :data:`hppo.plants.PLANTS`: the reports
+#: import no plant; ``tests/reports/test_sweep.py`` checks the two agree)
+INPUT_UNITS: dict[str, str] = {"cartpole": "N", "acrobot": "N m"}
+#: what :data:`~hppo.reports.tables.UNITS` says of an input of either plant
+_EITHER = "N or N m"
+
+
+def plant_unit(metric: str, plants: Sequence[str]) -> str:
+    """``metric``'s unit for the plants that ran: ``N`` (cart-pole) or ``N m`` (acrobot).
+
+    :func:`~hppo.reports.tables.unit_of` with its ``N or N m`` made the one plant's unit;
+    a sweep over both plants keeps ``N or N m`` (one axis for both).
+
+    >>> plant_unit("mean_abs_u", ["acrobot"]), plant_unit("tv_u_per_s", ["cartpole"])
+    ('N m', 'N/s')
+    """
+    unit = unit_of(metric)
+    units = {INPUT_UNITS.get(str(p)) for p in plants}
+    if _EITHER not in unit or len(units) != 1 or None in units:
+        return unit
+    (one,) = units
+    grouped = str(one) if " " not in str(one) else f"({one})"  # N/s, (N m)/s
+    return unit.replace(f"({_EITHER})", grouped).replace(_EITHER, str(one))
+
+
 def _evaluate_plots(summary: pd.DataFrame, by: Sequence[str], metrics: Sequence[str],
-                    out_dir: Path) -> list[Path]:  # fmt: skip
+                    out_dir: Path, plants: Sequence[str]) -> list[Path]:  # fmt: skip
     plots = []
     for x in by:
         others = [b for b in by if b != x]
         for m in metrics:
-            p = plot_metric_vs(summary, m, x, others, out_dir / f"{_safe(m)}_vs_{_safe(x)}.png")
+            p = plot_metric_vs(summary, m, x, others, out_dir / f"{_safe(m)}_vs_{_safe(x)}.png",
+                               unit=plant_unit(m, plants))  # fmt: skip
             if p is not None:
                 plots.append(p)
     return plots
@@ -176,8 +202,9 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
         summary = _grouped_summary(episodes, _present(by_cols, episodes),
                                    _metric_columns(episodes, columns))  # fmt: skip
         sections.append(Section("evaluate", summary, HEADLINE_METRICS))
+        plants = sorted(set(episodes["plant"].astype(str))) if "plant" in episodes else []
         plots += _evaluate_plots(summary, _present(by_cols, episodes),
-                                 metrics or HEADLINE_METRICS, out_dir)  # fmt: skip
+                                 metrics or HEADLINE_METRICS, out_dir, plants)  # fmt: skip
     if train is not None:
         tables["train_jobs.csv"] = train
         summary = _grouped_summary(train, _present(by_cols, train),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -12,10 +13,13 @@ import pytest
 import yaml
 
 from hppo.cli.report import report_main
+from hppo.plants import PLANTS
+from hppo.reports import figures
 from hppo.reports.curves import CURVE_METHOD, curve_band
 from hppo.reports.stats import METHOD_NAMES, format_ci
 from hppo.reports.sweep import DELETED, expected_jobs, read_overrides, scan_sweep
 from hppo.reports.sweep_markdown import compact_table
+from hppo.reports.sweep_report import INPUT_UNITS, plant_unit
 from hppo.reports.tables import interval_note, summarize
 from hppo.runs.objective import write_job_error
 
@@ -249,3 +253,58 @@ def test_report_never_writes_into_a_run(tmp_path: Path, capsys: pytest.CaptureFi
     # the sweep folder itself holds the sweep's multirun.yaml: refused too
     assert report_main([str(sweep), "--out", str(sweep)]) == 2
     assert "holds a run (multirun.yaml)" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ units per plant
+def test_the_reports_units_are_the_plants() -> None:
+    assert INPUT_UNITS == {name: cls.input_unit for name, cls in PLANTS.items()}
+
+
+@pytest.mark.parametrize(
+    ("metric", "plants", "unit"),
+    [
+        ("mean_abs_u", ["cartpole"], "N"),
+        ("rms_u", ["acrobot"], "N m"),
+        ("tv_u_per_s", ["cartpole"], "N/s"),
+        ("tv_u_per_s", ["acrobot"], "(N m)/s"),
+        ("mean_abs_u", ["acrobot", "cartpole"], "N or N m"),  # one axis for both
+        ("mean_abs_u", [], "N or N m"),
+        ("rms_angle_error_deg", ["acrobot"], "deg"),
+    ],
+)
+def test_plant_unit(metric: str, plants: list[str], unit: str) -> None:
+    assert plant_unit(metric, plants) == unit
+
+
+def _sweep(tmp_path: Path, plants: list[str]) -> Path:
+    sweep = tmp_path / "sweep"
+    multirun_yaml(sweep, ["controller.phi=0.1,0.3"])
+    for i, (phi, plant) in enumerate(zip((0.1, 0.3), plants, strict=True)):
+        d = job(sweep, i, [f"controller.phi={phi}"])
+        pd.DataFrame({"run": "evaluate-x", "plant": plant, "controller": "smc",
+                      "seed": np.arange(3), "episode": np.arange(3), "success": True,
+                      "mean_abs_u": 1.0 + phi + np.arange(3), "rms_angle_error_deg": 2.0,
+                      }).to_csv(d / "episodes.csv", index=False)  # fmt: skip
+    return sweep
+
+
+@pytest.mark.parametrize(
+    ("plants", "label"),
+    [(["acrobot", "acrobot"], "mean abs u [N m]"), (["cartpole", "cartpole"], "mean abs u [N]"),
+     (["cartpole", "acrobot"], "mean abs u [N or N m]")],
+)  # fmt: skip
+def test_the_sweep_plot_is_labelled_with_the_plants_unit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, plants: list[str], label: str
+) -> None:
+    made: list[Any] = []
+    new = figures._new_figure
+
+    def keep(*a: Any, **k: Any) -> Any:
+        made.append(new(*a, **k))
+        return made[-1]
+
+    monkeypatch.setattr(figures, "_new_figure", keep)
+    assert report_main([str(_sweep(tmp_path, plants))]) == 0
+    labels = {fig.axes[0].get_title().split(" vs ")[0]: fig.axes[0].get_ylabel() for fig in made}
+    assert labels["mean_abs_u"] == label
+    assert labels["rms_angle_error_deg"] == "rms angle error deg [deg]"
