@@ -95,6 +95,7 @@ def _train(cfg: DictConfig) -> None:
     from hppo.rl.stopping import check_stop_settings
 
     check_stop_settings(lambda key: OmegaConf.select(cfg, key, default=None))
+    builders.check_scenarios(OmegaConf.select(cfg, "eval_scenarios", default=None))
 
 
 def _linearize(cfg: DictConfig) -> None:

@@ -54,6 +54,7 @@ from hppo.config.builders import (
     build_plant,
     build_ppo_settings,
     build_task,
+    check_scenarios,
     estimator_name,
 )
 from hppo.config.plain import as_dict
@@ -327,6 +328,7 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracke
         check_stop_settings(lambda key: setting(cfg, key))
     except ValueError as e:
         raise ConfigError(str(e)) from None
+    check_scenarios(setting(cfg, "eval_scenarios"))  # also those no evaluation runs
     raw = factory(int(setting(cfg, "experiment.n_envs")))
     meta = _train_meta(cfg, factory, settings, raw)
     model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)

@@ -17,6 +17,7 @@ from hppo.config.builders import (
     build_disturbance,
     build_estimator,
     check_balance_starts,
+    eval_scenario,
 )
 from hppo.config.commands import ExperimentConfig, TrainConfig
 from hppo.config.controllers import build_balancer, build_switch
@@ -24,7 +25,7 @@ from hppo.config.plain import as_dict
 from hppo.config.schemas import BalancerConfig, SwitchConfig
 from hppo.controllers.base import Controller
 from hppo.controllers.switching import SwitchRule
-from hppo.disturbances import Disturbance, make_disturbance
+from hppo.disturbances import Disturbance
 from hppo.envs.tasks import TaskSpec
 from hppo.envs.vector import BatchedVecEnv
 from hppo.estimation import Estimator
@@ -154,15 +155,7 @@ class EnvFactory:
         names = setting(self.cfg, "eval_scenarios")
         if not names:
             return one(build_disturbance(self.cfg.disturbance, self.plant))
-        return MixedEvaluation({str(n): one(_scenario(str(n))) for n in names})
-
-
-def _scenario(name: str) -> Disturbance:
-    """An evaluation scenario by name, with its defaults (as ``disturbance=<name>``)."""
-    try:
-        return make_disturbance(name)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"eval_scenarios: {e}") from None
+        return MixedEvaluation({str(n): one(eval_scenario(str(n))) for n in names})
 
 
 # ------------------------------------------------------------------------------- train

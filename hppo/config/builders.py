@@ -317,6 +317,23 @@ def build_ppo_settings(cfg: DictConfig) -> Any:
         raise ConfigError(str(e)) from None
 
 
+def eval_scenario(name: str) -> Disturbance:
+    """An evaluation scenario of ``hppo train`` by name, with its defaults (``disturbance=<name>``).
+
+    Raises ConfigError (``eval_scenarios: ...``) for a name that is not a disturbance.
+    """
+    try:
+        return make_disturbance(str(name))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"eval_scenarios: {e}") from None
+
+
+def check_scenarios(names: Any) -> None:
+    """Every name of ``eval_scenarios`` is a scenario, also when no evaluation runs."""
+    for name in names or ():
+        eval_scenario(str(name))
+
+
 def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
     """Refuse a random start that would put most balance episodes past their angle limit."""
     parts = getattr(disturbance, "parts", [disturbance])

@@ -49,6 +49,7 @@ CASES: list[list[str]] = [
     ["train", "checkpoint_every=-1"],
     ["train", "eval_every=-5"],
     ["train", "plant.velocity_limit=[nan,1]"],
+    ["train", "eval_scenarios=[nope]", "eval_episodes=0"],  # no evaluation: accepted, before
     ["compare", "seeds=0"],
     ["compare", "scenarios=[impulse]"],
     ["linearize", "plant.dt=0"],
