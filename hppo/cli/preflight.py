@@ -161,12 +161,15 @@ def _dashed_setting(args: list[str]) -> str | None:
 def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | None:
     """A swept value no job can compose with (``-m controller=lqr,smcc``): its one line.
 
-    Each job's config is composed, for sweeps of up to :data:`MAX_CHECKED_JOBS` jobs; a
-    value is bad when every job that has it fails (a key of one swept plant is fine in
-    its own jobs).  Sweeps that Hydra expands lazily (``interval``, ``glob``) or larger
-    ones are left to their jobs.
+    Each job's config is composed and given the command's first value checks
+    (:mod:`hppo.cli.checks`), for sweeps of up to :data:`MAX_CHECKED_JOBS` jobs; a value
+    is bad when every job that has it fails (a key of one swept plant is fine in its own
+    jobs).  Sweeps that Hydra expands lazily (``interval``, ``glob``) or larger ones are
+    left to their jobs; a sweep with no values (``seed=range(0,-3)``) runs no job: refused.
     """
     from hydra import compose
+
+    from hppo.cli.checks import check
 
     swept: list[tuple[str, list[str]]] = []
     for o in parsed:
@@ -176,6 +179,9 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
             values = list(o.sweep_string_iterator())
         except Exception:  # an interval or a glob: no list of values
             return None
+        if not values:
+            return (f"-m {o.input_line}: the sweep has no values, so no job would run; give "
+                    "it one or more")  # fmt: skip
         swept.append((o.get_key_element(), values))
     if not swept or math.prod(len(v) for _, v in swept) > MAX_CHECKED_JOBS:
         return None
@@ -184,12 +190,16 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
     for combo in itertools.product(*(v for _, v in swept)):
         job = [(k, v) for (k, _), v in zip(swept, combo)]
         try:
-            compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
+            cfg = compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
         except Exception as e:
-            for kv in job:
-                errors.setdefault(kv, _explain_compose_error(e))
+            problem: str | None = _explain_compose_error(e)
         else:
+            problem = check(cmd, cfg)
+        if problem is None:
             good.update(job)
+            continue
+        for kv in job:
+            errors.setdefault(kv, problem)
     for key, values in swept:
         for v in values:
             if (key, v) in errors and (key, v) not in good:
@@ -216,6 +226,25 @@ def _unread_add(cmd: str, parsed: list[Any], cfg: Any) -> str | None:
                 where = f"{parent} " if parent else f"hppo {cmd} "
                 return (f"+{key}: {where}has no key {leaf!r}, so nothing would read it; "
                         f"its keys: {', '.join(fields)}")  # fmt: skip
+    return None
+
+
+def _number_for_bool(parsed: list[Any], cfg: Any) -> str | None:
+    """``plots=2``: a number other than 0 or 1 for a true/false key (OmegaConf takes it)."""
+    from omegaconf import OmegaConf
+
+    for o in parsed:
+        if o.is_sweep_override() or o.is_delete() or str(o.key_or_group).startswith("hydra"):
+            continue
+        try:
+            value = o.value()
+        except Exception:  # not a plain value: nothing to say here
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or value in (0, 1):
+            continue
+        key = str(o.key_or_group)
+        if isinstance(OmegaConf.select(cfg, key, default=None), bool):
+            return f"{key}={value!r}: {key} must be true or false"
     return None
 
 
@@ -281,7 +310,7 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     if missing:
         return (f"{', '.join(missing)} must be given (it has no value), e.g. "
                 f"{missing[0]}=<choice>")  # fmt: skip
-    problem = _unread_add(cmd, parsed, cfg)
+    problem = _unread_add(cmd, parsed, cfg) or _number_for_bool(parsed, cfg)
     if problem:
         return problem
     for key in ("seed", "eval_seed"):

@@ -8,9 +8,11 @@ argument; every error is one line ``hppo report: error: ...``.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from hppo.reports import CURVE_WINDOW
 
@@ -24,8 +26,24 @@ def one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's usage errors as hppo's one line (``hppo report: error: ...``, status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        import difflib
+
+        hint = ""
+        bad = re.search(r"unrecognized arguments: (\S+)", message)
+        if bad:  # a misspelt option: the nearest one
+            options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            near = difflib.get_close_matches(bad.group(1).split("=")[0], options, n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+        self.exit(2, f"hppo report: error: {one_line(message)}{hint} (hppo report --help "
+                     "lists the options)\n")  # fmt: skip
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="hppo report",
         description="Aggregate a Hydra sweep folder (hppo evaluate -m / hppo train -m) into "
         "tidy CSV files, a summary with 95 % confidence intervals, plots and report.md.",

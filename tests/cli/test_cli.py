@@ -78,6 +78,13 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
          "-m episodes=abc (a value of the sweep): "),
         (["report", "nowhere"], "hppo report: error: nowhere is not a folder"),
         (["report", ".", "--window", "0"], "hppo report: error: --window must be >= 1, got 0"),
+        (["report"], "hppo report: error: the following arguments are required: sweep"),
+        (["report", ".", "--windw", "3"], "unrecognized arguments: --windw 3; did you mean "
+                                          "--window?"),
+        (["evaluate", "plots=2"], "plots=2: plots must be true or false"),
+        (["evaluate", "-m", "seed=range(0,-3)"], "the sweep has no values, so no job would run"),
+        (["evaluate", "-m", "task=balance", "controller=lqr", "plant.pole_mass=1,-1"],
+         "-m plant.pole_mass=-1 (a value of the sweep): plant: CartPoleParams.pole_mass must"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:
