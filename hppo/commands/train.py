@@ -148,7 +148,8 @@ def _build_model(
     meta_src = read_meta(src)
     if meta_src:  # without one, the loader below says what the folder is
         check_fits(meta_src, factory.plant, factory.spec, str(src), estimator=estimator_name(cfg),
-                   allow_mismatch=bool(cfg.controller.get("allow_mismatch")))  # fmt: skip
+                   allow_mismatch=bool(cfg.controller.get("allow_mismatch")),
+                   controller=str(cfg.controller.name))  # fmt: skip
     try:
         model = load_for_training(src, monitored, device=settings.device, tensorboard_log=tb,
                                   trust_model=bool(setting(cfg, "trust_model")))  # fmt: skip

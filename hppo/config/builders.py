@@ -183,7 +183,8 @@ def load_controller(
 
         def fits(meta: dict[str, Any]) -> list[str]:
             return check_fits(meta, plant, task_spec, str(folder), estimator=estimator,
-                              allow_mismatch=bool(cfg.get("allow_mismatch")))  # fmt: skip
+                              allow_mismatch=bool(cfg.get("allow_mismatch")),
+                              controller=str(name))  # fmt: skip
 
         # checked before loading (torch); without a meta file the loader says what it is
         meta = read_meta(folder)
@@ -349,12 +350,24 @@ def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
 
 def check_compare(cfg: DictConfig) -> None:
     """A ``compare`` config's sizes, scenarios and stop metrics, before anything is built."""
+    from pathlib import Path
+
     from hppo.config import paper
     from hppo.rl.stopping import check_metric  # torch-free
-    from hppo.validation import count
+    from hppo.validation import count, positive
 
     for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
         count(key, cfg[key], least)
+    for scale in cfg.noise_scales or ():
+        positive("noise_scales: each scale", scale)
+    if cfg.gif:
+        positive("gif_seconds", cfg.gif_seconds, "s")
+    cache = Path(str(cfg.model_cache)).expanduser()
+    blocker = next((p for p in (cache, *cache.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise ConfigError(f"model_cache={str(cfg.model_cache)!r}: {blocker} is a file, not a "
+                          "folder; give a folder for the trained models (default "
+                          "outputs/models)")  # fmt: skip
     bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
     if bad or "none" not in cfg.scenarios:
         raise ConfigError(

@@ -234,14 +234,16 @@ def check_fits(
     *,
     estimator: str | None = None,
     allow_mismatch: bool = False,
+    controller: str | None = None,
 ) -> list[str]:
     """Check that a model trained per ``meta`` is asked to drive what it was trained for.
 
     Two kinds of difference.  The plant, the action space and the observation size (and
     a model that does not record them) make it unable to run: always a
-    :class:`ModelMismatch`.  The preset, the task, the estimator, the control period and
-    the input limit let it run, wrongly unless on purpose (a robustness test): a
-    ModelMismatch too, unless ``allow_mismatch``.
+    :class:`ModelMismatch`.  The preset, the task, the estimator, the control period,
+    the input limit and the controller it was trained in (``ppo`` alone or inside the
+    ``hybrid``; ``controller`` None: not checked) let it run, wrongly unless on purpose
+    (a robustness test): a ModelMismatch too, unless ``allow_mismatch``.
 
     Returns
     -------
@@ -264,7 +266,8 @@ def check_fits(
              ("estimator", trained_estimator, estimator),
              ("dt", _recorded(meta, "plant_describe", "dt"), plant.dt),
              ("input_limit", _recorded(meta, "plant_describe", "input_limit"),
-              plant.input_limit)]  # fmt: skip
+              plant.input_limit),
+             ("controller", meta.get("controller"), controller)]  # fmt: skip
     unknown = [name for name, was, _ in fixed if was is None]
     if unknown:
         raise ModelMismatch(

@@ -52,6 +52,8 @@ CASES: list[list[str]] = [
     ["train", "eval_scenarios=[nope]", "eval_episodes=0"],  # no evaluation: accepted, before
     ["compare", "seeds=0"],
     ["compare", "scenarios=[impulse]"],
+    ["compare", "noise_scales=[1,nan]"],  # accepted before: the run went on
+    ["compare", "gif_seconds=-1"],
     ["linearize", "plant.dt=0"],
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
@@ -144,3 +146,13 @@ def test_help_and_config_errors_import_nothing_heavy(
     status, imported = json.loads(r.stdout.splitlines()[-1])
     assert status == (0 if "--help" in args else 2), r.stderr
     assert imported == [], imported
+
+
+def test_a_model_cache_under_a_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "policy.pt").write_text("not a folder")
+    code, lines = _run(["compare", f"model_cache={tmp_path / 'policy.pt' / 'cache'}"],
+                       tmp_path / "run", capsys, monkeypatch)  # fmt: skip
+    assert code == 2 and len(lines) == 1
+    assert "policy.pt is a file, not a folder" in lines[0]  # an internal error before

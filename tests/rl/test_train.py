@@ -125,6 +125,11 @@ def test_mismatched_model_is_refused(trained_run: tuple[Path, dict[str, Any]]) -
     assert ctrl.describe()["mismatch"] == [
         "preset gymnasium -> paper", "dt 0.02 -> 0.01", "input_limit 10.0 -> 20.0"]  # fmt: skip
     assert "mismatch" not in load_controller(gym, balance, {"name": "ppo"}, run).describe()
+    # trained alone, driven inside the hybrid (its swing-up, handing over to a balancer)
+    with pytest.raises(ConfigError, match=r"another controller ppo -> hybrid;"):
+        load_controller(gym, balance, {"name": "hybrid"}, run)
+    hybrid = load_controller(gym, balance, {"name": "hybrid", "allow_mismatch": True}, run)
+    assert hybrid.describe()["swingup"]["mismatch"] == ["controller ppo -> hybrid"]
 
 
 def test_fit_check_compares_the_estimator_and_refuses_an_unrecorded_model(
