@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hppo.reports.figures import plot_time_series
+from hppo.reports.figures import UNWRAPPED_NOTE, plot_time_series, unwrap_deg
 from hppo.reports.tables import interval_note, summary_markdown
 
 #: the figures :func:`evaluation_figures` can write
@@ -58,16 +58,9 @@ def unwrapped(traj: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
     >>> unwrapped(t, ["e_deg"])["e_deg"].round(6).tolist()
     [170.0, 190.0, 210.0]
     """
-
-    def unwrap(v: pd.Series) -> np.ndarray:
-        a = v.to_numpy(dtype=float).copy()
-        ok = np.isfinite(a)  # NaN past an episode's end stays NaN
-        a[ok] = np.rad2deg(np.unwrap(np.deg2rad(a[ok])))
-        return a
-
     out = traj.copy()
-    for c in columns:
-        out[c] = out.groupby("episode", sort=False)[c].transform(unwrap)
+    for c in columns:  # each episode by itself (:func:`~hppo.reports.figures.unwrap_deg`)
+        out[c] = out.groupby("episode", sort=False)[c].transform(unwrap_deg)
     return out
 
 
@@ -85,7 +78,7 @@ def evaluation_figures(
     if traj.empty:
         return []
     angles = [c for c in traj.columns if c.endswith("_error_deg")]
-    labels = [f"{c[: -len('_error_deg')]} − upright [deg]\n(unwrapped: ±360 = a full turn)"
+    labels = [f"{c[: -len('_error_deg')]} − upright [deg]\n{UNWRAPPED_NOTE}"
               for c in angles]  # fmt: skip
     traj = unwrapped(traj, angles)
     kw = {"title": title, "switch_times": switch_times}

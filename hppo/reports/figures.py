@@ -203,6 +203,26 @@ def _legend_outside(ax: Any, fontsize: float = 7) -> None:
     ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
+def unwrap_deg(angles: Sequence[float] | np.ndarray) -> np.ndarray:
+    """One episode's angles [deg] unwrapped: no jump of 360 deg where the angle wraps.
+
+    A wrapped angle error jumps from +180 to -180 deg when the pole goes over the top;
+    drawn, the jump is a vertical line.  Unwrapped, a full turn reads 360 deg.  NaN (past
+    an episode's end) stays NaN.
+
+    >>> unwrap_deg([170.0, -170.0, -150.0, float("nan")]).round(6).tolist()
+    [170.0, 190.0, 210.0, nan]
+    """
+    a = np.array(angles, dtype=float)
+    ok = np.isfinite(a)
+    a[ok] = np.rad2deg(np.unwrap(np.deg2rad(a[ok])))
+    return a
+
+
+#: what an unwrapped angle's axis label adds (evaluate's and compare's figures)
+UNWRAPPED_NOTE = "(unwrapped: ±360 = a full turn)"
+
+
 def plot_first_episodes(
     first: pd.DataFrame,
     column: str,
@@ -220,16 +240,17 @@ def plot_first_episodes(
 ) -> Path:
     """``column`` against time ``t`` for one episode per ``controller`` (one scenario).
 
-    Angle columns (``*_deg``) break their line where the angle wraps;
-    ``span`` shades a time window (e.g. a push), ``hline`` draws a reference.
+    Angle columns (``*_deg``) are unwrapped over the whole episode (:func:`unwrap_deg`:
+    no vertical line where the angle wraps; a full turn reads 360 deg), and their axis
+    label says so; ``span`` shades a time window (e.g. a push), ``hline`` draws a
+    reference.
     """
     fig = _new_figure(*size, layout=None)
     ax = fig.add_subplot()
+    angle = column.endswith("_deg")
     for name, g in first.groupby("controller", sort=False):
         t = g["t"].to_numpy(dtype=float)
-        y = g[column].to_numpy(dtype=float).copy()
-        if column.endswith("_deg"):
-            y[1:][np.abs(np.diff(y)) > 180.0] = np.nan
+        y = unwrap_deg(g[column].to_numpy(dtype=float)) if angle else g[column].to_numpy(float)
         w = (t >= t_range[0]) & (t <= t_range[1])
         ax.plot(t[w], y[w], label=labels[str(name)] + (starts or {}).get(str(name), ""))
     if span is not None:
@@ -239,7 +260,7 @@ def plot_first_episodes(
     if ylim is not None:
         ax.set_ylim(*ylim)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel(ylabel)
+    ax.set_ylabel(f"{ylabel}\n{UNWRAPPED_NOTE}" if angle and "unwrapped" not in ylabel else ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
     _legend_outside(ax)

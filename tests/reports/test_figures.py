@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -90,3 +91,32 @@ def test_learning_curve_panels_stack_on_one_episode_axis(tmp_path: Path) -> None
     h1, h2 = imread(one).shape[0], imread(two).shape[0]
     assert h2 > 1.5 * h1  # a second panel below (the absent column's left out)
     assert plot_learning_curves(data, [CurvePanel("absent")], [], tmp_path / "none.png") is None
+
+
+def test_a_typical_episode_figure_unwraps_its_angles(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from hppo.reports import figures
+
+    made: list[Any] = []
+    new = figures._new_figure
+    monkeypatch.setattr(
+        figures, "_new_figure", lambda *a, **k: made.append(new(*a, **k)) or made[-1]
+    )
+    t = np.arange(0.0, 2.0, 0.01)
+    turn = (np.rad2deg(np.pi * t + np.pi / 2) + 180.0) % 360.0 - 180.0  # over the top, wrapped
+    first = pd.DataFrame({"controller": "hybrid", "t": t, "angle_error_deg": turn,
+                          "verticality": np.cos(np.deg2rad(turn))})  # fmt: skip
+    figures.plot_first_episodes(first, "angle_error_deg", tmp_path / "a.png",
+                                labels={"hybrid": "h"}, title="x",
+                                ylabel="theta - upright [deg]")  # fmt: skip
+    (ax,) = made[-1].axes
+    y = ax.lines[0].get_ydata()
+    assert np.isfinite(y).all() and np.abs(np.diff(y)).max() < 5  # one unbroken line
+    assert y[-1] - y[0] == pytest.approx(np.rad2deg(np.pi * t[-1]), abs=1e-6)  # the turn
+    assert ax.get_ylabel() == "theta - upright [deg]\n" + figures.UNWRAPPED_NOTE
+    figures.plot_first_episodes(first, "verticality", tmp_path / "v.png", labels={"hybrid": "h"},
+                                title="x", ylabel="verticality [1]")  # fmt: skip
+    (ax,) = made[-1].axes
+    assert np.allclose(ax.lines[0].get_ydata(), first["verticality"]) and "unwrapped" not in (
+        ax.get_ylabel())  # fmt: skip
