@@ -185,25 +185,28 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
         swept.append((o.get_key_element(), values))
     if not swept or math.prod(len(v) for _, v in swept) > MAX_CHECKED_JOBS:
         return None
-    errors: dict[tuple[str, str], str] = {}
+    # a value that does not compose first (-m controller=lqr,smcc: smcc), then a bad value
+    errors: tuple[dict[tuple[str, str], str], ...] = ({}, {})
     good: set[tuple[str, str]] = set()
     for combo in itertools.product(*(v for _, v in swept)):
         job = [(k, v) for (k, _), v in zip(swept, combo)]
+        problem: str | None
         try:
             cfg = compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
         except Exception as e:
-            problem: str | None = _explain_compose_error(e)
+            problem, kind = _explain_compose_error(e), 0
         else:
-            problem = check(cmd, cfg)
+            problem, kind = check(cmd, cfg), 1
         if problem is None:
             good.update(job)
             continue
         for kv in job:
-            errors.setdefault(kv, problem)
-    for key, values in swept:
-        for v in values:
-            if (key, v) in errors and (key, v) not in good:
-                return f"-m {key}={v} (a value of the sweep): {errors[(key, v)]}"
+            errors[kind].setdefault(kv, problem)
+    for found in errors:
+        for key, values in swept:
+            for v in values:
+                if (key, v) in found and (key, v) not in good:
+                    return f"-m {key}={v} (a value of the sweep): {found[(key, v)]}"
     return None
 
 
