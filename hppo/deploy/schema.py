@@ -95,16 +95,13 @@ from hppo.deploy.checks import (
 )
 from hppo.deploy.plants import PLANTS as MODELS
 from hppo.plants import PLANTS
-from hppo.plants.base import Plant
+from hppo.plants.base import MAX_DT, MAX_INPUT_LIMIT, MAX_SUBSTEPS, Plant
 
 #: the format of controller.json this runtime reads
 FORMAT = "hppo-controller"
 FORMAT_VERSION = 1
-#: the longest control period, and the longest policy period action_repeat * dt [s]
-MAX_DT = 1.0
-#: the largest input limit [N or N m]: 500 times the largest of the plants' presets
-MAX_INPUT_LIMIT = 1e4
-MAX_SUBSTEPS = 1000
+#: the longest control period, and the longest policy period action_repeat * dt [s], the
+#: largest input limit and the most substeps: the plants' own (:mod:`hppo.plants.base`)
 #: each controller's sections (the others must be absent) and its balancers' kinds
 SECTIONS = {"ppo": ("policy",), "hybrid": ("policy", "balancer", "switch"),
             "energy": ("swingup", "balancer", "switch"), "lqr": ("balancer",),

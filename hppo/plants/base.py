@@ -59,6 +59,18 @@ def external_forces(w: FloatArray, n: int) -> FloatArray:
     return W
 
 
+#: the largest magnitude of a physical parameter in its SI unit: no part of a bench-top
+#: cart-pole or acrobot is a thousand tonnes or a thousand kilometres (a larger value
+#: overflows the simulation instead of running it)
+PARAM_MAX = 1e6
+#: the longest control period [s] (also of a deployed controller, :mod:`hppo.deploy.schema`)
+MAX_DT = 1.0
+#: the largest input limit [N or N m]: 500 times the largest of the plants' presets
+MAX_INPUT_LIMIT = 1e4
+#: the most integration steps per control period
+MAX_SUBSTEPS = 1000
+
+
 def positive(unit: str, doc: str = "") -> dict[str, Any]:
     """Field metadata: the value must be > 0."""
     return {"unit": unit, "doc": doc, "min": 0.0, "strict": True}
@@ -99,6 +111,12 @@ class PlantParams:
                 raise ValueError(
                     f"{type(self).__name__}.{f.name} must be finite{bound} "
                     f"[{f.metadata['unit']}], got {getattr(self, f.name)!r}"
+                )
+            if np.any(np.abs(v) > PARAM_MAX):
+                raise ValueError(
+                    f"{type(self).__name__}.{f.name} must be at most {PARAM_MAX:g} "
+                    f"[{f.metadata['unit']}] in size (no part of the plant is that large), got "
+                    f"{getattr(self, f.name)!r}"
                 )
 
     def replace(self, **changes: Any) -> Any:
@@ -181,11 +199,19 @@ class Plant(ABC, Generic[P]):
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"plant dt must be > 0 s, got {dt}")
+        if dt > MAX_DT:
+            raise ValueError(f"plant dt must be at most {MAX_DT:g} s (a control period), got {dt}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"plant integrator must be one of {INTEGRATORS}, got {integrator!r}")
         substeps = count("plant substeps", substeps)
+        if substeps > MAX_SUBSTEPS:
+            raise ValueError(f"plant substeps must be at most {MAX_SUBSTEPS}, got {substeps}")
         if not (np.isfinite(input_limit) and input_limit > 0):
             raise ValueError(f"plant input_limit must be > 0 {self.input_unit}, got {input_limit}")
+        if input_limit > MAX_INPUT_LIMIT:
+            raise ValueError(f"plant input_limit must be at most {MAX_INPUT_LIMIT:g} "
+                             f"{self.input_unit} (500 times the presets' largest), got "
+                             f"{input_limit}")  # fmt: skip
         if velocity_limit is not None:
             velocity_limit = tuple(float(v) for v in velocity_limit)
             finite = all(np.isfinite(v) for v in velocity_limit)

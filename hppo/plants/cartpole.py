@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hppo.plants import records
-from hppo.plants.base import Plant, PlantParams, nonnegative, positive
+from hppo.plants.base import PARAM_MAX, Plant, PlantParams, nonnegative, positive
 from hppo.types import FloatArray, FloatLike
 
 
@@ -106,6 +106,9 @@ class CartPole(Plant[CartPoleParams]):
         super().__init__(params, **kw)
         if not (np.isfinite(track_limit) and track_limit > 0):
             raise ValueError(f"plant track_limit must be > 0 m, got {track_limit}")
+        if track_limit > PARAM_MAX:
+            raise ValueError(f"plant track_limit must be at most {PARAM_MAX:g} m, got "
+                             f"{track_limit}")  # fmt: skip
         self.track_limit = float(track_limit)
 
     @classmethod
