@@ -39,6 +39,10 @@ DIVERGENCE_BOUND = 1e6
 _DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
 
 
+#: the widest start spread: U(-10, 10) on each channel already starts anywhere
+MAX_START_SPREAD = 10.0
+
+
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
     """Settings of a task (SI units, angles in degrees for readability)."""
@@ -79,10 +83,16 @@ class TaskSpec:
             raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
         if not 0 < self.angle_limit <= 180:
             raise ValueError(f"task angle_limit must be in (0, 180] deg, got {self.angle_limit}")
-        if not self.success_angle > 0:
-            raise ValueError(f"task success_angle must be > 0 deg, got {self.success_angle}")
-        if not self.start_spread >= 0:
-            raise ValueError(f"task start_spread must be >= 0, got {self.start_spread}")
+        if not 0 < self.success_angle <= 180:
+            raise ValueError(
+                f"task success_angle must be in (0, 180] deg, got {self.success_angle}"
+            )
+        if not 0 <= self.start_spread <= MAX_START_SPREAD:
+            raise ValueError(f"task start_spread must be in [0, {MAX_START_SPREAD:g}] (rad, m, "
+                             f"rad/s on each state channel), got {self.start_spread}")  # fmt: skip
+        for key in ("acrobot_weights", "cartpole_weights", "upright_bonus"):
+            if not np.isfinite(np.asarray(getattr(self, key), dtype=float)).all():
+                raise ValueError(f"task {key} must be finite, got {getattr(self, key)}")
         if not -1 < self.swingup_verticality <= 1:
             raise ValueError(
                 f"task swingup_verticality must be in (-1, 1], got {self.swingup_verticality}"

@@ -1,4 +1,4 @@
-"""Plant parameters and settings that cannot run are refused by name (no overflow later)."""
+"""Plant and task settings that cannot run are refused by name (no overflow, no silent run)."""
 
 from __future__ import annotations
 
@@ -29,3 +29,20 @@ def test_a_huge_parameter_is_refused(cls: type, field: str, value: float) -> Non
 def test_a_setting_that_cannot_run_is_refused(setting: str, value: float, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         make_plant("cartpole", **{setting: value})
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [("success_angle", 1e308, r"success_angle must be in \(0, 180\] deg"),
+     ("success_angle", float("inf"), "success_angle must be in"),
+     ("start_spread", 1e308, r"start_spread must be in \[0, 10\]"),
+     ("start_spread", float("nan"), "start_spread must be in"),
+     ("upright_bonus", float("nan"), "upright_bonus must be finite"),
+     ("acrobot_weights", (1.0, float("inf"), 0.0, 0.0), "acrobot_weights must be finite")],
+)  # fmt: skip
+def test_a_task_that_cannot_run_is_refused(field: str, value: object, message: str) -> None:
+    from hppo.task_spec import TaskSpec
+
+    with pytest.raises(ValueError, match=message):
+        TaskSpec(**{field: value})  # type: ignore[arg-type]
+    TaskSpec(success_angle=180.0, start_spread=10.0)  # the bounds themselves: fine
