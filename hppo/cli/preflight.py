@@ -232,6 +232,34 @@ def _unread_add(cmd: str, parsed: list[Any], cfg: Any) -> str | None:
     return None
 
 
+def _resume_conflict(cmd: str, plain: list[str], fixed: list[str],
+                     config_dir: str | None) -> str | None:  # fmt: skip
+    """``train resume=<run> plant.pole_mass=2`` that does not compose: the resume's own line.
+
+    The overrides are composed against train's defaults (the acrobot), not the run's
+    plant; what resume refuses (any change to the run) is the error to report.
+    """
+    from hydra import compose
+
+    from hppo.config.resume import SAFE_ON_RESUME, check_resume_overrides
+
+    def key(o: str) -> str:
+        return o.split("=")[0].lstrip("+~").split(".")[0].split("@")[0]
+
+    safe = [o for o in fixed if key(o) in SAFE_ON_RESUME or key(o) == "hydra"]
+    if cmd != "train" or not any(key(o) == "resume" for o in safe):
+        return None
+    try:
+        with hydra_for(config_dir):
+            cfg = compose(cmd, overrides=safe)
+        check_resume_overrides(plain, cfg)
+    except ValueError as e:  # the conflict (or the run cannot be read): its one line
+        return str(e)
+    except Exception:  # another composition error: reported as it is
+        return None
+    return None
+
+
 def _number_for_bool(parsed: list[Any], cfg: Any) -> str | None:
     """``plots=2``: a number other than 0 or 1 for a true/false key (OmegaConf takes it)."""
     from omegaconf import OmegaConf
@@ -300,7 +328,9 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         return str(e)
     except Exception as e:  # composition errors of every kind
         # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
-        return None if multirun else _explain_compose_error(e)
+        if multirun:
+            return None
+        return _resume_conflict(cmd, plain, fixed, config_dir) or _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
     from omegaconf import OmegaConf

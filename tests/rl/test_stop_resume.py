@@ -86,3 +86,14 @@ def test_a_run_ended_by_its_stop_rule_resumes_exactly(plateaued: Path, tmp_path:
     assert _summary(again)["num_timesteps"] == _summary(never)["num_timesteps"] == 1536
     w0, w1 = _weights(never), _weights(again)
     assert all(torch.equal(w0[k], w1[k]) for k in w0), "the weights differ"
+
+
+def test_a_key_of_the_runs_plant_on_resume_is_the_resumes_error(plateaued: Path) -> None:
+    # the overrides compose against train's defaults (the acrobot): not "unknown key"
+    from hppo.cli.preflight import preflight
+    from hppo.config.commands import register_configs
+
+    register_configs()
+    problem = preflight("train", [f"resume={plateaued}", "plant.pole_mass=2"], {})
+    assert problem is not None and problem.startswith(f"resume={plateaued} continues that run")
+    assert "plant.pole_mass=2 (the run: null)" in problem and "unknown key" not in problem
