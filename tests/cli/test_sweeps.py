@@ -48,7 +48,10 @@ def the_sweep(cwd: Path, command: str = "evaluate") -> Path:
 )  # fmt: skip
 def test_failed_job_keeps_the_others_and_report_lists_it(tmp_path: Path, launcher: str) -> None:
     extra = [] if launcher == "basic" else [f"hydra/launcher={launcher}"]
-    r = hppo("evaluate", "-m", *extra, "plant.pole_mass=0.5,-1", *TINY, cwd=tmp_path)
+    # a job that fails as it runs (a bad value the first checks can see, e.g.
+    # plant.pole_mass=-1, refuses the whole sweep before any job: tests/cli/test_cli.py)
+    r = hppo("evaluate", "-m", *extra, "controller=lqr,ppo", "model=nowhere", *TINY[1:],
+             cwd=tmp_path)  # fmt: skip
     assert r.returncode != 0  # Hydra reports the failed job ...
     sweep = the_sweep(tmp_path)
     ok, bad = sweep / "0", sweep / "1"
@@ -57,20 +60,20 @@ def test_failed_job_keeps_the_others_and_report_lists_it(tmp_path: Path, launche
     assert len(episodes) == 2
     assert (ok / "summary.md").is_file()
     assert not (bad / "episodes.csv").exists()
-    assert "pole_mass must be finite" in (bad / "error.txt").read_text()
+    assert "no trained model at 'nowhere'" in (bad / "error.txt").read_text()
 
     r = hppo("report", str(sweep), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "warning: 1 of 2 jobs failed" in r.stderr
-    assert "job 1: failed: plant: CartPoleParams.pole_mass must be finite" in r.stderr
+    assert "job 1: failed: controller ppo: no trained model at 'nowhere'" in r.stderr
     report = sweep / "report"
     table = pd.read_csv(report / "episodes.csv")
     assert len(table) == 2 and set(table["job"]) == {0}
-    assert set(table["plant.pole_mass"]) == {0.5}
+    assert set(table["controller"]) == {"lqr"}
     jobs = pd.read_csv(report / "jobs.csv").set_index("job")
     assert jobs.loc[0, "status"] == "ok" and jobs.loc[1, "status"] == "failed"
     md = (report / "report.md").read_text()
-    assert "## Failed or missing jobs" in md and "pole_mass=-1" in md
+    assert "## Failed or missing jobs" in md and "controller=ppo" in md
 
 
 @pytest.mark.slow
