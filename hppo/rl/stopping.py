@@ -28,6 +28,13 @@ EVAL_METRICS: tuple[str, ...] = (
 )
 
 
+#: the bars a stop rule can be reached at, of the metrics that are bounded: (lo, hi]
+STOP_RANGES: dict[str, tuple[float, float]] = {
+    STOP_METRIC: (0.0, 1.0), "eval/min_success_rate": (0.0, 1.0),
+    "eval/switch_rate": (0.0, 1.0), "eval/max_verticality": (-1.0, 1.0),
+}  # fmt: skip
+
+
 def check_metric(metric: Any, what: str) -> str:
     """``metric`` if an evaluation reports it, else ValueError naming ``what`` asked."""
     if metric not in EVAL_METRICS:
@@ -64,6 +71,10 @@ def check_stop_settings(get: Any) -> None:
             level = math.nan
         if math.isnan(level):
             raise ValueError(f"stop_at must be a number, got {bar!r}")
+        lo, hi = STOP_RANGES.get(str(metric), (-math.inf, math.inf))
+        if not (math.isfinite(level) and lo < level <= hi):
+            where = f"in ({lo:g}, {hi:g}] for {metric}" if math.isfinite(lo) else "finite"
+            raise ValueError(f"stop_at must be {where} (a bar training can reach), got {bar!r}")
     count("stop_confirm", get("stop_confirm") or 0, 0)
     if get("plateau_evals") is not None:
         check_metric(metric or STOP_METRIC, "plateau")

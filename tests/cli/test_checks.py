@@ -41,6 +41,8 @@ CASES: list[list[str]] = [
     ["train", "stop_at=null"],
     ["train", "stop_metric=eval/sucess_rate"],
     ["train", "stop_confirm=-1"],
+    ["train", "stop_at=1.5"],  # a success rate never reached: the whole budget, before
+    ["train", "stop_metric=eval/mean_return", "stop_at=inf"],
     ["train", "plateau_evals=0"],
     ["train", "plateau_delta=-1", "plateau_evals=2"],
     ["train", "max_seconds=0"],
