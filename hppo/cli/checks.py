@@ -83,6 +83,8 @@ def _train(cfg: DictConfig) -> None:
     spec = builders.build_task(cfg.task)
     # EnvFactory: train's own checks of the controller and the action repeat come first
     _unless(lambda: str(cfg.controller.name) in ("ppo", "hybrid"))
+    builders.check_shaping(OmegaConf.select(cfg, "shaping_bonus", default=None),
+                           OmegaConf.select(cfg, "shaping_lookahead", default=None))  # fmt: skip
     repeat = OmegaConf.select(cfg, "action_repeat", default=None)
     _unless(lambda: repeat is None or int(repeat) >= 1)
     builders.check_balance_starts(spec, builders.build_disturbance(cfg.disturbance, plant))

@@ -17,6 +17,7 @@ from hppo.config.builders import (
     build_disturbance,
     build_estimator,
     check_balance_starts,
+    check_shaping,
     eval_scenario,
 )
 from hppo.config.commands import ExperimentConfig, TrainConfig
@@ -95,6 +96,10 @@ class EnvFactory:
         #: HybridVecEnv's bonus / lookahead, when the config sets them (else its defaults)
         given = {"bonus": setting(cfg, "shaping_bonus"),
                  "lookahead": setting(cfg, "shaping_lookahead")}  # fmt: skip
+        try:
+            check_shaping(given["bonus"], given["lookahead"])
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.shaping_kw = {k: float(v) for k, v in given.items() if v is not None}
         self.action_repeat = default_action_repeat(plant, spec, setting(cfg, "action_repeat"))
         check_balance_starts(spec, build_disturbance(cfg.disturbance, plant))

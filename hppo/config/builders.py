@@ -335,6 +335,19 @@ def check_scenarios(names: Any) -> None:
         eval_scenario(str(name))
 
 
+def check_shaping(bonus: Any, lookahead: Any) -> None:
+    """``shaping_bonus`` in [0, 1e6] and ``shaping_lookahead`` in (0, 1000] s where given.
+
+    Checked whether or not the run reads them (PPO alone does not), so no nonsense passes.
+    """
+    from hppo.validation import positive
+
+    if bonus is not None and positive("shaping_bonus", bonus, allow_zero=True) > 1e6:
+        raise ConfigError(f"shaping_bonus must be at most 1e6, got {bonus!r}")
+    if lookahead is not None and positive("shaping_lookahead", lookahead, "s") > 1e3:
+        raise ConfigError(f"shaping_lookahead must be at most 1000 s, got {lookahead!r}")
+
+
 def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
     """Refuse a random start that would put most balance episodes past their angle limit."""
     parts = getattr(disturbance, "parts", [disturbance])

@@ -142,8 +142,11 @@ class PPOSettings:
             raise ValueError(f"ppo gamma must be in (0, 1], got {self.gamma}")
         if not self.horizon > 0:
             raise ValueError(f"ppo horizon must be > 0 s, got {self.horizon}")
-        positive("ppo learning_rate", self.learning_rate)
-        positive("ppo clip_range", self.clip_range)
+        if positive("ppo learning_rate", self.learning_rate) > 1:
+            raise ValueError(f"ppo learning_rate must be at most 1, got {self.learning_rate}")
+        if positive("ppo clip_range", self.clip_range) > 1:
+            raise ValueError(f"ppo clip_range must be at most 1 (a ratio's change), got "
+                             f"{self.clip_range}")  # fmt: skip
         positive("ppo max_grad_norm", self.max_grad_norm)
         positive("ppo clip_obs", self.clip_obs)
         positive("ppo ent_coef", self.ent_coef, allow_zero=True)

@@ -76,6 +76,8 @@ def check_stop_settings(get: Any) -> None:
             where = f"in ({lo:g}, {hi:g}] for {metric}" if math.isfinite(lo) else "finite"
             raise ValueError(f"stop_at must be {where} (a bar training can reach), got {bar!r}")
     count("stop_confirm", get("stop_confirm") or 0, 0)
+    if get("plateau_delta") is not None:  # also without a plateau rule: no NaN passes
+        positive("plateau_delta", get("plateau_delta"), allow_zero=True)
     if get("plateau_evals") is not None:
         check_metric(metric or STOP_METRIC, "plateau")
         check_plateau(get("plateau_evals"), get("plateau_delta"))

@@ -45,6 +45,10 @@ CASES: list[list[str]] = [
     ["train", "stop_metric=eval/mean_return", "stop_at=inf"],
     ["train", "plateau_evals=0"],
     ["train", "plateau_delta=-1", "plateau_evals=2"],
+    ["train", "plateau_delta=nan"],  # no plateau rule: unread, and accepted, before
+    ["train", "shaping_bonus=nan"],
+    ["train", "controller=ppo", "shaping_lookahead=inf"],  # PPO alone does not read it
+    ["train", "ppo.learning_rate=1e308"],
     ["train", "max_seconds=0"],
     ["train", "total_steps=-1"],  # an untrained model, rc 0, before
     ["train", "total_steps=0"],
