@@ -149,8 +149,9 @@ class PPOSettings:
                              f"{self.clip_range}")  # fmt: skip
         positive("ppo max_grad_norm", self.max_grad_norm)
         positive("ppo clip_obs", self.clip_obs)
-        positive("ppo ent_coef", self.ent_coef, allow_zero=True)
-        positive("ppo vf_coef", self.vf_coef, allow_zero=True)
+        for name in ("ent_coef", "vf_coef"):  # a loss weight of 1e308 overflows to NaN
+            if positive(f"ppo {name}", getattr(self, name), allow_zero=True) > 1e3:
+                raise ValueError(f"ppo {name} must be at most 1000, got {getattr(self, name)}")
         if self.target_kl is not None:
             positive("ppo target_kl", self.target_kl)
         if not 0 <= self.gae_lambda <= 1:

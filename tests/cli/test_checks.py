@@ -49,6 +49,7 @@ CASES: list[list[str]] = [
     ["train", "shaping_bonus=nan"],
     ["train", "controller=ppo", "shaping_lookahead=inf"],  # PPO alone does not read it
     ["train", "ppo.learning_rate=1e308"],
+    ["train", "ppo.vf_coef=1e308"],
     ["train", "max_seconds=0"],
     ["train", "total_steps=-1"],  # an untrained model, rc 0, before
     ["train", "total_steps=0"],

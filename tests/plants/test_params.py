@@ -113,7 +113,7 @@ def test_dt_beyond_the_fastest_time_constant_is_refused(plant: Plant[Any]) -> No
 
 
 def test_absurd_dt_is_refused() -> None:
-    with pytest.raises(ValueError, match=r"plant dt=1e\+09 s is too long for the cartpole"):
+    with pytest.raises(ValueError, match=r"plant dt must be at most 1 s \(a control period\)"):
         make_plant("cartpole", dt=1e9)
     for dt in (float("nan"), float("inf"), -1.0):
         with pytest.raises(ValueError, match="dt must be > 0"):
