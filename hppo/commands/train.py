@@ -146,6 +146,11 @@ def _build_model(
         return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
     src = resume_source(str(resume))
     meta_src = read_meta(src)
+    done, budget = int(meta_src.get("num_timesteps", -1)), int(setting(cfg, "total_steps"))
+    if budget < done:  # before anything is written into the run's folder
+        raise ConfigError(f"resume={resume} has trained {done} steps already, more than "
+                          f"total_steps={budget} (the budget in all, not more steps): give a "
+                          "larger total_steps")  # fmt: skip
     if meta_src:  # without one, the loader below says what the folder is
         check_fits(meta_src, factory.plant, factory.spec, str(src), estimator=estimator_name(cfg),
                    allow_mismatch=bool(cfg.controller.get("allow_mismatch")),

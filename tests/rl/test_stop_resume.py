@@ -97,3 +97,14 @@ def test_a_key_of_the_runs_plant_on_resume_is_the_resumes_error(plateaued: Path)
     problem = preflight("train", [f"resume={plateaued}", "plant.pole_mass=2"], {})
     assert problem is not None and problem.startswith(f"resume={plateaued} continues that run")
     assert "plant.pole_mass=2 (the run: null)" in problem and "unknown key" not in problem
+
+
+def test_resuming_to_fewer_steps_than_trained_is_refused(
+    plateaued: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    capsys.readouterr()
+    again = tmp_path / "resumed"
+    assert _train(f"resume={plateaued}", "total_steps=10", f"hydra.run.dir={again}") == 2
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert "has trained 768 steps already, more than total_steps=10" in line
+    assert not again.exists()  # refused: no folder (it trained nothing, rc 0, before)
