@@ -35,6 +35,7 @@ class Case:
     after: float = 0.0
     expect_text: str = ""  #: the one line (or stdout for ok) must contain this
     fixture: str = ""  #: this case makes the fixture of that name
+    error_rc: int = 2  #: the exit status of its error (``hppo report``: 1, nothing read)
     tiny: bool = False  #: part of the smoke run (``--tiny``)
     notes: tuple[str, ...] = field(default=())
 
@@ -78,8 +79,9 @@ NUMERIC: tuple[tuple[str, tuple[str, ...], str, tuple[str, ...], tuple[str, ...]
         ("eval_seed", (), ()), ("action_repeat", (), ()), ("experiment.n_envs", (), ()),
         ("ppo.learning_rate", (), ()), ("ppo.gamma", (), ()), ("ppo.gae_lambda", (), ()),
         ("ppo.clip_range", (), ()), ("ppo.ent_coef", (), ()), ("ppo.vf_coef", (), ()),
-        ("ppo.max_grad_norm", (), ()), ("ppo.target_kl", (), ()), ("ppo.n_epochs", (), ()),
-        ("ppo.batch_size", (), ()), ("ppo.rollout_batch", (), ()), ("ppo.clip_obs", (), ()),
+        ("ppo.max_grad_norm", (), ("1e308",)), ("ppo.target_kl", (), ("1e308",)),
+        ("ppo.n_epochs", (), ()),
+        ("ppo.batch_size", (), ()), ("ppo.rollout_batch", (), ()), ("ppo.clip_obs", (), ("1e308",)),
     )],
     *[("linearize", LINEARIZE, k, ok, either) for k, ok, either in (
         ("region_samples", (), ()), ("smc.eta", (), ()), ("smc.phi", (), ()),
@@ -249,7 +251,7 @@ CASES: list[Case] = [
     _c("path:export_model_missing", "path", "export controller=ppo model={tmp}/nope"),
     _c("path:report_missing", "path", "report {tmp}/nope", tiny=True),
     _c("path:report_file", "path", "report {run}/policy.pt"),
-    _c("path:report_not_sweep", "path", "report {export}", "either"),
+    _c("path:report_not_sweep", "path", "report {export}", error_rc=1),
     _c("path:report_out_file", "path", "report {sweep} --out {run}/policy.pt", guard=("{run}",)),
     _c("path:report_out_proc", "path", "report {sweep} --out /proc/hppo_x"),
     _c("path:config_dir_missing", "path", "evaluate --config-dir {tmp}/nope"),

@@ -7,7 +7,8 @@ and steps it once.  One line per case::
 
     case | rc | first line of stderr | verdict
 
-The verdict: ``clean error`` (exit 2, one line ``hppo <command>: error: ...``), ``ok``,
+The verdict: ``clean error`` (exit 2, or the case's ``error_rc``, one line
+``hppo <command>: error: ...``), ``ok``,
 ``clean stop`` (a signal: exit 128 + n, one line), or what went wrong: ``traceback``,
 ``internal error`` (exit 1, hppo's one line for a bug), ``silent-wrong`` (nonsense
 accepted: exit 0, or a deployed input that is not finite or out of its limit),
@@ -149,14 +150,15 @@ def verdict(case: Case, rc: int | None, out: str, err: str) -> str:
         return "silent-wrong"
     if case.expect == "signal":
         want = 128 + int(getattr(signal, case.signal))
-        return "clean stop" if rc == want and lines else f"rc {rc}, not {want}"
+        said = "interrupted" in out + err  # the run says it was stopped, and how to resume
+        return "clean stop" if rc == want and said else f"rc {rc} (want {want}), said: {said}"
     if rc == 0:
         if case.expect == "error":
             return "silent-wrong"
         return "ok" if case.expect_text in out else "ok, without the expected text"
-    if rc == 2 and case.expect in ("error", "either"):
+    if rc == case.error_rc and case.expect in ("error", "either"):
         return "clean error" if one else "messy error"
-    if rc == 2:
+    if rc == case.error_rc:
         return "refused"
     return f"rc {rc}"
 
