@@ -102,8 +102,16 @@ def report_main(args: Sequence[str]) -> int:
 
     try:  # while it writes: a second report into the same folder is refused
         reserve(out, " ".join(["hppo", "report", *args]), "--out")
+    except FileExistsError as e:  # another command took it first
+        if (not out.is_dir() and out.exists()) or any(p.is_file() for p in out.parents):
+            print(f"hppo report: error: --out {out} cannot be made: a file is in the way; "
+                  "choose a folder", file=sys.stderr)  # fmt: skip
+        else:
+            print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
+        return 2
     except OSError as e:
-        print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
+        print(f"hppo report: error: --out {out} cannot be made ({e.strerror or one_line(e)}): "
+              "choose a folder you can write", file=sys.stderr)  # fmt: skip
         return 2
     from hppo.reports.sweep_report import build_report  # pandas, matplotlib: after the checks
 

@@ -336,8 +336,8 @@ def check(spec: Any, folder: Path) -> None:
              f" (action_repeat * plant.dt <= {MAX_DT:g} s)")  # fmt: skip
     for section in ("policy", "balancer", "swingup", "switch"):
         if (section in d) != (section in SECTIONS[kind]):
-            need = "needs" if section in SECTIONS[kind] else "takes no"
-            raise DeployError(f"controller {kind!r} {need} a {section!r} section")
+            need = "needs a" if section in SECTIONS[kind] else "takes no"
+            raise DeployError(f"controller {kind!r} {need} {section!r} section")
         if section in d:
             obj(d[section], section)
     if "policy" in d:

@@ -79,6 +79,8 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["report", "nowhere"], "hppo report: error: nowhere is not a folder"),
         (["report", ".", "--window", "0"], "hppo report: error: --window must be >= 1, got 0"),
         (["report"], "hppo report: error: the following arguments are required: sweep"),
+        (["report", ".", "--out", "/proc/hppo_x"], "--out /proc/hppo_x cannot be made (No such "
+                                                  "file or directory): choose a folder you can"),
         (["report", ".", "--windw", "3"], "unrecognized arguments: --windw 3; did you mean "
                                           "--window?"),
         (["evaluate", "plots=2"], "plots=2: plots must be true or false"),
