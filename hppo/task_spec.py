@@ -39,6 +39,8 @@ DIVERGENCE_BOUND = 1e6
 _DEFAULT_DURATION = {"balance": 10.0, "swingup": 10.0, "swingup_balance": 20.0}
 
 
+#: the longest episode [s] (more than a day of control periods: its step count overflows)
+MAX_DURATION = 1e5
 #: the widest start spread: U(-10, 10) on each channel already starts anywhere
 MAX_START_SPREAD = 10.0
 
@@ -79,6 +81,9 @@ class TaskSpec:
             raise ValueError(f"task action must be one of {list(ACTIONS)}, got {self.action!r}")
         if self.duration is not None and not 0 < self.duration < np.inf:
             raise ValueError(f"task duration must be > 0 s and finite, got {self.duration}")
+        if self.duration is not None and self.duration > MAX_DURATION:
+            raise ValueError(f"task duration must be at most {MAX_DURATION:g} s (an episode), "
+                             f"got {self.duration}")  # fmt: skip
         if not self.hold_window > 0:
             raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
         if not 0 < self.angle_limit <= 180:

@@ -65,6 +65,7 @@ CASES: list[list[str]] = [
     ["linearize", "plant.dt=0"],
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
+    ["robustness", "protocol.duration=1e308"],  # an OverflowError (internal), before
     ["robustness", "plant=cartpole", "plant.pole_mass=-1"],
     ["robustness", "plant.link_mass_1=-1"],
     ["robustness", "controller=lqr"],
