@@ -275,11 +275,11 @@ CASES: list[Case] = [
     _c("fit:export_acrobot", "fit", "export plant=acrobot controller=ppo model={run}"),
     # signals (a training stopped by a signal: a one-line note, exit 128 + n, resumable)
     Case("signal:train_sigint", "signal", ("train", *TRAIN[:-1], "total_steps=10000000",
-         "checkpoint_every=0", "hydra.run.dir={tmp}/sigint"), "signal", signal="SIGINT",
-         after=15.0),
+         "max_seconds=240", "checkpoint_every=0", "hydra.run.dir={tmp}/sigint"), "signal",
+         signal="SIGINT", after=30.0),
     Case("signal:train_sigterm", "signal", ("train", *TRAIN[:-1], "total_steps=10000000",
-         "checkpoint_every=0", "hydra.run.dir={tmp}/sigterm"), "signal", signal="SIGTERM",
-         after=15.0),
+         "max_seconds=240", "checkpoint_every=0", "hydra.run.dir={tmp}/sigterm"), "signal",
+         signal="SIGTERM", after=30.0),
     _c("signal:resume_changed", "signal", "train resume={tmp}/sigint total_steps=5",
        guard=("{tmp}/sigint",)),
 ]

@@ -377,8 +377,7 @@ def check_compare(cfg: DictConfig) -> None:
         count(key, cfg[key], least)
     for scale in cfg.noise_scales or ():
         positive("noise_scales: each scale", scale)
-    if cfg.gif:
-        positive("gif_seconds", cfg.gif_seconds, "s")
+    positive("gif_seconds", cfg.gif_seconds, "s")  # also with gif=false: no nonsense passes
     cache = Path(str(cfg.model_cache)).expanduser()
     blocker = next((p for p in (cache, *cache.parents) if p.exists()), None)
     if blocker is not None and not blocker.is_dir():
