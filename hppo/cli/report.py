@@ -38,7 +38,7 @@ class _Parser(argparse.ArgumentParser):
             options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
             near = difflib.get_close_matches(bad.group(1).split("=")[0], options, n=1)
             hint = f"; did you mean {near[0]}?" if near else ""
-        self.exit(2, f"hppo report: error: {one_line(message)}{hint} (hppo report --help "
+        self.exit(2, f"hppo report: error: {' '.join(message.split())}{hint} (hppo report --help "
                      "lists the options)\n")  # fmt: skip
 
 

@@ -60,7 +60,9 @@ def unwrapped(traj: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
     """
     out = traj.copy()
     for c in columns:  # each episode by itself (:func:`~hppo.reports.figures.unwrap_deg`)
-        out[c] = out.groupby("episode", sort=False)[c].transform(unwrap_deg)
+        out[c] = out.groupby("episode", sort=False)[c].transform(
+            lambda v: pd.Series(unwrap_deg(v.to_numpy(dtype=float)), index=v.index)
+        )
     return out
 
 
