@@ -29,13 +29,18 @@ PLATEAU = ["plateau_evals=3", "plateau_delta=0.01"]
 
 
 def _train(*args: str) -> int:
-    """``hppo train <args>`` in this process; Hydra's log file closed after it."""
+    """``hppo train <args>`` in this process; Hydra's log file closed and detached after it.
+
+    (A refused run's folder is removed: a handler left on it would fail the next test's log.)
+    """
     try:
         return main(["train", *args])
     finally:
-        for h in logging.getLogger().handlers:
+        root = logging.getLogger()
+        for h in list(root.handlers):
             if isinstance(h, logging.FileHandler):
                 h.close()
+                root.removeHandler(h)
 
 
 def _summary(run: Path) -> dict[str, Any]:

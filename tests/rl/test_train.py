@@ -360,7 +360,7 @@ def test_a_pruned_run_stops_at_that_evaluation(make_cfg: Any, tmp_path: Path) ->
 
     # beside a stop rule that never fires (the two are told each evaluation in turn)
     res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
-                             stop_metric="eval/success_rate", stop_at=2.0, eval_seed=7),
+                             stop_metric="eval/mean_return", stop_at=1e9, eval_seed=7),
                     tmp_path / "r", prune=prune)  # fmt: skip
     stopped = res["stopped_early"]
     assert stopped["reason"] == "pruned" and [s for s, _ in told] == [512, 1024]
