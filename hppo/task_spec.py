@@ -84,8 +84,10 @@ class TaskSpec:
         if self.duration is not None and self.duration > MAX_DURATION:
             raise ValueError(f"task duration must be at most {MAX_DURATION:g} s (an episode), "
                              f"got {self.duration}")  # fmt: skip
-        if not self.hold_window > 0:
-            raise ValueError(f"task hold_window must be > 0 s, got {self.hold_window}")
+        if not 0 < self.hold_window <= MAX_DURATION:  # also where the task does not read it
+            raise ValueError(
+                f"task hold_window must be in (0, {MAX_DURATION:g}] s, got {self.hold_window}"
+            )
         if not 0 < self.angle_limit <= 180:
             raise ValueError(f"task angle_limit must be in (0, 180] deg, got {self.angle_limit}")
         if not 0 < self.success_angle <= 180:

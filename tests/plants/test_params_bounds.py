@@ -39,6 +39,7 @@ def test_a_setting_that_cannot_run_is_refused(setting: str, value: float, messag
      ("start_spread", float("nan"), "start_spread must be in"),
      ("upright_bonus", float("nan"), "upright_bonus must be finite"),
      ("duration", 1e308, "duration must be at most 100000 s"),
+     ("hold_window", float("inf"), r"hold_window must be in \(0, 100000\] s"),
      ("acrobot_weights", (1.0, float("inf"), 0.0, 0.0), "acrobot_weights must be finite")],
 )  # fmt: skip
 def test_a_task_that_cannot_run_is_refused(field: str, value: object, message: str) -> None:
