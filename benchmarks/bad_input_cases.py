@@ -75,7 +75,7 @@ NUMERIC: tuple[tuple[str, tuple[str, ...], str, tuple[str, ...], tuple[str, ...]
         ("total_steps", (), ()), ("checkpoint_every", (), ()), ("eval_every", (), ()),
         ("eval_episodes", (), ()), ("max_seconds", (), ("inf", "1e308")),
         ("stop_at", (), ()), ("stop_confirm", (), ()), ("plateau_evals", (), ()),
-        ("plateau_delta", (), ()), ("shaping_bonus", (), ()), ("shaping_lookahead", (), ()),
+        ("plateau_delta", (), ("1e308",)), ("shaping_bonus", (), ()), ("shaping_lookahead", (), ()),
         ("eval_seed", (), ()), ("action_repeat", (), ()), ("experiment.n_envs", (), ()),
         ("ppo.learning_rate", (), ()), ("ppo.gamma", (), ()), ("ppo.gae_lambda", (), ()),
         ("ppo.clip_range", (), ()), ("ppo.ent_coef", (), ()), ("ppo.vf_coef", (), ()),
