@@ -377,7 +377,9 @@ def check_compare(cfg: DictConfig) -> None:
         count(key, cfg[key], least)
     for scale in cfg.noise_scales or ():
         positive("noise_scales: each scale", scale)
-    positive("gif_seconds", cfg.gif_seconds, "s")  # also with gif=false: no nonsense passes
+    # also with gif=false: no nonsense passes; an animation of an episode, at most 10 minutes
+    if positive("gif_seconds", cfg.gif_seconds, "s") > 600:
+        raise ConfigError(f"gif_seconds must be at most 600 s, got {cfg.gif_seconds!r}")
     cache = Path(str(cfg.model_cache)).expanduser()
     blocker = next((p for p in (cache, *cache.parents) if p.exists()), None)
     if blocker is not None and not blocker.is_dir():
@@ -392,5 +394,11 @@ def check_compare(cfg: DictConfig) -> None:
         )
     for plant, protocols in cfg.compare.items():
         for name in ("main", "convergence"):  # the learner protocols
-            if protocols.get(name) is not None:
-                check_metric(protocols[name].stop_metric, f"compare.{plant}.{name}.stop_metric")
+            proto = protocols.get(name)
+            if proto is None:
+                continue
+            check_metric(proto.stop_metric, f"compare.{plant}.{name}.stop_metric")
+            for key, least in (("total_steps", 1), ("n_envs", 1), ("action_repeat", 1),
+                               ("eval_every", 0), ("eval_episodes", 0)):  # fmt: skip
+                if proto.get(key) is not None:  # before any training starts
+                    count(f"compare.{plant}.{name}.{key}", proto[key], least)

@@ -62,6 +62,7 @@ CASES: list[list[str]] = [
     ["compare", "scenarios=[impulse]"],
     ["compare", "noise_scales=[1,nan]"],  # accepted before: the run went on
     ["compare", "gif_seconds=-1"],
+    ["compare", "compare.cartpole.main.total_steps=-1"],  # after a training's bar, before
     ["linearize", "plant.dt=0"],
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
