@@ -12,10 +12,12 @@ a sweep's bad values (each job composed first) and ``--key value`` written for `
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,70 @@ HYDRA_FLAGS = (*_NO_RUN_FLAGS, "-m", "--multirun", "--package", "-p", "--config-
                "--experimental-rerun", "--version")  # fmt: skip
 #: the most sweep jobs whose configs are composed before the sweep starts, to find a bad value
 MAX_CHECKED_JOBS = 16
+#: Hydra's flags that take a value (the next argument, or after ``=``), by their long names
+_VALUE_FLAGS = {"--config-dir": "--config-dir", "-cd": "--config-dir",
+                "--config-path": "--config-path", "-cp": "--config-path",
+                "--config-name": "--config-name", "-cn": "--config-name",
+                "--package": "--package", "-p": "--package",
+                "--experimental-rerun": "--experimental-rerun"}  # fmt: skip
+
+
+def split_args(args: list[str]) -> tuple[dict[str, str | None], list[str]]:
+    """The command line as Hydra's flags (long name: value or None) and the overrides.
+
+    ``--config-dir X``, ``--config-dir=X`` and ``-cd X`` all give ``{"--config-dir": "X"}``;
+    a flag's value is not an override.
+    """
+    flags: dict[str, str | None] = {}
+    plain: list[str] = []
+    it = iter(args)
+    for a in it:
+        if not a.startswith("-"):
+            plain.append(a)
+            continue
+        name, eq, value = a.partition("=")
+        if name in _VALUE_FLAGS:
+            flags[_VALUE_FLAGS[name]] = value if eq else next(it, None)
+        else:
+            flags[name] = value if eq else None
+    return flags, plain
+
+
+@contextlib.contextmanager
+def hydra_for(config_dir: str | None) -> Iterator[None]:
+    """Hydra initialised as ``hppo`` runs it: hppo's configs, and ``--config-dir`` first.
+
+    The folder is searched before hppo's own configs, as Hydra's ``--config-dir`` does
+    (``hydra._internal.utils.run_hydra``).  Raises ValueError when it is not a folder.
+    """
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    if config_dir is None:
+        with initialize_config_module("hppo.conf", version_base="1.3"):
+            yield
+        return
+    folder = Path(config_dir).expanduser().absolute()
+    if not folder.is_dir():
+        raise ValueError(
+            f"--config-dir {config_dir!r} is not a folder: give the folder of your "
+            "config files (e.g. --config-dir my_conf, holding plant/my_plant.yaml)"
+        )
+    from hydra import version
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_automatic_config_search_path
+    from hydra.core.config_search_path import SearchPathQuery
+
+    version.setbase("1.3")
+    search = create_automatic_config_search_path(None, "hppo.conf.app", None)
+    search.prepend(provider="command-line", path=f"file://{folder}",
+                   anchor=SearchPathQuery(provider="schema"))  # fmt: skip
+    Hydra.create_main_hydra2(task_name="app", config_search_path=search)
+    try:
+        yield
+    finally:
+        GlobalHydra.instance().clear()
 
 
 def _dashed_setting(args: list[str]) -> str | None:
@@ -95,12 +161,15 @@ def _dashed_setting(args: list[str]) -> str | None:
 def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | None:
     """A swept value no job can compose with (``-m controller=lqr,smcc``): its one line.
 
-    Each job's config is composed, for sweeps of up to :data:`MAX_CHECKED_JOBS` jobs; a
-    value is bad when every job that has it fails (a key of one swept plant is fine in
-    its own jobs).  Sweeps that Hydra expands lazily (``interval``, ``glob``) or larger
-    ones are left to their jobs.
+    Each job's config is composed and given the command's first value checks
+    (:mod:`hppo.cli.checks`), for sweeps of up to :data:`MAX_CHECKED_JOBS` jobs; a value
+    is bad when every job that has it fails (a key of one swept plant is fine in its own
+    jobs).  Sweeps that Hydra expands lazily (``interval``, ``glob``) or larger ones are
+    left to their jobs; a sweep with no values (``seed=range(0,-3)``) runs no job: refused.
     """
     from hydra import compose
+
+    from hppo.cli.checks import check
 
     swept: list[tuple[str, list[str]]] = []
     for o in parsed:
@@ -110,24 +179,34 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
             values = list(o.sweep_string_iterator())
         except Exception:  # an interval or a glob: no list of values
             return None
+        if not values:
+            return (f"-m {o.input_line}: the sweep has no values, so no job would run; give "
+                    "it one or more")  # fmt: skip
         swept.append((o.get_key_element(), values))
     if not swept or math.prod(len(v) for _, v in swept) > MAX_CHECKED_JOBS:
         return None
-    errors: dict[tuple[str, str], str] = {}
+    # a value that does not compose first (-m controller=lqr,smcc: smcc), then a bad value
+    errors: tuple[dict[tuple[str, str], str], ...] = ({}, {})
     good: set[tuple[str, str]] = set()
     for combo in itertools.product(*(v for _, v in swept)):
         job = [(k, v) for (k, _), v in zip(swept, combo)]
+        problem: str | None
         try:
-            compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
+            cfg = compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
         except Exception as e:
-            for kv in job:
-                errors.setdefault(kv, _explain_compose_error(e))
+            problem, kind = _explain_compose_error(e), 0
         else:
+            problem, kind = check(cmd, cfg), 1
+        if problem is None:
             good.update(job)
-    for key, values in swept:
-        for v in values:
-            if (key, v) in errors and (key, v) not in good:
-                return f"-m {key}={v} (a value of the sweep): {errors[(key, v)]}"
+            continue
+        for kv in job:
+            errors[kind].setdefault(kv, problem)
+    for found in errors:
+        for key, values in swept:
+            for v in values:
+                if (key, v) in found and (key, v) not in good:
+                    return f"-m {key}={v} (a value of the sweep): {found[(key, v)]}"
     return None
 
 
@@ -153,6 +232,53 @@ def _unread_add(cmd: str, parsed: list[Any], cfg: Any) -> str | None:
     return None
 
 
+def _resume_conflict(cmd: str, plain: list[str], fixed: list[str],
+                     config_dir: str | None) -> str | None:  # fmt: skip
+    """``train resume=<run> plant.pole_mass=2`` that does not compose: the resume's own line.
+
+    The overrides are composed against train's defaults (the acrobot), not the run's
+    plant; what resume refuses (any change to the run) is the error to report.
+    """
+    from hydra import compose
+
+    from hppo.config.resume import SAFE_ON_RESUME, check_resume_overrides
+
+    def key(o: str) -> str:
+        return o.split("=")[0].lstrip("+~").split(".")[0].split("@")[0]
+
+    safe = [o for o in fixed if key(o) in SAFE_ON_RESUME or key(o) == "hydra"]
+    if cmd != "train" or not any(key(o) == "resume" for o in safe):
+        return None
+    try:
+        with hydra_for(config_dir):
+            cfg = compose(cmd, overrides=safe)
+        check_resume_overrides(plain, cfg)
+    except ValueError as e:  # the conflict (or the run cannot be read): its one line
+        return str(e)
+    except Exception:  # another composition error: reported as it is
+        return None
+    return None
+
+
+def _number_for_bool(parsed: list[Any], cfg: Any) -> str | None:
+    """``plots=2``: a number other than 0 or 1 for a true/false key (OmegaConf takes it)."""
+    from omegaconf import OmegaConf
+
+    for o in parsed:
+        if o.is_sweep_override() or o.is_delete() or str(o.key_or_group).startswith("hydra"):
+            continue
+        try:
+            value = o.value()
+        except Exception:  # not a plain value: nothing to say here
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or value in (0, 1):
+            continue
+        key = str(o.key_or_group)
+        if isinstance(OmegaConf.select(cfg, key, default=None), bool):
+            return f"{key}={value!r}: {key} must be true or false"
+    return None
+
+
 def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
@@ -167,7 +293,7 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     (:mod:`hppo.cli.checks`: the plant, task, disturbance, ... it builds), before the
     task's module and its heavy imports.
     """
-    from hydra import compose, initialize_config_module
+    from hydra import compose
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
@@ -176,8 +302,11 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     problem = _dashed_setting(args)
     if problem:
         return problem
-    flags = [a.split("=")[0] for a in args if a.startswith("-")]
-    plain = [a for a in args if not a.startswith("-")]
+    given, plain = split_args(args)
+    if "--config-path" in given:  # another primary config folder: Hydra composes it
+        return None
+    config_dir, name = given.get("--config-dir"), given.get("--config-name") or cmd
+    flags = [f for f in given if f not in ("--config-dir", "--config-name")]
     try:
         parsed = OverridesParser.create().parse_overrides(plain)
     except Exception as e:  # hydra's OverrideParseException
@@ -188,17 +317,20 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         return (f"{sweeps[0]!r} sweeps over values: add -m to run one job per value, or "
                 "write a list as key=[a,b]")  # fmt: skip
     fixed = [str(o.input_line) for o in parsed if not o.is_sweep_override()]
-    GlobalHydra.instance().clear()
     try:
-        with initialize_config_module("hppo.conf", version_base="1.3"):
+        with hydra_for(config_dir):
             if multirun:
-                problem = _bad_sweep_value(cmd, fixed, parsed)
+                problem = _bad_sweep_value(name, fixed, parsed)
                 if problem:
                     return problem
-            cfg = compose(cmd, overrides=fixed, return_hydra_config=True)
+            cfg = compose(name, overrides=fixed, return_hydra_config=True)
+    except ValueError as e:  # hydra_for: not a folder
+        return str(e)
     except Exception as e:  # composition errors of every kind
         # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
-        return None if multirun else _explain_compose_error(e)
+        if multirun:
+            return None
+        return _resume_conflict(cmd, plain, fixed, config_dir) or _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
     from omegaconf import OmegaConf
@@ -211,7 +343,7 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     if missing:
         return (f"{', '.join(missing)} must be given (it has no value), e.g. "
                 f"{missing[0]}=<choice>")  # fmt: skip
-    problem = _unread_add(cmd, parsed, cfg)
+    problem = _unread_add(cmd, parsed, cfg) or _number_for_bool(parsed, cfg)
     if problem:
         return problem
     for key in ("seed", "eval_seed"):
@@ -239,11 +371,13 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
         except (ConfigError, ValueError) as e:
             problem = str(e)
     if problem is None and not multirun and not flags:
-        # the task's first value checks (hppo.cli.checks), before its heavy imports; a sweep's
-        # jobs fail one by one, and a flag (--config-dir, -cn, ...) may change what is composed
+        # the task's first value checks (hppo.cli.checks), before its heavy imports, in the
+        # configs the task sees (--config-dir: what `hppo tune` composes too); a sweep's
+        # jobs fail one by one
         from hppo.cli.checks import check, task_config
 
-        problem = check(cmd, task_config(cfg))
+        with hydra_for(config_dir):
+            problem = check(cmd, task_config(cfg))
     if problem is None:  # last: the folder taken, atomically, before Hydra writes into it
         from hppo.runs.folders import reserve
 

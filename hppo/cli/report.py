@@ -8,9 +8,11 @@ argument; every error is one line ``hppo report: error: ...``.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from hppo.reports import CURVE_WINDOW
 
@@ -24,8 +26,24 @@ def one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's usage errors as hppo's one line (``hppo report: error: ...``, status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        import difflib
+
+        hint = ""
+        bad = re.search(r"unrecognized arguments: (\S+)", message)
+        if bad:  # a misspelt option: the nearest one
+            options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            near = difflib.get_close_matches(bad.group(1).split("=")[0], options, n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+        self.exit(2, f"hppo report: error: {' '.join(message.split())}{hint} (hppo report --help "
+                     "lists the options)\n")  # fmt: skip
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="hppo report",
         description="Aggregate a Hydra sweep folder (hppo evaluate -m / hppo train -m) into "
         "tidy CSV files, a summary with 95 % confidence intervals, plots and report.md.",
@@ -84,8 +102,16 @@ def report_main(args: Sequence[str]) -> int:
 
     try:  # while it writes: a second report into the same folder is refused
         reserve(out, " ".join(["hppo", "report", *args]), "--out")
+    except FileExistsError as e:  # another command took it first
+        if (not out.is_dir() and out.exists()) or any(p.is_file() for p in out.parents):
+            print(f"hppo report: error: --out {out} cannot be made: a file is in the way; "
+                  "choose a folder", file=sys.stderr)  # fmt: skip
+        else:
+            print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
+        return 2
     except OSError as e:
-        print(f"hppo report: error: {one_line(e)}", file=sys.stderr)
+        print(f"hppo report: error: --out {out} cannot be made ({e.strerror or one_line(e)}): "
+              "choose a folder you can write", file=sys.stderr)  # fmt: skip
         return 2
     from hppo.reports.sweep_report import build_report  # pandas, matplotlib: after the checks
 

@@ -54,6 +54,7 @@ from hppo.config.builders import (
     build_plant,
     build_ppo_settings,
     build_task,
+    check_scenarios,
     estimator_name,
 )
 from hppo.config.plain import as_dict
@@ -76,6 +77,7 @@ from hppo.rl.stop_rules import (
 from hppo.rl.stopping import STOP_METRIC, check_stop_settings
 from hppo.rl.train_callbacks import TrainCallbacks
 from hppo.rl.train_evaluation import EvalCallback
+from hppo.rl.training_state import TRAINING_STATE_FILE, read_state
 from hppo.runs import tracking
 from hppo.runs.folders import refuse_overwrite, write_json
 from hppo.runs.resources import BUDGET_KEYS, check_training
@@ -145,9 +147,15 @@ def _build_model(
         return build_ppo(venv, settings, seed=meta["seed"], tensorboard_log=tb, dt=agent_dt), 0
     src = resume_source(str(resume))
     meta_src = read_meta(src)
+    done, budget = int(meta_src.get("num_timesteps", -1)), int(setting(cfg, "total_steps"))
+    if budget < done:  # before anything is written into the run's folder
+        raise ConfigError(f"resume={resume} has trained {done} steps already, more than "
+                          f"total_steps={budget} (the budget in all, not more steps): give a "
+                          "larger total_steps")  # fmt: skip
     if meta_src:  # without one, the loader below says what the folder is
         check_fits(meta_src, factory.plant, factory.spec, str(src), estimator=estimator_name(cfg),
-                   allow_mismatch=bool(cfg.controller.get("allow_mismatch")))  # fmt: skip
+                   allow_mismatch=bool(cfg.controller.get("allow_mismatch")),
+                   controller=str(cfg.controller.name))  # fmt: skip
     try:
         model = load_for_training(src, monitored, device=settings.device, tensorboard_log=tb,
                                   trust_model=bool(setting(cfg, "trust_model")))  # fmt: skip
@@ -192,6 +200,7 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
                       progress=bool(setting(cfg, "progress")), start_episode=start_episode),
         Checkpointer(run_dir / "checkpoints", int(setting(cfg, "checkpoint_every")), meta),
     )  # fmt: skip
+    _keep_states(cbs.checkpoints, rules, meta.get("resumed_from"))
     if setting(cfg, "max_seconds") is not None:
         cbs.time_limit = StopAfterSeconds(float(setting(cfg, "max_seconds")))
     if episodes > 0:
@@ -200,6 +209,22 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
                                       callback_on_new_best=SaveBestModel(run_dir / "best", meta),
                                       callback_after_eval=stop_rule, early=early)  # fmt: skip
     return cbs
+
+
+def _keep_states(checkpoints: Checkpointer, rules: list[Any], resumed_from: str | None) -> None:
+    """The plateau rule's counters saved with every training state, and taken back on resume.
+
+    So a resumed run stops at the evaluation the uninterrupted run stops at.
+    """
+    plateau = next((r for r in rules if isinstance(r, StopOnPlateau)), None)
+    if plateau is None:
+        return
+    checkpoints.callback_states["plateau"] = plateau.state
+    state_file = None if resumed_from is None else Path(resumed_from) / TRAINING_STATE_FILE
+    if state_file is not None and state_file.is_file():  # read by the loader already
+        saved = read_state(state_file).callbacks.get("plateau")
+        if saved:
+            plateau.load_state(saved)
 
 
 class _Hooks(CallbackList):
@@ -313,6 +338,7 @@ def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracke
         check_stop_settings(lambda key: setting(cfg, key))
     except ValueError as e:
         raise ConfigError(str(e)) from None
+    check_scenarios(setting(cfg, "eval_scenarios"))  # also those no evaluation runs
     raw = factory(int(setting(cfg, "experiment.n_envs")))
     meta = _train_meta(cfg, factory, settings, raw)
     model, start_episode = _build_model(cfg, run_dir, factory, settings, raw, meta)

@@ -100,6 +100,10 @@ def build_estimator(cfg: Any) -> Estimator:
         return make_estimator("none")
     d = as_dict(cfg)
     name = d.get("name", "none")
+    std = d.get("process_std")
+    if isinstance(std, int | float) and not isinstance(std, bool) and abs(std) > 1e6:
+        # the estimator's own check takes its sign and finiteness; 1e308 overflows its design
+        raise ConfigError(f"estimator.process_std must be at most 1e6, got {std!r}")
     return wrap(f"estimator {name}", make_estimator, name, **given(d))  # type: ignore[no-any-return]
 
 
@@ -183,7 +187,8 @@ def load_controller(
 
         def fits(meta: dict[str, Any]) -> list[str]:
             return check_fits(meta, plant, task_spec, str(folder), estimator=estimator,
-                              allow_mismatch=bool(cfg.get("allow_mismatch")))  # fmt: skip
+                              allow_mismatch=bool(cfg.get("allow_mismatch")),
+                              controller=str(name))  # fmt: skip
 
         # checked before loading (torch); without a meta file the loader says what it is
         meta = read_meta(folder)
@@ -320,6 +325,36 @@ def build_ppo_settings(cfg: DictConfig) -> Any:
         raise ConfigError(str(e)) from None
 
 
+def eval_scenario(name: str) -> Disturbance:
+    """An evaluation scenario of ``hppo train`` by name, with its defaults (``disturbance=<name>``).
+
+    Raises ConfigError (``eval_scenarios: ...``) for a name that is not a disturbance.
+    """
+    try:
+        return make_disturbance(str(name))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"eval_scenarios: {e}") from None
+
+
+def check_scenarios(names: Any) -> None:
+    """Every name of ``eval_scenarios`` is a scenario, also when no evaluation runs."""
+    for name in names or ():
+        eval_scenario(str(name))
+
+
+def check_shaping(bonus: Any, lookahead: Any) -> None:
+    """``shaping_bonus`` in [0, 1e6] and ``shaping_lookahead`` in (0, 1000] s where given.
+
+    Checked whether or not the run reads them (PPO alone does not), so no nonsense passes.
+    """
+    from hppo.validation import positive
+
+    if bonus is not None and positive("shaping_bonus", bonus, allow_zero=True) > 1e6:
+        raise ConfigError(f"shaping_bonus must be at most 1e6, got {bonus!r}")
+    if lookahead is not None and positive("shaping_lookahead", lookahead, "s") > 1e3:
+        raise ConfigError(f"shaping_lookahead must be at most 1000 s, got {lookahead!r}")
+
+
 def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
     """Refuse a random start that would put most balance episodes past their angle limit."""
     parts = getattr(disturbance, "parts", [disturbance])
@@ -335,12 +370,25 @@ def check_balance_starts(spec: TaskSpec, disturbance: Disturbance) -> None:
 
 def check_compare(cfg: DictConfig) -> None:
     """A ``compare`` config's sizes, scenarios and stop metrics, before anything is built."""
+    from pathlib import Path
+
     from hppo.config import paper
     from hppo.rl.stopping import check_metric  # torch-free
-    from hppo.validation import count
+    from hppo.validation import count, positive
 
     for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
         count(key, cfg[key], least)
+    for scale in cfg.noise_scales or ():
+        positive("noise_scales: each scale", scale)
+    # also with gif=false: no nonsense passes; an animation of an episode, at most 10 minutes
+    if positive("gif_seconds", cfg.gif_seconds, "s") > 600:
+        raise ConfigError(f"gif_seconds must be at most 600 s, got {cfg.gif_seconds!r}")
+    cache = Path(str(cfg.model_cache)).expanduser()
+    blocker = next((p for p in (cache, *cache.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise ConfigError(f"model_cache={str(cfg.model_cache)!r}: {blocker} is a file, not a "
+                          "folder; give a folder for the trained models (default "
+                          "outputs/models)")  # fmt: skip
     bad = [s for s in cfg.scenarios if s not in paper.SCENARIOS]
     if bad or "none" not in cfg.scenarios:
         raise ConfigError(
@@ -349,5 +397,11 @@ def check_compare(cfg: DictConfig) -> None:
         )
     for plant, protocols in cfg.compare.items():
         for name in ("main", "convergence"):  # the learner protocols
-            if protocols.get(name) is not None:
-                check_metric(protocols[name].stop_metric, f"compare.{plant}.{name}.stop_metric")
+            proto = protocols.get(name)
+            if proto is None:
+                continue
+            check_metric(proto.stop_metric, f"compare.{plant}.{name}.stop_metric")
+            for key, least in (("total_steps", 1), ("n_envs", 1), ("action_repeat", 1),
+                               ("eval_every", 0), ("eval_episodes", 0)):  # fmt: skip
+                if proto.get(key) is not None:  # before any training starts
+                    count(f"compare.{plant}.{name}.{key}", proto[key], least)

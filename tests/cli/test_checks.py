@@ -25,6 +25,7 @@ CASES: list[list[str]] = [
     ["evaluate", "controller=lqr"],  # a balancer from hanging: a silent 0 % otherwise
     ["evaluate", "controller=smc_paper", "task=swingup"],
     ["evaluate", "estimator.process_std=-1"],
+    ["evaluate", "estimator.process_std=1e308"],  # an OverflowError (internal), before
     ["evaluate", "episodes=1000000000000"],
     ["evaluate", "plant.pole_mass=-1", "episodes=0"],  # two errors: the task's first
     ["evaluate", "plant.pole_mass=-1", "controller=ppo", "model=nowhere"],
@@ -41,19 +42,31 @@ CASES: list[list[str]] = [
     ["train", "stop_at=null"],
     ["train", "stop_metric=eval/sucess_rate"],
     ["train", "stop_confirm=-1"],
+    ["train", "stop_at=1.5"],  # a success rate never reached: the whole budget, before
+    ["train", "stop_metric=eval/mean_return", "stop_at=inf"],
     ["train", "plateau_evals=0"],
     ["train", "plateau_delta=-1", "plateau_evals=2"],
+    ["train", "plateau_delta=nan"],  # no plateau rule: unread, and accepted, before
+    ["train", "shaping_bonus=nan"],
+    ["train", "controller=ppo", "shaping_lookahead=inf"],  # PPO alone does not read it
+    ["train", "ppo.learning_rate=1e308"],
+    ["train", "ppo.vf_coef=1e308"],
     ["train", "max_seconds=0"],
     ["train", "total_steps=-1"],  # an untrained model, rc 0, before
     ["train", "total_steps=0"],
     ["train", "checkpoint_every=-1"],
     ["train", "eval_every=-5"],
     ["train", "plant.velocity_limit=[nan,1]"],
+    ["train", "eval_scenarios=[nope]", "eval_episodes=0"],  # no evaluation: accepted, before
     ["compare", "seeds=0"],
     ["compare", "scenarios=[impulse]"],
+    ["compare", "noise_scales=[1,nan]"],  # accepted before: the run went on
+    ["compare", "gif_seconds=-1"],
+    ["compare", "compare.cartpole.main.total_steps=-1"],  # after a training's bar, before
     ["linearize", "plant.dt=0"],
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
+    ["robustness", "protocol.duration=1e308"],  # an OverflowError (internal), before
     ["robustness", "plant=cartpole", "plant.pole_mass=-1"],
     ["robustness", "plant.link_mass_1=-1"],
     ["robustness", "controller=lqr"],
@@ -143,3 +156,13 @@ def test_help_and_config_errors_import_nothing_heavy(
     status, imported = json.loads(r.stdout.splitlines()[-1])
     assert status == (0 if "--help" in args else 2), r.stderr
     assert imported == [], imported
+
+
+def test_a_model_cache_under_a_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "policy.pt").write_text("not a folder")
+    code, lines = _run(["compare", f"model_cache={tmp_path / 'policy.pt' / 'cache'}"],
+                       tmp_path / "run", capsys, monkeypatch)  # fmt: skip
+    assert code == 2 and len(lines) == 1
+    assert "policy.pt is a file, not a folder" in lines[0]  # an internal error before

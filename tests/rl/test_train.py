@@ -125,6 +125,11 @@ def test_mismatched_model_is_refused(trained_run: tuple[Path, dict[str, Any]]) -
     assert ctrl.describe()["mismatch"] == [
         "preset gymnasium -> paper", "dt 0.02 -> 0.01", "input_limit 10.0 -> 20.0"]  # fmt: skip
     assert "mismatch" not in load_controller(gym, balance, {"name": "ppo"}, run).describe()
+    # trained alone, driven inside the hybrid (its swing-up, handing over to a balancer)
+    with pytest.raises(ConfigError, match=r"another controller ppo -> hybrid;"):
+        load_controller(gym, balance, {"name": "hybrid"}, run)
+    hybrid = load_controller(gym, balance, {"name": "hybrid", "allow_mismatch": True}, run)
+    assert hybrid.describe()["swingup"]["mismatch"] == ["controller ppo -> hybrid"]
 
 
 def test_fit_check_compares_the_estimator_and_refuses_an_unrecorded_model(
@@ -355,7 +360,7 @@ def test_a_pruned_run_stops_at_that_evaluation(make_cfg: Any, tmp_path: Path) ->
 
     # beside a stop rule that never fires (the two are told each evaluation in turn)
     res = run_train(make_cfg(total_steps=50_000, eval_every=512, eval_episodes=2,
-                             stop_metric="eval/success_rate", stop_at=2.0, eval_seed=7),
+                             stop_metric="eval/mean_return", stop_at=1e9, eval_seed=7),
                     tmp_path / "r", prune=prune)  # fmt: skip
     stopped = res["stopped_early"]
     assert stopped["reason"] == "pruned" and [s for s, _ in told] == [512, 1024]
