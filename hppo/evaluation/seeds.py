@@ -57,16 +57,21 @@ def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str 
     >>> overlap(12, 20, 25, 100)
     'seed 10: the tables start at 10000-10019, the training evaluations of seed 0 at 10000-10024'
     """
-    sets: list[tuple[str, int, tuple[int, int]]] = []
-    for s in range(seeds):
-        ev = train_eval_seed(s)
-        sets.append(("training evaluations", s, (ev, ev + eval_episodes)))
-        if confirm:
-            sets.append(("stop confirmations", s, (confirm_seed(ev), confirm_seed(ev) + confirm)))
-    for s in range(seeds):
-        cell = (table_seed(s), table_seed(s) + episodes)
-        for what, t, r in sets:
-            if _ranges_meet(cell, r):
-                return (f"seed {s}: the tables start at {cell[0]}-{cell[1] - 1}, the {what} of "
-                        f"seed {t} at {r[0]}-{r[1] - 1}")  # fmt: skip
-    return None
+    # seed t's evaluations are [lo + t, lo + t + n): over t = 0 .. seeds - 1 their union is
+    # [lo, lo + seeds - 1 + n); the first table cell meeting it, then the first such t
+    hits = []
+    for what, lo, n in (("training evaluations", train_eval_seed(0), eval_episodes),
+                        ("stop confirmations", confirm_seed(train_eval_seed(0)), confirm)):
+        if n <= 0 or seeds <= 0:
+            continue
+        hi = lo + seeds - 1 + n
+        s = max(0, -(-(lo - episodes + 1) // TABLE_STRIDE))  # ceil
+        if s < seeds and table_seed(s) < hi and episodes > 0:
+            c0 = table_seed(s)
+            t = max(0, c0 - n - lo + 1)
+            hits.append((s, what, t, (lo + t, lo + t + n), (c0, c0 + episodes)))
+    if not hits:
+        return None
+    s, what, t, r, cell = min(hits, key=lambda h: h[0])
+    return (f"seed {s}: the tables start at {cell[0]}-{cell[1] - 1}, the {what} of "
+            f"seed {t} at {r[0]}-{r[1] - 1}")

@@ -136,6 +136,8 @@ def build_table(
                 row[N_COLUMN] = n_text(total, seeds)
                 row_n = total or seeds
                 for c, (_, _, finite) in over.items():
+                    if metric in CONVERGENCE_ROWS:  # its cells say their seeds ("median of 2")
+                        continue
                     if 1 < finite != row_n or (finite == 0 < row_n):
                         row[labels[c]] += f" (n={finite})"
             out.append(row)

@@ -151,7 +151,7 @@ ABLATIONS = {
     "ablate_shaping": "train",
     "ablate_policy_width": "train",
 }
-SEARCHES = {"smc_gains": "evaluate", "ppo_lr_width": "train"}
+SEARCHES = {"smc_gains": "evaluate", "ppo_lr_width": "train", "ppo_alone": "train"}
 
 
 def test_every_preset_is_listed() -> None:
@@ -190,7 +190,11 @@ def test_hparams_search_composes(name: str) -> None:
     check_search(search)
     base = command_config(search)  # every searched key is a setting of the command's config
     assert base.objective.metric and set(search.params)
-    if name == "ppo_lr_width":
+    if name == "ppo_alone":  # standalone PPO, scored success first, from RL-Zoo's settings
+        assert search.direction == "maximize" and base.controller.name == "ppo"
+        assert base.objective.metric.startswith("best_eval.") and base.objective.success_weight < 0
+        assert len(search.enqueue) == 3 and base.ppo.vf_layers == base.ppo.pi_layers
+    elif name == "ppo_lr_width":
         assert search.direction == "maximize"
         assert base.ppo.vf_layers == base.ppo.pi_layers  # the critic follows the actor
         trial = compose("train", [*search.overrides, "ppo.pi_layers=[8]"])

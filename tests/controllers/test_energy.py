@@ -167,7 +167,7 @@ def test_acrobot_inner_loop_linearises_elbow(acrobot: Any) -> None:
     ctrl = AcrobotEnergySwingUp(acrobot)
     rng = np.random.default_rng(4)
     x = np.column_stack([rng.uniform(-np.pi, np.pi, (40, 2)), rng.uniform(-0.5, 0.5, (40, 2))])
-    acro = make_plant("acrobot", "paper", input_limit=1e6)
+    acro = make_plant("acrobot", "paper", input_limit=1e4)  # the largest a plant takes
     c2 = AcrobotEnergySwingUp(acro)
     qdd = acro.derivatives(x, c2.control(x)[:, None])[:, 3]
     np.testing.assert_allclose(qdd, c2.outer_loop(x), rtol=1e-9, atol=1e-8)

@@ -318,7 +318,7 @@ def test_bad_task_options_are_named() -> None:
         HppoEnv("cartpole", "balance", task_options={"duration": -1.0})
     with pytest.raises(ValueError, match="duration must be > 0 s and finite, got inf"):
         HppoEnv("cartpole", "balance", task_options={"duration": np.inf})
-    with pytest.raises(ValueError, match=r"1e\+22 control periods of 0.01 s, more than an ep"):
+    with pytest.raises(ValueError, match=r"duration must be at most 100000 s \(an episode\)"):
         HppoEnv("cartpole", "balance", task_options={"duration": 1e20})
     with pytest.raises(ValueError, match="start state must be finite"):
         HppoEnv("cartpole").reset(options={"state": [np.nan, 0, 0, 0]})

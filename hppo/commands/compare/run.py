@@ -307,8 +307,8 @@ def _compare(cfg: DictConfig, run_dir: Path) -> tuple[dict[str, Any], Models]:
     t0 = time.perf_counter()
     plants = [str(cfg.plant.name)] if cfg.get("plant") else ["cartpole", "acrobot"]
     builders.check_compare(cfg)
+    _check_memory(cfg, plants)  # a size this machine cannot hold first: the larger problem
     _check_seeds(cfg, plants)
-    _check_memory(cfg, plants)
     seeds = int(cfg.seeds)
     command = command_line()
     run_dir.mkdir(parents=True, exist_ok=True)
