@@ -61,7 +61,7 @@ def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str 
     # [lo, lo + seeds - 1 + n); the first table cell meeting it, then the first such t
     hits = []
     for what, lo, n in (("training evaluations", train_eval_seed(0), eval_episodes),
-                        ("stop confirmations", confirm_seed(train_eval_seed(0)), confirm)):
+                        ("stop confirmations", confirm_seed(train_eval_seed(0)), confirm)):  # fmt: skip
         if n <= 0 or seeds <= 0:
             continue
         hi = lo + seeds - 1 + n
@@ -74,4 +74,4 @@ def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str 
         return None
     s, what, t, r, cell = min(hits, key=lambda h: h[0])
     return (f"seed {s}: the tables start at {cell[0]}-{cell[1] - 1}, the {what} of "
-            f"seed {t} at {r[0]}-{r[1] - 1}")
+            f"seed {t} at {r[0]}-{r[1] - 1}")  # fmt: skip
