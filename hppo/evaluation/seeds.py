@@ -60,8 +60,10 @@ def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str 
     # seed t's evaluations are [lo + t, lo + t + n): over t = 0 .. seeds - 1 their union is
     # [lo, lo + seeds - 1 + n); the first table cell meeting it, then the first such t
     hits = []
-    for what, lo, n in (("training evaluations", train_eval_seed(0), eval_episodes),
-                        ("stop confirmations", confirm_seed(train_eval_seed(0)), confirm)):  # fmt: skip
+    first = train_eval_seed(0)
+    sets = (("training evaluations", first, eval_episodes),
+            ("stop confirmations", confirm_seed(first), confirm))  # fmt: skip
+    for what, lo, n in sets:
         if n <= 0 or seeds <= 0:
             continue
         hi = lo + seeds - 1 + n
