@@ -188,7 +188,8 @@ def _callbacks(cfg: DictConfig, run_dir: Path, factory: EnvFactory, meta: dict[s
         rules: list[Any] = [] if metric is None else [StopOnEvalMetric(str(metric), float(bar),
                                                                        confirm)]  # fmt: skip
         if patience is not None:
-            rules.append(StopOnPlateau(str(metric or STOP_METRIC), patience,
+            watched = setting(cfg, "plateau_metric") or metric or STOP_METRIC
+            rules.append(StopOnPlateau(str(watched), patience,
                                        float(setting(cfg, "plateau_delta"))))  # fmt: skip
         if prune is not None:  # after the stop rules: a run that holds stops as a success
             rules.append(StopOnPrune(prune))

@@ -128,6 +128,9 @@ class TrainConfig(SimulationGroups):
     #: without one, eval/success_rate) by plateau_delta: the curve has plateaued; null: off
     plateau_evals: Optional[int] = None
     plateau_delta: float = 0.01
+    #: the evaluation metric the plateau rule watches; null: stop_metric, else
+    #: eval/success_rate (eval/mean_return: a learner that never holds still learns)
+    plateau_metric: Optional[str] = None
     eval_seed: Optional[int] = None  #: evaluation starts; null = seed + 10000
     max_seconds: Optional[float] = None  #: stop training after this wall time
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
@@ -171,6 +174,8 @@ class LearnerProtocol:
     #: stop once this many evaluations have not raised the best success rate (hppo train's
     #: plateau_evals; null: off)
     plateau_evals: Optional[int] = None
+    plateau_metric: Optional[str] = None  #: hppo train's plateau_metric (null: its default)
+    plateau_delta: Optional[float] = None  #: hppo train's plateau_delta (null: its default)
     #: standalone PPO's budget (null: total_steps)
     ppo_total_steps: Optional[int] = None
 

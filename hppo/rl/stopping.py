@@ -57,7 +57,7 @@ def check_stop_settings(get: Any) -> None:
     """ValueError for the first bad stop setting of ``hppo train``.
 
     ``get(key)`` reads ``stop_metric``, ``stop_at``, ``stop_confirm``, ``plateau_evals``,
-    ``plateau_delta`` and ``max_seconds`` (None where unset).
+    ``plateau_delta``, ``plateau_metric`` and ``max_seconds`` (None where unset).
     """
     metric, bar = get("stop_metric"), get("stop_at")
     if (metric is None) != (bar is None):
@@ -79,7 +79,7 @@ def check_stop_settings(get: Any) -> None:
     if get("plateau_delta") is not None:  # also without a plateau rule: no NaN passes
         positive("plateau_delta", get("plateau_delta"), allow_zero=True)
     if get("plateau_evals") is not None:
-        check_metric(metric or STOP_METRIC, "plateau")
+        check_metric(get("plateau_metric") or metric or STOP_METRIC, "plateau_metric")
         check_plateau(get("plateau_evals"), get("plateau_delta"))
     if get("max_seconds") is not None:
         try:

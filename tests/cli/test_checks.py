@@ -47,6 +47,7 @@ CASES: list[list[str]] = [
     ["train", "plateau_evals=0"],
     ["train", "plateau_delta=-1", "plateau_evals=2"],
     ["train", "plateau_delta=nan"],  # no plateau rule: unread, and accepted, before
+    ["train", "plateau_evals=2", "plateau_metric=eval/mean_retrun"],
     ["train", "shaping_bonus=nan"],
     ["train", "controller=ppo", "shaping_lookahead=inf"],  # PPO alone does not read it
     ["train", "ppo.learning_rate=1e308"],

@@ -262,6 +262,14 @@ def test_each_protocol_trains_with_its_own_stop_rule() -> None:
                 train_config(cfg, plant, learner, cfg.compare[plant].main, 0).ppo
                 == compose("train", [f"ppo={want}"]).ppo
             ), (plant, learner)
+    # paper_full: the acrobot's learners plateau on the return (PPO alone never holds)
+    full = compose("compare", ["experiment=paper_full"])
+    for learner in ("ppo", "hybrid"):
+        tcfg = train_config(full, "acrobot", learner, full.compare.acrobot.main, 0)
+        assert (tcfg.stop_at, tcfg.plateau_evals) == (None, 8)
+        assert (tcfg.plateau_metric, tcfg.plateau_delta) == ("eval/mean_return", 10.0)
+    tcfg = train_config(full, "cartpole", "ppo", full.compare.cartpole.main, 0)
+    assert tcfg.plateau_metric is None and tcfg.plateau_delta == 0.01
     bad = compose("compare", ["compare.acrobot.main.stop_metric=eval/succes_rate"])
     with pytest.raises(ValueError, match=r"compare\.acrobot\.main\.stop_metric: unknown metric"):
         check_compare(bad)

@@ -58,6 +58,8 @@ def train_config(cfg: DictConfig, plant: str, learner: str, proto: Any, seed: in
     plateau = proto.get("plateau_evals")
     if plateau is not None and proto.eval_every:
         stop.append(f"plateau_evals={plateau}")
+        stop += [f"{k}={proto[k]}" for k in ("plateau_metric", "plateau_delta")
+                 if proto.get(k) is not None]  # fmt: skip
     ov = [
         f"plant={plant}",
         f"plant.preset={proto.preset}",
