@@ -51,6 +51,8 @@ PAPER_GAINS: dict[str, dict[str, tuple[float, ...]]] = {
 #: boundary-layer thickness (the paper gives no value of phi).
 PAPER_ETA = 1.5
 PAPER_PHI = 0.1
+#: the widest boundary layer: wider, sat(s / phi) is about 0 wherever the plant can be
+MAX_PHI = 1000.0
 
 #: Defaults of the designed variant, per plant: surface weight diag(Q) on the
 #: error e, reaching gain k [1/s], switching gain eta, boundary layer phi.
@@ -240,6 +242,9 @@ class SlidingModeController(Controller):
             d = {**d, "eta": PAPER_ETA, "phi": PAPER_PHI}
         self.eta = positive("eta", d["eta"] if eta is None else eta, allow_zero=True)
         self.phi = positive("phi", d["phi"] if phi is None else phi)
+        if self.phi > MAX_PHI:
+            raise ValueError(f"phi must be at most {MAX_PHI:g} (a boundary layer that wide "
+                             f"turns the switching term off), got {self.phi:g}")  # fmt: skip
         if variant == PAPER:
             extra = {"Q": Q, "k": k}
             given = [name for name, v in extra.items() if v is not None]

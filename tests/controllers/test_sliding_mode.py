@@ -178,6 +178,8 @@ def test_bad_settings_name_the_argument() -> None:
     plant = make_plant("acrobot")
     with pytest.raises(ValueError, match="phi must be finite and > 0"):
         SlidingModeController(plant, variant="paper", phi=0.0)
+    with pytest.raises(ValueError, match=r"phi must be at most 1000 .* got 1e\+308"):
+        SlidingModeController(plant, phi=1e308)  # the switching term would vanish
     with pytest.raises(ValueError, match="eta must be finite and >= 0"):
         SlidingModeController(plant, variant="paper", eta=-1.0)
     with pytest.raises(ValueError, match="variant must be one of"):
