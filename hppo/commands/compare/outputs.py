@@ -269,8 +269,8 @@ def _budget_text(budgets: pd.DataFrame, plant: str) -> str:
     for (proto, learner), g in budgets[budgets.plant == plant].groupby(
             ["protocol", "controller"], sort=False):  # fmt: skip
         ends = ", ".join(f"{v} {k}" for k, v in g["ended"].value_counts().items())
-        plateau = "plateaued" if (g["ended"] == "plateaued").all() else (
-            "did not plateau in every run" if (g["ended"] == "budget").any() else "")  # fmt: skip
+        # "N plateaued" is in ends already
+        plateau = "did not plateau in every run" if (g["ended"] == "budget").any() else ""
         lines.append(f"- {proto} / {controller_labels([str(learner)])[str(learner)]}: budget "
                      f"{g['budget'].max():,}, trained {int(g['steps'].median()):,} steps "
                      f"(median; {g['steps'].min():,}-{g['steps'].max():,}) over {len(g)} "
