@@ -42,10 +42,6 @@ def table_seed(seed: int) -> int:
     return TABLE_STRIDE * int(seed)
 
 
-def _ranges_meet(a: tuple[int, int], b: tuple[int, int]) -> bool:
-    return a[0] < b[1] and b[0] < a[1]
-
-
 def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str | None:
     """Where compare's tables would reuse a start of its training evaluations, or None.
 

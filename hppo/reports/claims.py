@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from hppo.reports.claim_rule import OPS, Claim, claimed_text, verdict
+from hppo.reports.paper_tables import n_text
 from hppo.reports.stats import bootstrap_ci, format_ci, median_ci, ratio_ci, wilson
 from hppo.reports.tables import markdown_table
 
@@ -42,10 +43,6 @@ def statistic_of(c: Claim, convergence_rows: Mapping[str, str]) -> str:
     if c.metric in convergence_rows:
         return "convergence"
     return "rate" if c.metric == "success" else c.statistic
-
-
-def _seeds(k: int) -> str:
-    return f"{k} seed" + ("s" if k != 1 else "")
 
 
 def _cell(episodes: pd.DataFrame, plant: str, controller: str, scenario: str) -> pd.DataFrame:
@@ -73,7 +70,7 @@ def _measure(c: Claim, episodes: pd.DataFrame, convergence: pd.DataFrame,
             if not len(v):
                 return f"not run: {c.plant}/{w} was not trained for the {c.metric} row"
             groups.append(v.fillna(math.inf))  # never converged: infinite
-        n = " / ".join(_seeds(len(g)) for g in groups)
+        n = " / ".join(n_text(0, len(g)) for g in groups)
         return _estimate(groups, "median", n)
     cells = []
     for w in who:
@@ -94,7 +91,7 @@ def _measure(c: Claim, episodes: pd.DataFrame, convergence: pd.DataFrame,
                     f"{c.scenario} have a {c.metric} (NaN: e.g. no balanced part)")  # fmt: skip
         seeds = int(cell["seed"].nunique()) if "seed" in cell else 1
         texts.append(f"{finite}" + (f" of {len(v)}" if finite < len(v) else "")
-                     + f" episodes, {_seeds(seeds)}")  # fmt: skip
+                     + f" episodes, {n_text(0, seeds)}")  # fmt: skip
     n = " / ".join(texts)
     if c.metric == "success":
         if c.versus:

@@ -65,7 +65,10 @@ def objective_value(
     if result is None:
         return float(penalty)
     node: Any = result
+    record: Mapping[str, Any] = result  # the mapping that holds the metric
     for part in metric.split("."):
+        if isinstance(node, Mapping):
+            record = node
         if not isinstance(node, Mapping) or part not in node:
             keys = sorted(str(k) for k in node) if isinstance(node, Mapping) else []
             raise ValueError(
@@ -78,23 +81,12 @@ def objective_value(
     except (TypeError, ValueError):
         raise ValueError(f"objective.metric={metric!r} is not a number: {node!r}") from None
     if success_weight:
-        rate = _success_rate(result, metric)
+        rate = result.get("success_rate", record.get("success_rate",
+                                                     record.get("eval/success_rate")))  # fmt: skip
         if rate is None:
             raise ValueError("objective.success_weight needs a result with success_rate")
         value += float(success_weight) * (1.0 - float(rate))
     return value if math.isfinite(value) else float(penalty)
-
-
-def _success_rate(result: Mapping[str, Any], metric: str) -> Any:
-    """The success rate beside ``metric``: the result's, or its record's for a dotted one."""
-    if "success_rate" in result:
-        return result["success_rate"]
-    node: Any = result
-    for part in metric.split(".")[:-1]:
-        node = node.get(part) if isinstance(node, Mapping) else None
-    if not isinstance(node, Mapping):
-        return None
-    return node.get("success_rate", node.get("eval/success_rate"))
 
 
 def write_job_error(run_dir: Path, error: BaseException) -> Path:
