@@ -100,10 +100,6 @@ def build_estimator(cfg: Any) -> Estimator:
         return make_estimator("none")
     d = as_dict(cfg)
     name = d.get("name", "none")
-    std = d.get("process_std")
-    if isinstance(std, int | float) and not isinstance(std, bool) and abs(std) > 1e6:
-        # the estimator's own check takes its sign and finiteness; 1e308 overflows its design
-        raise ConfigError(f"estimator.process_std must be at most 1e6, got {std!r}")
     return wrap(f"estimator {name}", make_estimator, name, **given(d))  # type: ignore[no-any-return]
 
 

@@ -51,6 +51,8 @@ if TYPE_CHECKING:  # the compiled filter (numba): imported by the methods that r
 MEASURED: tuple[str, ...] = ("positions", "all")
 #: the smallest measurement standard deviation a filter is designed with (keeps R > 0)
 STD_FLOOR = 1e-6
+#: the largest process noise a Kalman filter is designed with (larger overflows its design)
+MAX_PROCESS_STD = 1e6
 
 
 class Estimator:
@@ -142,6 +144,9 @@ class KalmanFilter(Estimator):
                 f"got {measured!r}")  # fmt: skip
         require(np.isfinite(process_std) and process_std > 0,
                 f"estimator.process_std must be > 0, got {process_std}")  # fmt: skip
+        # larger, the filter's design overflows (1e308)
+        require(process_std <= MAX_PROCESS_STD, "estimator.process_std must be at most "
+                f"{MAX_PROCESS_STD:g}, got {process_std!r}")  # fmt: skip
         self.measured = measured
         self.process_std = float(process_std)
         self.channels = np.zeros(0, dtype=np.int64)
