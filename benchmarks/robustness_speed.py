@@ -44,7 +44,7 @@ def simulated_seconds(protocol: Any) -> float:
     return sum(protocol.runs(c) for c in protocol.categories) * float(protocol.duration)
 
 
-def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
+def _controller(name: str, model: str | None, estimator: str) -> tuple[Any, Any, Any]:
     from hydra import compose, initialize_config_module
 
     from hppo.config import builders
@@ -52,7 +52,7 @@ def _controller(name: str, model: str | None) -> tuple[Any, Any, Any]:
     from hppo.evaluation.protocol import Protocol, protocol_task
 
     register_configs()
-    ov = [f"controller={name}"] + ([f"model={model}"] if model else [])
+    ov = [f"controller={name}", f"estimator={estimator}"] + ([f"model={model}"] if model else [])
     with initialize_config_module("hppo.conf", version_base="1.3"):
         cfg = compose("robustness", overrides=ov)
     plant = builders.build_plant(cfg.plant)
@@ -92,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--controllers", nargs="+", default=["energy"])
     ap.add_argument("--model", default=None, help="a trained hybrid run: adds controller=hybrid")
+    ap.add_argument(
+        "--estimator",
+        default="kalman",
+        help="between the sensor and the controllers (hppo train's default: kalman)",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sample", type=int, default=3, help="one-at-a-time runs per category")
     ap.add_argument(
@@ -113,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     names = list(args.controllers) + (["hybrid"] if args.model else [])
     rows, raw = [], {}
     for name in names:
-        plant, ctrl, est = _controller(name, args.model if name in ("ppo", "hybrid") else None)
+        model = args.model if name in ("ppo", "hybrid") else None
+        plant, ctrl, est = _controller(name, model, args.estimator)
         ours = [batched(plant, ctrl, est, protocol) for _ in range(args.repeats)]
         base = [one_at_a_time(plant, ctrl, est, args.sample, protocol)
                 for _ in range(args.repeats)]  # fmt: skip

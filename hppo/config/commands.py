@@ -267,6 +267,7 @@ class ProtocolConfig:
     start: Optional[list[float]] = None  #: (theta1, theta2, rates)
     tolerance: Optional[list[float]] = None  #: of the final state from upright
     categories: Optional[list[str]] = None
+    split: Optional[str] = None  #: test (the published levels and seeds) | validation
     model_scale: Optional[list[float]] = None
     motor_inertia: Optional[list[float]] = None
     viscous_friction: Optional[list[float]] = None
@@ -330,6 +331,8 @@ class RobustnessConfig:
     trust_model: bool = False
     plots: bool = True
     progress: bool = True  #: tqdm progress bar
+    #: also the RealAI performance score (one nominal 10 s run from hanging)
+    performance: bool = True
 
 
 @dataclass

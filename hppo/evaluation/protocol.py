@@ -23,6 +23,12 @@ score their mean:
 
 Every level and repeat of a category runs as one batch
 (:func:`hppo.envs.rollout.run_episodes`), row ``i`` seeded ``seed + i``.
+
+Two splits (``Protocol.split``): ``test``, the published levels (evenly spaced over each
+range) from ``seed``; ``validation``, the same ranges and sizes at levels drawn uniformly
+at random (:func:`level_values`) from seeds ``seed +``
+:data:`~hppo.evaluation.seeds.PROTOCOL_VALIDATION_OFFSET`, to choose gains, switch levels
+and checkpoints on without seeing the test.  Scores: :mod:`hppo.evaluation.realai`.
 :func:`run_protocol` is usable without Hydra; :func:`hppo.commands.robustness.run_robustness`
 is the ``hppo robustness`` command's task.
 """
@@ -30,6 +36,7 @@ is the ``hppo robustness`` command's task.
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -77,6 +84,8 @@ CATEGORY_PARAMETER: dict[str, str] = {
 }
 #: the plants the protocol is defined for (``hppo compare`` adds its table for these)
 PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot",)
+#: the protocol's splits: the published levels, and other draws to choose on
+SPLITS: tuple[str, ...] = ("test", "validation")
 #: the published bar of a run: final state within this of upright (rad, rad, rad/s, rad/s)
 TOLERANCE = (0.35, 0.35, 1.0, 1.0)
 
@@ -99,6 +108,9 @@ class Protocol:
     tolerance: tuple[float, ...] = TOLERANCE
     #: the categories run
     categories: tuple[str, ...] = CATEGORIES
+    #: ``test``: the published levels and seeds; ``validation``: levels drawn at random in
+    #: the same ranges, other seeds (choose on this, report the test)
+    split: str = "test"
     #: the model category's relative range of m1 r1, I1, m2 r2, m2 and I2
     model_scale: tuple[float, float] = (0.75, 1.25)
     motor_inertia: tuple[float, float] = (0.0, 1e-4)  #: [kg m^2]
@@ -129,6 +141,14 @@ class Protocol:
         require(not unknown and len(self.categories) > 0,
                 f"protocol.categories: unknown {unknown}; "
                 f"choose from {list(CATEGORIES)}")  # fmt: skip
+        require(self.split in SPLITS,
+                f"protocol.split must be one of {list(SPLITS)}, got {self.split!r}")  # fmt: skip
+
+    def seed(self, seed: int) -> int:
+        """The first row seed of a run of this split from ``seed``."""
+        from hppo.evaluation.seeds import protocol_seed
+
+        return protocol_seed(seed, self.split)
 
     def runs(self, category: str) -> int:
         """Runs of ``category``."""
@@ -141,31 +161,47 @@ class Protocol:
         return self.levels
 
 
-def _linspace(lo_hi: tuple[float, float], n: int) -> FloatArray:
-    return np.linspace(float(lo_hi[0]), float(lo_hi[1]), n)
+def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float]) -> FloatArray:
+    """The ``protocol.levels`` values of the range ``lo_hi`` that ``name`` varies.
+
+    ``test``: evenly spaced from ``lo`` to ``hi``, as published; ``validation``: drawn
+    uniformly in ``[lo, hi]`` (sorted), from a generator of its own for each ``name``.
+    """
+    lo, hi, n = float(lo_hi[0]), float(lo_hi[1]), protocol.levels
+    if protocol.split == "test":
+        return np.linspace(lo, hi, n)
+    rng = np.random.default_rng([VALIDATION_LEVELS_SEED, zlib.crc32(name.encode())])
+    return np.sort(rng.uniform(lo, hi, n))
+
+
+#: the generator of the validation split's levels (each parameter's its own stream)
+VALIDATION_LEVELS_SEED = 20261224
 
 
 def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatArray]:
     """The model category's values of each parameter, in RealAIGym's parameterisation.
 
     Relative ranges scale the nominal value (``linspace(0.75, 1.25, n) * x0``, as
-    their ``get_par_list``); the others are absolute.
+    their ``get_par_list``); the others are absolute.  The validation split draws each
+    parameter's levels (:func:`level_values`).
     """
-    n = protocol.levels
-    rel = _linspace(protocol.model_scale, n)
+
+    def rel(name: str) -> FloatArray:
+        return level_values(protocol, name, protocol.model_scale)
+
     m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
     r1, r2 = float(params.link_com_1), float(params.link_com_2)
     return {
-        "Ir": _linspace(protocol.motor_inertia, n),
-        "m1r1": rel * m1 * r1,
-        "I1": rel * float(params.link_inertia_pivot_1),
-        "b1": _linspace(protocol.viscous_friction, n),
-        "cf1": _linspace(protocol.coulomb_friction, n),
-        "m2r2": rel * m2 * r2,
-        "m2": rel * m2,
-        "I2": rel * float(params.link_inertia_pivot_2),
-        "b2": _linspace(protocol.viscous_friction, n),
-        "cf2": _linspace(protocol.coulomb_friction, n),
+        "Ir": level_values(protocol, "Ir", protocol.motor_inertia),
+        "m1r1": rel("m1r1") * m1 * r1,
+        "I1": rel("I1") * float(params.link_inertia_pivot_1),
+        "b1": level_values(protocol, "b1", protocol.viscous_friction),
+        "cf1": level_values(protocol, "cf1", protocol.coulomb_friction),
+        "m2r2": rel("m2r2") * m2 * r2,
+        "m2": rel("m2") * m2,
+        "I2": rel("I2") * float(params.link_inertia_pivot_2),
+        "b2": level_values(protocol, "b2", protocol.viscous_friction),
+        "cf2": level_values(protocol, "cf2", protocol.coulomb_friction),
     }
 
 
@@ -229,7 +265,7 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
         return runs, pulses
     ranges = {"velocity_noise": protocol.velocity_noise, "torque_noise": protocol.torque_noise,
               "torque_response": protocol.torque_response, "delay": protocol.delay}  # fmt: skip
-    levels = _linspace(ranges[category], n)
+    levels = level_values(protocol, category, ranges[category])
     r = reps if category in ("velocity_noise", "torque_noise") else 1
     level = np.repeat(levels, r)
     runs = pd.DataFrame({"parameter": CATEGORY_PARAMETER[category],
@@ -276,7 +312,10 @@ def run_protocol(
     """Every run of the protocol's categories: one row each, batched by category.
 
     ``controller``: anything with ``predict`` (reset at each category's start);
-    ``estimator_factory``: a new estimator per category (None: measurements).
+    ``estimator_factory``: a new estimator per category (None: measurements), designed
+    for the sensor it is told of, never a category's noise level (the levels vary by row),
+    so every category's design is the same.  Row ``i`` of a category is seeded
+    ``protocol.seed(seed) + i``.
     ``progress(k)``: called after every ``k`` control periods of a batch.
 
     Columns: ``category, parameter, level_index, level, repeat, seed, success,
@@ -293,6 +332,7 @@ def run_protocol(
 
     protocol = protocol or Protocol()
     spec = protocol_task(protocol)
+    first = protocol.seed(seed)
     frames = []
     designed: dict[str, dict[str, Any]] = {}
     for category in protocol.categories:
@@ -300,13 +340,13 @@ def run_protocol(
         batch = evaluation_batch(plant, spec, disturbance, len(runs), estimator_factory())
         if batch.estimator is not None:
             designed[category] = batch.estimator.describe()
-        seed_rows(batch, seed, np.asarray(protocol.start, dtype=np.float64))
+        seed_rows(batch, first, np.asarray(protocol.start, dtype=np.float64))
         ends = run_episodes(batch, controller, batch.task.max_steps, progress=progress)
         err = final_errors(plant, batch.x)  # each run's last state: ended rows stop
         ok = np.all(err < np.asarray(protocol.tolerance), axis=1) & np.all(np.isfinite(err), 1)
         ok &= ends.reason != END_REASONS.index("diverged")
         runs.insert(0, "category", category)
-        runs["seed"] = seed + np.arange(len(runs))
+        runs["seed"] = first + np.arange(len(runs))
         runs["success"] = ok
         runs["end_reason"] = ends.end_reasons
         if isinstance(disturbance, Pulses):  # the largest pulse of each run's profile
@@ -317,19 +357,3 @@ def run_protocol(
     out = pd.concat(frames, ignore_index=True)
     out.attrs["estimators"] = designed
     return out
-
-
-def scores(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per category: runs, successes and the score (their fraction); then ``overall``.
-
-    ``overall`` is the mean of the category scores (the leaderboard's score).
-    """
-    import pandas as pd
-
-    g = runs.groupby("category", sort=False)["success"]
-    out = pd.DataFrame({"runs": g.size(), "successes": g.sum().astype(int)}).reset_index()
-    out["score"] = out["successes"] / out["runs"]
-    overall = {"category": "overall", "runs": int(out["runs"].sum()),
-               "successes": int(out["successes"].sum()),
-               "score": float(out["score"].mean())}  # fmt: skip
-    return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)

@@ -12,6 +12,9 @@ set of episodes is the seed range ``[s, s + n)``.  A model is judged three times
 - ``hppo compare``'s tables (:func:`table_seed`): training seed ``s``'s cells from
   ``TABLE_STRIDE * s``.
 
+The robustness protocol's validation split (:func:`protocol_seed`) starts its rows
+``PROTOCOL_VALIDATION_OFFSET`` above its test split's.
+
 Chosen on one set, reported on another: :func:`overlap` says whether compare's tables
 would reuse any start of its training runs' evaluations or confirmations, and ``hppo
 compare`` refuses such a config.
@@ -25,6 +28,9 @@ TRAIN_EVAL_OFFSET = 10_000
 CONFIRM_OFFSET = 10_000
 #: hppo compare: training seed ``s``'s table cells start at ``TABLE_STRIDE * s``
 TABLE_STRIDE = 1000
+#: the robustness protocol's validation split starts its rows at the seed plus this (its
+#: test split at the seed: the largest category has 210 rows)
+PROTOCOL_VALIDATION_OFFSET = 1_000_000
 
 
 def train_eval_seed(seed: int, eval_seed: int | None = None) -> int:
@@ -40,6 +46,11 @@ def confirm_seed(eval_seed: int) -> int:
 def table_seed(seed: int) -> int:
     """The first start seed of ``hppo compare``'s cells of training seed ``seed``."""
     return TABLE_STRIDE * int(seed)
+
+
+def protocol_seed(seed: int, split: str) -> int:
+    """The first row seed of the robustness protocol's ``split`` (test: ``seed``)."""
+    return int(seed) + (PROTOCOL_VALIDATION_OFFSET if split == "validation" else 0)
 
 
 def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str | None:

@@ -30,9 +30,10 @@ CATEGORY_TITLES: dict[str, str] = {
 
 
 def score_table(scores: pd.DataFrame) -> pd.DataFrame:
-    """Scores with their Wilson 95 % interval.
+    """Scores with their Wilson 95 % interval, on the units the score counts.
 
-    The overall row: the mean of the categories, no interval.
+    Levels in the noise categories, runs elsewhere (:func:`hppo.evaluation.realai.scores`);
+    the overall row: the mean of the categories, no interval.
     """
     out = scores.copy()
     lows, highs = [], []
@@ -41,30 +42,37 @@ def score_table(scores: pd.DataFrame) -> pd.DataFrame:
             lows.append(np.nan)
             highs.append(np.nan)
         else:
-            lo, hi = wilson(int(r["successes"]), int(r["runs"]))
+            lo, hi = wilson(int(r["passed"]), int(r["units"]))
             lows.append(lo)
             highs.append(hi)
     out["ci_low"], out["ci_high"] = lows, highs
     return out
 
 
-def scores_markdown(title: str, command: str, settings: Sequence[str],
-                    table: pd.DataFrame) -> str:  # fmt: skip
-    """``scores.md``: the command, what ran, the score table (percent, 95 % CI)."""
+def scores_markdown(title: str, command: str, settings: Sequence[str], table: pd.DataFrame,
+                    verdicts: Sequence[str] = ()) -> str:  # fmt: skip
+    """``scores.md``: the verdicts, the command, what ran, the score table (95 % CI)."""
     rows = []
     for r in table.to_dict("records"):
         lo, hi = float(r["ci_low"]), float(r["ci_high"])
-        ci = "" if not np.isfinite(lo) else f"[{100 * lo:.1f}, {100 * hi:.1f}]"
+        ci = "" if not np.isfinite(lo) else f"[{lo:.3f}, {hi:.3f}]"
         cat = str(r["category"])
-        rows.append({"category": CATEGORY_TITLES.get(cat, cat),
+        unit = "runs" if int(r["units"]) == int(r["runs"]) else "levels"  # the table's own counts
+        passed = "" if cat == "overall" else f"{int(r['passed'])} / {int(r['units'])} {unit}"
+        rows.append({"category": CATEGORY_TITLES.get(cat, cat), "passed": passed,
+                     "score": f"{float(r['score']):.3f}", "95 % CI": ci,
                      "runs": int(r["runs"]), "successes": int(r["successes"]),
-                     "score": f"{float(r['score']):.3f}", "95 % CI (%)": ci})  # fmt: skip
-    lines = [f"# {title}", "", "```", command, "```", ""]
+                     "fraction of runs": f"{float(r['fraction']):.3f}"})  # fmt: skip
+    lines = [f"# {title}", ""] + [f"**{v}**" if i == 0 else v for i, v in enumerate(verdicts)]
+    lines += ["", "```", command, "```", ""]
     lines += [f"- {s}" for s in settings]
     lines += ["", markdown_table(pd.DataFrame(rows)),
-              "Score of a category: its fraction of successful runs; overall: the mean of the "
-              "category scores (RealAIGym's leaderboard score).  Intervals: Wilson, per "
-              "category.", ""]  # fmt: skip
+              "Score of a category, the board's rule: in the two noise categories a level "
+              "passes when more than half of its repeats succeed and the score is the "
+              "fraction of levels that pass; elsewhere the fraction of runs that succeed. "
+              "Overall: the mean of the six category scores.  `fraction of runs`: the "
+              "successes over all runs of the category (overall: their mean), not the "
+              "board's figure.  Intervals: Wilson, on the units the score counts.", ""]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -280,9 +280,13 @@ def check_fits(
     if cannot:
         raise ModelMismatch(f"model {where} cannot drive this ({'; '.join(cannot)})")
     if differ and not allow_mismatch:
+        as_trained = (f", run it as trained with estimator={trained_estimator}"
+                      if trained_estimator is not None and trained_estimator != estimator
+                      and estimator is not None else "")  # fmt: skip
         raise ModelMismatch(
-            f"model {where} was trained on another {'; '.join(differ)}; train one for this, "
-            "or run it anyway with controller.allow_mismatch=true (a robustness test)"
+            f"model {where} was trained on another {'; '.join(differ)}; train one for this"
+            f"{as_trained}, or run it anyway with controller.allow_mismatch=true (a robustness "
+            "test)"
         )
     return differ
 

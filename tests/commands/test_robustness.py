@@ -20,8 +20,8 @@ from hppo.evaluation.protocol import (
     model_change,
     model_levels,
     run_protocol,
-    scores,
 )
+from hppo.evaluation.realai import scores
 from hppo.plants import make_plant
 
 
@@ -102,10 +102,15 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
 ) -> None:
     out = tmp_path / "r"
     small = ["protocol.levels=3", "protocol.repeats=2", "protocol.perturbation_runs=3"]
-    code = main(["robustness", "controller=energy", *small, "progress=false",
-                 f"hydra.run.dir={out}"])  # fmt: skip
+    code = main(["robustness", "controller=energy", *small, "estimator=kalman",
+                 "progress=false", f"hydra.run.dir={out}"])  # fmt: skip
     assert code == 0
-    for f in ("runs.csv", "scores.csv", "scores.md", "scores.png", "levels.png"):
+    first = capsys.readouterr().out.splitlines()[0]
+    # the first line: the score, and why it is not the board's figure (the sizes given)
+    assert first.startswith("robustness score ") and "not the board's figure" in first, first
+    assert "protocol.levels=3 (the board's 21)" in first and "split" not in first, first
+    for f in ("runs.csv", "scores.csv", "scores.md", "scores.png", "levels.png",
+              "performance.csv"):  # fmt: skip
         assert (out / f).is_file(), f
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 3 * 10 + 3 * 2 * 2 + 3 + 3 + 3
@@ -113,11 +118,15 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     assert list(table["category"]) == [*CATEGORIES, "overall"]
     md = (out / "scores.md").read_text()
     assert "hppo robustness controller=energy" in md and "not their code" in md
-    # the Kalman filter is described as each category bound it, not as built (no sensor yet)
+    # the Kalman filter is described as bound (designed once, for the encoder sensor, never
+    # a category's noise level), not as built (no sensor yet)
     est = next(line for line in md.splitlines() if "estimator" in line and "designed" in line)
     std = default_sensor_std(make_plant("acrobot", "realaigym"))
     assert std[0] > 0 and f"{std[0]:g}" in est and "design_sensor_std [0, 0, 0, 0]" not in est
-    assert all(c in est for c in CATEGORIES), est
+    assert "designed once" in est and "velocity noise does not reach it" in est, est
+    assert set(table["board_comparable"]) == {False} and set(table["estimator"]) == {"kalman"}
+    perf = pd.read_csv(out / "performance.csv")
+    assert len(perf) == 1 and 0 <= perf["score"].iloc[0] <= perf["success"].iloc[0]
     capsys.readouterr()
     code = main(["robustness", "controller=energy", "protocol.categories=[model,wind]",
                  f"hydra.run.dir={tmp_path / 'bad'}"])  # fmt: skip
@@ -126,7 +135,7 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     code = main(["robustness", "plant=cartpole", "controller=lqr",
                  f"hydra.run.dir={tmp_path / 'cp'}"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and "defined for the acrobot" in err[-1], err
+    assert code == 2 and "defined for the acrobot" in err[-1] and "cartpole" in err[-1], err
     # a balancer alone, from hanging: a one-line refusal, not a silent score near 0
     code = main(["robustness", "controller=lqr", f"hydra.run.dir={tmp_path / 'lqr'}"])
     err = capsys.readouterr().err.strip().splitlines()

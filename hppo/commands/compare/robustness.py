@@ -11,7 +11,8 @@ import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from hppo.evaluation.protocol import protocol_task, run_protocol, scores
+from hppo.evaluation.protocol import protocol_task, run_protocol
+from hppo.evaluation.realai import scores
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -95,8 +96,11 @@ def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
             f"robustness protocol (v2; {runs} runs of {duration:g} s from "
             f"{'hanging' if hanging else start}, success = the final "
             "state near upright; `hppo robustness` for one controller) on this plant and "
-            "preset, not on their acrobot; fraction of successful runs per category, overall = "
-            "their mean; learned controllers: mean over training seeds [95 % CI, bootstrap]. "
+            "preset, not on their acrobot; each category scored by the board's rule (a noise "
+            "level passes when more than half of its repeats succeed; elsewhere the fraction "
+            "of runs), overall = their mean; with compare's estimator in the loop, so not the "
+            "board's figure (`hppo robustness` prints that); learned controllers: mean over "
+            "training seeds [95 % CI, bootstrap]. "
             f"{balancers}({seconds:.0f} s for every controller's protocol).\n",
             markdown_table(pd.DataFrame(rows)),
         ]

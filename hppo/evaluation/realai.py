@@ -1,0 +1,234 @@
+r"""RealAIGym's published scores: the robustness board's rule and the performance score.
+
+Both re-implement the ``double_pendulum`` package's own scoring (not its code):
+
+- **Robustness** (``analysis/benchmark_scores.py``, robustness v2): a category's score is
+  the fraction of its *units* that pass.  In the two noise categories a unit is a level
+  and passes when more than half (:data:`LEVEL_PASS`) of its repeats succeed; elsewhere a
+  unit is a run.  The overall score is the mean of the six category scores.
+  :func:`scores` also keeps the fraction of all runs that succeed (``fraction``), the
+  figure earlier releases printed.
+- **Comparability** (:func:`board_differences`): a score is the board's figure only on the
+  published protocol (all six categories at their published sizes, from hanging, the
+  ``test`` split), on the board's plant (``realaigym``: design C.1 / model 1.0, dt
+  0.002 s, RK4, 6 N m) and with the controller fixed across every run (an estimator, if
+  any, designed once and declared part of the controller).
+- **Performance** (``analysis/leaderboard.py``, ``score_version="v2"``, as the acrobot and
+  pendubot ``simulation_v2`` boards call it): one 10 s run from hanging on the nominal
+  plant, and
+
+  .. math::
+
+      S = s\,\Big(1 - \frac{1}{5}\sum_i \tanh\big(\pi\,c_i / n_i\big)\Big)
+
+  over the swing-up time, the energy, the torque cost, the torque smoothness and the
+  velocity cost (:data:`PERFORMANCE_NORMS`: ``n_i``), ``s`` = 1 when the tip ends above
+  0.9 of the full length and stays there.  Their formula has the ``pi`` inside the
+  ``tanh``; the criteria are computed on their trajectory file's rows: the state before
+  each control period and the torque applied over it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hppo.types import FloatArray
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from hppo.evaluation.protocol import Protocol
+    from hppo.plants.base import Plant
+
+#: the categories scored per level (their repeats decide a level), as the board does
+NOISE_CATEGORIES: tuple[str, ...] = ("velocity_noise", "torque_noise")
+#: a noise level passes when more than this fraction of its repeats succeed
+LEVEL_PASS = 0.5
+#: the plants with a RealAIGym board, and the preset that is the board's robot
+BOARD_PLANTS: tuple[str, ...] = ("acrobot", "pendubot")
+BOARD_PRESET = "realaigym"
+
+
+def scores(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per category: runs, successes, ``fraction`` of runs, units, ``passed`` and ``score``.
+
+    ``units``/``passed``: levels for :data:`NOISE_CATEGORIES` (a level passes when more than
+    half of its repeats succeed), runs elsewhere; ``score = passed / units``.  Then an
+    ``overall`` row: the mean of the category scores (the board's score) and of their
+    fractions.
+    """
+    import pandas as pd
+
+    rows = []
+    for cat, g in runs.groupby("category", sort=False):
+        succ = g["success"].astype(bool)
+        if cat in NOISE_CATEGORIES:
+            keys = [k for k in ("parameter", "level_index") if k in g]
+            rate = succ.groupby([g[k] for k in keys], sort=False).mean()
+            units, passed = len(rate), int((rate > LEVEL_PASS).sum())
+        else:
+            units, passed = len(g), int(succ.sum())
+        rows.append({"category": cat, "runs": len(g), "successes": int(succ.sum()),
+                     "fraction": float(succ.mean()), "units": units, "passed": passed,
+                     "score": passed / units})  # fmt: skip
+    out = pd.DataFrame(rows)
+    overall = {"category": "overall", "runs": int(out["runs"].sum()),
+               "successes": int(out["successes"].sum()),
+               "fraction": float(out["fraction"].mean()), "units": int(out["units"].sum()),
+               "passed": int(out["passed"].sum()), "score": float(out["score"].mean())}  # fmt: skip
+    return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)
+
+
+def unit_name(category: str) -> str:
+    """What a category's units are: ``levels`` (noise categories) or ``runs``."""
+    return "levels" if category in NOISE_CATEGORIES else "runs"
+
+
+def board_differences(protocol: Protocol, plant: Plant[Any],
+                      estimator: dict[str, Any] | None = None) -> list[str]:  # fmt: skip
+    """Why a score on ``protocol`` and ``plant`` is not the board's figure (empty: it is).
+
+    ``estimator``: the estimator as designed for each category (``{category: describe()}``,
+    :func:`hppo.evaluation.protocol.run_protocol`'s ``attrs["estimators"]``); empty or None
+    when the controller saw the measurements.
+    """
+    from hppo.evaluation.protocol import Protocol
+
+    out = []
+    published = Protocol()
+    for f in dataclasses.fields(Protocol):
+        ours, theirs = getattr(protocol, f.name), getattr(published, f.name)
+        if f.name == "split":
+            if ours != theirs:
+                out.append(f"protocol.split={ours} (its seeds and levels are not the board's)")
+        elif not _same(ours, theirs):
+            out.append(f"protocol.{f.name}={_text(ours)} (the board's {_text(theirs)})")
+    if plant.name not in BOARD_PLANTS:
+        out.append(f"plant {plant.name} (the boards are the acrobot's and the pendubot's)")
+    elif str(plant.preset) != BOARD_PRESET:
+        out.append(f"plant.preset={plant.preset} (the board's robot is {BOARD_PRESET})")
+    else:
+        ref = type(plant).from_preset(BOARD_PRESET).describe()  # type: ignore[attr-defined]
+        mine = plant.describe()
+        diff = [k for k in ("dt", "integrator", "substeps", "input_limit") if mine[k] != ref[k]]
+        diff += [f"plant.{k}" for k, v in mine["params"].items()
+                 if not np.isclose(v, ref["params"][k], rtol=1e-12, atol=0.0)]  # fmt: skip
+        if diff:
+            out.append(f"{', '.join(diff)} differ from the board's robot (design C.1 / model 1.0)")
+    designs = {repr(sorted(d.items())) for d in (estimator or {}).values()}
+    if len(designs) > 1:
+        out.append("the estimator was designed differently per category (the controller must be "
+                   "fixed across every run)")  # fmt: skip
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, tuple | list) or isinstance(b, tuple | list):
+        a, b = tuple(np.atleast_1d(a)), tuple(np.atleast_1d(b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return bool(np.isclose(float(a), float(b), rtol=1e-12, atol=0.0))
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_text(x) for x in v) + "]"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+# ----------------------------------------------------------------------------- performance
+
+#: the performance score's criteria and normalisations ``n_i`` (weights 1; the acrobot and
+#: pendubot ``simulation_v2`` boards): swing-up time [s], energy [J], torque cost
+#: [N^2 m^2 s], torque smoothness [N m] and velocity cost [rad^2/s]
+PERFORMANCE_NORMS: dict[str, float] = {
+    "swingup_time": 20.0,
+    "energy": 60.0,
+    "torque_cost": 20.0,
+    "torque_smoothness": 0.1,
+    "velocity_cost": 400.0,
+}
+#: swung up: the tip above this fraction of the two links' length
+TIP_HEIGHT = 0.9
+#: the performance run's length [s] and start (hanging)
+PERFORMANCE_DURATION = 10.0
+
+
+def tip_height(plant: Plant[Any], x: FloatArray) -> FloatArray:
+    """Height of the second link's tip above the shoulder [m], (n,) for states (n, 4)."""
+    p = plant.params
+    x = np.atleast_2d(x)
+    l1, l2 = float(p.link_length_1), float(p.link_length_2)  # type: ignore[attr-defined]
+    return -l1 * np.cos(x[:, 0]) - l2 * np.cos(x[:, 0] + x[:, 1])  # type: ignore[no-any-return]
+
+
+def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: float,
+                         duration: float = PERFORMANCE_DURATION) -> dict[str, float]:  # fmt: skip
+    """The performance score's criteria, its success and score, of one run.
+
+    ``x`` (N, 4): the state before each control period; ``u`` (N,): the torque applied over
+    it, on the plant's actuated joint (the other joint's torque is 0).  As the board's
+    functions on its trajectory file: sums over the first ``N - 1`` periods; swung up when
+    the tip is above :data:`TIP_HEIGHT` of the length at the second-to-last sample and has
+    been since the swing-up time, which must come before the last sample; a run shorter
+    than 99 % of ``duration`` (it diverged) is not swung up.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64).reshape(-1)
+    n = len(x)
+    t = dt * np.arange(n)
+    p = plant.params
+    length = float(p.link_length_1) + float(p.link_length_2)  # type: ignore[attr-defined]
+    up = tip_height(plant, x) > TIP_HEIGHT * length if n else np.zeros(0, dtype=bool)
+    if n < 3 or t[-1] < 0.99 * duration or not np.all(np.isfinite(x)):
+        time = np.inf
+    elif not up[n - 2]:
+        time = t[-1]
+    else:
+        down = np.flatnonzero(~up[1 : n - 1])  # the board's loop: from n-2 down to 1
+        time = t[down[-1] + 2] if len(down) else t[1]
+    success = bool(np.isfinite(time) and time < t[-1])
+    joint = actuated_joint(plant)
+    dtk = np.diff(t)
+    crit = {
+        "swingup_time": float(time),
+        "energy": float(np.sum(np.abs(np.diff(x[:, joint]) * u[:-1]))) if n > 1 else 0.0,
+        "torque_cost": float(np.sum(u[:-1] ** 2 * dtk)),
+        "torque_smoothness": float(np.std(np.diff(u))) if n > 1 else 0.0,
+        "velocity_cost": float(np.sum((x[:-1, 2] ** 2 + x[:-1, 3] ** 2) * dtk)),
+    }
+    penalty = np.mean([np.tanh(np.pi * crit[k] / v) for k, v in PERFORMANCE_NORMS.items()])
+    crit["success"] = float(success)
+    crit["score"] = float(success) * (1.0 - float(penalty)) if success else 0.0
+    return crit
+
+
+def actuated_joint(plant: Plant[Any]) -> int:
+    """Index (0 shoulder, 1 elbow) of the joint the plant's input drives."""
+    return int(getattr(plant, "actuated_joint", 1))
+
+
+def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,
+                    duration: float = PERFORMANCE_DURATION) -> dict[str, float]:  # fmt: skip
+    """The performance board's run: ``duration`` s from hanging on the nominal ``plant``.
+
+    ``estimator``: between the sensor and ``controller`` (None: the state); nothing
+    disturbs the run.  Returns :func:`performance_criteria` of it.
+    """
+    from hppo.disturbances import Disturbance
+    from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
+    from hppo.task_spec import TaskSpec
+
+    spec = TaskSpec(name="swingup_balance", duration=duration, hold_window=duration,
+                    start_spread=0.0)  # fmt: skip
+    batch = evaluation_batch(plant, spec, Disturbance(), 1, estimator)
+    seed_rows(batch, 0, np.zeros(4))
+    steps = batch.task.max_steps
+    traj = Trajectory.empty(1, steps)
+    ends = run_episodes(batch, controller, steps, trajectory=traj)
+    k = int(ends.steps[0])
+    return performance_criteria(plant, traj.x[0, :k], traj.u[0, :k], plant.dt, duration)

@@ -1,0 +1,150 @@
+"""RealAIGym's published scores: the board's per-level rule, what makes a score the board's
+figure, the performance score's criteria, and the validation split."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hppo.evaluation.protocol import CATEGORIES, Protocol, category_batch, model_levels
+from hppo.evaluation.realai import (
+    PERFORMANCE_NORMS,
+    board_differences,
+    performance_criteria,
+    run_performance,
+    scores,
+)
+from hppo.evaluation.seeds import PROTOCOL_VALIDATION_OFFSET
+from hppo.plants import make_plant
+
+
+def _runs(category: str, success: np.ndarray) -> pd.DataFrame:
+    """Runs of one category: ``success`` (levels, repeats)."""
+    levels, reps = success.shape
+    return pd.DataFrame({"category": category, "parameter": "p",
+                         "level_index": np.repeat(np.arange(levels), reps),
+                         "success": success.reshape(-1)})  # fmt: skip
+
+
+def _their_noise_score(success: np.ndarray) -> float:
+    """The board's ``get_measurement_noise_score``: the mean over repeats > 0.5, per level."""
+    return float(np.mean(np.average(success, axis=1) > 0.5))
+
+
+def test_noise_categories_score_levels_whose_majority_succeeds() -> None:
+    rng = np.random.default_rng(3)
+    # levels at 6, 5 and 4 of 10: only the first passes (more than half), 1 of 3 levels
+    exact = np.zeros((3, 10), dtype=bool)
+    exact[0, :6], exact[1, :5], exact[2, :4] = True, True, True
+    random = rng.random((21, 10)) < rng.random((21, 1))
+    for success in (exact, random):
+        runs = pd.concat([_runs("velocity_noise", success), _runs("torque_noise", ~success),
+                          _runs("delay", success[:, :1])], ignore_index=True)  # fmt: skip
+        s = scores(runs).set_index("category")
+        assert s.loc["velocity_noise", "score"] == pytest.approx(_their_noise_score(success))
+        assert s.loc["torque_noise", "score"] == pytest.approx(_their_noise_score(~success))
+        assert s.loc["velocity_noise", "fraction"] == pytest.approx(success.mean())
+        # a category of single runs: the fraction of runs, as before
+        assert s.loc["delay", "score"] == pytest.approx(success[:, 0].mean())
+        assert s.loc["delay", "units"] == len(success)
+        assert s.loc["overall", "score"] == pytest.approx(s["score"].iloc[:3].mean())
+    assert scores(_runs("velocity_noise", exact))["score"].iloc[0] == pytest.approx(1 / 3)
+
+
+def test_only_the_published_protocol_on_the_boards_robot_is_the_boards_figure() -> None:
+    acrobot = make_plant("acrobot", "realaigym")
+    assert board_differences(Protocol(), acrobot) == []
+    designed = {c: {"estimator": "kalman", "measured": "positions"} for c in CATEGORIES}
+    assert board_differences(Protocol(), acrobot, designed) == []  # one design for all
+    cases = [
+        (Protocol(levels=5), acrobot, "protocol.levels=5"),
+        (Protocol(split="validation"), acrobot, "protocol.split=validation"),
+        (Protocol(start=(np.pi, 0.0, 0.0, 0.0)), acrobot, "protocol.start"),
+        (Protocol(categories=("model",)), acrobot, "protocol.categories"),
+        (Protocol(), make_plant("acrobot", "paper"), "plant.preset=paper"),
+        (Protocol(), make_plant("acrobot", "realaigym", link_mass_2=0.7), "plant.link_mass_2"),
+        (Protocol(), make_plant("acrobot", "realaigym", input_limit=10.0), "input_limit"),
+        (Protocol(), make_plant("cartpole"), "plant cartpole"),
+    ]
+    for protocol, plant, why in cases:
+        diff = board_differences(protocol, plant)
+        assert len(diff) == 1 and why in diff[0], (why, diff)
+    designed["delay"] = {"estimator": "kalman", "measured": "all"}
+    assert "designed differently" in board_differences(Protocol(), acrobot, designed)[0]
+
+
+def _upright(n: int) -> np.ndarray:
+    x = np.zeros((n, 4))
+    x[:, 0] = np.pi
+    return x
+
+
+def test_performance_criteria_on_trajectories_with_known_answers() -> None:
+    plant = make_plant("acrobot", "realaigym")
+    dt, n = 0.002, 5000
+    t = dt * np.arange(n)
+    # upright throughout, no torque: swung up at the board's first sample checked (t[1])
+    c = performance_criteria(plant, _upright(n), np.zeros(n), dt)
+    assert c["success"] == 1.0 and c["swingup_time"] == pytest.approx(t[1])
+    assert c["energy"] == c["torque_cost"] == c["torque_smoothness"] == c["velocity_cost"] == 0
+    assert c["score"] == pytest.approx(1 - np.tanh(np.pi * t[1] / 20.0) / 5)
+    # hanging, then upright from 2 s on, with the elbow turning at 1 rad/s under 1 N m
+    x = _upright(n)
+    x[t < 2.0, 0] = 0.0
+    x[:, 1] = 1e-3 * np.sin(t)  # small: the tip stays above 0.9 of the length
+    x[:, 3] = 1e-3 * np.cos(t)
+    u = np.ones(n)
+    c = performance_criteria(plant, x, u, dt)
+    assert c["swingup_time"] == pytest.approx(2.0) and c["success"] == 1.0
+    assert c["torque_cost"] == pytest.approx((n - 1) * dt)
+    assert c["energy"] == pytest.approx(np.sum(np.abs(np.diff(x[:, 1]))))
+    assert c["velocity_cost"] == pytest.approx(np.sum(x[:-1, 3] ** 2) * dt)
+    expect = 1 - np.mean([np.tanh(np.pi * c[k] / v) for k, v in PERFORMANCE_NORMS.items()])
+    assert c["score"] == pytest.approx(expect)
+    # a torque alternating +-1: its changes have std 2 (the smoothness criterion)
+    alt = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+    assert performance_criteria(plant, x, alt, dt)["torque_smoothness"] == pytest.approx(2.0)
+    # falling at the second-to-last sample, hanging throughout, or a short (diverged) run:
+    # not swung up, score 0
+    x_fall = _upright(n)
+    x_fall[n - 2, 0] = 0.0
+    for bad in (performance_criteria(plant, x_fall, u, dt),
+                performance_criteria(plant, np.zeros((n, 4)), u, dt),
+                performance_criteria(plant, _upright(n // 2), u[: n // 2], dt)):  # fmt: skip
+        assert bad["success"] == 0.0 and bad["score"] == 0.0
+
+
+def test_performance_run_of_the_energy_swingup_swings_up() -> None:
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+    from hppo.evaluation.protocol import protocol_task
+
+    register_configs()
+    cfg = compose("robustness", ["controller=energy"])
+    plant = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    c = run_performance(plant, ctrl)
+    assert c["success"] == 1.0 and 0.0 < c["score"] < 1.0
+    assert 0.0 < c["swingup_time"] < 10.0
+    assert c["torque_cost"] <= plant.input_limit**2 * 10.0
+
+
+def test_validation_split_draws_other_levels_in_the_same_ranges_and_seeds() -> None:
+    plant = make_plant("acrobot", "realaigym")
+    test, val = Protocol(), Protocol(split="validation")
+    lt, lv = model_levels(test, plant.params), model_levels(val, plant.params)
+    for name in lt:
+        a, b = lt[name], lv[name]
+        assert len(b) == len(a) and np.all(np.diff(b) >= 0)
+        assert a.min() - 1e-15 <= b.min() and b.max() <= a.max() + 1e-15
+        assert not np.isin(b, a).any(), name  # none of the test's levels
+    assert not np.allclose(lv["m1r1"] / lt["m1r1"][10], lv["I1"] / lt["I1"][10])  # own streams
+    for cat in ("velocity_noise", "torque_noise", "torque_response", "delay"):
+        rt, _ = category_batch(test, plant, cat)
+        rv, _ = category_batch(val, plant, cat)
+        assert len(rt) == len(rv) and not np.isin(rv["level"].unique(), rt["level"]).any()
+    assert test.seed(7) == 7 and val.seed(7) == 7 + PROTOCOL_VALIDATION_OFFSET
+    with pytest.raises(ValueError, match=r"protocol\.split must be one of"):
+        Protocol(split="train")
