@@ -291,9 +291,25 @@ def _robustness_section(scores: pd.DataFrame, by: Sequence[str],
                       "Robustness (RealAIGym protocol, hppo's re-implementation)")  # fmt: skip
     text = ["", "## Robustness scores", "",
             markdown_table(wide.round(3)),
-            "Fraction of successful runs per category; overall: their mean.", "",
+            _robustness_rule(scores), "",
             f"![{png.stem}]({png.name})", ""]  # fmt: skip
     return "\n".join(text), png
+
+
+def _robustness_rule(scores: pd.DataFrame) -> str:
+    """How the jobs' scores were counted: the board's rule, or (older runs) runs alone."""
+    if "units" in scores:
+        rule = ("Each category scored by the board's rule (a noise level passes when more than "
+                "half of its repeats succeed; elsewhere the fraction of runs); overall: their "
+                "mean.")  # fmt: skip
+    else:
+        rule = "Fraction of successful runs per category; overall: their mean."
+    if "board_comparable" in scores:
+        ok = scores.groupby("controller", sort=False)["board_comparable"].all()
+        other = [str(c) for c, v in ok.items() if not bool(v)]
+        if other:
+            rule += f" Not the board's figure: {', '.join(other)} (see each job's scores.md)."
+    return rule
 
 
 def _present(by: Sequence[str], df: pd.DataFrame) -> list[str]:

@@ -202,3 +202,6 @@ def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: 
     assert "| energy, controller.balancer.name=smc |" in md
     assert (report / "robustness_scores.png").is_file()
     assert md.count("](robustness_scores.png)") == 1  # linked once, beside its table
+    # the board's rule is named, and the small protocol is not the board's figure
+    assert "a noise level passes when more than half" in md
+    assert "Not the board's figure: energy, controller.balancer.name=lqr" in md
