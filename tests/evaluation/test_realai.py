@@ -148,3 +148,52 @@ def test_validation_split_draws_other_levels_in_the_same_ranges_and_seeds() -> N
     assert test.seed(7) == 7 and val.seed(7) == 7 + PROTOCOL_VALIDATION_OFFSET
     with pytest.raises(ValueError, match=r"protocol\.split must be one of"):
         Protocol(split="train")
+
+
+def _their_scores(runs: pd.DataFrame) -> dict[str, float]:
+    """The board's ``get_scores`` on its results layout, built from our runs.
+
+    Their ``benchmark_results.pkl``: ``meas_noise_robustness[mode]["successes"]`` and
+    ``u_noise_robustness["successes"]`` (levels x repeats), the others a flat list.
+    """
+
+    def grid(cat: str) -> np.ndarray:
+        g = runs[runs["category"] == cat].sort_values(["level_index", "repeat"])
+        return g["success"].to_numpy().reshape(g["level_index"].nunique(), -1)
+
+    res = {"meas_noise_robustness": {"vel": {"successes": grid("velocity_noise")}},
+           "u_noise_robustness": {"successes": grid("torque_noise")}}  # fmt: skip
+    out = {}
+    for nf in res["meas_noise_robustness"]:
+        succ = np.average(res["meas_noise_robustness"][nf]["successes"], axis=1)
+        out["velocity_noise"] = float(np.sum(np.where(succ > 0.5, True, False)) / len(succ))
+    succ = np.average(res["u_noise_robustness"]["successes"], axis=1)
+    out["torque_noise"] = float(np.sum(np.where(succ > 0.5, True, False)) / len(succ))
+    return out
+
+
+@pytest.mark.parametrize("balancer", ["lqr", "smc"])
+def test_energy_swingups_score_as_the_boards_rule_on_the_published_noise_levels(
+    balancer: str,
+) -> None:
+    """From hanging on raw measurements, the energy swing-up with either balancer: the same
+    noise levels pass by our scores as by a transcription of theirs."""
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+    from hppo.evaluation.protocol import protocol_task, run_protocol
+
+    register_configs()
+    cfg = compose("robustness", ["controller=energy", f"controller.balancer.name={balancer}"])
+    assert cfg.estimator.name == "none"  # the board's default: raw measurements
+    plant = builders.build_plant(cfg.plant)
+    protocol = Protocol(categories=("velocity_noise", "torque_noise"))
+    ctrl = builders.config_controller(cfg, plant, protocol_task(protocol))
+    runs = run_protocol(plant, ctrl, protocol)
+    ours = scores(runs).set_index("category")["score"]
+    theirs = _their_scores(runs)
+    for cat, v in theirs.items():
+        assert ours[cat] == pytest.approx(v), cat
+    # the rule matters here: some level is neither all nor none (else it decides nothing)
+    rates = runs.groupby(["category", "level_index"])["success"].mean()
+    assert ((rates > 0) & (rates < 1)).any()
