@@ -63,8 +63,10 @@ def scores_markdown(title: str, command: str, settings: Sequence[str], table: pd
                      "score": f"{float(r['score']):.3f}", "95 % CI": ci,
                      "runs": int(r["runs"]), "successes": int(r["successes"]),
                      "fraction of runs": f"{float(r['fraction']):.3f}"})  # fmt: skip
-    lines = [f"# {title}", ""] + [f"**{v}**" if i == 0 else v for i, v in enumerate(verdicts)]
-    lines += ["", "```", command, "```", ""]
+    lines = [f"# {title}", ""]
+    for i, v in enumerate(verdicts):  # a paragraph each, the first (the score) in bold
+        lines += [f"**{v}**" if i == 0 else v, ""]
+    lines += ["```", command, "```", ""]
     lines += [f"- {s}" for s in settings]
     lines += ["", markdown_table(pd.DataFrame(rows)),
               "Score of a category, the board's rule: in the two noise categories a level "
