@@ -1,5 +1,6 @@
 # Kalman filter (python-control dlqe on the discretised upright linearisation, the
-# nonlinear model as predictor); measured: positions (angles, cart) | all.
+# nonlinear model as predictor); measured: positions (angles, cart) | all; delay: the
+# measurement delay [s] it predicts through (0: none).
 defaults:
   - schema_kalman
   - _self_

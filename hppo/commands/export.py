@@ -66,7 +66,8 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
         return {"kind": "kalman", "measured": est.measured, "process_std": est.process_std,
                 "channels": [int(c) for c in est.channels], "M": est.M.tolist(),
                 "design_sensor_std": est.sensor_std.tolist(),
-                "poles": [[float(p.real), float(p.imag)] for p in est.poles]}  # fmt: skip
+                "poles": [[float(p.real), float(p.imag)] for p in est.poles],
+                "delay_steps": int(est.delay_steps)}  # fmt: skip
     return {"kind": "none"}
 
 

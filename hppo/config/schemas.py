@@ -122,6 +122,8 @@ class KalmanConfig(EstimatorConfig):
     name: str = "kalman"
     measured: Optional[str] = None  #: sensor model: positions (angles, cart) | all
     process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
+    #: the measurement delay it predicts through [s] (whole control periods); 0: none
+    delay: Optional[float] = None
 
 
 # ----------------------------------------------------------------------- controller

@@ -13,7 +13,9 @@ from hppo.deploy.plants import ARITHMETIC, Model, wrap
 class Kalman:
     """The stationary Kalman filter with the nonlinear model as predictor.
 
-    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``.
+    As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``;
+    with ``delay_steps`` ``D > 0`` the filter runs on the state ``D`` periods ago and the
+    estimate is that state predicted through the ``D`` inputs commanded since.
     """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
@@ -21,12 +23,17 @@ class Kalman:
         self.channels = [int(c) for c in spec["channels"]]
         self.M = np.asarray(spec["M"], dtype=np.float64)
         self.angles = [i for i, c in enumerate(self.channels) if c in model.angle_index]
+        self.delay_steps = int(spec.get("delay_steps", 0))
         self.x = np.zeros(4)
+        self.lag = np.zeros(4)  # the filter's estimate of the delayed state
+        self.inputs = [0.0] * (self.delay_steps + 1)  # the last D + 1 inputs, oldest first
 
     def reset(self, y: np.ndarray) -> None:
         """Start from the measurement ``y``: its measured channels, the others 0."""
         self.x = np.zeros(4)
         self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
+        self.lag = self.x.copy()
+        self.inputs = [0.0] * (self.delay_steps + 1)
 
     def update(self, y: np.ndarray, u: float) -> None:
         """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
@@ -34,8 +41,26 @@ class Kalman:
         A non-finite estimate (or a prediction whose arithmetic fails) restarts from the
         measurement, as hppo's filter does.
         """
+        self.inputs = [*self.inputs[1:], float(u)]
+        self.lag = self._corrected(y, self.inputs[0])
+        self.x = self._ahead()
+
+    def _ahead(self) -> np.ndarray:
+        """The delayed estimate predicted through the inputs since (itself if that fails)."""
+        x = self.lag
         try:
-            prior = self.model.step(self.x, u)
+            for v in self.inputs[1:]:
+                x = self.model.step(x, v)
+                for i in self.model.angle_index:
+                    x[i] = wrap(x[i])
+        except ARITHMETIC:
+            return self.lag
+        return x if np.all(np.isfinite(x)) else self.lag
+
+    def _corrected(self, y: np.ndarray, u: float) -> np.ndarray:
+        """The delayed estimate predicted with ``u`` and corrected with ``y``."""
+        try:
+            prior = self.model.step(self.lag, u)
             nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
             for i in self.angles:
                 nu[i] = wrap(nu[i])
@@ -47,19 +72,21 @@ class Kalman:
         if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
             post = np.zeros(4)
             post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
-        self.x = post
+        return post
 
     def predict(self, u: float) -> None:
         """A period without a measurement: the model's prediction with input ``u``.
 
         The estimate is kept where the prediction fails or is not finite.
         """
+        self.inputs = [*self.inputs[1:], float(u)]
         try:
-            prior = self.model.step(self.x, u)
+            prior = self.model.step(self.lag, self.inputs[0])
         except ARITHMETIC:
             return
         if np.all(np.isfinite(prior)):
-            self.x = prior
+            self.lag = prior
+            self.x = self._ahead()
 
 
 class Passthrough:

@@ -183,7 +183,9 @@ def _estimator(e: dict[str, Any]) -> None:
     if kind_of(e, "estimator", ("none", "kalman")) == "none":
         keys(e, "estimator", ("kind",))
         return
-    keys(e, "estimator", ("kind", "channels", "M"), info)
+    keys(e, "estimator", ("kind", "channels", "M"), (*info, "delay_steps"))
+    if "delay_steps" in e:  # the measurement delay the filter predicts through, in periods
+        integer(e["delay_steps"], "estimator.delay_steps", 0, 100_000)
     ch = listed(e["channels"], "estimator.channels", None, "channel numbers")
     if not (1 <= len(ch) <= 4 and len(set(map(repr, ch))) == len(ch)):
         fail("estimator.channels", "1 to 4 distinct channels", ch)

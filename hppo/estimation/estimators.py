@@ -53,6 +53,8 @@ MEASURED: tuple[str, ...] = ("positions", "all")
 STD_FLOOR = 1e-6
 #: the largest process noise a Kalman filter is designed with (larger overflows its design)
 MAX_PROCESS_STD = 1e6
+#: the longest measurement delay a filter is built to predict through [s]
+MAX_DELAY = 1.0
 
 
 class Estimator:
@@ -100,7 +102,8 @@ class Estimator:
         from hppo.estimation import filtering
         from hppo.estimation.filtering import Filter
 
-        return Filter(kind=filtering.MEASUREMENT, x_hat=self.x_hat, gain=np.zeros((4, 0)),
+        return Filter(kind=filtering.MEASUREMENT, x_hat=self.x_hat, lag=self.x_hat,
+                      inputs=np.zeros((len(self.x_hat), 1)), gain=np.zeros((4, 0)),
                       channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
                       params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
 
@@ -124,6 +127,11 @@ class KalmanFilter(Estimator):
     process_std : float
         Standard deviation of the process noise, a generalised acceleration
         held over each period on every coordinate [rad/s^2 or m/s^2].
+    delay : float
+        The measurement delay the filter assumes [s], rounded to whole control periods
+        ``D``: it filters the state ``D`` periods ago and tells the controller that state
+        predicted through the inputs commanded since (:mod:`hppo.estimation.filtering`).
+        0: the filter of the equations above.
 
     Attributes (after :meth:`bind`)
     -------------------------------
@@ -138,8 +146,15 @@ class KalmanFilter(Estimator):
     name: ClassVar[str] = "kalman"
     passthrough: ClassVar[bool] = False
 
-    def __init__(self, measured: str = "positions", process_std: float = 1.0) -> None:
+    def __init__(self, measured: str = "positions", process_std: float = 1.0,
+                 delay: float = 0.0) -> None:  # fmt: skip
         super().__init__()
+        require(np.isfinite(delay) and 0.0 <= delay <= MAX_DELAY,
+                f"estimator.delay must be between 0 and {MAX_DELAY:g} s, got {delay}")  # fmt: skip
+        self.delay = float(delay)
+        self.delay_steps = 0
+        self._lag = np.zeros((0, 4))
+        self._inputs = np.zeros((0, 1))
         require(measured in MEASURED, f"estimator.measured must be one of {list(MEASURED)}, "
                 f"got {measured!r}")  # fmt: skip
         require(np.isfinite(process_std) and process_std > 0,
@@ -183,12 +198,17 @@ class KalmanFilter(Estimator):
         self.design(plant, sensor_std)
         # the predictor's step: the model's parameters, no external forces
         self._args = plant.step_args(1).plain()
+        self.delay_steps = round(self.delay / plant.dt)
+        self._lag = self.x_hat if self.delay_steps == 0 else self.x_hat.copy()
+        self._inputs = np.zeros((n, self.delay_steps + 1))
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
         """New episodes in ``rows``: the measured channels of ``y``, the others 0."""
         x = np.zeros((len(np.atleast_1d(rows)), 4))
         x[:, self.channels] = np.asarray(y)[:, self.channels]
         self.x_hat[rows] = x
+        self._lag[rows] = x
+        self._inputs[rows] = 0.0
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
         """Predict and correct ``rows``.
@@ -216,7 +236,8 @@ class KalmanFilter(Estimator):
         from hppo.estimation import filtering
         from hppo.estimation.filtering import Filter
 
-        return Filter(kind=filtering.KALMAN, x_hat=self.x_hat,
+        return Filter(kind=filtering.KALMAN, x_hat=self.x_hat, lag=self._lag,
+                      inputs=self._inputs,
                       gain=np.ascontiguousarray(self.M, dtype=np.float64),
                       channels=np.ascontiguousarray(self.channels, dtype=np.int64),
                       angles=np.ascontiguousarray(self._angles, dtype=np.bool_),
@@ -224,9 +245,12 @@ class KalmanFilter(Estimator):
 
     def describe(self) -> dict[str, Any]:
         """Name, ``measured``, ``process_std`` and the sensor's design deviations, for reports."""
-        return {"estimator": self.name, "measured": self.measured,
-                "process_std": self.process_std,
-                "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip
+        out = {"estimator": self.name, "measured": self.measured,
+               "process_std": self.process_std,
+               "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip
+        if self.delay > 0:
+            out["delay"] = self.delay
+        return out
 
 
 ESTIMATORS: dict[str, type[Estimator]] = {"none": Estimator, "kalman": KalmanFilter}

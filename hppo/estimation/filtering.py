@@ -15,6 +15,12 @@ with the measured channels, the innovation of the angles wrapped:
     \hat x^- = f_d(\hat x, u),\qquad
     \hat x = \hat x^- + M\,(y \ominus C \hat x^-)
 
+With an assumed measurement delay of ``D`` periods (``KalmanFilter(delay=...)``) the
+filter runs on the delayed state: its own estimate ``lag`` of the state ``D`` periods ago
+is predicted with the input commanded then and corrected with the (delayed) measurement,
+and the controller is told ``lag`` predicted through the ``D`` inputs commanded since
+(``inputs`` keeps the last ``D + 1``).  With ``D = 0`` ``lag`` is the estimate itself.
+
 A row whose estimate is not finite restarts from its measurement (zeros in
 the channels not measured).
 """
@@ -43,6 +49,10 @@ class Filter(NamedTuple):
     kind: int
     #: the estimates (n, 4), updated in place
     x_hat: FloatArray
+    #: the filter's estimate of the delayed state (n, 4): ``x_hat`` itself without a delay
+    lag: FloatArray
+    #: the last ``D + 1`` commanded inputs per row (n, D + 1), the oldest first
+    inputs: FloatArray
     #: Kalman: gain on the innovation of the measured channels (4, p)
     gain: FloatArray
     #: the measured channels (p,) and whether each is an angle (p,)
@@ -55,9 +65,9 @@ class Filter(NamedTuple):
 
 @njit(cache=True, inline="always")
 def update_row(
-    kind: int, x_hat: FloatArray, gain: FloatArray, channels: np.ndarray, angles: np.ndarray,
-    P: FloatArray, m: kernels.Integration, i: int, y0: float, y1: float, y2: float, y3: float,
-    u: float,
+    kind: int, x_hat: FloatArray, lag: FloatArray, inputs: FloatArray, gain: FloatArray,
+    channels: np.ndarray, angles: np.ndarray, P: FloatArray, m: kernels.Integration, i: int,
+    y0: float, y1: float, y2: float, y3: float, u: float,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """Row ``i``'s estimate after a period with commanded input ``u`` and measurement ``y``."""
     if kind == TRUE_STATE:
@@ -66,8 +76,12 @@ def update_row(
         x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = y0, y1, y2, y3
         return
     y = (y0, y1, y2, y3)
+    d1 = inputs.shape[1]  # D + 1
+    for j in range(d1 - 1):
+        inputs[i, j] = inputs[i, j + 1]
+    inputs[i, d1 - 1] = u
     p0, p1, p2, p3 = kernels.advance_forced(
-        m, P, 0, x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3], u, 0.0, 0.0
+        m, P, 0, lag[i, 0], lag[i, 1], lag[i, 2], lag[i, 3], inputs[i, 0], 0.0, 0.0
     )
     prior = (p0, p1, p2, p3)
     post = [p0, p1, p2, p3]
@@ -79,16 +93,38 @@ def update_row(
                 nu = kernels.wrap(nu)
             s += nu * gain[a, j]
         post[a] = prior[a] + s
-    if m.kind == kernels.CARTPOLE:
-        post[2] = kernels.wrap(post[2])
-    else:
-        post[0], post[1] = kernels.wrap(post[0]), kernels.wrap(post[1])
-    if not (np.isfinite(post[0]) and np.isfinite(post[1]) and np.isfinite(post[2])
-            and np.isfinite(post[3])):  # fmt: skip
+    _wrap_angles(m.kind, post)
+    if not _finite(post):
         post = [0.0, 0.0, 0.0, 0.0]
         for j in range(channels.shape[0]):
             post[channels[j]] = y[channels[j]]
-    x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = post[0], post[1], post[2], post[3]
+    lag[i, 0], lag[i, 1], lag[i, 2], lag[i, 3] = post[0], post[1], post[2], post[3]
+    if d1 == 1:
+        return  # lag is x_hat
+    q = [post[0], post[1], post[2], post[3]]
+    for j in range(1, d1):  # through the inputs commanded since the measured state
+        q0, q1, q2, q3 = kernels.advance_forced(m, P, 0, q[0], q[1], q[2], q[3], inputs[i, j],
+                                                0.0, 0.0)  # fmt: skip
+        q = [q0, q1, q2, q3]
+    _wrap_angles(m.kind, q)
+    if not _finite(q):
+        q = post
+    x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = q[0], q[1], q[2], q[3]
+
+
+@njit(cache=True, inline="always")
+def _wrap_angles(kind: int, x: list[float]) -> None:  # pragma: no cover - compiled
+    """Wrap the angle channels of ``x`` in place (the cart–pole's one, the others' two)."""
+    if kind == kernels.CARTPOLE:
+        x[2] = kernels.wrap(x[2])
+    else:
+        x[0], x[1] = kernels.wrap(x[0]), kernels.wrap(x[1])
+
+
+@njit(cache=True, inline="always")
+def _finite(x: list[float]) -> bool:  # pragma: no cover - compiled
+    return bool(np.isfinite(x[0]) and np.isfinite(x[1]) and np.isfinite(x[2])
+                and np.isfinite(x[3]))  # fmt: skip
 
 
 @njit(cache=True)
@@ -99,8 +135,8 @@ def kalman_rows(
 
     ``f``: a :class:`Filter` as a plain tuple.
     """
-    kind, x_hat, gain, channels, angles, P, integ = f
+    kind, x_hat, lag, inputs, gain, channels, angles, P, integ = f
     m = kernels.Integration(*integ)
     for k in range(rows.shape[0]):
-        update_row(kind, x_hat, gain, channels, angles, P, m, rows[k], y[k, 0], y[k, 1],
-                   y[k, 2], y[k, 3], u[k])  # fmt: skip
+        update_row(kind, x_hat, lag, inputs, gain, channels, angles, P, m, rows[k], y[k, 0],
+                   y[k, 1], y[k, 2], y[k, 3], u[k])  # fmt: skip

@@ -100,16 +100,22 @@ def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: di
     assert worst < 1e-5 and 1 in modes
 
 
-@pytest.mark.parametrize(("plant", "preset"), [("cartpole", "paper"), ("acrobot", "realaigym")])
+@pytest.mark.parametrize(("plant", "preset", "delay"),
+                         [("cartpole", "paper", 0.0), ("acrobot", "realaigym", 0.0),
+                          ("acrobot", "realaigym", 0.01)])  # fmt: skip
 def test_the_exported_energy_swingup_gives_the_in_process_inputs(
-    plant: str, preset: str, tmp_path: Path
+    plant: str, preset: str, delay: float, tmp_path: Path
 ) -> None:
-    """The classical bench: energy swing-up, designed SMC, level-set switch, Kalman filter;
-    from hanging through the swing-up and the hand-over."""
+    """The classical bench: energy swing-up, designed SMC, level-set switch, Kalman filter
+    (also one that predicts through a delay); from hanging through the swing-up and the
+    hand-over."""
     out = tmp_path / "energy"
-    ov = ["controller=energy", f"plant={plant}", f"plant.preset={preset}"]
+    ov = ["controller=energy", f"plant={plant}", f"plant.preset={preset}",
+          f"estimator.delay={delay}"]  # fmt: skip
     assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
-    assert json.loads((out / "controller.json").read_text())["controller"] == "energy"
+    spec = json.loads((out / "controller.json").read_text())
+    assert spec["controller"] == "energy"
+    assert spec["estimator"]["delay_steps"] == round(delay / 0.002 if delay else 0)
     cfg = compose("evaluate", ov)
     p = builders.build_plant(cfg.plant)
     ctrl = builders.config_controller(cfg, p, TaskSpec())

@@ -120,7 +120,35 @@ def test_rows_equal_single_row_runs() -> None:
                                rtol=0, atol=1e-13)  # fmt: skip
 
 
+def test_a_filter_told_the_delay_tracks_the_present_state() -> None:
+    """Measurements 10 periods late (noise free): the filter that assumes the delay tells the
+    state now, nearly; the one that does not tells the state 10 periods ago."""
+    plant = make_plant("acrobot", "realaigym")
+    D, n = 10, 2
+    x = np.array([[np.pi - 0.05, 0.03, 0.4, -0.3], [np.pi + 0.02, -0.04, -0.2, 0.5]])
+    filters = {d: KalmanFilter(delay=d * plant.dt) for d in (0, D)}
+    for kf in filters.values():
+        kf.bind(plant, n, np.full(4, 1e-4))
+        kf.reset_rows(np.arange(n), x)
+    assert filters[D].delay_steps == D and filters[0].delay_steps == 0
+    past = [x.copy()] * (D + 1)
+    err = {0: [], D: []}
+    for k in range(300):
+        u = 0.3 * np.sin(0.05 * k) * np.ones(n)
+        x = plant.step(x, u.reshape(-1, 1))
+        past = [*past[1:], x.copy()]
+        for d, kf in filters.items():
+            kf.update(np.arange(n), past[0], u)  # the state D periods ago
+            if k > 150:
+                err[d].append(np.abs(kf.estimate() - x).max())
+    assert max(err[D]) < 1e-3 < min(err[0]), (max(err[D]), min(err[0]))
+    assert filters[D].describe()["delay"] == pytest.approx(D * plant.dt)
+    assert "delay" not in filters[0].describe()  # as before: a filter without one
+
+
 def test_bad_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match=r"estimator\.delay must be between 0 and 1 s"):
+        make_estimator("kalman", delay=-0.01)
     with pytest.raises(ValueError, match=r"estimator\.measured"):
         make_estimator("kalman", measured="rates")
     with pytest.raises(ValueError, match="process_std"):
