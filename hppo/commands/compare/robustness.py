@@ -89,6 +89,12 @@ def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
     hanging = start == str([0.0] * 4)
     balancers = ("LQR and SMC are balancers alone: from hanging they are not expected to "
                  "succeed " if hanging else "")  # fmt: skip
+    from hppo.evaluation.realai import BOARD_PRESET
+
+    board = (f"not the board's figure: the board's robot is the {BOARD_PRESET} preset "
+             "(`hppo robustness` prints the board's figure)" if preset != BOARD_PRESET else
+             "with compare's estimator in the loop (`hppo robustness` says whether a figure "
+             "is the board's)")  # fmt: skip
     return "\n".join(
         [
             f"## Robustness: {plant} ({preset} preset), RealAIGym's protocol\n",
@@ -98,8 +104,7 @@ def robustness_markdown(table: pd.DataFrame, labels: dict[str, str]) -> str:
             "state near upright; `hppo robustness` for one controller) on this plant and "
             "preset, not on their acrobot; each category scored by the board's rule (a noise "
             "level passes when more than half of its repeats succeed; elsewhere the fraction "
-            "of runs), overall = their mean; with compare's estimator in the loop, so not the "
-            "board's figure (`hppo robustness` prints that); learned controllers: mean over "
+            f"of runs), overall = their mean; {board}; learned controllers: mean over "
             "training seeds [95 % CI, bootstrap]. "
             f"{balancers}({seconds:.0f} s for every controller's protocol).\n",
             markdown_table(pd.DataFrame(rows)),
