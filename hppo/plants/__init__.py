@@ -9,20 +9,27 @@ from hppo.plants.acrobot import Acrobot, AcrobotParams
 from hppo.plants.base import Plant, PlantParams, wrap_angle
 from hppo.plants.cartpole import PRESETS as CARTPOLE_PRESETS
 from hppo.plants.cartpole import CartPole, CartPoleParams
+from hppo.plants.pendubot import PRESETS as PENDUBOT_PRESETS
+from hppo.plants.pendubot import Pendubot
 
-PLANTS: dict[str, type[Plant[Any]]] = {"cartpole": CartPole, "acrobot": Acrobot}
+PLANTS: dict[str, type[Plant[Any]]] = {"cartpole": CartPole, "acrobot": Acrobot,
+                                       "pendubot": Pendubot}  # fmt: skip
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "cartpole": CARTPOLE_PRESETS,
     "acrobot": ACROBOT_PRESETS,
+    "pendubot": PENDUBOT_PRESETS,
 }
 
 
-def make_plant(name: str, preset: str = "paper", **overrides: Any) -> Plant[Any]:
-    """Build a plant by name and preset, e.g. ``make_plant("acrobot", "spong1994")``."""
+def make_plant(name: str, preset: str | None = None, **overrides: Any) -> Plant[Any]:
+    """Build a plant by name and preset, e.g. ``make_plant("acrobot", "spong1994")``.
+
+    ``preset`` None: the plant's ``default_preset`` (``paper``; the pendubot's ``realaigym``).
+    """
     if name not in PLANTS:
         raise ValueError(f"unknown plant {name!r}; choose one of {sorted(PLANTS)}")
     cls: Any = PLANTS[name]
-    return cls.from_preset(preset, **overrides)  # type: ignore[no-any-return]
+    return cls.from_preset(cls.default_preset if preset is None else preset, **overrides)  # type: ignore[no-any-return]
 
 
 __all__ = [
@@ -32,6 +39,7 @@ __all__ = [
     "AcrobotParams",
     "CartPole",
     "CartPoleParams",
+    "Pendubot",
     "Plant",
     "PlantParams",
     "make_plant",

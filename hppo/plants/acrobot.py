@@ -210,6 +210,10 @@ class Acrobot(Plant[AcrobotParams]):
 
     kernel: ClassVar[int] = records.ACROBOT
     name: ClassVar[str] = "acrobot"
+    #: the presets :meth:`from_preset` reads (name -> settings and parameters)
+    presets: ClassVar[dict[str, dict[str, Any]]] = PRESETS
+    #: the joint the input torque acts on: 1, the elbow (:class:`~hppo.plants.Pendubot`: 0)
+    input_joint: ClassVar[int] = 1
     state_names: ClassVar[tuple[str, ...]] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
     angle_index: ClassVar[tuple[int, ...]] = (0, 1)
     rate_index: ClassVar[tuple[int, ...]] = (2, 3)
@@ -226,11 +230,16 @@ class Acrobot(Plant[AcrobotParams]):
     )
 
     @classmethod
-    def from_preset(cls, preset: str = "paper", **overrides: Any) -> Acrobot:
-        """Build from a named preset; ``overrides`` may set settings or parameter fields."""
-        if preset not in PRESETS:
-            raise ValueError(f"unknown acrobot preset {preset!r}; choose one of {sorted(PRESETS)}")
-        spec = dict(PRESETS[preset])
+    def from_preset(cls, preset: str | None = None, **overrides: Any) -> Acrobot:
+        """Build from a named preset (None: :attr:`default_preset`) and ``overrides``.
+
+        ``overrides`` may set settings or parameter fields.
+        """
+        preset = cls.default_preset if preset is None else preset
+        if preset not in cls.presets:
+            raise ValueError(f"unknown {cls.name} preset {preset!r}; choose one of "
+                             f"{sorted(cls.presets)}")  # fmt: skip
+        spec = dict(cls.presets[preset])
         params: AcrobotParams = spec.pop("params")
         fields = {f.name for f in dataclasses.fields(AcrobotParams)}
         pchanges = {k: v for k, v in overrides.items() if k in fields}
@@ -293,8 +302,8 @@ class Acrobot(Plant[AcrobotParams]):
         x0 = np.asarray(x0, dtype=np.float64)
         if x0.shape != (4,) or np.any(np.abs(np.sin(x0[:2])) > 1e-12) or np.any(x0[2:] != 0):
             raise ValueError(
-                "acrobot linearize needs an equilibrium x0 = (k*pi, k*pi, 0, 0) of shape (4,), "
-                f"got {x0}"
+                f"{self.name} linearize needs an equilibrium x0 = (k*pi, k*pi, 0, 0) of shape "
+                f"(4,), got {x0}"
             )
         M = self.mass_matrix(x0, p)[0]
         Minv = np.linalg.inv(M)
@@ -317,7 +326,7 @@ class Acrobot(Plant[AcrobotParams]):
         A[2:4, 0:2] = -Minv @ dG
         A[2:4, 2:4] = -Minv @ D
         B = np.zeros((4, 1))
-        B[2:4, 0] = Minv @ np.array([0.0, 1.0])
+        B[2:4, 0] = Minv[:, self.input_joint]  # M^-1 times the unit torque on that joint
         return A, B
 
     def angle_errors(self, x: FloatArray) -> FloatArray:

@@ -173,6 +173,8 @@ class Plant(ABC, Generic[P]):
     """
 
     name: ClassVar[str]
+    #: the preset :func:`hppo.plants.make_plant` builds when none is named
+    default_preset: ClassVar[str] = "paper"
     #: which equations :mod:`hppo.plants.kernels` integrates
     kernel: ClassVar[int]
     state_names: ClassVar[tuple[str, ...]]

@@ -8,7 +8,8 @@ Each takes the state, the input ``u``, the generalised external forces ``(w0, w1
 the parameters as scalars in the order of the plant's parameter dataclass fields (one
 row of :meth:`hppo.plants.base.PlantParams.matrix`), and returns ``dx/dt``.  The
 equations are those of each plant's module docstring (:mod:`hppo.plants.cartpole`,
-:mod:`hppo.plants.acrobot`).
+:mod:`hppo.plants.acrobot`; the pendubot, :mod:`hppo.plants.pendubot`, is the acrobot's
+with the input on the shoulder).
 """
 
 from __future__ import annotations
@@ -76,3 +77,15 @@ def acrobot(
     dd2 = (tau2 + d2 / d1 * phi1 - h * d1t**2 * s2 - phi2) / (d22 - d2**2 / d1)
     dd1 = -(d2 * dd2 + phi1) / d1
     return d1t, d2t, dd1, dd2
+
+
+def pendubot(
+    th1: float, th2: float, d1t: float, d2t: float, u: float, w0: float, w1: float,
+    *params: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """Pendubot derivatives: :func:`acrobot` with no elbow torque and ``u`` on the shoulder.
+
+    Parameters as :func:`acrobot`'s; the input is added to the shoulder's generalised
+    force ``w0`` (:func:`hppo.plants.kernels._f` routes it alike in compiled code).
+    """
+    return acrobot(th1, th2, d1t, d2t, 0.0, w0 + u, w1, *params)

@@ -42,6 +42,7 @@ from hppo.plants.records import (  # noqa: F401  (re-exported: hppo.plants.kerne
     ACROBOT,
     CARTPOLE,
     COULOMB_SLOPE,
+    PENDUBOT,
     Integration,
     StepArgs,
 )
@@ -68,10 +69,16 @@ def _f(
     kind: int, s0: float, s1: float, s2: float, s3: float, u: float, P: FloatArray, r: int,
     w0: float, w1: float,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """The plant's derivatives with parameter row ``P[r]`` (columns in field order)."""
+    """The plant's derivatives with parameter row ``P[r]`` (columns in field order).
+
+    The pendubot is the acrobot with no elbow torque and its input ``u`` added to the
+    shoulder's generalised force.
+    """
     if kind == CARTPOLE:
         return _cartpole(s0, s1, s2, s3, u, w0, w1, P[r, 0], P[r, 1], P[r, 2], P[r, 3],
                          P[r, 4], P[r, 5], P[r, 6])  # fmt: skip
+    if kind == PENDUBOT:
+        u, w0 = 0.0, w0 + u
     return _acrobot(s0, s1, s2, s3, u, w0, w1, P[r, 0], P[r, 1], P[r, 2], P[r, 3], P[r, 4],
                     P[r, 5], P[r, 6], P[r, 7], P[r, 8], P[r, 9], P[r, 10], P[r, 11], P[r, 12],
                     P[r, 13], P[r, 14])  # fmt: skip
@@ -210,7 +217,7 @@ def step(x: FloatArray, u: FloatArray, args: tuple[Any, ...]) -> FloatArray:  # 
     ``substeps`` equal steps of RK4 (or explicit Euler), then the angles
     wrapped to (-pi, pi] and, if ``clip_rates``, the two rates clipped.
     Cart-pole state (x, x_dot, theta, theta_dot): angle 2, rates 1 and 3;
-    acrobot (theta1, theta2, rates): angles 0, 1, rates 2, 3.
+    acrobot and pendubot (theta1, theta2, rates): angles 0, 1, rates 2, 3.
     """
     P, W, m = parts(args)
     n = x.shape[0]

@@ -13,6 +13,9 @@ from hppo.types import FloatArray
 
 CARTPOLE = 0  #: kernel id of :class:`hppo.plants.cartpole.CartPole`
 ACROBOT = 1  #: kernel id of :class:`hppo.plants.acrobot.Acrobot`
+#: kernel id of :class:`hppo.plants.pendubot.Pendubot`: the acrobot's equations, the input on
+#: the shoulder
+PENDUBOT = 2
 #: slope of the smooth Coulomb friction ``cf atan(COULOMB_SLOPE qdot)`` at rest [s/rad],
 #: as the RealAIGym ``double_pendulum`` package models it (its torque tends to
 #: ``cf pi / 2``, not ``cf``, at speed)
@@ -27,7 +30,7 @@ class Integration(NamedTuple):
     reference count increment and decrement of each array per row.
     """
 
-    #: which equations: :data:`CARTPOLE` or :data:`ACROBOT`
+    #: which equations: :data:`CARTPOLE`, :data:`ACROBOT` or :data:`PENDUBOT`
     kind: int
     #: whether the external forces of :attr:`StepArgs.forces` act
     has_forces: bool
