@@ -59,12 +59,14 @@ def build_energy(plant: Plant[Any], d: dict[str, Any]) -> Controller:
     """The energy swing-up of ``plant`` (its class by plant name), then the balancer."""
     from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
     from hppo.controllers.energy import CartPoleEnergySwingUp
+    from hppo.controllers.pendubot_energy import PendubotEnergySwingUp
     from hppo.controllers.switched import SwitchedController
 
     #: the energy swing-up of each plant, by plant name
     swingups: dict[str, type[Controller]] = {
         "cartpole": CartPoleEnergySwingUp,
         "acrobot": AcrobotEnergySwingUp,
+        "pendubot": PendubotEnergySwingUp,
     }
 
     swing_cls = swingups.get(plant.name)

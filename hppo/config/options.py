@@ -8,7 +8,13 @@ from __future__ import annotations
 
 from hppo.config import disturbance_schemas as ds
 from hppo.config.registry import register_disturbance, register_estimator, register_plant
-from hppo.config.schemas import AcrobotConfig, CartPoleConfig, KalmanConfig, NoEstimatorConfig
+from hppo.config.schemas import (
+    AcrobotConfig,
+    CartPoleConfig,
+    KalmanConfig,
+    NoEstimatorConfig,
+    PendubotConfig,
+)
 from hppo.disturbances import (
     Actuator,
     Combined,
@@ -24,10 +30,11 @@ from hppo.disturbances import (
     TrueParams,
 )
 from hppo.estimation import Estimator, KalmanFilter
-from hppo.plants import Acrobot, CartPole
+from hppo.plants import Acrobot, CartPole, Pendubot
 
 register_plant("cartpole", CartPole, CartPoleConfig)
 register_plant("acrobot", Acrobot, AcrobotConfig)
+register_plant("pendubot", Pendubot, PendubotConfig)
 
 register_disturbance("none", Disturbance, ds.NoDisturbanceConfig)
 register_disturbance("impulse", Impulse, ds.ImpulseConfig)

@@ -78,6 +78,16 @@ class AcrobotConfig(PlantConfig):
     gear_ratio: Optional[float] = None
 
 
+@dataclass
+class PendubotConfig(AcrobotConfig):
+    """The pendubot's settings and parameters: the acrobot's, the torque on the shoulder.
+
+    Null: the preset's value (``conf/plant/pendubot.yaml`` picks ``realaigym``).
+    """
+
+    name: str = "pendubot"
+
+
 # ----------------------------------------------------------------------------- task
 
 

@@ -27,6 +27,7 @@ DEFAULT_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
     "cartpole": ((10.0, 1.0, 100.0, 1.0), 0.1),
     # (theta1 error, theta2 error [rad], theta1_dot, theta2_dot [rad/s]), torque [N m]
     "acrobot": ((1.0, 1.0, 1.0, 1.0), 0.1),
+    "pendubot": ((1.0, 1.0, 1.0, 1.0), 0.1),
 }
 
 
@@ -103,7 +104,7 @@ class LQRController(Controller):
     """
 
     name: ClassVar[str] = "lqr"
-    plants: ClassVar[tuple[str, ...]] = ("cartpole", "acrobot")
+    plants: ClassVar[tuple[str, ...]] = ("cartpole", "acrobot", "pendubot")
 
     def __init__(
         self,

@@ -40,12 +40,15 @@ VARIANTS = (PAPER, DESIGNED)
 ANGLE_RATE: dict[str, tuple[tuple[int, int], ...]] = {
     "cartpole": ((2, 3),),
     "acrobot": ((0, 2), (1, 3)),
+    "pendubot": ((0, 2), (1, 3)),
 }
 
 #: The paper's gains (section 4.2): lambdas, K, weights alpha.
 PAPER_GAINS: dict[str, dict[str, tuple[float, ...]]] = {
     "cartpole": {"lambdas": (5.0,), "gains": (20.0,), "weights": (1.0,)},
     "acrobot": {"lambdas": (1.2, 1.0), "gains": (30.0, 2.0), "weights": (0.7, 0.3)},
+    # not in the paper: the acrobot's, for the same links (expected to fail as there)
+    "pendubot": {"lambdas": (1.2, 1.0), "gains": (30.0, 2.0), "weights": (0.7, 0.3)},
 }
 #: The paper's switching gain (printed for the cart–pole; we use it for both) and our
 #: boundary-layer thickness (the paper gives no value of phi).
@@ -63,6 +66,7 @@ DESIGNED_DEFAULTS: dict[str, dict[str, Any]] = {
     # 0.96 s, with the same +-20 deg basin (`hppo evaluate task=balance disturbance=impulse`)
     "cartpole": {"Q": (1.0, 1.0, 10.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
     "acrobot": {"Q": (1.0, 1.0, 1.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
+    "pendubot": {"Q": (1.0, 1.0, 1.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
 }
 
 
@@ -215,7 +219,7 @@ class SlidingModeController(Controller):
     """
 
     name: ClassVar[str] = "smc"
-    plants: ClassVar[tuple[str, ...]] = ("cartpole", "acrobot")
+    plants: ClassVar[tuple[str, ...]] = ("cartpole", "acrobot", "pendubot")
 
     def __init__(
         self,

@@ -185,11 +185,12 @@ class LevelSetSwitch:
 
 
 #: Default LQR weights for the level-set switch (and the bench's balancer).
-#: The level set's own weights: the LQR controller's defaults, except the acrobot's,
-#: which weight the angles 10x (the ``c`` levels below were measured with this ``P``).
+#: The level set's own weights: the LQR controller's defaults, except the acrobot's and the
+#: pendubot's, which weight the angles 10x (the ``c`` levels below were measured with this ``P``).
 DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
     **LQR_WEIGHTS,
     "acrobot": ((10.0, 10.0, 1.0, 1.0), 0.1),
+    "pendubot": ((10.0, 10.0, 1.0, 1.0), 0.1),
 }
 
 
@@ -216,6 +217,7 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("acrobot", "paper"): 24.0,
     ("acrobot", "spong1994"): 20.0,
     ("acrobot", "realaigym"): 16.0,
+    ("pendubot", "realaigym"): 5.0,
 }
 
 #: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
@@ -228,6 +230,7 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
 DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
     ("acrobot", "paper"): 100.0,
     ("acrobot", "realaigym"): 100.0,
+    ("pendubot", "realaigym"): 16.0,
 }
 
 #: Levels of one swing-up controller that replace the two tables above on a (plant,

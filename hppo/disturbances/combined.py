@@ -29,6 +29,13 @@ ROBUST_PRESET_PARTS: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
         "pulses": {"horizon": 20.0},
         "measurement_delay": {"delay_range": [0.0, 0.03]},
     },
+    # RealAIGym's pendubot board has the same protocol (its torque on the shoulder)
+    ("pendubot", "realaigym"): {
+        "torque_response": {"k_range": [0.3, 2.0]},
+        "torque_noise": {"std_range": [0.0, 0.8]},
+        "pulses": {"horizon": 20.0},
+        "measurement_delay": {"delay_range": [0.0, 0.03]},
+    },
 }
 
 

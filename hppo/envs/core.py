@@ -32,6 +32,7 @@ OBS_BOUND = 1e6
 DISCRETE_INPUTS: dict[str, tuple[float, ...]] = {
     "cartpole": (-1.0, 1.0),  # push left, push right
     "acrobot": (-1.0, 0.0, 1.0),  # -, 0, +
+    "pendubot": (-1.0, 0.0, 1.0),
 }
 
 

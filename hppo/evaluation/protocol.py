@@ -75,8 +75,10 @@ CATEGORY_PARAMETER: dict[str, str] = {
     "delay": "delay_s",
     "perturbation": "profile",
 }
-#: the plants the protocol is defined for (``hppo compare`` adds its table for these)
-PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot",)
+#: the plants the protocol is defined for (``hppo compare`` adds its table for these); the
+#: pendubot's is RealAIGym's pendubot board: torque noise and response act on the input (its
+#: shoulder: RealAIGym noises only actuated joints), the pulses push both joints
+PROTOCOL_PLANTS: tuple[str, ...] = ("acrobot", "pendubot")
 #: the published bar of a run: final state within this of upright (rad, rad, rad/s, rad/s)
 TOLERANCE = (0.35, 0.35, 1.0, 1.0)
 

@@ -113,7 +113,7 @@ def _metric_columns(df: pd.DataFrame, columns: Mapping[str, str]) -> list[str]:
 
 #: the unit of each plant's input (``input_unit`` of :data:`hppo.plants.PLANTS`: the reports
 #: import no plant; ``tests/reports/test_sweep.py`` checks the two agree)
-INPUT_UNITS: dict[str, str] = {"cartpole": "N", "acrobot": "N m"}
+INPUT_UNITS: dict[str, str] = {"cartpole": "N", "acrobot": "N m", "pendubot": "N m"}
 #: what :data:`~hppo.reports.tables.UNITS` says of an input of either plant
 _EITHER = "N or N m"
 
