@@ -27,6 +27,7 @@ from hppo.config.base import ConfigError
 from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
 from hppo.controllers.energy import CartPoleEnergySwingUp
 from hppo.controllers.lqr import LQRController
+from hppo.controllers.pendubot_energy import PendubotEnergySwingUp
 from hppo.controllers.sliding_mode import ANGLE_RATE, DESIGNED, SlidingModeController
 from hppo.controllers.switched import SwitchedController
 from hppo.controllers.switching import LevelSetSwitch, VerticalitySwitch
@@ -98,6 +99,9 @@ def swingup_spec(c: Any) -> dict[str, Any]:
                 "rate_scale": c.rate_scale, "xk_kd": c.xk_kd, "xk_kp": c.xk_kp,
                 "xk_kv": c.xk_kv, "top_energy": c.top_energy, "bottom_energy": c.bottom_energy,
                 "pump_energy": c.pump_energy, "excess_energy": c.excess_energy}  # fmt: skip
+    if isinstance(c, PendubotEnergySwingUp):
+        return {"kind": "energy_pendubot", "kp": c.kp, "kd": c.kd, "energy_gain": c.energy_gain,
+                "top_energy": c.top_energy}  # fmt: skip
     if isinstance(c, CartPoleEnergySwingUp):
         p = c.plant.params
         return {"kind": "energy_cartpole", "energy_gain": c.energy_gain,

@@ -1,7 +1,7 @@
 r"""The control laws, compiled: one home for each formula.
 
 Every classical controller's ``control(x)`` (LQR, both sliding-mode variants,
-both energy swing-ups) is a function of one state here, compiled with numba; the
+the energy swing-ups) is a function of one state here, compiled with numba; the
 classes of :mod:`hppo.controllers` hold the gains, check them, document the law and
 call these on their batch.  The episode loop that runs a whole control period in one
 compiled call (:mod:`hppo.envs.chain`) calls the very same functions, so the two paths
@@ -24,7 +24,8 @@ Gains by kind (``g``):
   upright_energy``;
 - ``ENERGY_ACROBOT``: ``variant, kp, kd, alpha, energy_gain, kick,
   rate_scale, xk_kd, xk_kp, xk_kv, pump_energy, excess_energy, top_energy,
-  bottom_energy`` (variant: index into :data:`ACROBOT_VARIANTS`).
+  bottom_energy`` (variant: index into :data:`ACROBOT_VARIANTS`);
+- ``ENERGY_PENDUBOT``: ``kp, kd, energy_gain, top_energy``.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ SMC_PAPER = 2
 SMC_DESIGNED = 3
 ENERGY_CARTPOLE = 4
 ENERGY_ACROBOT = 5
+ENERGY_PENDUBOT = 6
 #: the acrobot energy swing-up's variants, by index (``Law.gains[0]``)
 ACROBOT_VARIANTS: tuple[str, ...] = ("hybrid", "xin_kaneda", "atan", "energy")
 #: rates below this [rad/s] count as "at rest" for the kick out of hanging
@@ -137,7 +139,10 @@ def _acrobot_mass(P: FloatArray, c2: float) -> tuple[float, float, float]:  # pr
 def acrobot_energy(
     P: FloatArray, s0: float, s1: float, s2: float, s3: float
 ) -> float:  # pragma: no cover - compiled
-    """The acrobot's total energy [J] with parameters ``P[0]`` (zero potential at the pivot)."""
+    """The acrobot's (and pendubot's) total energy [J] with parameters ``P[0]``.
+
+    Zero potential at the pivot.
+    """
     m1, m2, l1, lc1, lc2, g = P[0, 0], P[0, 1], P[0, 2], P[0, 4], P[0, 5], P[0, 8]
     m11, m12, m22 = _acrobot_mass(P, math.cos(s1))
     kin = 0.5 * (s2 * (m11 * s2 + m12 * s3) + s3 * (m12 * s2 + m22 * s3))
@@ -257,6 +262,17 @@ def _energy_acrobot(
     return kernels.clip(tau, -limit, limit)
 
 
+@njit(cache=True, inline="always")
+def _energy_pendubot(
+    g: FloatArray, P: FloatArray, limit: float, s0: float, s1: float, s2: float, s3: float
+) -> float:  # pragma: no cover - compiled
+    kp, kd, ke, top = g[0], g[1], g[2], g[3]
+    v1 = (-kp * kernels.wrap(s0 - math.pi) - kd * s2
+          + ke * (acrobot_energy(P, s0, s1, s2, s3) - top) * s3)  # fmt: skip
+    _, _, f2, _, _, _, g2, _ = _split(kernels.PENDUBOT, P, s0, s1, s2, s3)
+    return kernels.clip((v1 - f2) / g2, -limit, limit)
+
+
 @njit(cache=True)
 def control(
     kind: int, g: FloatArray, P: FloatArray, pk: int, limit: float, s0: float, s1: float,
@@ -278,6 +294,8 @@ def control(
         return _energy_acrobot(g, P, limit, s0, s1, s2, s3)
     if kind == ENERGY_CARTPOLE:
         return _energy_cartpole(g, P, limit, s0, s1, s2, s3)
+    if kind == ENERGY_PENDUBOT:
+        return _energy_pendubot(g, P, limit, s0, s1, s2, s3)
     return math.nan
 
 

@@ -34,6 +34,7 @@ ARITHMETIC = (ArithmeticError, ValueError)
 PLANTS: dict[str, tuple[type[PlantParams], Callable[..., tuple[float, ...]]]] = {
     "cartpole": (CartPoleParams, equations.cartpole),
     "acrobot": (AcrobotParams, equations.acrobot),
+    "pendubot": (AcrobotParams, equations.pendubot),
 }
 
 

@@ -91,15 +91,16 @@ REST_TOL = 1e-9
 
 
 class SwingUp:
-    """The energy swing-up (:mod:`hppo.controllers.energy`) of either plant.
+    """The energy swing-up (:mod:`hppo.controllers.energy`) of each plant.
 
     The acrobot's through collocated partial feedback linearisation (variants hybrid,
-    xin_kaneda, atan, energy), the cart-pole's Åström–Furuta law.
+    xin_kaneda, atan, energy), the pendubot's likewise of its shoulder
+    (:mod:`hppo.controllers.pendubot_energy`), the cart-pole's Åström–Furuta law.
     """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
         self.kind = str(spec["kind"])
-        if self.kind not in ("energy_acrobot", "energy_cartpole"):
+        if self.kind not in ("energy_acrobot", "energy_cartpole", "energy_pendubot"):
             raise DeployError(f"unknown swing-up {self.kind!r} in controller.json")
         self.variant = str(spec.get("variant", ""))
         self.s: dict[str, float] = {k: float(v) for k, v in spec.items()
@@ -125,6 +126,12 @@ class SwingUp:
             a = min(max(a, -s["accel_limit"]), s["accel_limit"])
             _, f0, g = self._split(x, 1)
             return min(max((a - f0) / g, -lim), lim)
+        if self.kind == "energy_pendubot":
+            e_err = self.model.energy(x) - s["top_energy"]
+            v1 = (-s["kp"] * wrap(float(x[0]) - math.pi) - s["kd"] * float(x[2])
+                  + s["energy_gain"] * e_err * float(x[3]))  # fmt: skip
+            _, f01, g1 = self._split(x, 2)
+            return float(min(max((v1 - f01) / g1, -lim), lim))
         f0v, f02, g2 = self._split(x, 3)
         M = self.model.mass_matrix(x)
         b = -(M @ f0v[2:4])

@@ -15,10 +15,10 @@ Top level
     ``switch``; lqr: ``balancer`` of kind lqr; smc: ``balancer`` of kind smc_*.
     ``action_repeat`` integer >= 1 with ``action_repeat * plant.dt <= 1 s``.
 ``plant``
-    ``name`` ``cartpole`` | ``acrobot``; ``params`` exactly the fields of the
-    plant's parameter dataclass (:class:`hppo.plants.cartpole.CartPoleParams`,
-    :class:`hppo.plants.acrobot.AcrobotParams`: SI units), each finite and in its
-    field's bound (masses, lengths, gravity > 0; inertias, viscous friction >= 0);
+    ``name`` ``cartpole`` | ``acrobot`` | ``pendubot``; ``params`` exactly the fields of
+    the plant's parameter dataclass (:class:`hppo.plants.cartpole.CartPoleParams`,
+    :class:`hppo.plants.acrobot.AcrobotParams`, the pendubot's too: SI units), each
+    finite and in its field's bound (masses, lengths, gravity > 0; inertias, viscous friction >= 0);
     ``dt`` in (0, 1] s, the control period; ``integrator`` ``rk4`` | ``euler``;
     ``substeps`` integer in [1, 1000]; each integration step ``dt / substeps`` no
     longer than the plant's fastest time constant (:class:`hppo.plants.base.Plant`);
@@ -35,7 +35,7 @@ Top level
 ``policy``
     ``file`` a plain file name ending in ``.onnx`` (letters, digits, ``.``, ``_``,
     ``-``; no path separator, no ``..``) of a file in the export folder;
-    ``obs_dim`` the plant's observation length (5 cart-pole, 6 acrobot); info:
+    ``obs_dim`` the plant's observation length (5 cart-pole, 6 acrobot and pendubot); info:
     ``observation``, ``output`` (strings), ``action`` ``continuous`` | ``discrete``,
     ``normalized_inside`` (bool).  onnxruntime must load the file, and it must map a
     float32 observation ``(1, obs_dim)`` to one finite input (:mod:`hppo.deploy.policy`).
@@ -57,6 +57,8 @@ Top level
     ``energy_gain`` > 0 (``Infinity`` allowed, but not for variant ``energy``);
     ``top_energy``, ``bottom_energy`` the plant's energies upright and hanging [J]
     (relative 1e-9); ``bottom_energy <= pump_energy <= top_energy <= excess_energy``.
+    ``energy_pendubot`` (pendubot only): ``kp``, ``kd``, ``energy_gain`` > 0;
+    ``top_energy`` the plant's energy upright [J] (relative 1e-9).
 ``switch``
     ``verticality``: ``threshold`` in (-1, 1], ``latch`` bool, ``release`` null
     exactly when latched, else in [-1, threshold].  ``levelset``: ``P`` 4 x 4
@@ -109,8 +111,10 @@ SECTIONS = {"ppo": ("policy",), "hybrid": ("policy", "balancer", "switch"),
 BALANCERS = {"lqr": ("lqr",), "smc": ("smc_designed", "smc_paper")}
 ALL_BALANCERS = ("lqr", "smc_designed", "smc_paper")
 #: each plant's own settings (info: the runtime does not use them), > 0, and their units
-PLANT_SETTINGS: dict[str, dict[str, str]] = {"cartpole": {"track_limit": "m"}, "acrobot": {}}
-SWINGUPS = {"cartpole": "energy_cartpole", "acrobot": "energy_acrobot"}
+PLANT_SETTINGS: dict[str, dict[str, str]] = {"cartpole": {"track_limit": "m"}, "acrobot": {},
+                                             "pendubot": {}}  # fmt: skip
+SWINGUPS = {"cartpole": "energy_cartpole", "acrobot": "energy_acrobot",
+            "pendubot": "energy_pendubot"}  # fmt: skip
 ACROBOT_VARIANTS = ("hybrid", "xin_kaneda", "atan", "energy")
 #: a policy file's name: no path, no hidden file, no ".."
 FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*\.onnx")
@@ -124,6 +128,8 @@ ACROBOT_SWINGUP = {"kp": (0.0, True), "kd": (0.0, True), "alpha": (0.0, True),
                    "xk_kd": (0.0, True), "xk_kp": (0.0, True), "xk_kv": (0.0, True),
                    "top_energy": None, "bottom_energy": None, "pump_energy": None,
                    "excess_energy": None}  # fmt: skip
+PENDUBOT_SWINGUP = {"kp": (0.0, True), "kd": (0.0, True), "energy_gain": (0.0, True),
+                    "top_energy": None}  # fmt: skip
 Bound = tuple[float, bool] | None
 
 
@@ -256,8 +262,10 @@ def _balancer(b: dict[str, Any], kinds: tuple[str, ...], plant: Plant[Any]) -> N
 
 def _swingup(s: dict[str, Any], plant: Plant[Any]) -> None:
     kind = kind_of(s, "swingup", (SWINGUPS[plant.name],))
-    table: dict[str, Bound] = dict(CARTPOLE_SWINGUP if kind == "energy_cartpole"
-                                   else ACROBOT_SWINGUP)  # fmt: skip
+    tables: dict[str, Any] = {
+        "energy_cartpole": CARTPOLE_SWINGUP, "energy_acrobot": ACROBOT_SWINGUP,
+        "energy_pendubot": PENDUBOT_SWINGUP}  # fmt: skip
+    table: dict[str, Bound] = dict(tables[kind])
     variant = None
     if kind == "energy_acrobot":
         keys(s, "swingup", ("kind", "variant", *table))
@@ -280,6 +288,8 @@ def _swingup(s: dict[str, Any], plant: Plant[Any]) -> None:
         return
     same(v["top_energy"], float(plant.energy(plant.upright[None])[0]), "swingup.top_energy",
           "the plant's energy upright")  # fmt: skip
+    if kind == "energy_pendubot":
+        return
     same(v["bottom_energy"], float(plant.energy(plant.hanging[None])[0]),
           "swingup.bottom_energy", "the plant's energy hanging")  # fmt: skip
     if not v["bottom_energy"] <= v["pump_energy"] <= v["top_energy"]:

@@ -100,7 +100,8 @@ def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: di
     assert worst < 1e-5 and 1 in modes
 
 
-@pytest.mark.parametrize(("plant", "preset"), [("cartpole", "paper"), ("acrobot", "realaigym")])
+@pytest.mark.parametrize(("plant", "preset"), [("cartpole", "paper"), ("acrobot", "realaigym"),
+                                               ("pendubot", "realaigym")])  # fmt: skip
 def test_the_exported_energy_swingup_gives_the_in_process_inputs(
     plant: str, preset: str, tmp_path: Path
 ) -> None:
@@ -117,6 +118,26 @@ def test_the_exported_energy_swingup_gives_the_in_process_inputs(
     est.bind(p, 1, default_sensor_std(p))
     worst, modes = _lockstep((p, ctrl, est), out, p.hanging.copy(), 8.0)
     assert worst < 1e-5 and modes == [0, 1]
+
+
+@pytest.mark.parametrize("balancer", ["lqr", "smc"])
+def test_an_exported_pendubot_balancer_gives_the_in_process_inputs(
+    balancer: str, tmp_path: Path
+) -> None:
+    """``hppo export plant=pendubot controller=lqr|smc``: the torque on the shoulder, its
+    model's equations in plain Python; in lockstep from near upright under encoder noise."""
+    out = tmp_path / balancer
+    ov = [f"controller={balancer}", "plant=pendubot"]
+    assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
+    spec = json.loads((out / "controller.json").read_text())
+    assert spec["plant"]["name"] == "pendubot" and spec["plant"]["preset"] == "realaigym"
+    cfg = compose("evaluate", ov)
+    p = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, p, TaskSpec(name="balance"))
+    est = builders.build_estimator(cfg.estimator)
+    est.bind(p, 1, default_sensor_std(p))
+    worst, _ = _lockstep((p, ctrl, est), out, p.upright + np.array([0.02, -0.01, 0.0, 0.0]), 1.0)
+    assert worst < 1e-5
 
 
 def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(

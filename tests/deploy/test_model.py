@@ -27,6 +27,8 @@ PLANTS = [
     ("acrobot", "realaigym", {}),
     ("acrobot", "realaigym", {"coulomb_friction_1": 0.2, "coulomb_friction_2": -0.1,
                               "joint_friction_1": 0.05, "motor_inertia": 1e-4}),
+    ("pendubot", "realaigym", {}),
+    ("pendubot", "paper", {"coulomb_friction_1": 0.2, "joint_friction_2": 0.05}),
 ]  # fmt: skip
 IDS = [f"{n}-{p}" + ("-friction" if o else "") for n, p, o in PLANTS]
 TOL = {"rtol": 1e-12, "atol": 1e-12}
@@ -80,7 +82,7 @@ def test_the_deploy_models_energy_observation_and_errors_equal_hppos(
         np.testing.assert_array_equal(model.state_from_obs(obs[i]), plant.state_from_obs(obs[i])[0])
         np.testing.assert_allclose(model.error(x[i]), state_error(plant, x[i : i + 1])[0], **TOL)
         assert model.verticality(x[i]) == pytest.approx(plant.verticality(x[i])[0], abs=1e-15)
-        if name == "acrobot":
+        if name in ("acrobot", "pendubot"):
             mass = plant.mass_matrix(x[i : i + 1])[0]  # type: ignore[attr-defined]
             np.testing.assert_allclose(model.mass_matrix(x[i]), mass, **TOL)
             assert model.energy(x[i]) == pytest.approx(plant.energy(x[i])[0], rel=1e-12, abs=1e-12)
