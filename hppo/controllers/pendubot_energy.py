@@ -23,8 +23,18 @@ if TYPE_CHECKING:  # the compiled laws (numba): imported by the methods that run
 PENDUBOT_DEFAULTS: dict[str, float] = {"kp": 8.07, "kd": 4.92, "energy_gain": 3.53}
 
 #: Per-preset replacements of :data:`PENDUBOT_DEFAULTS`, for every gain the caller leaves
-#: ``None``.  ``realaigym``: TO BE TUNED on validation seeds.
-PENDUBOT_PRESET_DEFAULTS: dict[str, dict[str, float]] = {}
+#: ``None``.  ``realaigym``: chosen on validation seeds only, with the designed SMC and the
+#: level-set switch at c = 3, latched (:data:`hppo.controllers.switching.SWINGUP_LEVELSET`):
+#: a random search of 150 (kp, kd, k_e, c, release_c) around RealAIGym's gains (each scored
+#: on ``hppo evaluate``'s swing-up, 20 episodes from seed 100, Kalman filter: RealAIGym's own
+#: gains 17/20) found (3.87, 4.17, 3.58) at c = 3 at 20/20; 60 local draws around it (60
+#: episodes from seed 100) found none better.  Rounded to (3.9, 4.2, 3.6): 99 of 100
+#: episodes from seed 100 (swing-up in 1.6 s on average) and ``hppo robustness
+#: plant=pendubot controller=energy seed=5000`` overall 0.565 (unrounded: 100/100, 0.530;
+#: c = 2: 97/100; c = 4: 0.3 of 60).
+PENDUBOT_PRESET_DEFAULTS: dict[str, dict[str, float]] = {
+    "realaigym": {"kp": 3.9, "kd": 4.2, "energy_gain": 3.6},
+}
 
 
 class PendubotEnergySwingUp(Controller):

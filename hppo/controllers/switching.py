@@ -208,10 +208,14 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: 2 c`` swings up from hanging and holds (smaller levels are rarely entered).  The
 #: cart–pole ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from
 #: hanging and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
-#: ``hppo evaluate controller.switch.c=...``).  Others: 1.0.  Whether the balancer
-#: holds the level's boundary, also under parameter mismatch and sensor noise (with and
-#: without the estimator), is what ``hppo linearize`` samples and reports
-#: (:mod:`hppo.evaluation.handover`).
+#: ``hppo evaluate controller.switch.c=...``).  The pendubot ``realaigym`` level 5, with a
+#: fall-back at 16, is from ``hppo linearize plant=pendubot switch.c=...``'s boundary
+#: samples (designed SMC): c = 5 held 100 % of 200 (80 % under parameter mismatch and sensor
+#: noise with the Kalman filter), c = 8 98 % (21 %), c = 16 68 % (2 %): the largest level
+#: it holds nominally, and a fall-back to PPO where it holds a third less.  Others: 1.0.
+#: Whether the balancer holds the level's boundary, also under parameter mismatch and
+#: sensor noise (with and without the estimator), is what ``hppo linearize`` samples and
+#: reports (:mod:`hppo.evaluation.handover`).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 24.0,
@@ -241,9 +245,13 @@ DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
 #: ``controller.switch.release_c=6`` (measured 2026-12-15).  The hybrid's
 #: levels (16, 100) arrive faster and from further off: its PPO passes near upright.
 #: The acrobot ``paper`` energy swing-up keeps the balancers' certified level, 8, latched.
+#: The pendubot ``realaigym`` energy swing-up hands over at c = 3, latched (chosen with its
+#: gains on validation seeds: :data:`hppo.controllers.pendubot_energy.PENDUBOT_PRESET_DEFAULTS`;
+#: c = 4 held 0.3 of 60 episodes, a fall-back at 3 c did not score better).
 SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
     ("acrobot", "paper", "energy"): (8.0, np.inf),
     ("acrobot", "realaigym", "energy"): (3.0, np.inf),
+    ("pendubot", "realaigym", "energy"): (3.0, np.inf),
 }
 
 
@@ -280,11 +288,13 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` and ``release_c`` default to :func:`default_levels` (``c``:
-        acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 16, cart-pole ``paper``
-        10, otherwise 1.0; ``release_c``: acrobot ``paper`` and ``realaigym`` 100,
+        acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 16, pendubot ``realaigym``
+        5, cart-pole ``paper`` 10, otherwise 1.0; ``release_c``: acrobot ``paper`` and
+        ``realaigym`` 100, pendubot ``realaigym`` 16,
         otherwise latched, and latched when a ``c`` given exceeds it); a ``swingup``
         listed in :data:`SWINGUP_LEVELSET` for the plant and preset has its own (the
-        acrobot energy swing-up: 8 on ``paper``, 3 on ``realaigym``, latched).
+        acrobot energy swing-up: 8 on ``paper``, 3 on ``realaigym``; the pendubot's: 3 on
+        ``realaigym``; latched).
     plant : Plant
     swingup : str, optional
         The swing-up controller's name (``energy``; None: PPO's, the hybrid), for
