@@ -82,10 +82,11 @@ class AcrobotConfig(PlantConfig):
 class PendubotConfig(AcrobotConfig):
     """The pendubot's settings and parameters: the acrobot's, the torque on the shoulder.
 
-    Null: the preset's value (``conf/plant/pendubot.yaml`` picks ``realaigym``).
+    Null: the preset's value.
     """
 
     name: str = "pendubot"
+    preset: str = "realaigym"  #: realaigym | paper (:data:`hppo.plants.pendubot.PRESETS`)
 
 
 # ----------------------------------------------------------------------------- task

@@ -118,8 +118,8 @@ def test_a_plant_without_an_energy_swing_up_is_one_line() -> None:
     from hppo.config.controllers import build_energy
 
     plant = make_plant("cartpole")
-    plant.name = "pendubot"  # a plant no energy law is written for
-    with pytest.raises(ConfigError, match=r"no energy swing-up for the pendubot; there is one"):
+    plant.name = "furuta"  # a plant no energy law is written for
+    with pytest.raises(ConfigError, match=r"no energy swing-up for the furuta; there is one"):
         build_energy(plant, {"name": "energy", "gains": {}, "balancer": {"name": "lqr"},
                              "switch": {"kind": "verticality"}})  # fmt: skip
 
