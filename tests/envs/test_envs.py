@@ -22,9 +22,10 @@ def test_registered_env_passes_checkers(env_id: str) -> None:
     sb3_check_env(gym.make(env_id).unwrapped, warn=True)
 
 
-def test_twelve_ids_registered() -> None:
-    assert len(ENV_IDS) == 12
+def test_eighteen_ids_registered() -> None:
+    assert len(ENV_IDS) == 18  # 3 plants x 3 tasks x 2 action spaces
     assert "hppo/AcrobotSwingUpBalance-v0" in ENV_IDS
+    assert "hppo/PendubotSwingUpBalance-v0" in ENV_IDS
     assert "hppo/CartPoleBalanceDiscrete-v0" in ENV_IDS
 
 
