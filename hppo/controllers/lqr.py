@@ -27,7 +27,10 @@ DEFAULT_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
     "cartpole": ((10.0, 1.0, 100.0, 1.0), 0.1),
     # (theta1 error, theta2 error [rad], theta1_dot, theta2_dot [rad/s]), torque [N m]
     "acrobot": ((1.0, 1.0, 1.0, 1.0), 0.1),
-    "pendubot": ((1.0, 1.0, 1.0, 1.0), 0.1),
+    # the angles 10x: of 300 starts U(-0.05, 0.05) about upright (seed 100), 15 % pass the
+    # balance task's 12 deg on some joint against 19 % with diag(1, 1, 1, 1) (the elbow
+    # swings as the shoulder catches link 2: no weighting tried kept all within 12 deg)
+    "pendubot": ((10.0, 10.0, 1.0, 1.0), 0.1),
 }
 
 
@@ -76,13 +79,14 @@ class LQRController(Controller):
     Parameters
     ----------
     plant : Plant
-        The controller's model (``cartpole`` or ``acrobot``).
+        The controller's model (``cartpole``, ``acrobot`` or ``pendubot``).
     Q : sequence of 4 floats or (4, 4) array, optional
         State weight on ``e``; default per plant (:data:`DEFAULT_WEIGHTS`):
         cart–pole ``diag(10, 1, 100, 1)``, acrobot ``diag(1, 1, 1, 1)`` (the
-        widest basin under the paper's 10 N m limit among the weights we tried).
+        widest basin under the paper's 10 N m limit among the weights we tried), pendubot
+        ``diag(10, 10, 1, 1)``.
     R : float, optional
-        Input weight > 0; default 0.1 (cart–pole N^-2, acrobot (N m)^-2).
+        Input weight > 0; default 0.1 (cart–pole N^-2, acrobot and pendubot (N m)^-2).
 
     Attributes
     ----------

@@ -187,7 +187,7 @@ class SlidingModeController(Controller):
     Parameters
     ----------
     plant : Plant
-        The controller's model (``cartpole`` or ``acrobot``).
+        The controller's model (``cartpole``, ``acrobot`` or ``pendubot``).
     variant : {"designed", "paper"}
         ``designed`` (default): the surface of :func:`design_surface` on the linearisation;
         ``paper``: the law as the paper prints it.
@@ -200,8 +200,8 @@ class SlidingModeController(Controller):
         :data:`PAPER_GAINS`).
     Q : sequence of 4 floats or (4, 4) array, optional
         ``designed`` only: error weight of the surface design (default
-        :data:`DESIGNED_DEFAULTS`: cart–pole ``diag(1, 1, 10, 1)``, acrobot
-        ``diag(1, 1, 1, 1)``).
+        :data:`DESIGNED_DEFAULTS`: cart–pole ``diag(1, 1, 10, 1)``, acrobot and
+        pendubot ``diag(1, 1, 1, 1)``).
     k : float, optional
         ``designed`` only: linear reaching gain > 0 [1/s]; default 20 (cart–pole:
         fast push recovery; acrobot: its basin under the 10 N m limit grows with it).
