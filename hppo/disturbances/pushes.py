@@ -19,17 +19,20 @@ from hppo.types import FloatArray
 from hppo.validation import require
 
 #: the push's default size per plant [N on the cart / N m on the acrobot's shoulder]: the
-#: paper's 5 N; for the acrobot (10 N m at the elbow) a push its balancers can absorb
-IMPULSE_MAGNITUDE: dict[str, float] = {"cartpole": 5.0, "acrobot": 0.2}
+#: paper's 5 N; for the acrobot (10 N m at the elbow) a push its balancers can absorb; for
+#: the pendubot (its actuated shoulder pushed) 1 N m: LQR and the designed SMC held 20 of 20
+#: balance episodes from seed 100 under it (task.angle_limit=20), 2 N m defeats the SMC
+IMPULSE_MAGNITUDE: dict[str, float] = {"cartpole": 5.0, "acrobot": 0.2, "pendubot": 1.0}
 
 
 class Impulse(Disturbance):
     """A push: a constant generalised force on one coordinate over a time window.
 
     For the cart–pole, coordinate 0 is the cart (a force [N]); for the acrobot
-    it is the unactuated shoulder (a torque [N m]).  ``magnitude`` None: the
-    plant's :data:`IMPULSE_MAGNITUDE` (known once bound).  The force is sampled at
-    the start of each control period and held over it (like the input), so the
+    it is the unactuated shoulder (a torque [N m]), for the pendubot its actuated one.
+    ``magnitude`` None: the plant's :data:`IMPULSE_MAGNITUDE` (known once bound).  The
+    force is sampled at the start of each control period and held over it (like the
+    input), so the
     momentum it adds is ``magnitude * duration`` when both window ends fall on
     control instants.
     """
