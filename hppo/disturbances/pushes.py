@@ -32,9 +32,8 @@ class Impulse(Disturbance):
     it is the unactuated shoulder (a torque [N m]), for the pendubot its actuated one.
     ``magnitude`` None: the plant's :data:`IMPULSE_MAGNITUDE` (known once bound).  The
     force is sampled at the start of each control period and held over it (like the
-    input), so the
-    momentum it adds is ``magnitude * duration`` when both window ends fall on
-    control instants.
+    input), so the momentum it adds is ``magnitude * duration`` when both window ends
+    fall on control instants.
     """
 
     name: ClassVar[str] = "impulse"
