@@ -372,6 +372,10 @@ def check_compare(cfg: DictConfig) -> None:
     from hppo.rl.stopping import check_metric  # torch-free
     from hppo.validation import count, positive
 
+    if cfg.get("plant") and str(cfg.plant.name) not in cfg.compare:
+        raise ConfigError(f"hppo compare reproduces the paper's tables, of {sorted(cfg.compare)}, "
+                          f"not of the {cfg.plant.name}: use hppo evaluate, train or robustness "
+                          f"plant={cfg.plant.name}")  # fmt: skip
     for key, least in (("seeds", 1), ("episodes", 1), ("noise_episodes", 0), ("workers", 1)):
         count(key, cfg[key], least)
     for scale in cfg.noise_scales or ():

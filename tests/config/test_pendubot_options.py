@@ -66,3 +66,11 @@ def test_robustness_runs_the_protocol_on_the_pendubot(tmp_path: Path) -> None:
                                   "delay", "perturbation"}  # fmt: skip
     # the nominal model's levels swing up and hold: not every run fails
     assert runs.success.any()
+
+
+def test_compare_refuses_a_plant_without_the_papers_tables(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["compare", "plant=pendubot"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not of the pendubot" in err[0]
