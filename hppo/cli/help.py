@@ -53,8 +53,9 @@ ABOUT: dict[str, tuple[str, str]] = {
         "hppo linearize plant=acrobot",
     ),
     "robustness": (
-        "RealAIGym's robustness protocol (v2) for the acrobot: six categories x 21 "
-        "levels; -m controller=a,b compares controllers.",
+        "RealAIGym's robustness protocol (v2) for the acrobot or the pendubot: six categories "
+        "x 21 levels, the board's score first, then the RealAI performance score; -m "
+        "controller=a,b compares controllers.",
         "hppo robustness controller=energy",
     ),
     "export": (

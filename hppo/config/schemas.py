@@ -78,6 +78,17 @@ class AcrobotConfig(PlantConfig):
     gear_ratio: Optional[float] = None
 
 
+@dataclass
+class PendubotConfig(AcrobotConfig):
+    """The pendubot's settings and parameters: the acrobot's, the torque on the shoulder.
+
+    Null: the preset's value.
+    """
+
+    name: str = "pendubot"
+    preset: str = "realaigym"  #: realaigym | paper (:data:`hppo.plants.pendubot.PRESETS`)
+
+
 # ----------------------------------------------------------------------------- task
 
 

@@ -192,7 +192,7 @@ def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: fl
         down = np.flatnonzero(~up[1 : n - 1])  # the board's loop: from n-2 down to 1
         time = t[down[-1] + 2] if len(down) else t[1]
     success = bool(np.isfinite(time) and time < t[-1])
-    joint = actuated_joint(plant)
+    joint = int(plant.input_joint)  # type: ignore[attr-defined]  # the double pendulums'
     dtk = np.diff(t)
     crit = {
         "swingup_time": float(time),
@@ -205,11 +205,6 @@ def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: fl
     crit["success"] = float(success)
     crit["score"] = float(success) * (1.0 - float(penalty)) if success else 0.0
     return crit
-
-
-def actuated_joint(plant: Plant[Any]) -> int:
-    """Index (0 shoulder, 1 elbow) of the joint the plant's input drives."""
-    return int(getattr(plant, "actuated_joint", 1))
 
 
 def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,

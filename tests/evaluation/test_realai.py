@@ -197,3 +197,16 @@ def test_energy_swingups_score_as_the_boards_rule_on_the_published_noise_levels(
     # the rule matters here: some level is neither all nor none (else it decides nothing)
     rates = runs.groupby(["category", "level_index"])["success"].mean()
     assert ((rates > 0) & (rates < 1)).any()
+
+
+def test_the_performance_energy_counts_the_actuated_joints_motion() -> None:
+    """The acrobot's torque acts on the elbow, the pendubot's on the shoulder."""
+    dt, n = 0.002, 5000
+    x = _upright(n)
+    x[:, 0] += 1e-3 * np.sin(np.arange(n) * dt)  # the shoulder moves
+    x[:, 2] = 1e-3 * np.cos(np.arange(n) * dt)
+    u = np.ones(n)
+    shoulder = float(np.sum(np.abs(np.diff(x[:, 0]))))
+    assert performance_criteria(make_plant("acrobot", "realaigym"), x, u, dt)["energy"] == 0.0
+    energy = performance_criteria(make_plant("pendubot", "realaigym"), x, u, dt)["energy"]
+    assert energy == pytest.approx(shoulder) and energy > 0
