@@ -20,6 +20,10 @@ CartPole-v1).
 - acrobot (paper eq. 15 with the sign fixed):
   ``r = -(a1 (1 + cos th1) + a2 wrap(th2)^2 + a3 th1_dot^2 + a4 th2_dot^2)``
   plus ``upright_bonus`` (0.1) when ``|th1 - pi| < 5 deg``;
+- pendubot (ours): the acrobot's with the tip's height for link 1's, ``a1 (1 - v)`` (``v``
+  the verticality, 1 upright, -1 hanging), and the bonus only with both angle errors below
+  5 deg: with the torque on the shoulder, raising link 1 alone (link 2 hanging) would earn
+  the acrobot's height term and bonus in full;
 - cart–pole (ours): ``r = (1 + v)/2 - c_x (x / x_max)^2 - c_w th_dot^2 - c_u (u / u_max)^2``
   plus the same bonus when ``|theta - pi| < 5 deg``; ``v = -cos th`` is the
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
@@ -231,7 +235,8 @@ def evaluate_row(
     else:
         if c.task == SWINGUP and reason == RUNNING and v >= c.swingup_verticality:
             reason = SWUNG_UP
-        b = c.upright_bonus if abs(e1) < c.bonus_angle else 0.0
+        up = abs(e1) if kind != kernels.PENDUBOT else max(abs(e1), abs(e2))
+        b = c.upright_bonus if up < c.bonus_angle else 0.0
         if kind == kernels.CARTPOLE:
             reward = (
                 0.5 * (1.0 + v)
@@ -240,8 +245,9 @@ def evaluate_row(
             )
             reward = reward - c.cart_effort_weight * (u / c.input_limit) ** 2 + b
         else:
+            height = 1.0 - v if kind == kernels.PENDUBOT else 1.0 + np.cos(s0)
             cost = (
-                c.acrobot_height_weight * (1.0 + np.cos(s0))
+                c.acrobot_height_weight * height
                 + c.acrobot_elbow_weight * e2**2
                 + c.acrobot_rate1_weight * s2**2
                 + c.acrobot_rate2_weight * s3**2

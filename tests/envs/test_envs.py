@@ -90,6 +90,23 @@ def test_reward_prefers_upright_for_both_plants() -> None:
     assert env.step(np.zeros(1, dtype=np.float32))[1] == pytest.approx(0.1, abs=1e-3)
 
 
+def test_the_pendubots_reward_wants_both_links_up() -> None:
+    """Link 1 up with link 2 hanging earns the acrobot's height term and bonus in full; the
+    pendubot's reward ranks it between hanging and upright, and gives no bonus."""
+    env = HppoEnv("pendubot", "swingup_balance")
+    rewards = {}
+    states = {"upright": env.plant.upright, "hanging": env.plant.hanging,
+              "link 1 up": np.array([np.pi, np.pi, 0.0, 0.0])}  # fmt: skip
+    for name, x in states.items():
+        env.reset(seed=0, options={"state": x})
+        rewards[name] = float(env.step(np.zeros(1, dtype=np.float32))[1])
+    assert rewards["upright"] > rewards["link 1 up"] > rewards["hanging"], rewards
+    assert rewards["upright"] == pytest.approx(0.1, abs=1e-3)
+    w = TaskSpec().acrobot_weights  # the default task's weights, which the env was built with
+    # half the tip's height, the elbow's 180 deg: no bonus
+    assert rewards["link 1 up"] == pytest.approx(-(w[0] * 1.0 + w[1] * np.pi**2), abs=0.02)
+
+
 def test_same_seed_same_rollout() -> None:
     def run(seed: int) -> np.ndarray:
         env = gym.make("hppo/AcrobotSwingUpBalance-v0", disturbance="sensor_noise")
