@@ -341,3 +341,30 @@ def test_train_defaults(run: Run) -> None:
     printed(text, doc)
     with pytest.raises(SystemExit):
         script("train_defaults").main(["--seeds", "0"])
+
+
+def test_realaigym_choices(run: Run) -> None:
+    """Energy at smoke size: the incumbent gains and one random set, then two switch levels
+    at the chosen gains, each scored on the validation split; the choice is the best."""
+    rc, text, doc = run("realaigym_choices", "realaigym_choices", "--tiny")
+    assert rc == 0
+    assert [f.split(":")[0] for f in figures(doc)] == ["energy gains", "energy switch levels"]
+    raw = doc["raw"]
+    assert raw["protocol"]["split"] == "validation"
+    for name in ("energy gains", "energy switch levels"):
+        cands = raw[name]["candidates"]
+        assert len(cands) >= 2 and all("overall" in c["scores"] for c in cands)
+        assert sum("(incumbent)" in c["label"] for c in cands) == 1
+        scores = [c["scores"]["overall"] for c in cands]
+        # the best, and of equal ones the first (incumbent gains, latched levels first)
+        assert raw[name]["chosen"] == cands[scores.index(max(scores))]["label"]
+    gains, levels = raw["energy gains"]["candidates"], raw["energy switch levels"]["candidates"]
+    assert gains[0]["label"] == "gains (incumbent)" and gains[0]["overrides"] == []
+    assert all(o.startswith("++controller.gains.") for o in gains[1]["overrides"])
+    chosen_gains = next(g for g in gains if g["label"] == raw["energy gains"]["chosen"])
+    for c in levels:  # each level candidate at the chosen gains
+        assert c["overrides"][: len(chosen_gains["overrides"])] == chosen_gains["overrides"]
+    latched = [c["label"].split()[1] == "release_c=inf" for c in levels]
+    assert latched == sorted(latched, reverse=True)  # latched ones first
+    assert "chosen: " in text
+    printed(text, doc)
