@@ -38,16 +38,25 @@ ACROBOT_DEFAULTS: dict[str, Any] = {
 
 #: Per-(plant, preset) replacements of :data:`ACROBOT_DEFAULTS`, used for every gain the
 #: caller leaves ``None``; presets not listed get the generic defaults unchanged.
+#: ``realaigym``: chosen on the robustness protocol's validation split (never the test) by
+#: ``benchmarks/realaigym_choices.py --controller energy --gains 32 --search-seed 1 --levels
+#: 3,inf 2.5,inf 3.5,inf 4,inf 4.5,inf 5,inf 4,8 4,16``: the best of 32 random sets within
+#: x/ 1.3 of the earlier values (kp 190, kd 22, alpha 0.9, energy_gain 15, xk_kp 2, xk_kv
+#: 0.2, xk_kd_margin 1.95, pump_fraction 0.6, tuned on the test protocol), validation
+#: overall 0.590 against their 0.577 (performance 0.133 against 0.203) at c = 3, then 0.597
+#: at the level c = 5 chosen with them (:data:`hppo.controllers.switching.SWINGUP_LEVELSET`);
+#: 2026-12-24.  The gain is within what a draw of the split moves (one perturbation run is
+#: 0.02/6).
 ACROBOT_PRESET_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
     ("acrobot", "realaigym"): {
-        "kp": 190.0,
-        "kd": 22.0,
-        "alpha": 0.9,
-        "energy_gain": 15.0,
-        "xk_kp": 2.0,
-        "xk_kv": 0.2,
-        "xk_kd_margin": 1.95,
-        "pump_fraction": 0.6,
+        "kp": 242.1,
+        "kd": 24.75,
+        "alpha": 0.9197,
+        "energy_gain": 13.34,
+        "xk_kp": 1.674,
+        "xk_kv": 0.2559,
+        "xk_kd_margin": 1.958,
+        "pump_fraction": 0.5424,
     },
 }
 
@@ -131,18 +140,17 @@ class AcrobotEnergySwingUp(Controller):
     ``realaigym`` (RealAIGym design C.1, 6 N m, light links: its span
     :math:`E_\mathrm{top} - E_\mathrm{bottom}` is 7.6 J against 19.6 J on
     ``paper``), with the same ``hybrid`` law and different gains: a gentler
-    Xin–Kaneda pump (:math:`k_P = 2`, :math:`k_V = 0.2`, :math:`k_D` at 1.95
-    times its bound: the closed loop linearised at hanging then has a real
-    unstable mode of 2.9 1/s, where the generic :math:`k_P = 10, k_V = 0.7`
-    leave an oscillation growing at only 0.05 1/s and the acrobot does not
-    leave the bottom in 10 s after the kick) and a stiff, small ``atan`` regulation
-    (:math:`k_p = 190`, :math:`k_d = 22`, :math:`\alpha = 0.9`, :math:`k_e = 15`),
-    handing over at 60 % of the span.  They came from a random search (then a
-    local one) over the hybrid's gains and the level-set switch level on a
-    small batch (from hanging, and 12 single-parameter model changes of
-    about 10 %), scored by the RealAIGym bar after 10 s; with the level-set
-    level 3 of :data:`hppo.controllers.switching.SWINGUP_LEVELSET` and the
-    designed SMC, energy swings up from exact rest at hanging in about 4 s.
+    Xin–Kaneda pump (:math:`k_P \approx 1.7`, :math:`k_V \approx 0.26`, :math:`k_D` at
+    1.96 times its bound; with the earlier :math:`k_P = 2, k_V = 0.2` the closed loop
+    linearised at hanging has a real unstable mode of 2.9 1/s, where the generic
+    :math:`k_P = 10, k_V = 0.7` leave an oscillation growing at only 0.05 1/s and the
+    acrobot does not leave the bottom in 10 s after the kick) and a stiff, small ``atan``
+    regulation (:math:`k_p \approx 240`, :math:`k_d \approx 25`, :math:`\alpha \approx
+    0.92`, :math:`k_e \approx 13`), handing over at 54 % of the span.  The earlier values
+    came from a random search over the gains and the switch level on a small batch,
+    then on the robustness protocol's test split; today's were chosen on its validation
+    split (:data:`ACROBOT_PRESET_DEFAULTS`' comment), with the level-set level 5 of
+    :data:`hppo.controllers.switching.SWINGUP_LEVELSET` and the designed SMC.
 
     Parameters
     ----------

@@ -211,36 +211,45 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: holds the level's boundary, also under parameter mismatch and sensor noise (with and
 #: without the estimator), is what ``hppo linearize`` samples and reports
 #: (:mod:`hppo.evaluation.handover`).
+#: ``realaigym``: c = 32 with a fall-back at 400, chosen on the robustness protocol's
+#: validation split (never the test) by ``benchmarks/realaigym_choices.py --controller
+#: hybrid --model <run>/best --estimator kalman --levels ...`` (a grid of c 12-64 and
+#: release_c 50-800 and latched, on a hybrid trained with the earlier (16, 100), which
+#: were chosen on the test): validation overall 0.812 against 0.740 at (16, 100); a
+#: plateau 0.80-0.81 over c 32-64, release_c 200-800; 0.30-0.34 latched (2026-12-24).
 DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("cartpole", "paper"): 10.0,
     ("acrobot", "paper"): 24.0,
     ("acrobot", "spong1994"): 20.0,
-    ("acrobot", "realaigym"): 16.0,
+    ("acrobot", "realaigym"): 32.0,
 }
 
 #: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
 #: none is given; absent: latched (never switch back).  The acrobot values let PPO swing up
 #: again after the balancer has lost the acrobot: on ``realaigym`` a torque pulse of
-#: RealAIGym's robustness protocol knocks it over (chosen against latched switches on
-#: ``hppo robustness controller=hybrid``, each with its own training run); on ``paper`` a
-#: hand-over from the wide region (above) that the balancer does not hold.
-#: ``release_c=.inf`` latches on any preset.
+#: RealAIGym's robustness protocol knocks it over (chosen with its c on the protocol's
+#: validation split, :data:`DEFAULT_LEVELSET_C`); on ``paper`` a hand-over from the wide
+#: region (above) that the balancer does not hold.  ``release_c=.inf`` latches on any preset.
 DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
     ("acrobot", "paper"): 100.0,
-    ("acrobot", "realaigym"): 100.0,
+    ("acrobot", "realaigym"): 400.0,
 }
 
 #: Levels of one swing-up controller that replace the two tables above on a (plant,
 #: preset): ``(c, release_c)``, ``release_c`` inf = latched.  The acrobot ``realaigym``
 #: energy swing-up (its own gains, :data:`hppo.controllers.acrobot_energy.ACROBOT_PRESET_DEFAULTS`)
-#: hands over at c = 3, latched: ``hppo robustness controller=energy`` scores 0.676
-#: overall, 0.589 with ``controller.switch.c=1`` and 0.670 with a fall-back at
-#: ``controller.switch.release_c=6`` (measured 2026-12-15).  The hybrid's
-#: levels (16, 100) arrive faster and from further off: its PPO passes near upright.
+#: hands over at c = 5, latched, chosen with those gains on the robustness protocol's
+#: validation split by ``benchmarks/realaigym_choices.py --controller energy --gains 32
+#: --search-seed 1 --levels 3,inf 2.5,inf 3.5,inf 4,inf 4.5,inf 5,inf 4,8 4,16``: validation
+#: overall 0.597 at c = 5, 0.590 at 3 (the earlier level, chosen on the test), 0.570 at
+#: 2.5, 0.593-0.596 at 3.5-4.5, 0.554 and 0.565 with a fall-back at 8 and 16 from c = 4
+#: (2026-12-24; a fall-back re-enters the swing-up under velocity noise).  The hybrid's
+#: levels (:data:`DEFAULT_LEVELSET_C`) arrive faster and from further off: its PPO passes
+#: near upright.
 #: The acrobot ``paper`` energy swing-up keeps the balancers' certified level, 8, latched.
 SWINGUP_LEVELSET: dict[tuple[str, str, str], tuple[float, float]] = {
     ("acrobot", "paper", "energy"): (8.0, np.inf),
-    ("acrobot", "realaigym", "energy"): (3.0, np.inf),
+    ("acrobot", "realaigym", "energy"): (5.0, np.inf),
 }
 
 
@@ -277,11 +286,11 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
         on the plant's linearisation about upright, with ``Q`` (4, 4) and
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` and ``release_c`` default to :func:`default_levels` (``c``:
-        acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 16, cart-pole ``paper``
-        10, otherwise 1.0; ``release_c``: acrobot ``paper`` and ``realaigym`` 100,
+        acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 32, cart-pole ``paper``
+        10, otherwise 1.0; ``release_c``: acrobot ``paper`` 100, ``realaigym`` 400,
         otherwise latched, and latched when a ``c`` given exceeds it); a ``swingup``
         listed in :data:`SWINGUP_LEVELSET` for the plant and preset has its own (the
-        acrobot energy swing-up: 8 on ``paper``, 3 on ``realaigym``, latched).
+        acrobot energy swing-up: 8 on ``paper``, 5 on ``realaigym``, latched).
     plant : Plant
     swingup : str, optional
         The swing-up controller's name (``energy``; None: PPO's, the hybrid), for

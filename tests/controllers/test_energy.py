@@ -306,9 +306,14 @@ def test_acrobot_realaigym_defaults_and_explicit_gains() -> None:
     assert d["kick"] == ACROBOT_DEFAULTS["kick"] and d["variant"] == "hybrid"
     assert AcrobotEnergySwingUp(plant, kp=50.0).kp == 50.0
     assert AcrobotEnergySwingUp(plant, variant="atan").describe()["alpha"] == table["alpha"]
-    assert make_switch("levelset", plant, swingup="energy").c == 3.0
+    from hppo.controllers.switching import DEFAULT_LEVELSET_C, SWINGUP_LEVELSET
+
+    # the energy swing-up's own level (latched), not the hybrid's (PPO's)
+    own = SWINGUP_LEVELSET[("acrobot", "realaigym", "energy")]
+    assert own[0] != DEFAULT_LEVELSET_C[("acrobot", "realaigym")] and np.isinf(own[1])
+    assert make_switch("levelset", plant, swingup="energy").c == own[0]
     assert make_switch("levelset", plant, swingup="energy").release_c is None  # latched
-    assert make_switch("levelset", plant).c == 16.0  # the hybrid's (PPO) levels
+    assert make_switch("levelset", plant).c == DEFAULT_LEVELSET_C[("acrobot", "realaigym")]
 
 
 def realaigym_run(ctrl: Any, plant: Any, T: float) -> tuple[FloatArray, FloatArray]:

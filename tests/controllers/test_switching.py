@@ -12,6 +12,8 @@ from hppo.controllers.errors import state_error
 from hppo.controllers.linear import lqr_design
 from hppo.controllers.switched import ModeTracker, SwitchedController
 from hppo.controllers.switching import (
+    DEFAULT_LEVELSET_C,
+    DEFAULT_LEVELSET_RELEASE_C,
     LevelSetSwitch,
     VerticalitySwitch,
     default_lqr_weights,
@@ -202,13 +204,16 @@ def test_levelset_default_level_per_preset(acrobot: Any, cartpole: Any) -> None:
 def test_levelset_release_per_preset_falls_back_on_the_acrobots_hybrid(acrobot: Any) -> None:
     real = make_plant("acrobot", "realaigym")
     rule = make_switch("levelset", real)
-    assert (rule.c, rule.release_c) == (16.0, 100.0)
+    key = ("acrobot", "realaigym")
+    assert (rule.c, rule.release_c) == (DEFAULT_LEVELSET_C[key], DEFAULT_LEVELSET_RELEASE_C[key])
+    assert rule.release_c is not None and rule.release_c > rule.c
     # a row handed over at V < c falls back to swing-up once V exceeds release_c, not before
     up = real.upright
     e = np.array([1.0, 0.0, 0.0, 0.0])
-    scale = np.sqrt(np.array([10.0, 50.0, 150.0]) / (e @ rule.P @ e))
+    levels = np.array([0.5 * rule.c, 0.5 * (rule.c + rule.release_c), 1.5 * rule.release_c])
+    scale = np.sqrt(levels / (e @ rule.P @ e))
     x = up + scale[:, None] * e
-    np.testing.assert_allclose(rule.value(x), [10.0, 50.0, 150.0])
+    np.testing.assert_allclose(rule.value(x), levels)
     np.testing.assert_array_equal(rule.update(x, np.zeros(3, dtype=bool)), [True, False, False])
     np.testing.assert_array_equal(rule.update(x, np.ones(3, dtype=bool)), [True, True, False])
     # the paper acrobot's hybrid falls back too, its energy swing-up and the other presets
@@ -223,5 +228,5 @@ def test_levelset_release_per_preset_falls_back_on_the_acrobots_hybrid(acrobot: 
     assert latched.update(x[2:], np.ones(1, dtype=bool))[0]
     # a level given above the default fall-back latches rather than refusing the default
     # (it raised "release_c must be >= c"); one given below keeps the fall-back
-    assert make_switch("levelset", real, c=150.0).release_c is None
-    assert make_switch("levelset", real, c=10.0).release_c == 100.0
+    assert make_switch("levelset", real, c=2 * rule.release_c).release_c is None
+    assert make_switch("levelset", real, c=10.0).release_c == rule.release_c

@@ -234,7 +234,11 @@ def test_hybrid_meta_records_the_disturbance_balancer_and_switch_that_trained(
     meta = json.loads((tmp_path / "rg" / "model_meta.json").read_text())
     parts = [p["disturbance"] for p in meta["disturbance"]["parts"]]
     assert "measurement_delay" in parts and "pulses" in parts  # the preset's, resolved
-    assert meta["switch"] == {"kind": "levelset", "c": 16.0, "release_c": 100.0}
+    from hppo.controllers.switching import DEFAULT_LEVELSET_C, DEFAULT_LEVELSET_RELEASE_C
+
+    key = ("acrobot", "realaigym")  # the preset's levels, as trained
+    assert meta["switch"] == {"kind": "levelset", "c": DEFAULT_LEVELSET_C[key],
+                              "release_c": DEFAULT_LEVELSET_RELEASE_C[key]}  # fmt: skip
     assert meta["balancer"]["controller"] == "smc" and meta["balancer"]["variant"] == "designed"
 
 
