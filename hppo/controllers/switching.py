@@ -208,11 +208,15 @@ DEFAULT_LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], float]] = {
 #: 2 c`` swings up from hanging and holds (smaller levels are rarely entered).  The
 #: cart–pole ``paper`` value: energy swing-up + designed SMC hands over at 1.28 s from
 #: hanging and holds 200 of 200 random starts (c = 1 is never entered along the swing-up;
-#: ``hppo evaluate controller.switch.c=...``).  The pendubot ``realaigym`` level 5, with a
-#: fall-back at 16, is from ``hppo linearize plant=pendubot switch.c=...``'s boundary
-#: samples (designed SMC): c = 5 held 100 % of 200 (80 % under parameter mismatch and sensor
-#: noise with the Kalman filter), c = 8 98 % (21 %), c = 16 68 % (2 %): the largest level
-#: it holds nominally, and a fall-back to PPO where it holds a third less.  Others: 1.0.
+#: ``hppo evaluate controller.switch.c=...``).  The pendubot ``realaigym``: c = 16 with a
+#: fall-back at 64, chosen on the robustness protocol's validation split with ``hppo
+#: robustness plant=pendubot controller=hybrid model=<run>/best estimator=kalman
+#: protocol.split=validation controller.switch.c=... controller.switch.release_c=...`` on a
+#: hybrid trained at (5, 16) (``hppo train plant=pendubot``, seed 0): validation overall
+#: 0.794 at (16, 64) against 0.652 at (5, 16), 0.758 at (8, 32), 0.774 at (12, 48), 0.793
+#: at (24, 96), 0.497 at (32, 400), 0.302 latched at 5 (2026-12-24).  (5, 16) came from
+#: ``hppo linearize plant=pendubot``'s boundary samples: the designed SMC holds 100 % of
+#: c = 5's nominally, 68 % of c = 16's; the fall-back to PPO recovers the rest.  Others: 1.0.
 #: Whether the balancer holds the level's boundary, also under parameter mismatch and
 #: sensor noise (with and without the estimator), is what ``hppo linearize`` samples and
 #: reports (:mod:`hppo.evaluation.handover`).
@@ -227,7 +231,7 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
     ("acrobot", "paper"): 24.0,
     ("acrobot", "spong1994"): 20.0,
     ("acrobot", "realaigym"): 32.0,
-    ("pendubot", "realaigym"): 5.0,
+    ("pendubot", "realaigym"): 16.0,
 }
 
 #: Default fall-back level ``release_c`` of the level-set switch per (plant, preset), when
@@ -239,7 +243,7 @@ DEFAULT_LEVELSET_C: dict[tuple[str, str], float] = {
 DEFAULT_LEVELSET_RELEASE_C: dict[tuple[str, str], float] = {
     ("acrobot", "paper"): 100.0,
     ("acrobot", "realaigym"): 400.0,
-    ("pendubot", "realaigym"): 16.0,
+    ("pendubot", "realaigym"): 64.0,
 }
 
 #: Levels of one swing-up controller that replace the two tables above on a (plant,
@@ -298,8 +302,8 @@ def make_switch(kind: str, plant: Plant[Any], swingup: str | None = None,
         ``R`` (1, 1) (defaults :func:`default_lqr_weights`) unless ``P`` is
         given; ``c`` and ``release_c`` default to :func:`default_levels` (``c``:
         acrobot ``paper`` 24, ``spong1994`` 20, ``realaigym`` 32, pendubot ``realaigym``
-        5, cart-pole ``paper`` 10, otherwise 1.0; ``release_c``: acrobot ``paper`` 100,
-        ``realaigym`` 400, pendubot ``realaigym`` 16, otherwise latched, and latched when a
+        16, cart-pole ``paper`` 10, otherwise 1.0; ``release_c``: acrobot ``paper`` 100,
+        ``realaigym`` 400, pendubot ``realaigym`` 64, otherwise latched, and latched when a
         ``c`` given exceeds it); a ``swingup`` listed in :data:`SWINGUP_LEVELSET` for the
         plant and preset has its own (the acrobot energy swing-up: 8 on ``paper``, 5 on
         ``realaigym``; the pendubot's: 3 on ``realaigym``; latched).
