@@ -133,16 +133,21 @@ def plan() -> list[Run]:
     # training: hppo train's defaults (acrobot hybrid, robust disturbance, Kalman filter),
     # PPO alone, the cart-pole's; compare's convergence row (Gym's discrete balance); the
     # compiled PPO update
+    from hppo.plants import PRESETS
+
     for plant in options("plant"):
+        has_gym = "gymnasium" in PRESETS.get(plant, {})  # the pendubot has no Gym preset
         for ctrl in LEARNED:
             add(f"train {plant} {ctrl}", "train", f"plant={plant}", f"controller={ctrl}",
                 keep=f"{plant}/{ctrl}")  # fmt: skip
-            add(f"train {plant} {ctrl} discrete", "train", f"plant={plant}", f"controller={ctrl}",
-                *gym)  # fmt: skip
+            if has_gym:
+                add(f"train {plant} {ctrl} discrete", "train", f"plant={plant}",
+                    f"controller={ctrl}", *gym)  # fmt: skip
         add(f"train {plant} ppo compiled", "train", f"plant={plant}", "controller=ppo",
             "ppo.update=compiled")  # fmt: skip
-        add(f"train {plant} ppo discrete compiled", "train", f"plant={plant}", "controller=ppo",
-            *gym, "ppo.update=compiled")  # fmt: skip
+        if has_gym:
+            add(f"train {plant} ppo discrete compiled", "train", f"plant={plant}",
+                "controller=ppo", *gym, "ppo.update=compiled")  # fmt: skip
     # evaluation: each classical controller on each task, with and without the estimator;
     # every disturbance; the policies trained above
     import hppo.config.controllers  # noqa: F401  (the registry's built-in lines)
