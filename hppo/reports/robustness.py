@@ -100,7 +100,7 @@ def plot_scores(table: pd.DataFrame, path: Path, title: str) -> Path:
                         rotation=90 if many else 0)  # fmt: skip
     ax.set_xticks(range(len(cats)), [CATEGORY_TITLES.get(c, c) for c in cats], rotation=20)
     ax.set_ylim(0, 1.15 if len(ctrls) > 2 else 1.08)
-    ax.set_ylabel("score (fraction of runs that succeed)")
+    ax.set_ylabel("score (the board's rule)")
     ax.set_title(title, fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     if len(ctrls) > 1:
@@ -139,6 +139,9 @@ def plot_levels(runs: pd.DataFrame, path: Path, title: str) -> Path:
             curve = g.groupby("level_index").agg(level=("level", "first"),
                                                  rate=("success", "mean"))  # fmt: skip
             ax.plot(curve["level"], curve["rate"], marker="o", ms=3)
+            if g["repeat"].nunique() > 1:  # a level of repeats passes above half (the board's)
+                ax.axhline(0.5, color="0.4", ls="--", lw=0.8, label="a level passes above")
+                ax.legend(fontsize=7, loc="lower left")
             unit = {"velocity_noise": "sigma [rad/s]", "torque_noise": "sigma [N m]",
                     "torque_response": "k", "delay": "delay [s]"}.get(cat, "level")  # fmt: skip
             ax.set_xlabel(unit, fontsize=8)
