@@ -16,9 +16,9 @@ from hppo.evaluation.protocol import PROTOCOL_PLANTS, Protocol, protocol_task, r
 from hppo.evaluation.realai import (
     PERFORMANCE_NORMS,
     board_differences,
+    plant_differences,
     run_performance,
     scores,
-    unit_name,
 )
 from hppo.plants.base import Plant
 
@@ -159,7 +159,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     run_dir.mkdir(parents=True, exist_ok=True)
     write_csv(runs, run_dir / "runs.csv")
     write_csv(table, run_dir / "scores.csv")
-    plant_differs = any(d.startswith("plant") for d in differences)
+    plant_differs = bool(plant_differences(plant))
     if perf is not None:
         import pandas as pd
 
@@ -184,8 +184,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     print(f"{len(runs)} runs in {seconds:.1f} s; command: {cmd}")
     for r in table.to_dict("records"):
         cat = str(r["category"])
-        counts = ("" if cat == "overall" else
-                  f"  ({int(r['passed'])}/{int(r['units'])} {unit_name(cat)})")  # fmt: skip
+        counts = "" if cat == "overall" else f"  ({int(r['passed'])}/{int(r['units'])} {r['unit']})"
         print(f"  {cat:<16} {float(r['score']):.3f}  fraction of runs {float(r['fraction']):.3f}"
               f"{counts}")  # fmt: skip
     print(f"written to {run_dir}")

@@ -53,12 +53,12 @@ BOARD_PRESET = "realaigym"
 
 
 def scores(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per category: runs, successes, ``fraction`` of runs, units, ``passed`` and ``score``.
+    """Per category: runs, successes, ``fraction`` of runs, ``unit``, units, ``passed``, ``score``.
 
     ``units``/``passed``: levels for :data:`NOISE_CATEGORIES` (a level passes when more than
-    half of its repeats succeed), runs elsewhere; ``score = passed / units``.  Then an
-    ``overall`` row: the mean of the category scores (the board's score) and of their
-    fractions.
+    half of its repeats succeed), runs elsewhere (``unit`` says which);
+    ``score = passed / units``.  Then an ``overall`` row: the mean of the category scores
+    (the board's score) and of their fractions.
     """
     import pandas as pd
 
@@ -68,23 +68,19 @@ def scores(runs: pd.DataFrame) -> pd.DataFrame:
         if cat in NOISE_CATEGORIES:
             keys = [k for k in ("parameter", "level_index") if k in g]
             rate = succ.groupby([g[k] for k in keys], sort=False).mean()
-            units, passed = len(rate), int((rate > LEVEL_PASS).sum())
+            unit, units, passed = "levels", len(rate), int((rate > LEVEL_PASS).sum())
         else:
-            units, passed = len(g), int(succ.sum())
+            unit, units, passed = "runs", len(g), int(succ.sum())
         rows.append({"category": cat, "runs": len(g), "successes": int(succ.sum()),
-                     "fraction": float(succ.mean()), "units": units, "passed": passed,
-                     "score": passed / units})  # fmt: skip
+                     "fraction": float(succ.mean()), "unit": unit, "units": units,
+                     "passed": passed, "score": passed / units})  # fmt: skip
     out = pd.DataFrame(rows)
     overall = {"category": "overall", "runs": int(out["runs"].sum()),
                "successes": int(out["successes"].sum()),
-               "fraction": float(out["fraction"].mean()), "units": int(out["units"].sum()),
+               "fraction": float(out["fraction"].mean()), "unit": "",
+               "units": int(out["units"].sum()),
                "passed": int(out["passed"].sum()), "score": float(out["score"].mean())}  # fmt: skip
     return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)
-
-
-def unit_name(category: str) -> str:
-    """What a category's units are: ``levels`` (noise categories) or ``runs``."""
-    return "levels" if category in NOISE_CATEGORIES else "runs"
 
 
 def board_differences(protocol: Protocol, plant: Plant[Any],
@@ -106,23 +102,28 @@ def board_differences(protocol: Protocol, plant: Plant[Any],
                 out.append(f"protocol.split={ours} (its seeds and levels are not the board's)")
         elif not _same(ours, theirs):
             out.append(f"protocol.{f.name}={_text(ours)} (the board's {_text(theirs)})")
-    if plant.name not in BOARD_PLANTS:
-        out.append(f"plant {plant.name} (the boards are the acrobot's and the pendubot's)")
-    elif str(plant.preset) != BOARD_PRESET:
-        out.append(f"plant.preset={plant.preset} (the board's robot is {BOARD_PRESET})")
-    else:
-        ref = type(plant).from_preset(BOARD_PRESET).describe()  # type: ignore[attr-defined]
-        mine = plant.describe()
-        diff = [k for k in ("dt", "integrator", "substeps", "input_limit") if mine[k] != ref[k]]
-        diff += [f"plant.{k}" for k, v in mine["params"].items()
-                 if not np.isclose(v, ref["params"][k], rtol=1e-12, atol=0.0)]  # fmt: skip
-        if diff:
-            out.append(f"{', '.join(diff)} differ from the board's robot (design C.1 / model 1.0)")
+    out += plant_differences(plant)
     designs = {repr(sorted(d.items())) for d in (estimator or {}).values()}
     if len(designs) > 1:
         out.append("the estimator was designed differently per category (the controller must be "
                    "fixed across every run)")  # fmt: skip
     return out
+
+
+def plant_differences(plant: Plant[Any]) -> list[str]:
+    """Why ``plant`` is not the board's robot (empty: it is): the plant, preset or settings."""
+    if plant.name not in BOARD_PLANTS:
+        return [f"plant {plant.name} (the boards are the acrobot's and the pendubot's)"]
+    if str(plant.preset) != BOARD_PRESET:
+        return [f"plant.preset={plant.preset} (the board's robot is {BOARD_PRESET})"]
+    ref = type(plant).from_preset(BOARD_PRESET).describe()  # type: ignore[attr-defined]
+    mine = plant.describe()
+    diff = [k for k in ("dt", "integrator", "substeps", "input_limit") if mine[k] != ref[k]]
+    diff += [f"plant.{k}" for k, v in mine["params"].items()
+             if not np.isclose(v, ref["params"][k], rtol=1e-12, atol=0.0)]  # fmt: skip
+    if diff:
+        return [f"{', '.join(diff)} differ from the board's robot (design C.1 / model 1.0)"]
+    return []
 
 
 def _same(a: Any, b: Any) -> bool:

@@ -57,8 +57,7 @@ def scores_markdown(title: str, command: str, settings: Sequence[str], table: pd
         lo, hi = float(r["ci_low"]), float(r["ci_high"])
         ci = "" if not np.isfinite(lo) else f"[{lo:.3f}, {hi:.3f}]"
         cat = str(r["category"])
-        unit = "runs" if int(r["units"]) == int(r["runs"]) else "levels"  # the table's own counts
-        passed = "" if cat == "overall" else f"{int(r['passed'])} / {int(r['units'])} {unit}"
+        passed = "" if cat == "overall" else f"{int(r['passed'])} / {int(r['units'])} {r['unit']}"
         rows.append({"category": CATEGORY_TITLES.get(cat, cat), "passed": passed,
                      "score": f"{float(r['score']):.3f}", "95 % CI": ci,
                      "runs": int(r["runs"]), "successes": int(r["successes"]),
