@@ -21,8 +21,13 @@ from hppo.controllers.base import Controller
 from hppo.plants import Plant
 
 
-def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
-    """The balancer of a ``balancer`` (or ``controller``) section: ``lqr`` or ``smc``."""
+def build_balancer(plant: Plant[Any], cfg: dict[str, Any],
+                   swingup: str | None = None) -> Controller:  # fmt: skip
+    """The balancer of a ``balancer`` (or ``controller``) section: ``lqr`` or ``smc``.
+
+    ``swingup`` names the controller it takes over from (the SMC's own defaults after it,
+    :func:`hppo.controllers.sliding_mode.designed_defaults`).
+    """
     from hppo.controllers.lqr import LQRController
     from hppo.controllers.sliding_mode import SlidingModeController
 
@@ -36,9 +41,8 @@ def build_balancer(plant: Plant[Any], cfg: dict[str, Any]) -> Controller:
         # every field that is set; the controller refuses those of the other variant
         keys = ("eta", "phi", "k", "Q", "lambdas", "gains", "weights")
         kw = given({k: cfg.get(k) for k in keys}, drop=())
-        return wrap(  # type: ignore[no-any-return]
-            f"balancer smc ({variant})", SlidingModeController, plant, variant=variant, **kw
-        )
+        return wrap(f"balancer smc ({variant})", SlidingModeController, plant,  # type: ignore[no-any-return]
+                    variant=variant, swingup=swingup, **kw)  # fmt: skip
     raise ConfigError(f"balancer.name must be one of ['lqr', 'smc'], got {name!r}")
 
 
@@ -76,7 +80,7 @@ def build_energy(plant: Plant[Any], d: dict[str, Any]) -> Controller:
             f"{sorted(swingups)} (or train one: controller=hybrid)"
         )
     swingup = wrap("controller.gains", swing_cls, plant, **d.get("gains", {}))
-    balancer = build_balancer(plant, d["balancer"])
+    balancer = build_balancer(plant, d["balancer"], swingup="energy")
     rule = build_switch(plant, d["switch"], swingup="energy")
     return SwitchedController(plant, swingup, balancer, rule)
 

@@ -68,6 +68,38 @@ DESIGNED_DEFAULTS: dict[str, dict[str, Any]] = {
     "acrobot": {"Q": (1.0, 1.0, 1.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
     "pendubot": {"Q": (1.0, 1.0, 1.0, 1.0), "k": 20.0, "eta": 1.5, "phi": 0.1},
 }
+#: What a (plant, preset) changes in :data:`DESIGNED_DEFAULTS`: the balancer of the hybrid
+#: (PPO's swing-up) and of no swing-up; :data:`SWINGUP_DESIGNED_DEFAULTS` may differ.  The
+#: acrobot ``realaigym`` (RealAIGym's robot): ``Q = diag(10, 10, 1, 1)``, whose slowest
+#: sliding pole is at -3.2 rad/s (``diag(1, 1, 1, 1)``: -1.0).  On the slow surface, a
+#: heavier second link or Coulomb friction at the elbow left the hybrid resting at a wrong
+#: equilibrium 0.5-0.8 rad from upright (the robustness protocol's model category); the
+#: faster surface holds more of them (``test_faster_surface_holds_a_heavier_second_link``)
+#: but tolerates less measurement delay.  Chosen on the protocol's validation split (never
+#: the test) over diagonal weights placing that pole at -1 to -17 rad/s, on two trained
+#: hybrids with the Kalman filter (benchmarks/README, measurement history, 2026-12-24).
+#: The pendubot keeps ``diag(1, 1, 1, 1)``: no weight did better there by more than the
+#: split's noise.
+PRESET_DESIGNED_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
+    ("acrobot", "realaigym"): {"Q": (10.0, 10.0, 1.0, 1.0)},
+}
+#: What a (plant, preset, swing-up) changes in :data:`PRESET_DESIGNED_DEFAULTS`.  The
+#: acrobot ``realaigym`` energy swing-up keeps ``diag(1, 1, 1, 1)``: on the same validation
+#: split it scored lower with ``diag(10, 10, 1, 1)``.
+SWINGUP_DESIGNED_DEFAULTS: dict[tuple[str, str, str], dict[str, Any]] = {
+    ("acrobot", "realaigym", "energy"): {"Q": (1.0, 1.0, 1.0, 1.0)},
+}
+
+
+def designed_defaults(plant: Plant[Any], swingup: str | None = None) -> dict[str, Any]:
+    """The designed variant's defaults on ``plant``, balancing after ``swingup``.
+
+    :data:`DESIGNED_DEFAULTS` of the plant, updated by its preset's
+    :data:`PRESET_DESIGNED_DEFAULTS`, then by :data:`SWINGUP_DESIGNED_DEFAULTS`.
+    """
+    key = (plant.name, str(plant.preset))
+    return {**DESIGNED_DEFAULTS[plant.name], **PRESET_DESIGNED_DEFAULTS.get(key, {}),
+            **SWINGUP_DESIGNED_DEFAULTS.get((*key, str(swingup)), {})}  # fmt: skip
 
 
 def sat(z: FloatArray) -> FloatArray:
@@ -128,7 +160,9 @@ def design_surface(
         raise ValueError("Q must weight the input direction B (T Q T^T [3, 3] > 0); use Q > 0")
     # remove the cross term: v = z2 + Q22^-1 Q12^T z1
     N = np.linalg.solve(Q22, Q12.T)
-    Kv, _, _ = lqr_design(A11 - A12 @ N, A12, Q11 - Q12 @ N, Q22)
+    Qv = Q11 - Q12 @ N
+    # symmetric in exact arithmetic; rounding makes it not quite so for unequal weights
+    Kv, _, _ = lqr_design(A11 - A12 @ N, A12, 0.5 * (Qv + Qv.T), Q22)
     K1 = Kv + N
     poles = np.linalg.eigvals(A11 - A12 @ K1)
     c = np.concatenate([K1[0], [1.0]]) @ T
@@ -200,13 +234,16 @@ class SlidingModeController(Controller):
         :data:`PAPER_GAINS`).
     Q : sequence of 4 floats or (4, 4) array, optional
         ``designed`` only: error weight of the surface design (default
-        :data:`DESIGNED_DEFAULTS`: cart–pole ``diag(1, 1, 10, 1)``, acrobot and
-        pendubot ``diag(1, 1, 1, 1)``).
+        :func:`designed_defaults`: cart–pole ``diag(1, 1, 10, 1)``, acrobot and
+        pendubot ``diag(1, 1, 1, 1)``, the acrobot ``realaigym`` ``diag(10, 10, 1, 1)``).
     k : float, optional
         ``designed`` only: linear reaching gain > 0 [1/s]; default 20 (cart–pole:
         fast push recovery; acrobot: its basin under the 10 N m limit grows with it).
     min_gain_ratio : float
         ``designed`` only: ``rho`` in (0, 1], the floor of ``c g(x)`` relative to ``c B``.
+    swingup : str, optional
+        The controller it takes over from (``"energy"``; None: PPO's, or none), whose
+        defaults apply (:func:`designed_defaults`).
 
     Examples
     --------
@@ -234,6 +271,7 @@ class SlidingModeController(Controller):
         Q: Sequence[float] | FloatArray | None = None,
         k: float | None = None,
         min_gain_ratio: float = 0.1,
+        swingup: str | None = None,
     ) -> None:
         super().__init__(plant)
         if variant not in VARIANTS:
@@ -241,7 +279,7 @@ class SlidingModeController(Controller):
         self.variant = variant
         self.A, self.B = plant.linearize("upright")
         self.pairs = ANGLE_RATE[plant.name]
-        d = DESIGNED_DEFAULTS[plant.name]
+        d = designed_defaults(plant, swingup)
         if variant == PAPER:
             d = {**d, "eta": PAPER_ETA, "phi": PAPER_PHI}
         self.eta = positive("eta", d["eta"] if eta is None else eta, allow_zero=True)

@@ -204,3 +204,54 @@ def test_settings_are_used_and_described() -> None:
         json.dumps(d)
         assert d["variant"] == variant and len(d["boundary_layer_gain"]) == 4
     assert "c" in SlidingModeController(plant, variant="designed").describe()
+
+
+def test_unequal_weights_design_a_stable_surface() -> None:
+    # the reduced weight Q11 - Q12 Q22^-1 Q12^T is symmetric only up to rounding; the LQR
+    # design refused such weights ("Q must be a symmetric matrix") before it was symmetrised
+    plant = make_plant("acrobot", "realaigym")
+    for q in ((300.0, 300.0, 1.0, 1.0), (100.0, 30.0, 1.0, 1.0), (1000.0, 1000.0, 10.0, 10.0)):
+        smc = SlidingModeController(plant, Q=q)
+        assert np.all(smc.sliding_poles.real < 0), q
+
+
+def test_realaigym_defaults_follow_the_swingup() -> None:
+    from hppo.config.controllers import build_balancer
+
+    rg, paper = make_plant("acrobot", "realaigym"), make_plant("acrobot", "paper")
+    smc = {"name": "smc", "variant": "designed"}
+    np.testing.assert_array_equal(np.diag(build_balancer(rg, smc).Q), [10, 10, 1, 1])
+    np.testing.assert_array_equal(np.diag(build_balancer(rg, smc, swingup="energy").Q),
+                                  [1, 1, 1, 1])  # fmt: skip
+    np.testing.assert_array_equal(np.diag(build_balancer(paper, smc).Q), [1, 1, 1, 1])
+    pendubot = make_plant("pendubot", "realaigym")
+    np.testing.assert_array_equal(np.diag(build_balancer(pendubot, smc).Q), [1, 1, 1, 1])
+    # a weight given on the command line wins over every default
+    given = build_balancer(rg, {**smc, "Q": [2.0, 2.0, 1.0, 1.0]}, swingup="energy")
+    np.testing.assert_array_equal(np.diag(given.Q), [2, 2, 1, 1])
+
+
+def test_faster_surface_holds_a_heavier_second_link() -> None:
+    # designed on the nominal RealAIGym acrobot, balancing one whose second link is 12 %
+    # heavier: the slow surface (diag(1, 1, 1, 1), pole -1) lets it settle at a wrong
+    # equilibrium, far from upright; the realaigym default (pole -3.2) holds it
+    nominal = make_plant("acrobot", "realaigym")
+    p = nominal.params
+    m2 = 0.7
+    # the inertia about the joint kept, as the robustness protocol's m2 levels do
+    inertia = float(p.link_inertia_2 + (p.link_mass_2 - m2) * p.link_com_2**2)
+    heavy = make_plant("acrobot", "realaigym", link_mass_2=m2, link_inertia_2=inertia)
+    rng = np.random.default_rng(0)
+    x0 = np.tile(nominal.upright, (100, 1))
+    x0[:, :2] += rng.uniform(-0.05, 0.05, (100, 2))
+    held = {}
+    for name, smc in (("slow", SlidingModeController(nominal, Q=(1.0, 1.0, 1.0, 1.0))),
+                      ("default", SlidingModeController(nominal))):  # fmt: skip
+        x = x0.copy()
+        for _ in range(round(5.0 / nominal.dt)):
+            x = heavy.step(x, np.clip(smc.control(x), -6.0, 6.0)[:, None])
+        err = np.abs(state_error(heavy, x))
+        held[name] = float(np.mean(np.all(err < [0.35, 0.35, 1.0, 1.0], axis=1)))
+        if name == "slow":  # at rest, but off upright: a wrong equilibrium
+            assert np.median(err[:, 2:]) < 0.05 and np.median(err[:, 0]) > 0.35
+    assert held["slow"] < 0.1 and held["default"] > 0.75, held
