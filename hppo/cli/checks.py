@@ -77,9 +77,11 @@ def _evaluate(cfg: DictConfig) -> None:
 def _train(cfg: DictConfig) -> None:
     """:func:`hppo.commands.train.run_train` up to its sizes' check."""
     from hppo.config import builders
+    from hppo.config.commands import preset_training
 
     _unless(lambda: not cfg.get("resume"))  # the run's own config, checked by resume
     plant = builders.build_plant(cfg.plant)
+    cfg = preset_training(cfg, plant)
     spec = builders.build_task(cfg.task)
     # EnvFactory: train's own checks of the controller and the action repeat come first
     _unless(lambda: str(cfg.controller.name) in ("ppo", "hybrid"))

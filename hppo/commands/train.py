@@ -57,6 +57,7 @@ from hppo.config.builders import (
     check_scenarios,
     estimator_name,
 )
+from hppo.config.commands import preset_training
 from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
 from hppo.evaluation.seeds import confirm_seed, train_eval_seed
@@ -330,7 +331,9 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
 
 def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracker,
                prune: Prune | None = None) -> dict[str, Any]:  # fmt: skip
-    factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
+    plant = build_plant(cfg.plant)
+    cfg = preset_training(cfg, plant)  # the budget and stop rule of its plant and preset
+    factory = EnvFactory(cfg, plant, build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),
                    setting(cfg, "eval_episodes"), len(setting(cfg, "eval_scenarios") or ()),

@@ -15,7 +15,7 @@ defaults here, not in ``conf/<command>.yaml``, which only composes (the same tes
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -48,6 +48,61 @@ EVAL_SCENARIOS: tuple[str, ...] = ("none", "random_init", "param_mismatch", "sen
 EVAL_EPISODES = 25
 #: the stop rule's bar: training stops once ``stop_metric >= STOP_AT``
 STOP_AT = 0.95
+#: ``hppo train``'s budget when none is given
+TOTAL_STEPS = 1_500_000
+#: ``stop_metric``'s default: the plant and preset's stop rule (:func:`preset_training`)
+AUTO = "auto"
+#: ``hppo train``'s budget and stop rule where a (plant, preset) has its own (elsewhere
+#: :data:`TOTAL_STEPS`, stopping at ``eval/success_rate >= STOP_AT``), used for the keys left
+#: at their defaults (``total_steps=null``, ``stop_metric=auto``).  Measured, on the
+#: training's own evaluations and the robustness protocol's validation split, never its
+#: test (benchmarks/README, measurement history, 2026-12-24):
+#:
+#: - the acrobot ``realaigym``: its mixed evaluation already passes at 25k steps, a hybrid
+#:   that scored 0.765 on validation against 0.809 trained 500k steps with the stop rule
+#:   off (92 s);
+#: - the pendubot ``realaigym``: never reaching the bar, its best mixed evaluation came at
+#:   1M of 1.5M steps (327 s for 1.5M).
+PRESET_TRAINING: dict[tuple[str, str], dict[str, Any]] = {
+    ("acrobot", "realaigym"): {"total_steps": 500_000, "stop_metric": None},
+    ("pendubot", "realaigym"): {"total_steps": 1_000_000},
+}
+
+
+def preset_training(cfg: Any, plant: Any) -> Any:
+    """``cfg`` (a train config) with its budget and stop rule resolved for ``plant``.
+
+    ``total_steps`` null: the (plant, preset)'s of :data:`PRESET_TRAINING`, else
+    :data:`TOTAL_STEPS`.  ``stop_metric`` ``auto``: the preset's metric (a preset without
+    one trains its budget, unless ``stop_at`` is other than :data:`STOP_AT`), else
+    :data:`~hppo.rl.stopping.STOP_METRIC`; with ``stop_at`` null, no rule.  A metric given
+    is kept (:func:`~hppo.rl.stopping.check_stop_settings` checks it against the bar).  A
+    copy; ``cfg`` is not changed.
+    """
+    import copy
+
+    from omegaconf import OmegaConf, open_dict
+
+    own = PRESET_TRAINING.get((str(plant.name), str(plant.preset)), {})
+    out = copy.deepcopy(cfg)
+    steps = OmegaConf.select(out, "total_steps", default=None)
+    metric = OmegaConf.select(out, "stop_metric", default=AUTO)
+    bar = OmegaConf.select(out, "stop_at", default=STOP_AT)
+    if metric == AUTO:
+        if bar is None:  # stop_at=null: no rule
+            metric = None
+        else:
+            metric = own.get("stop_metric", STOP_METRIC)
+            if metric is None and bar == STOP_AT:  # the preset trains its budget
+                bar = None
+            elif metric is None:  # a bar of the user's own: the usual metric
+                metric = STOP_METRIC
+    with open_dict(out):
+        out.total_steps = int(own.get("total_steps", TOTAL_STEPS)) if steps is None else steps
+        out.stop_metric, out.stop_at = metric, bar
+    return out
+
+
 #: fresh episodes per scenario that confirm a passing evaluation before training stops:
 #: 4 x 100 = 400 episodes put a success rate near 0.95 within about +-2 points (Wilson 95 %)
 STOP_CONFIRM = 100
@@ -97,8 +152,9 @@ class TrainConfig(SimulationGroups):
     # train until the policy holds, within a budget: keep the best model on a mixed
     # evaluation every eval_every steps and stop once its success rate reaches stop_at
     #: training budget, an upper bound chosen on validation seeds (benchmarks/train_defaults.py);
-    #: resume trains the remainder
-    total_steps: int = 1_500_000
+    #: resume trains the remainder; null: the plant and preset's (:data:`PRESET_TRAINING`),
+    #: else :data:`TOTAL_STEPS`
+    total_steps: Optional[int] = None
     #: steps, rounded up to a whole number of rollouts (ppo.rollout_batch); 0 = off
     checkpoint_every: int = 50_000
     eval_every: int = 50_000  #: steps; 0 = only a final evaluation
@@ -117,8 +173,9 @@ class TrainConfig(SimulationGroups):
     shaping_lookahead: Optional[float] = None  #: hybrid, [s] (HybridVecEnv's default)
     progress: bool = True  #: tqdm progress bar
     #: stop once an evaluation's stop_metric (e.g. eval/success_rate) is >= stop_at; both
-    #: null: train the budget
-    stop_metric: Optional[str] = STOP_METRIC
+    #: null: train the budget; auto: the plant and preset's rule (:data:`PRESET_TRAINING`:
+    #: the acrobot realaigym's trains its budget), else eval/success_rate
+    stop_metric: Optional[str] = AUTO
     stop_at: Optional[float] = STOP_AT
     #: confirm a passing evaluation on this many fresh episodes per scenario (seeds from
     #: eval_seed + 10000) before stopping, and report that confirmation; 0: stop at the

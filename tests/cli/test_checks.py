@@ -39,7 +39,7 @@ CASES: list[list[str]] = [
     ["train", "ppo.device=quantum"],
     ["train", "experiment.n_envs=0"],
     ["train", "eval_episodes=1000000000000"],
-    ["train", "stop_at=null"],
+    ["train", "stop_metric=eval/success_rate", "stop_at=null"],
     ["train", "stop_metric=eval/sucess_rate"],
     ["train", "stop_confirm=-1"],
     ["train", "stop_at=1.5"],  # a success rate never reached: the whole budget, before
@@ -135,7 +135,8 @@ SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
         (["train", "plant.link_mass_1=-1"], SIMULATION),
         (["train", "plant.dt=0"], SIMULATION),
         (["train", "ppo.learning_rate=-1"], SIMULATION),
-        (["train", "stop_at=null"], HEAVY),  # after the memory check, which observes a state
+        # after the memory check, which observes a state
+        (["train", "stop_metric=eval/success_rate", "stop_at=null"], HEAVY),
         (["linearize", "region_samples=-1"], SIMULATION),
         (["compare", "seeds=0"], SIMULATION),
         (["robustness", "plant.link_mass_1=-1"], SIMULATION),

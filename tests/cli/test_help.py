@@ -58,7 +58,7 @@ def test_help_page_is_printed_without_running(capsys: pytest.CaptureFixture[str]
     page = capsys.readouterr().out
     assert page.startswith("usage: hppo train ")
     assert "cartpole (chosen)" in page and "acrobot," in page
-    assert "total_steps=5" in page and "(given; default 1500000)" in page
+    assert "total_steps=5" in page and "(given; default null)" in page
     assert "schema_" not in page and "powered by Hydra" not in page
     # the field's own doc, from the schema's #: comment
     assert "tqdm progress bar" in page

@@ -191,7 +191,7 @@ def test_the_check_finds_a_restated_default() -> None:
     restates a set default differently; and what it lets through."""
     train = {"defaults": ["base", "schema_train", {"plant": "acrobot"}, "_self_"]}
     assert restated_defaults("train.yaml", {**train, "total_steps": 100_000}) == [
-        "total_steps: 100000 differs from TrainConfig.total_steps = 1500000: a default lives "
+        "total_steps: 100000 differs from TrainConfig.total_steps = None: a default lives "
         "in the schema"
     ]
     assert restated_defaults("train.yaml", {**train, "seed": 0})  # the same value: still
@@ -230,3 +230,33 @@ def test_a_composed_command_is_its_schema_and_its_groups(command: str) -> None:
     diff = [p for k in ours if k != "hydra" and k not in groups
             for p in walk(ours[k], theirs.get(k, MISSING), f"{k}.")]  # fmt: skip
     assert not diff, diff
+
+
+def test_train_budget_and_stop_rule_follow_the_plant_and_preset() -> None:
+    from omegaconf import OmegaConf
+
+    from hppo.config.commands import AUTO, STOP_AT, TOTAL_STEPS, TrainConfig, preset_training
+    from hppo.plants import make_plant
+    from hppo.rl.stopping import STOP_METRIC
+
+    schema = OmegaConf.structured(TrainConfig)
+    assert schema.total_steps is None and schema.stop_metric == AUTO
+
+    def resolved(plant: Any, **given: Any) -> tuple[Any, Any, Any]:
+        cfg = OmegaConf.merge(schema, given)
+        out = preset_training(cfg, plant)
+        assert cfg.total_steps == given.get("total_steps")  # the config given is not changed
+        return out.total_steps, out.stop_metric, out.stop_at
+
+    rg, paper = make_plant("acrobot", "realaigym"), make_plant("acrobot", "paper")
+    pendubot = make_plant("pendubot")  # its default preset: realaigym
+    assert resolved(paper) == (TOTAL_STEPS, STOP_METRIC, STOP_AT)
+    assert resolved(rg) == (500_000, None, None)  # its budget, no stop rule
+    assert resolved(pendubot) == (1_000_000, STOP_METRIC, STOP_AT)
+    # what is typed wins: a budget, a bar (with the usual metric), a metric, no rule
+    assert resolved(rg, total_steps=123) == (123, None, None)
+    assert resolved(rg, stop_at=0.9) == (500_000, STOP_METRIC, 0.9)
+    assert resolved(paper, stop_at=None) == (TOTAL_STEPS, None, None)
+    assert resolved(rg, stop_metric="eval/min_success_rate") == (
+        500_000, "eval/min_success_rate", STOP_AT)  # fmt: skip
+    assert resolved(paper, stop_metric=None, stop_at=None) == (TOTAL_STEPS, None, None)
