@@ -300,6 +300,8 @@ def run_train(cfg: DictConfig, run_dir: Path, prune: Prune | None = None) -> dic
         refuse_overwrite(run_dir, TRAIN_OUTPUTS, "train", held="a training run",
                          fix=f"continue it with resume={run_dir}, or use a new folder")  # fmt: skip
     run_dir.mkdir(parents=True, exist_ok=True)
+    # the budget and stop rule of its plant and preset, before anything records the settings
+    cfg = preset_training(cfg, build_plant(cfg.plant))
     with Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
         result = tracker.finish(_run_train(cfg, run_dir, signals, tracker, prune))
     stop = signals.pending
@@ -331,9 +333,7 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
 
 def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracker,
                prune: Prune | None = None) -> dict[str, Any]:  # fmt: skip
-    plant = build_plant(cfg.plant)
-    cfg = preset_training(cfg, plant)  # the budget and stop rule of its plant and preset
-    factory = EnvFactory(cfg, plant, build_task(cfg.task))
+    factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),
                    setting(cfg, "eval_episodes"), len(setting(cfg, "eval_scenarios") or ()),
