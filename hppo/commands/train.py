@@ -61,6 +61,7 @@ from hppo.config.commands import preset_training
 from hppo.config.plain import as_dict
 from hppo.config.resume import resume_source
 from hppo.evaluation.seeds import confirm_seed, train_eval_seed
+from hppo.plants.base import Plant
 from hppo.rl.checkpoints import Checkpointer, SaveBestModel
 from hppo.rl.learning_curve import EpisodeLogger, copy_curve
 from hppo.rl.model_format import ModelFileError, read_meta
@@ -300,10 +301,11 @@ def run_train(cfg: DictConfig, run_dir: Path, prune: Prune | None = None) -> dic
         refuse_overwrite(run_dir, TRAIN_OUTPUTS, "train", held="a training run",
                          fix=f"continue it with resume={run_dir}, or use a new folder")  # fmt: skip
     run_dir.mkdir(parents=True, exist_ok=True)
+    plant = build_plant(cfg.plant)
     # the budget and stop rule of its plant and preset, before anything records the settings
-    cfg = preset_training(cfg, build_plant(cfg.plant))
+    cfg = preset_training(cfg, plant)
     with Signals() as signals, tracking.tracked("train", cfg, run_dir) as tracker:
-        result = tracker.finish(_run_train(cfg, run_dir, signals, tracker, prune))
+        result = tracker.finish(_run_train(cfg, plant, run_dir, signals, tracker, prune))
     stop = signals.pending
     if result["interrupted"] and stop is not None and stop.chain is not None:
         stop.chain(stop.signum, None)  # submitit's preemption handler: requeue (it exits the job)
@@ -331,9 +333,9 @@ def _resumed(cfg: DictConfig, run_dir: Path) -> DictConfig:
     return out
 
 
-def _run_train(cfg: DictConfig, run_dir: Path, signals: Signals, tracker: Tracker,
-               prune: Prune | None = None) -> dict[str, Any]:  # fmt: skip
-    factory = EnvFactory(cfg, build_plant(cfg.plant), build_task(cfg.task))
+def _run_train(cfg: DictConfig, plant: Plant[Any], run_dir: Path, signals: Signals,
+               tracker: Tracker, prune: Prune | None = None) -> dict[str, Any]:  # fmt: skip
+    factory = EnvFactory(cfg, plant, build_task(cfg.task))
     settings = build_ppo_settings(cfg)
     check_training(factory.plant, settings, setting(cfg, "experiment.n_envs"),
                    setting(cfg, "eval_episodes"), len(setting(cfg, "eval_scenarios") or ()),

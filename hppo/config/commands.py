@@ -88,15 +88,11 @@ def preset_training(cfg: Any, plant: Any) -> Any:
     steps = OmegaConf.select(out, "total_steps", default=None)
     metric = OmegaConf.select(out, "stop_metric", default=AUTO)
     bar = OmegaConf.select(out, "stop_at", default=STOP_AT)
-    if metric == AUTO:
-        if bar is None:  # stop_at=null: no rule
-            metric = None
-        else:
-            metric = own.get("stop_metric", STOP_METRIC)
-            if metric is None and bar == STOP_AT:  # the preset trains its budget
-                bar = None
-            elif metric is None:  # a bar of the user's own: the usual metric
-                metric = STOP_METRIC
+    if metric == AUTO:  # stop_at=null: no rule; a preset without one: none at STOP_AT, the
+        # usual metric at a bar of the user's own
+        metric = None if bar is None else own.get("stop_metric", STOP_METRIC)
+        if metric is None and bar is not None:
+            metric, bar = (None, None) if bar == STOP_AT else (STOP_METRIC, bar)
     with open_dict(out):
         out.total_steps = int(own.get("total_steps", TOTAL_STEPS)) if steps is None else steps
         out.stop_metric, out.stop_at = metric, bar
