@@ -65,6 +65,9 @@ class TaskSpec:
     swingup_verticality: float = 0.95
     #: acrobot reward weights a1..a4 (paper eq. 15, sign fixed)
     acrobot_weights: tuple[float, float, float, float] = (1.0, 0.05, 0.001, 0.001)
+    #: acrobot and pendubot swing-up reward: minus this times ``(u / u_max)^2`` per period
+    #: (ours; 0: eq. 15 as published; the cart-pole's is ``cartpole_weights[2]``), >= 0
+    acrobot_effort_weight: float = 0.0
     #: cart-pole swing-up reward weights (position, rate, effort)
     cartpole_weights: tuple[float, float, float] = (0.1, 0.001, 0.001)
     #: bonus per step when the first link / pole is within 5 deg of upright
@@ -97,6 +100,9 @@ class TaskSpec:
         if not 0 <= self.start_spread <= MAX_START_SPREAD:
             raise ValueError(f"task start_spread must be in [0, {MAX_START_SPREAD:g}] (rad, m, "
                              f"rad/s on each state channel), got {self.start_spread}")  # fmt: skip
+        if not 0 <= self.acrobot_effort_weight < np.inf:
+            raise ValueError(f"task acrobot_effort_weight must be >= 0 and finite, got "
+                             f"{self.acrobot_effort_weight}")  # fmt: skip
         for key in ("acrobot_weights", "cartpole_weights", "upright_bonus"):
             if not np.isfinite(np.asarray(getattr(self, key), dtype=float)).all():
                 raise ValueError(f"task {key} must be finite, got {getattr(self, key)}")

@@ -105,6 +105,7 @@ class TaskConfig:
     start_spread: Optional[float] = None
     swingup_verticality: Optional[float] = None
     acrobot_weights: Optional[list[float]] = None
+    acrobot_effort_weight: Optional[float] = None
     cartpole_weights: Optional[list[float]] = None
     upright_bonus: Optional[float] = None
 

@@ -19,7 +19,8 @@ CartPole-v1).
 
 - acrobot (paper eq. 15 with the sign fixed):
   ``r = -(a1 (1 + cos th1) + a2 wrap(th2)^2 + a3 th1_dot^2 + a4 th2_dot^2)``
-  plus ``upright_bonus`` (0.1) when ``|th1 - pi| < 5 deg``;
+  plus ``upright_bonus`` (0.1) when ``|th1 - pi| < 5 deg``, minus
+  ``acrobot_effort_weight (u / u_max)^2`` (ours; 0 by default, as published);
 - pendubot (ours): the acrobot's with the tip's height for link 1's, ``a1 (1 - v)`` (``v``
   the verticality, 1 upright, -1 hanging), and the bonus only with both angle errors below
   5 deg: with the torque on the shoulder, raising link 1 alone (link 2 hanging) would earn
@@ -121,6 +122,8 @@ class TaskConstants(NamedTuple):
     acrobot_elbow_weight: float
     acrobot_rate1_weight: float
     acrobot_rate2_weight: float
+    #: acrobot and pendubot effort weight (minus it times (u / u_max)^2)
+    acrobot_effort_weight: float
     #: start states: ``start + U(-start_spread, start_spread)`` on every channel
     start_spread: float
     start: tuple[float, float, float, float]
@@ -168,6 +171,7 @@ class Task:
             acrobot_elbow_weight=float(aw[1]),
             acrobot_rate1_weight=float(aw[2]),
             acrobot_rate2_weight=float(aw[3]),
+            acrobot_effort_weight=float(spec.acrobot_effort_weight),
             start_spread=float(spec.start_spread),
             start=(float(start[0]), float(start[1]), float(start[2]), float(start[3])),
         )
@@ -251,6 +255,7 @@ def evaluate_row(
                 + c.acrobot_elbow_weight * e2**2
                 + c.acrobot_rate1_weight * s2**2
                 + c.acrobot_rate2_weight * s3**2
+                + c.acrobot_effort_weight * (u / c.input_limit) ** 2
             )
             reward = b - cost
     hold = worst < c.success_angle and (kind != kernels.CARTPOLE or abs(s0) <= track)

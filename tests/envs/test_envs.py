@@ -107,6 +107,21 @@ def test_the_pendubots_reward_wants_both_links_up() -> None:
     assert rewards["link 1 up"] == pytest.approx(-(w[0] * 1.0 + w[1] * np.pi**2), abs=0.02)
 
 
+@pytest.mark.parametrize("plant", ["acrobot", "pendubot"])
+def test_the_effort_weight_charges_the_torque_squared(plant: str) -> None:
+    """The same step with and without ``acrobot_effort_weight``: the rewards differ by exactly
+    ``w (u / u_max)^2``, and a negative weight is refused."""
+    a = np.array([0.5], dtype=np.float32)
+    rewards = []
+    for w in (0.0, 0.4):
+        env = HppoEnv(plant, "swingup_balance", task_options={"acrobot_effort_weight": w})
+        env.reset(seed=0, options={"state": env.plant.hanging})
+        rewards.append(float(env.step(a)[1]))
+    assert rewards[0] - rewards[1] == pytest.approx(0.4 * 0.5**2, rel=1e-6)
+    with pytest.raises(ValueError, match="acrobot_effort_weight must be >= 0"):
+        TaskSpec(acrobot_effort_weight=-0.1)
+
+
 def test_same_seed_same_rollout() -> None:
     def run(seed: int) -> np.ndarray:
         env = gym.make("hppo/AcrobotSwingUpBalance-v0", disturbance="sensor_noise")
