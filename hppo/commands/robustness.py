@@ -15,6 +15,7 @@ from typing import Any
 from hppo.evaluation.protocol import PROTOCOL_PLANTS, Protocol, protocol_task, run_protocol
 from hppo.evaluation.realai import (
     PERFORMANCE_NORMS,
+    VALIDATION_PERFORMANCE,
     board_differences,
     plant_differences,
     run_performance,
@@ -64,10 +65,20 @@ def verdict_line(score: float, differences: list[str], estimator: dict[str, Any]
 
 
 def performance_line(perf: dict[str, float], comparable: bool) -> str:
-    """The performance score's line: score, success and the criteria."""
+    """The performance score's line: score, success and the criteria.
+
+    ``perf`` with ``runs`` (the validation split's, :data:`VALIDATION_PERFORMANCE`): the mean
+    over those runs, and never the board's figure.
+    """
     units = {"swingup_time": "s", "energy": "J", "torque_cost": "N^2 m^2 s",
              "torque_smoothness": "N m", "velocity_cost": "rad^2/s"}  # fmt: skip
     crit = ", ".join(f"{k.replace('_', ' ')} {perf[k]:.3g} {units[k]}" for k in PERFORMANCE_NORMS)
+    if "runs" in perf:
+        n = int(perf["runs"])
+        spread = VALIDATION_PERFORMANCE["spread"]
+        return (f"performance score {perf['score']:.3f} (validation, for choosing: the mean over "
+                f"{n} runs of 10 s from hanging +- {spread:g} on each channel, "
+                f"{perf['success']:.0%} swung up; the swung-up runs' mean {crit})")  # fmt: skip
     tag = "the board's figure" if comparable else "not the board's plant"
     return (f"performance score {perf['score']:.3f} ({tag}; RealAI score v2, one 10 s run from "
             f"hanging, {'swung up' if perf['success'] else 'not swung up'}: {crit})")  # fmt: skip
@@ -146,7 +157,12 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
                             estimator_factory=factory)  # fmt: skip
     seconds = time.perf_counter() - t0
     designed = runs.attrs.get("estimators") or {}
-    perf = run_performance(plant, controller, factory()) if cfg.get("performance", True) else None
+    perf = None
+    if cfg.get("performance", True):
+        choose = VALIDATION_PERFORMANCE if protocol.split == "validation" else {}
+        perf = run_performance(plant, controller, factory(), runs=int(choose.get("runs", 1)),
+                               spread=float(choose.get("spread", 0.0)),
+                               seed=protocol.seed(seed))  # fmt: skip
     ids = {"controller": label, "plant": plant.name, "preset": str(plant.preset),
            "estimator": estimator.name, "split": protocol.split}  # fmt: skip
     for j, (k, v) in enumerate(ids.items()):
@@ -165,7 +181,9 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
 
         write_csv(pd.DataFrame([{"controller": label, "plant": plant.name,
                                  "preset": str(plant.preset), "estimator": estimator.name,
-                                 **perf, "board_comparable": not plant_differs}]),
+                                 "split": protocol.split, **perf,
+                                 "board_comparable": not plant_differs
+                                 and protocol.split == "test"}]),
                   run_dir / "performance.csv")  # fmt: skip
     cmd = command if command is not None else command_line()
     title = (f"Robustness (RealAIGym protocol): {label} · {plant.name} ({plant.preset}) · "

@@ -157,6 +157,10 @@ PERFORMANCE_NORMS: dict[str, float] = {
 TIP_HEIGHT = 0.9
 #: the performance run's length [s] and start (hanging)
 PERFORMANCE_DURATION = 10.0
+#: the validation split's performance (to choose on; the board's single run from exactly
+#: hanging is the test): this many runs, each channel started U(-spread, spread) off
+#: hanging [rad, rad/s], seeded as the split's protocol rows
+VALIDATION_PERFORMANCE: dict[str, float] = {"runs": 10, "spread": 0.02}
 
 
 def tip_height(plant: Plant[Any], x: FloatArray) -> FloatArray:
@@ -209,22 +213,43 @@ def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: fl
 
 
 def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,
-                    duration: float = PERFORMANCE_DURATION) -> dict[str, float]:  # fmt: skip
+                    duration: float = PERFORMANCE_DURATION, *, runs: int = 1,
+                    spread: float = 0.0, seed: int = 0) -> dict[str, float]:  # fmt: skip
     """The performance board's run: ``duration`` s from hanging on the nominal ``plant``.
 
     ``estimator``: between the sensor and ``controller`` (None: the state); nothing
     disturbs the run.  Returns :func:`performance_criteria` of it.
+
+    ``runs`` > 1 with ``spread`` > 0 (the validation split's, :data:`VALIDATION_PERFORMANCE`):
+    that many runs, row ``i`` started ``U(-spread, spread)`` off hanging on every channel
+    from ``seeding.np_random(seed + i)``; then each criterion is the mean over the runs
+    that swung up (NaN if none did), ``success`` the fraction that did, ``score`` the mean
+    score and ``runs`` their number.
     """
     from hppo.disturbances import Disturbance
     from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
     from hppo.task_spec import TaskSpec
+    from hppo.validation import count
 
+    runs = count("performance runs", runs)
+    if not 0 <= spread < np.inf or (runs > 1) != (spread > 0):
+        raise ValueError(f"performance runs {runs} with start spread {spread}: one run from "
+                         "hanging, or several with a spread > 0")  # fmt: skip
     spec = TaskSpec(name="swingup_balance", duration=duration, hold_window=duration,
-                    start_spread=0.0)  # fmt: skip
-    batch = evaluation_batch(plant, spec, Disturbance(), 1, estimator)
-    seed_rows(batch, 0, np.zeros(4))
+                    start_spread=float(spread))  # fmt: skip
+    batch = evaluation_batch(plant, spec, Disturbance(), runs, estimator)
+    seed_rows(batch, int(seed), None if spread > 0 else np.zeros(4))
     steps = batch.task.max_steps
-    traj = Trajectory.empty(1, steps)
+    traj = Trajectory.empty(runs, steps)
     ends = run_episodes(batch, controller, steps, trajectory=traj)
-    k = int(ends.steps[0])
-    return performance_criteria(plant, traj.x[0, :k], traj.u[0, :k], plant.dt, duration)
+    each = [performance_criteria(plant, traj.x[i, :k], traj.u[i, :k], plant.dt, duration)
+            for i, k in enumerate(ends.steps.astype(int))]  # fmt: skip
+    if runs == 1:
+        return each[0]
+    up = [c for c in each if c["success"]]
+    out = {k: float(np.mean([c[k] for c in up])) if up else float("nan")
+           for k in PERFORMANCE_NORMS}  # fmt: skip
+    out["success"] = float(np.mean([c["success"] for c in each]))
+    out["score"] = float(np.mean([c["score"] for c in each]))
+    out["runs"] = float(runs)
+    return out

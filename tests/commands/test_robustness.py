@@ -142,6 +142,28 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     assert code == 2 and len(err) == 1 and "controller lqr only balances" in err[0], err
 
 
+def test_robustness_on_validation_chooses_on_other_performance_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """protocol.split=validation: the performance line is the validation mean, labelled as
+    for choosing, never the board's figure."""
+    from hppo.evaluation.realai import VALIDATION_PERFORMANCE
+
+    out = tmp_path / "v"
+    code = main(["robustness", "controller=energy", "protocol.levels=2", "protocol.repeats=1",
+                 "protocol.perturbation_runs=1", "protocol.split=validation", "plots=false",
+                 "progress=false", f"hydra.run.dir={out}"])  # fmt: skip
+    assert code == 0
+    second = capsys.readouterr().out.splitlines()[1]
+    n = int(VALIDATION_PERFORMANCE["runs"])
+    assert second.startswith("performance score ") and "validation, for choosing" in second
+    assert f"the mean over {n} runs" in second and "board's figure" not in second, second
+    perf = pd.read_csv(out / "performance.csv")
+    assert perf["runs"].iloc[0] == n and perf["split"].iloc[0] == "validation"
+    assert not perf["board_comparable"].iloc[0]
+    assert f"{perf['score'].iloc[0]:.3f}" in second
+
+
 def test_compare_scores_every_controller_of_its_tables_on_the_protocol(tmp_path: Path) -> None:
     """compare's table: its own cells' controllers (tiny trained PPO and hybrid models), the
     learned ones per seed, on compare's acrobot preset."""

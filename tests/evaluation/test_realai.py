@@ -131,6 +131,32 @@ def test_performance_run_of_the_energy_swingup_swings_up() -> None:
     assert c["torque_cost"] <= plant.input_limit**2 * 10.0
 
 
+def test_validation_performance_runs_other_starts_and_means_the_swung_up_ones() -> None:
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+    from hppo.evaluation.protocol import protocol_task
+    from hppo.evaluation.realai import VALIDATION_PERFORMANCE
+
+    register_configs()
+    cfg = compose("robustness", ["controller=energy"])
+    plant = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    test = run_performance(plant, ctrl)
+    n, spread = int(VALIDATION_PERFORMANCE["runs"]), VALIDATION_PERFORMANCE["spread"]
+    first = Protocol(split="validation").seed(0)
+    val = run_performance(plant, ctrl, runs=n, spread=spread, seed=first)
+    again = run_performance(plant, ctrl, runs=n, spread=spread, seed=first)
+    other = run_performance(plant, ctrl, runs=n, spread=spread, seed=1)
+    assert val == again and val != other  # seeded by its rows, not by the test's start
+    assert val["runs"] == n and 0.0 < val["success"] <= 1.0 and 0.0 < val["score"] < 1.0
+    # other starts than the test's: another swing-up time, not the test's run n times
+    assert val["swingup_time"] != test["swingup_time"] and "runs" not in test
+    for bad in ({"runs": 3}, {"spread": 0.02}, {"runs": 3, "spread": -1.0}):
+        with pytest.raises(ValueError, match="performance runs"):
+            run_performance(plant, ctrl, **bad)  # type: ignore[arg-type]
+
+
 def test_validation_split_draws_other_levels_in_the_same_ranges_and_seeds() -> None:
     plant = make_plant("acrobot", "realaigym")
     test, val = Protocol(), Protocol(split="validation")
