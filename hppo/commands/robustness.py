@@ -8,6 +8,7 @@ its runs, scores, report and figures are written to the run folder.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from hppo.evaluation.realai import (
     PERFORMANCE_NORMS,
     VALIDATION_PERFORMANCE,
     board_differences,
+    performance_ceiling,
     plant_differences,
     run_performance,
     scores,
@@ -64,15 +66,18 @@ def verdict_line(score: float, differences: list[str], estimator: dict[str, Any]
     return f"robustness score {score:.3f}: the board's figure (RealAIGym robustness v2, {how})"
 
 
-def performance_line(perf: dict[str, float], comparable: bool) -> str:
+def performance_line(perf: dict[str, float], comparable: bool, ceiling: float | None = None) -> str:
     """The performance score's line: score, success and the criteria.
 
     ``perf`` with ``runs`` (the validation split's, :data:`VALIDATION_PERFORMANCE`): the mean
-    over those runs, and never the board's figure.
+    over those runs, and never the board's figure.  ``ceiling``: the most any swing-up can
+    score at the run's torque smoothness (:func:`~hppo.evaluation.realai.performance_ceiling`).
     """
     units = {"swingup_time": "s", "energy": "J", "torque_cost": "N^2 m^2 s",
              "torque_smoothness": "N m", "velocity_cost": "rad^2/s"}  # fmt: skip
     crit = ", ".join(f"{k.replace('_', ' ')} {perf[k]:.3g} {units[k]}" for k in PERFORMANCE_NORMS)
+    if ceiling is not None:
+        crit += f"; at this torque smoothness any swing-up scores at most {ceiling:.3f}"
     if "runs" in perf:
         n = int(perf["runs"])
         spread = VALIDATION_PERFORMANCE["spread"]
@@ -189,7 +194,11 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     title = (f"Robustness (RealAIGym protocol): {label} · {plant.name} ({plant.preset}) · "
              f"estimator {estimator.name} · {protocol.split} split")  # fmt: skip
     verdict = verdict_line(float(table["score"].iloc[-1]), differences, designed)
-    lines = [verdict] + ([performance_line(perf, not plant_differs)] if perf else [])
+    lines = [verdict]
+    if perf is not None:
+        smooth = perf["torque_smoothness"]
+        ceiling = performance_ceiling(plant, smooth) if math.isfinite(smooth) else None
+        lines.append(performance_line(perf, not plant_differs, ceiling))
     settings = _settings(plant, controller, estimator, protocol, seed, len(runs), seconds,
                          designed)  # fmt: skip
     write_text(run_dir / "scores.md", scores_markdown(title, cmd, settings, table, lines))

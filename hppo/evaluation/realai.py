@@ -212,6 +212,33 @@ def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: fl
     return crit
 
 
+def performance_ceiling(plant: Plant[Any], smoothness: float) -> float:
+    r"""The highest performance score any swing-up of ``plant`` can reach at ``smoothness``.
+
+    ``smoothness``: the run's torque smoothness [N m].  From hanging to upright at rest on
+    the nominal (frictionless) plant the motor does the work ``W``, the potential energy
+    gained, so the energy criterion (``sum |dq u|`` on the actuated joint) is at least ``W``;
+    by Cauchy-Schwarz, ``W^2 <= (int u^2 dt) (int qdot_j^2 dt)``, so the torque cost times
+    the velocity cost is at least ``W^2``; the swing-up time's term is at least 0.  Hence
+
+    .. math::
+
+        S \le 1 - \frac{1}{5}\Big(\tanh\frac{\pi s}{n_s} + \tanh\frac{\pi W}{n_E}
+            + \min_{T > 0}\big[\tanh\frac{\pi T}{n_T} + \tanh\frac{\pi W^2}{T n_V}\big]\Big)
+
+    (up to the sampling of the sums).  :func:`performance_criteria` of a swing-up obeys it.
+    """
+    n = PERFORMANCE_NORMS
+    up, down = plant.upright, plant.hanging  # type: ignore[attr-defined]
+    work = float(plant.potential(up)[0] - plant.potential(down)[0])  # type: ignore[attr-defined]
+    cost = np.geomspace(1e-4, 1e4, 20_001) * work  # torque costs [N^2 m^2 s]
+    pair = np.tanh(np.pi * cost / n["torque_cost"])
+    pair += np.tanh(np.pi * work**2 / (cost * n["velocity_cost"]))
+    penalty = (np.tanh(np.pi * float(smoothness) / n["torque_smoothness"])
+               + np.tanh(np.pi * work / n["energy"]) + float(pair.min()))  # fmt: skip
+    return float(1.0 - penalty / 5.0)
+
+
 def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,
                     duration: float = PERFORMANCE_DURATION, *, runs: int = 1,
                     spread: float = 0.0, seed: int = 0) -> dict[str, float]:  # fmt: skip

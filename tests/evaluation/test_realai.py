@@ -3,6 +3,8 @@ figure, the performance score's criteria, and the validation split."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -129,6 +131,35 @@ def test_performance_run_of_the_energy_swingup_swings_up() -> None:
     assert c["success"] == 1.0 and 0.0 < c["score"] < 1.0
     assert 0.0 < c["swingup_time"] < 10.0
     assert c["torque_cost"] <= plant.input_limit**2 * 10.0
+
+
+@pytest.mark.parametrize("name", ["acrobot", "pendubot"])
+def test_swingups_score_below_the_ceiling_at_their_smoothness(name: str) -> None:
+    """The ceiling's premises hold on real swing-ups: the energy criterion is at least the
+    potential energy gained, and the torque cost times the velocity cost at least its
+    square; so the score is at most the ceiling at the run's smoothness, which falls as the
+    torque gets rougher."""
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+    from hppo.evaluation.protocol import protocol_task
+    from hppo.evaluation.realai import performance_ceiling
+
+    register_configs()
+    cfg = compose("robustness", [f"plant={name}", "controller=energy"])
+    plant = builders.build_plant(cfg.plant)
+    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    c = run_performance(plant, ctrl)
+    work = float(plant.potential(plant.upright)[0] - plant.potential(plant.hanging)[0])
+    assert c["success"] == 1.0 and work > 0
+    assert c["energy"] >= 0.99 * work
+    assert c["torque_cost"] * c["velocity_cost"] >= 0.99 * work**2
+    ceiling = performance_ceiling(plant, c["torque_smoothness"])
+    assert c["score"] <= ceiling
+    rough = [performance_ceiling(plant, s) for s in (0.0, 0.01, 0.03, 0.1, 1.0)]
+    assert all(a > b for a, b in itertools.pairwise(rough)) and rough[0] < 1.0
+    # a saturated smoothness term (1 N m: tanh(10 pi) = 1) costs exactly a fifth
+    assert rough[0] - rough[-1] == pytest.approx(0.2, abs=1e-12)
 
 
 def test_validation_performance_runs_other_starts_and_means_the_swung_up_ones() -> None:
