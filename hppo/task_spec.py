@@ -45,6 +45,13 @@ MAX_DURATION = 1e5
 MAX_START_SPREAD = 10.0
 
 
+#: the swing-up reward's effort weight per plant when the task sets none (else 0).  The
+#: pendubot's 1 (both presets) was chosen on the robustness protocol's validation split on
+#: the realaigym preset (the candidates and their scores: benchmarks/README.md); the
+#: acrobot keeps eq. 15 as published.
+PLANT_EFFORT_WEIGHT: dict[str, float] = {"pendubot": 1.0}
+
+
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
     """Settings of a task (SI units, angles in degrees for readability)."""
@@ -66,8 +73,9 @@ class TaskSpec:
     #: acrobot reward weights a1..a4 (paper eq. 15, sign fixed)
     acrobot_weights: tuple[float, float, float, float] = (1.0, 0.05, 0.001, 0.001)
     #: acrobot and pendubot swing-up reward: minus this times ``(u / u_max)^2`` per period
-    #: (ours; 0: eq. 15 as published; the cart-pole's is ``cartpole_weights[2]``), >= 0
-    acrobot_effort_weight: float = 0.0
+    #: (ours; the cart-pole's is ``cartpole_weights[2]``), >= 0; None: the plant's
+    #: (:data:`PLANT_EFFORT_WEIGHT`, else 0: eq. 15 as published)
+    acrobot_effort_weight: float | None = None
     #: cart-pole swing-up reward weights (position, rate, effort)
     cartpole_weights: tuple[float, float, float] = (0.1, 0.001, 0.001)
     #: bonus per step when the first link / pole is within 5 deg of upright
@@ -100,7 +108,7 @@ class TaskSpec:
         if not 0 <= self.start_spread <= MAX_START_SPREAD:
             raise ValueError(f"task start_spread must be in [0, {MAX_START_SPREAD:g}] (rad, m, "
                              f"rad/s on each state channel), got {self.start_spread}")  # fmt: skip
-        if not 0 <= self.acrobot_effort_weight < np.inf:
+        if self.acrobot_effort_weight is not None and not 0 <= self.acrobot_effort_weight < np.inf:
             raise ValueError(f"task acrobot_effort_weight must be >= 0 and finite, got "
                              f"{self.acrobot_effort_weight}")  # fmt: skip
         for key in ("acrobot_weights", "cartpole_weights", "upright_bonus"):
@@ -110,6 +118,12 @@ class TaskSpec:
             raise ValueError(
                 f"task swingup_verticality must be in (-1, 1], got {self.swingup_verticality}"
             )
+
+    def effort_weight(self, plant: str) -> float:
+        """The swing-up reward's effort weight on ``plant``: the one set, else the plant's."""
+        if self.acrobot_effort_weight is not None:
+            return float(self.acrobot_effort_weight)
+        return PLANT_EFFORT_WEIGHT.get(plant, 0.0)
 
     @property
     def episode_time(self) -> float:

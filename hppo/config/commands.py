@@ -61,8 +61,10 @@ AUTO = "auto"
 #: - the acrobot ``realaigym``: its mixed evaluation already passes at 25k steps, a hybrid
 #:   that scored 0.765 on validation against 0.809 trained 500k steps with the stop rule
 #:   off (92 s);
-#: - the pendubot ``realaigym``: never reaching the bar, its best mixed evaluation came at
-#:   1M of 1.5M steps (327 s for 1.5M).
+#: - the pendubot ``realaigym``: without the effort weight it never reached the bar, its
+#:   best mixed evaluation at 1M of 1.5M steps (327 s for 1.5M); with its default weight
+#:   (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`) the stop rule ends it near 200k steps,
+#:   and 1M is the upper bound.
 PRESET_TRAINING: dict[tuple[str, str], dict[str, Any]] = {
     ("acrobot", "realaigym"): {"total_steps": 500_000, "stop_metric": None},
     ("pendubot", "realaigym"): {"total_steps": 1_000_000},

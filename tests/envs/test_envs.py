@@ -14,6 +14,7 @@ from hppo.envs.core import OBS_BOUND
 from hppo.envs.tasks import DIVERGENCE_BOUND, TaskSpec
 from hppo.estimation import make_estimator
 from hppo.plants import make_plant
+from hppo.task_spec import PLANT_EFFORT_WEIGHT
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -118,6 +119,12 @@ def test_the_effort_weight_charges_the_torque_squared(plant: str) -> None:
         env.reset(seed=0, options={"state": env.plant.hanging})
         rewards.append(float(env.step(a)[1]))
     assert rewards[0] - rewards[1] == pytest.approx(0.4 * 0.5**2, rel=1e-6)
+    # unset, the plant's own weight: the pendubot's 1, the acrobot's 0 (eq. 15)
+    env = HppoEnv(plant, "swingup_balance")
+    env.reset(seed=0, options={"state": env.plant.hanging})
+    own = PLANT_EFFORT_WEIGHT.get(plant, 0.0)
+    assert rewards[0] - float(env.step(a)[1]) == pytest.approx(own * 0.5**2, abs=1e-9)
+    assert plant != "pendubot" or own > 0  # the pendubot has one: the check is not vacuous
     with pytest.raises(ValueError, match="acrobot_effort_weight must be >= 0"):
         TaskSpec(acrobot_effort_weight=-0.1)
 
