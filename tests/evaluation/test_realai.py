@@ -4,6 +4,7 @@ figure, the performance score's criteria, and the validation split."""
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -117,16 +118,21 @@ def test_performance_criteria_on_trajectories_with_known_answers() -> None:
         assert bad["success"] == 0.0 and bad["score"] == 0.0
 
 
-def test_performance_run_of_the_energy_swingup_swings_up() -> None:
+def _energy_swingup(plant: str = "acrobot") -> tuple[Any, Any]:
+    """``plant`` (its realaigym preset) and ``hppo robustness``'s energy + SMC controller."""
     from hppo.config import builders
     from hppo.config.commands import register_configs
     from hppo.config.compose import compose
     from hppo.evaluation.protocol import protocol_task
 
     register_configs()
-    cfg = compose("robustness", ["controller=energy"])
-    plant = builders.build_plant(cfg.plant)
-    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    cfg = compose("robustness", [f"plant={plant}", "controller=energy"])
+    built = builders.build_plant(cfg.plant)
+    return built, builders.config_controller(cfg, built, protocol_task(Protocol()))
+
+
+def test_performance_run_of_the_energy_swingup_swings_up() -> None:
+    plant, ctrl = _energy_swingup()
     c = run_performance(plant, ctrl)
     assert c["success"] == 1.0 and 0.0 < c["score"] < 1.0
     assert 0.0 < c["swingup_time"] < 10.0
@@ -139,16 +145,9 @@ def test_swingups_score_below_the_ceiling_at_their_smoothness(name: str) -> None
     potential energy gained, and the torque cost times the velocity cost at least its
     square; so the score is at most the ceiling at the run's smoothness, which falls as the
     torque gets rougher."""
-    from hppo.config import builders
-    from hppo.config.commands import register_configs
-    from hppo.config.compose import compose
-    from hppo.evaluation.protocol import protocol_task
     from hppo.evaluation.realai import performance_ceiling
 
-    register_configs()
-    cfg = compose("robustness", [f"plant={name}", "controller=energy"])
-    plant = builders.build_plant(cfg.plant)
-    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    plant, ctrl = _energy_swingup(name)
     c = run_performance(plant, ctrl)
     work = float(plant.potential(plant.upright)[0] - plant.potential(plant.hanging)[0])
     assert c["success"] == 1.0 and work > 0
@@ -163,16 +162,9 @@ def test_swingups_score_below_the_ceiling_at_their_smoothness(name: str) -> None
 
 
 def test_validation_performance_runs_other_starts_and_means_the_swung_up_ones() -> None:
-    from hppo.config import builders
-    from hppo.config.commands import register_configs
-    from hppo.config.compose import compose
-    from hppo.evaluation.protocol import protocol_task
     from hppo.evaluation.realai import VALIDATION_PERFORMANCE
 
-    register_configs()
-    cfg = compose("robustness", ["controller=energy"])
-    plant = builders.build_plant(cfg.plant)
-    ctrl = builders.config_controller(cfg, plant, protocol_task(Protocol()))
+    plant, ctrl = _energy_swingup()
     test = run_performance(plant, ctrl)
     n, spread = int(VALIDATION_PERFORMANCE["runs"]), VALIDATION_PERFORMANCE["spread"]
     first = Protocol(split="validation").seed(0)
