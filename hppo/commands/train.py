@@ -101,7 +101,10 @@ def _train_meta(cfg: DictConfig, factory: EnvFactory, settings: PPOSettings,
     return {
         "hppo_version": hppo.__version__, "plant": plant.name, "preset": plant.preset,
         "plant_describe": plant.describe(), "task": spec.name,
-        "task_spec": dataclasses.asdict(spec), "action": spec.action,
+        # the effort weight as it ran: the one set, else the plant's default
+        "task_spec": dataclasses.asdict(dataclasses.replace(
+            spec, acrobot_effort_weight=spec.effort_weight(plant.name))),
+        "action": spec.action,
         "action_space": repr(raw.action_space), "obs_dim": len(plant.observe(plant.hanging)[0]),
         "controller": factory.ctrl["name"],
         "shaping": factory.shaping if factory.hybrid else None,
