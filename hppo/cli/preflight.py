@@ -51,6 +51,18 @@ def _explain_compose_error(e: BaseException) -> str:
             near = difflib.get_close_matches(str(key), fields, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
             return f"unknown key {full!r}; {hint}valid keys here: {', '.join(fields)}"
+    foreign = re.match(r"In '([\w-]+)/([\w.-]+)': ConfigKeyError raised while composing "
+                       r"config:\s+Key '(\w+)' not in '(\w+)'", str(e))  # fmt: skip
+    if foreign:  # an option written for another command (experiment=realaigym_performance)
+        from hppo.config.commands import COMMAND_SCHEMAS
+
+        group, option, key, schema = foreign.groups()
+        mine = [c for c, s in COMMAND_SCHEMAS.items() if s.__name__ == schema]
+        readers = [c for c, s in COMMAND_SCHEMAS.items()
+                   if key in {f.name for f in dataclasses.fields(s)}]  # fmt: skip
+        if mine and readers:
+            return (f"{group}={option} sets {key!r}, which hppo {mine[0]} does not read: the "
+                    f"option is for hppo {' or hppo '.join(readers)}")  # fmt: skip
     text = str(e)
     if cause is not None and str(cause) not in text:
         text = f"{text} {cause}"

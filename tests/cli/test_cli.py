@@ -84,6 +84,9 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["report", ".", "--windw", "3"], "unrecognized arguments: --windw 3; did you mean "
                                           "--window?"),
         (["evaluate", "plots=2"], "plots=2: plots must be true or false"),
+        (["compare", "experiment=realaigym_performance"],
+         "experiment=realaigym_performance sets 'action_repeat', which hppo compare does not "
+         "read: the option is for hppo train"),
         (["evaluate", "-m", "seed=range(0,-3)"], "the sweep has no values, so no job would run"),
         (["evaluate", "-m", "task=balance", "controller=lqr", "plant.pole_mass=1,-1"],
          "-m plant.pole_mass=-1 (a value of the sweep): plant: CartPoleParams.pole_mass must"),
