@@ -79,11 +79,10 @@ def performance_line(perf: dict[str, float], comparable: bool, ceiling: float | 
     if ceiling is not None:
         crit += f"; at this torque smoothness any swing-up scores at most {ceiling:.3f}"
     if "runs" in perf:
-        n = int(perf["runs"])
-        spread = VALIDATION_PERFORMANCE["spread"]
+        runs = f"{int(perf['runs'])} runs of 10 s from hanging +- {perf['spread']:g}"
         return (f"performance score {perf['score']:.3f} (validation, for choosing: the mean over "
-                f"{n} runs of 10 s from hanging +- {spread:g} on each channel, "
-                f"{perf['success']:.0%} swung up; the swung-up runs' mean {crit})")  # fmt: skip
+                f"{runs} on each channel, {perf['success']:.0%} swung up; the swung-up runs' "
+                f"mean {crit})")  # fmt: skip
     tag = "the board's figure" if comparable else "not the board's plant"
     return (f"performance score {perf['score']:.3f} ({tag}; RealAI score v2, one 10 s run from "
             f"hanging, {'swung up' if perf['success'] else 'not swung up'}: {crit})")  # fmt: skip
@@ -165,9 +164,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     perf = None
     if cfg.get("performance", True):
         choose = VALIDATION_PERFORMANCE if protocol.split == "validation" else {}
-        perf = run_performance(plant, controller, factory(), runs=int(choose.get("runs", 1)),
-                               spread=float(choose.get("spread", 0.0)),
-                               seed=protocol.seed(seed))  # fmt: skip
+        perf = run_performance(plant, controller, factory(), seed=protocol.seed(seed), **choose)
     ids = {"controller": label, "plant": plant.name, "preset": str(plant.preset),
            "estimator": estimator.name, "split": protocol.split}  # fmt: skip
     for j, (k, v) in enumerate(ids.items()):

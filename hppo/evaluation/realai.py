@@ -160,7 +160,7 @@ PERFORMANCE_DURATION = 10.0
 #: the validation split's performance (to choose on; the board's single run from exactly
 #: hanging is the test): this many runs, each channel started U(-spread, spread) off
 #: hanging [rad, rad/s], seeded as the split's protocol rows
-VALIDATION_PERFORMANCE: dict[str, float] = {"runs": 10, "spread": 0.02}
+VALIDATION_PERFORMANCE: dict[str, Any] = {"runs": 10, "spread": 0.02}
 
 
 def tip_height(plant: Plant[Any], x: FloatArray) -> FloatArray:
@@ -212,12 +212,18 @@ def performance_criteria(plant: Plant[Any], x: FloatArray, u: FloatArray, dt: fl
     return crit
 
 
+def swingup_work(plant: Plant[Any]) -> float:
+    """The least work [J] a swing-up does: the potential energy from hanging to upright."""
+    up, down = plant.upright, plant.hanging  # type: ignore[attr-defined]
+    return float(plant.potential(up)[0] - plant.potential(down)[0])  # type: ignore[attr-defined]
+
+
 def performance_ceiling(plant: Plant[Any], smoothness: float) -> float:
     r"""The highest performance score any swing-up of ``plant`` can reach at ``smoothness``.
 
     ``smoothness``: the run's torque smoothness [N m].  From hanging to upright at rest on
-    the nominal (frictionless) plant the motor does the work ``W``, the potential energy
-    gained, so the energy criterion (``sum |dq u|`` on the actuated joint) is at least ``W``;
+    the nominal (frictionless) plant the motor does the work ``W`` (:func:`swingup_work`),
+    so the energy criterion (``sum |dq u|`` on the actuated joint) is at least ``W``;
     by Cauchy-Schwarz, ``W^2 <= (int u^2 dt) (int qdot_j^2 dt)``, so the torque cost times
     the velocity cost is at least ``W^2``; the swing-up time's term is at least 0.  Hence
 
@@ -229,8 +235,7 @@ def performance_ceiling(plant: Plant[Any], smoothness: float) -> float:
     (up to the sampling of the sums).  :func:`performance_criteria` of a swing-up obeys it.
     """
     n = PERFORMANCE_NORMS
-    up, down = plant.upright, plant.hanging  # type: ignore[attr-defined]
-    work = float(plant.potential(up)[0] - plant.potential(down)[0])  # type: ignore[attr-defined]
+    work = swingup_work(plant)
     cost = np.geomspace(1e-4, 1e4, 20_001) * work  # torque costs [N^2 m^2 s]
     pair = np.tanh(np.pi * cost / n["torque_cost"])
     pair += np.tanh(np.pi * work**2 / (cost * n["velocity_cost"]))
@@ -251,7 +256,7 @@ def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,
     that many runs, row ``i`` started ``U(-spread, spread)`` off hanging on every channel
     from ``seeding.np_random(seed + i)``; then each criterion is the mean over the runs
     that swung up (NaN if none did), ``success`` the fraction that did, ``score`` the mean
-    score and ``runs`` their number.
+    score, ``runs`` their number and ``spread`` theirs.
     """
     from hppo.disturbances import Disturbance
     from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
@@ -278,5 +283,5 @@ def run_performance(plant: Plant[Any], controller: Any, estimator: Any = None,
            for k in PERFORMANCE_NORMS}  # fmt: skip
     out["success"] = float(np.mean([c["success"] for c in each]))
     out["score"] = float(np.mean([c["score"] for c in each]))
-    out["runs"] = float(runs)
+    out["runs"], out["spread"] = float(runs), float(spread)
     return out

@@ -145,11 +145,11 @@ def test_swingups_score_below_the_ceiling_at_their_smoothness(name: str) -> None
     potential energy gained, and the torque cost times the velocity cost at least its
     square; so the score is at most the ceiling at the run's smoothness, which falls as the
     torque gets rougher."""
-    from hppo.evaluation.realai import performance_ceiling
+    from hppo.evaluation.realai import performance_ceiling, swingup_work
 
     plant, ctrl = _energy_swingup(name)
     c = run_performance(plant, ctrl)
-    work = float(plant.potential(plant.upright)[0] - plant.potential(plant.hanging)[0])
+    work = swingup_work(plant)
     assert c["success"] == 1.0 and work > 0
     assert c["energy"] >= 0.99 * work
     assert c["torque_cost"] * c["velocity_cost"] >= 0.99 * work**2
