@@ -117,7 +117,7 @@ def swingup_spec(c: Any) -> dict[str, Any]:
 def switch_spec(rule: Any) -> dict[str, Any]:
     """The switch rule section: the verticality threshold or the level set ``e^T P e < c``.
 
-    Each with its release (and the verticality rule's latch).
+    Each with its release (and the verticality rule's latch) and its hand-over.
 
     Raises
     ------
@@ -126,10 +126,10 @@ def switch_spec(rule: Any) -> dict[str, Any]:
     """
     if isinstance(rule, VerticalitySwitch):
         return {"kind": "verticality", "threshold": rule.threshold, "release": rule.release,
-                "latch": rule.latch}  # fmt: skip
+                "latch": rule.latch, "handover": rule.handover}  # fmt: skip
     if isinstance(rule, LevelSetSwitch):
         return {"kind": "levelset", "P": rule.P.tolist(), "c": rule.c,
-                "release_c": rule.release_c}  # fmt: skip
+                "release_c": rule.release_c, "handover": rule.handover}  # fmt: skip
     raise ConfigError(f"the switch rule {type(rule).__name__} is not exportable")
 
 
@@ -271,6 +271,10 @@ def _readme(spec: dict[str, Any], command: str) -> str:
         f"{p['observation']} to the applied input.", ""])  # fmt: skip
 
 
+#: the parts of a trained model's controller ``hppo export model=<run>`` may change
+MODEL_CHANGES = ("controller.switch.", "controller.balancer.")
+
+
 def _task_overrides() -> list[str]:
     """The command line's overrides, inside a Hydra run (else none)."""
     from hydra.core.hydra_config import HydraConfig
@@ -301,16 +305,29 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
     refuse_overwrite(run_dir, OUTPUT_FILES, "export")
     model = cfg.get("model")
     action = "continuous"
-    given = [o for o in _task_overrides() if o.split("=")[0].lstrip("+~").split(".")[0]
+    overrides = [o.lstrip("+~") for o in _task_overrides()]
+    given = [o for o in overrides if o.split("=")[0].split(".")[0]
              in ("plant", "controller", "estimator")]  # fmt: skip
-    if model is not None and given:
-        raise ConfigError(f"model={model} is exported as it trained (its plant, controller and "
-                          f"estimator); drop {', '.join(given)}")  # fmt: skip
     if model is not None:
-        src, action = _model_config(Path(str(model)))
+        # what may change, as in hppo evaluate: the balancer and the switch (with the
+        # model's own controller= to reach them)
+        changed = [o.split("=")[0] for o in given if o.startswith(MODEL_CHANGES)]
+        named = [o for o in given if o.startswith("controller=")]
+        refused = [o for o in given if o not in named and not o.startswith(MODEL_CHANGES)]
+        src, action = (None, "") if refused else _model_config(Path(str(model)))
+        own = "controller=" + ("<its own>" if src is None else str(src.controller.get("name")))
+        refused += [o for o in named if o != own]
+        if refused:
+            raise ConfigError(f"model={model} is exported as it trained (its plant, controller "
+                              f"and estimator; only {', '.join(p + '*' for p in MODEL_CHANGES)} "
+                              f"may change, with {own}); drop "
+                              f"{', '.join(refused)}")  # fmt: skip
+        assert src is not None
         ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
                                  "estimator": src.get("estimator"), "model": str(model),
                                  "trust_model": bool(cfg.get("trust_model"))})  # fmt: skip
+        for k in changed:
+            OmegaConf.update(ecfg, k, OmegaConf.select(cfg, k), force_add=True)
     else:
         ecfg = cfg
     plant = builders.build_plant(ecfg.plant)

@@ -143,7 +143,7 @@ class KalmanConfig(EstimatorConfig):
 
 @dataclass
 class SwitchConfig:
-    """When the balancer takes over (see :mod:`hppo.controllers.switching`)."""
+    """When and how the balancer takes over (see :mod:`hppo.controllers.switching`)."""
 
     kind: str = "levelset"  #: verticality | hysteresis | levelset
     threshold: Optional[float] = None  #: verticality above which to switch
@@ -153,6 +153,9 @@ class SwitchConfig:
     #: fall back when e'Pe > release_c (null: the preset's default, latched but for acrobot
     #: realaigym; .inf latches)
     release_c: Optional[float] = None
+    #: [s] the hand-over's time constant: at a switch to the balancer the input goes on from
+    #: the one applied and reaches the balancer's as exp(-t / handover) (0: at once)
+    handover: float = 0.0
 
 
 @dataclass

@@ -12,7 +12,9 @@ single law, no switch.
 
 Gains by kind (``Rule.gains``): ``VERTICALITY``: ``threshold, release, latch`` (1 =
 latched); ``LEVELSET``: ``c, release_c`` (inf = latched), then ``P`` (16, row
-major).
+major).  ``Rule.carry`` is the hand-over's (any kind): the factor by which the
+difference carried at a switch to the balancer shrinks each control period (0: none,
+the balancer's action at once; see :func:`carried`).
 """
 
 from __future__ import annotations
@@ -41,9 +43,22 @@ class Rule(NamedTuple):
     gains: FloatArray
     #: the plant's kernel id (:data:`hppo.plants.kernels.CARTPOLE`, ``ACROBOT``)
     plant: int
+    #: per control period, the factor of the difference carried over at a switch to the
+    #: balancer (``exp(-dt / handover)``; 0: no hand-over)
+    carry: float = 0.0
 
 
 NO_RULE_RECORD = Rule(NO_RULE, np.zeros(0), 0)
+
+
+@njit(cache=True, inline="always")
+def carried(a_balancer: float, carry: float) -> float:  # pragma: no cover - compiled
+    """The action applied in a balancing period: the balancer's plus what is still carried.
+
+    ``carry`` is the difference between the action applied when the balancer took over
+    and the balancer's first; clipped to [-1, 1] and rounded to float32, as every action.
+    """
+    return np.float64(np.float32(min(max(a_balancer + carry, -1.0), 1.0)))
 
 
 @njit(cache=True)
@@ -108,4 +123,13 @@ def levelset_rows(g: FloatArray, pk: int, x: FloatArray) -> FloatArray:  # pragm
     out = np.empty(x.shape[0])
     for i in range(x.shape[0]):
         out[i] = levelset_value(g, pk, x[i, 0], x[i, 1], x[i, 2], x[i, 3])
+    return out
+
+
+@njit(cache=True)
+def carried_rows(a_balancer: FloatArray, carry: FloatArray) -> FloatArray:  # pragma: no cover
+    """:func:`carried` of every row (the Python path's)."""
+    out = np.empty(a_balancer.shape[0])
+    for i in range(a_balancer.shape[0]):
+        out[i] = carried(a_balancer[i], carry[i])
     return out

@@ -41,6 +41,9 @@ class ModeTracker:
     first_switch_step : ndarray of int, shape (n,)
         Step index (0 = the first update of the episode) of the first switch
         to the balancer, -1 if none yet.
+    carry : ndarray of float, shape (n,)
+        The hand-over's difference still carried (the rule's ``handover``; 0 without):
+        set at a switch to the balancer, shrunk each balancing period.
     """
 
     def __init__(self, rule: SwitchRule, n: int = 0) -> None:
@@ -56,6 +59,7 @@ class ModeTracker:
         self.n_switches = np.zeros(n, dtype=np.int64)
         self.first_switch_step = np.full(n, -1, dtype=np.int64)
         self.step = np.zeros(n, dtype=np.int64)
+        self.carry = np.zeros(n)
 
     def reset_rows(self, rows: np.ndarray) -> None:
         """New episodes start in ``rows`` (indices or a bool mask): swing-up, no switches."""
@@ -63,6 +67,7 @@ class ModeTracker:
         self.n_switches[rows] = 0
         self.first_switch_step[rows] = -1
         self.step[rows] = 0
+        self.carry[rows] = 0.0
 
     def update(self, x: FloatArray, allowed: np.ndarray | None = None) -> np.ndarray:
         """Apply the rule to states ``x`` (n, 4); returns the change (+1 on, -1 off, 0).
@@ -79,6 +84,37 @@ class ModeTracker:
         self.mode[:] = new  # in place: compiled loops keep the same arrays
         self.step += 1
         return change
+
+    def hand_over(self, change: np.ndarray, applied: FloatArray, a_balancer: FloatArray,
+                  start: np.ndarray | None = None) -> None:  # fmt: skip
+        """Rows that just switched to the balancer carry ``applied - a_balancer`` (n,).
+
+        ``applied``: the action applied in the period before; ``start`` (bool, n): rows at
+        an episode start, which carry nothing (no action was applied before them).  A rule
+        without a hand-over carries nothing.
+        """
+        if not getattr(self.rule, "carry", 0.0):
+            return
+        on = change > 0
+        if start is not None:
+            on &= ~np.asarray(start, dtype=bool)
+        self.carry[on] = applied[on] - a_balancer[on]
+
+    def balancing_actions(self, a_balancer: FloatArray) -> FloatArray:
+        """The actions of a balancing period (n,): the balancer's plus what is carried.
+
+        The carried differences then shrink by the rule's factor (``Rule.carry``): the
+        Python path's :func:`hppo.controllers.rules.carried`.
+        """
+        factor = float(getattr(self.rule, "carry", 0.0))
+        if not factor:
+            return a_balancer
+        from hppo.controllers.rules import carried_rows
+
+        out: FloatArray = carried_rows(np.ascontiguousarray(a_balancer, dtype=np.float64),
+                                       self.carry)  # fmt: skip
+        self.carry[self.mode] *= factor
+        return out
 
 
 def _child_actions(
@@ -128,6 +164,7 @@ class SwitchedController(Controller):
     def __init__(self, plant: Plant[Any], swingup: Any, balancer: Any, rule: SwitchRule) -> None:
         super().__init__(plant)
         self.modes = ModeTracker(rule)
+        self._applied = np.zeros(0)  #: each row's action of the last call (the hand-over's)
         for nm, c in (("swingup", swingup), ("balancer", balancer)):
             if not (callable(getattr(c, "predict", None)) or callable(getattr(c, "control", None))):
                 raise TypeError(f"{nm} must offer predict(obs, ...) or control(x)")
@@ -140,6 +177,7 @@ class SwitchedController(Controller):
         """Start ``n`` fresh episodes: the modes and each :class:`Controller` child reset."""
         self.n = n
         self.modes.reset(n)
+        self._applied = np.zeros(n)
         for c in (self.swingup, self.balancer):
             if isinstance(c, Controller):
                 c.reset(n)
@@ -148,6 +186,7 @@ class SwitchedController(Controller):
         """Forget the state of ``rows``: swing-up, no switches, and the children's rows reset."""
         rows = np.asarray(rows, dtype=np.int64)
         self.modes.reset_rows(rows)
+        self._applied[rows] = 0.0
         for c in (self.swingup, self.balancer):
             if isinstance(c, Controller):
                 c.reset_rows(rows)
@@ -167,24 +206,45 @@ class SwitchedController(Controller):
         """Step of each row's first switch to the balancer (-1: none yet), a copy, shape (n,)."""
         return self.modes.first_switch_step.copy()
 
-    def _update_mode(self, x: FloatArray) -> np.ndarray:
-        self.modes.update(x)
-        return self.modes.mode
+    def _chosen(self, x: FloatArray, a_s: FloatArray, a_b: FloatArray,
+                start: np.ndarray | None) -> FloatArray:  # fmt: skip
+        """The rule's new modes from ``x``, then each row's action (n,).
+
+        The swing-up's ``a_s`` or, in balancing rows, the balancer's ``a_b`` with the
+        rule's hand-over (:meth:`ModeTracker.hand_over`; ``start``: rows at an episode
+        start, None: none).
+        """
+        change = self.modes.update(x)
+        if getattr(self.rule, "carry", 0.0):
+            self.modes.hand_over(change, self._applied, a_b, start)
+            a_b = self.modes.balancing_actions(a_b)
+        out = np.where(self.modes.mode, a_b, a_s)
+        self._applied = out
+        return out
 
     # -- the law -------------------------------------------------------------------------
     def control(self, x: FloatArray) -> FloatArray:
         """The swing-up's or the balancer's input per row, after the rule updated the modes.
 
-        Both children's ``control`` run on every row; the batch is reset when its size changes.
+        Both children's ``control`` run on every row; the batch is reset when its size
+        changes (its rows then start episodes).  With the rule's hand-over the balancing
+        rows' inputs are those :meth:`predict` applies: the balancer's action (clipped to
+        the limit) plus what is carried, times the limit.
         """
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         n = x.shape[0]
-        if n != self.n:
+        fresh = n != self.n
+        if fresh:
             self.reset(n)
-        bal = self._update_mode(x)
         u_s = np.asarray(self.swingup.control(x), dtype=np.float64).reshape(n)
         u_b = np.asarray(self.balancer.control(x), dtype=np.float64).reshape(n)
-        return np.where(bal, u_b, u_s)
+        if not getattr(self.rule, "carry", 0.0):
+            self.modes.update(x)
+            return np.where(self.modes.mode, u_b, u_s)
+        lim = self.plant.input_limit
+        a_b = np.clip(np.nan_to_num(u_b / lim, nan=0.0), -1.0, 1.0).astype(np.float32)
+        a = self._chosen(x, u_s / lim, a_b.astype(np.float64), np.full(n, fresh))
+        return np.where(self.modes.mode, a * lim, u_s)
 
     def predict(
         self,
@@ -193,14 +253,21 @@ class SwitchedController(Controller):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3-style call: children's ``predict`` on ``observation``, rows selected by mode."""
+        """SB3-style call: children's ``predict`` on ``observation``, rows selected by mode.
+
+        With the rule's hand-over, a row that switches to the balancer goes on from the
+        action it applied (:mod:`hppo.controllers.switching`), except at an episode start.
+        """
         obs = np.atleast_2d(np.asarray(observation))
+        fresh = obs.shape[0] != self.n
         n = self.start_episodes(obs.shape[0], episode_start)
         x = self.plant.state_from_obs(obs.astype(np.float64))
-        bal = self._update_mode(x)
         a_s = _child_actions(self.swingup, obs, episode_start, deterministic, n)
         a_b = _child_actions(self.balancer, obs, episode_start, deterministic, n)
-        return np.where(bal[:, None], a_b, a_s).astype(np.float32), None
+        start = np.full(n, fresh) if episode_start is None else np.asarray(episode_start, bool)
+        a = self._chosen(x, a_s[:, 0].astype(np.float64), a_b[:, 0].astype(np.float64),
+                         start | fresh)  # fmt: skip
+        return a.astype(np.float32).reshape(n, 1), None
 
     def describe(self) -> dict[str, Any]:
         """The swing-up, the balancer and the rule as each describes itself (else its class)."""

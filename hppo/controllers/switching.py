@@ -11,6 +11,12 @@ evaluation-time :class:`~hppo.controllers.switched.SwitchedController` and the t
   optionally with hysteresis (fall back to swing-up below ``release``).
 - :class:`LevelSetSwitch`: switch inside the LQR Lyapunov level set
   :math:`e^\top P e < c`, optionally falling back above ``release_c``.
+
+Either rule may also hand over smoothly (``handover``, a time constant in s): at a
+switch to the balancer the input does not jump to the balancer's; the difference
+between the input applied and the balancer's first is carried and shrinks by
+``exp(-dt / handover)`` each control period (a bumpless transfer), so the balancer's
+own input takes over within a few ``handover``.  0 (the default) switches at once.
 """
 
 from __future__ import annotations
@@ -41,6 +47,19 @@ class SwitchRule(Protocol):
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
 
 
+def handover_carry(plant: Plant[Any], handover: float) -> tuple[float, float]:
+    """``handover`` [s] checked, and the factor it carries by per control period.
+
+    The factor is ``exp(-dt / handover)`` with the plant's control period ``dt``, 0 for
+    ``handover`` 0 (:attr:`hppo.controllers.rules.Rule.carry`).
+    """
+    h = float(handover)
+    if not (np.isfinite(h) and h >= 0):
+        raise ValueError(f"handover must be a time constant >= 0 s (0: the balancer's input at "
+                         f"once), got {handover}")  # fmt: skip
+    return h, (float(np.exp(-plant.dt / h)) if h > 0 else 0.0)
+
+
 class VerticalitySwitch:
     r"""Switch to the balancer when the verticality exceeds ``threshold``.
 
@@ -63,6 +82,8 @@ class VerticalitySwitch:
     latch : bool, optional
         Never switch back.  Defaults to ``release is None``; ``latch=True``
         together with ``release`` is contradictory and rejected.
+    handover : float, optional
+        Time constant [s] of the hand-over (module docstring); 0: at once.
     """
 
     def __init__(
@@ -71,6 +92,7 @@ class VerticalitySwitch:
         threshold: float = PAPER_VERTICALITY,
         release: float | None = None,
         latch: bool | None = None,
+        handover: float = 0.0,
     ) -> None:
         threshold = float(threshold)
         if not (-1.0 < threshold <= 1.0):
@@ -91,6 +113,7 @@ class VerticalitySwitch:
         self.threshold = threshold
         self.release = release
         self.latch = bool(latch)
+        self.handover, self.carry = handover_carry(plant, handover)
 
     def rule(self) -> Rule:
         """The rule as compiled code reads it (:mod:`hppo.controllers.rules`)."""
@@ -98,7 +121,7 @@ class VerticalitySwitch:
 
         release = np.nan if self.release is None else self.release
         return rules.Rule(rules.VERTICALITY, np.array([self.threshold, release, float(self.latch)]),
-                    self.plant.kernel)  # fmt: skip
+                          self.plant.kernel, self.carry)  # fmt: skip
 
     def update(self, x: FloatArray, balancing: np.ndarray) -> np.ndarray:
         """New mode (True = balance) for states ``x`` (n, 4) and current modes (n,)."""
@@ -107,9 +130,9 @@ class VerticalitySwitch:
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
-        """The rule's kind, ``threshold``, ``release`` and ``latch`` as plain data, for reports."""
+        """The rule's kind, ``threshold``, ``release``, ``latch`` and ``handover``, for reports."""
         return {"kind": "verticality", "threshold": self.threshold, "release": self.release,
-                "latch": self.latch}  # fmt: skip
+                "latch": self.latch, "handover": self.handover}  # fmt: skip
 
 
 class LevelSetSwitch:
@@ -132,11 +155,14 @@ class LevelSetSwitch:
     release_c : float, optional
         Level (>= c) above which a balancing row falls back to swing-up;
         ``None`` (or ``inf``) latches (never switches back).
+    handover : float, optional
+        Time constant [s] of the hand-over (module docstring); 0: at once.
     """
 
     def __init__(
-        self, plant: Plant[Any], P: FloatArray, c: float, release_c: float | None = None
-    ) -> None:
+        self, plant: Plant[Any], P: FloatArray, c: float, release_c: float | None = None,
+        handover: float = 0.0,
+    ) -> None:  # fmt: skip
         P = np.asarray(P, dtype=np.float64)
         n = plant.n_state
         if P.shape != (n, n):
@@ -157,6 +183,7 @@ class LevelSetSwitch:
         self.P = 0.5 * (P + P.T)
         self.c = c
         self.release_c = release_c
+        self.handover, self.carry = handover_carry(plant, handover)
 
     def rule(self) -> Rule:
         """The rule as compiled code reads it (:mod:`hppo.controllers.rules`)."""
@@ -164,7 +191,7 @@ class LevelSetSwitch:
 
         release = np.inf if self.release_c is None else self.release_c
         g = np.concatenate([[self.c, release], self.P.reshape(-1)])
-        return rules.Rule(rules.LEVELSET, g, self.plant.kernel)
+        return rules.Rule(rules.LEVELSET, g, self.plant.kernel, self.carry)
 
     def value(self, x: FloatArray) -> FloatArray:
         r""":math:`e^\top P e` for states ``x`` (n, 4), shape (n,)."""
@@ -180,8 +207,9 @@ class LevelSetSwitch:
         return rule_batch(self.rule(), x, balancing)
 
     def describe(self) -> dict[str, Any]:
-        """The rule's kind, ``c`` and ``release_c`` (None: latched) as plain data, for reports."""
-        return {"kind": "levelset", "c": self.c, "release_c": self.release_c}
+        """The rule's kind, ``c``, ``release_c`` (None: latched) and ``handover``, for reports."""
+        return {"kind": "levelset", "c": self.c, "release_c": self.release_c,
+                "handover": self.handover}  # fmt: skip
 
 
 #: Default LQR weights for the level-set switch (and the bench's balancer).

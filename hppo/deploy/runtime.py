@@ -174,11 +174,17 @@ class SwingUp:
 
 
 class Switch:
-    """The hand-over rule: verticality (with a latch or a release level) or an LQR level set."""
+    """The hand-over rule: verticality (with a latch or a release level) or an LQR level set.
+
+    With its hand-over (``handover`` [s], 0: at once): the factor ``carry`` by which the
+    difference carried over at a switch shrinks each period.
+    """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
         self.kind = str(spec["kind"])
         self.model = model
+        h = float(spec.get("handover", 0.0))
+        self.carry = float(np.exp(-model.dt / h)) if h > 0 else 0.0
         if self.kind == "verticality":
             self.threshold = float(spec["threshold"])
             self.release = None if spec["release"] is None else float(spec["release"])
@@ -272,13 +278,15 @@ class DeployedController:
         self.switch = Switch(spec["switch"], self.model) if "switch" in spec else None
         self.mode = 0
         self._started = False
-        self._u = 0.0
+        self._u = self._a = 0.0  # the input applied, and as an action (normalised)
+        self._carried = 0.0  # the hand-over's difference still carried (normalised)
 
     def reset(self) -> None:
         """A new episode: the next :meth:`step` starts the estimator from its measurement."""
         self._started = False
         self.mode = 0
-        self._u = 0.0
+        self._u = self._a = 0.0
+        self._carried = 0.0
         if self.policy is not None:
             self.policy.reset()
 
@@ -309,15 +317,17 @@ class DeployedController:
                     raise
                 if self._started:
                     self.estimator.predict(self._u)
-                self._u = 0.0
+                self._u = self._a = 0.0
                 return self._u
-            if not self._started:
+            first = not self._started
+            if first:
                 self.estimator.reset(y)
                 self._started = True
             else:
                 self.estimator.update(y, self._u)
             obs = self.model.observe(self.estimator.x, OBS_BOUND)
             x = self.model.state_from_obs(obs)
+            was = self.mode
             if self.switch is not None:
                 self.mode = int(self.switch.update(x, bool(self.mode)))
             a_s = 0.0
@@ -327,10 +337,15 @@ class DeployedController:
                 a_s = _safe(self.swingup, x)
             swinging = self.policy is not None or self.swingup is not None
             if self.balancer is not None and (not swinging or self.mode == 1):
-                a = _safe(self.balancer, x)
+                a = as_action(_safe(self.balancer, x), 1.0)
+                if self.switch is not None and self.switch.carry:  # the hand-over
+                    if self.mode and not was and not first:
+                        self._carried = self._a - a
+                    a, self._carried = a + self._carried, self._carried * self.switch.carry
             else:
                 a = a_s
-            self._u = as_action(a, 1.0) * self.input_limit  # finite, in [-1, 1] times the limit
+            self._a = as_action(a, 1.0)  # finite, in [-1, 1]
+            self._u = self._a * self.input_limit
         return self._u
 
 

@@ -63,6 +63,9 @@ Top level
     ``verticality``: ``threshold`` in (-1, 1], ``latch`` bool, ``release`` null
     exactly when latched, else in [-1, threshold].  ``levelset``: ``P`` 4 x 4
     symmetric positive definite, ``c`` > 0, ``release_c`` null (latched) or >= c.
+    Either may have ``handover`` >= 0 [s] (absent: 0): at a switch to the balancer the
+    input goes on from the one applied, the difference shrinking by
+    ``exp(-dt / handover)`` each period.
 
 Every number is finite (the one ``Infinity`` above aside); integers are JSON integers.
 A measurement is the state's 4 channels as finite numbers (shape ``(4,)``).
@@ -300,9 +303,15 @@ def _swingup(s: dict[str, Any], plant: Plant[Any]) -> None:
         fail("swingup.excess_energy", ">= top_energy", s["excess_energy"])
 
 
+def _handover(w: dict[str, Any]) -> None:
+    if "handover" in w:
+        number(w["handover"], "switch.handover", 0.0, None, unit="s")
+
+
 def _switch(w: dict[str, Any]) -> None:
     if kind_of(w, "switch", ("verticality", "levelset")) == "verticality":
-        keys(w, "switch", ("kind", "threshold", "release", "latch"))
+        keys(w, "switch", ("kind", "threshold", "release", "latch"), ("handover",))
+        _handover(w)
         th = number(w["threshold"], "switch.threshold", -1.0, 1.0, True)
         latch = typed(w["latch"], "switch.latch", bool, "true or false")
         if w["release"] is None and not latch:
@@ -312,7 +321,8 @@ def _switch(w: dict[str, Any]) -> None:
                 fail("switch.release", "null when switch.latch is true", w["release"])
             number(w["release"], "switch.release", -1.0, th)
         return
-    keys(w, "switch", ("kind", "P", "c", "release_c"))
+    keys(w, "switch", ("kind", "P", "c", "release_c"), ("handover",))
+    _handover(w)
     P = matrix(w["P"], "switch.P", 4, 4)
     with np.errstate(all="ignore"):
         ok = np.allclose(P, P.T) and bool(np.linalg.eigvalsh(0.5 * (P + P.T)).min() > 0)

@@ -13,7 +13,8 @@ through it.
 
 Each row, each period (``k`` its control periods so far):
 
-1. the input: the balancer's action if the row's mode is *balance*, else the
+1. the input: the balancer's action if the row's mode is *balance* (plus what the
+   rule's hand-over still carries, :func:`hppo.controllers.rules.carried`), else the
    primary law's (or the held action), ``u = a * limit``;
 2. ``actuate``, ``force`` at ``t = k dt``, the plant's step and the task's
    reward and end (:func:`hppo.envs.stepping.period`), ``advanced``,
@@ -22,7 +23,8 @@ Each row, each period (``k`` its control periods so far):
 3. if the episode goes on, the *decision* for the next period from the
    controller's view of the estimate (its observation, float32, read back:
    :func:`hppo.plants.kernels.seen`): the switch rule's new mode, the active
-   law's action (:mod:`hppo.controllers.laws`) and, when training the hybrid
+   law's action (:mod:`hppo.controllers.laws`), a switch to the balancer's carried
+   difference (the action applied minus the balancer's) and, when training the hybrid
    with shaping, the hand-over bonus (:mod:`hppo.rl.hybrid_env`).
 
 That is the order of the Python path (``EpisodeBatch.step``, the hooks, the
@@ -165,10 +167,10 @@ def start_rows(
     c, s = TaskConstants(*task), EpisodeState(*state)
     x = s.x
     fk, x_hat = filt[0], filt[1]
-    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus = control
+    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus, carry = control
     pk, pg, pP, _, plim = primary
     bk, bg, bP, binteg, blim = balancer
-    rk, rg, rplant = rule
+    rk, rg, rplant, _ = rule
     for k in range(rows.shape[0]):
         i = rows[k]
         mode[i] = False
@@ -176,6 +178,7 @@ def start_rows(
         first[i] = -1
         upd[i] = 0
         ep_bonus[i] = 0.0
+        carry[i] = 0.0  # a switch at the start carries nothing: no action was applied yet
         est = x if fk == filtering.TRUE_STATE else x_hat
         e = (est[i, 0], est[i, 1], est[i, 2], est[i, 3])
         _decide(pk, pg, pP, plim, bk, bg, bP, binteg, blim, rk, rg, rplant, mode, n_sw, first,
@@ -238,10 +241,10 @@ def run_block(
     fk, x_hat, f_lag, f_inputs, gain, channels, angles, fP, finteg = filt
     fm = kernels.Integration(*finteg)
     d_fn, u_fn, states = draws
-    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus = control
+    primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus, carry = control
     pk, pg, pP, _, plim = primary
     bk, bg, bP, binteg, blim = balancer
-    rk, rg, rplant = rule
+    rk, rg, rplant, factor = rule
     shaped = shaping.shape[0] > 0
     record = rec_x.shape[0] > 0
     actuated, delayed = a_ops.shape[0] > 0, d_buf.shape[0] > 0
@@ -262,6 +265,9 @@ def run_block(
         for j in range(periods):
             if mode[i]:
                 a = a_b[i]
+                if factor != 0.0:  # the hand-over: what is still carried, shrinking
+                    a = rules.carried(a, carry[i])
+                    carry[i] *= factor
             elif pk == laws.HELD:
                 a = held[i]
             else:
@@ -303,9 +309,12 @@ def run_block(
                                                        x_hat[i, 3])  # fmt: skip
             bonus = 0.0
             if decides:
+                was = mode[i]
                 bonus = _decide(pk, pg, pP, plim, bk, bg, bP, binteg, blim, rk, rg, rplant, mode,
                                 n_sw, first, upd, a_p, a_b, shaping, ep_bonus, i, m.kind, bound,
                                 c, e, xs, True)  # fmt: skip
+                if factor != 0.0 and mode[i] and not was:  # a switch to the balancer
+                    carry[i] = a - a_b[i]
             if not shaped:
                 acc[i] += p.reward
             elif j == periods - 1:

@@ -42,6 +42,8 @@ class Control(NamedTuple):
     shaping: FloatArray
     #: per row: the shaping bonus of its episode so far
     episode_bonus: FloatArray
+    #: per row: the hand-over's difference still carried (``Rule.carry``; the ModeTracker's)
+    carry: FloatArray
 
 
 def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
@@ -50,20 +52,22 @@ def control_of(primary: laws.Law, n: int, *, balancer: laws.Law | None = None,
                episode_bonus: FloatArray | None = None) -> Control:  # fmt: skip
     """A :class:`Control` for ``n`` rows; ``modes``: the rule's ModeTracker (its arrays)."""
     if rule is None or modes is None:
-        mode, n_sw, first, upd = (
+        mode, n_sw, first, upd, carry = (
             np.zeros(n, dtype=np.bool_),
             np.zeros(n, dtype=np.int64),
             np.full(n, -1, dtype=np.int64),
             np.zeros(n, dtype=np.int64),
+            np.zeros(n),
         )
     else:
         mode, n_sw, first, upd = modes.mode, modes.n_switches, modes.first_switch_step, modes.step
+        carry = modes.carry
     return Control(
         primary=primary.plain(), balancer=(balancer or laws.held_law()).plain(),
         rule=tuple(rule or rules.NO_RULE_RECORD), mode=mode, n_switches=n_sw,
         first_switch=first, updates=upd, a_primary=np.zeros(n), a_balancer=np.zeros(n),
         shaping=np.zeros(0) if shaping is None else np.array(shaping, dtype=np.float64),
-        episode_bonus=np.zeros(n) if episode_bonus is None else episode_bonus,
+        episode_bonus=np.zeros(n) if episode_bonus is None else episode_bonus, carry=carry,
     )  # fmt: skip
 
 

@@ -128,6 +128,7 @@ class HybridVecEnv(BatchedVecEnv):
         n = num_envs
         self.episode_bonus = np.zeros(n)
         self._a_bal = np.zeros(n)
+        self._applied = np.zeros(n)  #: the last period's actions (the rule's hand-over)
         # the whole block compiled (hppo.envs.chain), when the balancer and the rule have
         # compiled forms (the toolkit's own do); else period by period in Python
         law, rule_of = balancer.law(), getattr(rule, "rule", None)
@@ -174,6 +175,7 @@ class HybridVecEnv(BatchedVecEnv):
         change = self.modes.update(x, rows)
         a, _ = self.balancer.predict(obs, None, start, True)
         self._a_bal = np.asarray(a, dtype=np.float64).reshape(self.num_envs)
+        self.modes.hand_over(change, self._applied, self._a_bal, start)
         return change
 
     def lookahead_hold(self, x0: FloatArray) -> FloatArray:
@@ -242,7 +244,8 @@ class HybridVecEnv(BatchedVecEnv):
         measurement is handled by :meth:`step_wait`.
         """
         a_ppo = np.asarray(actions, dtype=np.float64).reshape(-1)
-        u = np.where(self.modes.mode, self._a_bal, a_ppo)
+        u = np.where(self.modes.mode, self.modes.balancing_actions(self._a_bal), a_ppo)
+        self._applied = u
         r, te, tr, reason, success = self.batch.step(u.reshape(self.num_envs, 1), active)
         if not last:
             going = ~(te | tr) if active is None else active & ~(te | tr)

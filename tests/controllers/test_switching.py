@@ -92,6 +92,9 @@ def test_levelset_fallback_and_latch(cartpole: Any) -> None:
         ("levelset", {"c": -1.0}, "c must be"),
         ("levelset", {"c": 2.0, "release_c": 1.0}, "release_c must be >="),
         ("levelset", {"P": np.ones((3, 3))}, "P must have shape"),
+        ("levelset", {"handover": -0.1}, "handover must be a time constant >= 0 s"),
+        ("verticality", {"handover": np.nan}, "handover must be a time constant >= 0 s"),
+        ("hysteresis", {"handover": np.inf}, "handover must be a time constant >= 0 s"),
     ],
 )
 def test_bad_switch_arguments(cartpole: Any, kind: str, params: dict[str, Any], match: str) -> None:
@@ -134,6 +137,69 @@ def test_switched_controller_bookkeeping(cartpole: Any) -> None:
     assert ctrl.n_switches.tolist() == [3, 0]
     assert ctrl.first_switch_step.tolist() == [1, -1]
     assert sw.resets.tolist() == [1, 2] and bal.resets.tolist() == [1, 2]
+
+
+def test_the_hand_over_goes_on_from_the_input_applied_and_decays(cartpole: Any) -> None:
+    """At a switch the input stays; the difference shrinks by exp(-dt / handover) a period.
+
+    Row 0 switches at its second call, falls back and switches again; row 1 starts
+    upright, so its first input is the balancer's (nothing was applied before).
+    """
+    lim, h = cartpole.input_limit, 0.05
+    f = np.exp(-cartpole.dt / h)
+    rule = VerticalitySwitch(cartpole, threshold=0.9, release=0.5, handover=h)
+    assert rule.describe()["handover"] == h and rule.rule().carry == f
+    ctrl = SwitchedController(cartpole, Const(cartpole, -0.5 * lim), Const(cartpole, 0.7 * lim),
+                              rule)  # fmt: skip
+    seq = [[th, np.pi] for th in (0.0, np.pi, np.pi, np.pi, 0.0, np.pi, np.pi)]  # upright: pi
+    us = np.array([ctrl.control(cp_states(th)) for th in seq]) / lim
+    # the swing-up's -0.5, then the balancer's 0.7 with -1.2 carried, shrinking
+    want0 = [-0.5, -0.5, 0.7 - 1.2 * f, 0.7 - 1.2 * f**2, -0.5, -0.5, 0.7 - 1.2 * f]
+    np.testing.assert_allclose(us[:, 0], want0, atol=1e-6)
+    np.testing.assert_allclose(us[:, 1], 0.7, atol=1e-6)
+    ctrl.reset_rows(np.array([0]))
+    assert ctrl.modes.carry[0] == 0.0
+    # without the hand-over the input jumps at once
+    ctrl0 = SwitchedController(cartpole, Const(cartpole, -0.5 * lim), Const(cartpole, 0.7 * lim),
+                               VerticalitySwitch(cartpole, threshold=0.9, release=0.5))  # fmt: skip
+    us0 = [ctrl0.control(cp_states(th))[0] / lim for th in seq[:3]]
+    np.testing.assert_allclose(us0, [-0.5, 0.7, 0.7], atol=1e-6)
+
+
+def test_the_hand_over_in_an_episode_is_continuous_and_reaches_the_balancer() -> None:
+    """The acrobot's energy swing-up and LQR, compiled: no jump at the switch, then LQR."""
+    from hppo.controllers.acrobot_energy import AcrobotEnergySwingUp
+    from hppo.controllers.lqr import LQRController
+    from hppo.disturbances import Disturbance
+    from hppo.envs.rollout import Trajectory, evaluation_batch, run_episodes, seed_rows
+    from hppo.envs.tasks import TaskSpec
+
+    plant = make_plant("acrobot", "paper")
+    jumps = {}
+    for h in (0.0, 0.1):
+        lqr = LQRController(plant)
+        rule = make_switch("levelset", plant, swingup="energy", handover=h)
+        ctrl = SwitchedController(plant, AcrobotEnergySwingUp(plant), lqr, rule)
+        spec = TaskSpec("swingup_balance", duration=10.0)
+        batch = evaluation_batch(plant, spec, Disturbance(), 1)
+        seed_rows(batch, 0, np.zeros(4))
+        traj = Trajectory.empty(1, batch.task.max_steps)
+        ends = run_episodes(batch, ctrl, batch.task.max_steps, trajectory=traj, compiled=True)
+        k = int(ctrl.first_switch_step[0])  # the first balancing period (update k acts in it)
+        assert k > 0 and ends.steps[0] > k + 200 and (traj.mode[0, k : k + 200] == 1).all(), h
+        u, x = traj.u[0], traj.x[0]
+        jumps[h] = abs(u[k] - u[k - 1])
+        lim = plant.input_limit
+        own = np.clip(lqr.control(x[k : k + 200]), -lim, lim)  # LQR's input at those states
+        # (LQR acts on float32 observations, so its own input here is off by ~1e-6)
+        carried = (u[k : k + 200] - own) / lim
+        if h:  # what is carried shrinks by exp(-dt / h) each period
+            m = np.abs(carried) > 1e-2  # not where LQR's input saturates the sum
+            ratio = carried[1:][m[1:] & m[:-1]] / carried[:-1][m[1:] & m[:-1]]
+            np.testing.assert_allclose(ratio, np.exp(-plant.dt / h), rtol=1e-3)
+        else:
+            np.testing.assert_allclose(carried, 0.0, atol=1e-5)
+    assert jumps[0.1] < 1e-5 * plant.input_limit < 0.1 < jumps[0.0]
 
 
 def test_mode_tracker_changes_only_allowed_rows_and_resets_by_mask(cartpole: Any) -> None:

@@ -40,8 +40,10 @@ def hybrids(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return out
 
 
-def _in_process(model: Path):  # type: ignore[no-untyped-def]
+def _in_process(model: Path, handover: float | None = None):  # type: ignore[no-untyped-def]
     src, action = _model_config(model)
+    if handover is not None:
+        src.controller.switch.handover = handover
     ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
                              "estimator": src.estimator, "model": str(model)})  # fmt: skip
     plant = builders.build_plant(ecfg.plant)
@@ -98,21 +100,30 @@ def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: di
     near = p.upright + np.array([0.0, 0.0, 0.03, 0.0] if plant == "cartpole" else [0.004, 0, 0, 0])
     worst, modes = _lockstep(_in_process(model), out, near, 3.0)
     assert worst < 1e-5 and 1 in modes
+    # the balancer and the switch may change, as in hppo evaluate: a hand-over here
+    out2 = tmp_path / "handover"
+    assert main(["export", f"model={model}", "controller=hybrid", "controller.switch.handover=0.1",
+                 f"hydra.run.dir={out2}"]) == 0  # fmt: skip
+    assert json.loads((out2 / "controller.json").read_text())["switch"]["handover"] == 0.1
+    assert spec["switch"]["handover"] == 0.0
+    worst, _ = _lockstep(_in_process(model, 0.1), out2, p.hanging + 0.02, 2.0)
+    assert worst < 1e-5
 
 
-@pytest.mark.parametrize(("plant", "preset", "delay"),
-                         [("cartpole", "paper", 0.0), ("acrobot", "realaigym", 0.0),
-                          ("acrobot", "realaigym", 0.01),
-                          ("pendubot", "realaigym", 0.0)])  # fmt: skip
+@pytest.mark.parametrize(("plant", "preset", "delay", "handover"),
+                         [("cartpole", "paper", 0.0, 0.0), ("acrobot", "realaigym", 0.0, 0.0),
+                          ("acrobot", "realaigym", 0.01, 0.0),
+                          ("acrobot", "realaigym", 0.0, 0.1),
+                          ("pendubot", "realaigym", 0.0, 0.0)])  # fmt: skip
 def test_the_exported_energy_swingup_gives_the_in_process_inputs(
-    plant: str, preset: str, delay: float, tmp_path: Path
+    plant: str, preset: str, delay: float, handover: float, tmp_path: Path
 ) -> None:
     """The classical bench: energy swing-up, designed SMC, level-set switch, Kalman filter
-    (also one that predicts through a delay); from hanging through the swing-up and the
-    hand-over."""
+    (also one that predicts through a delay, and a switch that carries the input over);
+    from hanging through the swing-up and the hand-over."""
     out = tmp_path / "energy"
     ov = ["controller=energy", f"plant={plant}", f"plant.preset={preset}",
-          f"estimator.delay={delay}"]  # fmt: skip
+          f"estimator.delay={delay}", f"controller.switch.handover={handover}"]  # fmt: skip
     assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
     spec = json.loads((out / "controller.json").read_text())
     assert spec["controller"] == "energy"
@@ -124,6 +135,7 @@ def test_the_exported_energy_swingup_gives_the_in_process_inputs(
     est.bind(p, 1, default_sensor_std(p))
     worst, modes = _lockstep((p, ctrl, est), out, p.hanging.copy(), 8.0)
     assert worst < 1e-5 and modes == [0, 1]
+    assert spec["switch"]["handover"] == handover
 
 
 @pytest.mark.parametrize("balancer", ["lqr", "smc"])

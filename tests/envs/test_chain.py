@@ -95,9 +95,14 @@ def _controller(plant: Any, name: str) -> Any:
         return SwitchedController(plant, _swingup(plant), SlidingModeController(plant), rule)
     if name == "ppo":
         return _policy(plant, 5)
-    if name == "hybrid":  # a low hand-over level and a fall-back: both modes, and switches
-        rule = make_switch("hysteresis", plant, threshold=-0.2, release=-0.6)
+    if name in ("hybrid", "hybrid_handover"):  # a low switch level and a fall-back: both
+        # modes, and switches (each to the balancer carrying the input over, with a hand-over)
+        rule = make_switch("hysteresis", plant, threshold=-0.2, release=-0.6,
+                           handover=0.05 if name == "hybrid_handover" else 0.0)  # fmt: skip
         return SwitchedController(plant, _policy(plant, 4), SlidingModeController(plant), rule)
+    if name == "energy_handover":
+        rule = make_switch("levelset", plant, handover=0.1)
+        return SwitchedController(plant, _swingup(plant), LQRController(plant), rule)
     raise AssertionError(name)
 
 
@@ -146,6 +151,21 @@ def test_every_controller_and_scenario_compiled_equals_python(plant_name: str, c
         assert np.isfinite(a[6]).all()
 
 
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
+@pytest.mark.parametrize("ctrl", ["energy_handover", "hybrid_handover"])
+def test_the_hand_over_compiled_equals_python(plant_name: str, ctrl: str) -> None:
+    """A rule's hand-over (the input carried over at a switch) on both paths alike."""
+    plant = make_plant(plant_name)
+    spec = TaskSpec("swingup_balance", duration=2.5, hold_window=0.5, start_spread=0.05)
+    for dist in ("none", "robust", "noise_then_delay", "actuator", "torque_response"):
+        for est in ("none", "kalman"):
+            try:
+                _same(_run(plant, spec, dist, ctrl, est, compiled=True),
+                      _run(plant, spec, dist, ctrl, est, compiled=False))  # fmt: skip
+            except AssertionError as e:
+                raise AssertionError(f"{plant_name} {ctrl} {dist} {est}: {e}") from None
+
+
 @pytest.mark.parametrize("ctrl", ["energy", "hybrid"])
 def test_realaigym_protocol_scenarios_compiled_equals_python(ctrl: str) -> None:
     """The acrobot's realaigym preset: its robust mix and the robustness protocol's kinds."""
@@ -170,7 +190,7 @@ def test_the_trajectory_shows_both_modes_and_switches() -> None:
 def _env(kind: str, compiled: bool, plant_name: str, est: str, dist: str, **kw: Any) -> Any:
     plant = make_plant(plant_name)
     task = TaskSpec("swingup_balance", duration=1.0, hold_window=0.5)
-    if kind == "hybrid_near_upright":  # starts it can catch: bonuses, and fall-backs
+    if kind.startswith("hybrid_near_upright"):  # starts it can catch: bonuses, fall-backs
         task = TaskSpec("balance", duration=1.0, angle_limit=90, start_spread=0.3)
     common = dict(plant=plant, task=task, disturbance=_disturbance(plant, dist),
                   estimator=make_estimator(est), **kw)  # fmt: skip
@@ -178,8 +198,9 @@ def _env(kind: str, compiled: bool, plant_name: str, est: str, dist: str, **kw: 
         rule = make_switch("hysteresis", plant, threshold=-0.2, release=-0.3)
         env: Any = HybridVecEnv(5, balancer=SlidingModeController(plant), rule=rule,
                                 lookahead=0.3, **common)  # fmt: skip
-    elif kind == "hybrid_near_upright":
-        rule = make_switch("levelset", plant, c=20.0, release_c=40.0)
+    elif kind.startswith("hybrid_near_upright"):  # (and with a hand-over)
+        rule = make_switch("levelset", plant, c=20.0, release_c=40.0,
+                           handover=0.05 if kind.endswith("handover") else 0.0)  # fmt: skip
         env = HybridVecEnv(5, balancer=SlidingModeController(plant), rule=rule, lookahead=0.3,
                            **common)  # fmt: skip
     else:
@@ -201,14 +222,15 @@ def _steps(env: Any, actions: np.ndarray) -> list[Any]:
     return out
 
 
-@pytest.mark.parametrize("kind", ["hybrid", "hybrid_near_upright", "ppo"])
+@pytest.mark.parametrize("kind", ["hybrid", "hybrid_near_upright", "hybrid_near_upright_handover",
+                                  "ppo"])  # fmt: skip
 @pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
 def test_training_envs_compiled_equal_python(kind: str, plant_name: str) -> None:
     """Observations, rewards (shaping included), ends, resets and every info, step by step."""
     rng = np.random.default_rng(5)
     actions = rng.uniform(-1, 1, (60, 5, 1)).astype(np.float32)
     for est in ("none", "kalman"):
-        dists = ("torque_noise", "sensor_noise") if kind == "hybrid_near_upright" else (
+        dists = ("torque_noise", "sensor_noise") if kind.startswith("hybrid_near") else (
             "robust", "noise_then_delay", "actuator")  # fmt: skip
         for dist in dists:
             for repeat in (1, 4):
@@ -236,6 +258,13 @@ def test_hybrid_env_check_is_not_vacuous() -> None:
         switches += [i["n_switches"] for i in infos if "n_switches" in i]
         bonus += sum(abs(i.get("shaping_bonus", 0.0)) for i in infos)
     assert done > 0 and max(switches) >= 2 and bonus > 0  # a fall-back: a second switch
+    # and the hand-over acts there: the same actions, other states
+    actions = np.random.default_rng(5).uniform(-1, 1, (60, 5, 1)).astype(np.float32)
+    plain, carried = (_steps(_env(k, True, "acrobot", "kalman", "torque_noise", action_repeat=4),
+                             actions) for k in ("hybrid_near_upright",
+                                                "hybrid_near_upright_handover"))  # fmt: skip
+    obs = [(p, q) for p, q in zip(plain, carried) if not isinstance(p, tuple)]
+    assert any(not np.array_equal(p, q) for p, q in obs)
 
 
 def test_a_python_only_disturbance_runs_through_python() -> None:

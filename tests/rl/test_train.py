@@ -238,7 +238,8 @@ def test_hybrid_meta_records_the_disturbance_balancer_and_switch_that_trained(
 
     key = ("acrobot", "realaigym")  # the preset's levels, as trained
     assert meta["switch"] == {"kind": "levelset", "c": DEFAULT_LEVELSET_C[key],
-                              "release_c": DEFAULT_LEVELSET_RELEASE_C[key]}  # fmt: skip
+                              "release_c": DEFAULT_LEVELSET_RELEASE_C[key],
+                              "handover": 0.0}  # fmt: skip
     assert meta["balancer"]["controller"] == "smc" and meta["balancer"]["variant"] == "designed"
     # the reward's effort weight as it ran (none was set: the plant's default), not null
     from hppo.task_spec import PLANT_EFFORT_WEIGHT
