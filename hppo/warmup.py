@@ -6,7 +6,8 @@ public paths at a tiny size, in this process: ``run_train`` of the acrobot hybri
 the cart-pole's, the Gym convergence setting (discrete actions) and the compiled PPO
 update; ``run_evaluate`` of every classical controller on both plants (with and
 without the estimator), under every disturbance, and of the trained policies;
-``run_linearize``'s hand-over check; ``run_robustness``'s categories; and a few steps of
+``run_linearize``'s hand-over check; ``run_robustness``'s categories; the Python path (a
+user's own controller's, period by period) and the plant's ``step``; and a few steps of
 the Gymnasium env and of ``BatchedVecEnv`` from Python.  Numba
 compiles one specialisation per argument types, and these calls pass the types the
 real commands pass because they are the real commands' code, so every loop a command
@@ -113,7 +114,8 @@ class Run:
 
     name: str
     #: train | evaluate | linearize | robustness (the commands' tasks, ``overrides`` theirs);
-    #: env (a Gymnasium id) | vec (``BatchedVecEnv``: plant, task, action, action_repeat)
+    #: env (a Gymnasium id) | vec (``BatchedVecEnv``: plant, task, action, action_repeat) |
+    #: python (the Python path: a plant)
     command: str
     overrides: tuple[str, ...]
     keep: str | None = None  #: train: the model's name, for a later run's ``model``
@@ -186,6 +188,10 @@ def plan() -> list[Run]:
         "controller.allow_mismatch=true",
         model="acrobot/hybrid",
     )  # the model of the paper preset: any will do to compile
+    # the Python path (a user's own controller, disturbance or estimator; the reference the
+    # compiled period is tested against): the energy bench period by period, every hook
+    for plant in options("plant"):
+        add(f"python {plant}", "python", plant)
     # the Gymnasium envs, stepped from Python: one env by its id, the vector env
     from hppo.envs.registration import env_id
 
@@ -205,6 +211,8 @@ def execute(run: Run, run_dir: Path, models: dict[str, Path]) -> Any:
     """
     if run.command in ("env", "vec"):
         return _step_env(run)
+    if run.command == "python":
+        return _python_path(run.overrides[0])
     given = [] if run.model is None else [f"model={models[run.model]}"]
     cfg = _compose(run.command, [*run.overrides, *given])
     if run.command == "train":
@@ -225,6 +233,39 @@ def execute(run: Run, run_dir: Path, models: dict[str, Path]) -> Any:
     from hppo.commands.robustness import run_robustness
 
     return run_robustness(cfg, run_dir, command="warmup")
+
+
+def _python_path(plant_name: str) -> None:
+    """The energy bench (a hand-over switch) through the Python path, and the plant's API.
+
+    Under pulses, torque noise and response, a measurement delay and the Kalman filter:
+    ``run_episodes(..., compiled=False)``, then ``Plant.step`` and ``derivatives``, the
+    task's ``evaluate`` and the level set's ``value``.
+    """
+    import numpy as np
+
+    from hppo.config import builders
+    from hppo.disturbances import make_disturbance
+    from hppo.envs.rollout import evaluation_batch, run_episodes, seed_rows
+    from hppo.task_spec import TaskSpec
+
+    cfg = _compose("evaluate", [f"plant={plant_name}", "controller=energy",
+                                "controller.switch.handover=0.05"])  # fmt: skip
+    plant = builders.build_plant(cfg.plant)
+    spec = TaskSpec(name="swingup_balance", duration=0.2, hold_window=0.1, start_spread=0.05)
+    parts = {"pulses": {"horizon": 0.2, "min_gap": 0.02}, "torque_noise": {"std": 0.1},
+             "torque_response": {"k": 0.5}, "measurement_delay": {"delay": 0.004},
+             "sensor_noise": {}}  # fmt: skip
+    batch = evaluation_batch(plant, spec, make_disturbance("combined", parts=parts), 2,
+                             builders.build_estimator(cfg.estimator))  # fmt: skip
+    seed_rows(batch, 0)
+    controller = builders.config_controller(cfg, plant, spec)
+    run_episodes(batch, controller, batch.task.max_steps, compiled=False)
+    x = np.tile(plant.hanging, (2, 1))
+    plant.step(x, np.zeros((2, 1)))
+    plant.derivatives(x, np.zeros((2, 1)))
+    batch.task.evaluate(x, np.zeros(2))
+    controller.rule.value(x)
 
 
 def _step_env(run: Run, steps: int = 8) -> None:
@@ -294,7 +335,8 @@ def warm(force: bool = False, verbose: bool = False) -> str:
                       flush=True)  # fmt: skip
     after = sum(1 for _ in folder.rglob("*.nbc"))
     stamp.write_text(json.dumps(want, indent=1))
-    return (f"hppo warm-up: {done} tiny runs (train, evaluate, linearize, robustness, envs) "
+    return (f"hppo warm-up: {done} tiny runs (train, evaluate, linearize, robustness, the "
+            f"Python path, envs) "
             f"compiled {after - before} new loop specialisations into {folder} in "
             f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
 

@@ -23,17 +23,39 @@ def test_every_warmup_run_is_a_valid_command_line() -> None:
     runs = warmup.plan()
     kept = {r.keep for r in runs if r.keep}
     assert {r.command for r in runs} == {"train", "evaluate", "linearize", "robustness", "env",
-                                         "vec"}  # fmt: skip
+                                         "vec", "python"}  # fmt: skip
     assert {r.model for r in runs if r.model} <= kept
     assert len({r.name for r in runs}) == len(runs)
     for r in runs:
-        if r.command in ("env", "vec"):
+        if r.command in ("env", "vec", "python"):
             continue
         model = [] if r.model is None else ["model=/nonexistent"]
         with initialize_config_module("hppo.conf", version_base="1.3"):
             cfg = compose(r.command, overrides=[*r.overrides, *model], return_hydra_config=True)
         if r.model is None:
             assert check(r.command, task_config(cfg)) is None, r.name
+
+
+def test_the_python_path_runs_are_runs_of_the_python_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each plant's: it runs, period by period through Python (not the compiled period)."""
+    from hppo.envs import rollout
+
+    register_configs()
+    calls: list[bool | None] = []
+    run_episodes = rollout.run_episodes
+
+    def spy(*a: object, **kw: object) -> object:
+        calls.append(kw.get("compiled"))  # type: ignore[arg-type]
+        return run_episodes(*a, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(rollout, "run_episodes", spy)
+    runs = [r for r in warmup.plan() if r.command == "python"]
+    assert sorted(r.overrides[0] for r in runs) == warmup.options("plant")
+    for r in runs:
+        warmup.execute(r, tmp_path, {})
+    assert calls == [False] * len(runs)
 
 
 def test_a_stamped_cache_is_not_warmed_again(

@@ -54,9 +54,12 @@ def param_matrix(params: PlantParams, n: int) -> FloatArray:
 
 
 def external_forces(w: FloatArray, n: int) -> FloatArray:
-    """Generalised forces as a contiguous (n, 2) float array."""
-    W = np.ascontiguousarray(np.broadcast_to(np.asarray(w, dtype=np.float64), (n, 2)))
-    return W
+    """Generalised forces as a contiguous (n, 2) float array of its own, writable.
+
+    (A read-only array, as ``broadcast_to`` returns, is another type to numba: every
+    compiled loop it reaches would be compiled a second time.)
+    """
+    return np.array(np.broadcast_to(np.asarray(w, dtype=np.float64), (n, 2)), order="C")
 
 
 #: the largest magnitude of a physical parameter in its SI unit: no part of a bench-top
