@@ -368,3 +368,19 @@ def test_realaigym_choices(run: Run) -> None:
     assert latched == sorted(latched, reverse=True)  # latched ones first
     assert "chosen: " in text
     printed(text, doc)
+
+
+def test_raw_rate_noise(run: Run) -> None:
+    """The linear prediction of the velocity-noise levels passed: the hybrid's SMC against
+    LQR, and the search's best damped gain, never below the SMC's it starts from."""
+    rc, text, doc = run("raw_rate_noise", "raw_rate_noise", "--tiny")
+    assert rc == 0
+    assert figures(doc) == [
+        "acrobot levels passed of 21: hybrid's SMC vs LQR",
+        "acrobot levels passed of 21: best damped static gain vs hybrid's SMC",
+    ]
+    smc, best = doc["rows"][0], doc["rows"][1]
+    assert 0 < smc["ours"] <= 21 and 0 < smc["baseline"] <= 21
+    assert best["baseline"] == smc["ours"] and best["ours"] >= best["baseline"]
+    assert len(doc["raw"]["levels"]) == 21 and len(doc["raw"]["best_gain"]) == 4
+    printed(text, doc)
