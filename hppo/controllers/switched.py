@@ -215,10 +215,8 @@ class SwitchedController(Controller):
         start, None: none).
         """
         change = self.modes.update(x)
-        if getattr(self.rule, "carry", 0.0):
-            self.modes.hand_over(change, self._applied, a_b, start)
-            a_b = self.modes.balancing_actions(a_b)
-        out = np.where(self.modes.mode, a_b, a_s)
+        self.modes.hand_over(change, self._applied, a_b, start)  # (nothing without one)
+        out = np.where(self.modes.mode, self.modes.balancing_actions(a_b), a_s)
         self._applied = out
         return out
 
@@ -242,8 +240,12 @@ class SwitchedController(Controller):
             self.modes.update(x)
             return np.where(self.modes.mode, u_b, u_s)
         lim = self.plant.input_limit
-        a_b = np.clip(np.nan_to_num(u_b / lim, nan=0.0), -1.0, 1.0).astype(np.float32)
-        a = self._chosen(x, u_s / lim, a_b.astype(np.float64), np.full(n, fresh))
+
+        def action(u: FloatArray) -> FloatArray:  # as predict's: clipped, NaN as 0, float32
+            a = np.clip(np.nan_to_num(u / lim, nan=0.0), -1.0, 1.0)
+            return a.astype(np.float32).astype(np.float64)  # type: ignore[no-any-return]
+
+        a = self._chosen(x, action(u_s), action(u_b), np.full(n, fresh))
         return np.where(self.modes.mode, a * lim, u_s)
 
     def predict(
@@ -264,7 +266,7 @@ class SwitchedController(Controller):
         x = self.plant.state_from_obs(obs.astype(np.float64))
         a_s = _child_actions(self.swingup, obs, episode_start, deterministic, n)
         a_b = _child_actions(self.balancer, obs, episode_start, deterministic, n)
-        start = np.full(n, fresh) if episode_start is None else np.asarray(episode_start, bool)
+        start = np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool)
         a = self._chosen(x, a_s[:, 0].astype(np.float64), a_b[:, 0].astype(np.float64),
                          start | fresh)  # fmt: skip
         return a.astype(np.float32).reshape(n, 1), None
