@@ -164,6 +164,11 @@ def test_the_hand_over_goes_on_from_the_input_applied_and_decays(cartpole: Any) 
                                VerticalitySwitch(cartpole, threshold=0.9, release=0.5))  # fmt: skip
     us0 = [ctrl0.control(cp_states(th))[0] / lim for th in seq[:3]]
     np.testing.assert_allclose(us0, [-0.5, 0.7, 0.7], atol=1e-6)
+    # a swing-up beyond the limit: what was applied is the limit, and that is carried
+    ctrl2 = SwitchedController(cartpole, Const(cartpole, -2.0 * lim), Const(cartpole, 0.7 * lim),
+                               VerticalitySwitch(cartpole, threshold=0.9, handover=h))  # fmt: skip
+    us2 = [ctrl2.control(cp_states(th))[0] / lim for th in seq[:3]]
+    np.testing.assert_allclose(us2, [-2.0, -1.0, 0.7 - 1.7 * f], atol=1e-6)
 
 
 def test_the_hand_over_in_an_episode_is_continuous_and_reaches_the_balancer() -> None:
