@@ -46,10 +46,10 @@ MAX_START_SPREAD = 10.0
 
 
 #: the swing-up reward's effort weight per plant when the task sets none (else 0).  The
-#: pendubot's 1 (both presets) was chosen on the robustness protocol's validation split on
-#: the realaigym preset (the candidates and their scores: benchmarks/README.md); the
-#: acrobot keeps eq. 15 as published.
-PLANT_EFFORT_WEIGHT: dict[str, float] = {"pendubot": 1.0}
+#: pendubot's 2 (both presets) was chosen on the robustness protocol's validation split on
+#: the realaigym preset, by the mean over four training seeds against 1 (the candidates and
+#: their scores: benchmarks/README.md); the acrobot keeps eq. 15 as published.
+PLANT_EFFORT_WEIGHT: dict[str, float] = {"pendubot": 2.0}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,7 +21,7 @@ CartPole-v1).
   ``r = -(a1 (1 + cos th1) + a2 wrap(th2)^2 + a3 th1_dot^2 + a4 th2_dot^2)``
   plus ``upright_bonus`` (0.1) when ``|th1 - pi| < 5 deg``, minus
   ``acrobot_effort_weight (u / u_max)^2`` (ours; 0 by default, as published);
-  the pendubot's default weight is 1 (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`);
+  the pendubot's default weight is 2 (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`);
 - pendubot (ours): the acrobot's with the tip's height for link 1's, ``a1 (1 - v)`` (``v``
   the verticality, 1 upright, -1 hanging), and the bonus only with both angle errors below
   5 deg: with the torque on the shoulder, raising link 1 alone (link 2 hanging) would earn
