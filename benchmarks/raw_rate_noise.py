@@ -97,16 +97,17 @@ class Model:
         S = self.unit_cov(G)
         if S is None:
             return 0.0
+        from scipy.stats import binom
+
+        from hppo.evaluation.realai import LEVEL_PASS
+
         L = np.linalg.cholesky(S + 1e-18 * np.eye(S.shape[0]))
         # a run succeeds while sigma < the smallest tol_i / |z_i| of its sample
         reach = np.min(self.tol / np.maximum(np.abs(self.z @ L.T), 1e-300), axis=1)
-        need = self.repeats // 2 + 1
-        total = 0.0
-        for sigma in self.levels:
-            p = float(np.mean(reach > sigma))
-            total += sum(math.comb(self.repeats, k) * p**k * (1 - p) ** (self.repeats - k)
-                         for k in range(need, self.repeats + 1))  # fmt: skip
-        return total
+        p = np.mean(reach[None, :] > self.levels[:, None], axis=1)  # per level
+        # a level passes when more than LEVEL_PASS of its repeats succeed
+        most_failed = math.floor(LEVEL_PASS * self.repeats)
+        return float(np.sum(binom.sf(most_failed, self.repeats, p)))
 
     def damped(self, G: np.ndarray, decay: float, damping: float) -> bool:
         ev = np.linalg.eigvals(self.A - self.B @ np.atleast_2d(G))
@@ -122,14 +123,12 @@ def search(m: Model, starts: list[np.ndarray], decay: float, damping: float,
         return -m.passed(g) if m.damped(g, decay, damping) else 0.0
 
     best = (-1.0, starts[0])
-    for g0 in starts:
-        if not m.damped(g0, decay, damping):
-            continue
+    for g0 in (g for g in starts if m.damped(g, decay, damping)):
         res = minimize(cost, g0, method="Nelder-Mead",
                        options={"maxiter": iterations, "xatol": 1e-3, "fatol": 1e-3})  # fmt: skip
-        g = res.x if -res.fun >= m.passed(g0) else g0
-        if m.passed(g) > best[0] and m.damped(g, decay, damping):
-            best = (m.passed(g), g)
+        for g in (g0, res.x):
+            if m.damped(g, decay, damping) and m.passed(g) > best[0]:
+                best = (m.passed(g), g)
     return best
 
 

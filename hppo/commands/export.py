@@ -311,18 +311,17 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
     if model is not None:
         # what may change, as in hppo evaluate: the balancer and the switch (with the
         # model's own controller= to reach them)
-        changed = [o.split("=")[0] for o in given if o.startswith(MODEL_CHANGES)]
-        named = [o for o in given if o.startswith("controller=")]
-        refused = [o for o in given if o not in named and not o.startswith(MODEL_CHANGES)]
-        src, action = (None, "") if refused else _model_config(Path(str(model)))
-        own = "controller=" + ("<its own>" if src is None else str(src.controller.get("name")))
-        refused += [o for o in named if o != own]
+        refused = [o for o in given if not o.startswith(("controller=", *MODEL_CHANGES))]
+        if not refused:
+            src, action = _model_config(Path(str(model)))
+            own = f"controller={src.controller.get('name')}"
+            refused = [o for o in given if o.startswith("controller=") and o != own]
         if refused:
             raise ConfigError(f"model={model} is exported as it trained (its plant, controller "
                               f"and estimator; only {', '.join(p + '*' for p in MODEL_CHANGES)} "
-                              f"may change, with {own}); drop "
+                              f"may change, with the model's own controller=); drop "
                               f"{', '.join(refused)}")  # fmt: skip
-        assert src is not None
+        changed = [o.split("=")[0] for o in given if o.startswith(MODEL_CHANGES)]
         ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
                                  "estimator": src.get("estimator"), "model": str(model),
                                  "trust_model": bool(cfg.get("trust_model"))})  # fmt: skip

@@ -24,6 +24,16 @@ from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
 
+def actions_of(u: FloatArray, limit: float) -> FloatArray:
+    """``predict``'s actions of inputs ``u``: clipped, NaN as 0, float32.
+
+    ``u / limit`` clipped to [-1, 1], NaN as 0, rounded to float32: the numpy form of
+    :func:`hppo.controllers.laws.action`.
+    """
+    a = np.clip(np.asarray(u, dtype=np.float64) / limit, -1.0, 1.0)
+    return np.where(np.isfinite(a), a, 0.0).astype(np.float32)  # type: ignore[no-any-return]
+
+
 class Controller(ABC):
     """Base class: a batched state-feedback law ``u = control(x)`` with SB3's ``predict``.
 
@@ -102,9 +112,7 @@ class Controller(ABC):
         n = self.start_episodes(obs.shape[0], episode_start)
         x = self.plant.state_from_obs(obs)
         u = np.asarray(self.control(x), dtype=np.float64).reshape(n)
-        a = np.clip(u / self.plant.input_limit, -1.0, 1.0)
-        a = np.where(np.isfinite(a), a, 0.0)
-        return a.astype(np.float32).reshape(n, 1), None
+        return actions_of(u, self.plant.input_limit).reshape(n, 1), None
 
     def describe(self) -> dict[str, Any]:
         """Gains and settings as plain data, for reports."""

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from hppo.controllers.base import Controller
+from hppo.controllers.base import Controller, actions_of
 from hppo.controllers.switching import SwitchRule
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
@@ -240,12 +240,8 @@ class SwitchedController(Controller):
             self.modes.update(x)
             return np.where(self.modes.mode, u_b, u_s)
         lim = self.plant.input_limit
-
-        def action(u: FloatArray) -> FloatArray:  # as predict's: clipped, NaN as 0, float32
-            a = np.clip(np.nan_to_num(u / lim, nan=0.0), -1.0, 1.0)
-            return a.astype(np.float32).astype(np.float64)  # type: ignore[no-any-return]
-
-        a = self._chosen(x, action(u_s), action(u_b), np.full(n, fresh))
+        a_s, a_b = (actions_of(u, lim).astype(np.float64) for u in (u_s, u_b))
+        a = self._chosen(x, a_s, a_b, np.full(n, fresh))
         return np.where(self.modes.mode, a * lim, u_s)
 
     def predict(
