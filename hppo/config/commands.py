@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
-from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from hppo.config.disturbance_schemas import DisturbanceConfig
@@ -465,12 +464,11 @@ def register_configs() -> None:
     Every schema as ``<group>/schema_<name>`` and ``schema_<command>``, and each registered
     option without a yaml file as ``<group>/<name>``.
     """
-    from hppo.config.registry import store_options
+    from hppo.config.registry import store_once, store_options
 
-    cs = ConfigStore.instance()
     for group, schemas in group_schemas().items():
         for name, node in schemas.items():
-            cs.store(group=group, name=f"schema_{name}", node=node)
+            store_once(group, f"schema_{name}", node)
     store_options()
     for name, node in COMMAND_SCHEMAS.items():
-        cs.store(name=f"schema_{name}", node=node)
+        store_once(None, f"schema_{name}", node)

@@ -347,17 +347,46 @@ def option_schemas() -> dict[str, dict[str, type]]:
     return out
 
 
+#: (ConfigStore, group, name) -> (the schema, the entry made from it): :func:`store_once`
+_STORED: dict[tuple[int, str | None, str], tuple[Any, Any]] = {}
+
+
+def store_once(group: str | None, name: str, node: Any) -> None:
+    """Store ``node`` as ``group/name`` in Hydra's ConfigStore, unless it is there already.
+
+    "Already" is: the entry there is still the one made from this very ``node``.  Hydra
+    builds a structured config from the schema at each store, and composes more slowly
+    after: a second ``hppo`` command in one process (the tests, ``hppo compare``'s
+    compositions) stores only what changed.  Hydra copies an entry at each load, so one
+    made once stays as it was made.
+    """
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    key = (id(cs), group, name)
+    made = _STORED.get(key)
+    if made is not None and made[0] is node and made[1] is _entry(cs.repo, group, name):
+        return
+    cs.store(group=group, name=name, node=node)
+    _STORED[key] = (node, _entry(cs.repo, group, name))
+
+
+def _entry(repo: dict[str, Any], group: str | None, name: str) -> Any:
+    """The ConfigStore's entry ``group/name`` (its ``repo``: folders of ``<name>.yaml``)."""
+    folder: Any = repo
+    for part in [] if group is None else group.split("/"):
+        folder = folder.get(part) if isinstance(folder, dict) else None
+    return folder.get(f"{name}.yaml") if isinstance(folder, dict) else None
+
+
 def store_options() -> None:
     """Store ``<group>/<name>`` in Hydra's ConfigStore for each registered option without a yaml.
 
     The yaml files (``conf/<group>/<name>.yaml``) document the built-ins; an option
     registered without one is composed from its schema alone.
     """
-    from hydra.core.config_store import ConfigStore
-
     conf = importlib.resources.files("hppo.conf")
-    cs = ConfigStore.instance()
     for group, schemas in option_schemas().items():
         for name, schema in schemas.items():
             if not (conf / group / f"{name}.yaml").is_file():
-                cs.store(group=group, name=name, node=schema)
+                store_once(group, name, schema)
