@@ -235,3 +235,19 @@ def test_the_paper_variant_of_smc_is_a_balancer() -> None:
         True, False, False, True, False, True]  # fmt: skip
     with pytest.raises(ConfigError, match=r"^compare\.controllers: unknown controller 'pid'"):
         swings_up("pid")
+
+
+def test_a_schema_is_stored_again_only_when_its_entry_changed() -> None:
+    """A second ``register_configs`` keeps Hydra's entries; one replaced is stored again."""
+    register_configs()
+    cs = ConfigStore.instance()
+    plants = cs.repo["plant"]
+    before = dict(plants)
+    register_configs()
+    assert all(plants[k] is before[k] for k in before)  # nothing made again
+    cs.store(group="plant", name="schema_acrobot", node={"not": "a plant"})
+    register_configs()
+    restored = plants["schema_acrobot.yaml"]
+    assert restored is not before["schema_acrobot.yaml"] and "link_mass_1" in restored.node
+    composed = compose("evaluate", ["plant=acrobot"]).plant
+    assert "link_mass_1" in composed and "not" not in composed
