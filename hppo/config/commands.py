@@ -60,13 +60,13 @@ AUTO = "auto"
 #: - the acrobot ``realaigym``: its mixed evaluation already passes at 25k steps, a hybrid
 #:   that scored 0.765 on validation against 0.809 trained 500k steps with the stop rule
 #:   off (92 s);
-#: - the pendubot ``realaigym``: without the effort weight it never reached the bar, its
-#:   best mixed evaluation at 1M of 1.5M steps (327 s for 1.5M); with its default weight
-#:   (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`) the stop rule ends it near 200k steps,
-#:   and 1M is the upper bound.
+#: - the pendubot ``realaigym``: with its default effort weight
+#:   (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`) the stop rule ended it near 200k steps
+#:   (validation 0.880 and 0.877 on seeds 2 and 3); trained 1M steps with no rule, the
+#:   last policy scored 0.906 / 0.923 / 0.903 on seeds 0 / 2 / 3 (151-166 s of training).
 PRESET_TRAINING: dict[tuple[str, str], dict[str, Any]] = {
     ("acrobot", "realaigym"): {"total_steps": 500_000, "stop_metric": None},
-    ("pendubot", "realaigym"): {"total_steps": 1_000_000},
+    ("pendubot", "realaigym"): {"total_steps": 1_000_000, "stop_metric": None},
 }
 
 

@@ -252,7 +252,8 @@ def test_train_budget_and_stop_rule_follow_the_plant_and_preset() -> None:
     pendubot = make_plant("pendubot")  # its default preset: realaigym
     assert resolved(paper) == (TOTAL_STEPS, STOP_METRIC, STOP_AT)
     assert resolved(rg) == (500_000, None, None)  # its budget, no stop rule
-    assert resolved(pendubot) == (1_000_000, STOP_METRIC, STOP_AT)
+    assert resolved(pendubot) == (1_000_000, None, None)  # its budget, no stop rule
+    assert resolved(pendubot, stop_at=0.9) == (1_000_000, STOP_METRIC, 0.9)
     # what is typed wins: a budget, a bar (with the usual metric), a metric, no rule
     assert resolved(rg, total_steps=123) == (123, None, None)
     assert resolved(rg, stop_at=0.9) == (500_000, STOP_METRIC, 0.9)
