@@ -62,8 +62,9 @@ AUTO = "auto"
 #:   off (92 s);
 #: - the pendubot ``realaigym``: with its default effort weight
 #:   (:data:`hppo.task_spec.PLANT_EFFORT_WEIGHT`) the stop rule ended it near 200k steps
-#:   (validation 0.880 and 0.877 on seeds 2 and 3); trained 1M steps with no rule, the
-#:   last policy scored 0.906 / 0.923 / 0.903 on seeds 0 / 2 / 3 (151-166 s of training).
+#:   (its ``best/`` 0.863 on validation, the mean over seeds 0-3); trained 1M steps with no
+#:   rule, the last policy scored 0.906 / 0.892 / 0.923 / 0.903 on seeds 0-3 (151-166 s of
+#:   training).
 PRESET_TRAINING: dict[tuple[str, str], dict[str, Any]] = {
     ("acrobot", "realaigym"): {"total_steps": 500_000, "stop_metric": None},
     ("pendubot", "realaigym"): {"total_steps": 1_000_000, "stop_metric": None},

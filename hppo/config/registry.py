@@ -347,28 +347,27 @@ def option_schemas() -> dict[str, dict[str, type]]:
     return out
 
 
-#: (ConfigStore, group, name) -> (the schema, the entry made from it): :func:`store_once`
-_STORED: dict[tuple[int, str | None, str], tuple[Any, Any]] = {}
+#: (group, name) -> (the schema, the ConfigStore entry made from it): :func:`store_once`
+_STORED: dict[tuple[str | None, str], tuple[Any, Any]] = {}
 
 
 def store_once(group: str | None, name: str, node: Any) -> None:
     """Store ``node`` as ``group/name`` in Hydra's ConfigStore, unless it is there already.
 
-    "Already" is: the entry there is still the one made from this very ``node``.  Hydra
-    builds a structured config from the schema at each store, and composes more slowly
-    after: a second ``hppo`` command in one process (the tests, ``hppo compare``'s
-    compositions) stores only what changed.  Hydra copies an entry at each load, so one
-    made once stays as it was made.
+    "Already" is: the entry there is still the one made from this very ``node`` (an entry
+    replaced, or another store, is stored again).  Hydra builds a structured config from
+    the schema at each store, about 0.1 s for all of them: a second ``hppo`` command in
+    one process (the tests, ``hppo compare``'s compositions) stores only what changed.
+    Hydra copies an entry at each load, so one made once stays as it was made.
     """
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
-    key = (id(cs), group, name)
-    made = _STORED.get(key)
+    made = _STORED.get((group, name))
     if made is not None and made[0] is node and made[1] is _entry(cs.repo, group, name):
         return
     cs.store(group=group, name=name, node=node)
-    _STORED[key] = (node, _entry(cs.repo, group, name))
+    _STORED[(group, name)] = (node, _entry(cs.repo, group, name))
 
 
 def _entry(repo: dict[str, Any], group: str | None, name: str) -> Any:
