@@ -197,27 +197,38 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
         swept.append((o.get_key_element(), values))
     if not swept or math.prod(len(v) for _, v in swept) > MAX_CHECKED_JOBS:
         return None
-    # a value that does not compose first (-m controller=lqr,smcc: smcc), then a bad value
+    # a value that does not compose first (-m controller=lqr,smcc: smcc), then a bad value.
+    # Every job is composed first; a job's checks (which may design a controller and import
+    # what that needs) run only when its verdict is needed
+    jobs: list[tuple[list[tuple[str, str]], Any]] = []
     errors: tuple[dict[tuple[str, str], str], ...] = ({}, {})
-    good: set[tuple[str, str]] = set()
     for combo in itertools.product(*(v for _, v in swept)):
         job = [(k, v) for (k, _), v in zip(swept, combo)]
-        problem: str | None
         try:
-            cfg = compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])
+            jobs.append((job, compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])))
         except Exception as e:
-            problem, kind = _explain_compose_error(e), 0
-        else:
-            problem, kind = check(cmd, cfg), 1
-        if problem is None:
-            good.update(job)
-            continue
-        for kv in job:
-            errors[kind].setdefault(kv, problem)
-    for found in errors:
+            for kv in job:
+                errors[0].setdefault(kv, _explain_compose_error(e))
+    verdicts: dict[int, str | None] = {}
+
+    def problem(i: int) -> str | None:
+        if i not in verdicts:
+            verdicts[i] = check(cmd, jobs[i][1])
+        return verdicts[i]
+
+    def good(kv: tuple[str, str]) -> bool:  # a job with it composes and passes
+        return any(kv in job and problem(i) is None for i, (job, _) in enumerate(jobs))
+
+    for kind, found in enumerate(errors):
+        if kind == 1:  # every job checked now, the first failure of each value kept
+            for i, (job, _) in enumerate(jobs):
+                failed = problem(i)
+                if failed is not None:
+                    for kv in job:
+                        found.setdefault(kv, failed)
         for key, values in swept:
             for v in values:
-                if (key, v) in found and (key, v) not in good:
+                if (key, v) in found and not good((key, v)):
                     return f"-m {key}={v} (a value of the sweep): {found[(key, v)]}"
     return None
 

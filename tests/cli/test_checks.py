@@ -90,7 +90,30 @@ def _run(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
     return code, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
 
 
+#: a case of each command whose task is also run without the checks in the default suite;
+#: every case is, with ``-m slow``
+AGREEMENT_EACH_COMMAND = {"evaluate plant.pole_mass=-1 episodes=0", "train stop_at=1.5",
+                          "compare seeds=0", "linearize plant.dt=0",
+                          "robustness controller=lqr", "export controller=ppo",
+                          "tune hparams_search.direction=up"}  # fmt: skip
+
+
 @pytest.mark.parametrize("args", CASES, ids=[" ".join(c) for c in CASES])
+def test_each_bad_value_is_one_line_from_the_checks(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    code, lines = _run(args, tmp_path / "checked", capsys, monkeypatch)
+    assert code == 2 and len(lines) == 1, (code, lines)
+    assert lines[0].startswith(f"hppo {args[0]}: error: ") and "Traceback" not in lines[0]
+
+
+@pytest.mark.parametrize(
+    "args",
+    [c if " ".join(c) in AGREEMENT_EACH_COMMAND else pytest.param(c, marks=pytest.mark.slow)
+     for c in CASES],
+    ids=[" ".join(c) for c in CASES],
+)  # fmt: skip
 def test_the_checks_report_what_the_task_reports(
     args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
@@ -102,6 +125,12 @@ def test_the_checks_report_what_the_task_reports(
         late = _run(args, tmp_path / "task", capsys, monkeypatch)
     assert early == late
     assert early[0] == 2 and len(early[1]) == 1, early
+
+
+def test_the_default_agreement_cases_are_cases_of_every_command() -> None:
+    cases = {" ".join(c) for c in CASES}
+    assert AGREEMENT_EACH_COMMAND <= cases
+    assert {c.split()[0] for c in AGREEMENT_EACH_COMMAND} == {c[0] for c in CASES}
 
 
 def test_a_valid_config_passes_the_checks() -> None:
@@ -139,6 +168,8 @@ SIMULATION = (*HEAVY, "numba", "scipy", "gymnasium")
         (["train", "stop_metric=eval/success_rate", "stop_at=null"], HEAVY),
         (["linearize", "region_samples=-1"], SIMULATION),
         (["compare", "seeds=0"], SIMULATION),
+        # a sweep's value that does not compose: no job's checks run (LQR design, before)
+        (["evaluate", "-m", "task=balance", "controller=lqr,smcc"], SIMULATION),
         (["robustness", "plant.link_mass_1=-1"], SIMULATION),
         (["export", "plant.link_mass_1=-1"], SIMULATION),
     ],
