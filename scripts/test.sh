@@ -8,5 +8,6 @@ bash scripts/setup.sh
 .venv/bin/ruff format --check .
 .venv/bin/lint-imports
 .venv/bin/mypy
-# two workers: the tests are single-threaded and many start an hppo subprocess
-.venv/bin/python -m pytest -n 2 "$@"
+# two workers: the tests are single-threaded and many start an hppo subprocess; an idle
+# worker takes queued tests from the other (worksteal), so no long test runs alone at the end
+.venv/bin/python -m pytest -n 2 --dist worksteal "$@"

@@ -134,7 +134,8 @@ CONTROLLERS = ["lqr", "smc", "smc_paper", "energy", "energy_verticality", "ppo",
 
 @pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
 @pytest.mark.parametrize("ctrl", CONTROLLERS)
-@pytest.mark.parametrize("est", ["none", "kalman"])
+# the raw measurements (no estimator) with -m slow; the tests below run them by default
+@pytest.mark.parametrize("est", [pytest.param("none", marks=pytest.mark.slow), "kalman"])
 def test_every_controller_and_scenario_compiled_equals_python(plant_name: str, ctrl: str,
                                                               est: str) -> None:  # fmt: skip
     plant = make_plant(plant_name)
