@@ -9,6 +9,13 @@ import numpy as np
 import pytest
 
 from hppo.plants import make_plant
+from hppo.rl.ppo import one_torch_thread
+
+# the test workers run as every hppo command does: torch and the BLAS libraries on one
+# thread (scripts/test.sh runs two workers on two cores; left alone each worker's torch and
+# OpenBLAS start a thread per core, and the spinning threads slowed the PPO and hybrid
+# tests two- to eightfold; benchmarks/README.md, the suite's time)
+one_torch_thread()
 
 # SB3 makes a logger folder under /tmp for every model built without TensorBoard;
 # keep those of the test run in one place that is removed afterwards
