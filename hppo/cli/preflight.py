@@ -204,9 +204,13 @@ def _bad_sweep_value(cmd: str, fixed: list[str], parsed: list[Any]) -> str | Non
     errors: tuple[dict[tuple[str, str], str], ...] = ({}, {})
     for combo in itertools.product(*(v for _, v in swept)):
         job = [(k, v) for (k, _), v in zip(swept, combo)]
+        overrides = [*fixed, *(f"{k}={v}" for k, v in job)]
         try:
-            jobs.append((job, compose(cmd, overrides=[*fixed, *(f"{k}={v}" for k, v in job)])))
+            jobs.append((job, compose(cmd, overrides=overrides)))
         except Exception as e:
+            null = _null_component(parsed, _undotted(cmd, overrides))
+            if null:  # a fixed setting's: the sweep's values are not to blame
+                return null
             for kv in job:
                 errors[0].setdefault(kv, _explain_compose_error(e))
     verdicts: dict[int, str | None] = {}
@@ -302,6 +306,65 @@ def _number_for_bool(parsed: list[Any], cfg: Any) -> str | None:
     return None
 
 
+_UNSET = object()
+
+
+def _undotted(name: str, fixed: list[str]) -> Any:
+    """The config composed without the dotted settings of ``fixed`` (None if even that fails)."""
+    from hydra import compose
+
+    try:
+        return compose(name, overrides=[o for o in fixed if "." not in o.split("=")[0]],
+                       return_hydra_config=True)  # fmt: skip
+    except Exception:
+        return None
+
+
+def _null_component(parsed: list[Any], cfg: Any) -> str | None:
+    """A setting below a section that is null here: its one line, with how to add it.
+
+    ``disturbance.pulses.horizon=10`` when the run's disturbance has no ``pulses``:
+    OmegaConf cannot set a key below a null section (its own error names neither), and
+    ``disturbance.pulses={}`` leaves the section null: a silent no-op.  ``cfg`` is the
+    config composed without the command line's dotted settings (or with all of them: the
+    second case).
+    """
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    if cfg is None:
+        return None
+    for o in parsed:
+        if o.is_delete() or o.is_add():
+            continue
+        key = str(o.key_or_group)
+        parts = key.split(".")
+        if key.startswith("hydra") or len(parts) < 2:
+            continue
+        try:
+            value = None if o.is_sweep_override() else o.value()
+        except Exception:  # not a plain value
+            continue
+        prefixes = [".".join(parts[:i]) for i in range(2, len(parts))]
+        if isinstance(value, dict):
+            prefixes.append(key)
+        for prefix in prefixes:
+            if OmegaConf.select(cfg, prefix, default=_UNSET) is not None:
+                continue
+            group, _, leaf = prefix.rpartition(".")
+            choice = OmegaConf.select(cfg, f"hydra.runtime.choices.{group}", default=None)
+            where = f" ({group}={choice})" if choice else ""
+            loader = GlobalHydra.instance().config_loader()
+            if leaf in loader.get_group_options(group):
+                add = f"+{group}@{prefix}={leaf}"
+                fix = (f"add it with {add}" if value == {} else
+                       f"add it first, then set its keys: {add} {o.input_line}")  # fmt: skip
+            else:
+                fix = f"choose a {group} that has it"
+            return f"{o.input_line}: {prefix} is null in this run's {group}{where}; {fix}"
+    return None
+
+
 def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     """Check the command line before Hydra runs (and writes anything): one line if it is bad.
 
@@ -346,14 +409,21 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
                 problem = _bad_sweep_value(name, fixed, parsed)
                 if problem:
                     return problem
-            cfg = compose(name, overrides=fixed, return_hydra_config=True)
+            try:
+                cfg = compose(name, overrides=fixed, return_hydra_config=True)
+            except Exception as e:  # composition errors of every kind
+                # in a sweep the fixed overrides alone may not compose (a key of one swept
+                # plant)
+                if multirun:
+                    return _null_component(parsed, _undotted(name, fixed))
+                return (_resume_conflict(cmd, plain, fixed, config_dir)
+                        or _null_component(parsed, _undotted(name, fixed))
+                        or _explain_compose_error(e))  # fmt: skip
+            problem = _null_component(parsed, cfg)
+            if problem:
+                return problem
     except ValueError as e:  # hydra_for: not a folder
         return str(e)
-    except Exception as e:  # composition errors of every kind
-        # in a sweep the fixed overrides alone may not compose (a key of one swept plant)
-        if multirun:
-            return None
-        return _resume_conflict(cmd, plain, fixed, config_dir) or _explain_compose_error(e)
     finally:
         GlobalHydra.instance().clear()
     from omegaconf import OmegaConf

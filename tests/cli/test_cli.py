@@ -90,6 +90,17 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["evaluate", "-m", "seed=range(0,-3)"], "the sweep has no values, so no job would run"),
         (["evaluate", "-m", "task=balance", "controller=lqr", "plant.pole_mass=1,-1"],
          "-m plant.pole_mass=-1 (a value of the sweep): plant: CartPoleParams.pole_mass must"),
+        # a key below a section the run's disturbance leaves null: OmegaConf's own line
+        # named neither ("Unexpected type for root: NoneType"); {} was a silent no-op
+        (["train", "disturbance.pulses.horizon=10"],
+         "disturbance.pulses is null in this run's disturbance (disturbance=robust); add it "
+         "first, then set its keys: +disturbance@disturbance.pulses=pulses "
+         "disturbance.pulses.horizon=10"),
+        (["evaluate", "disturbance=robust", "disturbance.pulses={}"],
+         "disturbance.pulses={}: disturbance.pulses is null in this run's disturbance "
+         "(disturbance=robust); add it with +disturbance@disturbance.pulses=pulses"),
+        (["evaluate", "-m", "disturbance=robust", "disturbance.impulse.start=0.5",
+          "episodes=1,2"], "+disturbance@disturbance.impulse=impulse"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:
@@ -100,6 +111,17 @@ def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: s
     assert pattern in lines[0]
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "outputs").exists() or not any((tmp_path / "outputs").rglob("*.yaml"))
+
+
+def test_the_null_section_s_advice_composes_and_sets_it() -> None:
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+
+    register_configs()
+    cfg = compose("train", ["plant=pendubot", "+disturbance@disturbance.pulses=pulses",
+                            "disturbance.pulses.horizon=10"])  # fmt: skip
+    assert cfg.disturbance.name == "combined" and cfg.disturbance.pulses.horizon == 10
+    assert cfg.disturbance.sensor_noise is not None  # the rest of the mix kept
 
 
 def test_a_sweep_ends_saying_where_its_results_are(tmp_path: Path) -> None:
