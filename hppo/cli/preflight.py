@@ -345,16 +345,25 @@ def _null_component(parsed: list[Any], cfg: Any) -> str | None:
             value = None if o.is_sweep_override() else o.value()
         except Exception:  # not a plain value
             continue
-        prefixes = [".".join(parts[:i]) for i in range(2, len(parts))]
+        prefixes = [".".join(parts[:i]) for i in range(1, len(parts))]
         if isinstance(value, dict):
             prefixes.append(key)
         for prefix in prefixes:
             if OmegaConf.select(cfg, prefix, default=_UNSET) is not None:
                 continue
             group, _, leaf = prefix.rpartition(".")
+            loader = GlobalHydra.instance().config_loader()
+            if not group:  # a whole group left null (compare's plant: both plants)
+                options = (
+                    "|".join(
+                        n for n in loader.get_group_options(leaf) if not n.startswith("schema_")
+                    )
+                    or "<value>"
+                )
+                return (f"{o.input_line}: {leaf} is null here, so it has no {parts[1]!r} to "
+                        f"set; choose one first: {leaf}={options} {o.input_line}")  # fmt: skip
             choice = OmegaConf.select(cfg, f"hydra.runtime.choices.{group}", default=None)
             where = f" ({group}={choice})" if choice else ""
-            loader = GlobalHydra.instance().config_loader()
             if leaf in loader.get_group_options(group):
                 add = f"+{group}@{prefix}={leaf}"
                 fix = (f"add it with {add}" if value == {} else

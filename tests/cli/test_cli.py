@@ -101,6 +101,8 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
          "(disturbance=robust); add it with +disturbance@disturbance.pulses=pulses"),
         (["evaluate", "-m", "disturbance=robust", "disturbance.impulse.start=0.5",
           "episodes=1,2"], "+disturbance@disturbance.impulse=impulse"),
+        (["compare", "plant.pole_mass=2"], "plant.pole_mass=2: plant is null here, so it has "
+         "no 'pole_mass' to set; choose one first: plant=acrobot|cartpole"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:
