@@ -105,13 +105,47 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
          "no 'pole_mass' to set; choose one first: plant=acrobot|cartpole"),
     ],
 )  # fmt: skip
-def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str) -> None:
+def test_bad_input_is_one_clear_line(
+    tmp_path: Path, args: list[str], pattern: str, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    """In this process (``main``, as the console script calls it); a few in a subprocess too,
+    below: what reaches stderr of the real command."""
+    from hppo.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    capsys.readouterr()
+    try:
+        code = main(args)
+    except SystemExit as e:  # argparse's exit (hppo report)
+        code = e.code
+    err = capsys.readouterr().err
+    _one_clear_line(tmp_path, code, err, pattern)
+
+
+SUBPROCESS_CASES = [
+    (["frobnicate"], "unknown command 'frobnicate'; choose one of"),
+    (["train", "--plant", "acrobot"], "did you mean plant=acrobot?"),
+    (["evaluate", "-m", "task=balance", "episodes=2,abc"], "-m episodes=abc (a value of the "),
+    (["report", ".", "--window", "0"], "hppo report: error: --window must be >= 1, got 0"),
+    (["train", "disturbance.pulses.horizon=10"], "+disturbance@disturbance.pulses=pulses"),
+]
+
+
+@pytest.mark.parametrize(("args", "pattern"), SUBPROCESS_CASES)
+def test_bad_input_is_one_clear_line_on_the_real_stderr(tmp_path: Path, args: list[str],
+                                                        pattern: str) -> None:  # fmt: skip
     r = hppo(*args, cwd=tmp_path)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, r.stderr
+    _one_clear_line(tmp_path, r.returncode, r.stderr, pattern)
+
+
+def _one_clear_line(tmp_path: Path, code: object, err: str, pattern: str) -> None:
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
     assert pattern in lines[0]
-    assert "Traceback" not in r.stderr
+    assert "Traceback" not in err
     assert not (tmp_path / "outputs").exists() or not any((tmp_path / "outputs").rglob("*.yaml"))
 
 
