@@ -334,6 +334,7 @@ def _null_component(parsed: list[Any], cfg: Any) -> str | None:
 
     if cfg is None:
         return None
+    swept = {str(o.key_or_group) for o in parsed if o.is_sweep_override()}
     for o in parsed:
         if o.is_delete() or o.is_add():
             continue
@@ -349,7 +350,15 @@ def _null_component(parsed: list[Any], cfg: Any) -> str | None:
         if isinstance(value, dict):
             prefixes.append(key)
         for prefix in prefixes:
-            if OmegaConf.select(cfg, prefix, default=_UNSET) is not None:
+            null = OmegaConf.select(cfg, prefix, default=_UNSET) is None
+            if prefix in swept:  # -m plant=acrobot,cartpole plant.input_limit=5 (compare)
+                if not null:
+                    continue
+                # Hydra composes the sweep's fixed settings before its choices: a traceback
+                return (f"{o.input_line}: {prefix} is null until the sweep chooses it, and a "
+                        f"sweep's fixed settings are composed before its choices; run one "
+                        f"sweep per {prefix} ({prefix}=<one> -m ...)")  # fmt: skip
+            if not null:
                 continue
             group, _, leaf = prefix.rpartition(".")
             loader = GlobalHydra.instance().config_loader()

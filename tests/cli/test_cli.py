@@ -103,6 +103,11 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
           "episodes=1,2"], "+disturbance@disturbance.impulse=impulse"),
         (["compare", "plant.pole_mass=2"], "plant.pole_mass=2: plant is null here, so it has "
          "no 'pole_mass' to set; choose one first: plant=acrobot|cartpole"),
+        # Hydra's traceback otherwise (it composes the fixed settings before the choices)
+        (["compare", "-m", "plant=acrobot,cartpole", "plant.input_limit=5"],
+         "plant.input_limit=5: plant is null until the sweep chooses it"),
+        (["evaluate", "-m", "disturbance=robust,combined", "disturbance.impulse.start=0.5"],
+         "disturbance.impulse is null in this run's disturbance (disturbance=robust)"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(
