@@ -13,8 +13,8 @@ from hppo.rl.ppo import one_torch_thread
 
 # the test workers run as every hppo command does: torch and the BLAS libraries on one
 # thread (scripts/test.sh runs two workers on two cores; left alone each worker's torch and
-# OpenBLAS start a thread per core, and the spinning threads slowed the PPO and hybrid
-# tests two- to eightfold; benchmarks/README.md, the suite's time)
+# OpenBLAS start a thread per core: in a suite run so, test_chain's PPO and hybrid cases took
+# about four times as long as on one thread; benchmarks/README.md, the suite's time)
 one_torch_thread()
 
 # SB3 makes a logger folder under /tmp for every model built without TensorBoard;
