@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +31,27 @@ PLANT_PRESETS = [
     ("acrobot", "gymnasium"),
     ("acrobot", "spong1994"),
 ]
+
+
+@pytest.fixture
+def hppo_main(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> Callable[[Sequence[str], Path], tuple[object, list[str]]]:
+    """``hppo <args>`` run by ``main`` (as the console script calls it) in ``cwd``, made if
+    missing: its exit status (an argparse exit's too) and its non-empty stderr lines."""
+    from hppo.cli.main import main
+
+    def run(args: Sequence[str], cwd: Path) -> tuple[object, list[str]]:
+        cwd.mkdir(parents=True, exist_ok=True)
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            code: object = main(list(args))
+        except SystemExit as e:  # argparse's exit (hppo report)
+            code = e.code
+        return code, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+
+    return run
 
 
 @pytest.fixture(params=PLANT_PRESETS, ids=[f"{p}-{s}" for p, s in PLANT_PRESETS])

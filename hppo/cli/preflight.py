@@ -22,16 +22,21 @@ from pathlib import Path
 from typing import Any
 
 
+def _choices(options: Any) -> list[str]:
+    """A config group's options a user can choose: hppo's ``schema_*`` bases left out."""
+    return sorted(o for o in options or [] if not o.startswith("schema_"))
+
+
 def _explain_compose_error(e: BaseException) -> str:
     """Hydra/OmegaConf composition errors, shortened to one informative line."""
     from hydra.errors import MissingConfigException
 
     if isinstance(e, MissingConfigException):
-        opts = [o for o in (e.options or []) if not o.startswith("schema_")]
+        opts = _choices(e.options)
         name = str(e.missing_cfg_file or "")
         group, _, option = name.rpartition("/")
         if group and opts:
-            return f"unknown {group} {option!r}; choose one of {', '.join(sorted(opts))}"
+            return f"unknown {group} {option!r}; choose one of {', '.join(opts)}"
     cause = e.__cause__
     msg = str(getattr(cause, "msg", ""))
     wrong = (re.match(r"Value '(.*)' of type '\w+' could not be converted to (\w+)", msg)
@@ -310,11 +315,18 @@ _UNSET = object()
 
 
 def _undotted(name: str, fixed: list[str]) -> Any:
-    """The config composed without the dotted settings of ``fixed`` (None if even that fails)."""
+    """The config composed without the dotted settings of ``fixed`` (None if even that fails).
+
+    Group choices stay, at a package too (``+disturbance@disturbance.pulses=pulses``).
+    """
     from hydra import compose
 
+    def dotted(o: str) -> bool:
+        key = o.split("=")[0]
+        return "." in key and "@" not in key
+
     try:
-        return compose(name, overrides=[o for o in fixed if "." not in o.split("=")[0]],
+        return compose(name, overrides=[o for o in fixed if not dotted(o)],
                        return_hydra_config=True)  # fmt: skip
     except Exception:
         return None
@@ -363,12 +375,7 @@ def _null_component(parsed: list[Any], cfg: Any) -> str | None:
             group, _, leaf = prefix.rpartition(".")
             loader = GlobalHydra.instance().config_loader()
             if not group:  # a whole group left null (compare's plant: both plants)
-                options = (
-                    "|".join(
-                        n for n in loader.get_group_options(leaf) if not n.startswith("schema_")
-                    )
-                    or "<value>"
-                )
+                options = "|".join(_choices(loader.get_group_options(leaf))) or "<value>"
                 return (f"{o.input_line}: {leaf} is null here, so it has no {parts[1]!r} to "
                         f"set; choose one first: {leaf}={options} {o.input_line}")  # fmt: skip
             choice = OmegaConf.select(cfg, f"hydra.runtime.choices.{group}", default=None)

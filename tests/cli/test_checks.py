@@ -7,11 +7,11 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from hppo.cli import checks
-from hppo.cli.main import main
 
 #: one bad value per check of each command's prefix, and a few its prefix leaves to the task
 CASES: list[list[str]] = [
@@ -81,15 +81,6 @@ CASES: list[list[str]] = [
 ]
 
 
-def _run(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
-         monkeypatch: pytest.MonkeyPatch) -> tuple[int, list[str]]:  # fmt: skip
-    cwd.mkdir()
-    monkeypatch.chdir(cwd)
-    capsys.readouterr()
-    code = main(args)
-    return code, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-
-
 #: a case of each command whose task is also run without the checks in the default suite;
 #: every case is, with ``-m slow``
 AGREEMENT_EACH_COMMAND = {"evaluate plant.pole_mass=-1 episodes=0", "train stop_at=1.5",
@@ -99,11 +90,9 @@ AGREEMENT_EACH_COMMAND = {"evaluate plant.pole_mass=-1 episodes=0", "train stop_
 
 
 @pytest.mark.parametrize("args", CASES, ids=[" ".join(c) for c in CASES])
-def test_each_bad_value_is_one_line_from_the_checks(
-    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:  # fmt: skip
-    code, lines = _run(args, tmp_path / "checked", capsys, monkeypatch)
+def test_each_bad_value_is_one_line_from_the_checks(args: list[str], tmp_path: Path,
+                                                    hppo_main: Any) -> None:  # fmt: skip
+    code, lines = hppo_main(args, tmp_path / "checked")
     assert code == 2 and len(lines) == 1, (code, lines)
     assert lines[0].startswith(f"hppo {args[0]}: error: ") and "Traceback" not in lines[0]
 
@@ -115,14 +104,13 @@ def test_each_bad_value_is_one_line_from_the_checks(
     ids=[" ".join(c) for c in CASES],
 )  # fmt: skip
 def test_the_checks_report_what_the_task_reports(
-    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:  # fmt: skip
+    args: list[str], tmp_path: Path, hppo_main: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Exit status and line with the checks and without them (the task alone)."""
-    early = _run(args, tmp_path / "checked", capsys, monkeypatch)
+    early = hppo_main(args, tmp_path / "checked")
     with monkeypatch.context() as m:
         m.setattr(checks, "CHECKS", {})
-        late = _run(args, tmp_path / "task", capsys, monkeypatch)
+        late = hppo_main(args, tmp_path / "task")
     assert early == late
     assert early[0] == 2 and len(early[1]) == 1, early
 
@@ -191,11 +179,9 @@ def test_help_and_config_errors_import_nothing_heavy(
     assert imported == [], imported
 
 
-def test_a_model_cache_under_a_file_is_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_a_model_cache_under_a_file_is_one_line(tmp_path: Path, hppo_main: Any) -> None:
     (tmp_path / "policy.pt").write_text("not a folder")
-    code, lines = _run(["compare", f"model_cache={tmp_path / 'policy.pt' / 'cache'}"],
-                       tmp_path / "run", capsys, monkeypatch)  # fmt: skip
+    code, lines = hppo_main(["compare", f"model_cache={tmp_path / 'policy.pt' / 'cache'}"],
+                            tmp_path / "run")  # fmt: skip
     assert code == 2 and len(lines) == 1
     assert "policy.pt is a file, not a folder" in lines[0]  # an internal error before

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -96,6 +97,10 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
          "disturbance.pulses is null in this run's disturbance (disturbance=robust); add it "
          "first, then set its keys: +disturbance@disturbance.pulses=pulses "
          "disturbance.pulses.horizon=10"),
+        # added as advised, a misspelt key of it: the key's line, not the advice again
+        (["train", "plant=pendubot", "+disturbance@disturbance.pulses=pulses",
+          "disturbance.pulses.horizn=10"],
+         "unknown key 'disturbance.pulses.horizn'; did you mean 'horizon'?"),
         (["evaluate", "disturbance=robust", "disturbance.pulses={}"],
          "disturbance.pulses={}: disturbance.pulses is null in this run's disturbance "
          "(disturbance=robust); add it with +disturbance@disturbance.pulses=pulses"),
@@ -110,23 +115,14 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
          "disturbance.impulse is null in this run's disturbance (disturbance=robust)"),
     ],
 )  # fmt: skip
-def test_bad_input_is_one_clear_line(
-    tmp_path: Path, args: list[str], pattern: str, capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:  # fmt: skip
+def test_bad_input_is_one_clear_line(tmp_path: Path, args: list[str], pattern: str,
+                                     hppo_main: Any,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
     """In this process (``main``, as the console script calls it); a few in a subprocess too,
     below: what reaches stderr of the real command."""
-    from hppo.cli.main import main
-
-    monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    capsys.readouterr()
-    try:
-        code = main(args)
-    except SystemExit as e:  # argparse's exit (hppo report)
-        code = e.code
-    err = capsys.readouterr().err
-    _one_clear_line(tmp_path, code, err, pattern)
+    code, lines = hppo_main(args, tmp_path)
+    _one_clear_line(tmp_path, code, "\n".join(lines), pattern)
 
 
 SUBPROCESS_CASES = [

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import tracemalloc
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 from hydra import compose, initialize_config_module
 
-from hppo.cli.main import main
 from hppo.commands import evaluate as ev
 from hppo.config import builders
 from hppo.config.base import ConfigError
@@ -23,15 +23,6 @@ from hppo.runs import resources
 
 register_configs()
 BIG = "1000000000000"
-
-
-def hppo(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
-         monkeypatch: pytest.MonkeyPatch) -> tuple[int, list[str]]:  # fmt: skip
-    """``hppo <args>`` in ``cwd``: its exit status and its non-empty stderr lines."""
-    monkeypatch.chdir(cwd)
-    capsys.readouterr()
-    code = main(args)
-    return code, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
 
 
 @pytest.mark.parametrize(
@@ -66,10 +57,9 @@ def hppo(args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str],
     ],
 )  # fmt: skip
 def test_what_cannot_run_is_refused_in_one_line_before_anything_runs(
-    args: list[str], pattern: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:  # fmt: skip
-    code, err = hppo(args, tmp_path, capsys, monkeypatch)
+    args: list[str], pattern: str, tmp_path: Path, hppo_main: Any
+) -> None:
+    code, err = hppo_main(args, tmp_path)
     assert code == 2
     assert len(err) == 1, err
     assert err[0].startswith(f"hppo {args[0]}: error: ") and pattern in err[0], err[0]
@@ -81,19 +71,18 @@ def test_what_cannot_run_is_refused_in_one_line_before_anything_runs(
 
 
 def test_the_evaluation_estimate_is_within_3x_of_the_memory_it_takes(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
-) -> None:  # fmt: skip
+    tmp_path: Path, hppo_main: Any
+) -> None:
     """tracemalloc's peak of a real ``hppo evaluate`` (numpy and pandas report to it)."""
     args = ["evaluate", "plant=cartpole", "controller=energy", "task.duration=10",
             "task.hold_window=5", "plots=false"]  # fmt: skip
     run = tmp_path / "run"
-    assert hppo([*args, "episodes=2", f"hydra.run.dir={run}0"], tmp_path, capsys,
-                monkeypatch)[0] == 0  # fmt: skip  # imports and compiled code loaded
+    # imports and compiled code loaded
+    assert hppo_main([*args, "episodes=2", f"hydra.run.dir={run}0"], tmp_path)[0] == 0
     episodes = 600
     tracemalloc.start()
     try:
-        code, _ = hppo([*args, f"episodes={episodes}", f"hydra.run.dir={run}"], tmp_path, capsys,
-                       monkeypatch)  # fmt: skip
+        code, _ = hppo_main([*args, f"episodes={episodes}", f"hydra.run.dir={run}"], tmp_path)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
