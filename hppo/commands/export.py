@@ -64,11 +64,15 @@ def plant_spec(plant: Plant[Any]) -> dict[str, Any]:
 def estimator_spec(est: Estimator) -> dict[str, Any]:
     """The estimator section: a Kalman filter's gain ``M``, design and poles, else ``none``."""
     if isinstance(est, KalmanFilter):
-        return {"kind": "kalman", "measured": est.measured, "process_std": est.process_std,
-                "channels": [int(c) for c in est.channels], "M": est.M.tolist(),
-                "design_sensor_std": est.sensor_std.tolist(),
-                "poles": [[float(p.real), float(p.imag)] for p in est.poles],
-                "delay_steps": int(est.delay_steps)}  # fmt: skip
+        out = {"kind": "kalman", "measured": est.measured, "process_std": est.process_std,
+               "channels": [int(c) for c in est.channels], "M": est.M.tolist(),
+               "design_sensor_std": est.sensor_std.tolist(),
+               "poles": [[float(p.real), float(p.imag)] for p in est.poles],
+               "delay_steps": int(est.delay_steps)}  # fmt: skip
+        if est.disturbance_std > 0:  # a disturbance observer: M has the forces' two rows
+            out |= {"disturbance_std": est.disturbance_std,
+                    "disturbance_joints": est.disturbance_joints}  # fmt: skip
+        return out
     return {"kind": "none"}
 
 

@@ -136,6 +136,11 @@ class KalmanConfig(EstimatorConfig):
     process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
     #: the measurement delay it predicts through [s] (whole control periods); 0: none
     delay: Optional[float] = None
+    #: > 0: also estimate the joints' generalised forces (a disturbance observer), a random
+    #: walk whose rate has this standard deviation [N m/s]; 0: none
+    disturbance_std: Optional[float] = None
+    #: the joints whose forces it estimates: all | passive (the one the motor does not drive)
+    disturbance_joints: Optional[str] = None
 
 
 # ----------------------------------------------------------------------- controller

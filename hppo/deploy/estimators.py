@@ -15,7 +15,9 @@ class Kalman:
 
     As :class:`hppo.estimation.KalmanFilter`: ``x = f_d(x, u) + M (y - C f_d(x, u))``;
     with ``delay_steps`` ``D > 0`` the filter runs on the state ``D`` periods ago and the
-    estimate is that state predicted through the ``D`` inputs commanded since.
+    estimate is that state predicted through the ``D`` inputs commanded since.  A gain of
+    six rows is a disturbance observer's: its last two correct the estimated generalised
+    forces ``w``, which the model predicts with.
     """
 
     def __init__(self, spec: Mapping[str, Any], model: Model) -> None:
@@ -27,6 +29,7 @@ class Kalman:
         self.x = np.zeros(4)
         self.lag = np.zeros(4)  # the filter's estimate of the delayed state
         self.inputs = [0.0] * (self.delay_steps + 1)  # the last D + 1 inputs, oldest first
+        self.w = (0.0, 0.0)  # the estimated generalised forces (a disturbance observer's)
 
     def reset(self, y: np.ndarray) -> None:
         """Start from the measurement ``y``: its measured channels, the others 0."""
@@ -34,6 +37,7 @@ class Kalman:
         self.x[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
         self.lag = self.x.copy()
         self.inputs = [0.0] * (self.delay_steps + 1)
+        self.w = (0.0, 0.0)
 
     def update(self, y: np.ndarray, u: float) -> None:
         """One period: predict with the model and input ``u``, correct with ``y`` (angles wrapped).
@@ -50,7 +54,7 @@ class Kalman:
         x = self.lag
         try:
             for v in self.inputs[1:]:
-                x = self.model.step(x, v)
+                x = self.model.step(x, v, self.w)
                 for i in self.model.angle_index:
                     x[i] = wrap(x[i])
         except ARITHMETIC:
@@ -60,19 +64,21 @@ class Kalman:
     def _corrected(self, y: np.ndarray, u: float) -> np.ndarray:
         """The delayed estimate predicted with ``u`` and corrected with ``y``."""
         try:
-            prior = self.model.step(self.lag, u)
+            prior = self.model.step(self.lag, u, self.w)
             nu = np.asarray(y, dtype=np.float64)[self.channels] - prior[self.channels]
             for i in self.angles:
                 nu[i] = wrap(nu[i])
-            post = prior + nu @ self.M.T
+            post = np.r_[prior, self.w][: len(self.M)] + nu @ self.M.T
             for i in self.model.angle_index:
                 post[i] = wrap(post[i])
         except ARITHMETIC:
-            post = np.full(4, np.nan)
+            post = np.full(len(self.M), np.nan)
         if not np.all(np.isfinite(post)):  # restart from the measurement, as hppo does
-            post = np.zeros(4)
+            post = np.zeros(len(self.M))
             post[self.channels] = np.asarray(y, dtype=np.float64)[self.channels]
-        return post
+        if len(post) > 4:
+            self.w = (float(post[4]), float(post[5]))
+        return post[:4]
 
     def predict(self, u: float) -> None:
         """A period without a measurement: the model's prediction with input ``u``.
@@ -81,7 +87,7 @@ class Kalman:
         """
         self.inputs = [*self.inputs[1:], float(u)]
         try:
-            prior = self.model.step(self.lag, self.inputs[0])
+            prior = self.model.step(self.lag, self.inputs[0], self.w)
         except ARITHMETIC:
             return
         if np.all(np.isfinite(prior)):

@@ -69,24 +69,26 @@ class Model:
         self.angle_index = tuple(int(i) for i in spec["angle_index"])
 
     # -- equations ---------------------------------------------------------------------
-    def f(self, s: tuple[float, ...], u: float) -> tuple[float, ...]:
-        """``dx/dt`` at state ``s`` with input ``u`` (no external force)."""
-        return self._equations(*s, u, 0.0, 0.0, *self.row)
+    def f(self, s: tuple[float, ...], u: float,
+          w: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:  # fmt: skip
+        """``dx/dt`` at state ``s`` with input ``u`` and generalised forces ``w`` (none)."""
+        return self._equations(*s, u, w[0], w[1], *self.row)
 
     # -- one control period --------------------------------------------------------------
-    def step(self, x: np.ndarray, u: float) -> np.ndarray:
-        """The state one control period after ``x`` with ``u`` held."""
+    def step(self, x: np.ndarray, u: float,
+             w: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:  # fmt: skip
+        """The state one control period after ``x`` with ``u`` and the forces ``w`` held."""
         s = tuple(float(v) for v in x)
         h = self.dt / self.substeps
         for _ in range(self.substeps):
-            a = self.f(s, u)
+            a = self.f(s, u, w)
             if self.euler:
                 s = tuple(si + h * ai for si, ai in zip(s, a))
                 continue
             h2, h6 = h / 2.0, h / 6.0
-            b = self.f(tuple(si + h2 * ai for si, ai in zip(s, a)), u)
-            c = self.f(tuple(si + h2 * bi for si, bi in zip(s, b)), u)
-            d = self.f(tuple(si + h * ci for si, ci in zip(s, c)), u)
+            b = self.f(tuple(si + h2 * ai for si, ai in zip(s, a)), u, w)
+            c = self.f(tuple(si + h2 * bi for si, bi in zip(s, b)), u, w)
+            d = self.f(tuple(si + h * ci for si, ci in zip(s, c)), u, w)
             s = tuple(si + h6 * (ai + 2 * bi + 2 * ci + di)
                       for si, ai, bi, ci, di in zip(s, a, b, c, d))  # fmt: skip
         out = list(s)

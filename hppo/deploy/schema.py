@@ -30,8 +30,10 @@ Top level
 ``estimator``
     ``kind`` ``none`` | ``kalman``; kalman: ``channels`` 1-4 distinct integers in
     [0, 3] (the measured channels), ``M`` the gain, 4 rows of ``len(channels)``
-    finite numbers; info: ``measured`` (string), ``process_std`` >= 0,
-    ``design_sensor_std`` 4 numbers >= 0, ``poles`` 4 finite ``[re, im]``.
+    finite numbers (6 for a disturbance observer: the last two the generalised forces');
+    info: ``measured`` (string), ``process_std`` >= 0, ``design_sensor_std`` 4 numbers
+    >= 0, ``poles`` 4 finite ``[re, im]`` (an observer's 5 or 6), ``disturbance_std`` >= 0,
+    ``disturbance_joints`` (string).
 ``policy``
     ``file`` a plain file name ending in ``.onnx`` (letters, digits, ``.``, ``_``,
     ``-``; no path separator, no ``..``) of a file in the export folder;
@@ -188,7 +190,8 @@ def _plant(p: dict[str, Any]) -> Plant[Any]:
 
 
 def _estimator(e: dict[str, Any]) -> None:
-    info = ("measured", "process_std", "design_sensor_std", "poles")
+    info = ("measured", "process_std", "design_sensor_std", "poles", "disturbance_std",
+            "disturbance_joints")  # fmt: skip
     if kind_of(e, "estimator", ("none", "kalman")) == "none":
         keys(e, "estimator", ("kind",))
         return
@@ -200,14 +203,22 @@ def _estimator(e: dict[str, Any]) -> None:
         fail("estimator.channels", "1 to 4 distinct channels", ch)
     for i, c in enumerate(ch):
         integer(c, f"estimator.channels[{i}]", 0, 3)
-    matrix(e["M"], "estimator.M", 4, len(ch))
+    # six rows: a disturbance observer's gain, its last two the generalised forces'
+    observer = isinstance(e["M"], list) and len(e["M"]) == 6
+    matrix(e["M"], "estimator.M", 6 if observer else 4, len(ch))
     typed(e.get("measured", ""), "estimator.measured", str, "a string")
     if "process_std" in e:
         number(e["process_std"], "estimator.process_std", 0.0)
     if "design_sensor_std" in e:
         vector(e["design_sensor_std"], "estimator.design_sensor_std", 4, 0.0)
     if "poles" in e:
-        matrix(e["poles"], "estimator.poles", 4, 2)
+        counts = (5, 6) if observer else (4,)  # an observer's: the states and its forces
+        poles = listed(e["poles"], "estimator.poles", None, "poles")
+        matrix(poles, "estimator.poles", len(poles) if len(poles) in counts else counts[-1], 2)
+    if "disturbance_std" in e:
+        number(e["disturbance_std"], "estimator.disturbance_std", 0.0)
+    if "disturbance_joints" in e:
+        typed(e["disturbance_joints"], "estimator.disturbance_joints", str, "a string")
 
 
 def _policy(pol: dict[str, Any], folder: Path, plant: Plant[Any]) -> None:

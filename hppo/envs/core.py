@@ -38,7 +38,8 @@ DISCRETE_INPUTS: dict[str, tuple[float, ...]] = {
 
 #: what a batch without a sensor model reads: the true state
 TRUE_STATE_FILTER = Filter(kind=TRUE_STATE, x_hat=np.zeros((0, 4)), lag=np.zeros((0, 4)),
-                           inputs=np.zeros((0, 1)), gain=np.zeros((4, 0)),
+                           inputs=np.zeros((0, 1)), forces=np.zeros((0, 2)),
+                           gain=np.zeros((4, 0)),
                            channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
                            params=np.zeros((1, 1)),
                            integration=(0, False, 1.0, 1, True, False, 0.0, 0.0))  # fmt: skip

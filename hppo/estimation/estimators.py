@@ -28,6 +28,22 @@ Process noise: a random generalised acceleration held over each period on every
 coordinate, standard deviation ``process_std`` — what the model does not know
 (parameter errors, friction, pushes).
 
+With ``disturbance_std > 0`` the filter is also a **disturbance observer** (the paper's
+future work: a model-based observer of what its model leaves out): it estimates the two
+generalised forces ``w`` on the joints (the cart–pole: the cart's force and the pole's
+torque) as a random walk whose rate has standard deviation ``disturbance_std`` held over
+each period, designed on the linearisation augmented with them,
+
+.. math::
+
+    \frac{d}{dt}\begin{bmatrix} x \\ w \end{bmatrix}
+    = \begin{bmatrix} A & F \\ 0 & 0 \end{bmatrix}
+      \begin{bmatrix} x \\ w \end{bmatrix} + \dots,\qquad
+    F = \partial \dot x / \partial w,
+
+and predicts with them (:mod:`hppo.estimation.filtering`): a push, friction or a
+parameter error then moves the force estimate instead of the rate estimate.
+
 The compiled filter (:mod:`hppo.estimation.filtering`, numba) is imported by the methods
 that run it, so building an estimator, and checking its settings, needs numpy only.
 """
@@ -53,6 +69,9 @@ MEASURED: tuple[str, ...] = ("positions", "all")
 STD_FLOOR = 1e-6
 #: the largest process noise a Kalman filter is designed with (larger overflows its design)
 MAX_PROCESS_STD = 1e6
+#: which joints' generalised forces a disturbance observer estimates: both, or the one the
+#: motor does not drive
+DISTURBANCE_JOINTS: tuple[str, ...] = ("all", "passive")
 #: the longest measurement delay a filter is built to predict through [s]
 MAX_DELAY = 1.0
 
@@ -103,7 +122,8 @@ class Estimator:
         from hppo.estimation.filtering import Filter
 
         return Filter(kind=filtering.MEASUREMENT, x_hat=self.x_hat, lag=self.x_hat,
-                      inputs=np.zeros((len(self.x_hat), 1)), gain=np.zeros((4, 0)),
+                      inputs=np.zeros((len(self.x_hat), 1)), forces=np.zeros((0, 2)),
+                      gain=np.zeros((4, 0)),
                       channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
                       params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
 
@@ -127,6 +147,10 @@ class KalmanFilter(Estimator):
     process_std : float
         Standard deviation of the process noise, a generalised acceleration
         held over each period on every coordinate [rad/s^2 or m/s^2].
+    disturbance_std : float
+        0 (default): no disturbance model.  > 0: the filter also estimates the generalised
+        forces on the joints (a disturbance observer), modelled as a random walk whose rate
+        of change, held over each period, has this standard deviation [N m/s or N/s].
     delay : float
         The measurement delay the filter assumes [s], rounded to whole control periods
         ``D``: it filters the state ``D`` periods ago and tells the controller that state
@@ -135,20 +159,31 @@ class KalmanFilter(Estimator):
 
     Attributes (after :meth:`bind`)
     -------------------------------
-    M : ndarray (4, p)
-        Gain on the innovation of the ``p`` measured channels.
-    P : ndarray (4, 4)
-        Stationary covariance of the predicted state.
-    poles : ndarray (4,)
+    M : ndarray (4, p), or (6, p) with a disturbance model
+        Gain on the innovation of the ``p`` measured channels (the forces' in the last rows).
+    P : ndarray (4, 4), or (6, 6)
+        Stationary covariance of the predicted state (and forces).
+    poles : ndarray (4,), or (6,)
         Estimator poles, eigenvalues of ``(I - M C) A_d``.
+    forces : ndarray (n, 2)
+        The estimated generalised forces of each row (zeros without a disturbance model).
     """
 
     name: ClassVar[str] = "kalman"
     passthrough: ClassVar[bool] = False
 
     def __init__(self, measured: str = "positions", process_std: float = 1.0,
-                 delay: float = 0.0) -> None:  # fmt: skip
+                 delay: float = 0.0, disturbance_std: float = 0.0,
+                 disturbance_joints: str = "all") -> None:  # fmt: skip
         super().__init__()
+        require(disturbance_joints in DISTURBANCE_JOINTS, "estimator.disturbance_joints must be "
+                f"one of {list(DISTURBANCE_JOINTS)}, got {disturbance_joints!r}")  # fmt: skip
+        self.disturbance_joints = disturbance_joints
+        require(np.isfinite(disturbance_std) and 0.0 <= disturbance_std <= MAX_PROCESS_STD,
+                f"estimator.disturbance_std must be between 0 (no disturbance observer) and "
+                f"{MAX_PROCESS_STD:g}, got {disturbance_std}")  # fmt: skip
+        self.disturbance_std = float(disturbance_std)
+        self.forces = np.zeros((0, 2))
         require(np.isfinite(delay) and 0.0 <= delay <= MAX_DELAY,
                 f"estimator.delay must be between 0 and {MAX_DELAY:g} s, got {delay}")  # fmt: skip
         self.delay = float(delay)
@@ -180,17 +215,37 @@ class KalmanFilter(Estimator):
             self.channels = np.arange(n)
         else:
             self.channels = np.array([i for i in range(n) if i not in rates])
-        A, B = plant.linearize("upright")
-        Ad, _ = c2d(A, B, plant.dt)
+        A = plant.linearize("upright")[0]
         G = np.zeros((n, len(rates)))
         G[rates, np.arange(len(rates))] = 1.0
-        Gd = c2d(A, G, plant.dt)[1]  # the noise held over each period, like the input
-        C = np.eye(n)[self.channels]
+        stds = [self.process_std] * len(rates)
+        joints = self.force_joints(plant)
+        k = len(joints)
+        if k:  # the forces as more states, each a random walk
+            A = np.block([[A, force_matrix(plant)[:, joints]], [np.zeros((k, n + k))]])
+            G = np.block([[G, np.zeros((n, k))], [np.zeros((k, len(rates))), np.eye(k)]])
+            stds += [self.disturbance_std] * k
+        Ad, Gd = c2d(A, G, plant.dt)  # the noise held over each period, like the input
+        C = np.eye(len(A))[self.channels]
         std = np.maximum(np.asarray(sensor_std, dtype=np.float64)[self.channels], STD_FLOOR)
         self.sensor_std = np.asarray(sensor_std, dtype=np.float64).copy()
-        QN = np.eye(len(rates)) * self.process_std**2
-        self.M, self.P, self.poles = kalman_design(Ad, Gd, C, QN, np.diag(std**2))
+        QN = np.diag(np.square(stds))
+        M, self.P, self.poles = kalman_design(Ad, Gd, C, QN, np.diag(std**2))
+        if k:  # the compiled filter reads both forces' rows: a joint left out keeps 0
+            self.M = np.zeros((n + 2, len(self.channels)))
+            self.M[:n] = M[:n]
+            self.M[n + np.asarray(joints)] = M[n:]
+        else:
+            self.M = M
         self._angles = np.isin(self.channels, plant.angle_index)
+
+    def force_joints(self, plant: Plant[Any]) -> list[int]:
+        """The joints whose generalised force the observer estimates (none without one)."""
+        if self.disturbance_std == 0:
+            return []
+        if self.disturbance_joints == "all":
+            return [0, 1]
+        return [1 - int(getattr(plant, "input_joint", 0))]  # the cart-pole's force: the cart's
 
     def bind(self, plant: Plant[Any], n: int, sensor_std: FloatArray) -> None:
         """Design the gain for ``plant`` and ``sensor_std`` (:meth:`design`), and the predictor."""
@@ -201,14 +256,16 @@ class KalmanFilter(Estimator):
         self.delay_steps = round(self.delay / plant.dt)
         self._lag = self.x_hat if self.delay_steps == 0 else self.x_hat.copy()
         self._inputs = np.zeros((n, self.delay_steps + 1))
+        self.forces = np.zeros((n, 2))
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
-        """New episodes in ``rows``: the measured channels of ``y``, the others 0."""
+        """New episodes in ``rows``: the measured channels of ``y``, the others 0 (forces 0)."""
         x = np.zeros((len(np.atleast_1d(rows)), 4))
         x[:, self.channels] = np.asarray(y)[:, self.channels]
         self.x_hat[rows] = x
         self._lag[rows] = x
         self._inputs[rows] = 0.0
+        self.forces[rows] = 0.0
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
         """Predict and correct ``rows``.
@@ -237,7 +294,7 @@ class KalmanFilter(Estimator):
         from hppo.estimation.filtering import Filter
 
         return Filter(kind=filtering.KALMAN, x_hat=self.x_hat, lag=self._lag,
-                      inputs=self._inputs,
+                      inputs=self._inputs, forces=self.forces,
                       gain=np.ascontiguousarray(self.M, dtype=np.float64),
                       channels=np.ascontiguousarray(self.channels, dtype=np.int64),
                       angles=np.ascontiguousarray(self._angles, dtype=np.bool_),
@@ -250,7 +307,21 @@ class KalmanFilter(Estimator):
                "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip
         if self.delay > 0:
             out["delay"] = self.delay
+        if self.disturbance_std > 0:
+            out["disturbance_std"] = self.disturbance_std
+            out["disturbance_joints"] = self.disturbance_joints
         return out
+
+
+def force_matrix(plant: Plant[Any]) -> FloatArray:
+    """``F = d(dx/dt)/dw`` (4, 2) at upright: how the two generalised forces move the state.
+
+    Exact: the rates' accelerations are linear in ``w`` at a given state (``M(q)^-1 w``).
+    """
+    x = np.tile(plant.upright, (3, 1))
+    w = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    f = plant.dynamics(0.0, x, np.zeros(3), plant.params, w)
+    return np.asarray(f[1:] - f[0], dtype=np.float64).T
 
 
 ESTIMATORS: dict[str, type[Estimator]] = {"none": Estimator, "kalman": KalmanFilter}

@@ -15,6 +15,16 @@ with the measured channels, the innovation of the angles wrapped:
     \hat x^- = f_d(\hat x, u),\qquad
     \hat x = \hat x^- + M\,(y \ominus C \hat x^-)
 
+With a disturbance model (``KalmanFilter(disturbance_std=...)``, the disturbance observer)
+the gain has two more rows and the filter estimates the generalised forces ``w`` the model
+does not know (friction, pushes, parameter errors) as a random walk: the predictor runs
+with the row's ``forces`` held and the innovation corrects them too,
+
+.. math::
+
+    \hat x^- = f_d(\hat x, u, \hat w),\qquad
+    \hat x = \hat x^- + M_x\,\nu,\qquad \hat w = \hat w + M_w\,\nu.
+
 With an assumed measurement delay of ``D`` periods (``KalmanFilter(delay=...)``) the
 filter runs on the delayed state: its own estimate ``lag`` of the state ``D`` periods ago
 is predicted with the input commanded then and corrected with the (delayed) measurement,
@@ -53,7 +63,11 @@ class Filter(NamedTuple):
     lag: FloatArray
     #: the last ``D + 1`` commanded inputs per row (n, D + 1), the oldest first
     inputs: FloatArray
-    #: Kalman: gain on the innovation of the measured channels (4, p)
+    #: the estimated generalised forces per row (n, 2), of the delayed state's period (zeros
+    #: and unread without a disturbance model)
+    forces: FloatArray
+    #: Kalman: gain on the innovation of the measured channels (4, p); with a disturbance
+    #: model (6, p), its last two rows the forces'
     gain: FloatArray
     #: the measured channels (p,) and whether each is an angle (p,)
     channels: np.ndarray
@@ -65,8 +79,9 @@ class Filter(NamedTuple):
 
 @njit(cache=True, inline="always")
 def update_row(
-    kind: int, x_hat: FloatArray, lag: FloatArray, inputs: FloatArray, gain: FloatArray,
-    channels: np.ndarray, angles: np.ndarray, P: FloatArray, m: kernels.Integration, i: int,
+    kind: int, x_hat: FloatArray, lag: FloatArray, inputs: FloatArray, forces: FloatArray,
+    gain: FloatArray, channels: np.ndarray, angles: np.ndarray, P: FloatArray,
+    m: kernels.Integration, i: int,
     y0: float, y1: float, y2: float, y3: float, u: float,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """Row ``i``'s estimate after a period with commanded input ``u`` and measurement ``y``."""
@@ -80,35 +95,40 @@ def update_row(
     for j in range(d1 - 1):
         inputs[i, j] = inputs[i, j + 1]
     inputs[i, d1 - 1] = u
+    observer = gain.shape[0] > 4
+    w0, w1 = (forces[i, 0], forces[i, 1]) if observer else (0.0, 0.0)
     p0, p1, p2, p3 = kernels.advance_forced(
-        m, P, 0, lag[i, 0], lag[i, 1], lag[i, 2], lag[i, 3], inputs[i, 0], 0.0, 0.0
+        m, P, 0, lag[i, 0], lag[i, 1], lag[i, 2], lag[i, 3], inputs[i, 0], w0, w1
     )
     prior = (p0, p1, p2, p3)
-    post = [p0, p1, p2, p3]
-    for a in range(4):
+    post = [p0, p1, p2, p3, w0, w1]
+    for a in range(gain.shape[0]):
         s = 0.0
         for j in range(channels.shape[0]):
             nu = y[channels[j]] - prior[channels[j]]
             if angles[j]:
                 nu = kernels.wrap(nu)
             s += nu * gain[a, j]
-        post[a] = prior[a] + s
+        post[a] += s
     _wrap_angles(m.kind, post)
-    if not _finite(post):
-        post = [0.0, 0.0, 0.0, 0.0]
+    if not (_finite(post) and np.isfinite(post[4]) and np.isfinite(post[5])):
+        post = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         for j in range(channels.shape[0]):
             post[channels[j]] = y[channels[j]]
     lag[i, 0], lag[i, 1], lag[i, 2], lag[i, 3] = post[0], post[1], post[2], post[3]
+    if observer:
+        w0, w1 = post[4], post[5]
+        forces[i, 0], forces[i, 1] = w0, w1
     if d1 == 1:
         return  # lag is x_hat
     q = [post[0], post[1], post[2], post[3]]
     for j in range(1, d1):  # through the inputs commanded since the measured state
         q0, q1, q2, q3 = kernels.advance_forced(m, P, 0, q[0], q[1], q[2], q[3], inputs[i, j],
-                                                0.0, 0.0)  # fmt: skip
+                                                w0, w1)  # fmt: skip
         q = [q0, q1, q2, q3]
     _wrap_angles(m.kind, q)
     if not _finite(q):
-        q = post
+        q = post[:4]
     x_hat[i, 0], x_hat[i, 1], x_hat[i, 2], x_hat[i, 3] = q[0], q[1], q[2], q[3]
 
 
@@ -135,8 +155,8 @@ def kalman_rows(
 
     ``f``: a :class:`Filter` as a plain tuple.
     """
-    kind, x_hat, lag, inputs, gain, channels, angles, P, integ = f
+    kind, x_hat, lag, inputs, forces, gain, channels, angles, P, integ = f
     m = kernels.Integration(*integ)
     for k in range(rows.shape[0]):
-        update_row(kind, x_hat, lag, inputs, gain, channels, angles, P, m, rows[k], y[k, 0],
-                   y[k, 1], y[k, 2], y[k, 3], u[k])  # fmt: skip
+        update_row(kind, x_hat, lag, inputs, forces, gain, channels, angles, P, m, rows[k],
+                   y[k, 0], y[k, 1], y[k, 2], y[k, 3], u[k])  # fmt: skip

@@ -25,7 +25,8 @@ CASES: list[list[str]] = [
     ["evaluate", "controller=lqr"],  # a balancer from hanging: a silent 0 % otherwise
     ["evaluate", "controller=smc_paper", "task=swingup"],
     ["evaluate", "estimator.process_std=-1"],
-    ["evaluate", "estimator.process_std=1e308"],  # an OverflowError (internal), before
+    ["evaluate", "estimator.process_std=1e308"],
+    ["evaluate", "estimator.disturbance_std=-1"],  # an OverflowError (internal), before
     ["evaluate", "episodes=1000000000000"],
     ["evaluate", "plant.pole_mass=-1", "episodes=0"],  # two errors: the task's first
     ["evaluate", "plant.pole_mass=-1", "controller=ppo", "model=nowhere"],

@@ -138,17 +138,21 @@ def test_the_exported_energy_swingup_gives_the_in_process_inputs(
     assert spec["switch"]["handover"] == handover
 
 
-@pytest.mark.parametrize("balancer", ["lqr", "smc"])
+@pytest.mark.parametrize("balancer", ["lqr", "smc", "lqr_observer"])
 def test_an_exported_pendubot_balancer_gives_the_in_process_inputs(
     balancer: str, tmp_path: Path
 ) -> None:
     """``hppo export plant=pendubot controller=lqr|smc``: the torque on the shoulder, its
-    model's equations in plain Python; in lockstep from near upright under encoder noise."""
+    model's equations in plain Python; in lockstep from near upright under encoder noise.
+    ``lqr_observer``: with the disturbance observer told a delay (its forces' rows)."""
     out = tmp_path / balancer
-    ov = [f"controller={balancer}", "plant=pendubot"]
+    ov = [f"controller={balancer.split('_')[0]}", "plant=pendubot"]
+    if balancer == "lqr_observer":
+        ov += ["estimator.disturbance_std=3", "estimator.delay=0.01"]
     assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
     spec = json.loads((out / "controller.json").read_text())
     assert spec["plant"]["name"] == "pendubot" and spec["plant"]["preset"] == "realaigym"
+    assert len(spec["estimator"]["M"]) == (6 if balancer == "lqr_observer" else 4)
     cfg = compose("evaluate", ov)
     p = builders.build_plant(cfg.plant)
     ctrl = builders.config_controller(cfg, p, TaskSpec(name="balance"))
@@ -156,6 +160,8 @@ def test_an_exported_pendubot_balancer_gives_the_in_process_inputs(
     est.bind(p, 1, default_sensor_std(p))
     worst, _ = _lockstep((p, ctrl, est), out, p.upright + np.array([0.02, -0.01, 0.0, 0.0]), 1.0)
     assert worst < 1e-5
+    if balancer == "lqr_observer":  # its forces moved (the noise), and the inputs agreed
+        assert np.abs(est.forces).max() > 1e-3, est.forces  # type: ignore[attr-defined]
 
 
 def test_a_balancer_exports_and_a_model_is_exported_as_it_trained(

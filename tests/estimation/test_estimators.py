@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import control as ct
 import numpy as np
 import pytest
@@ -146,7 +148,60 @@ def test_a_filter_told_the_delay_tracks_the_present_state() -> None:
     assert "delay" not in filters[0].describe()  # as before: a filter without one
 
 
+def _forced(plant_name: str, w: np.ndarray, delay: int, **kw: float | str) -> tuple[Any, ...]:
+    """Constant generalised forces ``w`` the model lacks, from hanging, noise-free angles
+    ``delay`` periods late: the filters' final estimates, their forces and the true state."""
+    plant = make_plant(plant_name, "realaigym" if plant_name != "cartpole" else None)
+    x = np.tile(plant.hanging, (1, 1)) + np.array([[0.1, -0.1, 0.0, 0.0]])
+    kf = KalmanFilter(delay=delay * plant.dt, **kw)  # type: ignore[arg-type]
+    kf.bind(plant, 1, np.array([1e-4, 1e-4, 1e-4, 1e-4]))
+    kf.reset_rows(np.array([0]), x)
+    past = [x.copy()] * (delay + 1)
+    for k in range(1500):
+        u = np.array([0.2 * np.sin(0.01 * k)])
+        x = plant.step(x, u.reshape(-1, 1), w=w)
+        past = [*past[1:], x.copy()]
+        kf.update(np.array([0]), past[0], u)
+    return kf.estimate()[0], kf.forces[0].copy(), x[0], kf
+
+
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot", "pendubot"])
+def test_the_disturbance_observer_finds_constant_forces_the_filter_takes_for_rates(
+    plant_name: str,
+) -> None:
+    """A push the model lacks: the plain filter's rates stay off; the observer's estimate of
+    the forces converges to them and its state to the true one, also when told a delay."""
+    w = np.array([[0.3, -0.2]])
+    est, forces, x, kf = _forced(plant_name, w, 0)
+    assert np.abs(est - x).max() > 0.01 and not forces.any()  # no observer: rates off
+    for delay in (0, 5):
+        est, forces, x, kf = _forced(plant_name, w, delay, disturbance_std=30.0)
+        np.testing.assert_allclose(forces, w[0], atol=1e-3)
+        np.testing.assert_allclose(est, x, atol=1e-4)
+    assert kf.M.shape == (6, 2) and np.all(np.abs(kf.poles) < 1)
+    assert kf.describe()["disturbance_std"] == 30.0
+
+
+def test_a_passive_joint_observer_leaves_the_motors_joint_alone() -> None:
+    """``disturbance_joints=passive``: the force on the joint the motor does not drive is
+    found; the motor's joint's estimate stays 0 (its gain rows are zeros)."""
+    for name, passive in (("acrobot", 0), ("pendubot", 1)):
+        w = np.zeros((1, 2))
+        w[0, passive] = 0.25
+        est, forces, x, kf = _forced(name, w, 0, disturbance_std=30.0,
+                                     disturbance_joints="passive")  # fmt: skip
+        assert forces[1 - passive] == 0.0 and not kf.M[4 + 1 - passive].any()
+        assert forces[passive] == pytest.approx(0.25, abs=1e-3)
+        np.testing.assert_allclose(est, x, atol=1e-4)
+        assert len(kf.poles) == 5  # the design's states: four and one force
+
+
 def test_bad_settings_are_refused() -> None:
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match=r"estimator\.disturbance_std must be between 0"):
+            make_estimator("kalman", disturbance_std=bad)
+    with pytest.raises(ValueError, match=r"estimator\.disturbance_joints must be one of"):
+        make_estimator("kalman", disturbance_std=1.0, disturbance_joints="elbow")
     with pytest.raises(ValueError, match=r"estimator\.delay must be between 0 and 1 s"):
         make_estimator("kalman", delay=-0.01)
     with pytest.raises(ValueError, match=r"estimator\.measured"):
