@@ -13,6 +13,16 @@ whose eigenvalues are those of the controller, :math:`A_d - B_d G`, and of the
 estimator, :math:`(I - M C) A_d` (the separation principle; the report
 computes the 8 x 8 matrix and says whether they agree).
 
+A disturbance observer (``disturbance_std > 0``) estimates ``z = (x, w)`` with its own
+model :math:`(A_a, B_a, C_a)`, the forces ``w`` it estimates appended as random walks
+(:func:`filter_model`); with :math:`G_a = (G\ 0)`, the estimate's row of the loop is then
+
+.. math::
+
+    \hat z_{k+1} = M C A_d\, x_k + \big[(I - M C_a)(A_a - B_a G_a) - M C B_d G_a\big]\,\hat z_k,
+
+which is the plain filter's row when :math:`(A_a, B_a, C_a) = (A_d, B_d, C)`.
+
 Driven by white measurement noise ``v_k`` of covariance ``R`` on the measured channels
 (the estimate's update adds ``M v_k``), the loop's stationary covariance ``S`` solves, with
 :math:`\mathcal{A}` the matrix above,
@@ -38,31 +48,64 @@ from typing import Any
 import numpy as np
 
 from hppo.controllers.linear import c2d, dlqr_design
-from hppo.estimation.estimators import KalmanFilter
+from hppo.estimation.estimators import KalmanFilter, force_matrix
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
+#: the estimate's own model ``(A_a, B_a, C_a)`` and gain ``M`` (:func:`filter_model`)
+EstimateModel = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def filter_model(plant: Plant[Any], kf: KalmanFilter) -> EstimateModel:
+    """``kf``'s model of what it estimates, discretised, and its gain on those states.
+
+    The plain filter: ``(A_d, B_d, C, M)``.  A disturbance observer: the state and the
+    forces it estimates (:meth:`~hppo.estimation.KalmanFilter.force_joints`), ``M``'s rows
+    of the forces it leaves at 0 dropped.
+    """
+    n = plant.n_state
+    A, B = plant.linearize("upright")
+    joints = kf.force_joints(plant)
+    k = len(joints)
+    Aa = np.block([[A, force_matrix(plant)[:, joints]], [np.zeros((k, n + k))]])
+    Ad, Bd = c2d(Aa, np.vstack([B, np.zeros((k, 1))]), plant.dt)
+    C = np.eye(n + k)[kf.channels]
+    M = kf.M[[*range(n), *(n + j for j in joints)]] if k else kf.M
+    return Ad, Bd, C, M
+
 
 def lqg_matrix(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
-               C: FloatArray) -> FloatArray:  # fmt: skip
-    """The closed-loop matrix of the module docstring, shape (2n, 2n)."""
-    MCA = M @ C @ Ad
-    return np.block([[Ad, -Bd @ G], [MCA, Ad - Bd @ G - MCA]])  # type: ignore[no-any-return]
+               C: FloatArray, model: EstimateModel | None = None) -> FloatArray:  # fmt: skip
+    """The closed-loop matrix of the module docstring, shape (n + m, n + m).
+
+    ``model``: the estimate's own (:func:`filter_model`; its ``M`` is used), None: the
+    plant's ``(Ad, Bd, C)`` and ``M``, the (2n, 2n) matrix of the plain filter.
+    """
+    if model is None:
+        MCA = M @ C @ Ad
+        return np.block([[Ad, -Bd @ G], [MCA, Ad - Bd @ G - MCA]])  # type: ignore[no-any-return]
+    Aa, Ba, Ca, M = model
+    Ga = np.hstack([G, np.zeros((G.shape[0], Aa.shape[0] - Ad.shape[0]))])
+    est = (np.eye(Aa.shape[0]) - M @ Ca) @ (Aa - Ba @ Ga) - M @ C @ Bd @ Ga
+    return np.block([[Ad, -Bd @ Ga], [M @ C @ Ad, est]])  # type: ignore[no-any-return]
 
 
 def noise_covariance(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
-                     C: FloatArray, R: FloatArray) -> FloatArray:  # fmt: skip
-    """Stationary covariance (2n, 2n) of ``(x, x_hat)`` under measurement noise ``R`` (p, p).
+                     C: FloatArray, R: FloatArray,
+                     model: EstimateModel | None = None) -> FloatArray:  # fmt: skip
+    """Stationary covariance (n + m, n + m) of ``(x, z_hat)`` under measurement noise ``R``.
 
-    The module docstring's Lyapunov equation; infinite where the loop is not stable.
+    The module docstring's Lyapunov equation (``R`` (p, p); ``model`` as
+    :func:`lqg_matrix`'s); infinite where the loop is not stable.
     """
     from scipy.linalg import solve_discrete_lyapunov
 
-    Acl = lqg_matrix(Ad, Bd, G, M, C)
-    n = Ad.shape[0]
+    Acl = lqg_matrix(Ad, Bd, G, M, C, model)
+    if model is not None:
+        M = model[3]
     if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
-        return np.full((2 * n, 2 * n), np.inf)
-    Bn = np.vstack([np.zeros_like(M), M])
+        return np.full(Acl.shape, np.inf)
+    Bn = np.vstack([np.zeros((Ad.shape[0], M.shape[1])), M])
     return solve_discrete_lyapunov(Acl, Bn @ R @ Bn.T, method="bilinear")  # type: ignore[no-any-return]
 
 
@@ -80,12 +123,13 @@ def noise_response(plant: Plant[Any], kf: KalmanFilter, G: FloatArray,
     C = np.eye(plant.n_state)[kf.channels]
     G = np.atleast_2d(np.asarray(G, dtype=np.float64))
     R = np.diag(np.asarray(sensor_std, dtype=np.float64)[kf.channels] ** 2)
-    S = noise_covariance(Ad, Bd, G, kf.M, C, R)
+    S = noise_covariance(Ad, Bd, G, kf.M, C, R, filter_model(plant, kf))
     n = plant.n_state
     if not np.all(np.isfinite(S)):
         return {"state_std": np.full(n, np.inf), "input_std": np.inf}
+    x_hat = S[n : 2 * n, n : 2 * n]  # the state estimate's (not the forces')
     return {"state_std": np.sqrt(np.diag(S)[:n]),
-            "input_std": float(np.sqrt((G @ S[n:, n:] @ G.T)[0, 0]))}  # fmt: skip
+            "input_std": float(np.sqrt((G @ x_hat @ G.T)[0, 0]))}  # fmt: skip
 
 
 #: the floor's filter: process noise this fraction of the largest measured noise stands for
@@ -142,7 +186,7 @@ def estimator_report(plant: Plant[Any], kf: KalmanFilter,
     }
     for name, G in laws.items():
         G = np.atleast_2d(np.asarray(G, dtype=np.float64))
-        z = np.linalg.eigvals(lqg_matrix(Ad, Bd, G, kf.M, C))
+        z = np.linalg.eigvals(lqg_matrix(Ad, Bd, G, kf.M, C, filter_model(plant, kf)))
         union = np.concatenate([np.linalg.eigvals(Ad - Bd @ G), est])
         out["lqg"][name] = {
             "pole_magnitudes": _mags(z),

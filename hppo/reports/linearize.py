@@ -79,11 +79,18 @@ def render_text(r: dict[str, Any]) -> str:
     lines.append(f"verdict: {r['summary'].get('smc_paper_verdict', '')}")
     est = r.get("estimator")
     if est:
+        observer = ""
+        rows = list(names)
+        if est.get("disturbance_std"):  # the forces' rows of the gain
+            where = "both joints" if est["disturbance_joints"] == "all" else "the passive joint"
+            observer = f", disturbance observer {est['disturbance_std']:g} N m/s on {where}"
+            rows += ["force_1", "force_2"]
         lines += [
             f"Kalman filter ({est['measured']} measured: {', '.join(est['measured_channels'])}; "
-            f"sensor std {_fmt(est['design_sensor_std'])}, process std {est['process_std']:g}):",
+            f"sensor std {_fmt(est['design_sensor_std'])}, process std "
+            f"{est['process_std']:g}{observer}):",
             "  gain M (state estimate += M x innovation of each measured channel):",
-            _table(est["M"], names, list(est["measured_channels"]), indent="    "),
+            _table(est["M"], rows, list(est["measured_channels"]), indent="    "),
             f"  estimator pole magnitudes: {_fmt(est['estimator_pole_magnitudes'])}",
         ]
         for name, q in est["lqg"].items():

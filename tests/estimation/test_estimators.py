@@ -230,16 +230,24 @@ def test_sensor_levels_and_the_scenarios_noise() -> None:
     assert make_disturbance("none").measurement_std() is None
 
 
-@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
-def test_lqg_closed_loop_is_the_union_of_controller_and_estimator_poles(plant_name: str) -> None:
+@pytest.mark.parametrize("plant_name", ["cartpole", "acrobot", "pendubot"])
+@pytest.mark.parametrize("observer", ["none", "all", "passive"])
+def test_lqg_closed_loop_is_the_union_of_controller_and_estimator_poles(
+    plant_name: str, observer: str
+) -> None:
+    """With a disturbance observer the loop has its forces' states too (one per joint it
+    estimates), and its poles are still the law's and the observer's design's."""
     plant = make_plant(plant_name)
-    kf = KalmanFilter()
-    kf.design(plant, default_sensor_std(plant))
+    kf = (KalmanFilter() if observer == "none"
+          else KalmanFilter(disturbance_std=1.0, disturbance_joints=observer))  # fmt: skip
+    kf.bind(plant, 1, default_sensor_std(plant))
     lqr = build_balancer(plant, {"name": "lqr"})
     rep = estimator_report(plant, kf, {"lqr": lqr.K})  # type: ignore[attr-defined]
     assert rep["estimator_stable"] and rep["lqg"]["lqr"]["stable"]
     assert rep["lqg"]["lqr"]["separation_holds"]
-    assert len(rep["lqg"]["lqr"]["pole_magnitudes"]) == 8
+    extra = {"none": 0, "all": 2, "passive": 1}[observer]
+    assert len(rep["lqg"]["lqr"]["pole_magnitudes"]) == 8 + extra
+    assert np.isfinite(rep["lqg"]["lqr"]["noise_angle_std_deg"]).all()
 
 
 @pytest.mark.parametrize("controller", ["lqr", "smc"])
