@@ -23,13 +23,17 @@ def _designed(plant_name: str, scale: float) -> tuple[object, KalmanFilter, np.n
     return plant, kf, std
 
 
-def test_the_prediction_matches_the_compiled_balance_under_noise() -> None:
+# with a disturbance observer too (the loop on its own model, analysis.filter_model): at 30
+# N m/s it spreads the angles about 25 % more, so the plain filter's prediction would miss
+@pytest.mark.parametrize(("observer", "rtol"), [(0.0, 0.25), (30.0, 0.1)])
+def test_the_prediction_matches_the_compiled_balance_under_noise(observer: float,
+                                                                 rtol: float) -> None:  # fmt: skip
     # the designed SMC balancing the nonlinear acrobot through the filter at 3x encoder
     # noise: the true elbow's RMS error after the start transient is the linear prediction
     plant = make_plant("acrobot")
     spec = TaskSpec(name="balance", start_spread=0.001, duration=8.0)
     smc = build_balancer(plant, {"name": "smc", "variant": "designed"})
-    est = make_estimator("kalman")
+    est = make_estimator("kalman", disturbance_std=observer)
     res = simulate(plant, spec, make_disturbance("sensor_noise", scale=3.0), smc, episodes=8,
                    seed=3, record=0, estimator=est)  # fmt: skip
     assert res.success.all()  # never near the balance task's 12 deg limit
@@ -37,7 +41,7 @@ def test_the_prediction_matches_the_compiled_balance_under_noise() -> None:
     rms = np.sqrt(np.mean(res.angle_errors[:, late, :] ** 2, axis=(0, 1)))
     assert isinstance(est, KalmanFilter)  # designed for the scenario's noise when bound
     pred = noise_response(plant, est, smc.boundary_layer_gain(), est.sensor_std)["state_std"]
-    np.testing.assert_allclose(rms, pred[list(plant.angle_index)], rtol=0.25)
+    np.testing.assert_allclose(rms, pred[list(plant.angle_index)], rtol=rtol)
 
 
 @pytest.mark.parametrize("plant_name", ["cartpole", "acrobot"])
