@@ -254,7 +254,13 @@ def _readme(spec: dict[str, Any], command: str) -> str:
              f"the {spec['balancer']['kind']} balancer" if "balancer" in spec else "",
              f"a {spec['switch']['kind']} switch" if "switch" in spec else ""]  # fmt: skip
     what = ", ".join(x for x in parts if x)
-    est = spec["estimator"]["kind"]
+    e = spec["estimator"]
+    est = e["kind"]
+    if e.get("delay_steps"):
+        est += f", told a measurement delay of {e['delay_steps']} periods"
+    if e.get("disturbance_std"):
+        est += (f", a disturbance observer ({e['disturbance_std']:g} N m/s, "
+                f"{e['disturbance_joints']} joints)")  # fmt: skip
     return "\n".join([
         f"# Exported controller: {spec['controller']} for the {p['name']} ({p['preset']})", "",
         "Written by", "", "```", command, "```", "",

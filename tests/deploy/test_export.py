@@ -153,6 +153,9 @@ def test_an_exported_pendubot_balancer_gives_the_in_process_inputs(
     spec = json.loads((out / "controller.json").read_text())
     assert spec["plant"]["name"] == "pendubot" and spec["plant"]["preset"] == "realaigym"
     assert len(spec["estimator"]["M"]) == (6 if balancer == "lqr_observer" else 4)
+    if balancer == "lqr_observer":  # the folder's README says what runs
+        assert ("kalman, told a measurement delay of 5 periods, a disturbance observer (3 N m/s, "
+                "all joints)") in (out / "README.md").read_text()  # fmt: skip
     cfg = compose("evaluate", ov)
     p = builders.build_plant(cfg.plant)
     ctrl = builders.config_controller(cfg, p, TaskSpec(name="balance"))
