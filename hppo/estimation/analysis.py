@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from hppo.controllers.linear import c2d, dlqr_design
-from hppo.estimation.estimators import KalmanFilter, force_matrix
+from hppo.estimation.estimators import KalmanFilter, observer_model
 from hppo.plants.base import Plant
 from hppo.types import FloatArray
 
@@ -64,11 +64,9 @@ def filter_model(plant: Plant[Any], kf: KalmanFilter) -> EstimateModel:
     of the forces it leaves at 0 dropped.
     """
     n = plant.n_state
-    A, B = plant.linearize("upright")
     joints = kf.force_joints(plant)
     k = len(joints)
-    Aa = np.block([[A, force_matrix(plant)[:, joints]], [np.zeros((k, n + k))]])
-    Ad, Bd = c2d(Aa, np.vstack([B, np.zeros((k, 1))]), plant.dt)
+    Ad, Bd = c2d(*observer_model(plant, joints), plant.dt)
     C = np.eye(n + k)[kf.channels]
     M = kf.M[[*range(n), *(n + j for j in joints)]] if k else kf.M
     return Ad, Bd, C, M

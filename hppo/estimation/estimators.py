@@ -215,14 +215,13 @@ class KalmanFilter(Estimator):
             self.channels = np.arange(n)
         else:
             self.channels = np.array([i for i in range(n) if i not in rates])
-        A = plant.linearize("upright")[0]
+        joints = self.force_joints(plant)
+        k = len(joints)
+        A = observer_model(plant, joints)[0]
         G = np.zeros((n, len(rates)))
         G[rates, np.arange(len(rates))] = 1.0
         stds = [self.process_std] * len(rates)
-        joints = self.force_joints(plant)
-        k = len(joints)
-        if k:  # the forces as more states, each a random walk
-            A = np.block([[A, force_matrix(plant)[:, joints]], [np.zeros((k, n + k))]])
+        if k:  # the forces' own noise: each a random walk
             G = np.block([[G, np.zeros((n, k))], [np.zeros((k, len(rates))), np.eye(k)]])
             stds += [self.disturbance_std] * k
         Ad, Gd = c2d(A, G, plant.dt)  # the noise held over each period, like the input
@@ -311,6 +310,20 @@ class KalmanFilter(Estimator):
             out["disturbance_std"] = self.disturbance_std
             out["disturbance_joints"] = self.disturbance_joints
         return out
+
+
+def observer_model(plant: Plant[Any], joints: list[int]) -> tuple[FloatArray, FloatArray]:
+    """``(A, B)`` of the upright linearisation with the forces on ``joints`` as more states.
+
+    Each force is constant in the model (``dw/dt = 0``; the filter's noise moves it) and
+    enters through :func:`force_matrix`; no joints: the plant's own ``A, B``.
+    """
+    A, B = plant.linearize("upright")
+    k, n = len(joints), A.shape[0]
+    if not k:
+        return A, B
+    A = np.block([[A, force_matrix(plant)[:, joints]], [np.zeros((k, n + k))]])
+    return A, np.vstack([B, np.zeros((k, B.shape[1]))])
 
 
 def force_matrix(plant: Plant[Any]) -> FloatArray:
