@@ -89,7 +89,9 @@ class Model:
         R = np.zeros((n, n))
         R[self.rates, self.rates] = 1.0
         eye = np.eye(n)
-        S = noise_covariance(self.Ad, self.Bd, np.atleast_2d(G), eye, eye, R)
+        # the measurement passed through: the estimate is the measurement (M = C = I)
+        S = noise_covariance(self.Ad, self.Bd, np.atleast_2d(G), eye, R,
+                             (self.Ad, self.Bd, eye, eye))  # fmt: skip
         return None if not np.all(np.isfinite(S)) else S[:n, :n]
 
     def passed(self, G: np.ndarray) -> float:

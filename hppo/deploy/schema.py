@@ -211,10 +211,12 @@ def _estimator(e: dict[str, Any]) -> None:
         number(e["process_std"], "estimator.process_std", 0.0)
     if "design_sensor_std" in e:
         vector(e["design_sensor_std"], "estimator.design_sensor_std", 4, 0.0)
-    if "poles" in e:
-        counts = (5, 6) if observer else (4,)  # an observer's: the states and its forces
-        poles = listed(e["poles"], "estimator.poles", None, "poles")
-        matrix(poles, "estimator.poles", len(poles) if len(poles) in counts else counts[-1], 2)
+    if "poles" in e:  # an observer's: the state's and one per force it estimates
+        counts = (5, 6) if observer else (4,)
+        poles = listed(e["poles"], "estimator.poles", None, "[re, im] pairs")
+        if len(poles) not in counts:
+            fail("estimator.poles", f"{' or '.join(map(str, counts))} [re, im] pairs", poles)
+        matrix(poles, "estimator.poles", len(poles), 2)
     if "disturbance_std" in e:
         number(e["disturbance_std"], "estimator.disturbance_std", 0.0)
     if "disturbance_joints" in e:

@@ -72,37 +72,32 @@ def filter_model(plant: Plant[Any], kf: KalmanFilter) -> EstimateModel:
     return Ad, Bd, C, M
 
 
-def lqg_matrix(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
-               C: FloatArray, model: EstimateModel | None = None) -> FloatArray:  # fmt: skip
+def lqg_matrix(Ad: FloatArray, Bd: FloatArray, G: FloatArray, C: FloatArray,
+               model: EstimateModel) -> FloatArray:  # fmt: skip
     """The closed-loop matrix of the module docstring, shape (n + m, n + m).
 
-    ``model``: the estimate's own (:func:`filter_model`; its ``M`` is used), None: the
-    plant's ``(Ad, Bd, C)`` and ``M``, the (2n, 2n) matrix of the plain filter.
+    ``(Ad, Bd, C)``: the plant's; ``model``: the estimate's own and its gain
+    (:func:`filter_model`; the plain filter's is ``(Ad, Bd, C, M)``, the (2n, 2n) matrix).
     """
-    if model is None:
-        MCA = M @ C @ Ad
-        return np.block([[Ad, -Bd @ G], [MCA, Ad - Bd @ G - MCA]])  # type: ignore[no-any-return]
     Aa, Ba, Ca, M = model
     Ga = np.hstack([G, np.zeros((G.shape[0], Aa.shape[0] - Ad.shape[0]))])
     est = (np.eye(Aa.shape[0]) - M @ Ca) @ (Aa - Ba @ Ga) - M @ C @ Bd @ Ga
     return np.block([[Ad, -Bd @ Ga], [M @ C @ Ad, est]])  # type: ignore[no-any-return]
 
 
-def noise_covariance(Ad: FloatArray, Bd: FloatArray, G: FloatArray, M: FloatArray,
-                     C: FloatArray, R: FloatArray,
-                     model: EstimateModel | None = None) -> FloatArray:  # fmt: skip
+def noise_covariance(Ad: FloatArray, Bd: FloatArray, G: FloatArray, C: FloatArray,
+                     R: FloatArray, model: EstimateModel) -> FloatArray:  # fmt: skip
     """Stationary covariance (n + m, n + m) of ``(x, z_hat)`` under measurement noise ``R``.
 
-    The module docstring's Lyapunov equation (``R`` (p, p); ``model`` as
-    :func:`lqg_matrix`'s); infinite where the loop is not stable.
+    The module docstring's Lyapunov equation (``R`` (p, p); the rest as :func:`lqg_matrix`'s);
+    infinite where the loop is not stable.
     """
     from scipy.linalg import solve_discrete_lyapunov
 
-    Acl = lqg_matrix(Ad, Bd, G, M, C, model)
-    if model is not None:
-        M = model[3]
+    Acl = lqg_matrix(Ad, Bd, G, C, model)
     if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
         return np.full(Acl.shape, np.inf)
+    M = model[3]
     Bn = np.vstack([np.zeros((Ad.shape[0], M.shape[1])), M])
     return solve_discrete_lyapunov(Acl, Bn @ R @ Bn.T, method="bilinear")  # type: ignore[no-any-return]
 
@@ -121,7 +116,7 @@ def noise_response(plant: Plant[Any], kf: KalmanFilter, G: FloatArray,
     C = np.eye(plant.n_state)[kf.channels]
     G = np.atleast_2d(np.asarray(G, dtype=np.float64))
     R = np.diag(np.asarray(sensor_std, dtype=np.float64)[kf.channels] ** 2)
-    S = noise_covariance(Ad, Bd, G, kf.M, C, R, filter_model(plant, kf))
+    S = noise_covariance(Ad, Bd, G, C, R, filter_model(plant, kf))
     n = plant.n_state
     if not np.all(np.isfinite(S)):
         return {"state_std": np.full(n, np.inf), "input_std": np.inf}
@@ -182,9 +177,10 @@ def estimator_report(plant: Plant[Any], kf: KalmanFilter,
         "noise_floor_angle_std_deg": np.rad2deg(noise_floor(plant, kf.sensor_std)).tolist(),
         "lqg": {},
     }
+    model = filter_model(plant, kf)
     for name, G in laws.items():
         G = np.atleast_2d(np.asarray(G, dtype=np.float64))
-        z = np.linalg.eigvals(lqg_matrix(Ad, Bd, G, kf.M, C, filter_model(plant, kf)))
+        z = np.linalg.eigvals(lqg_matrix(Ad, Bd, G, C, model))
         union = np.concatenate([np.linalg.eigvals(Ad - Bd @ G), est])
         out["lqg"][name] = {
             "pole_magnitudes": _mags(z),

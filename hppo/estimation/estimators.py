@@ -160,11 +160,13 @@ class KalmanFilter(Estimator):
     Attributes (after :meth:`bind`)
     -------------------------------
     M : ndarray (4, p), or (6, p) with a disturbance model
-        Gain on the innovation of the ``p`` measured channels (the forces' in the last rows).
-    P : ndarray (4, 4), or (6, 6)
-        Stationary covariance of the predicted state (and forces).
-    poles : ndarray (4,), or (6,)
-        Estimator poles, eigenvalues of ``(I - M C) A_d``.
+        Gain on the innovation of the ``p`` measured channels (the forces' in the last rows;
+        a force it does not estimate has a row of zeros).
+    P : ndarray (4 + k, 4 + k)
+        Stationary covariance of the predicted state and the ``k`` forces it estimates
+        (:meth:`force_joints`; 0 without a disturbance model).
+    poles : ndarray (4 + k,)
+        Estimator poles, eigenvalues of ``(I - M C) A_d`` of that design.
     forces : ndarray (n, 2)
         The estimated generalised forces of each row (zeros without a disturbance model).
     """

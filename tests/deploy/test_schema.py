@@ -87,6 +87,28 @@ def test_nonsense_is_refused_in_one_line_naming_the_field(
     assert show(value) in msg, msg
 
 
+def test_an_observers_gain_has_six_rows_and_its_poles_five_or_six(
+    exports: dict[str, Path], tmp_path: Path
+) -> None:
+    """A disturbance observer's gain (two more rows) loads; any other row count, or pole
+    counts that do not fit the gain, are refused in one line naming the field."""
+    folder, spec = _copy(exports, "acrobot_energy", tmp_path)
+    est = spec["estimator"]
+    plain_M, plain_poles = est["M"], est["poles"]
+    est["M"] = plain_M + [[0.0] * len(plain_M[0])] * 2
+    for count in (5, 6):
+        est["poles"] = [[0.9, 0.0]] * count
+        assert hppo.deploy.load(_write(folder, spec)).estimator.M.shape[0] == 6
+    for field, M, poles in (("estimator.poles", est["M"], plain_poles),
+                            ("estimator.poles", plain_M, [[0.9, 0.0]] * 5),
+                            ("estimator.M", plain_M[:2] + est["M"][4:] + plain_M[2:3],
+                             plain_poles)):  # fmt: skip
+        est["M"], est["poles"] = M, poles
+        with pytest.raises(DeployError) as err:
+            hppo.deploy.load(_write(folder, spec))
+        assert "\n" not in str(err.value) and f"{field} must be" in str(err.value), err.value
+
+
 @pytest.mark.parametrize("text", ["[]", "null", "", "{", '"x"'])
 def test_a_controller_json_that_is_no_object_is_refused(text: str, exports: dict[str, Path],
                                                          tmp_path: Path) -> None:  # fmt: skip
