@@ -53,7 +53,18 @@ from hppo.disturbances import (
     TrueParams,
 )
 from hppo.estimation import Estimator
-from hppo.plants.acrobot import AcrobotParams
+from hppo.plants.acrobot import (
+    REALAIGYM_COULOMB_FRICTION,
+    REALAIGYM_MODEL_PARAMETERS,
+    REALAIGYM_MODEL_SCALE,
+    REALAIGYM_MOTOR_INERTIA,
+    REALAIGYM_RELATIVE,
+    REALAIGYM_VISCOUS_FRICTION,
+    AcrobotParams,
+    realaigym_change,
+    realaigym_ranges,
+    realaigym_scaled,
+)
 from hppo.plants.base import Plant
 from hppo.task_spec import END_REASONS, TaskSpec
 from hppo.types import FloatArray
@@ -72,8 +83,7 @@ CATEGORIES: tuple[str, ...] = (
     "perturbation",
 )
 #: the model category's parameters, as RealAIGym names them (inertias about the joints)
-MODEL_PARAMETERS: tuple[str, ...] = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2",
-                                     "cf2")  # fmt: skip
+MODEL_PARAMETERS: tuple[str, ...] = REALAIGYM_MODEL_PARAMETERS
 #: the parameter each category varies (the model category names its own)
 CATEGORY_PARAMETER: dict[str, str] = {
     "velocity_noise": "rate_std",
@@ -114,10 +124,10 @@ class Protocol:
     #: the same ranges, other seeds (choose on this, report the test)
     split: str = "test"
     #: the model category's relative range of m1 r1, I1, m2 r2, m2 and I2
-    model_scale: tuple[float, float] = (0.75, 1.25)
-    motor_inertia: tuple[float, float] = (0.0, 1e-4)  #: [kg m^2]
-    viscous_friction: tuple[float, float] = (-0.1, 0.1)  #: [N m s/rad]
-    coulomb_friction: tuple[float, float] = (-0.2, 0.2)  #: [N m]
+    model_scale: tuple[float, float] = REALAIGYM_MODEL_SCALE
+    motor_inertia: tuple[float, float] = REALAIGYM_MOTOR_INERTIA  #: [kg m^2]
+    viscous_friction: tuple[float, float] = REALAIGYM_VISCOUS_FRICTION  #: [N m s/rad]
+    coulomb_friction: tuple[float, float] = REALAIGYM_COULOMB_FRICTION  #: [N m]
     velocity_noise: tuple[float, float] = (0.0, 0.5)  #: sigma [rad/s]
     torque_noise: tuple[float, float] = (0.0, 1.1)  #: sigma [N m]
     torque_response: tuple[float, float] = (0.1, 2.0)  #: k
@@ -184,53 +194,15 @@ def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatAr
     """The model category's values of each parameter, in RealAIGym's parameterisation.
 
     Relative ranges scale the nominal value (``linspace(0.75, 1.25, n) * x0``, as
-    their ``get_par_list``); the others are absolute.  The validation split draws each
+    their ``get_par_list``); the others are absolute
+    (:func:`hppo.plants.acrobot.realaigym_ranges`).  The validation split draws each
     parameter's levels (:func:`level_values`).
     """
-
-    def rel(name: str) -> FloatArray:
-        return level_values(protocol, name, protocol.model_scale)
-
-    m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
-    r1, r2 = float(params.link_com_1), float(params.link_com_2)
-    return {
-        "Ir": level_values(protocol, "Ir", protocol.motor_inertia),
-        "m1r1": rel("m1r1") * m1 * r1,
-        "I1": rel("I1") * float(params.link_inertia_pivot_1),
-        "b1": level_values(protocol, "b1", protocol.viscous_friction),
-        "cf1": level_values(protocol, "cf1", protocol.coulomb_friction),
-        "m2r2": rel("m2r2") * m2 * r2,
-        "m2": rel("m2") * m2,
-        "I2": rel("I2") * float(params.link_inertia_pivot_2),
-        "b2": level_values(protocol, "b2", protocol.viscous_friction),
-        "cf2": level_values(protocol, "cf2", protocol.coulomb_friction),
-    }
-
-
-def model_change(params: AcrobotParams, name: str, value: float) -> dict[str, float]:
-    """Our parameter fields for RealAIGym's parameter ``name`` set to ``value``.
-
-    Their link inertias are about the joints and stay put when a mass or a
-    centre of mass changes; ours are about the centres of mass, so those
-    changes move them too (:func:`hppo.plants.acrobot.inertia_about_com`).
-    """
-    m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
-    r1, r2 = float(params.link_com_1), float(params.link_com_2)
-    i1, i2 = float(params.link_inertia_pivot_1), float(params.link_inertia_pivot_2)
-    v = float(value)
-    table: dict[str, Callable[[], dict[str, float]]] = {
-        "Ir": lambda: {"motor_inertia": v},
-        "m1r1": lambda: {"link_com_1": v / m1, "link_inertia_1": i1 - m1 * (v / m1) ** 2},
-        "I1": lambda: {"link_inertia_1": v - m1 * r1**2},
-        "b1": lambda: {"joint_friction_1": v},
-        "cf1": lambda: {"coulomb_friction_1": v},
-        "m2r2": lambda: {"link_com_2": v / m2, "link_inertia_2": i2 - m2 * (v / m2) ** 2},
-        "m2": lambda: {"link_mass_2": v, "link_inertia_2": i2 - v * r2**2},
-        "I2": lambda: {"link_inertia_2": v - m2 * r2**2},
-        "b2": lambda: {"joint_friction_2": v},
-        "cf2": lambda: {"coulomb_friction_2": v},
-    }
-    return table[name]()
+    ranges = realaigym_ranges(protocol.model_scale, protocol.motor_inertia,
+                              protocol.viscous_friction, protocol.coulomb_friction)  # fmt: skip
+    levels = {k: level_values(protocol, k, lo_hi) for k, lo_hi in ranges.items()}
+    return {k: realaigym_scaled(params, k, v) if k in REALAIGYM_RELATIVE else v
+            for k, v in levels.items()}  # fmt: skip
 
 
 def category_batch(protocol: Protocol, plant: Plant[Any],
@@ -252,7 +224,7 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
         for name, levels in model_levels(protocol, params).items():
             for i, v in enumerate(levels):
                 rows.append({"parameter": name, "level_index": i, "level": float(v), "repeat": 0})
-                values.append(model_change(params, name, float(v)))
+                values.append(realaigym_change(params, name, float(v)))
         fields = sorted({k for d in values for k in d})
         per_row = {f: np.array([d.get(f, float(getattr(params, f))) for d in values])
                    for f in fields}  # fmt: skip

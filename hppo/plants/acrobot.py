@@ -34,6 +34,7 @@ about the centres of mass: :func:`inertia_about_com` converts, and
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -123,6 +124,71 @@ def inertia_about_com(pivot_inertia: FloatLike, mass: FloatLike, com: FloatLike)
     distance; the inverse of :attr:`AcrobotParams.link_inertia_pivot_1`.
     """
     return pivot_inertia - mass * com**2
+
+
+#: RealAIGym's model test (robustness v2): the parameters it varies one at a time, in its
+#: names and order (inertias about the joints)
+REALAIGYM_MODEL_PARAMETERS: tuple[str, ...] = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2",
+                                               "I2", "b2", "cf2")  # fmt: skip
+#: the ones it scales (x their nominal value, :func:`realaigym_scaled`); the others it sets
+REALAIGYM_RELATIVE: tuple[str, ...] = ("m1r1", "I1", "m2r2", "m2", "I2")
+REALAIGYM_MODEL_SCALE = (0.75, 1.25)  #: the relative range of the scaled ones
+REALAIGYM_MOTOR_INERTIA = (0.0, 1e-4)  #: [kg m^2]
+REALAIGYM_VISCOUS_FRICTION = (-0.1, 0.1)  #: [N m s/rad]
+REALAIGYM_COULOMB_FRICTION = (-0.2, 0.2)  #: [N m]
+
+
+def realaigym_ranges(
+    scale: tuple[float, float] = REALAIGYM_MODEL_SCALE,
+    motor_inertia: tuple[float, float] = REALAIGYM_MOTOR_INERTIA,
+    viscous: tuple[float, float] = REALAIGYM_VISCOUS_FRICTION,
+    coulomb: tuple[float, float] = REALAIGYM_COULOMB_FRICTION,
+) -> dict[str, tuple[float, float]]:
+    """Each model-test parameter's range: relative for :data:`REALAIGYM_RELATIVE`, else absolute."""
+    fixed = {"Ir": motor_inertia, "b1": viscous, "cf1": coulomb, "b2": viscous, "cf2": coulomb}
+    return {k: tuple(fixed.get(k, scale)) for k in REALAIGYM_MODEL_PARAMETERS}  # type: ignore[misc]
+
+
+def realaigym_scaled(params: AcrobotParams, name: str, scale: Any) -> Any:
+    """A relative model-test parameter at ``scale`` x its nominal value.
+
+    ``m1 r1``, ``I1`` about the joint, ...; ``scale`` may be an array.
+    """
+    m1, m2 = params.link_mass_1, params.link_mass_2
+    nominal = {
+        "m1r1": lambda s: s * m1 * params.link_com_1,
+        "I1": lambda s: s * params.link_inertia_pivot_1,
+        "m2r2": lambda s: s * m2 * params.link_com_2,
+        "m2": lambda s: s * m2,
+        "I2": lambda s: s * params.link_inertia_pivot_2,
+    }
+    return nominal[name](scale)
+
+
+def realaigym_change(params: AcrobotParams, name: str, value: Any) -> dict[str, Any]:
+    """Our parameter fields for RealAIGym's model-test parameter ``name`` set to ``value``.
+
+    ``value`` may be an array (one per row).  Their link inertias are about the joints and
+    stay put when a mass or a centre of mass changes; ours are about the centres of mass,
+    so those changes move them too (:func:`inertia_about_com`).
+    """
+    m1, m2 = float(params.link_mass_1), float(params.link_mass_2)
+    r1, r2 = float(params.link_com_1), float(params.link_com_2)
+    i1, i2 = float(params.link_inertia_pivot_1), float(params.link_inertia_pivot_2)
+    v = value if np.ndim(value) else float(value)
+    table: dict[str, Callable[[], dict[str, Any]]] = {
+        "Ir": lambda: {"motor_inertia": v},
+        "m1r1": lambda: {"link_com_1": v / m1, "link_inertia_1": i1 - m1 * (v / m1) ** 2},
+        "I1": lambda: {"link_inertia_1": v - m1 * r1**2},
+        "b1": lambda: {"joint_friction_1": v},
+        "cf1": lambda: {"coulomb_friction_1": v},
+        "m2r2": lambda: {"link_com_2": v / m2, "link_inertia_2": i2 - m2 * (v / m2) ** 2},
+        "m2": lambda: {"link_mass_2": v, "link_inertia_2": i2 - v * r2**2},
+        "I2": lambda: {"link_inertia_2": v - m2 * r2**2},
+        "b2": lambda: {"joint_friction_2": v},
+        "cf2": lambda: {"coulomb_friction_2": v},
+    }
+    return table[name]()
 
 
 #: RealAIGym's acrobot, "design C.1 / model 1.0" (``data/system_identification/identified_

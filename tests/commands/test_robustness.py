@@ -17,12 +17,12 @@ from hppo.evaluation.protocol import (
     MODEL_PARAMETERS,
     Protocol,
     category_batch,
-    model_change,
     model_levels,
     run_protocol,
 )
 from hppo.evaluation.realai import scores
 from hppo.plants import make_plant
+from hppo.plants.acrobot import realaigym_change
 
 
 class Zero:
@@ -87,12 +87,12 @@ def test_model_levels_keep_their_parameterisation() -> None:
     )
     np.testing.assert_allclose(lv["cf1"][[0, 10, 20]], [-0.2, 0.0, 0.2], atol=1e-15)
     for name, v in (("m1r1", lv["m1r1"][20]), ("m2", lv["m2"][0]), ("m2r2", lv["m2r2"][3])):
-        q = p.replace(**model_change(p, name, float(v)))
+        q = p.replace(**realaigym_change(p, name, float(v)))
         assert q.link_inertia_pivot_1 == pytest.approx(p.link_inertia_pivot_1, rel=1e-12)
         assert q.link_inertia_pivot_2 == pytest.approx(p.link_inertia_pivot_2, rel=1e-12)
-    q = p.replace(**model_change(p, "m1r1", float(lv["m1r1"][20])))
+    q = p.replace(**realaigym_change(p, "m1r1", float(lv["m1r1"][20])))
     assert q.link_mass_1 * q.link_com_1 == pytest.approx(1.25 * p.link_mass_1 * p.link_com_1)
-    q = p.replace(**model_change(p, "I2", float(lv["I2"][0])))
+    q = p.replace(**realaigym_change(p, "I2", float(lv["I2"][0])))
     assert q.link_inertia_pivot_2 == pytest.approx(0.75 * p.link_inertia_pivot_2)
     assert (q.link_mass_2, q.link_com_2) == (p.link_mass_2, p.link_com_2)
 
