@@ -70,6 +70,11 @@ class ParamMismatchConfig(DisturbanceConfig):
     error: Optional[float] = None  #: relative error of masses and lengths
     random: Optional[bool] = None  #: draw per episode in [1 - error, 1 + error]
     friction: Optional[float] = None  #: extra viscous friction on every joint and the cart
+    #: acrobot, pendubot: probability an episode is one of RealAIGym's model-test runs instead
+    model_draws: Optional[float] = None
+    #: the model-test parameters drawn (RealAIGym's names: Ir, m1r1, I1, b1, cf1, m2r2, m2, I2,
+    #: b2, cf2); null: all
+    model_parameters: Optional[list[str]] = None
 
 
 @dataclass

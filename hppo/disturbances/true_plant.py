@@ -8,7 +8,7 @@ per row (RealAIGym's model test).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -16,6 +16,14 @@ import numpy as np
 
 from hppo.disturbances.base import Disturbance, Rngs
 from hppo.disturbances.common import _levels, _per_row, _plain, _uniform_rows
+from hppo.plants.acrobot import (
+    REALAIGYM_MODEL_PARAMETERS,
+    REALAIGYM_RELATIVE,
+    AcrobotParams,
+    realaigym_change,
+    realaigym_ranges,
+    realaigym_scaled,
+)
 from hppo.plants.base import Plant, PlantParams
 from hppo.types import FloatArray
 from hppo.validation import require
@@ -33,39 +41,87 @@ class ParamMismatch(Disturbance):
     ``s_m s_l^2``; with ``random=True`` each episode draws ``s_m, s_l``
     uniformly in ``[1 - error, 1 + error]`` from its own generator, otherwise
     ``s_m = s_l = 1 + error``.  ``friction`` adds viscous friction to every
-    joint (and the cart) of the true plant [N m s/rad or N s/m].
+    joint (and the cart) of the true plant [N m s/rad or N s/m].  ``model_draws``
+    (acrobot and pendubot): the probability that an episode is instead one run of
+    RealAIGym's model test at a level of its own (the nominal plant with one of
+    :data:`~hppo.plants.acrobot.REALAIGYM_MODEL_PARAMETERS`, or of
+    ``model_parameters``, drawn uniformly in its range), so a policy trains over that
+    test's distribution, not its levels.
     """
 
     name: ClassVar[str] = "param_mismatch"
 
-    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.02) -> None:
+    def __init__(self, error: float = 0.1, random: bool = True, friction: float = 0.02,
+                 model_draws: float = 0.0,
+                 model_parameters: Sequence[str] = REALAIGYM_MODEL_PARAMETERS) -> None:  # fmt: skip
         super().__init__()
         require(0 <= error < 1, f"param_mismatch.error must be in [0, 1), got {error}")
         require(friction >= 0, f"param_mismatch.friction must be >= 0, got {friction}")
+        require(0 <= model_draws <= 1,
+                f"param_mismatch.model_draws is a probability in [0, 1], "
+                f"got {model_draws}")  # fmt: skip
         self.error = float(error)
         self.random = bool(random)
         self.friction = float(friction)
+        unknown = sorted(set(model_parameters) - set(REALAIGYM_MODEL_PARAMETERS))
+        require(len(model_parameters) > 0 and not unknown,
+                f"param_mismatch.model_parameters: unknown {unknown or 'none given'}; choose "
+                f"from {list(REALAIGYM_MODEL_PARAMETERS)}")  # fmt: skip
+        self.model_draws = float(model_draws)
+        self.model_parameters = tuple(str(k) for k in model_parameters)
         self._scales = np.ones((0, 2))
+        #: per row: the model-test parameter drawn (its index, -1: none) and its value
+        self._drawn = np.full(0, -1)
+        self._value = np.zeros(0)
         self._params: PlantParams | None = None
 
     def bind(self, plant: Plant[Any], n: int) -> None:
-        """Attach to ``plant`` for ``n`` rows, each with scales ``1 + error`` (1 if random)."""
+        """Attach to ``plant`` for ``n`` rows, each with scales ``1 + error`` (1 if random).
+
+        Raises
+        ------
+        ValueError
+            ``model_draws`` on a plant that is not an acrobot or pendubot.
+        """
+        require(self.model_draws == 0 or isinstance(plant.params, AcrobotParams),
+                f"param_mismatch.model_draws draws RealAIGym's model test, defined for the "
+                f"acrobot and the pendubot, not {plant.name}; set it to 0")  # fmt: skip
         super().bind(plant, n)
         self._scales = np.full((n, 2), 1.0 + (0.0 if self.random else self.error))
+        self._drawn = np.full(n, -1)
+        self._value = np.zeros(n)
         self._params = None
 
     def reset_rows(self, rows: np.ndarray, x0: FloatArray, rngs: Rngs) -> FloatArray:
-        """New episodes in ``rows``: with ``random``, each draws its mass and length scales."""
+        """New episodes in ``rows``: with ``random``, each draws its mass and length scales.
+
+        With ``model_draws`` > 0 each then draws three more numbers: whether it is one of
+        RealAIGym's model-test runs instead (with that probability), which parameter and
+        its value, uniform in the test's range.
+        """
         if self.random and len(rows):
             self._scales[rows] = 1.0 + self.error * _uniform_rows(rngs, 2)
+            self._params = None
+        if self.model_draws > 0 and len(rows):
+            u = 0.5 * (_uniform_rows(rngs, 3) + 1.0)
+            k = np.minimum((u[:, 1] * len(self.model_parameters)).astype(int),
+                           len(self.model_parameters) - 1)  # fmt: skip
+            self._drawn[rows] = np.where(u[:, 0] < self.model_draws, k, -1)
+            self._value[rows] = u[:, 2]
             self._params = None
         return x0
 
     def params(self) -> PlantParams:
-        """The nominal parameters scaled per row, plus the friction (cached until a new draw)."""
+        """The nominal parameters scaled per row, plus the friction (cached until a new draw).
+
+        A row with a model-test draw has the nominal parameters with that one changed.
+        """
         if self._params is None:
             nominal = self._nominal().params
-            sm, sl = self._scales[:, 0], self._scales[:, 1]
+            drawn = self._drawn >= 0
+            sm = np.where(drawn, 1.0, self._scales[:, 0])
+            sl = np.where(drawn, 1.0, self._scales[:, 1])
+            extra = np.where(drawn, 0.0, self.friction) if drawn.any() else self.friction
             changes: dict[str, Any] = {}
             for f in dataclasses.fields(nominal):
                 v = getattr(nominal, f.name)
@@ -76,17 +132,31 @@ class ParamMismatch(Disturbance):
                 elif f.name in _INERTIA_FIELDS:
                     changes[f.name] = v * sm * sl**2
                 elif f.name in _FRICTION_FIELDS:
-                    changes[f.name] = v + self.friction
+                    changes[f.name] = v + extra
+            for i in np.unique(self._drawn[drawn]):
+                rows = self._drawn == i
+                name = self.model_parameters[i]
+                lo, hi = realaigym_ranges()[name]
+                level = lo + (hi - lo) * self._value[rows]
+                if name in REALAIGYM_RELATIVE:
+                    level = realaigym_scaled(nominal, name, level)
+                for field, value in realaigym_change(nominal, name, level).items():
+                    column = np.array(np.broadcast_to(changes.get(field, getattr(nominal, field)),
+                                                      drawn.shape), dtype=float)  # fmt: skip
+                    column[rows] = value
+                    changes[field] = column
             self._params = nominal.replace(**changes)
         return self._params
 
     def describe(self) -> dict[str, Any]:
-        """Name, ``error``, ``random`` and ``friction`` as plain data, for reports."""
+        """Name, ``error``, ``random``, ``friction`` and the model draws, for reports."""
         return {
             "disturbance": self.name,
             "error": self.error,
             "random": self.random,
             "friction": self.friction,
+            "model_draws": self.model_draws,
+            "model_parameters": list(self.model_parameters),
         }
 
 

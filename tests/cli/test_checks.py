@@ -60,6 +60,9 @@ CASES: list[list[str]] = [
     ["train", "eval_every=-5"],
     ["train", "plant.velocity_limit=[nan,1]"],
     ["train", "eval_scenarios=[nope]", "eval_episodes=0"],  # no evaluation: accepted, before
+    ["train", "plant=pendubot", "disturbance.param_mismatch.model_draws=2"],
+    ["train", "plant=pendubot", "disturbance.param_mismatch.model_parameters=[m3]"],
+    ["train", "plant=cartpole", "disturbance.param_mismatch.model_draws=0.5"],  # a test it lacks
     ["compare", "seeds=0"],
     ["compare", "scenarios=[impulse]"],
     ["compare", "noise_scales=[1,nan]"],  # accepted before: the run went on

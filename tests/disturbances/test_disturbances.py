@@ -125,6 +125,65 @@ def test_param_mismatch_changes_plant_not_model() -> None:
     assert m.shape == (500,) and m.min() >= 0.9 and m.max() <= 1.1 and m.std() > 0.03
 
 
+def test_param_mismatch_model_draws_are_realaigym_model_test_runs() -> None:
+    """With ``model_draws`` an episode may be one run of RealAIGym's model test instead: the
+    nominal plant with one parameter changed, drawn uniformly in that test's range; without
+    it the scales draw as before (the rows' generators give the same numbers)."""
+    from hppo.plants.acrobot import REALAIGYM_MODEL_PARAMETERS, realaigym_ranges
+
+    plant = make_plant("pendubot", "realaigym")
+    nominal, n = plant.params, 2000
+    d = make_disturbance("param_mismatch", model_draws=0.6)
+    d.bind(plant, n)
+    d.reset_rows(np.arange(n), np.zeros((n, 4)), _rngs(0, n))
+    p = d.params()
+    fields = [f for f in ("link_mass_1", "link_mass_2", "link_com_1", "link_com_2",
+                          "link_inertia_1", "link_inertia_2", "joint_friction_1",
+                          "joint_friction_2", "coulomb_friction_1", "coulomb_friction_2",
+                          "motor_inertia", "link_length_1")]  # fmt: skip
+    true = {f: np.broadcast_to(getattr(p, f), n) for f in fields}
+    changed = {f: ~np.isclose(true[f], getattr(nominal, f), rtol=0, atol=1e-15) for f in fields}
+    # a model-test row keeps its lengths and first-link mass, and has no added friction
+    test_rows = true["link_length_1"] == nominal.link_length_1
+    assert 0.5 < test_rows.mean() < 0.7
+    scaled = ~test_rows  # the others: masses and lengths scaled, friction added
+    assert np.all(true["joint_friction_2"][scaled] == 0.02)
+    kinds = []
+    for i in np.flatnonzero(test_rows):
+        q = nominal.replace(**{f: float(true[f][i]) for f in fields})
+        # RealAIGym's primitives: m1 r1 moves r1, m2 r2 moves r2, m2 keeps r2 (inertias
+        # about the joints); exactly one of them may differ from the nominal plant
+        moved = {"Ir": q.motor_inertia, "m1r1": q.link_com_1, "I1": q.link_inertia_pivot_1,
+                 "b1": q.joint_friction_1, "cf1": q.coulomb_friction_1, "m2r2": q.link_com_2,
+                 "m2": q.link_mass_2, "I2": q.link_inertia_pivot_2, "b2": q.joint_friction_2,
+                 "cf2": q.coulomb_friction_2}  # fmt: skip
+        base = {"Ir": 0.0, "m1r1": nominal.link_com_1, "I1": nominal.link_inertia_pivot_1,
+                "b1": 0.0, "cf1": 0.0, "m2r2": nominal.link_com_2, "m2": nominal.link_mass_2,
+                "I2": nominal.link_inertia_pivot_2, "b2": 0.0, "cf2": 0.0}  # fmt: skip
+        assert q.link_mass_1 == nominal.link_mass_1
+        off = [k for k in moved if not np.isclose(moved[k], base[k], rtol=1e-12, atol=1e-15)]
+        assert len(off) <= 1, (i, off)
+        if off:
+            (k,) = off
+            lo, hi = realaigym_ranges()[k]
+            level = moved[k] / base[k] if base[k] else moved[k]
+            assert lo - 1e-12 <= level <= hi + 1e-12, (k, level)
+            kinds.append(k)
+    assert set(kinds) == set(REALAIGYM_MODEL_PARAMETERS)  # every parameter is drawn
+    assert not changed["link_length_1"][test_rows].any()
+    # model_draws=0 draws exactly what param_mismatch drew before it existed
+    a, b = make_disturbance("param_mismatch"), make_disturbance("param_mismatch", model_draws=0.0)
+    for x in (a, b):
+        x.bind(plant, 50)
+        x.reset_rows(np.arange(50), np.zeros((50, 4)), _rngs(3, 50))
+    np.testing.assert_array_equal(a.params().link_mass_2, b.params().link_mass_2)
+    for bad, msg in ((1.5, "probability in \\[0, 1\\]"), (-0.1, "probability")):
+        with pytest.raises(ValueError, match=msg):
+            make_disturbance("param_mismatch", model_draws=bad)
+    with pytest.raises(ValueError, match="acrobot and the pendubot, not cartpole"):
+        make_disturbance("param_mismatch", model_draws=0.5).bind(make_plant("cartpole"), 2)
+
+
 def test_actuator_saturation_and_delay() -> None:
     plant = make_plant("acrobot", "paper")
     d = make_disturbance("actuator", saturation=0.5, noise_std=0.0, delay_steps=2)
