@@ -149,15 +149,20 @@ class ParamMismatch(Disturbance):
         return self._params
 
     def describe(self) -> dict[str, Any]:
-        """Name, ``error``, ``random``, ``friction`` and the model draws, for reports."""
-        return {
+        """Name, ``error``, ``random``, ``friction`` and ``model_draws``, for reports.
+
+        ``model_parameters`` too when ``model_draws`` > 0.
+        """
+        out = {
             "disturbance": self.name,
             "error": self.error,
             "random": self.random,
             "friction": self.friction,
             "model_draws": self.model_draws,
-            "model_parameters": list(self.model_parameters),
         }
+        if self.model_draws > 0:
+            out["model_parameters"] = list(self.model_parameters)
+        return out
 
 
 class TrueParams(Disturbance):

@@ -177,6 +177,9 @@ def test_param_mismatch_model_draws_are_realaigym_model_test_runs() -> None:
         x.bind(plant, 50)
         x.reset_rows(np.arange(50), np.zeros((50, 4)), _rngs(3, 50))
     np.testing.assert_array_equal(a.params().link_mass_2, b.params().link_mass_2)
+    # the run's metadata says what was drawn
+    assert "model_parameters" not in a.describe() and a.describe()["model_draws"] == 0
+    assert d.describe()["model_parameters"] == list(REALAIGYM_MODEL_PARAMETERS)
     for bad, msg in ((1.5, "probability in \\[0, 1\\]"), (-0.1, "probability")):
         with pytest.raises(ValueError, match=msg):
             make_disturbance("param_mismatch", model_draws=bad)
