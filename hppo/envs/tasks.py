@@ -31,6 +31,10 @@ CartPole-v1).
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
   the episode) forfeits all later reward.
 
+With ``rate_cap`` (default inf: as above) each squared rate counts up to ``rate_cap^2``
+(``min(th_dot^2, rate_cap^2)``), so an episode whose joint runs away (negative friction
+spinning it up) costs a bounded amount.
+
 A step whose state diverges (see Episode End) or whose reward is not finite earns 0.
 
 ## Episode End
@@ -125,6 +129,8 @@ class TaskConstants(NamedTuple):
     acrobot_rate2_weight: float
     #: acrobot and pendubot effort weight (minus it times (u / u_max)^2)
     acrobot_effort_weight: float
+    #: the swing-up rewards count each squared rate up to this squared [(rad/s)^2]
+    rate_cap_squared: float
     #: start states: ``start + U(-start_spread, start_spread)`` on every channel
     start_spread: float
     start: tuple[float, float, float, float]
@@ -173,6 +179,7 @@ class Task:
             acrobot_rate1_weight=float(aw[2]),
             acrobot_rate2_weight=float(aw[3]),
             acrobot_effort_weight=spec.effort_weight(plant.name),
+            rate_cap_squared=float(spec.rate_cap) ** 2,
             start_spread=float(spec.start_spread),
             start=(float(start[0]), float(start[1]), float(start[2]), float(start[3])),
         )
@@ -246,7 +253,7 @@ def evaluate_row(
             reward = (
                 0.5 * (1.0 + v)
                 - c.cart_position_weight * (s0 / track) ** 2
-                - c.cart_rate_weight * s3**2
+                - c.cart_rate_weight * min(s3**2, c.rate_cap_squared)
             )
             reward = reward - c.cart_effort_weight * (u / c.input_limit) ** 2 + b
         else:
@@ -254,8 +261,8 @@ def evaluate_row(
             cost = (
                 c.acrobot_height_weight * height
                 + c.acrobot_elbow_weight * e2**2
-                + c.acrobot_rate1_weight * s2**2
-                + c.acrobot_rate2_weight * s3**2
+                + c.acrobot_rate1_weight * min(s2**2, c.rate_cap_squared)
+                + c.acrobot_rate2_weight * min(s3**2, c.rate_cap_squared)
                 + c.acrobot_effort_weight * (u / c.input_limit) ** 2
             )
             reward = b - cost

@@ -50,6 +50,7 @@ CASES: list[list[str]] = [
     ["train", "plateau_delta=nan"],  # no plateau rule: unread, and accepted, before
     ["train", "plateau_evals=2", "plateau_metric=eval/mean_retrun"],
     ["train", "shaping_bonus=nan"],
+    ["train", "task.rate_cap=0"],
     ["train", "controller=ppo", "shaping_lookahead=inf"],  # PPO alone does not read it
     ["train", "ppo.learning_rate=1e308"],
     ["train", "ppo.vf_coef=1e308"],

@@ -129,6 +129,26 @@ def test_the_effort_weight_charges_the_torque_squared(plant: str) -> None:
         TaskSpec(acrobot_effort_weight=-0.1)
 
 
+@pytest.mark.parametrize("plant", ["cartpole", "acrobot", "pendubot"])
+def test_the_rate_cap_bounds_the_rate_penalty(plant: str) -> None:
+    """Below the cap a step's reward is the uncapped one to the bit; above it, the rate
+    terms count the cap: the reward no longer falls with the rate.  A cap <= 0 is refused."""
+    from hppo.envs.tasks import Task
+
+    p = make_plant(plant)
+    plain, capped = Task(p, TaskSpec()), Task(p, TaskSpec(rate_cap=10.0))
+    x = np.tile(p.hanging, (5, 1)).astype(float)
+    rates = [1, 3] if plant == "cartpole" else [2, 3]  # (x, x_dot, theta, theta_dot)
+    x[:, rates] = [[3.0, -4.0], [-9.9, 2.0], [30.0, -50.0], [300.0, 500.0], [10.0, -10.0]]
+    u = np.zeros(5)
+    r0, r1 = plain.evaluate(x, u)[0], capped.evaluate(x, u)[0]
+    np.testing.assert_array_equal(r0[:2], r1[:2])  # under the cap: unchanged
+    assert np.all(r1[2:4] > r0[2:4])  # over it: a smaller penalty ...
+    assert r1[2] == r1[3] == r0[4]  # ... that of a rate at the cap, however fast
+    with pytest.raises(ValueError, match="rate_cap must be > 0"):
+        TaskSpec(rate_cap=0.0)
+
+
 def test_same_seed_same_rollout() -> None:
     def run(seed: int) -> np.ndarray:
         env = gym.make("hppo/AcrobotSwingUpBalance-v0", disturbance="sensor_noise")
