@@ -9,7 +9,6 @@ code (numba) is imported when an episode runs, and this module is outside the
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Literal
 
 import numpy as np
@@ -81,10 +80,10 @@ class TaskSpec:
     cartpole_weights: tuple[float, float, float] = (0.1, 0.001, 0.001)
     #: bonus per step when the first link / pole is within 5 deg of upright
     upright_bonus: float = 0.1
-    #: swing-up rewards: each rate's penalty counts the rate up to this [rad/s, m/s] (> 0;
-    #: inf, the default: as published), so a runaway episode (a joint spun up by negative
-    #: friction) costs a bounded amount
-    rate_cap: float = math.inf
+    #: swing-up rewards: each rate's penalty counts the rate up to this [rad/s] (> 0;
+    #: None, the default: no cap, as published), so a runaway episode (a joint spun up by
+    #: negative friction) costs a bounded amount
+    rate_cap: float | None = None
 
     def __post_init__(self) -> None:
         """Check the name, action, duration, hold window, angles, spread and verticality.
@@ -119,8 +118,8 @@ class TaskSpec:
         for key in ("acrobot_weights", "cartpole_weights", "upright_bonus"):
             if not np.isfinite(np.asarray(getattr(self, key), dtype=float)).all():
                 raise ValueError(f"task {key} must be finite, got {getattr(self, key)}")
-        if not self.rate_cap > 0:
-            raise ValueError(f"task rate_cap must be > 0 (rad/s; inf: no cap), "
+        if self.rate_cap is not None and not self.rate_cap > 0:
+            raise ValueError(f"task rate_cap must be > 0 (rad/s; null: no cap), "
                              f"got {self.rate_cap}")  # fmt: skip
         if not -1 < self.swingup_verticality <= 1:
             raise ValueError(

@@ -108,7 +108,7 @@ class TaskConfig:
     acrobot_effort_weight: Optional[float] = None
     cartpole_weights: Optional[list[float]] = None
     upright_bonus: Optional[float] = None
-    rate_cap: Optional[float] = None  #: [rad/s, m/s]
+    rate_cap: Optional[float] = None  #: [rad/s]; null: no cap
 
 
 # ------------------------------------------------------------------------ estimator

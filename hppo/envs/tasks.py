@@ -31,7 +31,7 @@ CartPole-v1).
   verticality, so ``r`` lies near [0, 1.1] and leaving the track (which ends
   the episode) forfeits all later reward.
 
-With ``rate_cap`` (default inf: as above) each squared rate counts up to ``rate_cap^2``
+With ``rate_cap`` (default None: no cap, as above) each squared rate counts up to ``rate_cap^2``
 (``min(th_dot^2, rate_cap^2)``), so an episode whose joint runs away (negative friction
 spinning it up) costs a bounded amount.
 
@@ -179,7 +179,7 @@ class Task:
             acrobot_rate1_weight=float(aw[2]),
             acrobot_rate2_weight=float(aw[3]),
             acrobot_effort_weight=spec.effort_weight(plant.name),
-            rate_cap_squared=float(spec.rate_cap) ** 2,
+            rate_cap_squared=np.inf if spec.rate_cap is None else float(spec.rate_cap) ** 2,
             start_spread=float(spec.start_spread),
             start=(float(start[0]), float(start[1]), float(start[2]), float(start[3])),
         )

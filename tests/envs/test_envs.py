@@ -147,6 +147,11 @@ def test_the_rate_cap_bounds_the_rate_penalty(plant: str) -> None:
     assert r1[2] == r1[3] == r0[4]  # ... that of a rate at the cap, however fast
     with pytest.raises(ValueError, match="rate_cap must be > 0"):
         TaskSpec(rate_cap=0.0)
+    # the default task writes no bare Infinity into a model's metadata (``task_spec``)
+    import dataclasses
+    import json
+
+    json.dumps(dataclasses.asdict(TaskSpec()), allow_nan=False)
 
 
 def test_same_seed_same_rollout() -> None:
