@@ -18,11 +18,10 @@ from hppo.disturbances.base import Disturbance, Rngs
 from hppo.disturbances.common import _levels, _per_row, _plain, _uniform_rows
 from hppo.plants.acrobot import (
     REALAIGYM_MODEL_PARAMETERS,
-    REALAIGYM_RELATIVE,
     AcrobotParams,
     realaigym_change,
     realaigym_ranges,
-    realaigym_scaled,
+    realaigym_value,
 )
 from hppo.plants.base import Plant, PlantParams
 from hppo.types import FloatArray
@@ -121,7 +120,7 @@ class ParamMismatch(Disturbance):
             drawn = self._drawn >= 0
             sm = np.where(drawn, 1.0, self._scales[:, 0])
             sl = np.where(drawn, 1.0, self._scales[:, 1])
-            extra = np.where(drawn, 0.0, self.friction) if drawn.any() else self.friction
+            extra = np.where(drawn, 0.0, self.friction)
             changes: dict[str, Any] = {}
             for f in dataclasses.fields(nominal):
                 v = getattr(nominal, f.name)
@@ -133,17 +132,16 @@ class ParamMismatch(Disturbance):
                     changes[f.name] = v * sm * sl**2
                 elif f.name in _FRICTION_FIELDS:
                     changes[f.name] = v + extra
+            ranges = realaigym_ranges()
             for i in np.unique(self._drawn[drawn]):
                 rows = self._drawn == i
                 name = self.model_parameters[i]
-                lo, hi = realaigym_ranges()[name]
-                level = lo + (hi - lo) * self._value[rows]
-                if name in REALAIGYM_RELATIVE:
-                    level = realaigym_scaled(nominal, name, level)
-                for field, value in realaigym_change(nominal, name, level).items():
+                lo, hi = ranges[name]
+                value = realaigym_value(nominal, name, lo + (hi - lo) * self._value[rows])
+                for field, column_value in realaigym_change(nominal, name, value).items():
                     column = np.array(np.broadcast_to(changes.get(field, getattr(nominal, field)),
                                                       drawn.shape), dtype=float)  # fmt: skip
-                    column[rows] = value
+                    column[rows] = column_value
                     changes[field] = column
             self._params = nominal.replace(**changes)
         return self._params

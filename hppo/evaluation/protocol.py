@@ -58,12 +58,11 @@ from hppo.plants.acrobot import (
     REALAIGYM_MODEL_PARAMETERS,
     REALAIGYM_MODEL_SCALE,
     REALAIGYM_MOTOR_INERTIA,
-    REALAIGYM_RELATIVE,
     REALAIGYM_VISCOUS_FRICTION,
     AcrobotParams,
     realaigym_change,
     realaigym_ranges,
-    realaigym_scaled,
+    realaigym_value,
 )
 from hppo.plants.base import Plant
 from hppo.task_spec import END_REASONS, TaskSpec
@@ -200,9 +199,8 @@ def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatAr
     """
     ranges = realaigym_ranges(protocol.model_scale, protocol.motor_inertia,
                               protocol.viscous_friction, protocol.coulomb_friction)  # fmt: skip
-    levels = {k: level_values(protocol, k, lo_hi) for k, lo_hi in ranges.items()}
-    return {k: realaigym_scaled(params, k, v) if k in REALAIGYM_RELATIVE else v
-            for k, v in levels.items()}  # fmt: skip
+    return {k: realaigym_value(params, k, level_values(protocol, k, lo_hi))
+            for k, lo_hi in ranges.items()}  # fmt: skip
 
 
 def category_batch(protocol: Protocol, plant: Plant[Any],

@@ -130,7 +130,7 @@ def inertia_about_com(pivot_inertia: FloatLike, mass: FloatLike, com: FloatLike)
 #: names and order (inertias about the joints)
 REALAIGYM_MODEL_PARAMETERS: tuple[str, ...] = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2",
                                                "I2", "b2", "cf2")  # fmt: skip
-#: the ones it scales (x their nominal value, :func:`realaigym_scaled`); the others it sets
+#: the ones it scales (x their nominal value, :func:`realaigym_value`); the others it sets
 REALAIGYM_RELATIVE: tuple[str, ...] = ("m1r1", "I1", "m2r2", "m2", "I2")
 REALAIGYM_MODEL_SCALE = (0.75, 1.25)  #: the relative range of the scaled ones
 REALAIGYM_MOTOR_INERTIA = (0.0, 1e-4)  #: [kg m^2]
@@ -146,23 +146,27 @@ def realaigym_ranges(
 ) -> dict[str, tuple[float, float]]:
     """Each model-test parameter's range: relative for :data:`REALAIGYM_RELATIVE`, else absolute."""
     fixed = {"Ir": motor_inertia, "b1": viscous, "cf1": coulomb, "b2": viscous, "cf2": coulomb}
-    return {k: tuple(fixed.get(k, scale)) for k in REALAIGYM_MODEL_PARAMETERS}  # type: ignore[misc]
+    return {k: tuple(scale if k in REALAIGYM_RELATIVE else fixed[k])  # type: ignore[misc]
+            for k in REALAIGYM_MODEL_PARAMETERS}  # fmt: skip
 
 
-def realaigym_scaled(params: AcrobotParams, name: str, scale: Any) -> Any:
-    """A relative model-test parameter at ``scale`` x its nominal value.
+def realaigym_value(params: AcrobotParams, name: str, level: Any) -> Any:
+    """Model-test parameter ``name`` at ``level`` of its range (:func:`realaigym_ranges`).
 
-    ``m1 r1``, ``I1`` about the joint, ...; ``scale`` may be an array.
+    A relative one is ``level`` x its nominal value (``m1 r1``, ``I1`` about the joint,
+    ...), multiplied in that order; the others are ``level`` itself.  ``level`` may be an
+    array.
     """
-    m1, m2 = params.link_mass_1, params.link_mass_2
-    nominal = {
-        "m1r1": lambda s: s * m1 * params.link_com_1,
-        "I1": lambda s: s * params.link_inertia_pivot_1,
-        "m2r2": lambda s: s * m2 * params.link_com_2,
-        "m2": lambda s: s * m2,
-        "I2": lambda s: s * params.link_inertia_pivot_2,
+    factors = {
+        "m1r1": (params.link_mass_1, params.link_com_1),
+        "I1": (params.link_inertia_pivot_1,),
+        "m2r2": (params.link_mass_2, params.link_com_2),
+        "m2": (params.link_mass_2,),
+        "I2": (params.link_inertia_pivot_2,),
     }
-    return nominal[name](scale)
+    for f in factors.get(name, ()):
+        level = level * f
+    return level
 
 
 def realaigym_change(params: AcrobotParams, name: str, value: Any) -> dict[str, Any]:

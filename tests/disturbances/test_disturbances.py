@@ -137,12 +137,10 @@ def test_param_mismatch_model_draws_are_realaigym_model_test_runs() -> None:
     d.bind(plant, n)
     d.reset_rows(np.arange(n), np.zeros((n, 4)), _rngs(0, n))
     p = d.params()
-    fields = [f for f in ("link_mass_1", "link_mass_2", "link_com_1", "link_com_2",
-                          "link_inertia_1", "link_inertia_2", "joint_friction_1",
-                          "joint_friction_2", "coulomb_friction_1", "coulomb_friction_2",
-                          "motor_inertia", "link_length_1")]  # fmt: skip
+    fields = ("link_mass_1", "link_mass_2", "link_com_1", "link_com_2", "link_inertia_1",
+              "link_inertia_2", "joint_friction_1", "joint_friction_2", "coulomb_friction_1",
+              "coulomb_friction_2", "motor_inertia", "link_length_1")  # fmt: skip
     true = {f: np.broadcast_to(getattr(p, f), n) for f in fields}
-    changed = {f: ~np.isclose(true[f], getattr(nominal, f), rtol=0, atol=1e-15) for f in fields}
     # a model-test row keeps its lengths and first-link mass, and has no added friction
     test_rows = true["link_length_1"] == nominal.link_length_1
     assert 0.5 < test_rows.mean() < 0.7
@@ -170,7 +168,6 @@ def test_param_mismatch_model_draws_are_realaigym_model_test_runs() -> None:
             assert lo - 1e-12 <= level <= hi + 1e-12, (k, level)
             kinds.append(k)
     assert set(kinds) == set(REALAIGYM_MODEL_PARAMETERS)  # every parameter is drawn
-    assert not changed["link_length_1"][test_rows].any()
     # model_draws=0 draws exactly what param_mismatch drew before it existed
     a, b = make_disturbance("param_mismatch"), make_disturbance("param_mismatch", model_draws=0.0)
     for x in (a, b):
