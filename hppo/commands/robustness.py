@@ -108,7 +108,8 @@ def _settings(plant: Plant[Any], controller: Any, estimator: Any, protocol: Prot
         + (
             "; the published levels)"
             if protocol.split == "test"
-            else "; levels drawn at random in the published ranges: for choosing, not reporting)"
+            else "; levels drawn at random, one per stratum of the published ranges: for "
+            "choosing, not reporting)"
         ),
         f"categories (runs): {cats}; {protocol.levels} levels each",
         f"wall time: {seconds:.1f} s",

@@ -25,8 +25,8 @@ Every level and repeat of a category runs as one batch
 (:func:`hppo.envs.rollout.run_episodes`), row ``i`` seeded ``seed + i``.
 
 Two splits (``Protocol.split``): ``test``, the published levels (evenly spaced over each
-range) from ``seed``; ``validation``, the same ranges and sizes at levels drawn uniformly
-at random (:func:`level_values`) from seeds ``seed +``
+range) from ``seed``; ``validation``, the same ranges and sizes at levels drawn at random,
+one in each of as many equal strata of the range (:func:`level_values`), from seeds ``seed +``
 :data:`~hppo.evaluation.seeds.PROTOCOL_VALIDATION_OFFSET`, to choose gains, switch levels
 and checkpoints on without seeing the test.  Scores: :mod:`hppo.evaluation.realai`.
 :func:`run_protocol` is usable without Hydra; :func:`hppo.commands.robustness.run_robustness`
@@ -175,14 +175,19 @@ class Protocol:
 def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float]) -> FloatArray:
     """The ``protocol.levels`` values of the range ``lo_hi`` that ``name`` varies.
 
-    ``test``: evenly spaced from ``lo`` to ``hi``, as published; ``validation``: drawn
-    uniformly in ``[lo, hi]`` (sorted), from a generator of its own for each ``name``.
+    ``test``: evenly spaced from ``lo`` to ``hi``, as published; ``validation``: one level
+    drawn uniformly in each of ``n`` equal strata of ``[lo, hi]`` (ascending), from a
+    generator of its own for each ``name``.  Stratified, so the validation levels spread
+    over the range as the test's do, its ends included: ``n`` plain uniform draws leave
+    each end's stratum empty with probability ``(1 - 1/n)^n`` (about 1/e), and a choice
+    made on them never sees the extreme levels the test always has.
     """
     lo, hi, n = float(lo_hi[0]), float(lo_hi[1]), protocol.levels
     if protocol.split == "test":
         return np.linspace(lo, hi, n)
     rng = np.random.default_rng([VALIDATION_LEVELS_SEED, zlib.crc32(name.encode())])
-    return np.sort(rng.uniform(lo, hi, n))
+    strata: FloatArray = (np.arange(n) + rng.uniform(0.0, 1.0, n)) / n
+    return lo + (hi - lo) * strata
 
 
 #: the generator of the validation split's levels (each parameter's its own stream)

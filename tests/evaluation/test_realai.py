@@ -184,16 +184,22 @@ def test_validation_split_draws_other_levels_in_the_same_ranges_and_seeds() -> N
     plant = make_plant("acrobot", "realaigym")
     test, val = Protocol(), Protocol(split="validation")
     lt, lv = model_levels(test, plant.params), model_levels(val, plant.params)
+    n = test.levels
     for name in lt:
         a, b = lt[name], lv[name]
         assert len(b) == len(a) and np.all(np.diff(b) >= 0)
-        assert a.min() - 1e-15 <= b.min() and b.max() <= a.max() + 1e-15
         assert not np.isin(b, a).any(), name  # none of the test's levels
+        # one level in each of n equal strata of the test's range, so both ends are drawn
+        stratum = np.floor((b - a[0]) / (a[-1] - a[0]) * n).astype(int)
+        assert stratum.tolist() == list(range(n)), name
     assert not np.allclose(lv["m1r1"] / lt["m1r1"][10], lv["I1"] / lt["I1"][10])  # own streams
     for cat in ("velocity_noise", "torque_noise", "torque_response", "delay"):
         rt, _ = category_batch(test, plant, cat)
         rv, _ = category_batch(val, plant, cat)
         assert len(rt) == len(rv) and not np.isin(rv["level"].unique(), rt["level"]).any()
+        lo, hi = getattr(test, cat)
+        stratum = np.floor((rv["level"].unique() - lo) / (hi - lo) * n).astype(int)
+        assert stratum.tolist() == list(range(n)), cat
     assert test.seed(7) == 7 and val.seed(7) == 7 + PROTOCOL_VALIDATION_OFFSET
     with pytest.raises(ValueError, match=r"protocol\.split must be one of"):
         Protocol(split="train")
