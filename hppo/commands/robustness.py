@@ -22,11 +22,13 @@ from hppo.evaluation.realai import (
     plant_differences,
     run_performance,
     scores,
+    units,
 )
 from hppo.plants.base import Plant
 
 #: the files of a robustness run (never overwritten)
-OUTPUT_FILES: tuple[str, ...] = ("runs.csv", "scores.csv", "performance.csv", "scores.md")
+OUTPUT_FILES: tuple[str, ...] = ("runs.csv", "units.csv", "scores.csv", "performance.csv",
+                                 "scores.md")  # fmt: skip
 PLOT_FILES: tuple[str, ...] = ("scores.png", "levels.png")
 
 
@@ -73,9 +75,9 @@ def performance_line(perf: dict[str, float], comparable: bool, ceiling: float | 
     over those runs, and never the board's figure.  ``ceiling``: the most any swing-up can
     score at the run's torque smoothness (:func:`~hppo.evaluation.realai.performance_ceiling`).
     """
-    units = {"swingup_time": "s", "energy": "J", "torque_cost": "N^2 m^2 s",
-             "torque_smoothness": "N m", "velocity_cost": "rad^2/s"}  # fmt: skip
-    crit = ", ".join(f"{k.replace('_', ' ')} {perf[k]:.3g} {units[k]}" for k in PERFORMANCE_NORMS)
+    dims = {"swingup_time": "s", "energy": "J", "torque_cost": "N^2 m^2 s",
+            "torque_smoothness": "N m", "velocity_cost": "rad^2/s"}  # fmt: skip
+    crit = ", ".join(f"{k.replace('_', ' ')} {perf[k]:.3g} {dims[k]}" for k in PERFORMANCE_NORMS)
     if ceiling is not None:
         crit += f"; at this torque smoothness any swing-up scores at most {ceiling:.3f}"
     if "runs" in perf:
@@ -121,8 +123,10 @@ def _settings(plant: Plant[Any], controller: Any, estimator: Any, protocol: Prot
 def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[str, Any]:
     """The ``hppo robustness`` task: the protocol's runs and their tables, into ``run_dir``.
 
-    The runs, then ``runs.csv`` (one row per run), ``scores.csv`` and ``scores.md`` (per
-    category and overall, by the board's rule), ``performance.csv`` (the RealAI performance
+    The runs, then ``runs.csv`` (one row per run), ``units.csv`` (the units the board's
+    rule counts, :func:`~hppo.evaluation.realai.units`: what ``hppo report`` pairs across a
+    sweep's jobs), ``scores.csv`` and ``scores.md`` (per category and overall, by the
+    board's rule), ``performance.csv`` (the RealAI performance
     score, unless ``performance=false``) and, with ``plots``, ``scores.png`` and
     ``levels.png``.  Returns the scores by category, ``score`` (overall),
     ``board_comparable`` and ``performance``.
@@ -177,6 +181,7 @@ def run_robustness(cfg: Any, run_dir: Path, command: str | None = None) -> dict[
     table["board_comparable"] = not differences
     run_dir.mkdir(parents=True, exist_ok=True)
     write_csv(runs, run_dir / "runs.csv")
+    write_csv(units(runs), run_dir / "units.csv")
     write_csv(table, run_dir / "scores.csv")
     plant_differs = bool(plant_differences(plant))
     if perf is not None:

@@ -52,28 +52,54 @@ BOARD_PLANTS: tuple[str, ...] = ("acrobot", "pendubot")
 BOARD_PRESET = "realaigym"
 
 
+#: the columns that name a unit of :func:`units` within its category
+UNIT_KEYS: tuple[str, ...] = ("parameter", "level_index", "repeat")
+
+
+def units(runs: pd.DataFrame) -> pd.DataFrame:
+    """The units the board's rule counts: ``category``, :data:`UNIT_KEYS`, ``passed``.
+
+    A level of :data:`NOISE_CATEGORIES` (``repeat`` -1; it passes when more than
+    :data:`LEVEL_PASS` of its repeats succeed), a run elsewhere.  A category's score is
+    the mean of its units' ``passed``; two controllers run on the same protocol and seed
+    have the same units, so their scores can be compared unit by unit (``hppo report``).
+    """
+    import pandas as pd
+
+    frames = []
+    for cat, g in runs.groupby("category", sort=False):
+        g = g.assign(passed=g["success"].astype(bool))
+        keys = [k for k in UNIT_KEYS if k in g]
+        if cat in NOISE_CATEGORIES:
+            level = [k for k in keys if k != "repeat"]
+            u = g.groupby(level, sort=False)["passed"].mean().reset_index()
+            u["repeat"], u["passed"] = -1, u["passed"] > LEVEL_PASS
+        else:
+            u = g[[*keys, "passed"]]
+        frames.append(u.assign(category=cat).reindex(columns=["category", *UNIT_KEYS, "passed"]))
+    return pd.concat(frames, ignore_index=True)
+
+
 def scores(runs: pd.DataFrame) -> pd.DataFrame:
     """Per category: runs, successes, ``fraction`` of runs, ``unit``, units, ``passed``, ``score``.
 
     ``units``/``passed``: levels for :data:`NOISE_CATEGORIES` (a level passes when more than
-    half of its repeats succeed), runs elsewhere (``unit`` says which);
+    half of its repeats succeed), runs elsewhere (``unit`` says which; :func:`units`);
     ``score = passed / units``.  Then an ``overall`` row: the mean of the category scores
     (the board's score) and of their fractions.
     """
     import pandas as pd
 
+    per_unit = units(runs)
     rows = []
     for cat, g in runs.groupby("category", sort=False):
         succ = g["success"].astype(bool)
-        if cat in NOISE_CATEGORIES:
-            keys = [k for k in ("parameter", "level_index") if k in g]
-            rate = succ.groupby([g[k] for k in keys], sort=False).mean()
-            unit, units, passed = "levels", len(rate), int((rate > LEVEL_PASS).sum())
-        else:
-            unit, units, passed = "runs", len(g), int(succ.sum())
+        u = per_unit.loc[per_unit["category"] == cat, "passed"]
+        unit = "levels" if cat in NOISE_CATEGORIES else "runs"
+        n, passed = len(u), int(u.sum())
         rows.append({"category": cat, "runs": len(g), "successes": int(succ.sum()),
-                     "fraction": float(succ.mean()), "unit": unit, "units": units,
-                     "passed": passed, "score": passed / units})  # fmt: skip
+                     "fraction": float(succ.mean()), "unit": unit, "units": n,
+                     "passed": passed, "score": passed / n})  # fmt: skip
     out = pd.DataFrame(rows)
     overall = {"category": "overall", "runs": int(out["runs"].sum()),
                "successes": int(out["successes"].sum()),

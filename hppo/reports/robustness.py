@@ -29,6 +29,39 @@ CATEGORY_TITLES: dict[str, str] = {
 }
 
 
+def paired_difference(base: pd.DataFrame, other: pd.DataFrame) -> pd.DataFrame | None:
+    r"""``other``'s scores minus ``base``'s, unit by unit, with the difference's standard error.
+
+    ``base``, ``other``: two runs' ``units.csv`` (one row per unit the board's rule counts:
+    ``category``, the unit's keys, ``passed``), from the same protocol and seed, so each
+    unit is the same level or run with the same seeds in both.  Per category, with
+    ``d_u`` = other's ``passed`` minus base's over its ``n`` units: the difference
+    ``mean(d)`` (= the difference of the category scores) and its standard error
+    ``std(d) / sqrt(n)`` (``ddof`` 1); the overall row, the mean over the ``C`` categories
+    and ``sqrt(sum se_c^2) / C`` (the categories' runs are independent).  Pairing removes
+    what the two share (the same hard level, the same unlucky pulse profile), so the error
+    is that of the comparison, smaller than either score's own interval.
+
+    Columns ``category, difference, se``; None when the two have other units (another
+    protocol, split, size or seed).
+    """
+    keys = [c for c in base.columns if c != "passed"]
+    if sorted(keys) != sorted(c for c in other.columns if c != "passed") or len(base) != len(other):
+        return None
+    both = base.merge(other, on=keys, how="inner", suffixes=("_base", "_other"))
+    if len(both) != len(base) or both.duplicated(keys).any():
+        return None
+    d = both["passed_other"].astype(float) - both["passed_base"].astype(float)
+    rows = []
+    for cat, g in d.groupby(both["category"], sort=False):
+        se = float(g.std(ddof=1) / np.sqrt(len(g))) if len(g) > 1 else 0.0
+        rows.append({"category": cat, "difference": float(g.mean()), "se": se})
+    out = pd.DataFrame(rows)
+    overall = {"category": "overall", "difference": float(out["difference"].mean()),
+               "se": float(np.sqrt((out["se"] ** 2).sum()) / len(out))}  # fmt: skip
+    return pd.concat([out, pd.DataFrame([overall])], ignore_index=True)
+
+
 def score_table(scores: pd.DataFrame) -> pd.DataFrame:
     """Scores with their Wilson 95 % interval, on the units the score counts.
 

@@ -8,6 +8,8 @@ can be redone)::
     episodes.csv          evaluate: one row per job x episode (episodes.csv + overrides)
     robustness_scores.csv robustness: one row per job x category (scores.csv + overrides);
                           robustness_scores.png their bars, one group per job
+    robustness_paired.csv robustness: each job x category minus the best job, unit by unit
+                          (their units.csv), with the paired difference's standard error
     learning_curves.csv   train: one row per job x training episode (+ overrides)
     eval_curves.csv       train: one row per job x evaluation during training (+ overrides)
     train_jobs.csv        train: one row per job (train_summary.json + final returns)
@@ -255,7 +257,10 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
     extra, figures = "", []
     if rb_frames:
         scores = tables["robustness_scores.csv"] = pd.concat(rb_frames, ignore_index=True)
-        extra, png = _robustness_section(scores, _present(by_cols, scores), out_dir)
+        paired = _paired_to_best(scores, [j for j in jobs if j.kind == "robustness"])
+        if paired is not None:
+            tables["robustness_paired.csv"] = paired
+        extra, png = _robustness_section(scores, _present(by_cols, scores), out_dir, paired)
         figures.append(png)  # linked from its own section, not again under Figures
     if sections:
         tables["summary.csv"] = pd.concat([s.summary.assign(kind=s.kind) for s in sections],
@@ -273,9 +278,45 @@ def build_report(sweep_dir: Path, out_dir: Path, *, by: Sequence[str] | None = N
     }
 
 
-def _robustness_section(scores: pd.DataFrame, by: Sequence[str],
-                        out_dir: Path) -> tuple[str, Path]:  # fmt: skip
-    """Markdown of the robustness jobs (a row per job, a column per category) and their bars."""
+#: the paired comparison's column in the sweep report's robustness table
+PAIRED_COLUMN = "overall - best (paired SE)"
+
+
+def _paired_to_best(scores: pd.DataFrame, jobs: Sequence[Job]) -> pd.DataFrame | None:
+    """``robustness_paired.csv``: every job's scores minus the best job's, unit by unit.
+
+    The best job: the highest overall score.  Per job and category the paired difference and
+    its standard error (:func:`hppo.reports.robustness.paired_difference`, on the jobs'
+    ``units.csv``); NaN for a job whose units differ from the best's (another protocol,
+    split or seed).  None with fewer than two jobs or without the best's ``units.csv``
+    (runs older than it).
+    """
+    from hppo.reports.robustness import paired_difference
+
+    overall = scores[scores["category"] == "overall"].set_index("job")["score"]
+    paths = {j.num: j.path / "units.csv" for j in jobs if j.path is not None}
+    best = int(cast(int, overall.idxmax())) if len(overall) else -1
+    if len(overall) < 2 or best not in paths or not paths[best].is_file():
+        return None
+    base = pd.read_csv(paths[best])
+    rows = []
+    for job in overall.index:
+        path = paths.get(job)
+        diff = paired_difference(base, pd.read_csv(path)) if path and path.is_file() else None
+        for r in diff.to_dict("records") if diff is not None else [{"category": "overall"}]:
+            rows.append({"job": int(job), "best_job": best, "category": r["category"],
+                         "difference": r.get("difference", np.nan),
+                         "se": r.get("se", np.nan)})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _robustness_section(scores: pd.DataFrame, by: Sequence[str], out_dir: Path,
+                        paired: pd.DataFrame | None = None) -> tuple[str, Path]:  # fmt: skip
+    """Markdown of the robustness jobs (a row per job, a column per category) and their bars.
+
+    With ``paired`` (:func:`_paired_to_best`), a last column: each job's overall minus the
+    best job's, with the paired standard error.
+    """
     from hppo.reports.robustness import CATEGORY_TITLES, plot_scores
 
     keys = [k for k in by if k != "controller"]
@@ -286,14 +327,34 @@ def _robustness_section(scores: pd.DataFrame, by: Sequence[str],
     wide = scores.pivot_table(index="controller", columns="category", values="score",
                               sort=False).reset_index()  # fmt: skip
     cats = [c for c in dict.fromkeys(scores["category"]) if c in wide.columns]
-    wide = wide[["controller", *cats]].rename(columns=CATEGORY_TITLES)
+    wide = wide[["controller", *cats]].rename(columns=CATEGORY_TITLES).round(3)
+    note = ""
+    if paired is not None:
+        job_of = scores.drop_duplicates("controller").set_index("controller")["job"]
+        p = paired[paired["category"] == "overall"].set_index("job")
+        wide[PAIRED_COLUMN] = [_paired_cell(p.loc[job_of[c]]) if job_of[c] in p.index else ""
+                               for c in wide["controller"]]  # fmt: skip
+        note = (f" The last column: each job's overall minus the best job's (job "
+                f"{int(paired['best_job'].iloc[0])}), counted unit by unit on the same levels "
+                "and seeds, with the standard error of that paired difference "
+                "(`robustness_paired.csv` per category); a gap within about two of them is "
+                "not a difference these runs can tell.")  # fmt: skip
     png = plot_scores(scores, out_dir / "robustness_scores.png",
                       "Robustness (RealAIGym protocol, hppo's re-implementation)")  # fmt: skip
     text = ["", "## Robustness scores", "",
-            markdown_table(wide.round(3)),
-            _robustness_rule(scores), "",
+            markdown_table(wide),
+            _robustness_rule(scores) + note, "",
             f"![{png.stem}]({png.name})", ""]  # fmt: skip
     return "\n".join(text), png
+
+
+def _paired_cell(r: pd.Series) -> str:
+    """``-0.011 (0.007)``; ``best`` for the best job; ``other units`` when not paired."""
+    if int(r.name) == int(r["best_job"]):  # type: ignore[call-overload]
+        return "best"
+    if not np.isfinite(r["difference"]):
+        return "other units"
+    return f"{r['difference']:+.3f} ({r['se']:.3f})"
 
 
 def _robustness_rule(scores: pd.DataFrame) -> str:

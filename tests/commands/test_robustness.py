@@ -23,6 +23,8 @@ from hppo.evaluation.protocol import (
 from hppo.evaluation.realai import scores
 from hppo.plants import make_plant
 from hppo.plants.acrobot import realaigym_change
+from hppo.reports.robustness import paired_difference
+from hppo.reports.sweep_report import PAIRED_COLUMN
 
 
 class Zero:
@@ -109,13 +111,20 @@ def test_robustness_command_writes_scores_and_refuses_bad_input(
     # the first line: the score, and why it is not the board's figure (the sizes given)
     assert first.startswith("robustness score ") and "not the board's figure" in first, first
     assert "protocol.levels=3 (the board's 21)" in first and "split" not in first, first
-    for f in ("runs.csv", "scores.csv", "scores.md", "scores.png", "levels.png",
+    for f in ("runs.csv", "units.csv", "scores.csv", "scores.md", "scores.png", "levels.png",
               "performance.csv"):  # fmt: skip
         assert (out / f).is_file(), f
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 3 * 10 + 3 * 2 * 2 + 3 + 3 + 3
     table = pd.read_csv(out / "scores.csv")
     assert list(table["category"]) == [*CATEGORIES, "overall"]
+    # the units the score counts: a level per noise level (its repeats pooled), else a run
+    units = pd.read_csv(out / "units.csv")
+    per = units.groupby("category", sort=False)["passed"]
+    cats = table.set_index("category").drop("overall")
+    assert per.size().to_dict() == cats["units"].to_dict()
+    np.testing.assert_allclose(per.mean().loc[cats.index], cats["score"], atol=1e-6)
+    assert set(units.loc[units["category"] == "torque_noise", "repeat"]) == {-1}
     md = (out / "scores.md").read_text()
     assert "hppo robustness controller=energy" in md and "not their code" in md
     # the Kalman filter is described as bound (designed once, for the encoder sensor, never
@@ -224,6 +233,46 @@ def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: 
     assert "| energy, controller.balancer.name=smc |" in md
     assert (report / "robustness_scores.png").is_file()
     assert md.count("](robustness_scores.png)") == 1  # linked once, beside its table
+    # each job against the best, unit by unit: the difference is that of the overall scores
+    paired = pd.read_csv(report / "robustness_paired.csv")
+    overall = wide[wide["category"] == "overall"].set_index("job")["score"]
+    best = int(overall.idxmax())
+    assert set(paired["best_job"]) == {best}
+    got = paired[paired["category"] == "overall"].set_index("job")
+    np.testing.assert_allclose(got["difference"], overall.loc[got.index] - overall[best],
+                               atol=1e-12)  # fmt: skip
+    assert got.loc[best, "se"] == 0 and PAIRED_COLUMN in md and "| best |" in md
     # the board's rule is named, and the small protocol is not the board's figure
     assert "a noise level passes when more than half" in md
     assert "Not the board's figure: energy, controller.balancer.name=lqr" in md
+
+
+def test_a_paired_difference_counts_unit_by_unit_and_refuses_other_units() -> None:
+    def table(delay: list[int], noise: list[int]) -> pd.DataFrame:
+        return pd.DataFrame({"category": ["delay"] * 4 + ["torque_noise"] * 2,
+                             "parameter": ["delay_s"] * 4 + ["torque_std"] * 2,
+                             "level_index": [0, 1, 2, 3, 0, 1],
+                             "repeat": [0, 0, 0, 0, -1, -1],
+                             "passed": [bool(v) for v in delay + noise]})  # fmt: skip
+
+    base, other = table([1, 1, 0, 0], [1, 1]), table([1, 0, 1, 1], [1, 0])
+    d = paired_difference(base, other)
+    assert d is not None
+    d = d.set_index("category")
+    # delay: d = (0, -1, 1, 1), mean 1/4, std (ddof 1) sqrt(11/12), over sqrt(4)
+    assert d.loc["delay", "difference"] == pytest.approx(0.25)
+    assert d.loc["delay", "se"] == pytest.approx(np.sqrt(11 / 12) / 2)
+    assert d.loc["torque_noise", "difference"] == pytest.approx(-0.5)
+    assert d.loc["overall", "difference"] == pytest.approx((0.25 - 0.5) / 2)
+    se = np.hypot(d.loc["delay", "se"], d.loc["torque_noise", "se"]) / 2
+    assert d.loc["overall", "se"] == pytest.approx(se)
+    same = paired_difference(base, base)
+    assert same is not None and not same[["difference", "se"]].to_numpy().any()
+    # shuffled rows pair by their keys, not their order
+    back = paired_difference(other.iloc[::-1], base)
+    assert back is not None
+    assert back.set_index("category").loc["delay", "difference"] == pytest.approx(-0.25)
+    # other levels (another protocol or split): not paired
+    moved = other.assign(level_index=other["level_index"] + 1)
+    assert paired_difference(base, moved) is None
+    assert paired_difference(base, other.iloc[:-1]) is None
