@@ -53,6 +53,7 @@ from hppo.disturbances import (
     TrueParams,
 )
 from hppo.estimation import Estimator
+from hppo.evaluation.seeds import PROTOCOL_VALIDATION_OFFSET, protocol_seed
 from hppo.plants.acrobot import (
     REALAIGYM_COULOMB_FRICTION,
     REALAIGYM_MODEL_PARAMETERS,
@@ -154,11 +155,14 @@ class Protocol:
                 f"choose from {list(CATEGORIES)}")  # fmt: skip
         require(self.split in SPLITS,
                 f"protocol.split must be one of {list(SPLITS)}, got {self.split!r}")  # fmt: skip
+        rows = max(self.runs(c) for c in self.categories)
+        require(rows < PROTOCOL_VALIDATION_OFFSET,
+                f"protocol: {rows} runs in one category, the most its seeds keep apart is "
+                f"{PROTOCOL_VALIDATION_OFFSET - 1}; use fewer protocol.levels or "
+                "protocol.repeats")  # fmt: skip
 
     def seed(self, seed: int) -> int:
         """The first row seed of a run of this split from ``seed``."""
-        from hppo.evaluation.seeds import protocol_seed
-
         return protocol_seed(seed, self.split)
 
     def runs(self, category: str) -> int:
@@ -172,12 +176,14 @@ class Protocol:
         return self.levels
 
 
-def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float]) -> FloatArray:
+def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float],
+                 seed: int = 0) -> FloatArray:  # fmt: skip
     """The ``protocol.levels`` values of the range ``lo_hi`` that ``name`` varies.
 
     ``test``: evenly spaced from ``lo`` to ``hi``, as published; ``validation``: one level
     drawn uniformly in each of ``n`` equal strata of ``[lo, hi]`` (ascending), from a
-    generator of its own for each ``name``.  Stratified, so the validation levels spread
+    generator of its own for each ``name`` and ``seed`` (each seed another validation set).
+    Stratified, so the validation levels spread
     over the range as the test's do, its ends included: ``n`` plain uniform draws leave
     each end's stratum empty with probability ``(1 - 1/n)^n`` (about 1/e), and a choice
     made on them never sees the extreme levels the test always has.
@@ -185,16 +191,18 @@ def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float]) -> F
     lo, hi, n = float(lo_hi[0]), float(lo_hi[1]), protocol.levels
     if protocol.split == "test":
         return np.linspace(lo, hi, n)
-    rng = np.random.default_rng([VALIDATION_LEVELS_SEED, zlib.crc32(name.encode())])
+    rng = np.random.default_rng([VALIDATION_LEVELS_SEED + int(seed), zlib.crc32(name.encode())])
     strata: FloatArray = (np.arange(n) + rng.uniform(0.0, 1.0, n)) / n
     return lo + (hi - lo) * strata
 
 
-#: the generator of the validation split's levels (each parameter's its own stream)
+#: the generator of the validation split's levels (plus the run's seed; each parameter's
+#: its own stream)
 VALIDATION_LEVELS_SEED = 20261224
 
 
-def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatArray]:
+def model_levels(protocol: Protocol, params: AcrobotParams,
+                 seed: int = 0) -> dict[str, FloatArray]:  # fmt: skip
     """The model category's values of each parameter, in RealAIGym's parameterisation.
 
     Relative ranges scale the nominal value (``linspace(0.75, 1.25, n) * x0``, as
@@ -204,15 +212,16 @@ def model_levels(protocol: Protocol, params: AcrobotParams) -> dict[str, FloatAr
     """
     ranges = realaigym_ranges(protocol.model_scale, protocol.motor_inertia,
                               protocol.viscous_friction, protocol.coulomb_friction)  # fmt: skip
-    return {k: realaigym_value(params, k, level_values(protocol, k, lo_hi))
+    return {k: realaigym_value(params, k, level_values(protocol, k, lo_hi, seed))
             for k, lo_hi in ranges.items()}  # fmt: skip
 
 
-def category_batch(protocol: Protocol, plant: Plant[Any],
-                   category: str) -> tuple[pd.DataFrame, Disturbance]:  # fmt: skip
+def category_batch(protocol: Protocol, plant: Plant[Any], category: str,
+                   seed: int = 0) -> tuple[pd.DataFrame, Disturbance]:  # fmt: skip
     """The runs of ``category`` and the one disturbance that gives every row its level.
 
-    A run is (parameter, level_index, level, repeat).
+    A run is (parameter, level_index, level, repeat); ``seed``: the run's (the validation
+    split's levels depend on it, :func:`level_values`).
     """
     import pandas as pd
 
@@ -224,7 +233,7 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
         params = plant.params
         assert isinstance(params, AcrobotParams)
         rows, values = [], []
-        for name, levels in model_levels(protocol, params).items():
+        for name, levels in model_levels(protocol, params, seed).items():
             for i, v in enumerate(levels):
                 rows.append({"parameter": name, "level_index": i, "level": float(v), "repeat": 0})
                 values.append(realaigym_change(params, name, float(v)))
@@ -242,7 +251,7 @@ def category_batch(protocol: Protocol, plant: Plant[Any],
         return runs, pulses
     ranges = {"velocity_noise": protocol.velocity_noise, "torque_noise": protocol.torque_noise,
               "torque_response": protocol.torque_response, "delay": protocol.delay}  # fmt: skip
-    levels = level_values(protocol, category, ranges[category])
+    levels = level_values(protocol, category, ranges[category], seed)
     r = reps if category in ("velocity_noise", "torque_noise") else 1
     level = np.repeat(levels, r)
     runs = pd.DataFrame({"parameter": CATEGORY_PARAMETER[category],
@@ -313,7 +322,7 @@ def run_protocol(
     frames = []
     designed: dict[str, dict[str, Any]] = {}
     for category in protocol.categories:
-        runs, disturbance = category_batch(protocol, plant, category)
+        runs, disturbance = category_batch(protocol, plant, category, seed)
         batch = evaluation_batch(plant, spec, disturbance, len(runs), estimator_factory())
         if batch.estimator is not None:
             designed[category] = batch.estimator.describe()

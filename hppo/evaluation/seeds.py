@@ -12,8 +12,9 @@ set of episodes is the seed range ``[s, s + n)``.  A model is judged three times
 - ``hppo compare``'s tables (:func:`table_seed`): training seed ``s``'s cells from
   ``TABLE_STRIDE * s``.
 
-The robustness protocol's validation split (:func:`protocol_seed`) starts its rows
-``PROTOCOL_VALIDATION_OFFSET`` above its test split's.
+The robustness protocol (:func:`protocol_seed`): seed ``s``'s rows start at
+``PROTOCOL_SEED_STRIDE * s``, its validation split's ``PROTOCOL_VALIDATION_OFFSET`` above
+its test split's.
 
 Chosen on one set, reported on another: :func:`overlap` says whether compare's tables
 would reuse any start of its training runs' evaluations or confirmations, and ``hppo
@@ -28,9 +29,12 @@ TRAIN_EVAL_OFFSET = 10_000
 CONFIRM_OFFSET = 10_000
 #: hppo compare: training seed ``s``'s table cells start at ``TABLE_STRIDE * s``
 TABLE_STRIDE = 1000
-#: the robustness protocol's validation split starts its rows at the seed plus this (its
-#: test split at the seed: the largest category has 210 rows)
+#: the robustness protocol's validation split starts its rows this far above its test
+#: split's (a protocol's category has fewer rows: :class:`~hppo.evaluation.protocol.Protocol`)
 PROTOCOL_VALIDATION_OFFSET = 1_000_000
+#: the robustness protocol's rows of seed ``s`` start at ``s`` times this, so two seeds
+#: share no row seed (a stride of 1 would give seed 1 the rows of seed 0 moved by one)
+PROTOCOL_SEED_STRIDE = 10_000_000
 
 
 def train_eval_seed(seed: int, eval_seed: int | None = None) -> int:
@@ -49,8 +53,13 @@ def table_seed(seed: int) -> int:
 
 
 def protocol_seed(seed: int, split: str) -> int:
-    """The first row seed of the robustness protocol's ``split`` (test: ``seed``)."""
-    return int(seed) + (PROTOCOL_VALIDATION_OFFSET if split == "validation" else 0)
+    """The first row seed of the robustness protocol's ``split`` (test at seed 0: 0).
+
+    ``seed`` times :data:`PROTOCOL_SEED_STRIDE`, plus :data:`PROTOCOL_VALIDATION_OFFSET`
+    on validation.
+    """
+    offset = PROTOCOL_VALIDATION_OFFSET if split == "validation" else 0
+    return int(seed) * PROTOCOL_SEED_STRIDE + offset
 
 
 def overlap(seeds: int, episodes: int, eval_episodes: int, confirm: int) -> str | None:

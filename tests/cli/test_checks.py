@@ -73,6 +73,8 @@ CASES: list[list[str]] = [
     ["linearize", "region_samples=-1"],
     ["robustness", "protocol.levels=0"],
     ["robustness", "protocol.duration=1e308"],  # an OverflowError (internal), before
+    ["robustness", "protocol.levels=100000"],  # more rows than its seeds keep apart
+    ["robustness", "seed=-1"],
     ["robustness", "plant=cartpole", "plant.pole_mass=-1"],
     ["robustness", "plant.link_mass_1=-1"],
     ["robustness", "controller=lqr"],

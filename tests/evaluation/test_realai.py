@@ -200,7 +200,21 @@ def test_validation_split_draws_other_levels_in_the_same_ranges_and_seeds() -> N
         lo, hi = getattr(test, cat)
         stratum = np.floor((rv["level"].unique() - lo) / (hi - lo) * n).astype(int)
         assert stratum.tolist() == list(range(n)), cat
-    assert test.seed(7) == 7 and val.seed(7) == 7 + PROTOCOL_VALIDATION_OFFSET
+    assert test.seed(0) == 0 and val.seed(0) == PROTOCOL_VALIDATION_OFFSET
+    # each seed its own rows: no row seed of one (seed, split) in another's range
+    rows = max(test.runs(c) for c in test.categories)
+    starts = sorted(p.seed(k) for p in (test, val) for k in range(3))
+    assert np.all(np.diff(starts) >= rows), starts
+    # and on validation its own levels, as stratified
+    other = model_levels(val, plant.params, seed=1)
+    assert all(not np.isclose(other[k], lv[k]).any() for k in lv)
+    for name, b in other.items():
+        a = lt[name]
+        stratum = np.floor((b - a[0]) / (a[-1] - a[0]) * n).astype(int)
+        assert stratum.tolist() == list(range(n)), name
+    assert model_levels(test, plant.params, seed=1)["m2"].tolist() == lt["m2"].tolist()
+    with pytest.raises(ValueError, match=r"runs in one category.*fewer protocol\.levels"):
+        Protocol(levels=100_000)
     with pytest.raises(ValueError, match=r"protocol\.split must be one of"):
         Protocol(split="train")
 
