@@ -16,11 +16,16 @@ robustness`` overrides on the composed config, so what is scored is what the com
 - ``--controller hybrid --model RUN``: the grid of ``(c, release_c)`` on that trained model
   (``controller.switch.c`` / ``release_c`` overrides; ``--estimator`` as it was trained).
 
-The choice: the best validation overall score (the board's: mean of the six categories);
-ties go to the earlier candidate: the incumbent gains first, latched levels before
-fall-backs (the simpler), each in the order given.  The table prints every candidate's
-categories, overall and performance; the JSON rows: per stage the chosen candidate's
-overall against the incumbent's (no bar).
+The choice: the incumbent, unless the best validation overall score (the board's: mean of
+the six categories; ties to the earlier candidate: latched levels before fall-backs, each
+in the order given) leads it by more than ``--margin`` standard errors of their paired
+difference (:func:`hppo.reports.robustness.paired_difference`, unit by unit on the same
+levels and seeds): a lead the validation's noise could make is not a choice.
+``--scale k`` runs a validation ``k`` times the test's size (``k`` x 21 levels, ``k`` x 50
+pulse profiles), which divides that error by about ``sqrt(k)``.  The table prints every
+candidate's categories, overall, its paired difference from the incumbent and
+performance; the JSON rows: per stage the chosen candidate's overall against the
+incumbent's (no bar).
 ``--tiny``: a protocol of 2 levels, 1 repeat, 1 perturbation run of 0.1 s and two
 candidates per stage: it checks that the script works and measures nothing.
 
@@ -68,6 +73,10 @@ class Candidate:
     scores: dict[str, float] = dataclasses.field(default_factory=dict)
     performance: float = math.nan
     seconds: float = math.nan
+    #: overall minus the incumbent's, unit by unit, and that difference's standard error
+    paired: tuple[float, float] = (math.nan, math.nan)
+    #: the units the board's rule counted (:func:`hppo.evaluation.realai.units`)
+    units: Any = dataclasses.field(default=None, repr=False)
 
 
 def levels_overrides(text: str) -> tuple[str, list[str]]:
@@ -104,7 +113,7 @@ def score(cand: Candidate, base: list[str], protocol: Any, seed: int) -> Candida
     from hppo.config import builders
     from hppo.config.compose import compose
     from hppo.evaluation.protocol import protocol_task, run_protocol
-    from hppo.evaluation.realai import run_performance, scores
+    from hppo.evaluation.realai import run_performance, scores, units
 
     cfg = compose("robustness", [*base, *cand.overrides], by="realaigym_choices")
     plant = builders.build_plant(cfg.plant)
@@ -117,6 +126,7 @@ def score(cand: Candidate, base: list[str], protocol: Any, seed: int) -> Candida
     runs = run_protocol(plant, ctrl, protocol, seed=seed, estimator_factory=factory)
     table = scores(runs)
     cand.scores = {str(c): float(s) for c, s in zip(table["category"], table["score"])}
+    cand.units = units(runs)
     perf = run_performance(plant, ctrl, factory(), duration=protocol.duration)
     cand.performance = float(perf["score"])
     cand.seconds = time.perf_counter() - t0
@@ -148,37 +158,55 @@ def level_candidates(controller: str, texts: list[str]) -> list[Candidate]:
     return out
 
 
-def choose(cands: list[Candidate]) -> Candidate:
-    """The best overall score; ties: the earliest (incumbent first, latched first)."""
-    best = max(c.scores["overall"] for c in cands)
-    return next(c for c in cands if c.scores["overall"] >= best - 1e-12)
+def choose(cands: list[Candidate], margin: float) -> Candidate:
+    """The incumbent, unless the best leads it by more than ``margin`` paired errors.
+
+    The best: the highest overall score, ties to the earliest (latched first).  Sets each
+    candidate's ``paired`` (its overall minus the incumbent's, and the standard error).
+    """
+    from hppo.reports.robustness import paired_difference
+
+    inc = next((c for c in cands if "incumbent" in c.label), cands[0])
+    for c in cands:
+        d = paired_difference(inc.units, c.units)
+        assert d is not None, "the candidates ran on the same protocol and seed"
+        diff, se = d.loc[d["category"] == "overall", ["difference", "se"]].to_numpy()[0]
+        c.paired = (float(diff), float(se))
+    top = max(c.scores["overall"] for c in cands)
+    best = next(c for c in cands if c.scores["overall"] >= top - 1e-12)
+    diff, se = best.paired
+    return best if diff > margin * se and diff > 0 else inc
 
 
 def print_candidates(title: str, cands: list[Candidate], chosen: Candidate) -> None:
     """The stage's table: every candidate's categories, overall and performance."""
     head = f"{'candidate':<32} " + " ".join(f"{c[:8]:>8}" for c in CATEGORY_COLUMNS)
-    print(f"\n{title}\n{head} {'overall':>8} {'perform.':>8}")
+    print(f"\n{title}\n{head} {'overall':>8} {'- incumbent (SE)':>17} {'perform.':>8}")
     for c in cands:
         cells = " ".join(f"{c.scores.get(k, math.nan):>8.3f}" for k in CATEGORY_COLUMNS)
         mark = "  <- chosen" if c is chosen else ""
-        print(f"{c.label:<32} {cells} {c.scores['overall']:>8.3f} {c.performance:>8.3f}{mark}")
+        vs = f"{c.paired[0]:+.3f} ({c.paired[1]:.3f})"
+        print(f"{c.label:<32} {cells} {c.scores['overall']:>8.3f} {vs:>17} "
+              f"{c.performance:>8.3f}{mark}")  # fmt: skip
     print(f"chosen: {chosen.label}: {' '.join(chosen.overrides) or '(the defaults)'}")
 
 
 def stage(name: str, cands: list[Candidate], base: list[str], protocol: Any, seed: int,
-          rows: list[Row], raw: dict[str, Any]) -> Candidate:  # fmt: skip
+          rows: list[Row], raw: dict[str, Any], margin: float) -> Candidate:  # fmt: skip
     """Score ``cands``, print the table, add the stage's row (against the incumbent's)."""
     print(f"\n{name}: {len(cands)} candidates on the validation split", flush=True)
     for c in cands:
         score(c, base, protocol, seed)
-    chosen = choose(cands)
+    chosen = choose(cands, margin)
     print_candidates(f"{name} (validation split; categories' scores by the board's rule)",
                      cands, chosen)  # fmt: skip
     inc = next((c for c in cands if "incumbent" in c.label), cands[0])
     rows.append(Row(f"{name}: chosen ({chosen.label}) vs incumbent, validation overall",
                     chosen.scores["overall"], inc.scores["overall"], unit="score",
                     note=f"chosen overrides: {' '.join(chosen.overrides)}"))  # fmt: skip
-    raw[name] = {"candidates": [dataclasses.asdict(c) for c in cands], "chosen": chosen.label}
+    raw[name] = {"candidates": [{k: v for k, v in dataclasses.asdict(c).items() if k != "units"}
+                                for c in cands],
+                 "chosen": chosen.label, "margin": margin}  # fmt: skip
     return chosen
 
 
@@ -193,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="switch levels 'c,release_c' (inf: latched)")  # fmt: skip
     ap.add_argument("--seed", type=int, default=0, help="the protocol's seed")
     ap.add_argument("--search-seed", type=int, default=0, help="the random gains' seed")
+    ap.add_argument("--margin", type=float, default=2.0,
+                    help="paired errors the best must lead the incumbent by")  # fmt: skip
+    ap.add_argument("--scale", type=int, default=1,
+                    help="the validation's size in the test's (levels, profiles)")  # fmt: skip
     ap.add_argument("--tiny", action="store_true", help="smoke size: measures nothing")
     add_out_option(ap)
     args = ap.parse_args(argv)
@@ -202,7 +234,12 @@ def main(argv: list[str] | None = None) -> int:
     from hppo.rl.ppo import one_torch_thread
 
     one_torch_thread()
-    protocol = Protocol(split="validation", **(TINY if args.tiny else {}))  # type: ignore[arg-type]
+    if args.scale < 1 or args.margin < 0:
+        ap.error(f"--scale must be >= 1 and --margin >= 0, got {args.scale}, {args.margin}")
+    test = Protocol()
+    size = {"levels": test.levels * args.scale,
+            "perturbation_runs": test.perturbation_runs * args.scale}  # fmt: skip
+    protocol = Protocol(split="validation", **(TINY if args.tiny else size))  # type: ignore[arg-type]
     base = [f"controller={args.controller}", f"estimator={args.estimator}", "performance=false"]
     base += [f"model={args.model}"] if args.model else []
     levels = args.levels or LEVELS[args.controller]
@@ -217,11 +254,13 @@ def main(argv: list[str] | None = None) -> int:
         cands = [Candidate(label, [f"++controller.gains.{k}={v:g}" for k, v in g.items()])
                  for label, g in drawn]  # fmt: skip
         cands[0].overrides = []  # the incumbent: the table's defaults as they are
-        gains_ov = stage("energy gains", cands, base, protocol, args.seed, rows, raw).overrides
+        gains_ov = stage("energy gains", cands, base, protocol, args.seed, rows, raw,
+                         args.margin).overrides  # fmt: skip
     cands = level_candidates(args.controller, levels)
     for c in cands:
         c.overrides = gains_ov + c.overrides
-    stage(f"{args.controller} switch levels", cands, base, protocol, args.seed, rows, raw)
+    stage(f"{args.controller} switch levels", cands, base, protocol, args.seed, rows, raw,
+          args.margin)  # fmt: skip
     print_table(f"realaigym_choices: {args.controller}, estimator {args.estimator}, "
                 "validation split", rows, info)  # fmt: skip
     write_json("realaigym_choices", args, rows, info, raw)

@@ -345,7 +345,8 @@ def test_train_defaults(run: Run) -> None:
 
 def test_realaigym_choices(run: Run) -> None:
     """Energy at smoke size: the incumbent gains and one random set, then two switch levels
-    at the chosen gains, each scored on the validation split; the choice is the best."""
+    at the chosen gains, each scored on the validation split; the choice is the incumbent
+    unless the best leads it by more than two paired standard errors."""
     rc, text, doc = run("realaigym_choices", "realaigym_choices", "--tiny")
     assert rc == 0
     assert [f.split(":")[0] for f in figures(doc)] == ["energy gains", "energy switch levels"]
@@ -356,8 +357,16 @@ def test_realaigym_choices(run: Run) -> None:
         assert len(cands) >= 2 and all("overall" in c["scores"] for c in cands)
         assert sum("(incumbent)" in c["label"] for c in cands) == 1
         scores = [c["scores"]["overall"] for c in cands]
-        # the best, and of equal ones the first (incumbent gains, latched levels first)
-        assert raw[name]["chosen"] == cands[scores.index(max(scores))]["label"]
+        inc = next(c for c in cands if "(incumbent)" in c["label"])
+        assert inc["paired"] == [0.0, 0.0]  # the incumbent against itself
+        for c in cands:  # each paired difference is the difference of the overall scores
+            gap = c["scores"]["overall"] - inc["scores"]["overall"]
+            assert c["paired"][0] == pytest.approx(gap, abs=1e-12)
+        # the best (of equal ones the first: latched levels first) if it leads by the margin
+        best = cands[scores.index(max(scores))]
+        diff, se = best["paired"]
+        lead = diff > 0 and diff > raw[name]["margin"] * se
+        assert raw[name]["chosen"] == (best if lead else inc)["label"]
     gains, levels = raw["energy gains"]["candidates"], raw["energy switch levels"]["candidates"]
     assert gains[0]["label"] == "gains (incumbent)" and gains[0]["overrides"] == []
     assert all(o.startswith("++controller.gains.") for o in gains[1]["overrides"])
