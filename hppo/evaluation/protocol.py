@@ -22,13 +22,15 @@ score their mean:
   0.5 .. 5 N m, sigma 0.05 .. 0.1 s, centres at least 1 s apart.
 
 Every level and repeat of a category runs as one batch
-(:func:`hppo.envs.rollout.run_episodes`), row ``i`` seeded ``seed + i``.
+(:func:`hppo.envs.rollout.run_episodes`), row ``i`` seeded ``Protocol.seed(seed) + i``
+(:func:`hppo.evaluation.seeds.protocol_seed`: no two seeds or splits share a row seed).
 
 Two splits (``Protocol.split``): ``test``, the published levels (evenly spaced over each
-range) from ``seed``; ``validation``, the same ranges and sizes at levels drawn at random,
-one in each of as many equal strata of the range (:func:`level_values`), from seeds ``seed +``
-:data:`~hppo.evaluation.seeds.PROTOCOL_VALIDATION_OFFSET`, to choose gains, switch levels
-and checkpoints on without seeing the test.  Scores: :mod:`hppo.evaluation.realai`.
+range); ``validation``, the same ranges and sizes at levels drawn at random, one in each
+of as many equal strata of the range and each seed its own (:func:`level_values`), and
+rows seeded :data:`~hppo.evaluation.seeds.PROTOCOL_VALIDATION_OFFSET` above the test's,
+to choose gains, switch levels and checkpoints on without seeing the test.  Scores:
+:mod:`hppo.evaluation.realai`.
 :func:`run_protocol` is usable without Hydra; :func:`hppo.commands.robustness.run_robustness`
 is the ``hppo robustness`` command's task.
 """
@@ -183,10 +185,10 @@ def level_values(protocol: Protocol, name: str, lo_hi: tuple[float, float],
     ``test``: evenly spaced from ``lo`` to ``hi``, as published; ``validation``: one level
     drawn uniformly in each of ``n`` equal strata of ``[lo, hi]`` (ascending), from a
     generator of its own for each ``name`` and ``seed`` (each seed another validation set).
-    Stratified, so the validation levels spread
-    over the range as the test's do, its ends included: ``n`` plain uniform draws leave
-    each end's stratum empty with probability ``(1 - 1/n)^n`` (about 1/e), and a choice
-    made on them never sees the extreme levels the test always has.
+    Stratified, so the validation levels spread over the range as the test's do, its ends
+    included: ``n`` plain uniform draws leave each end's stratum empty with probability
+    ``(1 - 1/n)^n`` (about 1/e), and a choice made on them never sees the extreme levels
+    the test always has.
     """
     lo, hi, n = float(lo_hi[0]), float(lo_hi[1]), protocol.levels
     if protocol.split == "test":

@@ -52,17 +52,19 @@ BOARD_PLANTS: tuple[str, ...] = ("acrobot", "pendubot")
 BOARD_PRESET = "realaigym"
 
 
-#: the columns that name a unit of :func:`units` within its category
-UNIT_KEYS: tuple[str, ...] = ("parameter", "level_index", "repeat")
+#: the columns that name a unit of :func:`units` within its category (``seed``: its row's
+#: seed, a level's first), so units pair only across runs of the same rows
+UNIT_KEYS: tuple[str, ...] = ("parameter", "level_index", "repeat", "seed")
 
 
 def units(runs: pd.DataFrame) -> pd.DataFrame:
     """The units the board's rule counts: ``category``, :data:`UNIT_KEYS`, ``passed``.
 
-    A level of :data:`NOISE_CATEGORIES` (``repeat`` -1; it passes when more than
-    :data:`LEVEL_PASS` of its repeats succeed), a run elsewhere.  A category's score is
-    the mean of its units' ``passed``; two controllers run on the same protocol and seed
-    have the same units, so their scores can be compared unit by unit (``hppo report``).
+    A level of :data:`NOISE_CATEGORIES` (``repeat`` -1, ``seed`` its first row's; it passes
+    when more than :data:`LEVEL_PASS` of its repeats succeed), a run elsewhere.  A
+    category's score is the mean of its units' ``passed``; two controllers run on the same
+    protocol and seed have the same units, so their scores can be compared unit by unit
+    (``hppo report``); runs of other seeds or splits have other units.
     """
     import pandas as pd
 
@@ -71,8 +73,10 @@ def units(runs: pd.DataFrame) -> pd.DataFrame:
         g = g.assign(passed=g["success"].astype(bool))
         keys = [k for k in UNIT_KEYS if k in g]
         if cat in NOISE_CATEGORIES:
-            level = [k for k in keys if k != "repeat"]
-            u = g.groupby(level, sort=False)["passed"].mean().reset_index()
+            level = [k for k in keys if k not in ("repeat", "seed")]
+            first = {"seed": ("seed", "min")} if "seed" in g else {}
+            agg = {"passed": ("passed", "mean"), **first}
+            u = g.groupby(level, sort=False).agg(**agg).reset_index()
             u["repeat"], u["passed"] = -1, u["passed"] > LEVEL_PASS
         else:
             u = g[[*keys, "passed"]]

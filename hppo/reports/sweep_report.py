@@ -323,6 +323,11 @@ def _robustness_section(scores: pd.DataFrame, by: Sequence[str], out_dir: Path,
     label = scores["controller"].astype(str)
     for k in keys:
         label = label + f", {k}=" + scores[k].astype(str)
+    if (label + "|" + scores["category"].astype(str)).duplicated().any():
+        # jobs the swept keys do not tell apart (a sweep over seed): one row each, by its seed
+        # when the jobs have one, else by its number
+        tell = scores["seed"] if "seed" in scores else scores["job"]
+        label = label + f", {'seed' if 'seed' in scores else 'job'}=" + tell.astype(str)
     scores = scores.assign(controller=label)
     wide = scores.pivot_table(index="controller", columns="category", values="score",
                               sort=False).reset_index()  # fmt: skip

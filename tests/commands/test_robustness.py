@@ -247,12 +247,28 @@ def test_a_sweep_over_controllers_ends_with_their_scores_side_by_side(tmp_path: 
     assert "Not the board's figure: energy, controller.balancer.name=lqr" in md
 
 
+def test_a_sweep_over_seeds_reports_each_seed_and_pairs_none(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    small = ["protocol.levels=2", "protocol.repeats=1", "protocol.perturbation_runs=2",
+             "protocol.categories=[torque_noise,delay]", "progress=false"]  # fmt: skip
+    assert main(["robustness", "-m", "controller=energy", "seed=0,1",
+                 "protocol.split=validation", *small, f"hydra.sweep.dir={sweep}"]) == 0  # fmt: skip
+    md = (sweep / "report" / "report.md").read_text()
+    # one row per seed (before: the report failed on two jobs of one label)
+    assert "| energy, seed=0 |" in md and "| energy, seed=1 |" in md
+    # other seeds run other rows and, on validation, other levels: not paired
+    assert "other units" in md
+    first = [int(pd.read_csv(sweep / str(j) / "runs.csv")["seed"].min()) for j in (0, 1)]
+    assert first == [Protocol(split="validation").seed(k) for k in (0, 1)]
+
+
 def test_a_paired_difference_counts_unit_by_unit_and_refuses_other_units() -> None:
     def table(delay: list[int], noise: list[int]) -> pd.DataFrame:
         return pd.DataFrame({"category": ["delay"] * 4 + ["torque_noise"] * 2,
                              "parameter": ["delay_s"] * 4 + ["torque_std"] * 2,
                              "level_index": [0, 1, 2, 3, 0, 1],
                              "repeat": [0, 0, 0, 0, -1, -1],
+                             "seed": [0, 1, 2, 3, 0, 10],
                              "passed": [bool(v) for v in delay + noise]})  # fmt: skip
 
     base, other = table([1, 1, 0, 0], [1, 1]), table([1, 0, 1, 1], [1, 0])
@@ -272,7 +288,8 @@ def test_a_paired_difference_counts_unit_by_unit_and_refuses_other_units() -> No
     back = paired_difference(other.iloc[::-1], base)
     assert back is not None
     assert back.set_index("category").loc["delay", "difference"] == pytest.approx(-0.25)
-    # other levels (another protocol or split): not paired
+    # other levels (another protocol) or other rows (another seed or split): not paired
     moved = other.assign(level_index=other["level_index"] + 1)
     assert paired_difference(base, moved) is None
+    assert paired_difference(base, other.assign(seed=other["seed"] + 10_000_000)) is None
     assert paired_difference(base, other.iloc[:-1]) is None
