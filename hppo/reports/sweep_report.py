@@ -323,11 +323,16 @@ def _robustness_section(scores: pd.DataFrame, by: Sequence[str], out_dir: Path,
     label = scores["controller"].astype(str)
     for k in keys:
         label = label + f", {k}=" + scores[k].astype(str)
-    if (label + "|" + scores["category"].astype(str)).duplicated().any():
+
+    def clash(lab: pd.Series) -> bool:
+        return bool((lab + "|" + scores["category"].astype(str)).duplicated().any())
+
+    if clash(label):
         # jobs the swept keys do not tell apart (a sweep over seed): one row each, by its seed
-        # when the jobs have one, else by its number
-        tell = scores["seed"] if "seed" in scores else scores["job"]
-        label = label + f", {'seed' if 'seed' in scores else 'job'}=" + tell.astype(str)
+        # when that tells them apart, else by its job number
+        by_job = label + ", job " + scores["job"].astype(str)
+        by_seed = label + ", seed=" + scores["seed"].astype(str) if "seed" in scores else by_job
+        label = by_job if clash(by_seed) else by_seed
     scores = scores.assign(controller=label)
     wide = scores.pivot_table(index="controller", columns="category", values="score",
                               sort=False).reset_index()  # fmt: skip

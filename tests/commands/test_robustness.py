@@ -24,7 +24,7 @@ from hppo.evaluation.realai import scores
 from hppo.plants import make_plant
 from hppo.plants.acrobot import realaigym_change
 from hppo.reports.robustness import paired_difference
-from hppo.reports.sweep_report import PAIRED_COLUMN
+from hppo.reports.sweep_report import PAIRED_COLUMN, build_report
 
 
 class Zero:
@@ -260,6 +260,12 @@ def test_a_sweep_over_seeds_reports_each_seed_and_pairs_none(tmp_path: Path) -> 
     assert "other units" in md
     first = [int(pd.read_csv(sweep / str(j) / "runs.csv")["seed"].min()) for j in (0, 1)]
     assert first == [Protocol(split="validation").seed(k) for k in (0, 1)]
+    # jobs not told apart by their seed either: by their job number
+    over = sweep / "1" / ".hydra" / "overrides.yaml"
+    over.write_text(over.read_text().replace("seed=1", "seed=0"))
+    build_report(sweep, sweep / "again")
+    md = (sweep / "again" / "report.md").read_text()
+    assert "| energy, job 0 |" in md and "| energy, job 1 |" in md
 
 
 def test_a_paired_difference_counts_unit_by_unit_and_refuses_other_units() -> None:
