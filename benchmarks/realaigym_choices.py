@@ -175,7 +175,7 @@ def choose(cands: list[Candidate], margin: float) -> Candidate:
     top = max(c.scores["overall"] for c in cands)
     best = next(c for c in cands if c.scores["overall"] >= top - 1e-12)
     diff, se = best.paired
-    return best if diff > margin * se and diff > 0 else inc
+    return best if diff > margin * se else inc  # margin * se >= 0: a lead, not a tie
 
 
 def print_candidates(title: str, cands: list[Candidate], chosen: Candidate) -> None:
