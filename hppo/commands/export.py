@@ -69,6 +69,9 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
                "design_sensor_std": est.sensor_std.tolist(),
                "poles": [[float(p.real), float(p.imag)] for p in est.poles],
                "delay_steps": int(est.delay_steps)}  # fmt: skip
+        if len(est.bank_steps) > 1:  # a bank of delays, the told one chosen by its innovations
+            out |= {"delay_steps": [int(d) for d in est.bank_steps],
+                    "delay_memory": est.delay_memory, "delay_switch": est.delay_switch}  # fmt: skip
         if est.disturbance_std > 0:  # a disturbance observer: M has the forces' two rows
             out |= {"disturbance_std": est.disturbance_std,
                     "disturbance_joints": est.disturbance_joints}  # fmt: skip
@@ -256,7 +259,10 @@ def _readme(spec: dict[str, Any], command: str) -> str:
     what = ", ".join(x for x in parts if x)
     e = spec["estimator"]
     est = e["kind"]
-    if e.get("delay_steps"):
+    if isinstance(e.get("delay_steps"), list):
+        est += (f", a bank of filters for measurement delays of {e['delay_steps']} periods "
+                "telling the one of least innovations")  # fmt: skip
+    elif e.get("delay_steps"):
         est += f", told a measurement delay of {e['delay_steps']} periods"
     if e.get("disturbance_std"):
         est += (f", a disturbance observer ({e['disturbance_std']:g} N m/s, "

@@ -137,6 +137,12 @@ class KalmanConfig(EstimatorConfig):
     process_std: Optional[float] = None  #: process noise, an acceleration [rad/s^2 or m/s^2]
     #: the measurement delay it predicts through [s] (whole control periods); 0: none
     delay: Optional[float] = None
+    #: instead of delay, a bank: one filter per assumed delay [s], the controller told the
+    #: member whose recent innovations are smallest (the first listed at the start)
+    delays: Optional[list[float]] = None
+    delay_memory: Optional[float] = None  #: a bank's memory of its innovations [s]
+    #: a bank tells another member when its score is below this fraction of the told one's
+    delay_switch: Optional[float] = None
     #: > 0: also estimate the joints' generalised forces (a disturbance observer), a random
     #: walk whose rate has this standard deviation [N m/s]; 0: none
     disturbance_std: Optional[float] = None

@@ -31,9 +31,12 @@ Top level
     ``kind`` ``none`` | ``kalman``; kalman: ``channels`` 1-4 distinct integers in
     [0, 3] (the measured channels), ``M`` the gain, 4 rows of ``len(channels)``
     finite numbers (6 for a disturbance observer: the last two the generalised forces');
+    ``delay_steps`` an integer in [0, 100000] (the measurement delay it predicts through,
+    in periods) or a list of 1-100 distinct such integers (a bank, with ``delay_memory``
+    > 0 s and ``delay_switch`` in (0, 1]: the member of least innovations is told);
     info: ``measured`` (string), ``process_std`` >= 0, ``design_sensor_std`` 4 numbers
-    >= 0, ``poles`` 4 finite ``[re, im]`` (an observer's 5 or 6), ``disturbance_std`` >= 0,
-    ``disturbance_joints`` (string).
+    >= 0 (a bank's innovations are weighed by them), ``poles`` 4 finite ``[re, im]`` (an
+    observer's 5 or 6), ``disturbance_std`` >= 0, ``disturbance_joints`` (string).
 ``policy``
     ``file`` a plain file name ending in ``.onnx`` (letters, digits, ``.``, ``_``,
     ``-``; no path separator, no ``..``) of a file in the export folder;
@@ -195,8 +198,22 @@ def _estimator(e: dict[str, Any]) -> None:
     if kind_of(e, "estimator", ("none", "kalman")) == "none":
         keys(e, "estimator", ("kind",))
         return
-    keys(e, "estimator", ("kind", "channels", "M"), (*info, "delay_steps"))
-    if "delay_steps" in e:  # the measurement delay the filter predicts through, in periods
+    keys(e, "estimator", ("kind", "channels", "M"),
+         (*info, "delay_steps", "delay_memory", "delay_switch"))  # fmt: skip
+    bank = isinstance(e.get("delay_steps"), list)
+    if bank:  # a bank of filters, one per delay, in periods
+        steps = listed(e["delay_steps"], "estimator.delay_steps", None, "periods")
+        if not (1 <= len(steps) <= 100 and len(set(map(repr, steps))) == len(steps)):
+            fail("estimator.delay_steps", "1 to 100 distinct delays in periods", steps)
+        for i, d in enumerate(steps):
+            integer(d, f"estimator.delay_steps[{i}]", 0, 100_000)
+        number(e.get("delay_memory", 2.0), "estimator.delay_memory", 0.0, None, strict=True,
+               unit=" s")  # fmt: skip
+        number(e.get("delay_switch", 0.5), "estimator.delay_switch", 0.0, 1.0, strict=True)
+    elif "delay_memory" in e or "delay_switch" in e:
+        fail("estimator.delay_memory", "only with a bank (delay_steps a list)",
+             e.get("delay_memory", e.get("delay_switch")))  # fmt: skip
+    elif "delay_steps" in e:  # the measurement delay the filter predicts through, in periods
         integer(e["delay_steps"], "estimator.delay_steps", 0, 100_000)
     ch = listed(e["channels"], "estimator.channels", None, "channel numbers")
     if not (1 <= len(ch) <= 4 and len(set(map(repr, ch))) == len(ch)):

@@ -238,7 +238,8 @@ def run_block(
         h.delay_fresh,
         h.delay_rates,
     )
-    fk, x_hat, f_lag, f_inputs, f_forces, gain, channels, angles, fP, finteg = filt
+    (fk, x_hat, f_lag, f_inputs, f_forces, gain, channels, angles, f_delays, f_scores,
+     f_current, f_select, fP, finteg) = filt  # fmt: skip
     fm = kernels.Integration(*finteg)
     d_fn, u_fn, states = draws
     primary, balancer, rule, mode, n_sw, first, upd, a_p, a_b, shaping, ep_bonus, carry = control
@@ -295,7 +296,8 @@ def run_block(
                                                 d_rates, i, s0, s1, s2, s3, d_fn, u_fn,
                                                 st)  # fmt: skip
                 filtering.update_row(fk, x_hat, f_lag, f_inputs, f_forces, gain, channels, angles,
-                                     fP, fm, i, y0, y1, y2, y3, u_cmd)  # fmt: skip
+                                     f_delays, f_scores, f_current, f_select, fP, fm, i, y0, y1,
+                                     y2, y3, u_cmd)  # fmt: skip
             if p.terminated or p.truncated:
                 acc[i] += p.reward
                 terminated[i], truncated[i] = p.terminated, p.truncated

@@ -41,6 +41,8 @@ TRUE_STATE_FILTER = Filter(kind=TRUE_STATE, x_hat=np.zeros((0, 4)), lag=np.zeros
                            inputs=np.zeros((0, 1)), forces=np.zeros((0, 2)),
                            gain=np.zeros((4, 0)),
                            channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
+                           delays=np.zeros(1, dtype=np.int64), scores=np.zeros((0, 1)),
+                           current=np.zeros(0, dtype=np.int64), select=np.zeros(2),
                            params=np.zeros((1, 1)),
                            integration=(0, False, 1.0, 1, True, False, 0.0, 0.0))  # fmt: skip
 #: no trajectory recorded by :meth:`EpisodeBatch.run_block`

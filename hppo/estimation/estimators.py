@@ -50,6 +50,7 @@ that run it, so building an estimator, and checking its settings, needs numpy on
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -74,6 +75,10 @@ MAX_PROCESS_STD = 1e6
 DISTURBANCE_JOINTS: tuple[str, ...] = ("all", "passive")
 #: the longest measurement delay a filter is built to predict through [s]
 MAX_DELAY = 1.0
+#: a bank of delays (``KalmanFilter(delays=...)``): how long its members' innovations are
+#: remembered [s], and how much smaller another member's score must be to be told instead
+DELAY_MEMORY = 2.0
+DELAY_SWITCH = 0.5
 
 
 class Estimator:
@@ -125,6 +130,8 @@ class Estimator:
                       inputs=np.zeros((len(self.x_hat), 1)), forces=np.zeros((0, 2)),
                       gain=np.zeros((4, 0)),
                       channels=np.zeros(0, dtype=np.int64), angles=np.zeros(0, dtype=np.bool_),
+                      delays=np.zeros(1, dtype=np.int64), scores=np.zeros((0, 1)),
+                      current=np.zeros(0, dtype=np.int64), select=np.zeros(2),
                       params=np.zeros((1, 1)), integration=tuple(_NO_STEP))  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
@@ -156,6 +163,17 @@ class KalmanFilter(Estimator):
         ``D``: it filters the state ``D`` periods ago and tells the controller that state
         predicted through the inputs commanded since (:mod:`hppo.estimation.filtering`).
         0: the filter of the equations above.
+    delays : sequence of float, optional
+        Instead of ``delay``, a bank: one such filter per assumed delay [s], each with its
+        own estimate, fed the same measurements; the controller is told the member whose
+        recent innovations are smallest (at first the first listed), so a filter designed
+        once follows a delay it does not know (:mod:`hppo.estimation.filtering`).
+    delay_memory : float
+        A bank's memory of its members' innovations [s] (their squares forgotten with this
+        time constant).
+    delay_switch : float
+        A bank tells another member once its score is below this fraction of the told
+        member's, in (0, 1] (1: the least score at once).
 
     Attributes (after :meth:`bind`)
     -------------------------------
@@ -167,8 +185,11 @@ class KalmanFilter(Estimator):
         (:meth:`force_joints`; 0 without a disturbance model).
     poles : ndarray (4 + k,)
         Estimator poles, eigenvalues of ``(I - M C) A_d`` of that design.
-    forces : ndarray (n, 2)
-        The estimated generalised forces of each row (zeros without a disturbance model).
+    forces : ndarray (n, 2 K)
+        The estimated generalised forces of each row, a bank's ``K`` members' pairs one
+        after another (zeros without a disturbance model).
+    current : ndarray (n,)
+        Which member of the bank each row's estimate is (0 for one filter).
     """
 
     name: ClassVar[str] = "kalman"
@@ -176,7 +197,9 @@ class KalmanFilter(Estimator):
 
     def __init__(self, measured: str = "positions", process_std: float = 1.0,
                  delay: float = 0.0, disturbance_std: float = 0.0,
-                 disturbance_joints: str = "all") -> None:  # fmt: skip
+                 disturbance_joints: str = "all", delays: Sequence[float] | None = None,
+                 delay_memory: float = DELAY_MEMORY,
+                 delay_switch: float = DELAY_SWITCH) -> None:  # fmt: skip
         super().__init__()
         require(disturbance_joints in DISTURBANCE_JOINTS, "estimator.disturbance_joints must be "
                 f"one of {list(DISTURBANCE_JOINTS)}, got {disturbance_joints!r}")  # fmt: skip
@@ -186,12 +209,32 @@ class KalmanFilter(Estimator):
                 f"{MAX_PROCESS_STD:g}, got {disturbance_std}")  # fmt: skip
         self.disturbance_std = float(disturbance_std)
         self.forces = np.zeros((0, 2))
-        require(np.isfinite(delay) and 0.0 <= delay <= MAX_DELAY,
-                f"estimator.delay must be between 0 and {MAX_DELAY:g} s, got {delay}")  # fmt: skip
-        self.delay = float(delay)
+        require(delays is None or delay == 0, "estimator.delay and estimator.delays: give one "
+                "(delays: a bank of filters, one per assumed delay)")  # fmt: skip
+        bank = [float(delay)] if delays is None else _delays(delays)
+        for d in bank:
+            require(np.isfinite(d) and 0.0 <= d <= MAX_DELAY, "estimator.delay"
+                    f"{'' if delays is None else 's'} must be between 0 and {MAX_DELAY:g} s, "
+                    f"got {d if delays is None else list(delays)}")  # fmt: skip
+        require(len(set(bank)) == len(bank),
+                f"estimator.delays must differ from one another, got {bank}")  # fmt: skip
+        require(np.isfinite(delay_memory) and delay_memory > 0,
+                f"estimator.delay_memory must be > 0 s, got {delay_memory}")  # fmt: skip
+        require(np.isfinite(delay_switch) and 0 < delay_switch <= 1,
+                f"estimator.delay_switch must be in (0, 1], got {delay_switch}")  # fmt: skip
+        #: the assumed delays [s]: one, or a bank's (its first told at the start)
+        self.delays = tuple(bank)
+        self.delay = self.delays[0]
+        self.delay_memory = float(delay_memory)
+        self.delay_switch = float(delay_switch)
         self.delay_steps = 0
+        self.bank_steps: tuple[int, ...] = (0,)
         self._lag = np.zeros((0, 4))
         self._inputs = np.zeros((0, 1))
+        self.current = np.zeros(0, dtype=np.int64)
+        self._scores = np.zeros((0, 1))
+        self._select = np.zeros(2)
+        self._inv_std = np.zeros(0)
         require(measured in MEASURED, f"estimator.measured must be one of {list(MEASURED)}, "
                 f"got {measured!r}")  # fmt: skip
         require(np.isfinite(process_std) and process_std > 0,
@@ -231,6 +274,7 @@ class KalmanFilter(Estimator):
         std = np.maximum(np.asarray(sensor_std, dtype=np.float64)[self.channels], STD_FLOOR)
         self.sensor_std = np.asarray(sensor_std, dtype=np.float64).copy()
         QN = np.diag(np.square(stds))
+        self._inv_std = 1.0 / std
         M, self.P, self.poles = kalman_design(Ad, Gd, C, QN, np.diag(std**2))
         if k:  # the compiled filter reads both forces' rows: a joint left out keeps 0
             self.M = np.zeros((n + 2, len(self.channels)))
@@ -254,19 +298,31 @@ class KalmanFilter(Estimator):
         self.design(plant, sensor_std)
         # the predictor's step: the model's parameters, no external forces
         self._args = plant.step_args(1).plain()
-        self.delay_steps = round(self.delay / plant.dt)
-        self._lag = self.x_hat if self.delay_steps == 0 else self.x_hat.copy()
-        self._inputs = np.zeros((n, self.delay_steps + 1))
-        self.forces = np.zeros((n, 2))
+        steps = tuple(round(d / plant.dt) for d in self.delays)
+        require(len(set(steps)) == len(steps), f"estimator.delays {list(self.delays)} s are "
+                f"not all different in whole control periods of {plant.dt:g} s: make them "
+                "differ by a period at least")  # fmt: skip
+        self.bank_steps, self.delay_steps = steps, steps[0]
+        k = len(steps)
+        single = k == 1 and steps[0] == 0
+        self._lag = self.x_hat if single else np.tile(self.x_hat, (1, k))
+        self._inputs = np.zeros((n, max(steps) + 1))
+        self.forces = np.zeros((n, 2 * k))
+        self._scores = np.zeros((n, k))
+        self.current = np.zeros(n, dtype=np.int64)
+        self._select = np.r_[np.exp(-plant.dt / self.delay_memory), self.delay_switch,
+                             self._inv_std]  # fmt: skip
 
     def reset_rows(self, rows: np.ndarray, y: FloatArray) -> None:
         """New episodes in ``rows``: the measured channels of ``y``, the others 0 (forces 0)."""
         x = np.zeros((len(np.atleast_1d(rows)), 4))
         x[:, self.channels] = np.asarray(y)[:, self.channels]
         self.x_hat[rows] = x
-        self._lag[rows] = x
+        self._lag[rows] = np.tile(x, (1, len(self.bank_steps)))
         self._inputs[rows] = 0.0
         self.forces[rows] = 0.0
+        self._scores[rows] = 0.0
+        self.current[rows] = 0
 
     def update(self, rows: np.ndarray, y: FloatArray, u: FloatArray) -> None:
         """Predict and correct ``rows``.
@@ -299,6 +355,8 @@ class KalmanFilter(Estimator):
                       gain=np.ascontiguousarray(self.M, dtype=np.float64),
                       channels=np.ascontiguousarray(self.channels, dtype=np.int64),
                       angles=np.ascontiguousarray(self._angles, dtype=np.bool_),
+                      delays=np.asarray(self.bank_steps, dtype=np.int64), scores=self._scores,
+                      current=self.current, select=self._select,
                       params=args[0], integration=args[2])  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
@@ -306,12 +364,26 @@ class KalmanFilter(Estimator):
         out = {"estimator": self.name, "measured": self.measured,
                "process_std": self.process_std,
                "design_sensor_std": [float(v) for v in self.sensor_std]}  # fmt: skip
-        if self.delay > 0:
+        if len(self.delays) > 1:
+            out |= {"delay": list(self.delays), "delay_memory": self.delay_memory,
+                    "delay_switch": self.delay_switch}  # fmt: skip
+        elif self.delay > 0:
             out["delay"] = self.delay
         if self.disturbance_std > 0:
             out["disturbance_std"] = self.disturbance_std
             out["disturbance_joints"] = self.disturbance_joints
         return out
+
+
+def _delays(delays: Any) -> list[float]:
+    """A bank's delays as floats, or a one-line error naming what was given."""
+    try:
+        bank = [float(d) for d in delays]
+    except (TypeError, ValueError):
+        bank = []
+    require(len(bank) >= 1 and not isinstance(delays, str), "estimator.delays must be a "
+            f"list of delays [s], e.g. [0.01,0.02,0.03,0.04], got {delays!r}")  # fmt: skip
+    return bank
 
 
 def observer_model(plant: Plant[Any], joints: list[int]) -> tuple[FloatArray, FloatArray]:

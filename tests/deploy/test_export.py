@@ -202,3 +202,42 @@ def test_importing_hppo_deploy_loads_no_torch_and_no_sb3() -> None:
     assert "hppo.plants.equations" in ours and "hppo.plants.kernels" not in ours
     allowed = ("hppo.deploy", "hppo.plants", "hppo.types", "hppo.validation")
     assert [m for m in ours if not m.startswith(allowed)] == [], ours
+
+
+def test_an_exported_bank_of_delays_estimates_as_in_process(tmp_path: Path) -> None:
+    """``estimator.delays``: the exported bank of filters, fed the noisy angles of a swing
+    under a bang-bang torque 8 periods late, tells the same member and the same estimate as
+    hppo's, period by period; the folder's README says it is a bank."""
+    ov = ["controller=lqr", "plant=pendubot", "estimator.disturbance_std=3",
+          "estimator.delays=[0,0.01,0.016,0.03]"]  # fmt: skip
+    out = tmp_path / "bank"
+    assert main(["export", *ov, f"hydra.run.dir={out}"]) == 0
+    spec = json.loads((out / "controller.json").read_text())
+    assert spec["estimator"]["delay_steps"] == [0, 5, 8, 15]
+    assert "a bank of filters for measurement delays of [0, 5, 8, 15] periods" in (
+        out / "README.md").read_text()  # fmt: skip
+    cfg = compose("evaluate", ov)
+    plant = builders.build_plant(cfg.plant)
+    est = builders.build_estimator(cfg.estimator)
+    est.bind(plant, 1, default_sensor_std(plant))
+    dep = hppo.deploy.load(out).estimator
+    rng = np.random.default_rng(3)
+    x = plant.hanging[None, :] + np.array([[0.1, -0.1, 0.0, 0.0]])
+    past = [x.copy()] * 9
+    told, u_prev = set(), 0.0
+    for k in range(600):
+        u = 2.0 * np.sign(np.sin(2 * np.pi * 5 * k * plant.dt + 0.1))  # 5 Hz
+        y = past[0][0] + rng.standard_normal(4) * default_sensor_std(plant)
+        if k == 0:
+            est.reset_rows(np.array([0]), y[None])
+            dep.reset(y)
+        else:
+            est.update(np.array([0]), y[None], np.array([u_prev]))
+            dep.update(y, u_prev)
+        np.testing.assert_allclose(dep.x, est.estimate()[0], rtol=0, atol=1e-8)
+        assert dep.current == int(est.current[0])  # type: ignore[attr-defined]
+        told.add(dep.current)
+        u_prev = u
+        x = plant.step(x, np.array([[u]]))
+        past = [*past[1:], x.copy()]
+    assert dep.current == 2 and told >= {0, 2}  # it moved to the true delay's member

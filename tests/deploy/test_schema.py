@@ -63,6 +63,10 @@ NONSENSE = [
     ("acrobot_energy", "swingup.rate_scale", 0.0), ("acrobot_hybrid", "controller", "lqr"),
     ("cartpole_ppo", "policy.file", "/etc/passwd"), ("cartpole_ppo", "policy.file", "../x.onnx"),
     ("cartpole_ppo", "policy.file", "sub/x.onnx"), ("cartpole_ppo", "policy.file", "nope.onnx"),
+    ("acrobot_energy", "estimator.delay_steps", -1),
+    ("acrobot_energy", "estimator.delay_steps", [0, 5, 5]),
+    ("acrobot_energy", "estimator.delay_steps", [0, 2.5]),
+    ("acrobot_energy", "estimator.delay_memory", 2.0),  # without a bank
 ]  # fmt: skip
 
 
@@ -107,6 +111,23 @@ def test_an_observers_gain_has_six_rows_and_its_poles_five_or_six(
         with pytest.raises(DeployError) as err:
             hppo.deploy.load(_write(folder, spec))
         assert "\n" not in str(err.value) and f"{field} must be" in str(err.value), err.value
+
+
+def test_a_bank_of_delays_loads_and_its_choice_settings_are_checked(
+    exports: dict[str, Path], tmp_path: Path
+) -> None:
+    """``delay_steps`` a list: a bank of filters (its members start at the measurement);
+    its memory and switch out of range are refused in one line naming the field."""
+    folder, spec = _copy(exports, "acrobot_energy", tmp_path)
+    spec["estimator"] |= {"delay_steps": [0, 5, 10], "delay_memory": 1.0, "delay_switch": 0.5}
+    est = hppo.deploy.load(_write(folder, spec)).estimator
+    assert est.bank == [0, 5, 10] and est.current == 0  # type: ignore[union-attr]
+    for field, value in (("delay_memory", 0.0), ("delay_switch", 1.5), ("delay_switch", 0)):
+        bad = json.loads(json.dumps(spec))
+        bad["estimator"][field] = value
+        with pytest.raises(DeployError) as err:
+            hppo.deploy.load(_write(folder, bad))
+        assert "\n" not in str(err.value) and f"estimator.{field} must be" in str(err.value)
 
 
 @pytest.mark.parametrize("text", ["[]", "null", "", "{", '"x"'])

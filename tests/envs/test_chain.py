@@ -110,7 +110,10 @@ def _run(plant: Any, spec: TaskSpec, dist: str, ctrl: str, est: str, compiled: b
          n: int = 6) -> tuple[Any, ...]:  # fmt: skip
     estimator = (make_estimator("kalman", delay=0.01) if est == "kalman_delay"
                  else make_estimator("kalman", delay=0.01, disturbance_std=3.0)
-                 if est == "kalman_observer" else make_estimator(est))  # fmt: skip
+                 if est == "kalman_observer"
+                 else make_estimator("kalman", delays=[0.0, 0.004, 0.01], delay_memory=0.1,
+                                     disturbance_std=3.0)
+                 if est == "kalman_bank" else make_estimator(est))  # fmt: skip
     batch = evaluation_batch(plant, spec, _disturbance(plant, dist), n, estimator)
     seed_rows(batch, 11)
     controller = _controller(plant, ctrl)
@@ -174,8 +177,9 @@ def test_realaigym_protocol_scenarios_compiled_equals_python(ctrl: str) -> None:
     plant = make_plant("acrobot", "realaigym")
     spec = TaskSpec("swingup_balance", duration=1.0, hold_window=0.5)
     for dist in ["robust", "torque_response", "measurement_delay", "pulses", "noise_then_delay"]:
-        # kalman_delay predicts through 5 periods; kalman_observer also estimates the forces
-        for est in ("none", "kalman", "kalman_delay", "kalman_observer"):
+        # kalman_delay predicts through 5 periods; kalman_observer also estimates the forces;
+        # kalman_bank: three delays' filters, the one of least innovations told
+        for est in ("none", "kalman", "kalman_delay", "kalman_observer", "kalman_bank"):
             _same(_run(plant, spec, dist, ctrl, est, compiled=True),
                   _run(plant, spec, dist, ctrl, est, compiled=False))  # fmt: skip
 

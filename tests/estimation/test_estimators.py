@@ -148,6 +148,62 @@ def test_a_filter_told_the_delay_tracks_the_present_state() -> None:
     assert "delay" not in filters[0].describe()  # as before: a filter without one
 
 
+def _late(kf: KalmanFilter, plant: Any, x: np.ndarray, late: int, periods: int,
+          std: float = 1e-4, seed: int = 0) -> tuple[list[Any], list[Any]]:  # fmt: skip
+    """Feed ``kf`` (bound) the angles of a run swung by a sine torque (1 Hz, 1.3 Hz on a
+    second row) ``late`` periods late, noise ``std``; the true states and the filter's told
+    members, period by period."""
+    rng = np.random.default_rng(seed)
+    n = len(x)
+    kf.reset_rows(np.arange(n), x)
+    past = [x.copy()] * (late + 1)
+    states, told = [], []
+    for k in range(periods):
+        u = 2.0 * np.sin(2 * np.pi * k * plant.dt * np.array([1.0, 1.3])[:n])
+        x = plant.step(x, u.reshape(-1, 1))
+        past = [*past[1:], x.copy()]
+        kf.update(np.arange(n), past[0] + std * rng.standard_normal(x.shape), u)
+        states.append(x)
+        told.append(kf.current.copy())
+    return states, told
+
+
+def test_a_bank_tells_the_member_of_the_delay_it_meets_and_tracks_the_present_state() -> None:
+    """A bank of four assumed delays, measurements 0, 10 or 15 periods late: within 100
+    periods of a swing it tells the member of the true delay, moving only towards it (no
+    back and forth), and that member's estimate is the state now, exactly the single
+    filter's told that delay."""
+    plant = make_plant("acrobot", "realaigym")
+    x0 = np.tile(plant.hanging, (2, 1)) + np.array([[0.1, -0.1, 0.0, 0.0], [-0.05, 0.1, 0.0, 0.0]])
+    for late, member in ((10, 2), (0, 0), (15, 3)):
+        kf = KalmanFilter(delays=[d * plant.dt for d in (0, 5, 10, 15)])
+        kf.bind(plant, 2, np.full(4, 1e-4))
+        states, told = _late(kf, plant, x0.copy(), late, 500)
+        path = np.array(told)
+        assert np.all(path[100:] == member), (late, path[100:].min(), path[100:].max())
+        assert np.all(np.diff(path, axis=0) >= 0)  # only towards the true delay
+        single = KalmanFilter(delay=late * plant.dt)
+        single.bind(plant, 2, np.full(4, 1e-4))
+        _late(single, plant, x0.copy(), late, 500)
+        np.testing.assert_array_equal(kf.estimate(), single.estimate())  # its member, exactly
+        assert np.abs(kf.estimate() - states[-1]).max() < 1e-2
+    assert kf.describe()["delay"] == pytest.approx([0.0, 0.01, 0.02, 0.03])
+    assert kf.describe()["delay_memory"] == 2.0 and kf.describe()["delay_switch"] == 0.5
+
+
+def test_a_bank_of_one_delay_is_the_single_filter_bit_for_bit() -> None:
+    plant = make_plant("pendubot", "realaigym")
+    x0 = plant.hanging + np.array([[0.3, -0.2, 0.0, 0.0]])
+    out = []
+    for kw in ({"delay": 0.01}, {"delays": [0.01]}):
+        kf = KalmanFilter(disturbance_std=3.0, **kw)  # type: ignore[arg-type]
+        kf.bind(plant, 1, np.full(4, 1e-3))
+        _late(kf, plant, x0.copy(), 3, 200, std=1e-3)
+        out.append((kf.estimate(), kf.forces.copy()))
+    for a, b in zip(*out):
+        np.testing.assert_array_equal(a, b)
+
+
 def _forced(plant_name: str, w: np.ndarray, delay: int, **kw: float | str) -> tuple[Any, ...]:
     """Constant generalised forces ``w`` the model lacks, from hanging, noise-free angles
     ``delay`` periods late: the filters' final estimates, their forces and the true state."""
@@ -204,6 +260,22 @@ def test_bad_settings_are_refused() -> None:
         make_estimator("kalman", disturbance_std=1.0, disturbance_joints="elbow")
     with pytest.raises(ValueError, match=r"estimator\.delay must be between 0 and 1 s"):
         make_estimator("kalman", delay=-0.01)
+    bank = {"delay": 0.01, "delays": [0.01, 0.02]}
+    with pytest.raises(ValueError, match=r"estimator\.delay and estimator\.delays: give one"):
+        make_estimator("kalman", **bank)
+    listed = "must be a list of delays"
+    bad_banks = (([0.01, 0.01], "must differ"), ("0.01", listed), ([], listed),
+                 ([0.0, 2.0], "must be between 0 and 1 s"))  # fmt: skip
+    for bad, match in bad_banks:
+        with pytest.raises(ValueError, match=rf"estimator\.delays {match}"):
+            make_estimator("kalman", delays=bad)
+    with pytest.raises(ValueError, match=r"estimator\.delay_memory must be > 0"):
+        make_estimator("kalman", delays=[0.0, 0.01], delay_memory=0.0)
+    with pytest.raises(ValueError, match=r"estimator\.delay_switch must be in \(0, 1\]"):
+        make_estimator("kalman", delays=[0.0, 0.01], delay_switch=1.5)
+    kf = make_estimator("kalman", delays=[0.0, 0.0001])  # the same period at 500 Hz
+    with pytest.raises(ValueError, match=r"not all different in whole control periods"):
+        kf.bind(make_plant("acrobot", "realaigym"), 1, np.full(4, 1e-3))
     with pytest.raises(ValueError, match=r"estimator\.measured"):
         make_estimator("kalman", measured="rates")
     with pytest.raises(ValueError, match="process_std"):
