@@ -287,8 +287,10 @@ def _readme(spec: dict[str, Any], command: str) -> str:
         f"{p['observation']} to the applied input.", ""])  # fmt: skip
 
 
-#: the parts of a trained model's controller ``hppo export model=<run>`` may change
-MODEL_CHANGES = ("controller.switch.", "controller.balancer.")
+#: the parts of a trained model's controller ``hppo export model=<run>`` may change, as
+#: ``hppo evaluate`` and ``hppo robustness`` score it: the balancer, the switch and the
+#: estimator (``estimator=<name>`` replaces the trained one, keys change it)
+MODEL_CHANGES = ("controller.switch.", "controller.balancer.", "estimator.")
 
 
 def _task_overrides() -> list[str]:
@@ -326,21 +328,24 @@ def run_export(cfg: DictConfig, run_dir: Path, command: str | None = None) -> di
              in ("plant", "controller", "estimator")]  # fmt: skip
     if model is not None:
         # what may change, as in hppo evaluate: the balancer and the switch (with the
-        # model's own controller= to reach them)
-        refused = [o for o in given if not o.startswith(("controller=", *MODEL_CHANGES))]
+        # model's own controller= to reach them), and the estimator
+        refused = [o for o in given
+                   if not o.startswith(("controller=", "estimator=", *MODEL_CHANGES))]  # fmt: skip
         if not refused:
             src, action = _model_config(Path(str(model)))
             own = f"controller={src.controller.get('name')}"
             refused = [o for o in given if o.startswith("controller=") and o != own]
         if refused:
-            raise ConfigError(f"model={model} is exported as it trained (its plant, controller "
-                              f"and estimator; only {', '.join(p + '*' for p in MODEL_CHANGES)} "
-                              f"may change, with the model's own controller=); drop "
-                              f"{', '.join(refused)}")  # fmt: skip
+            raise ConfigError(f"model={model} is exported as it trained (its plant and "
+                              f"controller; only {', '.join(p + '*' for p in MODEL_CHANGES)} "
+                              f"and estimator= may change, with the model's own controller=); "
+                              f"drop {', '.join(refused)}")  # fmt: skip
         changed = [o.split("=")[0] for o in given if o.startswith(MODEL_CHANGES)]
         ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
                                  "estimator": src.get("estimator"), "model": str(model),
                                  "trust_model": bool(cfg.get("trust_model"))})  # fmt: skip
+        if any(o.startswith("estimator=") for o in given):  # another estimator, as named
+            ecfg.estimator = cfg.estimator
         for k in changed:
             OmegaConf.update(ecfg, k, OmegaConf.select(cfg, k), force_add=True)
     else:

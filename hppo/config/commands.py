@@ -398,7 +398,8 @@ class ExportConfig:
     controller: ControllerConfig = MISSING
     estimator: EstimatorConfig = MISSING
     #: a trained run (its run folder, best/ or a checkpoint): its plant, controller and
-    #: estimator are exported as it trained them; null: the classical controller given
+    #: estimator are exported as it trained them (but for controller.balancer.*,
+    #: controller.switch.* and the estimator given); null: the classical controller given
     model: Optional[str] = None
     format: str = "onnx"
     #: also load a pickled model (SB3 model.zip / vecnormalize.pkl): runs code stored in it

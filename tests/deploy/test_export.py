@@ -40,10 +40,13 @@ def hybrids(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return out
 
 
-def _in_process(model: Path, handover: float | None = None):  # type: ignore[no-untyped-def]
+def _in_process(model: Path, handover: float | None = None,  # type: ignore[no-untyped-def]
+                estimator: dict | None = None):  # type: ignore[type-arg]  # fmt: skip
     src, action = _model_config(model)
     if handover is not None:
         src.controller.switch.handover = handover
+    if estimator is not None:
+        src.estimator = OmegaConf.create(estimator)
     ecfg = OmegaConf.create({"plant": src.plant, "controller": src.controller,
                              "estimator": src.estimator, "model": str(model)})  # fmt: skip
     plant = builders.build_plant(ecfg.plant)
@@ -107,6 +110,15 @@ def test_the_exported_hybrid_gives_the_in_process_inputs(plant: str, hybrids: di
     assert json.loads((out2 / "controller.json").read_text())["switch"]["handover"] == 0.1
     assert spec["switch"]["handover"] == 0.0
     worst, _ = _lockstep(_in_process(model, 0.1), out2, p.hanging + 0.02, 2.0)
+    assert worst < 1e-5
+    # and the estimator, as hppo robustness scores a model with another: a bank of delays
+    out3 = tmp_path / "bank"
+    assert main(["export", f"model={model}", "estimator=kalman", "estimator.process_std=30",
+                 "estimator.delays=[0,0.01]", f"hydra.run.dir={out3}"]) == 0  # fmt: skip
+    est = json.loads((out3 / "controller.json").read_text())["estimator"]
+    assert est["delay_steps"] == [0, round(0.01 / p.dt)] and est["process_std"] == 30
+    bank = {"name": "kalman", "process_std": 30.0, "delays": [0.0, 0.01]}
+    worst, _ = _lockstep(_in_process(model, estimator=bank), out3, p.hanging + 0.02, 2.0)
     assert worst < 1e-5
 
 
