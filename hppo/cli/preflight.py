@@ -55,6 +55,9 @@ def _explain_compose_error(e: BaseException) -> str:
             full = getattr(cause, "full_key", key)
             near = difflib.get_close_matches(str(key), fields, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
+            if full in ("controller.balancer", "controller.switch"):  # a switched controller's
+                hint = ("a switched controller's: give controller=hybrid or controller=energy "
+                        "first (a model's own, with model=); ")  # fmt: skip
             return f"unknown key {full!r}; {hint}valid keys here: {', '.join(fields)}"
     foreign = re.match(r"In '([\w-]+)/([\w.-]+)': ConfigKeyError raised while composing "
                        r"config:\s+Key '(\w+)' not in '(\w+)'", str(e))  # fmt: skip

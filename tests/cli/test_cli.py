@@ -85,6 +85,9 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["report", ".", "--windw", "3"], "unrecognized arguments: --windw 3; did you mean "
                                           "--window?"),
         (["evaluate", "plots=2"], "plots=2: plots must be true or false"),
+        (["export", "model=x", "controller.balancer.Q=[1,1,1,1]"],
+         "unknown key 'controller.balancer'; a switched controller's: give controller=hybrid or "
+         "controller=energy first"),
         (["compare", "experiment=realaigym_performance"],
          "experiment=realaigym_performance sets 'action_repeat', which hppo compare does not "
          "read: the option is for hppo train"),
