@@ -116,6 +116,10 @@ class Estimator:
         """The estimates (n, 4), or those of ``rows``."""
         return self.x_hat.copy() if rows is None else self.x_hat[rows]
 
+    def told_delays(self) -> FloatArray | None:
+        """The delay [s] each row's estimate assumes now: a bank's told member's; else None."""
+        return None
+
     def filter(self) -> Filter | None:
         """The estimator as the compiled control period reads it, or None (Python only).
 
@@ -338,6 +342,12 @@ class KalmanFilter(Estimator):
         from hppo.estimation import filtering
 
         filtering.kalman_rows(tuple(f), rows, y, u)
+
+    def told_delays(self) -> FloatArray | None:
+        """A bank's told member's delay [s] per row (n,); None for a single filter."""
+        if len(self.delays) == 1:
+            return None
+        return np.asarray(self.delays)[self.current]  # type: ignore[no-any-return]
 
     def filter(self) -> Filter | None:
         """The filter's gain, channels and predictor as compiled code reads them, or None.

@@ -308,7 +308,9 @@ def run_protocol(
 
     Columns: ``category, parameter, level_index, level, repeat, seed, success,
     end_reason``, the final ``|error|`` of each state channel and, for the
-    perturbation runs, ``largest_pulse`` (the largest |amplitude| of the profile).
+    perturbation runs, ``largest_pulse`` (the largest |amplitude| of the profile); with a
+    bank of delays (``estimator.delays``), ``told_delay``: the delay [s] its told member
+    assumed at the run's end.
     ``attrs["estimators"]``: per category, the estimator as bound and designed for it
     (its ``describe()``; absent when measurements reach the controller).
     """
@@ -341,6 +343,9 @@ def run_protocol(
             runs["largest_pulse"] = np.abs(disturbance.amp).max(axis=(1, 2))
         for j, name in enumerate(plant.state_names):
             runs[f"final_abs_error_{name}"] = err[:, j]
+        told = None if batch.estimator is None else batch.estimator.told_delays()
+        if told is not None:  # a bank of delays: the one each run's estimate ended on
+            runs["told_delay"] = told
         frames.append(runs)
     out = pd.concat(frames, ignore_index=True)
     out.attrs["estimators"] = designed

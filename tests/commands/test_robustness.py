@@ -3,6 +3,7 @@ RealAIGym's, and the command's files."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -299,3 +300,29 @@ def test_a_paired_difference_counts_unit_by_unit_and_refuses_other_units() -> No
     assert paired_difference(base, moved) is None
     assert paired_difference(base, other.assign(seed=other["seed"] + 10_000_000)) is None
     assert paired_difference(base, other.iloc[:-1]) is None
+
+
+def test_a_bank_of_delays_ends_each_delay_run_on_the_member_of_its_delay() -> None:
+    """``estimator.delays``: the delay category's runs at 0, 0.02 and 0.04 s, the energy
+    swing-up's saturated torque telling the bank's members apart: each run's ``told_delay``
+    is its own delay; a single filter writes no such column."""
+    from hppo.config import builders
+    from hppo.config.commands import register_configs
+    from hppo.config.compose import compose
+    from hppo.evaluation.protocol import protocol_task
+
+    register_configs()
+    bank = ["controller=energy", "estimator=kalman", "estimator.delays=[0,0.02,0.04]"]
+    cfg = compose("robustness", bank)
+    plant = builders.build_plant(cfg.plant)
+    protocol = Protocol(levels=3, categories=("delay",))
+    ctrl = builders.config_controller(cfg, plant, protocol_task(protocol))
+    for overrides in (bank, bank[:2]):
+        est = compose("robustness", overrides).estimator
+        factory = functools.partial(builders.build_estimator, est)
+        runs = run_protocol(plant, ctrl, protocol, estimator_factory=factory)
+        if overrides is bank:
+            np.testing.assert_allclose(runs["level"], [0.0, 0.02, 0.04])
+            np.testing.assert_allclose(runs["told_delay"], runs["level"])
+    single = runs
+    assert "told_delay" not in single.columns
