@@ -88,6 +88,23 @@ _NO_RUN_FLAGS = ("--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i",
                  "--shell-completion", "-sc")  # fmt: skip
 
 
+#: Hydra's modes, of which a command line takes one (short and long names)
+_MODES = {"-m": "--multirun", "--multirun": "--multirun", "-r": "--run", "--run": "--run",
+          "-c": "--cfg", "--cfg": "--cfg", "-i": "--info", "--info": "--info",
+          "-sc": "--shell-completion", "--shell-completion": "--shell-completion"}  # fmt: skip
+
+
+def mode_clash(args: list[str]) -> str | None:
+    """Two of Hydra's modes on one command line (``-m --cfg job``): the one-line error."""
+    modes = sorted({_MODES[a.split("=")[0]] for a in args if a.split("=")[0] in _MODES})
+    if len(modes) < 2:
+        return None
+    cfg_sweep = modes == ["--cfg", "--multirun"]
+    hint = " (--cfg prints one job's config: drop -m to see it)" if cfg_sweep else ""
+    return (f"{' and '.join(modes)} together: give one of --run, --multirun, --cfg, --info, "
+            f"--shell-completion{hint}")  # fmt: skip
+
+
 def prints_only(args: list[str]) -> bool:
     """The command line has a Hydra flag that prints something and runs nothing."""
     return any(a.split("=")[0] in _NO_RUN_FLAGS for a in args if a.startswith("-"))
@@ -411,6 +428,9 @@ def preflight(cmd: str, args: list[str], found: dict[str, Path]) -> str | None:
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    problem = mode_clash(args)
+    if problem:
+        return problem
     if prints_only(args):
         return None
     problem = _dashed_setting(args)

@@ -85,6 +85,9 @@ def test_runs_never_overwrite(tmp_path: Path) -> None:
         (["report", ".", "--windw", "3"], "unrecognized arguments: --windw 3; did you mean "
                                           "--window?"),
         (["evaluate", "plots=2"], "plots=2: plots must be true or false"),
+        (["evaluate", "-m", "seed=0,1", "--cfg", "job"],
+         "--cfg and --multirun together: give one of --run, --multirun, --cfg, --info, "
+         "--shell-completion (--cfg prints one job's config: drop -m to see it)"),
         (["export", "model=x", "controller.balancer.Q=[1,1,1,1]"],
          "unknown key 'controller.balancer'; a switched controller's: give controller=hybrid or "
          "controller=energy first"),
