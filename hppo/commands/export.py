@@ -70,8 +70,8 @@ def estimator_spec(est: Estimator) -> dict[str, Any]:
                "poles": [[float(p.real), float(p.imag)] for p in est.poles],
                "delay_steps": int(est.delay_steps)}  # fmt: skip
         if len(est.bank_steps) > 1:  # a bank of delays, the told one chosen by its innovations
-            out |= {"delay_steps": [int(d) for d in est.bank_steps],
-                    "delay_memory": est.delay_memory, "delay_switch": est.delay_switch}  # fmt: skip
+            out |= {"delay_steps": list(est.bank_steps), "delay_memory": est.delay_memory,
+                    "delay_switch": est.delay_switch}  # fmt: skip
         if est.disturbance_std > 0:  # a disturbance observer: M has the forces' two rows
             out |= {"disturbance_std": est.disturbance_std,
                     "disturbance_joints": est.disturbance_joints}  # fmt: skip

@@ -31,7 +31,7 @@ is predicted with the input commanded then and corrected with the (delayed) meas
 and the controller is told ``lag`` predicted through the ``D`` inputs commanded since
 (``inputs`` keeps the last ``D + 1``).  With ``D = 0`` ``lag`` is the estimate itself.
 
-With a bank of assumed delays ``D_1 .. D_K`` (``KalmanFilter(delay=[...])``) each member is
+With a bank of assumed delays ``D_1 .. D_K`` (``KalmanFilter(delays=[...])``) each member is
 that filter with its own delay, its own ``lag`` and forces, all fed the same measurements
 and inputs.  Each keeps a score, its innovations' squares over the measured channels'
 design deviations, forgotten by ``decay`` per period (a memory of ``delay_memory``
@@ -134,22 +134,19 @@ def update_row(
         )  # fmt: skip
         prior = (p0, p1, p2, p3)
         post = [p0, p1, p2, p3, w0, w1]
+        nu = [0.0, 0.0, 0.0, 0.0]  # the innovation of each measured channel
+        score = 0.0
+        for j in range(channels.shape[0]):
+            v = y[channels[j]] - prior[channels[j]]
+            nu[j] = kernels.wrap(v) if angles[j] else v
+            score += (nu[j] * select[2 + j]) ** 2 if bank else 0.0
         for a in range(gain.shape[0]):
             s = 0.0
             for j in range(channels.shape[0]):
-                nu = y[channels[j]] - prior[channels[j]]
-                if angles[j]:
-                    nu = kernels.wrap(nu)
-                s += nu * gain[a, j]
+                s += nu[j] * gain[a, j]
             post[a] += s
         if bank:
-            s = 0.0
-            for j in range(channels.shape[0]):
-                nu = y[channels[j]] - prior[channels[j]]
-                if angles[j]:
-                    nu = kernels.wrap(nu)
-                s += (nu * select[2 + j]) ** 2
-            scores[i, k] = select[0] * scores[i, k] + (s if np.isfinite(s) else 1e300)
+            scores[i, k] = select[0] * scores[i, k] + (score if np.isfinite(score) else 1e300)
         _wrap_angles(m.kind, post)
         if not (_finite(post) and np.isfinite(post[4]) and np.isfinite(post[5])):
             post = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
